@@ -1,0 +1,35 @@
+"""What a simulator offers the experiment loop.
+
+A backend owns the world: it moves the rig with the commanded twist for one control period
+``dt`` and observes the object through the *true* cameras of the scenario. The controller never
+sees the true rig; it gets :class:`vslog.step.Observation` s.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from vslog.step import Observation
+
+#: Control period of the paper's loop: 30 Hz exactly.
+DT = 1.0 / 30.0
+
+
+@runtime_checkable
+class Backend(Protocol):
+    name: str
+    dt: float
+
+    def reset(self, seed: int) -> Observation:
+        """Start a run (deterministic for a seed): rig at its start pose, object in view."""
+
+    def step(self, v_e: np.ndarray) -> Observation:
+        """Apply the twist ``v_e`` (6,), in ``F_e``, for ``dt`` seconds; observe."""
+
+    def describe(self) -> dict:
+        """Facts for the run metadata (simulator, versions, timesteps, robot, ...)."""
+
+    def close(self) -> None:
+        """Release the simulator."""

@@ -1,0 +1,29 @@
+"""The stereo visual-servoing model: rig, projections, interaction matrices (paper section 2).
+
+Importable without robosuite; everything broadcasts over leading batch dimensions.
+"""
+
+from .interaction import (
+    camera_interaction,
+    interaction_3d,
+    kernel_basis_eq6,
+    point_interaction,
+    projection_jacobian,
+    screw_transform,
+    stacked_mono_interaction,
+    stereo_interaction,
+    stereo_point_jacobian,
+)
+from .linalg import RTOL, kernel, null_projector, numerical_rank, pinv, principal_angles, singular_values
+from .rig import PinholeCamera, StereoRig
+from .se3 import invert, make_transform, se3_exp, se3_log, skew, so3_exp, so3_log, transform_points, translation
+from .stereo import depth_from_disparity, disparity, triangulate
+
+__all__ = [
+    "RTOL", "PinholeCamera", "StereoRig", "camera_interaction", "depth_from_disparity", "disparity",
+    "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform", "null_projector",
+    "numerical_rank", "pinv", "point_interaction", "principal_angles", "projection_jacobian",
+    "screw_transform", "se3_exp", "se3_log", "singular_values", "skew", "so3_exp", "so3_log",
+    "stacked_mono_interaction", "stereo_interaction", "stereo_point_jacobian", "transform_points",
+    "translation", "triangulate",
+]

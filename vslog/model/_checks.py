@@ -1,0 +1,37 @@
+"""Argument validation shared by the model functions: fail loudly, never return a silent NaN."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> np.ndarray:
+    """``value`` as a finite float array whose trailing shape is ``tail``; else ``ValueError``."""
+    arr = np.asarray(value, dtype=float)
+    if tail is not None and arr.shape[arr.ndim - len(tail):] != tail or (tail and arr.ndim < len(tail)):
+        raise ValueError(f"{name} must have trailing shape {tail}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = arr[~np.isfinite(arr)].ravel()[0]
+        raise ValueError(f"{name} must be finite, got {bad!r} in {name}")
+    return arr
+
+
+def positive(name: str, value) -> np.ndarray:
+    """A finite, strictly positive float (array); else ``ValueError`` naming the argument."""
+    arr = as_float_array(name, value)
+    if np.any(arr <= 0):
+        bad = arr[arr <= 0].ravel()[0]
+        raise ValueError(f"{name} must be > 0, got {bad!r}")
+    return arr
+
+
+def transform(name: str, value) -> np.ndarray:
+    """A (..., 4, 4) homogeneous transform with a proper rotation block."""
+    T = as_float_array(name, value, tail=(4, 4))
+    R = T[..., :3, :3]
+    err = np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max(initial=0.0)
+    if err > 1e-6 or np.any(np.linalg.det(R) < 0):
+        raise ValueError(f"{name} must hold a rotation matrix (orthonormal, det +1); R R^T - I = {err:.2e}")
+    if np.any(np.abs(T[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])) > 1e-12):
+        raise ValueError(f"{name} must have last row (0, 0, 0, 1), got {T[..., 3, :].reshape(-1, 4)[0]}")
+    return T

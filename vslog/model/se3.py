@@ -1,0 +1,103 @@
+"""Rigid-body helpers: skew matrices, homogeneous transforms and the SE(3) exponential.
+
+Transforms are named by their frames: ``a_T_b`` is the pose of frame b in frame a (it maps
+coordinates in b to coordinates in a). Everything broadcasts over leading batch dimensions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """``[w]x`` with ``[w]x p = w x p``; (..., 3) -> (..., 3, 3)."""
+    w = np.asarray(w, dtype=float)
+    S = np.zeros(w.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -w[..., 2], w[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = w[..., 2], -w[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -w[..., 1], w[..., 0]
+    return S
+
+
+def make_transform(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
+    """Homogeneous 4x4 transform from a rotation (default identity) and a translation (default 0)."""
+    R = np.eye(3) if R is None else np.asarray(R, dtype=float)
+    t = np.zeros(3) if t is None else np.asarray(t, dtype=float)
+    batch = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    T = np.zeros(batch + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def translation(x: float, y: float, z: float) -> np.ndarray:
+    """``Trans(x, y, z)``."""
+    return make_transform(t=np.array([x, y, z], dtype=float))
+
+
+def invert(a_T_b: np.ndarray) -> np.ndarray:
+    """``b_T_a`` from ``a_T_b`` (closed form, no general inverse)."""
+    R = a_T_b[..., :3, :3]
+    t = a_T_b[..., :3, 3]
+    Rt = np.swapaxes(R, -1, -2)
+    return make_transform(Rt, -np.einsum("...ij,...j->...i", Rt, t))
+
+
+def transform_points(a_T_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
+    """Points given in b, expressed in a; (..., 3) -> (..., 3)."""
+    return np.einsum("...ij,...j->...i", a_T_b[..., :3, :3], p_b) + a_T_b[..., :3, 3]
+
+
+def so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotation matrix ``exp([w]x)`` of a rotation vector; (..., 3) -> (..., 3, 3)."""
+    w = np.asarray(w, dtype=float)
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = skew(w)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of a rotation matrix (angle in [0, pi)); (..., 3, 3) -> (..., 3)."""
+    R = np.asarray(R, dtype=float)
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    theta = np.arccos(cos)[..., None]
+    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    small = theta < 1e-8
+    s = np.where(small, 1.0, np.sin(np.where(small, 1.0, theta)))
+    return np.where(small, 0.5 * v, theta / (2.0 * s) * v)
+
+
+def se3_exp(twist: np.ndarray) -> np.ndarray:
+    """``exp`` of a twist ``(T, W)`` held constant for unit time, as a 4x4 transform.
+
+    With ``a_T_b`` the pose of a body frame b and ``v`` its twist expressed in b (about b's
+    origin), the pose after ``dt`` is ``a_T_b @ se3_exp(v * dt)`` -- exact for constant ``v``.
+    """
+    twist = np.asarray(twist, dtype=float)
+    rho, w = twist[..., :3], twist[..., 3:]
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = skew(w)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    c = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    V = np.eye(3) + b * K + c * (K @ K)
+    return make_transform(so3_exp(w), np.einsum("...ij,...j->...i", V, rho))
+
+
+def se3_log(T: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`se3_exp`: the twist ``(T, W)`` with ``se3_exp(twist) == T``."""
+    w = so3_log(T[..., :3, :3])
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = skew(w)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    half = safe / 2.0
+    coef = np.where(small, 1.0 / 12.0, (1.0 - half * np.cos(half) / np.sin(half)) / safe**2)
+    V_inv = np.eye(3) - 0.5 * K + coef * (K @ K)
+    return np.concatenate([np.einsum("...ij,...j->...i", V_inv, T[..., :3, 3]), w], -1)

@@ -1,0 +1,84 @@
+"""Calibration scenarios: the nominal rig the controller uses, the true rig the simulator renders
+with, and the starting point of the object. Scenarios are data (TOML files); two ship with
+vslog (``ideal``, ``rough``) and users add their own by path.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .model import StereoRig
+
+SHIPPED = ("ideal", "rough")
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be read or holds a bad value."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    nominal: StereoRig
+    true: StereoRig
+    object_in_e: np.ndarray  # start: the object point in F_e, metres
+    source: str  # the TOML text it was read from (logged verbatim in the run metadata)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "description": self.description, "nominal": self.nominal.to_dict(),
+                "true": self.true.to_dict(), "object_in_e_m": self.object_in_e.tolist()}
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A shipped scenario by name (``ideal``, ``rough``) or a TOML file by path."""
+    key = str(name_or_path)
+    if key in SHIPPED:
+        text = resources.files("vslog.scenarios").joinpath(f"{key}.toml").read_text()
+        origin = key
+    else:
+        path = Path(key)
+        if not path.is_file():
+            raise ScenarioError(f"calibration {key!r}: not one of {', '.join(SHIPPED)} and no such file")
+        text, origin = path.read_text(), str(path)
+    return parse_scenario(text, origin)
+
+
+def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{origin}: not valid TOML ({exc})") from None
+    try:
+        nom = d.get("nominal", {})
+        nominal = StereoRig(fu=nom.get("fu", 300.0), fv=nom.get("fv", 450.0), baseline=nom.get("baseline", 0.118),
+                            width=int(nom.get("width", 640)), height=int(nom.get("height", 480)))
+        cams = d.get("true", {})
+        kwargs = {}
+        for side in ("left", "right"):
+            c = cams.get(side, {})
+            unknown = set(c) - {"position_offset_m", "rotation_offset_deg", "focal_px"}
+            if unknown:
+                raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)} in [true.{side}]")
+            kwargs[f"{side}_offset_m"] = c.get("position_offset_m", (0.0, 0.0, 0.0))
+            kwargs[f"{side}_rotation_deg"] = c.get("rotation_offset_deg", (0.0, 0.0, 0.0))
+            kwargs[f"{side}_f"] = c.get("focal_px")
+        true = StereoRig.perturbed(nominal, **kwargs)
+        start = np.asarray(d.get("start", {}).get("object_in_e_m", (0.05, -0.03, 0.6)), dtype=float)
+        if start.shape != (3,) or start[2] <= 0:
+            raise ScenarioError(f"{origin}: start.object_in_e_m must be 3 numbers with z > 0, got {start.tolist()}")
+        for cam in true.cameras:
+            uv, _ = cam.project(start)
+            if not cam.in_image(uv):
+                raise ScenarioError(f"{origin}: the start point {start.tolist()} is outside a true camera's image")
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ScenarioError(f"{origin}: {exc}") from None
+    return Scenario(name=str(d.get("name", Path(origin).stem)), description=str(d.get("description", "")),
+                    nominal=nominal, true=true, object_in_e=start, source=text)

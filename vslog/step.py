@@ -1,0 +1,107 @@
+"""The records that flow through a run: what a backend observes, and what a step logs.
+
+These are the contract between the simulators (``sim``), the controller (``vslog.control``),
+the log (``vslog.log``) and the offline analysis (``analysis``).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class Phase(enum.IntEnum):
+    """Phase of the experiment (paper section 4): positioning, then the secondary task."""
+
+    POSITIONING = 1
+    SECONDARY = 2
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+@dataclass(frozen=True)
+class BlobStats:
+    """One camera's colour blob: centroid in pixels from the principal point (u right, v down),
+    area in px^2, aspect ratio (minor/major axis, <= 1), major-axis orientation in radians
+    (from the image u axis, toward +v). ``valid`` is False when the blob is lost."""
+
+    valid: bool
+    u: float = float("nan")
+    v: float = float("nan")
+    area: float = 0.0
+    aspect_ratio: float = float("nan")
+    orientation: float = float("nan")
+    reason: str = ""  # why it is not valid: "missing", "too small", "touches border", ...
+
+    @classmethod
+    def lost(cls, reason: str) -> "BlobStats":
+        return cls(valid=False, reason=reason)
+
+
+@dataclass
+class Observation:
+    """What a backend returns after each step (and at reset).
+
+    ``s`` are the measured features through the *true* cameras (pixels from the principal
+    point), ``blobs`` the per-camera blob statistics of the first point, ``p_e_true`` the
+    object point(s) in ``F_e`` (ground truth), ``v_meas`` the twist the rig actually had over the
+    last step (in ``F_e``), ``world_T`` poses of named frames in the world ("base", "flange",
+    "e", "l", "r", "object"), ``images`` RGB uint8 (H, W, 3), top row first, keyed "l" / "r".
+    """
+
+    sim_time: float
+    s: np.ndarray
+    blobs: tuple[BlobStats, BlobStats]
+    p_e_true: np.ndarray
+    v_meas: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    qdot: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    world_T: dict[str, np.ndarray] = field(default_factory=dict)
+    images: dict[str, np.ndarray] | None = None
+    q_limits: np.ndarray | None = None  # (n_joints, 2) lower/upper, radians
+
+    @property
+    def valid(self) -> bool:
+        return all(b.valid for b in self.blobs) and bool(np.all(np.isfinite(self.s)))
+
+
+@dataclass
+class ServoStep:
+    """Everything the controller did at one iteration; one ``/servo/step`` message.
+
+    Shapes, with ``n`` points and ``m`` rows of the law's ``W``: ``s``, ``s_star`` (4n,);
+    ``e1`` (m,) or (3n,); ``L`` (4n, 6) the law's interaction matrix (``L_st`` for real stereo,
+    ``L_sm`` for stacked mono) as the controller evaluated it; ``W`` (m, 6);
+    ``W_singular_values`` (min(m, 6),); ``W_kernel`` (6, 6 - rank) orthonormal columns;
+    ``v_ker`` / ``v_range`` the components of ``v_cmd`` in ``ker W`` and its orthogonal
+    complement (``v_ker + v_range == v_cmd``); twists (6,) in ``F_e``.
+    """
+
+    iteration: int
+    sim_time: float
+    phase: Phase
+    law: str
+    valid: bool
+    s: np.ndarray
+    s_star: np.ndarray
+    e1: np.ndarray
+    z_hat: float
+    z_true: float
+    blobs: tuple[BlobStats, BlobStats]
+    v_cmd: np.ndarray
+    v_meas: np.ndarray
+    v_sec: np.ndarray
+    L: np.ndarray
+    W: np.ndarray
+    W_singular_values: np.ndarray
+    W_rank: int
+    W_kernel: np.ndarray
+    v_ker: np.ndarray
+    v_range: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    p_e_true: np.ndarray
