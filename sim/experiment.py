@@ -1,0 +1,201 @@
+"""The two-phase experiment of the paper (section 4): positioning, then the secondary task.
+
+One loop for every backend and law: observe, evaluate the law on the nominal rig, log, apply.
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+import vslog
+from vslog.control import OrbitTask, ServoLaw, make_law
+from vslog.scenario import Scenario
+from vslog.sink import MemorySink, RunSink
+from vslog.step import Observation, Phase, ServoStep
+
+from .backend import Backend
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The experiment's settings; the defaults are the paper's (SPEC section 3)."""
+
+    law: str = "real_stereo"
+    s_star: tuple[float, ...] = (40.0, 0.0, -40.0, 0.0)
+    lam: float = 1.0
+    gamma: float = 0.2
+    positioning_steps: int = 300
+    secondary_steps: int = 600
+    amplitude_m: tuple[float, float] = (0.6, 0.6)
+    omega_rad_s: tuple[float, float] = (0.2 * np.pi, 0.2 * np.pi)
+    interaction: str = "desired"
+    depth: str = "estimated"
+    seed: int = 0
+    lost_timeout_s: float = 1.0  # features lost longer than this: the run stops cleanly
+
+    def __post_init__(self) -> None:
+        for name in ("positioning_steps", "secondary_steps"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.positioning_steps + self.secondary_steps == 0:
+            raise ValueError("a run needs at least one step (positioning_steps + secondary_steps > 0)")
+
+    @property
+    def steps(self) -> int:
+        return self.positioning_steps + self.secondary_steps
+
+    def secondary_task(self) -> OrbitTask:
+        return OrbitTask(*self.amplitude_m, *self.omega_rad_s)
+
+    def make_law(self, scenario: Scenario) -> ServoLaw:
+        return make_law(self.law, scenario.nominal, self.s_star, lam=self.lam, gamma=self.gamma,
+                        interaction=self.interaction, depth=self.depth)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["lambda"] = d.pop("lam")
+        return d
+
+
+@dataclass
+class RunResult:
+    """A finished run: its steps in memory and the summary printed at the end."""
+
+    config: ExperimentConfig
+    memory: MemorySink
+    summary: dict
+    stopped_reason: str | None = None  # None: ran to the end
+    stage_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> list[ServoStep]:
+        return self.memory.steps
+
+    def array(self, name: str) -> np.ndarray:
+        """One field of every step, stacked: ``result.array("v_cmd")`` is (n, 6)."""
+        return np.stack([np.asarray(getattr(s, name)) for s in self.memory.steps])
+
+
+def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend, law: ServoLaw,
+                 command_line: list[str] | None = None) -> dict:
+    """What the ``vslog.run`` metadata record holds."""
+    return {
+        "law": config.law,
+        "seed": config.seed,
+        "vslog_version": vslog.__version__,
+        "backend": backend.describe(),
+        "scenario": {**scenario.to_dict(), "toml": scenario.source},
+        "nominal_rig": scenario.nominal.to_dict(),
+        "true_rig": scenario.true.to_dict(),
+        "config": {**config.to_dict(), "dt": backend.dt, "secondary": config.secondary_task().to_dict()},
+        "controller": law.describe(),
+        "command_line": list(sys.argv if command_line is None else command_line),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+
+
+def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
+    """The end-of-run summary: final errors, mean |W_z| per phase, real-time factor."""
+    out: dict = {"steps": len(steps), "wall_s": wall_s,
+                 "real_time_factor": (len(steps) * dt / wall_s) if wall_s > 0 else float("inf")}
+    for phase in Phase:
+        sel = [s for s in steps if s.phase == phase and s.valid]
+        if not sel:
+            continue
+        err = np.array([s.s - s.s_star for s in sel])
+        wz = np.abs(np.array([s.v_cmd[5] for s in sel]))
+        last = wz[-100:]
+        out[phase.label] = {"steps": len(sel), "final_error_px": err[-1].tolist(),
+                            "mean_abs_wz_rad_s": float(wz.mean()), "mean_abs_wz_last_100_rad_s": float(last.mean()),
+                            "error_px_rms": float(np.sqrt(np.mean(err**2)))}
+    return out
+
+
+def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
+                   sinks: list[RunSink] = (), *, progress=None, command_line: list[str] | None = None) -> RunResult:
+    """Run positioning then the secondary task; every step goes to each sink and to memory.
+
+    Lost features: the rig is held still (zero twist), an event is logged; lost longer than
+    ``config.lost_timeout_s`` the run stops cleanly with everything so far logged.
+    ``progress``: optional callable ``progress(iteration, n_steps)``.
+    """
+    law = config.make_law(scenario)
+    secondary = config.secondary_task()
+    memory = MemorySink()
+    all_sinks = [memory, *sinks]
+    meta = run_metadata(config, scenario, backend, law, command_line)
+    for sink in all_sinks:
+        sink.begin(meta)
+
+    def event(t: float, level: str, message: str) -> None:
+        for sink in all_sinks:
+            sink.event(t, level, message)
+
+    dt = backend.dt
+    n_lost_max = int(round(config.lost_timeout_s / dt))
+    stage = {"backend": 0.0, "control": 0.0, "logging": 0.0}
+    stopped: str | None = None
+    t0 = time.perf_counter()
+    obs: Observation = backend.reset(config.seed)
+    stage["backend"] += time.perf_counter() - t0
+    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
+    lost_run = 0
+    for k in range(config.steps):
+        phase = Phase.POSITIONING if k < config.positioning_steps else Phase.SECONDARY
+        if k == config.positioning_steps and k > 0:
+            event(obs.sim_time, "info", f"phase secondary: {config.secondary_steps} iterations")
+        tc = time.perf_counter()
+        t_sec = (k - config.positioning_steps) * dt
+        v_sec = secondary(t_sec) if phase is Phase.SECONDARY else np.zeros(6)
+        if obs.valid:
+            if lost_run:
+                event(obs.sim_time, "info", f"features back after {lost_run} iterations")
+            lost_run = 0
+            cmd = law.command(obs.s, v_sec, obs.p_e_true)
+            v = cmd.v
+        else:
+            if lost_run == 0:
+                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs) if not b.valid)
+                event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
+            lost_run += 1
+            cmd = law.command(law.s_star, v_sec * 0.0)  # the matrices at s*, for the record
+            v = np.zeros(6)
+        step = ServoStep(
+            iteration=k, sim_time=obs.sim_time, phase=phase, law=config.law, valid=obs.valid,
+            s=np.asarray(obs.s, dtype=float).copy(), s_star=law.s_star.copy(),
+            e1=cmd.e1 if obs.valid else np.full_like(cmd.e1, np.nan),
+            z_hat=cmd.z_hat if obs.valid else float("nan"),
+            z_true=float(scenario.nominal.depths(obs.p_e_true[:3])[0]),
+            blobs=obs.blobs, v_cmd=v, v_meas=obs.v_meas, v_sec=v_sec, L=cmd.L, W=cmd.W,
+            W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank, W_kernel=cmd.W_kernel,
+            v_ker=cmd.v_ker if obs.valid else np.zeros(6), v_range=cmd.v_range if obs.valid else np.zeros(6),
+            q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy())
+        tl = time.perf_counter()
+        stage["control"] += tl - tc
+        for sink in all_sinks:
+            sink.write_step(step, obs)
+        tb = time.perf_counter()
+        stage["logging"] += tb - tl
+        if progress is not None:
+            progress(k + 1, config.steps)
+        if lost_run > n_lost_max:
+            stopped = f"features lost for more than {config.lost_timeout_s:g} s"
+            event(obs.sim_time, "error", f"stopping: {stopped}")
+            break
+        obs = backend.step(v)
+        stage["backend"] += time.perf_counter() - tb
+    wall = time.perf_counter() - t0
+    summary = summarize(memory.steps, wall, dt)
+    summary["stopped_reason"] = stopped
+    n = max(len(memory.steps), 1)
+    stage_ms = {k: 1000.0 * v / n for k, v in stage.items()}
+    summary["stages_ms"] = stage_ms
+    for sink in all_sinks:
+        sink.end(summary)
+    return RunResult(config=config, memory=memory, summary=summary, stopped_reason=stopped, stage_ms=stage_ms)

@@ -1,0 +1,95 @@
+"""Kinematic simulator: no physics, no rendering. The fast path for tests and CPU-only users.
+
+The rig moves exactly with the commanded twist (constant over the control period, integrated
+in closed form on SE(3)); the object point is projected through the *true* cameras of the
+scenario; the controller, elsewhere, only knows the nominal rig.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vslog.model import make_transform, se3_exp, transform_points, invert
+from vslog.scenario import Scenario
+from vslog.step import BlobStats, Observation
+
+from .backend import DT
+
+#: World pose of the rig at start: F_e's z (optical axes) along world +x, its y down (world -z),
+#: 1 m above the floor. World is z-up like MuJoCo's.
+WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+WORLD_T_E0 = make_transform(WORLD_R_E0, [0.0, 0.0, 1.0])
+
+
+class KinematicBackend:
+    """The rig as a free-flying frame; a point object seen through the true cameras.
+
+    ``feature_noise_px``: standard deviation of Gaussian pixel noise on the features (seeded).
+    ``blob_radius_m``: radius of the disc the blob area is computed from (for the blob record).
+    """
+
+    name = "kinematic"
+    dt = DT
+
+    def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
+                 border_margin_px: float = 2.0) -> None:
+        if feature_noise_px < 0:
+            raise ValueError(f"feature_noise_px must be >= 0, got {feature_noise_px!r}")
+        self.scenario = scenario
+        self.feature_noise_px = float(feature_noise_px)
+        self.blob_radius_m = float(blob_radius_m)
+        self.border_margin_px = float(border_margin_px)
+        self.world_T_object = make_transform(t=transform_points(WORLD_T_E0, scenario.object_in_e))
+        self._rng = np.random.default_rng(0)
+        self.world_T_e = WORLD_T_E0.copy()
+        self.sim_time = 0.0
+        self._k = 0
+
+    def reset(self, seed: int) -> Observation:
+        self._rng = np.random.default_rng(seed)
+        self.world_T_e = WORLD_T_E0.copy()
+        self._k = 0
+        self.sim_time = 0.0
+        return self._observe(np.zeros(6))
+
+    def step(self, v_e: np.ndarray) -> Observation:
+        v_e = np.asarray(v_e, dtype=float)
+        if v_e.shape != (6,) or not np.all(np.isfinite(v_e)):
+            raise ValueError(f"v_e must be 6 finite numbers, got {v_e!r}")
+        self.world_T_e = self.world_T_e @ se3_exp(v_e * self.dt)
+        self._k += 1
+        self.sim_time = self._k * self.dt  # integer steps: no accumulated float drift
+        return self._observe(v_e)
+
+    def _observe(self, v_meas: np.ndarray) -> Observation:
+        true = self.scenario.true
+        p_e = transform_points(invert(self.world_T_e), self.world_T_object[:3, 3])
+        blobs, s = [], np.full(4, np.nan)
+        for i, cam in enumerate(true.cameras):
+            p_c = cam.to_camera(p_e)
+            if p_c[2] <= 0:
+                blobs.append(BlobStats.lost("behind the camera"))
+                continue
+            uv = np.array([cam.fu * p_c[0] / p_c[2], cam.fv * p_c[1] / p_c[2]])
+            if self.feature_noise_px:
+                uv = uv + self._rng.normal(0.0, self.feature_noise_px, 2)
+            r_px = self.blob_radius_m / p_c[2]
+            if not cam.in_image(uv, margin=self.border_margin_px + r_px * max(cam.fu, cam.fv)):
+                blobs.append(BlobStats.lost("touches border"))
+                continue
+            blobs.append(BlobStats(valid=True, u=float(uv[0]), v=float(uv[1]),
+                                   area=float(np.pi * (r_px * cam.fu) * (r_px * cam.fv)),
+                                   aspect_ratio=float(min(cam.fu, cam.fv) / max(cam.fu, cam.fv)),
+                                   orientation=float(0.0 if cam.fu >= cam.fv else np.pi / 2)))
+            s[2 * i:2 * i + 2] = uv
+        world_T = {"e": self.world_T_e.copy(), "l": self.world_T_e @ true.e_T_l, "r": self.world_T_e @ true.e_T_r,
+                   "object": self.world_T_object.copy()}
+        return Observation(sim_time=self.sim_time, s=s, blobs=(blobs[0], blobs[1]), p_e_true=p_e,
+                           v_meas=np.asarray(v_meas, dtype=float).copy(), world_T=world_T)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,
+                "integration": "exact SE(3) exponential of the constant commanded twist"}
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,5 @@
+import sys
+
+from vslog.cli import main
+
+sys.exit(main())

@@ -1,0 +1,58 @@
+"""The ``vslog`` command line: one entry point, one module per command (imported lazily so that
+``vslog --help`` and the light commands never import robosuite, MuJoCo or Rerun).
+
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("vslog.cli.run_cmd", "simulate the two-phase experiment and log it to MCAP (one file per law)"),
+    "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2 (argparse's default prints usage too)
+        self.exit(2, f"vslog {self.prog.split(' ', 1)[-1] if ' ' in self.prog else ''}: error: {message}\n".replace("  ", " "))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from vslog import __version__
+
+    parser = _Parser(prog="vslog", description="Record-and-replay analysis of stereo visual servoing "
+                     "(Martinet & Cervera, ICRA 2001: stacking Jacobians properly).")
+    parser.add_argument("--version", action="version", version=f"vslog {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (module, help_) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from vslog.errors import BadInput
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except BadInput as exc:
+        print(f"vslog {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vslog {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

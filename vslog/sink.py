@@ -1,0 +1,58 @@
+"""Where a run's steps go: the MCAP log, the live Rerun stream, or memory (tests, summaries).
+
+The experiment loop calls ``begin`` once with the run metadata, ``write_step`` at every
+iteration with the controller's record and the backend's observation, ``event`` for phase
+changes and lost features, and ``end`` with the run summary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+from .step import Observation, ServoStep
+
+
+@runtime_checkable
+class RunSink(Protocol):
+    def begin(self, metadata: dict) -> None: ...
+
+    def write_step(self, step: ServoStep, obs: Observation) -> None: ...
+
+    def event(self, sim_time: float, level: str, message: str) -> None: ...
+
+    def end(self, summary: dict) -> None: ...
+
+
+@dataclass
+class Event:
+    sim_time: float
+    level: str  # "info", "warning", "error"
+    message: str
+
+
+@dataclass
+class MemorySink:
+    """Keeps the whole run in memory (without images unless asked)."""
+
+    keep_images: bool = False
+    metadata: dict = field(default_factory=dict)
+    steps: list[ServoStep] = field(default_factory=list)
+    observations: list[Observation] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+    def begin(self, metadata: dict) -> None:
+        self.metadata = metadata
+
+    def write_step(self, step: ServoStep, obs: Observation) -> None:
+        self.steps.append(step)
+        if not self.keep_images and obs.images is not None:
+            obs = Observation(**{**obs.__dict__, "images": None})
+        self.observations.append(obs)
+
+    def event(self, sim_time: float, level: str, message: str) -> None:
+        self.events.append(Event(sim_time, level, message))
+
+    def end(self, summary: dict) -> None:
+        self.summary = summary
