@@ -153,7 +153,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         tc = time.perf_counter()
         t_sec = (k - config.positioning_steps) * dt
         v_sec = secondary(t_sec) if phase is Phase.SECONDARY else np.zeros(6)
-        if obs.valid:
+        valid = obs.valid
+        if valid:
             if lost_run:
                 event(obs.sim_time, "info", f"features back after {lost_run} iterations")
             lost_run = 0
@@ -167,14 +168,14 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             cmd = law.command(law.s_star, v_sec * 0.0)  # the matrices at s*, for the record
             v = np.zeros(6)
         step = ServoStep(
-            iteration=k, sim_time=obs.sim_time, phase=phase, law=config.law, valid=obs.valid,
+            iteration=k, sim_time=obs.sim_time, phase=phase, law=config.law, valid=valid,
             s=np.asarray(obs.s, dtype=float).copy(), s_star=law.s_star.copy(),
-            e1=cmd.e1 if obs.valid else np.full_like(cmd.e1, np.nan),
-            z_hat=cmd.z_hat if obs.valid else float("nan"),
+            e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
+            z_hat=cmd.z_hat if valid else float("nan"),
             z_true=float(scenario.nominal.depths(obs.p_e_true[:3])[0]),
             blobs=obs.blobs, v_cmd=v, v_meas=obs.v_meas, v_sec=v_sec, L=cmd.L, W=cmd.W,
             W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank, W_kernel=cmd.W_kernel,
-            v_ker=cmd.v_ker if obs.valid else np.zeros(6), v_range=cmd.v_range if obs.valid else np.zeros(6),
+            v_ker=cmd.v_ker if valid else np.zeros(6), v_range=cmd.v_range if valid else np.zeros(6),
             q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy())
         tl = time.perf_counter()
         stage["control"] += tl - tc

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vslog.model import make_transform, se3_exp, transform_points, invert
+import math
+
+from vslog.model import make_transform, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
 
@@ -41,6 +43,7 @@ class KinematicBackend:
         self.border_margin_px = float(border_margin_px)
         self.world_T_object = make_transform(t=transform_points(WORLD_T_E0, scenario.object_in_e))
         self._rng = np.random.default_rng(0)
+        self._c_T_e = [(c.c_T_e[:3, :3].copy(), c.c_T_e[:3, 3].copy()) for c in scenario.true.cameras]
         self.world_T_e = WORLD_T_E0.copy()
         self.sim_time = 0.0
         self._k = 0
@@ -54,19 +57,20 @@ class KinematicBackend:
 
     def step(self, v_e: np.ndarray) -> Observation:
         v_e = np.asarray(v_e, dtype=float)
-        if v_e.shape != (6,) or not np.all(np.isfinite(v_e)):
+        if v_e.shape != (6,) or not np.isfinite(v_e).all():
             raise ValueError(f"v_e must be 6 finite numbers, got {v_e!r}")
-        self.world_T_e = self.world_T_e @ se3_exp(v_e * self.dt)
+        self.world_T_e = self.world_T_e @ _se3_exp_one(v_e * self.dt)
         self._k += 1
         self.sim_time = self._k * self.dt  # integer steps: no accumulated float drift
         return self._observe(v_e)
 
     def _observe(self, v_meas: np.ndarray) -> Observation:
         true = self.scenario.true
-        p_e = transform_points(invert(self.world_T_e), self.world_T_object[:3, 3])
+        R, t = self.world_T_e[:3, :3], self.world_T_e[:3, 3]
+        p_e = R.T @ (self.world_T_object[:3, 3] - t)
         blobs, s = [], np.full(4, np.nan)
-        for i, cam in enumerate(true.cameras):
-            p_c = cam.to_camera(p_e)
+        for i, (cam, (c_R_e, c_t_e)) in enumerate(zip(true.cameras, self._c_T_e)):
+            p_c = c_R_e @ p_e + c_t_e
             if p_c[2] <= 0:
                 blobs.append(BlobStats.lost("behind the camera"))
                 continue
@@ -74,7 +78,8 @@ class KinematicBackend:
             if self.feature_noise_px:
                 uv = uv + self._rng.normal(0.0, self.feature_noise_px, 2)
             r_px = self.blob_radius_m / p_c[2]
-            if not cam.in_image(uv, margin=self.border_margin_px + r_px * max(cam.fu, cam.fv)):
+            margin = self.border_margin_px + r_px * max(cam.fu, cam.fv)
+            if abs(uv[0]) > cam.width / 2 - margin or abs(uv[1]) > cam.height / 2 - margin:
                 blobs.append(BlobStats.lost("touches border"))
                 continue
             blobs.append(BlobStats(valid=True, u=float(uv[0]), v=float(uv[1]),
@@ -93,3 +98,20 @@ class KinematicBackend:
 
     def close(self) -> None:
         pass
+
+
+def _se3_exp_one(xi: np.ndarray) -> np.ndarray:
+    """:func:`vslog.model.se3_exp` for one twist, in scalar arithmetic (the loop's hot path)."""
+    rx, ry, rz, wx, wy, wz = (float(x) for x in xi)
+    th2 = wx * wx + wy * wy + wz * wz
+    th = math.sqrt(th2)
+    if th < 1e-8:
+        a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    else:
+        a, b, c = math.sin(th) / th, (1.0 - math.cos(th)) / th2, (th - math.sin(th)) / (th2 * th)
+    K = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    K2 = K @ K
+    T = np.eye(4)
+    T[:3, :3] += a * K + b * K2
+    T[:3, 3] = (np.eye(3) + b * K + c * K2) @ np.array([rx, ry, rz])
+    return T

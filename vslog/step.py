@@ -66,7 +66,7 @@ class Observation:
 
     @property
     def valid(self) -> bool:
-        return all(b.valid for b in self.blobs) and bool(np.all(np.isfinite(self.s)))
+        return self.blobs[0].valid and self.blobs[1].valid and bool(np.isfinite(self.s).all())
 
 
 @dataclass
@@ -105,3 +105,34 @@ class ServoStep:
     q: np.ndarray
     qdot: np.ndarray
     p_e_true: np.ndarray
+
+
+#: Per-camera blob statistics, as arrays ``blob_<name>`` of shape (n, 2): column 0 left, 1 right.
+BLOB_FIELDS = ("valid", "u", "v", "area", "aspect_ratio", "orientation")
+
+
+def steps_to_arrays(steps: list[ServoStep]) -> dict[str, np.ndarray]:
+    """One array per :class:`ServoStep` field, stacked over steps (the analysis' input).
+
+    ``phase`` becomes ints (:class:`Phase` values), ``blobs`` becomes ``blob_valid``,
+    ``blob_u``, ... of shape (n, 2); ``law`` is dropped (one law per run: see the metadata).
+    """
+    if not steps:
+        raise ValueError("steps must not be empty")
+    out: dict[str, np.ndarray] = {}
+    for name in ServoStep.__dataclass_fields__:
+        if name in ("blobs", "law"):
+            continue
+        col = [getattr(s, name) for s in steps]
+        if name == "phase":
+            out[name] = np.array([int(p) for p in col], dtype=np.int32)
+        elif name in ("iteration", "W_rank"):
+            out[name] = np.array(col, dtype=np.int64)
+        elif name == "valid":
+            out[name] = np.array(col, dtype=bool)
+        else:
+            out[name] = np.stack([np.asarray(c, dtype=float) for c in col])
+    for f in BLOB_FIELDS:
+        out[f"blob_{f}"] = np.array([[getattr(b, f) for b in s.blobs] for s in steps],
+                                    dtype=bool if f == "valid" else float)
+    return out

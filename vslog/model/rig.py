@@ -36,11 +36,14 @@ class PinholeCamera:
         object.__setattr__(self, "e_T_c", T)
         object.__setattr__(self, "fu", float(self.fu))
         object.__setattr__(self, "fv", float(self.fv))
+        c_T_e = invert(T)
+        c_T_e.setflags(write=False)
+        object.__setattr__(self, "_c_T_e", c_T_e)
 
     @property
     def c_T_e(self) -> np.ndarray:
         """Pose of ``F_e`` in this camera's frame."""
-        return invert(self.e_T_c)
+        return self._c_T_e
 
     def to_camera(self, p_e: np.ndarray) -> np.ndarray:
         """A point given in ``F_e``, in this camera's frame; (..., 3) -> (..., 3)."""
