@@ -11,8 +11,8 @@ def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> 
     if tail is not None and arr.shape[arr.ndim - len(tail):] != tail or (tail and arr.ndim < len(tail)):
         raise ValueError(f"{name} must have trailing shape {tail}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        bad = arr[~np.isfinite(arr)].ravel()[0]
-        raise ValueError(f"{name} must be finite, got {bad!r} in {name}")
+        bad = float(arr[~np.isfinite(arr)].ravel()[0])
+        raise ValueError(f"{name} must be finite, got {bad!r}")
     return arr
 
 
@@ -20,7 +20,7 @@ def positive(name: str, value) -> np.ndarray:
     """A finite, strictly positive float (array); else ``ValueError`` naming the argument."""
     arr = as_float_array(name, value)
     if np.any(arr <= 0):
-        bad = arr[arr <= 0].ravel()[0]
+        bad = float(arr[arr <= 0].ravel()[0])
         raise ValueError(f"{name} must be > 0, got {bad!r}")
     return arr
 

@@ -54,7 +54,7 @@ class PinholeCamera:
         p_c = self.to_camera(p_e)
         z = p_c[..., 2]
         if np.any(z <= 0):
-            raise ValueError(f"p_e must lie in front of the camera (Z > 0), got Z = {z[z <= 0].ravel()[0]!r}")
+            raise ValueError(f"p_e must lie in front of the camera (Z > 0), got Z = {float(z[z <= 0].ravel()[0])!r}")
         return np.stack([self.fu * p_c[..., 0] / z, self.fv * p_c[..., 1] / z], -1), z
 
     def in_image(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:

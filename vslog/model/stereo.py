@@ -22,7 +22,7 @@ def depth_from_disparity(rig: StereoRig, s) -> np.ndarray | float:
     """
     d = disparity(s)
     if np.any(d <= 0):
-        raise ValueError(f"disparity u_l - u_r must be > 0, got {d[d <= 0].ravel()[0]!r} px")
+        raise ValueError(f"disparity u_l - u_r must be > 0, got {float(d[d <= 0].ravel()[0])!r} px")
     z = rig.baseline * rig.fu / d
     return float(z) if np.ndim(z) == 0 else z
 
@@ -38,7 +38,7 @@ def triangulate(rig: StereoRig, s) -> np.ndarray:
     disparity_ok = rig.is_parallel() and np.all(disparity(s) > 0)
     if rig.is_parallel() and not disparity_ok:
         d = disparity(s)
-        raise ValueError(f"disparity u_l - u_r must be > 0, got {d[d <= 0].ravel()[0]!r} px")
+        raise ValueError(f"disparity u_l - u_r must be > 0, got {float(d[d <= 0].ravel()[0])!r} px")
     rows, rhs = [], []
     for cam, uv in ((rig.left, s[..., 0:2]), (rig.right, s[..., 2:4])):
         c_T_e = cam.c_T_e

@@ -1,0 +1,5 @@
+import os
+
+os.environ.setdefault("RERUN_ANALYTICS", "off")
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
