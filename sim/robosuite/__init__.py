@@ -1,0 +1,30 @@
+"""robosuite/MuJoCo backend of vslog: the PA-10-style arm, the stereo rig, the scene.
+
+Importing this package registers the ``"PA10"`` robot with robosuite and patches robosuite
+1.5.2's ``JOINT_VELOCITY`` controller (see :mod:`sim.robosuite.patches`). It selects EGL
+rendering unless the caller chose a GL backend already: MuJoCo reads ``MUJOCO_GL`` when it is
+first imported, so this must happen before ``import mujoco`` anywhere in the process.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"] if os.environ["MUJOCO_GL"] in ("egl", "osmesa") else "egl")
+
+from . import patches  # noqa: E402  (after the GL environment variables)
+from .pa10 import PA10  # noqa: E402
+
+patches.apply()
+
+__all__ = ["PA10", "RobosuiteBackend"]
+
+
+def __getattr__(name: str):
+    # The backend pulls in the whole env; load it only when asked for.
+    if name == "RobosuiteBackend":
+        from .backend import RobosuiteBackend
+
+        return RobosuiteBackend
+    raise AttributeError(name)

@@ -1,0 +1,278 @@
+"""``RobosuiteBackend``: the :class:`sim.backend.Backend` of vslog on robosuite 1.5 / MuJoCo 3.3.
+
+One step (``dt = 1/30`` s): the commanded twist ``v_e`` of ``F_e`` becomes joint velocities
+(:class:`~sim.robosuite.twist.TwistController`, from the MuJoCo site Jacobian of ``F_e``),
+robosuite runs 20 physics substeps of 1/600 s with its (patched) ``JOINT_VELOCITY`` controller,
+the two true cameras render 640x480 images, and the blob vision measures the features.
+
+One backend (one MuJoCo GL context) per process: see PLATFORM-NOTES on corrupt frames.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+
+import mujoco
+import numpy as np
+import robosuite
+
+from vslog.model import invert, make_transform, se3_log, transform_points
+from vslog.scenario import Scenario
+from vslog.step import BlobStats, Observation
+
+from ..vision import BlobDetector
+from . import env as _env
+from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
+from .twist import TwistController, site_jacobian_e
+
+#: Stages timed per step, in milliseconds (see ``RobosuiteBackend.stage_ms``).
+STAGES = ("control", "physics", "render", "vision", "total")
+
+
+def _pose(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    return make_transform(np.asarray(xmat, dtype=float).reshape(3, 3), np.asarray(xpos, dtype=float))
+
+
+class RobosuiteBackend:
+    """The PA10 with the scenario's *true* stereo rig, servoing on the orange object.
+
+    Parameters: ``scenario`` (its ``true`` rig is built into the model, its ``object_in_e`` fixes
+    where the object stands), ``render`` (False: no images, features from projecting the true
+    object point through the true cameras), ``image_size`` (must equal the true cameras' size:
+    the intrinsics are in pixels of that image), ``detector`` (blob vision),
+    ``twist_controller`` (defaults from the PA-10 limits and home posture).
+
+    After each ``reset``/``step``: ``stage_ms`` holds that call's timings (ms) for ``control``
+    (Jacobian + q_dot), ``physics`` (robosuite ``env.step`` + kinematics), ``render`` (both
+    cameras), ``vision`` (both blobs) and ``total``; ``timings`` the per-step lists since the
+    last reset; ``stage_medians()`` their medians.
+    """
+
+    name = "robosuite"
+    dt = 1.0 / _env.CONTROL_FREQ
+
+    def __init__(self, scenario: Scenario, *, render: bool = True, image_size: tuple[int, int] = (640, 480),
+                 detector: BlobDetector | None = None, twist_controller: TwistController | None = None) -> None:
+        self.scenario = scenario
+        self.rig = scenario.true
+        self.render = bool(render)
+        self.width, self.height = (int(image_size[0]), int(image_size[1]))
+        for cam in self.rig.cameras:
+            if (cam.width, cam.height) != (self.width, self.height):
+                raise ValueError(f"image_size {image_size} differs from the true camera size "
+                                 f"{(cam.width, cam.height)}: the intrinsics would not match")
+        self.detector = detector or BlobDetector()
+        self.twist = twist_controller or TwistController(q_limits=JOINT_LIMITS, qdot_max=MAX_JOINT_SPEED,
+                                                         q_home=HOME_QPOS)
+        self.env = _env.StereoServoEnv(self.rig)
+        self.model: mujoco.MjModel = self.env.sim.model._model
+        self.data: mujoco.MjData = self.env.sim.data._data
+        if abs(self.model.opt.timestep * 20 - self.dt) > 1e-12:
+            raise RuntimeError("physics timestep is not dt/20")
+        robot = self.env.robots[0]
+        self._qpos_idx = np.asarray(robot._ref_joint_pos_indexes)
+        self._qvel_idx = np.asarray(robot._ref_joint_vel_indexes)
+        names = lambda kind, n: mujoco.mj_name2id(self.model, kind, n)  # noqa: E731
+        self._e_site = names(mujoco.mjtObj.mjOBJ_SITE, _env.E_SITE)
+        self._obj_site = names(mujoco.mjtObj.mjOBJ_SITE, _env.OBJECT_SITE)
+        self._obj_body = names(mujoco.mjtObj.mjOBJ_BODY, _env.OBJECT_BODY)
+        self._stand_body = names(mujoco.mjtObj.mjOBJ_BODY, _env.STAND_BODY)
+        self._marker_body = names(mujoco.mjtObj.mjOBJ_BODY, _env.MARKER_BODY)
+        self._base_body = names(mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.root_body)
+        self._flange_body = names(mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.eef_name["right"])
+        self._cams = {"l": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_L),
+                      "r": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_R)}
+        self._renderer: mujoco.Renderer | None = None
+        self._scene_option = mujoco.MjvOption()
+        if self.render:
+            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+            flags = self._renderer.scene.flags
+            # fast settings (PLATFORM-NOTES): no reflections, skybox, shadows
+            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            # visual geoms only (group 1): no collision duplicates (0), no robosuite markers (2)
+            self._scene_option.geomgroup[:] = 0
+            self._scene_option.geomgroup[1] = 1
+            self._scene_option.sitegroup[:] = 0
+        self._place_object()
+        self.seed: int | None = None
+        self.stage_ms: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        self.timings: dict[str, list[float]] = {k: [] for k in STAGES}
+        self._world_T_e_prev = np.eye(4)
+        self._sim_time = 0.0
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _forward_kinematics(self) -> None:
+        """Positions, COM frames and cameras for the current ``qpos`` (robosuite's ``lite_physics``
+        leaves ``xpos`` one substep behind after ``env.step``)."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+
+    def _place_object(self) -> None:
+        """Put the object's centroid at ``scenario.object_in_e`` in ``F_e`` of the home pose, and
+        its stand under it (the object and stand are static bodies: moving them is a model edit)."""
+        self.env.reset()
+        self.data.qpos[self._qpos_idx] = HOME_QPOS
+        self._forward_kinematics()
+        world_T_e = self._site_pose(self._e_site)
+        world_p = transform_points(world_T_e, self.scenario.object_in_e)
+        # the centroid site is at the object body's origin
+        self.model.body_pos[self._obj_body] = world_p
+        self.model.body_pos[self._stand_body] = [world_p[0], world_p[1], 0.0]
+        self._forward_kinematics()
+        obj_geoms = np.flatnonzero(self.model.geom_bodyid == self._obj_body)
+        bottom = float(np.min(self.data.geom_xpos[obj_geoms, 2] - self.model.geom_rbound[obj_geoms]))
+        top_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "vslog_stand_top")
+        pole_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "vslog_stand_pole")
+        top_half = self.model.geom_size[top_id, 1]
+        top_z = bottom - top_half
+        self.model.geom_pos[top_id] = [0.0, 0.0, top_z]
+        pole_half = 0.5 * (top_z - 0.02)
+        self.model.geom_size[pole_id, 1] = pole_half
+        self.model.geom_pos[pole_id] = [0.0, 0.0, 0.02 + pole_half]
+
+    def set_marker(self, world_p: np.ndarray | None) -> None:
+        """Place the 4 mm test marker at ``world_p`` (world frame, m); None parks it out of view."""
+        self.model.body_pos[self._marker_body] = [0.0, 0.0, -5.0] if world_p is None else np.asarray(world_p, float)
+        self._forward_kinematics()
+
+    # -- state -------------------------------------------------------------------------------
+    def _site_pose(self, site: int) -> np.ndarray:
+        return _pose(self.data.site_xpos[site], self.data.site_xmat[site])
+
+    def _camera_pose(self, side: str) -> np.ndarray:
+        """``world_T_c`` of a camera in OUR convention (x right, y down, z forward)."""
+        cam = self._cams[side]
+        world_T_mj = _pose(self.data.cam_xpos[cam], self.data.cam_xmat[cam])
+        return world_T_mj @ make_transform(_env.MJCAM_R_CAM)
+
+    def world_poses(self) -> dict[str, np.ndarray]:
+        """4x4 world poses of "base", "flange", "e", "l", "r", "object"."""
+        d = self.data
+        return {"base": _pose(d.xpos[self._base_body], d.xmat[self._base_body]),
+                "flange": _pose(d.xpos[self._flange_body], d.xmat[self._flange_body]),
+                "e": self._site_pose(self._e_site),
+                "l": self._camera_pose("l"), "r": self._camera_pose("r"),
+                "object": self._site_pose(self._obj_site)}
+
+    def render_images(self) -> dict[str, np.ndarray]:
+        """RGB uint8 (H, W, 3), top row first, of both true cameras at the current state."""
+        if self._renderer is None:
+            raise RuntimeError("this backend was made with render=False")
+        out = {}
+        for side, cam in self._cams.items():
+            self._renderer.update_scene(self.data, camera=cam, scene_option=self._scene_option)
+            out[side] = self._renderer.render()
+        return out
+
+    def _projected_blob(self, side: str, p_e: np.ndarray) -> BlobStats:
+        cam = self.rig.left if side == "l" else self.rig.right
+        if cam.to_camera(p_e)[2] <= 0:
+            return BlobStats.lost("behind camera")
+        uv, _ = cam.project(p_e)
+        if not cam.in_image(uv):
+            return BlobStats.lost("outside image")
+        return BlobStats(valid=True, u=float(uv[0]), v=float(uv[1]), reason="projected (render=False)")
+
+    def _observe(self, t_start: float, v_meas: np.ndarray) -> Observation:
+        world_T = self.world_poses()
+        p_e_true = transform_points(invert(world_T["e"]), world_T["object"][:3, 3])
+        images = None
+        t0 = time.perf_counter()
+        if self.render:
+            images = self.render_images()
+            t1 = time.perf_counter()
+            blobs = (self.detector(images["l"]), self.detector(images["r"]))
+        else:
+            t1 = t0
+            blobs = (self._projected_blob("l", p_e_true), self._projected_blob("r", p_e_true))
+        t2 = time.perf_counter()
+        s = np.array([blobs[0].u, blobs[0].v, blobs[1].u, blobs[1].v], dtype=float)
+        self.stage_ms["render"] = (t1 - t0) * 1e3
+        self.stage_ms["vision"] = (t2 - t1) * 1e3
+        self.stage_ms["total"] = (t2 - t_start) * 1e3
+        self._world_T_e_prev = world_T["e"]
+        return Observation(sim_time=self._sim_time, s=s, blobs=blobs, p_e_true=p_e_true, v_meas=v_meas,
+                           q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
+                           world_T=world_T, images=images, q_limits=JOINT_LIMITS.copy())
+
+    # -- the Backend protocol ----------------------------------------------------------------
+    def reset(self, seed: int) -> Observation:
+        """Home posture, zero velocity, controller state cleared, t = 0. Nothing is random: the
+        seed is recorded, and every run from a reset repeats exactly."""
+        t_start = time.perf_counter()
+        self.seed = int(seed)
+        self.env.reset()  # hard_reset=False: mj_resetData + robot to init_qpos (= HOME_QPOS), fresh controller
+        self.data.qpos[self._qpos_idx] = HOME_QPOS
+        self.data.qvel[self._qvel_idx] = 0.0
+        self._forward_kinematics()
+        self._sim_time = 0.0
+        self.timings = {k: [] for k in STAGES}
+        self.stage_ms = dict.fromkeys(STAGES, 0.0)
+        return self._observe(t_start, np.zeros(6))
+
+    def joint_velocity(self, v_e: np.ndarray) -> np.ndarray:
+        """``q_dot`` (7,) the twist controller commands for the twist ``v_e`` (6,) of ``F_e``."""
+        q = self.data.qpos[self._qpos_idx]
+        J_e = site_jacobian_e(self.model, self.data, self._e_site, self._qvel_idx)
+        return self.twist.joint_velocity(J_e, v_e, q)
+
+    def step(self, v_e: np.ndarray) -> Observation:
+        v_e = np.asarray(v_e, dtype=float).reshape(6)
+        if not np.all(np.isfinite(v_e)):
+            raise ValueError(f"v_e must be finite, got {v_e}")
+        t_start = time.perf_counter()
+        qdot = self.joint_velocity(v_e)
+        t_ctrl = time.perf_counter()
+        self.env.step(qdot)
+        self._forward_kinematics()
+        self._sim_time += self.dt
+        t_phys = time.perf_counter()
+        world_T_e = self._site_pose(self._e_site)
+        v_meas = se3_log(invert(self._world_T_e_prev) @ world_T_e) / self.dt
+        obs = self._observe(t_start, v_meas)
+        self.stage_ms["control"] = (t_ctrl - t_start) * 1e3
+        self.stage_ms["physics"] = (t_phys - t_ctrl) * 1e3
+        for k in STAGES:
+            self.timings[k].append(self.stage_ms[k])
+        return obs
+
+    def stage_medians(self) -> dict[str, float]:
+        """Median ms per stage over the steps since the last reset."""
+        return {k: float(np.median(v)) if v else float("nan") for k, v in self.timings.items()}
+
+    def describe(self) -> dict:
+        m = self.model
+        return {
+            "backend": self.name,
+            "robosuite": robosuite.__version__,
+            "mujoco": mujoco.__version__,
+            "python": platform.python_version(),
+            "gl": __import__("os").environ.get("MUJOCO_GL", ""),
+            "dt_s": self.dt,
+            "timestep_s": float(m.opt.timestep),
+            "substeps": int(round(self.dt / m.opt.timestep)),
+            "robot": "PA10 (PA-10-7C-style, vslog MJCF)",
+            "joints": list(JOINT_NAMES),
+            "joint_limits_rad": JOINT_LIMITS.tolist(),
+            "max_joint_speed_rad_s": MAX_JOINT_SPEED.tolist(),
+            "home_qpos_rad": HOME_QPOS.tolist(),
+            "controller": "robosuite JOINT_VELOCITY (patched) fed by damped-pinv resolved rate + null-space",
+            "render": self.render,
+            "image_size": [self.width, self.height],
+            "rig_offset_m": _env.RIG_OFFSET,
+            "object_in_e_m": np.asarray(self.scenario.object_in_e).tolist(),
+            "true_rig": self.rig.to_dict(),
+            "seed": self.seed,
+        }
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self.env is not None:
+            self.env.close()
+            self.env = None

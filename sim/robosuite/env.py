@@ -1,0 +1,155 @@
+"""The robosuite task of vslog: the PA10 with the stereo rig on its flange, in front of the object.
+
+``StereoServoEnv`` is a ``ManipulationEnv`` like the stock tasks: robosuite builds the robot
+(``PA10``, no gripper, no mount), merges our arena (``assets/scene.xml``) and compiles. We add
+the rig to the flange body of the robot model before the merge, and set the physics timestep
+to 1/600 s in the model and in robosuite's macros (both are read: the macro fixes the number of
+substeps per ``env.step``, the model option the integration step).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import robosuite.macros as macros
+from robosuite.controllers import load_composite_controller_config
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import Arena
+from robosuite.models.tasks import ManipulationTask
+
+from vslog.model import StereoRig
+
+from .pa10 import ASSETS
+
+#: Physics step (s) and control rate (Hz) of the paper's loop: 20 substeps per control step.
+TIMESTEP = 1.0 / 600.0
+CONTROL_FREQ = 30
+#: F_e sits this far in front of the flange, along the flange axis (m).
+RIG_OFFSET = 0.05
+#: Names of what we add to the model (not prefixed by robosuite: we add them after naming).
+E_SITE, RIG_BODY, CAM_L, CAM_R = "vslog_e", "vslog_rig", "vslog_cam_l", "vslog_cam_r"
+OBJECT_BODY, OBJECT_SITE, STAND_BODY, MARKER_BODY = "vslog_object", "vslog_object_centroid", "vslog_stand", "vslog_marker"
+#: Pixel pitch of the simulated sensors (m): only sets the MuJoCo ``sensorsize``; with
+#: ``focalpixel`` the intrinsics are in pixels and the pitch cancels.
+PIXEL_PITCH = 1e-5
+#: Our camera frame (x right, y down, z forward) in MuJoCo's (X right, Y up, looking along -Z).
+MJCAM_R_CAM = np.diag([1.0, -1.0, -1.0])
+
+CONTROLLER_JSON = ASSETS / "pa10_joint_velocity.json"
+SCENE_XML = ASSETS / "scene.xml"
+
+
+def _fmt(a) -> str:
+    return " ".join(repr(float(x)) for x in np.ravel(a))
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+    return q
+
+
+def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
+    """The rig as an MJCF body for the flange: frame ``F_e`` at ``offset`` along the flange z axis,
+    turned 180 deg about it (so that, with the arm at home, x is right and y down), the ``F_e``
+    site, a bar with two camera housings behind the optical centres, and the two true cameras.
+
+    A camera of ours with pose ``e_T_c`` becomes a MuJoCo camera at ``e_t_c`` with orientation
+    ``e_R_c diag(1, -1, -1)`` (MuJoCo cameras look along their -Z with Y up).
+    """
+    body = ET.Element("body", name=RIG_BODY, pos=_fmt([0, 0, offset]), quat="0 0 0 1")
+    ET.SubElement(body, "inertial", pos="0 0 -0.025", mass="0.35", diaginertia="0.0009 0.0002 0.0009")
+    ET.SubElement(body, "site", name=E_SITE, pos="0 0 0", size="0.004", rgba="0 1 0 1", group="5")
+    dark, grey = "0.12 0.12 0.14 1", "0.30 0.32 0.36 1"
+    common = dict(contype="0", conaffinity="0", group="1")
+    ET.SubElement(body, "geom", name="vslog_rig_post", type="cylinder", size=_fmt([0.02, 0.006]),
+                  pos=_fmt([0, 0, 0.006 - offset]), rgba=grey, **common)
+    ET.SubElement(body, "geom", name="vslog_rig_bar", type="box", size=_fmt([0.085, 0.016, 0.010]),
+                  pos=_fmt([0, 0, 0.022 - offset]), rgba=grey, **common)
+    for side, cam, name in (("l", rig.left, CAM_L), ("r", rig.right, CAM_R)):
+        t = cam.e_T_c[:3, 3]
+        # housings end 4 mm behind the optical centre: nothing of the rig is in the field of view
+        ET.SubElement(body, "geom", name=f"vslog_rig_housing_{side}", type="box", size=_fmt([0.016, 0.016, 0.012]),
+                      pos=_fmt(t + cam.e_T_c[:3, :3] @ [0, 0, -0.016]), rgba=dark, **common)
+        ET.SubElement(body, "camera", name=name, mode="fixed", pos=_fmt(t),
+                      quat=_fmt(_quat(cam.e_T_c[:3, :3] @ MJCAM_R_CAM)),
+                      resolution=f"{cam.width} {cam.height}",
+                      sensorsize=_fmt([cam.width * PIXEL_PITCH, cam.height * PIXEL_PITCH]),
+                      focalpixel=_fmt([cam.fu, cam.fv]), principalpixel="0 0")
+    return body
+
+
+class ServoArena(Arena):
+    """``assets/scene.xml``: grey floor and walls, the object on its stand, the test marker."""
+
+    def __init__(self) -> None:
+        super().__init__(str(SCENE_XML))
+
+
+class StereoServoEnv(ManipulationEnv):
+    """PA10 + stereo rig + object, 30 Hz control, 1/600 s physics, joint-velocity actions.
+
+    The action is the 7 joint velocities (rad/s) for the next control period; robosuite's
+    (patched) ``JOINT_VELOCITY`` controller tracks them at the physics rate.
+    """
+
+    def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET) -> None:
+        self.rig = rig
+        self.rig_offset = float(rig_offset)
+        saved = macros.SIMULATION_TIMESTEP
+        macros.SIMULATION_TIMESTEP = TIMESTEP  # read once, in initialize_time() at construction
+        try:
+            super().__init__(
+                robots="PA10",
+                controller_configs=load_composite_controller_config(controller=str(CONTROLLER_JSON)),
+                base_types="NullMount",
+                gripper_types=None,
+                initialization_noise=None,
+                use_camera_obs=False,
+                has_renderer=False,
+                has_offscreen_renderer=False,  # we render with our own mujoco.Renderer
+                control_freq=CONTROL_FREQ,
+                lite_physics=True,
+                horizon=2**31 - 1,
+                ignore_done=True,
+                hard_reset=False,  # see PLATFORM-NOTES: hard resets corrupt later frames
+                renderer="mujoco",
+            )
+        finally:
+            macros.SIMULATION_TIMESTEP = saved
+
+    def _load_model(self) -> None:
+        super()._load_model()  # loads the robot models
+        robot_model = self.robots[0].robot_model
+        robot_model.set_base_xpos([0.0, 0.0, 0.0])
+        hand = robot_model.worldbody.find(f".//body[@name='{robot_model.eef_name['right']}']")
+        hand.append(rig_body(self.rig, self.rig_offset))
+        self.model = ManipulationTask(mujoco_arena=ServoArena(), mujoco_robots=[robot_model])
+        root = self.model.root
+        option = root.find("option")
+        if option is None:
+            option = ET.SubElement(root, "option")
+        option.set("timestep", repr(TIMESTEP))
+        visual = root.find("visual")
+        if visual is None:
+            visual = ET.SubElement(root, "visual")
+        quality = visual.find("quality")
+        if quality is None:
+            quality = ET.SubElement(visual, "quality")
+        # read only when a render context is created: must be in the model (PLATFORM-NOTES)
+        quality.set("offsamples", "0")
+        quality.set("shadowsize", "0")
+
+    def _initialize_sim(self, xml_string=None) -> None:
+        super()._initialize_sim(xml_string)
+        if abs(self.sim.model.opt.timestep - TIMESTEP) > 1e-12:
+            raise RuntimeError(f"model timestep {self.sim.model.opt.timestep} != {TIMESTEP}")
+
+    def reward(self, action=None) -> float:
+        return 0.0
+
+    def _check_success(self) -> bool:
+        return False
