@@ -70,7 +70,8 @@ class RunResult:
     memory: MemorySink
     summary: dict
     stopped_reason: str | None = None  # None: ran to the end
-    stage_ms: dict[str, float] = field(default_factory=dict)
+    stage_ms: dict[str, float] = field(default_factory=dict)  # mean per iteration
+    stage_samples_ms: dict[str, np.ndarray] = field(default_factory=dict)  # one value per iteration
 
     @property
     def steps(self) -> list[ServoStep]:
@@ -139,11 +140,12 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
 
     dt = backend.dt
     n_lost_max = int(round(config.lost_timeout_s / dt))
-    stage = {"backend": 0.0, "control": 0.0, "logging": 0.0}
+    # per-iteration cost of each stage; a backend may split its own ("physics", "render", ...)
+    samples: dict[str, list[float]] = {"backend": [], "control": [], "logging": []}
     stopped: str | None = None
     t0 = time.perf_counter()
     obs: Observation = backend.reset(config.seed)
-    stage["backend"] += time.perf_counter() - t0
+    t_backend = time.perf_counter() - t0
     event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
     lost_run = 0
     for k in range(config.steps):
@@ -178,11 +180,14 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             v_ker=cmd.v_ker if valid else np.zeros(6), v_range=cmd.v_range if valid else np.zeros(6),
             q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy())
         tl = time.perf_counter()
-        stage["control"] += tl - tc
         for sink in all_sinks:
             sink.write_step(step, obs)
         tb = time.perf_counter()
-        stage["logging"] += tb - tl
+        samples["backend"].append(t_backend)
+        samples["control"].append(tl - tc)
+        samples["logging"].append(tb - tl)
+        for name, ms in getattr(backend, "last_stage_ms", {}).items():
+            samples.setdefault(name, []).append(ms / 1000.0)
         if progress is not None:
             progress(k + 1, config.steps)
         if lost_run > n_lost_max:
@@ -190,13 +195,14 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             event(obs.sim_time, "error", f"stopping: {stopped}")
             break
         obs = backend.step(v)
-        stage["backend"] += time.perf_counter() - tb
+        t_backend = time.perf_counter() - tb
     wall = time.perf_counter() - t0
     summary = summarize(memory.steps, wall, dt)
     summary["stopped_reason"] = stopped
-    n = max(len(memory.steps), 1)
-    stage_ms = {k: 1000.0 * v / n for k, v in stage.items()}
+    stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in samples.items()}
+    stage_ms = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
     summary["stages_ms"] = stage_ms
     for sink in all_sinks:
         sink.end(summary)
-    return RunResult(config=config, memory=memory, summary=summary, stopped_reason=stopped, stage_ms=stage_ms)
+    return RunResult(config=config, memory=memory, summary=summary, stopped_reason=stopped, stage_ms=stage_ms,
+                     stage_samples_ms=stage_samples_ms)
