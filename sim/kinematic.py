@@ -43,7 +43,8 @@ class KinematicBackend:
         self.border_margin_px = float(border_margin_px)
         self.world_T_object = make_transform(t=transform_points(WORLD_T_E0, scenario.object_in_e))
         self._rng = np.random.default_rng(0)
-        self._c_T_e = [(c.c_T_e[:3, :3].copy(), c.c_T_e[:3, 3].copy()) for c in scenario.true.cameras]
+        self._c_R_e = np.stack([c.c_T_e[:3, :3] for c in scenario.true.cameras])  # (2, 3, 3)
+        self._c_t_e = np.stack([c.c_T_e[:3, 3] for c in scenario.true.cameras])  # (2, 3)
         self.world_T_e = WORLD_T_E0.copy()
         self.sim_time = 0.0
         self._k = 0
@@ -59,38 +60,39 @@ class KinematicBackend:
         v_e = np.asarray(v_e, dtype=float)
         if v_e.shape != (6,) or not np.isfinite(v_e).all():
             raise ValueError(f"v_e must be 6 finite numbers, got {v_e!r}")
+        # a new array each step (never mutated in place), so observations may keep references
         self.world_T_e = self.world_T_e @ _se3_exp_one(v_e * self.dt)
         self._k += 1
         self.sim_time = self._k * self.dt  # integer steps: no accumulated float drift
-        return self._observe(v_e)
+        return self._observe(v_e.copy())
 
     def _observe(self, v_meas: np.ndarray) -> Observation:
         true = self.scenario.true
         R, t = self.world_T_e[:3, :3], self.world_T_e[:3, 3]
         p_e = R.T @ (self.world_T_object[:3, 3] - t)
-        blobs, s = [], np.full(4, np.nan)
-        for i, (cam, (c_R_e, c_t_e)) in enumerate(zip(true.cameras, self._c_T_e)):
-            p_c = c_R_e @ p_e + c_t_e
-            if p_c[2] <= 0:
+        P_c = (self._c_R_e @ p_e + self._c_t_e).tolist()  # the point in both cameras, as floats
+        if self.feature_noise_px:
+            noise = self._rng.normal(0.0, self.feature_noise_px, 4).tolist()
+        blobs, s = [], [math.nan] * 4
+        for i, (cam, (x, y, z)) in enumerate(zip(true.cameras, P_c)):
+            if z <= 0:
                 blobs.append(BlobStats.lost("behind the camera"))
                 continue
-            uv = np.array([cam.fu * p_c[0] / p_c[2], cam.fv * p_c[1] / p_c[2]])
+            u, v = cam.fu * x / z, cam.fv * y / z
             if self.feature_noise_px:
-                uv = uv + self._rng.normal(0.0, self.feature_noise_px, 2)
-            r_px = self.blob_radius_m / p_c[2]
-            margin = self.border_margin_px + r_px * max(cam.fu, cam.fv)
-            if abs(uv[0]) > cam.width / 2 - margin or abs(uv[1]) > cam.height / 2 - margin:
+                u, v = u + noise[2 * i], v + noise[2 * i + 1]
+            r_u, r_v = self.blob_radius_m * cam.fu / z, self.blob_radius_m * cam.fv / z
+            margin = self.border_margin_px + max(r_u, r_v)
+            if abs(u) > cam.width / 2 - margin or abs(v) > cam.height / 2 - margin:
                 blobs.append(BlobStats.lost("touches border"))
                 continue
-            blobs.append(BlobStats(valid=True, u=float(uv[0]), v=float(uv[1]),
-                                   area=float(np.pi * (r_px * cam.fu) * (r_px * cam.fv)),
-                                   aspect_ratio=float(min(cam.fu, cam.fv) / max(cam.fu, cam.fv)),
-                                   orientation=float(0.0 if cam.fu >= cam.fv else np.pi / 2)))
-            s[2 * i:2 * i + 2] = uv
-        world_T = {"e": self.world_T_e.copy(), "l": self.world_T_e @ true.e_T_l, "r": self.world_T_e @ true.e_T_r,
-                   "object": self.world_T_object.copy()}
-        return Observation(sim_time=self.sim_time, s=s, blobs=(blobs[0], blobs[1]), p_e_true=p_e,
-                           v_meas=np.asarray(v_meas, dtype=float).copy(), world_T=world_T)
+            blobs.append(BlobStats(True, u, v, math.pi * r_u * r_v, min(r_u, r_v) / max(r_u, r_v),
+                                   0.0 if r_u >= r_v else math.pi / 2))
+            s[2 * i], s[2 * i + 1] = u, v
+        world_T = {"e": self.world_T_e, "l": self.world_T_e @ true.e_T_l, "r": self.world_T_e @ true.e_T_r,
+                   "object": self.world_T_object}
+        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=(blobs[0], blobs[1]), p_e_true=p_e,
+                           v_meas=v_meas, world_T=world_T)
 
     def describe(self) -> dict:
         return {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,

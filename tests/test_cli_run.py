@@ -1,0 +1,71 @@
+"""`vslog run`, `vslog bench` and `vslog --help` through real subprocesses."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vslog.cli import COMMANDS
+
+
+def vslog(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_help_lists_every_command_and_each_has_help():
+    out = vslog("--help")
+    assert out.returncode == 0
+    for name in COMMANDS:
+        assert name in out.stdout
+        sub = vslog(name, "--help")
+        assert sub.returncode == 0 and "usage: vslog" in sub.stdout, name
+
+
+def test_light_commands_do_not_import_robosuite():
+    code = ("import sys, vslog.cli as c; p = c.build_parser(); "
+            "import vslog.model, vslog.control; "
+            "print(sorted(m for m in ('robosuite', 'mujoco', 'rerun', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", f"imported at start-up: {out.stdout.strip()}"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--calibration", "nowhere.toml"], "calibration 'nowhere.toml': not one of ideal, rough and no such file"),
+    (["--positioning-steps", "-1"], "--positioning-steps and --secondary-steps must be >= 0"),
+    (["--lambda", "0"], "--lambda must be > 0, got 0"),
+    (["--law", "mono"], "argument --law: invalid choice: 'mono'"),
+    (["--jpeg-quality", "0"], "--jpeg-quality must be in 1..100, got 0"),
+])
+def test_bad_options_give_one_line_and_exit_2(tmp_path, args, message):
+    out = vslog("run", "--backend", "kinematic", "--out", str(tmp_path), *args)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_a_bad_scenario_file_is_bad_input(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[nominal]\nfu = -3\n")
+    out = vslog("run", "--backend", "kinematic", "--calibration", str(bad), "--out", str(tmp_path / "o"))
+    assert out.returncode == 2 and "fu must be > 0, got -3.0" in out.stderr and len(out.stderr.splitlines()) == 1
+
+
+def test_an_existing_run_is_never_overwritten_without_force(tmp_path):
+    existing = tmp_path / "real_stereo.mcap"
+    existing.write_bytes(b"precious")
+    out = vslog("run", "--backend", "kinematic", "--law", "real_stereo", "--out", str(tmp_path))
+    assert out.returncode == 2 and "already exists (use --force" in out.stderr
+    assert existing.read_bytes() == b"precious"
+
+
+def test_bench_json_has_the_real_time_factor_and_stages():
+    out = vslog("bench", "--backend", "kinematic", "--no-log", "--steps", "60", "--json")
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d["real_time_factor"] > 1 and set(d["stages_ms"]) >= {"backend", "control", "logging", "iteration"}
