@@ -1,0 +1,328 @@
+"""Step-aligned comparison of two runs: per-field differences with tolerances, the first step
+where each field diverges, and what changed in the run metadata.
+
+Works on the arrays of :func:`vslog.step.steps_to_arrays` (what ``read_run(path).arrays``
+holds), so it runs on logs and on in-memory runs alike.
+
+A value ``c`` of the candidate is within tolerance of the baseline's ``b`` when
+``|c - b| <= abs + rel * |b|`` (numpy's ``isclose`` rule); NaN matches NaN at the same place
+(a lost feature in both runs), and nothing else. Integer and boolean fields (``iteration``,
+``phase``, ``valid``, ``W_rank``, ``blob_valid``) are compared exactly.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vslog.errors import BadInput
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Absolute (in the field's unit) and relative tolerance of one field."""
+
+    abs: float = 0.0
+    rel: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.abs >= 0 and self.rel >= 0 and math.isfinite(self.abs) and math.isfinite(self.rel)):
+            raise ValueError(f"tolerances must be finite and >= 0, got abs={self.abs!r} rel={self.rel!r}")
+
+    def __str__(self) -> str:
+        return "exact" if self.abs == 0 and self.rel == 0 else f"{self.abs:g} + {self.rel:g}|b|"
+
+
+#: Default tolerances per field. They are tight, a little above floating-point noise of one
+#: machine against another (a BLAS or CPU change flips last bits, and a closed loop carries
+#: them along): a change to a law or to the simulator that moves a number shows; units are
+#: those of the field (px, m, m/s, rad/s, rad).
+DEFAULT_TOLERANCES: dict[str, Tolerance] = {
+    "iteration": Tolerance(), "phase": Tolerance(), "valid": Tolerance(), "W_rank": Tolerance(),
+    "blob_valid": Tolerance(),
+    "sim_time": Tolerance(1e-9, 0.0),
+    "s": Tolerance(1e-6, 1e-9), "s_star": Tolerance(1e-9, 0.0),
+    "e1": Tolerance(1e-6, 1e-9),  # px for stacked mono, m for real stereo: 1e-6 is below both's noise
+    "z_hat": Tolerance(1e-9, 1e-9), "z_true": Tolerance(1e-9, 1e-9), "p_e_true": Tolerance(1e-9, 1e-9),
+    "v_cmd": Tolerance(1e-9, 1e-9), "v_meas": Tolerance(1e-9, 1e-9), "v_sec": Tolerance(1e-9, 1e-9),
+    "v_ker": Tolerance(1e-9, 1e-9), "v_range": Tolerance(1e-9, 1e-9),
+    "L": Tolerance(1e-6, 1e-9), "W": Tolerance(1e-6, 1e-9), "W_singular_values": Tolerance(1e-6, 1e-9),
+    "W_kernel_projector": Tolerance(1e-9, 0.0),
+    "q": Tolerance(1e-9, 1e-9), "qdot": Tolerance(1e-9, 1e-9),
+    "blob_u": Tolerance(1e-6, 1e-9), "blob_v": Tolerance(1e-6, 1e-9), "blob_area": Tolerance(1e-6, 1e-9),
+    "blob_aspect_ratio": Tolerance(1e-9, 1e-9), "blob_orientation": Tolerance(1e-9, 1e-9),
+}
+#: A field not in the table above (e.g. one a newer log format adds).
+FALLBACK_TOLERANCE = Tolerance(1e-9, 1e-9)
+
+#: Fields that are not compared as logged: an orthonormal kernel basis is defined up to a
+#: rotation (and sign) within the kernel, so two correct runs can log different bases. Its
+#: projector ``K K^T`` is unique; ``W_kernel_projector`` is compared instead.
+DERIVED = {"W_kernel": "W_kernel_projector"}
+
+#: Metadata keys (dotted, fnmatch patterns) that are expected to differ between two runs of
+#: the same experiment, and are left out of the metadata summary.
+IGNORED_METADATA = ("command_line", "*created*", "*time_utc*", "*timestamp*", "*wall_s*", "*real_time_factor*",
+                    "*stages_ms*", "*hostname*", "*host*", "*duration_wall*")
+
+
+@dataclass
+class FieldDiff:
+    """How one field differs: the largest absolute and relative difference, the first step
+    (row) with any difference and the first beyond tolerance (None: none), and how many
+    steps are beyond tolerance."""
+
+    field: str
+    shape: tuple[int, ...]
+    tolerance: Tolerance
+    max_abs: float
+    max_rel: float
+    first_diff_step: int | None
+    first_violation_step: int | None
+    n_violations: int
+
+    @property
+    def passed(self) -> bool:
+        return self.n_violations == 0
+
+    @property
+    def identical(self) -> bool:
+        return self.first_diff_step is None
+
+    def to_dict(self) -> dict:
+        return {"field": self.field, "shape": list(self.shape), "abs_tol": self.tolerance.abs,
+                "rel_tol": self.tolerance.rel, "max_abs_diff": _finite_or_none(self.max_abs),
+                "max_rel_diff": _finite_or_none(self.max_rel), "first_diff_step": self.first_diff_step,
+                "first_violation_step": self.first_violation_step, "violations": self.n_violations,
+                "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class MetaChange:
+    """A metadata key whose value differs (None: absent on that side)."""
+
+    key: str
+    baseline: Any
+    candidate: Any
+
+
+@dataclass
+class Comparison:
+    """The comparison of two runs."""
+
+    law: str
+    n_steps: int
+    fields: list[FieldDiff]
+    metadata: list[MetaChange] = field(default_factory=list)
+    only_in_baseline: list[str] = field(default_factory=list)
+    only_in_candidate: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(f.passed for f in self.fields)
+
+    @property
+    def identical(self) -> bool:
+        return all(f.identical for f in self.fields)
+
+    @property
+    def first_violation_step(self) -> int | None:
+        steps = [f.first_violation_step for f in self.fields if f.first_violation_step is not None]
+        return min(steps) if steps else None
+
+    def to_dict(self) -> dict:
+        return {"passed": self.passed, "identical": self.identical, "law": self.law, "steps": self.n_steps,
+                "first_violation_step": self.first_violation_step,
+                "fields": [f.to_dict() for f in self.fields],
+                "only_in_baseline": self.only_in_baseline, "only_in_candidate": self.only_in_candidate,
+                "metadata_changes": [{"key": m.key, "baseline": _jsonable(m.baseline),
+                                      "candidate": _jsonable(m.candidate)} for m in self.metadata],
+                "notes": self.notes}
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _jsonable(x: Any) -> Any:
+    try:
+        json.dumps(x, allow_nan=False)
+        return x
+    except (TypeError, ValueError):
+        return repr(x)
+
+
+def with_derived(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays as compared: :data:`DERIVED` fields replaced by their unique form."""
+    out = {k: v for k, v in arrays.items() if k not in DERIVED}
+    if "W_kernel" in arrays:
+        k = np.asarray(arrays["W_kernel"], dtype=float)
+        out["W_kernel_projector"] = k @ np.swapaxes(k, -1, -2)
+    return out
+
+
+def diff_field(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> FieldDiff:
+    """One field of two runs, step-aligned along axis 0 (shapes must match)."""
+    b = np.asarray(b)
+    c = np.asarray(c)
+    n = b.shape[0]
+    bf, cf = b.astype(float).reshape(n, -1), c.astype(float).reshape(n, -1)
+    nan_b, nan_c = np.isnan(bf), np.isnan(cf)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        diff = np.abs(bf - cf)
+        # NaN against NaN (a lost feature in both), and equal infinities (inf - inf is NaN), are equal
+        diff = np.where((nan_b & nan_c) | (bf == cf), 0.0, diff)
+        diff = np.where(np.isnan(diff), np.inf, diff)  # NaN against a number
+        rel = np.where(diff == 0, 0.0, diff / np.abs(bf))
+        rel = np.where(np.isnan(rel), np.inf, rel)
+        bad = diff > tol.abs + tol.rel * np.where(np.isfinite(bf), np.abs(bf), 0.0)
+    differ = diff != 0
+    differ_step = differ.any(axis=1) if differ.size else np.zeros(n, dtype=bool)
+    bad_step = bad.any(axis=1) if bad.size else np.zeros(n, dtype=bool)
+    first = int(np.argmax(differ_step)) if differ_step.any() else None
+    first_bad = int(np.argmax(bad_step)) if bad_step.any() else None
+    return FieldDiff(field=name, shape=tuple(b.shape), tolerance=tol,
+                     max_abs=float(diff.max()) if diff.size else 0.0, max_rel=float(rel.max()) if rel.size else 0.0,
+                     first_diff_step=first, first_violation_step=first_bad, n_violations=int(bad_step.sum()))
+
+
+def compare_arrays(baseline: dict[str, np.ndarray], candidate: dict[str, np.ndarray],
+                   tolerances: dict[str, Tolerance] | None = None) -> tuple[list[FieldDiff], list[str], list[str]]:
+    """Every field the two runs share, step-aligned. Returns ``(diffs, only_in_baseline,
+    only_in_candidate)``. ``tolerances`` overrides :data:`DEFAULT_TOLERANCES` per field.
+    Runs of different lengths, or a field whose shape differs, are :class:`BadInput`."""
+    tols = {**DEFAULT_TOLERANCES, **(tolerances or {})}
+    b, c = with_derived(baseline), with_derived(candidate)
+    nb = _n_steps(b)
+    nc = _n_steps(c)
+    if nb != nc:
+        raise BadInput(f"runs of different lengths: baseline has {nb} steps, candidate {nc} "
+                       "(compare runs of the same experiment)")
+    diffs = []
+    for name in sorted(set(b) & set(c), key=_field_order):
+        if np.shape(b[name]) != np.shape(c[name]):
+            raise BadInput(f"field {name}: shape {np.shape(b[name])} in the baseline, {np.shape(c[name])} in the "
+                           "candidate (different numbers of points or a different law?)")
+        diffs.append(diff_field(name, b[name], c[name], tols.get(name, FALLBACK_TOLERANCE)))
+    return diffs, sorted(set(b) - set(c)), sorted(set(c) - set(b))
+
+
+def _n_steps(arrays: dict[str, np.ndarray]) -> int:
+    lengths = {len(v) for v in arrays.values()}
+    if len(lengths) != 1:
+        raise BadInput(f"a run's fields have different lengths {sorted(lengths)}")
+    return lengths.pop()
+
+
+_ORDER = list(DEFAULT_TOLERANCES)
+
+
+def _field_order(name: str) -> tuple[int, str]:
+    return (_ORDER.index(name) if name in _ORDER else len(_ORDER), name)
+
+
+def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    """Nested dicts as ``{"a.b.c": value}`` (lists are values)."""
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def diff_metadata(baseline: dict, candidate: dict, ignore: tuple[str, ...] = IGNORED_METADATA) -> list[MetaChange]:
+    """The dotted metadata keys whose values differ, minus those matching ``ignore``."""
+    fb, fc = flatten(baseline), flatten(candidate)
+    out = []
+    for key in sorted(set(fb) | set(fc)):
+        if any(fnmatch.fnmatchcase(key, pat) or fnmatch.fnmatchcase(key.rsplit(".", 1)[-1], pat) for pat in ignore):
+            continue
+        vb, vc = fb.get(key), fc.get(key)
+        if key not in fb or key not in fc or not _same(vb, vc):
+            out.append(MetaChange(key, vb, vc))
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal, with NaN equal to NaN (metadata floats)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def compare_runs(law_b: str, arrays_b: dict[str, np.ndarray], meta_b: dict,
+                 law_c: str, arrays_c: dict[str, np.ndarray], meta_c: dict,
+                 tolerances: dict[str, Tolerance] | None = None,
+                 ignore_metadata: tuple[str, ...] = IGNORED_METADATA) -> Comparison:
+    """Compare two runs of one law. Different laws or lengths: :class:`BadInput`."""
+    if law_b != law_c:
+        raise BadInput(f"runs of different laws: baseline {law_b}, candidate {law_c} "
+                       "(compare a law with itself; vslog report shows two laws side by side)")
+    diffs, only_b, only_c = compare_arrays(arrays_b, arrays_c, tolerances)
+    return Comparison(law=law_b, n_steps=_n_steps(with_derived(arrays_b)), fields=diffs,
+                      metadata=diff_metadata(meta_b, meta_c, ignore_metadata),
+                      only_in_baseline=only_b, only_in_candidate=only_c)
+
+
+def parse_tol_option(text: str) -> tuple[str, Tolerance]:
+    """``FIELD=ABS[,REL]`` (a ``--tol`` option) -> (field, Tolerance); REL defaults to 0."""
+    name, sep, rest = text.partition("=")
+    name = name.strip()
+    if not sep or not name or not rest:
+        raise BadInput(f"--tol {text!r}: write FIELD=ABS or FIELD=ABS,REL, e.g. --tol v_cmd=1e-6,1e-4")
+    parts = rest.split(",")
+    if len(parts) > 2:
+        raise BadInput(f"--tol {text!r}: at most two numbers (ABS,REL)")
+    try:
+        nums = [float(p) for p in parts]
+        return name, Tolerance(nums[0], nums[1] if len(nums) > 1 else 0.0)
+    except ValueError:
+        raise BadInput(f"--tol {text!r}: ABS and REL must be finite numbers >= 0") from None
+
+
+def load_tolerances(path: Path) -> dict[str, Tolerance]:
+    """A tolerance file: ``[tolerance.FIELD]`` tables with ``abs`` and/or ``rel``."""
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise BadInput(f"tolerance file {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadInput(f"tolerance file {path}: cannot read it ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise BadInput(f"tolerance file {path}: not valid TOML ({exc})") from None
+    if set(doc) - {"tolerance"} or not isinstance(doc.get("tolerance"), dict):
+        raise BadInput(f"tolerance file {path}: expected only [tolerance.FIELD] tables")
+    out = {}
+    for name, t in doc["tolerance"].items():
+        if not isinstance(t, dict) or set(t) - {"abs", "rel"} or not t:
+            raise BadInput(f"tolerance file {path}: [tolerance.{name}] takes abs and/or rel")
+        try:
+            vals = {k: t.get(k, 0.0) for k in ("abs", "rel")}
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals.values()):
+                raise ValueError
+            out[name] = Tolerance(float(vals["abs"]), float(vals["rel"]))
+        except ValueError:
+            raise BadInput(f"tolerance file {path}: [tolerance.{name}] abs and rel must be numbers >= 0") from None
+    return out
+
+
+def check_tolerance_fields(tolerances: dict[str, Tolerance], fields: set[str]) -> None:
+    """BadInput naming a tolerance given for a field neither run has (a typo would do nothing)."""
+    for name in tolerances:
+        if name not in fields:
+            raise BadInput(f"tolerance for unknown field {name!r}; the runs have {', '.join(sorted(fields, key=_field_order))}")

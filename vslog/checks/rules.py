@@ -1,0 +1,302 @@
+"""Rules over the numbers of a report JSON: load them from TOML, evaluate them on one report.
+
+A rules file is a list of ``[[rule]]`` tables::
+
+    [[rule]]
+    key = "phases.positioning.roll_rate_rad_s_last_100"   # dotted path into the report JSON
+    op = "<"                                              # <  <=  ==  >=  >
+    value = 0.005                                         # number, or a boolean (op "==" only)
+    law = "real_stereo"                                   # optional: only runs of this law
+    calibration = "rough"                                 # optional: only runs of this calibration
+    reduce = "max_abs"                                    # optional, for list values: abs max_abs max min norm
+    tol = 1e-9                                            # optional, "==" only: |x - value| <= tol
+    name = "real stereo cancels the roll"                 # optional: the test-case name
+    why = "..."                                           # optional: the claim the rule encodes
+
+A key segment may end in ``[i]`` to take one element of a list (``final_error_px[1]``;
+negative indices count from the end). A list value needs an index or a ``reduce``: a rule
+never compares a list silently element by element.
+
+The engine knows nothing of where the report comes from: :func:`evaluate` takes a plain dict.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import re
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable
+
+from vslog.errors import BadInput
+
+OPS: dict[str, Callable[[Any, Any], bool]] = {
+    "<": operator.lt, "<=": operator.le, "==": operator.eq, ">=": operator.ge, ">": operator.gt,
+}
+
+LAWS = ("real_stereo", "stacked_mono")
+
+REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
+    "abs": lambda xs: abs(xs[0]),
+    "max_abs": lambda xs: max(abs(x) for x in xs),
+    "max": max,
+    "min": min,
+    "norm": lambda xs: math.sqrt(sum(x * x for x in xs)),
+}
+
+_RULE_KEYS = {"key", "op", "value", "law", "calibration", "reduce", "tol", "name", "why"}
+_FILE_KEYS = {"rule", "title", "description"}
+_SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
+_INDEX = re.compile(r"\[(-?\d+)\]")
+
+#: The rules that ship with vslog: the paper's claims (SPEC section 3).
+PAPER_RULES = "paper"
+
+
+class RuleError(BadInput):
+    """A rules file, or a rule, that cannot be used as written."""
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One ``[[rule]]`` table. ``index`` is its position in the file, from 1 (for messages)."""
+
+    index: int
+    key: str
+    op: str
+    value: float | bool
+    law: str | None = None
+    calibration: str | None = None
+    reduce: str | None = None
+    tol: float | None = None
+    name: str | None = None
+    why: str = ""
+
+    @property
+    def label(self) -> str:
+        """How messages name the rule: its index and key."""
+        return f"rule {self.index} ({self.key})"
+
+    @property
+    def bound(self) -> str:
+        """The bound as the table shows it: ``< 0.005``, ``== 3``, ``max_abs > 1``."""
+        value = "true" if self.value is True else "false" if self.value is False else f"{self.value:g}"
+        tol = f" ± {self.tol:g}" if self.tol else ""
+        return f"{self.reduce + ' ' if self.reduce else ''}{self.op} {value}{tol}"
+
+    @property
+    def title(self) -> str:
+        """The test-case name: ``name`` if given, else ``key bound``."""
+        return self.name or f"{self.key} {self.bound}"
+
+    def applies_to(self, law: str | None, calibration: str | None) -> bool:
+        return (self.law is None or self.law == law) and (self.calibration is None or self.calibration == calibration)
+
+
+@dataclass(frozen=True)
+class RuleResult:
+    """The verdict of one rule on one report: ``status`` is "pass", "fail" or "skip"
+    (the rule is for another law or calibration). ``value`` is the number compared (after
+    indexing and ``reduce``), None when skipped; ``message`` says why it failed or skipped."""
+
+    rule: Rule
+    status: str
+    value: float | bool | None = None
+    message: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return self.status != "fail"
+
+    def to_dict(self) -> dict:
+        r = self.rule
+        return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
+                "tol": r.tol, "law": r.law, "calibration": r.calibration, "why": r.why, "status": self.status,
+                "actual": _json_number(self.value), "message": self.message}
+
+
+def _json_number(x: Any) -> Any:
+    """NaN and infinities are not JSON: write them as null (the message says what they were)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
+    """The rules of a TOML text; every problem is a :class:`RuleError` naming the rule."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RuleError(f"{origin}: not valid TOML ({exc})") from None
+    unknown = set(doc) - _FILE_KEYS
+    if unknown:
+        raise RuleError(f"{origin}: unknown top-level key(s) {sorted(unknown)} (rules go in [[rule]] tables)")
+    tables = doc.get("rule")
+    if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
+        raise RuleError(f"{origin}: no [[rule]] tables")
+    return [_parse_rule(i, t, origin) for i, t in enumerate(tables, start=1)]
+
+
+def _parse_rule(index: int, t: dict, origin: str) -> Rule:
+    key = t.get("key")
+    where = f"{origin}: rule {index}" + (f" ({key})" if isinstance(key, str) else "")
+    unknown = set(t) - _RULE_KEYS
+    if unknown:
+        raise RuleError(f"{where}: unknown field(s) {sorted(unknown)}; a rule has {', '.join(sorted(_RULE_KEYS))}")
+    if not isinstance(key, str) or not key:
+        raise RuleError(f"{where}: 'key' must be a dotted path into the report JSON, e.g. \"rank.L_st.max\"")
+    try:
+        split_key(key)
+    except ValueError as exc:
+        raise RuleError(f"{where}: {exc}") from None
+    op = t.get("op")
+    if op not in OPS:
+        raise RuleError(f"{where}: 'op' must be one of {' '.join(OPS)}, got {op!r}")
+    if "value" not in t:
+        raise RuleError(f"{where}: no 'value' (the bound)")
+    value = t["value"]
+    if isinstance(value, bool):
+        if op != "==":
+            raise RuleError(f"{where}: a boolean value needs op \"==\", got {op!r}")
+    elif _is_number(value):
+        if isinstance(value, float) and math.isnan(value):
+            raise RuleError(f"{where}: 'value' must not be nan")
+    else:
+        raise RuleError(f"{where}: 'value' must be a number or a boolean, got {type(value).__name__} {value!r}")
+    strings = {}
+    for field in ("law", "calibration", "reduce", "name", "why"):
+        v = t.get(field)
+        if v is not None and not isinstance(v, str):
+            raise RuleError(f"{where}: {field!r} must be a string, got {type(v).__name__} {v!r}")
+        strings[field] = v
+    if strings["law"] is not None and strings["law"] not in LAWS:
+        raise RuleError(f"{where}: 'law' must be one of {', '.join(LAWS)}, got {strings['law']!r}")
+    if strings["reduce"] is not None:
+        if strings["reduce"] not in REDUCTIONS:
+            raise RuleError(f"{where}: 'reduce' must be one of {', '.join(REDUCTIONS)}, got {strings['reduce']!r}")
+        if isinstance(value, bool):
+            raise RuleError(f"{where}: 'reduce' works on numbers, the value is a boolean")
+    tol = t.get("tol")
+    if tol is not None:
+        if op != "==":
+            raise RuleError(f"{where}: 'tol' only goes with op \"==\", got {op!r}")
+        if not _is_number(tol) or not tol >= 0 or isinstance(value, bool):
+            raise RuleError(f"{where}: 'tol' must be a number >= 0 with a numeric value, got {tol!r}")
+        tol = float(tol)
+    return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=strings["calibration"],
+                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "")
+
+
+def load_rules(source: str | Path | None = None) -> list[Rule]:
+    """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"."""
+    if source is None or str(source) == PAPER_RULES:
+        text = resources.files("vslog.rules").joinpath("paper.toml").read_text(encoding="utf-8")
+        return parse_rules(text, "paper.toml")
+    path = Path(source)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RuleError(f"rules file {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RuleError(f"rules file {path}: cannot read it ({exc})") from None
+    return parse_rules(text, str(path))
+
+
+def split_key(key: str) -> list[str | int]:
+    """``"a.b[1].c"`` -> ``["a", "b", 1, "c"]``; ValueError on an empty or malformed segment."""
+    parts: list[str | int] = []
+    for seg in key.split("."):
+        m = _SEGMENT.match(seg)
+        if not m:
+            raise ValueError(f"malformed key segment {seg!r} (write a.b.c, or a.b[1] for a list element)")
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in _INDEX.findall(m.group(2)))
+    return parts
+
+
+def lookup(report: dict, key: str) -> Any:
+    """The value at a dotted key; KeyError with a message saying where the path stops."""
+    node: Any = report
+    done: list[str] = []
+    for part in split_key(key):
+        if isinstance(part, int):
+            if not isinstance(node, list):
+                raise KeyError(f"{'.'.join(done) or 'the report'} is not a list, cannot take [{part}]")
+            if not -len(node) <= part < len(node):
+                raise KeyError(f"index [{part}] out of range: {'.'.join(done)} has {len(node)} elements")
+            node = node[part]
+            done[-1] += f"[{part}]"
+        else:
+            if not isinstance(node, dict) or part not in node:
+                here = ".".join(done) or "the report"
+                known = sorted(node) if isinstance(node, dict) else []
+                hint = f" (it has {', '.join(known)})" if known else f" ({here} is not a table)"
+                raise KeyError(f"no {part!r} in {here}{hint}")
+            node = node[part]
+            done.append(part)
+    return node
+
+
+def _compared_value(rule: Rule, raw: Any) -> float | bool:
+    """The value the rule compares: the raw one, or its reduction. BadInput on a type clash."""
+    if rule.reduce is not None:
+        xs = raw if isinstance(raw, list) else [raw]
+        if not xs or not all(_is_number(x) or x is None for x in xs):
+            raise RuleError(f"{rule.label}: reduce {rule.reduce!r} needs numbers, the report has {raw!r}")
+        if rule.reduce == "abs" and isinstance(raw, list):
+            raise RuleError(f"{rule.label}: reduce 'abs' is for one number, the report has a list of {len(raw)}: "
+                            "use max_abs, or index the key like key[1]")
+        xs = [math.nan if x is None else float(x) for x in xs]
+        return math.nan if any(math.isnan(x) for x in xs) else REDUCTIONS[rule.reduce](xs)
+    if isinstance(raw, list):
+        raise RuleError(f"{rule.label}: the report value is a list of {len(raw)}; add reduce = \"max_abs\" "
+                        f"(or max, min, norm) or index one element like {rule.key}[0]")
+    if isinstance(rule.value, bool):
+        if not isinstance(raw, bool):
+            raise RuleError(f"{rule.label}: the bound is a boolean but the report value is {raw!r}")
+        return raw
+    if raw is None:  # a number the analysis could not compute (e.g. no decay to fit)
+        return math.nan
+    if not _is_number(raw):
+        raise RuleError(f"{rule.label}: the bound is a number but the report value is {type(raw).__name__} {raw!r}")
+    return raw
+
+
+def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResult:
+    """One rule on one report (see :func:`evaluate`)."""
+    law = law if law is not None else report.get("law")
+    calibration = report.get("calibration")
+    if not rule.applies_to(law, calibration):
+        what = f"law {rule.law}" if rule.law is not None and rule.law != law else f"calibration {rule.calibration}"
+        return RuleResult(rule, "skip", message=f"only for {what}")
+    try:
+        raw = lookup(report, rule.key)
+    except KeyError as exc:
+        raise RuleError(f"{rule.label}: unknown key: {exc.args[0]}") from None
+    x = _compared_value(rule, raw)
+    if isinstance(x, float) and math.isnan(x):
+        return RuleResult(rule, "fail", x, "the report has no finite value (null or NaN)")
+    if rule.op == "==" and rule.tol:
+        ok = abs(x - rule.value) <= rule.tol
+    else:
+        ok = OPS[rule.op](x, rule.value)
+    if ok:
+        return RuleResult(rule, "pass", x)
+    shown = x if isinstance(x, bool) else f"{x:.6g}"
+    return RuleResult(rule, "fail", x, f"{rule.key}{' (' + rule.reduce + ')' if rule.reduce else ''} = {shown}, "
+                                       f"expected {rule.bound}")
+
+
+def evaluate(rules: list[Rule], report: dict, law: str | None = None) -> list[RuleResult]:
+    """Every rule on one report, in order. ``law`` defaults to ``report["law"]``; rules for
+    another law or calibration come back as "skip". An unknown key or a value of the wrong
+    type is a :class:`RuleError` (bad input, exit 2), not a failure: the rule cannot be judged.
+    """
+    return [evaluate_rule(r, report, law) for r in rules]
