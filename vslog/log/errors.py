@@ -1,0 +1,15 @@
+"""Errors of the run log. Both are :class:`vslog.errors.BadInput`: the CLI prints one line, exit 2."""
+
+from __future__ import annotations
+
+from vslog.errors import BadInput
+
+
+class LogError(BadInput):
+    """A file that cannot be read as a run log: missing, empty, not MCAP, CRC errors in its
+    data, or no ``/servo/step`` messages. (A truncated file, from a crashed run, is *not* an
+    error: :func:`vslog.log.read_run` reads what is there and sets ``truncated``.)"""
+
+
+class RunExists(BadInput):
+    """The output file exists and overwriting it was not asked for (``force=True`` / ``--force``)."""

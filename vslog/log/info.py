@@ -1,0 +1,93 @@
+"""``inspect``: what a log holds and whether it is intact (the data behind ``vslog info``).
+
+Unlike :func:`vslog.log.read_run`, this reads every byte: every chunk is decompressed and its
+CRC checked, and so are the data-section and summary CRCs.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from pathlib import Path
+
+from . import _mcapio
+from .errors import LogError
+from .reader import _decode_meta, _open_checked, load_chunk
+from .schemas import STEP_TOPIC
+
+
+def inspect(path: str | os.PathLike) -> dict:
+    """A JSON-able description of a log: topics (schema, encoding, message count), steps,
+    duration, metadata records, integrity. Raises :class:`LogError` for bad files (not for a
+    truncated one: ``truncated`` is then True and the counts are what can be read)."""
+    path = Path(path)
+    f, size = _open_checked(path)
+    with f:
+        try:
+            sc = _mcapio.scan_linear(f, size, check_data_crc=True)
+        except (ValueError, EOFError) as exc:
+            raise LogError(f"{path}: unreadable MCAP structure ({exc})") from None
+        if sc.summary_crc_ok is False:
+            raise LogError(f"{path}: CRC error in the summary section: the file is corrupt")
+        if sc.data_crc_ok is False:
+            raise LogError(f"{path}: CRC error in the data section: the file is corrupt")
+        counts: Counter[int] = Counter()
+        first: dict[int, int] = {}
+        last: dict[int, int] = {}
+        compression = Counter()
+        for ref in sc.chunks:
+            raw = load_chunk(path, f, ref)
+            compression[ref.compression or "none"] += 1
+            for cid, t, _off, _data in _mcapio.iter_chunk_messages(raw, sc):
+                counts[cid] += 1
+                first[cid] = min(first.get(cid, t), t)
+                last[cid] = max(last.get(cid, t), t)
+    topics = []
+    for cid, ch in sorted(sc.channels.items()):
+        schema = sc.schemas.get(ch.schema_id)
+        topics.append({"topic": ch.topic, "schema": schema.name if schema else "", "encoding": ch.message_encoding,
+                       "messages": counts.get(cid, 0)})
+    step_ids = [cid for cid, ch in sc.channels.items() if ch.topic == STEP_TOPIC]
+    steps = sum(counts.get(c, 0) for c in step_ids)
+    if steps == 0:
+        raise LogError(f"{path}: no {STEP_TOPIC} messages"
+                       + (" (the file is truncated before the first complete chunk)" if sc.truncated else ""))
+    t0 = min(first.values()) if first else 0
+    t1 = max(last.values()) if last else 0
+    st0 = min(first[c] for c in step_ids if c in first)
+    st1 = max(last[c] for c in step_ids if c in last)
+    stats = sc.statistics
+    if not sc.truncated and stats is not None and stats.message_count != sum(counts.values()):
+        raise LogError(f"{path}: the summary counts {stats.message_count} messages, the data holds "
+                       f"{sum(counts.values())}: the file is corrupt")
+    return {
+        "path": str(path),
+        "size_bytes": size,
+        "library": sc.header.library if sc.header else "",
+        "profile": sc.header.profile if sc.header else "",
+        "truncated": sc.truncated,
+        "steps": steps,
+        "start_time_s": st0 / 1e9,
+        "end_time_s": st1 / 1e9,
+        "duration_s": (st1 - st0) / 1e9,
+        "messages": sum(counts.values()),
+        "message_time_range_s": [t0 / 1e9, t1 / 1e9],
+        "topics": topics,
+        "metadata": {m.name: _decode_meta(m.metadata) for m in sc.metadata},
+        "integrity": {
+            "summary": sc.has_summary and not sc.truncated,
+            "footer": sc.footer is not None and not sc.truncated,
+            "chunks": len(sc.chunks),
+            "chunk_compression": dict(compression),
+            "chunk_crcs": "ok",
+            "data_crc": _crc_word(sc.data_crc_ok, sc.data_crc_checked, sc.truncated),
+            "summary_crc": "ok" if sc.summary_crc_ok else ("not written" if sc.has_summary else "absent"),
+            "truncated_at_byte": sc.truncated_at,
+        },
+    }
+
+
+def _crc_word(ok: bool | None, checked: bool, truncated: bool) -> str:
+    if checked:
+        return "ok" if ok else "error"
+    return "absent (truncated)" if truncated else "not written"
