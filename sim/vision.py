@@ -60,17 +60,24 @@ def blob_from_mask(mask: np.ndarray, min_area: float = 20.0) -> BlobStats:
     ("missing"), when it has fewer than ``min_area`` pixels ("too small"), or when it touches the
     image border ("touches border": its centroid would be biased by the cut)."""
     H, W = mask.shape
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    # Label only inside the bounding box of all set pixels: every blob lies in it, and labelling
+    # the whole frame costs ~1 ms, 10x the rest (the object covers ~1 % of the image).
+    bx, by, bw, bh = cv2.boundingRect(mask)
+    if bw == 0 or bh == 0:
+        return BlobStats.lost("missing")
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask[by:by + bh, bx:bx + bw], connectivity=8)
     if n <= 1:
         return BlobStats.lost("missing")
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     x, y, w, h, area = (int(stats[k, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
                                                      cv2.CC_STAT_HEIGHT, cv2.CC_STAT_AREA))
+    labels = labels[y:y + h, x:x + w]
+    x, y = x + bx, y + by
     if area < min_area:
         return BlobStats.lost("too small")
     if x == 0 or y == 0 or x + w == W or y + h == H:
         return BlobStats.lost("touches border")
-    roi = (labels[y:y + h, x:x + w] == k).astype(np.uint8)
+    roi = (labels == k).astype(np.uint8)
     m = cv2.moments(roi, binaryImage=True)
     col, row = x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]
     mu20, mu02, mu11 = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]

@@ -142,6 +142,10 @@ class StereoServoEnv(ManipulationEnv):
         # read only when a render context is created: must be in the model (PLATFORM-NOTES)
         quality.set("offsamples", "0")
         quality.set("shadowsize", "0")
+        # coarser tessellation of spheres/capsules/cylinders: llvmpipe pays per vertex, and the
+        # arm (out of view) is all cylinders; 2 x 640x480 went from ~7.5 to ~5 ms
+        quality.set("numslices", "12")
+        quality.set("numstacks", "6")
 
     def _initialize_sim(self, xml_string=None) -> None:
         super()._initialize_sim(xml_string)
