@@ -1,0 +1,21 @@
+"""Offline null-space analysis of logged stereo visual-servoing runs (the paper's section 2-4).
+
+    from analysis import RunData, analyze, recompute, report_json
+    run = RunData.from_log("runs/stacked_mono.mcap")   # or RunData.from_result(result)
+    rec = recompute(run)          # per-step L_st, L_sm, L_3D, singular values, ranks, kernels, angles
+    a = analyze(run)              # + agreement check, phase statistics, fits, depth, joint limits
+    a.json == report_json(run)    # the report JSON (SPEC section 4, docs/report.md)
+
+Importable without matplotlib, robosuite or the log reader; figures live in
+:mod:`analysis.figures`, the Markdown/HTML report in :mod:`analysis.render`.
+"""
+
+from .agreement import RTOL_AGREE, Agreement, check_agreement
+from .fits import ExpFit, discrete_time_constant, fit_exponential
+from .recompute import Recomputed, recompute, secondary_velocity
+from .rundata import KNOWN_LAWS, RunData
+from .summary import SCHEMA, RunAnalysis, analyze, report_json
+
+__all__ = ["KNOWN_LAWS", "RTOL_AGREE", "SCHEMA", "Agreement", "ExpFit", "Recomputed", "RunAnalysis", "RunData",
+           "analyze", "check_agreement", "discrete_time_constant", "fit_exponential", "recompute", "report_json",
+           "secondary_velocity"]

@@ -1,0 +1,390 @@
+"""Batched recomputation of the paper's model over a whole run (section 2 and 3 of the paper).
+
+From the logged features ``s`` (and ``p_e_true`` when the law used true depth) and the
+*nominal* rig of the run metadata, for every step at once:
+
+* ``L_l``, ``L_r`` (the 2x6 matrix under eq. 2), ``L_st`` (eq. 2), ``L_sm`` (eq. 5),
+  ``L_3D`` (eq. 7), at the **current point**: ``p_e`` (triangulated from ``s``, or the true
+  point) and its features ``s_hat = project_nominal(p_e)``. That is the paper's setting (a point
+  and its two images, section 2.3). The measured ``s`` of a miscalibrated rig are *not* the
+  nominal projection of any point (``feature_residual_px = |s - s_hat|``, ~8 px of vertical
+  disparity on ``rough``), and ``L_st`` evaluated at raw ``s`` then has a small fourth singular
+  value: the rank analysis is about the model, so it uses ``s_hat``;
+* singular values, numerical ranks (``sigma_i > rtol * sigma_max``), kernel bases;
+* principal angles between ``ker L_st`` and the span of the eq. 6 vectors, and between
+  ``ker L_sm`` and ``ker L_st``; the eq. 8 residual ``|L_st - L_3D^st L_3D|``;
+* the law's ``L``, ``W`` and ``e1`` at *its* evaluation point (desired / current / mean
+  features, estimated / true depth), the command ``v = -lambda W+ e1 + gamma (I - W+ W) v_sec``
+  (eq. 10-11), and that twist split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``.
+
+This deliberately does **not** call ``vslog.control``: it rebuilds the laws from the paper's
+equations with the ``vslog.model`` primitives, so that comparing it with what the controller
+logged (:mod:`analysis.agreement`) is a real check of the controller's model.
+
+Speed: the cost is two LAPACK SVDs of 4x6 matrices per step; the batch is cut into chunks
+spread over a small thread pool (numpy's linalg releases the GIL), everything else is
+elementwise or tiny matmuls.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from vslog.model import (
+    RTOL,
+    StereoRig,
+    interaction_3d,
+    point_interaction,
+    screw_transform,
+    stereo_point_jacobian,
+    triangulate,
+)
+from vslog.step import Phase
+
+from .rundata import RunData
+
+#: Expected kernel dimensions for one point (paper section 2.3).
+KER_DIM_ST = 3
+KER_DIM_SM = 2
+#: Rows per chunk of the batched computation (fits the working set of a chunk in L2 cache).
+CHUNK = 8192
+
+
+@dataclass(frozen=True)
+class Recomputed:
+    """Per-step recomputed series of one run; arrays of length ``n`` (the run's steps).
+
+    Rows of steps that cannot be analysed (lost features, non-finite ``s``, point at or behind
+    infinity) hold NaN (ranks: -1); ``analysable`` says which rows are real. Twists are in
+    ``F_e``. ``v`` is the recomputed command (zero on lost steps: the loop holds the rig still).
+    """
+
+    rtol: float  # rank tolerance: sigma_i counts when > rtol * sigma_max
+    law: str
+    interaction: str  # where the law's matrices are evaluated: desired / current / mean
+    depth: str  # which depth the matrices use at the current features: estimated / true
+    analysable: np.ndarray  # (n,) bool
+    iteration: np.ndarray  # (n,) int
+    t: np.ndarray  # (n,) sim_time, s
+    phase: np.ndarray  # (n,) int, vslog.step.Phase values
+    p_e_hat: np.ndarray  # (n, 3) the point triangulated from s with the nominal rig, F_e, m
+    p_e: np.ndarray  # (n, 3) the point the matrices are evaluated with (p_e_hat, or p_e_true for depth='true')
+    s_hat: np.ndarray  # (n, 4) nominal projection of p_e: the features L_st, L_sm are evaluated at, px
+    feature_residual_px: np.ndarray  # (n,) |s - s_hat|: how far the measured s are from the nominal model
+    z_hat: np.ndarray  # (n,) eq. 14 depth b Fu / (u_l - u_r), m
+    L_st: np.ndarray  # (n, 4, 6) eq. 2 at the current point (s_hat, depths of p_e)
+    L_sm: np.ndarray  # (n, 4, 6) eq. 5 at the current point
+    L_3D: np.ndarray  # (n, 3, 6) eq. 7 at p_e
+    sv_L_st: np.ndarray  # (n, 4) singular values, descending
+    sv_L_sm: np.ndarray  # (n, 4)
+    rank_L_st: np.ndarray  # (n,) int
+    rank_L_sm: np.ndarray  # (n,) int
+    ker_L_st: np.ndarray  # (n, 6, 3) orthonormal: right singular vectors of the 3 smallest singular values
+    ker_L_sm: np.ndarray  # (n, 6, 2) orthonormal: the 2 smallest
+    angles_st_eq6_rad: np.ndarray  # (n, 3) principal angles ker L_st vs span(eq. 6), ascending
+    angles_sm_st_rad: np.ndarray  # (n, 2) principal angles ker L_sm vs ker L_st, ascending
+    eq8_residual_rel: np.ndarray  # (n,) max |L_st - L_3D^st L_3D| / max |L_st|
+    L_law: np.ndarray  # (n, 4, 6) the law's L (L_st or L_sm) at its evaluation point
+    W: np.ndarray  # (n, m, 6) the law's W at its evaluation point
+    W_rank: np.ndarray  # (n,) int
+    e1: np.ndarray  # (n, m) primary task error (m for real_stereo, px for stacked_mono)
+    v_sec: np.ndarray  # (n, 6) secondary-task feed-forward v_sec(t)
+    v: np.ndarray  # (n, 6) the recomputed command, eq. 10-11
+    v_ker_W: np.ndarray  # (n, 6) part of v in ker W
+    v_range_W: np.ndarray  # (n, 6) part of v in ker(W)^perp
+    v_ker_L_st: np.ndarray  # (n, 6) part of v in ker L_st (moves the rig, not the images)
+    v_range_L_st: np.ndarray  # (n, 6)
+    v_ker_L_sm: np.ndarray  # (n, 6)
+    v_range_L_sm: np.ndarray  # (n, 6)
+    v_eq6: np.ndarray  # (n, 3) coordinates of v_ker_L_st in the eq. 6 basis (v1, v2, v3): rotation rates about axes through p
+
+    @property
+    def n(self) -> int:
+        return int(self.iteration.shape[0])
+
+    @property
+    def L_l(self) -> np.ndarray:
+        """(n, 2, 6) the left camera's point interaction matrix (in F_l), the top of ``L_sm``."""
+        return self.L_sm[:, :2]
+
+    @property
+    def L_r(self) -> np.ndarray:
+        return self.L_sm[:, 2:]
+
+    def phase_mask(self, phase: Phase | int) -> np.ndarray:
+        """Analysable steps of one phase."""
+        return self.analysable & (self.phase == int(phase))
+
+    def field_names(self) -> list[str]:
+        return [f.name for f in fields(self)]
+
+
+# -- the secondary task (section 4.1) ------------------------------------------------------------
+def secondary_velocity(run: RunData) -> np.ndarray:
+    """``v_sec(t) = (A_x w_x cos(w_x t), -A_y w_y sin(w_y t), 0, 0, 0, 0)`` with ``t`` from the
+    start of the secondary phase (iteration - positioning_steps) * dt, zero during positioning."""
+    cfg = run.config
+    sec = cfg.get("secondary", {})
+    ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", (0.6, 0.6))))
+    wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", (0.2 * np.pi, 0.2 * np.pi))))
+    it = run.arrays["iteration"].astype(float)
+    t = (it - run.positioning_steps) * run.dt
+    on = run.arrays["phase"] == int(Phase.SECONDARY)
+    v = np.zeros((len(it), 6))
+    v[on, 0] = ax * wx * np.cos(wx * t[on])
+    v[on, 1] = -ay * wy * np.sin(wy * t[on])
+    return v
+
+
+# -- small closed forms ------------------------------------------------------------------------
+def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 6 basis ``K6 = [[p]x^T ; I3]`` orthonormalised, and ``(K6^T K6)^-1``, both closed form.
+
+    ``K6^T K6 = I + [p]x [p]x^T = I + |p|^2 I - p p^T`` has eigenvalue 1 along ``p`` and
+    ``1 + |p|^2`` across it, so ``Q6 = K6 (K6^T K6)^-1/2`` needs no factorisation.
+    """
+    n2 = np.einsum("ni,ni->n", p, p)[:, None, None]
+    Pp = p[:, :, None] * p[:, None, :] / n2  # projector on p
+    Pperp = np.eye(3) - Pp
+    G_inv_sqrt = Pp + Pperp / np.sqrt(1.0 + n2)
+    G_inv = Pp + Pperp / (1.0 + n2)
+    K6 = np.empty((p.shape[0], 6, 3))
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    # columns (0, z, -y, 1, 0, 0), (-z, 0, x, 0, 1, 0), (y, -x, 0, 0, 0, 1)
+    K6[:, 0, 0], K6[:, 0, 1], K6[:, 0, 2] = 0.0, -z, y
+    K6[:, 1, 0], K6[:, 1, 1], K6[:, 1, 2] = z, 0.0, -x
+    K6[:, 2, 0], K6[:, 2, 1], K6[:, 2, 2] = -y, x, 0.0
+    K6[:, 3:, :] = np.eye(3)
+    return K6 @ G_inv_sqrt, K6, G_inv
+
+
+def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (min, max) of symmetric 2x2 ``[[a, b], [b, d]]``; the small one as det / max
+    (no cancellation)."""
+    m = 0.5 * (a + d)
+    r = np.hypot(0.5 * (a - d), b)
+    lmax = m + r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lmin = np.where(lmax > 0, (a * d - b * b) / lmax, 0.0)
+    return np.clip(lmin, 0.0, None), np.clip(lmax, 0.0, None)
+
+
+def _split(Vr: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``v`` split along the row space spanned by the orthonormal rows ``Vr`` (range part) and
+    its complement (kernel part)."""
+    v_range = np.einsum("nki,nk->ni", Vr, np.einsum("nki,ni->nk", Vr, v))
+    return v - v_range, v_range
+
+
+# -- the law at its evaluation point -----------------------------------------------------------
+@dataclass(frozen=True)
+class _LawAt:
+    """The law's matrices at the desired features (constant over the run)."""
+
+    L: np.ndarray  # (4, 6)
+    W: np.ndarray  # (m, 6)
+    E: np.ndarray  # (m, 4): e1 = E (s - s*)
+    L3st: np.ndarray  # (4, 3)
+    p: np.ndarray  # (3,)
+
+
+def _law_blocks(law: str, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray]:
+    """``(L, W)`` of a law from the batched blocks: real stereo ``(L_st, L_3D(p))``, stacked mono
+    ``(L_sm, L_sm)`` (paper section 3, the table under eq. 11)."""
+    if law == "real_stereo":
+        return L_st, interaction_3d(p)
+    return L_sm, L_sm
+
+
+def _error_map(law: str, L3st: np.ndarray) -> np.ndarray:
+    """``E`` with ``e1 = E (s - s*)``: ``(L_3D^st)+`` (a 3D point error, eq. 8-9) or the identity."""
+    if law == "real_stereo":
+        return np.linalg.pinv(L3st)
+    return np.broadcast_to(np.eye(4), L3st.shape[:-2] + (4, 4))
+
+
+def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
+    p = triangulate(rig, s_star)
+    z_l, z_r = rig.depths(p)
+    L_l = point_interaction(s_star[0], s_star[1], z_l, rig.left.fu, rig.left.fv)
+    L_r = point_interaction(s_star[2], s_star[3], z_r, rig.right.fu, rig.right.fv)
+    L_st = np.concatenate([L_l @ screw_transform(rig.e_T_l), L_r @ screw_transform(rig.e_T_r)], -2)
+    L_sm = np.concatenate([L_l, L_r], -2)
+    L3st = stereo_point_jacobian(rig, s_star, z_l, z_r)
+    L, W = _law_blocks(law, L_st, L_sm, L3st, p)
+    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p)
+
+
+# -- the recomputation -------------------------------------------------------------------------
+def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -> Recomputed:
+    """Recompute the model over every step of ``run`` (see the module docstring).
+
+    ``rtol``: the relative rank tolerance (default ``vslog.model.RTOL``). ``threads``: worker
+    threads for the chunked SVDs (default: up to 2, the CPU count).
+    """
+    rig = run.nominal_rig
+    law = run.law
+    cfg = run.config
+    interaction = str(cfg.get("interaction", "desired"))
+    depth = str(cfg.get("depth", "estimated"))
+    lam, gamma = run.lam, run.gamma
+    s_star = run.s_star
+    a = run.arrays
+    n = run.n_steps
+    s = np.asarray(a["s"], dtype=float)
+    p_true = np.asarray(a["p_e_true"], dtype=float)[:, :3] if "p_e_true" in a else np.full((n, 3), np.nan)
+    if depth == "true" and "p_e_true" not in a:
+        from vslog.errors import BadInput
+
+        raise BadInput(f"{run.source}: the law used true depth but the log has no p_e_true")
+
+    # Which rows can be analysed: logged valid, finite, a point in front of both cameras.
+    ok = np.asarray(a["valid"], dtype=bool) & np.isfinite(s).all(1)
+    if depth == "true":
+        ok &= np.isfinite(p_true).all(1)
+    if rig.is_parallel():
+        ok &= (s[:, 0] - s[:, 2]) > 0  # eq. 14: positive disparity
+    p_hat = np.full((n, 3), np.nan)
+    if ok.any():
+        p_hat[ok] = triangulate(rig, s[ok])
+    p = p_true if depth == "true" else p_hat
+    z_l, z_r = np.full(n, np.nan), np.full(n, np.nan)
+    if ok.any():
+        z_l[ok], z_r[ok] = rig.depths(p[ok])
+    with np.errstate(invalid="ignore"):
+        ok &= (z_l > 0) & (z_r > 0)
+    s_hat = np.full((n, 4), np.nan)
+    if ok.any():
+        s_hat[ok] = rig.project(p[ok])
+    v_sec = secondary_velocity(run)
+    des = _desired(rig, law, s_star)
+    m = des.W.shape[0]
+
+    nan = np.nan
+    out = {
+        "L_st": np.full((n, 4, 6), nan), "L_sm": np.full((n, 4, 6), nan), "L_3D": np.full((n, 3, 6), nan),
+        "sv_L_st": np.full((n, 4), nan), "sv_L_sm": np.full((n, 4), nan),
+        "rank_L_st": np.full(n, -1, dtype=np.int64), "rank_L_sm": np.full(n, -1, dtype=np.int64),
+        "ker_L_st": np.full((n, 6, KER_DIM_ST), nan), "ker_L_sm": np.full((n, 6, KER_DIM_SM), nan),
+        "angles_st_eq6_rad": np.full((n, 3), nan), "angles_sm_st_rad": np.full((n, 2), nan),
+        "eq8_residual_rel": np.full(n, nan), "e1": np.full((n, m), nan), "v": np.zeros((n, 6)),
+        "v_ker_W": np.full((n, 6), nan), "v_range_W": np.full((n, 6), nan),
+        "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
+        "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan),
+    }
+    if interaction == "desired":
+        # Constant over the run: one pseudo-inverse, broadcast views (no per-step copies).
+        W_pinv = np.linalg.pinv(des.W, rcond=rtol)
+        P = np.eye(6) - W_pinv @ des.W
+        sv_W = np.linalg.svd(des.W, compute_uv=False)
+        out["L_law"] = np.broadcast_to(des.L, (n, 4, 6))
+        out["W"] = np.broadcast_to(des.W, (n, m, 6))
+        out["W_rank"] = np.full(n, int(np.sum(sv_W > rtol * sv_W[0])), dtype=np.int64)
+    else:
+        W_pinv = P = None
+        out["L_law"] = np.full((n, 4, 6), nan)
+        out["W"] = np.full((n, m, 6), nan)
+        out["W_rank"] = np.full(n, -1, dtype=np.int64)
+
+    M_l, M_r = screw_transform(rig.e_T_l), screw_transform(rig.e_T_r)
+    de = s - s_star
+
+    def chunk(rows) -> None:
+        sc, pc, zl, zr = s_hat[rows], p[rows], z_l[rows], z_r[rows]
+
+        def blocks(sx):
+            L_l = point_interaction(sx[:, 0], sx[:, 1], zl, rig.left.fu, rig.left.fv)
+            L_r = point_interaction(sx[:, 2], sx[:, 3], zr, rig.right.fu, rig.right.fv)
+            # eq. 2 (L_i i_M_e stacked) and eq. 5 (L_i stacked)
+            return np.concatenate([L_l @ M_l, L_r @ M_r], 1), np.concatenate([L_l, L_r], 1)
+
+        L_st, L_sm = blocks(sc)
+        L_3D = interaction_3d(pc)  # eq. 7
+        _, sv_st, Vt_st = np.linalg.svd(L_st)  # Vt: (c, 6, 6), rows = right singular vectors
+        _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
+        Vr_st = Vt_st[:, :6 - KER_DIM_ST]  # row space of L_st (3 rows)
+        Vr_sm = Vt_sm[:, :6 - KER_DIM_SM]
+        K_sm = np.swapaxes(Vt_sm[:, 6 - KER_DIM_SM:], 1, 2)
+        # Principal angles: sines are the singular values of (I - P_ker_st) Q = Vr_st^T Vr_st Q,
+        # i.e. of Vr_st Q (the sine form is accurate near 0, where arccos is not).
+        Q6, K6, G_inv = _eq6_frames(pc)
+        A = Vr_st @ Q6  # (c, 3, 3)
+        sin2 = np.linalg.eigvalsh(np.swapaxes(A, 1, 2) @ A)
+        ang_eq6 = np.arcsin(np.sqrt(np.clip(sin2, 0.0, 1.0)))
+        B = Vr_st @ K_sm  # (c, 3, 2)
+        g = np.einsum("nki,nkj->nij", B, B)
+        lo, hi = _sym2_eigvals(g[:, 0, 0], g[:, 0, 1], g[:, 1, 1])
+        ang_sm = np.arcsin(np.sqrt(np.clip(np.stack([lo, hi], 1), 0.0, 1.0)))
+        # Eq. 8: L_st = L_3D^st L_3D.
+        L3st = stereo_point_jacobian(rig, sc, zl, zr)
+        resid = np.abs(L_st - L3st @ L_3D).max(axis=(1, 2)) / np.abs(L_st).max(axis=(1, 2))
+
+        # The law at its evaluation point, then eq. 10-11.
+        if interaction == "desired":
+            Wp, Pc, E = W_pinv, P, des.E
+            e1 = de[rows] @ E.T
+            v_prim = e1 @ Wp.T
+            v_sec_p = v_sec[rows] @ P.T
+        else:
+            # The controller evaluates at the measured s (with the depths of p), not at s_hat.
+            s_raw = s[rows]
+            L3c = stereo_point_jacobian(rig, s_raw, zl, zr)
+            Lc, Wc = _law_blocks(law, *blocks(s_raw), L3c, pc)
+            if interaction == "mean":
+                Lc, Wc, L3c = 0.5 * (Lc + des.L), 0.5 * (Wc + des.W), 0.5 * (L3c + des.L3st)
+            E = _error_map(law, L3c)
+            Wp = np.linalg.pinv(Wc, rcond=rtol)
+            Pc = np.eye(6) - Wp @ Wc
+            e1 = np.einsum("nij,nj->ni", E, de[rows])
+            v_prim = np.einsum("nij,nj->ni", Wp, e1)
+            v_sec_p = np.einsum("nij,nj->ni", Pc, v_sec[rows])
+            svW = np.linalg.svd(Wc, compute_uv=False)
+            out["L_law"][rows], out["W"][rows] = Lc, Wc
+            out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
+        v = -lam * v_prim + gamma * v_sec_p
+        if interaction == "desired":
+            v_ker_W = v @ P.T
+        else:
+            v_ker_W = np.einsum("nij,nj->ni", Pc, v)
+        v_ker_st, v_range_st = _split(Vr_st, v)
+        v_ker_sm, v_range_sm = _split(Vr_sm, v)
+        # coordinates in the (non-orthogonal) eq. 6 basis: least squares (K6^T K6)^-1 K6^T v_ker
+        c6 = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, v_ker_st))
+
+        out["L_st"][rows], out["L_sm"][rows], out["L_3D"][rows] = L_st, L_sm, L_3D
+        out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
+        out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:, :1], axis=1)
+        out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:, :1], axis=1)
+        out["ker_L_st"][rows] = np.swapaxes(Vt_st[:, 6 - KER_DIM_ST:], 1, 2)
+        out["ker_L_sm"][rows] = K_sm
+        out["angles_st_eq6_rad"][rows], out["angles_sm_st_rad"][rows] = ang_eq6, ang_sm
+        out["eq8_residual_rel"][rows] = resid
+        out["e1"][rows], out["v"][rows] = e1, v
+        out["v_ker_W"][rows], out["v_range_W"][rows] = v_ker_W, v - v_ker_W
+        out["v_ker_L_st"][rows], out["v_range_L_st"][rows] = v_ker_st, v_range_st
+        out["v_ker_L_sm"][rows], out["v_range_L_sm"][rows] = v_ker_sm, v_range_sm
+        out["v_eq6"][rows] = c6
+
+    idx = np.flatnonzero(ok)
+    pieces = [idx[i:i + CHUNK] for i in range(0, idx.size, CHUNK)]
+    # contiguous runs of rows as slices: cheaper than fancy indexing on the hot path
+    jobs = [slice(int(r[0]), int(r[-1]) + 1) if r[-1] - r[0] + 1 == r.size else r for r in pieces]
+    workers = threads if threads is not None else min(2, os.cpu_count() or 1)
+    if workers > 1 and len(jobs) > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(chunk, jobs))
+    else:
+        for j in jobs:
+            chunk(j)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_hat = np.where(ok, rig.baseline * rig.fu / (s[:, 0] - s[:, 2]), np.nan)
+    return Recomputed(rtol=float(rtol), law=law, interaction=interaction, depth=depth, analysable=ok,
+                      iteration=np.asarray(a["iteration"]), t=np.asarray(a["sim_time"], dtype=float),
+                      phase=np.asarray(a["phase"]), p_e_hat=p_hat, p_e=np.where(ok[:, None], p, np.nan),
+                      s_hat=s_hat, feature_residual_px=np.linalg.norm(s - s_hat, axis=1),
+                      z_hat=z_hat, v_sec=v_sec, **out)

@@ -1,0 +1,220 @@
+"""The input of the offline analysis: one run's step arrays, metadata, frames and events.
+
+A :class:`RunData` comes either from an MCAP log (:meth:`RunData.from_log`, through
+``vslog.log.read_run``) or from a run still in memory (:meth:`RunData.from_result`, from
+``sim.experiment.RunResult``). Both give the arrays of :func:`vslog.step.steps_to_arrays`.
+
+Everything the analysis needs to *recompute* the model is validated here, once, so that a log
+the analysis cannot interpret fails with one clear :class:`vslog.errors.BadInput` line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vslog.errors import BadInput
+from vslog.model import StereoRig
+
+#: Laws whose ``W`` and ``e1`` the analysis knows how to rebuild (vslog.control.law).
+KNOWN_LAWS = ("real_stereo", "stacked_mono")
+KNOWN_INTERACTION = ("desired", "current", "mean")
+KNOWN_DEPTH = ("estimated", "true")
+
+#: Step arrays without which nothing can be recomputed.
+REQUIRED_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s")
+#: Step arrays the agreement check compares with the recomputation (absent: "not logged").
+LOGGED_MODEL_ARRAYS = ("L", "W", "v_cmd", "e1", "z_hat", "v_ker", "v_range", "W_rank", "v_sec", "s_star")
+
+
+@dataclass
+class RunData:
+    """One run, as the analysis sees it.
+
+    ``arrays``: the names and shapes of :func:`vslog.step.steps_to_arrays` (``s`` (n, 4),
+    ``v_cmd`` (n, 6) in ``F_e``, ``L`` (n, 4, 6), ``W`` (n, m, 6), ...). ``frames``: world poses
+    ``world_T_<name>`` as (n, 4, 4) arrays keyed by frame name ("e", "l", "r", "object", ...).
+    ``events``: ``(sim_time, level, message)``. ``truncated``: the log ends without its summary
+    (a crashed or killed run): the analysis reports what is there and says so.
+    ``q_limits``: (n_joints, 2) lower/upper joint limits in radians, when known.
+    """
+
+    arrays: dict[str, np.ndarray]
+    metadata: dict[str, Any]
+    law: str
+    truncated: bool = False
+    frames: dict[str, np.ndarray] = field(default_factory=dict)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    source: str = "<memory>"
+    q_limits: np.ndarray | None = None
+    stopped_reason: str | None = None
+
+    # -- construction ----------------------------------------------------------------------
+    @classmethod
+    def from_log(cls, path: str | Path) -> "RunData":
+        """Read an MCAP run log with ``vslog.log.read_run``; unreadable input is ``BadInput``."""
+        path = Path(path)
+        if not path.is_file():
+            raise BadInput(f"{path}: no such file")
+        try:
+            from vslog.log import LogError, read_run
+        except ImportError as exc:  # the reader is part of vslog; a broken install is bad input too
+            raise BadInput(f"{path}: cannot import the log reader vslog.log.read_run ({exc})") from None
+        try:
+            log = read_run(path)
+        except (LogError, BadInput) as exc:
+            raise BadInput(f"{path}: {exc}") from None
+        except OSError as exc:
+            raise BadInput(f"{path}: {exc.strerror or exc}") from None
+        meta = dict(getattr(log, "metadata", None) or {})
+        return cls(arrays=dict(log.arrays), metadata=meta, law=str(getattr(log, "law", meta.get("law", ""))),
+                   truncated=bool(getattr(log, "truncated", False)), frames=dict(getattr(log, "frames", {}) or {}),
+                   events=[tuple(e) for e in (getattr(log, "events", None) or [])], source=str(path),
+                   q_limits=_q_limits_from_metadata(meta)).validated()
+
+    @classmethod
+    def from_result(cls, result) -> "RunData":
+        """A run still in memory (``sim.experiment.RunResult``): no log file involved."""
+        from vslog.step import steps_to_arrays
+
+        memory = result.memory
+        if not memory.steps:
+            raise BadInput("the run has no steps")
+        frames: dict[str, np.ndarray] = {}
+        obs = memory.observations
+        if obs:
+            # only frames present at every step can be stacked
+            names = set(obs[0].world_T)
+            for o in obs[1:]:
+                names &= set(o.world_T)
+            frames = {name: np.stack([np.asarray(o.world_T[name], dtype=float) for o in obs]) for name in sorted(names)}
+        q_limits = next((np.asarray(o.q_limits, dtype=float) for o in obs if o.q_limits is not None), None)
+        meta = dict(memory.metadata)
+        return cls(arrays=steps_to_arrays(memory.steps), metadata=meta, law=str(meta.get("law", "")),
+                   truncated=False, frames=frames,
+                   events=[(e.sim_time, e.level, e.message) for e in memory.events],
+                   source="<memory>", q_limits=q_limits if q_limits is not None else _q_limits_from_metadata(meta),
+                   stopped_reason=result.stopped_reason).validated()
+
+    # -- validation --------------------------------------------------------------------------
+    def validated(self) -> "RunData":
+        """Check that the run can be analysed; raise ``BadInput`` (one line) otherwise."""
+        where = self.source
+        missing = [k for k in REQUIRED_ARRAYS if k not in self.arrays]
+        if missing:
+            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} (missing /servo/step topic?)")
+        n = self.n_steps
+        if n == 0:
+            raise BadInput(f"{where}: the log holds no servo steps")
+        for k, a in self.arrays.items():
+            if len(a) != n:
+                raise BadInput(f"{where}: step array {k!r} has {len(a)} rows, expected {n}")
+        s = self.arrays["s"]
+        if s.ndim != 2 or s.shape[1] != 4:
+            raise BadInput(f"{where}: the analysis handles one point (s of 4 features), got s of shape {s.shape[1:]}")
+        if not self.law:
+            self.law = str(self.metadata.get("law", ""))
+        if self.law not in KNOWN_LAWS:
+            raise BadInput(f"{where}: law {self.law!r} is not one the analysis knows ({', '.join(KNOWN_LAWS)})")
+        if not self.metadata:
+            raise BadInput(f"{where}: the log has no run metadata (vslog.run record): calibration unknown")
+        for key in ("nominal_rig", "config"):
+            if not isinstance(self.metadata.get(key), dict):
+                raise BadInput(f"{where}: run metadata has no {key!r}: the analysis needs the nominal calibration")
+        try:
+            self.nominal_rig  # noqa: B018 - parse once to fail early
+        except (KeyError, TypeError, ValueError) as exc:
+            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows ({exc})") from None
+        cfg = self.config
+        for key, known in (("interaction", KNOWN_INTERACTION), ("depth", KNOWN_DEPTH)):
+            value = cfg.get(key, known[0])
+            if value not in known:
+                raise BadInput(f"{where}: config {key}={value!r} is not one the analysis knows ({', '.join(known)})")
+        for key in ("lambda", "gamma", "dt"):
+            try:
+                ok = np.isfinite(float(cfg[key]))
+            except (KeyError, TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise BadInput(f"{where}: run metadata config has no valid {key!r}")
+        star = np.asarray(cfg.get("s_star", ()), dtype=float)
+        if star.shape != (4,):
+            raise BadInput(f"{where}: config s_star must hold 4 features, got {star.tolist()}")
+        return self
+
+    # -- views -------------------------------------------------------------------------------
+    @property
+    def n_steps(self) -> int:
+        return int(len(self.arrays["iteration"]))
+
+    @property
+    def config(self) -> dict:
+        return self.metadata.get("config", {})
+
+    @property
+    def nominal_rig(self) -> StereoRig:
+        """The calibration the controller believed (and the analysis recomputes with)."""
+        return StereoRig.from_dict(self.metadata["nominal_rig"])
+
+    @property
+    def true_rig(self) -> StereoRig | None:
+        d = self.metadata.get("true_rig")
+        return StereoRig.from_dict(d) if isinstance(d, dict) else None
+
+    @property
+    def calibration(self) -> str:
+        """The scenario name ("ideal", "rough", a user file's name)."""
+        sc = self.metadata.get("scenario", {})
+        return str(sc.get("name", "unknown")) if isinstance(sc, dict) else str(sc)
+
+    @property
+    def backend(self) -> str:
+        """The simulator's name ("kinematic", "robosuite", ...)."""
+        b = self.metadata.get("backend")
+        if isinstance(b, dict):
+            return str(b.get("name", b.get("backend", "unknown")))
+        return str(b) if b else "unknown"
+
+    @property
+    def dt(self) -> float:
+        return float(self.config["dt"])
+
+    @property
+    def lam(self) -> float:
+        return float(self.config["lambda"])
+
+    @property
+    def gamma(self) -> float:
+        return float(self.config["gamma"])
+
+    @property
+    def s_star(self) -> np.ndarray:
+        return np.asarray(self.config["s_star"], dtype=float)
+
+    @property
+    def positioning_steps(self) -> int:
+        return int(self.config.get("positioning_steps", int(np.sum(self.arrays["phase"] == 1))))
+
+    @property
+    def label(self) -> str:
+        """A short name for headings: ``<file stem> (<law>)``."""
+        stem = Path(self.source).stem if self.source != "<memory>" else "run"
+        return f"{stem} ({self.law})"
+
+
+def _q_limits_from_metadata(meta: dict) -> np.ndarray | None:
+    """Joint limits (n, 2), radians, when the backend recorded them in the run metadata."""
+    for holder in (meta.get("backend"), meta.get("robot"), meta):
+        if isinstance(holder, dict):
+            for key in ("q_limits", "joint_limits_rad", "joint_limits"):
+                if key in holder:
+                    try:
+                        lim = np.asarray(holder[key], dtype=float)
+                    except (TypeError, ValueError):
+                        continue
+                    if lim.ndim == 2 and lim.shape[1] == 2:
+                        return lim
+    return None

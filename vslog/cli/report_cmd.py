@@ -1,0 +1,65 @@
+"""``vslog report RUN.mcap [RUN2.mcap ...] [--json] [--out DIR] [--force]``: the offline
+null-space report (docs/report.md).
+
+Writes ``report.md`` (figures as ``figures/*.png``), a self-contained ``report.html`` and
+``report.json`` into DIR (default: ``<first run>_report/`` next to the first run). ``--json``
+prints the report JSON to stdout (one run: an object; several: a list in argument order) and,
+unless ``--out`` is given too, writes nothing and draws no figures. Exit 0; 1 when the recomputed
+model disagrees with what the controller logged (the report is still written); 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("runs", nargs="+", metavar="RUN.mcap", help="run log(s) written by vslog run")
+    parser.add_argument("--json", action="store_true",
+                        help="print the report JSON (object for one run, list for several); no files unless --out")
+    parser.add_argument("--out", metavar="DIR", help="output directory (default: <first run>_report/ beside it)")
+    parser.add_argument("--force", action="store_true", help="overwrite the files of an existing report in DIR")
+    parser.add_argument("--no-figures", action="store_true", help="numbers and documents only, no PNG figures")
+
+
+def default_out_dir(first_run: str | Path) -> Path:
+    p = Path(first_run)
+    return p.with_name(p.stem + "_report")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from analysis import analyze
+    from analysis.render import report_files, report_payload, write_report
+    from vslog.errors import BadInput
+
+    analyses = [analyze(path) for path in args.runs]
+    status = 0
+    for a in analyses:
+        if not a.agreement.ok:
+            print(f"vslog report: WARNING: {a.run.label}: {a.agreement.summary_line()}", file=sys.stderr)
+            status = 1
+        if a.run.truncated:
+            print(f"vslog report: note: {a.run.source} is truncated; reporting its {a.run.n_steps} steps",
+                  file=sys.stderr)
+    if args.json:
+        print(json.dumps(report_payload(analyses), indent=2, allow_nan=False))
+        if not args.out:
+            return status
+    out_dir = Path(args.out) if args.out else default_out_dir(args.runs[0])
+    if out_dir.exists() and not out_dir.is_dir():
+        raise BadInput(f"--out {out_dir}: exists and is not a directory")
+    existing = [p for p in report_files(out_dir) if p.exists()] + sorted((out_dir / "figures").glob("*.png"))
+    if existing and not args.force:
+        raise BadInput(f"{out_dir} already holds a report ({existing[0].name}, ...); pass --force to overwrite")
+    try:
+        paths = write_report(analyses, out_dir, command="vslog report " + " ".join(args.runs),
+                             figures=not args.no_figures)
+    except OSError as exc:
+        raise BadInput(f"cannot write the report to {out_dir}: {exc.strerror or exc}") from None
+    if not args.json:
+        print(f"report: {paths['markdown']}  {paths['html']}  {paths['json']}")
+    return status
