@@ -1,0 +1,104 @@
+"""Steps to Rerun in bulk (``send_columns``): one call per entity for a block of steps.
+
+The replay sends a whole run as one block; the live sink sends blocks of a few steps (one
+``log`` per entity and step costs ~0.1 ms with the SDK's threads competing for two cores:
+measured 2-3 ms per iteration, over the 2 ms budget).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from . import layout
+
+#: steps per block of the live stream; the 3D trajectory gets a row every BLOCK_STEPS steps
+BLOCK_STEPS = 10
+
+#: world_T frame name -> entity under /<root>/world ("l"/"r" are the static children of "rig")
+WORLD_FRAMES = (("e", "rig"), ("flange", "flange"), ("base", "base"), ("object", "object"))
+
+
+def time_columns(k: np.ndarray, t: np.ndarray) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn(layout.STEP, sequence=np.asarray(k, dtype=np.int64)),
+            rr.TimeColumn(layout.SIM_TIME, duration=np.asarray(t, dtype=float))]
+
+
+def _points(rec: rr.RecordingStream, path: str, idx, pts: np.ndarray) -> None:
+    """One row per step with 0 (NaN: lost) or 1 point (styles are static, see record.log_static)."""
+    ok = np.isfinite(pts).all(axis=1)
+    cols = rr.Points2D.columns(positions=pts[ok])
+    rec.send_columns(path, indexes=idx, columns=cols.partition(ok.astype(np.int64)))
+
+
+class TrailState:
+    """The pixel centroids of the last TRAIL_STEPS iterations, carried across blocks."""
+
+    def __init__(self) -> None:
+        self.history = {side: np.zeros((0, 2)) for side, _ in layout.CAMERAS}
+
+
+def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, ...], g: layout.Getter,
+               world_T: dict[str, np.ndarray], image_sizes, trail: TrailState) -> None:
+    """A block of ``n`` steps: scalar series, centroids, trails, image-plane points, world frames.
+
+    ``g`` returns arrays over the block's steps (names as in ``steps_to_arrays``); ``world_T``
+    maps frame names to (n, 4, 4) world poses (missing frames are skipped).
+    """
+    k, t = g("iteration"), g("sim_time")
+    idx = time_columns(k, t)
+    for s in series:
+        rec.send_columns(f"/{root}/series/{s.path}", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=np.asarray(s.fn(g), dtype=float)))
+    feats = g("s")
+    for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes):
+        uv = feats[:, 2 * i:2 * i + 2]
+        px = layout.pixel_coords(uv, w, h)
+        _points(rec, f"/{root}/image_plane/{side}", idx, uv)
+        _points(rec, f"/{root}/camera/{side}/centroid", idx, px)
+        hist = np.concatenate([trail.history[side], px])
+        m = len(trail.history[side])
+        strips = []
+        for j in range(len(px)):
+            win = hist[max(0, m + j + 1 - layout.TRAIL_STEPS):m + j + 1]
+            strips.append(win[np.isfinite(win).all(axis=1)])
+        trail.history[side] = hist[-layout.TRAIL_STEPS:]
+        rec.send_columns(f"/{root}/camera/{side}/trail", indexes=idx,
+                         columns=rr.LineStrips2D.columns(strips=strips))
+    for name, entity in WORLD_FRAMES:
+        T = world_T.get(name)
+        if T is not None and len(T):
+            rec.send_columns(f"/{root}/world/{entity}", indexes=idx,
+                             columns=rr.Transform3D.columns(translation=T[:, :3, 3], mat3x3=T[:, :3, :3]))
+
+
+def send_trajectory(rec: rr.RecordingStream, root: str, positions: np.ndarray, k: np.ndarray, t: np.ndarray,
+                    start: int = 0) -> None:
+    """The rig origin's path so far, one row at each step of ``k`` (every BLOCK_STEPS-th and
+    the last): row ``j`` holds ``positions[:start + j_index + 1]``; ``start`` is the global index
+    of ``k[0]`` in ``positions`` (blocks of a live run)."""
+    pts = np.asarray(positions, dtype=float)
+    k, t = np.asarray(k), np.asarray(t)
+    rows = [j for j in range(len(k)) if (k[j] + 1) % BLOCK_STEPS == 0 or j == len(k) - 1]
+    strips = []
+    for j in rows:
+        p = pts[:start + j + 1]
+        strips.append(p[np.isfinite(p).all(axis=1)])
+    rec.send_columns(f"/{root}/world/trajectory", indexes=time_columns(k[rows], t[rows]),
+                     columns=rr.LineStrips3D.columns(strips=strips))
+
+
+def send_events(rec: rr.RecordingStream, root: str, events, step_of) -> None:
+    """``events``: (sim_time, level, message); ``step_of(sim_time) -> step``."""
+    if not events:
+        return
+    t = np.array([float(e[0]) for e in events])
+    k = np.array([int(step_of(x)) for x in t], dtype=np.int64)
+    levels = [_level(e[1]) for e in events]
+    rec.send_columns(f"/{root}/events", indexes=time_columns(k, t),
+                     columns=rr.TextLog.columns(text=[str(e[2]) for e in events], level=levels))
+
+
+def _level(level: str) -> str:
+    return {"info": "INFO", "warning": "WARN", "warn": "WARN", "error": "ERROR", "debug": "DEBUG"}.get(
+        str(level).lower(), str(level).upper())

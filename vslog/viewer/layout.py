@@ -1,0 +1,120 @@
+"""Entity paths and scalar series of a run in Rerun, shared by the live stream and the replay.
+
+Both paths compute every series with the same functions (on a getter that returns stacked
+arrays named as in :func:`vslog.step.steps_to_arrays`), so a live ``.rrd`` and the replay of the
+run's MCAP hold the same values at the same entity paths. No Rerun import here.
+
+One root per run (``/<root>``, normally the law's name)::
+
+    /<root>/camera/{left,right}/image          EncodedImage (JPEG/PNG, as logged)
+    /<root>/camera/{left,right}/centroid       Points2D, pixel coordinates (top-left origin)
+    /<root>/camera/{left,right}/desired        Points2D, static
+    /<root>/camera/{left,right}/trail          LineStrips2D, the last TRAIL_STEPS centroids
+    /<root>/image_plane/{left,right}           Points2D per step, centred pixels (paper fig. 4)
+    /<root>/image_plane/desired                Points2D, static
+    /<root>/world                              ViewCoordinates (z up), static
+    /<root>/world/rig                          Transform3D per step: F_e in the world
+    /<root>/world/rig/{left,right}             Transform3D (true e_T_c) + Pinhole (true intrinsics), static
+    /<root>/world/{flange,base}                Transform3D per step (when the backend has them)
+    /<root>/world/object                       Transform3D per step + Points3D, the object point
+    /<root>/world/trajectory                   LineStrips3D, the rig origin's path
+    /<root>/series/...                         Scalars (see SERIES), one entity per plot group
+    /<root>/events                             TextLog: phase changes, lost features, stop
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import RTOL, singular_values
+
+#: Timelines: the control iteration (sequence) and the simulated time (duration, seconds).
+STEP = "step"
+SIM_TIME = "sim_time"
+
+CAMERAS = (("left", 0), ("right", 1))  # entity name, index into s = (u_l, v_l, u_r, v_r)
+TRAIL_STEPS = 150  # 5 s at 30 Hz: a trail, not the whole trajectory (that is image_plane)
+
+#: The paper's matrix name for each law's interaction matrix L.
+L_NAME = {"real_stereo": "L_st", "stacked_mono": "L_sm"}
+
+Getter = Callable[[str], np.ndarray]  # name -> array with a leading step axis
+
+
+@dataclass(frozen=True)
+class Series:
+    """One plot group: ``/<root>/series/<path>``, one scalar per name, computed by ``fn``."""
+
+    path: str
+    names: tuple[str, ...]
+    fn: Callable[[Getter], np.ndarray]  # -> (n, len(names))
+    widths: tuple[float, ...] | None = None
+
+
+def _sv(g: Getter) -> np.ndarray:
+    return singular_values(g("L"))
+
+
+def _rank(g: Getter) -> np.ndarray:
+    sv = _sv(g)
+    rank_l = np.sum(sv > RTOL * sv[..., :1], axis=-1)
+    return np.stack([rank_l, g("W_rank")], -1).astype(float)
+
+
+def _norms(g: Getter) -> np.ndarray:
+    return np.stack([np.linalg.norm(g("v_ker"), axis=-1), np.linalg.norm(g("v_range"), axis=-1)], -1)
+
+
+_FEATURES = ("u_l", "v_l", "u_r", "v_r")
+_TWIST = ("T_x", "T_y", "T_z", "W_x", "W_y", "W_z")
+
+
+def series_for(law: str, n_features: int = 4) -> tuple[Series, ...]:
+    """The scalar series of a run of ``law`` (first point's features when there are several)."""
+    L = L_NAME.get(law, "L")
+    sv_names = tuple(f"σ{i + 1}({L})" for i in range(min(n_features, 6)))
+    return (
+        Series("features", _FEATURES, lambda g: g("s")[:, :4]),
+        Series("error", tuple(f"{f} - {f}*" for f in _FEATURES), lambda g: (g("s") - g("s_star"))[:, :4]),
+        Series("velocity/translation", _TWIST[:3], lambda g: g("v_cmd")[:, :3]),
+        Series("velocity/rotation", _TWIST[3:5], lambda g: g("v_cmd")[:, 3:5]),
+        # W_z on its own entity: the paper's point (fig. 7/10), drawn thick and compared across laws
+        Series("velocity/W_z", ("W_z",), lambda g: g("v_cmd")[:, 5:6], widths=(3.0,)),
+        Series("depth", ("z_hat", "z_true"), lambda g: np.stack([g("z_hat"), g("z_true")], -1)),
+        Series("singular_values", sv_names, _sv),
+        Series("rank", (f"rank {L}", "rank W"), _rank),
+        Series("kernel/v_ker", _TWIST, lambda g: g("v_ker")),
+        Series("kernel/norm", ("|v_ker|", "|v_range|"), _norms),
+    )
+
+
+def array_getter(arrays: dict[str, np.ndarray]) -> Getter:
+    """A getter over whole-run arrays (replay)."""
+    return lambda name: np.asarray(arrays[name])
+
+
+def step_getter(step) -> Getter:
+    """A getter over one :class:`vslog.step.ServoStep`, with a leading axis of 1 (live)."""
+    return lambda name: np.asarray(getattr(step, name))[None]
+
+
+def root_names(laws: list[str], stems: list[str]) -> list[str]:
+    """Entity roots for runs: the law's name, or ``<law>_<file stem>`` when two runs share a law."""
+    roots = []
+    for law, stem in zip(laws, stems):
+        root = law if laws.count(law) == 1 else f"{law}_{stem}"
+        root = re.sub(r"[^A-Za-z0-9_\-]", "_", root)
+        while root in roots:
+            root += "_"
+        roots.append(root)
+    return roots
+
+
+def pixel_coords(s_uv: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Centred pixels (from the principal point, the model's convention) to image pixels
+    (top-left origin), for drawing on the camera image; the principal point is the centre."""
+    return np.asarray(s_uv, dtype=float) + np.array([width / 2.0, height / 2.0])

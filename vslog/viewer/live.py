@@ -1,0 +1,171 @@
+"""The live Rerun stream of a run: a :class:`vslog.sink.RunSink` that logs every step as it happens.
+
+Steps are buffered and sent in blocks of ``columns.BLOCK_STEPS`` (a third of a second at
+30 Hz) with ``send_columns``. Camera images arrive raw (RGB arrays); they are JPEG-encoded on a worker thread (OpenCV
+releases the GIL) so that the control loop pays only for a copy. The queue is bounded and
+never drops: when the encoder falls behind the loop waits, and the ``.rrd`` is complete.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import uuid
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from ..step import Observation, ServoStep, steps_to_arrays
+from . import columns, layout
+from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from .target import WebServer, note
+
+JPEG_QUALITY = 85
+
+
+class _Session:
+    """Laws streamed to one viewer (spawn/serve) by one process share a recording, so that they
+    appear side by side on one timeline; each new law re-sends the blueprint with all of them."""
+
+    def __init__(self) -> None:
+        self.recording_id = str(uuid.uuid4())
+        self.views: list = []
+        self.server: WebServer | None = None
+
+
+_SESSIONS: dict[str, _Session] = {}
+
+
+class _ImageEncoder:
+    """Encodes and logs camera frames off the loop's thread."""
+
+    def __init__(self, rec: rr.RecordingStream, root: str, quality: int = JPEG_QUALITY) -> None:
+        import cv2
+
+        self._cv2 = cv2
+        self._rec, self._root, self._params = rec, root, [cv2.IMWRITE_JPEG_QUALITY, quality]
+        self._queue: queue.Queue = queue.Queue(maxsize=8)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="vslog-rerun-jpeg", daemon=True)
+        self._thread.start()
+
+    def put(self, k: int, t: float, side: str, rgb: np.ndarray) -> None:
+        if self._error is not None:
+            raise RuntimeError(f"Rerun image encoder failed: {self._error}") from self._error
+        self._queue.put((k, t, side, np.array(rgb, dtype=np.uint8, copy=True)))  # the backend may reuse its buffer
+
+    def _work(self) -> None:
+        cv2 = self._cv2
+        while (item := self._queue.get()) is not None:
+            k, t, side, rgb = item
+            try:
+                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), self._params)
+                if not ok:
+                    raise RuntimeError("cv2.imencode returned False")
+                # time is per thread in the SDK: set it here, for this frame
+                self._rec.set_time(layout.STEP, sequence=k)
+                self._rec.set_time(layout.SIM_TIME, duration=t)
+                self._rec.log(f"/{self._root}/camera/{side}/image",
+                              rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg"))
+            except BaseException as exc:  # reported to the loop's thread at the next put/close
+                self._error = exc
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None:
+            raise RuntimeError(f"Rerun image encoder failed: {self._error}") from self._error
+
+
+class RerunSink:
+    """Streams a run to Rerun as it happens. Make one with :func:`vslog.viewer.live_sink`."""
+
+    def __init__(self, mode: str, law: str, *, path: Path | None = None, web_port: int | None = None,
+                 detach_server: bool = True) -> None:
+        self.law = self.root = law
+        self._mode, self._path, self._web_port, self._detach = mode, path, web_port, detach_server
+        self.opened: Opened | None = None
+        self._series = layout.series_for(law)
+        self._trail = columns.TrailState()
+        self._path_pts: list[np.ndarray] = []
+        self._block: list[ServoStep] = []
+        self._world: list[dict[str, np.ndarray]] = []
+        self._t = 0.0
+        self._encoder: _ImageEncoder | None = None
+        self._n = 0
+        self._sizes = ((640, 480), (640, 480))
+
+    @property
+    def rec(self) -> rr.RecordingStream:
+        assert self.opened is not None, "begin() first"
+        return self.opened.rec
+
+    def begin(self, metadata: dict) -> None:
+        view = run_view(self.root, self.law, metadata)
+        self._sizes = view.image_sizes
+        session = _SESSIONS.setdefault(self._mode, _Session()) if self._mode != "save" else None
+        if session is not None:
+            session.views = [v for v in session.views if v.root != self.root] + [view]
+            views = session.views
+        else:
+            views = [view]
+        self.opened = open_recording(self._mode, path=self._path, blueprint=make_blueprint(views),
+                                     recording_id=session.recording_id if session else None,
+                                     web_port=self._web_port, server=session.server if session else None,
+                                     detach=self._detach)
+        if session is not None and self.opened.mode == "serve" and session.server is None:
+            session.server = self.opened.server
+            note(f"Rerun web viewer (live): {session.server.url}")
+        if session is not None and len(views) > 1:
+            # the viewer already holds the first law's blueprint: make the one with all laws active
+            self.rec.send_blueprint(make_blueprint(views), make_active=True)
+        s_star = np.asarray(metadata.get("config", {}).get("s_star", [np.nan] * 4), dtype=float)
+        log_static(self.rec, self.root, self.law, metadata, s_star, self._series)
+
+    def write_step(self, step: ServoStep, obs: Observation) -> None:
+        # buffered, sent in blocks of BLOCK_STEPS steps (see columns.py for why)
+        self._block.append(step)
+        self._world.append({n: np.array(T, dtype=float) for n, T in obs.world_T.items()})
+        self._n = int(step.iteration) + 1
+        self._t = float(step.sim_time)
+        if obs.images is not None:
+            for side, _ in layout.CAMERAS:
+                if side[0] in obs.images:
+                    if self._encoder is None:
+                        self._encoder = _ImageEncoder(self.rec, self.root)
+                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs.images[side[0]])
+        if len(self._block) >= columns.BLOCK_STEPS:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._block:
+            return
+        arrays = steps_to_arrays(self._block)
+        frames = {name: np.stack([w[name] if name in w else np.full((4, 4), np.nan) for w in self._world])
+                  for name in {n for w in self._world for n in w}}
+        columns.send_steps(self.rec, self.root, self._series, layout.array_getter(arrays), frames, self._sizes,
+                           self._trail)
+        if "e" in frames:
+            start = len(self._path_pts)
+            self._path_pts.extend(frames["e"][:, :3, 3])
+            columns.send_trajectory(self.rec, self.root, np.asarray(self._path_pts), arrays["iteration"],
+                                    arrays["sim_time"], start=start)
+        self._block.clear()
+        self._world.clear()
+
+    def event(self, sim_time: float, level: str, message: str) -> None:
+        # step = number of steps before this time: the step about to be taken (as the replay does)
+        k = self._n - (1 if self._n and self._t >= sim_time else 0)
+        columns.send_events(self.rec, self.root, [(sim_time, level, message)], lambda _t: k)
+
+    def end(self, summary: dict) -> None:
+        try:
+            self._flush()
+            if self._encoder is not None:
+                self._encoder.close()
+            self.rec.flush()
+        finally:
+            self.rec.disconnect()
+        if self.opened.mode == "save":
+            note(f"Rerun recording of {self.law} written to {self.opened.path} (open it with: rerun {self.opened.path})")

@@ -1,0 +1,125 @@
+"""Opening a recording for a target, and what every run logs once (static): camera models,
+the desired point, series styles, run info. Shared by the live sink and the replay."""
+
+from __future__ import annotations
+
+import json
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from ..model import StereoRig
+from . import layout
+from .blueprint import RunView, make_blueprint
+from .target import WebServer, has_display, note, rerun_executable
+
+APPLICATION_ID = "vslog"
+
+CENTROID = (230, 40, 40)
+DESIRED = (40, 200, 60)
+TRAIL = (255, 170, 0)
+SIDE_COLOR = {"left": (60, 120, 255), "right": (255, 120, 40)}
+
+
+@dataclass
+class Opened:
+    """A recording stream connected to its target."""
+
+    rec: rr.RecordingStream
+    mode: str  # what it actually went to: "spawn", "save" (also the spawn fallback) or "serve"
+    path: Path | None = None  # the .rrd written
+    server: WebServer | None = None
+
+
+def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str | None = None,
+                   web_port: int | None = None, server: WebServer | None = None, detach: bool = False,
+                   log_time: bool = True) -> Opened:
+    """A recording stream to ``mode``'s target with ``blueprint`` as its default.
+
+    ``spawn`` without a display falls back to saving ``path`` (and says where); ``serve``
+    starts a web viewer on 127.0.0.1 unless ``server`` (an already running one) is given.
+    ``log_time``: stamp rows with the wall clock (meaningless on replay).
+    """
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
+    rec.set_log_time_enabled(log_time)
+    if mode == "spawn" and not has_display():
+        if path is None:
+            raise ValueError("spawn without a display needs a path to fall back to")
+        note(f"no display (DISPLAY/WAYLAND_DISPLAY unset) for the Rerun viewer: saving to {path} instead "
+             f"(open it later with: rerun {path})")
+        mode = "save"
+    if mode == "save":
+        if path is None:
+            raise ValueError("save needs a path")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rec.save(path, default_blueprint=blueprint)
+        return Opened(rec, "save", path=path)
+    if mode == "spawn":
+        rr.spawn(recording=rec, executable_path=rerun_executable(), default_blueprint=blueprint)
+        return Opened(rec, "spawn")
+    if mode == "serve":
+        server = server or WebServer.start(web_port, detach=detach)
+        rec.connect_grpc(server.grpc_url, default_blueprint=blueprint)
+        return Opened(rec, "serve", server=server)
+    raise ValueError(f"unknown Rerun target {mode!r}")
+
+
+def _transform(T: np.ndarray) -> rr.Transform3D:
+    return rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3])
+
+
+def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_star: np.ndarray,
+               series: tuple[layout.Series, ...]) -> None:
+    """Everything of a run that does not change with time."""
+    rec.log(f"/{root}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(f"/{root}/world/rig", rr.TransformAxes3D(0.08), static=True)
+    true_rig = StereoRig.from_dict(metadata["true_rig"]) if "true_rig" in metadata else None
+    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None)):
+        if cam is not None:
+            # the frustum shows the *true* camera (what the simulator rendered), not the nominal one
+            rec.log(f"/{root}/world/rig/{side}", _transform(cam.e_T_c),
+                    rr.Pinhole(focal_length=[cam.fu, cam.fv], principal_point=[cam.width / 2, cam.height / 2],
+                               width=cam.width, height=cam.height, image_plane_distance=0.08,
+                               color=SIDE_COLOR[side]), static=True)
+            w, h = cam.width, cam.height
+        else:
+            w, h = 640, 480
+        rec.log(f"/{root}/camera/{side}/desired",
+                rr.Points2D([layout.pixel_coords(s_star[2 * i:2 * i + 2], w, h)], radii=5.0, colors=DESIRED,
+                            labels="s*", draw_order=40.0), static=True)
+        # styles once, static: the per-step rows carry positions only
+        rec.log(f"/{root}/image_plane/{side}", rr.Points2D.from_fields(radii=1.5, colors=SIDE_COLOR[side]),
+                static=True)
+        rec.log(f"/{root}/camera/{side}/centroid", rr.Points2D.from_fields(radii=4.0, colors=CENTROID,
+                                                                           draw_order=50.0), static=True)
+        rec.log(f"/{root}/camera/{side}/trail", rr.LineStrips2D.from_fields(radii=1.0, colors=TRAIL,
+                                                                            draw_order=45.0), static=True)
+    rec.log(f"/{root}/image_plane/desired",
+            rr.Points2D([s_star[0:2], s_star[2:4]], radii=5.0, colors=DESIRED, labels=["s*_l", "s*_r"]), static=True)
+    rec.log(f"/{root}/world/trajectory", rr.LineStrips3D.from_fields(radii=0.003, colors=TRAIL), static=True)
+    rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
+                                                 labels="object"), static=True)
+    for s in series:
+        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), widths=list(s.widths) if s.widths
+                                                            else None), static=True)
+    info = {k: metadata.get(k) for k in ("law", "seed", "vslog_version", "backend", "controller")}
+    scen = metadata.get("scenario", {})
+    text = (f"# {root}\n\nlaw **{law}**, scenario **{scen.get('name', '?')}**, seed {metadata.get('seed')}\n\n"
+            f"```json\n{json.dumps(info, indent=1, default=str)}\n```\n")
+    rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> RunView:
+    """The blueprint's view of a run, with the true cameras' image sizes."""
+    sizes = ((640, 480), (640, 480))
+    if "true_rig" in metadata:
+        rig = StereoRig.from_dict(metadata["true_rig"])
+        sizes = tuple((c.width, c.height) for c in rig.cameras)
+    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
+
+
+__all__ = ["Opened", "open_recording", "log_static", "run_view", "make_blueprint"]

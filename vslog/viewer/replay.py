@@ -1,0 +1,159 @@
+"""Replay of logged runs into one Rerun recording (``vslog view``).
+
+Every run goes under its own entity root (the law's name), so that two runs (the two laws)
+share one timeline. Scalars go in bulk (``send_columns``), images pass through as they were
+logged (JPEG/PNG bytes: no decode, no re-encode), and the offline analysis
+(:func:`analysis.recompute`) adds recomputed series under ``/<root>/series/analysis``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from ..errors import BadInput
+from . import columns, layout
+from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from .target import note
+
+IMAGE_BLOCK = 64  # images per send_columns call: bounds the bytes held at once
+_MEDIA = {"jpeg": "image/jpeg", "jpg": "image/jpeg", "png": "image/png"}
+_RAW = {"rgb8": (3, "RGB"), "bgr8": (3, "BGR"), "rgba8": (4, "RGBA"), "bgra8": (4, "BGRA"), "mono8": (1, "L")}
+
+
+@dataclass(frozen=True)
+class AnalysisSeries:
+    """A recomputed series: ``/<root>/series/analysis/<path>`` from a field of ``Recomputed``."""
+
+    path: str
+    names: tuple[str, ...]
+    field: str
+    scale: float = 1.0
+
+
+ANALYSIS_SERIES = (
+    AnalysisSeries("sv_L_st", tuple(f"σ{i}(L_st)" for i in range(1, 5)), "sv_L_st"),
+    AnalysisSeries("sv_L_sm", tuple(f"σ{i}(L_sm)" for i in range(1, 5)), "sv_L_sm"),
+    AnalysisSeries("rank", ("rank L_st", "rank L_sm"), ""),
+    # the twist's component in ker L_st in the eq. 6 basis (v1, v2, v3): rotations about axes through p
+    AnalysisSeries("kernel_eq6", ("v1", "v2", "v3"), "v_eq6"),
+    AnalysisSeries("angle_ker_L_st_eq6_deg", ("θ1", "θ2", "θ3"), "angles_st_eq6_rad", 180.0 / np.pi),
+)
+
+
+def load_run(path: Path):
+    """``read_run`` with its errors as one-line BadInput."""
+    from ..log import LogError, read_run
+
+    if not path.is_file():
+        raise BadInput(f"{path}: no such file")
+    try:
+        run = read_run(path)
+    except LogError as exc:
+        raise BadInput(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
+    except OSError as exc:
+        raise BadInput(f"{path}: {exc.strerror or exc}") from None
+    if run.truncated:
+        note(f"{path} is truncated (a crashed run?): replaying its {run.n_steps} complete steps")
+    return run
+
+
+def recompute_run(run):
+    """``analysis.recompute`` of a RunLog, or None (with a note) when the analysis cannot take it."""
+    try:
+        from analysis import RunData, recompute
+
+        data = RunData(arrays=dict(run.arrays), metadata=dict(run.metadata), law=run.law, truncated=run.truncated,
+                       frames=dict(run.frames), events=list(run.events), source=str(run.path)).validated()
+        return recompute(data)
+    except BadInput as exc:
+        note(f"no recomputed series for {run.path}: {exc}")
+        return None
+
+
+def _analysis_values(rc, spec: AnalysisSeries) -> np.ndarray:
+    if spec.path == "rank":
+        return np.stack([rc.rank_L_st, rc.rank_L_sm], -1).astype(float)
+    return np.asarray(getattr(rc, spec.field), dtype=float) * spec.scale
+
+
+def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.ndarray) -> None:
+    ok = np.asarray(rc.analysable, dtype=bool)
+    idx = columns.time_columns(k[ok], t[ok])
+    for spec in ANALYSIS_SERIES:
+        path = f"/{root}/series/analysis/{spec.path}"
+        rec.log(path, rr.SeriesLines(names=list(spec.names)), static=True)
+        rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=_analysis_values(rc, spec)[ok]))
+
+
+def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray) -> int:
+    """Every logged frame of both cameras, as logged; returns the number of frames sent."""
+    sent = 0
+    for (side, _), cam in zip(layout.CAMERAS, ("l", "r")):
+        steps = run.image_steps(cam)
+        path = f"/{root}/camera/{side}/image"
+        for start in range(0, len(steps), IMAGE_BLOCK):
+            block = [i for i in range(start, min(start + IMAGE_BLOCK, len(steps))) if steps[i] >= 0]
+            encoded = [run.encoded_image(cam, i) for i in block]
+            rows = steps[block]
+            media = [_MEDIA.get(e.format) for e in encoded]
+            if all(media):
+                rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
+                                 columns=rr.EncodedImage.columns(blob=[e.data for e in encoded], media_type=media))
+            else:  # raw pixels (--images raw): no codec involved either
+                for e, row in zip(encoded, rows):
+                    ch, model = _RAW.get(e.format, (None, None))
+                    if ch is None or e.width is None or e.height is None:
+                        raise BadInput(f"{run.path}: camera {cam!r} has images in an unsupported format {e.format!r}")
+                    px = np.frombuffer(e.data, np.uint8)[: e.width * e.height * ch].reshape(e.height, e.width, ch)
+                    rec.set_time(layout.STEP, sequence=int(k[row]))
+                    rec.set_time(layout.SIM_TIME, duration=float(t[row]))
+                    rec.log(path, rr.Image(px, color_model=model))
+            sent += len(block)
+    return sent
+
+
+def replay_run(rec: rr.RecordingStream, root: str, run, rc=None) -> dict:
+    """One run under ``/<root>``; returns counts (steps, images) for the caller's message."""
+    a = run.arrays
+    k, t = np.asarray(a["iteration"], dtype=np.int64), np.asarray(a["sim_time"], dtype=float)
+    series = layout.series_for(run.law, a["s"].shape[1])
+    meta = dict(run.metadata)
+    s_star = np.asarray(a["s_star"][0], dtype=float)
+    log_static(rec, root, run.law, meta, s_star, series)
+    view = run_view(root, run.law, meta)
+    frames = run.frames
+    columns.send_steps(rec, root, series, layout.array_getter(a), frames, view.image_sizes, columns.TrailState())
+    if "e" in frames:
+        columns.send_trajectory(rec, root, frames["e"][:, :3, 3], k, t)
+    columns.send_events(rec, root, run.events, lambda x: int(np.searchsorted(t, x - 1e-9, side="left")))
+    images = send_images(rec, root, run, k, t)
+    if rc is not None:
+        send_analysis(rec, root, rc, k, t)
+    return {"steps": int(len(k)), "images": images}
+
+
+def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, web_port: int | None = None,
+                analysis: bool = True) -> Opened:
+    """Replay runs (one or more MCAP logs) to ``mode`` ("save", "spawn", "serve").
+
+    ``save_path``: the ``.rrd`` for "save" and the fallback of "spawn" without a display.
+    Returns the opened target (flushed and disconnected; a "serve" server still runs)."""
+    paths = [Path(p) for p in paths]
+    runs = [load_run(p) for p in paths]
+    roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
+    recs = [recompute_run(r) if analysis else None for r in runs]
+    views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None)
+             for root, r, rc in zip(roots, runs, recs)]
+    opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), log_time=False)
+    try:
+        opened.rec.send_recording_name(" vs ".join(roots))
+        for root, run, rc in zip(roots, runs, recs):
+            replay_run(opened.rec, root, run, rc)
+        opened.rec.flush()
+    finally:
+        opened.rec.disconnect()
+    return opened
