@@ -10,6 +10,7 @@
   Torque limits (ctrlrange) are our estimates for a PA-10-sized arm (not from a datasheet).
 -->
 <mujoco model="pa10">
+  <compiler angle="radian"/>
   <actuator>
     <motor ctrllimited="true" ctrlrange="-232 232" joint="S1" name="torq_S1"/>
     <motor ctrllimited="true" ctrlrange="-232 232" joint="S2" name="torq_S2"/>

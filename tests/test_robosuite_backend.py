@@ -1,0 +1,196 @@
+"""RobosuiteBackend: camera model, images, vision at start, twist tracking, determinism, closed loop.
+
+One rendering backend for the module (robosuite/MuJoCo: one env and GL context at a time is the
+safe pattern, see PLATFORM-NOTES); the ideal-rig and no-render checks make and close their own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.robosuite
+
+pytest.importorskip("sim.robosuite")  # sets MUJOCO_GL=egl before mujoco is imported
+
+from sim.backend import DT, Backend  # noqa: E402
+from sim.robosuite.backend import RobosuiteBackend  # noqa: E402
+from sim.robosuite.env import RIG_OFFSET  # noqa: E402
+from sim.vision import BlobDetector, HsvRange  # noqa: E402
+from vslog.model import invert, make_transform, so3_exp, transform_points, translation  # noqa: E402
+from vslog.scenario import load_scenario  # noqa: E402
+
+#: the scene's self-lit blue marker (RGB 0, 0.2, 1: hue ~113 in OpenCV units)
+MARKER = BlobDetector(hsv=HsvRange(h_lo=105, h_hi=122, s_lo=150, v_lo=100), min_area=3)
+S_STAR = np.array([40.0, 0.0, -40.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def rough():
+    b = RobosuiteBackend(load_scenario("rough"))
+    yield b
+    b.close()
+
+
+def marker_errors(backend: RobosuiteBackend, points_e: np.ndarray) -> np.ndarray:
+    """Pixel error |measured - PinholeCamera.project| of the marker at each point of F_e, per camera."""
+    backend.reset(0)
+    world_T_e = backend.world_poses()["e"]
+    errs = []
+    try:
+        for p_e in points_e:
+            backend.set_marker(transform_points(world_T_e, p_e))
+            images = backend.render_images()
+            for side, cam in (("l", backend.rig.left), ("r", backend.rig.right)):
+                blob = MARKER(images[side])
+                assert blob.valid, f"marker at {p_e} not found in {side}: {blob.reason}"
+                uv, _ = cam.project(p_e)
+                errs.append(np.hypot(blob.u - uv[0], blob.v - uv[1]))
+    finally:
+        backend.set_marker(None)
+    return np.array(errs)
+
+
+MARKER_POINTS = np.array([[0.0, 0.0, 0.5], [0.12, -0.09, 0.55], [-0.15, 0.10, 0.45], [0.2, 0.15, 0.7],
+                          [-0.25, -0.2, 0.8], [0.02, 0.05, 0.35]])
+
+
+def test_is_a_backend(rough):
+    assert isinstance(rough, Backend)
+    assert rough.name == "robosuite" and rough.dt == DT == 1 / 30
+    d = rough.describe()
+    assert d["substeps"] == 20 and d["timestep_s"] == pytest.approx(1 / 600, abs=1e-15)
+    assert d["robosuite"] == "1.5.2" and d["mujoco"].startswith("3.3")
+    assert np.array(d["joint_limits_rad"]).shape == (7, 2)
+
+
+def test_rendered_marker_lands_where_the_true_rough_cameras_project_it(rough):
+    errs = marker_errors(rough, MARKER_POINTS)
+    assert errs.max() < 1.0, f"marker reprojection errors (px): {np.round(errs, 3)}"
+
+
+def test_rendered_marker_ideal_rig():
+    b = RobosuiteBackend(load_scenario("ideal"))
+    try:
+        errs = marker_errors(b, MARKER_POINTS)
+    finally:
+        b.close()
+    assert errs.max() < 1.0, f"marker reprojection errors (px): {np.round(errs, 3)}"
+
+
+def test_images_are_right_side_up_and_not_mirrored(rough):
+    o = rough.reset(0)
+    assert o.images["l"].shape == (480, 640, 3) and o.images["l"].dtype == np.uint8
+    world_T_e = o.world_T["e"]
+    ahead = world_T_e[:3, 3] + 0.5 * world_T_e[:3, 2]
+    up, world_right = np.array([0.0, 0.0, 0.1]), np.cross(world_T_e[:3, 2], [0.0, 0.0, 1.0]) * 0.1
+    try:
+        rough.set_marker(ahead + up)  # above the optical axes in the world: upper half of the image
+        above = [MARKER(im) for im in rough.render_images().values()]
+        rough.set_marker(ahead + world_right)  # to the right of the rig, seen from behind it
+        right = [MARKER(im) for im in rough.render_images().values()]
+    finally:
+        rough.set_marker(None)
+    assert all(b.valid and b.v < -50 for b in above), above
+    assert all(b.valid and b.u > 10 for b in right), right  # 0.1 m right at 0.5 m: u_l ~ 95, u_r ~ 25
+    assert right[0].u - right[1].u > 50  # positive disparity: "l" is the left camera
+
+
+def test_frames_are_consistent(rough):
+    o = rough.reset(0)
+    T = o.world_T
+    np.testing.assert_allclose(T["l"], T["e"] @ rough.rig.e_T_l, atol=1e-9)
+    np.testing.assert_allclose(T["r"], T["e"] @ rough.rig.e_T_r, atol=1e-9)
+    flange_T_e = translation(0, 0, RIG_OFFSET) @ make_transform(so3_exp(np.array([0, 0, np.pi])))
+    np.testing.assert_allclose(T["e"], T["flange"] @ flange_T_e, atol=1e-9)
+    np.testing.assert_allclose(o.p_e_true, transform_points(invert(T["e"]), T["object"][:3, 3]), atol=1e-12)
+
+
+def test_object_blob_at_start_is_near_the_projection_of_the_true_point(rough):
+    o = rough.reset(0)
+    sc = rough.scenario
+    np.testing.assert_allclose(o.p_e_true, sc.object_in_e, atol=1e-9)
+    assert o.valid, o.blobs
+    err = o.s - sc.true.project(o.p_e_true)
+    assert np.abs(err).max() < 1.5, f"blob centroid - projection of p_e_true (px): {np.round(err, 3)}"
+    for b in o.blobs:
+        assert 500 < b.area < 3000 and 0.4 < b.aspect_ratio <= 1.0
+    assert o.q.shape == (7,) and o.qdot.shape == (7,) and o.q_limits.shape == (7, 2)
+    assert o.sim_time == 0.0 and np.all(o.v_meas == 0)
+
+
+def test_twist_tracking_on_a_sinusoid(rough):
+    rough.reset(0)
+    amp = np.array([0.05, 0.04, 0.05, 0.15, 0.15, 0.2])
+    cmd, meas = [], []
+    for k in range(60):
+        v = amp * np.sin(2 * np.pi * 0.5 * k * DT + np.arange(6))
+        o = rough.step(v)
+        cmd.append(v)
+        meas.append(o.v_meas)
+    cmd, meas = np.array(cmd), np.array(meas)
+    err = meas - cmd
+    lin = np.sqrt(np.mean(np.sum(err[:, :3] ** 2, 1)))
+    ang = np.sqrt(np.mean(np.sum(err[:, 3:] ** 2, 1)))
+    gain = np.sum(meas * cmd, 0) / np.sum(cmd * cmd, 0)
+    assert lin < 0.004 and ang < 0.008, f"RMS twist error: {lin * 1e3:.2f} mm/s, {ang * 1e3:.2f} mrad/s"
+    np.testing.assert_allclose(gain, 1.0, atol=0.05)
+    assert o.sim_time == pytest.approx(60 * DT)
+
+
+def test_runs_repeat_exactly(rough):
+    def run(seed):
+        o = rough.reset(seed)
+        out = [o.s]
+        for k in range(15):
+            o = rough.step(np.array([0.02, -0.01, 0.05, 0.05, -0.03, 0.1]) * np.cos(k / 5))
+            out += [o.s, o.q, o.v_meas]
+        return np.concatenate(out)
+
+    a = run(0)
+    np.testing.assert_array_equal(a, run(0))
+    np.testing.assert_array_equal(a, run(7))  # the seed jitters nothing
+
+
+def test_closed_loop_error_decreases(rough):
+    try:
+        from vslog.control import make_law
+
+        law = make_law("real_stereo", rough.scenario.nominal, S_STAR)
+        command = lambda s: law.command(s).v  # noqa: E731
+    except ImportError:  # the plain proportional law of the brief
+        from vslog.model import pinv, stereo_interaction
+
+        rig = rough.scenario.nominal
+        z = rig.baseline * rig.fu / (S_STAR[0] - S_STAR[2])
+        L_pinv = pinv(stereo_interaction(rig, S_STAR, z, z))
+        command = lambda s: -L_pinv @ (s - S_STAR)  # noqa: E731
+    o = rough.reset(0)
+    errs = [np.linalg.norm(o.s - S_STAR)]
+    for _ in range(60):
+        o = rough.step(command(o.s))
+        assert o.valid, o.blobs
+        errs.append(np.linalg.norm(o.s - S_STAR))
+    errs = np.array(errs)
+    assert errs[-1] < 0.4 * errs[0], f"error norm (px) every 10 steps: {np.round(errs[::10], 2)}"
+    assert np.all(np.diff(errs) < 0.2), "the error must decrease (up to pixel noise)"
+
+
+def test_without_rendering_features_are_projections():
+    sc = load_scenario("rough")
+    b = RobosuiteBackend(sc, render=False)
+    try:
+        o = b.reset(0)
+        assert o.images is None and o.valid
+        np.testing.assert_allclose(o.s, sc.true.project(o.p_e_true), atol=1e-12)
+        o = b.step(np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]))
+        np.testing.assert_allclose(o.s, sc.true.project(o.p_e_true), atol=1e-12)
+        assert o.p_e_true[2] < sc.object_in_e[2]  # moved toward the object
+        assert set(b.stage_ms) >= {"physics", "render", "vision", "control", "total"}
+    finally:
+        b.close()
+
+
+def test_image_size_must_match_the_cameras():
+    with pytest.raises(ValueError, match="image_size"):
+        RobosuiteBackend(load_scenario("rough"), image_size=(320, 240))
