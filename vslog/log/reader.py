@@ -128,7 +128,7 @@ def load_chunk(path: Path, f, ref: _mcapio.ChunkRef) -> bytes:
     except _mcapio.ChunkCRCError:
         raise LogError(f"{path}: CRC error in the chunk at byte {ref.offset}: the file is corrupt") from None
     except (zstandard.ZstdError, _mcapio.TruncatedRecord, ValueError) as exc:
-        raise LogError(f"{path}: cannot decompress the chunk at byte {ref.offset} ({exc})") from None
+        raise LogError(f"{path}: cannot decompress the chunk at byte {ref.offset} ({exc}): the file is corrupt") from None
 
 
 class RunLog:

@@ -1,0 +1,85 @@
+"""``vslog info RUN.mcap [--json]``: topics, schemas, message counts, duration, run metadata and
+integrity (summary, CRCs) of a log; a truncated log (a crashed run) says how many steps it holds."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("runs", nargs="+", metavar="RUN.mcap", help="run log(s) to describe")
+    parser.add_argument("--json", action="store_true", help="print JSON (a list when several runs are given)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from vslog.log import inspect
+
+    infos = [inspect(p) for p in args.runs]
+    if args.json:
+        print(json.dumps(infos[0] if len(infos) == 1 else infos, indent=2, default=str))
+        return 0
+    from rich.console import Console
+
+    console = Console()
+    for info in infos:
+        _print(console, info)
+    return 0
+
+
+def _status(info: dict) -> str:
+    if info["truncated"]:
+        return f"[bold yellow]truncated: {info['steps']} steps readable[/] (no summary: the run did not finish)"
+    return f"[green]complete[/]: {info['steps']} steps"
+
+
+def _print(console, info: dict) -> None:
+    from rich.table import Table
+
+    meta = info["metadata"].get("vslog.run", {})
+    # soft_wrap: scripts grep these lines, keep each on one line whatever the width
+    console.print(f"[bold]{info['path']}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
+    console.print(_status(info), soft_wrap=True)
+    head = Table(show_header=False, box=None, pad_edge=False)
+    head.add_column(style="dim")
+    head.add_column()
+    head.add_row("duration", f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
+    for key in ("law", "seed"):
+        if key in meta:
+            head.add_row(key, str(meta[key]))
+    if isinstance(meta.get("scenario"), dict):
+        head.add_row("scenario", str(meta["scenario"].get("name", meta["scenario"])))
+    if isinstance(meta.get("backend"), dict):
+        head.add_row("backend", str(meta["backend"].get("name", meta["backend"])))
+    cfg = meta.get("config")
+    if isinstance(cfg, dict):
+        head.add_row("config", ", ".join(f"{k}={_short(v)}" for k, v in cfg.items()))
+    if "command_line" in meta:
+        head.add_row("command", " ".join(map(str, meta["command_line"])))
+    versions = meta.get("versions")
+    if isinstance(versions, dict):
+        head.add_row("versions", ", ".join(f"{k} {v}" for k, v in versions.items() if k != "platform"))
+    integ = info["integrity"]
+    head.add_row("integrity", f"summary {'present' if integ['summary'] else 'absent'}, "
+                 f"{integ['chunks']} chunks {_codecs(integ['chunk_compression'])}, chunk CRCs {integ['chunk_crcs']}, "
+                 f"data CRC {integ['data_crc']}, summary CRC {integ['summary_crc']}")
+    others = [name for name in info["metadata"] if name != "vslog.run"]
+    if others:
+        head.add_row("metadata", ", ".join(others))
+    console.print(head)
+    table = Table(title=None, show_lines=False)
+    table.add_column("topic")
+    table.add_column("schema")
+    table.add_column("messages", justify="right")
+    for t in info["topics"]:
+        table.add_row(t["topic"], t["schema"], str(t["messages"]))
+    console.print(table)
+
+
+def _codecs(d: dict) -> str:
+    return "(" + ", ".join(f"{k}" for k in d) + ")" if d else ""
+
+
+def _short(v) -> str:
+    s = json.dumps(v) if not isinstance(v, str) else v
+    return s if len(s) <= 40 else s[:37] + "..."
