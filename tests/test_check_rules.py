@@ -17,12 +17,15 @@ from vslog.errors import BadInput
 #: A report shaped like SPEC section 4, with the kinematic backend's numbers on `rough`.
 REPORT = {
     "law": "stacked_mono", "steps": 900, "calibration": "rough",
-    "rank": {"L_st": {"min": 3, "max": 3}, "L_sm": {"min": 4, "max": 4}},
+    "rank": {"L_st": {"min": 3, "max": 3}, "L_sm": {"min": 4, "max": 4}, "W": {"min": 4, "max": 4}},
     "kernel_vs_eq6_max_angle_deg": 1e-7,
     "phases": {"positioning": {"final_error_px": [0.18, 4.01, 0.18, -3.93], "roll_rate_rad_s_last_100": 0.066,
-                               "time_constant_s": 0.88},
-               "secondary": {"roll_rate_rad_s_rms": 0.066, "error_px_rms": 2.81}},
+                               "time_constant_s": 1.33, "time_constant_ratio": 1.33, "error_fit_r2": 0.997,
+                               "velocity_fit_r2": 0.997},
+               "secondary": {"roll_rate_rad_s_rms": 0.066, "error_px_rms": 2.81, "twist_kernel_fraction_L_st": 0.99999,
+                             "object_distance_m": {"min": 0.4446, "max": 0.4448, "mean": 0.4447}}},
     "depth": {"rmse_m": 0.0027},
+    "agreement": {"ok": True},
     "agrees_with_controller": True,
 }
 
@@ -119,6 +122,14 @@ def test_unknown_keys_name_the_rule_and_where_the_path_stops():
     assert lookup(REPORT, "phases.positioning.final_error_px[1]") == 4.01
 
 
+def test_rules_on_a_phase_the_run_did_not_have_are_skipped():
+    report = {"law": "real_stereo", "phases": {"positioning": {"steps": 20, "x": 1.0}, "secondary": {"steps": 0}}}
+    res = one(rule_toml("phases.secondary.roll_rate_rad_s_rms", "<", "0.005"), report)
+    assert res.status == "skip" and res.message == "the run has no steps in phases.secondary"
+    with pytest.raises(RuleError, match="unknown key: no 'y' in phases.positioning"):
+        one(rule_toml("phases.positioning.y", "<", "1"), report)
+
+
 def test_null_or_nan_values_fail_with_a_reason():
     for v in (None, math.nan):
         res = one(rule_toml("a", "<", "1"), {"law": "real_stereo", "a": v})
@@ -135,6 +146,12 @@ def test_law_and_calibration_filters_skip_other_runs():
     # the law argument wins over the report's own (a caller who knows better)
     rs = evaluate(parse_rules(text), REPORT, law="real_stereo")
     assert [r.status for r in rs] == ["skip", "fail", "skip"]
+    # a list of calibrations: any of them
+    both = one(rule_toml("depth.rmse_m", "<", "1", calibration='["ideal", "rough"]'))
+    assert both.status == "pass" and both.rule.scope == "ideal|rough"
+    assert one(rule_toml("depth.rmse_m", "<", "1", calibration='["ideal", "lab"]')).message == \
+        "only for calibration ideal or lab"
+    assert sm[0].rule.scope == "stacked_mono" and sm[2].rule.scope == "ideal"
     # a skipped rule never looks its key up: a key a run cannot have is fine for other laws
     assert one(rule_toml("no.such.key", "<", "1", law='"real_stereo"')).status == "skip"
 
@@ -153,6 +170,8 @@ def test_law_and_calibration_filters_skip_other_runs():
     (rule_toml(key="a[x]"), "rule 1 (a[x]): malformed key segment 'a[x]'"),
     (rule_toml(vlaue="3"), "rule 1 (rank.L_st.max): unknown field(s) ['vlaue']"),
     (rule_toml(law='"stereo"'), "rule 1 (rank.L_st.max): 'law' must be one of real_stereo, stacked_mono, got 'stereo'"),
+    (rule_toml(calibration="3"), "'calibration' must be a scenario name or a list of names, got 3"),
+    (rule_toml(calibration="[]"), "'calibration' must be a scenario name or a list of names, got []"),
     (rule_toml(why="3"), "rule 1 (rank.L_st.max): 'why' must be a string, got int 3"),
     (rule_toml(reduce='"sum"'), "'reduce' must be one of abs, max_abs, max, min, norm, got 'sum'"),
     (rule_toml(op="<", tol="0.1"), "'tol' only goes with op \"==\""),
@@ -200,18 +219,26 @@ def test_the_paper_rules_ship_as_package_data_and_each_quotes_a_claim():
 def test_the_paper_rules_pass_the_paper_result_and_catch_the_roll_coming_back():
     rules = load_rules()
     assert all(r.passed for r in evaluate(rules, REPORT))
-    stereo = {**REPORT, "law": "real_stereo",
-              "phases": {**REPORT["phases"], "positioning": {**REPORT["phases"]["positioning"],
-                                                             "roll_rate_rad_s_last_100": 0.0},
-                         "secondary": {"roll_rate_rad_s_rms": 0.0, "error_px_rms": 2.81}}}
+    stereo = {**REPORT, "law": "real_stereo", "rank": {**REPORT["rank"], "W": {"min": 3, "max": 3}},
+              "phases": {"positioning": {**REPORT["phases"]["positioning"], "roll_rate_rad_s_last_100": 0.0},
+                         "secondary": {**REPORT["phases"]["secondary"], "roll_rate_rad_s_rms": 0.0}}}
     assert all(r.passed for r in evaluate(rules, stereo))
     # a real-stereo change that brings the roll back fails both roll rules
     regressed = {**stereo, "phases": REPORT["phases"]}
     failed = [r.rule.name for r in evaluate(rules, regressed) if not r.passed]
     assert failed == ["real stereo drives the roll rate to zero", "real stereo: no roll while turning around the object"]
     # a stacked-mono run without the roll (e.g. a law that stacks properly by mistake) fails too
-    failed = [r.rule.name for r in evaluate(rules, {**stereo, "law": "stacked_mono"}) if not r.passed]
+    failed = [r.rule.name for r in evaluate(rules, {**stereo, "law": "stacked_mono", "rank": REPORT["rank"]})
+              if not r.passed]
     assert failed == ["stacked mono keeps a persistent roll rate", "stacked mono: roll while turning around the object"]
+    # ... but only on the rough rig: with an ideal one s* is reached and the roll dies out
+    ideal = {**stereo, "law": "stacked_mono", "rank": REPORT["rank"], "calibration": "ideal",
+             "phases": {**stereo["phases"], "positioning": {**stereo["phases"]["positioning"],
+                                                            "final_error_px": [0.001, -0.002, 0.003, -0.002]}}}
+    assert [r.rule.name for r in evaluate(rules, ideal) if not r.passed] == []
+    # a real-stereo run with the stacked W (rank 4) is caught by the rank rules
+    failed = [r.rule.name for r in evaluate(rules, {**stereo, "rank": REPORT["rank"]}) if not r.passed]
+    assert failed == ["real stereo: W = L_3D(p*) has rank 3", "real stereo: W = L_3D(p*) has rank 3 (max)"]
 
 
 def test_junit_xml_parses_with_one_suite_per_run_and_one_case_per_rule():

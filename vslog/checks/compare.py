@@ -7,7 +7,8 @@ holds), so it runs on logs and on in-memory runs alike.
 A value ``c`` of the candidate is within tolerance of the baseline's ``b`` when
 ``|c - b| <= abs + rel * |b|`` (numpy's ``isclose`` rule); NaN matches NaN at the same place
 (a lost feature in both runs), and nothing else. Integer and boolean fields (``iteration``,
-``phase``, ``valid``, ``W_rank``, ``blob_valid``) are compared exactly.
+``phase``, ``valid``, ``W_rank``, ``blob_valid``) are compared exactly by default, and text
+fields (``blob_reason``) always.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ DEFAULT_TOLERANCES: dict[str, Tolerance] = {
     "q": Tolerance(1e-9, 1e-9), "qdot": Tolerance(1e-9, 1e-9),
     "blob_u": Tolerance(1e-6, 1e-9), "blob_v": Tolerance(1e-6, 1e-9), "blob_area": Tolerance(1e-6, 1e-9),
     "blob_aspect_ratio": Tolerance(1e-9, 1e-9), "blob_orientation": Tolerance(1e-9, 1e-9),
+    "blob_reason": Tolerance(),
 }
 #: A field not in the table above (e.g. one a newer log format adds).
 FALLBACK_TOLERANCE = Tolerance(1e-9, 1e-9)
@@ -174,6 +176,8 @@ def diff_field(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> Field
     b = np.asarray(b)
     c = np.asarray(c)
     n = b.shape[0]
+    if b.dtype.kind not in "biuf" or c.dtype.kind not in "biuf":
+        return _diff_labels(name, b, c, tol)
     bf, cf = b.astype(float).reshape(n, -1), c.astype(float).reshape(n, -1)
     nan_b, nan_c = np.isnan(bf), np.isnan(cf)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -192,6 +196,18 @@ def diff_field(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> Field
     return FieldDiff(field=name, shape=tuple(b.shape), tolerance=tol,
                      max_abs=float(diff.max()) if diff.size else 0.0, max_rel=float(rel.max()) if rel.size else 0.0,
                      first_diff_step=first, first_violation_step=first_bad, n_violations=int(bad_step.sum()))
+
+
+def _diff_labels(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> FieldDiff:
+    """A field of strings (e.g. ``blob_reason``): equal or not, whatever the tolerance;
+    a differing element counts as a difference of 1."""
+    n = b.shape[0]
+    differ = (b.astype(str) != c.astype(str)).reshape(n, -1)
+    step = differ.any(axis=1) if differ.size else np.zeros(n, dtype=bool)
+    first = int(np.argmax(step)) if step.any() else None
+    return FieldDiff(field=name, shape=tuple(b.shape), tolerance=Tolerance(), max_abs=float(differ.any()),
+                     max_rel=float(differ.any()), first_diff_step=first, first_violation_step=first,
+                     n_violations=int(step.sum()))
 
 
 def compare_arrays(baseline: dict[str, np.ndarray], candidate: dict[str, np.ndarray],

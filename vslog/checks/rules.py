@@ -7,7 +7,7 @@ A rules file is a list of ``[[rule]]`` tables::
     op = "<"                                              # <  <=  ==  >=  >
     value = 0.005                                         # number, or a boolean (op "==" only)
     law = "real_stereo"                                   # optional: only runs of this law
-    calibration = "rough"                                 # optional: only runs of this calibration
+    calibration = "rough"                                 # optional: only runs of this calibration (or a list)
     reduce = "max_abs"                                    # optional, for list values: abs max_abs max min norm
     tol = 1e-9                                            # optional, "==" only: |x - value| <= tol
     name = "real stereo cancels the roll"                 # optional: the test-case name
@@ -69,7 +69,7 @@ class Rule:
     op: str
     value: float | bool
     law: str | None = None
-    calibration: str | None = None
+    calibration: tuple[str, ...] | None = None
     reduce: str | None = None
     tol: float | None = None
     name: str | None = None
@@ -93,7 +93,12 @@ class Rule:
         return self.name or f"{self.key} {self.bound}"
 
     def applies_to(self, law: str | None, calibration: str | None) -> bool:
-        return (self.law is None or self.law == law) and (self.calibration is None or self.calibration == calibration)
+        return (self.law is None or self.law == law) and (self.calibration is None or calibration in self.calibration)
+
+    @property
+    def scope(self) -> str:
+        """Which runs the rule is for: ``all``, ``real_stereo``, ``stacked_mono, rough``, ``rough|mine``."""
+        return ", ".join(x for x in (self.law, "|".join(self.calibration or ())) if x) or "all"
 
 
 @dataclass(frozen=True)
@@ -114,7 +119,7 @@ class RuleResult:
     def to_dict(self) -> dict:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
-                "tol": r.tol, "law": r.law, "calibration": r.calibration, "why": r.why, "status": self.status,
+                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
                 "actual": _json_number(self.value), "message": self.message}
 
 
@@ -171,7 +176,14 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
     else:
         raise RuleError(f"{where}: 'value' must be a number or a boolean, got {type(value).__name__} {value!r}")
     strings = {}
-    for field in ("law", "calibration", "reduce", "name", "why"):
+    calibration = t.get("calibration")
+    if isinstance(calibration, str):
+        calibration = (calibration,)
+    elif calibration is not None:
+        if not isinstance(calibration, list) or not calibration or not all(isinstance(c, str) for c in calibration):
+            raise RuleError(f"{where}: 'calibration' must be a scenario name or a list of names, got {calibration!r}")
+        calibration = tuple(calibration)
+    for field in ("law", "reduce", "name", "why"):
         v = t.get(field)
         if v is not None and not isinstance(v, str):
             raise RuleError(f"{where}: {field!r} must be a string, got {type(v).__name__} {v!r}")
@@ -190,7 +202,7 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
         if not _is_number(tol) or not tol >= 0 or isinstance(value, bool):
             raise RuleError(f"{where}: 'tol' must be a number >= 0 with a numeric value, got {tol!r}")
         tol = float(tol)
-    return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=strings["calibration"],
+    return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=calibration,
                 reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "")
 
 
@@ -244,6 +256,21 @@ def lookup(report: dict, key: str) -> Any:
     return node
 
 
+def _empty_table(report: dict, key: str) -> str | None:
+    """The first table on the key's path that says ``steps = 0`` (a phase the run did not
+    have, e.g. no secondary task): its numbers are absent, not misspelt."""
+    node: Any = report
+    done: list[str] = []
+    for part in split_key(key):
+        if not isinstance(part, str) or not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+        done.append(part)
+        if isinstance(node, dict) and node.get("steps") == 0:
+            return ".".join(done)
+    return None
+
+
 def _compared_value(rule: Rule, raw: Any) -> float | bool:
     """The value the rule compares: the raw one, or its reduction. BadInput on a type clash."""
     if rule.reduce is not None:
@@ -274,11 +301,15 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
     law = law if law is not None else report.get("law")
     calibration = report.get("calibration")
     if not rule.applies_to(law, calibration):
-        what = f"law {rule.law}" if rule.law is not None and rule.law != law else f"calibration {rule.calibration}"
+        what = (f"law {rule.law}" if rule.law is not None and rule.law != law
+                else f"calibration {' or '.join(rule.calibration or ())}")
         return RuleResult(rule, "skip", message=f"only for {what}")
     try:
         raw = lookup(report, rule.key)
     except KeyError as exc:
+        empty = _empty_table(report, rule.key)
+        if empty is not None:
+            return RuleResult(rule, "skip", message=f"the run has no steps in {empty}")
         raise RuleError(f"{rule.label}: unknown key: {exc.args[0]}") from None
     x = _compared_value(rule, raw)
     if isinstance(x, float) and math.isnan(x):
@@ -296,7 +327,8 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
 
 def evaluate(rules: list[Rule], report: dict, law: str | None = None) -> list[RuleResult]:
     """Every rule on one report, in order. ``law`` defaults to ``report["law"]``; rules for
-    another law or calibration come back as "skip". An unknown key or a value of the wrong
+    another law or calibration come back as "skip", and so do rules on a table that says
+    ``steps = 0`` (a phase the run did not have) and lacks the key. An unknown key or a value of the wrong
     type is a :class:`RuleError` (bad input, exit 2), not a failure: the rule cannot be judged.
     """
     return [evaluate_rule(r, report, law) for r in rules]

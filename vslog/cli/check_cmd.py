@@ -116,9 +116,8 @@ def print_tables(verdicts) -> None:
         t.add_column("verdict")
         for r in v.results:
             s = style[r.status]
-            scope = ", ".join(x for x in (r.rule.law, r.rule.calibration) if x) or "all"
             name = f"\n[dim]{escape(r.rule.name)}[/]" if r.rule.name else ""
-            t.add_row(str(r.rule.index), escape(r.rule.key) + name, scope, _fmt(r.value), escape(r.rule.bound),
+            t.add_row(str(r.rule.index), escape(r.rule.key) + name, r.rule.scope, _fmt(r.value), escape(r.rule.bound),
                       f"[{s}]{r.status}[/]", style="dim" if r.status == "skip" else None)
         out.print(t)
         for r in v.results:

@@ -68,10 +68,13 @@ def _short(x, width: int = 60) -> str:
 
 
 def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -> None:
-    from rich.console import Console
+    """A table of the fields that differ (identical ones on one line), the metadata changes, the verdict."""
+    from rich.markup import escape
     from rich.table import Table
 
-    console = Console(highlight=False)
+    from vslog.cli.check_cmd import console as make_console
+
+    console = make_console()
 
     def step(k):  # the row, and its iteration number when it differs (a run with lost steps)
         if k is None:
@@ -80,17 +83,24 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
             return f"{k} (iteration {int(iterations[k])})"
         return str(k)
 
-    t = Table(title=f"{baseline} -> {candidate}: {result.law}, {result.n_steps} steps", title_justify="left")
-    for col, just in (("field", "left"), ("shape", "left"), ("max |diff|", "right"), ("max rel", "right"),
-                      ("tolerance", "left"), ("first diff", "right"), ("first beyond tol", "right"),
-                      ("steps beyond", "right"), ("verdict", "left")):
-        t.add_column(col, justify=just)
-    for f in result.fields:
-        verdict = "[green]identical[/]" if f.identical else "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
-        t.add_row(f.field, "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",
-                  str(f.tolerance), step(f.first_diff_step), step(f.first_violation_step), str(f.n_violations),
-                  verdict, style="dim" if f.identical else None)
-    console.print(t)
+    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {result.law}, "
+                  f"{result.n_steps} steps")
+    differing = [f for f in result.fields if not f.identical]
+    same = [f.field for f in result.fields if f.identical]
+    if differing:
+        t = Table(title="fields that differ (tolerance: |c - b| <= abs + rel |b|)", title_justify="left")
+        for col, just in (("field", "left"), ("shape", "left"), ("max |diff|", "right"), ("max rel", "right"),
+                          ("abs tol", "right"), ("rel tol", "right"), ("first diff", "right"),
+                          ("first beyond tol", "right"), ("steps beyond", "right"), ("verdict", "left")):
+            t.add_column(col, justify=just)
+        for f in differing:
+            verdict = "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
+            t.add_row(f.field, "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",
+                      f"{f.tolerance.abs:g}", f"{f.tolerance.rel:g}", step(f.first_diff_step),
+                      step(f.first_violation_step), str(f.n_violations), verdict)
+        console.print(t)
+    if same:
+        console.print(f"[green]identical[/] ({len(same)} fields): {', '.join(same)}")
     if result.only_in_baseline or result.only_in_candidate:
         console.print(f"[yellow]fields not compared[/]: only in the baseline {result.only_in_baseline or '-'}, "
                       f"only in the candidate {result.only_in_candidate or '-'}")
