@@ -228,3 +228,28 @@ def test_foxglove_messages(jpeg_run) -> None:
 def test_image_content_helper() -> None:
     a = synthetic_image(0.0, 32, 24)
     assert a.shape == (24, 32, 3) and a.dtype == np.uint8
+
+
+def test_reads_files_of_other_writers(tmp_path: Path) -> None:
+    """A plain mcap_protobuf writer (schemas and channels inside chunks), complete and cut."""
+    from mcap_protobuf.writer import Writer
+
+    from vslog.log.writer import step_message
+
+    rng = np.random.default_rng(3)
+    steps = [synthetic_step(i, rng=rng)[0] for i in range(40)]
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096)
+        for s in steps:
+            t = round(s.sim_time * 1e9)
+            w.write_message("/servo/step", step_message(s), log_time=t, publish_time=t)
+        w.finish()
+    run = read_run(path)
+    assert not run.truncated and run.metadata == {}
+    np.testing.assert_array_equal(run.arrays["v_cmd"], steps_to_arrays(steps)["v_cmd"])
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    part = read_run(cut)
+    assert part.truncated and 0 < part.n_steps < 40
+    np.testing.assert_array_equal(part.arrays["L"], steps_to_arrays(steps[: part.n_steps])["L"])

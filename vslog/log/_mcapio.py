@@ -448,19 +448,21 @@ class ChunkCRCError(Exception):
 
 def load_chunk(f: BinaryIO, ref: ChunkRef, *, validate_crc: bool = True) -> bytes:
     """The chunk's uncompressed records (CRC-checked when the chunk has one)."""
-    if ref.uncompressed_crc < 0:  # from a chunk index, which does not carry the CRC
-        f.seek(ref.offset + 9 + 24)
-        ref.uncompressed_crc = struct.unpack("<I", _read_exact(f, 4))[0]
-    f.seek(ref.data_offset)
-    data = _read_exact(f, ref.data_length)
+    # one read from the CRC field to the end of the payload (the chunk index lacks the CRC)
+    crc_at = ref.offset + 9 + 24
+    f.seek(crc_at)
+    block = _read_exact(f, ref.data_offset + ref.data_length - crc_at)
+    if ref.uncompressed_crc < 0:
+        ref.uncompressed_crc = struct.unpack_from("<I", block)[0]
+    data = memoryview(block)[ref.data_offset - crc_at:]
     if ref.compression == "zstd":
         raw = _dctx.decompress(data, max_output_size=ref.uncompressed_size)
     elif ref.compression == "":
-        raw = data
+        raw = bytes(data)
     elif ref.compression == "lz4":
         import lz4.frame  # only for files written by other tools
 
-        raw = lz4.frame.decompress(data)
+        raw = lz4.frame.decompress(bytes(data))
     else:
         raise ValueError(f"unsupported chunk compression {ref.compression!r}")
     if len(raw) != ref.uncompressed_size:
@@ -470,6 +472,40 @@ def load_chunk(f: BinaryIO, ref: ChunkRef, *, validate_crc: bool = True) -> byte
         if actual != ref.uncompressed_crc:
             raise ChunkCRCError(ref, actual)
     return raw
+
+
+def collect_messages(raw: bytes, scan: Scan, wanted: dict[int, tuple[list, list]]) -> None:
+    """Append (log_time, payload) of the messages of the ``wanted`` channels in an uncompressed
+    chunk to their lists (the hot loop of loading a run: kept flat on purpose)."""
+    pos = 0
+    n = len(raw)
+    unpack_head = _REC_HEAD.unpack_from
+    unpack_msg = _MSG_ID_TIME.unpack_from
+    message, schema, channel = Opcode.MESSAGE, Opcode.SCHEMA, Opcode.CHANNEL
+    while pos + 9 <= n:
+        opcode, length = unpack_head(raw, pos)
+        if opcode == message:
+            channel_id, log_time = unpack_msg(raw, pos + 9)
+            lists = wanted.get(channel_id)
+            if lists is not None:
+                lists[0].append(log_time)
+                lists[1].append(raw[pos + 31: pos + 9 + length])
+        elif opcode == schema or opcode == channel:
+            _add_definition(raw, pos, length, opcode, scan)
+        pos += 9 + length
+
+
+_MSG_ID_TIME = struct.Struct("<H4xQ")
+
+
+def _add_definition(raw: bytes, pos: int, length: int, opcode: int, scan: Scan) -> None:
+    s = ReadDataStream(io.BytesIO(raw[pos + 9: pos + 9 + length]))
+    if opcode == Opcode.SCHEMA:
+        r = Schema.read(s)
+        scan.schemas.setdefault(r.id, r)
+    else:
+        r = Channel.read(s)
+        scan.channels.setdefault(r.id, r)
 
 
 def iter_chunk_messages(raw: bytes, scan: Scan):
@@ -486,13 +522,7 @@ def iter_chunk_messages(raw: bytes, scan: Scan):
             channel_id, _seq, log_time, _pub = unpack_msg(raw, pos + 9)
             yield channel_id, log_time, pos, raw[pos + 31: body_end]
         elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-            s = ReadDataStream(io.BytesIO(raw[pos + 9: body_end]))
-            if opcode == Opcode.SCHEMA:
-                r = Schema.read(s)
-                scan.schemas.setdefault(r.id, r)
-            else:
-                r = Channel.read(s)
-                scan.channels.setdefault(r.id, r)
+            _add_definition(raw, pos, length, opcode, scan)
         pos = body_end
 
 

@@ -135,22 +135,26 @@ class RunLog:
     """One logged run. ``arrays`` holds every ServoStep field stacked over steps; ``frames``
     the world poses from ``/tf``; images are read on demand (``image``, ``encoded_image``)."""
 
-    def __init__(self, path: Path, sc: _mcapio.Scan, steps: list[tuple[int, bytes]],
-                 tf: list[tuple[int, bytes]], events: list[tuple[int, bytes]],
+    def __init__(self, path: Path, sc: _mcapio.Scan, steps: tuple[list[int], list[bytes]],
+                 tf: tuple[list[int], list[bytes]], events: tuple[list[int], list[bytes]],
                  images: dict[str, list[_ImageRef]] | None, metadata: dict, summary: dict) -> None:
         self.path = path
         self.truncated = sc.truncated
         self.metadata = metadata
         self.summary = summary
         self._scan = sc
-        self._tf = tf
+        self._tf = list(zip(*tf))
         self._images = images
         self._chunk_cache: OrderedDict[int, bytes] = OrderedDict()
-        steps.sort(key=lambda s: s[0])  # stable: file order within one time stamp
-        self._log_times = np.array([t for t, _ in steps], dtype=np.int64)
-        self.arrays, self.law = decode_steps([d for _, d in steps])
-        self.n_steps = len(steps)
-        self.events = [self._event(t, d) for t, d in sorted(events, key=lambda e: e[0])]
+        times, datas = steps
+        self._log_times = np.array(times, dtype=np.int64)
+        if np.any(np.diff(self._log_times) < 0):  # other writers may interleave; ours never do
+            order = np.argsort(self._log_times, kind="stable")
+            self._log_times = self._log_times[order]
+            datas = [datas[i] for i in order]
+        self.arrays, self.law = decode_steps(list(datas))
+        self.n_steps = len(datas)
+        self.events = [self._event(t, d) for t, d in sorted(zip(*events), key=lambda e: e[0])]
 
     # -- steps ----------------------------------------------------------------------------
     def iter_steps(self) -> Iterator[ServoStep]:
@@ -371,22 +375,32 @@ def read_run(path: str | os.PathLike) -> RunLog:
         sc = scan(path, f, size)
         topic_of = {ch.id: ch.topic for ch in sc.channels.values()}
         wanted = {cid for cid, t in topic_of.items() if t in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
-        if not any(t == STEP_TOPIC for t in topic_of.values()) and not any(r.channels is None for r in sc.chunks):
+
+        def must_read(ref: _mcapio.ChunkRef) -> bool:
+            # unknown contents, a wanted channel, or channels defined inside chunks (other writers)
+            return ref.channels is None or bool(ref.channels & wanted) or not ref.channels <= sc.channels.keys()
+
+        if STEP_TOPIC not in topic_of.values() and not any(must_read(r) for r in sc.chunks):
             raise LogError(f"{path}: no {STEP_TOPIC} messages: not a vslog run log")
-        out: dict[str, list[tuple[int, bytes]]] = {STEP_TOPIC: [], TF_TOPIC: [], EVENTS_TOPIC: []}
+        lists = {topic: ([], []) for topic in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
+        by_channel = {cid: lists[topic] for cid, topic in topic_of.items() if topic in lists}
         for ref in sc.chunks:
-            if ref.channels is not None and not (ref.channels & wanted):
+            if not must_read(ref):
                 continue
             raw = load_chunk(path, f, ref)
-            for cid, t, _off, data in _mcapio.iter_chunk_messages(raw, sc):
-                topic = topic_of.get(cid) or (sc.channels[cid].topic if cid in sc.channels else None)
-                if topic in out:
-                    out[topic].append((t, data))
-        if not out[STEP_TOPIC]:
+            known = set(sc.channels)
+            _mcapio.collect_messages(raw, sc, by_channel)
+            new = {cid: lists[sc.channels[cid].topic] for cid in set(sc.channels) - known
+                   if sc.channels[cid].topic in lists}
+            if new:  # channels defined inside this chunk (other writers do that): read it again for them
+                _mcapio.collect_messages(raw, sc, new)
+                by_channel.update(new)
+                wanted |= set(new)
+        if not lists[STEP_TOPIC][0]:
             raise LogError(f"{path}: no {STEP_TOPIC} messages"
                            + (" (the file is truncated before the first complete chunk)" if sc.truncated else ""))
         meta = {m.name: _decode_meta(m.metadata) for m in sc.metadata}
-        return RunLog(path, sc, out[STEP_TOPIC], out[TF_TOPIC], out[EVENTS_TOPIC], None,
+        return RunLog(path, sc, lists[STEP_TOPIC], lists[TF_TOPIC], lists[EVENTS_TOPIC], None,
                       meta.get(RUN_METADATA, {}), meta.get(SUMMARY_METADATA, {}))
 
 
