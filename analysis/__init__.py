@@ -12,7 +12,7 @@ Importable without matplotlib, robosuite or the log reader; figures live in
 
 from .agreement import RTOL_AGREE, Agreement, check_agreement
 from .fits import ExpFit, discrete_time_constant, fit_exponential
-from .recompute import Recomputed, recompute, secondary_velocity
+from .batched import Recomputed, recompute, secondary_velocity
 from .rundata import KNOWN_LAWS, RunData
 from .summary import SCHEMA, RunAnalysis, analyze, report_json
 

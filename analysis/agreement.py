@@ -1,6 +1,6 @@
 """Agreement check: what the controller logged against what the analysis recomputed.
 
-The controller (``vslog.control``) and the analysis (:mod:`analysis.recompute`) build ``L``,
+The controller (``vslog.control``) and the analysis (:mod:`analysis.batched`) build ``L``,
 ``W``, ``e1`` and the command from the same paper equations but independently. A difference
 beyond rounding means they disagree on the model (a bug on one side, or a log written by a
 different model): the report says so loudly and ``vslog report`` exits 1.
@@ -12,12 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .recompute import Recomputed
+from .batched import Recomputed
 from .rundata import RunData
 
 #: A logged quantity agrees when ``max |logged - recomputed| <= RTOL_AGREE * max(1, max |recomputed|)``.
-#: Both sides are double precision evaluations of the same formulas: differences are ~1e-15.
-RTOL_AGREE = 1e-6
+#: Both sides are double precision evaluations of the same formulas: differences are ~1e-15
+#: relative, so 1e-9 leaves six orders of margin and still catches a 1e-6 relative change.
+RTOL_AGREE = 1e-9
 
 # logged array -> recomputed field, and whether it is compared on every row or analysable rows only
 _PAIRS = (

@@ -117,8 +117,12 @@ class RunData:
             raise BadInput(f"{where}: the analysis handles one point (s of 4 features), got s of shape {s.shape[1:]}")
         if not self.law:
             self.law = str(self.metadata.get("law", ""))
-        if self.law not in KNOWN_LAWS:
-            raise BadInput(f"{where}: law {self.law!r} is not one the analysis knows ({', '.join(KNOWN_LAWS)})")
+        meta_law = str(self.metadata.get("law", self.law))
+        for law in (self.law, meta_law):
+            if law not in KNOWN_LAWS:
+                raise BadInput(f"{where}: law {law!r} is not one the analysis knows ({', '.join(KNOWN_LAWS)})")
+        if meta_law != self.law:
+            raise BadInput(f"{where}: the steps say law {self.law!r}, the run metadata {meta_law!r}")
         if not self.metadata:
             raise BadInput(f"{where}: the log has no run metadata (vslog.run record): calibration unknown")
         for key in ("nominal_rig", "config"):

@@ -1,6 +1,6 @@
 """The numbers of the report: per-phase statistics, fits, depth, joint limits, the report JSON.
 
-Everything here is computed from :class:`analysis.recompute.Recomputed` (the recomputed
+Everything here is computed from :class:`analysis.batched.Recomputed` (the recomputed
 model and command), never from the controller's logged ``L``/``W``/``v_cmd``; those only enter
 the agreement check.
 """
@@ -18,7 +18,7 @@ from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement
 from .fits import ExpFit, fit_exponential
-from .recompute import KER_DIM_SM, KER_DIM_ST, Recomputed, recompute
+from .batched import KER_DIM_SM, KER_DIM_ST, Recomputed, recompute
 from .rundata import RunData
 
 #: Version of the report JSON layout (bumped when a key changes meaning or is removed).
