@@ -186,7 +186,9 @@ def test_without_rendering_features_are_projections():
         o = b.step(np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]))
         np.testing.assert_allclose(o.s, sc.true.project(o.p_e_true), atol=1e-12)
         assert o.p_e_true[2] < sc.object_in_e[2]  # moved toward the object
-        assert set(b.stage_ms) >= {"physics", "render", "vision", "control", "total"}
+        assert set(b.last_stage_ms) == {"twist", "physics", "render", "vision"}
+        assert b.last_stage_ms["physics"] > 0 and b.last_stage_ms["render"] == 0
+        assert set(b.stage_medians()) == {"twist", "physics", "render", "vision", "total"}
     finally:
         b.close()
 

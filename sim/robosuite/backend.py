@@ -26,8 +26,9 @@ from . import env as _env
 from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
 from .twist import TwistController, site_jacobian_e
 
-#: Stages timed per step, in milliseconds (see ``RobosuiteBackend.stage_ms``).
-STAGES = ("control", "physics", "render", "vision", "total")
+#: Stages timed per step, in milliseconds (see ``RobosuiteBackend.last_stage_ms``). Named apart
+#: from the experiment loop's own stages ("backend", "control", "logging").
+STAGES = ("twist", "physics", "render", "vision")
 
 
 def _pose(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
@@ -43,10 +44,11 @@ class RobosuiteBackend:
     the intrinsics are in pixels of that image), ``detector`` (blob vision),
     ``twist_controller`` (defaults from the PA-10 limits and home posture).
 
-    After each ``reset``/``step``: ``stage_ms`` holds that call's timings (ms) for ``control``
+    After each ``reset``/``step``: ``last_stage_ms`` holds that call's timings (ms) for ``twist``
     (Jacobian + q_dot), ``physics`` (robosuite ``env.step`` + kinematics), ``render`` (both
-    cameras), ``vision`` (both blobs) and ``total``; ``timings`` the per-step lists since the
-    last reset; ``stage_medians()`` their medians.
+    cameras, 0 without rendering) and ``vision`` (both blobs); ``timings`` the per-step lists
+    since the last reset, plus ``total`` (the whole ``step`` call); ``stage_medians()`` their
+    medians.
     """
 
     name = "robosuite"
@@ -98,8 +100,8 @@ class RobosuiteBackend:
             self._scene_option.sitegroup[:] = 0
         self._place_object()
         self.seed: int | None = None
-        self.stage_ms: dict[str, float] = dict.fromkeys(STAGES, 0.0)
-        self.timings: dict[str, list[float]] = {k: [] for k in STAGES}
+        self.last_stage_ms: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        self.timings: dict[str, list[float]] = {k: [] for k in (*STAGES, "total")}
         self._world_T_e_prev = np.eye(4)
         self._sim_time = 0.0
 
@@ -177,7 +179,7 @@ class RobosuiteBackend:
             return BlobStats.lost("outside image")
         return BlobStats(valid=True, u=float(uv[0]), v=float(uv[1]), reason="projected (render=False)")
 
-    def _observe(self, t_start: float, v_meas: np.ndarray) -> Observation:
+    def _observe(self, v_meas: np.ndarray) -> Observation:
         world_T = self.world_poses()
         p_e_true = transform_points(invert(world_T["e"]), world_T["object"][:3, 3])
         images = None
@@ -191,9 +193,8 @@ class RobosuiteBackend:
             blobs = (self._projected_blob("l", p_e_true), self._projected_blob("r", p_e_true))
         t2 = time.perf_counter()
         s = np.array([blobs[0].u, blobs[0].v, blobs[1].u, blobs[1].v], dtype=float)
-        self.stage_ms["render"] = (t1 - t0) * 1e3
-        self.stage_ms["vision"] = (t2 - t1) * 1e3
-        self.stage_ms["total"] = (t2 - t_start) * 1e3
+        self.last_stage_ms["render"] = (t1 - t0) * 1e3
+        self.last_stage_ms["vision"] = (t2 - t1) * 1e3
         self._world_T_e_prev = world_T["e"]
         return Observation(sim_time=self._sim_time, s=s, blobs=blobs, p_e_true=p_e_true, v_meas=v_meas,
                            q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
@@ -203,16 +204,15 @@ class RobosuiteBackend:
     def reset(self, seed: int) -> Observation:
         """Home posture, zero velocity, controller state cleared, t = 0. Nothing is random: the
         seed is recorded, and every run from a reset repeats exactly."""
-        t_start = time.perf_counter()
         self.seed = int(seed)
         self.env.reset()  # hard_reset=False: mj_resetData + robot to init_qpos (= HOME_QPOS), fresh controller
         self.data.qpos[self._qpos_idx] = HOME_QPOS
         self.data.qvel[self._qvel_idx] = 0.0
         self._forward_kinematics()
         self._sim_time = 0.0
-        self.timings = {k: [] for k in STAGES}
-        self.stage_ms = dict.fromkeys(STAGES, 0.0)
-        return self._observe(t_start, np.zeros(6))
+        self.timings = {k: [] for k in (*STAGES, "total")}
+        self.last_stage_ms = dict.fromkeys(STAGES, 0.0)
+        return self._observe(np.zeros(6))
 
     def joint_velocity(self, v_e: np.ndarray) -> np.ndarray:
         """``q_dot`` (7,) the twist controller commands for the twist ``v_e`` (6,) of ``F_e``."""
@@ -233,11 +233,12 @@ class RobosuiteBackend:
         t_phys = time.perf_counter()
         world_T_e = self._site_pose(self._e_site)
         v_meas = se3_log(invert(self._world_T_e_prev) @ world_T_e) / self.dt
-        obs = self._observe(t_start, v_meas)
-        self.stage_ms["control"] = (t_ctrl - t_start) * 1e3
-        self.stage_ms["physics"] = (t_phys - t_ctrl) * 1e3
+        obs = self._observe(v_meas)
+        self.last_stage_ms["twist"] = (t_ctrl - t_start) * 1e3
+        self.last_stage_ms["physics"] = (t_phys - t_ctrl) * 1e3
         for k in STAGES:
-            self.timings[k].append(self.stage_ms[k])
+            self.timings[k].append(self.last_stage_ms[k])
+        self.timings["total"].append((time.perf_counter() - t_start) * 1e3)
         return obs
 
     def stage_medians(self) -> dict[str, float]:
