@@ -69,6 +69,15 @@ def test_check_fails_with_exit_1_when_the_roll_comes_back(tmp_path, reports):
     assert len(failures) == 1 and "roll_rate_rad_s_last_100 = 0.066, expected < 0.005" in failures[0].get("message")
 
 
+def test_check_a_list_of_reports_names_each_by_its_source(tmp_path, reports):
+    both = tmp_path / "reports.json"
+    docs = [dict(json.loads(p.read_text()), source=f"runs/{p.stem}.mcap") for p in reports]
+    both.write_text(json.dumps(docs))
+    out = vslog("check", both, "--json")
+    assert out.returncode == 0, out.stderr
+    assert [r["path"] for r in json.loads(out.stdout)["runs"]] == ["runs/stacked_mono.mcap", "runs/real_stereo.mcap"]
+
+
 def test_check_with_a_rules_file_of_ones_own(tmp_path, reports):
     rules = tmp_path / "lab.toml"
     rules.write_text('[[rule]]\nkey = "depth.rmse_m"\nop = "<="\nvalue = 0.001\nwhy = "our lab wants 1 mm"\n')
@@ -99,7 +108,7 @@ def test_check_bad_inputs(tmp_path, reports):
     garbage.write_text("{not json")
     one_line_exit_2(vslog("check", garbage), "r.json: not a readable report JSON")
     garbage.write_text("[1, 2]")
-    one_line_exit_2(vslog("check", garbage), "a report JSON is an object")
+    one_line_exit_2(vslog("check", garbage), "a report JSON is an object (or a list of them)")
     garbage.write_text("{}")
     one_line_exit_2(vslog("check", garbage), "r.json: the report names no law")
     notmcap = tmp_path / "run.mcap"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
-                   help="run logs (.mcap), or report JSON files (.json, from vslog report --json)")
+                   help="run logs (.mcap), or report JSON files (.json from vslog report --json: one report or a list)")
     p.add_argument("--rules", default=None, metavar="FILE",
                    help="rules TOML file (default: the shipped paper rules; see docs/ci.md)")
     p.add_argument("--junit", type=Path, default=None, metavar="FILE",
@@ -19,25 +19,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
 
 
-def load_report(path: Path) -> dict:
-    """The report JSON of a run log, or a report JSON file as it is."""
+def load_reports(path: Path) -> list[tuple[str, dict]]:
+    """``(name, report JSON)`` of each run in ``path``: a run log, a report JSON file, or a
+    list of them (``vslog report A.mcap B.mcap --json``, named by their ``source``)."""
     from vslog.errors import BadInput
 
     if path.suffix.lower() == ".json":
         try:
-            report = json.loads(path.read_text(encoding="utf-8"))
+            doc = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise BadInput(f"{path}: no such file") from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise BadInput(f"{path}: not a readable report JSON ({exc})") from None
-        if not isinstance(report, dict):
-            raise BadInput(f"{path}: a report JSON is an object, this holds a {type(report).__name__}")
-        return report
+        docs = doc if isinstance(doc, list) else [doc]
+        if not docs or not all(isinstance(d, dict) for d in docs):
+            raise BadInput(f"{path}: a report JSON is an object (or a list of them), this holds "
+                           f"{type(doc).__name__ if not isinstance(doc, list) else 'a list of something else'}")
+        if len(docs) == 1:
+            return [(str(path), docs[0])]
+        return [(str(d.get("source") or f"{path}[{i}]"), d) for i, d in enumerate(docs)]
     if not path.is_file():
         raise BadInput(f"{path}: no such file")
     from analysis import report_json
 
-    return report_json(path)
+    return [(str(path), report_json(path))]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,17 +54,18 @@ def run(args: argparse.Namespace) -> int:
     verdicts: list[RunVerdicts] = []
     for path in args.runs:
         t0 = time.perf_counter()
-        report = load_report(path)
-        law = report.get("law")
-        if not isinstance(law, str):
-            raise BadInput(f"{path}: the report names no law")
-        try:
-            results = evaluate(rules, report, law)
-        except RuleError as exc:
-            raise BadInput(f"{path}: {exc}") from None
-        verdicts.append(RunVerdicts(name=str(path), law=law, results=results, time_s=time.perf_counter() - t0,
-                                    properties={"calibration": str(report.get("calibration", "")),
-                                                "rules": args.rules or "paper"}))
+        for name, report in load_reports(path):
+            law = report.get("law")
+            if not isinstance(law, str):
+                raise BadInput(f"{name}: the report names no law")
+            try:
+                results = evaluate(rules, report, law)
+            except RuleError as exc:
+                raise BadInput(f"{name}: {exc}") from None
+            verdicts.append(RunVerdicts(name=name, law=law, results=results, time_s=time.perf_counter() - t0,
+                                        properties={"calibration": str(report.get("calibration", "")),
+                                                    "rules": args.rules or "paper"}))
+            t0 = time.perf_counter()
     if args.junit is not None:
         try:
             write_junit(args.junit, verdicts)

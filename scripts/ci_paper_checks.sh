@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# The paper's result as a CI gate: simulate both laws on the `rough` rig, report, and check the
+# reports with the shipped rules (vslog/rules/paper.toml); a re-run of the same seed must be
+# identical. Run from the repository with the project environment active (`uv run bash
+# scripts/ci_paper_checks.sh`, as .ci/run does).
+#
+#   VSLOG_CI_OUT       where runs, reports and JUnit files go (default: a new temporary directory)
+#   VSLOG_CI_BACKENDS  which backends to run (default: "kinematic robosuite")
+#   VSLOG              the vslog command (default: vslog)
+#
+# Exit status: 0 all checks passed, 1 a check failed, 2 bad input or a run that could not be made.
+set -uo pipefail
+
+OUT=${VSLOG_CI_OUT:-$(mktemp -d -t vslog-ci.XXXXXX)}
+BACKENDS=${VSLOG_CI_BACKENDS:-kinematic robosuite}
+VSLOG=${VSLOG:-vslog}
+export RERUN_ANALYTICS=off MUJOCO_GL=${MUJOCO_GL:-egl} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-egl} COLUMNS=${COLUMNS:-160}
+mkdir -p "$OUT"
+status=0
+
+# Keep the worst exit status (2 over 1 over 0), and go on: one backend's failure should not
+# hide the other's result.
+note() {
+  local rc=$1 what=$2
+  if [ "$rc" -ne 0 ]; then
+    echo "FAILED: $what (exit $rc)"
+    [ "$rc" -gt "$status" ] && status=$rc
+  fi
+  return 0
+}
+
+step() { echo; echo "== $*"; }
+
+for backend in $BACKENDS; do
+  case $backend in
+    # The full default experiment: 900 iterations take well under a second of simulation.
+    kinematic) lengths=() ;;
+    # A short run, enough for every claim: 300 positioning iterations (10 time constants) and
+    # 60 of the secondary task; images are not logged (the vision still renders every frame).
+    robosuite) lengths=(--positioning-steps 300 --secondary-steps 60 --images none) ;;
+    *) echo "unknown backend $backend in VSLOG_CI_BACKENDS"; exit 2 ;;
+  esac
+  dir=$OUT/$backend
+  step "$backend: vslog run (both laws, rough)"
+  SECONDS=0
+  if ! $VSLOG run --backend "$backend" --law both --calibration rough --seed 0 "${lengths[@]}" \
+        --out "$dir/runs" --force --no-progress; then
+    note 2 "$backend run"
+    continue
+  fi
+  echo "($SECONDS s)"
+  step "$backend: vslog report --json"
+  $VSLOG report "$dir"/runs/stacked_mono.mcap "$dir"/runs/real_stereo.mcap --json > "$dir/report.json"
+  note $? "$backend report"
+  step "$backend: vslog check (shipped paper rules)"
+  $VSLOG check "$dir/report.json" --junit "$OUT/junit-$backend.xml"
+  note $? "$backend check"
+  if [ "$backend" = kinematic ]; then
+    # Determinism: the same seed gives the same numbers, bit for bit.
+    step "$backend: re-run of the same seed, vslog compare --exact"
+    if $VSLOG run --backend kinematic --law both --calibration rough --seed 0 --out "$dir/rerun" --force \
+         --no-progress > /dev/null; then
+      for law in stacked_mono real_stereo; do
+        $VSLOG compare "$dir/runs/$law.mcap" "$dir/rerun/$law.mcap" --exact
+        note $? "$backend compare $law"
+      done
+    else
+      note 2 "$backend re-run"
+    fi
+  fi
+done
+
+echo
+echo "runs, reports and JUnit files in $OUT"
+exit $status
