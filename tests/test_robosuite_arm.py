@@ -114,3 +114,15 @@ def test_damped_pinv_is_exact_away_from_singularities_and_bounded_at_them():
     Js = J.copy()
     Js[2, 2] = 1e-6
     assert np.abs(damped_pinv(Js, 0.02, 0.02)).max() < 1.0 / 0.02
+
+
+def test_import_selects_egl_when_unset():
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = subprocess.run([sys.executable, "-c", "import sim.robosuite, os, mujoco; "
+                          "print(os.environ['MUJOCO_GL'], os.environ['PYOPENGL_PLATFORM'])"],
+                         env=env, capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split()[-2:] == ["egl", "egl"]

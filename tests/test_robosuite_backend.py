@@ -196,3 +196,13 @@ def test_without_rendering_features_are_projections():
 def test_image_size_must_match_the_cameras():
     with pytest.raises(ValueError, match="image_size"):
         RobosuiteBackend(load_scenario("rough"), image_size=(320, 240))
+
+
+def test_zero_twist_holds_the_pose_against_gravity(rough):
+    """The patched JOINT_VELOCITY controller adds the bias torques: without them the arm sags."""
+    o0 = rough.reset(0)
+    for _ in range(30):
+        o = rough.step(np.zeros(6))
+    np.testing.assert_allclose(o.q, o0.q, atol=1e-3)
+    assert np.abs(o.v_meas).max() < 1e-3
+    np.testing.assert_allclose(o.world_T["e"], o0.world_T["e"], atol=1e-3)
