@@ -1,4 +1,4 @@
-"""The one-screen summary printed at the end of ``vslog run``."""
+"""The one-screen summary printed at the end of ``vslog run``: one column per law."""
 
 from __future__ import annotations
 
@@ -7,28 +7,30 @@ def _fmt_err(err) -> str:
     return "(" + ", ".join(f"{e:+.2f}" for e in err) + ")"
 
 
+def summary_rows(result, path) -> dict[str, str]:
+    s = result.summary
+    pos, sec = s.get("positioning", {}), s.get("secondary", {})
+    return {
+        "steps": str(s["steps"]),
+        "final error, positioning (px)": _fmt_err(pos["final_error_px"]) if pos else "-",
+        "mean |W_z|, last 100 positioning (rad/s)": f"{pos['mean_abs_wz_last_100_rad_s']:.2e}" if pos else "-",
+        "mean |W_z|, secondary (rad/s)": f"{sec['mean_abs_wz_rad_s']:.2e}" if sec else "-",
+        "error RMS, secondary (px)": f"{sec['error_px_rms']:.2f}" if sec else "-",
+        "real-time factor": f"{s['real_time_factor']:.1f}x",
+        "log": str(path) if path else "-",
+    }
+
+
 def print_summary(console, scenario, results, paths) -> None:
     from rich.table import Table
 
-    t = Table(title=f"vslog run - calibration {scenario.name}", title_justify="left")
-    t.add_column("law")
-    t.add_column("steps", justify="right")
-    t.add_column("final error px (positioning)")
-    t.add_column("mean |W_z| rad/s\npositioning, last 100", justify="right")
-    t.add_column("mean |W_z| rad/s\nsecondary", justify="right")
-    t.add_column("error RMS px\nsecondary", justify="right")
-    t.add_column("real-time\nfactor", justify="right")
-    t.add_column("log")
+    t = Table(title=f"vslog run: calibration {scenario.name}", title_justify="left")
+    t.add_column("")
+    rows = [summary_rows(r, paths[r.config.law] if paths else None) for r in results]
     for r in results:
-        s = r.summary
-        pos, sec = s.get("positioning", {}), s.get("secondary", {})
-        t.add_row(r.config.law, str(s["steps"]),
-                  _fmt_err(pos["final_error_px"]) if pos else "-",
-                  f"{pos['mean_abs_wz_last_100_rad_s']:.2e}" if pos else "-",
-                  f"{sec['mean_abs_wz_rad_s']:.2e}" if sec else "-",
-                  f"{sec['error_px_rms']:.2f}" if sec else "-",
-                  f"{s['real_time_factor']:.1f}x",
-                  str(paths[r.config.law]) if paths else "-")
+        t.add_column(r.config.law, justify="right")
+    for key in rows[0]:
+        t.add_row(key, *(row[key] for row in rows))
     console.print(t)
     for r in results:
         if r.stopped_reason:
