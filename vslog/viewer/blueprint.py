@@ -41,9 +41,8 @@ def _camera(run: RunView, side: str) -> rrb.Spatial2DView:
 
 
 def _image_plane(run: RunView) -> rrb.Spatial2DView:
-    w, h = run.image_sizes[0]
-    return rrb.Spatial2DView(origin=f"/{run.root}/image_plane", name="image-plane trajectories",
-                             visual_bounds=rrb.VisualBounds2D(x_range=[-w / 2, w / 2], y_range=[-h / 2, h / 2]),
+    # no fixed bounds: the trajectories span tens of pixels, the image hundreds
+    return rrb.Spatial2DView(origin=f"/{run.root}/image_plane", name=f"{run.root}: image-plane trajectories",
                              time_ranges=_up_to_cursor())
 
 
@@ -54,7 +53,7 @@ def _series(run: RunView, path: str, name: str, contents: list[str] | None = Non
 
 
 def _rotation(run: RunView) -> rrb.TimeSeriesView:
-    return _series(run, "velocity", "rotation velocities (rad/s)", ["+ $origin/rotation", "+ $origin/W_z"])
+    return _series(run, "velocity", f"{run.root}: rotation velocities (rad/s)", ["+ $origin/rotation", "+ $origin/W_z"])
 
 
 def run_tab(run: RunView) -> rrb.Container:
@@ -95,11 +94,19 @@ def compare_tab(runs: list[RunView]) -> rrb.Container:
     return rrb.Vertical(rrb.Horizontal(*columns), wz, row_shares=[4, 1], name="compare")
 
 
-def make_blueprint(runs: list[RunView]) -> rrb.Blueprint:
-    """The blueprint for one or more runs (one entity root each)."""
+def make_blueprint(runs: list[RunView], active_tab: int | str = 0) -> rrb.Blueprint:
+    """The blueprint for one or more runs (one entity root each); ``active_tab``: index or name
+    ("compare", or a run's root)."""
     if not runs:
         raise ValueError("make_blueprint needs at least one run")
     tabs = ([compare_tab(runs)] if len(runs) > 1 else []) + [run_tab(r) for r in runs]
-    # side panels collapsed: the figures get the room; the time panel stays (scrubbing is the point)
-    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=0), rrb.BlueprintPanel(state="collapsed"),
-                         rrb.SelectionPanel(state="collapsed"), rrb.TimePanel(timeline=STEP, state="collapsed"))
+    if isinstance(active_tab, str):  # Rerun 0.41 finds a tab by name only among views, not containers
+        names = (["compare"] if len(runs) > 1 else []) + [r.root for r in runs]
+        if active_tab not in names:
+            raise ValueError(f"no tab {active_tab!r} (tabs: {', '.join(names)})")
+        active_tab = names.index(active_tab)
+    # side panels collapsed: the figures get the room; the time panel stays (scrubbing is the
+    # point), following the data: a replay opens on the whole run, a live stream on its last step
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=active_tab), rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(timeline=STEP, state="collapsed", play_state="following"))

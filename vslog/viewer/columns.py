@@ -32,10 +32,12 @@ def _points(rec: rr.RecordingStream, path: str, idx, pts: np.ndarray) -> None:
 
 
 class TrailState:
-    """The pixel centroids of the last TRAIL_STEPS iterations, carried across blocks."""
+    """Carried across blocks: the pixel centroids of the last TRAIL_STEPS iterations, and the
+    world frames already given their axes."""
 
     def __init__(self) -> None:
         self.history = {side: np.zeros((0, 2)) for side, _ in layout.CAMERAS}
+        self.frames_seen: set[str] = set()
 
 
 def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, ...], g: layout.Getter,
@@ -68,6 +70,10 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
     for name, entity in WORLD_FRAMES:
         T = world_T.get(name)
         if T is not None and len(T):
+            if entity not in trail.frames_seen and entity in ("flange", "base"):
+                # axes only for frames the backend has (the kinematic one has neither)
+                rec.log(f"/{root}/world/{entity}", rr.TransformAxes3D(0.15), static=True)
+            trail.frames_seen.add(entity)
             rec.send_columns(f"/{root}/world/{entity}", indexes=idx,
                              columns=rr.Transform3D.columns(translation=T[:, :3, 3], mat3x3=T[:, :3, :3]))
 

@@ -73,8 +73,9 @@ _FEATURES = ("u_l", "v_l", "u_r", "v_r")
 _TWIST = ("T_x", "T_y", "T_z", "W_x", "W_y", "W_z")
 
 
-def series_for(law: str, n_features: int = 4) -> tuple[Series, ...]:
-    """The scalar series of a run of ``law`` (first point's features when there are several)."""
+def series_for(law: str, root: str | None = None, n_features: int = 4) -> tuple[Series, ...]:
+    """The scalar series of a run of ``law`` under ``/<root>`` (first point's features when
+    there are several). W_z is named after the root: the compare view plots it for every run."""
     L = L_NAME.get(law, "L")
     sv_names = tuple(f"σ{i + 1}({L})" for i in range(min(n_features, 6)))
     return (
@@ -83,7 +84,7 @@ def series_for(law: str, n_features: int = 4) -> tuple[Series, ...]:
         Series("velocity/translation", _TWIST[:3], lambda g: g("v_cmd")[:, :3]),
         Series("velocity/rotation", _TWIST[3:5], lambda g: g("v_cmd")[:, 3:5]),
         # W_z on its own entity: the paper's point (fig. 7/10), drawn thick and compared across laws
-        Series("velocity/W_z", ("W_z",), lambda g: g("v_cmd")[:, 5:6], widths=(3.0,)),
+        Series("velocity/W_z", (f"W_z {root or law}",), lambda g: g("v_cmd")[:, 5:6], widths=(3.0,)),
         Series("depth", ("z_hat", "z_true"), lambda g: np.stack([g("z_hat"), g("z_true")], -1)),
         Series("singular_values", sv_names, _sv),
         Series("rank", (f"rank {L}", "rank W"), _rank),

@@ -86,7 +86,7 @@ class RerunSink:
         self.law = self.root = law
         self._mode, self._path, self._web_port, self._detach = mode, path, web_port, detach_server
         self.opened: Opened | None = None
-        self._series = layout.series_for(law)
+        self._series = layout.series_for(law, law)
         self._trail = columns.TrailState()
         self._path_pts: list[np.ndarray] = []
         self._block: list[ServoStep] = []

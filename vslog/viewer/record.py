@@ -91,15 +91,16 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
         rec.log(f"/{root}/camera/{side}/desired",
                 rr.Points2D([layout.pixel_coords(s_star[2 * i:2 * i + 2], w, h)], radii=5.0, colors=DESIRED,
                             labels="s*", draw_order=40.0), static=True)
-        # styles once, static: the per-step rows carry positions only
-        rec.log(f"/{root}/image_plane/{side}", rr.Points2D.from_fields(radii=1.5, colors=SIDE_COLOR[side]),
+        # styles once, static: the per-step rows carry positions only. Negative radii are UI
+        # points: the image-plane view zooms onto trajectories a few tens of pixels long
+        rec.log(f"/{root}/image_plane/{side}", rr.Points2D.from_fields(radii=-1.5, colors=SIDE_COLOR[side]),
                 static=True)
         rec.log(f"/{root}/camera/{side}/centroid", rr.Points2D.from_fields(radii=4.0, colors=CENTROID,
                                                                            draw_order=50.0), static=True)
         rec.log(f"/{root}/camera/{side}/trail", rr.LineStrips2D.from_fields(radii=1.0, colors=TRAIL,
                                                                             draw_order=45.0), static=True)
-    rec.log(f"/{root}/image_plane/desired",
-            rr.Points2D([s_star[0:2], s_star[2:4]], radii=5.0, colors=DESIRED, labels=["s*_l", "s*_r"]), static=True)
+    rec.log(f"/{root}/image_plane/desired", rr.Points2D([s_star[0:2], s_star[2:4]], radii=-5.0, colors=DESIRED),
+            static=True)
     rec.log(f"/{root}/world/trajectory", rr.LineStrips3D.from_fields(radii=0.003, colors=TRAIL), static=True)
     rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
                                                  labels="object"), static=True)

@@ -120,7 +120,7 @@ def replay_run(rec: rr.RecordingStream, root: str, run, rc=None) -> dict:
     """One run under ``/<root>``; returns counts (steps, images) for the caller's message."""
     a = run.arrays
     k, t = np.asarray(a["iteration"], dtype=np.int64), np.asarray(a["sim_time"], dtype=float)
-    series = layout.series_for(run.law, a["s"].shape[1])
+    series = layout.series_for(run.law, root, a["s"].shape[1])
     meta = dict(run.metadata)
     s_star = np.asarray(a["s_star"][0], dtype=float)
     log_static(rec, root, run.law, meta, s_star, series)
@@ -148,7 +148,8 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
     recs = [recompute_run(r) if analysis else None for r in runs]
     views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None)
              for root, r, rc in zip(roots, runs, recs)]
-    opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), log_time=False)
+    opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
+                            log_time=False)
     try:
         opened.rec.send_recording_name(" vs ".join(roots))
         for root, run, rc in zip(roots, runs, recs):

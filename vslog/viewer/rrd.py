@@ -79,12 +79,13 @@ def read_rrd(path: str | Path) -> RrdContents:
 
 
 def _to_pydict(batch) -> dict[str, list]:
-    """Columns as Python lists; durations as integer nanoseconds (pyarrow's timedelta drops ns)."""
+    """Columns as Python lists; durations and timestamps as integer nanoseconds (pyarrow's
+    datetime conversion refuses nanoseconds without pandas)."""
     import pyarrow as pa
 
     out = {}
     for name, col in zip(batch.schema.names, batch.columns):
-        if pa.types.is_duration(col.type):
+        if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
             col = col.cast(pa.int64())
         out[name] = col.to_pylist()
     return out

@@ -1,0 +1,76 @@
+"""``vslog view``: send logged runs to Rerun (the bundled viewer, an ``.rrd`` file, or a web viewer
+on 127.0.0.1), in the paper's figure layout, with the offline analysis as extra series."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN.mcap",
+                   help="run log(s); two runs (e.g. the two laws) go side by side in one recording")
+    target = p.add_mutually_exclusive_group()
+    target.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording file")
+    target.add_argument("--serve", nargs="?", type=int, const=-1, default=None, metavar="PORT",
+                        help="serve a web viewer on 127.0.0.1:PORT (default 9090; gRPC on PORT+1, default 9876), "
+                             "print its URL and keep serving until Ctrl-C")
+    target.add_argument("--spawn", action="store_true",
+                        help="open the bundled Rerun viewer (the default when there is a display; "
+                             "without one the recording is saved next to the first run instead)")
+    p.add_argument("--no-analysis", action="store_true",
+                   help="leave out the recomputed series (analysis.recompute) of the report")
+
+
+def default_rrd(runs: list[Path]) -> Path:
+    """Next to the first run: ``RUN.rrd``, or ``RUN+RUN2.rrd`` for several runs."""
+    first = runs[0]
+    return first.with_name("+".join(p.stem for p in runs) + ".rrd")
+
+
+def run(args: argparse.Namespace) -> int:
+    from vslog.errors import BadInput
+    from vslog.viewer.target import note
+
+    runs = [Path(r) for r in args.runs]
+    for r in runs:
+        if not r.is_file():
+            raise BadInput(f"{r}: no such file")
+    if args.save is not None and args.save.suffix != ".rrd":
+        raise BadInput(f"--save {args.save}: the file name must end in .rrd (the viewer recognises it by that)")
+    if args.serve is not None:
+        mode = "serve"
+    elif args.save is not None:
+        mode = "save"
+    else:
+        mode = "spawn"  # without a display open_recording saves instead, and says so
+    web_port = None if args.serve in (None, -1) else args.serve
+    if mode == "serve":
+        from vslog.viewer.target import check_port_free, ports_for
+
+        web, grpc = ports_for(web_port)  # before reading anything: a taken port is the user's to fix first
+        check_port_free(web, "web viewer")
+        check_port_free(grpc, "gRPC")
+    save_path = args.save or default_rrd(runs)
+
+    from vslog.viewer.replay import replay_runs
+
+    try:
+        opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
+    except OSError as exc:
+        raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
+    if opened.mode == "save":
+        note(f"wrote {opened.path} (open it with: rerun {opened.path})")
+    elif opened.mode == "spawn":
+        note("sent to the Rerun viewer")
+    else:
+        server = opened.server
+        print(f"Rerun web viewer: {server.url}", flush=True)
+        note("serving on 127.0.0.1 until Ctrl-C")
+        try:
+            server.process.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.stop()
+    return 0
