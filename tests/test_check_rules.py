@@ -262,3 +262,30 @@ def test_junit_xml_parses_with_one_suite_per_run_and_one_case_per_rule():
     assert cases[2].find("skipped").get("message") == "only for law real_stereo"
     assert suites[1].findall("testcase")[2].find("skipped") is None
     assert {p.get("name"): p.get("value") for p in suites[0].iter("property")}["law"] == "stacked_mono"
+
+
+@pytest.mark.slow
+def test_the_paper_rules_are_in_the_wheel_and_found_from_it(tmp_path):
+    """Package data: an installed vslog (here: the wheel on sys.path, zip-imported) finds paper.toml."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    uv = shutil.which("uv")
+    if uv is None:
+        pytest.skip("uv is not on PATH")
+    root = Path(__file__).resolve().parents[1]
+    build = subprocess.run([uv, "build", "--wheel", "-o", str(tmp_path), str(root)], capture_output=True, text=True,
+                           timeout=300)
+    if build.returncode != 0:
+        pytest.skip(f"cannot build a wheel here: {build.stderr.strip().splitlines()[-1:]}")
+    (wheel,) = tmp_path.glob("vslog-*.whl")
+    assert "vslog/rules/paper.toml" in zipfile.ZipFile(wheel).namelist()
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import vslog; assert sys.argv[1] in vslog.__file__; "
+            "from vslog.checks import load_rules; print(len(load_rules()))")
+    out = subprocess.run([sys.executable, "-c", code, str(wheel)], capture_output=True, text=True, timeout=60,
+                         cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout) == len(load_rules())
