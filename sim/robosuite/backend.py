@@ -10,6 +10,7 @@ One backend (one MuJoCo GL context) per process: see PLATFORM-NOTES on corrupt f
 
 from __future__ import annotations
 
+import os
 import platform
 import time
 
@@ -252,7 +253,7 @@ class RobosuiteBackend:
             "robosuite": robosuite.__version__,
             "mujoco": mujoco.__version__,
             "python": platform.python_version(),
-            "gl": __import__("os").environ.get("MUJOCO_GL", ""),
+            "gl": os.environ.get("MUJOCO_GL", ""),
             "dt_s": self.dt,
             "timestep_s": float(m.opt.timestep),
             "substeps": int(round(self.dt / m.opt.timestep)),
