@@ -116,7 +116,9 @@ class RerunSink:
                                      detach=self._detach)
         if session is not None and self.opened.mode == "serve" and session.server is None:
             session.server = self.opened.server
-            note(f"Rerun web viewer (live): {session.server.url}")
+            pid = session.server.process.pid
+            note(f"Rerun web viewer (live): {session.server.url} (server pid {pid} keeps serving after the run; "
+                 f"stop it with: kill {pid})")
         if session is not None and len(views) > 1:
             # the viewer already holds the first law's blueprint: make the one with all laws active
             self.rec.send_blueprint(make_blueprint(views), make_active=True)
