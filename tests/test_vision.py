@@ -46,25 +46,34 @@ def test_single_pixel_follows_the_documented_convention():
     assert img.shape == (H, W, 3)
 
 
-@settings(max_examples=60, deadline=None)
-@given(col=st.floats(60, W - 60), row=st.floats(60, H - 60), a=st.floats(10, 45), ratio=st.floats(0.2, 1.0),
-       angle=st.floats(-90, 90))
-def test_ellipse_moments(col, row, a, ratio, angle):
-    b_axis = max(a * ratio, 4.0)
+def paint_ellipse(img: np.ndarray, cx: float, cy: float, a: float, b: float, angle: float, rgb=ORANGE) -> None:
+    """Colour every pixel whose centre (col + 0.5, row + 0.5) lies inside the exact ellipse of
+    centre (cx, cy) in continuous image coordinates, semi-axes a >= b, major axis at ``angle``
+    (rad) from +col toward +row. Unlike cv2.ellipse (a polygon), the moments are known."""
+    cols, rows = np.meshgrid(np.arange(W) + 0.5 - cx, np.arange(H) + 0.5 - cy)
+    c, s = np.cos(angle), np.sin(angle)
+    inside = ((c * cols + s * rows) / a) ** 2 + ((-s * cols + c * rows) / b) ** 2 <= 1.0
+    img[inside] = rgb
+
+
+@settings(max_examples=80, deadline=None)
+@given(cx=st.floats(60, W - 60), cy=st.floats(60, H - 60), a=st.floats(12, 45), ratio=st.floats(0.25, 1.0),
+       angle=st.floats(-np.pi / 2, np.pi / 2))
+def test_ellipse_moments(cx, cy, a, ratio, angle):
+    b_axis = max(a * ratio, 6.0)  # thinner blobs are too coarsely sampled for these bounds
     img = canvas()
-    draw_ellipse(img, col, row, a, b_axis, angle)
+    paint_ellipse(img, cx, cy, a, b_axis, angle)
     blob = BlobDetector()(img)
     assert blob.valid, blob.reason
-    # centroid: rasterisation noise only (well under a pixel)
-    assert blob.u == pytest.approx(col + 0.5 - W / 2, abs=0.25)
-    assert blob.v == pytest.approx(row + 0.5 - H / 2, abs=0.25)
-    # cv2 fills the boundary pixels too: the drawn ellipse has semi-axes ~ (a + 1/2, b + 1/2)
-    assert blob.area == pytest.approx(np.pi * (a + 0.5) * (b_axis + 0.5), rel=0.06)
-    assert blob.aspect_ratio == pytest.approx((b_axis + 0.5) / (a + 0.5), abs=0.05)
+    # centroid: pixel-sampling noise only, measured from the principal point (W/2, H/2)
+    assert blob.u == pytest.approx(cx - W / 2, abs=0.25)
+    assert blob.v == pytest.approx(cy - H / 2, abs=0.25)
+    assert blob.area == pytest.approx(np.pi * a * b_axis, rel=0.05)
+    assert blob.aspect_ratio == pytest.approx(b_axis / a, abs=0.04)
     assert 0 < blob.aspect_ratio <= 1
     assert -np.pi / 2 < blob.orientation <= np.pi / 2
     if b_axis / a < 0.7:  # orientation is only defined for an elongated blob
-        d = (blob.orientation - np.deg2rad(angle) + np.pi / 2) % np.pi - np.pi / 2
+        d = (blob.orientation - angle + np.pi / 2) % np.pi - np.pi / 2
         assert abs(d) < np.deg2rad(3.0), (blob.orientation, angle)
 
 
