@@ -8,7 +8,13 @@ first imported, so this must happen before ``import mujoco`` anywhere in the pro
 
 from __future__ import annotations
 
+import logging
 import os
+
+# robosuite logs warnings at import that concern setups we do not use (private macro file,
+# robosuite_models, mink's GR1 IK): keep its console to errors unless asked otherwise.
+_level = logging.getLevelName(os.environ.get("VSLOG_ROBOSUITE_LOG_LEVEL", "ERROR").upper())
+logging.getLogger("robosuite_logs").addFilter(lambda record: record.levelno >= _level)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same platform as MuJoCo
