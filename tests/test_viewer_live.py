@@ -142,3 +142,29 @@ def test_spawn_without_display_saves_and_says_where(tmp_path, monkeypatch, capsy
     err = capsys.readouterr().err
     assert "no display" in err and str(path) in err
     assert read_rrd(path)["/real_stereo/series/error"].count() == 10
+
+
+def test_block_boundaries_do_not_change_the_rows(tmp_path, monkeypatch):
+    """The live sink sends blocks on a wall-clock schedule: what lands in the file must not
+    depend on it (a block per step vs one block for the whole run)."""
+    import vslog.viewer.live as live_mod
+
+    scenario = load_scenario("rough")
+    cfg = ExperimentConfig(law="real_stereo", positioning_steps=20, secondary_steps=13)
+    out = {}
+    for name, (min_steps, every_s) in {"per_step": (1, 0.0), "one_block": (10**9, 1e9)}.items():
+        monkeypatch.setattr(live_mod, "MIN_BLOCK_STEPS", min_steps)
+        monkeypatch.setattr(live_mod, "FLUSH_EVERY_S", every_s)
+        path = tmp_path / f"{name}.rrd"
+        run_experiment(KinematicBackend(scenario), scenario, cfg, [live_sink("save", path, cfg)])
+        out[name] = read_rrd(path)
+    a, b = out["per_step"], out["one_block"]
+    assert set(a.entities) == set(b.entities)
+    for path, comp in (("world/trajectory", "LineStrips3D:strips"), ("camera/left/trail", "LineStrips2D:strips"),
+                       ("series/kernel/v_ker", "Scalars:scalars"), ("image_plane/left", "Points2D:positions")):
+        ka, va = a[f"/real_stereo/{path}"].values(comp)
+        kb, vb = b[f"/real_stereo/{path}"].values(comp)
+        np.testing.assert_array_equal(ka, kb, err_msg=path)
+        assert va == vb, path
+    k, _ = a["/real_stereo/world/trajectory"].values("LineStrips3D:strips")
+    assert list(k) == [9, 19, 29, 32]

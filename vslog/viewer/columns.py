@@ -1,8 +1,9 @@
 """Steps to Rerun in bulk (``send_columns``): one call per entity for a block of steps.
 
-The replay sends a whole run as one block; the live sink sends blocks of a few steps (one
-``log`` per entity and step costs ~0.1 ms with the SDK's threads competing for two cores:
-measured 2-3 ms per iteration, over the 2 ms budget).
+The replay sends a whole run as one block; the live sink sends a block every few tenths of a
+second (one ``log`` per entity and step costs ~0.1 ms with the SDK's threads competing for two
+cores: measured 2-3 ms per iteration, over the 2 ms budget; a block of ~20 entities costs
+~5 ms whatever its length). The rows do not depend on where blocks start or end.
 """
 
 from __future__ import annotations
@@ -12,8 +13,8 @@ import rerun as rr
 
 from . import layout
 
-#: steps per block of the live stream; the 3D trajectory gets a row every BLOCK_STEPS steps
-BLOCK_STEPS = 10
+#: the 3D trajectory (a growing strip) gets a row every TRAJECTORY_EVERY steps
+TRAJECTORY_EVERY = 10
 
 #: world_T frame name -> entity under /<root>/world ("l"/"r" are the static children of "rig")
 WORLD_FRAMES = (("e", "rig"), ("flange", "flange"), ("base", "base"), ("object", "object"))
@@ -79,13 +80,15 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
 
 
 def send_trajectory(rec: rr.RecordingStream, root: str, positions: np.ndarray, k: np.ndarray, t: np.ndarray,
-                    start: int = 0) -> None:
-    """The rig origin's path so far, one row at each step of ``k`` (every BLOCK_STEPS-th and
-    the last): row ``j`` holds ``positions[:start + j_index + 1]``; ``start`` is the global index
-    of ``k[0]`` in ``positions`` (blocks of a live run)."""
+                    start: int = 0, final: bool = True) -> None:
+    """The rig origin's path so far, a row at every TRAJECTORY_EVERY-th step of ``k`` (and at the
+    last one when ``final``): the row at ``k[j]`` holds ``positions[:start + j + 1]``, ``start``
+    being the index of ``k[0]`` in ``positions`` (a live run sends it block by block)."""
     pts = np.asarray(positions, dtype=float)
     k, t = np.asarray(k), np.asarray(t)
-    rows = [j for j in range(len(k)) if (k[j] + 1) % BLOCK_STEPS == 0 or j == len(k) - 1]
+    rows = [j for j in range(len(k)) if (k[j] + 1) % TRAJECTORY_EVERY == 0 or (final and j == len(k) - 1)]
+    if not rows:
+        return
     strips = []
     for j in rows:
         p = pts[:start + j + 1]

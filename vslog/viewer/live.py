@@ -1,7 +1,7 @@
 """The live Rerun stream of a run: a :class:`vslog.sink.RunSink` that logs every step as it happens.
 
-Steps are buffered and sent in blocks of ``columns.BLOCK_STEPS`` (a third of a second at
-30 Hz) with ``send_columns``. Camera images arrive raw (RGB arrays); they are JPEG-encoded on a worker thread (OpenCV
+Steps are buffered and sent in blocks (every quarter of a second of wall time) with
+``send_columns``. Camera images arrive raw (RGB arrays); they are JPEG-encoded on a worker thread (OpenCV
 releases the GIL) so that the control loop pays only for a copy. The queue is bounded and
 never drops: when the encoder falls behind the loop waits, and the ``.rrd`` is complete.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 import uuid
 from pathlib import Path
 
@@ -22,6 +23,10 @@ from .record import Opened, log_static, make_blueprint, open_recording, run_view
 from .target import WebServer, note
 
 JPEG_QUALITY = 85
+#: a block is sent when it holds MIN_BLOCK_STEPS steps and FLUSH_EVERY_S have passed since the
+#: last: the viewer lags by about that much, and the cost is bounded per second, not per step
+MIN_BLOCK_STEPS = 5
+FLUSH_EVERY_S = 0.25
 
 
 class _Session:
@@ -53,14 +58,15 @@ class _ImageEncoder:
     def put(self, k: int, t: float, side: str, rgb: np.ndarray) -> None:
         if self._error is not None:
             raise RuntimeError(f"Rerun image encoder failed: {self._error}") from self._error
-        self._queue.put((k, t, side, np.array(rgb, dtype=np.uint8, copy=True)))  # the backend may reuse its buffer
+        # one copy (the backend may reuse its buffer) that also turns RGB into OpenCV's BGR
+        self._queue.put((k, t, side, np.ascontiguousarray(np.asarray(rgb, dtype=np.uint8)[..., ::-1])))
 
     def _work(self) -> None:
         cv2 = self._cv2
         while (item := self._queue.get()) is not None:
-            k, t, side, rgb = item
+            k, t, side, bgr = item
             try:
-                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), self._params)
+                ok, buf = cv2.imencode(".jpg", bgr, self._params)
                 if not ok:
                     raise RuntimeError("cv2.imencode returned False")
                 # time is per thread in the SDK: set it here, for this frame
@@ -82,8 +88,11 @@ class RerunSink:
     """Streams a run to Rerun as it happens. Make one with :func:`vslog.viewer.live_sink`."""
 
     def __init__(self, mode: str, law: str, *, path: Path | None = None, web_port: int | None = None,
-                 detach_server: bool = True) -> None:
+                 detach_server: bool = True, image_every: int = 1) -> None:
+        if int(image_every) < 0:
+            raise ValueError(f"image_every must be >= 0 (0: no images), got {image_every!r}")
         self.law = self.root = law
+        self.image_every = int(image_every)
         self._mode, self._path, self._web_port, self._detach = mode, path, web_port, detach_server
         self.opened: Opened | None = None
         self._series = layout.series_for(law, law)
@@ -92,6 +101,7 @@ class RerunSink:
         self._block: list[ServoStep] = []
         self._world: list[dict[str, np.ndarray]] = []
         self._t = 0.0
+        self._last_flush = time.perf_counter()
         self._encoder: _ImageEncoder | None = None
         self._n = 0
         self._sizes = ((640, 480), (640, 480))
@@ -126,22 +136,28 @@ class RerunSink:
         log_static(self.rec, self.root, self.law, metadata, s_star, self._series)
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:
-        # buffered, sent in blocks of BLOCK_STEPS steps (see columns.py for why)
+        # buffered, sent in blocks (see columns.py for why)
         self._block.append(step)
         self._world.append({n: np.array(T, dtype=float) for n, T in obs.world_T.items()})
         self._n = int(step.iteration) + 1
         self._t = float(step.sim_time)
-        if obs.images is not None:
+        if obs.images is not None and self.image_every and step.iteration % self.image_every == 0:
             for side, _ in layout.CAMERAS:
                 if side[0] in obs.images:
                     if self._encoder is None:
                         self._encoder = _ImageEncoder(self.rec, self.root)
                     self._encoder.put(int(step.iteration), float(step.sim_time), side, obs.images[side[0]])
-        if len(self._block) >= columns.BLOCK_STEPS:
+        if len(self._block) >= MIN_BLOCK_STEPS and time.perf_counter() - self._last_flush >= FLUSH_EVERY_S:
             self._flush()
 
-    def _flush(self) -> None:
+    def _flush(self, final: bool = False) -> None:
+        self._last_flush = time.perf_counter()
         if not self._block:
+            k = self._n - 1
+            if final and self._path_pts and (k + 1) % columns.TRAJECTORY_EVERY:
+                # the last block went out before the end: the trajectory's closing row is still due
+                columns.send_trajectory(self.rec, self.root, np.asarray(self._path_pts), np.array([k]),
+                                        np.array([self._t]), start=len(self._path_pts) - 1)
             return
         arrays = steps_to_arrays(self._block)
         frames = {name: np.stack([w[name] if name in w else np.full((4, 4), np.nan) for w in self._world])
@@ -152,7 +168,7 @@ class RerunSink:
             start = len(self._path_pts)
             self._path_pts.extend(frames["e"][:, :3, 3])
             columns.send_trajectory(self.rec, self.root, np.asarray(self._path_pts), arrays["iteration"],
-                                    arrays["sim_time"], start=start)
+                                    arrays["sim_time"], start=start, final=final)
         self._block.clear()
         self._world.clear()
 
@@ -163,7 +179,7 @@ class RerunSink:
 
     def end(self, summary: dict) -> None:
         try:
-            self._flush()
+            self._flush(final=True)
             if self._encoder is not None:
                 self._encoder.close()
             self.rec.flush()
