@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -46,7 +47,7 @@ class RunData:
     metadata: dict[str, Any]
     law: str
     truncated: bool = False
-    frames: dict[str, np.ndarray] = field(default_factory=dict)
+    frames: Mapping[str, np.ndarray] = field(default_factory=dict)
     events: list[tuple[float, str, str]] = field(default_factory=list)
     source: str = "<memory>"
     q_limits: np.ndarray | None = None
@@ -71,7 +72,7 @@ class RunData:
             raise BadInput(f"{path}: {exc.strerror or exc}") from None
         meta = dict(getattr(log, "metadata", None) or {})
         return cls(arrays=dict(log.arrays), metadata=meta, law=str(getattr(log, "law", meta.get("law", ""))),
-                   truncated=bool(getattr(log, "truncated", False)), frames=dict(getattr(log, "frames", {}) or {}),
+                   truncated=bool(getattr(log, "truncated", False)), frames=_LazyFrames(log),
                    events=[tuple(e) for e in (getattr(log, "events", None) or [])], source=str(path),
                    q_limits=_q_limits_from_metadata(meta)).validated()
 
@@ -206,7 +207,30 @@ class RunData:
     def label(self) -> str:
         """A short name for headings: ``<file stem> (<law>)``."""
         stem = Path(self.source).stem if self.source != "<memory>" else "run"
-        return f"{stem} ({self.law})"
+        return self.law if stem == self.law else f"{stem} ({self.law})"
+
+
+class _LazyFrames(Mapping):
+    """``RunLog.frames`` resolved on first use: resolving /tf for every step of a long log costs
+    seconds, and the report's numbers do not need it."""
+
+    def __init__(self, log) -> None:
+        self._log = log
+        self._frames: dict[str, np.ndarray] | None = None
+
+    def _get(self) -> dict[str, np.ndarray]:
+        if self._frames is None:
+            self._frames = dict(getattr(self._log, "frames", None) or {})
+        return self._frames
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self._get()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
 
 
 def _q_limits_from_metadata(meta: dict) -> np.ndarray | None:

@@ -77,7 +77,7 @@ def test_two_laws_full_report(logs, tmp_path) -> None:
     p = vslog(logs["stacked_mono"], logs["real_stereo"], "--out", out)
     assert p.returncode == 0, p.stderr
     md = (out / "report.md").read_text()
-    assert "## Run stacked_mono (stacked_mono)" in md and "## Comparison" in md
+    assert "## Run stacked_mono\n" in md and "## Comparison" in md
     for name in ("fig03_features", "fig04_image_trajectories", "fig07_positioning_rotation", "fig10_secondary_rotation",
                  "singular_values", "twist_kernel"):
         assert f"figures/{name}.png" in md
