@@ -126,3 +126,24 @@ def test_report_json_is_strict_json() -> None:
     text = json.dumps(a.json, allow_nan=False)  # NaN would be invalid JSON
     j = json.loads(text)
     assert j["phases"]["secondary"]["steps"] == 0 and j["phases"]["secondary"]["roll_rate_rad_s_rms"] is None
+
+
+def test_joint_limit_margin_from_logged_joints_and_metadata_limits() -> None:
+    """As the robosuite backend logs them: q per step, limits in metadata backend.joint_limits_rad."""
+    run = kinematic_run("stacked_mono", secondary_steps=60)
+    n = run.n_steps
+    q = np.zeros((n, 2))
+    q[:, 1] = np.linspace(0.0, 0.9, n)  # joint 1 creeps toward its upper limit of 1.0
+    run.arrays["q"] = q
+    run.metadata = {**run.metadata, "backend": {**run.metadata["backend"], "joint_limits_rad": [[-2, 2], [-1, 1]]}}
+    from analysis.rundata import _q_limits_from_metadata
+
+    run.q_limits = _q_limits_from_metadata(run.metadata)
+    a = analyze(run)
+    jl = a.json["joint_limits"]
+    assert jl["available"] and jl["joint"] == 1 and jl["iteration"] == n - 1
+    assert jl["min_margin_rad"] == pytest.approx(0.1) and jl["min_margin_fraction"] == pytest.approx(0.05)
+    assert a.json["phases"]["positioning"]["joint_margin_min_rad"] > a.json["phases"]["secondary"]["joint_margin_min_rad"]
+    from analysis.figures import render_figures
+
+    assert "joint_margin" in [f.spec.name for f in render_figures([a])]
