@@ -66,3 +66,17 @@ def test_a_pose_without_a_rotation_is_rejected():
     T[0, 0] = 2.0
     with pytest.raises(ValueError, match="e_T_c must hold a rotation matrix"):
         PinholeCamera(300.0, 450.0, T)
+
+
+def test_the_baseline_is_the_camera_separation_and_a_disagreeing_one_is_rejected():
+    rig = StereoRig(baseline=0.2)
+    assert rig.baseline == pytest.approx(0.2)
+    d = rig.to_dict()
+    assert StereoRig.from_dict(d).baseline == pytest.approx(0.2)
+    d["baseline"] = 0.3
+    with pytest.raises(ValueError, match=r"baseline 0.3 disagrees with the camera poses \(0.2"):
+        StereoRig.from_dict(d)
+    shifted = StereoRig.perturbed(rig, right_offset_m=(0.01, 0.0, 0.0))
+    assert shifted.baseline == pytest.approx(0.21)
+    with pytest.raises(ValueError, match="give both cameras"):
+        StereoRig(left=rig.left)

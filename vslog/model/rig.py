@@ -80,13 +80,24 @@ class StereoRig:
     describe a real (perturbed) rig; :meth:`perturbed` builds one from offsets.
     """
 
-    def __init__(self, fu: float = 300.0, fv: float = 450.0, baseline: float = 0.118, *,
+    def __init__(self, fu: float = 300.0, fv: float = 450.0, baseline: float | None = None, *,
                  width: int = 640, height: int = 480,
                  left: PinholeCamera | None = None, right: PinholeCamera | None = None) -> None:
-        b = float(_checks.positive("baseline", baseline))
-        self.baseline = b
-        self.left = left or PinholeCamera(fu, fv, translation(-b / 2, 0.0, 0.0), width, height)
-        self.right = right or PinholeCamera(fu, fv, translation(+b / 2, 0.0, 0.0), width, height)
+        if (left is None) != (right is None):
+            raise ValueError("give both cameras (left and right) or neither")
+        if left is None:
+            b = float(_checks.positive("baseline", 0.118 if baseline is None else baseline))
+            left = PinholeCamera(fu, fv, translation(-b / 2, 0.0, 0.0), width, height)
+            right = PinholeCamera(fu, fv, translation(+b / 2, 0.0, 0.0), width, height)
+        self.left, self.right = left, right
+        # The baseline is the x separation of the optical centres in F_e: derived from the poses,
+        # so that eq. 14 and the interaction matrices can never disagree about it.
+        b_poses = float(right.e_T_c[0, 3] - left.e_T_c[0, 3])
+        if b_poses <= 0:
+            raise ValueError(f"baseline must be > 0 (right camera to the right of the left one), got {b_poses!r}")
+        if baseline is not None and abs(float(baseline) - b_poses) > 1e-9:
+            raise ValueError(f"baseline {float(baseline)!r} disagrees with the camera poses ({b_poses!r} m apart in x)")
+        self.baseline = b_poses
 
     # The paper's notation --------------------------------------------------------------
     @property
@@ -149,8 +160,7 @@ class StereoRig:
             fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
             return replace(cam, fu=fu, fv=fv, e_T_c=make_transform(R, cam.e_T_c[:3, 3] + off))
 
-        return cls(baseline=nominal.baseline,
-                   left=one(nominal.left, left_offset_m, left_rotation_deg, left_f),
+        return cls(left=one(nominal.left, left_offset_m, left_rotation_deg, left_f),
                    right=one(nominal.right, right_offset_m, right_rotation_deg, right_f))
 
     def to_dict(self) -> dict:
