@@ -6,7 +6,8 @@ and the speed of a replay (both laws, images included) to an .rrd, as a multiple
 Live: the loop with and without ``live_sink("save")``: kinematic (900 steps, as fast as it
 goes), the same with two synthetic 640x480 frames per step (the JPEG encoding runs on the sink's
 worker thread: a loop of 0.2 ms per step waits for it, so this is the encoder's throughput, not
-what a rendering backend pays), and robosuite (300 steps, two rendered frames: the real case). The added cost is the wall
+what a rendering backend pays), and robosuite (300 steps, two rendered frames: the real case).
+The sink streams every 3rd frame (its default, 10 Hz). The added cost is the wall
 time difference per iteration (the sink sends blocks of 10 steps: the per-step median would hide
 the block sends), median over repeats. Replay: ``replay_runs`` of the given MCAPs (default: both
 laws of a 900-step kinematic run logged with 640x480 JPEG frames, written here first); real-time
@@ -66,7 +67,6 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
         from sim.robosuite.backend import RobosuiteBackend
 
         rs = RobosuiteBackend(scenario)
-        rs.close = lambda: None  # kept for all repeats
         kinds["robosuite (2 rendered 640x480 frames)"] = lambda: rs
     out = {}
     for kind, make in kinds.items():

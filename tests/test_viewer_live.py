@@ -16,6 +16,7 @@ from vslog.scenario import load_scenario
 from vslog.sink import RunSink
 from vslog.viewer import live_sink, parse_rerun
 from vslog.viewer.layout import TRAIL_STEPS, series_for
+from vslog.viewer.live import LIVE_IMAGE_EVERY
 from vslog.viewer.rrd import read_rrd
 
 POS, SEC = 40, 33  # 73 steps: not a multiple of the live block (10), so the last block is partial
@@ -37,7 +38,7 @@ def live(tmp_path_factory):
     cfg = ExperimentConfig(law="stacked_mono", positioning_steps=POS, secondary_steps=SEC)
     path = tmp_path_factory.mktemp("live") / "stacked_mono.rrd"
     sink = live_sink("save", path, cfg)
-    assert isinstance(sink, RunSink)
+    assert isinstance(sink, RunSink) and LIVE_IMAGE_EVERY == 3
     result = run_experiment(ImageBackend(scenario), scenario, cfg, [sink])
     return result, read_rrd(path), path
 
@@ -67,12 +68,15 @@ def test_rows_per_timeline(live):
     result, rrd, _ = live
     n = len(result.steps)
     assert n == POS + SEC
-    for path in ("/stacked_mono/series/error", "/stacked_mono/world/rig", "/stacked_mono/camera/left/trail",
-                 "/stacked_mono/camera/left/image", "/stacked_mono/camera/right/image"):
+    for path in ("/stacked_mono/series/error", "/stacked_mono/world/rig", "/stacked_mono/camera/left/trail"):
         ent = rrd[path]
         assert ent.timelines == {"step", "sim_time", "log_time"} or ent.timelines >= {"step", "sim_time"}
         assert ent.count("step") == n, path
         assert ent.count("sim_time") == n, path
+    # camera frames at 10 Hz (every 3rd iteration) by default
+    for side in ("left", "right"):
+        k, _ = rrd[f"/stacked_mono/camera/{side}/image"].values("EncodedImage:blob")
+        np.testing.assert_array_equal(k, np.arange(0, n, LIVE_IMAGE_EVERY))
     # the 3D trajectory: a row every 10th step and at the last one
     assert rrd["/stacked_mono/world/trajectory"].count() == len([k for k in range(n) if (k + 1) % 10 == 0 or k == n - 1])
 

@@ -62,21 +62,24 @@ def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dic
     return mode, paths, web_port
 
 
-def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None) -> "RunSink":
+def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
+              image_every: int | None = None) -> "RunSink":
     """The live Rerun stream of one run (``cfg``: its :class:`sim.experiment.ExperimentConfig`).
 
     ``mode``: "spawn" (the bundled viewer; without a display it saves to ``path`` and says so),
     "save" (write ``path``, an ``.rrd``) or "serve" (web viewer on 127.0.0.1, URL printed; it keeps
     serving after the run, its pid is printed). Runs streamed to one viewer by one process share a
-    recording, each law under ``/<law>``.
+    recording, each law under ``/<law>``. ``image_every``: stream every Nth camera frame (default
+    3, i.e. 10 Hz: the budget of 2 ms per iteration on two cores; 0: no images).
     """
     if mode not in MODES:
         raise BadInput(f"unknown Rerun mode {mode!r} (choose one of {', '.join(MODES)})")
     if mode == "save" and path is None:
         raise BadInput("--rerun save needs a path")
-    from .live import RerunSink
+    from .live import LIVE_IMAGE_EVERY, RerunSink
 
-    return RerunSink(mode, cfg.law, path=None if path is None else Path(path), web_port=web_port)
+    return RerunSink(mode, cfg.law, path=None if path is None else Path(path), web_port=web_port,
+                     image_every=LIVE_IMAGE_EVERY if image_every is None else image_every)
 
 
 def live_sinks_from_args(args: argparse.Namespace):

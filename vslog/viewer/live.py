@@ -23,6 +23,10 @@ from .record import Opened, log_static, make_blueprint, open_recording, run_view
 from .target import WebServer, note
 
 JPEG_QUALITY = 85
+#: camera frames streamed live: every 3rd (10 Hz at 30 Hz). Measured on 2 cores with robosuite
+#: rendering: +4.7 ms per iteration for every frame, +2.4 every 2nd, +1.3 every 3rd (the JPEG
+#: encoder competes with the renderer for the cores). The replay sends every logged frame.
+LIVE_IMAGE_EVERY = 3
 #: a block is sent when it holds MIN_BLOCK_STEPS steps and FLUSH_EVERY_S have passed since the
 #: last: the viewer lags by about that much, and the cost is bounded per second, not per step
 MIN_BLOCK_STEPS = 5
@@ -88,7 +92,7 @@ class RerunSink:
     """Streams a run to Rerun as it happens. Make one with :func:`vslog.viewer.live_sink`."""
 
     def __init__(self, mode: str, law: str, *, path: Path | None = None, web_port: int | None = None,
-                 detach_server: bool = True, image_every: int = 1) -> None:
+                 detach_server: bool = True, image_every: int = LIVE_IMAGE_EVERY) -> None:
         if int(image_every) < 0:
             raise ValueError(f"image_every must be >= 0 (0: no images), got {image_every!r}")
         self.law = self.root = law
