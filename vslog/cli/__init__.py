@@ -13,12 +13,12 @@ import sys
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("vslog.cli.run_cmd", "simulate the two-phase experiment and log it to MCAP (one file per law)"),
-    "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
+    "info": ("vslog.cli.info_cmd", "what a log holds: topics, counts, duration, run metadata, integrity (--json)"),
     "report": ("vslog.cli.report_cmd", "offline null-space report of one or more runs (Markdown/HTML + figures; --json)"),
     "view": ("vslog.cli.view_cmd", "stream logged runs to Rerun: viewer, .rrd file, or web viewer on 127.0.0.1"),
-    "info": ("vslog.cli.info_cmd", "what a log holds: topics, counts, duration, run metadata, integrity (--json)"),
     "check": ("vslog.cli.check_cmd", "CI gate: assert rules (default: the paper's claims) on runs; JUnit XML"),
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
+    "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
 }
 
 

@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--image-every", type=int, default=1, metavar="N", help="log every Nth frame (default 1)")
     p.add_argument("--jpeg-quality", type=int, default=90, metavar="Q", help="JPEG quality 1-100 (default 90)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from vslog.viewer import add_rerun_argument
+
+    add_rerun_argument(p)
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -89,12 +92,13 @@ def run(args: argparse.Namespace) -> int:
 
     from sim.experiment import ExperimentConfig
     from vslog.cli._runner import run_laws
+    from vslog.viewer import live_sinks_from_args
 
     console = Console(stderr=False)
     configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
                                 positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
                                 interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
-    results = run_laws(args, scenario, configs, paths, console)
+    results = run_laws(args, scenario, configs, paths, console, extra_sinks=live_sinks_from_args(args))
     from vslog.cli._summary import print_summary
 
     print_summary(console, scenario, results, paths)
