@@ -22,12 +22,13 @@ def test_pa10_is_registered_and_lift_runs():
 
     assert REGISTERED_ROBOTS["PA10"] is pa10.PA10
     assert ROBOT_CLASS_MAPPING["PA10"].__name__ == "FixedBaseRobot"
+    # initialization_noise=None: robosuite's default Gaussian joint noise is unseeded (a flaky test)
     env = suite.make("Lift", robots="PA10", has_renderer=False, has_offscreen_renderer=False,
-                     use_camera_obs=False, hard_reset=False)
+                     use_camera_obs=False, hard_reset=False, initialization_noise=None)
     try:
         obs = env.reset()
         assert env.robots[0].robot_model.dof == 7
-        np.testing.assert_allclose(obs["robot0_joint_pos"], pa10.HOME_QPOS, atol=0.05)  # default init noise
+        np.testing.assert_allclose(obs["robot0_joint_pos"], pa10.HOME_QPOS, atol=1e-9)
         for _ in range(5):
             obs, *_ = env.step(np.zeros(env.action_dim))
         assert np.all(np.isfinite(obs["robot0_eef_pos"]))
