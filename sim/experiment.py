@@ -174,7 +174,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             s=np.asarray(obs.s, dtype=float).copy(), s_star=law.s_star.copy(),
             e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
             z_hat=cmd.z_hat if valid else float("nan"),
-            z_true=float(scenario.nominal.depths(obs.p_e_true[:3])[0]),
+            z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
             blobs=obs.blobs, v_cmd=v, v_meas=obs.v_meas, v_sec=v_sec, L=cmd.L, W=cmd.W,
             W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank, W_kernel=cmd.W_kernel,
             v_ker=cmd.v_ker if valid else np.zeros(6), v_range=cmd.v_range if valid else np.zeros(6),

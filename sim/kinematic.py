@@ -103,17 +103,22 @@ class KinematicBackend:
 
 
 def _se3_exp_one(xi: np.ndarray) -> np.ndarray:
-    """:func:`vslog.model.se3_exp` for one twist, in scalar arithmetic (the loop's hot path)."""
-    rx, ry, rz, wx, wy, wz = (float(x) for x in xi)
+    """:func:`vslog.model.se3_exp` for one twist, in scalar arithmetic (the loop's hot path):
+    ``R = I + a K + b K^2``, ``t = (I + b K + c K^2) rho`` with ``K = [w]x``."""
+    rx, ry, rz, wx, wy, wz = xi.tolist()
     th2 = wx * wx + wy * wy + wz * wz
-    th = math.sqrt(th2)
-    if th < 1e-8:
+    if th2 < 1e-16:
         a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
     else:
+        th = math.sqrt(th2)
         a, b, c = math.sin(th) / th, (1.0 - math.cos(th)) / th2, (th - math.sin(th)) / (th2 * th)
-    K = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
-    K2 = K @ K
-    T = np.eye(4)
-    T[:3, :3] += a * K + b * K2
-    T[:3, 3] = (np.eye(3) + b * K + c * K2) @ np.array([rx, ry, rz])
-    return T
+    # K^2 = w w^T - th2 I
+    xx, yy, zz, xy, xz, yz = wx * wx - th2, wy * wy - th2, wz * wz - th2, wx * wy, wx * wz, wy * wz
+    R = ((1.0 + b * xx, -a * wz + b * xy, a * wy + b * xz),
+         (a * wz + b * xy, 1.0 + b * yy, -a * wx + b * yz),
+         (-a * wy + b * xz, a * wx + b * yz, 1.0 + b * zz))
+    V = ((1.0 + c * xx, -b * wz + c * xy, b * wy + c * xz),
+         (b * wz + c * xy, 1.0 + c * yy, -b * wx + c * yz),
+         (-b * wy + c * xz, b * wx + c * yz, 1.0 + c * zz))
+    t = [V[i][0] * rx + V[i][1] * ry + V[i][2] * rz for i in range(3)]
+    return np.array([[*R[0], t[0]], [*R[1], t[1]], [*R[2], t[2]], [0.0, 0.0, 0.0, 1.0]])

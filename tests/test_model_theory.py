@@ -155,3 +155,11 @@ def test_principal_angles_of_known_subspaces():
     B = np.column_stack([e[:, 0], np.cos(theta) * e[:, 1] + np.sin(theta) * e[:, 2]])
     np.testing.assert_allclose(principal_angles(e[:, :2], B), [0.0, theta], atol=1e-12)
     np.testing.assert_allclose(principal_angles(e[:, :1], e[:, 1:2]), [np.pi / 2])
+
+
+@given(twists.map(lambda v: v * 3.0))
+def test_the_kinematic_backend_scalar_exponential_equals_se3_exp(v):
+    from sim.kinematic import _se3_exp_one
+
+    np.testing.assert_allclose(_se3_exp_one(v), se3_exp(v), atol=1e-12)
+    np.testing.assert_allclose(_se3_exp_one(v * 1e-9), se3_exp(v * 1e-9), atol=1e-15)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,8 +24,7 @@ class Phase(enum.IntEnum):
         return self.name.lower()
 
 
-@dataclass(frozen=True)
-class BlobStats:
+class BlobStats(NamedTuple):
     """One camera's colour blob: centroid in pixels from the principal point (u right, v down),
     area in px^2, aspect ratio (minor/major axis, <= 1), major-axis orientation in radians
     (from the image u axis, toward +v). ``valid`` is False when the blob is lost."""
@@ -37,6 +37,7 @@ class BlobStats:
     orientation: float = float("nan")
     reason: str = ""  # why it is not valid: "missing", "too small", "touches border", ...
 
+    # a NamedTuple (immutable, and ~5x cheaper to build than a frozen dataclass: two per step)
     @classmethod
     def lost(cls, reason: str) -> "BlobStats":
         return cls(valid=False, reason=reason)
