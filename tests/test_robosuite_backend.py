@@ -153,18 +153,10 @@ def test_runs_repeat_exactly(rough):
 
 
 def test_closed_loop_error_decreases(rough):
-    try:
-        from vslog.control import make_law
+    from vslog.control import make_law
 
-        law = make_law("real_stereo", rough.scenario.nominal, S_STAR)
-        command = lambda s: law.command(s).v  # noqa: E731
-    except ImportError:  # the plain proportional law of the brief
-        from vslog.model import pinv, stereo_interaction
-
-        rig = rough.scenario.nominal
-        z = rig.baseline * rig.fu / (S_STAR[0] - S_STAR[2])
-        L_pinv = pinv(stereo_interaction(rig, S_STAR, z, z))
-        command = lambda s: -L_pinv @ (s - S_STAR)  # noqa: E731
+    law = make_law("real_stereo", rough.scenario.nominal, S_STAR)
+    command = lambda s: law.command(s).v  # noqa: E731
     o = rough.reset(0)
     errs = [np.linalg.norm(o.s - S_STAR)]
     for _ in range(60):
@@ -206,3 +198,40 @@ def test_zero_twist_holds_the_pose_against_gravity(rough):
     np.testing.assert_allclose(o.q, o0.q, atol=1e-3)
     assert np.abs(o.v_meas).max() < 1e-3
     np.testing.assert_allclose(o.world_T["e"], o0.world_T["e"], atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def short_runs(rough):
+    """Both laws on the rough rig, 200 positioning + 90 secondary iterations, one backend."""
+    from sim.experiment import ExperimentConfig, run_experiment
+    from vslog.step import steps_to_arrays
+
+    out = {}
+    for law in ("stacked_mono", "real_stereo"):
+        r = run_experiment(rough, rough.scenario, ExperimentConfig(law=law, positioning_steps=200, secondary_steps=90))
+        assert r.stopped_reason is None
+        out[law] = steps_to_arrays(r.steps)
+    return out
+
+
+def test_the_arm_reproduces_the_persistent_roll_of_stacked_mono_only(short_runs):
+    """Claim 2-3 on the PA-10: stacked mono keeps W_z, real stereo drives it to zero (commanded
+    and measured twist alike)."""
+    wz = {law: float(np.abs(a["v_cmd"][150:200, 5]).mean()) for law, a in short_runs.items()}
+    wz_meas = {law: float(np.abs(a["v_meas"][150:200, 5]).mean()) for law, a in short_runs.items()}
+    assert wz["stacked_mono"] > 0.02 and wz["real_stereo"] < 1e-9, f"mean |W_z| commanded, steps 150-200: {wz}"
+    assert wz_meas["stacked_mono"] > 0.02 and wz_meas["real_stereo"] < 0.002, f"measured: {wz_meas}"
+    sec = {law: float(np.abs(a["v_cmd"][200:, 5]).mean()) for law, a in short_runs.items()}
+    assert sec["stacked_mono"] > 0.02 and sec["real_stereo"] < 1e-9, f"mean |W_z| in the secondary task: {sec}"
+
+
+def test_the_arm_turns_around_the_object_keeping_it_centred(short_runs):
+    a = short_runs["real_stereo"]
+    err = a["s"][200:] - a["s_star"][200:]
+    dist = np.linalg.norm(a["p_e_true"][200:], axis=1)
+    assert np.abs(err).max() < 15.0, f"max feature error during the secondary task {np.abs(err).max():.1f} px"
+    assert dist.max() - dist.min() < 0.02, f"distance to the object {dist.min():.3f}..{dist.max():.3f} m"
+    v = a["v_cmd"][200:]
+    assert np.corrcoef(v[:, 0], v[:, 4])[0, 1] < -0.95, "T_x must come with W_y (kernel vector v2)"
+    depth_err = np.abs(a["z_hat"] - a["z_true"]) / a["z_true"]
+    assert depth_err.max() < 0.05, f"disparity depth error up to {depth_err.max():.1%}"
