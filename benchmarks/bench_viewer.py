@@ -68,8 +68,16 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
 
         rs = RobosuiteBackend(scenario)
         kinds["robosuite (2 rendered 640x480 frames)"] = lambda: rs
+        # what `vslog run --rerun` pays: the MCAP log runs in both arms, and the two sinks share
+        # each frame's JPEG encoding (Observation.encoded_image)
+        kinds["robosuite + MCAP log (vslog run --rerun)"] = lambda: rs
     out = {}
     for kind, make in kinds.items():
+        from vslog.log import McapSink
+
+        def logs(tag: str) -> list:
+            return [McapSink(tmp / f"{tag}.mcap", force=True)] if "MCAP" in kind else []
+
         if kind.startswith("robosuite"):
             cfg = ExperimentConfig(law="stacked_mono", positioning_steps=robosuite_steps // 3,
                                    secondary_steps=robosuite_steps - robosuite_steps // 3)
@@ -77,9 +85,9 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
         run_experiment(make(), scenario, cfg, [live_sink("save", tmp / "warmup.rrd", cfg)])  # imports, first use
         for r in range(repeats):
             t0 = time.perf_counter()
-            base = run_experiment(make(), scenario, cfg, [])
+            base = run_experiment(make(), scenario, cfg, logs("base"))
             t1 = time.perf_counter()
-            res = run_experiment(make(), scenario, cfg, [live_sink("save", tmp / f"live{r}.rrd", cfg)])
+            res = run_experiment(make(), scenario, cfg, [*logs("with"), live_sink("save", tmp / f"live{r}.rrd", cfg)])
             t2 = time.perf_counter()
             n = len(res.steps)
             added.append(1000.0 * ((t2 - t1) - (t1 - t0)) / n)

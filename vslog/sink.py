@@ -7,7 +7,7 @@ changes and lost features, and ``end`` with the run summary.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
 from .step import Observation, ServoStep
@@ -48,7 +48,8 @@ class MemorySink:
     def write_step(self, step: ServoStep, obs: Observation) -> None:
         self.steps.append(step)
         if not self.keep_images and obs.images is not None:
-            obs = Observation(**{**obs.__dict__, "images": None})
+            # a fresh encoded-image cache too: the sinks' JPEG bytes must not pile up in memory
+            obs = replace(obs, images=None, _encoded={})
         self.observations.append(obs)
 
     def event(self, sim_time: float, level: str, message: str) -> None:

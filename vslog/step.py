@@ -7,6 +7,7 @@ the log (``vslog.log``) and the offline analysis (``analysis``).
 from __future__ import annotations
 
 import enum
+import threading
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -52,6 +53,8 @@ class Observation:
     object point(s) in ``F_e`` (ground truth), ``v_meas`` the twist the rig actually had over the
     last step (in ``F_e``), ``world_T`` poses of named frames in the world ("base", "flange",
     "e", "l", "r", "object"), ``images`` RGB uint8 (H, W, 3), top row first, keyed "l" / "r".
+    A backend never modifies an image after returning it: sinks may encode it later, on their
+    own threads (:meth:`encoded_image`).
     """
 
     sim_time: float
@@ -64,6 +67,22 @@ class Observation:
     world_T: dict[str, np.ndarray] = field(default_factory=dict)
     images: dict[str, np.ndarray] | None = None
     q_limits: np.ndarray | None = None  # (n_joints, 2) lower/upper, radians
+    _encoded: dict = field(default_factory=dict, repr=False, compare=False)
+    _encode_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def encoded_image(self, camera: str, fmt: str = "jpeg", param: int = 90) -> bytes:
+        """Camera ``camera``'s image as JPEG (``param`` = quality) or PNG (``param`` = compression),
+        encoded once and shared by every sink that asks for the same format (thread-safe)."""
+        key = (camera, fmt, int(param))
+        with self._encode_lock:  # a second sink waits for the first one's bytes
+            data = self._encoded.get(key)
+            if data is None:
+                from .image_codec import encode_image
+
+                if not self.images or camera not in self.images:
+                    raise KeyError(f"no image for camera {camera!r}")
+                data = self._encoded[key] = encode_image(self.images[camera], fmt, param)
+        return data
 
     @property
     def valid(self) -> bool:

@@ -217,7 +217,7 @@ class _StepItem:
     t_ns: int
     step_bytes: bytes
     world_T: dict[str, np.ndarray]
-    images: dict[str, np.ndarray] | None
+    images: dict[str, Observation] | None  # camera -> the observation holding its frame
     calibrations: bool
 
 
@@ -359,8 +359,11 @@ class McapSink:
         world_T = {k: np.array(v, dtype=float) for k, v in (obs.world_T or {}).items()}
         images = None
         if self.image_format != "none" and obs.images and self._n % self.image_every == 0:
-            images = {c: np.array(obs.images[c]) for c in CAMERAS if c in obs.images}
-            for c, img in images.items():
+            # no copy: a backend never modifies an image it returned, and the writer thread
+            # encodes through obs.encoded_image, which shares the bytes with other sinks
+            images = {c: obs for c in CAMERAS if c in obs.images}
+            for c in images:
+                img = obs.images[c]
                 if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
                     raise ValueError(f"image {c!r} must be uint8 (H, W, 3) RGB or (H, W), "
                                      f"got {img.dtype} {img.shape}")
@@ -478,8 +481,8 @@ class McapSink:
                                       calibration_message(cam, frame, t).SerializeToString())
         if item.images:
             t0 = time.perf_counter()
-            for c, img in item.images.items():
-                data = self._encode_image(img, c, t)
+            for c, obs in item.images.items():
+                data = self._encode_image(obs, c, t)
                 self.stats.image_bytes += len(data)
                 w.add_message("images", self._channels[IMAGE_TOPICS[c]], t, data)
                 self.stats.images += 1
@@ -492,23 +495,17 @@ class McapSink:
             self._last_flush_ns = t
             self.stats.flushes += 1
 
-    def _encode_image(self, img: np.ndarray, frame_id: str, t_ns: int) -> bytes:
+    def _encode_image(self, obs: Observation, frame_id: str, t_ns: int) -> bytes:
         sec, nsec = divmod(t_ns, 1_000_000_000)
         if self.image_format == "raw":
+            img = obs.images[frame_id]
             enc = "rgb8" if img.ndim == 3 else "mono8"
             msg = RawImage(frame_id=frame_id, width=img.shape[1], height=img.shape[0], encoding=enc,
                            step=img.shape[1] * (3 if img.ndim == 3 else 1), data=np.ascontiguousarray(img).tobytes())
         else:
-            import cv2
-
-            bgr = cv2.cvtColor(img, cv2.COLOR_RGB2BGR) if img.ndim == 3 else img
-            if self.image_format == "jpeg":
-                ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-            else:
-                ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, self.png_compression])
-            if not ok:
-                raise RuntimeError(f"OpenCV could not encode a {img.shape} image as {self.image_format}")
-            msg = CompressedImage(frame_id=frame_id, format=self.image_format, data=buf.tobytes())
+            param = self.jpeg_quality if self.image_format == "jpeg" else self.png_compression
+            msg = CompressedImage(frame_id=frame_id, format=self.image_format,
+                                  data=obs.encoded_image(frame_id, self.image_format, param))
         msg.timestamp.seconds, msg.timestamp.nanos = sec, nsec
         return msg.SerializeToString()
 

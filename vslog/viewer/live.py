@@ -22,7 +22,8 @@ from . import columns, layout
 from .record import Opened, log_static, make_blueprint, open_recording, run_view
 from .target import WebServer, note
 
-JPEG_QUALITY = 85
+#: the MCAP log's default quality: the frame is then encoded once and shared by both sinks
+JPEG_QUALITY = 90
 #: camera frames streamed live: every 3rd (10 Hz at 30 Hz). Measured on 2 cores with robosuite
 #: rendering: +4.7 ms per iteration for every frame, +2.4 every 2nd, +1.3 every 3rd (the JPEG
 #: encoder competes with the renderer for the cores). The replay sends every logged frame.
@@ -50,34 +51,29 @@ class _ImageEncoder:
     """Encodes and logs camera frames off the loop's thread."""
 
     def __init__(self, rec: rr.RecordingStream, root: str, quality: int = JPEG_QUALITY) -> None:
-        import cv2
-
-        self._cv2 = cv2
-        self._rec, self._root, self._params = rec, root, [cv2.IMWRITE_JPEG_QUALITY, quality]
+        self._rec, self._root, self._quality = rec, root, int(quality)
         self._queue: queue.Queue = queue.Queue(maxsize=8)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="vslog-rerun-jpeg", daemon=True)
         self._thread.start()
 
-    def put(self, k: int, t: float, side: str, rgb: np.ndarray) -> None:
+    def put(self, k: int, t: float, side: str, obs: Observation, camera: str) -> None:
         if self._error is not None:
             raise RuntimeError(f"Rerun image encoder failed: {self._error}") from self._error
-        # one copy (the backend may reuse its buffer) that also turns RGB into OpenCV's BGR
-        self._queue.put((k, t, side, np.ascontiguousarray(np.asarray(rgb, dtype=np.uint8)[..., ::-1])))
+        # no copy: backends never modify a returned frame, and obs.encoded_image shares the
+        # JPEG bytes with the MCAP log's writer (one encoding per frame for both sinks)
+        self._queue.put((k, t, side, obs, camera))
 
     def _work(self) -> None:
-        cv2 = self._cv2
         while (item := self._queue.get()) is not None:
-            k, t, side, bgr = item
+            k, t, side, obs, camera = item
             try:
-                ok, buf = cv2.imencode(".jpg", bgr, self._params)
-                if not ok:
-                    raise RuntimeError("cv2.imencode returned False")
+                data = obs.encoded_image(camera, "jpeg", self._quality)
                 # time is per thread in the SDK: set it here, for this frame
                 self._rec.set_time(layout.STEP, sequence=k)
                 self._rec.set_time(layout.SIM_TIME, duration=t)
                 self._rec.log(f"/{self._root}/camera/{side}/image",
-                              rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg"))
+                              rr.EncodedImage(contents=data, media_type="image/jpeg"))
             except BaseException as exc:  # reported to the loop's thread at the next put/close
                 self._error = exc
 
@@ -150,7 +146,7 @@ class RerunSink:
                 if side[0] in obs.images:
                     if self._encoder is None:
                         self._encoder = _ImageEncoder(self.rec, self.root)
-                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs.images[side[0]])
+                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs, side[0])
         if len(self._block) >= MIN_BLOCK_STEPS and time.perf_counter() - self._last_flush >= FLUSH_EVERY_S:
             self._flush()
 
