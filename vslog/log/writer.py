@@ -1,8 +1,8 @@
 """``McapSink``: the run log writer (a :class:`vslog.sink.RunSink`).
 
-The control thread pays for encoding the ``/servo/step`` message (tens of microseconds) and
-for copying the camera frames; a background thread encodes the images (JPEG/PNG), builds the
-transforms and writes the MCAP. A bounded queue between them keeps memory flat and bounds
+The control thread pays for encoding the ``/servo/step`` message (tens of microseconds); a
+background thread encodes the images (JPEG/PNG, through ``Observation.encoded_image``, so a live
+Rerun stream reuses the same bytes), builds the transforms and writes the MCAP. A bounded queue between them keeps memory flat and bounds
 what a crash can lose: at most ``queue_size`` queued steps plus the open chunks, which are
 closed and flushed to the OS every ``flush_interval`` seconds of sim time.
 """
@@ -346,8 +346,7 @@ class McapSink:
         self._thread.start()
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:
-        """Queue one step: its message is encoded here, its images are copied (and encoded on
-        the writer thread)."""
+        """Queue one step: its message is encoded here, its images on the writer thread."""
         self._check_open()
         sig = _shape_signature(step)
         if self._signature is None:
