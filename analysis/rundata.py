@@ -58,6 +58,8 @@ class RunData:
     def from_log(cls, path: str | Path) -> "RunData":
         """Read an MCAP run log with ``vslog.log.read_run``; unreadable input is ``BadInput``."""
         path = Path(path)
+        if path.is_dir():
+            raise BadInput(f"{path}: is a directory, not a run log")
         if not path.is_file():
             raise BadInput(f"{path}: no such file")
         try:
@@ -67,7 +69,8 @@ class RunData:
         try:
             log = read_run(path)
         except (LogError, BadInput) as exc:
-            raise BadInput(f"{path}: {exc}") from None
+            msg = str(exc)  # the reader's messages already name the file
+            raise BadInput(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
         except OSError as exc:
             raise BadInput(f"{path}: {exc.strerror or exc}") from None
         meta = dict(getattr(log, "metadata", None) or {})

@@ -130,9 +130,6 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     secondary = config.secondary_task()
     memory = MemorySink()
     all_sinks = [memory, *sinks]
-    meta = run_metadata(config, scenario, backend, law, command_line)
-    for sink in all_sinks:
-        sink.begin(meta)
 
     def event(t: float, level: str, message: str) -> None:
         for sink in all_sinks:
@@ -146,6 +143,9 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     t0 = time.perf_counter()
     obs: Observation = backend.reset(config.seed)
     t_backend = time.perf_counter() - t0
+    meta = run_metadata(config, scenario, backend, law, command_line)  # after reset: describe() is current
+    for sink in all_sinks:
+        sink.begin(meta)
     event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
     lost_run = 0
     for k in range(config.steps):
@@ -167,7 +167,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
                 why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs) if not b.valid)
                 event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
-            cmd = law.command(law.s_star, v_sec * 0.0)  # the matrices at s*, for the record
+            # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
+            cmd = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
             v = np.zeros(6)
         step = ServoStep(
             iteration=k, sim_time=obs.sim_time, phase=phase, law=config.law, valid=valid,

@@ -37,7 +37,7 @@ def test_light_commands_do_not_import_robosuite():
 @pytest.mark.parametrize("args, message", [
     (["--calibration", "nowhere.toml"], "calibration 'nowhere.toml': not one of ideal, rough and no such file"),
     (["--positioning-steps", "-1"], "--positioning-steps and --secondary-steps must be >= 0"),
-    (["--lambda", "0"], "--lambda must be > 0, got 0"),
+    (["--lambda", "0"], "--lambda must be a finite number > 0, got 0"),
     (["--law", "mono"], "argument --law: invalid choice: 'mono'"),
     (["--jpeg-quality", "0"], "--jpeg-quality must be in 1..100, got 0"),
 ])
@@ -69,3 +69,40 @@ def test_bench_json_has_the_real_time_factor_and_stages():
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     assert d["real_time_factor"] > 1 and set(d["stages_ms"]) >= {"backend", "control", "logging", "iteration"}
+
+
+@pytest.mark.parametrize("toml, message", [
+    ("[true.left]\nfocal_px = [300]\n", "true.left.focal_px must be 2 numbers, got [300]"),
+    ("start = 3\n", "[start] must be a table, got 3"),
+    ("[true]\nleft = 1\n", "[true.left] must be a table"),
+    ("[nominal]\nfu = 'big'\n", "nominal.fu must be a number, got 'big'"),
+    ("[start]\nobject_in_e_m = [0, 0, -1]\n", "start.object_in_e_m must be 3 numbers with z > 0"),
+    ("nominl = 1\n", "unknown key(s) ['nominl']"),
+    ("[true.right]\nfocal_px = [300, 450]\nposition_offset_m = [0, 0]\n", "position_offset_m must be 3 numbers"),
+])
+def test_malformed_scenarios_give_one_line_and_exit_2(tmp_path, toml, message):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(toml)
+    out = vslog("run", "--backend", "kinematic", "--calibration", str(bad), "--out", str(tmp_path / "o"))
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--s-star", "40", "0", "40", "0"], "disparity u_l - u_r must be > 0"),
+    (["--s-star", "40", "0", "-40", "nan"], "s_star must be finite"),
+    (["--lambda", "nan"], "--lambda must be a finite number > 0, got nan"),
+    (["--gamma", "inf"], "--gamma must be finite, got inf"),
+])
+def test_bad_law_parameters_are_bad_input_and_nothing_is_created(tmp_path, args, message):
+    out = vslog("run", "--backend", "kinematic", "--out", str(tmp_path / "o"), *args)
+    assert out.returncode == 2 and message in out.stderr and "Traceback" not in out.stderr, out.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_existing_rrd_is_never_overwritten_without_force(tmp_path):
+    rrd = tmp_path / "real_stereo.rrd"
+    rrd.write_bytes(b"precious")
+    out = vslog("run", "--backend", "kinematic", "--law", "real_stereo", "--out", str(tmp_path), "--rerun", "save")
+    assert out.returncode == 2 and "real_stereo.rrd already exists (use --force" in out.stderr, out.stderr
+    assert rrd.read_bytes() == b"precious" and not (tmp_path / "real_stereo.mcap").exists()

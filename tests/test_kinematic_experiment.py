@@ -130,3 +130,32 @@ def test_features_lost_for_more_than_a_second_stop_the_run_cleanly():
     assert r.stopped_reason == "features lost for more than 1 s"
     assert len(r.steps) == 100 + 31  # 30 lost iterations (1 s) are tolerated, the 31st stops
     assert r.memory.events[-1].level == "error"
+
+
+@pytest.mark.parametrize("interaction", ["desired", "current", "mean"])
+@pytest.mark.parametrize("depth", ["estimated", "true"])
+@pytest.mark.parametrize("law", ["real_stereo", "stacked_mono"])
+def test_lost_features_are_handled_for_every_law_option(law, interaction, depth):
+    scenario = load_scenario("rough")
+    r = run_experiment(BlindFor(scenario, range(20, 23)), scenario,
+                       ExperimentConfig(law=law, interaction=interaction, depth=depth, positioning_steps=60,
+                                        secondary_steps=0))
+    a = steps_to_arrays(r.steps)
+    assert r.stopped_reason is None and not a["valid"][20:23].any() and a["valid"][23:].all()
+    np.testing.assert_array_equal(a["v_cmd"][20:23], 0.0)
+
+
+def test_the_metadata_describes_the_backend_after_its_reset():
+    class Seeded(KinematicBackend):
+        seed = None
+
+        def reset(self, seed):
+            self.seed = seed
+            return super().reset(seed)
+
+        def describe(self):
+            return {**super().describe(), "seed": self.seed}
+
+    scenario = load_scenario("rough")
+    r = run_experiment(Seeded(scenario), scenario, ExperimentConfig(seed=5, positioning_steps=3, secondary_steps=0))
+    assert r.memory.metadata["backend"]["seed"] == 5 and r.memory.metadata["seed"] == 5

@@ -191,3 +191,19 @@ def test_live_serve_streams_to_a_loopback_server(tmp_path, capsys):
         session = _SESSIONS.pop("serve", None)
         if session is not None and session.server is not None:
             session.server.stop()  # the server this test started, by its own handle
+
+
+def test_an_existing_recording_is_kept_unless_forced(mcaps, tmp_path):
+    out = tmp_path / "kept.rrd"
+    out.write_bytes(b"precious")
+    r = vslog("view", str(mcaps[1]), "--save", str(out), "--no-analysis")
+    assert r.returncode == 2 and "kept.rrd already exists (use --force" in r.stderr and out.read_bytes() == b"precious"
+    r = vslog("view", str(mcaps[1]), "--save", str(out), "--no-analysis", "--force")
+    assert r.returncode == 0, r.stderr
+    assert "/real_stereo/series/error" in read_rrd(out).entities
+
+
+def test_an_unwritable_recording_path_is_bad_input(mcaps):
+    r = vslog("view", str(mcaps[1]), "--save", "/proc/vslog-test.rrd")
+    assert r.returncode == 2 and r.stderr.startswith("vslog view: cannot write /proc/vslog-test.rrd"), r.stderr
+    assert "Traceback" not in r.stderr

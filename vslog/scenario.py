@@ -54,23 +54,50 @@ def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{origin}: not valid TOML ({exc})") from None
+    def table(obj, where: str) -> dict:
+        if not isinstance(obj, dict):
+            raise ScenarioError(f"{origin}: [{where}] must be a table, got {obj!r}")
+        return obj
+
+    def numbers(value, n: int, where: str) -> list[float]:
+        if not (isinstance(value, (list, tuple)) and len(value) == n
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
+            raise ScenarioError(f"{origin}: {where} must be {n} numbers, got {value!r}")
+        return [float(x) for x in value]
+
+    def number(value, where: str) -> float:
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ScenarioError(f"{origin}: {where} must be a number, got {value!r}")
+        return float(value)
+
     try:
-        nom = d.get("nominal", {})
-        nominal = StereoRig(fu=nom.get("fu", 300.0), fv=nom.get("fv", 450.0), baseline=nom.get("baseline", 0.118),
-                            width=int(nom.get("width", 640)), height=int(nom.get("height", 480)))
-        cams = d.get("true", {})
+        unknown = set(d) - {"name", "description", "nominal", "true", "start"}
+        if unknown:
+            raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)}")
+        nom = table(d.get("nominal", {}), "nominal")
+        unknown = set(nom) - {"fu", "fv", "baseline", "width", "height"}
+        if unknown:
+            raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)} in [nominal]")
+        defaults = {"fu": 300.0, "fv": 450.0, "baseline": 0.118, "width": 640, "height": 480}
+        n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in defaults.items()}
+        nominal = StereoRig(fu=n["fu"], fv=n["fv"], baseline=n["baseline"], width=int(n["width"]),
+                            height=int(n["height"]))
+        cams = table(d.get("true", {}), "true")
         kwargs = {}
         for side in ("left", "right"):
-            c = cams.get(side, {})
+            c = table(cams.get(side, {}), f"true.{side}")
             unknown = set(c) - {"position_offset_m", "rotation_offset_deg", "focal_px"}
             if unknown:
                 raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)} in [true.{side}]")
-            kwargs[f"{side}_offset_m"] = c.get("position_offset_m", (0.0, 0.0, 0.0))
-            kwargs[f"{side}_rotation_deg"] = c.get("rotation_offset_deg", (0.0, 0.0, 0.0))
-            kwargs[f"{side}_f"] = c.get("focal_px")
+            kwargs[f"{side}_offset_m"] = numbers(c.get("position_offset_m", [0, 0, 0]), 3,
+                                                 f"true.{side}.position_offset_m")
+            kwargs[f"{side}_rotation_deg"] = numbers(c.get("rotation_offset_deg", [0, 0, 0]), 3,
+                                                     f"true.{side}.rotation_offset_deg")
+            kwargs[f"{side}_f"] = (numbers(c["focal_px"], 2, f"true.{side}.focal_px") if "focal_px" in c else None)
         true = StereoRig.perturbed(nominal, **kwargs)
-        start = np.asarray(d.get("start", {}).get("object_in_e_m", (0.05, -0.03, 0.6)), dtype=float)
-        if start.shape != (3,) or start[2] <= 0:
+        start = np.asarray(numbers(table(d.get("start", {}), "start").get("object_in_e_m", [0.05, -0.03, 0.6]), 3,
+                                   "start.object_in_e_m"))
+        if start[2] <= 0:
             raise ScenarioError(f"{origin}: start.object_in_e_m must be 3 numbers with z > 0, got {start.tolist()}")
         for cam in true.cameras:
             uv, _ = cam.project(start)

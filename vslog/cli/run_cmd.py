@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import sys
+import math
 from pathlib import Path
 
 LAW_CHOICES = ("real_stereo", "stacked_mono", "both")
@@ -48,8 +48,10 @@ def _check_args(args: argparse.Namespace) -> None:
         raise BadInput("--positioning-steps and --secondary-steps must be >= 0")
     if args.positioning_steps + args.secondary_steps == 0:
         raise BadInput("a run needs at least one step")
-    if args.lam <= 0:
-        raise BadInput(f"--lambda must be > 0, got {args.lam:g}")
+    if not (math.isfinite(args.lam) and args.lam > 0):
+        raise BadInput(f"--lambda must be a finite number > 0, got {args.lam:g}")
+    if not math.isfinite(args.gamma):
+        raise BadInput(f"--gamma must be finite, got {args.gamma:g}")
     if args.image_every < 1:
         raise BadInput(f"--image-every must be >= 1, got {args.image_every}")
     if not 1 <= args.jpeg_quality <= 100:
@@ -79,10 +81,24 @@ def run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
     laws = ("stacked_mono", "real_stereo") if args.law == "both" else (args.law,)
+
+    from sim.experiment import ExperimentConfig
+
+    configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
+                                positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
+                                interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
+    for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
+        try:
+            cfg.make_law(scenario)
+        except ValueError as exc:
+            raise BadInput(f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}: {exc}") from None
     paths = {law: args.out / f"{law}.mcap" for law in laws}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.force:
         raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite, or --out DIR)")
+    from vslog.viewer import live_sinks_from_args
+
+    live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -90,15 +106,10 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from sim.experiment import ExperimentConfig
     from vslog.cli._runner import run_laws
-    from vslog.viewer import live_sinks_from_args
 
     console = Console(stderr=False)
-    configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
-                                positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
-                                interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
-    results = run_laws(args, scenario, configs, paths, console, extra_sinks=live_sinks_from_args(args))
+    results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
     from vslog.cli._summary import print_summary
 
     print_summary(console, scenario, results, paths)

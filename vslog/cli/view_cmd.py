@@ -18,6 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     target.add_argument("--spawn", action="store_true",
                         help="open the bundled Rerun viewer (the default when there is a display; "
                              "without one the recording is saved next to the first run instead)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing .rrd")
     p.add_argument("--no-analysis", action="store_true",
                    help="leave out the recomputed series (analysis.recompute) of the report")
 
@@ -52,13 +53,29 @@ def run(args: argparse.Namespace) -> int:
         check_port_free(web, "web viewer")
         check_port_free(grpc, "gRPC")
     save_path = args.save or default_rrd(runs)
+    from vslog.viewer.target import has_display
+
+    if (mode == "save" or (mode == "spawn" and not has_display())) and save_path.exists() and not args.force:
+        raise BadInput(f"{save_path} already exists (use --force to overwrite, or --save FILE.rrd)")
+    probe_created = mode == "save" and not save_path.exists()
+    if mode == "save":
+        try:  # probe before the (long) replay: append mode leaves an existing file as it is
+            save_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(save_path, "ab"):
+                pass
+        except OSError as exc:
+            raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
 
     from vslog.viewer.replay import replay_runs
 
     try:
         opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
-    except OSError as exc:
-        raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
+    except BaseException as exc:
+        if probe_created:  # leave nothing behind that a re-run would refuse to overwrite
+            save_path.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
+        raise
     if opened.mode == "save":
         note(f"wrote {opened.path} (open it with: rerun {opened.path})")
     elif opened.mode == "spawn":
