@@ -16,8 +16,8 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--backend", choices=("robosuite", "kinematic", "all"), default="all",
-                   help="which backend to measure (default: all)")
+    p.add_argument("--backend", choices=("robosuite", "kinematic", "all"), default="robosuite",
+                   help="which backend to measure (default: robosuite, the main job; all: both)")
     p.add_argument("--steps", type=int, default=300, metavar="N", help="iterations per backend (default 300)")
     p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE")
@@ -69,10 +69,11 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.calibration)
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
-    names = ("kinematic", "robosuite") if args.backend == "all" else (args.backend,)
+    names = ("robosuite", "kinematic") if args.backend == "all" else (args.backend,)
     results = [bench_backend(n, args, scenario) for n in names]
     if args.json:
-        out = results[0] if len(results) == 1 else {"backends": results}
+        # the first backend's numbers at the top level (SPEC: {"real_time_factor": x, "stages_ms": ...})
+        out = results[0] if len(results) == 1 else {**results[0], "backends": results}
         print(json.dumps({**out, "machine": machine()}, indent=2))
         return 0
     from rich.console import Console
