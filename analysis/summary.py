@@ -101,7 +101,8 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
     if st.analysable_steps == 0:
         vals.update({"final_error_px": None, "final_error_norm_px": None, "error_px_rms": None,
                      "roll_rate_rad_s_last_100": None, "roll_rate_rad_s_mean_abs": None, "roll_rate_rad_s_rms": None,
-                     "roll_rate_rad_s_max_abs": None, "roll_angle_rad": None, "final_twist": None})
+                     "roll_rate_rad_s_max_abs": None, "roll_angle_rad": None, "final_twist": None,
+                     "measured_roll_rate_rad_s_last_100": None, "measured_roll_rate_rad_s_rms": None})
     else:
         vals.update({
             "final_error_px": _fl(err[-1]),
@@ -117,6 +118,13 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
             "twist_kernel_fraction_L_st": _f(np.sum(np.linalg.norm(rec.v_ker_L_st[sel], axis=1))
                                              / max(np.sum(np.linalg.norm(rec.v[sel], axis=1)), 1e-300)),
         })
+        # the roll the rig really had (the backend's measured twist over each step): gates the arm's
+        # tracking as well as the law; null where a log has no measured twist
+        v_meas = run.arrays.get("v_meas")
+        wz_meas = np.asarray(v_meas, dtype=float)[sel, 5] if v_meas is not None and len(v_meas) else None
+        ok = wz_meas is not None and np.all(np.isfinite(wz_meas))
+        vals["measured_roll_rate_rad_s_last_100"] = _f(np.mean(np.abs(wz_meas[-LAST_N:]))) if ok else None
+        vals["measured_roll_rate_rad_s_rms"] = _f(np.sqrt(np.mean(wz_meas**2))) if ok else None
         if "p_e_true" in run.arrays:
             dist = np.linalg.norm(np.asarray(run.arrays["p_e_true"], dtype=float)[sel, :3], axis=1)
             vals["object_distance_m"] = {"min": _f(dist.min()), "max": _f(dist.max()), "mean": _f(dist.mean())}

@@ -147,3 +147,16 @@ def test_joint_limit_margin_from_logged_joints_and_metadata_limits() -> None:
     from analysis.figures import render_figures
 
     assert "joint_margin" in [f.spec.name for f in render_figures([a])]
+
+
+def test_measured_roll_follows_the_commanded_roll_on_the_kinematic_backend(rough) -> None:
+    """The kinematic rig moves exactly as commanded: v_meas at step k is v_cmd of step k - 1, so the
+    measured statistics equal the commanded ones one step earlier."""
+    for law, a in rough.items():
+        p = a.json["phases"]["positioning"]
+        wz = np.asarray(a.run.arrays["v_cmd"])[:, 5]
+        n = p["steps"]
+        assert p["measured_roll_rate_rad_s_last_100"] == pytest.approx(np.mean(np.abs(wz[n - 101:n - 1])), abs=1e-15)
+    sm = rough["stacked_mono"].json["phases"]["positioning"]["measured_roll_rate_rad_s_last_100"]
+    st = rough["real_stereo"].json["phases"]["positioning"]["measured_roll_rate_rad_s_last_100"]
+    assert sm > 0.02 and st < 1e-9

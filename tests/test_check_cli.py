@@ -37,6 +37,7 @@ def reports(tmp_path) -> tuple[Path, Path]:
     stereo["law"] = "real_stereo"
     stereo["rank"]["W"] = {"min": 3, "max": 3}
     stereo["phases"]["positioning"]["roll_rate_rad_s_last_100"] = 0.0
+    stereo["phases"]["positioning"]["measured_roll_rate_rad_s_last_100"] = 0.0003
     stereo["phases"]["secondary"]["roll_rate_rad_s_rms"] = 0.0
     rs.write_text(json.dumps(stereo))
     return sm, rs

@@ -20,6 +20,7 @@ REPORT = {
     "rank": {"L_st": {"min": 3, "max": 3}, "L_sm": {"min": 4, "max": 4}, "W": {"min": 4, "max": 4}},
     "kernel_vs_eq6_max_angle_deg": 1e-7,
     "phases": {"positioning": {"final_error_px": [0.18, 4.01, 0.18, -3.93], "roll_rate_rad_s_last_100": 0.066,
+                               "measured_roll_rate_rad_s_last_100": 0.065,
                                "time_constant_s": 1.33, "time_constant_ratio": 1.33, "error_fit_r2": 0.997,
                                "velocity_fit_r2": 0.997},
                "secondary": {"roll_rate_rad_s_rms": 0.066, "error_px_rms": 2.81, "twist_kernel_fraction_L_st": 0.99999,
@@ -212,6 +213,8 @@ def test_the_paper_rules_ship_as_package_data_and_each_quotes_a_claim():
     roll = {(r.key, r.law, r.op) for r in rules if "roll_rate" in r.key}
     assert roll == {("phases.positioning.roll_rate_rad_s_last_100", "stacked_mono", ">"),
                     ("phases.positioning.roll_rate_rad_s_last_100", "real_stereo", "<"),
+                    ("phases.positioning.measured_roll_rate_rad_s_last_100", "stacked_mono", ">"),
+                    ("phases.positioning.measured_roll_rate_rad_s_last_100", "real_stereo", "<"),
                     ("phases.secondary.roll_rate_rad_s_rms", "stacked_mono", ">"),
                     ("phases.secondary.roll_rate_rad_s_rms", "real_stereo", "<")}
 
@@ -220,17 +223,21 @@ def test_the_paper_rules_pass_the_paper_result_and_catch_the_roll_coming_back():
     rules = load_rules()
     assert all(r.passed for r in evaluate(rules, REPORT))
     stereo = {**REPORT, "law": "real_stereo", "rank": {**REPORT["rank"], "W": {"min": 3, "max": 3}},
-              "phases": {"positioning": {**REPORT["phases"]["positioning"], "roll_rate_rad_s_last_100": 0.0},
+              "phases": {"positioning": {**REPORT["phases"]["positioning"], "roll_rate_rad_s_last_100": 0.0,
+                                         "measured_roll_rate_rad_s_last_100": 0.0003},
                          "secondary": {**REPORT["phases"]["secondary"], "roll_rate_rad_s_rms": 0.0}}}
     assert all(r.passed for r in evaluate(rules, stereo))
-    # a real-stereo change that brings the roll back fails both roll rules
+    # a real-stereo change that brings the roll back fails the roll rules, commanded and measured
     regressed = {**stereo, "phases": REPORT["phases"]}
     failed = [r.rule.name for r in evaluate(rules, regressed) if not r.passed]
-    assert failed == ["real stereo drives the roll rate to zero", "real stereo: no roll while turning around the object"]
+    assert failed == ["real stereo drives the roll rate to zero",
+                      "real stereo: the rig really stops rolling (measured twist)",
+                      "real stereo: no roll while turning around the object"]
     # a stacked-mono run without the roll (e.g. a law that stacks properly by mistake) fails too
     failed = [r.rule.name for r in evaluate(rules, {**stereo, "law": "stacked_mono", "rank": REPORT["rank"]})
               if not r.passed]
-    assert failed == ["stacked mono keeps a persistent roll rate", "stacked mono: roll while turning around the object"]
+    assert failed == ["stacked mono keeps a persistent roll rate", "stacked mono: the rig really rolls (measured twist)",
+                      "stacked mono: roll while turning around the object"]
     # ... but only on the rough rig: with an ideal one s* is reached and the roll dies out
     ideal = {**stereo, "law": "stacked_mono", "rank": REPORT["rank"], "calibration": "ideal",
              "phases": {**stereo["phases"], "positioning": {**stereo["phases"]["positioning"],
