@@ -80,6 +80,16 @@ def _phase_line(ax, a: RunAnalysis) -> None:
         ax.axvline(sec[0], color="0.6", lw=0.8, ls=":")
 
 
+def _time_axis(ax, a: RunAnalysis, first: bool, ylabel: str, grid_which: str = "major") -> None:
+    """The common dress of a panel over iterations: phase change, grid, labels (y on the left only)."""
+    _phase_line(ax, a)
+    ax.grid(True, lw=0.3, which=grid_which)
+    ax.tick_params(labelsize=7)
+    ax.set_xlabel("iteration", fontsize=8)
+    if first:
+        ax.set_ylabel(ylabel, fontsize=8)
+
+
 def _lines(ax, x, Y, labels, ylabel: str | None = None) -> None:
     for k, lab in enumerate(labels):
         ax.plot(x, Y[:, k], lw=1.0, label=lab)
@@ -164,12 +174,7 @@ def fig_singular_values(analyses):
             ax.semilogy(x, _masked(a, a.rec.sv_L_sm[:, k]), lw=1.0, ls="--", color=f"C{k}", label=f"sigma_{k + 1}(L_sm)")
         thr = a.rec.rtol * _masked(a, a.rec.sv_L_st[:, 0])
         ax.semilogy(x, thr, lw=0.8, color="k", ls=":", label="rank threshold rtol*sigma_1")
-        _phase_line(ax, a)
-        ax.grid(True, lw=0.3, which="both")
-        ax.tick_params(labelsize=7)
-        ax.set_xlabel("iteration", fontsize=8)
-        if j == 0:
-            ax.set_ylabel("singular value", fontsize=8)
+        _time_axis(ax, a, j == 0, "singular value", grid_which="both")
     axes[0, -1].legend(fontsize=6, loc="center right", ncol=2)
     return fig
 
@@ -206,12 +211,7 @@ def fig_depth(analyses):
         if "p_e_true" in a.run.arrays:
             z_true = a.run.nominal_rig.depths(np.asarray(a.run.arrays["p_e_true"], dtype=float)[:, :3])[0]
             ax.plot(x, z_true, lw=1.0, ls="--", label="true depth")
-        _phase_line(ax, a)
-        ax.grid(True, lw=0.3)
-        ax.tick_params(labelsize=7)
-        ax.set_xlabel("iteration", fontsize=8)
-        if j == 0:
-            ax.set_ylabel("m", fontsize=8)
+        _time_axis(ax, a, j == 0, "m")
     axes[0, -1].legend(fontsize=7)
     return fig
 
@@ -224,12 +224,7 @@ def fig_joint_margin(analyses):
         ax = axes[0, j]
         ax.plot(a.rec.iteration, a.joint_margin_rad, lw=1.0)
         ax.axhline(0.0, color="r", lw=0.8)
-        _phase_line(ax, a)
-        ax.grid(True, lw=0.3)
-        ax.tick_params(labelsize=7)
-        ax.set_xlabel("iteration", fontsize=8)
-        if j == 0:
-            ax.set_ylabel("rad", fontsize=8)
+        _time_axis(ax, a, j == 0, "rad")
     return fig
 
 
