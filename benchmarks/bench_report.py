@@ -5,11 +5,11 @@ the full report of the default experiment.
 
 Measures (median of ``--repeats``):
 
-* ``recompute_steps_per_s``: :func:`analysis.recompute` on the long run already in memory
+* ``recompute_steps_per_s``: :func:`vslog_analysis.recompute` on the long run already in memory
   (wall clock, default threads); ``recompute_single_thread_cpu_s`` its CPU time on one thread
   (other jobs on the machine inflate wall times, not this);
 * ``numbers_s``: ``read_run`` of the long run's MCAP + every number of the report
-  (:func:`analysis.analyze`, no figures): the "report numbers of a 100,000-step run" target;
+  (:func:`vslog_analysis.analyze`, no figures): the "report numbers of a 100,000-step run" target;
 * ``default_report_s``: ``vslog report stacked_mono.mcap real_stereo.mcap`` of the default
   experiment (900 steps per law, rough calibration) with all figures, as a subprocess (imports
   included).
@@ -42,10 +42,10 @@ def _median(fn, repeats: int) -> float:
 
 
 def _log(path: Path, law: str, steps: int | None) -> None:
-    from sim.experiment import ExperimentConfig, run_experiment
-    from sim.kinematic import KinematicBackend
     from vslog.log import McapSink
     from vslog.scenario import load_scenario
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.kinematic import KinematicBackend
 
     sc = load_scenario("rough")
     cfg = ExperimentConfig(law=law) if steps is None else ExperimentConfig(law=law, secondary_steps=steps - 300)
@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     args = ap.parse_args(argv)
 
-    from analysis import RunData, analyze, recompute
     from vslog.log import read_run
+    from vslog_analysis import RunData, analyze, recompute
 
     with tempfile.TemporaryDirectory(prefix="bench_report_") as tmp:
         d = Path(tmp)

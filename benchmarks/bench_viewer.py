@@ -33,7 +33,7 @@ REPLAY_TARGET_X = 10.0
 
 
 def _image_backend(scenario, frames):
-    from sim.kinematic import KinematicBackend
+    from vslog_sim.kinematic import KinematicBackend
 
     class ImageBackend(KinematicBackend):
         def _observe(self, v_meas):
@@ -51,10 +51,10 @@ def _frames():
 
 
 def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) -> dict:
-    from sim.experiment import ExperimentConfig, run_experiment
-    from sim.kinematic import KinematicBackend
     from vslog.scenario import load_scenario
     from vslog.viewer import live_sink
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.kinematic import KinematicBackend
 
     scenario = load_scenario("rough")
     cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps // 3, secondary_steps=steps - steps // 3)
@@ -64,7 +64,7 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
     if robosuite_steps:
         # the real case: rendering and the sink's JPEG worker share the two cores. One simulator per
         # process (robosuite): reset, not rebuilt, between runs.
-        from sim.robosuite.backend import RobosuiteBackend
+        from vslog_sim.robosuite.backend import RobosuiteBackend
 
         rs = RobosuiteBackend(scenario)
         kinds["robosuite (2 rendered 640x480 frames)"] = lambda: rs
@@ -101,9 +101,9 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
 
 def make_default_runs(tmp: Path, steps: int) -> list[Path]:
     """Both laws, ``steps`` iterations, 640x480 JPEG frames every step (the default run's shape)."""
-    from sim.experiment import ExperimentConfig, run_experiment
     from vslog.log import McapSink
     from vslog.scenario import load_scenario
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
 
     scenario = load_scenario("rough")
     frames = _frames()

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis import analyze, check_agreement, recompute
 from vslog.errors import BadInput
+from vslog_analysis import analyze, check_agreement, recompute
 
 from .test_analysis_claims import kinematic_run
 

@@ -8,13 +8,13 @@ import functools
 import numpy as np
 import pytest
 
-from analysis import RunData, analyze, discrete_time_constant
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.scenario import load_scenario
+from vslog_analysis import RunData, analyze, discrete_time_constant
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _result(law: str, calibration: str = "rough", **options):
     sc = load_scenario(calibration)
     return run_experiment(KinematicBackend(sc), sc, ExperimentConfig(law=law, **options))
@@ -136,7 +136,7 @@ def test_joint_limit_margin_from_logged_joints_and_metadata_limits() -> None:
     q[:, 1] = np.linspace(0.0, 0.9, n)  # joint 1 creeps toward its upper limit of 1.0
     run.arrays["q"] = q
     run.metadata = {**run.metadata, "backend": {**run.metadata["backend"], "joint_limits_rad": [[-2, 2], [-1, 1]]}}
-    from analysis.rundata import _q_limits_from_metadata
+    from vslog_analysis.rundata import _q_limits_from_metadata
 
     run.q_limits = _q_limits_from_metadata(run.metadata)
     a = analyze(run)
@@ -144,7 +144,7 @@ def test_joint_limit_margin_from_logged_joints_and_metadata_limits() -> None:
     assert jl["available"] and jl["joint"] == 1 and jl["iteration"] == n - 1
     assert jl["min_margin_rad"] == pytest.approx(0.1) and jl["min_margin_fraction"] == pytest.approx(0.05)
     assert a.json["phases"]["positioning"]["joint_margin_min_rad"] > a.json["phases"]["secondary"]["joint_margin_min_rad"]
-    from analysis.figures import render_figures
+    from vslog_analysis.figures import render_figures
 
     assert "joint_margin" in [f.spec.name for f in render_figures([a])]
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis import discrete_time_constant, fit_exponential
+from vslog_analysis import discrete_time_constant, fit_exponential
 
 
 @settings(max_examples=60, deadline=None)

@@ -8,9 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis import RunData, recompute
 from vslog.control import make_law
 from vslog.model import (
+    StereoRig,
+    interaction_3d,
     kernel,
     kernel_basis_eq6,
     numerical_rank,
@@ -18,10 +19,9 @@ from vslog.model import (
     singular_values,
     stacked_mono_interaction,
     stereo_interaction,
-    interaction_3d,
-    StereoRig,
     triangulate,
 )
+from vslog_analysis import RunData, recompute
 
 from .strategies import finite, points_in_front, rigs, twists
 
@@ -142,7 +142,7 @@ def test_twist_split_is_orthogonal_and_complete() -> None:
 
 
 def test_threads_and_chunks_do_not_change_the_result(monkeypatch) -> None:
-    import analysis.batched as R
+    import vslog_analysis.batched as R
 
     rig = StereoRig()
     rng = np.random.default_rng(2)

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import pytest
 
-from analysis import RunData, report_json
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.checks import evaluate, load_rules
 from vslog.scenario import load_scenario
+from vslog_analysis import RunData, report_json
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 RULES = load_rules()
 

@@ -7,15 +7,21 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.checks import DEFAULT_TOLERANCES, Tolerance, compare_arrays, compare_runs, diff_metadata
 from vslog.checks.compare import (
-    IGNORED_METADATA, check_tolerance_fields, diff_field, flatten, load_tolerances, parse_tol_option, with_derived,
+    IGNORED_METADATA,
+    check_tolerance_fields,
+    diff_field,
+    flatten,
+    load_tolerances,
+    parse_tol_option,
+    with_derived,
 )
 from vslog.errors import BadInput
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 SHORT = dict(positioning_steps=120, secondary_steps=30)
 

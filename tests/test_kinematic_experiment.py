@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.model import invert, so3_log
 from vslog.scenario import load_scenario
 from vslog.step import BlobStats, Phase, steps_to_arrays
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 
 def run(calibration: str, law: str, **cfg):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("sim.kinematic")
+pytest.importorskip("vslog_sim.kinematic")
 
 from vslog.cli import main  # noqa: E402
 from vslog.log import read_run  # noqa: E402

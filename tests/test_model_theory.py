@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from vslog.model import (
     StereoRig,
     depth_from_disparity,
     interaction_3d,
+    invert,
     kernel,
     kernel_basis_eq6,
     numerical_rank,
@@ -23,7 +23,6 @@ from vslog.model import (
     stereo_point_jacobian,
     transform_points,
     triangulate,
-    invert,
 )
 
 from .strategies import points_in_front, rigs, twists
@@ -159,7 +158,7 @@ def test_principal_angles_of_known_subspaces():
 
 @given(twists.map(lambda v: v * 3.0))
 def test_the_kinematic_backend_scalar_exponential_equals_se3_exp(v):
-    from sim.kinematic import _se3_exp_one
+    from vslog_sim.kinematic import _se3_exp_one
 
     np.testing.assert_allclose(_se3_exp_one(v), se3_exp(v), atol=1e-12)
     np.testing.assert_allclose(_se3_exp_one(v * 1e-9), se3_exp(v * 1e-9), atol=1e-15)

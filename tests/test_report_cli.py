@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.log import McapSink
 from vslog.scenario import load_scenario
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 
 class _EditedMetadata:

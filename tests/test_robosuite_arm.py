@@ -7,12 +7,12 @@ import pytest
 
 pytestmark = pytest.mark.robosuite
 
-sim_robosuite = pytest.importorskip("sim.robosuite")  # sets MUJOCO_GL before mujoco is imported
+sim_robosuite = pytest.importorskip("vslog_sim.robosuite")  # sets MUJOCO_GL before mujoco is imported
 import mujoco  # noqa: E402
 
-from sim.robosuite import pa10  # noqa: E402
-from sim.robosuite.env import RIG_OFFSET  # noqa: E402
-from sim.robosuite.twist import TwistController, damped_pinv  # noqa: E402
+from vslog_sim.robosuite import pa10  # noqa: E402
+from vslog_sim.robosuite.env import RIG_OFFSET  # noqa: E402
+from vslog_sim.robosuite.twist import TwistController, damped_pinv  # noqa: E402
 
 
 def test_pa10_is_registered_and_lift_runs():
@@ -123,7 +123,7 @@ def test_import_selects_egl_when_unset():
     import sys
 
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-    out = subprocess.run([sys.executable, "-c", "import sim.robosuite, os, mujoco; "
+    out = subprocess.run([sys.executable, "-c", "import vslog_sim.robosuite, os, mujoco; "
                           "print(os.environ['MUJOCO_GL'], os.environ['PYOPENGL_PLATFORM'])"],
                          env=env, capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.split()[-2:] == ["egl", "egl"]

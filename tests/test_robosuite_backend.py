@@ -11,14 +11,14 @@ import pytest
 
 pytestmark = pytest.mark.robosuite
 
-pytest.importorskip("sim.robosuite")  # sets MUJOCO_GL=egl before mujoco is imported
+pytest.importorskip("vslog_sim.robosuite")  # sets MUJOCO_GL=egl before mujoco is imported
 
-from sim.backend import DT, Backend  # noqa: E402
-from sim.robosuite.backend import RobosuiteBackend  # noqa: E402
-from sim.robosuite.env import RIG_OFFSET  # noqa: E402
-from sim.vision import BlobDetector, HsvRange  # noqa: E402
 from vslog.model import invert, make_transform, so3_exp, transform_points, translation  # noqa: E402
 from vslog.scenario import load_scenario  # noqa: E402
+from vslog_sim.backend import DT, Backend  # noqa: E402
+from vslog_sim.robosuite.backend import RobosuiteBackend  # noqa: E402
+from vslog_sim.robosuite.env import RIG_OFFSET  # noqa: E402
+from vslog_sim.vision import BlobDetector, HsvRange  # noqa: E402
 
 #: the scene's self-lit blue marker (RGB 0, 0.2, 1: hue ~113 in OpenCV units)
 MARKER = BlobDetector(hsv=HsvRange(h_lo=105, h_hi=122, s_lo=150, v_lo=100), min_area=3)
@@ -203,8 +203,8 @@ def test_zero_twist_holds_the_pose_against_gravity(rough):
 @pytest.fixture(scope="module")
 def short_runs(rough):
     """Both laws on the rough rig, 200 positioning + 90 secondary iterations, one backend."""
-    from sim.experiment import ExperimentConfig, run_experiment
     from vslog.step import steps_to_arrays
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
 
     out = {}
     for law in ("stacked_mono", "real_stereo"):

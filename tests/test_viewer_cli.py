@@ -16,13 +16,13 @@ from pathlib import Path
 
 import pytest
 
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.errors import BadInput
 from vslog.log import McapSink
 from vslog.scenario import load_scenario
 from vslog.viewer import live_sinks_from_args
 from vslog.viewer.rrd import read_rrd
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 
 def _env() -> dict:

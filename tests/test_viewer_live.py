@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.errors import BadInput
 from vslog.log.synthetic import synthetic_image
 from vslog.scenario import load_scenario
@@ -18,6 +16,8 @@ from vslog.viewer import live_sink, parse_rerun
 from vslog.viewer.layout import TRAIL_STEPS, series_for
 from vslog.viewer.live import LIVE_IMAGE_EVERY
 from vslog.viewer.rrd import read_rrd
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 POS, SEC = 40, 33  # 73 steps: not a multiple of the live block (10), so the last block is partial
 

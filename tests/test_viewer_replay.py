@@ -1,15 +1,12 @@
 """Replay of logged runs (``vslog view``): both laws of a real (kinematic) run logged to MCAP,
 sent to one .rrd, read back with Rerun's reader and checked against the MCAP (read_run), the
-analysis (analysis.recompute) and the live stream of the same run."""
+analysis (vslog_analysis.recompute) and the live stream of the same run."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from analysis import RunData, recompute
-from sim.experiment import ExperimentConfig, run_experiment
-from sim.kinematic import KinematicBackend
 from vslog.log import McapSink, read_run
 from vslog.log.synthetic import synthetic_image
 from vslog.scenario import load_scenario
@@ -17,6 +14,9 @@ from vslog.viewer import live_sink
 from vslog.viewer.layout import series_for
 from vslog.viewer.replay import ANALYSIS_SERIES, replay_runs
 from vslog.viewer.rrd import read_rrd
+from vslog_analysis import RunData, recompute
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
 
 POS, SEC = 30, 45
 LAWS = ("stacked_mono", "real_stereo")

@@ -40,7 +40,7 @@ class BlobStats(NamedTuple):
 
     # a NamedTuple (immutable, and ~5x cheaper to build than a frozen dataclass: two per step)
     @classmethod
-    def lost(cls, reason: str) -> "BlobStats":
+    def lost(cls, reason: str) -> BlobStats:
         return cls(valid=False, reason=reason)
 
 

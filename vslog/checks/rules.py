@@ -26,10 +26,11 @@ import math
 import operator
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from vslog.errors import BadInput
 

@@ -35,8 +35,8 @@ def machine() -> dict:
 def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
     import numpy as np
 
-    from sim.experiment import ExperimentConfig
-    from vslog.cli._runner import run_laws
+    from vslog.cli._run_laws import run_laws
+    from vslog_sim.experiment import ExperimentConfig
 
     cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, 300),
                            secondary_steps=max(args.steps - 300, 0))

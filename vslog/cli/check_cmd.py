@@ -40,7 +40,7 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
         return [(str(d.get("source") or f"{path}[{i}]"), d) for i, d in enumerate(docs)]
     if not path.is_file():
         raise BadInput(f"{path}: no such file")
-    from analysis import report_json
+    from vslog_analysis import report_json
 
     return [(str(path), report_json(path))]
 

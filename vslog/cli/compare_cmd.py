@@ -34,7 +34,12 @@ def _load(path: Path):
 
 def run(args: argparse.Namespace) -> int:
     from vslog.checks.compare import (
-        IGNORED_METADATA, Tolerance, check_tolerance_fields, compare_runs, load_tolerances, parse_tol_option,
+        IGNORED_METADATA,
+        Tolerance,
+        check_tolerance_fields,
+        compare_runs,
+        load_tolerances,
+        parse_tol_option,
         with_derived,
     )
 

@@ -32,9 +32,9 @@ def default_out_dir(first_run: str | Path) -> Path:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from analysis import analyze
-    from analysis.render import report_files, report_payload, write_report
     from vslog.errors import BadInput
+    from vslog_analysis import analyze
+    from vslog_analysis.render import report_files, report_payload, write_report
 
     analyses = [analyze(path) for path in args.runs]
     status = 0

@@ -63,10 +63,10 @@ def _check_args(args: argparse.Namespace) -> None:
 def make_backend(name: str, scenario, feature_noise_px: float = 0.0, render: bool = True):
     """The backend by name; robosuite is imported only when asked for."""
     if name == "kinematic":
-        from sim.kinematic import KinematicBackend
+        from vslog_sim.kinematic import KinematicBackend
 
         return KinematicBackend(scenario, feature_noise_px=feature_noise_px)
-    from sim.robosuite.backend import RobosuiteBackend
+    from vslog_sim.robosuite.backend import RobosuiteBackend
 
     return RobosuiteBackend(scenario, render=render)
 
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(str(exc)) from None
     laws = ("stacked_mono", "real_stereo") if args.law == "both" else (args.law,)
 
-    from sim.experiment import ExperimentConfig
+    from vslog_sim.experiment import ExperimentConfig
 
     configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
                                 positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
@@ -106,11 +106,11 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from vslog.cli._runner import run_laws
+    from vslog.cli._run_laws import run_laws
 
     console = Console(stderr=False)
     results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
-    from vslog.cli._summary import print_summary
+    from vslog.cli._run_table import print_summary
 
     print_summary(console, scenario, results, paths)
     return 0 if all(r.stopped_reason is None for r in results) else 1

@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                              "without one the recording is saved next to the first run instead)")
     p.add_argument("--force", action="store_true", help="overwrite an existing .rrd")
     p.add_argument("--no-analysis", action="store_true",
-                   help="leave out the recomputed series (analysis.recompute) of the report")
+                   help="leave out the recomputed series (vslog_analysis.recompute) of the report")
 
 
 def default_rrd(runs: list[Path]) -> Path:

@@ -34,7 +34,7 @@ from ..model import (
     stereo_point_jacobian,
     triangulate,
 )
-from ..model._checks import as_float_array
+from ..model._validate import as_float_array
 
 
 class InteractionAt(str, enum.Enum):
@@ -89,7 +89,7 @@ class _Linearization:
     K: np.ndarray  # orthonormal basis of ker W
 
     @classmethod
-    def of(cls, L: np.ndarray, W: np.ndarray, L3st: np.ndarray, law: "ServoLaw") -> "_Linearization":
+    def of(cls, L: np.ndarray, W: np.ndarray, L3st: np.ndarray, law: ServoLaw) -> _Linearization:
         W_pinv = pinv(W, law.rtol)
         rank = int(numerical_rank(W, law.rtol))
         return cls(L=L, W=W, E=law.compute_error_map(L3st), W_pinv=W_pinv, P=np.eye(6) - W_pinv @ W,
@@ -153,7 +153,7 @@ class ServoLaw(ABC):
         L, W = self.compute_jacobian(s, p)
         return L, W, stereo_point_jacobian(self.rig, s, z_l, z_r)
 
-    def _linearize(self, s: np.ndarray, p_e_true: np.ndarray | None) -> "_Linearization":
+    def _linearize(self, s: np.ndarray, p_e_true: np.ndarray | None) -> _Linearization:
         """Everything the law needs at its evaluation point; constant (computed once) at s*."""
         if self.interaction is InteractionAt.DESIRED:
             if self._desired is None:

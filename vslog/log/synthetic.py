@@ -3,7 +3,7 @@ benchmarks (no simulator needed). The values are arbitrary but deterministic per
 
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 

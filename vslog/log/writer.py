@@ -384,7 +384,7 @@ class McapSink:
         if self._writer is not None and not self._closed:
             self._finish(None)
 
-    def __enter__(self) -> "McapSink":
+    def __enter__(self) -> McapSink:
         return self
 
     def __exit__(self, *exc: Any) -> None:

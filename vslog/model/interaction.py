@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _checks
+from . import _validate
 from .rig import PinholeCamera, StereoRig
 from .se3 import invert, skew
 
@@ -18,8 +18,8 @@ def point_interaction(u, v, z, fu, fv) -> np.ndarray:
 
     ``s_i_dot = L_i  i_v`` with ``i_v`` the twist of the camera in its own frame.
     """
-    u, v = _checks.as_float_array("u", u), _checks.as_float_array("v", v)
-    z, fu, fv = _checks.positive("z", z), _checks.positive("fu", fu), _checks.positive("fv", fv)
+    u, v = _validate.as_float_array("u", u), _validate.as_float_array("v", v)
+    z, fu, fv = _validate.positive("z", z), _validate.positive("fu", fu), _validate.positive("fv", fv)
     u, v, z, fu, fv = np.broadcast_arrays(u, v, z, fu, fv)
     L = np.zeros(u.shape + (2, 6))
     L[..., 0, 0] = -fu / z
@@ -38,7 +38,7 @@ def point_interaction(u, v, z, fu, fv) -> np.ndarray:
 def screw_transform(e_T_i) -> np.ndarray:
     """Eq. 4: ``i_M_e = [[i_R_e, [i_t_e]x i_R_e], [0, i_R_e]]`` from the pose ``e_T_i`` of frame i
     in ``F_e``; maps a twist of ``F_e`` (in ``F_e``) to the twist of frame i (in ``F_i``), eq. 3."""
-    i_T_e = invert(_checks.transform("e_T_i", e_T_i))
+    i_T_e = invert(_validate.transform("e_T_i", e_T_i))
     R, t = i_T_e[..., :3, :3], i_T_e[..., :3, 3]
     M = np.zeros(R.shape[:-2] + (6, 6))
     M[..., :3, :3] = R
@@ -47,8 +47,8 @@ def screw_transform(e_T_i) -> np.ndarray:
     return M
 
 
-def _split(s) -> np.ndarray:
-    return _checks.as_float_array("s", s, tail=(4,))
+def _as_features(s) -> np.ndarray:
+    return _validate.as_float_array("s", s, tail=(4,))
 
 
 def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
@@ -58,14 +58,14 @@ def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
 
 def stereo_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, (..., 4, 6), rank 3."""
-    s = _split(s)
+    s = _as_features(s)
     return np.concatenate([camera_interaction(rig.left, s[..., 0:2], z_l),
                            camera_interaction(rig.right, s[..., 2:4], z_r)], -2)
 
 
 def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected), (..., 4, 6)."""
-    s = _split(s)
+    s = _as_features(s)
     return np.concatenate([point_interaction(s[..., 0], s[..., 1], z_l, rig.left.fu, rig.left.fv),
                            point_interaction(s[..., 2], s[..., 3], z_r, rig.right.fu, rig.right.fv)], -2)
 
@@ -73,7 +73,7 @@ def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
 def interaction_3d(p_e) -> np.ndarray:
     """Eq. 7: ``L_3D(p) = [-I_3, [p]x]``, the motion of a fixed point ``p`` (in ``F_e``) seen from
     the moving ``F_e``: ``p_dot = L_3D v``; (..., 3) -> (..., 3, 6)."""
-    p = _checks.as_float_array("p_e", p_e, tail=(3,))
+    p = _validate.as_float_array("p_e", p_e, tail=(3,))
     L = np.zeros(p.shape[:-1] + (3, 6))
     L[..., :, :3] = -np.eye(3)
     L[..., :, 3:] = skew(p)
@@ -83,8 +83,8 @@ def interaction_3d(p_e) -> np.ndarray:
 def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
     """``ds_i / dp_i``: derivative of the pixel point with respect to the 3D point in camera
     frame i, ``[[Fu/z, 0, -u/z], [0, Fv/z, -v/z]]``; (..., 2, 3)."""
-    uv = _checks.as_float_array("uv", uv, tail=(2,))
-    z = _checks.positive("z", z)
+    uv = _validate.as_float_array("uv", uv, tail=(2,))
+    z = _validate.positive("z", z)
     u, v, z, fu, fv = np.broadcast_arrays(uv[..., 0], uv[..., 1], z, fu, fv)
     J = np.zeros(u.shape + (2, 3))
     J[..., 0, 0] = fu / z
@@ -97,7 +97,7 @@ def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
 def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, (..., 4, 3), rank 3, so that
     ``L_st = L_3D^st L_3D`` (eq. 8)."""
-    s = _split(s)
+    s = _as_features(s)
     blocks = []
     for cam, uv, z in ((rig.left, s[..., 0:2], z_l), (rig.right, s[..., 2:4], z_r)):
         i_R_e = np.swapaxes(cam.e_T_c[:3, :3], -1, -2)
@@ -107,7 +107,7 @@ def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
 
 def kernel_basis_eq6(p_e) -> np.ndarray:
     """The three vectors of eq. 6 as columns, (..., 6, 3): rotations about axes through ``p``."""
-    p = _checks.as_float_array("p_e", p_e, tail=(3,))
+    p = _validate.as_float_array("p_e", p_e, tail=(3,))
     K = np.zeros(p.shape[:-1] + (6, 3))
     K[..., :3, :] = -skew(p).swapaxes(-1, -2)  # [p]x^T: columns (0,z,-y), (-z,0,x), (y,-x,0)
     K[..., 3:, :] = np.eye(3)

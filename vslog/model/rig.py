@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import _checks
+from . import _validate
 from .se3 import invert, make_transform, so3_exp, transform_points, translation
 
 
@@ -25,11 +25,11 @@ class PinholeCamera:
     height: int = 480
 
     def __post_init__(self) -> None:
-        _checks.positive("fu", self.fu)
-        _checks.positive("fv", self.fv)
-        _checks.positive("width", self.width)
-        _checks.positive("height", self.height)
-        T = _checks.transform("e_T_c", self.e_T_c)
+        _validate.positive("fu", self.fu)
+        _validate.positive("fv", self.fv)
+        _validate.positive("width", self.width)
+        _validate.positive("height", self.height)
+        T = _validate.transform("e_T_c", self.e_T_c)
         if T.shape != (4, 4):
             raise ValueError(f"e_T_c must be one 4x4 transform, got shape {T.shape}")
         T.setflags(write=False)
@@ -47,7 +47,7 @@ class PinholeCamera:
 
     def to_camera(self, p_e: np.ndarray) -> np.ndarray:
         """A point given in ``F_e``, in this camera's frame; (..., 3) -> (..., 3)."""
-        return transform_points(self.c_T_e, _checks.as_float_array("p_e", p_e, tail=(3,)))
+        return transform_points(self.c_T_e, _validate.as_float_array("p_e", p_e, tail=(3,)))
 
     def project(self, p_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates ``(..., 2)`` and depth ``Z`` ``(...)`` of points given in ``F_e``."""
@@ -67,7 +67,7 @@ class PinholeCamera:
                 "e_T_c": np.asarray(self.e_T_c).tolist()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PinholeCamera":
+    def from_dict(cls, d: dict) -> PinholeCamera:
         return cls(fu=d["fu"], fv=d["fv"], e_T_c=np.array(d["e_T_c"], dtype=float),
                    width=int(d.get("width", 640)), height=int(d.get("height", 480)))
 
@@ -86,7 +86,7 @@ class StereoRig:
         if (left is None) != (right is None):
             raise ValueError("give both cameras (left and right) or neither")
         if left is None:
-            b = float(_checks.positive("baseline", 0.118 if baseline is None else baseline))
+            b = float(_validate.positive("baseline", 0.118 if baseline is None else baseline))
             left = PinholeCamera(fu, fv, translation(-b / 2, 0.0, 0.0), width, height)
             right = PinholeCamera(fu, fv, translation(+b / 2, 0.0, 0.0), width, height)
         self.left, self.right = left, right
@@ -146,16 +146,16 @@ class StereoRig:
                 and abs(d[1]) < atol and abs(d[2]) < atol and d[0] > 0)
 
     @classmethod
-    def perturbed(cls, nominal: "StereoRig", *,
+    def perturbed(cls, nominal: StereoRig, *,
                   left_offset_m=(0, 0, 0), left_rotation_deg=(0, 0, 0), left_f=None,
-                  right_offset_m=(0, 0, 0), right_rotation_deg=(0, 0, 0), right_f=None) -> "StereoRig":
+                  right_offset_m=(0, 0, 0), right_rotation_deg=(0, 0, 0), right_f=None) -> StereoRig:
         """A real rig: each camera displaced by an offset (in ``F_e``, metres), turned by a
         rotation vector (degrees, in ``F_e`` about the camera centre) and given focal lengths
         ``(Fu, Fv)`` (default: the nominal ones)."""
 
         def one(cam: PinholeCamera, off, rot, f) -> PinholeCamera:
-            off = _checks.as_float_array("offset_m", off, tail=(3,))
-            rot = _checks.as_float_array("rotation_deg", rot, tail=(3,))
+            off = _validate.as_float_array("offset_m", off, tail=(3,))
+            rot = _validate.as_float_array("rotation_deg", rot, tail=(3,))
             R = so3_exp(np.deg2rad(rot)) @ cam.e_T_c[:3, :3]
             fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
             return replace(cam, fu=fu, fv=fv, e_T_c=make_transform(R, cam.e_T_c[:3, 3] + off))
@@ -167,7 +167,7 @@ class StereoRig:
         return {"baseline": self.baseline, "left": self.left.to_dict(), "right": self.right.to_dict()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "StereoRig":
+    def from_dict(cls, d: dict) -> StereoRig:
         return cls(baseline=d["baseline"], left=PinholeCamera.from_dict(d["left"]),
                    right=PinholeCamera.from_dict(d["right"]))
 

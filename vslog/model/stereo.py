@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _checks
+from . import _validate
 from .rig import StereoRig
 
 
 def disparity(s) -> np.ndarray:
     """``u_l - u_r`` in pixels."""
-    s = _checks.as_float_array("s", s, tail=(4,))
+    s = _validate.as_float_array("s", s, tail=(4,))
     return s[..., 0] - s[..., 2]
 
 
@@ -34,7 +34,7 @@ def triangulate(rig: StereoRig, s) -> np.ndarray:
     ``v_i Z_i = Fv_i Y_i`` with ``(X_i, Y_i, Z_i) = i_R_e p + i_t_e``: exact for noise-free
     features on any rig. On a parallel rig with ``v_l = v_r`` its depth equals eq. 14.
     """
-    s = _checks.as_float_array("s", s, tail=(4,))
+    s = _validate.as_float_array("s", s, tail=(4,))
     disparity_ok = rig.is_parallel() and np.all(disparity(s) > 0)
     if rig.is_parallel() and not disparity_ok:
         d = disparity(s)

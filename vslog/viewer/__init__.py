@@ -63,8 +63,8 @@ def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dic
 
 
 def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
-              image_every: int | None = None) -> "RunSink":
-    """The live Rerun stream of one run (``cfg``: its :class:`sim.experiment.ExperimentConfig`).
+              image_every: int | None = None) -> RunSink:
+    """The live Rerun stream of one run (``cfg``: its :class:`vslog_sim.experiment.ExperimentConfig`).
 
     ``mode``: "spawn" (the bundled viewer; without a display it saves to ``path`` and says so),
     "save" (write ``path``, an ``.rrd``) or "serve" (web viewer on 127.0.0.1, URL printed; it keeps

@@ -71,7 +71,7 @@ def run_tab(run: RunView) -> rrb.Container:
                     _series(run, "kernel/norm", "|v_ker|, |v_range|")]
     bottom_views.append(rrb.TextLogView(origin=f"/{run.root}/events", name="events"))
     rows = [top, middle, rrb.Horizontal(*bottom_views)]
-    if run.analysis:  # recomputed offline from the features and the calibration (analysis.recompute)
+    if run.analysis:  # recomputed offline from the features and the calibration (vslog_analysis.recompute)
         rows.append(rrb.Horizontal(
             _series(run, "analysis", "recomputed: singular values of L_st, L_sm",
                     ["+ $origin/sv_L_st", "+ $origin/sv_L_sm"]),

@@ -3,7 +3,7 @@
 Every run goes under its own entity root (the law's name), so that two runs (the two laws)
 share one timeline. Scalars go in bulk (``send_columns``), images pass through as they were
 logged (JPEG/PNG bytes: no decode, no re-encode), and the offline analysis
-(:func:`analysis.recompute`) adds recomputed series under ``/<root>/series/analysis``.
+(:func:`vslog_analysis.recompute`) adds recomputed series under ``/<root>/series/analysis``.
 """
 
 from __future__ import annotations
@@ -62,9 +62,9 @@ def load_run(path: Path):
 
 
 def recompute_run(run):
-    """``analysis.recompute`` of a RunLog, or None (with a note) when the analysis cannot take it."""
+    """``vslog_analysis.recompute`` of a RunLog, or None (with a note) when the analysis cannot take it."""
     try:
-        from analysis import RunData, recompute
+        from vslog_analysis import RunData, recompute
 
         data = RunData(arrays=dict(run.arrays), metadata=dict(run.metadata), law=run.law, truncated=run.truncated,
                        frames=dict(run.frames), events=list(run.events), source=str(run.path)).validated()

@@ -74,7 +74,7 @@ class WebServer:
         return f"http://{HOST}:{self.web_port}/?url={urllib.parse.quote(self.grpc_url, safe='')}"
 
     @classmethod
-    def start(cls, web_port: int | None = None, *, detach: bool = False, timeout_s: float = 20.0) -> "WebServer":
+    def start(cls, web_port: int | None = None, *, detach: bool = False, timeout_s: float = 20.0) -> WebServer:
         """Start the server; BadInput (one line) when a port is taken or it does not come up.
         ``detach``: its own session, so that it outlives this process (the live run's case)."""
         web, grpc = ports_for(web_port)

@@ -7,9 +7,9 @@ scenario; the controller, elsewhere, only knows the nominal rig.
 
 from __future__ import annotations
 
-import numpy as np
-
 import math
+
+import numpy as np
 
 from vslog.model import make_transform, transform_points
 from vslog.scenario import Scenario

@@ -19,7 +19,7 @@ From the logged features ``s`` (and ``p_e_true`` when the law used true depth) a
 
 This deliberately does **not** call ``vslog.control``: it rebuilds the laws from the paper's
 equations with the ``vslog.model`` primitives, so that comparing it with what the controller
-logged (:mod:`analysis.agreement`) is a real check of the controller's model.
+logged (:mod:`vslog_analysis.agreement`) is a real check of the controller's model.
 
 Speed: the cost is two LAPACK SVDs of 4x6 matrices per step; the batch is cut into chunks
 spread over a small thread pool (numpy's linalg releases the GIL), everything else is
@@ -173,7 +173,7 @@ def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarr
     return np.clip(lmin, 0.0, None), np.clip(lmax, 0.0, None)
 
 
-def _split(Vr: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _split_kernel_range(Vr: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``v`` split along the row space spanned by the orthonormal rows ``Vr`` (range part) and
     its complement (kernel part)."""
     v_range = np.einsum("nki,nk->ni", Vr, np.einsum("nki,ni->nk", Vr, v))
@@ -350,8 +350,8 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
             v_ker_W = v @ P.T
         else:
             v_ker_W = np.einsum("nij,nj->ni", Pc, v)
-        v_ker_st, v_range_st = _split(Vr_st, v)
-        v_ker_sm, v_range_sm = _split(Vr_sm, v)
+        v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
+        v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
         # coordinates in the (non-orthogonal) eq. 6 basis: least squares (K6^T K6)^-1 K6^T v_ker
         c6 = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, v_ker_st))
 

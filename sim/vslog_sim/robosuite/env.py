@@ -10,7 +10,6 @@ substeps per ``env.step``, the model option the integration step).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import mujoco
 import numpy as np

@@ -1,18 +1,18 @@
 """Offline null-space analysis of logged stereo visual-servoing runs (the paper's section 2-4).
 
-    from analysis import RunData, analyze, recompute, report_json
+    from vslog_analysis import RunData, analyze, recompute, report_json
     run = RunData.from_log("runs/stacked_mono.mcap")   # or RunData.from_result(result)
     rec = recompute(run)          # per-step L_st, L_sm, L_3D, singular values, ranks, kernels, angles
     a = analyze(run)              # + agreement check, phase statistics, fits, depth, joint limits
     a.json == report_json(run)    # the report JSON (SPEC section 4, docs/report.md)
 
 Importable without matplotlib, robosuite or the log reader; figures live in
-:mod:`analysis.figures`, the Markdown/HTML report in :mod:`analysis.render`.
+:mod:`vslog_analysis.figures`, the Markdown/HTML report in :mod:`vslog_analysis.render`.
 """
 
 from .agreement import RTOL_AGREE, Agreement, check_agreement
-from .fits import ExpFit, discrete_time_constant, fit_exponential
 from .batched import Recomputed, recompute, secondary_velocity
+from .fits import ExpFit, discrete_time_constant, fit_exponential
 from .rundata import KNOWN_LAWS, RunData
 from .summary import SCHEMA, RunAnalysis, analyze, report_json
 

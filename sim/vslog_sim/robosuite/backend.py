@@ -1,4 +1,4 @@
-"""``RobosuiteBackend``: the :class:`sim.backend.Backend` of vslog on robosuite 1.5 / MuJoCo 3.3.
+"""``RobosuiteBackend``: the :class:`vslog_sim.backend.Backend` of vslog on robosuite 1.5 / MuJoCo 3.3.
 
 One step (``dt = 1/30`` s): the commanded twist ``v_e`` of ``F_e`` becomes joint velocities
 (:class:`~sim.robosuite.twist.TwistController`, from the MuJoCo site Jacobian of ``F_e``),

@@ -2,7 +2,7 @@
 
 A :class:`RunData` comes either from an MCAP log (:meth:`RunData.from_log`, through
 ``vslog.log.read_run``) or from a run still in memory (:meth:`RunData.from_result`, from
-``sim.experiment.RunResult``). Both give the arrays of :func:`vslog.step.steps_to_arrays`.
+``vslog_sim.experiment.RunResult``). Both give the arrays of :func:`vslog.step.steps_to_arrays`.
 
 Everything the analysis needs to *recompute* the model is validated here, once, so that a log
 the analysis cannot interpret fails with one clear :class:`vslog.errors.BadInput` line.
@@ -10,9 +10,9 @@ the analysis cannot interpret fails with one clear :class:`vslog.errors.BadInput
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -55,7 +55,7 @@ class RunData:
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
-    def from_log(cls, path: str | Path) -> "RunData":
+    def from_log(cls, path: str | Path) -> RunData:
         """Read an MCAP run log with ``vslog.log.read_run``; unreadable input is ``BadInput``."""
         path = Path(path)
         if path.is_dir():
@@ -80,8 +80,8 @@ class RunData:
                    q_limits=_q_limits_from_metadata(meta)).validated()
 
     @classmethod
-    def from_result(cls, result) -> "RunData":
-        """A run still in memory (``sim.experiment.RunResult``): no log file involved."""
+    def from_result(cls, result) -> RunData:
+        """A run still in memory (``vslog_sim.experiment.RunResult``): no log file involved."""
         from vslog.step import steps_to_arrays
 
         memory = result.memory
@@ -104,7 +104,7 @@ class RunData:
                    stopped_reason=result.stopped_reason).validated()
 
     # -- validation --------------------------------------------------------------------------
-    def validated(self) -> "RunData":
+    def validated(self) -> RunData:
         """Check that the run can be analysed; raise ``BadInput`` (one line) otherwise."""
         where = self.source
         missing = [k for k in REQUIRED_ARRAYS if k not in self.arrays]

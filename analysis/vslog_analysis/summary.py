@@ -1,6 +1,6 @@
 """The numbers of the report: per-phase statistics, fits, depth, joint limits, the report JSON.
 
-Everything here is computed from :class:`analysis.batched.Recomputed` (the recomputed
+Everything here is computed from :class:`vslog_analysis.batched.Recomputed` (the recomputed
 model and command), never from the controller's logged ``L``/``W``/``v_cmd``; those only enter
 the agreement check.
 """
@@ -17,8 +17,8 @@ import numpy as np
 from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement
-from .fits import ExpFit, fit_exponential
 from .batched import KER_DIM_SM, KER_DIM_ST, Recomputed, recompute
+from .fits import ExpFit, fit_exponential
 from .rundata import RunData
 
 #: Version of the report JSON layout (bumped when a key changes meaning or is removed).

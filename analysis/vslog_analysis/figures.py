@@ -3,7 +3,7 @@ singular values of ``L_st`` and ``L_sm``, the kernel components of the twist, de
 limits. One column per run, ordered as in the paper: stacked mono on the left, real stereo on
 the right (then any other run).
 
-All series are the recomputed ones (:class:`analysis.batched.Recomputed`); steps that could
+All series are the recomputed ones (:class:`vslog_analysis.batched.Recomputed`); steps that could
 not be analysed (lost features) are gaps in the curves.
 """
 

@@ -1,7 +1,7 @@
 """robosuite/MuJoCo backend of vslog: the PA-10-style arm, the stereo rig, the scene.
 
 Importing this package registers the ``"PA10"`` robot with robosuite and patches robosuite
-1.5.2's ``JOINT_VELOCITY`` controller (see :mod:`sim.robosuite.patches`). It selects EGL
+1.5.2's ``JOINT_VELOCITY`` controller (see :mod:`vslog_sim.robosuite.patches`). It selects EGL
 rendering unless the caller chose a GL backend already: MuJoCo reads ``MUJOCO_GL`` when it is
 first imported, so this must happen before ``import mujoco`` anywhere in the process.
 """

@@ -1,6 +1,6 @@
 """Agreement check: what the controller logged against what the analysis recomputed.
 
-The controller (``vslog.control``) and the analysis (:mod:`analysis.batched`) build ``L``,
+The controller (``vslog.control``) and the analysis (:mod:`vslog_analysis.batched`) build ``L``,
 ``W``, ``e1`` and the command from the same paper equations but independently. A difference
 beyond rounding means they disagree on the model (a bug on one side, or a log written by a
 different model): the report says so loudly and ``vslog report`` exits 1.

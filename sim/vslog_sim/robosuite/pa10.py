@@ -1,6 +1,6 @@
 """A PA-10-7C-style 7-DOF arm as a robosuite robot named ``"PA10"``.
 
-Registration happens on import (``import sim.robosuite``): robosuite's ``RobotModelMeta``
+Registration happens on import (``import vslog_sim.robosuite``): robosuite's ``RobotModelMeta``
 adds every ``ManipulatorModel`` subclass to ``REGISTERED_ROBOTS`` under its class name, and
 ``register_robot_class("FixedBaseRobot")`` tells the env factory which ``Robot`` class drives
 it. No file in site-packages is touched.
