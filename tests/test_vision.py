@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vslog_sim.vision import OBJECT_HSV, BlobDetector, HsvRange, blob_from_mask, segment
+from vslog.vision import OBJECT_HSV, BlobDetector, HsvRange, blob_from_mask, segment
 
 W, H = 640, 480
 ORANGE = (255, 90, 0)  # RGB, hue ~10.6 (OpenCV units): inside OBJECT_HSV

@@ -22,7 +22,7 @@ from vslog.model import invert, make_transform, se3_log, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
 
-from ..vision import BlobDetector
+from vslog.vision import BlobDetector
 from . import env as _env
 from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
 from .twist import TwistController, site_jacobian_e
