@@ -1,0 +1,1 @@
+"""Shipped targets (TOML): ``point``, ``pair``, ``triangle``, ``square``; see docs/targets.md."""
