@@ -15,10 +15,10 @@ pytest.importorskip("vslog_sim.robosuite")  # sets MUJOCO_GL=egl before mujoco i
 
 from vslog.model import invert, make_transform, so3_exp, transform_points, translation  # noqa: E402
 from vslog.scenario import load_scenario  # noqa: E402
-from vslog.vision import BlobDetector, HsvRange  # noqa: E402
 from vslog_sim.backend import DT, Backend  # noqa: E402
 from vslog_sim.robosuite.backend import RobosuiteBackend  # noqa: E402
 from vslog_sim.robosuite.env import RIG_OFFSET  # noqa: E402
+from vslog.vision import BlobDetector, HsvRange  # noqa: E402
 
 #: the scene's self-lit blue marker (RGB 0, 0.2, 1: hue ~113 in OpenCV units)
 MARKER = BlobDetector(hsv=HsvRange(h_lo=105, h_hi=122, s_lo=150, v_lo=100), min_area=3)
@@ -178,10 +178,9 @@ def test_without_rendering_features_are_projections():
         o = b.step(np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]))
         np.testing.assert_allclose(o.s, sc.true.project(o.p_e_true), atol=1e-12)
         assert o.p_e_true[2] < sc.object_in_e[2]  # moved toward the object
-        stages = {"twist", "physics", "cameras", "render_l", "render_r", "vision_l", "vision_r"}
-        assert set(b.last_stage_ms) == stages
-        assert b.last_stage_ms["physics"] > 0 and b.last_stage_ms["cameras"] == b.last_stage_ms["render_l"] == 0
-        assert set(b.stage_medians()) == stages | {"total"}
+        assert set(b.last_stage_ms) == {"twist", "physics", "render", "vision"}
+        assert b.last_stage_ms["physics"] > 0 and b.last_stage_ms["render"] == 0
+        assert set(b.stage_medians()) == {"twist", "physics", "render", "vision", "total"}
     finally:
         b.close()
 

@@ -49,8 +49,9 @@ class Observation:
     """What a backend returns after each step (and at reset).
 
     ``s`` are the measured features through the *true* cameras (pixels from the principal
-    point), ``blobs`` the per-camera blob statistics of the first point, ``p_e_true`` the
-    object point(s) in ``F_e`` (ground truth), ``v_meas`` the twist the rig actually had over the
+    point; 4 per marker), ``blobs`` the per-camera blob statistics of the first marker,
+    ``extra_blobs`` those of markers 1..k-1 (empty for one point), ``p_e_true`` the object
+    point(s) in ``F_e`` (ground truth, 3 per marker), ``v_meas`` the twist the rig actually had over the
     last step (in ``F_e``), ``world_T`` poses of named frames in the world ("base", "flange",
     "e", "l", "r", "object"), ``images`` RGB uint8 (H, W, 3), top row first, keyed "l" / "r".
     A backend never modifies an image after returning it: sinks may encode it later, on their
@@ -67,6 +68,7 @@ class Observation:
     world_T: dict[str, np.ndarray] = field(default_factory=dict)
     images: dict[str, np.ndarray] | None = None
     q_limits: np.ndarray | None = None  # (n_joints, 2) lower/upper, radians
+    extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()  # markers 1..k-1, (left, right) each
     _encoded: dict = field(default_factory=dict, repr=False, compare=False)
     _encode_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -85,8 +87,14 @@ class Observation:
         return data
 
     @property
+    def marker_blobs(self) -> tuple[tuple[BlobStats, BlobStats], ...]:
+        """(left, right) blob statistics of every marker, marker 0 first."""
+        return (self.blobs, *self.extra_blobs)
+
+    @property
     def valid(self) -> bool:
-        return self.blobs[0].valid and self.blobs[1].valid and bool(np.isfinite(self.s).all())
+        return (self.blobs[0].valid and self.blobs[1].valid and all(l.valid and r.valid for l, r in self.extra_blobs)
+                and bool(np.isfinite(self.s).all()))
 
 
 @dataclass
@@ -98,7 +106,8 @@ class ServoStep:
     ``L_sm`` for stacked mono) as the controller evaluated it; ``W`` (m, 6);
     ``W_singular_values`` (min(m, 6),); ``W_kernel`` (6, 6 - rank) orthonormal columns;
     ``v_ker`` / ``v_range`` the components of ``v_cmd`` in ``ker W`` and its orthogonal
-    complement (``v_ker + v_range == v_cmd``); twists (6,) in ``F_e``.
+    complement (``v_ker + v_range == v_cmd``); twists (6,) in ``F_e``; ``blobs`` marker 0's,
+    ``extra_blobs`` markers 1..n-1 (left, right); ``z_true`` marker 0's depth; ``p_e_true`` (3n,).
     """
 
     iteration: int
@@ -125,6 +134,12 @@ class ServoStep:
     q: np.ndarray
     qdot: np.ndarray
     p_e_true: np.ndarray
+    extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()
+
+    @property
+    def marker_blobs(self) -> tuple[tuple[BlobStats, BlobStats], ...]:
+        """(left, right) blob statistics of every marker, marker 0 first."""
+        return (self.blobs, *self.extra_blobs)
 
 
 #: Per-camera blob statistics, as arrays ``blob_<name>`` of shape (n, 2): column 0 left, 1 right.
@@ -136,12 +151,13 @@ def steps_to_arrays(steps: list[ServoStep]) -> dict[str, np.ndarray]:
 
     ``phase`` becomes ints (:class:`Phase` values), ``blobs`` becomes ``blob_valid``,
     ``blob_u``, ... of shape (n, 2); ``law`` is dropped (one law per run: see the metadata).
+    With several markers, ``markers_<name>`` (n, k, 2) hold every marker's blobs too.
     """
     if not steps:
         raise ValueError("steps must not be empty")
     out: dict[str, np.ndarray] = {}
     for name in ServoStep.__dataclass_fields__:
-        if name in ("blobs", "law"):
+        if name in ("blobs", "law", "extra_blobs"):
             continue
         col = [getattr(s, name) for s in steps]
         if name == "phase":
@@ -155,4 +171,8 @@ def steps_to_arrays(steps: list[ServoStep]) -> dict[str, np.ndarray]:
     for f in BLOB_FIELDS:
         out[f"blob_{f}"] = np.array([[getattr(b, f) for b in s.blobs] for s in steps],
                                     dtype=bool if f == "valid" else float)
+    if steps[0].extra_blobs:
+        for f in BLOB_FIELDS:
+            out[f"markers_{f}"] = np.array([[[getattr(b, f) for b in pair] for pair in s.marker_blobs] for s in steps],
+                                           dtype=bool if f == "valid" else float)
     return out

@@ -16,6 +16,11 @@ divided by the area ``m00`` (the covariance of the pixel centres): eigenvalues
 ``l1 >= l2`` of ``[[mu20, mu11], [mu11, mu02]]``; aspect ratio ``sqrt(l2 / l1)`` (minor/major
 axis, 1 for a disc); orientation of the major axis ``0.5 atan2(2 mu11, mu20 - mu02)`` in
 ``(-pi/2, pi/2]``, from the +u axis toward +v (clockwise on screen, since v points down).
+
+The point feature (``u``, ``v``) is the centroid (``feature="centroid"``, the paper's) or the centre
+of the blob's bounding box (``feature="bbox_center"``: the box of columns ``x .. x+w-1`` covers
+``[x, x+w)``, its centre is ``x + w/2``, so ``u = x + w/2 - W/2``; likewise ``v``), which a cut or
+a shading gradient inside the blob moves less.
 """
 
 from __future__ import annotations
@@ -55,10 +60,11 @@ def segment(rgb: np.ndarray, hsv: HsvRange = OBJECT_HSV) -> np.ndarray:
                           cv2.inRange(img, (0, hsv.s_lo, hsv.v_lo), (hsv.h_hi, hsv.s_hi, hsv.v_hi)))
 
 
-def blob_from_mask(mask: np.ndarray, min_area: float = 20.0) -> BlobStats:
+def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "centroid") -> BlobStats:
     """Statistics of the largest 8-connected blob of ``mask`` (H, W); lost when there is none
     ("missing"), when it has fewer than ``min_area`` pixels ("too small"), or when it touches the
-    image border ("touches border": its centroid would be biased by the cut)."""
+    image border ("touches border": its centroid would be biased by the cut). ``feature``: which
+    point ``u``, ``v`` are (module docstring)."""
     H, W = mask.shape
     # Label only inside the bounding box of all set pixels: every blob lies in it, and labelling
     # the whole frame costs ~1 ms, 10x the rest (the object covers ~1 % of the image).
@@ -88,6 +94,8 @@ def blob_from_mask(mask: np.ndarray, min_area: float = 20.0) -> BlobStats:
     orientation = float(0.5 * np.arctan2(2.0 * mu11, mu20 - mu02))
     if orientation <= -np.pi / 2:
         orientation += np.pi
+    if feature == "bbox_center":
+        col, row = x + 0.5 * w - 0.5, y + 0.5 * h - 0.5  # so that u = col + 0.5 - W/2 is x + w/2 - W/2
     return BlobStats(valid=True, u=float(col + 0.5 - W / 2), v=float(row + 0.5 - H / 2), area=float(area),
                      aspect_ratio=aspect, orientation=orientation)
 
@@ -98,6 +106,11 @@ class BlobDetector:
 
     hsv: HsvRange = OBJECT_HSV
     min_area: float = 20.0
+    feature: str = "centroid"  # or "bbox_center"
+
+    def __post_init__(self) -> None:
+        if self.feature not in ("centroid", "bbox_center"):
+            raise ValueError(f"feature must be centroid or bbox_center, got {self.feature!r}")
 
     def __call__(self, rgb: np.ndarray) -> BlobStats:
-        return blob_from_mask(segment(rgb, self.hsv), self.min_area)
+        return blob_from_mask(segment(rgb, self.hsv), self.min_area, self.feature)

@@ -16,6 +16,9 @@ from vslog.step import Observation
 #: Control period of the paper's loop: 30 Hz exactly.
 DT = 1.0 / 30.0
 
+#: The point feature of a blob: its moments centroid (the paper's) or the centre of its bounding box.
+FEATURES = ("centroid", "bbox_center")
+
 
 @runtime_checkable
 class Backend(Protocol):

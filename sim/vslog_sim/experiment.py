@@ -84,8 +84,9 @@ class RunResult:
 
 def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend, law: ServoLaw,
                  command_line: list[str] | None = None) -> dict:
-    """What the ``vslog.run`` metadata record holds."""
-    return {
+    """What the ``vslog.run`` metadata record holds (``target``: only for a target other than
+    the shipped one-point ``point``, so that one-point logs stay as they were)."""
+    meta = {
         "law": config.law,
         "seed": config.seed,
         "vslog_version": vslog.__version__,
@@ -99,6 +100,10 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
+    target = getattr(backend, "target", None)
+    if target is not None and (target.k > 1 or target.name != "point"):
+        meta["target"] = {**target.to_dict(), "toml": target.source}
+    return meta
 
 
 def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
@@ -164,7 +169,10 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             v = cmd.v
         else:
             if lost_run == 0:
-                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs) if not b.valid)
+                many = len(obs.extra_blobs) > 0
+                why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
+                                for i, pair in enumerate(obs.marker_blobs)
+                                for side, b in zip("lr", pair, strict=True) if not b.valid)
                 event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
             # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
@@ -179,7 +187,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             blobs=obs.blobs, v_cmd=v, v_meas=obs.v_meas, v_sec=v_sec, L=cmd.L, W=cmd.W,
             W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank, W_kernel=cmd.W_kernel,
             v_ker=cmd.v_ker if valid else np.zeros(6), v_range=cmd.v_range if valid else np.zeros(6),
-            q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy())
+            q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy(),
+            extra_blobs=obs.extra_blobs)
         tl = time.perf_counter()
         for sink in all_sinks:
             sink.write_step(step, obs)

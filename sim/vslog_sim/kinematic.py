@@ -1,8 +1,11 @@
 """Kinematic simulator: no physics, no rendering. The fast path for tests and CPU-only users.
 
 The rig moves exactly with the commanded twist (constant over the control period, integrated
-in closed form on SE(3)); the object point is projected through the *true* cameras of the
+in closed form on SE(3)); the target's markers are projected through the *true* cameras of the
 scenario; the controller, elsewhere, only knows the nominal rig.
+
+There is no image: the projected marker centre serves as every point feature (``--feature
+centroid`` and ``bbox_center`` alike; :meth:`KinematicBackend.describe` says so).
 """
 
 from __future__ import annotations
@@ -14,34 +17,46 @@ import numpy as np
 from vslog.model import make_transform, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
+from vslog.target import Target
 
-from .backend import DT
+from .backend import DT, FEATURES
 
 #: World pose of the rig at start: F_e's z (optical axes) along world +x, its y down (world -z),
-#: 1 m above the floor. World is z-up like MuJoCo's.
+#: 1 m above the floor. World is z-up like MuJoCo's; the object frame is world-aligned, so this
+#: is the transpose of :data:`vslog.target.E_R_O_START` (tested).
 WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 WORLD_T_E0 = make_transform(WORLD_R_E0, [0.0, 0.0, 1.0])
 
 
 class KinematicBackend:
-    """The rig as a free-flying frame; a point object seen through the true cameras.
+    """The rig as a free-flying frame; the target's markers seen through the true cameras.
 
-    ``feature_noise_px``: standard deviation of Gaussian pixel noise on the features (seeded).
-    ``blob_radius_m``: radius of the disc the blob area is computed from (for the blob record).
+    ``target``: the markers (default: one point at the object origin). ``feature_noise_px``:
+    standard deviation of Gaussian pixel noise on every feature (seeded). ``blob_radius_m``:
+    radius of the disc each marker's blob area is computed from (for the blob record).
+    ``feature``: the point feature asked for (``centroid`` or ``bbox_center``): both are the
+    projected marker centre here.
     """
 
     name = "kinematic"
     dt = DT
 
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
-                 border_margin_px: float = 2.0) -> None:
+                 border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid") -> None:
         if feature_noise_px < 0:
             raise ValueError(f"feature_noise_px must be >= 0, got {feature_noise_px!r}")
+        if feature not in FEATURES:
+            raise ValueError(f"feature must be one of {', '.join(FEATURES)}, got {feature!r}")
+        self.target = target
+        self.feature = feature
         self.scenario = scenario
         self.feature_noise_px = float(feature_noise_px)
         self.blob_radius_m = float(blob_radius_m)
         self.border_margin_px = float(border_margin_px)
         self.world_T_object = make_transform(t=transform_points(WORLD_T_E0, scenario.object_in_e))
+        # markers in the world (the object frame is world-aligned); None: the object point alone
+        self._world_markers = (None if target is None or (target.k == 1 and not target.points_o().any())
+                               else self.world_T_object[:3, 3] + target.points_o())
         self._rng = np.random.default_rng(0)
         self._c_R_e = np.stack([c.c_T_e[:3, :3] for c in scenario.true.cameras])  # (2, 3, 3)
         self._c_t_e = np.stack([c.c_T_e[:3, 3] for c in scenario.true.cameras])  # (2, 3)
@@ -67,9 +82,25 @@ class KinematicBackend:
         return self._observe(v_e.copy())
 
     def _observe(self, v_meas: np.ndarray) -> Observation:
-        true = self.scenario.true
         R, t = self.world_T_e[:3, :3], self.world_T_e[:3, 3]
-        p_e = R.T @ (self.world_T_object[:3, 3] - t)
+        if self._world_markers is None:
+            p_e = R.T @ (self.world_T_object[:3, 3] - t)
+            blobs, s = self._project(p_e)
+            extra: tuple = ()
+        else:
+            p_all = (self._world_markers - t) @ R  # (k, 3): R^T (p_w - t) per marker
+            per = [self._project(p) for p in p_all]
+            blobs, s = per[0][0], [x for _, si in per for x in si]
+            extra = tuple((b[0], b[1]) for b, _ in per[1:])
+            p_e = p_all.reshape(-1)
+        world_T = {"e": self.world_T_e, "l": self.world_T_e @ self.scenario.true.e_T_l,
+                   "r": self.world_T_e @ self.scenario.true.e_T_r, "object": self.world_T_object}
+        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=(blobs[0], blobs[1]), p_e_true=p_e,
+                           v_meas=v_meas, world_T=world_T, extra_blobs=extra)
+
+    def _project(self, p_e: np.ndarray) -> tuple[list[BlobStats], list[float]]:
+        """One marker at ``p_e`` (3,) through both true cameras: its blobs and 4 features (NaN when lost)."""
+        true = self.scenario.true
         P_c = (self._c_R_e @ p_e + self._c_t_e).tolist()  # the point in both cameras, as floats
         if self.feature_noise_px:
             noise = self._rng.normal(0.0, self.feature_noise_px, 4).tolist()
@@ -89,14 +120,16 @@ class KinematicBackend:
             blobs.append(BlobStats(True, u, v, math.pi * r_u * r_v, min(r_u, r_v) / max(r_u, r_v),
                                    0.0 if r_u >= r_v else math.pi / 2))
             s[2 * i], s[2 * i + 1] = u, v
-        world_T = {"e": self.world_T_e, "l": self.world_T_e @ true.e_T_l, "r": self.world_T_e @ true.e_T_r,
-                   "object": self.world_T_object}
-        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=(blobs[0], blobs[1]), p_e_true=p_e,
-                           v_meas=v_meas, world_T=world_T)
+        return blobs, s
 
     def describe(self) -> dict:
-        return {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,
-                "integration": "exact SE(3) exponential of the constant commanded twist"}
+        d = {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,
+             "integration": "exact SE(3) exponential of the constant commanded twist"}
+        if self.feature != "centroid" or self._world_markers is not None:  # the one-point default is logged as before
+            d["feature"] = self.feature
+            d["feature_note"] = ("no image: the projected marker centre is the point feature "
+                                 "(centroid and bbox_center alike)")
+        return d
 
     def close(self) -> None:
         pass

@@ -7,16 +7,18 @@ from pathlib import Path
 
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
-             extra_sinks=None):
+             extra_sinks=None, target=None):
     """Run each config on one backend (robosuite allows one simulator per process: it is reset,
     not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log.
-    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream)."""
+    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream).
+    ``target``: the markers (:class:`vslog.target.Target`; None: the one object point)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli.run_cmd import make_backend
     from vslog_sim.experiment import run_experiment
 
-    backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
+    backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0), target=target,
+                           feature=getattr(args, "feature", "centroid"))
     results = []
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),

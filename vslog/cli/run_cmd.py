@@ -21,7 +21,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lambda", dest="lam", type=float, default=1.0, help="primary-task gain (default 1)")
     p.add_argument("--gamma", type=float, default=0.2, help="secondary-task gain (default 1/5)")
     p.add_argument("--s-star", type=float, nargs=4, default=(40.0, 0.0, -40.0, 0.0), metavar=("UL", "VL", "UR", "VR"),
-                   help="desired features in px from the principal point (default 40 0 -40 0)")
+                   help="desired features in px from the principal point (default 40 0 -40 0); with several "
+                        "markers, the point they imply is where the object origin is wanted (docs/targets.md)")
+    p.add_argument("--target", default="point", metavar="point|pair|triangle|square|FILE",
+                   help="the markers on the object: a shipped target or a TOML file (default: point, one marker)")
+    p.add_argument("--feature", choices=("centroid", "bbox_center"), default="centroid",
+                   help="point feature of each blob: moments centroid or bounding-box centre (default: centroid; "
+                        "the kinematic backend has no image and uses the projected point for both)")
     p.add_argument("--interaction", choices=("desired", "current", "mean"), default="desired",
                    help="where the interaction matrix is evaluated (default: desired, as in the paper)")
     p.add_argument("--depth", choices=("estimated", "true"), default="estimated",
@@ -60,15 +66,36 @@ def _check_args(args: argparse.Namespace) -> None:
         raise BadInput(f"--feature-noise must be >= 0, got {args.feature_noise:g}")
 
 
-def make_backend(name: str, scenario, feature_noise_px: float = 0.0, render: bool = True):
+def make_backend(name: str, scenario, feature_noise_px: float = 0.0, render: bool = True, target=None,
+                 feature: str = "centroid"):
     """The backend by name; robosuite is imported only when asked for."""
     if name == "kinematic":
         from vslog_sim.kinematic import KinematicBackend
 
-        return KinematicBackend(scenario, feature_noise_px=feature_noise_px)
+        return KinematicBackend(scenario, feature_noise_px=feature_noise_px, target=target, feature=feature)
     from vslog_sim.robosuite.backend import RobosuiteBackend
 
-    return RobosuiteBackend(scenario, render=render)
+    return RobosuiteBackend(scenario, render=render, target=target, feature=feature)
+
+
+def load_run_target(args: argparse.Namespace, scenario):
+    """The ``--target`` and the desired features ``s*`` (4k,) it gives, checked before the run:
+    every marker in view of the true cameras at the start and of the nominal ones at the
+    desired pose (:mod:`vslog.target`)."""
+    from vslog.errors import BadInput
+    from vslog.target import TargetError, check_in_view, load_target
+
+    try:
+        target = load_target(args.target)
+        if target.k > 1 or target.points_o().any():
+            check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
+        s_star = target.desired_features(scenario.nominal, args.s_star)
+    except TargetError as exc:
+        raise BadInput(str(exc)) from None
+    if target.k > 1 and args.backend == "robosuite":
+        raise BadInput(f"--target {args.target}: the robosuite backend carries one marker only so far; "
+                       "use --backend kinematic for k-point targets")
+    return target, s_star
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,10 +108,11 @@ def run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
     laws = ("stacked_mono", "real_stereo") if args.law == "both" else (args.law,)
+    target, s_star = load_run_target(args, scenario)
 
     from vslog_sim.experiment import ExperimentConfig
 
-    configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
+    configs = [ExperimentConfig(law=law, s_star=tuple(float(x) for x in s_star), lam=args.lam, gamma=args.gamma,
                                 positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
                                 interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
     for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
@@ -109,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     from vslog.cli._run_laws import run_laws
 
     console = Console(stderr=False)
-    results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
+    results = run_laws(args, scenario, configs, paths, console, extra_sinks=live, target=target)
     from vslog.cli._run_table import print_summary
 
     print_summary(console, scenario, results, paths)

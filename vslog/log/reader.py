@@ -169,6 +169,7 @@ class RunLog:
                                     aspect_ratio=float(a["blob_aspect_ratio"][i, j]),
                                     orientation=float(a["blob_orientation"][i, j]),
                                     reason=str(a["blob_reason"][i, j])) for j in range(2))
+            extra = _extra_blobs(a, i)
             phase = int(a["phase"][i])
             yield ServoStep(
                 iteration=int(a["iteration"][i]), sim_time=float(a["sim_time"][i]),
@@ -178,7 +179,7 @@ class RunLog:
                 v_cmd=a["v_cmd"][i], v_meas=a["v_meas"][i], v_sec=a["v_sec"][i], L=a["L"][i], W=a["W"][i],
                 W_singular_values=a["W_singular_values"][i], W_rank=rank, W_kernel=kernel,
                 v_ker=a["v_ker"][i], v_range=a["v_range"][i], q=a["q"][i], qdot=a["qdot"][i],
-                p_e_true=a["p_e_true"][i])
+                p_e_true=a["p_e_true"][i], extra_blobs=extra)
 
     def __len__(self) -> int:
         return self.n_steps
@@ -454,10 +455,37 @@ def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | N
                                      np.array(getattr(c.blob_right, fld), dtype=dtype)], axis=1)
     a["blob_reason"] = np.stack([np.array(list(c.blob_left.reason), dtype=str),
                                  np.array(list(c.blob_right.reason), dtype=str)], axis=1)
+    extra = len(first.blobs_left)
+    if extra:
+        for blob in (c.blobs_left, c.blobs_right):
+            if any(len(getattr(blob, fld)) != n * extra for fld in (*_BLOB_FIELDS, "reason")):
+                return None
+        _stack_markers(a, lambda fld, side: getattr(c.blobs_left if side == 0 else c.blobs_right, fld), n, extra)
     laws = set(c.law)
     if len(c.law) != n or len(laws) > 1:
         return None
     return a, first.law
+
+
+def _stack_markers(a: dict[str, np.ndarray], column, n: int, extra: int) -> None:
+    """``markers_<field>`` (n, k, 2): marker 0 from ``blob_<field>``, markers 1..k-1 from
+    ``column(field, side)`` (n * (k - 1) values per side, step-major)."""
+    for fld in (*_BLOB_FIELDS, "reason"):
+        dtype = bool if fld == "valid" else str if fld == "reason" else float
+        rest = np.stack([np.array(list(column(fld, side)), dtype=dtype).reshape(n, extra) for side in (0, 1)], axis=2)
+        a[f"markers_{fld}"] = np.concatenate([a[f"blob_{fld}"][:, None, :].astype(rest.dtype), rest], axis=1)
+
+
+def _extra_blobs(a: dict[str, np.ndarray], i: int) -> tuple:
+    """Markers 1..k-1 of step ``i`` as (left, right) :class:`BlobStats` pairs (empty for one point)."""
+    if "markers_valid" not in a:
+        return ()
+    k = a["markers_valid"].shape[1]
+    return tuple(tuple(BlobStats(valid=bool(a["markers_valid"][i, m, j]), u=float(a["markers_u"][i, m, j]),
+                                 v=float(a["markers_v"][i, m, j]), area=float(a["markers_area"][i, m, j]),
+                                 aspect_ratio=float(a["markers_aspect_ratio"][i, m, j]),
+                                 orientation=float(a["markers_orientation"][i, m, j]),
+                                 reason=str(a["markers_reason"][i, m, j])) for j in range(2)) for m in range(1, k))
 
 
 def _stack_matrices(data: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -506,6 +534,12 @@ def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
             [[getattr(b, fld) if b.HasField(fld) else default for b in (m.blob_left, m.blob_right)] for m in msgs],
             dtype=dtype).reshape(n, 2)
     a["blob_reason"] = np.array([[m.blob_left.reason, m.blob_right.reason] for m in msgs], dtype=str).reshape(n, 2)
+    extra = len(msgs[0].blobs_left) if msgs else 0
+    if extra:
+        if any(len(m.blobs_left) != extra or len(m.blobs_right) != extra for m in msgs):
+            raise LogError("the steps of one run have different numbers of markers")
+        _stack_markers(a, lambda fld, side: [getattr(b, fld) for m in msgs
+                                             for b in (m.blobs_left if side == 0 else m.blobs_right)], n, extra)
     laws = {m.law for m in msgs}
     if len(laws) > 1:
         raise LogError(f"the steps of one run have different laws: {sorted(laws)}")

@@ -97,6 +97,9 @@ def step_message(step: ServoStep) -> Any:
         getattr(m, name).extend(_vec(getattr(step, name)))
     _set_blob(m.blob_left, step.blobs[0])
     _set_blob(m.blob_right, step.blobs[1])
+    for b_l, b_r in step.extra_blobs:  # markers 1..k-1
+        _set_blob(m.blobs_left.add(), b_l)
+        _set_blob(m.blobs_right.add(), b_r)
     _set_matrix(m.L, step.L)
     _set_matrix(m.W, step.W)
     kernel = np.asarray(step.W_kernel, dtype=float).reshape(6, -1)
@@ -107,7 +110,7 @@ def step_message(step: ServoStep) -> Any:
 def _shape_signature(step: ServoStep) -> tuple:
     """Sizes that must stay fixed over a run (the reader stacks steps into arrays)."""
     return (tuple(np.size(getattr(step, n)) for n in _VECTORS)
-            + tuple(np.shape(getattr(step, n)) for n in _MATRICES) + (str(step.law),))
+            + tuple(np.shape(getattr(step, n)) for n in _MATRICES) + (str(step.law), len(step.extra_blobs)))
 
 
 def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
