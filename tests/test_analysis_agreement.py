@@ -57,7 +57,8 @@ def test_missing_logged_arrays_are_not_checked_and_said_so() -> None:
     (lambda r: r.metadata.update(nominal_rig={"baseline": 0.1}), "not a calibration the analysis knows"),
     (lambda r: r.metadata["config"].update(interaction="sideways"), "interaction='sideways'"),
     (lambda r: r.arrays.pop("s"), "missing /servo/step"),
-    (lambda r: r.arrays.update(s=np.zeros((r.n_steps, 8))), "one point"),
+    (lambda r: r.arrays.update(s=np.zeros((r.n_steps, 8))), "config s_star must hold 8 features"),
+    (lambda r: r.arrays.update(s=np.zeros((r.n_steps, 6))), "s must hold 4 features per point"),
 ])
 def test_runs_the_analysis_does_not_know_are_bad_input(edit, message) -> None:
     run = kinematic_run("stacked_mono", secondary_steps=10)

@@ -113,8 +113,7 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
         items["W_rank"] = Item("W_rank", False, detail="not in the log")
     if "s_star" in a:
         items["s_star"] = _compare("s_star", np.asarray(a["s_star"], dtype=float),
-                                   np.broadcast_to(run.s_star, a["s_star"].shape) if a["s_star"].shape[1:] == (4,)
-                                   else np.broadcast_to(run.s_star, (len(a["s_star"]), 4)), rtol)
+                                   np.broadcast_to(run.s_star, (len(a["s_star"]), run.s_star.size)), rtol)
         if not items["s_star"].ok and not items["s_star"].detail:
             items["s_star"] = Item("s_star", True, items["s_star"].max_abs_diff, items["s_star"].scale, False,
                                    "logged s_star differs from the metadata config")

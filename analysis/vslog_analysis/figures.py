@@ -269,10 +269,10 @@ def render_figures(analyses: Sequence[RunAnalysis], out_dir: Path | None = None)
     runs = order_runs(analyses)
     has_joints = any(np.isfinite(a.joint_margin_rad).any() for a in runs)
     out: list[RenderedFigure] = []
-    for spec, build in FIGURES:
-        if spec.name == "joint_margin" and not has_joints:
-            continue
-        fig = build(runs)
+    from .points_figures import points_figures
+
+    built = [(spec, build(runs)) for spec, build in FIGURES if spec.name != "joint_margin" or has_joints]
+    for spec, fig in built + points_figures(runs):  # then the k-point figures (runs with several markers)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=DPI)
         plt.close(fig)

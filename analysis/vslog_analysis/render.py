@@ -77,7 +77,37 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
          if j["joint_limits"]["available"] else f"n/a ({j['joint_limits']['reason']})", "joint_limits.min_margin_rad"),
         ("agreement with the logged L, W, command", "agree" if j["agreement"]["ok"]
          else "DISAGREE: " + ", ".join(j["agreement"]["mismatches"]), "agreement.ok"),
+    ] + (_points_rows(j["points"]) if "points" in j else [])
+
+
+def _points_rows(pts: dict) -> list[tuple[str, str, str]]:
+    """The k-point rows (runs with several markers: the ``points`` section)."""
+    nom, r = pts["nominal"], pts["rank"]
+    rows = [
+        ("points k", str(pts["k"]), "points.k"),
+        ("stacked L_st at s*: rank / kernel", f"{nom['L_st']['rank']} / {nom['L_st']['what']}", "points.nominal.L_st"),
+        ("stacked L_sm at s*: rank / kernel", f"{nom['L_sm']['rank']} / {nom['L_sm']['what']}", "points.nominal.L_sm"),
+        ("stacked rank L_st per step (min-max)", f"{r['L_st']['min']}-{r['L_st']['max']}", "points.rank.L_st"),
+        ("stacked rank L_sm per step (min-max)", f"{r['L_sm']['min']}-{r['L_sm']['max']}", "points.rank.L_sm"),
     ]
+    if "ker_L_st_vs_line_rotation_deg" in nom:
+        rows.append(("angle ker L_st vs rotation about the marker line (deg)",
+                     _fmt(nom["ker_L_st_vs_line_rotation_deg"]), "points.nominal.ker_L_st_vs_line_rotation_deg"))
+    if "ker_L_sm_vs_ker_L_st_deg" in nom:
+        rows.append(("angle ker L_sm vs ker L_st (deg)", _fmt(nom["ker_L_sm_vs_ker_L_st_deg"]),
+                     "points.nominal.ker_L_sm_vs_ker_L_st_deg"))
+    rows.append(("secondary task", pts["secondary_task"]["note"], "points.secondary_task"))
+    for phase in ("positioning", "secondary"):
+        ph = pts["phases"][phase]
+        rows.append((f"{phase}: mean abs W_z, last 100 (rad/s)", _fmt(ph["roll_rate_rad_s"]["last_100_mean_abs"]),
+                     f"points.phases.{phase}.roll_rate_rad_s"))
+        if "line_rotation_rate_rad_s" in ph:
+            rows.append((f"{phase}: mean abs rotation about the marker line, last 100 (rad/s)",
+                         _fmt(ph["line_rotation_rate_rad_s"]["last_100_mean_abs"]),
+                         f"points.phases.{phase}.line_rotation_rate_rad_s"))
+        rows.append((f"{phase}: final error per marker (px)", _fmt(ph["marker_final_error_norm_px"], 3),
+                     f"points.phases.{phase}.marker_final_error_norm_px"))
+    return rows
 
 
 def build_blocks(analyses: Sequence[RunAnalysis], figures: Sequence[RenderedFigure], command: str) -> list[_Block]:

@@ -117,8 +117,8 @@ class RunData:
             if len(a) != n:
                 raise BadInput(f"{where}: step array {k!r} has {len(a)} rows, expected {n}")
         s = self.arrays["s"]
-        if s.ndim != 2 or s.shape[1] != 4:
-            raise BadInput(f"{where}: the analysis handles one point (s of 4 features), got s of shape {s.shape[1:]}")
+        if s.ndim != 2 or s.shape[1] == 0 or s.shape[1] % 4:
+            raise BadInput(f"{where}: s must hold 4 features per point, got s of shape {s.shape[1:]}")
         if not self.law:
             self.law = str(self.metadata.get("law", ""))
         meta_law = str(self.metadata.get("law", self.law))
@@ -149,9 +149,33 @@ class RunData:
             if not ok:
                 raise BadInput(f"{where}: run metadata config has no valid {key!r}")
         star = np.asarray(cfg.get("s_star", ()), dtype=float)
-        if star.shape != (4,):
-            raise BadInput(f"{where}: config s_star must hold 4 features, got {star.tolist()}")
+        if star.shape != (s.shape[1],):
+            raise BadInput(f"{where}: config s_star must hold {s.shape[1]} features (4 per point, as s), "
+                           f"got {star.tolist()}")
+        p = self.arrays.get("p_e_true")
+        if p is not None and p.ndim == 2 and p.shape[1] not in (0, 3 * self.n_points):
+            raise BadInput(f"{where}: p_e_true must hold 3 values per point ({3 * self.n_points}), got {p.shape[1]}")
         return self
+
+    @property
+    def n_points(self) -> int:
+        """k: the number of points (markers) the run servoed on."""
+        return int(self.arrays["s"].shape[1] // 4)
+
+    def point_view(self, i: int = 0) -> RunData:
+        """This run as if it had servoed on point ``i`` alone: ``s``, ``s_star`` and
+        ``p_e_true`` (arrays and config) cut to that point; everything else shared. The
+        one-point analysis of the paper (section 2.3) runs on it."""
+        a = dict(self.arrays)
+        a["s"] = self.arrays["s"][:, 4 * i:4 * i + 4]
+        if "s_star" in a:
+            a["s_star"] = self.arrays["s_star"][:, 4 * i:4 * i + 4]
+        if "p_e_true" in a and a["p_e_true"].shape[1]:
+            a["p_e_true"] = self.arrays["p_e_true"][:, 3 * i:3 * i + 3]
+        meta = {**self.metadata, "config": {**self.config, "s_star": list(self.s_star[4 * i:4 * i + 4])}}
+        return RunData(arrays=a, metadata=meta, law=self.law, truncated=self.truncated, frames=self.frames,
+                       events=self.events, source=self.source, q_limits=self.q_limits,
+                       stopped_reason=self.stopped_reason)
 
     # -- views -------------------------------------------------------------------------------
     @property

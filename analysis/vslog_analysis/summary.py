@@ -57,6 +57,7 @@ class RunAnalysis:
     joint_margin_rad: np.ndarray
     notes: list[str]
     json: dict
+    points_series: dict[str, np.ndarray] | None = None  # k > 1: the stacked model per step (vslog_analysis.points)
 
     @property
     def law(self) -> str:
@@ -176,7 +177,14 @@ def _joint_margin(run: RunData) -> tuple[np.ndarray, dict]:
 def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> RunAnalysis:
     """Load (if a path), recompute, check agreement and compute every number of the report."""
     run = run_or_path if isinstance(run_or_path, RunData) else RunData.from_log(run_or_path)
-    rec = recompute(run) if rtol is None else recompute(run, rtol)
+    points_series = None
+    if run.n_points > 1:  # point 0's one-point model, the law and the twist for all k points
+        from .points import recompute_points
+
+        rec0 = recompute(run.point_view(0)) if rtol is None else recompute(run.point_view(0), rtol)
+        rec, points_series = recompute_points(run, rec0)
+    else:
+        rec = recompute(run) if rtol is None else recompute(run, rtol)
     agreement = check_agreement(run, rec)
     error_px = np.asarray(run.arrays["s"], dtype=float) - run.s_star
     notes: list[str] = []
@@ -262,8 +270,15 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         "agreement": agreement.to_json(),
         "notes": notes,
     }
+    if points_series is not None:
+        from .points import points_json
+
+        out["points"] = points_json(run, rec, points_series, error_px)
+        notes.append(f"{run.n_points} points: the command, the twist splits and the statistics are the k-point law's; "
+                     "rank, kernel_vs_eq6, kernel_sm_vs_st, eq8 and depth are point 0's one-point model; "
+                     "the stacked model is under 'points'")
     return RunAnalysis(run=run, rec=rec, agreement=agreement, phases=phases, error_px=error_px,
-                       joint_margin_rad=joint_margin, notes=notes, json=out)
+                       joint_margin_rad=joint_margin, notes=notes, json=out, points_series=points_series)
 
 
 def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:
