@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The paper's result as a CI gate: simulate both laws on the `rough` rig, report, and check the
 # reports with the shipped rules (vslog/rules/paper.toml); a re-run of the same seed must be
-# identical. Run from the repository with the project environment active (`uv run bash
+# identical. Then the k-point claims (vslog/rules/points.toml) on kinematic runs of the `pair`
+# and `square` targets. Run from the repository with the project environment active (`uv run bash
 # scripts/ci_paper_checks.sh`, as .ci/run does).
 #
 #   VSLOG_CI_OUT       where runs, reports and JUnit files go (default: a new temporary directory)
@@ -69,6 +70,27 @@ for backend in $BACKENDS; do
     fi
   fi
 done
+
+# k points (docs/targets.md): kinematic runs of the pair and the square on the rough rig, checked
+# with the shipped k-point rules (vslog/rules/points.toml).
+case " $BACKENDS " in
+  *" kinematic "*)
+    for target in pair square; do
+      dir=$OUT/kinematic-$target
+      step "kinematic: vslog run --target $target (both laws, rough)"
+      if ! $VSLOG run --backend kinematic --target "$target" --law both --calibration rough --seed 0 \
+            --out "$dir/runs" --force --no-progress > /dev/null; then
+        note 2 "kinematic $target run"
+        continue
+      fi
+      $VSLOG report "$dir"/runs/stacked_mono.mcap "$dir"/runs/real_stereo.mcap --json > "$dir/report.json"
+      note $? "kinematic $target report"
+      step "kinematic $target: vslog check --rules points"
+      $VSLOG check "$dir/report.json" --rules points --junit "$OUT/junit-kinematic-$target.xml"
+      note $? "kinematic $target check"
+    done
+    ;;
+esac
 
 echo
 echo "runs, reports and JUnit files in $OUT"

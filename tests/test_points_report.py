@@ -90,7 +90,8 @@ def test_one_point_report_has_no_points_section():
 
 def test_report_cli_on_a_pair_writes_the_per_marker_figures(tmp_path):
     run = subprocess.run([sys.executable, "-m", "vslog", "run", "--backend", "kinematic", "--target", "pair",
-                          "--positioning-steps", "60", "--secondary-steps", "30", "--out", str(tmp_path), "--no-progress"],
+                          "--positioning-steps", "60", "--secondary-steps", "30", "--out", str(tmp_path),
+                          "--no-progress"],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     rep = subprocess.run([sys.executable, "-m", "vslog", "report", str(tmp_path / "stacked_mono.mcap"),
@@ -104,3 +105,46 @@ def test_report_cli_on_a_pair_writes_the_per_marker_figures(tmp_path):
     runs = j if isinstance(j, list) else j["runs"]
     assert all(r["points"]["k"] == 2 for r in runs)
     assert "angle ker L_st vs rotation about the marker line" in (tmp_path / "rep" / "report.md").read_text()
+
+
+# -- the shipped k-point rules --------------------------------------------------------------------
+@pytest.mark.parametrize("target", ["pair", "square"])
+def test_the_shipped_points_rules_hold_on_kinematic_runs(target):
+    from vslog.checks.rules import evaluate, load_rules
+
+    rules = load_rules("points")
+    for law in ("stacked_mono", "real_stereo"):
+        results = evaluate(rules, analysed(target, law).json)
+        failed = [(r.rule.title, r.value, r.message) for r in results if r.status == "fail"]
+        assert not failed, failed
+        assert sum(r.status == "pass" for r in results) >= 6
+
+
+def test_points_rules_skip_runs_on_another_number_of_points():
+    from tests.test_analysis_claims import kinematic_run
+    from vslog.checks.rules import evaluate, load_rules
+
+    results = evaluate(load_rules("points"), analyze(kinematic_run("real_stereo")).json)
+    assert {r.status for r in results} == {"skip"}
+    assert "points" in results[0].message
+    pair = evaluate(load_rules("points"), analysed("pair", "real_stereo").json)
+    assert all(r.status == "skip" for r in pair if r.rule.points and 2 not in r.rule.points)
+
+
+def test_a_points_rule_catches_a_violation():
+    """A rule that cannot fail is a defect: the square's report breaks the pair's kernel rule when relabelled."""
+    from vslog.checks.rules import evaluate_rule, load_rules
+
+    rule = next(r for r in load_rules("points") if r.key == "points.nominal.L_st.rank" and r.points == (2,))
+    j = json.loads(json.dumps(analysed("square", "real_stereo").json))
+    j["points"]["k"] = 2
+    assert evaluate_rule(rule, j).status == "fail"
+
+
+@pytest.mark.parametrize("value", ["2", 0, [], [2, "x"], True])
+def test_bad_points_filter_is_a_rule_error(value):
+    from vslog.checks.rules import RuleError, parse_rules
+
+    text = f'[[rule]]\nkey = "points.k"\nop = "=="\nvalue = 2\npoints = {json.dumps(value)}\n'
+    with pytest.raises(RuleError, match="'points' must be"):
+        parse_rules(text)

@@ -8,6 +8,7 @@ A rules file is a list of ``[[rule]]`` tables::
     value = 0.005                                         # number, or a boolean (op "==" only)
     law = "real_stereo"                                   # optional: only runs of this law
     calibration = "rough"                                 # optional: only runs of this calibration (or a list)
+    points = [3, 4]                                       # optional: only runs on this many points (or a list)
     reduce = "max_abs"                                    # optional, for list values: abs max_abs max min norm
     tol = 1e-9                                            # optional, "==" only: |x - value| <= tol
     name = "real stereo cancels the roll"                 # optional: the test-case name
@@ -48,13 +49,15 @@ REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
     "norm": lambda xs: math.sqrt(sum(x * x for x in xs)),
 }
 
-_RULE_KEYS = {"key", "op", "value", "law", "calibration", "reduce", "tol", "name", "why"}
+_RULE_KEYS = {"key", "op", "value", "law", "calibration", "points", "reduce", "tol", "name", "why"}
 _FILE_KEYS = {"rule", "title", "description"}
 _SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
 _INDEX = re.compile(r"\[(-?\d+)\]")
 
 #: The rules that ship with vslog: the paper's claims (SPEC section 3).
 PAPER_RULES = "paper"
+#: The shipped k-point claims (``--rules points``): runs on several markers.
+POINTS_RULES = "points"
 
 
 class RuleError(BadInput):
@@ -75,6 +78,7 @@ class Rule:
     tol: float | None = None
     name: str | None = None
     why: str = ""
+    points: tuple[int, ...] | None = None  # only runs on this many points (report key points.k; 1 without it)
 
     @property
     def label(self) -> str:
@@ -93,13 +97,15 @@ class Rule:
         """The test-case name: ``name`` if given, else ``key bound``."""
         return self.name or f"{self.key} {self.bound}"
 
-    def applies_to(self, law: str | None, calibration: str | None) -> bool:
-        return (self.law is None or self.law == law) and (self.calibration is None or calibration in self.calibration)
+    def applies_to(self, law: str | None, calibration: str | None, points: int = 1) -> bool:
+        return ((self.law is None or self.law == law) and (self.calibration is None or calibration in self.calibration)
+                and (self.points is None or points in self.points))
 
     @property
     def scope(self) -> str:
         """Which runs the rule is for: ``all``, ``real_stereo``, ``stacked_mono, rough``, ``rough|mine``."""
-        return ", ".join(x for x in (self.law, "|".join(self.calibration or ())) if x) or "all"
+        k = f"k={'|'.join(map(str, self.points))}" if self.points else ""
+        return ", ".join(x for x in (self.law, "|".join(self.calibration or ()), k) if x) or "all"
 
 
 @dataclass(frozen=True)
@@ -121,7 +127,8 @@ class RuleResult:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
                 "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
-                "actual": _json_number(self.value), "message": self.message}
+                "actual": _json_number(self.value), "message": self.message,
+                **({"points": list(r.points)} if r.points else {})}
 
 
 def _json_number(x: Any) -> Any:
@@ -184,6 +191,13 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
         if not isinstance(calibration, list) or not calibration or not all(isinstance(c, str) for c in calibration):
             raise RuleError(f"{where}: 'calibration' must be a scenario name or a list of names, got {calibration!r}")
         calibration = tuple(calibration)
+    points = t.get("points")
+    if points is not None:
+        pts = [points] if isinstance(points, int) and not isinstance(points, bool) else points
+        if not (isinstance(pts, list) and pts and all(isinstance(k, int) and not isinstance(k, bool) and k >= 1
+                                                      for k in pts)):
+            raise RuleError(f"{where}: 'points' must be a number of points >= 1 or a list of them, got {points!r}")
+        points = tuple(pts)
     for field in ("law", "reduce", "name", "why"):
         v = t.get(field)
         if v is not None and not isinstance(v, str):
@@ -204,14 +218,16 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
             raise RuleError(f"{where}: 'tol' must be a number >= 0 with a numeric value, got {tol!r}")
         tol = float(tol)
     return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=calibration,
-                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "")
+                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "", points=points)
 
 
 def load_rules(source: str | Path | None = None) -> list[Rule]:
-    """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"."""
-    if source is None or str(source) == PAPER_RULES:
-        text = resources.files("vslog.rules").joinpath("paper.toml").read_text(encoding="utf-8")
-        return parse_rules(text, "paper.toml")
+    """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"
+    (``"points"``: the shipped k-point rules)."""
+    if source is None or str(source) in (PAPER_RULES, POINTS_RULES):
+        name = f"{source or PAPER_RULES}.toml"
+        text = resources.files("vslog.rules").joinpath(name).read_text(encoding="utf-8")
+        return parse_rules(text, name)
     path = Path(source)
     try:
         text = path.read_text(encoding="utf-8")
@@ -301,9 +317,13 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
     """One rule on one report (see :func:`evaluate`)."""
     law = law if law is not None else report.get("law")
     calibration = report.get("calibration")
-    if not rule.applies_to(law, calibration):
+    pts = report.get("points")
+    k = int(pts.get("k", 1)) if isinstance(pts, dict) else 1
+    if not rule.applies_to(law, calibration, k):
         what = (f"law {rule.law}" if rule.law is not None and rule.law != law
-                else f"calibration {' or '.join(rule.calibration or ())}")
+                else f"calibration {' or '.join(rule.calibration or ())}"
+                if rule.calibration is not None and calibration not in rule.calibration
+                else f"runs on {' or '.join(map(str, rule.points or ()))} points")
         return RuleResult(rule, "skip", message=f"only for {what}")
     try:
         raw = lookup(report, rule.key)

@@ -13,7 +13,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="run logs (.mcap), or report JSON files (.json from vslog report --json: one report or a list)")
     p.add_argument("--rules", default=None, metavar="FILE",
-                   help="rules TOML file (default: the shipped paper rules; see docs/ci.md)")
+                   help="rules TOML file, or a shipped set: paper (the default) or points (k-point targets); "
+                        "see docs/ci.md")
     p.add_argument("--junit", type=Path, default=None, metavar="FILE",
                    help="also write JUnit XML: one test suite per run, one test case per rule")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
