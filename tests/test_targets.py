@@ -112,11 +112,6 @@ def test_bad_targets_are_one_line_exit_2_before_the_run(tmp_path, content, messa
     assert not (tmp_path / "o").exists()  # nothing written
 
 
-def test_k_point_targets_need_the_kinematic_backend_for_now(tmp_path):
-    out = vslog("run", "--target", "pair", "--out", str(tmp_path / "o"))
-    assert out.returncode == 2 and "robosuite backend carries one marker only" in out.stderr
-
-
 # -- the kinematic backend with k markers ------------------------------------------------------
 def test_kinematic_projects_every_marker_through_the_true_rig():
     scenario = load_scenario("rough")

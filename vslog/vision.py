@@ -53,11 +53,7 @@ OBJECT_HSV = HsvRange(h_lo=3, h_hi=20)
 
 def segment(rgb: np.ndarray, hsv: HsvRange = OBJECT_HSV) -> np.ndarray:
     """Binary mask (H, W) uint8 in {0, 255} of the pixels of ``rgb`` (H, W, 3, RGB) inside ``hsv``."""
-    img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
-    if hsv.h_lo <= hsv.h_hi:
-        return cv2.inRange(img, (hsv.h_lo, hsv.s_lo, hsv.v_lo), (hsv.h_hi, hsv.s_hi, hsv.v_hi))
-    return cv2.bitwise_or(cv2.inRange(img, (hsv.h_lo, hsv.s_lo, hsv.v_lo), (179, hsv.s_hi, hsv.v_hi)),
-                          cv2.inRange(img, (0, hsv.s_lo, hsv.v_lo), (hsv.h_hi, hsv.s_hi, hsv.v_hi)))
+    return _in_range(cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV), hsv)
 
 
 def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "centroid") -> BlobStats:
@@ -114,3 +110,39 @@ class BlobDetector:
 
     def __call__(self, rgb: np.ndarray) -> BlobStats:
         return blob_from_mask(segment(rgb, self.hsv), self.min_area, self.feature)
+
+
+def _in_range(hsv_img: np.ndarray, r: HsvRange) -> np.ndarray:
+    """The mask of an HSV image (already converted) inside the box ``r`` (wrapping hue for reds)."""
+    if r.h_lo <= r.h_hi:
+        return cv2.inRange(hsv_img, (r.h_lo, r.s_lo, r.v_lo), (r.h_hi, r.s_hi, r.v_hi))
+    return cv2.bitwise_or(cv2.inRange(hsv_img, (r.h_lo, r.s_lo, r.v_lo), (179, r.s_hi, r.v_hi)),
+                          cv2.inRange(hsv_img, (0, r.s_lo, r.v_lo), (r.h_hi, r.s_hi, r.v_hi)))
+
+
+@dataclass(frozen=True)
+class MarkerDetector:
+    """k colour markers in one image: ``detector(rgb) -> (BlobStats, ...)``, one per marker in
+    order, each the largest blob of its colour (lost ones with their reason).
+
+    One pass over the image: a single RGB -> HSV conversion, then one mask per colour range and
+    the blob measure inside each mask's bounding box (:func:`blob_from_mask`)."""
+
+    ranges: tuple[HsvRange, ...]
+    min_area: float = 20.0
+    feature: str = "centroid"
+
+    def __post_init__(self) -> None:
+        if not self.ranges:
+            raise ValueError("a MarkerDetector needs at least one colour range")
+        if self.feature not in ("centroid", "bbox_center"):
+            raise ValueError(f"feature must be centroid or bbox_center, got {self.feature!r}")
+
+    @classmethod
+    def for_target(cls, target, min_area: float = 20.0, feature: str = "centroid") -> MarkerDetector:
+        """The detector of a :class:`vslog.target.Target`'s marker colours."""
+        return cls(tuple(HsvRange(*m.colour.hsv) for m in target.markers), min_area, feature)
+
+    def __call__(self, rgb: np.ndarray) -> tuple[BlobStats, ...]:
+        img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
+        return tuple(blob_from_mask(_in_range(img, r), self.min_area, self.feature) for r in self.ranges)

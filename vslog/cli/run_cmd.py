@@ -92,9 +92,6 @@ def load_run_target(args: argparse.Namespace, scenario):
         s_star = target.desired_features(scenario.nominal, args.s_star)
     except TargetError as exc:
         raise BadInput(str(exc)) from None
-    if target.k > 1 and args.backend == "robosuite":
-        raise BadInput(f"--target {args.target}: the robosuite backend carries one marker only so far; "
-                       "use --backend kinematic for k-point targets")
     return target, s_star
 
 

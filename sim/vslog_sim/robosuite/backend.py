@@ -22,7 +22,7 @@ from vslog.model import invert, make_transform, se3_log, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
 
-from vslog.vision import BlobDetector
+from vslog.vision import BlobDetector, MarkerDetector
 from . import env as _env
 from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
 from .twist import TwistController, site_jacobian_e
@@ -43,8 +43,9 @@ class RobosuiteBackend:
     where the object stands), ``render`` (False: no images, features from projecting the true
     object point through the true cameras), ``image_size`` (must equal the true cameras' size:
     the intrinsics are in pixels of that image), ``detector`` (blob vision),
-    ``twist_controller`` (defaults from the PA-10 limits and home posture), ``target`` (one
-    marker only so far: the orange object), ``feature`` (the blob's point feature, when no
+    ``twist_controller`` (defaults from the PA-10 limits and home posture), ``target`` (None
+    or one marker: the orange object; k > 1: coloured discs at the markers, found by colour,
+    see :class:`vslog.vision.MarkerDetector`), ``feature`` (the blob's point feature, when no
     ``detector`` is given: ``centroid`` or ``bbox_center``).
 
     After each ``reset``/``step``: ``last_stage_ms`` holds that call's timings (ms) for ``twist``
@@ -60,10 +61,10 @@ class RobosuiteBackend:
     def __init__(self, scenario: Scenario, *, render: bool = True, image_size: tuple[int, int] = (640, 480),
                  detector: BlobDetector | None = None, twist_controller: TwistController | None = None,
                  target=None, feature: str = "centroid") -> None:
-        if target is not None and target.k > 1:
-            raise ValueError(f"target {target.name}: the robosuite backend carries one marker only so far")
         self.scenario = scenario
         self.target = target
+        #: k > 1: the markers are coloured discs on their own body, the orange object is parked away
+        self._k_target = target if target is not None and target.k > 1 else None
         self.rig = scenario.true
         self.render = bool(render)
         self.width, self.height = (int(image_size[0]), int(image_size[1]))
@@ -74,7 +75,7 @@ class RobosuiteBackend:
         self.detector = detector or BlobDetector(feature=feature)
         self.twist = twist_controller or TwistController(q_limits=JOINT_LIMITS, qdot_max=MAX_JOINT_SPEED,
                                                          q_home=HOME_QPOS)
-        self.env = _env.StereoServoEnv(self.rig)
+        self.env = _env.StereoServoEnv(self.rig, target=self._k_target)
         self.model: mujoco.MjModel = self.env.sim.model._model
         self.data: mujoco.MjData = self.env.sim.data._data
         if abs(self.model.opt.timestep * 20 - self.dt) > 1e-12:
@@ -92,6 +93,11 @@ class RobosuiteBackend:
         self._flange_body = names(mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.eef_name["right"])
         self._cams = {"l": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_L),
                       "r": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_R)}
+        if self._k_target is not None:
+            self._target_body = names(mujoco.mjtObj.mjOBJ_BODY, _env.TARGET_BODY)
+            self._target_sites = [names(mujoco.mjtObj.mjOBJ_SITE, _env.TARGET_SITE.format(i))
+                                  for i in range(self._k_target.k)]
+            self.marker_detector = MarkerDetector.for_target(self._k_target, feature=feature)
         self._renderer: mujoco.Renderer | None = None
         self._scene_option = mujoco.MjvOption()
         if self.render:
@@ -131,8 +137,13 @@ class RobosuiteBackend:
         # the centroid site is at the object body's origin
         self.model.body_pos[self._obj_body] = world_p
         self.model.body_pos[self._stand_body] = [world_p[0], world_p[1], 0.0]
+        body = self._obj_body
+        if self._k_target is not None:  # the markers' body in the object's place; the object under the floor
+            self.model.body_pos[self._target_body] = world_p
+            self.model.body_pos[self._obj_body] = [world_p[0], world_p[1], -5.0]
+            body = self._target_body
         self._forward_kinematics()
-        obj_geoms = np.flatnonzero(self.model.geom_bodyid == self._obj_body)
+        obj_geoms = np.flatnonzero(self.model.geom_bodyid == body)
         bottom = float(np.min(self.data.geom_xpos[obj_geoms, 2] - self.model.geom_rbound[obj_geoms]))
         top_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "vslog_stand_top")
         pole_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "vslog_stand_pole")
@@ -165,7 +176,8 @@ class RobosuiteBackend:
                 "flange": _pose(d.xpos[self._flange_body], d.xmat[self._flange_body]),
                 "e": self._site_pose(self._e_site),
                 "l": self._camera_pose("l"), "r": self._camera_pose("r"),
-                "object": self._site_pose(self._obj_site)}
+                "object": (self._site_pose(self._obj_site) if self._k_target is None else
+                           _pose(self.data.xpos[self._target_body], self.data.xmat[self._target_body]))}
 
     def render_images(self) -> dict[str, np.ndarray]:
         """RGB uint8 (H, W, 3), top row first, of both true cameras at the current state."""
@@ -187,6 +199,8 @@ class RobosuiteBackend:
         return BlobStats(valid=True, u=float(uv[0]), v=float(uv[1]), reason="projected (render=False)")
 
     def _observe(self, v_meas: np.ndarray) -> Observation:
+        if self._k_target is not None:
+            return self._observe_markers(v_meas)
         world_T = self.world_poses()
         p_e_true = transform_points(invert(world_T["e"]), world_T["object"][:3, 3])
         images = None
@@ -206,6 +220,30 @@ class RobosuiteBackend:
         return Observation(sim_time=self._sim_time, s=s, blobs=blobs, p_e_true=p_e_true, v_meas=v_meas,
                            q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
                            world_T=world_T, images=images, q_limits=JOINT_LIMITS.copy())
+
+    def _observe_markers(self, v_meas: np.ndarray) -> Observation:
+        """:meth:`_observe` for a k-point target: every marker's blobs (one vision pass per image)."""
+        world_T = self.world_poses()
+        e_T_world = invert(world_T["e"])
+        p_e = transform_points(e_T_world, self.data.site_xpos[self._target_sites])  # (k, 3)
+        images = None
+        t0 = time.perf_counter()
+        if self.render:
+            images = self.render_images()
+            t1 = time.perf_counter()
+            per_side = (self.marker_detector(images["l"]), self.marker_detector(images["r"]))
+        else:
+            t1 = t0
+            per_side = tuple(tuple(self._projected_blob(side, p) for p in p_e) for side in ("l", "r"))
+        t2 = time.perf_counter()
+        pairs = tuple(zip(per_side[0], per_side[1], strict=True))
+        s = np.array([x for b_l, b_r in pairs for x in (b_l.u, b_l.v, b_r.u, b_r.v)], dtype=float)
+        self.last_stage_ms["render"] = (t1 - t0) * 1e3
+        self.last_stage_ms["vision"] = (t2 - t1) * 1e3
+        self._world_T_e_prev = world_T["e"]
+        return Observation(sim_time=self._sim_time, s=s, blobs=pairs[0], p_e_true=p_e.reshape(-1), v_meas=v_meas,
+                           q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
+                           world_T=world_T, images=images, q_limits=JOINT_LIMITS.copy(), extra_blobs=pairs[1:])
 
     # -- the Backend protocol ----------------------------------------------------------------
     def reset(self, seed: int) -> Observation:

@@ -81,11 +81,34 @@ def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
     return body
 
 
-class ServoArena(Arena):
-    """``assets/scene.xml``: grey floor and walls, the object on its stand, the test marker."""
+#: k-point targets: the body carrying the markers (world-aligned: the object frame) and its sites.
+TARGET_BODY = "vslog_target"
+TARGET_SITE = "vslog_target_marker{}"
+#: Marker discs: radius and half-thickness (m), facing the rig (axis along world x).
+MARKER_DISC = (0.015, 0.001)
 
-    def __init__(self) -> None:
+
+def target_body(target) -> ET.Element:
+    """The markers of a :class:`vslog.target.Target` as one static body (the object frame,
+    world-aligned; placed at reset): per marker a site at its position and a disc of its colour
+    facing the rig (a flat patch: its silhouette centroid is its centre, seen head-on)."""
+    body = ET.Element("body", name=TARGET_BODY, pos="0 0 -5")
+    for i, m in enumerate(target.markers):
+        ET.SubElement(body, "site", name=TARGET_SITE.format(i), pos=_fmt(m.position_o), size="0.002", group="5")
+        ET.SubElement(body, "geom", name=f"vslog_target_disc{i}", type="cylinder", pos=_fmt(m.position_o),
+                      size=_fmt(MARKER_DISC), zaxis="1 0 0", rgba=_fmt([*m.colour.rgb, 1.0]), contype="0",
+                      conaffinity="0", group="1")
+    return body
+
+
+class ServoArena(Arena):
+    """``assets/scene.xml``: grey floor and walls, the object on its stand, the test marker;
+    with a k-point ``target``, its markers too (:func:`target_body`)."""
+
+    def __init__(self, target=None) -> None:
         super().__init__(str(SCENE_XML))
+        if target is not None:
+            self.worldbody.append(target_body(target))
 
 
 class StereoServoEnv(ManipulationEnv):
@@ -95,9 +118,10 @@ class StereoServoEnv(ManipulationEnv):
     (patched) ``JOINT_VELOCITY`` controller tracks them at the physics rate.
     """
 
-    def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET) -> None:
+    def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET, target=None) -> None:
         self.rig = rig
         self.rig_offset = float(rig_offset)
+        self.target = target  # k-point markers (None: the orange object alone)
         saved = macros.SIMULATION_TIMESTEP
         macros.SIMULATION_TIMESTEP = TIMESTEP  # read once, in initialize_time() at construction
         try:
@@ -126,7 +150,7 @@ class StereoServoEnv(ManipulationEnv):
         robot_model.set_base_xpos([0.0, 0.0, 0.0])
         hand = robot_model.worldbody.find(f".//body[@name='{robot_model.eef_name['right']}']")
         hand.append(rig_body(self.rig, self.rig_offset))
-        self.model = ManipulationTask(mujoco_arena=ServoArena(), mujoco_robots=[robot_model])
+        self.model = ManipulationTask(mujoco_arena=ServoArena(self.target), mujoco_robots=[robot_model])
         root = self.model.root
         option = root.find("option")
         if option is None:
