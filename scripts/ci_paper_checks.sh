@@ -2,7 +2,7 @@
 # The paper's result as a CI gate: simulate both laws on the `rough` rig, report, and check the
 # reports with the shipped rules (vslog/rules/paper.toml); a re-run of the same seed must be
 # identical. Then the k-point claims (vslog/rules/points.toml) on kinematic runs of the `pair`
-# and `square` targets. Run from the repository with the project environment active (`uv run bash
+# and `square` targets and a short robosuite run of `square`. Run from the repository with the project environment active (`uv run bash
 # scripts/ci_paper_checks.sh`, as .ci/run does).
 #
 #   VSLOG_CI_OUT       where runs, reports and JUnit files go (default: a new temporary directory)
@@ -71,26 +71,28 @@ for backend in $BACKENDS; do
   fi
 done
 
-# k points (docs/targets.md): kinematic runs of the pair and the square on the rough rig, checked
-# with the shipped k-point rules (vslog/rules/points.toml).
-case " $BACKENDS " in
-  *" kinematic "*)
-    for target in pair square; do
-      dir=$OUT/kinematic-$target
-      step "kinematic: vslog run --target $target (both laws, rough)"
-      if ! $VSLOG run --backend kinematic --target "$target" --law both --calibration rough --seed 0 \
-            --out "$dir/runs" --force --no-progress > /dev/null; then
-        note 2 "kinematic $target run"
-        continue
-      fi
-      $VSLOG report "$dir"/runs/stacked_mono.mcap "$dir"/runs/real_stereo.mcap --json > "$dir/report.json"
-      note $? "kinematic $target report"
-      step "kinematic $target: vslog check --rules points"
-      $VSLOG check "$dir/report.json" --rules points --junit "$OUT/junit-kinematic-$target.xml"
-      note $? "kinematic $target check"
-    done
-    ;;
-esac
+# k points (docs/targets.md): kinematic runs of the pair and the square and a short robosuite run
+# of the square, on the rough rig, checked with the shipped k-point rules (vslog/rules/points.toml).
+points_runs=()
+case " $BACKENDS " in *" kinematic "*) points_runs+=("kinematic pair" "kinematic square") ;; esac
+case " $BACKENDS " in *" robosuite "*) points_runs+=("robosuite square") ;; esac
+for spec in "${points_runs[@]}"; do
+  read -r backend target <<< "$spec"
+  lengths=()
+  [ "$backend" = robosuite ] && lengths=(--positioning-steps 300 --secondary-steps 60 --images none)
+  dir=$OUT/$backend-$target
+  step "$backend: vslog run --target $target (both laws, rough)"
+  if ! $VSLOG run --backend "$backend" --target "$target" --law both --calibration rough --seed 0 "${lengths[@]}" \
+        --out "$dir/runs" --force --no-progress > /dev/null; then
+    note 2 "$backend $target run"
+    continue
+  fi
+  $VSLOG report "$dir"/runs/stacked_mono.mcap "$dir"/runs/real_stereo.mcap --json > "$dir/report.json"
+  note $? "$backend $target report"
+  step "$backend $target: vslog check --rules points"
+  $VSLOG check "$dir/report.json" --rules points --junit "$OUT/junit-$backend-$target.xml"
+  note $? "$backend $target check"
+done
 
 echo
 echo "runs, reports and JUnit files in $OUT"
