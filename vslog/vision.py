@@ -56,12 +56,14 @@ def segment(rgb: np.ndarray, hsv: HsvRange = OBJECT_HSV) -> np.ndarray:
     return _in_range(cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV), hsv)
 
 
-def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "centroid") -> BlobStats:
+def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "centroid",
+                   origin: tuple[int, int] = (0, 0), image_size: tuple[int, int] | None = None) -> BlobStats:
     """Statistics of the largest 8-connected blob of ``mask`` (H, W); lost when there is none
     ("missing"), when it has fewer than ``min_area`` pixels ("too small"), or when it touches the
     image border ("touches border": its centroid would be biased by the cut). ``feature``: which
-    point ``u``, ``v`` are (module docstring)."""
-    H, W = mask.shape
+    point ``u``, ``v`` are (module docstring). ``mask`` may be a window of a larger image: its
+    top-left pixel at column, row ``origin`` of an image of ``image_size`` (W, H)."""
+    H, W = mask.shape if image_size is None else (int(image_size[1]), int(image_size[0]))
     # Label only inside the bounding box of all set pixels: every blob lies in it, and labelling
     # the whole frame costs ~1 ms, 10x the rest (the object covers ~1 % of the image).
     bx, by, bw, bh = cv2.boundingRect(mask)
@@ -74,7 +76,7 @@ def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "cen
     x, y, w, h, area = (int(stats[k, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
                                                      cv2.CC_STAT_HEIGHT, cv2.CC_STAT_AREA))
     labels = labels[y:y + h, x:x + w]
-    x, y = x + bx, y + by
+    x, y = x + bx + origin[0], y + by + origin[1]
     if area < min_area:
         return BlobStats.lost("too small")
     if x == 0 or y == 0 or x + w == W or y + h == H:
@@ -125,8 +127,10 @@ class MarkerDetector:
     """k colour markers in one image: ``detector(rgb) -> (BlobStats, ...)``, one per marker in
     order, each the largest blob of its colour (lost ones with their reason).
 
-    One pass over the image: a single RGB -> HSV conversion, then one mask per colour range and
-    the blob measure inside each mask's bounding box (:func:`blob_from_mask`)."""
+    One pass over the image: a single RGB -> HSV conversion and one mask of the pixels saturated
+    and bright enough for any of the ranges; then, inside that mask's bounding box only (the
+    markers cover a few percent of the image), one mask per colour range and the blob measure
+    (:func:`blob_from_mask`)."""
 
     ranges: tuple[HsvRange, ...]
     min_area: float = 20.0
@@ -145,4 +149,9 @@ class MarkerDetector:
 
     def __call__(self, rgb: np.ndarray) -> tuple[BlobStats, ...]:
         img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
-        return tuple(blob_from_mask(_in_range(img, r), self.min_area, self.feature) for r in self.ranges)
+        s_lo, v_lo = min(r.s_lo for r in self.ranges), min(r.v_lo for r in self.ranges)
+        x, y, w, h = cv2.boundingRect(cv2.inRange(img, (0, s_lo, v_lo), (179, 255, 255)))
+        if w == 0 or h == 0:
+            return tuple(BlobStats.lost("missing") for _ in self.ranges)
+        roi, size = img[y:y + h, x:x + w], (img.shape[1], img.shape[0])
+        return tuple(blob_from_mask(_in_range(roi, r), self.min_area, self.feature, (x, y), size) for r in self.ranges)

@@ -21,6 +21,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=300, metavar="N", help="iterations per backend (default 300)")
     p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE")
+    p.add_argument("--target", default="point", metavar="point|pair|triangle|square|FILE",
+                   help="the markers on the object (default: point; docs/targets.md)")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="image logging format (default jpeg, as `vslog run`)")
     p.add_argument("--no-log", action="store_true", help="measure without the MCAP writer")
@@ -38,8 +40,12 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
     from vslog.cli._run_laws import run_laws
     from vslog_sim.experiment import ExperimentConfig
 
+    from vslog.cli.run_cmd import load_run_target
+
+    target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
+                                                        s_star=(40.0, 0.0, -40.0, 0.0)), scenario)
     cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, 300),
-                           secondary_steps=max(args.steps - 300, 0))
+                           secondary_steps=max(args.steps - 300, 0), s_star=tuple(float(x) for x in s_star))
     with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
         ns = argparse.Namespace(backend=name, no_progress=True, force=True, images=args.images, image_every=1,
                                 jpeg_quality=90, feature_noise=0.0)
@@ -47,13 +53,14 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
 
         from rich.console import Console
 
-        (result,) = run_laws(ns, scenario, [cfg], paths, Console(file=open(os.devnull, "w")))
+        (result,) = run_laws(ns, scenario, [cfg], paths, Console(file=open(os.devnull, "w")), target=target)
     samples = result.stage_samples_ms
     total = samples["backend"] + samples["control"] + samples["logging"]
     dt_ms = 1000.0 / 30.0
     stages = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))} for k, v in samples.items()}
     stages["iteration"] = {"median_ms": float(np.median(total)), "p90_ms": float(np.percentile(total, 90))}
-    return {"backend": name, "steps": int(total.size), "logging": not args.no_log, "images": args.images,
+    return {"backend": name, "target": target.name, "steps": int(total.size), "logging": not args.no_log,
+            "images": args.images,
             "real_time_factor": dt_ms / float(np.median(total)),
             "real_time_factor_wall": float(result.summary["real_time_factor"]),
             "stages_ms": {k: v["median_ms"] for k, v in stages.items()}, "stages": stages}

@@ -26,18 +26,20 @@ def time_columns(k: np.ndarray, t: np.ndarray) -> list[rr.TimeColumn]:
 
 
 def _points(rec: rr.RecordingStream, path: str, idx, pts: np.ndarray) -> None:
-    """One row per step with 0 (NaN: lost) or 1 point (styles are static, see record.log_static)."""
-    ok = np.isfinite(pts).all(axis=1)
+    """One row per step with the step's points that are found (NaN: lost): ``pts`` (n, k, 2),
+    or (n, 2) for one point (styles are static, see record.log_static)."""
+    pts = pts.reshape(len(pts), -1, 2)
+    ok = np.isfinite(pts).all(axis=2)  # (n, k)
     cols = rr.Points2D.columns(positions=pts[ok])
-    rec.send_columns(path, indexes=idx, columns=cols.partition(ok.astype(np.int64)))
+    rec.send_columns(path, indexes=idx, columns=cols.partition(ok.sum(axis=1).astype(np.int64)))
 
 
 class TrailState:
-    """Carried across blocks: the pixel centroids of the last TRAIL_STEPS iterations, and the
-    world frames already given their axes."""
+    """Carried across blocks: the pixel centroids of every marker over the last TRAIL_STEPS
+    iterations, (steps, k, 2) per camera, and the world frames already given their axes."""
 
     def __init__(self) -> None:
-        self.history = {side: np.zeros((0, 2)) for side, _ in layout.CAMERAS}
+        self.history: dict[str, np.ndarray | None] = {side: None for side, _ in layout.CAMERAS}
         self.frames_seen: set[str] = set()
 
 
@@ -54,20 +56,26 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
         rec.send_columns(f"/{root}/series/{s.path}", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.asarray(s.fn(g), dtype=float)))
     feats = g("s")
+    n_pts = feats.shape[1] // 4
     for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes):
-        uv = feats[:, 2 * i:2 * i + 2]
+        uv = feats.reshape(len(feats), n_pts, 4)[:, :, 2 * i:2 * i + 2]  # (n, k, 2): every marker
         px = layout.pixel_coords(uv, w, h)
         _points(rec, f"/{root}/image_plane/{side}", idx, uv)
         _points(rec, f"/{root}/camera/{side}/centroid", idx, px)
-        hist = np.concatenate([trail.history[side], px])
-        m = len(trail.history[side])
-        strips = []
+        prev = trail.history[side]
+        prev = np.zeros((0, n_pts, 2)) if prev is None else prev
+        hist = np.concatenate([prev, px])
+        m = len(prev)
+        strips, counts = [], []
         for j in range(len(px)):
             win = hist[max(0, m + j + 1 - layout.TRAIL_STEPS):m + j + 1]
-            strips.append(win[np.isfinite(win).all(axis=1)])
+            for q in range(n_pts):  # one strip per marker
+                strips.append(win[:, q][np.isfinite(win[:, q]).all(axis=1)])
+            counts.append(n_pts)
         trail.history[side] = hist[-layout.TRAIL_STEPS:]
+        cols = rr.LineStrips2D.columns(strips=strips)
         rec.send_columns(f"/{root}/camera/{side}/trail", indexes=idx,
-                         columns=rr.LineStrips2D.columns(strips=strips))
+                         columns=cols if n_pts == 1 else cols.partition(np.asarray(counts, dtype=np.int64)))
     for name, entity in WORLD_FRAMES:
         T = world_T.get(name)
         if T is not None and len(T):

@@ -90,7 +90,15 @@ def series_for(law: str, root: str | None = None, n_features: int = 4) -> tuple[
         Series("rank", (f"rank {L}", "rank W"), _rank),
         Series("kernel/v_ker", _TWIST, lambda g: g("v_ker")),
         Series("kernel/norm", ("|v_ker|", "|v_range|"), _norms),
-    )
+    ) + _marker_errors(n_features // 4)
+
+
+def _marker_errors(k: int) -> tuple[Series, ...]:
+    """Several markers: each one's error norm ``|s_i - s_i*|`` (px), under the error view."""
+    if k < 2:
+        return ()
+    return (Series("error/markers", tuple(f"|s_{i} - s_{i}*|" for i in range(k)),
+                   lambda g: np.linalg.norm((g("s") - g("s_star")).reshape(len(g("s")), k, 4), axis=2)),)
 
 
 def array_getter(arrays: dict[str, np.ndarray]) -> Getter:

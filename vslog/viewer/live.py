@@ -133,6 +133,7 @@ class RerunSink:
             # the viewer already holds the first law's blueprint: make the one with all laws active
             self.rec.send_blueprint(make_blueprint(views), make_active=True)
         s_star = np.asarray(metadata.get("config", {}).get("s_star", [np.nan] * 4), dtype=float)
+        self._series = layout.series_for(self.law, self.root, s_star.size)  # one error norm per marker if k > 1
         log_static(self.rec, self.root, self.law, metadata, s_star, self._series)
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:

@@ -88,9 +88,11 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
             w, h = cam.width, cam.height
         else:
             w, h = 640, 480
+        star = s_star.reshape(-1, 4)[:, 2 * i:2 * i + 2]  # every marker's desired point
         rec.log(f"/{root}/camera/{side}/desired",
-                rr.Points2D([layout.pixel_coords(s_star[2 * i:2 * i + 2], w, h)], radii=5.0, colors=DESIRED,
-                            labels="s*", draw_order=40.0), static=True)
+                rr.Points2D(layout.pixel_coords(star, w, h), radii=5.0, colors=DESIRED,
+                            labels="s*" if len(star) == 1 else [f"s{q}*" for q in range(len(star))],
+                            draw_order=40.0), static=True)
         # styles once, static: the per-step rows carry positions only. Negative radii are UI
         # points: the image-plane view zooms onto trajectories a few tens of pixels long
         rec.log(f"/{root}/image_plane/{side}", rr.Points2D.from_fields(radii=-1.5, colors=SIDE_COLOR[side]),
@@ -99,11 +101,17 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
                                                                            draw_order=50.0), static=True)
         rec.log(f"/{root}/camera/{side}/trail", rr.LineStrips2D.from_fields(radii=1.0, colors=TRAIL,
                                                                             draw_order=45.0), static=True)
-    rec.log(f"/{root}/image_plane/desired", rr.Points2D([s_star[0:2], s_star[2:4]], radii=-5.0, colors=DESIRED),
+    rec.log(f"/{root}/image_plane/desired", rr.Points2D(s_star.reshape(-1, 2), radii=-5.0, colors=DESIRED),
             static=True)
     rec.log(f"/{root}/world/trajectory", rr.LineStrips3D.from_fields(radii=0.003, colors=TRAIL), static=True)
-    rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
-                                                 labels="object"), static=True)
+    markers = (metadata.get("target") or {}).get("markers")
+    if markers:  # a k-point target: its markers in the object frame, in their colours
+        rec.log(f"/{root}/world/object", rr.Points3D([m["position_m"] for m in markers], radii=0.012,
+                                                     colors=[[int(255 * c) for c in m["rgb"]] for m in markers],
+                                                     labels=[m["name"] for m in markers]), static=True)
+    else:
+        rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
+                                                     labels="object"), static=True)
     for s in series:
         rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), widths=list(s.widths) if s.widths
                                                             else None), static=True)

@@ -68,6 +68,9 @@ def recompute_run(run):
 
         data = RunData(arrays=dict(run.arrays), metadata=dict(run.metadata), law=run.law, truncated=run.truncated,
                        frames=dict(run.frames), events=list(run.events), source=str(run.path)).validated()
+        if data.n_points > 1:  # the recomputed series are the paper's one-point model: point 0's
+            note(f"{run.path}: {data.n_points} points; the recomputed series are point 0's one-point model")
+            return recompute(data.point_view(0))
         return recompute(data)
     except BadInput as exc:
         note(f"no recomputed series for {run.path}: {exc}")
