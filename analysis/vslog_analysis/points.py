@@ -182,7 +182,7 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
     series = {"L_st": np.full((n, 4 * k, 6), nan), "L_sm": np.full((n, 4 * k, 6), nan),
               "sv_L_st": np.full((n, 6), nan), "sv_L_sm": np.full((n, 6), nan),
               "rank_L_st": np.full(n, -1), "rank_L_sm": np.full(n, -1), "p": p, "s_hat": s_hat}
-    f = {"L_law": np.full((n, 4 * k, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
+    f: dict[str, Any] = {"L_law": np.full((n, 4 * k, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
          "e1": np.full((n, m), nan), "v": np.zeros((n, 6)), "v_ker_W": np.full((n, 6), nan),
          "v_range_W": np.full((n, 6), nan), "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
          "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan)}
@@ -225,7 +225,8 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
             f[f"v_ker_{name}"][rows], f[f"v_range_{name}"][rows] = ker, rng
         # v_ker_L_st in point 0's eq. 6 basis: for two points ker L_st is the rotation about
         # their line, which passes through point 0, so it lies in that span
-        _, K6, G_inv = _eq6_frames(p[rows, 0])
+        # _eq6_frames returns (Q6, K6, G_inv); its annotation says two
+        _, K6, G_inv = _eq6_frames(p[rows, 0])  # type: ignore[misc]
         f["v_eq6"][rows] = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, f["v_ker_L_st"][rows]))
     return replace(rec0, analysable=ok, **f), series
 

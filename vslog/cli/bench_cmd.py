@@ -38,9 +38,8 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
     import numpy as np
 
     from vslog.cli._run_laws import run_laws
-    from vslog_sim.experiment import ExperimentConfig
-
     from vslog.cli.run_cmd import load_run_target
+    from vslog_sim.experiment import ExperimentConfig
 
     target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
                                                         s_star=(40.0, 0.0, -40.0, 0.0)), scenario)
