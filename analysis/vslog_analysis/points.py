@@ -182,7 +182,8 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
     series = {"L_st": np.full((n, 4 * k, 6), nan), "L_sm": np.full((n, 4 * k, 6), nan),
               "sv_L_st": np.full((n, 6), nan), "sv_L_sm": np.full((n, 6), nan),
               "rank_L_st": np.full(n, -1), "rank_L_sm": np.full(n, -1), "p": p, "s_hat": s_hat}
-    f: dict[str, Any] = {"L_law": np.full((n, 4 * k, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
+    f: dict[str, Any] = {
+         "L_law": np.full((n, 4 * k, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
          "e1": np.full((n, m), nan), "v": np.zeros((n, 6)), "v_ker_W": np.full((n, 6), nan),
          "v_range_W": np.full((n, 6), nan), "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
          "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan)}
