@@ -1,4 +1,4 @@
-"""Real kinematic runs reproduce the paper's claims (SPEC section 3), as the report computes
+"""Real kinematic runs reproduce the paper's claims (docs/theory.md, section 5), as the report computes
 them from the logs; values are computed, not hard-coded results."""
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from vslog.checks import RuleError, RunVerdicts, evaluate, junit_xml, load_rules, lookup, parse_rules
 from vslog.errors import BadInput
 
-#: A report shaped like SPEC section 4, with the kinematic backend's numbers on `rough`.
+#: A report shaped like the report JSON (docs/report.md), with the kinematic backend's numbers on `rough`.
 REPORT = {
     "law": "stacked_mono", "steps": 900, "calibration": "rough",
     "rank": {"L_st": {"min": 3, "max": 3}, "L_sm": {"min": 4, "max": 4}, "W": {"min": 4, "max": 4}},

@@ -1,4 +1,4 @@
-"""Claims 1-2 of SPEC section 3 (and 3-4 on the kinematic backend), on real runs of the loop."""
+"""Claims 1-2 of docs/theory.md section 5 (and 3-4 on the kinematic backend), on real runs of the loop."""
 
 from __future__ import annotations
 

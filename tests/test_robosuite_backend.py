@@ -1,7 +1,7 @@
 """RobosuiteBackend: camera model, images, vision at start, twist tracking, determinism, closed loop.
 
 One rendering backend for the module (robosuite/MuJoCo: one env and GL context at a time is the
-safe pattern, see PLATFORM-NOTES); the ideal-rig and no-render checks make and close their own.
+safe pattern, see docs/simulation.md section 7); the ideal-rig and no-render checks make and close their own.
 """
 
 from __future__ import annotations

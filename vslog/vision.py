@@ -1,6 +1,6 @@
 """Colour-blob vision: HSV segmentation, the largest blob, its moments (OpenCV).
 
-Pixel coordinates (SPEC section 1): ``u`` right, ``v`` down, measured from the principal point
+Pixel coordinates (docs/theory.md, section 1): ``u`` right, ``v`` down, measured from the principal point
 at the image centre. In continuous image coordinates the pixel of column ``col`` and row
 ``row`` covers ``[col, col+1) x [row, row+1)``, its centre is ``(col + 0.5, row + 0.5)``, and
 the principal point is ``(W/2, H/2)``. Hence, for a pixel centre,

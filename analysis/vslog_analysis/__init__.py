@@ -4,7 +4,7 @@
     run = RunData.from_log("runs/stacked_mono.mcap")   # or RunData.from_result(result)
     rec = recompute(run)          # per-step L_st, L_sm, L_3D, singular values, ranks, kernels, angles
     a = analyze(run)              # + agreement check, phase statistics, fits, depth, joint limits
-    a.json == report_json(run)    # the report JSON (SPEC section 4, docs/report.md)
+    a.json == report_json(run)    # the report JSON (docs/report.md)
 
 Importable without matplotlib, robosuite or the log reader; figures live in
 :mod:`vslog_analysis.figures`, the Markdown/HTML report in :mod:`vslog_analysis.render`.

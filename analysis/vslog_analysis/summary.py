@@ -23,7 +23,7 @@ from .rundata import RunData
 
 #: Version of the report JSON layout (bumped when a key changes meaning or is removed).
 SCHEMA = "vslog.report/1"
-#: Iterations at the end of a phase over which the persistent roll rate is averaged (SPEC 4).
+#: Iterations at the end of a phase over which the persistent roll rate is averaged (docs/report.md).
 LAST_N = 100
 EXPECTED_RANK = {"L_st": 6 - KER_DIM_ST, "L_sm": 6 - KER_DIM_SM}
 
@@ -267,7 +267,7 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
 
 
 def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:
-    """The report JSON of one run (SPEC section 4; every key is described in docs/report.md)."""
+    """The report JSON of one run (every key is described in docs/report.md)."""
     if isinstance(path_or_run, RunAnalysis):
         return path_or_run.json
     return analyze(path_or_run).json

@@ -23,7 +23,7 @@ from .backend import Backend
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """The experiment's settings; the defaults are the paper's (SPEC section 3)."""
+    """The experiment's settings; the defaults are the paper's (section 4; vslog.defaults)."""
 
     law: str = "real_stereo"
     s_star: tuple[float, ...] = (40.0, 0.0, -40.0, 0.0)

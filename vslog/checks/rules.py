@@ -53,7 +53,7 @@ _FILE_KEYS = {"rule", "title", "description"}
 _SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
 _INDEX = re.compile(r"\[(-?\d+)\]")
 
-#: The rules that ship with vslog: the paper's claims (SPEC section 3).
+#: The rules that ship with vslog: the paper's claims (docs/ci.md, docs/theory.md section 5).
 PAPER_RULES = "paper"
 
 

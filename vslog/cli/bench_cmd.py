@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     names = ("robosuite", "kinematic") if args.backend == "all" else (args.backend,)
     results = [bench_backend(n, args, scenario) for n in names]
     if args.json:
-        # the first backend's numbers at the top level (SPEC: {"real_time_factor": x, "stages_ms": ...})
+        # the first backend's numbers at the top level ({"real_time_factor": x, "stages_ms": ...}, docs/benchmarks.md)
         out = results[0] if len(results) == 1 else {**results[0], "backends": results}
         print(json.dumps({**out, "machine": machine()}, indent=2))
         return 0

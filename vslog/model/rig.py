@@ -1,7 +1,7 @@
 """Pinhole cameras and the stereo rig, in the end-effector frame ``F_e``.
 
 Camera frames: x right, y down, z along the optical axis. Pixel coordinates are measured from
-the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (SPEC section 1).
+the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (docs/theory.md, section 1).
 """
 
 from __future__ import annotations

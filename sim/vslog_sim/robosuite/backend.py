@@ -5,7 +5,7 @@ One step (``dt = 1/30`` s): the commanded twist ``v_e`` of ``F_e`` becomes joint
 robosuite runs 20 physics substeps of 1/600 s with its (patched) ``JOINT_VELOCITY`` controller,
 the two true cameras render 640x480 images, and the blob vision measures the features.
 
-One backend (one MuJoCo GL context) per process: see PLATFORM-NOTES on corrupt frames.
+One backend (one MuJoCo GL context) per process: see docs/simulation.md, section 7 (corrupt frames).
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class RobosuiteBackend:
         if self.render:
             self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
             flags = self._renderer.scene.flags
-            # fast settings (PLATFORM-NOTES): no reflections, skybox, shadows
+            # fast settings (docs/simulation.md, section 7): no reflections, skybox, shadows
             flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
             flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
             flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0

@@ -114,7 +114,7 @@ class StereoServoEnv(ManipulationEnv):
                 lite_physics=True,
                 horizon=2**31 - 1,
                 ignore_done=True,
-                hard_reset=False,  # see PLATFORM-NOTES: hard resets corrupt later frames
+                hard_reset=False,  # hard resets corrupt later frames (docs/simulation.md, section 7)
                 renderer="mujoco",
             )
         finally:
@@ -138,7 +138,7 @@ class StereoServoEnv(ManipulationEnv):
         quality = visual.find("quality")
         if quality is None:
             quality = ET.SubElement(visual, "quality")
-        # read only when a render context is created: must be in the model (PLATFORM-NOTES)
+        # read only when a render context is created: must be in the model (docs/simulation.md, section 7)
         quality.set("offsamples", "0")
         quality.set("shadowsize", "0")
         # coarser tessellation of spheres/capsules/cylinders: llvmpipe pays per vertex, and the

@@ -2,7 +2,7 @@
 
 The MuJoCo site Jacobian gives the world-frame velocity of the ``F_e`` origin and the world
 angular velocity: ``[p_dot; w] = [Jp; Jr] q_dot`` (world axes). The servo twist is expressed in
-``F_e`` about its origin (SPEC section 1), so ``J_e = diag(w_R_e^T, w_R_e^T) [Jp; Jr]`` and
+``F_e`` about its origin (docs/theory.md, section 1), so ``J_e = diag(w_R_e^T, w_R_e^T) [Jp; Jr]`` and
 ``v_e = J_e q_dot``. The arm has 7 joints for 6 task DOF: the one-dimensional null space of
 ``J_e`` (elbow self-motion) is used to stay near the home posture and away from joint limits.
 """
