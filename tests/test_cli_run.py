@@ -36,8 +36,8 @@ def test_light_commands_do_not_import_robosuite():
 
 @pytest.mark.parametrize("args, message", [
     (["--calibration", "nowhere.toml"], "calibration 'nowhere.toml': not one of ideal, rough and no such file"),
-    (["--positioning-steps", "-1"], "--positioning-steps and --secondary-steps must be >= 0"),
-    (["--lambda", "0"], "--lambda must be a finite number > 0, got 0"),
+    (["--positioning-steps", "-1"], "--positioning-steps must be >= 0, got -1"),
+    (["--lambda", "0"], "--lambda must be a finite number in (0, 1000], got 0"),
     (["--law", "mono"], "argument --law: invalid choice: 'mono'"),
     (["--jpeg-quality", "0"], "--jpeg-quality must be in 1..100, got 0"),
 ])
@@ -91,8 +91,8 @@ def test_malformed_scenarios_give_one_line_and_exit_2(tmp_path, toml, message):
 @pytest.mark.parametrize("args, message", [
     (["--s-star", "40", "0", "40", "0"], "disparity u_l - u_r must be > 0"),
     (["--s-star", "40", "0", "-40", "nan"], "s_star must be finite"),
-    (["--lambda", "nan"], "--lambda must be a finite number > 0, got nan"),
-    (["--gamma", "inf"], "--gamma must be finite, got inf"),
+    (["--lambda", "nan"], "--lambda must be a finite number in (0, 1000], got nan"),
+    (["--gamma", "inf"], "--gamma must be a finite number in [-1000, 1000], got inf"),
 ])
 def test_bad_law_parameters_are_bad_input_and_nothing_is_created(tmp_path, args, message):
     out = vslog("run", "--backend", "kinematic", "--out", str(tmp_path / "o"), *args)

@@ -108,7 +108,7 @@ def test_bad_law_options_are_rejected():
     rig = StereoRig()
     with pytest.raises(ValueError, match="law must be one of real_stereo, stacked_mono, got 'mono'"):
         make_law("mono", rig, S_STAR)
-    with pytest.raises(ValueError, match="lam must be > 0"):
+    with pytest.raises(ValueError, match=r"lam must be a finite number in \(0, 1000\]"):
         make_law("real_stereo", rig, S_STAR, lam=0.0)
     with pytest.raises(ValueError, match="s_star must be a flat vector of 4n features"):
         make_law("real_stereo", rig, [1.0, 2.0, 3.0])

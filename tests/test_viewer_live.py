@@ -12,7 +12,8 @@ from vslog.errors import BadInput
 from vslog.log.synthetic import synthetic_image
 from vslog.scenario import load_scenario
 from vslog.sink import RunSink
-from vslog.viewer import live_sink, parse_rerun
+from vslog.cli._rerun_option import parse_rerun
+from vslog.viewer import live_sink
 from vslog.viewer.layout import TRAIL_STEPS, series_for
 from vslog.viewer.live import LIVE_IMAGE_EVERY
 from vslog.viewer.rrd import read_rrd

@@ -5,3 +5,13 @@ from __future__ import annotations
 
 class BadInput(ValueError):
     """An input the user can fix: an unreadable file, a bad option or value."""
+
+
+class InvalidValue(ValueError):
+    """A value refused by the object that owns it (a law's gain, a config field). ``name`` is the
+    owner's name for it and ``problem`` what is wrong, so that a caller can name it in its own
+    words: the CLI says ``--lambda`` where the law says ``lam``."""
+
+    def __init__(self, name: str, problem: str) -> None:
+        super().__init__(f"{name} {problem}")
+        self.name, self.problem = name, problem

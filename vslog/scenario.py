@@ -5,20 +5,32 @@ vslog (``ideal``, ``rough``) and users add their own by path.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from .errors import BadInput
 from .model import StereoRig
+from .tomlfile import parse_toml, read_text
 
 SHIPPED = ("ideal", "rough")
 
 
-class ScenarioError(ValueError):
-    """A scenario file that cannot be read or holds a bad value."""
+class ScenarioError(BadInput):
+    """A scenario file that cannot be read or holds a bad value (bad input: one line, exit 2)."""
+
+
+#: Every table and key a scenario may hold (docs/scenarios.md): anything else is an error
+#: naming it, so that a misspelt ``[true.rigth]`` cannot silently leave the ideal camera.
+TOP_KEYS = ("name", "description", "nominal", "true", "start")
+NOMINAL_KEYS = ("fu", "fv", "baseline", "width", "height")
+NOMINAL_DEFAULTS = {"fu": 300.0, "fv": 450.0, "baseline": 0.118, "width": 640, "height": 480}
+TRUE_KEYS = ("left", "right")
+CAMERA_KEYS = ("position_offset_m", "rotation_offset_deg", "focal_px")
+START_KEYS = ("object_in_e_m",)
+DEFAULT_OBJECT_IN_E_M = (0.05, -0.03, 0.6)
 
 
 @dataclass(frozen=True)
@@ -39,24 +51,27 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """A shipped scenario by name (``ideal``, ``rough``) or a TOML file by path."""
     key = str(name_or_path)
     if key in SHIPPED:
-        text = resources.files("vslog.scenarios").joinpath(f"{key}.toml").read_text()
+        text = resources.files("vslog.scenarios").joinpath(f"{key}.toml").read_text(encoding="utf-8")
         origin = key
     else:
         path = Path(key)
         if not path.is_file():
             raise ScenarioError(f"calibration {key!r}: not one of {', '.join(SHIPPED)} and no such file")
-        text, origin = path.read_text(), str(path)
+        text, origin = read_text(path, "calibration", ScenarioError), str(path)
     return parse_scenario(text, origin)
 
 
 def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{origin}: not valid TOML ({exc})") from None
-    def table(obj, where: str) -> dict:
+    """A scenario from its TOML text; every problem is one :class:`ScenarioError` naming the key."""
+    d = parse_toml(text, origin, ScenarioError)
+
+    def table(obj, where: str, known: tuple[str, ...]) -> dict:
         if not isinstance(obj, dict):
             raise ScenarioError(f"{origin}: [{where}] must be a table, got {obj!r}")
+        unknown = sorted(set(obj) - set(known))
+        if unknown:
+            inside = f" in [{where}]" if where else ""
+            raise ScenarioError(f"{origin}: unknown key(s) {unknown}{inside}; the known ones are {', '.join(known)}")
         return obj
 
     def numbers(value, n: int, where: str) -> list[float]:
@@ -71,33 +86,27 @@ def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
         return float(value)
 
     try:
-        unknown = set(d) - {"name", "description", "nominal", "true", "start"}
-        if unknown:
-            raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)}")
-        nom = table(d.get("nominal", {}), "nominal")
-        unknown = set(nom) - {"fu", "fv", "baseline", "width", "height"}
-        if unknown:
-            raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)} in [nominal]")
-        defaults = {"fu": 300.0, "fv": 450.0, "baseline": 0.118, "width": 640, "height": 480}
-        n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in defaults.items()}
-        nominal = StereoRig(fu=n["fu"], fv=n["fv"], baseline=n["baseline"], width=int(n["width"]),
-                            height=int(n["height"]))
-        cams = table(d.get("true", {}), "true")
+        table(d, "", TOP_KEYS)
+        nom = table(d.get("nominal", {}), "nominal", NOMINAL_KEYS)
+        n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in NOMINAL_DEFAULTS.items()}
+        try:
+            nominal = StereoRig(fu=n["fu"], fv=n["fv"], baseline=n["baseline"], width=n["width"], height=n["height"])
+        except ValueError as exc:
+            raise ScenarioError(f"{origin}: nominal.{exc}") from None
+        cams = table(d.get("true", {}), "true", TRUE_KEYS)
         kwargs = {}
-        for side in ("left", "right"):
-            c = table(cams.get(side, {}), f"true.{side}")
-            unknown = set(c) - {"position_offset_m", "rotation_offset_deg", "focal_px"}
-            if unknown:
-                raise ScenarioError(f"{origin}: unknown key(s) {sorted(unknown)} in [true.{side}]")
+        for side in TRUE_KEYS:
+            c = table(cams.get(side, {}), f"true.{side}", CAMERA_KEYS)
             kwargs[f"{side}_offset_m"] = numbers(c.get("position_offset_m", [0, 0, 0]), 3,
                                                  f"true.{side}.position_offset_m")
             kwargs[f"{side}_rotation_deg"] = numbers(c.get("rotation_offset_deg", [0, 0, 0]), 3,
                                                      f"true.{side}.rotation_offset_deg")
             kwargs[f"{side}_f"] = (numbers(c["focal_px"], 2, f"true.{side}.focal_px") if "focal_px" in c else None)
         true = StereoRig.perturbed(nominal, **kwargs)
-        start = np.asarray(numbers(table(d.get("start", {}), "start").get("object_in_e_m", [0.05, -0.03, 0.6]), 3,
+        start_table = table(d.get("start", {}), "start", START_KEYS)
+        start = np.asarray(numbers(start_table.get("object_in_e_m", list(DEFAULT_OBJECT_IN_E_M)), 3,
                                    "start.object_in_e_m"))
-        if start[2] <= 0:
+        if not (np.all(np.isfinite(start)) and start[2] > 0):
             raise ScenarioError(f"{origin}: start.object_in_e_m must be 3 numbers with z > 0, got {start.tolist()}")
         for cam in true.cameras:
             uv, _ = cam.project(start)

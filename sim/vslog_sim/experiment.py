@@ -13,37 +13,62 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 import vslog
-from vslog.control import OrbitTask, ServoLaw, make_law
+from vslog import defaults
+from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoLaw, make_law
+from vslog.errors import InvalidValue
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
 from vslog.step import Observation, Phase, ServoStep
 
 from .backend import Backend
 
+#: Seeds are 32-bit: every backend's generator (numpy, MuJoCo, robosuite) takes them.
+MAX_SEED = 2**32 - 1
+
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """The experiment's settings; the defaults are the paper's (section 4; vslog.defaults)."""
+    """The experiment's settings; the defaults are the paper's (section 4; :mod:`vslog.defaults`).
+
+    Every field is checked here, once, when the config is made: a bad one is an
+    :class:`vslog.errors.InvalidValue` naming the field (the CLI names the option instead).
+    """
 
     law: str = "real_stereo"
-    s_star: tuple[float, ...] = (40.0, 0.0, -40.0, 0.0)
-    lam: float = 1.0
-    gamma: float = 0.2
-    positioning_steps: int = 300
-    secondary_steps: int = 600
-    amplitude_m: tuple[float, float] = (0.6, 0.6)
-    omega_rad_s: tuple[float, float] = (0.2 * np.pi, 0.2 * np.pi)
+    s_star: tuple[float, ...] = defaults.S_STAR_PX
+    lam: float = defaults.LAMBDA
+    gamma: float = defaults.GAMMA
+    positioning_steps: int = defaults.POSITIONING_STEPS
+    secondary_steps: int = defaults.SECONDARY_STEPS
+    amplitude_m: tuple[float, float] = defaults.ORBIT_AMPLITUDE_M
+    omega_rad_s: tuple[float, float] = defaults.ORBIT_OMEGA_RAD_S
     interaction: str = "desired"
     depth: str = "estimated"
     seed: int = 0
     lost_timeout_s: float = 1.0  # features lost longer than this: the run stops cleanly
 
     def __post_init__(self) -> None:
-        for name in ("positioning_steps", "secondary_steps"):
-            if int(getattr(self, name)) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.positioning_steps + self.secondary_steps == 0:
-            raise ValueError("a run needs at least one step (positioning_steps + secondary_steps > 0)")
+        if self.law not in defaults.LAW_NAMES:
+            raise InvalidValue("law", f"must be one of {', '.join(defaults.LAW_NAMES)}, got {self.law!r}")
+        for name in ("positioning_steps", "secondary_steps", "seed"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
+                raise InvalidValue(name, f"must be an integer, got {value!r}")
+            if value < 0:
+                raise InvalidValue(name, f"must be >= 0, got {value!r}")
+        if self.seed > MAX_SEED:
+            raise InvalidValue("seed", f"must be in 0..{MAX_SEED} (2^32 - 1), got {self.seed!r}")
+        if self.steps == 0:
+            raise InvalidValue("steps", "must be > 0: a run needs at least one step "
+                                        "(positioning_steps + secondary_steps)")
+        if self.steps > defaults.MAX_STEPS:
+            raise InvalidValue("steps", f"must be at most {defaults.MAX_STEPS:_} (positioning_steps + "
+                                        f"secondary_steps), got {self.steps:_}")
+        ServoLaw.check_gains(self.lam, self.gamma)
+        for name in ("interaction", "depth"):
+            known = [m.value for m in (InteractionAt if name == "interaction" else DepthSource)]
+            if getattr(self, name) not in known:
+                raise InvalidValue(name, f"must be one of {', '.join(known)}, got {getattr(self, name)!r}")
 
     @property
     def steps(self) -> int:

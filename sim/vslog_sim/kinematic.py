@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from vslog.errors import InvalidValue
 from vslog.model import make_transform, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
@@ -21,6 +22,12 @@ from .backend import DT
 #: 1 m above the floor. World is z-up like MuJoCo's.
 WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 WORLD_T_E0 = make_transform(WORLD_R_E0, [0.0, 0.0, 1.0])
+
+
+def check_feature_noise(feature_noise_px: float) -> None:
+    """The pixel noise must be a finite standard deviation >= 0 (:class:`InvalidValue` otherwise)."""
+    if not (isinstance(feature_noise_px, (int, float)) and math.isfinite(feature_noise_px) and feature_noise_px >= 0):
+        raise InvalidValue("feature_noise_px", f"must be a finite number >= 0 (px), got {feature_noise_px!r}")
 
 
 class KinematicBackend:
@@ -35,8 +42,7 @@ class KinematicBackend:
 
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
                  border_margin_px: float = 2.0) -> None:
-        if feature_noise_px < 0:
-            raise ValueError(f"feature_noise_px must be >= 0, got {feature_noise_px!r}")
+        check_feature_noise(feature_noise_px)
         self.scenario = scenario
         self.feature_noise_px = float(feature_noise_px)
         self.blob_radius_m = float(blob_radius_m)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import fnmatch
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from vslog.errors import BadInput
+from vslog.tomlfile import parse_toml, read_text
 
 
 @dataclass(frozen=True)
@@ -313,14 +313,7 @@ def parse_tol_option(text: str) -> tuple[str, Tolerance]:
 
 def load_tolerances(path: Path) -> dict[str, Tolerance]:
     """A tolerance file: ``[tolerance.FIELD]`` tables with ``abs`` and/or ``rel``."""
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BadInput(f"tolerance file {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"tolerance file {path}: cannot read it ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"tolerance file {path}: not valid TOML ({exc})") from None
+    doc = parse_toml(read_text(path, "tolerance file"), f"tolerance file {path}")
     if set(doc) - {"tolerance"} or not isinstance(doc.get("tolerance"), dict):
         raise BadInput(f"tolerance file {path}: expected only [tolerance.FIELD] tables")
     out = {}

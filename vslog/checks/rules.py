@@ -25,20 +25,21 @@ from __future__ import annotations
 import math
 import operator
 import re
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
+from vslog.tomlfile import parse_toml, read_text
 
 OPS: dict[str, Callable[[Any, Any], bool]] = {
     "<": operator.lt, "<=": operator.le, "==": operator.eq, ">=": operator.ge, ">": operator.gt,
 }
 
-LAWS = ("real_stereo", "stacked_mono")
+LAWS = LAW_NAMES
 
 REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
     "abs": lambda xs: abs(xs[0]),
@@ -137,10 +138,7 @@ def _is_number(x: Any) -> bool:
 
 def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
     """The rules of a TOML text; every problem is a :class:`RuleError` naming the rule."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RuleError(f"{origin}: not valid TOML ({exc})") from None
+    doc = parse_toml(text, origin, RuleError)
     unknown = set(doc) - _FILE_KEYS
     if unknown:
         raise RuleError(f"{origin}: unknown top-level key(s) {sorted(unknown)} (rules go in [[rule]] tables)")
@@ -163,7 +161,7 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
     except ValueError as exc:
         raise RuleError(f"{where}: {exc}") from None
     op = t.get("op")
-    if op not in OPS:
+    if not isinstance(op, str) or op not in OPS:
         raise RuleError(f"{where}: 'op' must be one of {' '.join(OPS)}, got {op!r}")
     if "value" not in t:
         raise RuleError(f"{where}: no 'value' (the bound)")
@@ -213,13 +211,7 @@ def load_rules(source: str | Path | None = None) -> list[Rule]:
         text = resources.files("vslog.rules").joinpath("paper.toml").read_text(encoding="utf-8")
         return parse_rules(text, "paper.toml")
     path = Path(source)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise RuleError(f"rules file {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RuleError(f"rules file {path}: cannot read it ({exc})") from None
-    return parse_rules(text, str(path))
+    return parse_rules(read_text(path, "rules file", RuleError), str(path))
 
 
 def split_key(key: str) -> list[str | int]:

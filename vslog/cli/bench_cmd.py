@@ -14,12 +14,15 @@ import platform
 import tempfile
 from pathlib import Path
 
+from vslog.cli._backends import BACKENDS
+from vslog.defaults import LAW_NAMES, POSITIONING_STEPS
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--backend", choices=("robosuite", "kinematic", "all"), default="robosuite",
+    p.add_argument("--backend", choices=(*BACKENDS, "all"), default="robosuite",
                    help="which backend to measure (default: robosuite, the main job; all: both)")
     p.add_argument("--steps", type=int, default=300, metavar="N", help="iterations per backend (default 300)")
-    p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo")
+    p.add_argument("--law", choices=LAW_NAMES, default="real_stereo")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="image logging format (default jpeg, as `vslog run`)")
@@ -36,10 +39,14 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
     import numpy as np
 
     from vslog.cli._run_laws import run_laws
+    from vslog.errors import BadInput, InvalidValue
     from vslog_sim.experiment import ExperimentConfig
 
-    cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, 300),
-                           secondary_steps=max(args.steps - 300, 0))
+    try:
+        cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, POSITIONING_STEPS),
+                               secondary_steps=max(args.steps - POSITIONING_STEPS, 0))
+    except InvalidValue as exc:
+        raise BadInput(f"--steps {exc.problem}") from None
     with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
         ns = argparse.Namespace(backend=name, no_progress=True, force=True, images=args.images, image_every=1,
                                 jpeg_quality=90, feature_noise=0.0)
@@ -60,16 +67,16 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vslog.cli._backends import require_backend
     from vslog.errors import BadInput
-    from vslog.scenario import ScenarioError, load_scenario
+    from vslog.scenario import load_scenario
 
     if args.steps < 10:
         raise BadInput(f"--steps must be >= 10, got {args.steps}")
-    try:
-        scenario = load_scenario(args.calibration)
-    except ScenarioError as exc:
-        raise BadInput(str(exc)) from None
-    names = ("robosuite", "kinematic") if args.backend == "all" else (args.backend,)
+    names = BACKENDS if args.backend == "all" else (args.backend,)
+    for name in names:
+        require_backend(name)
+    scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
     results = [bench_backend(n, args, scenario) for n in names]
     if args.json:
         # the first backend's numbers at the top level ({"real_time_factor": x, "stages_ms": ...}, docs/benchmarks.md)

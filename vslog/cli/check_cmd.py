@@ -31,6 +31,8 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
             raise BadInput(f"{path}: no such file") from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise BadInput(f"{path}: not a readable report JSON ({exc})") from None
+        except RecursionError:  # json recurses per nesting level; a report is a few levels deep
+            raise BadInput(f"{path}: not a report JSON (nested too deeply)") from None
         docs = doc if isinstance(doc, list) else [doc]
         if not docs or not all(isinstance(d, dict) for d in docs):
             raise BadInput(f"{path}: a report JSON is an object (or a list of them), this holds "
@@ -94,20 +96,12 @@ def _fmt(x) -> str:
     return f"{x:.4g}"
 
 
-def console():
-    """A rich console; logs and CI pages are wider than the 80 columns rich assumes off a terminal."""
-    import os
-
-    from rich.console import Console
-
-    tty = sys.stdout.isatty()
-    return Console(highlight=False, width=None if tty or "COLUMNS" in os.environ else 120)
-
-
 def print_tables(verdicts) -> None:
     """One table per run, then the claims behind the failed rules."""
     from rich.markup import escape
     from rich.table import Table
+
+    from vslog.cli._console import console
 
     out = console()
     style = {"pass": "green", "fail": "bold red", "skip": "dim"}

@@ -3,30 +3,45 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-LAW_CHOICES = ("real_stereo", "stacked_mono", "both")
+from vslog import defaults
+from vslog.cli._backends import BACKENDS
+from vslog.cli._rerun_option import add_rerun_argument
+
+LAW_CHOICES = (*defaults.LAW_NAMES, "both")
+
+#: ExperimentConfig field (or backend argument) -> the option that sets it, for error messages.
+OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioning_steps": "--positioning-steps",
+             "secondary_steps": "--secondary-steps", "steps": "the step count (--positioning-steps + "
+             "--secondary-steps)", "interaction": "--interaction", "depth": "--depth", "law": "--law",
+             "feature_noise_px": "--feature-noise"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--law", choices=LAW_CHOICES, default="both", help="control law (default: both, one file each)")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough)")
-    p.add_argument("--backend", choices=("robosuite", "kinematic"), default="robosuite",
+    p.add_argument("--backend", choices=BACKENDS, default="robosuite",
                    help="robosuite: the PA-10 arm in MuJoCo with rendered cameras; kinematic: no physics, "
                         "no rendering, >100x real time (default: robosuite)")
-    p.add_argument("--positioning-steps", type=int, default=300, metavar="N", help="phase 1 iterations (default 300)")
-    p.add_argument("--secondary-steps", type=int, default=600, metavar="N", help="phase 2 iterations (default 600)")
-    p.add_argument("--lambda", dest="lam", type=float, default=1.0, help="primary-task gain (default 1)")
-    p.add_argument("--gamma", type=float, default=0.2, help="secondary-task gain (default 1/5)")
-    p.add_argument("--s-star", type=float, nargs=4, default=(40.0, 0.0, -40.0, 0.0), metavar=("UL", "VL", "UR", "VR"),
-                   help="desired features in px from the principal point (default 40 0 -40 0)")
+    p.add_argument("--positioning-steps", type=int, default=defaults.POSITIONING_STEPS, metavar="N",
+                   help=f"phase 1 iterations (default {defaults.POSITIONING_STEPS}; both phases together at most "
+                        f"{defaults.MAX_STEPS:_})")
+    p.add_argument("--secondary-steps", type=int, default=defaults.SECONDARY_STEPS, metavar="N",
+                   help=f"phase 2 iterations (default {defaults.SECONDARY_STEPS})")
+    p.add_argument("--lambda", dest="lam", type=float, default=defaults.LAMBDA,
+                   help=f"primary-task gain, 1/s (default {defaults.LAMBDA:g})")
+    p.add_argument("--gamma", type=float, default=defaults.GAMMA,
+                   help=f"secondary-task gain (default {defaults.GAMMA:g})")
+    p.add_argument("--s-star", type=float, nargs=4, default=defaults.S_STAR_PX, metavar=("UL", "VL", "UR", "VR"),
+                   help="desired features in px from the principal point (default "
+                        f"{' '.join(f'{x:g}' for x in defaults.S_STAR_PX)})")
     p.add_argument("--interaction", choices=("desired", "current", "mean"), default="desired",
                    help="where the interaction matrix is evaluated (default: desired, as in the paper)")
     p.add_argument("--depth", choices=("estimated", "true"), default="estimated",
                    help="depth at the current features: disparity (eq. 14) or ground truth")
-    p.add_argument("--seed", type=int, default=0, help="random seed: a run repeats exactly for a seed")
+    p.add_argument("--seed", type=int, default=0, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
     p.add_argument("--feature-noise", type=float, default=0.0, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="output directory (default ./runs)")
@@ -36,67 +51,57 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--image-every", type=int, default=1, metavar="N", help="log every Nth frame (default 1)")
     p.add_argument("--jpeg-quality", type=int, default=90, metavar="Q", help="JPEG quality 1-100 (default 90)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from vslog.viewer import add_rerun_argument
-
     add_rerun_argument(p)
 
 
-def _check_args(args: argparse.Namespace) -> None:
+def _check_sink_args(args: argparse.Namespace) -> None:
+    """The MCAP sink's options, checked before anything is written (the sink is made per law, later)."""
     from vslog.errors import BadInput
 
-    if args.positioning_steps < 0 or args.secondary_steps < 0:
-        raise BadInput("--positioning-steps and --secondary-steps must be >= 0")
-    if args.positioning_steps + args.secondary_steps == 0:
-        raise BadInput("a run needs at least one step")
-    if not (math.isfinite(args.lam) and args.lam > 0):
-        raise BadInput(f"--lambda must be a finite number > 0, got {args.lam:g}")
-    if not math.isfinite(args.gamma):
-        raise BadInput(f"--gamma must be finite, got {args.gamma:g}")
     if args.image_every < 1:
         raise BadInput(f"--image-every must be >= 1, got {args.image_every}")
     if not 1 <= args.jpeg_quality <= 100:
         raise BadInput(f"--jpeg-quality must be in 1..100, got {args.jpeg_quality}")
-    if args.feature_noise < 0:
-        raise BadInput(f"--feature-noise must be >= 0, got {args.feature_noise:g}")
 
 
-def make_backend(name: str, scenario, feature_noise_px: float = 0.0, render: bool = True):
-    """The backend by name; robosuite is imported only when asked for."""
-    if name == "kinematic":
-        from vslog_sim.kinematic import KinematicBackend
-
-        return KinematicBackend(scenario, feature_noise_px=feature_noise_px)
-    from vslog_sim.robosuite.backend import RobosuiteBackend
-
-    return RobosuiteBackend(scenario, render=render)
-
-
-def run(args: argparse.Namespace) -> int:
-    from vslog.errors import BadInput
-    from vslog.scenario import ScenarioError, load_scenario
-
-    _check_args(args)
-    try:
-        scenario = load_scenario(args.calibration)
-    except ScenarioError as exc:
-        raise BadInput(str(exc)) from None
-    laws = ("stacked_mono", "real_stereo") if args.law == "both" else (args.law,)
-
+def make_configs(args: argparse.Namespace, scenario) -> list:
+    """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
+    backend); a refused value is BadInput naming the option."""
+    from vslog.errors import BadInput, InvalidValue
     from vslog_sim.experiment import ExperimentConfig
+    from vslog_sim.kinematic import check_feature_noise
 
-    configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
-                                positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
-                                interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
+    laws = defaults.BOTH_LAWS if args.law == "both" else (args.law,)
+    try:
+        check_feature_noise(args.feature_noise)
+        configs = [ExperimentConfig(law=law, s_star=tuple(args.s_star), lam=args.lam, gamma=args.gamma,
+                                    positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
+                                    interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
+    except InvalidValue as exc:
+        raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
     for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
         try:
             cfg.make_law(scenario)
         except ValueError as exc:
             raise BadInput(f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}: {exc}") from None
+    return configs
+
+
+def run(args: argparse.Namespace) -> int:
+    from vslog.cli._backends import require_backend
+    from vslog.errors import BadInput
+    from vslog.scenario import load_scenario
+
+    _check_sink_args(args)
+    require_backend(args.backend)
+    scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
+    configs = make_configs(args, scenario)
+    laws = [cfg.law for cfg in configs]
     paths = {law: args.out / f"{law}.mcap" for law in laws}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.force:
         raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite, or --out DIR)")
-    from vslog.viewer import live_sinks_from_args
+    from vslog.cli._rerun_option import live_sinks_from_args
 
     live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
     try:

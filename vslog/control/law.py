@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults
+from ..errors import InvalidValue
 from ..model import (
     RTOL,
     StereoRig,
@@ -73,6 +75,9 @@ class ServoCommand:
     z_hat: float  # estimated depth of the first point (eq. 14 on s)
 
 
+#: Largest gain magnitude (1/s) a law accepts (:meth:`ServoLaw.check_gains`).
+MAX_GAIN = 1000.0
+
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 
@@ -108,13 +113,10 @@ class ServoLaw(ABC):
 
     name: str = ""
 
-    def __init__(self, rig: StereoRig, s_star, *, lam: float = 1.0, gamma: float = 0.2,
+    def __init__(self, rig: StereoRig, s_star, *, lam: float = defaults.LAMBDA, gamma: float = defaults.GAMMA,
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
                  depth: DepthSource | str = DepthSource.ESTIMATED, rtol: float = RTOL) -> None:
-        if not (np.isfinite(lam) and lam > 0):
-            raise ValueError(f"lam must be > 0, got {lam!r}")
-        if not np.isfinite(gamma):
-            raise ValueError(f"gamma must be finite, got {gamma!r}")
+        self.check_gains(lam, gamma)
         self.rig = rig
         self.s_star = _points("s_star", s_star).reshape(-1)
         self.p_star = triangulate(rig, self.s_star.reshape(-1, 4))  # (n, 3), nominal rig
@@ -122,6 +124,20 @@ class ServoLaw(ABC):
         self.interaction = InteractionAt(interaction)
         self.depth = DepthSource(depth)
         self._desired: _Linearization | None = None
+
+    @staticmethod
+    def check_gains(lam: float, gamma: float) -> None:
+        """``0 < lambda <= MAX_GAIN`` and ``|gamma| <= MAX_GAIN`` (1/s); else :class:`InvalidValue`.
+        The bound keeps every twist finite: ``lambda dt`` beyond 2 already diverges at 30 Hz."""
+        for name, value in (("lam", lam), ("gamma", gamma)):
+            number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+            if name == "lam":
+                ok, interval = number and 0 < value <= MAX_GAIN, f"(0, {MAX_GAIN:g}]"
+            else:
+                ok, interval = number and -MAX_GAIN <= value <= MAX_GAIN, f"[-{MAX_GAIN:g}, {MAX_GAIN:g}]"
+            if not ok:  # NaN fails every comparison
+                raise InvalidValue(name, f"must be a finite number in {interval}, got "
+                                         f"{format(value, 'g') if number else repr(value)}")
 
     @property
     def n_points(self) -> int:
@@ -135,10 +151,6 @@ class ServoLaw(ABC):
     @abstractmethod
     def compute_error_map(self, L3st: np.ndarray) -> np.ndarray:
         """The linear map ``E`` with ``e1 = E (s - s*)``, from the blocks ``L_3D^st`` (n, 4, 3)."""
-
-    def compute_error(self, s) -> np.ndarray:
-        """The primary-task error ``e1`` at features ``s`` (4n,)."""
-        return self._linearize(_points("s", s), None).E @ (_points("s", s).reshape(-1) - self.s_star)
 
     # -- shared structure --------------------------------------------------------------------
     def _current_points(self, s: np.ndarray, p_e_true: np.ndarray | None) -> np.ndarray:

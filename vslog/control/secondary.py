@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults
+
 
 @dataclass(frozen=True)
 class OrbitTask:
@@ -15,10 +17,10 @@ class OrbitTask:
     through the point) the translation is turned into a motion on a sphere around the object.
     """
 
-    amplitude_x: float = 0.6
-    amplitude_y: float = 0.6
-    omega_x: float = 0.2 * np.pi
-    omega_y: float = 0.2 * np.pi
+    amplitude_x: float = defaults.ORBIT_AMPLITUDE_M[0]
+    amplitude_y: float = defaults.ORBIT_AMPLITUDE_M[1]
+    omega_x: float = defaults.ORBIT_OMEGA_RAD_S[0]
+    omega_y: float = defaults.ORBIT_OMEGA_RAD_S[1]
 
     def __call__(self, t: float) -> np.ndarray:
         v = np.zeros(6)

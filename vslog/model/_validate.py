@@ -35,3 +35,12 @@ def transform(name: str, value) -> np.ndarray:
     if np.any(np.abs(T[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])) > 1e-12):
         raise ValueError(f"{name} must have last row (0, 0, 0, 1), got {T[..., 3, :].reshape(-1, 4)[0]}")
     return T
+
+
+def image_side(name: str, value, maximum: int) -> int:
+    """A whole number of pixels in ``1..maximum`` (an image width or height); else ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a whole number of pixels, got {value!r}")
+    if not (np.isfinite(value) and value == int(value) and 1 <= value <= maximum):
+        raise ValueError(f"{name} must be a whole number of pixels in 1..{maximum}, got {value!r}")
+    return int(value)

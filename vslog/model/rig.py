@@ -13,6 +13,10 @@ import numpy as np
 from . import _validate
 from .se3 import invert, make_transform, so3_exp, transform_points, translation
 
+#: Largest image width or height a camera may have (16k: beyond any real camera; a larger value is
+#: a typo that would make a renderer allocate gigabytes).
+MAX_IMAGE_SIDE_PX = 16384
+
 
 @dataclass(frozen=True, eq=False)
 class PinholeCamera:
@@ -27,8 +31,8 @@ class PinholeCamera:
     def __post_init__(self) -> None:
         _validate.positive("fu", self.fu)
         _validate.positive("fv", self.fv)
-        _validate.positive("width", self.width)
-        _validate.positive("height", self.height)
+        object.__setattr__(self, "width", _validate.image_side("width", self.width, MAX_IMAGE_SIDE_PX))
+        object.__setattr__(self, "height", _validate.image_side("height", self.height, MAX_IMAGE_SIDE_PX))
         T = _validate.transform("e_T_c", self.e_T_c)
         if T.shape != (4, 4):
             raise ValueError(f"e_T_c must be one 4x4 transform, got shape {T.shape}")

@@ -1,65 +1,22 @@
 """Rerun timeline viewer: the live stream of a run (``vslog run --rerun``) and the replay of
 logged runs (``vslog view``). Importing this package does not import Rerun (the CLI stays light).
 
-    from vslog.viewer import live_sink, add_rerun_argument, live_sinks_from_args
+    from vslog.viewer import live_sink
     from vslog.viewer.replay import replay_runs
+
+The ``--rerun`` option of ``vslog run`` is the CLI's (``vslog.cli._rerun_option``).
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import BadInput
+from .target import MODES
 
 if TYPE_CHECKING:
     from ..sink import RunSink
-
-MODES = ("spawn", "save", "serve")
-
-
-def add_rerun_argument(parser: argparse.ArgumentParser) -> None:
-    """``--rerun [spawn | save [PATH] | serve [PORT]]`` for ``vslog run``."""
-    parser.add_argument(
-        "--rerun", nargs="*", default=None, metavar="MODE",
-        help="stream the run live to Rerun: 'spawn' (the bundled viewer; without a display it saves "
-             "instead), 'save [PATH]' (an .rrd: PATH.rrd, or a directory; default DIR/<law>.rrd next to the "
-             "MCAP), 'serve [PORT]' (web viewer on 127.0.0.1:PORT, default 9090, gRPC on PORT+1 or 9876; "
-             "prints the URL). --rerun alone: spawn with a display, else save")
-
-
-def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dict[str, Path | None], int | None]:
-    """(mode, law -> .rrd path for save/spawn fallback, web port) from ``--rerun`` values.
-    BadInput on a bad mode, a bad port or a PATH.rrd given for several laws."""
-    from .target import has_display
-
-    if not values:
-        values = ["spawn" if has_display() else "save"]
-    mode, rest = values[0], values[1:]
-    if mode not in MODES:
-        raise BadInput(f"--rerun: unknown mode {mode!r} (choose spawn, save [PATH] or serve [PORT])")
-    if len(rest) > 1 or (rest and mode == "spawn"):
-        raise BadInput(f"--rerun {mode}: unexpected argument(s) {' '.join(rest)}")
-    web_port = None
-    default = {law: out / f"{law}.rrd" for law in laws}
-    paths: dict[str, Path | None] = dict(default)
-    if mode == "serve" and rest:
-        try:
-            web_port = int(rest[0])
-        except ValueError:
-            raise BadInput(f"--rerun serve: PORT must be an integer, got {rest[0]!r}") from None
-        if not 0 < web_port < 65535:
-            raise BadInput(f"--rerun serve: PORT must be in 1..65534, got {web_port}")
-    if mode == "save" and rest:
-        p = Path(rest[0])
-        if p.suffix == ".rrd":
-            if len(laws) > 1:
-                raise BadInput(f"--rerun save {p}: one file for {len(laws)} laws; give a directory instead")
-            paths = {laws[0]: p}
-        else:
-            paths = {law: p / f"{law}.rrd" for law in laws}
-    return mode, paths, web_port
 
 
 def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
@@ -82,27 +39,4 @@ def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
                      image_every=LIVE_IMAGE_EVERY if image_every is None else image_every)
 
 
-def live_sinks_from_args(args: argparse.Namespace):
-    """For ``run_laws(extra_sinks=...)``: None without ``--rerun``, else ``cfg -> [sink]``.
-    Checks ``--rerun`` (and a serve port being free) before anything runs."""
-    values = getattr(args, "rerun", None)
-    if values is None:
-        return None
-    laws = ["stacked_mono", "real_stereo"] if args.law == "both" else [args.law]
-    mode, paths, web_port = parse_rerun(values, Path(args.out), laws)
-    if mode == "serve":
-        from .target import check_port_free, ports_for
-
-        web, grpc = ports_for(web_port)
-        check_port_free(web, "web viewer")
-        check_port_free(grpc, "gRPC")
-    from .target import has_display
-
-    if mode == "save" or (mode == "spawn" and not has_display()):
-        existing = sorted(str(p) for p in paths.values() if p is not None and p.exists())
-        if existing and not getattr(args, "force", False):
-            raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite)")
-    return lambda cfg: [live_sink(mode, paths.get(cfg.law), cfg, web_port=web_port)]
-
-
-__all__ = ["MODES", "add_rerun_argument", "parse_rerun", "live_sink", "live_sinks_from_args"]
+__all__ = ["MODES", "live_sink"]

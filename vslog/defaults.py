@@ -1,0 +1,35 @@
+"""The experiment's names and defaults, in one place (the paper's values, section 4).
+
+Everything that names a law or falls back to a default reads it from here: the control laws,
+the experiment config, the CLI options, the rules engine, the analysis and the viewer. This
+module imports nothing, so the lightest parts of vslog (the CLI's argument parsing, the rules
+engine) can use it for free.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: The two control laws of section 3 (``vslog.control.law``).
+LAW_NAMES: tuple[str, ...] = ("real_stereo", "stacked_mono")
+#: ``--law both``: the order the laws run in, are logged, tabulated and shown (the wrong law
+#: first, then the right one, as the paper's figures read).
+BOTH_LAWS: tuple[str, ...] = ("stacked_mono", "real_stereo")
+
+#: Primary-task gain ``lambda`` (eq. 10), 1/s.
+LAMBDA = 1.0
+#: Secondary-task gain ``gamma`` (eq. 10), dimensionless.
+GAMMA = 0.2
+#: Iterations of phase 1 (positioning) and phase 2 (the secondary task), at 30 Hz.
+POSITIONING_STEPS = 300
+SECONDARY_STEPS = 600
+#: Desired features ``s* = (u_l, v_l, u_r, v_r)``, px from the principal point.
+S_STAR_PX: tuple[float, float, float, float] = (40.0, 0.0, -40.0, 0.0)
+#: The secondary task (section 4.1): amplitudes (m) and angular frequencies (rad/s) of
+#: ``v_sec(t) = (A_x w_x cos(w_x t), -A_y w_y sin(w_y t), 0, 0, 0, 0)``.
+ORBIT_AMPLITUDE_M: tuple[float, float] = (0.6, 0.6)
+ORBIT_OMEGA_RAD_S: tuple[float, float] = (0.2 * math.pi, 0.2 * math.pi)
+
+#: Largest number of iterations of one run (both phases): 10^7 steps are 3.9 days of simulated
+#: time at 30 Hz and a log of some GB; more is a typo, refused before anything is written.
+MAX_STEPS = 10_000_000
