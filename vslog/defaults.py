@@ -30,6 +30,10 @@ S_STAR_PX: tuple[float, float, float, float] = (40.0, 0.0, -40.0, 0.0)
 ORBIT_AMPLITUDE_M: tuple[float, float] = (0.6, 0.6)
 ORBIT_OMEGA_RAD_S: tuple[float, float] = (0.2 * math.pi, 0.2 * math.pi)
 
+#: Iterations at the end of a phase over which the persistent roll rate is averaged
+#: (``roll_rate_rad_s_last_100`` in the run summary and the report).
+LAST_N_STEPS = 100
+
 #: Largest number of iterations of one run (both phases): 10^7 steps are 3.9 days of simulated
 #: time at 30 Hz and a log of some GB; more is a typo, refused before anything is written.
 MAX_STEPS = 10_000_000

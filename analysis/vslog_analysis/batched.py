@@ -43,6 +43,7 @@ from vslog.model import (
     stereo_point_jacobian,
     triangulate,
 )
+from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
 from vslog.step import Phase
 
 from .rundata import RunData
@@ -129,8 +130,8 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     start of the secondary phase (iteration - positioning_steps) * dt, zero during positioning."""
     cfg = run.config
     sec = cfg.get("secondary", {})
-    ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", (0.6, 0.6))))
-    wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", (0.2 * np.pi, 0.2 * np.pi))))
+    ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", ORBIT_AMPLITUDE_M)))
+    wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", ORBIT_OMEGA_RAD_S)))
     it = run.arrays["iteration"].astype(float)
     t = (it - run.positioning_steps) * run.dt
     on = run.arrays["phase"] == int(Phase.SECONDARY)

@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
+from vslog.defaults import BOTH_LAWS
 from vslog.step import Phase
 
 from .summary import RunAnalysis
 
 DPI = 100
-_LAW_ORDER = {"stacked_mono": 0, "real_stereo": 1}
+_LAW_ORDER = {law: i for i, law in enumerate(BOTH_LAWS)}
 _FEATURE_LABELS = ("u_l", "v_l", "u_r", "v_r")
 _T_LABELS = ("T_x", "T_y", "T_z")
 _W_LABELS = ("W_x", "W_y", "W_z")

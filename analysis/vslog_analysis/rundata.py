@@ -17,11 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.model import StereoRig
 
 #: Laws whose ``W`` and ``e1`` the analysis knows how to rebuild (vslog.control.law).
-KNOWN_LAWS = ("real_stereo", "stacked_mono")
+KNOWN_LAWS = LAW_NAMES
 KNOWN_INTERACTION = ("desired", "current", "mean")
 KNOWN_DEPTH = ("estimated", "true")
 

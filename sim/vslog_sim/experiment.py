@@ -127,7 +127,7 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
 
 
 def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
-    """The end-of-run summary: final errors, mean |W_z| per phase, real-time factor."""
+    """The end-of-run summary: final errors, mean |W_z| (the roll rate) per phase, real-time factor."""
     out: dict = {"steps": len(steps), "wall_s": wall_s,
                  "real_time_factor": (len(steps) * dt / wall_s) if wall_s > 0 else float("inf")}
     for phase in Phase:
@@ -136,9 +136,11 @@ def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
             continue
         err = np.array([s.s - s.s_star for s in sel])
         wz = np.abs(np.array([s.v_cmd[5] for s in sel]))
-        last = wz[-100:]
+        last = wz[-defaults.LAST_N_STEPS:]
+        # the report's names for the same numbers (vslog_analysis.summary), over the commanded W_z
         out[phase.label] = {"steps": len(sel), "final_error_px": err[-1].tolist(),
-                            "mean_abs_wz_rad_s": float(wz.mean()), "mean_abs_wz_last_100_rad_s": float(last.mean()),
+                            "roll_rate_rad_s_mean_abs": float(wz.mean()),
+                            "roll_rate_rad_s_last_100": float(last.mean()),
                             "error_px_rms": float(np.sqrt(np.mean(err**2)))}
     return out
 

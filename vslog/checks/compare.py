@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from vslog.errors import BadInput
+from vslog.json_numbers import finite_or_none
 from vslog.tomlfile import parse_toml, read_text
 
 
@@ -100,8 +101,8 @@ class FieldDiff:
 
     def to_dict(self) -> dict:
         return {"field": self.field, "shape": list(self.shape), "abs_tol": self.tolerance.abs,
-                "rel_tol": self.tolerance.rel, "max_abs_diff": _finite_or_none(self.max_abs),
-                "max_rel_diff": _finite_or_none(self.max_rel), "first_diff_step": self.first_diff_step,
+                "rel_tol": self.tolerance.rel, "max_abs_diff": finite_or_none(self.max_abs),
+                "max_rel_diff": finite_or_none(self.max_rel), "first_diff_step": self.first_diff_step,
                 "first_violation_step": self.first_violation_step, "violations": self.n_violations,
                 "passed": self.passed}
 
@@ -148,10 +149,6 @@ class Comparison:
                 "metadata_changes": [{"key": m.key, "baseline": _jsonable(m.baseline),
                                       "candidate": _jsonable(m.candidate)} for m in self.metadata],
                 "notes": self.notes}
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def _jsonable(x: Any) -> Any:

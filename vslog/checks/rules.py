@@ -33,6 +33,7 @@ from typing import Any
 
 from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
+from vslog.json_numbers import finite_or_none
 from vslog.tomlfile import parse_toml, read_text
 
 OPS: dict[str, Callable[[Any, Any], bool]] = {
@@ -122,14 +123,13 @@ class RuleResult:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
                 "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
-                "actual": _json_number(self.value), "message": self.message}
+                "actual": _actual(self.value), "message": self.message}
 
 
-def _json_number(x: Any) -> Any:
-    """NaN and infinities are not JSON: write them as null (the message says what they were)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+def _actual(x: Any) -> Any:
+    """The compared value for JSON: booleans and integers as they are, NaN and infinities as null
+    (the message says what they were)."""
+    return x if x is None or isinstance(x, (bool, int)) else finite_or_none(x)
 
 
 def _is_number(x: Any) -> bool:

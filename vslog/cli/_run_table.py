@@ -13,8 +13,8 @@ def summary_rows(result, path) -> dict[str, str]:
     return {
         "steps": str(s["steps"]),
         "final error, positioning (px)": _fmt_err(pos["final_error_px"]) if pos else "-",
-        "mean |W_z|, last 100 positioning (rad/s)": f"{pos['mean_abs_wz_last_100_rad_s']:.2e}" if pos else "-",
-        "mean |W_z|, secondary (rad/s)": f"{sec['mean_abs_wz_rad_s']:.2e}" if sec else "-",
+        "mean |W_z|, last 100 positioning (rad/s)": f"{pos['roll_rate_rad_s_last_100']:.2e}" if pos else "-",
+        "mean |W_z|, secondary (rad/s)": f"{sec['roll_rate_rad_s_mean_abs']:.2e}" if sec else "-",
         "error RMS, secondary (px)": f"{sec['error_px_rms']:.2f}" if sec else "-",
         "real-time factor": f"{s['real_time_factor']:.1f}x",
         "log": str(path) if path else "-",

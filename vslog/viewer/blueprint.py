@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import rerun.blueprint as rrb
 
-from .layout import SIM_TIME, STEP
+from .layout import L_NAME, SIM_TIME, STEP
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def run_tab(run: RunView) -> rrb.Container:
     middle = rrb.Horizontal(_series(run, "error", "errors s - s* (px)"),
                             _series(run, "velocity/translation", "translation velocities (m/s)"),
                             _rotation(run))
-    lname = {"real_stereo": "L_st", "stacked_mono": "L_sm"}.get(run.law, "L")
+    lname = L_NAME.get(run.law, "L")
     bottom_views = [_series(run, "singular_values", f"singular values of {lname}"),
                     _series(run, "rank", "ranks"),
                     _series(run, "kernel/v_ker", "twist: component in ker W"),
