@@ -34,16 +34,18 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
 from vslog.model import (
     RTOL,
     StereoRig,
+    depth_from_disparity,
     interaction_3d,
+    kernel_basis_eq6,
     point_interaction,
     screw_transform,
     stereo_point_jacobian,
     triangulate,
 )
-from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
 from vslog.step import Phase
 
 from .rundata import RunData
@@ -101,7 +103,8 @@ class Recomputed:
     v_range_L_st: np.ndarray  # (n, 6)
     v_ker_L_sm: np.ndarray  # (n, 6)
     v_range_L_sm: np.ndarray  # (n, 6)
-    v_eq6: np.ndarray  # (n, 3) coordinates of v_ker_L_st in the eq. 6 basis (v1, v2, v3): rotation rates about axes through p
+    # (n, 3) coordinates of v_ker_L_st in the eq. 6 basis (v1, v2, v3): rotation rates about axes through p
+    v_eq6: np.ndarray
 
     @property
     def n(self) -> int:
@@ -142,8 +145,9 @@ def secondary_velocity(run: RunData) -> np.ndarray:
 
 
 # -- small closed forms ------------------------------------------------------------------------
-def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 6 basis ``K6 = [[p]x^T ; I3]`` orthonormalised, and ``(K6^T K6)^-1``, both closed form.
+def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 6 basis ``K6 = [[p]x^T ; I3]`` (:func:`vslog.model.kernel_basis_eq6`), orthonormalised
+    in closed form, and ``(K6^T K6)^-1``: returns ``(Q6, K6, G_inv)``.
 
     ``K6^T K6 = I + [p]x [p]x^T = I + |p|^2 I - p p^T`` has eigenvalue 1 along ``p`` and
     ``1 + |p|^2`` across it, so ``Q6 = K6 (K6^T K6)^-1/2`` needs no factorisation.
@@ -153,13 +157,7 @@ def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Pperp = np.eye(3) - Pp
     G_inv_sqrt = Pp + Pperp / np.sqrt(1.0 + n2)
     G_inv = Pp + Pperp / (1.0 + n2)
-    K6 = np.empty((p.shape[0], 6, 3))
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    # columns (0, z, -y, 1, 0, 0), (-z, 0, x, 0, 1, 0), (y, -x, 0, 0, 0, 1)
-    K6[:, 0, 0], K6[:, 0, 1], K6[:, 0, 2] = 0.0, -z, y
-    K6[:, 1, 0], K6[:, 1, 1], K6[:, 1, 2] = z, 0.0, -x
-    K6[:, 2, 0], K6[:, 2, 1], K6[:, 2, 2] = -y, x, 0.0
-    K6[:, 3:, :] = np.eye(3)
+    K6 = kernel_basis_eq6(p)
     return K6 @ G_inv_sqrt, K6, G_inv
 
 
@@ -221,34 +219,33 @@ def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
 
 
 # -- the recomputation -------------------------------------------------------------------------
-def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -> Recomputed:
-    """Recompute the model over every step of ``run`` (see the module docstring).
+@dataclass(frozen=True)
+class _Points:
+    """Which rows can be analysed, and the point and features the matrices are evaluated at."""
 
-    ``rtol``: the relative rank tolerance (default ``vslog.model.RTOL``). ``threads``: worker
-    threads for the chunked SVDs (default: up to 2, the CPU count).
-    """
-    rig = run.nominal_rig
-    law = run.law
-    cfg = run.config
-    interaction = str(cfg.get("interaction", "desired"))
-    depth = str(cfg.get("depth", "estimated"))
-    lam, gamma = run.lam, run.gamma
-    s_star = run.s_star
+    ok: np.ndarray  # (n,) bool: logged valid, finite, a point in front of both cameras
+    p_hat: np.ndarray  # (n, 3) triangulated from s (nominal rig), NaN where not ok
+    p: np.ndarray  # (n, 3) p_hat, or the true point for depth='true'
+    z_l: np.ndarray  # (n,) depths of p in the nominal cameras
+    z_r: np.ndarray
+    s_hat: np.ndarray  # (n, 4) nominal projection of p
+
+
+def _points(run: RunData, rig: StereoRig, depth: str, s: np.ndarray) -> _Points:
+    """Step 1: the analysable rows and their points (the paper's setting, section 2.3)."""
     a = run.arrays
     n = run.n_steps
-    s = np.asarray(a["s"], dtype=float)
     p_true = np.asarray(a["p_e_true"], dtype=float)[:, :3] if "p_e_true" in a else np.full((n, 3), np.nan)
     if depth == "true" and "p_e_true" not in a:
         from vslog.errors import BadInput
 
         raise BadInput(f"{run.source}: the law used true depth but the log has no p_e_true")
-
-    # Which rows can be analysed: logged valid, finite, a point in front of both cameras.
     ok = np.asarray(a["valid"], dtype=bool) & np.isfinite(s).all(1)
     if depth == "true":
         ok &= np.isfinite(p_true).all(1)
     if rig.is_parallel():
-        ok &= (s[:, 0] - s[:, 2]) > 0  # eq. 14: positive disparity
+        with np.errstate(invalid="ignore"):
+            ok &= (s[:, 0] - s[:, 2]) > 0  # eq. 14: positive disparity (s may hold NaN here)
     p_hat = np.full((n, 3), np.nan)
     if ok.any():
         p_hat[ok] = triangulate(rig, s[ok])
@@ -261,12 +258,14 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     s_hat = np.full((n, 4), np.nan)
     if ok.any():
         s_hat[ok] = rig.project(p[ok])
-    v_sec = secondary_velocity(run)
-    des = _desired(rig, law, s_star)
-    m = des.W.shape[0]
+    return _Points(ok=ok, p_hat=p_hat, p=p, z_l=z_l, z_r=z_r, s_hat=s_hat)
 
+
+def _empty_outputs(n: int, m: int) -> dict[str, np.ndarray]:
+    """Step 2: every per-step output, NaN (ranks -1) until a chunk fills its rows; ``v`` is zero
+    (the loop holds the rig still on steps it cannot use)."""
     nan = np.nan
-    out = {
+    return {
         "L_st": np.full((n, 4, 6), nan), "L_sm": np.full((n, 4, 6), nan), "L_3D": np.full((n, 3, 6), nan),
         "sv_L_st": np.full((n, 4), nan), "sv_L_sm": np.full((n, 4), nan),
         "rank_L_st": np.full(n, -1, dtype=np.int64), "rank_L_sm": np.full(n, -1, dtype=np.int64),
@@ -276,116 +275,176 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
         "v_ker_W": np.full((n, 6), nan), "v_range_W": np.full((n, 6), nan),
         "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
         "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan),
+        "L_law": np.full((n, 4, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
     }
-    if interaction == "desired":
-        # Constant over the run: one pseudo-inverse, broadcast views (no per-step copies).
-        W_pinv = np.linalg.pinv(des.W, rcond=rtol)
-        P = np.eye(6) - W_pinv @ des.W
-        sv_W = np.linalg.svd(des.W, compute_uv=False)
-        out["L_law"] = np.broadcast_to(des.L, (n, 4, 6))
-        out["W"] = np.broadcast_to(des.W, (n, m, 6))
-        out["W_rank"] = np.full(n, int(np.sum(sv_W > rtol * sv_W[0])), dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """What every chunk of one run's recomputation shares (read-only, but ``out``: each chunk
+    writes its own rows)."""
+
+    rig: StereoRig
+    law: str
+    interaction: str
+    rtol: float
+    lam: float
+    gamma: float
+    s: np.ndarray  # (n, 4) logged features
+    de: np.ndarray  # (n, 4) s - s*
+    v_sec: np.ndarray  # (n, 6)
+    pts: _Points
+    des: _LawAt
+    M_l: np.ndarray  # l_M_e, r_M_e: the screw transforms of eq. 2
+    M_r: np.ndarray
+    W_pinv: np.ndarray | None  # W+ and I - W+ W at s* (interaction='desired' only)
+    P: np.ndarray | None
+    out: dict[str, np.ndarray]
+
+    def blocks(self, sx: np.ndarray, zl: np.ndarray, zr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(L_st, L_sm)`` at features ``sx``: eq. 2 (``L_i i_M_e`` stacked) and eq. 5 (``L_i`` stacked)."""
+        rig = self.rig
+        L_l = point_interaction(sx[:, 0], sx[:, 1], zl, rig.left.fu, rig.left.fv)
+        L_r = point_interaction(sx[:, 2], sx[:, 3], zr, rig.right.fu, rig.right.fv)
+        return np.concatenate([L_l @ self.M_l, L_r @ self.M_r], 1), np.concatenate([L_l, L_r], 1)
+
+
+def _desired_law(batch_out: dict[str, np.ndarray], des: _LawAt, rtol: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Step 3 (interaction='desired'): the law's matrices are constant over the run: one
+    pseudo-inverse, broadcast views (no per-step copies). Returns ``(W+, I - W+ W)``."""
+    m = des.W.shape[0]
+    W_pinv = np.linalg.pinv(des.W, rcond=rtol)
+    P = np.eye(6) - W_pinv @ des.W
+    sv_W = np.linalg.svd(des.W, compute_uv=False)
+    batch_out["L_law"] = np.broadcast_to(des.L, (n, 4, 6))
+    batch_out["W"] = np.broadcast_to(des.W, (n, m, 6))
+    batch_out["W_rank"] = np.full(n, int(np.sum(sv_W > rtol * sv_W[0])), dtype=np.int64)
+    return W_pinv, P
+
+
+def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 4a, one chunk: ``L_st``, ``L_sm``, ``L_3D`` at the current point, their SVDs, ranks,
+    kernels, the principal angles and the eq. 8 residual, written into ``b.out``. Returns the
+    row-space bases of ``L_st`` and ``L_sm`` and the eq. 6 frames' ``(K6, G_inv)`` for step 4b."""
+    out, rtol = b.out, b.rtol
+    sc, pc, zl, zr = b.pts.s_hat[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
+    L_st, L_sm = b.blocks(sc, zl, zr)
+    L_3D = interaction_3d(pc)  # eq. 7
+    _, sv_st, Vt_st = np.linalg.svd(L_st)  # Vt: (c, 6, 6), rows = right singular vectors
+    _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
+    Vr_st = Vt_st[:, :6 - KER_DIM_ST]  # row space of L_st (3 rows)
+    Vr_sm = Vt_sm[:, :6 - KER_DIM_SM]
+    K_sm = np.swapaxes(Vt_sm[:, 6 - KER_DIM_SM:], 1, 2)
+    # Principal angles: sines are the singular values of (I - P_ker_st) Q = Vr_st^T Vr_st Q,
+    # i.e. of Vr_st Q (the sine form is accurate near 0, where arccos is not).
+    Q6, K6, G_inv = _eq6_frames(pc)
+    A = Vr_st @ Q6  # (c, 3, 3)
+    sin2 = np.linalg.eigvalsh(np.swapaxes(A, 1, 2) @ A)
+    B = Vr_st @ K_sm  # (c, 3, 2)
+    g = np.einsum("nki,nkj->nij", B, B)
+    lo, hi = _sym2_eigvals(g[:, 0, 0], g[:, 0, 1], g[:, 1, 1])
+    # Eq. 8: L_st = L_3D^st L_3D.
+    L3st = stereo_point_jacobian(b.rig, sc, zl, zr)
+    out["L_st"][rows], out["L_sm"][rows], out["L_3D"][rows] = L_st, L_sm, L_3D
+    out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
+    out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:, :1], axis=1)
+    out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:, :1], axis=1)
+    out["ker_L_st"][rows] = np.swapaxes(Vt_st[:, 6 - KER_DIM_ST:], 1, 2)
+    out["ker_L_sm"][rows] = K_sm
+    out["angles_st_eq6_rad"][rows] = np.arcsin(np.sqrt(np.clip(sin2, 0.0, 1.0)))
+    out["angles_sm_st_rad"][rows] = np.arcsin(np.sqrt(np.clip(np.stack([lo, hi], 1), 0.0, 1.0)))
+    out["eq8_residual_rel"][rows] = np.abs(L_st - L3st @ L_3D).max(axis=(1, 2)) / np.abs(L_st).max(axis=(1, 2))
+    return Vr_st, Vr_sm, (K6, G_inv)
+
+
+def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple[np.ndarray, np.ndarray]) -> None:
+    """Step 4b, one chunk: the law at its evaluation point, the command of eq. 10-11 and its
+    split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``, written into ``b.out``."""
+    out, rtol, des = b.out, b.rtol, b.des
+    if b.interaction == "desired":
+        assert b.W_pinv is not None and b.P is not None
+        e1 = b.de[rows] @ des.E.T
+        v_prim = e1 @ b.W_pinv.T
+        v_sec_p = b.v_sec[rows] @ b.P.T
+        Pc = b.P
     else:
-        W_pinv = P = None
-        out["L_law"] = np.full((n, 4, 6), nan)
-        out["W"] = np.full((n, m, 6), nan)
-        out["W_rank"] = np.full(n, -1, dtype=np.int64)
+        # The controller evaluates at the measured s (with the depths of p), not at s_hat.
+        s_raw, pc, zl, zr = b.s[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
+        L3c = stereo_point_jacobian(b.rig, s_raw, zl, zr)
+        Lc, Wc = _law_blocks(b.law, *b.blocks(s_raw, zl, zr), L3c, pc)
+        if b.interaction == "mean":
+            Lc, Wc, L3c = 0.5 * (Lc + des.L), 0.5 * (Wc + des.W), 0.5 * (L3c + des.L3st)
+        E = _error_map(b.law, L3c)
+        Wp = np.linalg.pinv(Wc, rcond=rtol)
+        Pc = np.eye(6) - Wp @ Wc
+        e1 = np.einsum("nij,nj->ni", E, b.de[rows])
+        v_prim = np.einsum("nij,nj->ni", Wp, e1)
+        v_sec_p = np.einsum("nij,nj->ni", Pc, b.v_sec[rows])
+        svW = np.linalg.svd(Wc, compute_uv=False)
+        out["L_law"][rows], out["W"][rows] = Lc, Wc
+        out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
+    v = -b.lam * v_prim + b.gamma * v_sec_p
+    v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
+    v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
+    v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
+    # coordinates in the (non-orthogonal) eq. 6 basis: least squares (K6^T K6)^-1 K6^T v_ker
+    K6, G_inv = eq6
+    out["v_eq6"][rows] = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, v_ker_st))
+    out["e1"][rows], out["v"][rows] = e1, v
+    out["v_ker_W"][rows], out["v_range_W"][rows] = v_ker_W, v - v_ker_W
+    out["v_ker_L_st"][rows], out["v_range_L_st"][rows] = v_ker_st, v_range_st
+    out["v_ker_L_sm"][rows], out["v_range_L_sm"][rows] = v_ker_sm, v_range_sm
 
-    M_l, M_r = screw_transform(rig.e_T_l), screw_transform(rig.e_T_r)
-    de = s - s_star
 
-    def chunk(rows) -> None:
-        sc, pc, zl, zr = s_hat[rows], p[rows], z_l[rows], z_r[rows]
+def _chunk(b: _Batch, rows) -> None:
+    _law_chunk(b, rows, *_model_chunk(b, rows))
 
-        def blocks(sx):
-            L_l = point_interaction(sx[:, 0], sx[:, 1], zl, rig.left.fu, rig.left.fv)
-            L_r = point_interaction(sx[:, 2], sx[:, 3], zr, rig.right.fu, rig.right.fv)
-            # eq. 2 (L_i i_M_e stacked) and eq. 5 (L_i stacked)
-            return np.concatenate([L_l @ M_l, L_r @ M_r], 1), np.concatenate([L_l, L_r], 1)
 
-        L_st, L_sm = blocks(sc)
-        L_3D = interaction_3d(pc)  # eq. 7
-        _, sv_st, Vt_st = np.linalg.svd(L_st)  # Vt: (c, 6, 6), rows = right singular vectors
-        _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
-        Vr_st = Vt_st[:, :6 - KER_DIM_ST]  # row space of L_st (3 rows)
-        Vr_sm = Vt_sm[:, :6 - KER_DIM_SM]
-        K_sm = np.swapaxes(Vt_sm[:, 6 - KER_DIM_SM:], 1, 2)
-        # Principal angles: sines are the singular values of (I - P_ker_st) Q = Vr_st^T Vr_st Q,
-        # i.e. of Vr_st Q (the sine form is accurate near 0, where arccos is not).
-        Q6, K6, G_inv = _eq6_frames(pc)
-        A = Vr_st @ Q6  # (c, 3, 3)
-        sin2 = np.linalg.eigvalsh(np.swapaxes(A, 1, 2) @ A)
-        ang_eq6 = np.arcsin(np.sqrt(np.clip(sin2, 0.0, 1.0)))
-        B = Vr_st @ K_sm  # (c, 3, 2)
-        g = np.einsum("nki,nkj->nij", B, B)
-        lo, hi = _sym2_eigvals(g[:, 0, 0], g[:, 0, 1], g[:, 1, 1])
-        ang_sm = np.arcsin(np.sqrt(np.clip(np.stack([lo, hi], 1), 0.0, 1.0)))
-        # Eq. 8: L_st = L_3D^st L_3D.
-        L3st = stereo_point_jacobian(rig, sc, zl, zr)
-        resid = np.abs(L_st - L3st @ L_3D).max(axis=(1, 2)) / np.abs(L_st).max(axis=(1, 2))
-
-        # The law at its evaluation point, then eq. 10-11.
-        if interaction == "desired":
-            Wp, Pc, E = W_pinv, P, des.E
-            e1 = de[rows] @ E.T
-            v_prim = e1 @ Wp.T
-            v_sec_p = v_sec[rows] @ P.T
-        else:
-            # The controller evaluates at the measured s (with the depths of p), not at s_hat.
-            s_raw = s[rows]
-            L3c = stereo_point_jacobian(rig, s_raw, zl, zr)
-            Lc, Wc = _law_blocks(law, *blocks(s_raw), L3c, pc)
-            if interaction == "mean":
-                Lc, Wc, L3c = 0.5 * (Lc + des.L), 0.5 * (Wc + des.W), 0.5 * (L3c + des.L3st)
-            E = _error_map(law, L3c)
-            Wp = np.linalg.pinv(Wc, rcond=rtol)
-            Pc = np.eye(6) - Wp @ Wc
-            e1 = np.einsum("nij,nj->ni", E, de[rows])
-            v_prim = np.einsum("nij,nj->ni", Wp, e1)
-            v_sec_p = np.einsum("nij,nj->ni", Pc, v_sec[rows])
-            svW = np.linalg.svd(Wc, compute_uv=False)
-            out["L_law"][rows], out["W"][rows] = Lc, Wc
-            out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
-        v = -lam * v_prim + gamma * v_sec_p
-        if interaction == "desired":
-            v_ker_W = v @ P.T
-        else:
-            v_ker_W = np.einsum("nij,nj->ni", Pc, v)
-        v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
-        v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
-        # coordinates in the (non-orthogonal) eq. 6 basis: least squares (K6^T K6)^-1 K6^T v_ker
-        c6 = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, v_ker_st))
-
-        out["L_st"][rows], out["L_sm"][rows], out["L_3D"][rows] = L_st, L_sm, L_3D
-        out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
-        out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:, :1], axis=1)
-        out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:, :1], axis=1)
-        out["ker_L_st"][rows] = np.swapaxes(Vt_st[:, 6 - KER_DIM_ST:], 1, 2)
-        out["ker_L_sm"][rows] = K_sm
-        out["angles_st_eq6_rad"][rows], out["angles_sm_st_rad"][rows] = ang_eq6, ang_sm
-        out["eq8_residual_rel"][rows] = resid
-        out["e1"][rows], out["v"][rows] = e1, v
-        out["v_ker_W"][rows], out["v_range_W"][rows] = v_ker_W, v - v_ker_W
-        out["v_ker_L_st"][rows], out["v_range_L_st"][rows] = v_ker_st, v_range_st
-        out["v_ker_L_sm"][rows], out["v_range_L_sm"][rows] = v_ker_sm, v_range_sm
-        out["v_eq6"][rows] = c6
-
-    idx = np.flatnonzero(ok)
+def _run_chunks(b: _Batch, threads: int | None) -> None:
+    """Step 4: the analysable rows in chunks of :data:`CHUNK`, over a small thread pool (numpy's
+    linalg releases the GIL)."""
+    idx = np.flatnonzero(b.pts.ok)
     pieces = [idx[i:i + CHUNK] for i in range(0, idx.size, CHUNK)]
     # contiguous runs of rows as slices: cheaper than fancy indexing on the hot path
     jobs = [slice(int(r[0]), int(r[-1]) + 1) if r[-1] - r[0] + 1 == r.size else r for r in pieces]
     workers = threads if threads is not None else min(2, os.cpu_count() or 1)
     if workers > 1 and len(jobs) > 1:
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(chunk, jobs))
+            list(pool.map(lambda rows: _chunk(b, rows), jobs))
     else:
         for j in jobs:
-            chunk(j)
+            _chunk(b, j)
 
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z_hat = np.where(ok, rig.baseline * rig.fu / (s[:, 0] - s[:, 2]), np.nan)
-    return Recomputed(rtol=float(rtol), law=law, interaction=interaction, depth=depth, analysable=ok,
+
+def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -> Recomputed:
+    """Recompute the model over every step of ``run`` (see the module docstring).
+
+    ``rtol``: the relative rank tolerance (default ``vslog.model.RTOL``). ``threads``: worker
+    threads for the chunked SVDs (default: up to 2, the CPU count).
+    """
+    rig = run.nominal_rig
+    cfg = run.config
+    interaction = str(cfg.get("interaction", "desired"))
+    depth = str(cfg.get("depth", "estimated"))
+    a = run.arrays
+    n = run.n_steps
+    s = np.asarray(a["s"], dtype=float)
+    pts = _points(run, rig, depth, s)
+    des = _desired(rig, run.law, run.s_star)
+    out = _empty_outputs(n, des.W.shape[0])
+    W_pinv, P = _desired_law(out, des, rtol, n) if interaction == "desired" else (None, None)
+    batch = _Batch(rig=rig, law=run.law, interaction=interaction, rtol=rtol, lam=run.lam, gamma=run.gamma, s=s,
+                   de=s - run.s_star, v_sec=secondary_velocity(run), pts=pts, des=des,
+                   M_l=screw_transform(rig.e_T_l), M_r=screw_transform(rig.e_T_r), W_pinv=W_pinv, P=P, out=out)
+    _run_chunks(batch, threads)
+    ok = pts.ok
+    z_hat = np.full(n, np.nan)
+    with np.errstate(invalid="ignore"):
+        positive = ok & ((s[:, 0] - s[:, 2]) > 0)
+    if positive.any():
+        z_hat[positive] = depth_from_disparity(rig, s[positive])  # eq. 14
+    return Recomputed(rtol=float(rtol), law=run.law, interaction=interaction, depth=depth, analysable=ok,
                       iteration=np.asarray(a["iteration"]), t=np.asarray(a["sim_time"], dtype=float),
-                      phase=np.asarray(a["phase"]), p_e_hat=p_hat, p_e=np.where(ok[:, None], p, np.nan),
-                      s_hat=s_hat, feature_residual_px=np.linalg.norm(s - s_hat, axis=1),
-                      z_hat=z_hat, v_sec=v_sec, **out)
+                      phase=np.asarray(a["phase"]), p_e_hat=pts.p_hat, p_e=np.where(ok[:, None], pts.p, np.nan),
+                      s_hat=pts.s_hat, feature_residual_px=np.linalg.norm(s - pts.s_hat, axis=1),
+                      z_hat=z_hat, v_sec=batch.v_sec, **out)
