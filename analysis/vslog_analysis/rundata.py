@@ -28,8 +28,6 @@ KNOWN_DEPTH = ("estimated", "true")
 
 #: Step arrays without which nothing can be recomputed.
 REQUIRED_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s")
-#: Step arrays the agreement check compares with the recomputation (absent: "not logged").
-LOGGED_MODEL_ARRAYS = ("L", "W", "v_cmd", "e1", "z_hat", "v_ker", "v_range", "W_rank", "v_sec", "s_star")
 
 
 @dataclass

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vslog.cli._backends import make_backend
+
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
              extra_sinks=None):
@@ -13,7 +15,6 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from vslog.cli._backends import make_backend
     from vslog_sim.experiment import run_experiment
 
     backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))

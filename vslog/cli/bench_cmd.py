@@ -14,8 +14,9 @@ import platform
 import tempfile
 from pathlib import Path
 
-from vslog.cli._backends import BACKENDS
+from vslog.cli._backends import BACKENDS, require_backend
 from vslog.defaults import LAW_NAMES, POSITIONING_STEPS
+from vslog.errors import BadInput, InvalidValue
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,7 +40,6 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
     import numpy as np
 
     from vslog.cli._run_laws import run_laws
-    from vslog.errors import BadInput, InvalidValue
     from vslog_sim.experiment import ExperimentConfig
 
     try:
@@ -67,8 +67,6 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.cli._backends import require_backend
-    from vslog.errors import BadInput
     from vslog.scenario import load_scenario
 
     if args.steps < 10:

@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from vslog.errors import BadInput
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
@@ -22,8 +24,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def load_reports(path: Path) -> list[tuple[str, dict]]:
     """``(name, report JSON)`` of each run in ``path``: a run log, a report JSON file, or a
     list of them (``vslog report A.mcap B.mcap --json``, named by their ``source``)."""
-    from vslog.errors import BadInput
-
     if path.suffix.lower() == ".json":
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))
@@ -50,7 +50,6 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
 def run(args: argparse.Namespace) -> int:
     from vslog.checks.junit import RunVerdicts, write_junit
     from vslog.checks.rules import RuleError, evaluate, load_rules
-    from vslog.errors import BadInput
 
     rules = load_rules(args.rules)  # a bad rules file fails before any run is analysed
     verdicts: list[RunVerdicts] = []

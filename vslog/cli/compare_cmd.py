@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from vslog.errors import BadInput
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("baseline", type=Path, metavar="BASELINE", help="the reference run (.mcap)")
@@ -24,7 +26,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _load(path: Path):
-    from vslog.errors import BadInput
     from vslog.log import read_run
 
     if not path.is_file():

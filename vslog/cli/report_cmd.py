@@ -11,8 +11,11 @@ model disagrees with what the controller logged (the report is still written); 2
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
+
+from vslog.errors import BadInput
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,9 +33,6 @@ def default_out_dir(first_run: str | Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-
-    from vslog.errors import BadInput
     from vslog_analysis import analyze
     from vslog_analysis.render import report_files, report_payload, write_report
 

@@ -6,8 +6,9 @@ import argparse
 from pathlib import Path
 
 from vslog import defaults
-from vslog.cli._backends import BACKENDS
+from vslog.cli._backends import BACKENDS, require_backend
 from vslog.cli._rerun_option import add_rerun_argument
+from vslog.errors import BadInput, InvalidValue
 
 LAW_CHOICES = (*defaults.LAW_NAMES, "both")
 
@@ -56,8 +57,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _check_sink_args(args: argparse.Namespace) -> None:
     """The MCAP sink's options, checked before anything is written (the sink is made per law, later)."""
-    from vslog.errors import BadInput
-
     if args.image_every < 1:
         raise BadInput(f"--image-every must be >= 1, got {args.image_every}")
     if not 1 <= args.jpeg_quality <= 100:
@@ -67,7 +66,6 @@ def _check_sink_args(args: argparse.Namespace) -> None:
 def make_configs(args: argparse.Namespace, scenario) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option."""
-    from vslog.errors import BadInput, InvalidValue
     from vslog_sim.experiment import ExperimentConfig
     from vslog_sim.kinematic import check_feature_noise
 
@@ -88,8 +86,6 @@ def make_configs(args: argparse.Namespace, scenario) -> list:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.cli._backends import require_backend
-    from vslog.errors import BadInput
     from vslog.scenario import load_scenario
 
     _check_sink_args(args)

@@ -98,11 +98,6 @@ def array_getter(arrays: dict[str, np.ndarray]) -> Getter:
     return lambda name: np.asarray(arrays[name])
 
 
-def step_getter(step) -> Getter:
-    """A getter over one :class:`vslog.step.ServoStep`, with a leading axis of 1 (live)."""
-    return lambda name: np.asarray(getattr(step, name))[None]
-
-
 def root_names(laws: list[str], stems: list[str]) -> list[str]:
     """Entity roots for runs: the law's name, or ``<law>_<file stem>`` when two runs share a law."""
     roots = []
