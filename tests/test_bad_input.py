@@ -56,10 +56,12 @@ def test_bad_run_options(capsys, tmp_path, argv, message):
     (b"[nominal]\nwidth = inf\n", "nominal.width must be a whole number of pixels in 1..16384, got inf"),
     (b"[nominal]\nwidth = 1e12\n", "nominal.width must be a whole number of pixels in 1..16384, got 1000000000000.0"),
     (b"[nominal]\nheight = 0\n", "nominal.height must be a whole number of pixels in 1..16384, got 0"),
-    (b"[true.rigth]\nfocal_px = [300.0, 450.0]\n", "unknown key(s) ['rigth'] in [true]; the known ones are left, right"),
+    (b"[true.rigth]\nfocal_px = [300.0, 450.0]\n",
+     "unknown key(s) ['rigth'] in [true]; the known ones are left, right"),
     (b"[start]\nobject = [0, 0, 1]\n", "unknown key(s) ['object'] in [start]; the known ones are object_in_e_m"),
     (b"[nomnal]\nfu = 1\n", "unknown key(s) ['nomnal']; the known ones are name, description, nominal, true, start"),
-    (b"[true.left]\nfocal = [1, 2]\n", "in [true.left]; the known ones are position_offset_m, rotation_offset_deg, focal_px"),
+    (b"[true.left]\nfocal = [1, 2]\n",
+     "in [true.left]; the known ones are position_offset_m, rotation_offset_deg, focal_px"),
 ])
 def test_bad_calibration_files(capsys, tmp_path, content, message):
     path = tmp_path / "cal.toml"
