@@ -143,7 +143,8 @@ def test_joint_limit_margin_from_logged_joints_and_metadata_limits() -> None:
     jl = a.json["joint_limits"]
     assert jl["available"] and jl["joint"] == 1 and jl["iteration"] == n - 1
     assert jl["min_margin_rad"] == pytest.approx(0.1) and jl["min_margin_fraction"] == pytest.approx(0.05)
-    assert a.json["phases"]["positioning"]["joint_margin_min_rad"] > a.json["phases"]["secondary"]["joint_margin_min_rad"]
+    phases = a.json["phases"]
+    assert phases["positioning"]["joint_margin_min_rad"] > phases["secondary"]["joint_margin_min_rad"]
     from vslog_analysis.figures import render_figures
 
     assert "joint_margin" in [f.spec.name for f in render_figures([a])]
@@ -152,7 +153,7 @@ def test_joint_limit_margin_from_logged_joints_and_metadata_limits() -> None:
 def test_measured_roll_follows_the_commanded_roll_on_the_kinematic_backend(rough) -> None:
     """The kinematic rig moves exactly as commanded: v_meas at step k is v_cmd of step k - 1, so the
     measured statistics equal the commanded ones one step earlier."""
-    for law, a in rough.items():
+    for _law, a in rough.items():
         p = a.json["phases"]["positioning"]
         wz = np.asarray(a.run.arrays["v_cmd"])[:, 5]
         n = p["steps"]

@@ -85,7 +85,8 @@ def test_a_boolean_report_value_against_a_number_is_bad_input_not_a_pass():
 
 
 def test_list_values_need_an_index_or_a_reduction():
-    with pytest.raises(RuleError, match=r"rule 1 \(phases.positioning.final_error_px\): the report value is a list of 4"):
+    with pytest.raises(RuleError,
+                       match=r"rule 1 \(phases.positioning.final_error_px\): the report value is a list of 4"):
         one(rule_toml("phases.positioning.final_error_px", "<", "10"))
     assert one(rule_toml("phases.positioning.final_error_px[1]", ">", "4")).value == 4.01
     assert one(rule_toml("phases.positioning.final_error_px[-1]", "<", "-3.9")).value == -3.93
@@ -236,7 +237,8 @@ def test_the_paper_rules_pass_the_paper_result_and_catch_the_roll_coming_back():
     # a stacked-mono run without the roll (e.g. a law that stacks properly by mistake) fails too
     failed = [r.rule.name for r in evaluate(rules, {**stereo, "law": "stacked_mono", "rank": REPORT["rank"]})
               if not r.passed]
-    assert failed == ["stacked mono keeps a persistent roll rate", "stacked mono: the rig really rolls (measured twist)",
+    assert failed == ["stacked mono keeps a persistent roll rate",
+                      "stacked mono: the rig really rolls (measured twist)",
                       "stacked mono: roll while turning around the object"]
     # ... but only on the rough rig: with an ideal one s* is reached and the roll dies out
     ideal = {**stereo, "law": "stacked_mono", "rank": REPORT["rank"], "calibration": "ideal",

@@ -158,7 +158,8 @@ def test_a_changed_gain_shows_in_twists_and_metadata():
     assert [(m.key, m.baseline, m.candidate) for m in res.metadata] == [("lambda", 1.0, 1.1)]
     d = res.to_dict()
     assert d["passed"] is False and d["first_violation_step"] == 0
-    assert {"field", "max_abs_diff", "first_diff_step", "first_violation_step", "abs_tol", "rel_tol"} <= set(d["fields"][0])
+    keys = {"field", "max_abs_diff", "first_diff_step", "first_violation_step", "abs_tol", "rel_tol"}
+    assert keys <= set(d["fields"][0])
 
 
 def test_default_tolerances_cover_every_logged_field(mono):

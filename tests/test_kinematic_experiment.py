@@ -90,9 +90,9 @@ def test_a_seed_repeats_a_run_exactly_and_noise_depends_on_it():
     for k in a1:
         np.testing.assert_array_equal(a1[k], a2[k], err_msg=k)
     scenario = load_scenario("rough")
-    noisy = [steps_to_arrays(run_experiment(KinematicBackend(scenario, feature_noise_px=0.5), scenario,
-                                            ExperimentConfig(law="real_stereo", seed=seed, secondary_steps=0)).steps)["s"]
-             for seed in (1, 1, 2)]
+    noisy = [steps_to_arrays(run_experiment(
+        KinematicBackend(scenario, feature_noise_px=0.5), scenario,
+        ExperimentConfig(law="real_stereo", seed=seed, secondary_steps=0)).steps)["s"] for seed in (1, 1, 2)]
     np.testing.assert_array_equal(noisy[0], noisy[1])
     assert not np.array_equal(noisy[0], noisy[2])
 
@@ -121,7 +121,8 @@ def test_lost_features_hold_the_rig_still_and_the_run_resumes():
     assert not a["valid"][50:60].any() and a["valid"][60:].all()
     np.testing.assert_array_equal(a["v_cmd"][50:60], 0.0)
     messages = [e.message for e in r.memory.events]
-    assert any("features lost (l: missing)" in m for m in messages) and any("features back after 10" in m for m in messages)
+    assert any("features lost (l: missing)" in m for m in messages)
+    assert any("features back after 10" in m for m in messages)
 
 
 def test_features_lost_for_more_than_a_second_stop_the_run_cleanly():

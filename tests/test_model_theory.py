@@ -103,7 +103,8 @@ def test_point_interaction_matches_a_finite_difference_in_the_camera(rig, p, v):
     def proj(q):
         return np.array([cam.fu * q[0] / q[2], cam.fv * q[1] / q[2]])
 
-    fd = (proj(transform_points(invert(se3_exp(h * v)), p_c)) - proj(transform_points(invert(se3_exp(-h * v)), p_c))) / (2 * h)
+    fd = (proj(transform_points(invert(se3_exp(h * v)), p_c))
+          - proj(transform_points(invert(se3_exp(-h * v)), p_c))) / (2 * h)
     L = point_interaction(uv[0], uv[1], p_c[2], cam.fu, cam.fv)
     np.testing.assert_allclose(L @ v, fd, atol=1e-4 * (1 + np.abs(fd).max()), rtol=1e-5)
 

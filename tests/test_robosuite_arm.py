@@ -40,7 +40,8 @@ def test_pa10_is_registered_and_lift_runs():
 def arm():
     """The arm MJCF alone, with a site where the rig puts F_e."""
     xml = pa10.PA10_XML.read_text().replace(
-        '<site name="flange"', f'<site name="e" pos="0 0 {RIG_OFFSET}" quat="0 0 0 1" size="0.005"/><site name="flange"')
+        '<site name="flange"',
+        f'<site name="e" pos="0 0 {RIG_OFFSET}" quat="0 0 0 1" size="0.005"/><site name="flange"')
     m = mujoco.MjModel.from_xml_string(xml)
     return m, mujoco.MjData(m)
 

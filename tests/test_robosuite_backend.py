@@ -15,10 +15,10 @@ pytest.importorskip("vslog_sim.robosuite")  # sets MUJOCO_GL=egl before mujoco i
 
 from vslog.model import invert, make_transform, so3_exp, transform_points, translation  # noqa: E402
 from vslog.scenario import load_scenario  # noqa: E402
+from vslog.vision import BlobDetector, HsvRange  # noqa: E402
 from vslog_sim.backend import DT, Backend  # noqa: E402
 from vslog_sim.robosuite.backend import RobosuiteBackend  # noqa: E402
 from vslog_sim.robosuite.env import RIG_OFFSET  # noqa: E402
-from vslog.vision import BlobDetector, HsvRange  # noqa: E402
 
 #: the scene's self-lit blue marker (RGB 0, 0.2, 1: hue ~113 in OpenCV units)
 MARKER = BlobDetector(hsv=HsvRange(h_lo=105, h_hi=122, s_lo=150, v_lo=100), min_area=3)

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
+from vslog.cli._rerun_option import live_sinks_from_args
 from vslog.errors import BadInput
 from vslog.log import McapSink
 from vslog.scenario import load_scenario
-from vslog.cli._rerun_option import live_sinks_from_args
 from vslog.viewer.rrd import read_rrd
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vslog.cli._rerun_option import parse_rerun
 from vslog.errors import BadInput
 from vslog.log.synthetic import synthetic_image
 from vslog.scenario import load_scenario
 from vslog.sink import RunSink
-from vslog.cli._rerun_option import parse_rerun
 from vslog.viewer import live_sink
 from vslog.viewer.layout import TRAIL_STEPS, series_for
 from vslog.viewer.live import LIVE_IMAGE_EVERY
@@ -79,7 +79,8 @@ def test_rows_per_timeline(live):
         k, _ = rrd[f"/stacked_mono/camera/{side}/image"].values("EncodedImage:blob")
         np.testing.assert_array_equal(k, np.arange(0, n, LIVE_IMAGE_EVERY))
     # the 3D trajectory: a row every 10th step and at the last one
-    assert rrd["/stacked_mono/world/trajectory"].count() == len([k for k in range(n) if (k + 1) % 10 == 0 or k == n - 1])
+    expected = len([k for k in range(n) if (k + 1) % 10 == 0 or k == n - 1])
+    assert rrd["/stacked_mono/world/trajectory"].count() == expected
 
 
 def test_values_match_the_run(live):

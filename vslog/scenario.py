@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -90,11 +91,13 @@ def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
         nom = table(d.get("nominal", {}), "nominal", NOMINAL_KEYS)
         n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in NOMINAL_DEFAULTS.items()}
         try:
-            nominal = StereoRig(fu=n["fu"], fv=n["fv"], baseline=n["baseline"], width=n["width"], height=n["height"])
+            # width and height as given: PinholeCamera checks they are whole numbers of pixels
+            nominal = StereoRig(fu=n["fu"], fv=n["fv"], baseline=n["baseline"], width=cast(int, n["width"]),
+                                height=cast(int, n["height"]))
         except ValueError as exc:
             raise ScenarioError(f"{origin}: nominal.{exc}") from None
         cams = table(d.get("true", {}), "true", TRUE_KEYS)
-        kwargs = {}
+        kwargs: dict[str, list[float] | None] = {}
         for side in TRUE_KEYS:
             c = table(cams.get(side, {}), f"true.{side}", CAMERA_KEYS)
             kwargs[f"{side}_offset_m"] = numbers(c.get("position_offset_m", [0, 0, 0]), 3,

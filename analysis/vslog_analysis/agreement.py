@@ -69,8 +69,8 @@ class Agreement:
         if self.ok:
             return (f"recomputed L, W, e1 and the command agree with the logged ones on {self.steps_compared} steps "
                     f"(max abs diff {max((i.max_abs_diff for i in self.items.values() if i.logged), default=0.0):.1e})")
-        parts = [f"{k} (max abs diff {self.items[k].max_abs_diff:.3g}{'; ' + self.items[k].detail if self.items[k].detail else ''})"
-                 for k in self.mismatches]
+        parts = [f"{k} (max abs diff {self.items[k].max_abs_diff:.3g}"
+                 f"{'; ' + self.items[k].detail if self.items[k].detail else ''})" for k in self.mismatches]
         return "the controller and the analysis DISAGREE on the model: " + ", ".join(parts)
 
     def to_json(self) -> dict:
@@ -89,7 +89,8 @@ def _compare(name: str, logged: np.ndarray, ref: np.ndarray, rtol: float) -> Ite
     d = float(np.nanmax(np.where(np.isfinite(diff), diff, 0.0)))
     scale = float(np.nanmax(np.abs(ref))) if np.isfinite(ref).any() else 0.0
     if bad.any():
-        return Item(name, True, float("inf"), scale, False, f"{int(bad.reshape(len(bad), -1).any(1).sum())} steps finite on one side only")
+        return Item(name, True, float("inf"), scale, False,
+                    f"{int(bad.reshape(len(bad), -1).any(1).sum())} steps finite on one side only")
     return Item(name, True, d, scale, d <= rtol * max(1.0, scale))
 
 
@@ -104,7 +105,8 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
             items[logged_name] = Item(logged_name, False, detail="not in the log")
             continue
         sel = rows if where == "analysable" else slice(None)
-        items[logged_name] = _compare(logged_name, np.asarray(a[logged_name])[sel], np.asarray(getattr(rec, rec_name))[sel], rtol)
+        items[logged_name] = _compare(logged_name, np.asarray(a[logged_name])[sel],
+                                      np.asarray(getattr(rec, rec_name))[sel], rtol)
     if "W_rank" in a:
         diff = np.asarray(a["W_rank"])[rows] != rec.W_rank[rows]
         items["W_rank"] = Item("W_rank", True, float(diff.sum()), 0.0, not diff.any(),

@@ -322,7 +322,7 @@ def _desired_law(batch_out: dict[str, np.ndarray], des: _LawAt, rtol: float, n: 
     return W_pinv, P
 
 
-def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """Step 4a, one chunk: ``L_st``, ``L_sm``, ``L_3D`` at the current point, their SVDs, ranks,
     kernels, the principal angles and the eq. 8 residual, written into ``b.out``. Returns the
     row-space bases of ``L_st`` and ``L_sm`` and the eq. 6 frames' ``(K6, G_inv)`` for step 4b."""

@@ -172,7 +172,8 @@ def fig_singular_values(analyses):
         x = a.rec.iteration
         for k in range(4):
             ax.semilogy(x, _masked(a, a.rec.sv_L_st[:, k]), lw=1.0, color=f"C{k}", label=f"sigma_{k + 1}(L_st)")
-            ax.semilogy(x, _masked(a, a.rec.sv_L_sm[:, k]), lw=1.0, ls="--", color=f"C{k}", label=f"sigma_{k + 1}(L_sm)")
+            ax.semilogy(x, _masked(a, a.rec.sv_L_sm[:, k]), lw=1.0, ls="--", color=f"C{k}",
+                        label=f"sigma_{k + 1}(L_sm)")
         thr = a.rec.rtol * _masked(a, a.rec.sv_L_st[:, 0])
         ax.semilogy(x, thr, lw=0.8, color="k", ls=":", label="rank threshold rtol*sigma_1")
         _time_axis(ax, a, j == 0, "singular value", grid_which="both")
@@ -249,7 +250,8 @@ FIGURES: tuple[tuple[FigureSpec, Callable], ...] = (
                 "T_x, T_y follow v_sec; T_z appears through the kernel vectors v1, v2 (eq. 6)."),
      lambda r: fig_translation(r, S, 9)),
     (FigureSpec("fig10_secondary_rotation", "Secondary task: rotation velocities (Fig. 10)",
-                "T_x, T_y produce W_y, W_x; W_z stays at zero only for real stereo."), lambda r: fig_rotation(r, S, 10)),
+                "T_x, T_y produce W_y, W_x; W_z stays at zero only for real stereo."),
+     lambda r: fig_rotation(r, S, 10)),
     (FigureSpec("singular_values", "Singular values of L_st and L_sm", "At the current point, log scale, with the "
                 "rank threshold rtol * sigma_1: sigma_4(L_st) sits at rounding level (rank 3), L_sm keeps four."),
      fig_singular_values),

@@ -14,6 +14,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from .figures import RenderedFigure, order_runs
 from .summary import RunAnalysis
@@ -22,7 +23,7 @@ from .summary import RunAnalysis
 @dataclass(frozen=True)
 class _Block:
     kind: str  # "h1", "h2", "h3", "p", "alert", "list", "table", "figure"
-    content: object
+    content: Any  # str, list of str, (header, rows) or a RenderedFigure, by kind
 
 
 def _fmt(x, digits: int = 4) -> str:
@@ -53,7 +54,8 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
         ("rank L_st (min-max, expected 3)", f"{r['L_st']['min']}-{r['L_st']['max']}", "rank.L_st"),
         ("rank L_sm (min-max, expected 4)", f"{r['L_sm']['min']}-{r['L_sm']['max']}", "rank.L_sm"),
         ("rank W (min-max)", f"{r['W']['min']}-{r['W']['max']}", "rank.W"),
-        ("max angle ker L_st vs eq. 6 span (deg)", _fmt(j["kernel_vs_eq6_max_angle_deg"]), "kernel_vs_eq6_max_angle_deg"),
+        ("max angle ker L_st vs eq. 6 span (deg)", _fmt(j["kernel_vs_eq6_max_angle_deg"]),
+         "kernel_vs_eq6_max_angle_deg"),
         ("angles ker L_sm vs ker L_st at the end (deg)", _fmt(j["kernel_sm_vs_st_angles_deg"]["final"]),
          "kernel_sm_vs_st_angles_deg.final"),
         ("eq. 8 residual, relative (max)", _fmt(j["eq8_max_residual_rel"]), "eq8_max_residual_rel"),
@@ -92,11 +94,13 @@ def build_blocks(analyses: Sequence[RunAnalysis], figures: Sequence[RenderedFigu
         b.append(_Block("alert", f"{a.run.label}: {a.agreement.summary_line()}"))
     for a in runs:
         if a.run.truncated:
-            b.append(_Block("alert", f"{a.run.label}: the log is truncated; the report covers its {a.run.n_steps} steps."))
+            b.append(_Block("alert",
+                            f"{a.run.label}: the log is truncated; the report covers its {a.run.n_steps} steps."))
     for a in runs:
         j = a.json
         b.append(_Block("h2", f"Run {a.run.label}"))
-        b.append(_Block("p", f"Source: `{a.run.source}`; backend {j['backend']}; interaction at {j['config']['interaction']} "
+        b.append(_Block("p", f"Source: `{a.run.source}`; backend {j['backend']}; "
+                             f"interaction at {j['config']['interaction']} "
                              f"features, {j['config']['depth']} depth; lambda = {_fmt(j['config']['lambda'])}, "
                              f"gamma = {_fmt(j['config']['gamma'])}."))
         b.append(_Block("table", (["quantity", "value", "JSON key"], [list(r) for r in _rows(j)])))

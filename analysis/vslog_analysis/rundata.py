@@ -108,7 +108,8 @@ class RunData:
         where = self.source
         missing = [k for k in REQUIRED_ARRAYS if k not in self.arrays]
         if missing:
-            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} (missing /servo/step topic?)")
+            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} "
+                           "(missing /servo/step topic?)")
         n = self.n_steps
         if n == 0:
             raise BadInput(f"{where}: the log holds no servo steps")
@@ -134,7 +135,8 @@ class RunData:
         try:
             self.nominal_rig  # noqa: B018 - parse once to fail early
         except (KeyError, TypeError, ValueError) as exc:
-            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows ({exc})") from None
+            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows "
+                           f"({exc})") from None
         cfg = self.config
         for key, known in (("interaction", KNOWN_INTERACTION), ("depth", KNOWN_DEPTH)):
             value = cfg.get(key, known[0])

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from vslog import defaults
-from vslog.json_numbers import finite_or_none
+from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement
@@ -65,7 +65,7 @@ class RunAnalysis:
 
 
 def _fl(a) -> list[float | None]:
-    return [finite_or_none(x) for x in np.asarray(a, dtype=float).ravel()]
+    return [_f(x) for x in np.asarray(a, dtype=float).ravel()]
 
 
 def _ranges(iterations: np.ndarray, limit: int = 8) -> str:
@@ -75,7 +75,7 @@ def _ranges(iterations: np.ndarray, limit: int = 8) -> str:
     breaks = np.flatnonzero(np.diff(iterations) != 1)
     starts = np.r_[iterations[0], iterations[breaks + 1]]
     ends = np.r_[iterations[breaks], iterations[-1]]
-    parts = [f"{a}" if a == b else f"{a}-{b}" for a, b in zip(starts[:limit], ends[:limit])]
+    parts = [f"{a}" if a == b else f"{a}-{b}" for a, b in zip(starts[:limit], ends[:limit], strict=True)]
     return ", ".join(parts) + (", ..." if starts.size > limit else "")
 
 
@@ -98,28 +98,29 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
     else:
         vals.update({
             "final_error_px": _fl(err[-1]),
-            "final_error_norm_px": finite_or_none(np.linalg.norm(err[-1])),
-            "error_px_rms": finite_or_none(np.sqrt(np.mean(err**2))),
-            "roll_rate_rad_s_last_100": finite_or_none(np.mean(np.abs(wz[-LAST_N:]))),
-            "roll_rate_rad_s_mean_abs": finite_or_none(np.mean(np.abs(wz))),
-            "roll_rate_rad_s_rms": finite_or_none(np.sqrt(np.mean(wz**2))),
-            "roll_rate_rad_s_max_abs": finite_or_none(np.max(np.abs(wz))),
+            "final_error_norm_px": _f(np.linalg.norm(err[-1])),
+            "error_px_rms": _f(np.sqrt(np.mean(err**2))),
+            "roll_rate_rad_s_last_100": _f(np.mean(np.abs(wz[-LAST_N:]))),
+            "roll_rate_rad_s_mean_abs": _f(np.mean(np.abs(wz))),
+            "roll_rate_rad_s_rms": _f(np.sqrt(np.mean(wz**2))),
+            "roll_rate_rad_s_max_abs": _f(np.max(np.abs(wz))),
             # the integral of the commanded roll rate: the roll the rig accumulates (lost steps hold still)
-            "roll_angle_rad": finite_or_none(np.sum(wz) * dt),
+            "roll_angle_rad": _f(np.sum(wz) * dt),
             "final_twist": _fl(rec.v[sel][-1]),
-            "twist_kernel_fraction_L_st": finite_or_none(np.sum(np.linalg.norm(rec.v_ker_L_st[sel], axis=1))
+            "twist_kernel_fraction_L_st": _f(np.sum(np.linalg.norm(rec.v_ker_L_st[sel], axis=1))
                                              / max(np.sum(np.linalg.norm(rec.v[sel], axis=1)), 1e-300)),
         })
         # the roll the rig really had (the backend's measured twist over each step): gates the arm's
         # tracking as well as the law; null where a log has no measured twist
         v_meas = run.arrays.get("v_meas")
         wz_meas = np.asarray(v_meas, dtype=float)[sel, 5] if v_meas is not None and len(v_meas) else None
-        ok = wz_meas is not None and np.all(np.isfinite(wz_meas))
-        vals["measured_roll_rate_rad_s_last_100"] = finite_or_none(np.mean(np.abs(wz_meas[-LAST_N:]))) if ok else None
-        vals["measured_roll_rate_rad_s_rms"] = finite_or_none(np.sqrt(np.mean(wz_meas**2))) if ok else None
+        vals["measured_roll_rate_rad_s_last_100"] = vals["measured_roll_rate_rad_s_rms"] = None
+        if wz_meas is not None and np.all(np.isfinite(wz_meas)):
+            vals["measured_roll_rate_rad_s_last_100"] = _f(np.mean(np.abs(wz_meas[-LAST_N:])))
+            vals["measured_roll_rate_rad_s_rms"] = _f(np.sqrt(np.mean(wz_meas**2)))
         if "p_e_true" in run.arrays:
             dist = np.linalg.norm(np.asarray(run.arrays["p_e_true"], dtype=float)[sel, :3], axis=1)
-            vals["object_distance_m"] = {"min": finite_or_none(dist.min()), "max": finite_or_none(dist.max()), "mean": finite_or_none(dist.mean())}
+            vals["object_distance_m"] = {"min": _f(dist.min()), "max": _f(dist.max()), "mean": _f(dist.mean())}
     if phase is Phase.POSITIONING:
         t = rec.t[sel]
         st.error_fit = fit_exponential(t, err)
@@ -127,15 +128,15 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
         lam = run.lam
         ef, vf = st.error_fit, st.velocity_fit
         vals.update({
-            "time_constant_s": finite_or_none(ef.tau_s),
-            "time_constant_expected_s": finite_or_none(1.0 / lam),
-            "time_constant_ratio": finite_or_none(ef.tau_s * lam),
-            "error_fit_r2": finite_or_none(ef.r2),
+            "time_constant_s": _f(ef.tau_s),
+            "time_constant_expected_s": _f(1.0 / lam),
+            "time_constant_ratio": _f(ef.tau_s * lam),
+            "error_fit_r2": _f(ef.r2),
             "error_fit_points": ef.n_points,
             "offset_px": _fl(ef.offset),
-            "offset_norm_px": finite_or_none(np.linalg.norm(ef.offset)) if ef.ok else None,
-            "velocity_time_constant_s": finite_or_none(vf.tau_s),
-            "velocity_fit_r2": finite_or_none(vf.r2),
+            "offset_norm_px": _f(np.linalg.norm(ef.offset)) if ef.ok else None,
+            "velocity_time_constant_s": _f(vf.tau_s),
+            "velocity_fit_r2": _f(vf.r2),
         })
         if not ef.ok:
             vals["time_constant_note"] = ef.reason
@@ -160,9 +161,9 @@ def _joint_margin(run: RunData) -> tuple[np.ndarray, dict]:
     k = int(np.nanargmin(per_step))
     j = int(np.nanargmin(margins[k]))
     frac = margins / (lim[:, 1] - lim[:, 0])
-    return per_step, {"available": True, "min_margin_rad": finite_or_none(per_step[k]), "min_margin_fraction": finite_or_none(np.nanmin(frac)),
+    return per_step, {"available": True, "min_margin_rad": _f(per_step[k]), "min_margin_fraction": _f(np.nanmin(frac)),
                       "joint": j, "iteration": int(run.arrays["iteration"][k]),
-                      "final_margin_rad": finite_or_none(per_step[-1])}
+                      "final_margin_rad": _f(per_step[-1])}
 
 
 def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> RunAnalysis:
@@ -177,7 +178,8 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     lost_it = np.asarray(run.arrays["iteration"])[~valid]
     degenerate_it = np.asarray(run.arrays["iteration"])[valid & ~ok]
     if run.truncated:
-        notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, the run went further")
+        notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, "
+                     "the run went further")
     if run.stopped_reason:
         notes.append(f"the run stopped early: {run.stopped_reason}")
     if lost_it.size:
@@ -196,10 +198,10 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         notes.append(f"not in the log, so not checked: {', '.join(agreement.not_logged)}")
     joint_margin, joint_json = _joint_margin(run)
     if joint_json["available"]:
-        for p in Phase:
-            m = joint_margin[rec.phase == int(p)]
+        for phase in Phase:
+            m = joint_margin[rec.phase == int(phase)]
             if np.isfinite(m).any():
-                phases[p.label].values["joint_margin_min_rad"] = finite_or_none(np.nanmin(m))
+                phases[phase.label].values["joint_margin_min_rad"] = _f(np.nanmin(m))
 
     def rank_stats(r: np.ndarray, expected: int | None) -> dict:
         r = r[ok]
@@ -215,7 +217,8 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         z_true = run.nominal_rig.depths(np.asarray(run.arrays["p_e_true"], dtype=float)[:, :3])[0]
     dz = (rec.z_hat - z_true)[ok]
     dz = dz[np.isfinite(dz)]
-    dp = np.linalg.norm(rec.p_e_hat - np.asarray(run.arrays.get("p_e_true", np.full((run.n_steps, 3), np.nan)))[:, :3], axis=1)[ok]
+    p_true = np.asarray(run.arrays.get("p_e_true", np.full((run.n_steps, 3), np.nan)))[:, :3]
+    dp = np.linalg.norm(rec.p_e_hat - p_true, axis=1)[ok]
     dp = dp[np.isfinite(dp)]
     cfg = run.config
     out: dict[str, Any] = {
@@ -237,19 +240,19 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
                  "L_st": rank_stats(rec.rank_L_st, EXPECTED_RANK["L_st"]),
                  "L_sm": rank_stats(rec.rank_L_sm, EXPECTED_RANK["L_sm"]),
                  "W": rank_stats(rec.W_rank, None)},
-        "kernel_vs_eq6_max_angle_deg": finite_or_none(np.degrees(np.nanmax(rec.angles_st_eq6_rad[ok]))) if ok.any() else None,
+        "kernel_vs_eq6_max_angle_deg": _f(np.degrees(np.nanmax(rec.angles_st_eq6_rad[ok]))) if ok.any() else None,
         "kernel_sm_vs_st_angles_deg": {"min": _fl(ang_sm.min(0)) if ang_sm.size else None,
                                        "max": _fl(ang_sm.max(0)) if ang_sm.size else None,
                                        "final": _fl(ang_sm[-1]) if ang_sm.size else None},
-        "eq8_max_residual_rel": finite_or_none(np.nanmax(rec.eq8_residual_rel[ok])) if ok.any() else None,
-        "feature_residual_px": {"rms": finite_or_none(np.sqrt(np.mean(rec.feature_residual_px[ok] ** 2))) if ok.any() else None,
-                                "max": finite_or_none(np.max(rec.feature_residual_px[ok])) if ok.any() else None},
+        "eq8_max_residual_rel": _f(np.nanmax(rec.eq8_residual_rel[ok])) if ok.any() else None,
+        "feature_residual_px": {"rms": _f(np.sqrt(np.mean(rec.feature_residual_px[ok] ** 2))) if ok.any() else None,
+                                "max": _f(np.max(rec.feature_residual_px[ok])) if ok.any() else None},
         "phases": {name: p.values for name, p in phases.items()},
-        "roll_angle_rad": finite_or_none(np.sum(rec.v[ok, 5]) * run.dt),
-        "depth": {"rmse_m": finite_or_none(np.sqrt(np.mean(dz**2))) if dz.size else None,
-                  "max_abs_error_m": finite_or_none(np.max(np.abs(dz))) if dz.size else None,
-                  "mean_error_m": finite_or_none(np.mean(dz)) if dz.size else None,
-                  "point_rmse_m": finite_or_none(np.sqrt(np.mean(dp**2))) if dp.size else None},
+        "roll_angle_rad": _f(np.sum(rec.v[ok, 5]) * run.dt),
+        "depth": {"rmse_m": _f(np.sqrt(np.mean(dz**2))) if dz.size else None,
+                  "max_abs_error_m": _f(np.max(np.abs(dz))) if dz.size else None,
+                  "mean_error_m": _f(np.mean(dz)) if dz.size else None,
+                  "point_rmse_m": _f(np.sqrt(np.mean(dp**2))) if dp.size else None},
         "joint_limits": joint_json,
         "agreement": agreement.to_json(),
         "notes": notes,

@@ -8,6 +8,7 @@ from __future__ import annotations
 import platform
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -146,7 +147,7 @@ def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
 
 
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
-                   sinks: list[RunSink] = (), *, progress=None, command_line: list[str] | None = None) -> RunResult:
+                   sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink and to memory.
 
     Lost features: the rig is held still (zero twist), an event is logged; lost longer than
@@ -191,7 +192,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             v = cmd.v
         else:
             if lost_run == 0:
-                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs) if not b.valid)
+                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs, strict=True) if not b.valid)
                 event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
             # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record

@@ -21,7 +21,7 @@ from .backend import DT
 #: World pose of the rig at start: F_e's z (optical axes) along world +x, its y down (world -z),
 #: 1 m above the floor. World is z-up like MuJoCo's.
 WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-WORLD_T_E0 = make_transform(WORLD_R_E0, [0.0, 0.0, 1.0])
+WORLD_T_E0 = make_transform(WORLD_R_E0, np.array([0.0, 0.0, 1.0]))
 
 
 def check_feature_noise(feature_noise_px: float) -> None:
@@ -80,7 +80,7 @@ class KinematicBackend:
         if self.feature_noise_px:
             noise = self._rng.normal(0.0, self.feature_noise_px, 4).tolist()
         blobs, s = [], [math.nan] * 4
-        for i, (cam, (x, y, z)) in enumerate(zip(true.cameras, P_c)):
+        for i, (cam, (x, y, z)) in enumerate(zip(true.cameras, P_c, strict=True)):
             if z <= 0:
                 blobs.append(BlobStats.lost("behind the camera"))
                 continue

@@ -274,7 +274,7 @@ def _same(a: Any, b: Any) -> bool:
     if isinstance(a, float) and isinstance(b, float):
         return a == b or (math.isnan(a) and math.isnan(b))
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     return a == b
 
 
@@ -331,4 +331,5 @@ def check_tolerance_fields(tolerances: dict[str, Tolerance], fields: set[str]) -
     """BadInput naming a tolerance given for a field neither run has (a typo would do nothing)."""
     for name in tolerances:
         if name not in fields:
-            raise BadInput(f"tolerance for unknown field {name!r}; the runs have {', '.join(sorted(fields, key=_field_order))}")
+            known = ", ".join(sorted(fields, key=_field_order))
+            raise BadInput(f"tolerance for unknown field {name!r}; the runs have {known}")

@@ -122,7 +122,8 @@ class RuleResult:
     def to_dict(self) -> dict:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
-                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
+                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None,
+                "why": r.why, "status": self.status,
                 "actual": _actual(self.value), "message": self.message}
 
 

@@ -14,7 +14,8 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("vslog.cli.run_cmd", "simulate the two-phase experiment and log it to MCAP (one file per law)"),
     "info": ("vslog.cli.info_cmd", "what a log holds: topics, counts, duration, run metadata, integrity (--json)"),
-    "report": ("vslog.cli.report_cmd", "offline null-space report of one or more runs (Markdown/HTML + figures; --json)"),
+    "report": ("vslog.cli.report_cmd",
+               "offline null-space report of one or more runs (Markdown/HTML + figures; --json)"),
     "view": ("vslog.cli.view_cmd", "stream logged runs to Rerun: viewer, .rrd file, or web viewer on 127.0.0.1"),
     "check": ("vslog.cli.check_cmd", "CI gate: assert rules (default: the paper's claims) on runs; JUnit XML"),
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
@@ -24,7 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2 (argparse's default prints usage too)
-        self.exit(2, f"vslog {self.prog.split(' ', 1)[-1] if ' ' in self.prog else ''}: error: {message}\n".replace("  ", " "))
+        command = self.prog.split(" ", 1)[-1] if " " in self.prog else ""
+        self.exit(2, f"vslog {command}: error: {message}\n".replace("  ", " "))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -98,7 +98,7 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
         for col, just in (("field", "left"), ("shape", "left"), ("max |diff|", "right"), ("max rel", "right"),
                           ("abs tol", "right"), ("rel tol", "right"), ("first diff", "right"),
                           ("first beyond tol", "right"), ("steps beyond", "right"), ("verdict", "left")):
-            t.add_column(col, justify=just)
+            t.add_column(col, justify=just)  # type: ignore[arg-type]  # rich's Literal of justifications
         for f in differing:
             verdict = "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
             t.add_row(f.field, "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",

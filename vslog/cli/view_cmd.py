@@ -83,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         note("sent to the Rerun viewer")
     else:
         server = opened.server
+        assert server is not None  # serve mode: replay_runs started one
         print(f"Rerun web viewer: {server.url}", flush=True)
         note("serving on 127.0.0.1 until Ctrl-C")
         try:

@@ -39,7 +39,7 @@ from ..model import (
 from ..model._validate import as_float_array
 
 
-class InteractionAt(str, enum.Enum):
+class InteractionAt(str, enum.Enum):  # noqa: UP042 (str() and format() as before)
     """Where the interaction matrix is evaluated (ViSP's DESIRED / CURRENT / MEAN)."""
 
     DESIRED = "desired"
@@ -47,7 +47,7 @@ class InteractionAt(str, enum.Enum):
     MEAN = "mean"
 
 
-class DepthSource(str, enum.Enum):
+class DepthSource(str, enum.Enum):  # noqa: UP042
     """Depth used at the current features: estimated from disparity (eq. 14) or ground truth.
 
     At the desired features the depth is always the one ``s*`` implies (eq. 14 on ``s*``).
@@ -104,7 +104,8 @@ class _Linearization:
 def _points(name: str, s) -> np.ndarray:
     s = as_float_array(name, s)
     if s.ndim != 1 or s.size == 0 or s.size % 4:
-        raise ValueError(f"{name} must be a flat vector of 4n features (u_l, v_l, u_r, v_r per point), got shape {s.shape}")
+        raise ValueError(f"{name} must be a flat vector of 4n features (u_l, v_l, u_r, v_r per point), "
+                         f"got shape {s.shape}")
     return s.reshape(-1, 4)
 
 
@@ -160,7 +161,7 @@ class ServoLaw(ABC):
             return as_float_array("p_e_true", p_e_true).reshape(-1, 3)
         return triangulate(self.rig, s)
 
-    def _at(self, s: np.ndarray, p: np.ndarray):
+    def _at(self, s: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         z_l, z_r = self.rig.depths(p)
         L, W = self.compute_jacobian(s, p)
         return L, W, stereo_point_jacobian(self.rig, s, z_l, z_r)

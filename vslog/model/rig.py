@@ -27,6 +27,7 @@ class PinholeCamera:
     e_T_c: np.ndarray = field(default_factory=lambda: np.eye(4))
     width: int = 640
     height: int = 480
+    _c_T_e: np.ndarray = field(init=False, repr=False, compare=False)  # set in __post_init__
 
     def __post_init__(self) -> None:
         _validate.positive("fu", self.fu)
@@ -89,7 +90,7 @@ class StereoRig:
                  left: PinholeCamera | None = None, right: PinholeCamera | None = None) -> None:
         if (left is None) != (right is None):
             raise ValueError("give both cameras (left and right) or neither")
-        if left is None:
+        if left is None or right is None:  # neither (checked above): the nominal parallel rig
             b = float(_validate.positive("baseline", 0.118 if baseline is None else baseline))
             left = PinholeCamera(fu, fv, translation(-b / 2, 0.0, 0.0), width, height)
             right = PinholeCamera(fu, fv, translation(+b / 2, 0.0, 0.0), width, height)

@@ -65,7 +65,7 @@ def run_tab(run: RunView) -> rrb.Container:
                             _series(run, "velocity/translation", "translation velocities (m/s)"),
                             _rotation(run))
     lname = L_NAME.get(run.law, "L")
-    bottom_views = [_series(run, "singular_values", f"singular values of {lname}"),
+    bottom_views: list[rrb.View] = [_series(run, "singular_values", f"singular values of {lname}"),
                     _series(run, "rank", "ranks"),
                     _series(run, "kernel/v_ker", "twist: component in ker W"),
                     _series(run, "kernel/norm", "|v_ker|, |v_range|")]

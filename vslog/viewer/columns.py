@@ -54,7 +54,7 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
         rec.send_columns(f"/{root}/series/{s.path}", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.asarray(s.fn(g), dtype=float)))
     feats = g("s")
-    for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes):
+    for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes, strict=False):
         uv = feats[:, 2 * i:2 * i + 2]
         px = layout.pixel_coords(uv, w, h)
         _points(rec, f"/{root}/image_plane/{side}", idx, uv)

@@ -125,6 +125,7 @@ class RerunSink:
                                      web_port=self._web_port, server=session.server if session else None,
                                      detach=self._detach)
         if session is not None and self.opened.mode == "serve" and session.server is None:
+            assert self.opened.server is not None  # serve mode: open_recording started one
             session.server = self.opened.server
             pid = session.server.process.pid
             note(f"Rerun web viewer (live): {session.server.url} (server pid {pid} keeps serving after the run; "
@@ -185,5 +186,7 @@ class RerunSink:
             self.rec.flush()
         finally:
             self.rec.disconnect()
+        assert self.opened is not None  # begin() opened it
         if self.opened.mode == "save":
-            note(f"Rerun recording of {self.law} written to {self.opened.path} (open it with: rerun {self.opened.path})")
+            note(f"Rerun recording of {self.law} written to {self.opened.path} "
+                 f"(open it with: rerun {self.opened.path})")

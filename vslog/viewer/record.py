@@ -78,7 +78,7 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(f"/{root}/world/rig", rr.TransformAxes3D(0.08), static=True)
     true_rig = StereoRig.from_dict(metadata["true_rig"]) if "true_rig" in metadata else None
-    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None)):
+    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None), strict=False):
         if cam is not None:
             # the frustum shows the *true* camera (what the simulator rendered), not the nominal one
             rec.log(f"/{root}/world/rig/{side}", _transform(cam.e_T_c),
@@ -118,8 +118,8 @@ def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> Run
     """The blueprint's view of a run, with the true cameras' image sizes."""
     sizes = ((640, 480), (640, 480))
     if "true_rig" in metadata:
-        rig = StereoRig.from_dict(metadata["true_rig"])
-        sizes = tuple((c.width, c.height) for c in rig.cameras)
+        left, right = StereoRig.from_dict(metadata["true_rig"]).cameras
+        sizes = ((left.width, left.height), (right.width, right.height))
     return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
 
 

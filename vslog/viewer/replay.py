@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import rerun as rr
@@ -92,7 +93,7 @@ def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.n
 def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray) -> int:
     """Every logged frame of both cameras, as logged; returns the number of frames sent."""
     sent = 0
-    for (side, _), cam in zip(layout.CAMERAS, ("l", "r")):
+    for (side, _), cam in zip(layout.CAMERAS, ("l", "r"), strict=False):
         steps = run.image_steps(cam)
         path = f"/{root}/camera/{side}/image"
         for start in range(0, len(steps), IMAGE_BLOCK):
@@ -102,16 +103,17 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
             media = [_MEDIA.get(e.format) for e in encoded]
             if all(media):
                 rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
-                                 columns=rr.EncodedImage.columns(blob=[e.data for e in encoded], media_type=media))
+                                 columns=rr.EncodedImage.columns(blob=[e.data for e in encoded],
+                                                                 media_type=cast(list[str], media)))
             else:  # raw pixels (--images raw): no codec involved either
-                for e, row in zip(encoded, rows):
+                for e, row in zip(encoded, rows, strict=False):
                     ch, model = _RAW.get(e.format, (None, None))
                     if ch is None or e.width is None or e.height is None:
                         raise BadInput(f"{run.path}: camera {cam!r} has images in an unsupported format {e.format!r}")
                     px = np.frombuffer(e.data, np.uint8)[: e.width * e.height * ch].reshape(e.height, e.width, ch)
                     rec.set_time(layout.STEP, sequence=int(k[row]))
                     rec.set_time(layout.SIM_TIME, duration=float(t[row]))
-                    rec.log(path, rr.Image(px, color_model=model))
+                    rec.log(path, rr.Image(px, color_model=cast(Any, model)))
             sent += len(block)
     return sent
 
@@ -147,12 +149,12 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
     roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
     recs = [recompute_run(r) if analysis else None for r in runs]
     views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None)
-             for root, r, rc in zip(roots, runs, recs)]
+             for root, r, rc in zip(roots, runs, recs, strict=False)]
     opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
                             log_time=False)
     try:
         opened.rec.send_recording_name(" vs ".join(roots))
-        for root, run, rc in zip(roots, runs, recs):
+        for root, run, rc in zip(roots, runs, recs, strict=False):
             replay_run(opened.rec, root, run, rc)
         opened.rec.flush()
     finally:

@@ -71,7 +71,7 @@ def read_rrd(path: str | Path) -> RrdContents:
         steps = d.get("step", [None] * chunk.num_rows)
         times = d.get("sim_time", [None] * chunk.num_rows)
         for c in comps:
-            for k, t, v in zip(steps, times, d[c]):
+            for k, t, v in zip(steps, times, d[c], strict=False):
                 if v is not None:
                     e._rows[c].append((k, _seconds(t), v))
     return RrdContents(recording_ids=[s.recording_id for s in reader.recordings()],
@@ -84,7 +84,7 @@ def _to_pydict(batch) -> dict[str, list]:
     import pyarrow as pa
 
     out = {}
-    for name, col in zip(batch.schema.names, batch.columns):
+    for name, col in zip(batch.schema.names, batch.columns, strict=False):
         if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
             col = col.cast(pa.int64())
         out[name] = col.to_pylist()

@@ -88,6 +88,7 @@ class WebServer:
         server = cls(proc, web, grpc)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
+            assert proc.stderr is not None  # stderr=PIPE
             if proc.poll() is not None:
                 err = (proc.stderr.read() or b"").decode(errors="replace").strip().splitlines()
                 last = err[-1] if err else f"exit code {proc.returncode}"

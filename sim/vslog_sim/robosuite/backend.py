@@ -21,8 +21,8 @@ import robosuite
 from vslog.model import invert, make_transform, se3_log, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
-
 from vslog.vision import BlobDetector
+
 from . import env as _env
 from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
 from .twist import TwistController, site_jacobian_e
@@ -277,4 +277,4 @@ class RobosuiteBackend:
             self._renderer = None
         if self.env is not None:
             self.env.close()
-            self.env = None
+            self.env = None  # type: ignore[assignment]  # closed: no use after close()

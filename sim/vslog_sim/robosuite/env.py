@@ -10,6 +10,7 @@ substeps per ``env.step``, the model option the integration step).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -30,7 +31,8 @@ CONTROL_FREQ = 30
 RIG_OFFSET = 0.05
 #: Names of what we add to the model (not prefixed by robosuite: we add them after naming).
 E_SITE, RIG_BODY, CAM_L, CAM_R = "vslog_e", "vslog_rig", "vslog_cam_l", "vslog_cam_r"
-OBJECT_BODY, OBJECT_SITE, STAND_BODY, MARKER_BODY = "vslog_object", "vslog_object_centroid", "vslog_stand", "vslog_marker"
+OBJECT_BODY, OBJECT_SITE = "vslog_object", "vslog_object_centroid"
+STAND_BODY, MARKER_BODY = "vslog_stand", "vslog_marker"
 #: Pixel pitch of the simulated sensors (m): only sets the MuJoCo ``sensorsize``; with
 #: ``focalpixel`` the intrinsics are in pixels and the pitch cancels.
 PIXEL_PITCH = 1e-5
@@ -63,7 +65,7 @@ def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
     ET.SubElement(body, "inertial", pos="0 0 -0.025", mass="0.35", diaginertia="0.0009 0.0002 0.0009")
     ET.SubElement(body, "site", name=E_SITE, pos="0 0 0", size="0.004", rgba="0 1 0 1", group="5")
     dark, grey = "0.12 0.12 0.14 1", "0.30 0.32 0.36 1"
-    common = dict(contype="0", conaffinity="0", group="1")
+    common: dict[str, Any] = {"contype": "0", "conaffinity": "0", "group": "1"}
     ET.SubElement(body, "geom", name="vslog_rig_post", type="cylinder", size=_fmt([0.02, 0.006]),
                   pos=_fmt([0, 0, 0.006 - offset]), rgba=grey, **common)
     ET.SubElement(body, "geom", name="vslog_rig_bar", type="box", size=_fmt([0.085, 0.016, 0.010]),
