@@ -28,7 +28,12 @@ def rigs(draw, parallel: bool = False) -> StereoRig:
 
 @st.composite
 def points_in_front(draw, rig: StereoRig | None = None) -> np.ndarray:
-    """A point in F_e, 0.2-3 m ahead, inside a +-30 deg cone (in front of both cameras)."""
+    """A point in F_e, 0.2-3 m ahead, inside a +-27 deg cone.
+
+    In front of both cameras of every rig ``rigs()`` draws: a camera sits at most 0.26 m aside and
+    turns by a rotation vector of at most 3 sqrt(3) = 5.2 deg, so its depth of the point is at least
+    0.19 cos 5.2 - 0.38 sin 5.2 > 0.15 m (``rig.project`` never refuses it).
+    """
     z = draw(st.floats(0.2, 3.0, **finite))
     x = draw(st.floats(-0.5, 0.5, **finite)) * z
     y = draw(st.floats(-0.5, 0.5, **finite)) * z
@@ -36,3 +41,15 @@ def points_in_front(draw, rig: StereoRig | None = None) -> np.ndarray:
 
 
 twists = st.lists(st.floats(-1.0, 1.0, **finite), min_size=6, max_size=6).map(np.array)
+
+
+@st.composite
+def rigs_with_goal(draw, parallel: bool = False) -> tuple[StereoRig, np.ndarray]:
+    """A rig and a desired feature vector s* = (u_l, v_l, u_r, v_r) it sees in front of both cameras.
+
+    s* is the projection of a point from ``points_in_front``: a fixed s* such as (40, 0, -40, 0)
+    triangulates behind a camera of some perturbed rigs (wide baseline, long focal lengths, a
+    camera turned outwards), which is not a configuration a law can be asked to reach.
+    """
+    rig = draw(rigs(parallel=parallel))
+    return rig, rig.project(draw(points_in_front()))

@@ -23,7 +23,7 @@ from vslog.model import (
 )
 from vslog_analysis import RunData, recompute
 
-from .strategies import finite, points_in_front, rigs, twists
+from .strategies import finite, points_in_front, rigs_with_goal, twists
 
 S_STAR = np.array([40.0, 0.0, -40.0, 0.0])
 
@@ -47,21 +47,19 @@ def synthetic_run(rig: StereoRig, s: np.ndarray, *, p_true: np.ndarray | None = 
 
 @st.composite
 def rig_and_points(draw, n_max: int = 6):
-    rig = draw(rigs())
+    """A rig, a goal s* it sees, and 1..n_max points in front of both cameras."""
+    rig, s_star = draw(rigs_with_goal())
     n = draw(st.integers(1, n_max))
     p = np.stack([draw(points_in_front()) for _ in range(n)])
-    return rig, p
+    return rig, s_star, p
 
 
 @settings(max_examples=40, deadline=None)
 @given(rig_and_points())
 def test_matrices_ranks_kernels_equal_the_model_functions(case) -> None:
-    rig, p = case
-    try:
-        s = rig.project(p)
-    except ValueError:  # a perturbed camera may see a point behind it: not this test's business
-        return
-    rec = recompute(synthetic_run(rig, s, p_true=p), threads=1)
+    rig, s_star, p = case
+    s = rig.project(p)
+    rec = recompute(synthetic_run(rig, s, p_true=p, s_star=s_star), threads=1)
     assert rec.analysable.all()
     for i in range(len(p)):
         p_hat = triangulate(rig, s[i])
@@ -95,29 +93,14 @@ def test_law_and_command_equal_the_controller(case, law, interaction, depth, lam
     """W, L, e1 and v = -lambda W+ e1 + gamma P v_sec as vslog.control computes them (the analysis
     re-implements them from the equations; this is the property that makes the agreement check mean
     something)."""
-    rig, p = case
-    try:
-        s_exact = rig.project(p)
-    except ValueError:
-        return
-    s = s_exact + 3.0 * noise[:4]  # measured features need not be consistent with the model
-    if rig.is_parallel() and np.any(s[:, 0] - s[:, 2] <= 0):
-        return
-    try:
-        ctl = make_law(law, rig, S_STAR, lam=lam, gamma=gamma, interaction=interaction, depth=depth)
-    except ValueError:  # s* not triangulable with this rig
-        return
+    rig, s_star, p = case
+    s = rig.project(p) + 3.0 * noise[:4]  # measured features need not be consistent with the model
+    ctl = make_law(law, rig, s_star, lam=lam, gamma=gamma, interaction=interaction, depth=depth)
     run = synthetic_run(rig, s, p_true=p, law=law, interaction=interaction, depth=depth, lam=lam, gamma=gamma,
-                        positioning_steps=0)
-    try:
-        rec = recompute(run, threads=1)
-    except ValueError:
-        return
+                        s_star=s_star, positioning_steps=0)
+    rec = recompute(run, threads=1)
     for i in np.flatnonzero(rec.analysable):
-        try:
-            cmd = ctl.command(s[i], rec.v_sec[i], p[i])
-        except ValueError:
-            continue
+        cmd = ctl.command(s[i], rec.v_sec[i], p[i])  # the rows the analysis can use, the controller can too
         tol = lambda x: 1e-7 * max(1.0, np.abs(x).max())  # noqa: E731
         np.testing.assert_allclose(rec.W[i], cmd.W, atol=tol(cmd.W))
         np.testing.assert_allclose(rec.L_law[i], cmd.L, atol=tol(cmd.L))
