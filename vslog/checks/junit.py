@@ -54,7 +54,8 @@ def junit_xml(runs: list[RunVerdicts], suite_name: str = "vslog check") -> str:
         props = ET.SubElement(suite, "properties")
         for k, v in {"law": run.law, **run.properties}.items():
             ET.SubElement(props, "property", name=k, value=str(v))
-        classname = f"vslog.check.{_safe_name(Path(run.name).stem)}_{run.law}"
+        stem = _safe_name(Path(run.name).stem)  # runs/stacked_mono.mcap: the law already names it
+        classname = f"vslog.check.{stem}" if run.law in stem else f"vslog.check.{stem}_{run.law}"
         for res in run.results:
             case = ET.SubElement(suite, "testcase", classname=classname,
                                  name=f"rule {res.rule.index}: {res.rule.title}", time="0")

@@ -1,20 +1,23 @@
 """The ``vslog`` command line: one entry point, one module per command (imported lazily so that
 ``vslog --help`` and the light commands never import robosuite, MuJoCo or Rerun).
 
-Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback).
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 141 when the
+reader of stdout closed the pipe early (``| head``), quietly.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("vslog.cli.run_cmd", "simulate the two-phase experiment and log it to MCAP (one file per law)"),
     "info": ("vslog.cli.info_cmd", "what a log holds: topics, counts, duration, run metadata, integrity (--json)"),
-    "report": ("vslog.cli.report_cmd", "offline null-space report of one or more runs (Markdown/HTML + figures; --json)"),
+    "report": ("vslog.cli.report_cmd",
+               "offline null-space report of one or more runs (Markdown/HTML + figures; --json)"),
     "view": ("vslog.cli.view_cmd", "stream logged runs to Rerun: viewer, .rrd file, or web viewer on 127.0.0.1"),
     "check": ("vslog.cli.check_cmd", "CI gate: assert rules (default: the paper's claims) on runs; JUnit XML"),
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
@@ -24,7 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2 (argparse's default prints usage too)
-        self.exit(2, f"vslog {self.prog.split(' ', 1)[-1] if ' ' in self.prog else ''}: error: {message}\n".replace("  ", " "))
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,10 +50,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.print_help()
+        parser.print_help(sys.stderr)
+        print("vslog: error: a command is needed (see the list above; vslog COMMAND --help)", file=sys.stderr)
         return 2
     try:
-        return int(importlib.import_module(args._module).run(args) or 0)
+        status = int(importlib.import_module(args._module).run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return status
+    except BrokenPipeError:
+        # The reader stopped (``vslog info --json | head``): not an error of ours; no traceback.
+        # Point stdout at /dev/null so that the interpreter's final flush does not raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, what a shell reports for a command killed by the closed pipe
     except BadInput as exc:
         print(f"vslog {args.command}: {exc}", file=sys.stderr)
         return 2

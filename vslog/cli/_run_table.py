@@ -34,4 +34,5 @@ def print_summary(console, scenario, results, paths) -> None:
     console.print(t)
     for r in results:
         if r.stopped_reason:
-            console.print(f"[bold red]{r.config.law}: stopped early: {r.stopped_reason}[/] (everything up to then is logged)")
+            console.print(f"[bold red]{r.config.law}: stopped early: {r.stopped_reason}[/] "
+                          "(everything up to then is logged)")

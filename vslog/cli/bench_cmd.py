@@ -19,8 +19,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=("robosuite", "kinematic", "all"), default="robosuite",
                    help="which backend to measure (default: robosuite, the main job; all: both)")
     p.add_argument("--steps", type=int, default=300, metavar="N", help="iterations per backend (default 300)")
-    p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo")
-    p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE")
+    p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo",
+                   help="control law of the measured run (default: real_stereo)")
+    p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
+                   help="calibration scenario: a shipped name or a TOML file (default: rough, as vslog run)")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="image logging format (default jpeg, as `vslog run`)")
     p.add_argument("--no-log", action="store_true", help="measure without the MCAP writer")
@@ -45,9 +47,10 @@ def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
                                 jpeg_quality=90, feature_noise=0.0)
         paths = None if args.no_log else {cfg.law: Path(tmp) / f"{cfg.law}.mcap"}
 
-        from rich.console import Console
+        from vslog.cli._console import make_console
 
-        (result,) = run_laws(ns, scenario, [cfg], paths, Console(file=open(os.devnull, "w")))
+        with open(os.devnull, "w") as devnull:
+            (result,) = run_laws(ns, scenario, [cfg], paths, make_console(file=devnull))
     samples = result.stage_samples_ms
     total = samples["backend"] + samples["control"] + samples["logging"]
     dt_ms = 1000.0 / 30.0
@@ -76,10 +79,11 @@ def run(args: argparse.Namespace) -> int:
         out = results[0] if len(results) == 1 else {**results[0], "backends": results}
         print(json.dumps({**out, "machine": machine()}, indent=2))
         return 0
-    from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    from vslog.cli._console import make_console
+
+    console = make_console()
     for r in results:
         t = Table(title=f"vslog bench - {r['backend']} backend, {r['steps']} iterations, "
                         f"logging {'on (' + r['images'] + ')' if r['logging'] else 'off'}", title_justify="left")

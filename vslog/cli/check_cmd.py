@@ -8,13 +8,18 @@ import sys
 import time
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="run logs (.mcap), or report JSON files (.json from vslog report --json: one report or a list)")
     p.add_argument("--rules", default=None, metavar="FILE",
-                   help="rules TOML file (default: the shipped paper rules; see docs/ci.md)")
-    p.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                   help="rules TOML file (default: the shipped paper rules, vslog/rules/paper.toml: the "
+                        "ranks of L_st, L_sm and W, ker L_st against eq. 6, the agreement with the logged "
+                        "controller, the exponential decay, the final error, the roll rate per law and the "
+                        "secondary task; see docs/ci.md)")
+    p.add_argument("--junit", type=nonempty_path, default=None, metavar="FILE",
                    help="also write JUnit XML: one test suite per run, one test case per rule")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
 
@@ -94,22 +99,14 @@ def _fmt(x) -> str:
     return f"{x:.4g}"
 
 
-def console():
-    """A rich console; logs and CI pages are wider than the 80 columns rich assumes off a terminal."""
-    import os
-
-    from rich.console import Console
-
-    tty = sys.stdout.isatty()
-    return Console(highlight=False, width=None if tty or "COLUMNS" in os.environ else 120)
-
-
 def print_tables(verdicts) -> None:
     """One table per run, then the claims behind the failed rules."""
     from rich.markup import escape
     from rich.table import Table
 
-    out = console()
+    from vslog.cli._console import make_console
+
+    out = make_console()
     style = {"pass": "green", "fail": "bold red", "skip": "dim"}
     for v in verdicts:
         cal = v.properties.get("calibration")

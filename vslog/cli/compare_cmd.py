@@ -77,7 +77,7 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
     from rich.markup import escape
     from rich.table import Table
 
-    from vslog.cli.check_cmd import console as make_console
+    from vslog.cli._console import make_console
 
     console = make_console()
 

@@ -19,9 +19,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(infos[0] if len(infos) == 1 else infos, indent=2, default=str))
         return 0
-    from rich.console import Console
+    from vslog.cli._console import make_console
 
-    console = Console()
+    console = make_console()
     for info in infos:
         _print(console, info)
     return 0
@@ -33,6 +33,20 @@ def _status(info: dict) -> str:
     return f"[green]complete[/]: {info['steps']} steps"
 
 
+class _Fields(list):
+    """``key  value`` lines (not a table: a table pads each line to its longest value)."""
+
+    def add_row(self, key: str, value: str) -> None:
+        self.append((key, value))
+
+    def print(self, console) -> None:
+        from rich.markup import escape
+
+        width = max((len(k) for k, _ in self), default=0)
+        for key, value in self:
+            console.print(f"[dim]{key:<{width}}[/]  {escape(value)}", soft_wrap=True)
+
+
 def _print(console, info: dict) -> None:
     from rich.table import Table
 
@@ -40,20 +54,21 @@ def _print(console, info: dict) -> None:
     # soft_wrap: scripts grep these lines, keep each on one line whatever the width
     console.print(f"[bold]{info['path']}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
     console.print(_status(info), soft_wrap=True)
-    head = Table(show_header=False, box=None, pad_edge=False)
-    head.add_column(style="dim")
-    head.add_column()
-    head.add_row("duration", f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
+    head = _Fields()
+    head.add_row("duration",
+                 f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
     for key in ("law", "seed"):
         if key in meta:
             head.add_row(key, str(meta[key]))
     if isinstance(meta.get("scenario"), dict):
         head.add_row("scenario", str(meta["scenario"].get("name", meta["scenario"])))
     if isinstance(meta.get("backend"), dict):
-        head.add_row("backend", str(meta["backend"].get("name", meta["backend"])))
+        backend = dict(meta["backend"])
+        name = str(backend.pop("name", "?"))
+        head.add_row("backend", f"{name} ({_items(backend)})" if backend else name)
     cfg = meta.get("config")
     if isinstance(cfg, dict):
-        head.add_row("config", ", ".join(f"{k}={_short(v)}" for k, v in cfg.items()))
+        head.add_row("config", _items(cfg))
     if "command_line" in meta:
         head.add_row("command", " ".join(map(str, meta["command_line"])))
     versions = meta.get("versions")
@@ -66,7 +81,7 @@ def _print(console, info: dict) -> None:
     others = [name for name in info["metadata"] if name != "vslog.run"]
     if others:
         head.add_row("metadata", ", ".join(others))
-    console.print(head)
+    head.print(console)
     table = Table(title=None, show_lines=False)
     table.add_column("topic")
     table.add_column("schema")
@@ -80,6 +95,16 @@ def _codecs(d: dict) -> str:
     return "(" + ", ".join(f"{k}" for k in d) + ")" if d else ""
 
 
-def _short(v) -> str:
-    s = json.dumps(v) if not isinstance(v, str) else v
-    return s if len(s) <= 40 else s[:37] + "..."
+def _items(d: dict) -> str:
+    """``k=v, ...`` in full; floats to 6 significant digits (0.0333333, not 0.03333333333333333)."""
+    return ", ".join(f"{k}={_value(v)}" for k, v in d.items())
+
+
+def _value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, dict):
+        return "{" + _items(v) + "}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return str(v)

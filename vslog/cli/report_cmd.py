@@ -14,12 +14,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("runs", nargs="+", metavar="RUN.mcap", help="run log(s) written by vslog run")
     parser.add_argument("--json", action="store_true",
                         help="print the report JSON (object for one run, list for several); no files unless --out")
-    parser.add_argument("--out", metavar="DIR", help="output directory (default: <first run>_report/ beside it)")
+    parser.add_argument("--out", metavar="DIR", type=nonempty_path,
+                        help="output directory (default: <first run>_report/ beside it)")
     parser.add_argument("--force", action="store_true", help="overwrite the files of an existing report in DIR")
     parser.add_argument("--no-figures", action="store_true", help="numbers and documents only, no PNG figures")
 
@@ -36,6 +39,15 @@ def run(args: argparse.Namespace) -> int:
     from vslog_analysis import analyze
     from vslog_analysis.render import report_files, report_payload, write_report
 
+    # Where the report goes is settled before the (long) analysis and before any JSON is printed.
+    out_dir = None
+    if args.out is not None or not args.json:
+        out_dir = args.out if args.out is not None else default_out_dir(args.runs[0])
+        if out_dir.exists() and not out_dir.is_dir():
+            raise BadInput(f"--out {out_dir}: exists and is not a directory")
+        existing = [p for p in report_files(out_dir) if p.exists()] + sorted((out_dir / "figures").glob("*.png"))
+        if existing and not args.force:
+            raise BadInput(f"{out_dir} already holds a report ({existing[0].name}, ...); pass --force to overwrite")
     analyses = [analyze(path) for path in args.runs]
     status = 0
     for a in analyses:
@@ -47,14 +59,8 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     if args.json:
         print(json.dumps(report_payload(analyses), indent=2, allow_nan=False))
-        if not args.out:
-            return status
-    out_dir = Path(args.out) if args.out else default_out_dir(args.runs[0])
-    if out_dir.exists() and not out_dir.is_dir():
-        raise BadInput(f"--out {out_dir}: exists and is not a directory")
-    existing = [p for p in report_files(out_dir) if p.exists()] + sorted((out_dir / "figures").glob("*.png"))
-    if existing and not args.force:
-        raise BadInput(f"{out_dir} already holds a report ({existing[0].name}, ...); pass --force to overwrite")
+    if out_dir is None:
+        return status
     try:
         paths = write_report(analyses, out_dir, command="vslog report " + " ".join(args.runs),
                              figures=not args.no_figures)

@@ -6,6 +6,8 @@ import argparse
 import math
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
+
 LAW_CHOICES = ("real_stereo", "stacked_mono", "both")
 
 
@@ -29,7 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed: a run repeats exactly for a seed")
     p.add_argument("--feature-noise", type=float, default=0.0, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
-    p.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="output directory (default ./runs)")
+    p.add_argument("--out", type=nonempty_path, default=Path("runs"), metavar="DIR",
+                   help="output directory (default ./runs)")
     p.add_argument("--force", action="store_true", help="overwrite existing run files")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="how camera images are logged (robosuite backend; default jpeg)")
@@ -104,11 +107,10 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise BadInput(f"cannot create --out {args.out}: {exc.strerror}") from None
 
-    from rich.console import Console
-
+    from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
 
-    console = Console(stderr=False)
+    console = make_console()
     results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
     from vslog.cli._run_table import print_summary
 

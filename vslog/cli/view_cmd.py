@@ -6,15 +6,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN.mcap",
                    help="run log(s); two runs (e.g. the two laws) go side by side in one recording")
     target = p.add_mutually_exclusive_group()
-    target.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording file")
+    target.add_argument("--save", type=nonempty_path, metavar="FILE.rrd", help="write a Rerun recording file")
     target.add_argument("--serve", nargs="?", type=int, const=-1, default=None, metavar="PORT",
-                        help="serve a web viewer on 127.0.0.1:PORT (default 9090; gRPC on PORT+1, default 9876), "
-                             "print its URL and keep serving until Ctrl-C")
+                        help="serve a web viewer on 127.0.0.1, print its URL and keep serving until Ctrl-C. "
+                             "It takes two ports: without PORT, 9090 (the page) and 9876 (the data stream, "
+                             "gRPC); with PORT, PORT and PORT+1")
     target.add_argument("--spawn", action="store_true",
                         help="open the bundled Rerun viewer (the default when there is a display; "
                              "without one the recording is saved next to the first run instead)")
@@ -77,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
             raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
         raise
     if opened.mode == "save":
-        note(f"wrote {opened.path} (open it with: rerun {opened.path})")
+        note(f"wrote {opened.path} (open it with: uv run rerun {opened.path})")
     elif opened.mode == "spawn":
         note("sent to the Rerun viewer")
     else:

@@ -24,9 +24,9 @@ def add_rerun_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rerun", nargs="*", default=None, metavar="MODE",
         help="stream the run live to Rerun: 'spawn' (the bundled viewer; without a display it saves "
-             "instead), 'save [PATH]' (an .rrd: PATH.rrd, or a directory; default DIR/<law>.rrd next to the "
-             "MCAP), 'serve [PORT]' (web viewer on 127.0.0.1:PORT, default 9090, gRPC on PORT+1 or 9876; "
-             "prints the URL). --rerun alone: spawn with a display, else save")
+             "instead), 'save [PATH]' (PATH: FILE.rrd, or a directory that gets <law>.rrd; default "
+             "DIR/<law>.rrd next to the MCAP), 'serve [PORT]' (web viewer on 127.0.0.1, prints the URL; ports 9090 "
+             "and 9876, or PORT and PORT+1). --rerun alone: spawn with a display, else save")
 
 
 def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dict[str, Path | None], int | None]:
@@ -53,6 +53,12 @@ def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dic
             raise BadInput(f"--rerun serve: PORT must be in 1..65534, got {web_port}")
     if mode == "save" and rest:
         p = Path(rest[0])
+        if not rest[0].strip():
+            raise BadInput("--rerun save: an empty PATH (give FILE.rrd or a directory)")
+        if p.suffix != ".rrd" and not p.is_dir() and (p.suffix or p.exists()):
+            # x.txt would become a directory named x.txt: PATH is FILE.rrd or a directory
+            raise BadInput(f"--rerun save {p}: neither FILE.rrd nor a directory (an .rrd name, or a directory "
+                           "name without a suffix, which is created)")
         if p.suffix == ".rrd":
             if len(laws) > 1:
                 raise BadInput(f"--rerun save {p}: one file for {len(laws)} laws; give a directory instead")

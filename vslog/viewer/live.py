@@ -186,4 +186,5 @@ class RerunSink:
         finally:
             self.rec.disconnect()
         if self.opened.mode == "save":
-            note(f"Rerun recording of {self.law} written to {self.opened.path} (open it with: rerun {self.opened.path})")
+            note(f"Rerun recording of {self.law} written to {self.opened.path} "
+                 f"(open it with: uv run rerun {self.opened.path})")
