@@ -182,8 +182,13 @@ def test_compare_bad_inputs(runs, tmp_path):
     short = tmp_path / "short"
     assert vslog("run", "--backend", "kinematic", "--law", "real_stereo", "--positioning-steps", "300",
                  "--secondary-steps", "10", "--out", short, "--no-progress").returncode == 0
-    one_line_exit_2(vslog("compare", a / "real_stereo.mcap", short / "real_stereo.mcap"),
-                    "runs of different lengths: baseline has 360 steps, candidate 310")
+    differ = vslog("compare", a / "real_stereo.mcap", short / "real_stereo.mcap")  # a difference, not bad input
+    assert differ.returncode == 1, differ.stdout + differ.stderr
+    assert "real_stereo, 360 vs 310 steps (compared the first 310)" in differ.stdout
+    assert "FAILED: the lengths differ (360 vs 310 steps), first at step 310" in differ.stdout
+    res = json.loads(vslog("compare", short / "real_stereo.mcap", a / "real_stereo.mcap", "--json").stdout)
+    assert (res["passed"], res["steps"], res["steps_baseline"], res["steps_candidate"]) == (False, 310, 310, 360)
+    assert res["first_violation_step"] == 310 and all(f["passed"] for f in res["fields"])
     one_line_exit_2(vslog("compare", a / "real_stereo.mcap", a / "real_stereo.mcap", "--tol", "v_cmnd=1"),
                     "tolerance for unknown field 'v_cmnd'")
     one_line_exit_2(vslog("compare", a / "real_stereo.mcap", a / "real_stereo.mcap", "--tol", "v_cmd=x"),

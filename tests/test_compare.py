@@ -103,11 +103,29 @@ def test_the_kernel_is_compared_by_its_projector():
     assert with_derived(b)["W_kernel_projector"].shape == (1, 6, 6)
 
 
-def test_different_lengths_or_laws_or_shapes_are_bad_input(mono):
+def test_runs_of_different_lengths_compare_their_common_steps_and_differ(mono):
     arrays, _ = mono
-    short = {k: v[:-1] for k, v in arrays.items()}
-    with pytest.raises(BadInput, match="runs of different lengths: baseline has 150 steps, candidate 149"):
-        compare_arrays(arrays, short)
+    short = {k: v[:-10] for k, v in arrays.items()}
+    for b, c, longer in ((arrays, short, "baseline"), (short, arrays, "candidate")):
+        res = compare_runs("stacked_mono", b, {}, "stacked_mono", c, {})
+        assert all(f.identical for f in res.fields) and res.n_steps == 140
+        assert res.lengths_differ and not res.passed and not res.identical
+        assert res.first_violation_step == 140  # the first step only one run has
+        d = res.to_dict()
+        assert (d["steps"], d["steps_baseline"], d["steps_candidate"]) == (140, len(b["s"]), len(c["s"]))
+        assert res.notes == [f"runs of different lengths: baseline {len(b['s'])} steps, candidate {len(c['s'])}; "
+                             f"compared the first 140, the 10 step(s) only the {longer} has count as a difference"]
+    # a difference inside the common steps is still found, and comes first
+    bent = {**short, "s": short["s"].copy()}
+    bent["s"][7, 1] += 1.0
+    res = compare_runs("stacked_mono", arrays, {}, "stacked_mono", bent, {})
+    assert res.first_violation_step == 7 and {f.field for f in res.fields if not f.passed} == {"s"}
+    same = compare_runs("stacked_mono", arrays, {}, "stacked_mono", arrays, {})
+    assert same.passed and same.identical and not same.lengths_differ and same.notes == []
+
+
+def test_different_laws_or_shapes_are_bad_input(mono):
+    arrays, _ = mono
     with pytest.raises(BadInput, match="runs of different laws: baseline stacked_mono, candidate real_stereo"):
         compare_runs("stacked_mono", arrays, {}, "real_stereo", arrays, {})
     wider = {**arrays, "e1": np.zeros((len(arrays["e1"]), 3))}

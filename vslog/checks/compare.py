@@ -117,7 +117,10 @@ class MetaChange:
 
 @dataclass
 class Comparison:
-    """The comparison of two runs."""
+    """The comparison of two runs over their common steps (``n_steps``: the shorter run's).
+
+    Runs of different lengths differ: the steps only the longer one has have nothing to be
+    compared with, so the comparison fails from the first of them (``first_violation_step``)."""
 
     law: str
     n_steps: int
@@ -126,22 +129,35 @@ class Comparison:
     only_in_baseline: list[str] = field(default_factory=list)
     only_in_candidate: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    steps_baseline: int | None = None  # None: as n_steps
+    steps_candidate: int | None = None
+
+    @property
+    def lengths_differ(self) -> bool:
+        nb = self.n_steps if self.steps_baseline is None else self.steps_baseline
+        nc = self.n_steps if self.steps_candidate is None else self.steps_candidate
+        return nb != nc
 
     @property
     def passed(self) -> bool:
-        return all(f.passed for f in self.fields)
+        return not self.lengths_differ and all(f.passed for f in self.fields)
 
     @property
     def identical(self) -> bool:
-        return all(f.identical for f in self.fields)
+        return not self.lengths_differ and all(f.identical for f in self.fields)
 
     @property
     def first_violation_step(self) -> int | None:
         steps = [f.first_violation_step for f in self.fields if f.first_violation_step is not None]
+        if self.lengths_differ:
+            steps.append(self.n_steps)  # the first step only one run has
         return min(steps) if steps else None
 
     def to_dict(self) -> dict:
         return {"passed": self.passed, "identical": self.identical, "law": self.law, "steps": self.n_steps,
+                "steps_baseline": self.n_steps if self.steps_baseline is None else self.steps_baseline,
+                "steps_candidate": self.n_steps if self.steps_candidate is None else self.steps_candidate,
+                "lengths_differ": self.lengths_differ,
                 "first_violation_step": self.first_violation_step,
                 "fields": [f.to_dict() for f in self.fields],
                 "only_in_baseline": self.only_in_baseline, "only_in_candidate": self.only_in_candidate,
@@ -212,16 +228,15 @@ def _diff_labels(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> Fie
 
 def compare_arrays(baseline: dict[str, np.ndarray], candidate: dict[str, np.ndarray],
                    tolerances: dict[str, Tolerance] | None = None) -> tuple[list[FieldDiff], list[str], list[str]]:
-    """Every field the two runs share, step-aligned. Returns ``(diffs, only_in_baseline,
-    only_in_candidate)``. ``tolerances`` overrides :data:`DEFAULT_TOLERANCES` per field.
-    Runs of different lengths, or a field whose shape differs, are :class:`BadInput`."""
+    """Every field the two runs share, step-aligned over their common steps (the first
+    ``min(len(baseline), len(candidate))``; :func:`compare_runs` counts a length difference as a
+    difference). Returns ``(diffs, only_in_baseline, only_in_candidate)``. ``tolerances``
+    overrides :data:`DEFAULT_TOLERANCES` per field. A field whose shape per step differs is
+    :class:`BadInput`: the two runs cannot be compared at all."""
     tols = {**DEFAULT_TOLERANCES, **(tolerances or {})}
     b, c = with_derived(baseline), with_derived(candidate)
-    nb = _n_steps(b)
-    nc = _n_steps(c)
-    if nb != nc:
-        raise BadInput(f"runs of different lengths: baseline has {nb} steps, candidate {nc} "
-                       "(compare runs of the same experiment)")
+    n = min(_n_steps(b), _n_steps(c))
+    b, c = {k: v[:n] for k, v in b.items()}, {k: v[:n] for k, v in c.items()}
     diffs = []
     for name in sorted(set(b) & set(c), key=_field_order):
         if np.shape(b[name]) != np.shape(c[name]):
@@ -277,7 +292,7 @@ def _same(a: Any, b: Any) -> bool:
     if isinstance(a, float) and isinstance(b, float):
         return a == b or (math.isnan(a) and math.isnan(b))
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     return a == b
 
 
@@ -285,14 +300,22 @@ def compare_runs(law_b: str, arrays_b: dict[str, np.ndarray], meta_b: dict,
                  law_c: str, arrays_c: dict[str, np.ndarray], meta_c: dict,
                  tolerances: dict[str, Tolerance] | None = None,
                  ignore_metadata: tuple[str, ...] = IGNORED_METADATA) -> Comparison:
-    """Compare two runs of one law. Different laws or lengths: :class:`BadInput`."""
+    """Compare two runs of one law over their common steps; a length difference is a difference
+    (the comparison fails). Different laws: :class:`BadInput` (nothing to compare)."""
     if law_b != law_c:
         raise BadInput(f"runs of different laws: baseline {law_b}, candidate {law_c} "
                        "(compare a law with itself; vslog report shows two laws side by side)")
     diffs, only_b, only_c = compare_arrays(arrays_b, arrays_c, tolerances)
-    return Comparison(law=law_b, n_steps=_n_steps(with_derived(arrays_b)), fields=diffs,
+    nb, nc = _n_steps(with_derived(arrays_b)), _n_steps(with_derived(arrays_c))
+    notes = []
+    if nb != nc:
+        notes.append(f"runs of different lengths: baseline {nb} steps, candidate {nc}; compared the first "
+                     f"{min(nb, nc)}, the {abs(nb - nc)} step(s) only the {'baseline' if nb > nc else 'candidate'} "
+                     "has count as a difference")
+    return Comparison(law=law_b, n_steps=min(nb, nc), fields=diffs,
                       metadata=diff_metadata(meta_b, meta_c, ignore_metadata),
-                      only_in_baseline=only_b, only_in_candidate=only_c)
+                      only_in_baseline=only_b, only_in_candidate=only_c, notes=notes,
+                      steps_baseline=nb, steps_candidate=nc)
 
 
 def parse_tol_option(text: str) -> tuple[str, Tolerance]:
@@ -341,4 +364,5 @@ def check_tolerance_fields(tolerances: dict[str, Tolerance], fields: set[str]) -
     """BadInput naming a tolerance given for a field neither run has (a typo would do nothing)."""
     for name in tolerances:
         if name not in fields:
-            raise BadInput(f"tolerance for unknown field {name!r}; the runs have {', '.join(sorted(fields, key=_field_order))}")
+            known = ", ".join(sorted(fields, key=_field_order))
+            raise BadInput(f"tolerance for unknown field {name!r}; the runs have {known}")

@@ -84,12 +84,13 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
     def step(k):  # the row, and its iteration number when it differs (a run with lost steps)
         if k is None:
             return "-"
-        if iterations is not None and int(iterations[k]) != k:
+        if iterations is not None and k < len(iterations) and int(iterations[k]) != k:
             return f"{k} (iteration {int(iterations[k])})"
         return str(k)
 
-    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {result.law}, "
-                  f"{result.n_steps} steps")
+    steps = (f"{result.steps_baseline} vs {result.steps_candidate} steps (compared the first {result.n_steps})"
+             if result.lengths_differ else f"{result.n_steps} steps")
+    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {result.law}, {steps}")
     differing = [f for f in result.fields if not f.identical]
     same = [f.field for f in result.fields if f.identical]
     if differing:
@@ -127,5 +128,7 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
         console.print(f"[bold green]passed[/]: {what}")
     else:
         bad = [f.field for f in result.fields if not f.passed]
-        console.print(f"[bold red]FAILED[/]: {', '.join(bad)} beyond tolerance, first at step "
-                      f"{step(result.first_violation_step)}")
+        why = ([f"{', '.join(bad)} beyond tolerance"] if bad else []) + (
+            [f"the lengths differ ({result.steps_baseline} vs {result.steps_candidate} steps)"]
+            if result.lengths_differ else [])
+        console.print(f"[bold red]FAILED[/]: {'; '.join(why)}, first at step {step(result.first_violation_step)}")

@@ -98,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     paths = {law: args.out / f"{law}.mcap" for law in laws}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.force:
-        raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite, or --out DIR)")
+        raise BadInput(f"{', '.join(existing)} already {'exist' if len(existing) > 1 else 'exists'} "
+                       "(use --force to overwrite, or --out DIR)")
     from vslog.viewer import live_sinks_from_args
 
     live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run

@@ -107,7 +107,8 @@ def live_sinks_from_args(args: argparse.Namespace):
     if mode == "save" or (mode == "spawn" and not has_display()):
         existing = sorted(str(p) for p in paths.values() if p is not None and p.exists())
         if existing and not getattr(args, "force", False):
-            raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite)")
+            raise BadInput(f"{', '.join(existing)} already {'exist' if len(existing) > 1 else 'exists'} "
+                           "(use --force to overwrite)")
     return lambda cfg: [live_sink(mode, paths.get(cfg.law), cfg, web_port=web_port)]
 
 
