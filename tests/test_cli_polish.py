@@ -174,3 +174,12 @@ def test_run_with_rerun_save_to_a_text_file_creates_nothing(tmp_path: Path) -> N
     out = vslog("run", "--backend", "kinematic", "--out", "runs", "--rerun", "save", "x.txt", cwd=tmp_path)
     one_line_exit_2(out, "--rerun save x.txt: neither FILE.rrd nor a directory")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_several_existing_runs_already_exist(tmp_path: Path) -> None:
+    for law in ("stacked_mono", "real_stereo"):
+        (tmp_path / f"{law}.mcap").write_bytes(b"precious")
+    out = vslog("run", "--backend", "kinematic", "--out", tmp_path)
+    both = f"{tmp_path / 'stacked_mono.mcap'}, {tmp_path / 'real_stereo.mcap'}"
+    one_line_exit_2(out, f"{both} already exist (use --force")
+    assert {p.read_bytes() for p in tmp_path.iterdir()} == {b"precious"}
