@@ -8,13 +8,18 @@ import sys
 import time
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="run logs (.mcap), or report JSON files (.json from vslog report --json: one report or a list)")
     p.add_argument("--rules", default=None, metavar="FILE",
-                   help="rules TOML file (default: the shipped paper rules; see docs/ci.md)")
-    p.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                   help="rules TOML file (default: the shipped paper rules, vslog/rules/paper.toml: the "
+                        "ranks of L_st, L_sm and W, ker L_st against eq. 6, the agreement with the logged "
+                        "controller, the exponential decay, the final error, the roll rate per law and the "
+                        "secondary task; see docs/ci.md)")
+    p.add_argument("--junit", type=nonempty_path, default=None, metavar="FILE",
                    help="also write JUnit XML: one test suite per run, one test case per rule")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
 
@@ -101,9 +106,9 @@ def print_tables(verdicts) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    from vslog.cli._console import console
+    from vslog.cli._console import make_console
 
-    out = console()
+    out = make_console()
     style = {"pass": "green", "fail": "bold red", "skip": "dim"}
     for v in verdicts:
         cal = v.properties.get("calibration")
