@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from vslog import defaults
+from vslog.cli._args import nonempty_path
 from vslog.cli._backends import BACKENDS, require_backend
 from vslog.cli._rerun_option import add_rerun_argument
 from vslog.errors import BadInput, InvalidValue
@@ -45,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
     p.add_argument("--feature-noise", type=float, default=0.0, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
-    p.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="output directory (default ./runs)")
+    p.add_argument("--out", type=nonempty_path, default=Path("runs"), metavar="DIR",
+                   help="output directory (default ./runs)")
     p.add_argument("--force", action="store_true", help="overwrite existing run files")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="how camera images are logged (robosuite backend; default jpeg)")
@@ -96,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     paths = {law: args.out / f"{law}.mcap" for law in laws}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.force:
-        raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite, or --out DIR)")
+        raise BadInput(f"{', '.join(existing)} already {'exist' if len(existing) > 1 else 'exists'} "
+                       "(use --force to overwrite, or --out DIR)")
     from vslog.cli._rerun_option import live_sinks_from_args
 
     live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
@@ -105,11 +108,10 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise BadInput(f"cannot create --out {args.out}: {exc.strerror}") from None
 
-    from rich.console import Console
-
+    from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
 
-    console = Console(stderr=False)
+    console = make_console()
     results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
     from vslog.cli._run_table import print_summary
 

@@ -189,4 +189,4 @@ class RerunSink:
         assert self.opened is not None  # begin() opened it
         if self.opened.mode == "save":
             note(f"Rerun recording of {self.law} written to {self.opened.path} "
-                 f"(open it with: rerun {self.opened.path})")
+                 f"(open it with: uv run rerun {self.opened.path})")
