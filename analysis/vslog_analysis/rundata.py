@@ -52,6 +52,7 @@ class RunData:
     source: str = "<memory>"
     q_limits: np.ndarray | None = None
     stopped_reason: str | None = None
+    completeness: str = "complete"  # "complete" | "truncated" | "stopped_early" (vslog.log.RunLog)
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
@@ -77,7 +78,8 @@ class RunData:
         return cls(arrays=dict(log.arrays), metadata=meta, law=str(getattr(log, "law", meta.get("law", ""))),
                    truncated=bool(getattr(log, "truncated", False)), frames=_LazyFrames(log),
                    events=[tuple(e) for e in (getattr(log, "events", None) or [])], source=str(path),
-                   q_limits=_q_limits_from_metadata(meta)).validated()
+                   q_limits=_q_limits_from_metadata(meta), stopped_reason=log.stopped_reason,
+                   completeness=log.completeness).validated()
 
     @classmethod
     def from_result(cls, result) -> RunData:
@@ -101,7 +103,8 @@ class RunData:
                    truncated=False, frames=frames,
                    events=[(e.sim_time, e.level, e.message) for e in memory.events],
                    source="<memory>", q_limits=q_limits if q_limits is not None else _q_limits_from_metadata(meta),
-                   stopped_reason=result.stopped_reason).validated()
+                   stopped_reason=result.stopped_reason,
+                   completeness="complete" if result.stopped_reason is None else "stopped_early").validated()
 
     # -- validation --------------------------------------------------------------------------
     def validated(self) -> RunData:

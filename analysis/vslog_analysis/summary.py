@@ -236,6 +236,7 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         "backend": run.backend,
         "truncated": bool(run.truncated),
         "stopped_reason": run.stopped_reason,
+        "completeness": run.completeness,
         "excluded_steps": {"count": int((~ok).sum()), "lost_features": int(lost_it.size),
                            "degenerate": int(degenerate_it.size),
                            "iterations": _ranges(np.asarray(run.arrays["iteration"])[~ok])},

@@ -131,9 +131,19 @@ def load_chunk(path: Path, f, ref: _mcapio.ChunkRef) -> bytes:
         raise LogError(f"{path}: cannot decompress the chunk at byte {ref.offset} ({exc}): the file is corrupt") from None
 
 
+#: the values of :attr:`RunLog.completeness`
+COMPLETENESS = ("complete", "truncated", "stopped_early")
+
+
 class RunLog:
     """One logged run. ``arrays`` holds every ServoStep field stacked over steps; ``frames``
-    the world poses from ``/tf``; images are read on demand (``image``, ``encoded_image``)."""
+    the world poses from ``/tf``; images are read on demand (``image``, ``encoded_image``).
+
+    ``completeness`` says whether the run is whole: "complete" (the log is closed and its run
+    summary records no early stop), "truncated" (the end of the file is missing: a crashed or
+    killed writer) or "stopped_early" (the log is closed, but the run stopped before its last
+    iteration: ``stopped_reason`` says why). A corrupt file never gets this far: the reader
+    raises :class:`LogError`."""
 
     def __init__(self, path: Path, sc: _mcapio.Scan, steps: tuple[list[int], list[bytes]],
                  tf: tuple[list[int], list[bytes]], events: tuple[list[int], list[bytes]],
@@ -155,6 +165,8 @@ class RunLog:
         self.arrays, self.law = decode_steps(list(datas))
         self.n_steps = len(datas)
         self.events = [self._event(t, d) for t, d in sorted(zip(*events), key=lambda e: e[0])]
+        self.completeness, self.stopped_reason = _completeness(sc.truncated, summary,
+                                                               any(m.name == SUMMARY_METADATA for m in sc.metadata))
 
     # -- steps ----------------------------------------------------------------------------
     def iter_steps(self) -> Iterator[ServoStep]:
@@ -351,6 +363,18 @@ class RunLog:
     def __repr__(self) -> str:
         return (f"RunLog({str(self.path)!r}, law={self.law!r}, steps={self.n_steps}"
                 f"{', truncated' if self.truncated else ''})")
+
+
+def _completeness(truncated: bool, summary: dict, has_summary: bool) -> tuple[str, str | None]:
+    """(completeness, stopped_reason) from the file's end and the ``vslog.summary`` metadata."""
+    if truncated:
+        return "truncated", None  # no summary to say why: the writer was killed or crashed
+    if not has_summary:
+        return "stopped_early", "the log was closed without a run summary"
+    reason = summary.get("stopped_reason")
+    if reason is not None:
+        return "stopped_early", str(reason)
+    return "complete", None
 
 
 def _rotation(x: float, y: float, z: float, w: float) -> np.ndarray:
