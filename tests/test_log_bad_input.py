@@ -13,7 +13,7 @@ import pytest
 from vslog.cli import main
 from vslog.errors import BadInput
 from vslog.log import LogError, McapSink, read_run
-from vslog.log._mcapio import scan_linear
+from vslog.log._scanner import scan
 from vslog.log.synthetic import synthetic_metadata, synthetic_run
 
 
@@ -30,7 +30,7 @@ def good(tmp_path_factory) -> Path:
 
 def _chunks(path: Path):
     with open(path, "rb") as f:
-        return scan_linear(f, path.stat().st_size)
+        return scan(f, path.stat().st_size)
 
 
 def _flip(src: Path, dst: Path, offset: int) -> Path:
@@ -103,12 +103,17 @@ def test_crc_error_in_image_chunk(good: Path, tmp_path: Path, capsys) -> None:
     image_ids = {cid for cid, ch in sc.channels.items() if ch.topic.endswith("/image")}
     chunk = next(c for c in sc.chunks if c.channels and c.channels <= image_ids)
     bad = _flip(good, tmp_path / "img.mcap", chunk.data_offset + chunk.data_length // 2)
-    run = read_run(bad)  # the steps are intact and read without touching image chunks
-    assert run.n_steps == 60
-    with pytest.raises(LogError, match="corrupt"):
+    with pytest.raises(LogError, match="corrupt at byte .*data-section CRC"):
+        read_run(bad)  # a closed log's data-section CRC covers the image chunks too
+    assert _cli(["info", str(bad)], capsys)[0] == 2  # info names the chunk
+    # a truncated log has no data-section CRC: the steps read, the damaged image does not
+    cut = tmp_path / "img_cut.mcap"
+    cut.write_bytes(bad.read_bytes()[: sc.data_end_at])
+    run = read_run(cut)
+    assert run.completeness == "truncated" and run.n_steps == 60
+    with pytest.raises(LogError, match=f"corrupt at byte {chunk.offset}"):
         for k in range(run.n_images("l")):
             run.image("l", k)
-    assert _cli(["info", str(bad)], capsys)[0] == 2  # info checks every byte
 
 
 def test_crc_error_in_summary(good: Path, tmp_path: Path) -> None:

@@ -167,8 +167,9 @@ def test_refuses_to_overwrite(tmp_path: Path) -> None:
 
 
 def test_bad_options() -> None:
-    for kw in ({"image_format": "gif"}, {"image_every": 0}, {"jpeg_quality": 101}):
-        with pytest.raises(BadInput):
+    for kw in ({"image_format": "gif"}, {"image_every": 0}, {"jpeg_quality": 101}, {"jpeg_quality": 2.5},
+               {"flush_interval": float("nan")}, {"chunk_size": 10}, {"queue_size": 0}):
+        with pytest.raises(ValueError):
             McapSink("unused.mcap", **kw)
 
 

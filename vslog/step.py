@@ -127,7 +127,12 @@ class ServoStep:
     p_e_true: np.ndarray
 
 
-#: Per-camera blob statistics, as arrays ``blob_<name>`` of shape (n, 2): column 0 left, 1 right.
+#: :class:`ServoStep` fields that are vectors (each of one length within a run) and matrices
+VECTOR_FIELDS = ("s", "s_star", "e1", "v_cmd", "v_meas", "v_sec", "W_singular_values", "v_ker", "v_range",
+                 "q", "qdot", "p_e_true")
+MATRIX_FIELDS = ("L", "W", "W_kernel")
+#: Per-camera blob statistics, as arrays ``blob_<name>`` of shape (n, 2): column 0 left, 1 right
+#: (``reason`` is text, ``blob_reason``).
 BLOB_FIELDS = ("valid", "u", "v", "area", "aspect_ratio", "orientation")
 
 

@@ -14,6 +14,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli.run_cmd import make_backend
+    from vslog.errors import BadInput
     from vslog_sim.experiment import run_experiment
 
     backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
@@ -27,10 +28,13 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                 if paths is not None:
                     from vslog.log import McapSink
 
-                    sinks.append(McapSink(paths[cfg.law], force=getattr(args, "force", False),
-                                          image_format=getattr(args, "images", "jpeg"),
-                                          image_every=getattr(args, "image_every", 1),
-                                          jpeg_quality=getattr(args, "jpeg_quality", 90)))
+                    try:
+                        sinks.append(McapSink(paths[cfg.law], force=getattr(args, "force", False),
+                                              image_format=getattr(args, "images", "jpeg"),
+                                              image_every=getattr(args, "image_every", 1),
+                                              jpeg_quality=getattr(args, "jpeg_quality", 90)))
+                    except ValueError as exc:  # the writer owns its settings
+                        raise BadInput(f"{paths[cfg.law]}: {exc}") from None
                 if extra_sinks is not None:
                     sinks.extend(extra_sinks(cfg))
                 task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)

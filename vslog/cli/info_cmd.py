@@ -1,5 +1,6 @@
 """``vslog info RUN.mcap [--json]``: topics, schemas, message counts, duration, run metadata and
-integrity (summary, CRCs) of a log; a truncated log (a crashed run) says how many steps it holds."""
+integrity of a log. The verdict: complete, truncated (a crashed run: how many steps it holds),
+stopped early (and why); a corrupt log is an error (exit 2) naming the byte offset."""
 
 from __future__ import annotations
 
@@ -28,8 +29,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _status(info: dict) -> str:
-    if info["truncated"]:
-        return f"[bold yellow]truncated: {info['steps']} steps readable[/] (no summary: the run did not finish)"
+    from rich.markup import escape
+
+    if info["completeness"] == "truncated":
+        return (f"[bold yellow]truncated: {info['steps']} steps readable[/] "
+                "(the end of the log is missing: the run did not finish)")
+    if info["completeness"] == "stopped_early":
+        return f"[bold yellow]stopped early: {info['steps']} steps[/] ({escape(str(info['stopped_reason']))})"
     return f"[green]complete[/]: {info['steps']} steps"
 
 

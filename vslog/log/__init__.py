@@ -9,9 +9,10 @@
 The format (topics, schemas, fields, units, frames) is documented in ``docs/log-format.md``.
 """
 
-from .errors import LogError, RunExists
+from .errors import LogError, LogWriteError, RunExists
 from .info import inspect
-from .reader import EncodedImage, RunLog, decode_steps, read_run
+from .messages import step_message
+from .reader import COMPLETENESS, EncodedImage, RunLog, read_run
 from .schemas import (
     CALIBRATION_TOPICS,
     CALIBRATION_TRUE_TOPICS,
@@ -22,10 +23,11 @@ from .schemas import (
     SUMMARY_METADATA,
     TF_TOPIC,
 )
-from .writer import IMAGE_FORMATS, McapSink, step_message
+from .step_decoding import decode_steps
+from .writer import IMAGE_FORMATS, McapSink
 
 __all__ = [
-    "CALIBRATION_TOPICS", "CALIBRATION_TRUE_TOPICS", "EVENTS_TOPIC", "IMAGE_FORMATS", "IMAGE_TOPICS",
-    "RUN_METADATA", "STEP_TOPIC", "SUMMARY_METADATA", "TF_TOPIC", "EncodedImage", "LogError", "McapSink",
-    "RunExists", "RunLog", "decode_steps", "inspect", "read_run", "step_message",
+    "CALIBRATION_TOPICS", "CALIBRATION_TRUE_TOPICS", "COMPLETENESS", "EVENTS_TOPIC", "IMAGE_FORMATS",
+    "IMAGE_TOPICS", "RUN_METADATA", "STEP_TOPIC", "SUMMARY_METADATA", "TF_TOPIC", "EncodedImage", "LogError",
+    "LogWriteError", "McapSink", "RunExists", "RunLog", "decode_steps", "inspect", "read_run", "step_message",
 ]

@@ -6,10 +6,17 @@ from vslog.errors import BadInput
 
 
 class LogError(BadInput):
-    """A file that cannot be read as a run log: missing, empty, not MCAP, CRC errors in its
-    data, or no ``/servo/step`` messages. (A truncated file, from a crashed run, is *not* an
-    error: :func:`vslog.log.read_run` reads what is there and sets ``truncated``.)"""
+    """A file that cannot be read as a run log: missing, empty, not MCAP, corrupt (CRC errors,
+    lengths that disagree with the file, duplicate or out-of-order steps, damaged metadata: the
+    message names the byte offset), or no ``/servo/step`` messages. (A truncated file, from a
+    crashed run, is *not* an error: :func:`vslog.log.read_run` reads what is there and says
+    so in ``completeness``.)"""
 
 
 class RunExists(BadInput):
     """The output file exists and overwriting it was not asked for (``force=True`` / ``--force``)."""
+
+
+class LogWriteError(BadInput):
+    """The log cannot be written: no space left on the device, no permission, ... The message
+    names the file."""

@@ -1,7 +1,8 @@
 """``inspect``: what a log holds and whether it is intact (the data behind ``vslog info``).
 
-Unlike :func:`vslog.log.read_run`, this reads every byte: every chunk is decompressed and its
-CRC checked, and so are the data-section and summary CRCs.
+Unlike :func:`vslog.log.read_run`, this decompresses every chunk, images too, and checks its
+CRC; the verdict (``completeness``) is the reader's: "complete", "truncated", "stopped_early"
+(with ``stopped_reason``); a corrupt file raises :class:`LogError` naming the byte offset.
 """
 
 from __future__ import annotations
@@ -10,38 +11,37 @@ import os
 from collections import Counter
 from pathlib import Path
 
-from . import _mcapio
+from . import _chunk_reader
+from ._scanner import CorruptLog
 from .errors import LogError
-from .reader import _decode_meta, _open_checked, load_chunk
+from .reader import _open_checked, decode_metadata, load_chunk, read_run, scan
 from .schemas import STEP_TOPIC
 
 
 def inspect(path: str | os.PathLike) -> dict:
     """A JSON-able description of a log: topics (schema, encoding, message count), steps,
     duration, metadata records, integrity. Raises :class:`LogError` for bad files (not for a
-    truncated one: ``truncated`` is then True and the counts are what can be read)."""
+    truncated one: ``completeness`` is then "truncated" and the counts are what can be read)."""
     path = Path(path)
+    run = read_run(path)  # the verdict, and the checks of steps and metadata
     f, size = _open_checked(path)
     with f:
-        try:
-            sc = _mcapio.scan_linear(f, size, check_data_crc=True)
-        except (ValueError, EOFError) as exc:
-            raise LogError(f"{path}: unreadable MCAP structure ({exc})") from None
-        if sc.summary_crc_ok is False:
-            raise LogError(f"{path}: CRC error in the summary section: the file is corrupt")
-        if sc.data_crc_ok is False:
-            raise LogError(f"{path}: CRC error in the data section: the file is corrupt")
+        sc = scan(path, f, size, check_data_crc=True)
         counts: Counter[int] = Counter()
         first: dict[int, int] = {}
         last: dict[int, int] = {}
-        compression = Counter()
-        for ref in sc.chunks:
-            raw = load_chunk(path, f, ref)
-            compression[ref.compression or "none"] += 1
-            for cid, t, _off, _data in _mcapio.iter_chunk_messages(raw, sc):
-                counts[cid] += 1
-                first[cid] = min(first.get(cid, t), t)
-                last[cid] = max(last.get(cid, t), t)
+        compression: Counter[str] = Counter()
+        try:
+            for ref in sc.chunks:
+                raw = load_chunk(path, f, ref)
+                compression[ref.compression or "none"] += 1
+                for cid, t, _off, _data in _chunk_reader.iter_chunk_messages(raw, sc, ref.offset):
+                    counts[cid] += 1
+                    first[cid] = min(first.get(cid, t), t)
+                    last[cid] = max(last.get(cid, t), t)
+            sc.check_data_crc()
+        except CorruptLog as exc:
+            raise LogError(f"{path}: {exc}") from None
     topics = []
     for cid, ch in sorted(sc.channels.items()):
         schema = sc.schemas.get(ch.schema_id)
@@ -58,14 +58,16 @@ def inspect(path: str | os.PathLike) -> dict:
     st1 = max(last[c] for c in step_ids if c in last)
     stats = sc.statistics
     if not sc.truncated and stats is not None and stats.message_count != sum(counts.values()):
-        raise LogError(f"{path}: the summary counts {stats.message_count} messages, the data holds "
-                       f"{sum(counts.values())}: the file is corrupt")
+        raise LogError(f"{path}: corrupt: the summary counts {stats.message_count} messages, the data section "
+                       f"holds {sum(counts.values())}")
     return {
         "path": str(path),
         "size_bytes": size,
         "library": sc.header.library if sc.header else "",
         "profile": sc.header.profile if sc.header else "",
         "truncated": sc.truncated,
+        "completeness": run.completeness,
+        "stopped_reason": run.stopped_reason,
         "steps": steps,
         "start_time_s": st0 / 1e9,
         "end_time_s": st1 / 1e9,
@@ -73,7 +75,7 @@ def inspect(path: str | os.PathLike) -> dict:
         "messages": sum(counts.values()),
         "message_time_range_s": [t0 / 1e9, t1 / 1e9],
         "topics": topics,
-        "metadata": {m.name: _decode_meta(m.metadata) for m in sc.metadata},
+        "metadata": decode_metadata(path, sc),
         "integrity": {
             "summary": sc.has_summary and not sc.truncated,
             "footer": sc.footer is not None and not sc.truncated,

@@ -16,13 +16,17 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
-import zstandard
+from google.protobuf.message import DecodeError
 
+from vslog.model.se3 import quat_to_matrix
 from vslog.step import BlobStats, Phase, ServoStep
 
-from . import _mcapio
+from . import _chunk_reader, _scanner
+from ._records import MAGIC
+from ._scanner import ChunkRef, CorruptLog, Scan
 from .errors import LogError
 from .schemas import (
     CAMERAS,
@@ -37,16 +41,20 @@ from .schemas import (
     FrameTransforms,
     Log,
     RawImage,
-    ServoStepColumns,
-    ServoStepMsg,
 )
+from .step_decoding import decode_steps
 
-_SCALARS = {"iteration": np.int64, "sim_time": float, "phase": np.int32, "valid": bool, "z_hat": float,
-            "z_true": float, "W_rank": np.int64}
-_VECTORS = ("s", "s_star", "e1", "v_cmd", "v_meas", "v_sec", "W_singular_values", "v_ker", "v_range",
-            "q", "qdot", "p_e_true")
-_MATRICES = ("L", "W", "W_kernel")
-_BLOB_FIELDS = ("valid", "u", "v", "area", "aspect_ratio", "orientation")
+__all__ = ["COMPLETENESS", "EncodedImage", "RunLog", "decode_steps", "read_run"]
+
+#: the values of :attr:`RunLog.completeness`
+COMPLETENESS = ("complete", "truncated", "stopped_early")
+#: JSON types of the ``vslog.run`` metadata entries the commands use (others are kept as they are)
+RUN_METADATA_TYPES: dict[str, type | tuple[type, ...]] = {
+    "law": str, "seed": (int, type(None)), "vslog_version": str, "backend": dict, "scenario": dict,
+    "nominal_rig": dict, "true_rig": dict, "config": dict, "controller": dict, "command_line": list,
+    "versions": dict, "log": dict}
+SUMMARY_METADATA_TYPES: dict[str, type | tuple[type, ...]] = {
+    "steps": int, "stopped_reason": (str, type(None)), "positioning": dict, "secondary": dict, "stages_ms": dict}
 
 
 @dataclass(frozen=True)
@@ -71,68 +79,84 @@ class _ImageRef:
 
 
 def _decode_meta(d: dict[str, str]) -> dict:
+    """MCAP metadata (string -> string) as JSON values; a value that is not JSON is kept as text
+    (not written by vslog)."""
     out = {}
     for k, v in d.items():
         try:
             out[k] = json.loads(v)
         except ValueError:
-            out[k] = v  # not written by vslog: keep the string
+            out[k] = v
     return out
 
 
-def _open_checked(path: Path):
+def decode_metadata(path: Path, sc: Scan) -> dict[str, dict]:
+    """Metadata record name -> decoded entries. vslog's own records (``vslog.run``,
+    ``vslog.summary``) must hold JSON of the types the commands use: else :class:`LogError`
+    naming the record's byte offset."""
+    out: dict[str, dict] = {}
+    kinds = {RUN_METADATA: RUN_METADATA_TYPES, SUMMARY_METADATA: SUMMARY_METADATA_TYPES}
+    for m, at in zip(sc.metadata, sc.metadata_offsets, strict=True):
+        types = kinds.get(m.name)
+        if types is None:
+            out.setdefault(m.name, _decode_meta(m.metadata))
+            continue
+        if m.name in out:
+            raise LogError(f"{path}: corrupt at byte {at}: a second {m.name!r} metadata record")
+        d: dict[str, Any] = {}
+        for k, v in m.metadata.items():
+            try:
+                d[k] = json.loads(v)
+            except ValueError:
+                raise LogError(f"{path}: corrupt at byte {at}: {m.name} metadata {k!r} is not JSON") from None
+            want = types.get(k)
+            if want is not None and not isinstance(d[k], want):
+                raise LogError(f"{path}: corrupt at byte {at}: {m.name} metadata {k!r} is a "
+                               f"{type(d[k]).__name__}, not {_type_names(want)}")
+        out[m.name] = d
+    return out
+
+
+def _type_names(t: type | tuple[type, ...]) -> str:
+    names = {"dict": "an object", "list": "a list", "str": "a string", "int": "an integer", "NoneType": "null"}
+    return " or ".join(names.get(x.__name__, x.__name__) for x in (t if isinstance(t, tuple) else (t,)))
+
+
+def _open_checked(path: Path) -> tuple[BinaryIO, int]:
     if not path.exists():
         raise LogError(f"{path}: no such file")
     if path.is_dir():
         raise LogError(f"{path}: is a directory, not a run log")
-    size = path.stat().st_size
+    try:
+        f = open(path, "rb")
+    except OSError as exc:
+        raise LogError(f"{path}: cannot open: {exc.strerror or exc}") from None
+    size = os.fstat(f.fileno()).st_size
     if size == 0:
+        f.close()
         raise LogError(f"{path}: empty file, not a run log")
-    f = open(path, "rb")
-    if f.read(8) != _mcapio.MAGIC:
+    if f.read(len(MAGIC)) != MAGIC:
         f.close()
         raise LogError(f"{path}: not an MCAP file")
     return f, size
 
 
-def scan(path: str | os.PathLike, f=None, size: int | None = None) -> _mcapio.Scan:
-    """The file's structure: from the summary section when the file is complete, else by a
-    linear walk that stops where a crashed writer's file ends."""
-    path = Path(path)
-    own = f is None
-    if own:
-        f, size = _open_checked(path)
+def scan(path: Path, f: BinaryIO, size: int, *, check_data_crc: bool) -> Scan:
+    """The file's structure (:func:`vslog.log._scanner.scan`); damage becomes :class:`LogError`."""
     try:
-        footer = _mcapio.read_footer(f, size)
-        sc = _mcapio.scan_summary(f, size, footer) if footer is not None else None
-        if sc is not None and sc.summary_crc_ok is False:
-            raise LogError(f"{path}: CRC error in the summary section: the file is corrupt")
-        if sc is None:
-            sc = _mcapio.scan_linear(f, size)
-            if sc.summary_crc_ok is False:
-                raise LogError(f"{path}: CRC error in the summary section: the file is corrupt")
-        return sc
-    except (_mcapio.TruncatedRecord, ValueError, EOFError) as exc:
-        if isinstance(exc, LogError):
-            raise
-        raise LogError(f"{path}: unreadable MCAP structure ({exc or type(exc).__name__})") from None
-    finally:
-        if own:
-            f.close()
+        return _scanner.scan(f, size, check_data_crc=check_data_crc)
+    except CorruptLog as exc:
+        raise LogError(f"{path}: {exc}") from None
+    except ValueError as exc:
+        raise LogError(f"{path}: unreadable MCAP structure ({exc})") from None
 
 
-def load_chunk(path: Path, f, ref: _mcapio.ChunkRef) -> bytes:
-    """A chunk's records, CRC-checked; corruption becomes a :class:`LogError`."""
+def load_chunk(path: Path, f: BinaryIO, ref: ChunkRef) -> bytes:
+    """A chunk's records, CRC-checked; damage becomes a :class:`LogError` naming its offset."""
     try:
-        return _mcapio.load_chunk(f, ref, validate_crc=True)
-    except _mcapio.ChunkCRCError:
-        raise LogError(f"{path}: CRC error in the chunk at byte {ref.offset}: the file is corrupt") from None
-    except (zstandard.ZstdError, _mcapio.TruncatedRecord, ValueError) as exc:
-        raise LogError(f"{path}: cannot decompress the chunk at byte {ref.offset} ({exc}): the file is corrupt") from None
-
-
-#: the values of :attr:`RunLog.completeness`
-COMPLETENESS = ("complete", "truncated", "stopped_early")
+        return _chunk_reader.load_chunk(f, ref, validate_crc=True)
+    except CorruptLog as exc:
+        raise LogError(f"{path}: {exc}") from None
 
 
 class RunLog:
@@ -145,7 +169,7 @@ class RunLog:
     iteration: ``stopped_reason`` says why). A corrupt file never gets this far: the reader
     raises :class:`LogError`."""
 
-    def __init__(self, path: Path, sc: _mcapio.Scan, steps: tuple[list[int], list[bytes]],
+    def __init__(self, path: Path, sc: Scan, steps: tuple[list[int], list[bytes]],
                  tf: tuple[list[int], list[bytes]], events: tuple[list[int], list[bytes]],
                  images: dict[str, list[_ImageRef]] | None, metadata: dict, summary: dict) -> None:
         self.path = path
@@ -153,18 +177,17 @@ class RunLog:
         self.metadata = metadata
         self.summary = summary
         self._scan = sc
-        self._tf = list(zip(*tf))
+        self._tf = list(zip(*tf, strict=True))
         self._images = images
         self._chunk_cache: OrderedDict[int, bytes] = OrderedDict()
         times, datas = steps
-        self._log_times = np.array(times, dtype=np.int64)
-        if np.any(np.diff(self._log_times) < 0):  # other writers may interleave; ours never do
-            order = np.argsort(self._log_times, kind="stable")
-            self._log_times = self._log_times[order]
-            datas = [datas[i] for i in order]
-        self.arrays, self.law = decode_steps(list(datas))
+        self._log_times = np.array(times, dtype=np.int64)  # in file order: read_run checked the iterations
+        try:
+            self.arrays, self.law = decode_steps(list(datas))
+            self.events = [self._event(t, d) for t, d in sorted(zip(*events, strict=True), key=lambda e: e[0])]
+        except LogError as exc:
+            raise LogError(f"{path}: {exc}") from None
         self.n_steps = len(datas)
-        self.events = [self._event(t, d) for t, d in sorted(zip(*events), key=lambda e: e[0])]
         self.completeness, self.stopped_reason = _completeness(sc.truncated, summary,
                                                                any(m.name == SUMMARY_METADATA for m in sc.metadata))
 
@@ -184,7 +207,8 @@ class RunLog:
             phase = int(a["phase"][i])
             yield ServoStep(
                 iteration=int(a["iteration"][i]), sim_time=float(a["sim_time"][i]),
-                phase=Phase(phase) if phase in Phase._value2member_map_ else phase, law=self.law,
+                phase=Phase(phase) if phase in Phase._value2member_map_ else phase,  # type: ignore[arg-type]
+                law=self.law,
                 valid=bool(a["valid"][i]), s=a["s"][i], s_star=a["s_star"][i], e1=a["e1"][i],
                 z_hat=float(a["z_hat"][i]), z_true=float(a["z_true"][i]), blobs=blobs,  # type: ignore[arg-type]
                 v_cmd=a["v_cmd"][i], v_meas=a["v_meas"][i], v_sec=a["v_sec"][i], L=a["L"][i], W=a["W"][i],
@@ -211,32 +235,25 @@ class RunLog:
             i = self._step_index(t)
             if i is None:
                 continue
+            try:
+                transforms = FrameTransforms.FromString(data).transforms
+            except DecodeError:
+                raise LogError(f"{self.path}: a {TF_TOPIC} message does not decode: the file is corrupt") from None
+            R = quat_to_matrix(np.array([(tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
+                                         for tr in transforms], dtype=float).reshape(-1, 4))
             rel: dict[str, tuple[str, np.ndarray]] = {}
-            for tr in FrameTransforms.FromString(data).transforms:
+            for tr, R_k in zip(transforms, R, strict=True):
                 T = np.eye(4)
-                T[:3, :3] = _rotation(tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
+                T[:3, :3] = R_k
                 T[:3, 3] = (tr.translation.x, tr.translation.y, tr.translation.z)
                 rel[tr.child_frame_id] = (tr.parent_frame_id, T)
-            world: dict[str, np.ndarray] = {}
-
-            def resolve(name: str, depth: int = 0) -> np.ndarray | None:
-                if name == "world":
-                    return np.eye(4)
-                if name in world:
-                    return world[name]
-                if name not in rel or depth > 32:
-                    return None
-                parent, T = rel[name]
-                base = resolve(parent, depth + 1)
-                world[name] = None if base is None else base @ T
-                return world[name]
-
+            world: dict[str, np.ndarray | None] = {}
             for name in rel:
-                T = resolve(name)
-                if T is not None:
+                w_T = _resolve(name, rel, world)
+                if w_T is not None:
                     if name not in out:
                         out[name] = np.full((n, 4, 4), np.nan)
-                    out[name][i] = T
+                    out[name][i] = w_T
         return out
 
     def _step_index(self, t: int) -> int | None:
@@ -247,7 +264,10 @@ class RunLog:
     # -- events ---------------------------------------------------------------------------
     @staticmethod
     def _event(t: int, data: bytes) -> tuple[float, str, str]:
-        m = Log.FromString(data)
+        try:
+            m = Log.FromString(data)
+        except DecodeError:
+            raise LogError(f"an {EVENTS_TOPIC} message does not decode: the file is corrupt") from None
         return (t / 1e9, LEVEL_NAMES.get(m.level, "unknown"), m.message)
 
     # -- calibration ----------------------------------------------------------------------
@@ -286,12 +306,19 @@ class RunLog:
         index %= len(refs)
         ref = refs[index]
         raw = self._chunk(ref.chunk)
-        data = _mcapio.message_at(raw, ref.offset)
+        try:
+            data = _chunk_reader.message_at(raw, ref.offset, self._scan.chunks[ref.chunk].offset)
+        except CorruptLog as exc:
+            raise LogError(f"{self.path}: {exc}") from None
         schema = self._image_schema(camera)
-        if schema == "foxglove.RawImage":
-            m = RawImage.FromString(data)
-            return EncodedImage(camera, index, ref.log_time / 1e9, m.encoding, m.data, m.width, m.height)
-        m = CompressedImage.FromString(data)
+        try:
+            if schema == "foxglove.RawImage":
+                r = RawImage.FromString(data)
+                return EncodedImage(camera, index, ref.log_time / 1e9, r.encoding, r.data, r.width, r.height)
+            m = CompressedImage.FromString(data)
+        except DecodeError:
+            raise LogError(f"{self.path}: image {index} of camera {camera!r} does not decode: "
+                           "the file is corrupt") from None
         return EncodedImage(camera, index, ref.log_time / 1e9, m.format.lower(), m.data)
 
     def image(self, camera: str, index: int) -> np.ndarray:
@@ -335,17 +362,19 @@ class RunLog:
         """Image positions from the chunks' message indexes (no image is decompressed)."""
         ids = {ch.id: c for ch in self._scan.channels.values() for c in CAMERAS if ch.topic == IMAGE_TOPICS[c]}
         out: dict[str, list[_ImageRef]] = {c: [] for c in CAMERAS}
-        with open(self.path, "rb") as f:
-            for k, ref in enumerate(self._scan.chunks):
-                if ref.channels is None:
-                    raw = self._chunk(k)
-                    for cid, t, off, _ in _mcapio.iter_chunk_messages(raw, self._scan):
+        for k, ref in enumerate(self._scan.chunks):
+            if ref.channels is None:
+                raw = self._chunk(k)
+                try:
+                    for cid, t, off, _ in _chunk_reader.iter_chunk_messages(raw, self._scan, ref.offset):
                         if cid in ids:
                             out[ids[cid]].append(_ImageRef(t, k, off))
-                    continue
-                for cid in ref.channels & ids.keys():
-                    for t, off in _mcapio.read_message_index(f, ref, cid):
-                        out[ids[cid]].append(_ImageRef(t, k, off))
+                except CorruptLog as exc:
+                    raise LogError(f"{self.path}: {exc}") from None
+                continue
+            for cid in ref.channels & ids.keys():
+                for t, off in ref.message_index.get(cid, []):
+                    out[ids[cid]].append(_ImageRef(t, k, off))
         for refs in out.values():
             refs.sort(key=lambda r: (r.log_time, r.chunk, r.offset))
         return out
@@ -377,160 +406,103 @@ def _completeness(truncated: bool, summary: dict, has_summary: bool) -> tuple[st
     return "complete", None
 
 
-def _rotation(x: float, y: float, z: float, w: float) -> np.ndarray:
-    q = np.array([x, y, z, w], dtype=float)
-    nq = np.dot(q, q)
-    if nq < 1e-300:
-        return np.eye(3)
-    x, y, z, w = q * np.sqrt(2.0 / nq)
-    return np.array([[1 - y * y - z * z, x * y - z * w, x * z + y * w],
-                     [x * y + z * w, 1 - x * x - z * z, y * z - x * w],
-                     [x * z - y * w, y * z + x * w, 1 - x * x - y * y]])
+def _resolve(name: str, rel: dict[str, tuple[str, np.ndarray]], world: dict[str, np.ndarray | None],
+             depth: int = 0) -> np.ndarray | None:
+    """The world pose of a frame from the relative poses ``rel`` (child -> (parent, pose));
+    ``world`` caches the results; None when the chain does not reach the world."""
+    if name == "world":
+        return np.eye(4)
+    if name in world:
+        return world[name]
+    if name not in rel or depth > 32:
+        return None
+    parent, T = rel[name]
+    base = _resolve(parent, rel, world, depth + 1)
+    world[name] = None if base is None else base @ T
+    return world[name]
 
 
 def read_run(path: str | os.PathLike) -> RunLog:
     """Read a run log. Raises :class:`LogError` for a file that is missing, empty, not MCAP,
-    has CRC errors in what is read (the summary and every chunk holding steps, transforms or
-    events; image chunks when an image is read), or holds no ``/servo/step``. A truncated
-    file (a crashed run) reads up to its last complete chunk, with ``truncated`` set."""
+    corrupt (the data-section and summary CRCs, the CRC of every chunk holding steps,
+    transforms or events, the record structure, the metadata, the step order: the message
+    names the byte offset), or holds no ``/servo/step``. A truncated file (a crashed run)
+    reads up to its last complete chunk, with ``completeness`` "truncated"; image chunks are
+    checked when an image is read."""
     path = Path(path)
     f, size = _open_checked(path)
     with f:
-        sc = scan(path, f, size)
+        sc = scan(path, f, size, check_data_crc=True)
         topic_of = {ch.id: ch.topic for ch in sc.channels.values()}
         wanted = {cid for cid, t in topic_of.items() if t in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
 
-        def must_read(ref: _mcapio.ChunkRef) -> bool:
+        def must_read(ref: ChunkRef) -> bool:
             # unknown contents, a wanted channel, or channels defined inside chunks (other writers)
             return ref.channels is None or bool(ref.channels & wanted) or not ref.channels <= sc.channels.keys()
 
         if STEP_TOPIC not in topic_of.values() and not any(must_read(r) for r in sc.chunks):
             raise LogError(f"{path}: no {STEP_TOPIC} messages: not a vslog run log")
-        lists = {topic: ([], []) for topic in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
+        lists: dict[str, tuple[list, list]] = {topic: ([], []) for topic in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
         by_channel = {cid: lists[topic] for cid, topic in topic_of.items() if topic in lists}
-        for ref in sc.chunks:
-            if not must_read(ref):
-                continue
-            raw = load_chunk(path, f, ref)
-            known = set(sc.channels)
-            _mcapio.collect_messages(raw, sc, by_channel)
-            new = {cid: lists[sc.channels[cid].topic] for cid in set(sc.channels) - known
-                   if sc.channels[cid].topic in lists}
-            if new:  # channels defined inside this chunk (other writers do that): read it again for them
-                _mcapio.collect_messages(raw, sc, new)
-                by_channel.update(new)
-                wanted |= set(new)
-        if not lists[STEP_TOPIC][0]:
+        step_chunks: list[tuple[int, int]] = []  # (steps read before the chunk, chunk offset)
+        try:
+            for ref in sc.chunks:
+                if not must_read(ref):
+                    continue
+                raw = load_chunk(path, f, ref)
+                step_chunks.append((len(lists[STEP_TOPIC][0]), ref.offset))
+                known = set(sc.channels)
+                _chunk_reader.collect_messages(raw, sc, by_channel, ref.offset)
+                new = {cid: lists[sc.channels[cid].topic] for cid in set(sc.channels) - known
+                       if sc.channels[cid].topic in lists}
+                if new:  # channels defined inside this chunk (other writers do that): read it again for them
+                    _chunk_reader.collect_messages(raw, sc, new, ref.offset)
+                    by_channel.update(new)
+                    wanted |= set(new)
+            sc.check_data_crc()
+        except CorruptLog as exc:
+            raise LogError(f"{path}: {exc}") from None
+        steps = lists[STEP_TOPIC]
+        if not steps[0]:
             raise LogError(f"{path}: no {STEP_TOPIC} messages"
                            + (" (the file is truncated before the first complete chunk)" if sc.truncated else ""))
-        meta = {m.name: _decode_meta(m.metadata) for m in sc.metadata}
-        return RunLog(path, sc, lists[STEP_TOPIC], lists[TF_TOPIC], lists[EVENTS_TOPIC], None,
-                      meta.get(RUN_METADATA, {}), meta.get(SUMMARY_METADATA, {}))
+        _check_step_count(path, sc, len(steps[0]))
+        meta = decode_metadata(path, sc)
+        run = RunLog(path, sc, steps, lists[TF_TOPIC], lists[EVENTS_TOPIC], None,
+                     meta.get(RUN_METADATA, {}), meta.get(SUMMARY_METADATA, {}))
+        _check_iterations(path, run.arrays["iteration"], step_chunks)
+        _check_rigs(path, run)
+        return run
 
 
-# ---------------------------------------------------------------------------------------
-# Bulk decoding
+def _check_step_count(path: Path, sc: Scan, n: int) -> None:
+    """A closed log's statistics count the steps: the data section must hold as many."""
+    if sc.truncated or sc.statistics is None:
+        return
+    ids = [ch.id for ch in sc.channels.values() if ch.topic == STEP_TOPIC]
+    counted = sum(sc.statistics.channel_message_counts.get(i, 0) for i in ids)
+    if counted != n:
+        raise LogError(f"{path}: corrupt: the summary counts {counted} {STEP_TOPIC} messages, the data section "
+                       f"holds {n}")
 
 
-def decode_steps(datas: list[bytes], *, fast: bool = True) -> tuple[dict[str, np.ndarray], str]:
-    """``/servo/step`` payloads -> (arrays, law). ``fast`` decodes all steps as one
-    ``ServoStepColumns`` message; it falls back to decoding step by step when the columns do not
-    line up (a writer that left out fields)."""
-    if fast and datas:
-        out = _decode_columns(datas)
-        if out is not None:
-            return out
-    return _decode_each(datas)
+def _check_iterations(path: Path, iterations: np.ndarray, step_chunks: list[tuple[int, int]]) -> None:
+    """The steps of a run are its iterations in order, each once: a repeat, a jump back or a gap
+    is damage (a duplicated or lost chunk), never a step counted twice."""
+    bad = np.nonzero(np.diff(iterations) != 1)[0]
+    if bad.size:
+        i = int(bad[0]) + 1
+        k = max(j for j, (first, _) in enumerate(step_chunks) if first <= i)
+        what = "repeats" if iterations[i] <= iterations[i - 1] else "skips to"
+        raise LogError(f"{path}: corrupt at byte {step_chunks[k][1]}: iteration {int(iterations[i - 1])} "
+                       f"{what} {int(iterations[i])} (a duplicated, reordered or lost chunk)")
 
 
-def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | None:
-    n = len(datas)
-    c = ServoStepColumns.FromString(b"".join(datas))
-    first = ServoStepMsg.FromString(datas[0])
-    a: dict[str, np.ndarray] = {}
-    for name, dtype in _SCALARS.items():
-        col = np.array(getattr(c, name), dtype=dtype)
-        if len(col) != n:
-            return None
-        a[name] = col
-    for name in _VECTORS:
-        col = np.array(getattr(c, name), dtype=float)
-        width = len(getattr(first, name))
-        if len(col) != n * width:
-            return None
-        a[name] = col.reshape(n, width)
-    for name in _MATRICES:
-        m = getattr(c, name)
-        rows, cols = np.array(m.rows, dtype=np.int64), np.array(m.cols, dtype=np.int64)
-        data = np.array(m.data, dtype=float)
-        if len(rows) != n or len(cols) != n or len(data) != int(np.sum(rows * cols)):
-            return None
-        a[name] = _stack_matrices(data, rows, cols)
-    for side, blob in (("left", c.blob_left), ("right", c.blob_right)):
-        for fld in _BLOB_FIELDS:
-            if len(getattr(blob, fld)) != n:
-                return None
-        if len(blob.reason) != n:
-            return None
-    for fld in _BLOB_FIELDS:
-        dtype = bool if fld == "valid" else float
-        a[f"blob_{fld}"] = np.stack([np.array(getattr(c.blob_left, fld), dtype=dtype),
-                                     np.array(getattr(c.blob_right, fld), dtype=dtype)], axis=1)
-    a["blob_reason"] = np.stack([np.array(list(c.blob_left.reason), dtype=str),
-                                 np.array(list(c.blob_right.reason), dtype=str)], axis=1)
-    laws = set(c.law)
-    if len(c.law) != n or len(laws) > 1:
-        return None
-    return a, first.law
-
-
-def _stack_matrices(data: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Row-major matrices of per-step shapes -> (n, max rows, max cols), NaN-padded."""
-    n = len(rows)
-    if n == 0:
-        return np.zeros((0, 0, 0))
-    if np.all(rows == rows[0]) and np.all(cols == cols[0]):
-        return data.reshape(n, int(rows[0]), int(cols[0]))
-    R, C = int(rows.max()), int(cols.max())
-    out = np.full((n, R, C), np.nan)
-    starts = np.concatenate([[0], np.cumsum(rows * cols)[:-1]])
-    for r, cc in set(zip(rows.tolist(), cols.tolist())):
-        idx = np.nonzero((rows == r) & (cols == cc))[0]
-        gather = starts[idx][:, None] + np.arange(r * cc)[None, :]
-        out[idx, :r, :cc] = data[gather].reshape(len(idx), r, cc)
-    return out
-
-
-def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
-    n = len(datas)
-    msgs = [ServoStepMsg.FromString(d) for d in datas]
-    a: dict[str, np.ndarray] = {}
-    for name, dtype in _SCALARS.items():
-        default = np.nan if dtype is float else 0
-        a[name] = np.array([getattr(m, name) if m.HasField(name) else default for m in msgs], dtype=dtype)
-    for name in _VECTORS:
-        width = max((len(getattr(m, name)) for m in msgs), default=0)
-        col = np.full((n, width), np.nan)
-        for i, m in enumerate(msgs):
-            v = getattr(m, name)
-            col[i, :len(v)] = v
-        a[name] = col
-    for name in _MATRICES:
-        mats = [getattr(m, name) for m in msgs]
-        rows = np.array([x.rows for x in mats], dtype=np.int64)
-        cols = np.array([x.cols for x in mats], dtype=np.int64)
-        data = np.array([v for x in mats for v in x.data], dtype=float)
-        if len(data) != int(np.sum(rows * cols)):
-            raise LogError(f"a {name} matrix does not match its rows x cols")
-        a[name] = _stack_matrices(data, rows, cols)
-    for fld in _BLOB_FIELDS:
-        dtype = bool if fld == "valid" else float
-        default = False if fld == "valid" else np.nan
-        a[f"blob_{fld}"] = np.array(
-            [[getattr(b, fld) if b.HasField(fld) else default for b in (m.blob_left, m.blob_right)] for m in msgs],
-            dtype=dtype).reshape(n, 2)
-    a["blob_reason"] = np.array([[m.blob_left.reason, m.blob_right.reason] for m in msgs], dtype=str).reshape(n, 2)
-    laws = {m.law for m in msgs}
-    if len(laws) > 1:
-        raise LogError(f"the steps of one run have different laws: {sorted(laws)}")
-    return a, (msgs[0].law if msgs else "")
+def _check_rigs(path: Path, run: RunLog) -> None:
+    """The logged calibrations must parse (every command builds the rigs from them)."""
+    for key in ("nominal_rig", "true_rig"):
+        if key in run.metadata:
+            try:
+                run._rig(key)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise LogError(f"{path}: {RUN_METADATA} metadata {key!r} is not a stereo rig ({exc})") from None

@@ -2,14 +2,15 @@
 
 The control thread pays for encoding the ``/servo/step`` message (tens of microseconds); a
 background thread encodes the images (JPEG/PNG, through ``Observation.encoded_image``, so a live
-Rerun stream reuses the same bytes), builds the transforms and writes the MCAP. A bounded queue between them keeps memory flat and bounds
-what a crash can lose: at most ``queue_size`` queued steps plus the open chunks, which are
-closed and flushed to the OS every ``flush_interval`` seconds of sim time.
+Rerun stream reuses the same bytes), builds the transforms and writes the MCAP. A bounded queue
+between them keeps memory flat and bounds what a crash can lose: at most ``queue_size`` queued
+steps plus the open chunks, which are closed and flushed to the OS every ``flush_interval``
+seconds of sim time.
 """
 
 from __future__ import annotations
 
-import json
+import errno
 import os
 import platform
 import queue
@@ -17,21 +18,21 @@ import sys
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
-from vslog.step import BlobStats, Observation, ServoStep
+from vslog.step import VECTOR_FIELDS, Observation, ServoStep
 
-from . import _mcapio
-from .errors import RunExists
+from ._lane_writer import LaneWriter
+from .errors import LogWriteError, RunExists
+from .messages import calibration_message, encode_metadata, ns, step_message, tf_message
 from .schemas import (
     CALIBRATION_TOPICS,
     CALIBRATION_TRUE_TOPICS,
     CAMERAS,
     EVENTS_TOPIC,
     FORMAT_VERSION,
-    FRAME_PARENTS,
     IMAGE_TOPICS,
     LOG_LEVELS,
     NOMINAL_FRAMES,
@@ -48,154 +49,16 @@ from .schemas import (
     file_descriptor_set,
 )
 
+__all__ = ["IMAGE_FORMATS", "McapSink", "WriterStats", "step_message"]
+
 IMAGE_FORMATS = ("jpeg", "png", "raw", "none")
-_VECTORS = ("s", "s_star", "e1", "v_cmd", "v_meas", "v_sec", "W_singular_values", "v_ker", "v_range",
-            "q", "qdot", "p_e_true")
-_MATRICES = ("L", "W")  # fixed shape per run; W_kernel's column count follows the rank
-
-
-def ns(t: float) -> int:
-    """Sim time in seconds -> integer nanoseconds (the MCAP log time of that step)."""
-    return int(round(float(t) * 1e9))
-
-
-def _vec(x: Any) -> list[float]:
-    return np.asarray(x, dtype=float).ravel().tolist()
-
-
-def _set_blob(msg: Any, b: BlobStats) -> None:
-    msg.valid = bool(b.valid)
-    msg.u = float(b.u)
-    msg.v = float(b.v)
-    msg.area = float(b.area)
-    msg.aspect_ratio = float(b.aspect_ratio)
-    msg.orientation = float(b.orientation)
-    msg.reason = b.reason
-
-
-def _set_matrix(msg: Any, a: Any) -> tuple[int, int]:
-    a = np.asarray(a, dtype=float)
-    if a.ndim != 2:
-        raise ValueError(f"expected a matrix, got shape {a.shape}")
-    msg.rows, msg.cols = a.shape
-    msg.data.extend(a.ravel().tolist())
-    return a.shape
-
-
-def step_message(step: ServoStep) -> Any:
-    """The ``vslog.ServoStep`` protobuf message of one step."""
-    m = ServoStepMsg()
-    m.iteration = int(step.iteration)
-    m.sim_time = float(step.sim_time)
-    m.phase = int(step.phase)
-    m.law = str(step.law)
-    m.valid = bool(step.valid)
-    m.z_hat = float(step.z_hat)
-    m.z_true = float(step.z_true)
-    m.W_rank = int(step.W_rank)
-    for name in _VECTORS:
-        getattr(m, name).extend(_vec(getattr(step, name)))
-    _set_blob(m.blob_left, step.blobs[0])
-    _set_blob(m.blob_right, step.blobs[1])
-    _set_matrix(m.L, step.L)
-    _set_matrix(m.W, step.W)
-    kernel = np.asarray(step.W_kernel, dtype=float).reshape(6, -1)
-    _set_matrix(m.W_kernel, kernel)
-    return m
+_FIXED_MATRICES = ("L", "W")  # fixed shape per run; W_kernel's column count follows the rank
 
 
 def _shape_signature(step: ServoStep) -> tuple:
     """Sizes that must stay fixed over a run (the reader stacks steps into arrays)."""
-    return (tuple(np.size(getattr(step, n)) for n in _VECTORS)
-            + tuple(np.shape(getattr(step, n)) for n in _MATRICES) + (str(step.law),))
-
-
-def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method: stable everywhere)."""
-    t = np.trace(R)
-    if t > 0:
-        s = 2.0 * np.sqrt(1.0 + t)
-        w, x, y, z = s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        w, x, y, z = (R[2, 1] - R[1, 2]) / s, s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4
-    q = np.array([x, y, z, w])
-    q /= np.linalg.norm(q)
-    return tuple(float(v) for v in q)
-
-
-def _inv(T: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    R = T[:3, :3]
-    out[:3, :3] = R.T
-    out[:3, 3] = -R.T @ T[:3, 3]
-    return out
-
-
-def frame_parent(name: str, present: set[str] | dict) -> str:
-    """Parent of a frame on /tf: its parent in the tree if that frame is logged, else the world."""
-    parent = FRAME_PARENTS.get(name, "world")
-    if parent != "world" and parent not in present:
-        return frame_parent(parent, present)
-    return parent
-
-
-def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
-               e_T_nominal: dict[str, np.ndarray] | None = None) -> Any:
-    """``foxglove.FrameTransforms`` of the world poses of one step, as a tree of relative poses;
-    ``e_T_nominal`` adds the nominal camera frames under ``e`` (when ``e`` is logged)."""
-    msg = FrameTransforms()
-    sec, nsec = divmod(t_ns, 1_000_000_000)
-    rels = []
-    for name, T in world_T.items():
-        parent = frame_parent(name, world_T)
-        rels.append((parent, name, T if parent == "world" else _inv(world_T[parent]) @ T))
-    if e_T_nominal and "e" in world_T:
-        rels.extend(("e", name, T) for name, T in e_T_nominal.items())
-    for parent, name, rel in rels:
-        tr = msg.transforms.add()
-        tr.timestamp.seconds, tr.timestamp.nanos = sec, nsec
-        tr.parent_frame_id = parent
-        tr.child_frame_id = name
-        tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in rel[:3, 3])
-        q = _quaternion(rel[:3, :3])
-        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = q
-    return msg
-
-
-def calibration_message(camera: Any, frame_id: str, t_ns: int) -> Any:
-    """``foxglove.CameraCalibration`` of a pinhole camera (no distortion). Our pixel coordinates
-    are centred, so the principal point is the image centre: cx = W/2, cy = H/2."""
-    fx, fy, cx, cy = camera.fu, camera.fv, camera.width / 2, camera.height / 2
-    m = CameraCalibration(frame_id=frame_id, width=int(camera.width), height=int(camera.height),
-                          distortion_model="plumb_bob", D=[0.0] * 5,
-                          K=[fx, 0, cx, 0, fy, cy, 0, 0, 1], R=[1, 0, 0, 0, 1, 0, 0, 0, 1],
-                          P=[fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0])
-    m.timestamp.seconds, m.timestamp.nanos = divmod(t_ns, 1_000_000_000)
-    return m
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, (Path, os.PathLike)):
-        return os.fspath(x)
-    if hasattr(x, "to_dict"):
-        return x.to_dict()
-    raise TypeError(f"metadata value of type {type(x).__name__} is not JSON-serializable")
-
-
-def encode_metadata(d: dict) -> dict[str, str]:
-    """MCAP metadata is string -> string: one key per top-level entry, values JSON-encoded."""
-    return {str(k): json.dumps(v, default=_json_default, allow_nan=True) for k, v in d.items()}
+    return (tuple(np.size(getattr(step, n)) for n in VECTOR_FIELDS)
+            + tuple(np.shape(getattr(step, n)) for n in _FIXED_MATRICES) + (str(step.law),))
 
 
 def versions() -> dict[str, str]:
@@ -261,23 +124,14 @@ class McapSink:
     def __init__(self, path: str | os.PathLike, *, force: bool = False, image_every: int = 1,
                  image_format: str = "jpeg", jpeg_quality: int = 90, chunk_size: int = 1 << 20,
                  flush_interval: float = 0.5, queue_size: int = 8, png_compression: int = 1) -> None:
-        from vslog.errors import BadInput
-
         self.path = Path(path)
-        if image_format not in IMAGE_FORMATS:
-            raise BadInput(f"image format must be one of {', '.join(IMAGE_FORMATS)}, got {image_format!r}")
-        if int(image_every) < 1:
-            raise BadInput(f"image_every must be >= 1, got {image_every!r}")
-        if not 1 <= int(jpeg_quality) <= 100:
-            raise BadInput(f"jpeg quality must be in 1..100, got {jpeg_quality!r}")
-        if int(chunk_size) < 1024:
-            raise BadInput(f"chunk size must be >= 1024 bytes, got {chunk_size!r}")
-        if not float(flush_interval) > 0 or int(queue_size) < 1:
-            raise BadInput("flush_interval must be > 0 and queue_size >= 1")
+        _validate(image_format=image_format, image_every=image_every, jpeg_quality=jpeg_quality,
+                  chunk_size=chunk_size, flush_interval=flush_interval, queue_size=queue_size,
+                  png_compression=png_compression)
+        if self.path.is_dir():
+            raise ValueError(f"{self.path} is a directory")
         if self.path.exists() and not force:
             raise RunExists(f"{self.path} exists; not overwriting it (use --force)")
-        if self.path.is_dir():
-            raise BadInput(f"{self.path} is a directory")
         self.force = bool(force)
         self.image_every = int(image_every)
         self.image_format = image_format
@@ -289,8 +143,8 @@ class McapSink:
         self._queue: queue.Queue = queue.Queue(maxsize=int(queue_size))
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
-        self._file = None
-        self._writer: _mcapio.LaneWriter | None = None
+        self._file: BinaryIO | None = None
+        self._writer: LaneWriter | None = None
         self._channels: dict[str, int] = {}
         self._rigs: dict[str, Any] = {}
         self._e_T_nominal: dict[str, np.ndarray] = {}
@@ -313,17 +167,33 @@ class McapSink:
         encoded = encode_metadata(meta)  # fail on bad metadata before touching the disk
         self._rigs = self._rigs_from(meta)
         nominal = self._rigs.get("nominal")
-        self._e_T_nominal = ({NOMINAL_FRAMES[c]: np.asarray(cam.e_T_c, dtype=float) for c, cam in zip(CAMERAS, nominal.cameras)}
+        self._e_T_nominal = ({NOMINAL_FRAMES[c]: np.asarray(cam.e_T_c, dtype=float)
+                              for c, cam in zip(CAMERAS, nominal.cameras, strict=True)}
                              if nominal is not None else {})
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "wb" if self.force else "xb")
         except FileExistsError:
             raise RunExists(f"{self.path} exists; not overwriting it (use --force)") from None
-        w = self._writer = _mcapio.LaneWriter(self._file, chunk_size=self.chunk_size)
+        except OSError as exc:
+            raise _write_error(self.path, exc) from None
+        try:
+            self._begin_file(encoded)
+        except OSError as exc:  # e.g. a full disk: leave no empty log behind to block a re-run
+            self._file.close()
+            self.path.unlink(missing_ok=True)
+            self._writer = None
+            raise _write_error(self.path, exc) from None
+        self._thread = threading.Thread(target=self._run, name=f"McapSink({self.path.name})", daemon=True)
+        self._thread.start()
+
+    def _begin_file(self, encoded: dict[str, str]) -> None:
+        """The header, schemas, channels and run metadata, flushed to the OS."""
+        assert self._file is not None
+        w = self._writer = LaneWriter(self._file, chunk_size=self.chunk_size)
         w.start(library=f"vslog {_vslog_version()}")
         sid = {}
-        classes = [ServoStepMsg, FrameTransforms, Log, CameraCalibration]
+        classes: list[Any] = [ServoStepMsg, FrameTransforms, Log, CameraCalibration]
         if self.image_format in ("jpeg", "png"):
             classes.append(CompressedImage)
         elif self.image_format == "raw":
@@ -342,8 +212,6 @@ class McapSink:
                     self._channels[topics[c]] = w.add_channel(topics[c], sid[CameraCalibration])
         w.add_metadata(RUN_METADATA, encoded)
         w.flush()
-        self._thread = threading.Thread(target=self._run, name=f"McapSink({self.path.name})", daemon=True)
-        self._thread.start()
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:
         """Queue one step: its message is encoded here, its images on the writer thread."""
@@ -397,7 +265,7 @@ class McapSink:
         self._thread.join()
         self._closed = True
         if self._error is not None:
-            raise self._error
+            raise self._failure() from self._error
 
     def _check_open(self) -> None:
         if self._writer is None:
@@ -405,7 +273,15 @@ class McapSink:
         if self._closed:
             raise RuntimeError("McapSink: the log is closed")
         if self._error is not None:
-            raise RuntimeError(f"McapSink: the writer thread failed: {self._error}") from self._error
+            raise self._failure() from self._error
+
+    def _failure(self) -> BaseException:
+        """The writer thread's error as the control thread raises it: writing errors (a full
+        disk) as one :class:`LogWriteError` line naming the file."""
+        exc = self._error
+        if isinstance(exc, OSError):
+            return _write_error(self.path, exc)
+        return RuntimeError(f"McapSink: the writer thread failed: {exc!r}")
 
     def _put(self, item: Any) -> None:
         while True:
@@ -415,7 +291,7 @@ class McapSink:
             except queue.Full:
                 if self._error is not None or not (self._thread and self._thread.is_alive()):
                     self._check_open()
-                    raise RuntimeError("McapSink: the writer thread stopped")
+                    raise RuntimeError("McapSink: the writer thread stopped") from None
         self.stats.max_queue = max(self.stats.max_queue, self._queue.qsize())
 
     @staticmethod
@@ -433,8 +309,8 @@ class McapSink:
 
     # -- writer thread --------------------------------------------------------------------
     def _run(self) -> None:
-        w = self._writer
-        assert w is not None
+        w, f = self._writer, self._file
+        assert w is not None and f is not None
         try:
             while True:
                 item = self._queue.get()
@@ -450,17 +326,20 @@ class McapSink:
                     if item.summary is not None:
                         w.add_metadata(SUMMARY_METADATA, encode_metadata(item.summary))
                     w.finish()
-                    self._file.close()
+                    f.close()
                     return
         except BaseException as exc:  # surfaced to the control thread on its next call
             self._error = exc
             try:
-                w.flush()
-                self._file.close()
+                w.flush()  # what fits still reaches the file (a full disk: nothing more)
             except Exception:
                 pass
+            try:
+                f.close()
+            except OSError:
+                pass
 
-    def _write_step(self, w: _mcapio.LaneWriter, item: _StepItem) -> None:
+    def _write_step(self, w: LaneWriter, item: _StepItem) -> None:
         import time
 
         t = item.t_ns
@@ -474,7 +353,7 @@ class McapSink:
                 if rig is not None:
                     # the true calibration sits in the image's frame; the nominal one in the
                     # frame the controller believed the camera to be in
-                    for c, cam in zip(CAMERAS, rig.cameras):
+                    for c, cam in zip(CAMERAS, rig.cameras, strict=True):
                         frame = c if kind == "true" else NOMINAL_FRAMES[c]
                         w.add_message("state", self._channels[topics[c]], t,
                                       calibration_message(cam, frame, t).SerializeToString())
@@ -497,6 +376,7 @@ class McapSink:
     def _encode_image(self, obs: Observation, frame_id: str, t_ns: int) -> bytes:
         sec, nsec = divmod(t_ns, 1_000_000_000)
         if self.image_format == "raw":
+            assert obs.images is not None
             img = obs.images[frame_id]
             enc = "rgb8" if img.ndim == 3 else "mono8"
             msg = RawImage(frame_id=frame_id, width=img.shape[1], height=img.shape[0], encoding=enc,
@@ -507,6 +387,29 @@ class McapSink:
                                   data=obs.encoded_image(frame_id, self.image_format, param))
         msg.timestamp.seconds, msg.timestamp.nanos = sec, nsec
         return msg.SerializeToString()
+
+
+def _validate(*, image_format: str, image_every: int, jpeg_quality: int, chunk_size: int, flush_interval: float,
+              queue_size: int, png_compression: int) -> None:
+    """The writer's settings: ``ValueError`` naming the first bad one."""
+    if image_format not in IMAGE_FORMATS:
+        raise ValueError(f"image format must be one of {', '.join(IMAGE_FORMATS)}, got {image_format!r}")
+    for name, value, low, high in (("image_every", image_every, 1, None), ("jpeg quality", jpeg_quality, 1, 100),
+                                   ("chunk size", chunk_size, 1024, None), ("queue_size", queue_size, 1, None),
+                                   ("png compression", png_compression, 0, 9)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        if value < low or (high is not None and value > high):
+            raise ValueError(f"{name} must be in {low}..{high if high is not None else ''}, got {value!r}")
+    if isinstance(flush_interval, bool) or not isinstance(flush_interval, (int, float)) \
+            or not 0 < float(flush_interval) < float("inf"):
+        raise ValueError(f"flush_interval must be a finite number of seconds > 0, got {flush_interval!r}")
+
+
+def _write_error(path: Path, exc: OSError) -> LogWriteError:
+    if exc.errno == errno.ENOSPC:
+        return LogWriteError(f"{path}: no space left on device: the log holds what was written up to the last flush")
+    return LogWriteError(f"{path}: cannot write the log: {exc.strerror or exc}")
 
 
 def _vslog_version() -> str:

@@ -16,13 +16,25 @@ from .interaction import (
 )
 from .linalg import RTOL, kernel, null_projector, numerical_rank, pinv, principal_angles, singular_values
 from .rig import PinholeCamera, StereoRig
-from .se3 import invert, make_transform, se3_exp, se3_log, skew, so3_exp, so3_log, transform_points, translation
+from .se3 import (
+    invert,
+    make_transform,
+    matrix_to_quat,
+    quat_to_matrix,
+    se3_exp,
+    se3_log,
+    skew,
+    so3_exp,
+    so3_log,
+    transform_points,
+    translation,
+)
 from .stereo import depth_from_disparity, disparity, triangulate
 
 __all__ = [
     "RTOL", "PinholeCamera", "StereoRig", "camera_interaction", "depth_from_disparity", "disparity",
-    "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform", "null_projector",
-    "numerical_rank", "pinv", "point_interaction", "principal_angles", "projection_jacobian",
+    "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform", "matrix_to_quat", "null_projector",
+    "numerical_rank", "pinv", "point_interaction", "principal_angles", "projection_jacobian", "quat_to_matrix",
     "screw_transform", "se3_exp", "se3_log", "singular_values", "skew", "so3_exp", "so3_log",
     "stacked_mono_interaction", "stereo_interaction", "stereo_point_jacobian", "transform_points",
     "translation", "triangulate",

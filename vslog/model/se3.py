@@ -44,6 +44,49 @@ def invert(a_T_b: np.ndarray) -> np.ndarray:
     return make_transform(Rt, -np.einsum("...ij,...j->...i", Rt, t))
 
 
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion in (x, y, z, w) order (scalar last, as ROS and Foxglove
+    write it); (..., 4) -> (..., 3, 3). ``q`` need not be unit: it is normalised (a zero
+    quaternion gives the identity)."""
+    q = np.asarray(q, dtype=float)
+    nq = np.sum(q * q, axis=-1, keepdims=True)
+    zero = nq < 1e-300
+    q = np.where(zero, np.array([0.0, 0.0, 0.0, 1.0]), q * np.sqrt(2.0 / np.where(zero, 1.0, nq)))
+    q = np.where(zero, np.array([0.0, 0.0, 0.0, np.sqrt(2.0)]), q)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = 1 - y * y - z * z, x * y - z * w, x * z + y * w
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = x * y + z * w, 1 - x * x - z * z, y * z - x * w
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = x * z - y * w, y * z + x * w, 1 - x * x - y * y
+    return R
+
+
+def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion in (x, y, z, w) order (scalar last) of a rotation matrix, by Shepperd's
+    method (the largest of w, x, y, z is computed from the diagonal: stable everywhere);
+    (..., 3, 3) -> (..., 4). ``q`` and ``-q`` are the same rotation: the sign is the method's."""
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    t = m00 + m11 + m22
+    # 4 w^2, 4 x^2, 4 y^2, 4 z^2 up to 1: pick the largest for the square root
+    case = np.where(t > 0, 0, np.where((m00 > m11) & (m00 > m22), 1, np.where(m11 > m22, 2, 3)))
+    diag = np.stack([1.0 + t, 1.0 + m00 - m11 - m22, 1.0 + m11 - m00 - m22, 1.0 + m22 - m00 - m11], axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(diag, case[..., None], axis=-1)[..., 0], 1e-300))
+    a = R[..., 2, 1] - R[..., 1, 2]  # 4 w x
+    b = R[..., 0, 2] - R[..., 2, 0]  # 4 w y
+    c = R[..., 1, 0] - R[..., 0, 1]  # 4 w z
+    d = R[..., 0, 1] + R[..., 1, 0]  # 4 x y
+    e = R[..., 0, 2] + R[..., 2, 0]  # 4 x z
+    f = R[..., 1, 2] + R[..., 2, 1]  # 4 y z
+    wxyz = np.select([case[..., None] == k for k in range(4)], [
+        np.stack([s / 4, a / s, b / s, c / s], axis=-1),
+        np.stack([a / s, s / 4, d / s, e / s], axis=-1),
+        np.stack([b / s, d / s, s / 4, f / s], axis=-1),
+        np.stack([c / s, e / s, f / s, s / 4], axis=-1)])
+    q = wxyz[..., [1, 2, 3, 0]]
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
 def transform_points(a_T_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
     """Points given in b, expressed in a; (..., 3) -> (..., 3)."""
     return np.einsum("...ij,...j->...i", a_T_b[..., :3, :3], p_b) + a_T_b[..., :3, 3]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-import mujoco
 import numpy as np
 import robosuite.macros as macros
 from robosuite.controllers import load_composite_controller_config
@@ -20,6 +19,7 @@ from robosuite.models.arenas import Arena
 from robosuite.models.tasks import ManipulationTask
 
 from vslog.model import StereoRig
+from vslog.model.se3 import matrix_to_quat
 
 from .pa10 import ASSETS
 
@@ -30,7 +30,8 @@ CONTROL_FREQ = 30
 RIG_OFFSET = 0.05
 #: Names of what we add to the model (not prefixed by robosuite: we add them after naming).
 E_SITE, RIG_BODY, CAM_L, CAM_R = "vslog_e", "vslog_rig", "vslog_cam_l", "vslog_cam_r"
-OBJECT_BODY, OBJECT_SITE, STAND_BODY, MARKER_BODY = "vslog_object", "vslog_object_centroid", "vslog_stand", "vslog_marker"
+OBJECT_BODY, OBJECT_SITE = "vslog_object", "vslog_object_centroid"
+STAND_BODY, MARKER_BODY = "vslog_stand", "vslog_marker"
 #: Pixel pitch of the simulated sensors (m): only sets the MuJoCo ``sensorsize``; with
 #: ``focalpixel`` the intrinsics are in pixels and the pitch cancels.
 PIXEL_PITCH = 1e-5
@@ -43,12 +44,6 @@ SCENE_XML = ASSETS / "scene.xml"
 
 def _fmt(a) -> str:
     return " ".join(repr(float(x)) for x in np.ravel(a))
-
-
-def _quat(R: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q
 
 
 def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
@@ -74,7 +69,7 @@ def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
         ET.SubElement(body, "geom", name=f"vslog_rig_housing_{side}", type="box", size=_fmt([0.016, 0.016, 0.012]),
                       pos=_fmt(t + cam.e_T_c[:3, :3] @ [0, 0, -0.016]), rgba=dark, **common)
         ET.SubElement(body, "camera", name=name, mode="fixed", pos=_fmt(t),
-                      quat=_fmt(_quat(cam.e_T_c[:3, :3] @ MJCAM_R_CAM)),
+                      quat=_fmt(matrix_to_quat(cam.e_T_c[:3, :3] @ MJCAM_R_CAM)[[3, 0, 1, 2]]),  # MJCF: (w, x, y, z)
                       resolution=f"{cam.width} {cam.height}",
                       sensorsize=_fmt([cam.width * PIXEL_PITCH, cam.height * PIXEL_PITCH]),
                       focalpixel=_fmt([cam.fu, cam.fv]), principalpixel="0 0")

@@ -1,0 +1,125 @@
+"""The protobuf messages of the run log, built from the run's records: ``vslog.ServoStep``,
+``foxglove.FrameTransforms``, ``foxglove.CameraCalibration``, and the JSON-encoded metadata."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vslog.model.se3 import invert, matrix_to_quat
+from vslog.step import VECTOR_FIELDS, BlobStats, ServoStep
+
+from .schemas import FRAME_PARENTS, CameraCalibration, FrameTransforms, ServoStepMsg
+
+
+def ns(t: float) -> int:
+    """Sim time in seconds -> integer nanoseconds (the MCAP log time of that step)."""
+    return int(round(float(t) * 1e9))
+
+
+def _vec(x: Any) -> list[float]:
+    return np.asarray(x, dtype=float).ravel().tolist()
+
+
+def _set_blob(msg: Any, b: BlobStats) -> None:
+    msg.valid = bool(b.valid)
+    msg.u = float(b.u)
+    msg.v = float(b.v)
+    msg.area = float(b.area)
+    msg.aspect_ratio = float(b.aspect_ratio)
+    msg.orientation = float(b.orientation)
+    msg.reason = b.reason
+
+
+def _set_matrix(msg: Any, a: Any) -> tuple[int, int]:
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 2:
+        raise ValueError(f"expected a matrix, got shape {a.shape}")
+    msg.rows, msg.cols = a.shape
+    msg.data.extend(a.ravel().tolist())
+    return a.shape
+
+
+def step_message(step: ServoStep) -> Any:
+    """The ``vslog.ServoStep`` protobuf message of one step."""
+    m = ServoStepMsg()
+    m.iteration = int(step.iteration)
+    m.sim_time = float(step.sim_time)
+    m.phase = int(step.phase)  # type: ignore[assignment]
+    m.law = str(step.law)
+    m.valid = bool(step.valid)
+    m.z_hat = float(step.z_hat)
+    m.z_true = float(step.z_true)
+    m.W_rank = int(step.W_rank)
+    for name in VECTOR_FIELDS:
+        getattr(m, name).extend(_vec(getattr(step, name)))
+    _set_blob(m.blob_left, step.blobs[0])
+    _set_blob(m.blob_right, step.blobs[1])
+    _set_matrix(m.L, step.L)
+    _set_matrix(m.W, step.W)
+    kernel = np.asarray(step.W_kernel, dtype=float).reshape(6, -1)
+    _set_matrix(m.W_kernel, kernel)
+    return m
+
+
+def frame_parent(name: str, present: set[str] | dict) -> str:
+    """Parent of a frame on /tf: its parent in the tree if that frame is logged, else the world."""
+    parent = FRAME_PARENTS.get(name, "world")
+    if parent != "world" and parent not in present:
+        return frame_parent(parent, present)
+    return parent
+
+
+def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
+               e_T_nominal: dict[str, np.ndarray] | None = None) -> Any:
+    """``foxglove.FrameTransforms`` of the world poses of one step, as a tree of relative poses;
+    ``e_T_nominal`` adds the nominal camera frames under ``e`` (when ``e`` is logged)."""
+    msg = FrameTransforms()
+    sec, nsec = divmod(t_ns, 1_000_000_000)
+    rels = []
+    for name, T in world_T.items():
+        parent = frame_parent(name, world_T)
+        rels.append((parent, name, T if parent == "world" else invert(world_T[parent]) @ T))
+    if e_T_nominal and "e" in world_T:
+        rels.extend(("e", name, T) for name, T in e_T_nominal.items())
+    for parent, name, rel in rels:
+        tr = msg.transforms.add()
+        tr.timestamp.seconds, tr.timestamp.nanos = sec, nsec
+        tr.parent_frame_id = parent
+        tr.child_frame_id = name
+        tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in rel[:3, 3])
+        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = (float(v) for v in matrix_to_quat(rel[:3, :3]))
+    return msg
+
+
+def calibration_message(camera: Any, frame_id: str, t_ns: int) -> Any:
+    """``foxglove.CameraCalibration`` of a pinhole camera (no distortion). Our pixel coordinates
+    are centred, so the principal point is the image centre: cx = W/2, cy = H/2."""
+    fx, fy, cx, cy = camera.fu, camera.fv, camera.width / 2, camera.height / 2
+    m = CameraCalibration(frame_id=frame_id, width=int(camera.width), height=int(camera.height),
+                          distortion_model="plumb_bob", D=[0.0] * 5,
+                          K=[fx, 0, cx, 0, fy, cy, 0, 0, 1], R=[1, 0, 0, 0, 1, 0, 0, 0, 1],
+                          P=[fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0])
+    m.timestamp.seconds, m.timestamp.nanos = divmod(t_ns, 1_000_000_000)
+    return m
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, (Path, os.PathLike)):
+        return os.fspath(x)
+    if hasattr(x, "to_dict"):
+        return x.to_dict()
+    raise TypeError(f"metadata value of type {type(x).__name__} is not JSON-serializable")
+
+
+def encode_metadata(d: dict) -> dict[str, str]:
+    """MCAP metadata is string -> string: one key per top-level entry, values JSON-encoded."""
+    return {str(k): json.dumps(v, default=_json_default, allow_nan=True) for k, v in d.items()}

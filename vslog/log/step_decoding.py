@@ -1,0 +1,126 @@
+"""``decode_steps``: the ``/servo/step`` payloads of a run as one numpy array per field.
+
+The payloads, joined, parse as one ``vslog.ServoStepColumns`` message (protobuf merges
+concatenated messages, and a repeated field accepts singular values on the wire), which gives
+each field as one column in C; a writer that left out fields is decoded step by step instead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from google.protobuf.message import DecodeError
+
+from vslog.step import BLOB_FIELDS, MATRIX_FIELDS, VECTOR_FIELDS
+
+from .errors import LogError
+from .schemas import ServoStepColumns, ServoStepMsg
+
+_SCALARS = {"iteration": np.int64, "sim_time": float, "phase": np.int32, "valid": bool, "z_hat": float,
+            "z_true": float, "W_rank": np.int64}
+
+
+def decode_steps(datas: list[bytes], *, fast: bool = True) -> tuple[dict[str, np.ndarray], str]:
+    """``/servo/step`` payloads -> (arrays, law). ``fast`` decodes all steps as one
+    ``ServoStepColumns`` message; it falls back to decoding step by step when the columns do not
+    line up (a writer that left out fields)."""
+    try:
+        if fast and datas:
+            out = _decode_columns(datas)
+            if out is not None:
+                return out
+        return _decode_each(datas)
+    except DecodeError as exc:
+        raise LogError(f"a {ServoStepMsg.DESCRIPTOR.full_name} message does not decode ({exc})") from None
+
+
+def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | None:
+    n = len(datas)
+    c = ServoStepColumns.FromString(b"".join(datas))
+    first = ServoStepMsg.FromString(datas[0])
+    a: dict[str, np.ndarray] = {}
+    for name, dtype in _SCALARS.items():
+        col = np.array(getattr(c, name), dtype=dtype)
+        if len(col) != n:
+            return None
+        a[name] = col
+    for name in VECTOR_FIELDS:
+        col = np.array(getattr(c, name), dtype=float)
+        width = len(getattr(first, name))
+        if len(col) != n * width:
+            return None
+        a[name] = col.reshape(n, width)
+    for name in MATRIX_FIELDS:
+        m = getattr(c, name)
+        rows, cols = np.array(m.rows, dtype=np.int64), np.array(m.cols, dtype=np.int64)
+        data = np.array(m.data, dtype=float)
+        if len(rows) != n or len(cols) != n or len(data) != int(np.sum(rows * cols)):
+            return None
+        a[name] = _stack_matrices(data, rows, cols)
+    for blob in (c.blob_left, c.blob_right):
+        for fld in BLOB_FIELDS:
+            if len(getattr(blob, fld)) != n:
+                return None
+        if len(blob.reason) != n:
+            return None
+    for fld in BLOB_FIELDS:
+        dtype = bool if fld == "valid" else float
+        a[f"blob_{fld}"] = np.stack([np.array(getattr(c.blob_left, fld), dtype=dtype),
+                                     np.array(getattr(c.blob_right, fld), dtype=dtype)], axis=1)
+    a["blob_reason"] = np.stack([np.array(list(c.blob_left.reason), dtype=str),
+                                 np.array(list(c.blob_right.reason), dtype=str)], axis=1)
+    laws = set(c.law)
+    if len(c.law) != n or len(laws) > 1:
+        return None
+    return a, first.law
+
+
+def _stack_matrices(data: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Row-major matrices of per-step shapes -> (n, max rows, max cols), NaN-padded."""
+    n = len(rows)
+    if n == 0:
+        return np.zeros((0, 0, 0))
+    if np.all(rows == rows[0]) and np.all(cols == cols[0]):
+        return data.reshape(n, int(rows[0]), int(cols[0]))
+    R, C = int(rows.max()), int(cols.max())
+    out = np.full((n, R, C), np.nan)
+    starts = np.concatenate([[0], np.cumsum(rows * cols)[:-1]])
+    for r, cc in set(zip(rows.tolist(), cols.tolist(), strict=True)):
+        idx = np.nonzero((rows == r) & (cols == cc))[0]
+        gather = starts[idx][:, None] + np.arange(r * cc)[None, :]
+        out[idx, :r, :cc] = data[gather].reshape(len(idx), r, cc)
+    return out
+
+
+def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
+    n = len(datas)
+    msgs = [ServoStepMsg.FromString(d) for d in datas]
+    a: dict[str, np.ndarray] = {}
+    for name, dtype in _SCALARS.items():
+        default = np.nan if dtype is float else 0
+        a[name] = np.array([getattr(m, name) if m.HasField(name) else default for m in msgs], dtype=dtype)
+    for name in VECTOR_FIELDS:
+        width = max((len(getattr(m, name)) for m in msgs), default=0)
+        col = np.full((n, width), np.nan)
+        for i, m in enumerate(msgs):
+            v = getattr(m, name)
+            col[i, :len(v)] = v
+        a[name] = col
+    for name in MATRIX_FIELDS:
+        mats = [getattr(m, name) for m in msgs]
+        rows = np.array([x.rows for x in mats], dtype=np.int64)
+        cols = np.array([x.cols for x in mats], dtype=np.int64)
+        data = np.array([v for x in mats for v in x.data], dtype=float)
+        if len(data) != int(np.sum(rows * cols)):
+            raise LogError(f"a {name} matrix does not match its rows x cols")
+        a[name] = _stack_matrices(data, rows, cols)
+    for fld in BLOB_FIELDS:
+        dtype = bool if fld == "valid" else float
+        default = False if fld == "valid" else np.nan
+        a[f"blob_{fld}"] = np.array(
+            [[getattr(b, fld) if b.HasField(fld) else default for b in (m.blob_left, m.blob_right)] for m in msgs],
+            dtype=dtype).reshape(n, 2)
+    a["blob_reason"] = np.array([[m.blob_left.reason, m.blob_right.reason] for m in msgs], dtype=str).reshape(n, 2)
+    laws = {m.law for m in msgs}
+    if len(laws) > 1:
+        raise LogError(f"the steps of one run have different laws: {sorted(laws)}")
+    return a, (msgs[0].law if msgs else "")
