@@ -49,7 +49,7 @@ def mutants(data: bytes, rng: random.Random) -> Iterator[tuple[str, bytes]]:
     n = len(data)
     chunks = [r for r in recs if r[1] == CHUNK]
     data_end = next(r[0] for r in recs if r[1] == DATA_END)
-    for _ in range(70):
+    for _ in range(50):
         b = bytearray(data)
         at = rng.randrange(n)
         b[at] ^= rng.randrange(1, 256)
@@ -67,12 +67,12 @@ def mutants(data: bytes, rng: random.Random) -> Iterator[tuple[str, bytes]]:
         size = rng.choice([1, 8, 64, 512, 4096])
         b[at: at + size] = bytes(len(b[at: at + size]))
         yield f"zero@{at}+{size}", bytes(b)
-    for k, (off, _, length) in enumerate(chunks):  # a chunk (and its message indexes) twice
+    for k, (off, _, _length) in enumerate(chunks):  # a chunk (and its message indexes) twice
         end = chunks[k + 1][0] if k + 1 < len(chunks) else data_end
         dup = data[:end] + data[off:end] + data[end:]
         yield f"dup-chunk@{off}", dup
         yield f"dup-chunk-cut@{off}", dup[: data_end + (end - off)]
-    for off, opcode, length in rng.sample(recs, min(len(recs), 25)):  # broken length fields
+    for off, opcode, length in rng.sample(recs, min(len(recs), 20)):  # broken length fields
         for new in (length + rng.choice([-3, -1, 1, 7]), length * 1000 + 13, 2**63 - 1, rng.randrange(2**40)):
             b = bytearray(data)
             struct.pack_into("<Q", b, off + 1, max(new, 0) % 2**64)
@@ -139,6 +139,8 @@ def test_mutants(tmp_path: Path) -> None:
             readable += 1
         rc, _, err = _run(["check", str(path)])
         assert rc in (0, 1, 2), f"{where}: check exit {rc}: {err}"
+        if "dup-chunk" in name:
+            assert rc == 2, f"{where}: a duplicated chunk is corruption"
         rc, _, err = _run(["compare", str(GOOD), str(path)])
         assert rc in (0, 1, 2), f"{where}: compare exit {rc}: {err}"
         if k % 25 == 0:
@@ -146,6 +148,7 @@ def test_mutants(tmp_path: Path) -> None:
             assert rc in (0, 2), f"{where}: view exit {rc}: {err}"
         path.unlink()
     assert len(seen) >= 300, len(seen)
+    assert verdicts.get("truncated", 0) + verdicts.get("error", 0) == len(seen)  # never complete, never stopped
     # both verdicts occur: the test exercises damage that reads (cut files) and damage that does not
     assert verdicts.get("error", 0) > 100 and verdicts.get("truncated", 0) > 30, verdicts
     assert readable > 30

@@ -79,11 +79,11 @@ def test_calibrations_arrive_as_pinholes(rrd) -> None:
 def test_transforms_arrive_as_transform3d(rrd) -> None:
     columns, obs = rrd
     tf = columns["/tf"]
-    pairs = {(p[0], c[0]) for p, c in zip(tf["Transform3D:parent_frame"], tf["Transform3D:child_frame"])}
+    pairs = {(p[0], c[0]) for p, c in zip(tf["Transform3D:parent_frame"], tf["Transform3D:child_frame"], strict=True)}
     assert {("world", "base"), ("base", "flange"), ("world", "e"), ("e", "l"), ("e", "r"), ("world", "object"),
             ("e", "l_nominal")} <= pairs
-    k = next(i for i, (p, c) in enumerate(zip(tf["Transform3D:parent_frame"], tf["Transform3D:child_frame"]))
-             if (p[0], c[0]) == ("world", "object"))
+    names = zip(tf["Transform3D:parent_frame"], tf["Transform3D:child_frame"], strict=True)
+    k = next(i for i, (p, c) in enumerate(names) if (p[0], c[0]) == ("world", "object"))
     np.testing.assert_allclose(tf["Transform3D:translation"][k][0], obs[0].world_T["object"][:3, 3], atol=1e-6)
 
 

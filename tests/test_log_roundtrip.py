@@ -62,7 +62,7 @@ def test_iter_steps_gives_servo_steps(jpeg_run) -> None:
     _, steps, _, _, run = jpeg_run
     back = list(run.iter_steps())
     assert len(back) == N
-    for a, b in zip(back, steps):
+    for a, b in zip(back, steps, strict=True):
         assert (a.iteration, a.phase, a.law, a.valid, a.W_rank) == (b.iteration, b.phase, b.law, b.valid, b.W_rank)
         assert a.sim_time == b.sim_time and a.z_hat == b.z_hat
         np.testing.assert_array_equal(a.W_kernel, b.W_kernel)

@@ -49,7 +49,8 @@ def _print(console, info: dict) -> None:
     head = Table(show_header=False, box=None, pad_edge=False)
     head.add_column(style="dim")
     head.add_column()
-    head.add_row("duration", f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
+    head.add_row("duration", f"{info['duration_s']:.3f} s sim time "
+                             f"({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
     for key in ("law", "seed"):
         if key in meta:
             head.add_row(key, str(meta[key]))

@@ -177,6 +177,7 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
     pos = len(MAGIC)
     last_chunk: ChunkRef | None = None
     in_summary = False  # after DataEnd
+    chunk_keys: dict[tuple[int, int, int, int], int] = {}  # a chunk's times, size and CRC -> its offset
 
     def corrupt(what: str, at: int | None = None) -> CorruptLog:
         return CorruptLog(pos if at is None else at, what)
@@ -222,6 +223,10 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
                 last_chunk = _chunk_ref(pos, data[RECORD_HEAD_SIZE: RECORD_HEAD_SIZE + 4096], length)
             else:
                 last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, 4096)), length)
+            key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
+            if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
+                raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
+            chunk_keys[key] = pos
             sc.chunks.append(last_chunk)
             pos = end
             continue

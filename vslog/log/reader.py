@@ -102,23 +102,24 @@ def decode_metadata(path: Path, sc: Scan) -> dict[str, dict]:
             out.setdefault(m.name, _decode_meta(m.metadata))
             continue
         if m.name in out:
-            raise LogError(f"{path}: corrupt at byte {at}: a second {m.name!r} metadata record")
+            raise LogError(f"{path}: damaged metadata at byte {at}: a second {m.name!r} record")
         d: dict[str, Any] = {}
         for k, v in m.metadata.items():
             try:
                 d[k] = json.loads(v)
             except ValueError:
-                raise LogError(f"{path}: corrupt at byte {at}: {m.name} metadata {k!r} is not JSON") from None
+                raise LogError(f"{path}: damaged metadata at byte {at}: {m.name} {k!r} is not JSON") from None
             want = types.get(k)
             if want is not None and not isinstance(d[k], want):
-                raise LogError(f"{path}: corrupt at byte {at}: {m.name} metadata {k!r} is a "
-                               f"{type(d[k]).__name__}, not {_type_names(want)}")
+                raise LogError(f"{path}: damaged metadata at byte {at}: {m.name} {k!r} is "
+                               f"{_type_names(type(d[k]))}, not {_type_names(want)}")
         out[m.name] = d
     return out
 
 
 def _type_names(t: type | tuple[type, ...]) -> str:
-    names = {"dict": "an object", "list": "a list", "str": "a string", "int": "an integer", "NoneType": "null"}
+    names = {"dict": "an object", "list": "a list", "str": "a string", "int": "an integer", "float": "a number",
+             "bool": "a boolean", "NoneType": "null"}
     return " or ".join(names.get(x.__name__, x.__name__) for x in (t if isinstance(t, tuple) else (t,)))
 
 
@@ -505,4 +506,5 @@ def _check_rigs(path: Path, run: RunLog) -> None:
             try:
                 run._rig(key)
             except (KeyError, TypeError, ValueError, IndexError) as exc:
-                raise LogError(f"{path}: {RUN_METADATA} metadata {key!r} is not a stereo rig ({exc})") from None
+                raise LogError(f"{path}: damaged metadata: {RUN_METADATA} {key!r} is not a stereo rig "
+                               f"({exc!r})") from None

@@ -170,6 +170,7 @@ class McapSink:
         self._e_T_nominal = ({NOMINAL_FRAMES[c]: np.asarray(cam.e_T_c, dtype=float)
                               for c, cam in zip(CAMERAS, nominal.cameras, strict=True)}
                              if nominal is not None else {})
+        created = not self.path.exists()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "wb" if self.force else "xb")
@@ -180,8 +181,12 @@ class McapSink:
         try:
             self._begin_file(encoded)
         except OSError as exc:  # e.g. a full disk: leave no empty log behind to block a re-run
-            self._file.close()
-            self.path.unlink(missing_ok=True)
+            try:
+                self._file.close()
+            except OSError:
+                pass
+            if created:
+                self.path.unlink(missing_ok=True)
             self._writer = None
             raise _write_error(self.path, exc) from None
         self._thread = threading.Thread(target=self._run, name=f"McapSink({self.path.name})", daemon=True)
@@ -302,7 +307,10 @@ class McapSink:
         for kind, key in (("nominal", "nominal_rig"), ("true", "true_rig")):
             d = meta.get(key)
             if isinstance(d, dict):
-                rigs[kind] = StereoRig.from_dict(d)
+                try:
+                    rigs[kind] = StereoRig.from_dict(d)
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise ValueError(f"metadata {key!r} is not a stereo rig ({exc!r})") from None
             elif d is not None and hasattr(d, "to_dict"):
                 rigs[kind] = d
         return rigs
