@@ -45,6 +45,9 @@ COMPRESSIONS = ("zstd", "", "lz4")
 #: chunks, whose length is checked field by field; metadata records are kilobytes)
 _MAX_CUT_RECORD = 1 << 26
 _CRC_BLOCK = 1 << 22
+#: a chunk's fields before its payload fit in this (compression names are a few bytes)
+_MAX_COMPRESSION_NAME = 16
+_CHUNK_FIELDS_READ = CHUNK_HEAD.size + U32.size + _MAX_COMPRESSION_NAME + U64.size
 
 
 class CorruptLog(Exception):
@@ -139,13 +142,13 @@ def _zeros_to_end(f: BinaryIO, pos: int, size: int) -> bool:
 def _cut_is_plausible(f: BinaryIO, pos: int, opcode: int, length: int, size: int) -> bool:
     """A record at ``pos`` runs past the end of the file: whether a cut explains it (its own
     fields agree with its length) rather than a damaged length."""
-    avail = _read(f, pos + RECORD_HEAD_SIZE, min(length, 4096))
+    avail = _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ))
     if opcode == Opcode.CHUNK:
         fixed = CHUNK_HEAD.size + U32.size
         if len(avail) < fixed:
             return True
         clen = U32.unpack_from(avail, CHUNK_HEAD.size)[0]
-        if clen > 16:
+        if clen > _MAX_COMPRESSION_NAME:
             return False
         if len(avail) < fixed + clen + U64.size:
             return True
@@ -220,9 +223,10 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
             if check_data_crc:
                 data = _read(f, pos, RECORD_HEAD_SIZE + length)
                 crc = zlib.crc32(data, crc)
-                last_chunk = _chunk_ref(pos, data[RECORD_HEAD_SIZE: RECORD_HEAD_SIZE + 4096], length)
+                last_chunk = _chunk_ref(pos, data[RECORD_HEAD_SIZE: RECORD_HEAD_SIZE + _CHUNK_FIELDS_READ], length)
             else:
-                last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, 4096)), length)
+                last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)),
+                                        length)
             key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
             if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
                 raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
@@ -282,7 +286,7 @@ def _chunk_ref(pos: int, body: bytes, length: int) -> ChunkRef:
         raise CorruptLog(pos, f"a chunk record of {length} bytes is too short")
     start, end, usize, ucrc = CHUNK_HEAD.unpack_from(body)
     clen = U32.unpack_from(body, CHUNK_HEAD.size)[0]
-    if fixed + clen + U64.size > min(length, len(body)):
+    if clen > _MAX_COMPRESSION_NAME or fixed + clen + U64.size > min(length, len(body)):
         raise CorruptLog(pos, f"a chunk's compression name of {clen} bytes does not fit in it")
     try:
         comp = body[fixed: fixed + clen].decode()
