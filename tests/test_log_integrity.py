@@ -238,3 +238,12 @@ def test_full_disk_during_a_run(tmp_path: Path) -> None:
     assert f"ERROR {log}: no space left on device" in res.stdout, res.stdout
     status = res.stdout.split("READ ")[1].split()
     assert status[0] == "truncated" and 0 < int(status[1]) < 400
+
+
+def test_a_fifo_is_refused_without_blocking(tmp_path: Path) -> None:
+    import os
+
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    with pytest.raises(LogError, match="not a regular file"):
+        read_run(fifo)

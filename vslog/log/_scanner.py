@@ -10,12 +10,14 @@ with a footer, and the record's own fields agree with its length.
 
 from __future__ import annotations
 
+import mmap
+import struct
 import zlib
 from dataclasses import dataclass, field
 from typing import BinaryIO
 
 from mcap.opcode import Opcode
-from mcap.records import Channel, ChunkIndex, DataEnd, Footer, Header, MessageIndex, Metadata, Schema, Statistics
+from mcap.records import Channel, DataEnd, Footer, Header, Metadata, Schema, Statistics
 
 from ._records import (
     CHUNK_HEAD,
@@ -74,7 +76,11 @@ class ChunkRef:
     data_offset: int
     data_length: int
     channels: set[int] | None = None
-    message_index: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
+    message_index: dict[int, bytes] = field(default_factory=dict)  # channel -> its index entries, packed
+
+    def index_entries(self, channel_id: int) -> list[tuple[int, int]]:
+        """(log_time, offset in the uncompressed chunk) of a channel's messages in this chunk."""
+        return list(_INDEX_ENTRY.iter_unpack(self.message_index.get(channel_id, b"")))
 
 
 @dataclass
@@ -89,7 +95,7 @@ class Scan:
     metadata: list[Metadata] = field(default_factory=list)
     metadata_offsets: list[int] = field(default_factory=list)  # of each metadata record
     statistics: Statistics | None = None
-    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
+    chunk_index_offsets: list[int] = field(default_factory=list)  # the summary's chunk indexes: chunk offsets
     footer: Footer | None = None
     has_summary: bool = False
     truncated: bool = False  # the end of the file is missing: the writer did not finish
@@ -105,12 +111,11 @@ class Scan:
             raise CorruptLog(self.data_end_at or 0, "the data-section CRC does not match: damage before this byte")
 
 
-def read_footer(f: BinaryIO, size: int) -> Footer | None:
+def read_footer(buf: mmap.mmap, size: int) -> Footer | None:
     """The footer if the file ends with a well-formed footer record and the closing magic."""
     if size < len(MAGIC) + FILE_TAIL_SIZE:
         return None
-    f.seek(size - FILE_TAIL_SIZE)
-    data = f.read(FILE_TAIL_SIZE)
+    data = buf[size - FILE_TAIL_SIZE: size]
     opcode, length = RECORD_HEAD.unpack_from(data)
     if data[-len(MAGIC):] != MAGIC or opcode != Opcode.FOOTER or length != FOOTER_BODY.size:
         return None
@@ -123,23 +128,43 @@ def _summary_crc(summary: bytes, footer: Footer) -> int:
     return zlib.crc32(part, zlib.crc32(summary))
 
 
-def _read(f: BinaryIO, offset: int, n: int) -> bytes:
-    f.seek(offset)
-    return f.read(n)
+def _read(buf: mmap.mmap, offset: int, n: int) -> bytes:
+    return buf[offset: offset + n]
 
 
-def _zeros_to_end(f: BinaryIO, pos: int, size: int) -> bool:
+def _zeros_to_end(buf: mmap.mmap, pos: int, size: int) -> bool:
     """Whether the file holds only zero bytes from ``pos`` (a crashed writer's preallocated tail)."""
-    f.seek(pos)
     while pos < size:
-        block = f.read(min(_CRC_BLOCK, size - pos))
-        if not block or block.count(0) != len(block):
+        block = buf[pos: min(pos + _CRC_BLOCK, size)]
+        if block.count(0) != len(block):
             return False
         pos += len(block)
     return True
 
 
-def _cut_is_plausible(f: BinaryIO, pos: int, opcode: int, length: int, size: int) -> bool:
+def _message_index(pos: int, body: bytes) -> tuple[int, bytes]:
+    """A MessageIndex body: (channel id, packed entries); the walk meets one per channel per
+    chunk, the entries are unpacked when asked for (:meth:`ChunkRef.index_entries`)."""
+    if len(body) < MESSAGE_INDEX_HEAD.size:
+        raise CorruptLog(pos, "a malformed MESSAGE_INDEX record (too short)")
+    channel_id, rlen = MESSAGE_INDEX_HEAD.unpack_from(body)
+    if MESSAGE_INDEX_HEAD.size + rlen != len(body) or rlen % MESSAGE_INDEX_ENTRY_SIZE:
+        raise CorruptLog(pos, f"a MESSAGE_INDEX record of {len(body)} bytes holds {rlen} bytes of entries")
+    return channel_id, body[MESSAGE_INDEX_HEAD.size:]
+
+
+def _chunk_index_offset(pos: int, body: bytes) -> int:
+    """The chunk offset a ChunkIndex names (after its start and end times; the rest is not used)."""
+    if len(body) < _CHUNK_INDEX_HEAD.size:
+        raise CorruptLog(pos, "a malformed CHUNK_INDEX record (too short)")
+    return _CHUNK_INDEX_HEAD.unpack_from(body)[2]
+
+
+_INDEX_ENTRY = struct.Struct("<QQ")  # log time, offset in the uncompressed chunk
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQ")  # message start time, end time, chunk start offset
+
+
+def _cut_is_plausible(f: mmap.mmap, pos: int, opcode: int, length: int, size: int) -> bool:
     """A record at ``pos`` runs past the end of the file: whether a cut explains it (its own
     fields agree with its length) rather than a damaged length."""
     avail = _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ))
@@ -166,14 +191,25 @@ def _cut_is_plausible(f: BinaryIO, pos: int, opcode: int, length: int, size: int
     return length <= _MAX_CUT_RECORD
 
 
-def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
+def scan(file: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
     """Walk the top-level records from the start. A truncated file gives ``truncated`` (and
     everything before the cut); damage raises :class:`CorruptLog`. ``check_data_crc`` reads
     the chunk payloads too, to check the data-section CRC (``data_crc_ok``; the caller calls
-    :meth:`Scan.check_data_crc` after it has checked the chunks, whose CRCs name a place)."""
+    :meth:`Scan.check_data_crc` after it has checked the chunks, whose CRCs name a place).
+    The file is mapped, not read: the CRC runs over the mapped pages without a copy."""
+    if size < len(MAGIC):
+        raise ValueError("not an MCAP file (shorter than the magic)")
+    with mmap.mmap(file.fileno(), size, access=mmap.ACCESS_READ) as buf:
+        view = memoryview(buf)
+        try:
+            return _walk(buf, view, size, check_data_crc)
+        finally:
+            view.release()
+
+
+def _walk(f: mmap.mmap, view: memoryview, size: int, check_data_crc: bool) -> Scan:
     sc = Scan(size=size)
-    f.seek(0)
-    if f.read(len(MAGIC)) != MAGIC:
+    if f[: len(MAGIC)] != MAGIC:
         raise ValueError("not an MCAP file (bad magic)")
     tail = read_footer(f, size)  # a file that ends with a footer was not cut
     crc = zlib.crc32(MAGIC)
@@ -221,12 +257,8 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
             break
         if opcode == Opcode.CHUNK:
             if check_data_crc:
-                data = _read(f, pos, RECORD_HEAD_SIZE + length)
-                crc = zlib.crc32(data, crc)
-                last_chunk = _chunk_ref(pos, data[RECORD_HEAD_SIZE: RECORD_HEAD_SIZE + _CHUNK_FIELDS_READ], length)
-            else:
-                last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)),
-                                        length)
+                crc = zlib.crc32(view[pos: end], crc)
+            last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)), length)
             key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
             if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
                 raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
@@ -235,12 +267,27 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
             pos = end
             continue
         body = _read(f, pos + RECORD_HEAD_SIZE, length)
+        if not in_summary and opcode != Opcode.DATA_END:
+            crc = zlib.crc32(body, zlib.crc32(head, crc))
+        if opcode == Opcode.MESSAGE_INDEX:  # message indexes follow their chunk; they say which channels it holds
+            if last_chunk is None:
+                raise corrupt("a message index that follows no chunk")
+            channel_id, entries = _message_index(pos, body)
+            if last_chunk.channels is None:
+                last_chunk.channels = set()
+            last_chunk.channels.add(channel_id)
+            last_chunk.message_index[channel_id] = entries
+            pos = end
+            continue
+        if opcode == Opcode.CHUNK_INDEX:
+            sc.chunk_index_offsets.append(_chunk_index_offset(pos, body))
+            last_chunk = None
+            pos = end
+            continue
         try:
             record = parse_record(opcode, body)
         except MalformedRecord as exc:
             raise corrupt(str(exc)) from None
-        if not in_summary and opcode != Opcode.DATA_END:
-            crc = zlib.crc32(body, zlib.crc32(head, crc))
         if isinstance(record, Header):
             sc.header = record
         elif isinstance(record, Schema):
@@ -250,14 +297,6 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
         elif isinstance(record, Metadata):
             sc.metadata.append(record)
             sc.metadata_offsets.append(pos)
-        elif isinstance(record, MessageIndex):
-            # message indexes follow their chunk; they say which channels it holds
-            if last_chunk is None:
-                raise corrupt("a message index that follows no chunk")
-            if last_chunk.channels is None:
-                last_chunk.channels = set()
-            last_chunk.channels.add(record.channel_id)
-            last_chunk.message_index[record.channel_id] = record.records
         elif isinstance(record, DataEnd):
             in_summary = True
             sc.data_end_at = pos
@@ -266,15 +305,12 @@ def scan(f: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
                 sc.data_crc_ok = record.data_section_crc == crc
         elif isinstance(record, Statistics):
             sc.statistics = record
-        elif isinstance(record, ChunkIndex):
-            sc.chunk_indexes.append(record)
         elif isinstance(record, Footer):
             _check_footer(f, sc, record, pos, end, tail, in_summary)
             if sc.truncated:
                 sc.truncated_at = end
             break
-        if opcode != Opcode.MESSAGE_INDEX:
-            last_chunk = None
+        last_chunk = None
         pos = end
     return sc
 
@@ -302,7 +338,7 @@ def _chunk_ref(pos: int, body: bytes, length: int) -> ChunkRef:
                     compression=comp, data_offset=data_offset, data_length=dlen)
 
 
-def _check_footer(f: BinaryIO, sc: Scan, footer: Footer, pos: int, end: int, tail: Footer | None,
+def _check_footer(f: mmap.mmap, sc: Scan, footer: Footer, pos: int, end: int, tail: Footer | None,
                   in_summary: bool) -> None:
     """The footer record at ``pos``: it must follow DataEnd, point at the summary the walk
     went through, match the summary CRC, and be followed by the closing magic at the end."""
@@ -333,12 +369,10 @@ def _check_footer(f: BinaryIO, sc: Scan, footer: Footer, pos: int, end: int, tai
 
 def _check_chunk_indexes(sc: Scan, summary_at: int) -> None:
     """The summary's chunk indexes must name the chunks the walk found."""
-    if not sc.chunk_indexes:
+    if not sc.chunk_index_offsets:
         return
-    found = {c.offset: c for c in sc.chunks}
-    listed = {ci.chunk_start_offset for ci in sc.chunk_indexes}
-    if listed != set(found) or len(sc.chunk_indexes) != len(sc.chunks):
-        raise CorruptLog(summary_at, f"the summary's {len(sc.chunk_indexes)} chunk indexes do not name the "
+    if sorted(sc.chunk_index_offsets) != [c.offset for c in sc.chunks]:
+        raise CorruptLog(summary_at, f"the summary's {len(sc.chunk_index_offsets)} chunk indexes do not name the "
                                      f"{len(sc.chunks)} chunks of the data section")
     if sc.statistics is not None and sc.statistics.chunk_count != len(sc.chunks):
         raise CorruptLog(summary_at, f"the statistics count {sc.statistics.chunk_count} chunks, the data section "

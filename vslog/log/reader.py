@@ -128,6 +128,8 @@ def _open_checked(path: Path) -> tuple[BinaryIO, int]:
         raise LogError(f"{path}: no such file")
     if path.is_dir():
         raise LogError(f"{path}: is a directory, not a run log")
+    if not path.is_file():  # a FIFO or a device: opening it could block
+        raise LogError(f"{path}: not a regular file, not a run log")
     try:
         f = open(path, "rb")
     except OSError as exc:
@@ -374,7 +376,7 @@ class RunLog:
                     raise LogError(f"{self.path}: {exc}") from None
                 continue
             for cid in ref.channels & ids.keys():
-                for t, off in ref.message_index.get(cid, []):
+                for t, off in ref.index_entries(cid):
                     out[ids[cid]].append(_ImageRef(t, k, off))
         for refs in out.values():
             refs.sort(key=lambda r: (r.log_time, r.chunk, r.offset))
