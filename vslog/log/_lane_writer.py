@@ -94,11 +94,6 @@ class LaneWriter:
         self._counts: dict[int, int] = defaultdict(int)
         self._t0: int | None = None
         self._t1 = 0
-        self._finished = False
-
-    @property
-    def bytes_written(self) -> int:
-        return self._pos
 
     # -- raw output -----------------------------------------------------------------------
     def _emit(self, data: bytes | bytearray | memoryview) -> int:
@@ -192,7 +187,6 @@ class LaneWriter:
                                  summary_crc=crc))
         self._emit(MAGIC)
         self._out.flush()
-        self._finished = True
 
     # -- chunks ---------------------------------------------------------------------------
     def _close_chunk(self, chunk: ChunkBuilder) -> None:

@@ -47,7 +47,6 @@ MESSAGE_ID_TIME = struct.Struct("<H4xQ")  # channel id and log time only (the re
 #: compression name (u32 length + bytes) and the records (u64 length + bytes)
 CHUNK_HEAD = struct.Struct("<QQQI")
 CHUNK_CRC_AT = RECORD_HEAD_SIZE + 8 * 3  # the CRC field, from the start of a chunk record
-CHUNK_COMPRESSION_AT = RECORD_HEAD_SIZE + CHUNK_HEAD.size  # the compression name's u32 length
 U32 = struct.Struct("<I")
 U64 = struct.Struct("<Q")
 
@@ -57,14 +56,12 @@ def chunk_body_size(compression: str, data_length: int) -> int:
     return CHUNK_HEAD.size + U32.size + len(compression.encode()) + U64.size + data_length
 
 
-def chunk_data_at(compression: str) -> int:
-    """Where a chunk's compressed records start, from the start of the chunk record."""
-    return CHUNK_COMPRESSION_AT + U32.size + len(compression.encode()) + U64.size
-
-
 #: MessageIndex body: channel id u16, then (log time u64, offset u64) pairs behind a u32 byte length
 MESSAGE_INDEX_HEAD = struct.Struct("<HI")
-MESSAGE_INDEX_ENTRY_SIZE = 16
+MESSAGE_INDEX_ENTRY = struct.Struct("<QQ")
+MESSAGE_INDEX_ENTRY_SIZE = MESSAGE_INDEX_ENTRY.size  # 16
+#: ChunkIndex body, its first fields: message start time, end time, chunk start offset (u64 each)
+CHUNK_INDEX_HEAD = struct.Struct("<QQQ")
 
 #: Footer body: summary start u64, summary offset start u64, summary CRC u32
 FOOTER_BODY = struct.Struct("<QQI")

@@ -11,7 +11,6 @@ with a footer, and the record's own fields agree with its length.
 from __future__ import annotations
 
 import mmap
-import struct
 import zlib
 from dataclasses import dataclass, field
 from typing import BinaryIO
@@ -21,12 +20,14 @@ from mcap.records import Channel, DataEnd, Footer, Header, Metadata, Schema, Sta
 
 from ._records import (
     CHUNK_HEAD,
+    CHUNK_INDEX_HEAD,
     DATA_END_RECORD_SIZE,
     FILE_TAIL_SIZE,
     FOOTER_BODY,
     FOOTER_CRC_PART,
     KNOWN_OPCODES,
     MAGIC,
+    MESSAGE_INDEX_ENTRY,
     MESSAGE_INDEX_ENTRY_SIZE,
     MESSAGE_INDEX_HEAD,
     RECORD_HEAD,
@@ -80,7 +81,7 @@ class ChunkRef:
 
     def index_entries(self, channel_id: int) -> list[tuple[int, int]]:
         """(log_time, offset in the uncompressed chunk) of a channel's messages in this chunk."""
-        return list(_INDEX_ENTRY.iter_unpack(self.message_index.get(channel_id, b"")))
+        return list(MESSAGE_INDEX_ENTRY.iter_unpack(self.message_index.get(channel_id, b"")))
 
 
 @dataclass
@@ -155,13 +156,11 @@ def _message_index(pos: int, body: bytes) -> tuple[int, bytes]:
 
 def _chunk_index_offset(pos: int, body: bytes) -> int:
     """The chunk offset a ChunkIndex names (after its start and end times; the rest is not used)."""
-    if len(body) < _CHUNK_INDEX_HEAD.size:
+    if len(body) < CHUNK_INDEX_HEAD.size:
         raise CorruptLog(pos, "a malformed CHUNK_INDEX record (too short)")
-    return _CHUNK_INDEX_HEAD.unpack_from(body)[2]
+    return CHUNK_INDEX_HEAD.unpack_from(body)[2]
 
 
-_INDEX_ENTRY = struct.Struct("<QQ")  # log time, offset in the uncompressed chunk
-_CHUNK_INDEX_HEAD = struct.Struct("<QQQ")  # message start time, end time, chunk start offset
 
 
 def _cut_is_plausible(f: mmap.mmap, pos: int, opcode: int, length: int, size: int) -> bool:
