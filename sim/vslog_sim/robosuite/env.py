@@ -12,7 +12,6 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from typing import Any
 
-import mujoco
 import numpy as np
 import robosuite.macros as macros
 from robosuite.controllers import load_composite_controller_config
@@ -21,6 +20,7 @@ from robosuite.models.arenas import Arena
 from robosuite.models.tasks import ManipulationTask
 
 from vslog.model import StereoRig
+from vslog.model.se3 import matrix_to_quat
 
 from .pa10 import ASSETS
 
@@ -47,12 +47,6 @@ def _fmt(a) -> str:
     return " ".join(repr(float(x)) for x in np.ravel(a))
 
 
-def _quat(R: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q
-
-
 def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
     """The rig as an MJCF body for the flange: frame ``F_e`` at ``offset`` along the flange z axis,
     turned 180 deg about it (so that, with the arm at home, x is right and y down), the ``F_e``
@@ -76,7 +70,7 @@ def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
         ET.SubElement(body, "geom", name=f"vslog_rig_housing_{side}", type="box", size=_fmt([0.016, 0.016, 0.012]),
                       pos=_fmt(t + cam.e_T_c[:3, :3] @ [0, 0, -0.016]), rgba=dark, **common)
         ET.SubElement(body, "camera", name=name, mode="fixed", pos=_fmt(t),
-                      quat=_fmt(_quat(cam.e_T_c[:3, :3] @ MJCAM_R_CAM)),
+                      quat=_fmt(matrix_to_quat(cam.e_T_c[:3, :3] @ MJCAM_R_CAM)[[3, 0, 1, 2]]),  # MJCF: (w, x, y, z)
                       resolution=f"{cam.width} {cam.height}",
                       sensorsize=_fmt([cam.width * PIXEL_PITCH, cam.height * PIXEL_PITCH]),
                       focalpixel=_fmt([cam.fu, cam.fv]), principalpixel="0 0")
