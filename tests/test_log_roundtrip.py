@@ -62,7 +62,7 @@ def test_iter_steps_gives_servo_steps(jpeg_run) -> None:
     _, steps, _, _, run = jpeg_run
     back = list(run.iter_steps())
     assert len(back) == N
-    for a, b in zip(back, steps):
+    for a, b in zip(back, steps, strict=True):
         assert (a.iteration, a.phase, a.law, a.valid, a.W_rank) == (b.iteration, b.phase, b.law, b.valid, b.W_rank)
         assert a.sim_time == b.sim_time and a.z_hat == b.z_hat
         np.testing.assert_array_equal(a.W_kernel, b.W_kernel)
@@ -132,7 +132,7 @@ def test_no_images(tmp_path: Path) -> None:
 
 
 def test_decoders_agree_and_rank_changes_pad_the_kernel(tmp_path: Path) -> None:
-    from vslog.log.writer import step_message
+    from vslog.log.messages import step_message
 
     rng = np.random.default_rng(1)
     steps = [synthetic_step(i, rng=rng, rank=3 if i % 2 else 2)[0] for i in range(6)]
@@ -167,8 +167,9 @@ def test_refuses_to_overwrite(tmp_path: Path) -> None:
 
 
 def test_bad_options() -> None:
-    for kw in ({"image_format": "gif"}, {"image_every": 0}, {"jpeg_quality": 101}):
-        with pytest.raises(BadInput):
+    for kw in ({"image_format": "gif"}, {"image_every": 0}, {"jpeg_quality": 101}, {"jpeg_quality": 2.5},
+               {"flush_interval": float("nan")}, {"chunk_size": 10}, {"queue_size": 0}):
+        with pytest.raises(ValueError):
             McapSink("unused.mcap", **kw)
 
 
@@ -234,7 +235,7 @@ def test_reads_files_of_other_writers(tmp_path: Path) -> None:
     """A plain mcap_protobuf writer (schemas and channels inside chunks), complete and cut."""
     from mcap_protobuf.writer import Writer
 
-    from vslog.log.writer import step_message
+    from vslog.log.messages import step_message
 
     rng = np.random.default_rng(3)
     steps = [synthetic_step(i, rng=rng)[0] for i in range(40)]

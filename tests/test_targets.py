@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from vslog.log import read_run
-from vslog.log import reader as log_reader
+from vslog.log import step_decoding
 from vslog.model import StereoRig, triangulate
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays
@@ -168,8 +168,8 @@ def test_the_log_carries_every_marker_and_reads_back_both_ways(tmp_path):
     assert steps[5].extra_blobs == result.steps[5].extra_blobs
     # the per-message decoder (used when the column view cannot be) agrees with the column one
     datas = [s for s in _step_bytes(path)]
-    slow, _ = log_reader._decode_each(datas)
-    fast, _ = log_reader._decode_columns(datas)
+    slow, _ = step_decoding._decode_each(datas)
+    fast, _ = step_decoding._decode_columns(datas)
     for name in ("markers_u", "markers_valid", "markers_reason", "blob_u", "s"):
         np.testing.assert_array_equal(slow[name], fast[name], err_msg=name)
     assert run.metadata["target"]["name"] == "square" and run.metadata["target"]["k"] == 4

@@ -7,13 +7,14 @@ the agreement check.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vslog import defaults
+from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement
@@ -23,8 +24,8 @@ from .rundata import RunData
 
 #: Version of the report JSON layout (bumped when a key changes meaning or is removed).
 SCHEMA = "vslog.report/1"
-#: Iterations at the end of a phase over which the persistent roll rate is averaged (SPEC 4).
-LAST_N = 100
+#: Iterations at the end of a phase over which the persistent roll rate is averaged (docs/report.md).
+LAST_N = defaults.LAST_N_STEPS
 EXPECTED_RANK = {"L_st": 6 - KER_DIM_ST, "L_sm": 6 - KER_DIM_SM}
 
 
@@ -64,15 +65,6 @@ class RunAnalysis:
         return self.run.law
 
 
-def _f(x) -> float | None:
-    """A JSON number: NaN and infinities become null."""
-    try:
-        x = float(x)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
-
-
 def _fl(a) -> list[float | None]:
     return [_f(x) for x in np.asarray(a, dtype=float).ravel()]
 
@@ -84,7 +76,7 @@ def _ranges(iterations: np.ndarray, limit: int = 8) -> str:
     breaks = np.flatnonzero(np.diff(iterations) != 1)
     starts = np.r_[iterations[0], iterations[breaks + 1]]
     ends = np.r_[iterations[breaks], iterations[-1]]
-    parts = [f"{a}" if a == b else f"{a}-{b}" for a, b in zip(starts[:limit], ends[:limit])]
+    parts = [f"{a}" if a == b else f"{a}-{b}" for a, b in zip(starts[:limit], ends[:limit], strict=True)]
     return ", ".join(parts) + (", ..." if starts.size > limit else "")
 
 
@@ -123,9 +115,10 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
         # tracking as well as the law; null where a log has no measured twist
         v_meas = run.arrays.get("v_meas")
         wz_meas = np.asarray(v_meas, dtype=float)[sel, 5] if v_meas is not None and len(v_meas) else None
-        ok = wz_meas is not None and np.all(np.isfinite(wz_meas))
-        vals["measured_roll_rate_rad_s_last_100"] = _f(np.mean(np.abs(wz_meas[-LAST_N:]))) if ok else None
-        vals["measured_roll_rate_rad_s_rms"] = _f(np.sqrt(np.mean(wz_meas**2))) if ok else None
+        vals["measured_roll_rate_rad_s_last_100"] = vals["measured_roll_rate_rad_s_rms"] = None
+        if wz_meas is not None and np.all(np.isfinite(wz_meas)):
+            vals["measured_roll_rate_rad_s_last_100"] = _f(np.mean(np.abs(wz_meas[-LAST_N:])))
+            vals["measured_roll_rate_rad_s_rms"] = _f(np.sqrt(np.mean(wz_meas**2)))
         if "p_e_true" in run.arrays:
             dist = np.linalg.norm(np.asarray(run.arrays["p_e_true"], dtype=float)[sel, :3], axis=1)
             vals["object_distance_m"] = {"min": _f(dist.min()), "max": _f(dist.max()), "mean": _f(dist.mean())}
@@ -193,7 +186,8 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     lost_it = np.asarray(run.arrays["iteration"])[~valid]
     degenerate_it = np.asarray(run.arrays["iteration"])[valid & ~ok]
     if run.truncated:
-        notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, the run went further")
+        notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, "
+                     "the run went further")
     if run.stopped_reason:
         notes.append(f"the run stopped early: {run.stopped_reason}")
     if lost_it.size:
@@ -212,10 +206,10 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         notes.append(f"not in the log, so not checked: {', '.join(agreement.not_logged)}")
     joint_margin, joint_json = _joint_margin(run)
     if joint_json["available"]:
-        for p in Phase:
-            m = joint_margin[rec.phase == int(p)]
+        for phase in Phase:
+            m = joint_margin[rec.phase == int(phase)]
             if np.isfinite(m).any():
-                phases[p.label].values["joint_margin_min_rad"] = _f(np.nanmin(m))
+                phases[phase.label].values["joint_margin_min_rad"] = _f(np.nanmin(m))
 
     def rank_stats(r: np.ndarray, expected: int | None) -> dict:
         r = r[ok]
@@ -231,7 +225,8 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         z_true = run.nominal_rig.depths(np.asarray(run.arrays["p_e_true"], dtype=float)[:, :3])[0]
     dz = (rec.z_hat - z_true)[ok]
     dz = dz[np.isfinite(dz)]
-    dp = np.linalg.norm(rec.p_e_hat - np.asarray(run.arrays.get("p_e_true", np.full((run.n_steps, 3), np.nan)))[:, :3], axis=1)[ok]
+    p_true = np.asarray(run.arrays.get("p_e_true", np.full((run.n_steps, 3), np.nan)))[:, :3]
+    dp = np.linalg.norm(rec.p_e_hat - p_true, axis=1)[ok]
     dp = dp[np.isfinite(dp)]
     cfg = run.config
     out: dict[str, Any] = {
@@ -244,6 +239,7 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         "backend": run.backend,
         "truncated": bool(run.truncated),
         "stopped_reason": run.stopped_reason,
+        "completeness": run.completeness,
         "excluded_steps": {"count": int((~ok).sum()), "lost_features": int(lost_it.size),
                            "degenerate": int(degenerate_it.size),
                            "iterations": _ranges(np.asarray(run.arrays["iteration"])[~ok])},
@@ -282,7 +278,7 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
 
 
 def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:
-    """The report JSON of one run (SPEC section 4; every key is described in docs/report.md)."""
+    """The report JSON of one run (every key is described in docs/report.md)."""
     if isinstance(path_or_run, RunAnalysis):
         return path_or_run.json
     return analyze(path_or_run).json

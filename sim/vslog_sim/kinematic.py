@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from vslog.errors import InvalidValue
 from vslog.model import make_transform, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
@@ -25,7 +26,13 @@ from .backend import DT, FEATURES
 #: 1 m above the floor. World is z-up like MuJoCo's; the object frame is world-aligned, so this
 #: is the transpose of :data:`vslog.target.E_R_O_START` (tested).
 WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-WORLD_T_E0 = make_transform(WORLD_R_E0, [0.0, 0.0, 1.0])
+WORLD_T_E0 = make_transform(WORLD_R_E0, np.array([0.0, 0.0, 1.0]))
+
+
+def check_feature_noise(feature_noise_px: float) -> None:
+    """The pixel noise must be a finite standard deviation >= 0 (:class:`InvalidValue` otherwise)."""
+    if not (isinstance(feature_noise_px, (int, float)) and math.isfinite(feature_noise_px) and feature_noise_px >= 0):
+        raise InvalidValue("feature_noise_px", f"must be a finite number >= 0 (px), got {feature_noise_px!r}")
 
 
 class KinematicBackend:
@@ -43,10 +50,9 @@ class KinematicBackend:
 
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
                  border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid") -> None:
-        if feature_noise_px < 0:
-            raise ValueError(f"feature_noise_px must be >= 0, got {feature_noise_px!r}")
+        check_feature_noise(feature_noise_px)
         if feature not in FEATURES:
-            raise ValueError(f"feature must be one of {', '.join(FEATURES)}, got {feature!r}")
+            raise InvalidValue("feature", f"must be one of {', '.join(FEATURES)}, got {feature!r}")
         self.target = target
         self.feature = feature
         self.scenario = scenario
@@ -105,7 +111,7 @@ class KinematicBackend:
         if self.feature_noise_px:
             noise = self._rng.normal(0.0, self.feature_noise_px, 4).tolist()
         blobs, s = [], [math.nan] * 4
-        for i, (cam, (x, y, z)) in enumerate(zip(true.cameras, P_c)):
+        for i, (cam, (x, y, z)) in enumerate(zip(true.cameras, P_c, strict=True)):
             if z <= 0:
                 blobs.append(BlobStats.lost("behind the camera"))
                 continue

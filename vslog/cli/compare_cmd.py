@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from vslog.errors import BadInput
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("baseline", type=Path, metavar="BASELINE", help="the reference run (.mcap)")
@@ -24,7 +26,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _load(path: Path):
-    from vslog.errors import BadInput
     from vslog.log import read_run
 
     if not path.is_file():
@@ -77,19 +78,20 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
     from rich.markup import escape
     from rich.table import Table
 
-    from vslog.cli.check_cmd import console as make_console
+    from vslog.cli._console import make_console
 
     console = make_console()
 
     def step(k):  # the row, and its iteration number when it differs (a run with lost steps)
         if k is None:
             return "-"
-        if iterations is not None and int(iterations[k]) != k:
+        if iterations is not None and k < len(iterations) and int(iterations[k]) != k:
             return f"{k} (iteration {int(iterations[k])})"
         return str(k)
 
-    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {result.law}, "
-                  f"{result.n_steps} steps")
+    steps = (f"{result.steps_baseline} vs {result.steps_candidate} steps (compared the first {result.n_steps})"
+             if result.lengths_differ else f"{result.n_steps} steps")
+    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {result.law}, {steps}")
     differing = [f for f in result.fields if not f.identical]
     same = [f.field for f in result.fields if f.identical]
     if differing:
@@ -97,7 +99,7 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
         for col, just in (("field", "left"), ("shape", "left"), ("max |diff|", "right"), ("max rel", "right"),
                           ("abs tol", "right"), ("rel tol", "right"), ("first diff", "right"),
                           ("first beyond tol", "right"), ("steps beyond", "right"), ("verdict", "left")):
-            t.add_column(col, justify=just)
+            t.add_column(col, justify=just)  # type: ignore[arg-type]  # rich's Literal of justifications
         for f in differing:
             verdict = "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
             t.add_row(f.field, "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",
@@ -127,5 +129,7 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
         console.print(f"[bold green]passed[/]: {what}")
     else:
         bad = [f.field for f in result.fields if not f.passed]
-        console.print(f"[bold red]FAILED[/]: {', '.join(bad)} beyond tolerance, first at step "
-                      f"{step(result.first_violation_step)}")
+        why = ([f"{', '.join(bad)} beyond tolerance"] if bad else []) + (
+            [f"the lengths differ ({result.steps_baseline} vs {result.steps_candidate} steps)"]
+            if result.lengths_differ else [])
+        console.print(f"[bold red]FAILED[/]: {'; '.join(why)}, first at step {step(result.first_violation_step)}")

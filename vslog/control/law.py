@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults
+from ..errors import InvalidValue
 from ..model import (
     RTOL,
     StereoRig,
@@ -37,7 +39,7 @@ from ..model import (
 from ..model._validate import as_float_array
 
 
-class InteractionAt(str, enum.Enum):
+class InteractionAt(str, enum.Enum):  # noqa: UP042 (str() and format() as before)
     """Where the interaction matrix is evaluated (ViSP's DESIRED / CURRENT / MEAN)."""
 
     DESIRED = "desired"
@@ -45,7 +47,7 @@ class InteractionAt(str, enum.Enum):
     MEAN = "mean"
 
 
-class DepthSource(str, enum.Enum):
+class DepthSource(str, enum.Enum):  # noqa: UP042
     """Depth used at the current features: estimated from disparity (eq. 14) or ground truth.
 
     At the desired features the depth is always the one ``s*`` implies (eq. 14 on ``s*``).
@@ -73,6 +75,9 @@ class ServoCommand:
     z_hat: float  # estimated depth of the first point (eq. 14 on s)
 
 
+#: Largest gain magnitude (1/s) a law accepts (:meth:`ServoLaw.check_gains`).
+MAX_GAIN = 1000.0
+
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 
@@ -99,7 +104,8 @@ class _Linearization:
 def _points(name: str, s) -> np.ndarray:
     s = as_float_array(name, s)
     if s.ndim != 1 or s.size == 0 or s.size % 4:
-        raise ValueError(f"{name} must be a flat vector of 4n features (u_l, v_l, u_r, v_r per point), got shape {s.shape}")
+        raise ValueError(f"{name} must be a flat vector of 4n features (u_l, v_l, u_r, v_r per point), "
+                         f"got shape {s.shape}")
     return s.reshape(-1, 4)
 
 
@@ -108,13 +114,10 @@ class ServoLaw(ABC):
 
     name: str = ""
 
-    def __init__(self, rig: StereoRig, s_star, *, lam: float = 1.0, gamma: float = 0.2,
+    def __init__(self, rig: StereoRig, s_star, *, lam: float = defaults.LAMBDA, gamma: float = defaults.GAMMA,
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
                  depth: DepthSource | str = DepthSource.ESTIMATED, rtol: float = RTOL) -> None:
-        if not (np.isfinite(lam) and lam > 0):
-            raise ValueError(f"lam must be > 0, got {lam!r}")
-        if not np.isfinite(gamma):
-            raise ValueError(f"gamma must be finite, got {gamma!r}")
+        self.check_gains(lam, gamma)
         self.rig = rig
         self.s_star = _points("s_star", s_star).reshape(-1)
         self.p_star = triangulate(rig, self.s_star.reshape(-1, 4))  # (n, 3), nominal rig
@@ -122,6 +125,20 @@ class ServoLaw(ABC):
         self.interaction = InteractionAt(interaction)
         self.depth = DepthSource(depth)
         self._desired: _Linearization | None = None
+
+    @staticmethod
+    def check_gains(lam: float, gamma: float) -> None:
+        """``0 < lambda <= MAX_GAIN`` and ``|gamma| <= MAX_GAIN`` (1/s); else :class:`InvalidValue`.
+        The bound keeps every twist finite: ``lambda dt`` beyond 2 already diverges at 30 Hz."""
+        for name, value in (("lam", lam), ("gamma", gamma)):
+            number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+            if name == "lam":
+                ok, interval = number and 0 < value <= MAX_GAIN, f"(0, {MAX_GAIN:g}]"
+            else:
+                ok, interval = number and -MAX_GAIN <= value <= MAX_GAIN, f"[-{MAX_GAIN:g}, {MAX_GAIN:g}]"
+            if not ok:  # NaN fails every comparison
+                raise InvalidValue(name, f"must be a finite number in {interval}, got "
+                                         f"{format(value, 'g') if number else repr(value)}")
 
     @property
     def n_points(self) -> int:
@@ -136,10 +153,6 @@ class ServoLaw(ABC):
     def compute_error_map(self, L3st: np.ndarray) -> np.ndarray:
         """The linear map ``E`` with ``e1 = E (s - s*)``, from the blocks ``L_3D^st`` (n, 4, 3)."""
 
-    def compute_error(self, s) -> np.ndarray:
-        """The primary-task error ``e1`` at features ``s`` (4n,)."""
-        return self._linearize(_points("s", s), None).E @ (_points("s", s).reshape(-1) - self.s_star)
-
     # -- shared structure --------------------------------------------------------------------
     def _current_points(self, s: np.ndarray, p_e_true: np.ndarray | None) -> np.ndarray:
         if self.depth is DepthSource.TRUE:
@@ -148,7 +161,7 @@ class ServoLaw(ABC):
             return as_float_array("p_e_true", p_e_true).reshape(-1, 3)
         return triangulate(self.rig, s)
 
-    def _at(self, s: np.ndarray, p: np.ndarray):
+    def _at(self, s: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         z_l, z_r = self.rig.depths(p)
         L, W = self.compute_jacobian(s, p)
         return L, W, stereo_point_jacobian(self.rig, s, z_l, z_r)

@@ -1,7 +1,7 @@
 """Pinhole cameras and the stereo rig, in the end-effector frame ``F_e``.
 
 Camera frames: x right, y down, z along the optical axis. Pixel coordinates are measured from
-the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (SPEC section 1).
+the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (docs/theory.md, section 1).
 """
 
 from __future__ import annotations
@@ -13,6 +13,10 @@ import numpy as np
 from . import _validate
 from .se3 import invert, make_transform, so3_exp, transform_points, translation
 
+#: Largest image width or height a camera may have (16k: beyond any real camera; a larger value is
+#: a typo that would make a renderer allocate gigabytes).
+MAX_IMAGE_SIDE_PX = 16384
+
 
 @dataclass(frozen=True, eq=False)
 class PinholeCamera:
@@ -23,12 +27,13 @@ class PinholeCamera:
     e_T_c: np.ndarray = field(default_factory=lambda: np.eye(4))
     width: int = 640
     height: int = 480
+    _c_T_e: np.ndarray = field(init=False, repr=False, compare=False)  # set in __post_init__
 
     def __post_init__(self) -> None:
         _validate.positive("fu", self.fu)
         _validate.positive("fv", self.fv)
-        _validate.positive("width", self.width)
-        _validate.positive("height", self.height)
+        object.__setattr__(self, "width", _validate.image_side("width", self.width, MAX_IMAGE_SIDE_PX))
+        object.__setattr__(self, "height", _validate.image_side("height", self.height, MAX_IMAGE_SIDE_PX))
         T = _validate.transform("e_T_c", self.e_T_c)
         if T.shape != (4, 4):
             raise ValueError(f"e_T_c must be one 4x4 transform, got shape {T.shape}")
@@ -85,7 +90,7 @@ class StereoRig:
                  left: PinholeCamera | None = None, right: PinholeCamera | None = None) -> None:
         if (left is None) != (right is None):
             raise ValueError("give both cameras (left and right) or neither")
-        if left is None:
+        if left is None or right is None:  # neither (checked above): the nominal parallel rig
             b = float(_validate.positive("baseline", 0.118 if baseline is None else baseline))
             left = PinholeCamera(fu, fv, translation(-b / 2, 0.0, 0.0), width, height)
             right = PinholeCamera(fu, fv, translation(+b / 2, 0.0, 0.0), width, height)

@@ -57,7 +57,7 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
                          columns=rr.Scalars.columns(scalars=np.asarray(s.fn(g), dtype=float)))
     feats = g("s")
     n_pts = feats.shape[1] // 4
-    for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes):
+    for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes, strict=False):
         uv = feats.reshape(len(feats), n_pts, 4)[:, :, 2 * i:2 * i + 2]  # (n, k, 2): every marker
         px = layout.pixel_coords(uv, w, h)
         _points(rec, f"/{root}/image_plane/{side}", idx, uv)

@@ -5,7 +5,7 @@ One step (``dt = 1/30`` s): the commanded twist ``v_e`` of ``F_e`` becomes joint
 robosuite runs 20 physics substeps of 1/600 s with its (patched) ``JOINT_VELOCITY`` controller,
 the two true cameras render 640x480 images, and the blob vision measures the features.
 
-One backend (one MuJoCo GL context) per process: see PLATFORM-NOTES on corrupt frames.
+One backend (one MuJoCo GL context) per process: see docs/simulation.md, section 7 (corrupt frames).
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import robosuite
 from vslog.model import invert, make_transform, se3_log, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
-
 from vslog.vision import BlobDetector, MarkerDetector
+
 from . import env as _env
 from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
 from .twist import TwistController, site_jacobian_e
@@ -103,7 +103,7 @@ class RobosuiteBackend:
         if self.render:
             self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
             flags = self._renderer.scene.flags
-            # fast settings (PLATFORM-NOTES): no reflections, skybox, shadows
+            # fast settings (docs/simulation.md, section 7): no reflections, skybox, shadows
             flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
             flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
             flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
@@ -322,4 +322,4 @@ class RobosuiteBackend:
             self._renderer = None
         if self.env is not None:
             self.env.close()
-            self.env = None
+            self.env = None  # type: ignore[assignment]  # closed: no use after close()
