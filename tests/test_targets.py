@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vslog.log import read_run
-from vslog.log import step_decoding
+from vslog.log import read_run, step_decoding
 from vslog.model import StereoRig, triangulate
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays

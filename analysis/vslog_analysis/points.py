@@ -226,8 +226,7 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
             f[f"v_ker_{name}"][rows], f[f"v_range_{name}"][rows] = ker, rng
         # v_ker_L_st in point 0's eq. 6 basis: for two points ker L_st is the rotation about
         # their line, which passes through point 0, so it lies in that span
-        # _eq6_frames returns (Q6, K6, G_inv); its annotation says two
-        _, K6, G_inv = _eq6_frames(p[rows, 0])  # type: ignore[misc]
+        _, K6, G_inv = _eq6_frames(p[rows, 0])
         f["v_eq6"][rows] = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, f["v_ker_L_st"][rows]))
     return replace(rec0, analysable=ok, **f), series
 

@@ -227,6 +227,7 @@ class RobosuiteBackend:
         e_T_world = invert(world_T["e"])
         p_e = transform_points(e_T_world, self.data.site_xpos[self._target_sites])  # (k, 3)
         images = None
+        per_side: tuple[tuple[BlobStats, ...], ...]
         t0 = time.perf_counter()
         if self.render:
             images = self.render_images()
