@@ -35,6 +35,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
+from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
@@ -237,8 +238,6 @@ def _points(run: RunData, rig: StereoRig, depth: str, s: np.ndarray) -> _Points:
     n = run.n_steps
     p_true = np.asarray(a["p_e_true"], dtype=float)[:, :3] if "p_e_true" in a else np.full((n, 3), np.nan)
     if depth == "true" and "p_e_true" not in a:
-        from vslog.errors import BadInput
-
         raise BadInput(f"{run.source}: the law used true depth but the log has no p_e_true")
     ok = np.asarray(a["valid"], dtype=bool) & np.isfinite(s).all(1)
     if depth == "true":

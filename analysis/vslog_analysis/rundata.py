@@ -20,6 +20,7 @@ import numpy as np
 from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.model import StereoRig
+from vslog.step import steps_to_arrays
 
 #: Laws whose ``W`` and ``e1`` the analysis knows how to rebuild (vslog.control.law).
 KNOWN_LAWS = LAW_NAMES
@@ -81,8 +82,6 @@ class RunData:
     @classmethod
     def from_result(cls, result) -> RunData:
         """A run still in memory (``vslog_sim.experiment.RunResult``): no log file involved."""
-        from vslog.step import steps_to_arrays
-
         memory = result.memory
         if not memory.steps:
             raise BadInput("the run has no steps")
