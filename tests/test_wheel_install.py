@@ -1,6 +1,6 @@
 """The wheel installs into a fresh environment without robosuite and MuJoCo, and the analysis
-side works there: ``run --backend kinematic``, ``info``, ``report --json``, ``check``, ``compare``
-(docs/architecture.md, "One distribution"). ``run --backend robosuite`` says which extra it needs."""
+side works there: ``run --backend kinematic``, ``info``, ``report --json``, ``check``, ``compare``,
+``view --save`` (docs/architecture.md, "One distribution"). ``run --backend robosuite`` says which extra it needs."""
 
 from __future__ import annotations
 
@@ -86,6 +86,8 @@ def test_the_analysis_side_works_without_robosuite(base_env, tmp_path):
     assert again.returncode == 0, again.stderr
     compare = _vslog(base_env, "compare", str(logs[1]), "again/real_stereo.mcap", "--exact", cwd=tmp_path)
     assert compare.returncode == 0 and "passed: identical" in compare.stdout, compare.stdout + compare.stderr
+    view = _vslog(base_env, "view", *map(str, logs), "--save", "both.rrd", "--no-analysis", cwd=tmp_path)
+    assert view.returncode == 0 and (tmp_path / "both.rrd").stat().st_size > 0, view.stderr
 
 
 def test_the_robosuite_backend_names_the_extra_it_needs(base_env, tmp_path):
