@@ -1,0 +1,378 @@
+"""``scan``: one walk over a log's top-level records that tells a whole file from a truncated
+one (the end is missing: a crashed writer) and from a corrupt one (damage anywhere).
+
+The walk skips chunk payloads (it reads them only to check the data-section CRC), validates
+every length against the file size before reading, and raises :class:`CorruptLog` naming the
+byte offset of the first record that cannot be what the format says. A record that runs past
+the end of the file is a cut (truncated) only where a cut is possible: the file does not end
+with a footer, and the record's own fields agree with its length.
+"""
+
+from __future__ import annotations
+
+import mmap
+import zlib
+from dataclasses import dataclass, field
+from typing import BinaryIO
+
+from mcap.opcode import Opcode
+from mcap.records import Channel, DataEnd, Footer, Header, Metadata, Schema, Statistics
+
+from ._records import (
+    CHUNK_HEAD,
+    CHUNK_INDEX_HEAD,
+    DATA_END_RECORD_SIZE,
+    FILE_TAIL_SIZE,
+    FOOTER_BODY,
+    FOOTER_CRC_PART,
+    KNOWN_OPCODES,
+    MAGIC,
+    MESSAGE_INDEX_ENTRY,
+    MESSAGE_INDEX_ENTRY_SIZE,
+    MESSAGE_INDEX_HEAD,
+    RECORD_HEAD,
+    RECORD_HEAD_SIZE,
+    SUMMARY_ONLY,
+    SUMMARY_RECORDS,
+    U32,
+    U64,
+    MalformedRecord,
+    chunk_body_size,
+    opcode_name,
+    parse_record,
+)
+
+#: chunk compressions a reader may meet ("" is none)
+COMPRESSIONS = ("zstd", "", "lz4")
+#: a cut record longer than this is not a cut but a damaged length (our largest records are
+#: chunks, whose length is checked field by field; metadata records are kilobytes)
+_MAX_CUT_RECORD = 1 << 26
+_CRC_BLOCK = 1 << 22
+#: a chunk's fields before its payload fit in this (compression names are a few bytes)
+_MAX_COMPRESSION_NAME = 16
+_CHUNK_FIELDS_READ = CHUNK_HEAD.size + U32.size + _MAX_COMPRESSION_NAME + U64.size
+
+
+class CorruptLog(Exception):
+    """Damage in a log: a record that cannot be what the format says, a CRC mismatch, a
+    length that disagrees with the file. ``offset``: the byte where it is."""
+
+    def __init__(self, offset: int, what: str) -> None:
+        super().__init__(f"corrupt at byte {offset}: {what}")
+        self.offset = offset
+        self.what = what
+
+
+@dataclass
+class ChunkRef:
+    """Where a chunk is and what it holds (``channels`` None when its message indexes are
+    missing, e.g. the last chunk of a crashed run)."""
+
+    offset: int  # of the chunk record
+    start: int
+    end: int
+    uncompressed_size: int
+    uncompressed_crc: int
+    compression: str
+    data_offset: int
+    data_length: int
+    channels: set[int] | None = None
+    message_index: dict[int, bytes] = field(default_factory=dict)  # channel -> its index entries, packed
+
+    def index_entries(self, channel_id: int) -> list[tuple[int, int]]:
+        """(log_time, offset in the uncompressed chunk) of a channel's messages in this chunk."""
+        return list(MESSAGE_INDEX_ENTRY.iter_unpack(self.message_index.get(channel_id, b"")))
+
+
+@dataclass
+class Scan:
+    """The file's top-level structure."""
+
+    size: int
+    header: Header | None = None
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    chunks: list[ChunkRef] = field(default_factory=list)
+    metadata: list[Metadata] = field(default_factory=list)
+    metadata_offsets: list[int] = field(default_factory=list)  # of each metadata record
+    statistics: Statistics | None = None
+    chunk_index_offsets: list[int] = field(default_factory=list)  # the summary's chunk indexes: chunk offsets
+    footer: Footer | None = None
+    has_summary: bool = False
+    truncated: bool = False  # the end of the file is missing: the writer did not finish
+    truncated_at: int | None = None
+    data_end_at: int | None = None  # offset of the DataEnd record
+    summary_crc_ok: bool | None = None  # None: no CRC written (or no summary)
+    data_crc_ok: bool | None = None  # None: not checked or not written
+    data_crc_checked: bool = False
+
+    def check_data_crc(self) -> None:
+        """Raise :class:`CorruptLog` if the data-section CRC was checked and does not match."""
+        if self.data_crc_ok is False:
+            raise CorruptLog(self.data_end_at or 0, "the data-section CRC does not match: damage before this byte")
+
+
+def read_footer(buf: mmap.mmap, size: int) -> Footer | None:
+    """The footer if the file ends with a well-formed footer record and the closing magic."""
+    if size < len(MAGIC) + FILE_TAIL_SIZE:
+        return None
+    data = buf[size - FILE_TAIL_SIZE: size]
+    opcode, length = RECORD_HEAD.unpack_from(data)
+    if data[-len(MAGIC):] != MAGIC or opcode != Opcode.FOOTER or length != FOOTER_BODY.size:
+        return None
+    start, offset_start, crc = FOOTER_BODY.unpack_from(data, RECORD_HEAD_SIZE)
+    return Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc)
+
+
+def _summary_crc(summary: bytes, footer: Footer) -> int:
+    part = FOOTER_CRC_PART.pack(Opcode.FOOTER, FOOTER_BODY.size, footer.summary_start, footer.summary_offset_start)
+    return zlib.crc32(part, zlib.crc32(summary))
+
+
+def _read(buf: mmap.mmap, offset: int, n: int) -> bytes:
+    return buf[offset: offset + n]
+
+
+def _zeros_to_end(buf: mmap.mmap, pos: int, size: int) -> bool:
+    """Whether the file holds only zero bytes from ``pos`` (a crashed writer's preallocated tail)."""
+    while pos < size:
+        block = buf[pos: min(pos + _CRC_BLOCK, size)]
+        if block.count(0) != len(block):
+            return False
+        pos += len(block)
+    return True
+
+
+def _message_index(pos: int, body: bytes) -> tuple[int, bytes]:
+    """A MessageIndex body: (channel id, packed entries); the walk meets one per channel per
+    chunk, the entries are unpacked when asked for (:meth:`ChunkRef.index_entries`)."""
+    if len(body) < MESSAGE_INDEX_HEAD.size:
+        raise CorruptLog(pos, "a malformed MESSAGE_INDEX record (too short)")
+    channel_id, rlen = MESSAGE_INDEX_HEAD.unpack_from(body)
+    if MESSAGE_INDEX_HEAD.size + rlen != len(body) or rlen % MESSAGE_INDEX_ENTRY_SIZE:
+        raise CorruptLog(pos, f"a MESSAGE_INDEX record of {len(body)} bytes holds {rlen} bytes of entries")
+    return channel_id, body[MESSAGE_INDEX_HEAD.size:]
+
+
+def _chunk_index_offset(pos: int, body: bytes) -> int:
+    """The chunk offset a ChunkIndex names (after its start and end times; the rest is not used)."""
+    if len(body) < CHUNK_INDEX_HEAD.size:
+        raise CorruptLog(pos, "a malformed CHUNK_INDEX record (too short)")
+    return CHUNK_INDEX_HEAD.unpack_from(body)[2]
+
+
+
+
+def _cut_is_plausible(f: mmap.mmap, pos: int, opcode: int, length: int, size: int) -> bool:
+    """A record at ``pos`` runs past the end of the file: whether a cut explains it (its own
+    fields agree with its length) rather than a damaged length."""
+    avail = _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ))
+    if opcode == Opcode.CHUNK:
+        fixed = CHUNK_HEAD.size + U32.size
+        if len(avail) < fixed:
+            return True
+        clen = U32.unpack_from(avail, CHUNK_HEAD.size)[0]
+        if clen > _MAX_COMPRESSION_NAME:
+            return False
+        if len(avail) < fixed + clen + U64.size:
+            return True
+        try:
+            comp = avail[fixed: fixed + clen].decode()
+        except UnicodeDecodeError:
+            return False
+        dlen = U64.unpack_from(avail, fixed + clen)[0]
+        return comp in COMPRESSIONS and chunk_body_size(comp, dlen) == length
+    if opcode == Opcode.MESSAGE_INDEX:
+        if len(avail) < MESSAGE_INDEX_HEAD.size:
+            return True
+        _, rlen = MESSAGE_INDEX_HEAD.unpack_from(avail)
+        return MESSAGE_INDEX_HEAD.size + rlen == length and rlen % MESSAGE_INDEX_ENTRY_SIZE == 0
+    return length <= _MAX_CUT_RECORD
+
+
+def scan(file: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
+    """Walk the top-level records from the start. A truncated file gives ``truncated`` (and
+    everything before the cut); damage raises :class:`CorruptLog`. ``check_data_crc`` reads
+    the chunk payloads too, to check the data-section CRC (``data_crc_ok``; the caller calls
+    :meth:`Scan.check_data_crc` after it has checked the chunks, whose CRCs name a place).
+    The file is mapped, not read: the CRC runs over the mapped pages without a copy."""
+    if size < len(MAGIC):
+        raise ValueError("not an MCAP file (shorter than the magic)")
+    with mmap.mmap(file.fileno(), size, access=mmap.ACCESS_READ) as buf:
+        view = memoryview(buf)
+        try:
+            return _walk(buf, view, size, check_data_crc)
+        finally:
+            view.release()
+
+
+def _walk(f: mmap.mmap, view: memoryview, size: int, check_data_crc: bool) -> Scan:
+    sc = Scan(size=size)
+    if f[: len(MAGIC)] != MAGIC:
+        raise ValueError("not an MCAP file (bad magic)")
+    tail = read_footer(f, size)  # a file that ends with a footer was not cut
+    crc = zlib.crc32(MAGIC)
+    pos = len(MAGIC)
+    last_chunk: ChunkRef | None = None
+    in_summary = False  # after DataEnd
+    chunk_keys: dict[tuple[int, int, int, int], int] = {}  # a chunk's times, size and CRC -> its offset
+
+    def corrupt(what: str, at: int | None = None) -> CorruptLog:
+        return CorruptLog(pos if at is None else at, what)
+
+    def cut() -> None:
+        if tail is not None:
+            raise corrupt("the records do not reach the footer at the end of the file")
+        sc.truncated = True
+        sc.truncated_at = pos
+
+    while True:
+        if pos == size:
+            cut()
+            break
+        head = _read(f, pos, RECORD_HEAD_SIZE)
+        if len(head) < RECORD_HEAD_SIZE:
+            cut()
+            break
+        opcode, length = RECORD_HEAD.unpack(head)
+        end = pos + RECORD_HEAD_SIZE + length
+        if opcode not in KNOWN_OPCODES:
+            if tail is None and _zeros_to_end(f, pos, size):
+                cut()
+                break
+            raise corrupt(f"no record here ({opcode_name(opcode)})")
+        if (opcode == Opcode.HEADER) != (pos == len(MAGIC)):
+            raise corrupt("the file does not start with a header record" if pos == len(MAGIC)
+                          else "a second header record")
+        if in_summary and opcode not in SUMMARY_RECORDS and opcode != Opcode.FOOTER:
+            raise corrupt(f"a {opcode_name(opcode)} record after the data section's end")
+        if not in_summary and opcode in SUMMARY_ONLY:
+            raise corrupt(f"a {opcode_name(opcode)} record in the data section")
+        if end > size:
+            if not _cut_is_plausible(f, pos, opcode, length, size):
+                raise corrupt(f"a {opcode_name(opcode)} record of {length} bytes runs past the end of the "
+                              f"{size}-byte file")
+            cut()
+            break
+        if opcode == Opcode.CHUNK:
+            if check_data_crc:
+                crc = zlib.crc32(view[pos: end], crc)
+            last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)), length)
+            key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
+            if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
+                raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
+            chunk_keys[key] = pos
+            sc.chunks.append(last_chunk)
+            pos = end
+            continue
+        body = _read(f, pos + RECORD_HEAD_SIZE, length)
+        if not in_summary and opcode != Opcode.DATA_END:
+            crc = zlib.crc32(body, zlib.crc32(head, crc))
+        if opcode == Opcode.MESSAGE_INDEX:  # message indexes follow their chunk; they say which channels it holds
+            if last_chunk is None:
+                raise corrupt("a message index that follows no chunk")
+            channel_id, entries = _message_index(pos, body)
+            if last_chunk.channels is None:
+                last_chunk.channels = set()
+            last_chunk.channels.add(channel_id)
+            last_chunk.message_index[channel_id] = entries
+            pos = end
+            continue
+        if opcode == Opcode.CHUNK_INDEX:
+            sc.chunk_index_offsets.append(_chunk_index_offset(pos, body))
+            last_chunk = None
+            pos = end
+            continue
+        try:
+            record = parse_record(opcode, body)
+        except MalformedRecord as exc:
+            raise corrupt(str(exc)) from None
+        if isinstance(record, Header):
+            sc.header = record
+        elif isinstance(record, Schema):
+            sc.schemas.setdefault(record.id, record)
+        elif isinstance(record, Channel):
+            sc.channels.setdefault(record.id, record)
+        elif isinstance(record, Metadata):
+            sc.metadata.append(record)
+            sc.metadata_offsets.append(pos)
+        elif isinstance(record, DataEnd):
+            in_summary = True
+            sc.data_end_at = pos
+            if check_data_crc and record.data_section_crc != 0:
+                sc.data_crc_checked = True
+                sc.data_crc_ok = record.data_section_crc == crc
+        elif isinstance(record, Statistics):
+            sc.statistics = record
+        elif isinstance(record, Footer):
+            _check_footer(f, sc, record, pos, end, tail, in_summary)
+            if sc.truncated:
+                sc.truncated_at = end
+            break
+        last_chunk = None
+        pos = end
+    return sc
+
+
+def _chunk_ref(pos: int, body: bytes, length: int) -> ChunkRef:
+    """A chunk's fields, from the start of its body; its lengths must add up to ``length``."""
+    fixed = CHUNK_HEAD.size + U32.size
+    if length < fixed + U64.size or len(body) < fixed:
+        raise CorruptLog(pos, f"a chunk record of {length} bytes is too short")
+    start, end, usize, ucrc = CHUNK_HEAD.unpack_from(body)
+    clen = U32.unpack_from(body, CHUNK_HEAD.size)[0]
+    if clen > _MAX_COMPRESSION_NAME or fixed + clen + U64.size > min(length, len(body)):
+        raise CorruptLog(pos, f"a chunk's compression name of {clen} bytes does not fit in it")
+    try:
+        comp = body[fixed: fixed + clen].decode()
+    except UnicodeDecodeError:
+        raise CorruptLog(pos, "a chunk's compression name is not text") from None
+    if comp not in COMPRESSIONS:
+        raise CorruptLog(pos, f"a chunk with unknown compression {comp!r}")
+    dlen = U64.unpack_from(body, fixed + clen)[0]
+    if chunk_body_size(comp, dlen) != length:
+        raise CorruptLog(pos, f"a chunk's payload length {dlen} disagrees with its record length {length}")
+    data_offset = pos + RECORD_HEAD_SIZE + fixed + clen + U64.size
+    return ChunkRef(offset=pos, start=start, end=end, uncompressed_size=usize, uncompressed_crc=ucrc,
+                    compression=comp, data_offset=data_offset, data_length=dlen)
+
+
+def _check_footer(f: mmap.mmap, sc: Scan, footer: Footer, pos: int, end: int, tail: Footer | None,
+                  in_summary: bool) -> None:
+    """The footer record at ``pos``: it must follow DataEnd, point at the summary the walk
+    went through, match the summary CRC, and be followed by the closing magic at the end."""
+    sc.footer = footer
+    if not in_summary:
+        raise CorruptLog(pos, "a footer without a DataEnd record before it")
+    if end + len(MAGIC) > sc.size:
+        sc.truncated = True  # cut inside the closing magic
+        return
+    if end + len(MAGIC) < sc.size or tail is None:
+        raise CorruptLog(end, "the footer is not followed by the closing magic at the end of the file")
+    assert sc.data_end_at is not None
+    summary_start = sc.data_end_at + DATA_END_RECORD_SIZE
+    if footer.summary_start not in (0, summary_start) or (footer.summary_start == 0 and summary_start != pos):
+        raise CorruptLog(pos, f"the footer's summary start {footer.summary_start} is not where the summary is "
+                              f"({summary_start})")
+    if footer.summary_offset_start and not summary_start <= footer.summary_offset_start <= pos:
+        raise CorruptLog(pos, f"the footer's summary offset start {footer.summary_offset_start} is outside the "
+                              "summary")
+    sc.has_summary = footer.summary_start != 0
+    if sc.has_summary and footer.summary_crc != 0:
+        summary = _read(f, summary_start, pos - summary_start)
+        sc.summary_crc_ok = _summary_crc(summary, footer) == footer.summary_crc
+        if not sc.summary_crc_ok:
+            raise CorruptLog(summary_start, "the summary-section CRC does not match")
+    _check_chunk_indexes(sc, pos)
+
+
+def _check_chunk_indexes(sc: Scan, summary_at: int) -> None:
+    """The summary's chunk indexes must name the chunks the walk found."""
+    if not sc.chunk_index_offsets:
+        return
+    if sorted(sc.chunk_index_offsets) != [c.offset for c in sc.chunks]:
+        raise CorruptLog(summary_at, f"the summary's {len(sc.chunk_index_offsets)} chunk indexes do not name the "
+                                     f"{len(sc.chunks)} chunks of the data section")
+    if sc.statistics is not None and sc.statistics.chunk_count != len(sc.chunks):
+        raise CorruptLog(summary_at, f"the statistics count {sc.statistics.chunk_count} chunks, the data section "
+                                     f"holds {len(sc.chunks)}")
