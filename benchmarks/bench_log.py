@@ -47,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     mark = lambda ok: "[green]ok[/]" if ok else "[red]MISSED[/]"  # noqa: E731
     console.print(f"logging adds {log['added_ms_median']:.2f} ms/step (median, worst workload; target <= "
                   f"{log['target_ms']:g}) {mark(log['ok'])}")
-    console.print(f"loading {load['n_steps']} steps ({load['file_mb']:.0f} MB file): {load['steps_per_s']:,.0f} steps/s "
+    console.print(f"loading {load['n_steps']} steps ({load['file_mb']:.0f} MB file): "
+                  f"{load['steps_per_s']:,.0f} steps/s "
                   f"(median of 3; target >= {load['target_steps_per_s']:,.0f}) {mark(load['ok'])}")
     return 0
 

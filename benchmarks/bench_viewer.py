@@ -75,7 +75,7 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
     for kind, make in kinds.items():
         from vslog.log import McapSink
 
-        def logs(tag: str) -> list:
+        def logs(tag: str, kind: str = kind) -> list:  # kind bound now: the loop moves on
             return [McapSink(tmp / f"{tag}.mcap", force=True)] if "MCAP" in kind else []
 
         if kind.startswith("robosuite"):
@@ -127,7 +127,7 @@ def bench_replay(paths: list[Path], repeats: int, tmp: Path) -> dict:
         sim_s += run.n_steps * dt
         images += run.n_images("l") + run.n_images("r")
     walls = []
-    for r in range(repeats):
+    for _ in range(repeats):
         t0 = time.perf_counter()
         replay_runs(paths, "save", save_path=tmp / "replay.rrd")
         walls.append(time.perf_counter() - t0)
