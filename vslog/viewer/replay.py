@@ -16,6 +16,7 @@ import numpy as np
 import rerun as rr
 
 from ..errors import BadInput
+from ..log import LogError, read_run
 from . import columns, layout
 from .record import Opened, log_static, make_blueprint, open_recording, run_view
 from .target import note
@@ -47,8 +48,6 @@ ANALYSIS_SERIES = (
 
 def load_run(path: Path):
     """``read_run`` with its errors as one-line BadInput."""
-    from ..log import LogError, read_run
-
     if not path.is_file():
         raise BadInput(f"{path}: no such file")
     try:
