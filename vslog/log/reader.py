@@ -444,7 +444,8 @@ def read_run(path: str | os.PathLike) -> RunLog:
             return ref.channels is None or bool(ref.channels & wanted) or not ref.channels <= sc.channels.keys()
 
         if STEP_TOPIC not in topic_of.values() and not any(must_read(r) for r in sc.chunks):
-            raise LogError(f"{path}: no {STEP_TOPIC} messages: not a vslog run log")
+            raise LogError(f"{path}: no {STEP_TOPIC} messages: "
+                           + ("the file is truncated before them" if sc.truncated else "not a vslog run log"))
         lists: dict[str, tuple[list, list]] = {topic: ([], []) for topic in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
         by_channel = {cid: lists[topic] for cid, topic in topic_of.items() if topic in lists}
         step_chunks: list[tuple[int, int]] = []  # (steps read before the chunk, chunk offset)
