@@ -152,6 +152,8 @@ def scan(path: Path, f: BinaryIO, size: int, *, check_data_crc: bool) -> Scan:
         raise LogError(f"{path}: {exc}") from None
     except ValueError as exc:
         raise LogError(f"{path}: unreadable MCAP structure ({exc})") from None
+    except OSError as exc:  # e.g. a file system that cannot map files
+        raise LogError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
 def load_chunk(path: Path, f: BinaryIO, ref: ChunkRef) -> bytes:
