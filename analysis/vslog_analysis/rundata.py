@@ -28,8 +28,6 @@ KNOWN_DEPTH = ("estimated", "true")
 
 #: Step arrays without which nothing can be recomputed.
 REQUIRED_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s")
-#: Step arrays the agreement check compares with the recomputation (absent: "not logged").
-LOGGED_MODEL_ARRAYS = ("L", "W", "v_cmd", "e1", "z_hat", "v_ker", "v_range", "W_rank", "v_sec", "s_star")
 
 
 @dataclass
@@ -113,7 +111,8 @@ class RunData:
         where = self.source
         missing = [k for k in REQUIRED_ARRAYS if k not in self.arrays]
         if missing:
-            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} (missing /servo/step topic?)")
+            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} "
+                           "(missing /servo/step topic?)")
         n = self.n_steps
         if n == 0:
             raise BadInput(f"{where}: the log holds no servo steps")
@@ -139,7 +138,8 @@ class RunData:
         try:
             self.nominal_rig  # noqa: B018 - parse once to fail early
         except (KeyError, TypeError, ValueError) as exc:
-            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows ({exc})") from None
+            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows "
+                           f"({exc})") from None
         cfg = self.config
         for key, known in (("interaction", KNOWN_INTERACTION), ("depth", KNOWN_DEPTH)):
             value = cfg.get(key, known[0])

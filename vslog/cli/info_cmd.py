@@ -61,8 +61,8 @@ def _print(console, info: dict) -> None:
     console.print(f"[bold]{info['path']}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
     console.print(_status(info), soft_wrap=True)
     head = _Fields()
-    head.add_row("duration",
-                 f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
+    head.add_row("duration", f"{info['duration_s']:.3f} s sim time "
+                             f"({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
     for key in ("law", "seed"):
         if key in meta:
             head.add_row(key, str(meta[key]))
