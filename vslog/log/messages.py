@@ -86,13 +86,16 @@ def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
         rels.append((parent, name, T if parent == "world" else invert(world_T[parent]) @ T))
     if e_T_nominal and "e" in world_T:
         rels.extend(("e", name, T) for name, T in e_T_nominal.items())
-    for parent, name, rel in rels:
+    if not rels:
+        return msg
+    quats = matrix_to_quat(np.stack([rel[:3, :3] for _, _, rel in rels])).tolist()  # one batched call per step
+    for (parent, name, rel), q in zip(rels, quats, strict=True):
         tr = msg.transforms.add()
         tr.timestamp.seconds, tr.timestamp.nanos = sec, nsec
         tr.parent_frame_id = parent
         tr.child_frame_id = name
         tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in rel[:3, 3])
-        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = (float(v) for v in matrix_to_quat(rel[:3, :3]))
+        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = q
     return msg
 
 

@@ -63,27 +63,26 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     """Unit quaternion in (x, y, z, w) order (scalar last) of a rotation matrix, by Shepperd's
-    method (the largest of w, x, y, z is computed from the diagonal: stable everywhere);
-    (..., 3, 3) -> (..., 4). ``q`` and ``-q`` are the same rotation: the sign is the method's."""
+    method; (..., 3, 3) -> (..., 4). The symmetric matrix ``K = 4 q q^T`` (w, x, y, z order) is
+    linear in ``R``; its row with the largest diagonal entry (4 w^2 = 1 + trace, 4 x^2 =
+    1 + R00 - R11 - R22, ...) is ``4 q_k q``: normalised, it is ``q`` with ``q_k > 0``, stable
+    everywhere. (``q`` and ``-q`` are the same rotation.)"""
     R = np.asarray(R, dtype=float)
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     t = m00 + m11 + m22
-    # 4 w^2, 4 x^2, 4 y^2, 4 z^2 up to 1: pick the largest for the square root
-    case = np.where(t > 0, 0, np.where((m00 > m11) & (m00 > m22), 1, np.where(m11 > m22, 2, 3)))
-    diag = np.stack([1.0 + t, 1.0 + m00 - m11 - m22, 1.0 + m11 - m00 - m22, 1.0 + m22 - m00 - m11], axis=-1)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(diag, case[..., None], axis=-1)[..., 0], 1e-300))
     a = R[..., 2, 1] - R[..., 1, 2]  # 4 w x
     b = R[..., 0, 2] - R[..., 2, 0]  # 4 w y
     c = R[..., 1, 0] - R[..., 0, 1]  # 4 w z
     d = R[..., 0, 1] + R[..., 1, 0]  # 4 x y
     e = R[..., 0, 2] + R[..., 2, 0]  # 4 x z
     f = R[..., 1, 2] + R[..., 2, 1]  # 4 y z
-    wxyz = np.select([case[..., None] == k for k in range(4)], [
-        np.stack([s / 4, a / s, b / s, c / s], axis=-1),
-        np.stack([a / s, s / 4, d / s, e / s], axis=-1),
-        np.stack([b / s, d / s, s / 4, f / s], axis=-1),
-        np.stack([c / s, e / s, f / s, s / 4], axis=-1)])
-    q = wxyz[..., [1, 2, 3, 0]]
+    K = np.stack([np.stack([1.0 + t, a, b, c], axis=-1),
+                  np.stack([a, 1.0 + m00 - m11 - m22, d, e], axis=-1),
+                  np.stack([b, d, 1.0 + m11 - m00 - m22, f], axis=-1),
+                  np.stack([c, e, f, 1.0 + m22 - m00 - m11], axis=-1)], axis=-2)
+    case = np.where(t > 0, 0, np.where((m00 > m11) & (m00 > m22), 1, np.where(m11 > m22, 2, 3)))
+    row = np.take_along_axis(K, case[..., None, None], axis=-2)[..., 0, :]
+    q = row[..., [1, 2, 3, 0]]
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
