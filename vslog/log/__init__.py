@@ -2,11 +2,15 @@
 
     from vslog.log import McapSink, read_run, LogError
     sink = McapSink("runs/real_stereo.mcap", image_every=1, image_format="jpeg")   # a RunSink
-    run = read_run("runs/real_stereo.mcap")
+    run = read_run("runs/real_stereo.mcap")   # LogError for a corrupt file, naming the byte
+    run.completeness             # "complete" | "truncated" | "stopped_early" (run.stopped_reason: why)
     run.arrays["v_cmd"]          # (n, 6), one array per ServoStep field
     run.image("l", 0)            # RGB frame, decoded on demand
 
-The format (topics, schemas, fields, units, frames) is documented in ``docs/log-format.md``.
+The format (topics, schemas, fields, units, frames) and the verdicts are documented in
+``docs/log-format.md``. Inside: ``_records`` (the MCAP record layout), ``_lane_writer`` and
+``writer`` (writing), ``messages`` (the protobuf messages), ``_scanner``, ``_chunk_reader``,
+``step_decoding`` and ``reader`` (reading), ``info`` (``vslog info``).
 """
 
 from .errors import LogError, LogWriteError, RunExists
