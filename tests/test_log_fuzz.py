@@ -152,3 +152,28 @@ def test_mutants(tmp_path: Path) -> None:
     # both verdicts occur: the test exercises damage that reads (cut files) and damage that does not
     assert verdicts.get("error", 0) > 100 and verdicts.get("truncated", 0) > 30, verdicts
     assert readable > 30
+
+
+def test_a_cut_is_never_corrupt(tmp_path: Path) -> None:
+    """Cutting the log anywhere (a killed writer), with or without a zero-filled tail (what a
+    crash can leave on some file systems), gives a truncated log or "no steps yet": never
+    "corrupt"; the steps read grow with the cut and are never more than were logged."""
+    from vslog.log import LogError, read_run
+
+    data = GOOD.read_bytes()
+    rng = random.Random(SEED)
+    cuts = sorted({*rng.sample(range(MAGIC_SIZE, len(data)), 300),
+                   *(off + d for off, _, _ in records(data) for d in (-1, 0, 1, HEAD.size) if off + d >= MAGIC_SIZE)})
+    path = tmp_path / "cut.mcap"
+    last = 0
+    for at in cuts:
+        tail = bytes(rng.choice([0, 100, 5000]))
+        path.write_bytes(data[:at] + tail)
+        try:
+            run = read_run(path)
+        except LogError as exc:
+            assert "no /servo/step messages" in str(exc) and last == 0, f"cut at {at}: {exc}"
+            continue
+        assert run.completeness == "truncated" and last <= run.n_steps <= STEPS, f"cut at {at}: {run.n_steps}"
+        last = run.n_steps
+    assert last == STEPS  # the last cuts (in the summary) hold every step

@@ -95,6 +95,7 @@ class Scan:
     chunks: list[ChunkRef] = field(default_factory=list)
     metadata: list[Metadata] = field(default_factory=list)
     metadata_offsets: list[int] = field(default_factory=list)  # of each metadata record
+    metadata_ends: list[int] = field(default_factory=list)
     statistics: Statistics | None = None
     chunk_index_offsets: list[int] = field(default_factory=list)  # the summary's chunk indexes: chunk offsets
     footer: Footer | None = None
@@ -133,14 +134,16 @@ def _read(buf: mmap.mmap, offset: int, n: int) -> bytes:
     return buf[offset: offset + n]
 
 
-def _zeros_to_end(buf: mmap.mmap, pos: int, size: int) -> bool:
-    """Whether the file holds only zero bytes from ``pos`` (a crashed writer's preallocated tail)."""
-    while pos < size:
-        block = buf[pos: min(pos + _CRC_BLOCK, size)]
-        if block.count(0) != len(block):
-            return False
-        pos += len(block)
-    return True
+def _zero_tail_start(buf: mmap.mmap, size: int) -> int:
+    """Where the run of zero bytes that ends the file starts (``size`` if the last byte is not zero)."""
+    end = size
+    while end > 0:
+        block = buf[max(0, end - _CRC_BLOCK): end]
+        kept = len(block.rstrip(b"\0"))
+        if kept:
+            return end - len(block) + kept
+        end -= len(block)
+    return 0
 
 
 def _message_index(pos: int, body: bytes) -> tuple[int, bytes]:
@@ -225,93 +228,117 @@ def _walk(f: mmap.mmap, view: memoryview, size: int, check_data_crc: bool) -> Sc
             raise corrupt("the records do not reach the footer at the end of the file")
         sc.truncated = True
         sc.truncated_at = pos
+        _drop_zero_tail(sc, _zero_tail_start(f, size))
 
     while True:
-        if pos == size:
-            cut()
-            break
-        head = _read(f, pos, RECORD_HEAD_SIZE)
-        if len(head) < RECORD_HEAD_SIZE:
-            cut()
-            break
-        opcode, length = RECORD_HEAD.unpack(head)
-        end = pos + RECORD_HEAD_SIZE + length
-        if opcode not in KNOWN_OPCODES:
-            if tail is None and _zeros_to_end(f, pos, size):
+        end = pos + RECORD_HEAD_SIZE
+        try:
+            if pos == size:
                 cut()
                 break
-            raise corrupt(f"no record here ({opcode_name(opcode)})")
-        if (opcode == Opcode.HEADER) != (pos == len(MAGIC)):
-            raise corrupt("the file does not start with a header record" if pos == len(MAGIC)
-                          else "a second header record")
-        if in_summary and opcode not in SUMMARY_RECORDS and opcode != Opcode.FOOTER:
-            raise corrupt(f"a {opcode_name(opcode)} record after the data section's end")
-        if not in_summary and opcode in SUMMARY_ONLY:
-            raise corrupt(f"a {opcode_name(opcode)} record in the data section")
-        if end > size:
-            if not _cut_is_plausible(f, pos, opcode, length, size):
-                raise corrupt(f"a {opcode_name(opcode)} record of {length} bytes runs past the end of the "
-                              f"{size}-byte file")
-            cut()
-            break
-        if opcode == Opcode.CHUNK:
-            if check_data_crc:
-                crc = zlib.crc32(view[pos: end], crc)
-            last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)), length)
-            key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
-            if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
-                raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
-            chunk_keys[key] = pos
-            sc.chunks.append(last_chunk)
-            pos = end
-            continue
-        body = _read(f, pos + RECORD_HEAD_SIZE, length)
-        if not in_summary and opcode != Opcode.DATA_END:
-            crc = zlib.crc32(body, zlib.crc32(head, crc))
-        if opcode == Opcode.MESSAGE_INDEX:  # message indexes follow their chunk; they say which channels it holds
-            if last_chunk is None:
-                raise corrupt("a message index that follows no chunk")
-            channel_id, entries = _message_index(pos, body)
-            if last_chunk.channels is None:
-                last_chunk.channels = set()
-            last_chunk.channels.add(channel_id)
-            last_chunk.message_index[channel_id] = entries
-            pos = end
-            continue
-        if opcode == Opcode.CHUNK_INDEX:
-            sc.chunk_index_offsets.append(_chunk_index_offset(pos, body))
+            head = _read(f, pos, RECORD_HEAD_SIZE)
+            if len(head) < RECORD_HEAD_SIZE:
+                cut()
+                break
+            opcode, length = RECORD_HEAD.unpack(head)
+            end = pos + RECORD_HEAD_SIZE + length
+            if opcode not in KNOWN_OPCODES:
+                raise corrupt(f"no record here ({opcode_name(opcode)})")
+            if (opcode == Opcode.HEADER) != (pos == len(MAGIC)):
+                raise corrupt("the file does not start with a header record" if pos == len(MAGIC)
+                              else "a second header record")
+            if in_summary and opcode not in SUMMARY_RECORDS and opcode != Opcode.FOOTER:
+                raise corrupt(f"a {opcode_name(opcode)} record after the data section's end")
+            if not in_summary and opcode in SUMMARY_ONLY:
+                raise corrupt(f"a {opcode_name(opcode)} record in the data section")
+            if end > size:
+                if not _cut_is_plausible(f, pos, opcode, length, size):
+                    raise corrupt(f"a {opcode_name(opcode)} record of {length} bytes runs past the end of the "
+                                  f"{size}-byte file")
+                cut()
+                break
+            if opcode == Opcode.CHUNK:
+                if check_data_crc:
+                    crc = zlib.crc32(view[pos: end], crc)
+                last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)), length)
+                key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
+                if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
+                    raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
+                chunk_keys[key] = pos
+                sc.chunks.append(last_chunk)
+                pos = end
+                continue
+            body = _read(f, pos + RECORD_HEAD_SIZE, length)
+            if not in_summary and opcode != Opcode.DATA_END:
+                crc = zlib.crc32(body, zlib.crc32(head, crc))
+            if opcode == Opcode.MESSAGE_INDEX:  # message indexes follow their chunk; they say which channels it holds
+                if last_chunk is None:
+                    raise corrupt("a message index that follows no chunk")
+                channel_id, entries = _message_index(pos, body)
+                if last_chunk.channels is None:
+                    last_chunk.channels = set()
+                last_chunk.channels.add(channel_id)
+                last_chunk.message_index[channel_id] = entries
+                pos = end
+                continue
+            if opcode == Opcode.CHUNK_INDEX:
+                sc.chunk_index_offsets.append(_chunk_index_offset(pos, body))
+                last_chunk = None
+                pos = end
+                continue
+            try:
+                record = parse_record(opcode, body)
+            except MalformedRecord as exc:
+                raise corrupt(str(exc)) from None
+            if isinstance(record, Header):
+                sc.header = record
+            elif isinstance(record, Schema):
+                sc.schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                sc.channels.setdefault(record.id, record)
+            elif isinstance(record, Metadata):
+                sc.metadata.append(record)
+                sc.metadata_offsets.append(pos)
+                sc.metadata_ends.append(end)
+            elif isinstance(record, DataEnd):
+                in_summary = True
+                sc.data_end_at = pos
+                if check_data_crc and record.data_section_crc != 0:
+                    sc.data_crc_checked = True
+                    sc.data_crc_ok = record.data_section_crc == crc
+            elif isinstance(record, Statistics):
+                sc.statistics = record
+            elif isinstance(record, Footer):
+                _check_footer(f, sc, record, pos, end, tail, in_summary)
+                if sc.truncated:
+                    sc.truncated_at = end
+                break
             last_chunk = None
             pos = end
-            continue
-        try:
-            record = parse_record(opcode, body)
-        except MalformedRecord as exc:
-            raise corrupt(str(exc)) from None
-        if isinstance(record, Header):
-            sc.header = record
-        elif isinstance(record, Schema):
-            sc.schemas.setdefault(record.id, record)
-        elif isinstance(record, Channel):
-            sc.channels.setdefault(record.id, record)
-        elif isinstance(record, Metadata):
-            sc.metadata.append(record)
-            sc.metadata_offsets.append(pos)
-        elif isinstance(record, DataEnd):
-            in_summary = True
-            sc.data_end_at = pos
-            if check_data_crc and record.data_section_crc != 0:
-                sc.data_crc_checked = True
-                sc.data_crc_ok = record.data_section_crc == crc
-        elif isinstance(record, Statistics):
-            sc.statistics = record
-        elif isinstance(record, Footer):
-            _check_footer(f, sc, record, pos, end, tail, in_summary)
-            if sc.truncated:
-                sc.truncated_at = end
+        except CorruptLog:
+            # damage, unless it is the zero-filled tail a crash can leave: zeros from inside
+            # this record to the end of the file (the chunks they reach are dropped)
+            zeros_at = _zero_tail_start(f, size)
+            # a length past the end is explained by zeros only if they start in the record's fields
+            reach = end if end <= size else pos + RECORD_HEAD_SIZE + _CHUNK_FIELDS_READ
+            if tail is not None or zeros_at == size or zeros_at > reach + len(MAGIC):
+                raise
+            cut()
             break
-        last_chunk = None
-        pos = end
     return sc
+
+
+def _drop_zero_tail(sc: Scan, zeros_at: int) -> None:
+    """A cut file that ends with zeros: the chunks and metadata records the zeros reach may be
+    the unwritten tail a crash leaves, not data; they are left out (a chunk that happens to end
+    in a zero byte is lost with them: the file is truncated anyway)."""
+    if zeros_at >= sc.size:
+        return
+    sc.chunks = [c for c in sc.chunks if c.data_offset + c.data_length <= zeros_at]
+    keep = [k for k, e in enumerate(sc.metadata_ends) if e <= zeros_at]
+    sc.metadata = [sc.metadata[k] for k in keep]
+    sc.metadata_offsets = [sc.metadata_offsets[k] for k in keep]
+    sc.metadata_ends = [sc.metadata_ends[k] for k in keep]
 
 
 def _chunk_ref(pos: int, body: bytes, length: int) -> ChunkRef:
