@@ -74,6 +74,8 @@ def junit_xml(runs: list[RunVerdicts], suite_name: str = "vslog check") -> str:
 
 
 def write_junit(path: Path, runs: list[RunVerdicts]) -> None:
-    """Write :func:`junit_xml` to ``path`` (its directory is created)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(junit_xml(runs), encoding="utf-8")
+    """Write :func:`junit_xml` to ``path`` whole or not at all (its directory is created);
+    a failed write is bad input naming the path (:func:`vslog.outputs.write_text`)."""
+    from vslog.outputs import write_text
+
+    write_text(path, junit_xml(runs))

@@ -17,6 +17,9 @@ A key segment may end in ``[i]`` to take one element of a list (``final_error_px
 negative indices count from the end). A list value needs an index or a ``reduce``: a rule
 never compares a list silently element by element.
 
+Top level, optional: ``title``, ``description`` and ``allow_partial = true`` (accept a truncated or
+stopped-early run: without it such a run fails the check, see :mod:`vslog.checks.completeness`).
+
 The engine knows nothing of where the report comes from: :func:`evaluate` takes a plain dict.
 """
 
@@ -49,7 +52,7 @@ REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
 }
 
 _RULE_KEYS = {"key", "op", "value", "law", "calibration", "reduce", "tol", "name", "why"}
-_FILE_KEYS = {"rule", "title", "description"}
+_FILE_KEYS = {"rule", "title", "description", "allow_partial"}
 _SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
 _INDEX = re.compile(r"\[(-?\d+)\]")
 
@@ -61,6 +64,16 @@ class RuleError(BadInput):
     """A rules file, or a rule, that cannot be used as written."""
 
 
+class RuleSet(list):
+    """The rules of one file, in order (a list of :class:`Rule`), and the file's options:
+    ``allow_partial``: a truncated or stopped-early run may pass (default False: it fails)."""
+
+    def __init__(self, rules=(), *, allow_partial: bool = False, title: str = "") -> None:
+        super().__init__(rules)
+        self.allow_partial = allow_partial
+        self.title = title
+
+
 @dataclass(frozen=True)
 class Rule:
     """One ``[[rule]]`` table. ``index`` is its position in the file, from 1 (for messages)."""
@@ -68,7 +81,7 @@ class Rule:
     index: int
     key: str
     op: str
-    value: float | bool
+    value: float | bool | str  # str: only the built-in completeness rule (files give numbers or booleans)
     law: str | None = None
     calibration: tuple[str, ...] | None = None
     reduce: str | None = None
@@ -84,7 +97,8 @@ class Rule:
     @property
     def bound(self) -> str:
         """The bound as the table shows it: ``< 0.005``, ``== 3``, ``max_abs > 1``."""
-        value = "true" if self.value is True else "false" if self.value is False else f"{self.value:g}"
+        value = ("true" if self.value is True else "false" if self.value is False
+                 else self.value if isinstance(self.value, str) else f"{self.value:g}")
         tol = f" ± {self.tol:g}" if self.tol else ""
         return f"{self.reduce + ' ' if self.reduce else ''}{self.op} {value}{tol}"
 
@@ -110,7 +124,7 @@ class RuleResult:
 
     rule: Rule
     status: str
-    value: float | bool | None = None
+    value: float | bool | str | None = None
     message: str = ""
 
     @property
@@ -120,7 +134,8 @@ class RuleResult:
     def to_dict(self) -> dict:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
-                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
+                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None,
+                "why": r.why, "status": self.status,
                 "actual": _json_number(self.value), "message": self.message}
 
 
@@ -135,7 +150,7 @@ def _is_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
+def parse_rules(text: str, origin: str = "<string>") -> RuleSet:
     """The rules of a TOML text; every problem is a :class:`RuleError` naming the rule."""
     try:
         doc = tomllib.loads(text)
@@ -147,7 +162,12 @@ def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
     tables = doc.get("rule")
     if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
         raise RuleError(f"{origin}: no [[rule]] tables")
-    return [_parse_rule(i, t, origin) for i, t in enumerate(tables, start=1)]
+    allow_partial = doc.get("allow_partial", False)
+    if not isinstance(allow_partial, bool):
+        raise RuleError(f"{origin}: 'allow_partial' must be true or false, got {allow_partial!r}")
+    title = doc.get("title", "")
+    return RuleSet((_parse_rule(i, t, origin) for i, t in enumerate(tables, start=1)),
+                   allow_partial=allow_partial, title=title if isinstance(title, str) else "")
 
 
 def _parse_rule(index: int, t: dict, origin: str) -> Rule:
@@ -207,7 +227,7 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
                 reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "")
 
 
-def load_rules(source: str | Path | None = None) -> list[Rule]:
+def load_rules(source: str | Path | None = None) -> RuleSet:
     """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"."""
     if source is None or str(source) == PAPER_RULES:
         text = resources.files("vslog.rules").joinpath("paper.toml").read_text(encoding="utf-8")
@@ -316,6 +336,7 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
     if isinstance(x, float) and math.isnan(x):
         return RuleResult(rule, "fail", x, "the report has no finite value (null or NaN)")
     if rule.op == "==" and rule.tol:
+        assert not isinstance(rule.value, str)  # parse_rule gives numbers (tol needs one)
         ok = abs(x - rule.value) <= rule.tol
     else:
         ok = OPS[rule.op](x, rule.value)

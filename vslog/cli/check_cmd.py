@@ -17,6 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--junit", type=Path, default=None, metavar="FILE",
                    help="also write JUnit XML: one test suite per run, one test case per rule")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --junit file")
 
 
 def load_reports(path: Path) -> list[tuple[str, dict]]:
@@ -46,11 +47,14 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vslog.checks.completeness import completeness, completeness_result
     from vslog.checks.junit import RunVerdicts, write_junit
     from vslog.checks.rules import RuleError, evaluate, load_rules
     from vslog.errors import BadInput
 
     rules = load_rules(args.rules)  # a bad rules file fails before any run is analysed
+    if args.junit is not None and args.junit.exists() and not args.force:
+        raise BadInput(f"--junit {args.junit} already exists (use --force to overwrite)")
     verdicts: list[RunVerdicts] = []
     for path in args.runs:
         t0 = time.perf_counter()
@@ -62,26 +66,29 @@ def run(args: argparse.Namespace) -> int:
                 results = evaluate(rules, report, law)
             except RuleError as exc:
                 raise BadInput(f"{name}: {exc}") from None
+            kind, reason = completeness(report)
+            results.insert(0, completeness_result(report, rules.allow_partial))
             verdicts.append(RunVerdicts(name=name, law=law, results=results, time_s=time.perf_counter() - t0,
                                         properties={"calibration": str(report.get("calibration", "")),
-                                                    "rules": args.rules or "paper"}))
+                                                    "rules": args.rules or "paper", "completeness": kind,
+                                                    "stopped_reason": reason or "",
+                                                    "allow_partial": str(rules.allow_partial).lower()}))
             t0 = time.perf_counter()
     if args.junit is not None:
-        try:
-            write_junit(args.junit, verdicts)
-        except OSError as exc:
-            raise BadInput(f"--junit {args.junit}: cannot write it ({exc.strerror})") from None
+        write_junit(args.junit, verdicts)
     if args.json:
-        json.dump(verdicts_json(verdicts, args.rules or "paper"), sys.stdout, indent=2)
+        json.dump(verdicts_json(verdicts, args.rules or "paper", rules.allow_partial), sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         print_tables(verdicts)
     return 0 if all(v.passed for v in verdicts) else 1
 
 
-def verdicts_json(verdicts, rules_source: str) -> dict:
-    return {"passed": all(v.passed for v in verdicts), "rules": rules_source,
+def verdicts_json(verdicts, rules_source: str, allow_partial: bool = False) -> dict:
+    return {"passed": all(v.passed for v in verdicts), "rules": rules_source, "allow_partial": allow_partial,
             "runs": [{"path": v.name, "law": v.law, "calibration": v.properties.get("calibration"),
+                      "completeness": v.properties.get("completeness"),
+                      "stopped_reason": v.properties.get("stopped_reason") or None,
                       "passed": v.passed, "failures": v.failures, "skipped": v.skipped,
                       "results": [r.to_dict() for r in v.results]} for v in verdicts]}
 
@@ -91,6 +98,8 @@ def _fmt(x) -> str:
         return "-"
     if isinstance(x, bool):
         return "true" if x else "false"
+    if isinstance(x, str):
+        return x
     return f"{x:.4g}"
 
 
@@ -113,7 +122,7 @@ def print_tables(verdicts) -> None:
     style = {"pass": "green", "fail": "bold red", "skip": "dim"}
     for v in verdicts:
         cal = v.properties.get("calibration")
-        t = Table(title=f"{v.name}: {v.law}{', ' + cal if cal else ''}", title_justify="left")
+        t = Table(title=escape(f"{v.name}: {v.law}{', ' + cal if cal else ''}"), title_justify="left")
         t.add_column("#", justify="right")
         t.add_column("rule")
         t.add_column("for")
@@ -123,10 +132,13 @@ def print_tables(verdicts) -> None:
         for r in v.results:
             s = style[r.status]
             name = f"\n[dim]{escape(r.rule.name)}[/]" if r.rule.name else ""
-            t.add_row(str(r.rule.index), escape(r.rule.key) + name, r.rule.scope, _fmt(r.value), escape(r.rule.bound),
+            t.add_row(str(r.rule.index), escape(r.rule.key) + name, escape(r.rule.scope), escape(_fmt(r.value)),
+                      escape(r.rule.bound),
                       f"[{s}]{r.status}[/]", style="dim" if r.status == "skip" else None)
         out.print(t)
         for r in v.results:
+            if r.status == "pass" and r.message:  # an accepted partial run: say what was accepted
+                out.print(f"[yellow]note[/] rule {r.rule.index}: {escape(r.message)}")
             if r.status == "fail":
                 out.print(f"[bold red]FAIL[/] rule {r.rule.index}: {escape(r.message)}"
                           + (f"\n  why: {escape(r.rule.why)}" if r.rule.why else ""))

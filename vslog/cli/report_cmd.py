@@ -36,6 +36,15 @@ def run(args: argparse.Namespace) -> int:
     from vslog_analysis import analyze
     from vslog_analysis.render import report_files, report_payload, write_report
 
+    # Where the report goes is settled before the (long) analysis and before any JSON is printed.
+    out_dir = None
+    if args.out is not None or not args.json:
+        out_dir = Path(args.out) if args.out is not None else default_out_dir(args.runs[0])
+        if out_dir.exists() and not out_dir.is_dir():
+            raise BadInput(f"--out {out_dir}: exists and is not a directory")
+        existing = [p for p in report_files(out_dir) if p.exists()] + sorted((out_dir / "figures").glob("*.png"))
+        if existing and not args.force:
+            raise BadInput(f"{out_dir} already holds a report ({existing[0].name}, ...); pass --force to overwrite")
     analyses = [analyze(path) for path in args.runs]
     status = 0
     for a in analyses:
@@ -55,11 +64,15 @@ def run(args: argparse.Namespace) -> int:
     existing = [p for p in report_files(out_dir) if p.exists()] + sorted((out_dir / "figures").glob("*.png"))
     if existing and not args.force:
         raise BadInput(f"{out_dir} already holds a report ({existing[0].name}, ...); pass --force to overwrite")
-    try:
-        paths = write_report(analyses, out_dir, command="vslog report " + " ".join(args.runs),
-                             figures=not args.no_figures)
+    from vslog.outputs import staged_directory, write_error
+
+    try:  # written beside out_dir first, moved in when whole: a full disk leaves no half report
+        with staged_directory(out_dir) as staging:
+            staged = write_report(analyses, staging, command="vslog report " + " ".join(args.runs),
+                                  figures=not args.no_figures)
     except OSError as exc:
-        raise BadInput(f"cannot write the report to {out_dir}: {exc.strerror or exc}") from None
+        raise write_error(out_dir, exc) from None
+    paths = {kind: out_dir / p.relative_to(staging) for kind, p in staged.items()}
     if not args.json:
         print(f"report: {paths['markdown']}  {paths['html']}  {paths['json']}")
     return status
