@@ -47,9 +47,10 @@ def write_error(path: str | os.PathLike, exc: BaseException) -> BadInput:
 
 
 def temporary_name(path: str | os.PathLike) -> Path:
-    """A hidden sibling of ``path`` for this process: ``.NAME.PID.tmp``."""
+    """A hidden sibling of ``path`` for this process, same suffix: ``.STEM.PID.tmp.SUFFIX``
+    (``x.rrd`` -> ``.x.1234.tmp.rrd``: tools that go by the suffix still take it)."""
     path = Path(path)
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
 
 
 @contextmanager

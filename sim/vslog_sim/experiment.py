@@ -8,6 +8,7 @@ from __future__ import annotations
 import platform
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -119,12 +120,15 @@ def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
 
 
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
-                   sinks: list[RunSink] = (), *, progress=None, command_line: list[str] | None = None) -> RunResult:
+                   sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
+                   stop=None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink and to memory.
 
     Lost features: the rig is held still (zero twist), an event is logged; lost longer than
     ``config.lost_timeout_s`` the run stops cleanly with everything so far logged.
     ``progress``: optional callable ``progress(iteration, n_steps)``.
+    ``stop``: optional callable, asked after each logged step; a reason (e.g. "interrupted")
+    ends the run there, cleanly, with ``stopped_reason`` set to it.
     """
     law = config.make_law(scenario)
     secondary = config.secondary_task()
@@ -164,7 +168,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             v = cmd.v
         else:
             if lost_run == 0:
-                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs) if not b.valid)
+                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs, strict=True) if not b.valid)
                 event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
             # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
@@ -194,6 +198,10 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         if lost_run > n_lost_max:
             stopped = f"features lost for more than {config.lost_timeout_s:g} s"
             event(obs.sim_time, "error", f"stopping: {stopped}")
+            break
+        if stop is not None and (why := stop()):
+            stopped = str(why)
+            event(obs.sim_time, "warning", f"stopping: {stopped}")
             break
         obs = backend.step(v)
         t_backend = time.perf_counter() - tb

@@ -3,17 +3,63 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 
 
+class LogWriteFailed(Exception):
+    """A run log could not be written (a full disk, ...). ``steps``: how many steps its partial
+    file holds readably (kept), or None (nothing readable: the file was removed)."""
+
+    def __init__(self, path: Path, cause: BaseException, steps: int | None) -> None:
+        from vslog.outputs import write_error
+
+        self.path, self.steps = path, steps
+        why = str(write_error(path, cause))
+        kept = (f"; its {steps} readable steps are kept there (the run stopped)" if steps is not None
+                else "; nothing readable was written, the file is removed")
+        super().__init__(why + kept)
+
+    @property
+    def exit_code(self) -> int:
+        return 1 if self.steps is not None else 2
+
+
+def _readable_steps(path: Path) -> int | None:
+    from vslog.log import read_run
+
+    try:
+        return read_run(path).n_steps
+    except Exception:  # any failure to read it back: nothing worth keeping
+        return None
+
+
+def _salvage(sink, path: Path, cause: BaseException) -> LogWriteFailed:
+    """After a failed write: close the file, keep it if it reads back, else remove it."""
+    f = getattr(sink, "_file", None)  # begin() may have failed with the file open
+    if f is not None:
+        with contextlib.suppress(Exception):
+            f.close()
+    steps = _readable_steps(path) if path.exists() else None
+    if steps is None:
+        path.unlink(missing_ok=True)
+    return LogWriteFailed(path, cause, steps)
+
+
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
-             extra_sinks=None):
+             extra_sinks=None, stop=None):
     """Run each config on one backend (robosuite allows one simulator per process: it is reset,
-    not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log.
-    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream)."""
+    not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log; each is written
+    as ``<law>.partial.mcap`` and renamed into place when closed (:mod:`vslog.cli._run_dir`).
+    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream).
+    ``stop``: the loop's stop callable (:func:`vslog_sim.experiment.run_experiment`); once it
+    gives a reason, the laws not started yet are not run.
+    Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+    from vslog.cli._run_dir import partial_path, publish
     from vslog.cli.run_cmd import make_backend
+    from vslog.outputs import os_error_in
     from vslog_sim.experiment import run_experiment
 
     backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
@@ -23,19 +69,30 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                       console=console, disable=getattr(args, "no_progress", False) or not console.is_terminal,
                       transient=False) as progress:
             for cfg in configs:
-                sinks = []
+                if stop is not None and stop():
+                    break
+                sinks: list = []
+                log = None
                 if paths is not None:
                     from vslog.log import McapSink
 
-                    sinks.append(McapSink(paths[cfg.law], force=getattr(args, "force", False),
-                                          image_format=getattr(args, "images", "jpeg"),
-                                          image_every=getattr(args, "image_every", 1),
-                                          jpeg_quality=getattr(args, "jpeg_quality", 90)))
+                    log = McapSink(partial_path(paths[cfg.law]), force=getattr(args, "force", False),
+                                   image_format=getattr(args, "images", "jpeg"),
+                                   image_every=getattr(args, "image_every", 1),
+                                   jpeg_quality=getattr(args, "jpeg_quality", 90))
+                    sinks.append(log)
                 if extra_sinks is not None:
                     sinks.extend(extra_sinks(cfg))
                 task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)
-                results.append(run_experiment(backend, scenario, cfg, sinks,
-                                              progress=lambda k, n, t=task: progress.update(t, completed=k)))
+                try:
+                    results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop,
+                                                  progress=lambda k, n, t=task: progress.update(t, completed=k)))
+                except Exception as exc:
+                    if log is not None and os_error_in(exc) is not None:
+                        raise _salvage(log, log.path, exc) from None
+                    raise
+                if log is not None:
+                    publish(log.path, paths[cfg.law])  # type: ignore[index]
     finally:
         backend.close()
     return results

@@ -22,16 +22,19 @@ def summary_rows(result, path) -> dict[str, str]:
 
 
 def print_summary(console, scenario, results, paths) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
-    t = Table(title=f"vslog run: calibration {scenario.name}", title_justify="left")
+    # names and reasons come from files: text, never markup
+    t = Table(title=escape(f"vslog run: calibration {scenario.name}"), title_justify="left")
     t.add_column("")
     rows = [summary_rows(r, paths[r.config.law] if paths else None) for r in results]
     for r in results:
         t.add_column(r.config.law, justify="right")
     for key in rows[0]:
-        t.add_row(key, *(row[key] for row in rows))
+        t.add_row(escape(key), *(escape(row[key]) for row in rows))
     console.print(t)
     for r in results:
         if r.stopped_reason:
-            console.print(f"[bold red]{r.config.law}: stopped early: {r.stopped_reason}[/] (everything up to then is logged)")
+            console.print(f"[bold red]{r.config.law}: stopped early: {escape(r.stopped_reason)}[/] "
+                          "(everything up to then is logged)")

@@ -88,7 +88,7 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
             return f"{k} (iteration {int(iterations[k])})"
         return str(k)
 
-    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {result.law}, "
+    console.print(f"[bold]{escape(str(baseline))}[/] -> [bold]{escape(str(candidate))}[/]: {escape(str(result.law))}, "
                   f"{result.n_steps} steps")
     differing = [f for f in result.fields if not f.identical]
     same = [f.field for f in result.fields if f.identical]
@@ -97,35 +97,36 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
         for col, just in (("field", "left"), ("shape", "left"), ("max |diff|", "right"), ("max rel", "right"),
                           ("abs tol", "right"), ("rel tol", "right"), ("first diff", "right"),
                           ("first beyond tol", "right"), ("steps beyond", "right"), ("verdict", "left")):
-            t.add_column(col, justify=just)
+            t.add_column(col, justify=just)  # type: ignore[arg-type]
         for f in differing:
             verdict = "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
-            t.add_row(f.field, "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",
+            t.add_row(escape(f.field), "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",
                       f"{f.tolerance.abs:g}", f"{f.tolerance.rel:g}", step(f.first_diff_step),
                       step(f.first_violation_step), str(f.n_violations), verdict)
         console.print(t)
     if same:
-        console.print(f"[green]identical[/] ({len(same)} fields): {', '.join(same)}")
+        console.print(f"[green]identical[/] ({len(same)} fields): {escape(', '.join(same))}")
     if result.only_in_baseline or result.only_in_candidate:
-        console.print(f"[yellow]fields not compared[/]: only in the baseline {result.only_in_baseline or '-'}, "
-                      f"only in the candidate {result.only_in_candidate or '-'}")
+        console.print("[yellow]fields not compared[/]: only in the baseline "
+                      f"{escape(str(result.only_in_baseline or '-'))}, "
+                      f"only in the candidate {escape(str(result.only_in_candidate or '-'))}")
     if result.metadata:
         m = Table(title="metadata changes (ignoring command line, timestamps, timings)", title_justify="left")
         m.add_column("key")
         m.add_column("baseline")
         m.add_column("candidate")
         for c in result.metadata:
-            m.add_row(c.key, _short(c.baseline) if c.baseline is not None else "[dim]absent[/]",
-                      _short(c.candidate) if c.candidate is not None else "[dim]absent[/]")
+            m.add_row(escape(c.key), escape(_short(c.baseline)) if c.baseline is not None else "[dim]absent[/]",
+                      escape(_short(c.candidate)) if c.candidate is not None else "[dim]absent[/]")
         console.print(m)
     else:
         console.print("metadata: no changes (ignoring command line, timestamps, timings)")
     for note in result.notes:
-        console.print(f"[yellow]note[/]: {note}")
+        console.print(f"[yellow]note[/]: {escape(note)}")
     if result.passed:
         what = "identical" if result.identical else "within tolerance"
         console.print(f"[bold green]passed[/]: {what}")
     else:
         bad = [f.field for f in result.fields if not f.passed]
-        console.print(f"[bold red]FAILED[/]: {', '.join(bad)} beyond tolerance, first at step "
+        console.print(f"[bold red]FAILED[/]: {escape(', '.join(bad))} beyond tolerance, first at step "
                       f"{step(result.first_violation_step)}")

@@ -34,45 +34,47 @@ def _status(info: dict) -> str:
 
 
 def _print(console, info: dict) -> None:
+    from rich.markup import escape  # every string from the log is text, never markup
     from rich.table import Table
 
     meta = info["metadata"].get("vslog.run", {})
     # soft_wrap: scripts grep these lines, keep each on one line whatever the width
-    console.print(f"[bold]{info['path']}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
+    console.print(f"[bold]{escape(str(info['path']))}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
     console.print(_status(info), soft_wrap=True)
     head = Table(show_header=False, box=None, pad_edge=False)
     head.add_column(style="dim")
     head.add_column()
-    head.add_row("duration", f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
+    head.add_row("duration",
+                 f"{info['duration_s']:.3f} s sim time ({info['start_time_s']:.3f} .. {info['end_time_s']:.3f})")
     for key in ("law", "seed"):
         if key in meta:
-            head.add_row(key, str(meta[key]))
+            head.add_row(key, escape(str(meta[key])))
     if isinstance(meta.get("scenario"), dict):
-        head.add_row("scenario", str(meta["scenario"].get("name", meta["scenario"])))
+        head.add_row("scenario", escape(str(meta["scenario"].get("name", meta["scenario"]))))
     if isinstance(meta.get("backend"), dict):
-        head.add_row("backend", str(meta["backend"].get("name", meta["backend"])))
+        head.add_row("backend", escape(str(meta["backend"].get("name", meta["backend"]))))
     cfg = meta.get("config")
     if isinstance(cfg, dict):
-        head.add_row("config", ", ".join(f"{k}={_short(v)}" for k, v in cfg.items()))
+        head.add_row("config", escape(", ".join(f"{k}={_short(v)}" for k, v in cfg.items())))
     if "command_line" in meta:
-        head.add_row("command", " ".join(map(str, meta["command_line"])))
+        head.add_row("command", escape(" ".join(map(str, meta["command_line"]))))
     versions = meta.get("versions")
     if isinstance(versions, dict):
-        head.add_row("versions", ", ".join(f"{k} {v}" for k, v in versions.items() if k != "platform"))
+        head.add_row("versions", escape(", ".join(f"{k} {v}" for k, v in versions.items() if k != "platform")))
     integ = info["integrity"]
     head.add_row("integrity", f"summary {'present' if integ['summary'] else 'absent'}, "
                  f"{integ['chunks']} chunks {_codecs(integ['chunk_compression'])}, chunk CRCs {integ['chunk_crcs']}, "
                  f"data CRC {integ['data_crc']}, summary CRC {integ['summary_crc']}")
     others = [name for name in info["metadata"] if name != "vslog.run"]
     if others:
-        head.add_row("metadata", ", ".join(others))
+        head.add_row("metadata", escape(", ".join(others)))
     console.print(head)
     table = Table(title=None, show_lines=False)
     table.add_column("topic")
     table.add_column("schema")
     table.add_column("messages", justify="right")
     for t in info["topics"]:
-        table.add_row(t["topic"], t["schema"], str(t["messages"]))
+        table.add_row(escape(str(t["topic"])), escape(str(t["schema"])), str(t["messages"]))
     console.print(table)
 
 

@@ -1,9 +1,15 @@
-"""``vslog run``: simulate the two-phase experiment and log each law's run to ``DIR/<law>.mcap``."""
+"""``vslog run``: simulate the two-phase experiment and log each law's run to ``DIR/<law>.mcap``.
+
+One run per directory at a time (a lock); each log is written as ``DIR/<law>.partial.mcap`` and
+renamed when closed (:mod:`vslog.cli._run_dir`). SIGINT/SIGTERM finish the step, close the log
+with ``stopped_reason = "interrupted"`` and exit 130 (:mod:`vslog.cli._stop_signals`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 LAW_CHOICES = ("real_stereo", "stacked_mono", "both")
@@ -93,9 +99,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise BadInput(f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}: {exc}") from None
     paths = {law: args.out / f"{law}.mcap" for law in laws}
-    existing = [str(p) for p in paths.values() if p.exists()]
-    if existing and not args.force:
-        raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite, or --out DIR)")
+    _refuse_existing(paths, args.force)
     from vslog.viewer import live_sinks_from_args
 
     live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
@@ -106,11 +110,34 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from vslog.cli._run_laws import run_laws
+    from vslog.cli._run_dir import locked
+    from vslog.cli._run_laws import LogWriteFailed, run_laws
+    from vslog.cli._stop_signals import stop_on_signals
 
     console = Console(stderr=False)
-    results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
+    with locked(args.out):
+        _refuse_existing(paths, args.force)  # again, under the lock: a run may have finished meanwhile
+        try:
+            with stop_on_signals() as stop:
+                results = run_laws(args, scenario, configs, paths, console, extra_sinks=live, stop=stop.reason)
+        except LogWriteFailed as exc:
+            print(f"vslog run: {exc}", file=sys.stderr)
+            return exc.exit_code
     from vslog.cli._run_table import print_summary
 
-    print_summary(console, scenario, results, paths)
+    if results:
+        print_summary(console, scenario, results, paths)
+    if stop.signal is not None:
+        return 130
     return 0 if all(r.stopped_reason is None for r in results) else 1
+
+
+def _refuse_existing(paths: dict[str, Path], force: bool) -> None:
+    """BadInput when a log (or a partial log of an unfinished run) of these laws exists, unless ``force``."""
+    from vslog.cli._run_dir import partial_path
+    from vslog.errors import BadInput
+
+    existing = [str(q) for p in paths.values() for q in (p, partial_path(p)) if q.exists()]
+    if existing and not force:
+        raise BadInput(f"{', '.join(existing)} already exist{'s' if len(existing) == 1 else ''} "
+                       "(use --force to overwrite, or --out DIR)")

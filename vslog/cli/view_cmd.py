@@ -57,25 +57,26 @@ def run(args: argparse.Namespace) -> int:
 
     if (mode == "save" or (mode == "spawn" and not has_display())) and save_path.exists() and not args.force:
         raise BadInput(f"{save_path} already exists (use --force to overwrite, or --save FILE.rrd)")
-    probe_created = mode == "save" and not save_path.exists()
     if mode == "save":
-        try:  # probe before the (long) replay: append mode leaves an existing file as it is
+        from vslog.outputs import temporary_name, write_error
+
+        probe = temporary_name(save_path)
+        try:  # probe the directory before the (long) replay; the .rrd is written there under this name
             save_path.parent.mkdir(parents=True, exist_ok=True)
-            with open(save_path, "ab"):
+            with open(probe, "ab"):
                 pass
+            probe.unlink()
         except OSError as exc:
-            raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
+            raise write_error(save_path, exc) from None
 
     from vslog.viewer.replay import replay_runs
 
-    try:
+    try:  # the .rrd is written under a temporary name and renamed when whole (Opened.commit)
         opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
-    except BaseException as exc:
-        if probe_created:  # leave nothing behind that a re-run would refuse to overwrite
-            save_path.unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
-        raise
+    except OSError as exc:
+        from vslog.outputs import write_error
+
+        raise write_error(save_path, exc) from None
     if opened.mode == "save":
         note(f"wrote {opened.path} (open it with: rerun {opened.path})")
     elif opened.mode == "spawn":

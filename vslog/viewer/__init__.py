@@ -8,6 +8,7 @@ logged runs (``vslog view``). Importing this package does not import Rerun (the 
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,6 +18,11 @@ if TYPE_CHECKING:
     from ..sink import RunSink
 
 MODES = ("spawn", "save", "serve")
+
+# Rerun's file writer logs a full disk itself (several ERROR lines) before the SDK raises; vslog
+# says it in one line (record.save_error). Quiet those two loggers unless the user set RUST_LOG
+# (read when Rerun is first imported, which is after this package is).
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd=off,re_sdk::recording_stream=off")
 
 
 def add_rerun_argument(parser: argparse.ArgumentParser) -> None:

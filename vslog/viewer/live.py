@@ -178,12 +178,19 @@ class RerunSink:
         columns.send_events(self.rec, self.root, [(sim_time, level, message)], lambda _t: k)
 
     def end(self, summary: dict) -> None:
+        assert self.opened is not None, "begin() first"
         try:
-            self._flush(final=True)
-            if self._encoder is not None:
-                self._encoder.close()
-            self.rec.flush()
-        finally:
-            self.rec.disconnect()
+            try:
+                self._flush(final=True)
+                if self._encoder is not None:
+                    self._encoder.close()
+                self.rec.flush()
+            finally:
+                self.rec.disconnect()
+            self.opened.commit()  # a saved .rrd gets its name once whole
+        except BaseException:
+            self.opened.discard()
+            raise
         if self.opened.mode == "save":
-            note(f"Rerun recording of {self.law} written to {self.opened.path} (open it with: rerun {self.opened.path})")
+            path = self.opened.path
+            note(f"Rerun recording of {self.law} written to {path} (open it with: rerun {path})")

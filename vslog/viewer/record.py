@@ -4,6 +4,7 @@ the desired point, series styles, run info. Shared by the live sink and the repl
 from __future__ import annotations
 
 import json
+import os
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 import rerun as rr
 
 from ..model import StereoRig
+from ..outputs import temporary_name
 from . import layout
 from .blueprint import RunView, make_blueprint
 from .target import WebServer, has_display, note, rerun_executable
@@ -32,6 +34,39 @@ class Opened:
     mode: str  # what it actually went to: "spawn", "save" (also the spawn fallback) or "serve"
     path: Path | None = None  # the .rrd written
     server: WebServer | None = None
+    writing: Path | None = None  # save: the temporary file being written, renamed to ``path`` by commit()
+
+    def commit(self) -> None:
+        """Save: rename the finished recording into place (after flush and disconnect)."""
+        if self.writing is not None and self.path is not None:
+            os.replace(self.writing, self.path)
+            self.writing = None
+
+    def discard(self) -> None:
+        """Save: remove the unfinished recording (a failed or interrupted write)."""
+        if self.writing is not None:
+            self.writing.unlink(missing_ok=True)
+            self.writing = None
+
+
+def save_error(path: Path, exc: BaseException):
+    """The one-line BadInput of a failed ``.rrd`` write. Rerun's file writer reports a full disk
+    as a RuntimeError without an errno ("Failed to encode LogMsg", "File-writer thread shut down
+    prematurely"): a directory with almost no space left is taken to be the cause."""
+    import shutil
+
+    from ..errors import BadInput
+    from ..outputs import os_error_in, write_error
+
+    if os_error_in(exc) is not None:
+        return write_error(path, exc)
+    try:
+        full = shutil.disk_usage(path.parent).free < (1 << 20)
+    except OSError:
+        full = False
+    if full:
+        return BadInput(f"{path}: no space left on device")
+    return BadInput(f"cannot write {path}: {exc}")
 
 
 def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str | None = None,
@@ -56,8 +91,9 @@ def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str
             raise ValueError("save needs a path")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(path, default_blueprint=blueprint)
-        return Opened(rec, "save", path=path)
+        writing = temporary_name(path)  # renamed to path by Opened.commit(): never a half-written .rrd
+        rec.save(writing, default_blueprint=blueprint)
+        return Opened(rec, "save", path=path, writing=writing)
     if mode == "spawn":
         rr.spawn(recording=rec, executable_path=rerun_executable(), default_blueprint=blueprint)
         return Opened(rec, "spawn")
@@ -78,7 +114,7 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(f"/{root}/world/rig", rr.TransformAxes3D(0.08), static=True)
     true_rig = StereoRig.from_dict(metadata["true_rig"]) if "true_rig" in metadata else None
-    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None)):
+    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None), strict=True):
         if cam is not None:
             # the frustum shows the *true* camera (what the simulator rendered), not the nominal one
             rec.log(f"/{root}/world/rig/{side}", _transform(cam.e_T_c),

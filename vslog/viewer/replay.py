@@ -16,7 +16,7 @@ import rerun as rr
 
 from ..errors import BadInput
 from . import columns, layout
-from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
 from .target import note
 
 IMAGE_BLOCK = 64  # images per send_columns call: bounds the bytes held at once
@@ -92,7 +92,7 @@ def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.n
 def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray) -> int:
     """Every logged frame of both cameras, as logged; returns the number of frames sent."""
     sent = 0
-    for (side, _), cam in zip(layout.CAMERAS, ("l", "r")):
+    for (side, _), cam in zip(layout.CAMERAS, ("l", "r"), strict=True):
         steps = run.image_steps(cam)
         path = f"/{root}/camera/{side}/image"
         for start in range(0, len(steps), IMAGE_BLOCK):
@@ -104,7 +104,7 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
                 rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
                                  columns=rr.EncodedImage.columns(blob=[e.data for e in encoded], media_type=media))
             else:  # raw pixels (--images raw): no codec involved either
-                for e, row in zip(encoded, rows):
+                for e, row in zip(encoded, rows, strict=True):
                     ch, model = _RAW.get(e.format, (None, None))
                     if ch is None or e.width is None or e.height is None:
                         raise BadInput(f"{run.path}: camera {cam!r} has images in an unsupported format {e.format!r}")
@@ -147,14 +147,21 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
     roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
     recs = [recompute_run(r) if analysis else None for r in runs]
     views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None)
-             for root, r, rc in zip(roots, runs, recs)]
+             for root, r, rc in zip(roots, runs, recs, strict=True)]
     opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
                             log_time=False)
     try:
-        opened.rec.send_recording_name(" vs ".join(roots))
-        for root, run, rc in zip(roots, runs, recs):
-            replay_run(opened.rec, root, run, rc)
-        opened.rec.flush()
-    finally:
-        opened.rec.disconnect()
+        try:
+            opened.rec.send_recording_name(" vs ".join(roots))
+            for root, run, rc in zip(roots, runs, recs, strict=True):
+                replay_run(opened.rec, root, run, rc)
+            opened.rec.flush()
+        finally:
+            opened.rec.disconnect()
+        opened.commit()
+    except BaseException as exc:
+        opened.discard()
+        if opened.mode == "save" and isinstance(exc, (RuntimeError, OSError)) and opened.path is not None:
+            raise save_error(opened.path, exc) from None
+        raise
     return opened
