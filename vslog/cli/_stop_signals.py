@@ -1,6 +1,11 @@
-"""SIGINT (Ctrl-C) and SIGTERM during ``vslog run``: finish the current step, close the log
+"""Signals that stop a command.
+
+SIGINT (Ctrl-C) and SIGTERM during ``vslog run``: finish the current step, close the log
 properly with ``stopped_reason = "interrupted"``, exit 130. A second signal stops at once
-(KeyboardInterrupt: the log stays under its ``.partial.mcap`` name, readable up to its last flush)."""
+(KeyboardInterrupt: the log stays under its ``.partial.mcap`` name, readable up to its last flush).
+
+:func:`interrupt_on`: SIGTERM and SIGHUP as Ctrl-C (KeyboardInterrupt), so that ``finally``
+blocks run (``vslog view --serve`` stops its web-viewer child on ``kill PID`` too)."""
 
 from __future__ import annotations
 
@@ -43,6 +48,24 @@ def stop_on_signals() -> Iterator[StopRequest]:
     previous = {s: signal.signal(s, req._handle) for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield req
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def interrupt_on(*signals: int) -> Iterator[None]:
+    """Within the block, ``signals`` raise KeyboardInterrupt as SIGINT does (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handle(signum: int, frame) -> None:
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, handle) for s in signals}
+    try:
+        yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)

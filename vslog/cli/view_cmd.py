@@ -31,7 +31,7 @@ def default_rrd(runs: list[Path]) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from vslog.errors import BadInput
-    from vslog.viewer.target import note
+    from vslog.viewer.target import DEFAULT_GRPC_PORT, note
 
     runs = [Path(r) for r in args.runs]
     for r in runs:
@@ -69,26 +69,39 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise write_error(save_path, exc) from None
 
+    import signal
+
+    from vslog.cli._stop_signals import interrupt_on
     from vslog.viewer.replay import replay_runs
 
-    try:  # the .rrd is written under a temporary name and renamed when whole (Opened.commit)
-        opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
-    except OSError as exc:
-        from vslog.outputs import write_error
+    # kill PID / a closed terminal stop it as Ctrl-C does: the web viewer's child is never left behind
+    with interrupt_on(signal.SIGTERM, signal.SIGHUP):
+        try:  # the .rrd is written under a temporary name and renamed when whole (Opened.commit)
+            opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
+        except OSError as exc:
+            from vslog.outputs import write_error
 
-        raise write_error(save_path, exc) from None
+            raise write_error(save_path, exc) from None
+        if opened.mode == "serve":
+            _serve(opened.server)
+            return 0
     if opened.mode == "save":
         note(f"wrote {opened.path} (open it with: rerun {opened.path})")
     elif opened.mode == "spawn":
-        note("sent to the Rerun viewer")
-    else:
-        server = opened.server
-        print(f"Rerun web viewer: {server.url}", flush=True)
-        note("serving on 127.0.0.1 until Ctrl-C")
-        try:
-            server.process.wait()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.stop()
+        pid = f"pid {opened.viewer_pid}, " if opened.viewer_pid else "already running, "
+        note(f"sent to the Rerun viewer ({pid}listening on 127.0.0.1:{DEFAULT_GRPC_PORT})")
     return 0
+
+
+def _serve(server) -> None:
+    """Print the URL, serve until Ctrl-C, SIGTERM or SIGHUP (or the server ends), stop the server."""
+    from vslog.viewer.target import note
+
+    try:
+        print(f"Rerun web viewer: {server.url}", flush=True)
+        note("serving on 127.0.0.1 until Ctrl-C (or kill PID)")
+        server.process.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()

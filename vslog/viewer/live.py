@@ -125,9 +125,10 @@ class RerunSink:
                                      web_port=self._web_port, server=session.server if session else None,
                                      detach=self._detach)
         if session is not None and self.opened.mode == "serve" and session.server is None:
-            session.server = self.opened.server
-            pid = session.server.process.pid
-            note(f"Rerun web viewer (live): {session.server.url} (server pid {pid} keeps serving after the run; "
+            session.server = server = self.opened.server
+            assert server is not None
+            pid = server.process.pid
+            note(f"Rerun web viewer (live): {server.url} (server pid {pid} keeps serving after the run; "
                  f"stop it with: kill {pid})")
         if session is not None and len(views) > 1:
             # the viewer already holds the first law's blueprint: make the one with all laws active

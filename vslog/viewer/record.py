@@ -16,7 +16,7 @@ from ..model import StereoRig
 from ..outputs import temporary_name
 from . import layout
 from .blueprint import RunView, make_blueprint
-from .target import WebServer, has_display, note, rerun_executable
+from .target import DEFAULT_GRPC_PORT, HOST, WebServer, display_problem, note, spawn_viewer
 
 APPLICATION_ID = "vslog"
 
@@ -35,6 +35,7 @@ class Opened:
     path: Path | None = None  # the .rrd written
     server: WebServer | None = None
     writing: Path | None = None  # save: the temporary file being written, renamed to ``path`` by commit()
+    viewer_pid: int | None = None  # spawn: the viewer this started (None: an already running one)
 
     def commit(self) -> None:
         """Save: rename the finished recording into place (after flush and disconnect)."""
@@ -80,11 +81,11 @@ def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str
     """
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
     rec.set_log_time_enabled(log_time)
-    if mode == "spawn" and not has_display():
+    if mode == "spawn" and (problem := display_problem()) is not None:
         if path is None:
             raise ValueError("spawn without a display needs a path to fall back to")
-        note(f"no display (DISPLAY/WAYLAND_DISPLAY unset) for the Rerun viewer: saving to {path} instead "
-             f"(open it later with: rerun {path})")
+        note(f"{problem}: no window for the Rerun viewer, saving to {path} instead "
+             f"(open it later with: uv run rerun {path})")
         mode = "save"
     if mode == "save":
         if path is None:
@@ -95,8 +96,9 @@ def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str
         rec.save(writing, default_blueprint=blueprint)
         return Opened(rec, "save", path=path, writing=writing)
     if mode == "spawn":
-        rr.spawn(recording=rec, executable_path=rerun_executable(), default_blueprint=blueprint)
-        return Opened(rec, "spawn")
+        viewer = spawn_viewer(DEFAULT_GRPC_PORT)  # its gRPC server on 127.0.0.1 only
+        rec.connect_grpc(f"rerun+http://{HOST}:{DEFAULT_GRPC_PORT}/proxy", default_blueprint=blueprint)
+        return Opened(rec, "spawn", viewer_pid=viewer.pid if viewer is not None else None)
     if mode == "serve":
         server = server or WebServer.start(web_port, detach=detach)
         rec.connect_grpc(server.grpc_url, default_blueprint=blueprint)
@@ -154,8 +156,8 @@ def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> Run
     """The blueprint's view of a run, with the true cameras' image sizes."""
     sizes = ((640, 480), (640, 480))
     if "true_rig" in metadata:
-        rig = StereoRig.from_dict(metadata["true_rig"])
-        sizes = tuple((c.width, c.height) for c in rig.cameras)
+        left, right = StereoRig.from_dict(metadata["true_rig"]).cameras
+        sizes = ((left.width, left.height), (right.width, right.height))
     return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
 
 

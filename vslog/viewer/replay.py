@@ -99,8 +99,8 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
             block = [i for i in range(start, min(start + IMAGE_BLOCK, len(steps))) if steps[i] >= 0]
             encoded = [run.encoded_image(cam, i) for i in block]
             rows = steps[block]
-            media = [_MEDIA.get(e.format) for e in encoded]
-            if all(media):
+            media = [_MEDIA[e.format] for e in encoded if e.format in _MEDIA]
+            if len(media) == len(encoded):
                 rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
                                  columns=rr.EncodedImage.columns(blob=[e.data for e in encoded], media_type=media))
             else:  # raw pixels (--images raw): no codec involved either
@@ -111,7 +111,7 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
                     px = np.frombuffer(e.data, np.uint8)[: e.width * e.height * ch].reshape(e.height, e.width, ch)
                     rec.set_time(layout.STEP, sequence=int(k[row]))
                     rec.set_time(layout.SIM_TIME, duration=float(t[row]))
-                    rec.log(path, rr.Image(px, color_model=model))
+                    rec.log(path, rr.Image(px, color_model=model))  # type: ignore[arg-type]  # a key of _RAW
             sent += len(block)
     return sent
 
@@ -161,6 +161,8 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
         opened.commit()
     except BaseException as exc:
         opened.discard()
+        if opened.server is not None:  # serve: a failed or interrupted replay leaves no server behind
+            opened.server.stop()
         if opened.mode == "save" and isinstance(exc, (RuntimeError, OSError)) and opened.path is not None:
             raise save_error(opened.path, exc) from None
         raise

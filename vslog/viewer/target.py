@@ -7,6 +7,7 @@ rerun-sdk 0.41.0) and have no host argument.
 
 from __future__ import annotations
 
+import functools
 import os
 import socket
 import subprocess
@@ -24,9 +25,64 @@ DEFAULT_GRPC_PORT = 9876
 MODES = ("spawn", "save", "serve")
 
 
+X_PROBE_TIMEOUT_S = 2.0  # an X server answers a connection setup in milliseconds
+
+
 def has_display() -> bool:
-    """Whether a native window can open (X11 or Wayland)."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    """Whether a native window can open: a Wayland socket, or an X server that answers."""
+    return display_problem() is None
+
+
+def display_problem() -> str | None:
+    """None when a native window can open, else why not (for the fallback's message)."""
+    return _display_problem(os.environ.get("DISPLAY", ""), os.environ.get("WAYLAND_DISPLAY", ""),
+                            os.environ.get("XDG_RUNTIME_DIR", ""))
+
+
+@functools.lru_cache(maxsize=8)
+def _display_problem(display: str, wayland: str, runtime_dir: str) -> str | None:
+    if wayland:
+        sock = Path(wayland) if os.path.isabs(wayland) else Path(runtime_dir or "/nonexistent") / wayland
+        if sock.exists():
+            return None
+        if not display:
+            return f"WAYLAND_DISPLAY={wayland} but no Wayland socket at {sock}"
+    if not display:
+        return "no display (DISPLAY/WAYLAND_DISPLAY unset)"
+    return _x_server_problem(display)
+
+
+def _x_server_problem(display: str, timeout_s: float = X_PROBE_TIMEOUT_S) -> str | None:
+    """None when the X server of ``display`` (``[host]:N[.screen]``) answers a connection setup
+    request within ``timeout_s``: any reply counts, even "authorisation required" (only the
+    viewer has the cookie). A display that refuses, is absent or stays silent is reported, so
+    that the viewer is never started against it (it would wait for the server forever)."""
+    host, sep, rest = display.rpartition(":")
+    number = rest.split(".", 1)[0]
+    if not sep or not number.isdigit():
+        return f"DISPLAY={display} is not of the form [host]:N"
+    n = int(number)
+    if host in ("", "unix") or host.startswith("/"):
+        family = socket.AF_UNIX
+        addresses: list = ([host] if host.startswith("/") else
+                           [f"\0/tmp/.X11-unix/X{n}", f"/tmp/.X11-unix/X{n}"])  # abstract socket first
+    else:
+        family, addresses = socket.AF_INET6 if ":" in host else socket.AF_INET, [(host.strip("[]"), 6000 + n)]
+    # X11 connection setup, little-endian, protocol 11.0, no authorisation: 12 bytes
+    setup = b"l\0" + (11).to_bytes(2, "little") + (0).to_bytes(2, "little") + bytes(6)
+    for address in addresses:
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.settimeout(timeout_s)
+            try:
+                s.connect(address)
+                s.sendall(setup)
+                if s.recv(1):
+                    return None
+            except TimeoutError:
+                return f"DISPLAY={display} but the X server does not answer (within {timeout_s:g} s)"
+            except OSError:
+                continue
+    return f"DISPLAY={display} but no X server answers there"
 
 
 def rerun_executable() -> str:
@@ -34,6 +90,31 @@ def rerun_executable() -> str:
     import rerun_cli
 
     return str(Path(rerun_cli.__file__).parent / "rerun")
+
+
+def spawn_viewer(port: int = DEFAULT_GRPC_PORT, timeout_s: float = 20.0) -> subprocess.Popen | None:
+    """Start the bundled native viewer with its gRPC server on 127.0.0.1:``port`` (``rr.spawn``
+    binds 0.0.0.0 and has no bind argument), in its own session so that it outlives this process;
+    None when a viewer already listens there (it is reused, as ``rr.spawn`` does). BadInput
+    when it exits or does not listen within ``timeout_s``."""
+    if _listening(port):
+        return None
+    env = {**os.environ, "RERUN_ANALYTICS": "off", "RERUN_APP_ONLY": "true"}
+    cmd = [rerun_executable(), "--bind", HOST, "--port", str(port), "--memory-limit", "75%",
+           "--server-memory-limit", "1GiB", "--expect-data-soon"]
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=env, start_new_session=True)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise BadInput(f"the Rerun viewer exited at start (exit code {proc.returncode}); "
+                           "use --save FILE.rrd or --serve instead")
+        if _listening(port):
+            return proc
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    raise BadInput(f"the Rerun viewer did not listen on {HOST}:{port} within {timeout_s:g} s")
 
 
 def check_port_free(port: int, what: str) -> None:
@@ -86,6 +167,7 @@ class WebServer:
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 env=env, start_new_session=detach)
         server = cls(proc, web, grpc)
+        assert proc.stderr is not None
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if proc.poll() is not None:
