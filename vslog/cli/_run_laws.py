@@ -57,8 +57,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+    from vslog.cli._backends import make_backend
     from vslog.cli._run_dir import partial_path, publish
-    from vslog.cli.run_cmd import make_backend
     from vslog.outputs import os_error_in
     from vslog_sim.experiment import run_experiment
 

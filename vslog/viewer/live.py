@@ -193,5 +193,5 @@ class RerunSink:
             self.opened.discard()
             raise
         if self.opened.mode == "save":
-            path = self.opened.path
-            note(f"Rerun recording of {self.law} written to {path} (open it with: rerun {path})")
+            note(f"Rerun recording of {self.law} written to {self.opened.path} "
+                 f"(open it with: uv run rerun {self.opened.path})")
