@@ -96,3 +96,11 @@ def test_report_on_a_full_disk(disk, run_log):
     out = vslog("report", run_log, "--out", disk / "rep")
     one_line(out, 2, disk / "rep")
     assert list(disk.iterdir()) == []  # no empty figures/, no half report
+
+
+def test_run_with_a_live_rrd_on_a_full_disk_leaves_no_half_rrd(disk):
+    out = vslog("run", *SHORT, "--law", "real_stereo", "--out", disk / "r", "--rerun", "save")
+    assert out.returncode in (1, 2), out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no space left" in lines[0] and "Traceback" not in out.stderr, out.stderr
+    assert not [p.name for p in (disk / "r").iterdir() if p.suffix == ".rrd"]  # neither the .rrd nor its temporary

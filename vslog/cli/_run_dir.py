@@ -61,3 +61,25 @@ def locked(directory: Path) -> Iterator[Path]:
 def publish(partial: Path, final: Path) -> None:
     """Rename a closed log into place (atomic within the directory, replaces ``final``)."""
     os.replace(partial, final)
+
+
+class PublishOnEnd:
+    """A run sink that forwards to ``sink`` (the MCAP writer of ``partial``) and, once its
+    ``end`` has closed the file, renames it to ``final``: a live sink failing after it does not
+    leave a finished log under the partial name."""
+
+    def __init__(self, sink, final: Path) -> None:
+        self.sink, self.final = sink, final
+
+    def begin(self, metadata: dict) -> None:
+        self.sink.begin(metadata)
+
+    def write_step(self, step, obs) -> None:
+        self.sink.write_step(step, obs)
+
+    def event(self, sim_time: float, level: str, message: str) -> None:
+        self.sink.event(sim_time, level, message)
+
+    def end(self, summary: dict) -> None:
+        self.sink.end(summary)
+        publish(self.sink.path, self.final)

@@ -58,7 +58,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli._backends import make_backend
-    from vslog.cli._run_dir import partial_path, publish
+    from vslog.cli._run_dir import PublishOnEnd, partial_path
     from vslog.outputs import os_error_in
     from vslog_sim.experiment import run_experiment
 
@@ -80,7 +80,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                                    image_format=getattr(args, "images", "jpeg"),
                                    image_every=getattr(args, "image_every", 1),
                                    jpeg_quality=getattr(args, "jpeg_quality", 90))
-                    sinks.append(log)
+                    sinks.append(PublishOnEnd(log, paths[cfg.law]))
                 if extra_sinks is not None:
                     sinks.extend(extra_sinks(cfg))
                 task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)
@@ -88,11 +88,14 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                     results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop,
                                                   progress=lambda k, n, t=task: progress.update(t, completed=k)))
                 except Exception as exc:
-                    if log is not None and os_error_in(exc) is not None:
+                    for sink in sinks:  # a live .rrd being written is removed, not left half-written
+                        abort = getattr(sink, "abort", None)
+                        if abort is not None:
+                            with contextlib.suppress(Exception):
+                                abort()
+                    if log is not None and log.path.exists() and os_error_in(exc) is not None:
                         raise _salvage(log, log.path, exc) from None
                     raise
-                if log is not None:
-                    publish(log.path, paths[cfg.law])  # type: ignore[index]
     finally:
         backend.close()
     return results

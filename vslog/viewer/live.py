@@ -19,7 +19,7 @@ import rerun as rr
 
 from ..step import Observation, ServoStep, steps_to_arrays
 from . import columns, layout
-from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
 from .target import WebServer, note
 
 #: the MCAP log's default quality: the frame is then encoded once and shared by both sinks
@@ -189,9 +189,20 @@ class RerunSink:
             finally:
                 self.rec.disconnect()
             self.opened.commit()  # a saved .rrd gets its name once whole
-        except BaseException:
+        except BaseException as exc:
             self.opened.discard()
+            path = self.opened.path
+            if self.opened.mode == "save" and path is not None and isinstance(exc, (RuntimeError, OSError)):
+                raise save_error(path, exc) from None  # one line, e.g. a full disk
             raise
         if self.opened.mode == "save":
             note(f"Rerun recording of {self.law} written to {self.opened.path} "
                  f"(open it with: uv run rerun {self.opened.path})")
+
+    def abort(self) -> None:
+        """The run failed elsewhere: stop streaming; a saved .rrd being written is removed."""
+        if self.opened is not None:
+            try:
+                self.rec.disconnect()
+            finally:
+                self.opened.discard()
