@@ -60,12 +60,11 @@ def completeness_result(report: dict[str, Any], allow_partial: bool = False) -> 
     if kind == COMPLETE:
         return RuleResult(rule, "pass", kind)
     steps, expected = report.get("steps"), _expected_steps(report)
-    what = {"truncated": "the log is truncated (the run did not close it: killed or crashed)",
-            "stopped_early": "the run stopped early"}[kind]
-    detail = [f"reason: {reason}"] if reason else []
+    what = ("the log is truncated (the run was killed or crashed before closing it)" if kind == "truncated"
+            else "the run stopped early" + (f" ({reason})" if reason else ""))
+    message = what
     if isinstance(steps, int):
-        detail.append(f"{steps} of {expected} steps" if expected else f"{steps} steps")
-    message = what + (f" ({'; '.join(detail)})" if detail else "")
+        message += f": {steps} of {expected} steps" if expected else f": {steps} steps"
     if allow_partial:
         return RuleResult(rule, "pass", kind, message + "; accepted: the rules say allow_partial = true")
     return RuleResult(rule, "fail", kind, message)
