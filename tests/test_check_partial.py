@@ -5,6 +5,9 @@ Also: ``--junit`` refuses an existing file without ``--force``; strings from fil
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -130,6 +133,9 @@ def test_markup_in_names_is_printed_as_text(tmp_path, kinematic_run):
     p.write_text(json.dumps(r))
     rules = tmp_path / "rules.toml"
     rules.write_text('[[rule]]\nname = "[/oops]"\nkey = "rank.L_st.max"\nop = "=="\nvalue = 4\nwhy = "[red]x[/"\n')
-    out = vslog("check", p, "--rules", rules)
+    env = {k: v for k, v in os.environ.items() if k != "COLUMNS"}  # off a terminal: lines are not folded
+    out = subprocess.run([sys.executable, "-m", "vslog", "check", str(p), "--rules", str(rules)],
+                         capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 1, out.stdout + out.stderr
-    assert "Traceback" not in out.stderr and "[/oops]" in out.stdout and "[bold]" in out.stdout
+    assert "Traceback" not in out.stderr and "[/oops]" in out.stdout and str(p) in out.stdout
+    assert "why: [red]x[/" in out.stdout

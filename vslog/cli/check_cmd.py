@@ -121,7 +121,9 @@ def print_tables(verdicts) -> None:
     style = {"pass": "green", "fail": "bold red", "skip": "dim"}
     for v in verdicts:
         cal = v.properties.get("calibration")
-        t = Table(title=escape(f"{v.name}: {v.law}{', ' + cal if cal else ''}"), title_justify="left")
+        # the run's line above its table, on one line: a table title would be folded to the table's width
+        out.print(escape(f"{v.name}: {v.law}{', ' + cal if cal else ''}"), style="italic", soft_wrap=True)
+        t = Table()
         t.add_column("#", justify="right")
         t.add_column("rule")
         t.add_column("for")
