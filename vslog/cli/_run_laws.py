@@ -6,6 +6,8 @@ import argparse
 import contextlib
 from pathlib import Path
 
+from vslog.cli._backends import make_backend
+
 
 class LogWriteFailed(Exception):
     """A run log could not be written (a full disk, ...). ``steps``: how many steps its partial
@@ -57,8 +59,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from vslog.cli._backends import make_backend
     from vslog.cli._run_dir import PublishOnEnd, partial_path
+    from vslog.errors import BadInput
     from vslog.outputs import os_error_in
     from vslog_sim.experiment import run_experiment
 
@@ -76,10 +78,13 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                 if paths is not None:
                     from vslog.log import McapSink
 
-                    log = McapSink(partial_path(paths[cfg.law]), force=getattr(args, "force", False),
-                                   image_format=getattr(args, "images", "jpeg"),
-                                   image_every=getattr(args, "image_every", 1),
-                                   jpeg_quality=getattr(args, "jpeg_quality", 90))
+                    try:
+                        log = McapSink(partial_path(paths[cfg.law]), force=getattr(args, "force", False),
+                                       image_format=getattr(args, "images", "jpeg"),
+                                       image_every=getattr(args, "image_every", 1),
+                                       jpeg_quality=getattr(args, "jpeg_quality", 90))
+                    except ValueError as exc:  # the writer owns its settings
+                        raise BadInput(f"{paths[cfg.law]}: {exc}") from None
                     sinks.append(PublishOnEnd(log, paths[cfg.law]))
                 if extra_sinks is not None:
                     sinks.extend(extra_sinks(cfg))

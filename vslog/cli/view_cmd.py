@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from vslog.cli._args import nonempty_path
+from vslog.errors import BadInput
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,7 +34,6 @@ def default_rrd(runs: list[Path]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.errors import BadInput
     from vslog.viewer.target import DEFAULT_GRPC_PORT, note
 
     runs = [Path(r) for r in args.runs]
