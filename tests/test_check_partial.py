@@ -62,6 +62,7 @@ def test_a_truncated_log_fails_in_table_json_and_junit(tmp_path, kinematic_run):
     assert doc["passed"] is False and run["passed"] is False and run["completeness"] == "truncated"
     rule0 = run["results"][0]
     assert rule0["status"] == "fail" and "truncated" in rule0["message"] and "of 360 steps" in rule0["message"]
+    assert rule0["actual"] == "truncated"
     # the other rules are judged as usual: only rule 0 says the run is partial
     failures = ET.parse(junit).getroot().findall(".//failure")
     assert any("truncated" in f.get("message", "") for f in failures)

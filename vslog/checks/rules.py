@@ -142,9 +142,9 @@ class RuleResult:
 
 
 def _actual(x: Any) -> Any:
-    """The compared value for JSON: booleans and integers as they are, NaN and infinities as null
-    (the message says what they were)."""
-    return x if x is None or isinstance(x, (bool, int)) else finite_or_none(x)
+    """The compared value for JSON: booleans, integers and strings (rule 0's completeness) as they
+    are, NaN and infinities as null (the message says what they were)."""
+    return x if x is None or isinstance(x, (bool, int, str)) else finite_or_none(x)
 
 
 def _is_number(x: Any) -> bool:
