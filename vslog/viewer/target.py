@@ -2,7 +2,10 @@
 
 The web viewer is served by the bundled ``rerun`` CLI (``--serve-web --bind 127.0.0.1``) in a
 child process: the SDK's own ``serve_grpc`` / ``serve_web_viewer`` bind 0.0.0.0 (measured with
-rerun-sdk 0.41.0) and have no host argument.
+rerun-sdk 0.41.0) and have no host argument. So does ``rr.spawn`` for the native viewer's gRPC
+server: :func:`spawn_viewer` starts the same CLI with ``--bind 127.0.0.1`` instead. Whether a
+window can open at all is :func:`display_problem` (an X server that does not answer would keep
+the viewer waiting forever).
 """
 
 from __future__ import annotations
