@@ -54,11 +54,12 @@ class _Fields(list):
 
 
 def _print(console, info: dict) -> None:
+    from rich.markup import escape  # every string from the log is text, never markup
     from rich.table import Table
 
     meta = info["metadata"].get("vslog.run", {})
     # soft_wrap: scripts grep these lines, keep each on one line whatever the width
-    console.print(f"[bold]{info['path']}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
+    console.print(f"[bold]{escape(str(info['path']))}[/]  {info['size_bytes'] / 1e6:.1f} MB", soft_wrap=True)
     console.print(_status(info), soft_wrap=True)
     head = _Fields()
     head.add_row("duration", f"{info['duration_s']:.3f} s sim time "
@@ -93,7 +94,7 @@ def _print(console, info: dict) -> None:
     table.add_column("schema")
     table.add_column("messages", justify="right")
     for t in info["topics"]:
-        table.add_row(t["topic"], t["schema"], str(t["messages"]))
+        table.add_row(escape(str(t["topic"])), escape(str(t["schema"])), str(t["messages"]))
     console.print(table)
 
 

@@ -60,11 +60,15 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report_payload(analyses), indent=2, allow_nan=False))
     if out_dir is None:
         return status
-    try:
-        paths = write_report(analyses, out_dir, command="vslog report " + " ".join(args.runs),
-                             figures=not args.no_figures)
+    from vslog.outputs import staged_directory, write_error
+
+    try:  # written beside out_dir first, moved in when whole: a full disk leaves no half report
+        with staged_directory(out_dir) as staging:
+            staged = write_report(analyses, staging, command="vslog report " + " ".join(args.runs),
+                                  figures=not args.no_figures)
     except OSError as exc:
-        raise BadInput(f"cannot write the report to {out_dir}: {exc.strerror or exc}") from None
+        raise write_error(out_dir, exc) from None
+    paths = {kind: out_dir / p.relative_to(staging) for kind, p in staged.items()}
     if not args.json:
         print(f"report: {paths['markdown']}  {paths['html']}  {paths['json']}")
     return status

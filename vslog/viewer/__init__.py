@@ -9,6 +9,7 @@ The ``--rerun`` option of ``vslog run`` is the CLI's (``vslog.cli._rerun_option`
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,6 +18,11 @@ from .target import MODES
 
 if TYPE_CHECKING:
     from ..sink import RunSink
+
+# Rerun's file writer logs a full disk itself (several ERROR lines) before the SDK raises; vslog
+# says it in one line (record.save_error). Quiet those two loggers unless the user set RUST_LOG
+# (read when Rerun is first imported, which is after this package is).
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd=off,re_sdk::recording_stream=off")
 
 
 def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,

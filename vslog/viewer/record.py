@@ -4,6 +4,7 @@ the desired point, series styles, run info. Shared by the live sink and the repl
 from __future__ import annotations
 
 import json
+import os
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,9 +13,10 @@ import numpy as np
 import rerun as rr
 
 from ..model import StereoRig
+from ..outputs import temporary_name
 from . import layout
 from .blueprint import RunView, make_blueprint
-from .target import WebServer, has_display, note, rerun_executable
+from .target import DEFAULT_GRPC_PORT, HOST, WebServer, display_problem, note, spawn_viewer
 
 APPLICATION_ID = "vslog"
 
@@ -32,6 +34,40 @@ class Opened:
     mode: str  # what it actually went to: "spawn", "save" (also the spawn fallback) or "serve"
     path: Path | None = None  # the .rrd written
     server: WebServer | None = None
+    writing: Path | None = None  # save: the temporary file being written, renamed to ``path`` by commit()
+    viewer_pid: int | None = None  # spawn: the viewer this started (None: an already running one)
+
+    def commit(self) -> None:
+        """Save: rename the finished recording into place (after flush and disconnect)."""
+        if self.writing is not None and self.path is not None:
+            os.replace(self.writing, self.path)
+            self.writing = None
+
+    def discard(self) -> None:
+        """Save: remove the unfinished recording (a failed or interrupted write)."""
+        if self.writing is not None:
+            self.writing.unlink(missing_ok=True)
+            self.writing = None
+
+
+def save_error(path: Path, exc: BaseException):
+    """The one-line BadInput of a failed ``.rrd`` write. Rerun's file writer reports a full disk
+    as a RuntimeError without an errno ("Failed to encode LogMsg", "File-writer thread shut down
+    prematurely"): a directory with almost no space left is taken to be the cause."""
+    import shutil
+
+    from ..errors import BadInput
+    from ..outputs import os_error_in, write_error
+
+    if os_error_in(exc) is not None:
+        return write_error(path, exc)
+    try:
+        full = shutil.disk_usage(path.parent).free < (1 << 20)
+    except OSError:
+        full = False
+    if full:
+        return BadInput(f"{path}: no space left on device")
+    return BadInput(f"cannot write {path}: {exc}")
 
 
 def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str | None = None,
@@ -45,22 +81,24 @@ def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str
     """
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
     rec.set_log_time_enabled(log_time)
-    if mode == "spawn" and not has_display():
+    if mode == "spawn" and (problem := display_problem()) is not None:
         if path is None:
             raise ValueError("spawn without a display needs a path to fall back to")
-        note(f"no display (DISPLAY/WAYLAND_DISPLAY unset) for the Rerun viewer: saving to {path} instead "
-             f"(open it later with: rerun {path})")
+        note(f"{problem}: no window for the Rerun viewer, saving to {path} instead "
+             f"(open it later with: uv run rerun {path})")
         mode = "save"
     if mode == "save":
         if path is None:
             raise ValueError("save needs a path")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(path, default_blueprint=blueprint)
-        return Opened(rec, "save", path=path)
+        writing = temporary_name(path)  # renamed to path by Opened.commit(): never a half-written .rrd
+        rec.save(writing, default_blueprint=blueprint)
+        return Opened(rec, "save", path=path, writing=writing)
     if mode == "spawn":
-        rr.spawn(recording=rec, executable_path=rerun_executable(), default_blueprint=blueprint)
-        return Opened(rec, "spawn")
+        viewer = spawn_viewer(DEFAULT_GRPC_PORT)  # its gRPC server on 127.0.0.1 only
+        rec.connect_grpc(f"rerun+http://{HOST}:{DEFAULT_GRPC_PORT}/proxy", default_blueprint=blueprint)
+        return Opened(rec, "spawn", viewer_pid=viewer.pid if viewer is not None else None)
     if mode == "serve":
         server = server or WebServer.start(web_port, detach=detach)
         rec.connect_grpc(server.grpc_url, default_blueprint=blueprint)

@@ -18,7 +18,7 @@ import rerun as rr
 from ..errors import BadInput
 from ..log import LogError, read_run
 from . import columns, layout
-from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
 from .target import note
 
 IMAGE_BLOCK = 64  # images per send_columns call: bounds the bytes held at once
@@ -99,8 +99,8 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
             block = [i for i in range(start, min(start + IMAGE_BLOCK, len(steps))) if steps[i] >= 0]
             encoded = [run.encoded_image(cam, i) for i in block]
             rows = steps[block]
-            media = [_MEDIA.get(e.format) for e in encoded]
-            if all(media):
+            media = [_MEDIA[e.format] for e in encoded if e.format in _MEDIA]
+            if len(media) == len(encoded):
                 rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
                                  columns=rr.EncodedImage.columns(blob=[e.data for e in encoded],
                                                                  media_type=cast(list[str], media)))
@@ -152,10 +152,19 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
     opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
                             log_time=False)
     try:
-        opened.rec.send_recording_name(" vs ".join(roots))
-        for root, run, rc in zip(roots, runs, recs, strict=False):
-            replay_run(opened.rec, root, run, rc)
-        opened.rec.flush()
-    finally:
-        opened.rec.disconnect()
+        try:
+            opened.rec.send_recording_name(" vs ".join(roots))
+            for root, run, rc in zip(roots, runs, recs, strict=False):
+                replay_run(opened.rec, root, run, rc)
+            opened.rec.flush()
+        finally:
+            opened.rec.disconnect()
+        opened.commit()
+    except BaseException as exc:
+        opened.discard()
+        if opened.server is not None:  # serve: a failed or interrupted replay leaves no server behind
+            opened.server.stop()
+        if opened.mode == "save" and isinstance(exc, (RuntimeError, OSError)) and opened.path is not None:
+            raise save_error(opened.path, exc) from None
+        raise
     return opened
