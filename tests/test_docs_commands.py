@@ -1,0 +1,258 @@
+"""Every shell command in README.md and docs/*.md runs as written in the README's environment.
+
+The commands are the lines of the shell blocks (fenced ``sh``/``bash``/``console`` blocks, and
+indented or unlabelled blocks whose first line starts like a command). Each must start with
+``uv run PROGRAM`` where PROGRAM is installed in the project environment (a ``vslog`` command
+must exist), or be one of the set-up lines that install that environment (``SETUP``).
+
+Then the fast ones run, in the order a newcomer reads them (README.md first, then docs/*.md by
+name), in one temporary directory, without a display, and must exit 0. Two substitutions, and
+only these, are made:
+
+- ``uv run PROGRAM`` runs PROGRAM from this test's environment (the project's ``.venv``, whose
+  ``bin`` is put first on ``PATH``): ``uv run`` outside the project directory would not find it.
+- ``MAPPED``: the README's main job (robosuite, about a minute of simulation per law) runs
+  with ``--backend kinematic`` (the same experiment without physics), so that the commands
+  after it have runs to read.
+
+Every other command is either run or skipped for a reason listed in ``skip_reason``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from vslog.cli import COMMANDS
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+BIN = Path(sys.executable).parent
+
+#: what a shell line in an unlabelled or indented block starts with
+STARTERS = ("uv ", "python3 ", "pipx ", "sudo ", "vslog ", "rerun ", "pip ", "$ ")
+SHELL_LANGS = {"sh", "bash", "shell", "console"}
+
+#: set-up lines: they install uv and the system libraries, i.e. the environment itself
+SETUP = ("python3 -m pip install uv", "python3 -m venv ", "pipx install uv", "sudo apt-get install ")
+
+#: the README's main job -> what this test runs instead (the module docstring says why)
+MAPPED = {
+    "uv run vslog run --law both --calibration rough --out runs":
+        "uv run vslog run --law both --calibration rough --out runs --backend kinematic",
+}
+
+#: vslog commands fast enough to run here (kinematic `run` and `view --save` too, see run_reason)
+FAST = {"info", "report", "check", "compare"}
+
+#: placeholders of a synopsis: RUN.mcap, DIR, FILE.rrd, PORT, [--json], ...
+PLACEHOLDER = re.compile(r"\b(RUN2?|DIR|FILE|PORT|PATH|BASELINE|CANDIDATE)\b|\[|\.\.\.")
+
+
+@dataclass(frozen=True)
+class Command:
+    doc: str
+    line: int
+    text: str  # comments and continuation lines resolved
+
+    def __str__(self) -> str:
+        return f"{self.doc}:{self.line}: {self.text}"
+
+
+def shell_blocks(text: str) -> list[tuple[int, list[str]]]:
+    """(first line number, lines) of each shell block of a Markdown document."""
+    lines = text.splitlines()
+    blocks: list[tuple[int, list[str]]] = []
+    i = 0
+    while i < len(lines):
+        fence = re.match(r"^\s*(```+|~~~+)\s*([\w-]*)", lines[i])
+        if fence:
+            lang = fence.group(2).lower()
+            j = i + 1
+            while j < len(lines) and not lines[j].strip().startswith(fence.group(1)):
+                j += 1
+            body = lines[i + 1:j]
+            first = next((b.strip() for b in body if b.strip()), "")
+            if lang in SHELL_LANGS or (lang == "" and first.startswith(STARTERS)):
+                blocks.append((i + 2, body))
+            i = j + 1
+            continue
+        if lines[i].startswith("    ") and lines[i].strip() and (i == 0 or not lines[i - 1].strip()):
+            j = i
+            while j < len(lines) and (lines[j].startswith("    ") or not lines[j].strip()):
+                j += 1
+            body = [b[4:] for b in lines[i:j]]
+            if body[0].strip().startswith(STARTERS):
+                blocks.append((i + 1, body))
+            i = j
+            continue
+        i += 1
+    return blocks
+
+
+def commands(path: Path, name: str | None = None) -> list[Command]:
+    """The commands of a document: one per line, a trailing backslash continues the line."""
+    name = name or str(path.relative_to(ROOT))
+    out = []
+    for start, body in shell_blocks(path.read_text(encoding="utf-8")):
+        pending, first = "", start
+        for k, raw in enumerate(body):
+            line = raw.strip()
+            if line.startswith("$ "):
+                line = line[2:]
+            if not pending:
+                first = start + k
+            if line.endswith("\\"):
+                pending += line[:-1].rstrip() + " "
+                continue
+            text = strip_comment(pending + line).strip()
+            pending = ""
+            if text:
+                out.append(Command(name, first, text))
+    return out
+
+
+def strip_comment(line: str) -> str:
+    """The line without its ``# comment`` (a ``#`` starting a word outside quotes, as bash reads it)."""
+    quote = ""
+    for k, ch in enumerate(line):
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "#" and (k == 0 or line[k - 1].isspace()):
+            return line[:k]
+    return line
+
+
+ALL = [c for doc in DOCS for c in commands(doc)]
+
+
+def test_the_docs_have_commands_to_check() -> None:
+    names = {c.doc for c in ALL}
+    assert {"README.md", "docs/report.md", "docs/viewer.md"} <= names, names
+    assert any(c.text in MAPPED for c in ALL), "the README's main job moved: update MAPPED"
+
+
+def program_problem(cmd: Command) -> str | None:
+    """Why the command does not start with something installed here (None: it does)."""
+    if cmd.text.startswith(SETUP):
+        return None
+    words = shlex.split(cmd.text)
+    if words[:2] != ["uv", "run"] or len(words) < 3:
+        return "does not start with `uv run` (the README's environment)"
+    prog = words[2]
+    if not (BIN / prog).exists():
+        return f"`{prog}` is not installed in the project environment"
+    if prog == "vslog" and len(words) > 3 and not words[3].startswith("-") and words[3] not in COMMANDS:
+        return f"`vslog {words[3]}` is not a vslog command"
+    return None
+
+
+def test_every_doc_command_starts_with_something_installed() -> None:
+    problems = [f"{c}: {p}" for c in ALL if (p := program_problem(c))]
+    assert not problems, "\n".join(problems)
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def skip_reason(cmd: Command) -> str | None:
+    """Why this command is not run here (None: it is run). Every reason is one of these."""
+    text = MAPPED.get(cmd.text, cmd.text)
+    if text.startswith(SETUP):
+        return "set-up: installs the environment this test runs in"
+    words = shlex.split(text)
+    prog, rest = words[2], words[3:]
+    if PLACEHOLDER.search(text):
+        return "a synopsis with placeholders (RUN.mcap, DIR, [...]), not a command to copy"
+    if prog == "pytest":
+        return "the test suite itself"
+    if prog == "rerun":
+        return "the native Rerun viewer: needs a display"
+    if prog != "vslog":
+        return f"`{prog}` (a script or a benchmark): covered by its own tests, not run here"
+    sub = rest[0] if rest else ""
+    if "--serve" in rest or (sub == "run" and "--rerun" in rest and "serve" in rest):
+        return "serves a web viewer until Ctrl-C"
+    if has_display() and (sub == "view" and "--save" not in rest or "spawn" in rest):
+        return "opens the native viewer on this display"
+    if sub == "bench":
+        return "a benchmark: it measures (minutes on the robosuite backend)"
+    if sub == "run":
+        backend = rest[rest.index("--backend") + 1] if "--backend" in rest else "robosuite"
+        return None if backend == "kinematic" else "robosuite backend: minutes of simulation per law"
+    if sub == "view":
+        return None  # --save, or (without a display) the saved default
+    if sub in FAST:
+        return None
+    return f"`vslog {sub}`: not one of the fast commands this test runs"
+
+
+def test_the_fast_commands_run_as_written_in_order(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}", RERUN_ANALYTICS="off", MUJOCO_GL="egl",
+               PYOPENGL_PLATFORM="egl")
+    ran, skipped = [], {}
+    for cmd in ALL:
+        if program_problem(cmd):
+            continue  # reported by test_every_doc_command_starts_with_something_installed
+        reason = skip_reason(cmd)
+        if reason:
+            skipped[str(cmd)] = reason
+            continue
+        text = MAPPED.get(cmd.text, cmd.text)
+        out = subprocess.run(["bash", "-c", text.removeprefix("uv run ")], cwd=tmp_path, env=env,
+                             capture_output=True, text=True, timeout=900)
+        assert out.returncode == 0, f"{cmd}\nexit {out.returncode}\n{out.stderr[-2000:]}"
+        assert "Traceback" not in out.stderr, f"{cmd}\n{out.stderr[-2000:]}"
+        ran.append(cmd)
+    docs_run = {c.doc for c in ran}
+    assert {"README.md", "docs/report.md", "docs/viewer.md"} <= docs_run, (docs_run, skipped)
+    assert (tmp_path / "runs" / "both.rrd").is_file() and (tmp_path / "runs" / "stacked_mono_report").is_dir()
+
+
+@pytest.mark.parametrize("line, expected", [
+    ("uv run vslog check runs/*.mcap     # the claims", "uv run vslog check runs/*.mcap"),
+    ("uv run vslog report a.mcap --json > 'x # y.json'", "uv run vslog report a.mcap --json > 'x # y.json'"),
+    ("uv run vslog view a#b.mcap", "uv run vslog view a#b.mcap"),
+    ("# only a comment", ""),
+])
+def test_comments_are_stripped_but_not_inside_words(line: str, expected: str) -> None:
+    assert strip_comment(line).strip() == expected
+
+
+def test_blocks_are_found_fenced_and_indented(tmp_path: Path) -> None:
+    doc = "\n".join([
+        "Text.", "", "    uv run vslog info runs/a.mcap   # one", "    uv run vslog check \\", "      runs/*.mcap", "",
+        "Math, not a command:", "", "    L_i = [[-Fu/z, 0]]", "",
+        "```bash", "uv run vslog compare a.mcap b.mcap", "```",
+        "```python", "import vslog", "```", "```", "uv run vslog info x.mcap", "```",
+    ])
+    p = tmp_path / "probe.md"
+    p.write_text(doc)
+    texts = [c.text for c in commands(p, "probe.md")]
+    assert texts == ["uv run vslog info runs/a.mcap", "uv run vslog check runs/*.mcap",
+                     "uv run vslog compare a.mcap b.mcap", "uv run vslog info x.mcap"]
+
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("vslog run --out runs", "does not start with `uv run`"),
+    ("rerun runs/both.rrd", "does not start with `uv run`"),
+    ("uv run vslogg info a.mcap", "`vslogg` is not installed"),
+    ("uv run vslog reprot a.mcap", "`vslog reprot` is not a vslog command"),
+    ("uv run vslog report a.mcap", None),
+    ("uv run rerun runs/both.rrd", None),
+])
+def test_a_command_outside_the_environment_is_found(text: str, problem: str | None) -> None:
+    found = program_problem(Command("probe.md", 1, text))
+    assert (found is None) if problem is None else (found is not None and problem in found), found
