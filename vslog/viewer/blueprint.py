@@ -5,26 +5,35 @@ point and a trail; the image-plane trajectories (fig. 4); the 3D scene; the four
 (fig. 5/8), translation (fig. 6/9) and rotation velocities with W_z drawn thick (fig. 7/10);
 singular values and ranks of L_st / L_sm, kernel components of the twist; events.
 With two runs or more a first tab, "compare", puts them side by side as the paper does
-(stacked mono left, real stereo right) plus one plot of W_z for all runs.
+(stacked mono left, real stereo right) plus, on the right, one plot of W_z for all runs. Every
+line has its signal's colour (:mod:`vslog.viewer.palette`), every plot a legend of all its lines
+and a y range over its data (the same in both columns of the compare tab).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
 import rerun.blueprint as rrb
 
-from .layout import SIM_TIME, STEP
+from .layout import SIM_TIME, STEP, union_range
 
 
 @dataclass(frozen=True)
 class RunView:
-    """What the blueprint needs to know of one run."""
+    """What the blueprint needs to know of one run. ``y_ranges``: series path (under
+    ``/<root>/series``) -> y axis range; a path without one is scaled by the viewer."""
 
     root: str
     law: str
     image_sizes: tuple[tuple[int, int], tuple[int, int]] = ((640, 480), (640, 480))  # (w, h) left, right
     analysis: bool = False  # recomputed series under /<root>/series/analysis
+    y_ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+
+
+def _legend() -> rrb.PlotLegend:
+    return rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=True)
 
 
 def _up_to_cursor() -> list[rrb.VisibleTimeRange]:
@@ -46,14 +55,19 @@ def _image_plane(run: RunView) -> rrb.Spatial2DView:
                              time_ranges=_up_to_cursor())
 
 
-def _series(run: RunView, path: str, name: str, contents: list[str] | None = None) -> rrb.TimeSeriesView:
+def _series(run: RunView, path: str, name: str, contents: list[str] | None = None,
+            ranges: list[str] | None = None) -> rrb.TimeSeriesView:
+    """A plot of ``/<root>/series/<path>`` (or ``contents`` under it); its y range holds those
+    of the series paths ``ranges`` (default: ``path``)."""
     origin = f"/{run.root}/series/{path}"
-    return rrb.TimeSeriesView(origin=origin, name=name, contents=contents or "$origin/**",
-                              plot_legend=rrb.Corner2D.RightTop)
+    y = union_range(run.y_ranges.get(p) for p in (ranges or [path]))
+    return rrb.TimeSeriesView(origin=origin, name=name, contents=contents or "$origin/**", plot_legend=_legend(),
+                              axis_y=rrb.ScalarAxis(range=y) if y is not None else None)
 
 
 def _rotation(run: RunView) -> rrb.TimeSeriesView:
-    return _series(run, "velocity", f"{run.root}: rotation velocities (rad/s)", ["+ $origin/rotation", "+ $origin/W_z"])
+    return _series(run, "velocity", f"{run.root}: rotation velocities (rad/s)",
+                   ["+ $origin/rotation", "+ $origin/W_z"], ranges=["velocity/rotation", "velocity/W_z"])
 
 
 def run_tab(run: RunView) -> rrb.Container:
@@ -65,33 +79,44 @@ def run_tab(run: RunView) -> rrb.Container:
                             _series(run, "velocity/translation", "translation velocities (m/s)"),
                             _rotation(run))
     lname = {"real_stereo": "L_st", "stacked_mono": "L_sm"}.get(run.law, "L")
-    bottom_views = [_series(run, "singular_values", f"singular values of {lname}"),
-                    _series(run, "rank", "ranks"),
-                    _series(run, "kernel/v_ker", "twist: component in ker W"),
-                    _series(run, "kernel/norm", "|v_ker|, |v_range|")]
+    bottom_views: list[rrb.View] = [_series(run, "singular_values", f"singular values of {lname}"),
+                                    _series(run, "rank", "ranks"),
+                                    _series(run, "kernel/v_ker", "twist: component in ker W"),
+                                    _series(run, "kernel/norm", "|v_ker|, |v_range|")]
     bottom_views.append(rrb.TextLogView(origin=f"/{run.root}/events", name="events"))
-    rows = [top, middle, rrb.Horizontal(*bottom_views)]
-    if run.analysis:  # recomputed offline from the features and the calibration (vslog_analysis.recompute)
-        rows.append(rrb.Horizontal(
-            _series(run, "analysis", "recomputed: singular values of L_st, L_sm",
-                    ["+ $origin/sv_L_st", "+ $origin/sv_L_sm"]),
-            _series(run, "analysis/rank", "recomputed: ranks"),
-            _series(run, "analysis/kernel_eq6", "recomputed: twist in ker L_st, eq. 6 basis"),
-            _series(run, "analysis/angle_ker_L_st_eq6_deg", "recomputed: angles ker L_st vs eq. 6 (deg)")))
-    return rrb.Vertical(*rows, row_shares=[1.3, 1, 1, 1][:len(rows)], name=run.root)
+    return rrb.Vertical(top, middle, rrb.Horizontal(*bottom_views), row_shares=[1.3, 1, 1], name=run.root)
+
+
+def analysis_tab(run: RunView) -> rrb.Container:
+    """The series recomputed offline from the features and the calibration
+    (``vslog_analysis.recompute``), a tab of their own: room for the legend of 8 singular values."""
+    return rrb.Grid(
+        _series(run, "analysis", "recomputed: singular values of L_st, L_sm",
+                ["+ $origin/sv_L_st", "+ $origin/sv_L_sm"], ranges=["analysis/sv_L_st", "analysis/sv_L_sm"]),
+        _series(run, "analysis/rank", "recomputed: ranks"),
+        _series(run, "analysis/kernel_eq6", "recomputed: twist in ker L_st, eq. 6 basis"),
+        _series(run, "analysis/angle_ker_L_st_eq6_deg", "recomputed: angles ker L_st vs eq. 6 (deg)"),
+        grid_columns=2, name=f"{run.root}: recomputed")
 
 
 def compare_tab(runs: list[RunView]) -> rrb.Container:
-    """The runs side by side, one column each, rows as the paper's figures 3-10."""
-    columns = [rrb.Vertical(_series(r, "features", f"{r.root}: sensor signals s (px)"),
-                            _image_plane(r),
+    """The runs side by side, one column each, rows as the paper's figures 3-10; every row on
+    one y scale across the columns (the paper's side-by-side figures)."""
+    paths = sorted({p for r in runs for p in r.y_ranges})
+    shared = {p: y for p in paths if (y := union_range(r.y_ranges.get(p) for r in runs)) is not None}
+    same = [replace(r, y_ranges=shared) for r in runs]
+    # s and its image-plane trajectories share a row, and W_z of every run is a column of its
+    # own: four rows of plots, tall enough for a legend of four entries and labelled y ticks
+    columns = [rrb.Vertical(rrb.Horizontal(_series(r, "features", f"{r.root}: sensor signals s (px)"),
+                                           _image_plane(r)),
                             _series(r, "error", f"{r.root}: errors (px)"),
                             _series(r, "velocity/translation", f"{r.root}: translation (m/s)"),
-                            _rotation(r), name=r.root) for r in runs]
+                            _rotation(r), name=r.root) for r in same]
+    y = shared.get("compare/W_z")
     wz = rrb.TimeSeriesView(origin="/", name="W_z, all runs (rad/s)",
-                            contents=[f"+ /{r.root}/series/velocity/W_z" for r in runs],
-                            plot_legend=rrb.Corner2D.RightTop)
-    return rrb.Vertical(rrb.Horizontal(*columns), wz, row_shares=[4, 1], name="compare")
+                            contents=[f"+ /{r.root}/series/compare/W_z" for r in runs], plot_legend=_legend(),
+                            axis_y=rrb.ScalarAxis(range=y) if y is not None else None)
+    return rrb.Horizontal(*columns, wz, column_shares=[2] * len(columns) + [1], name="compare")
 
 
 def make_blueprint(runs: list[RunView], active_tab: int | str = 0) -> rrb.Blueprint:
@@ -99,9 +124,15 @@ def make_blueprint(runs: list[RunView], active_tab: int | str = 0) -> rrb.Bluepr
     ("compare", or a run's root)."""
     if not runs:
         raise ValueError("make_blueprint needs at least one run")
-    tabs = ([compare_tab(runs)] if len(runs) > 1 else []) + [run_tab(r) for r in runs]
+    tabs = [compare_tab(runs)] if len(runs) > 1 else []
+    names = ["compare"] if len(runs) > 1 else []
+    for r in runs:
+        tabs.append(run_tab(r))
+        names.append(r.root)
+        if r.analysis:
+            tabs.append(analysis_tab(r))
+            names.append(f"{r.root}: recomputed")
     if isinstance(active_tab, str):  # Rerun 0.41 finds a tab by name only among views, not containers
-        names = (["compare"] if len(runs) > 1 else []) + [r.root for r in runs]
         if active_tab not in names:
             raise ValueError(f"no tab {active_tab!r} (tabs: {', '.join(names)})")
         active_tab = names.index(active_tab)

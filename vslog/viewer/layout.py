@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import RTOL, singular_values
+from . import palette
 
 #: Timelines: the control iteration (sequence) and the simulated time (duration, seconds).
 STEP = "step"
@@ -47,12 +48,57 @@ Getter = Callable[[str], np.ndarray]  # name -> array with a leading step axis
 
 @dataclass(frozen=True)
 class Series:
-    """One plot group: ``/<root>/series/<path>``, one scalar per name, computed by ``fn``."""
+    """One plot group: ``/<root>/series/<path>``, one scalar per name, computed by ``fn``.
+
+    ``colors``: one per name (default: each signal's, :mod:`vslog.viewer.palette`). The y axis
+    spans the values (:func:`value_range`), at least ``min_span`` (in the series' unit), or
+    ``fixed_range`` when given."""
 
     path: str
     names: tuple[str, ...]
     fn: Callable[[Getter], np.ndarray]  # -> (n, len(names))
     widths: tuple[float, ...] | None = None
+    colors: tuple[palette.RGB, ...] | None = None
+    min_span: float = 1e-3
+    fixed_range: tuple[float, float] | None = None
+
+    def line_colors(self) -> list[palette.RGB]:
+        return list(self.colors) if self.colors is not None else [palette.color(n) for n in self.names]
+
+
+def value_range(values: np.ndarray, min_span: float) -> tuple[float, float] | None:
+    """A y range that shows the scale of ``values``: their extent plus 5 % each side, widened
+    around its middle to ``min_span`` (a constant series gets ticks around its value, not one
+    "0"); None without a finite value."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    pad = 0.05 * (hi - lo)
+    lo, hi = lo - pad, hi + pad
+    if hi - lo < min_span:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - 0.5 * min_span, mid + 0.5 * min_span
+    return lo, hi
+
+
+def union_range(ranges) -> tuple[float, float] | None:
+    """The smallest range holding every given one (None entries ignored)."""
+    ranges = [r for r in ranges if r is not None]
+    if not ranges:
+        return None
+    return min(r[0] for r in ranges), max(r[1] for r in ranges)
+
+
+def series_ranges(series, g: Getter) -> dict[str, tuple[float, float]]:
+    """path -> y range of each series over the steps ``g`` returns."""
+    out = {}
+    for s in series:
+        r = s.fixed_range or value_range(s.fn(g), s.min_span)
+        if r is not None:
+            out[s.path] = r
+    return out
 
 
 def _sv(g: Getter) -> np.ndarray:
@@ -73,21 +119,31 @@ _FEATURES = ("u_l", "v_l", "u_r", "v_r")
 _TWIST = ("T_x", "T_y", "T_z", "W_x", "W_y", "W_z")
 
 
+#: ranks of 6-column matrices: the whole possible range, so that 3 and 4 read as such
+RANK_RANGE = (-0.25, 6.25)
+
+
 def series_for(law: str, root: str | None = None, n_features: int = 4) -> tuple[Series, ...]:
     """The scalar series of a run of ``law`` under ``/<root>`` (first point's features when
-    there are several). W_z is named after the root: the compare view plots it for every run."""
+    there are several). W_z is also sent as ``compare/W_z``, named and coloured after the run,
+    for the plot of every run's W_z."""
     L = L_NAME.get(law, "L")
+    root = root or law
     sv_names = tuple(f"σ{i + 1}({L})" for i in range(min(n_features, 6)))
     return (
-        Series("features", _FEATURES, lambda g: g("s")[:, :4]),
-        Series("error", tuple(f"{f} - {f}*" for f in _FEATURES), lambda g: (g("s") - g("s_star"))[:, :4]),
+        Series("features", _FEATURES, lambda g: g("s")[:, :4], min_span=2.0),
+        Series("error", tuple(f"{f} - {f}*" for f in _FEATURES), lambda g: (g("s") - g("s_star"))[:, :4],
+               min_span=2.0),
         Series("velocity/translation", _TWIST[:3], lambda g: g("v_cmd")[:, :3]),
         Series("velocity/rotation", _TWIST[3:5], lambda g: g("v_cmd")[:, 3:5]),
-        # W_z on its own entity: the paper's point (fig. 7/10), drawn thick and compared across laws
-        Series("velocity/W_z", (f"W_z {root or law}",), lambda g: g("v_cmd")[:, 5:6], widths=(3.0,)),
-        Series("depth", ("z_hat", "z_true"), lambda g: np.stack([g("z_hat"), g("z_true")], -1)),
-        Series("singular_values", sv_names, _sv),
-        Series("rank", (f"rank {L}", "rank W"), _rank),
+        # W_z on its own entity: the paper's point (fig. 7/10), drawn thick
+        Series("velocity/W_z", ("W_z",), lambda g: g("v_cmd")[:, 5:6], widths=(3.0,)),
+        Series("compare/W_z", (f"W_z {root}",), lambda g: g("v_cmd")[:, 5:6], widths=(3.0,),
+               colors=(palette.run_color(root, law),)),
+        Series("depth", ("z_hat", "z_true"), lambda g: np.stack([g("z_hat"), g("z_true")], -1), min_span=0.01),
+        Series("singular_values", sv_names, _sv, min_span=1.0),
+        # rank L wide, rank W thin on top of it: equal ranks (stacked mono: 4 and 4) both show
+        Series("rank", (f"rank {L}", "rank W"), _rank, widths=(6.0, 2.0), fixed_range=RANK_RANGE),
         Series("kernel/v_ker", _TWIST, lambda g: g("v_ker")),
         Series("kernel/norm", ("|v_ker|", "|v_range|"), _norms),
     )
@@ -106,7 +162,7 @@ def step_getter(step) -> Getter:
 def root_names(laws: list[str], stems: list[str]) -> list[str]:
     """Entity roots for runs: the law's name, or ``<law>_<file stem>`` when two runs share a law."""
     roots = []
-    for law, stem in zip(laws, stems):
+    for law, stem in zip(laws, stems, strict=True):
         root = law if laws.count(law) == 1 else f"{law}_{stem}"
         root = re.sub(r"[^A-Za-z0-9_\-]", "_", root)
         while root in roots:

@@ -49,7 +49,7 @@ def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str
         if path is None:
             raise ValueError("spawn without a display needs a path to fall back to")
         note(f"no display (DISPLAY/WAYLAND_DISPLAY unset) for the Rerun viewer: saving to {path} instead "
-             f"(open it later with: rerun {path})")
+             f"(open it later with: uv run rerun {path})")
         mode = "save"
     if mode == "save":
         if path is None:
@@ -78,7 +78,7 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(f"/{root}/world/rig", rr.TransformAxes3D(0.08), static=True)
     true_rig = StereoRig.from_dict(metadata["true_rig"]) if "true_rig" in metadata else None
-    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None)):
+    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None), strict=True):
         if cam is not None:
             # the frustum shows the *true* camera (what the simulator rendered), not the nominal one
             rec.log(f"/{root}/world/rig/{side}", _transform(cam.e_T_c),
@@ -104,9 +104,10 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/world/trajectory", rr.LineStrips3D.from_fields(radii=0.003, colors=TRAIL), static=True)
     rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
                                                  labels="object"), static=True)
-    for s in series:
-        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), widths=list(s.widths) if s.widths
-                                                            else None), static=True)
+    for s in series:  # every line its signal's colour and name (palette), the same in every run
+        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), colors=s.line_colors(),
+                                                            widths=list(s.widths) if s.widths else None),
+                static=True)
     info = {k: metadata.get(k) for k in ("law", "seed", "vslog_version", "backend", "controller")}
     scen = metadata.get("scenario", {})
     text = (f"# {root}\n\nlaw **{law}**, scenario **{scen.get('name', '?')}**, seed {metadata.get('seed')}\n\n"
@@ -114,13 +115,17 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> RunView:
-    """The blueprint's view of a run, with the true cameras' image sizes."""
+def run_view(root: str, law: str, metadata: dict, analysis: bool = False,
+             y_ranges: dict[str, tuple[float, float]] | None = None) -> RunView:
+    """The blueprint's view of a run, with the true cameras' image sizes. ``y_ranges`` (series
+    path -> range, from the data: a replay) add to the fixed ranges (ranks)."""
     sizes = ((640, 480), (640, 480))
     if "true_rig" in metadata:
-        rig = StereoRig.from_dict(metadata["true_rig"])
-        sizes = tuple((c.width, c.height) for c in rig.cameras)
-    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
+        left, right = StereoRig.from_dict(metadata["true_rig"]).cameras
+        sizes = ((left.width, left.height), (right.width, right.height))
+    fixed = {s.path: s.fixed_range for s in layout.series_for(law, root) if s.fixed_range is not None}
+    fixed["analysis/rank"] = layout.RANK_RANGE
+    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis, y_ranges={**fixed, **(y_ranges or {})})
 
 
 __all__ = ["Opened", "open_recording", "log_static", "run_view", "make_blueprint"]

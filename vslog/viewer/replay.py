@@ -15,7 +15,7 @@ import numpy as np
 import rerun as rr
 
 from ..errors import BadInput
-from . import columns, layout
+from . import columns, layout, palette
 from .record import Opened, log_static, make_blueprint, open_recording, run_view
 from .target import note
 
@@ -26,21 +26,25 @@ _RAW = {"rgb8": (3, "RGB"), "bgr8": (3, "BGR"), "rgba8": (4, "RGBA"), "bgra8": (
 
 @dataclass(frozen=True)
 class AnalysisSeries:
-    """A recomputed series: ``/<root>/series/analysis/<path>`` from a field of ``Recomputed``."""
+    """A recomputed series: ``/<root>/series/analysis/<path>`` from a field of ``Recomputed``
+    (colours: each signal's, :mod:`vslog.viewer.palette`; y range as :class:`layout.Series`)."""
 
     path: str
     names: tuple[str, ...]
     field: str
     scale: float = 1.0
+    widths: tuple[float, ...] | None = None
+    min_span: float = 1e-3
 
 
 ANALYSIS_SERIES = (
-    AnalysisSeries("sv_L_st", tuple(f"σ{i}(L_st)" for i in range(1, 5)), "sv_L_st"),
-    AnalysisSeries("sv_L_sm", tuple(f"σ{i}(L_sm)" for i in range(1, 5)), "sv_L_sm"),
-    AnalysisSeries("rank", ("rank L_st", "rank L_sm"), ""),
+    AnalysisSeries("sv_L_st", tuple(f"σ{i}(L_st)" for i in range(1, 5)), "sv_L_st", min_span=1.0),
+    AnalysisSeries("sv_L_sm", tuple(f"σ{i}(L_sm)" for i in range(1, 5)), "sv_L_sm", min_span=1.0),
+    AnalysisSeries("rank", ("rank L_st", "rank L_sm"), "", widths=(2.0, 6.0)),  # 3 and 4: both show
     # the twist's component in ker L_st in the eq. 6 basis (v1, v2, v3): rotations about axes through p
     AnalysisSeries("kernel_eq6", ("v1", "v2", "v3"), "v_eq6"),
-    AnalysisSeries("angle_ker_L_st_eq6_deg", ("θ1", "θ2", "θ3"), "angles_st_eq6_rad", 180.0 / np.pi),
+    # ~1e-6 deg: a range of 2 deg shows they are nil, with ticks that say so
+    AnalysisSeries("angle_ker_L_st_eq6_deg", ("θ1", "θ2", "θ3"), "angles_st_eq6_rad", 180.0 / np.pi, min_span=2.0),
 )
 
 
@@ -85,14 +89,29 @@ def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.n
     idx = columns.time_columns(k[ok], t[ok])
     for spec in ANALYSIS_SERIES:
         path = f"/{root}/series/analysis/{spec.path}"
-        rec.log(path, rr.SeriesLines(names=list(spec.names)), static=True)
+        rec.log(path, rr.SeriesLines(names=list(spec.names), colors=[palette.color(n) for n in spec.names],
+                                     widths=list(spec.widths) if spec.widths else None), static=True)
         rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=_analysis_values(rc, spec)[ok]))
+
+
+def y_ranges(run, rc=None) -> dict[str, tuple[float, float]]:
+    """Series path -> y range over the whole run (and its recomputed series, ``rc``)."""
+    a = run.arrays
+    out = layout.series_ranges(layout.series_for(run.law, None, a["s"].shape[1]), layout.array_getter(a))
+    if rc is not None:
+        ok = np.asarray(rc.analysable, dtype=bool)
+        for spec in ANALYSIS_SERIES:
+            if spec.path != "rank":  # fixed, run_view
+                r = layout.value_range(_analysis_values(rc, spec)[ok], spec.min_span)
+                if r is not None:
+                    out[f"analysis/{spec.path}"] = r
+    return out
 
 
 def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray) -> int:
     """Every logged frame of both cameras, as logged; returns the number of frames sent."""
     sent = 0
-    for (side, _), cam in zip(layout.CAMERAS, ("l", "r")):
+    for (side, _), cam in zip(layout.CAMERAS, ("l", "r"), strict=True):
         steps = run.image_steps(cam)
         path = f"/{root}/camera/{side}/image"
         for start in range(0, len(steps), IMAGE_BLOCK):
@@ -104,7 +123,7 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
                 rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
                                  columns=rr.EncodedImage.columns(blob=[e.data for e in encoded], media_type=media))
             else:  # raw pixels (--images raw): no codec involved either
-                for e, row in zip(encoded, rows):
+                for e, row in zip(encoded, rows, strict=True):
                     ch, model = _RAW.get(e.format, (None, None))
                     if ch is None or e.width is None or e.height is None:
                         raise BadInput(f"{run.path}: camera {cam!r} has images in an unsupported format {e.format!r}")
@@ -146,13 +165,13 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
     runs = [load_run(p) for p in paths]
     roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
     recs = [recompute_run(r) if analysis else None for r in runs]
-    views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None)
-             for root, r, rc in zip(roots, runs, recs)]
+    views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None, y_ranges=y_ranges(r, rc))
+             for root, r, rc in zip(roots, runs, recs, strict=True)]
     opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
                             log_time=False)
     try:
         opened.rec.send_recording_name(" vs ".join(roots))
-        for root, run, rc in zip(roots, runs, recs):
+        for root, run, rc in zip(roots, runs, recs, strict=True):
             replay_run(opened.rec, root, run, rc)
         opened.rec.flush()
     finally:
