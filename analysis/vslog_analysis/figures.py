@@ -91,12 +91,18 @@ def _time_axis(ax, a: RunAnalysis, first: bool, ylabel: str, grid_which: str = "
 
 
 def _lines(ax, x, Y, labels, ylabel: str | None = None) -> None:
+    # each line a little thinner than the one before: equal series (e_u_l = e_u_r) both show
     for k, lab in enumerate(labels):
-        ax.plot(x, Y[:, k], lw=1.0, label=lab)
+        ax.plot(x, Y[:, k], lw=1.0 + 0.35 * (len(labels) - 1 - k), label=lab)
     ax.grid(True, lw=0.3)
     ax.tick_params(labelsize=7)
     if ylabel:
         ax.set_ylabel(ylabel, fontsize=8)
+
+
+def _legend_outside(ax, **kw) -> None:
+    """The legend right of the panel, never on the curves (constrained layout makes room)."""
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
 
 
 def _phase_sel(a: RunAnalysis, phase: Phase | None) -> np.ndarray:
@@ -112,7 +118,7 @@ def _signals(analyses, title, phase: Phase | None, series: Callable[[RunAnalysis
         ax.set_xlabel("iteration", fontsize=8)
         if phase is None:
             _phase_line(ax, a)
-    axes[0, -1].legend(fontsize=7, loc="best")
+    _legend_outside(axes[0, -1])
     return fig
 
 
@@ -122,29 +128,73 @@ def fig_features(analyses):
                     lambda a: a.run.arrays["s"], _FEATURE_LABELS, "px")
 
 
+def _zoom(u: np.ndarray, v: np.ndarray, margin: float = 0.12, min_px: float = 10.0) -> tuple[tuple, tuple]:
+    """(u range, v range) around the finite points, with a margin, at least ``min_px`` wide."""
+    ok = np.isfinite(u) & np.isfinite(v)
+    if not ok.any():
+        return (-min_px, min_px), (-min_px, min_px)
+    out = []
+    for x in (u[ok], v[ok]):
+        lo, hi = float(x.min()), float(x.max())
+        pad = max(margin * (hi - lo), 0.5 * max(min_px - (hi - lo), 0.0), 1.0)
+        out.append((lo - pad, hi + pad))
+    return out[0], out[1]
+
+
+def _emptiest_corner(u, v, u_range, v_range, size=(0.3, 0.32)) -> tuple[float, float, float, float]:
+    """Axes-fraction bounds of the corner inset box that covers the fewest points (v down)."""
+    ok = np.isfinite(u) & np.isfinite(v)
+    fu = (u[ok] - u_range[0]) / (u_range[1] - u_range[0])
+    fv = 1.0 - (v[ok] - v_range[0]) / (v_range[1] - v_range[0])  # axes y grows up, v down
+    best, where = None, (0.0, 0.0, *size)
+    for x0 in (1 - size[0] - 0.02, 0.02):
+        for y0 in (1 - size[1] - 0.02, 0.02):
+            n = int(np.sum((fu >= x0) & (fu <= x0 + size[0]) & (fv >= y0) & (fv <= y0 + size[1])))
+            if best is None or n < best:
+                best, where = n, (x0, y0, *size)
+    return where
+
+
 def fig_image_trajectories(analyses):
-    """Fig. 4: the image-point trajectories, left and right points in the same image plane."""
-    fig, axes = _grid(analyses, "Image point trajectories (paper Fig. 4)", height=3.4)
+    """Fig. 4: the image-point trajectories, left and right points in the same image plane,
+    zoomed to the data; the inset shows the whole image (its frame outlined) and the zoomed box."""
+    from matplotlib.patches import Rectangle
+
+    fig, axes = _grid(analyses, "Image point trajectories (paper Fig. 4)", height=3.4, sharey=False)
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         s = _masked(a, a.run.arrays["s"])
         rig = a.run.nominal_rig
         w, h = rig.width / 2, rig.height / 2
-        for (iu, iv), name, c in (((0, 1), "left", "C0"), ((2, 3), "right", "C3")):
-            ax.plot(s[:, iu], s[:, iv], lw=1.0, color=c, label=f"{name} point")
-            first = np.flatnonzero(np.isfinite(s[:, iu]))
-            if first.size:
-                ax.plot(s[first[0], iu], s[first[0], iv], "o", ms=4, color=c)
-            ax.plot(a.run.s_star[iu], a.run.s_star[iv], "x", ms=7, color="k")
-        ax.set_xlim(-w, w)
-        ax.set_ylim(h, -h)  # v points down, as in the image
-        ax.set_aspect("equal")
+        su, sv = np.concatenate([s[:, 0], s[:, 2], a.run.s_star[[0, 2]]]), np.concatenate(
+            [s[:, 1], s[:, 3], a.run.s_star[[1, 3]]])
+        (u0, u1), (v0, v1) = _zoom(su, sv)
+        inset = ax.inset_axes(_emptiest_corner(su, sv, (u0, u1), (v0, v1)))
+        for target in (ax, inset):
+            for (iu, iv), name, c in (((0, 1), "left", "C0"), ((2, 3), "right", "C3")):
+                target.plot(s[:, iu], s[:, iv], lw=1.0, color=c, label=f"{name} point")
+                first = np.flatnonzero(np.isfinite(s[:, iu]))
+                if first.size and target is ax:
+                    ax.plot(s[first[0], iu], s[first[0], iv], "o", ms=4, color=c)
+                target.plot(a.run.s_star[iu], a.run.s_star[iv], "x", ms=7 if target is ax else 4, color="k")
+        ax.plot([u0, u1], [v0, v1], alpha=0.0)  # the zoom, as data limits: equal aspect widens one of them
+        ax.margins(0.0)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.invert_yaxis()  # v points down, as in the image
         ax.set_xlabel("u (px from the principal point)", fontsize=8)
         if j == 0:
             ax.set_ylabel("v (px, down)", fontsize=8)
         ax.grid(True, lw=0.3)
         ax.tick_params(labelsize=7)
-    axes[0, -1].legend(fontsize=7, loc="lower right")
+        # the whole image: its frame as an outline, the zoomed region as a box
+        inset.add_patch(Rectangle((-w, -h), 2 * w, 2 * h, fill=False, lw=0.8, ec="0.3"))
+        inset.add_patch(Rectangle((u0, v0), u1 - u0, v1 - v0, fill=True, fc="0.85", ec="0.5", lw=0.6, zorder=0))
+        inset.set_xlim(-w * 1.05, w * 1.05)
+        inset.set_ylim(h * 1.05, -h * 1.05)
+        inset.set_aspect("equal")
+        inset.axis("off")
+        inset.set_title(f"whole image ({2 * w:.0f}x{2 * h:.0f})", fontsize=6, pad=2)
+    _legend_outside(axes[0, -1])
     return fig
 
 
@@ -164,18 +214,21 @@ def fig_rotation(analyses, phase: Phase, paper_fig: int):
 
 
 def fig_singular_values(analyses):
-    """Singular values of L_st (rank 3: sigma_4 at rounding level) and L_sm (rank 4) over time."""
-    fig, axes = _grid(analyses, "Singular values of L_st (solid) and L_sm (dashed), at the current point")
+    """Singular values of L_st (rank 3: sigma_4 at rounding level) and L_sm (rank 4) over time,
+    one row per matrix, log scale, with each matrix's rank threshold."""
+    fig, axes = _grid(analyses, "Singular values at the current point (log scale): L_st (top), L_sm (bottom)",
+                      rows=2, height=2.4)
     for j, a in enumerate(analyses):
-        ax = axes[0, j]
         x = a.rec.iteration
-        for k in range(4):
-            ax.semilogy(x, _masked(a, a.rec.sv_L_st[:, k]), lw=1.0, color=f"C{k}", label=f"sigma_{k + 1}(L_st)")
-            ax.semilogy(x, _masked(a, a.rec.sv_L_sm[:, k]), lw=1.0, ls="--", color=f"C{k}", label=f"sigma_{k + 1}(L_sm)")
-        thr = a.rec.rtol * _masked(a, a.rec.sv_L_st[:, 0])
-        ax.semilogy(x, thr, lw=0.8, color="k", ls=":", label="rank threshold rtol*sigma_1")
-        _time_axis(ax, a, j == 0, "singular value", grid_which="both")
-    axes[0, -1].legend(fontsize=6, loc="center right", ncol=2)
+        for row, (name, sv) in enumerate((("L_st", a.rec.sv_L_st), ("L_sm", a.rec.sv_L_sm))):
+            ax = axes[row, j]
+            for k in range(sv.shape[1]):
+                ax.semilogy(x, _masked(a, sv[:, k]), lw=1.0, color=f"C{k}", label=f"sigma_{k + 1}")
+            ax.semilogy(x, a.rec.rtol * _masked(a, sv[:, 0]), lw=0.8, color="k", ls=":",
+                        label="rank threshold\nrtol * sigma_1")
+            _time_axis(ax, a, j == 0, f"sigma({name})", grid_which="major")
+    for row in range(2):
+        _legend_outside(axes[row, -1])
     return fig
 
 
@@ -196,8 +249,8 @@ def fig_twist_kernel(analyses):
         ax.set_yscale("symlog", linthresh=1e-4)
         _phase_line(ax, a)
         ax.set_xlabel("iteration", fontsize=8)
-    axes[0, -1].legend(fontsize=7, loc="best")
-    axes[1, -1].legend(fontsize=7, loc="best")
+    _legend_outside(axes[0, -1])
+    _legend_outside(axes[1, -1])
     return fig
 
 
@@ -234,7 +287,8 @@ FIGURES: tuple[tuple[FigureSpec, Callable], ...] = (
     (FigureSpec("fig03_features", "Sensor signals (Fig. 3)", "s = (u_l, v_l, u_r, v_r) in px over the whole task; "
                 "the dotted line is the start of the secondary task."), fig_features),
     (FigureSpec("fig04_image_trajectories", "Image point trajectories (Fig. 4)", "Left and right image points in "
-                "the same image plane (640x480, v down); o: start, x: s*."), fig_image_trajectories),
+                "the same image plane, zoomed to the data (v down); o: start, x: s*; the inset shows the whole "
+                "image, its frame outlined, and the zoomed region."), fig_image_trajectories),
     (FigureSpec("fig05_positioning_errors", "Positioning: errors (Fig. 5)", "s - s* in px: exponential decay to "
                 "a persistent offset when the rig is miscalibrated."), lambda r: fig_errors(r, P, 5)),
     (FigureSpec("fig06_positioning_translation", "Positioning: translation velocities (Fig. 6)",
@@ -248,9 +302,11 @@ FIGURES: tuple[tuple[FigureSpec, Callable], ...] = (
                 "T_x, T_y follow v_sec; T_z appears through the kernel vectors v1, v2 (eq. 6)."),
      lambda r: fig_translation(r, S, 9)),
     (FigureSpec("fig10_secondary_rotation", "Secondary task: rotation velocities (Fig. 10)",
-                "T_x, T_y produce W_y, W_x; W_z stays at zero only for real stereo."), lambda r: fig_rotation(r, S, 10)),
-    (FigureSpec("singular_values", "Singular values of L_st and L_sm", "At the current point, log scale, with the "
-                "rank threshold rtol * sigma_1: sigma_4(L_st) sits at rounding level (rank 3), L_sm keeps four."),
+                "T_x, T_y produce W_y, W_x; W_z stays at zero only for real stereo."),
+     lambda r: fig_rotation(r, S, 10)),
+    (FigureSpec("singular_values", "Singular values of L_st and L_sm", "At the current point, log scale, one row "
+                "per matrix, with its rank threshold rtol * sigma_1: sigma_4(L_st) sits at rounding level (rank 3), "
+                "L_sm keeps four."),
      fig_singular_values),
     (FigureSpec("twist_kernel", "Kernel components of the twist", "Top: the twist's component in ker L_st in "
                 "eq. 6 coordinates (v3 is the roll about the axis through the point). Bottom: norms of the parts "
