@@ -152,7 +152,7 @@ def test_an_empty_output_path_is_bad_input(args, run_path: Path, tmp_path: Path)
 
 
 def test_rerun_save_takes_an_rrd_file_or_a_directory(tmp_path: Path) -> None:
-    from vslog.viewer import parse_rerun
+    from vslog.cli._rerun_option import parse_rerun
 
     laws = ["stacked_mono", "real_stereo"]
     for bad in ("x.txt", str(tmp_path / "notes.md")):

@@ -16,7 +16,6 @@ from __future__ import annotations
 import fnmatch
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from vslog.errors import BadInput
+from vslog.json_numbers import finite_or_none
+from vslog.tomlfile import parse_toml, read_text
 
 
 @dataclass(frozen=True)
@@ -100,8 +101,8 @@ class FieldDiff:
 
     def to_dict(self) -> dict:
         return {"field": self.field, "shape": list(self.shape), "abs_tol": self.tolerance.abs,
-                "rel_tol": self.tolerance.rel, "max_abs_diff": _finite_or_none(self.max_abs),
-                "max_rel_diff": _finite_or_none(self.max_rel), "first_diff_step": self.first_diff_step,
+                "rel_tol": self.tolerance.rel, "max_abs_diff": finite_or_none(self.max_abs),
+                "max_rel_diff": finite_or_none(self.max_rel), "first_diff_step": self.first_diff_step,
                 "first_violation_step": self.first_violation_step, "violations": self.n_violations,
                 "passed": self.passed}
 
@@ -164,10 +165,6 @@ class Comparison:
                 "metadata_changes": [{"key": m.key, "baseline": _jsonable(m.baseline),
                                       "candidate": _jsonable(m.candidate)} for m in self.metadata],
                 "notes": self.notes}
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def _jsonable(x: Any) -> Any:
@@ -336,14 +333,7 @@ def parse_tol_option(text: str) -> tuple[str, Tolerance]:
 
 def load_tolerances(path: Path) -> dict[str, Tolerance]:
     """A tolerance file: ``[tolerance.FIELD]`` tables with ``abs`` and/or ``rel``."""
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BadInput(f"tolerance file {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"tolerance file {path}: cannot read it ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"tolerance file {path}: not valid TOML ({exc})") from None
+    doc = parse_toml(read_text(path, "tolerance file"), f"tolerance file {path}")
     if set(doc) - {"tolerance"} or not isinstance(doc.get("tolerance"), dict):
         raise BadInput(f"tolerance file {path}: expected only [tolerance.FIELD] tables")
     out = {}

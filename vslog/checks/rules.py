@@ -25,20 +25,22 @@ from __future__ import annotations
 import math
 import operator
 import re
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
+from vslog.json_numbers import finite_or_none
+from vslog.tomlfile import parse_toml, read_text
 
 OPS: dict[str, Callable[[Any, Any], bool]] = {
     "<": operator.lt, "<=": operator.le, "==": operator.eq, ">=": operator.ge, ">": operator.gt,
 }
 
-LAWS = ("real_stereo", "stacked_mono")
+LAWS = LAW_NAMES
 
 REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
     "abs": lambda xs: abs(xs[0]),
@@ -53,7 +55,7 @@ _FILE_KEYS = {"rule", "title", "description"}
 _SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
 _INDEX = re.compile(r"\[(-?\d+)\]")
 
-#: The rules that ship with vslog: the paper's claims (SPEC section 3).
+#: The rules that ship with vslog: the paper's claims (docs/ci.md, docs/theory.md section 5).
 PAPER_RULES = "paper"
 
 
@@ -121,14 +123,13 @@ class RuleResult:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
                 "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
-                "actual": _json_number(self.value), "message": self.message}
+                "actual": _actual(self.value), "message": self.message}
 
 
-def _json_number(x: Any) -> Any:
-    """NaN and infinities are not JSON: write them as null (the message says what they were)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+def _actual(x: Any) -> Any:
+    """The compared value for JSON: booleans and integers as they are, NaN and infinities as null
+    (the message says what they were)."""
+    return x if x is None or isinstance(x, (bool, int)) else finite_or_none(x)
 
 
 def _is_number(x: Any) -> bool:
@@ -137,10 +138,7 @@ def _is_number(x: Any) -> bool:
 
 def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
     """The rules of a TOML text; every problem is a :class:`RuleError` naming the rule."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RuleError(f"{origin}: not valid TOML ({exc})") from None
+    doc = parse_toml(text, origin, RuleError)
     unknown = set(doc) - _FILE_KEYS
     if unknown:
         raise RuleError(f"{origin}: unknown top-level key(s) {sorted(unknown)} (rules go in [[rule]] tables)")
@@ -163,7 +161,7 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
     except ValueError as exc:
         raise RuleError(f"{where}: {exc}") from None
     op = t.get("op")
-    if op not in OPS:
+    if not isinstance(op, str) or op not in OPS:
         raise RuleError(f"{where}: 'op' must be one of {' '.join(OPS)}, got {op!r}")
     if "value" not in t:
         raise RuleError(f"{where}: no 'value' (the bound)")
@@ -213,13 +211,7 @@ def load_rules(source: str | Path | None = None) -> list[Rule]:
         text = resources.files("vslog.rules").joinpath("paper.toml").read_text(encoding="utf-8")
         return parse_rules(text, "paper.toml")
     path = Path(source)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise RuleError(f"rules file {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RuleError(f"rules file {path}: cannot read it ({exc})") from None
-    return parse_rules(text, str(path))
+    return parse_rules(read_text(path, "rules file", RuleError), str(path))
 
 
 def split_key(key: str) -> list[str | int]:

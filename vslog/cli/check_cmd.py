@@ -36,6 +36,8 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
             raise BadInput(f"{path}: no such file") from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise BadInput(f"{path}: not a readable report JSON ({exc})") from None
+        except RecursionError:  # json recurses per nesting level; a report is a few levels deep
+            raise BadInput(f"{path}: not a report JSON (nested too deeply)") from None
         docs = doc if isinstance(doc, list) else [doc]
         if not docs or not all(isinstance(d, dict) for d in docs):
             raise BadInput(f"{path}: a report JSON is an object (or a list of them), this holds "

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import rerun.blueprint as rrb
 
-from .layout import SIM_TIME, STEP, union_range
+from .layout import L_NAME, SIM_TIME, STEP, union_range
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ def run_tab(run: RunView) -> rrb.Container:
     middle = rrb.Horizontal(_series(run, "error", "errors s - s* (px)"),
                             _series(run, "velocity/translation", "translation velocities (m/s)"),
                             _rotation(run))
-    lname = {"real_stereo": "L_st", "stacked_mono": "L_sm"}.get(run.law, "L")
+    lname = L_NAME.get(run.law, "L")
     bottom_views: list[rrb.View] = [_series(run, "singular_values", f"singular values of {lname}"),
                                     _series(run, "rank", "ranks"),
                                     _series(run, "kernel/v_ker", "twist: component in ker W"),
