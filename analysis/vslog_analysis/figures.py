@@ -221,7 +221,6 @@ def fig_singular_values(analyses):
                       rows=2, height=2.4)
     for j, a in enumerate(analyses):
         x = a.rec.iteration
-<<<<<<< HEAD
         for row, (name, sv) in enumerate((("L_st", a.rec.sv_L_st), ("L_sm", a.rec.sv_L_sm))):
             ax = axes[row, j]
             for k in range(sv.shape[1]):
@@ -231,16 +230,6 @@ def fig_singular_values(analyses):
             _time_axis(ax, a, j == 0, f"sigma({name})", grid_which="major")
     for row in range(2):
         _legend_outside(axes[row, -1])
-=======
-        for k in range(4):
-            ax.semilogy(x, _masked(a, a.rec.sv_L_st[:, k]), lw=1.0, color=f"C{k}", label=f"sigma_{k + 1}(L_st)")
-            ax.semilogy(x, _masked(a, a.rec.sv_L_sm[:, k]), lw=1.0, ls="--", color=f"C{k}",
-                        label=f"sigma_{k + 1}(L_sm)")
-        thr = a.rec.rtol * _masked(a, a.rec.sv_L_st[:, 0])
-        ax.semilogy(x, thr, lw=0.8, color="k", ls=":", label="rank threshold rtol*sigma_1")
-        _time_axis(ax, a, j == 0, "singular value", grid_which="both")
-    axes[0, -1].legend(fontsize=6, loc="center right", ncol=2)
->>>>>>> main
     return fig
 
 
@@ -316,14 +305,9 @@ FIGURES: tuple[tuple[FigureSpec, Callable], ...] = (
     (FigureSpec("fig10_secondary_rotation", "Secondary task: rotation velocities (Fig. 10)",
                 "T_x, T_y produce W_y, W_x; W_z stays at zero only for real stereo."),
      lambda r: fig_rotation(r, S, 10)),
-<<<<<<< HEAD
     (FigureSpec("singular_values", "Singular values of L_st and L_sm", "At the current point, log scale, one row "
                 "per matrix, with its rank threshold rtol * sigma_1: sigma_4(L_st) sits at rounding level (rank 3), "
                 "L_sm keeps four."),
-=======
-    (FigureSpec("singular_values", "Singular values of L_st and L_sm", "At the current point, log scale, with the "
-                "rank threshold rtol * sigma_1: sigma_4(L_st) sits at rounding level (rank 3), L_sm keeps four."),
->>>>>>> main
      fig_singular_values),
     (FigureSpec("twist_kernel", "Kernel components of the twist", "Top: the twist's component in ker L_st in "
                 "eq. 6 coordinates (v3 is the roll about the axis through the point). Bottom: norms of the parts "

@@ -80,15 +80,9 @@ def run_tab(run: RunView) -> rrb.Container:
                             _rotation(run))
     lname = L_NAME.get(run.law, "L")
     bottom_views: list[rrb.View] = [_series(run, "singular_values", f"singular values of {lname}"),
-<<<<<<< HEAD
                                     _series(run, "rank", "ranks"),
                                     _series(run, "kernel/v_ker", "twist: component in ker W"),
                                     _series(run, "kernel/norm", "|v_ker|, |v_range|")]
-=======
-                    _series(run, "rank", "ranks"),
-                    _series(run, "kernel/v_ker", "twist: component in ker W"),
-                    _series(run, "kernel/norm", "|v_ker|, |v_range|")]
->>>>>>> main
     bottom_views.append(rrb.TextLogView(origin=f"/{run.root}/events", name="events"))
     return rrb.Vertical(top, middle, rrb.Horizontal(*bottom_views), row_shares=[1.3, 1, 1], name=run.root)
 

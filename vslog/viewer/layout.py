@@ -157,11 +157,7 @@ def array_getter(arrays: dict[str, np.ndarray]) -> Getter:
 def root_names(laws: list[str], stems: list[str]) -> list[str]:
     """Entity roots for runs: the law's name, or ``<law>_<file stem>`` when two runs share a law."""
     roots = []
-<<<<<<< HEAD
-    for law, stem in zip(laws, stems, strict=True):
-=======
     for law, stem in zip(laws, stems, strict=False):
->>>>>>> main
         root = law if laws.count(law) == 1 else f"{law}_{stem}"
         root = re.sub(r"[^A-Za-z0-9_\-]", "_", root)
         while root in roots:
