@@ -15,6 +15,9 @@ only these, are made:
   with ``--backend kinematic`` (the same experiment without physics), so that the commands
   after it have runs to read.
 
+A file a document asks the reader to write ("Save this as `mine.toml`:" before a fenced block)
+is written into the directory, as the reader would, before that document's commands run.
+
 Every other command is either run or skipped for a reason listed in ``skip_reason``.
 """
 
@@ -132,6 +135,15 @@ def strip_comment(line: str) -> str:
     return line
 
 
+def saved_files(path: Path) -> list[tuple[str, str]]:
+    """(name, text) of each fenced block that the paragraph before it asks to save as `name`."""
+    out = []
+    for m in re.finditer(r"[Ss]ave (?:this|it) as `([^`]+)`[^`]*?(?:`[^`]*`[^`]*?)*?\n\s*\n?```[\w-]*\n(.*?)```",
+                         path.read_text(encoding="utf-8"), flags=re.S):
+        out.append((m.group(1), m.group(2)))
+    return out
+
+
 ALL = [c for doc in DOCS for c in commands(doc)]
 
 
@@ -202,7 +214,12 @@ def test_the_fast_commands_run_as_written_in_order(tmp_path: Path) -> None:
     env.update(PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}", RERUN_ANALYTICS="off", MUJOCO_GL="egl",
                PYOPENGL_PLATFORM="egl")
     ran, skipped = [], {}
+    written: set[str] = set()
     for cmd in ALL:
+        if cmd.doc not in written:  # the files this document asks the reader to write
+            written.add(cmd.doc)
+            for name, text in saved_files(ROOT / cmd.doc):
+                (tmp_path / name).write_text(text, encoding="utf-8")
         if program_problem(cmd):
             continue  # reported by test_every_doc_command_starts_with_something_installed
         reason = skip_reason(cmd)
@@ -243,6 +260,12 @@ def test_blocks_are_found_fenced_and_indented(tmp_path: Path) -> None:
     assert texts == ["uv run vslog info runs/a.mcap", "uv run vslog check runs/*.mcap",
                      "uv run vslog compare a.mcap b.mcap", "uv run vslog info x.mcap"]
 
+
+
+def test_a_file_to_save_is_found(tmp_path: Path) -> None:
+    doc = tmp_path / "probe.md"
+    doc.write_text("Save this as `mine.toml`: the left camera\nmoved (`a` b).\n\n```toml\nname = \"mine\"\n```\n")
+    assert saved_files(doc) == [("mine.toml", 'name = "mine"\n')]
 
 
 @pytest.mark.parametrize("text, problem", [
