@@ -142,9 +142,10 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/world/trajectory", rr.LineStrips3D.from_fields(radii=0.003, colors=TRAIL), static=True)
     rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
                                                  labels="object"), static=True)
-    for s in series:
-        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), widths=list(s.widths) if s.widths
-                                                            else None), static=True)
+    for s in series:  # every line its signal's colour and name (palette), the same in every run
+        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), colors=s.line_colors(),
+                                                            widths=list(s.widths) if s.widths else None),
+                static=True)
     info = {k: metadata.get(k) for k in ("law", "seed", "vslog_version", "backend", "controller")}
     scen = metadata.get("scenario", {})
     text = (f"# {root}\n\nlaw **{law}**, scenario **{scen.get('name', '?')}**, seed {metadata.get('seed')}\n\n"
@@ -152,13 +153,17 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> RunView:
-    """The blueprint's view of a run, with the true cameras' image sizes."""
+def run_view(root: str, law: str, metadata: dict, analysis: bool = False,
+             y_ranges: dict[str, tuple[float, float]] | None = None) -> RunView:
+    """The blueprint's view of a run, with the true cameras' image sizes. ``y_ranges`` (series
+    path -> range, from the data: a replay) add to the fixed ranges (ranks)."""
     sizes = ((640, 480), (640, 480))
     if "true_rig" in metadata:
         left, right = StereoRig.from_dict(metadata["true_rig"]).cameras
         sizes = ((left.width, left.height), (right.width, right.height))
-    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
+    fixed = {s.path: s.fixed_range for s in layout.series_for(law, root) if s.fixed_range is not None}
+    fixed["analysis/rank"] = layout.RANK_RANGE
+    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis, y_ranges={**fixed, **(y_ranges or {})})
 
 
 __all__ = ["Opened", "open_recording", "log_static", "run_view", "make_blueprint"]
