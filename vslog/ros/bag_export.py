@@ -1,0 +1,180 @@
+"""``export_bag``: a vslog run log -> a rosbag2 (MCAP storage) that ROS 2 tools and Foxglove read,
+with the ``topics.toml`` that imports it back (``vslog import OUT --topics OUT/topics.toml``).
+
+Topics (:data:`EXPORT_TOPICS`), every stamp the step's sim time in ns (as in the run log):
+
+- both cameras' frames as ``sensor_msgs/msg/CompressedImage`` (``sensor_msgs/msg/Image`` rgb8
+  for a log of raw frames), frame ``l`` / ``r``, and with each frame its
+  ``sensor_msgs/msg/CameraInfo``: the **nominal** calibration (what the controller used;
+  ``cx = W/2 - 0.5`` in the ROS pixel convention, the right ``P`` with ``Tx = -fx b``);
+- ``geometry_msgs/msg/TwistStamped``: the commanded and the measured twist of ``F_e`` in
+  ``F_e`` (frame ``e``), one per step;
+- ``sensor_msgs/msg/JointState`` per step (runs with a robot only);
+- ``tf2_msgs/msg/TFMessage`` on ``/tf``: the run's frame tree (world, base, flange, e, the true
+  and nominal cameras, object) at each step.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from vslog.errors import BadInput
+
+from . import messages as rm
+from .topics import topics_toml
+
+EXPORT_TOPICS = {
+    "left_image": "/vslog/left/image/compressed",
+    "left_camera_info": "/vslog/left/camera_info",
+    "right_image": "/vslog/right/image/compressed",
+    "right_camera_info": "/vslog/right/camera_info",
+    "twist": "/vslog/twist_cmd",
+    "twist_measured": "/vslog/twist_measured",
+    "joint_states": "/vslog/joint_states",
+    "tf": "/tf",
+}
+RAW_IMAGE_TOPICS = {"left_image": "/vslog/left/image_raw", "right_image": "/vslog/right/image_raw"}
+TOPICS_FILE = "topics.toml"
+
+
+def _tf_message(frames: dict[str, np.ndarray], i: int, t_ns: int):
+    from scipy.spatial.transform import Rotation
+
+    from vslog.log.schemas import FRAME_PARENTS
+
+    T = rm.typestore().types
+    present = {n: a[i] for n, a in frames.items() if np.isfinite(a[i]).all()}
+
+    def parent(name: str) -> str:
+        p = FRAME_PARENTS.get(name, "world")
+        while p != "world" and p not in present:
+            p = FRAME_PARENTS.get(p, "world")
+        return p
+
+    out = []
+    for name, w_T in present.items():
+        p = parent(name)
+        rel = w_T if p == "world" else np.linalg.inv(present[p]) @ w_T
+        q = Rotation.from_matrix(rel[:3, :3]).as_quat()  # x, y, z, w
+        out.append(T["geometry_msgs/msg/TransformStamped"](
+            header=rm.header(t_ns, p), child_frame_id=name,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=rel[0, 3], y=rel[1, 3], z=rel[2, 3]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))))
+    return T["tf2_msgs/msg/TFMessage"](transforms=out)
+
+
+def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bool = False,
+               progress: bool = False) -> dict:
+    """Write the rosbag2 directory ``out`` (MCAP storage) and ``out/topics.toml``; return what was
+    written (topic -> message count). Nothing is left at ``out`` when it fails."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from vslog.log import read_run
+
+    run = read_run(run_path)
+    out = Path(out)
+    if out.exists() and not force:
+        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+    rig = run.calibration_nominal
+    if rig is None:
+        raise BadInput(f"{run_path}: the run metadata has no nominal_rig: the camera infos cannot be written")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"{out}: cannot create its directory ({exc.strerror or exc})") from None
+    if not os.access(out.parent, os.W_OK):
+        raise BadInput(f"{out}: the directory {out.parent} is not writable")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    a = run.arrays
+    t_step = np.array([int(round(float(t) * 1e9)) for t in a["sim_time"]], dtype=np.int64)
+    raw = any(run.n_images(c) and run.encoded_image(c, 0).format not in ("jpeg", "jpg", "png") for c in ("l", "r"))
+    topics = dict(EXPORT_TOPICS) | (RAW_IMAGE_TOPICS if raw else {})
+    has_q = a["q"].ndim == 2 and a["q"].shape[1] > 0
+    has_meas = bool(np.isfinite(a["v_meas"]).any())
+    counts: dict[str, int] = {}
+    ts = rm.typestore()
+    try:
+        with Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+            img_type = "sensor_msgs/msg/Image" if raw else "sensor_msgs/msg/CompressedImage"
+            types = {"left_image": img_type, "right_image": img_type, "left_camera_info": "sensor_msgs/msg/CameraInfo",
+                     "right_camera_info": "sensor_msgs/msg/CameraInfo", "twist": "geometry_msgs/msg/TwistStamped",
+                     "tf": "tf2_msgs/msg/TFMessage"}
+            if has_meas:
+                types["twist_measured"] = "geometry_msgs/msg/TwistStamped"
+            if has_q:
+                types["joint_states"] = "sensor_msgs/msg/JointState"
+            conns = {role: w.add_connection(topics[role], mt, typestore=ts) for role, mt in types.items()}
+
+            def put(role: str, t_ns: int, msg) -> None:
+                w.write(conns[role], int(t_ns), rm.serialize(msg))
+                counts[topics[role]] = counts.get(topics[role], 0) + 1
+
+            # images and their camera infos, in time order per camera
+            tx = -rig.right.fu * rig.baseline
+            for c, side in (("l", "left"), ("r", "right")):
+                cam = rig.left if c == "l" else rig.right
+                for k in range(run.n_images(c)):
+                    enc = run.encoded_image(c, k)
+                    t = int(round(enc.sim_time * 1e9))
+                    put(f"{side}_image", t, _image_msg(enc, t, c))
+                    put(f"{side}_camera_info", t, rm.camera_info(cam, t, c, tx if c == "r" else 0.0))
+            frames = run.frames
+            T = ts.types
+            for i, t in enumerate(t_step):
+                put("twist", t, rm.twist_stamped(a["v_cmd"][i], t, "e"))
+                if has_meas and np.isfinite(a["v_meas"][i]).all():
+                    put("twist_measured", t, rm.twist_stamped(a["v_meas"][i], t, "e"))
+                if has_q:
+                    q = a["q"][i]
+                    put("joint_states", t, T["sensor_msgs/msg/JointState"](
+                        header=rm.header(t, "base"), name=[f"joint{j + 1}" for j in range(q.size)],
+                        position=np.asarray(q, dtype=float), velocity=np.asarray(a["qdot"][i], dtype=float),
+                        effort=np.zeros(0)))
+                if frames:
+                    put("tf", t, _tf_message(frames, i, t))
+        (tmp / TOPICS_FILE).write_text(topics_toml(
+            {r: topics[r] for r in types if r != "tf"}, _experiment(run)), encoding="utf-8")
+        if out.exists():
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return counts
+
+
+def _image_msg(enc, t_ns: int, frame_id: str):
+    T = rm.typestore().types
+    data = np.frombuffer(enc.data, dtype=np.uint8)
+    if enc.format in ("jpeg", "jpg", "png"):
+        return T["sensor_msgs/msg/CompressedImage"](header=rm.header(t_ns, frame_id), format=enc.format, data=data)
+    ch = rm.RAW_ENCODINGS.get(enc.format, 3)
+    return T["sensor_msgs/msg/Image"](header=rm.header(t_ns, frame_id), height=int(enc.height), width=int(enc.width),
+                                      encoding=enc.format, is_bigendian=0, step=int(enc.width) * ch, data=data)
+
+
+def _experiment(run) -> dict:
+    """The ``[experiment]`` table: the law, s*, gains, and ``positioning_s`` midway between the
+    last positioning step and the first secondary one (times from the first frame)."""
+    a = run.arrays
+    cfg = run.metadata.get("config", {}) or {}
+    t = np.asarray(a["sim_time"], dtype=float)
+    first = run.image_steps("l")
+    t0 = t[first[0]] if first.size and first[0] >= 0 else t[0]
+    pos = np.asarray(a["phase"]) == 1
+    if pos.all():
+        positioning_s = float(t[-1] - t0) + 1.0
+    elif not pos.any():
+        positioning_s = 0.0
+    else:
+        k = int(np.argmin(pos))  # first secondary step
+        positioning_s = float(0.5 * (t[k - 1] + t[k]) - t0) if k > 0 else 0.0
+    return {"law": run.law, "s_star": [float(x) for x in cfg.get("s_star", a["s_star"][0])],
+            "baseline": run.calibration_nominal.baseline, "positioning_s": positioning_s,
+            "lambda": cfg.get("lambda"), "gamma": cfg.get("gamma"), "interaction": cfg.get("interaction")}
