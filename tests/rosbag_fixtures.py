@@ -42,7 +42,7 @@ class PaintingBackend:
         s = np.asarray(obs.s, dtype=float)
         rig = self.inner.scenario.true
         imgs = {c: paint_blob((s[2 * i], s[2 * i + 1]), cam.width, cam.height, self.radius)
-                for i, (c, cam) in enumerate(zip("lr", rig.cameras))}
+                for i, (c, cam) in enumerate(zip("lr", rig.cameras, strict=True))}
         return replace(obs, images=imgs, _encoded={})
 
     def reset(self, seed: int) -> Observation:

@@ -33,6 +33,10 @@ _PAIRS = (
 )
 
 
+def _num(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
 @dataclass(frozen=True)
 class Item:
     name: str
@@ -43,7 +47,8 @@ class Item:
     detail: str = ""
 
     def to_json(self) -> dict:
-        return {"logged": self.logged, "max_abs_diff": self.max_abs_diff, "scale": self.scale, "ok": self.ok,
+        # NaN (not compared) is not JSON: null
+        return {"logged": self.logged, "max_abs_diff": _num(self.max_abs_diff), "scale": _num(self.scale), "ok": self.ok,
                 **({"detail": self.detail} if self.detail else {})}
 
 
@@ -100,6 +105,10 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
     rows = rec.analysable
     items: dict[str, Item] = {}
     for logged_name, rec_name, where in _PAIRS:
+        if run.imported and logged_name in ("v_cmd", "v_sec"):
+            # the recording's command is the data the analysis starts from: nothing to recompute
+            items[logged_name] = Item(logged_name, False, detail="imported recording: the command is data")
+            continue
         if logged_name not in a:
             items[logged_name] = Item(logged_name, False, detail="not in the log")
             continue

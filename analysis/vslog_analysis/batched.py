@@ -128,6 +128,8 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     """``v_sec(t) = (A_x w_x cos(w_x t), -A_y w_y sin(w_y t), 0, 0, 0, 0)`` with ``t`` from the
     start of the secondary phase (iteration - positioning_steps) * dt, zero during positioning."""
     cfg = run.config
+    if run.imported:  # the recording's secondary task is not known
+        return np.full((run.n_steps, 6), np.nan)
     sec = cfg.get("secondary", {})
     ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", (0.6, 0.6))))
     wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", (0.2 * np.pi, 0.2 * np.pi))))
@@ -261,6 +263,7 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     if ok.any():
         s_hat[ok] = rig.project(p[ok])
     v_sec = secondary_velocity(run)
+    v_cmd_logged = np.asarray(a["v_cmd"], dtype=float) if run.imported else None
     des = _desired(rig, law, s_star)
     m = des.W.shape[0]
 
@@ -345,7 +348,8 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
             svW = np.linalg.svd(Wc, compute_uv=False)
             out["L_law"][rows], out["W"][rows] = Lc, Wc
             out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
-        v = -lam * v_prim + gamma * v_sec_p
+        # an imported recording's command is data (the lab's controller), not eq. 10-11 of ours
+        v = v_cmd_logged[rows] if v_cmd_logged is not None else -lam * v_prim + gamma * v_sec_p
         if interaction == "desired":
             v_ker_W = v @ P.T
         else:

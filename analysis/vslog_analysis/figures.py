@@ -208,9 +208,15 @@ def fig_depth(analyses):
         ax = axes[0, j]
         x = a.rec.iteration
         ax.plot(x, _masked(a, a.rec.z_hat), lw=1.0, label="z_hat (eq. 14)")
-        if "p_e_true" in a.run.arrays:
-            z_true = a.run.nominal_rig.depths(np.asarray(a.run.arrays["p_e_true"], dtype=float)[:, :3])[0]
+        if a.run.has_ground_truth:
+            p_true = np.asarray(a.run.arrays["p_e_true"], dtype=float)[:, :3]
+            known = np.isfinite(p_true).all(1)
+            z_true = np.full(len(x), np.nan)
+            z_true[known] = a.run.nominal_rig.depths(p_true[known])[0]
             ax.plot(x, z_true, lw=1.0, ls="--", label="true depth")
+        else:
+            ax.text(0.5, 0.9, "true depth: not available (no ground truth)", transform=ax.transAxes,
+                    ha="center", fontsize=8, color="0.4")
         _time_axis(ax, a, j == 0, "m")
     axes[0, -1].legend(fontsize=7)
     return fig

@@ -142,6 +142,8 @@ class RunData:
             if value not in known:
                 raise BadInput(f"{where}: config {key}={value!r} is not one the analysis knows ({', '.join(known)})")
         for key in ("lambda", "gamma", "dt"):
+            if self.imported and key != "dt" and cfg.get(key) is None:
+                continue  # a recording need not say its gains: the numbers that need them are "not available"
             try:
                 ok = np.isfinite(float(cfg[key]))
             except (KeyError, TypeError, ValueError):
@@ -192,11 +194,26 @@ class RunData:
 
     @property
     def lam(self) -> float:
-        return float(self.config["lambda"])
+        """The gain lambda (NaN: an imported recording that does not give it)."""
+        x = self.config.get("lambda")
+        return float("nan") if x is None else float(x)
 
     @property
     def gamma(self) -> float:
-        return float(self.config["gamma"])
+        x = self.config.get("gamma")
+        return float("nan") if x is None else float(x)
+
+    @property
+    def imported(self) -> bool:
+        """A run imported from a recording (``vslog import``): its command is data, not the
+        simulator's law, and it has no ground truth (true depth, true pose)."""
+        return isinstance(self.metadata.get("imported"), dict)
+
+    @property
+    def has_ground_truth(self) -> bool:
+        """Whether the log holds the true object point (``p_e_true``) at some step."""
+        p = self.arrays.get("p_e_true")
+        return p is not None and np.size(p) > 0 and bool(np.isfinite(np.asarray(p, dtype=float)).all(-1).any())
 
     @property
     def s_star(self) -> np.ndarray:

@@ -201,7 +201,12 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     if not agreement.ok:
         notes.insert(0, "AGREEMENT CHECK FAILED: " + agreement.summary_line())
     elif agreement.not_logged:
-        notes.append(f"not in the log, so not checked: {', '.join(agreement.not_logged)}")
+        unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))]
+        if unchecked:
+            notes.append(f"not in the log, so not checked: {', '.join(unchecked)}")
+    if run.imported:
+        notes.append("imported recording: the command is the recorded twist (not recomputed); "
+                     "no ground truth, so true depth and true pose are not available")
     joint_margin, joint_json = _joint_margin(run)
     if joint_json["available"]:
         for p in Phase:
@@ -220,7 +225,10 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     ang_sm = np.degrees(rec.angles_sm_st_rad[ok])
     z_true = np.full(run.n_steps, np.nan)
     if "p_e_true" in run.arrays:
-        z_true = run.nominal_rig.depths(np.asarray(run.arrays["p_e_true"], dtype=float)[:, :3])[0]
+        p_true = np.asarray(run.arrays["p_e_true"], dtype=float)[:, :3]
+        known = np.isfinite(p_true).all(1)  # an imported recording has none
+        if known.any():
+            z_true[known] = run.nominal_rig.depths(p_true[known])[0]
     dz = (rec.z_hat - z_true)[ok]
     dz = dz[np.isfinite(dz)]
     dp = np.linalg.norm(rec.p_e_hat - np.asarray(run.arrays.get("p_e_true", np.full((run.n_steps, 3), np.nan)))[:, :3], axis=1)[ok]
@@ -262,8 +270,47 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         "agreement": agreement.to_json(),
         "notes": notes,
     }
+    out["ground_truth"] = run.has_ground_truth
+    if run.imported:
+        out["imported"] = dict(run.metadata["imported"])
+    out["not_available"] = not_available(run, out)
+    if "depth.rmse_m" in out["not_available"]:
+        out["depth"]["reason"] = out["not_available"]["depth.rmse_m"]
     return RunAnalysis(run=run, rec=rec, agreement=agreement, phases=phases, error_px=error_px,
                        joint_margin_rad=joint_margin, notes=notes, json=out)
+
+
+def not_available(run: RunData, report: dict) -> dict[str, str]:
+    """Dotted report key -> why its value is null: what the log cannot give (ground truth, an
+    unknown gain, no measured twist). ``vslog check`` reports rules on these keys as "n/a"."""
+    out: dict[str, str] = {}
+    phases = report["phases"]
+    if not run.has_ground_truth:
+        why = ("no ground truth: an imported recording has no true depth or true pose" if run.imported
+               else "no ground truth (p_e_true) in the log")
+        for k in ("rmse_m", "max_abs_error_m", "mean_error_m", "point_rmse_m"):
+            out[f"depth.{k}"] = why
+        for name, vals in phases.items():
+            if "object_distance_m" in vals:
+                out[f"phases.{name}.object_distance_m"] = why
+    if not math.isfinite(run.lam):
+        for k in ("time_constant_expected_s", "time_constant_ratio"):
+            out[f"phases.positioning.{k}"] = "the gain lambda is not known (import with [experiment] lambda)"
+    v_meas = run.arrays.get("v_meas")
+    if v_meas is None or not np.isfinite(np.asarray(v_meas, dtype=float)).any():
+        for name in phases:
+            for k in ("measured_roll_rate_rad_s_last_100", "measured_roll_rate_rad_s_rms"):
+                out[f"phases.{name}.{k}"] = "no measured twist in the log"
+    return {k: v for k, v in out.items() if _lookup_none(report, k)}
+
+
+def _lookup_none(report: dict, key: str) -> bool:
+    node: Any = report
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return node is None or (isinstance(node, dict) and all(v is None for v in node.values()))
 
 
 def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:

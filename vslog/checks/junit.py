@@ -30,7 +30,11 @@ class RunVerdicts:
 
     @property
     def skipped(self) -> int:
-        return sum(r.status == "skip" for r in self.results)
+        return sum(r.status in ("skip", "n/a") for r in self.results)
+
+    @property
+    def not_available(self) -> int:
+        return sum(r.status == "n/a" for r in self.results)
 
     @property
     def passed(self) -> bool:
@@ -64,7 +68,7 @@ def junit_xml(runs: list[RunVerdicts], suite_name: str = "vslog check") -> str:
                     body.append(f"why: {res.rule.why}")
                 failure = ET.SubElement(case, "failure", message=res.message, type="RuleFailed")
                 failure.text = "\n".join(body)
-            elif res.status == "skip":
+            elif res.status in ("skip", "n/a"):
                 ET.SubElement(case, "skipped", message=res.message)
             elif res.rule.why:
                 out = ET.SubElement(case, "system-out")

@@ -104,8 +104,8 @@ class Rule:
 
 @dataclass(frozen=True)
 class RuleResult:
-    """The verdict of one rule on one report: ``status`` is "pass", "fail" or "skip"
-    (the rule is for another law or calibration). ``value`` is the number compared (after
+    """The verdict of one rule on one report: ``status`` is "pass", "fail", "skip"
+    (the rule is for another law or calibration) or "n/a" (the log cannot give the value). ``value`` is the number compared (after
     indexing and ``reduce``), None when skipped; ``message`` says why it failed or skipped."""
 
     rule: Rule
@@ -297,6 +297,30 @@ def _compared_value(rule: Rule, raw: Any) -> float | bool:
     return raw
 
 
+#: The status of a rule whose value the log cannot give (the report's ``not_available`` says why):
+#: neither passed nor failed, reported as such.
+NOT_AVAILABLE = "n/a"
+
+
+def _not_available(report: dict, key: str) -> str | None:
+    """Why the report has no value at ``key`` (or at a table on its path), None if it has one."""
+    na = report.get("not_available")
+    if not isinstance(na, dict) or not na:
+        return None
+    try:
+        parts = split_key(key)
+    except ValueError:
+        return None
+    path = ""
+    for part in parts:
+        if not isinstance(part, str):
+            break
+        path = f"{path}.{part}" if path else part
+        if path in na:
+            return str(na[path])
+    return None
+
+
 def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResult:
     """One rule on one report (see :func:`evaluate`)."""
     law = law if law is not None else report.get("law")
@@ -305,6 +329,9 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
         what = (f"law {rule.law}" if rule.law is not None and rule.law != law
                 else f"calibration {' or '.join(rule.calibration or ())}")
         return RuleResult(rule, "skip", message=f"only for {what}")
+    reason = _not_available(report, rule.key)
+    if reason is not None:  # the log cannot give this value (e.g. ground truth of a recording)
+        return RuleResult(rule, NOT_AVAILABLE, message=f"not available: {reason}")
     try:
         raw = lookup(report, rule.key)
     except KeyError as exc:

@@ -18,6 +18,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("vslog.cli.view_cmd", "stream logged runs to Rerun: viewer, .rrd file, or web viewer on 127.0.0.1"),
     "check": ("vslog.cli.check_cmd", "CI gate: assert rules (default: the paper's claims) on runs; JUnit XML"),
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
+    "import": ("vslog.cli.import_cmd", "a ROS 2 recording (rosbag2 / .mcap) -> a run log DIR/<law>.mcap"),
+    "export": ("vslog.cli.export_cmd", "a run log -> a ROS 2 bag (--ros2) or a table of steps (--parquet, --csv)"),
     "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
 }
 

@@ -83,6 +83,7 @@ def verdicts_json(verdicts, rules_source: str) -> dict:
     return {"passed": all(v.passed for v in verdicts), "rules": rules_source,
             "runs": [{"path": v.name, "law": v.law, "calibration": v.properties.get("calibration"),
                       "passed": v.passed, "failures": v.failures, "skipped": v.skipped,
+                      "not_available": v.not_available,
                       "results": [r.to_dict() for r in v.results]} for v in verdicts]}
 
 
@@ -110,7 +111,7 @@ def print_tables(verdicts) -> None:
     from rich.table import Table
 
     out = console()
-    style = {"pass": "green", "fail": "bold red", "skip": "dim"}
+    style = {"pass": "green", "fail": "bold red", "skip": "dim", "n/a": "yellow"}
     for v in verdicts:
         cal = v.properties.get("calibration")
         t = Table(title=f"{v.name}: {v.law}{', ' + cal if cal else ''}", title_justify="left")
@@ -127,12 +128,16 @@ def print_tables(verdicts) -> None:
                       f"[{s}]{r.status}[/]", style="dim" if r.status == "skip" else None)
         out.print(t)
         for r in v.results:
+            if r.status == "n/a":
+                out.print(f"[yellow]n/a[/] rule {r.rule.index}: {escape(r.message)}")
+        for r in v.results:
             if r.status == "fail":
                 out.print(f"[bold red]FAIL[/] rule {r.rule.index}: {escape(r.message)}"
                           + (f"\n  why: {escape(r.rule.why)}" if r.rule.why else ""))
     n_fail = sum(v.failures for v in verdicts)
-    n_skip = sum(v.skipped for v in verdicts)
+    n_na = sum(v.not_available for v in verdicts)
+    n_skip = sum(v.skipped for v in verdicts) - n_na
     n = sum(len(v.results) for v in verdicts)
     verdict = "[bold red]FAILED[/]" if n_fail else "[bold green]passed[/]"
-    out.print(f"{verdict}: {len(verdicts)} run(s), {n - n_fail - n_skip} rule(s) passed, {n_fail} failed, "
-                  f"{n_skip} skipped")
+    out.print(f"{verdict}: {len(verdicts)} run(s), {n - n_fail - n_skip - n_na} rule(s) passed, {n_fail} failed, "
+                  f"{n_skip} skipped" + (f", {n_na} not available" if n_na else ""))

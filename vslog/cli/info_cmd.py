@@ -1,5 +1,6 @@
 """``vslog info RUN.mcap [--json]``: topics, schemas, message counts, duration, run metadata and
-integrity (summary, CRCs) of a log; a truncated log (a crashed run) says how many steps it holds."""
+integrity (summary, CRCs) of a log; a truncated log (a crashed run) says how many steps it holds.
+Any other MCAP file, or a rosbag2 directory, gets its topics, schemas, counts and time range."""
 
 from __future__ import annotations
 
@@ -13,9 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.log import inspect
-
-    infos = [inspect(p) for p in args.runs]
+    infos = [_describe(p) for p in args.runs]
     if args.json:
         print(json.dumps(infos[0] if len(infos) == 1 else infos, indent=2, default=str))
         return 0
@@ -23,8 +22,42 @@ def run(args: argparse.Namespace) -> int:
 
     console = Console()
     for info in infos:
-        _print(console, info)
+        if "integrity" in info:
+            _print(console, info)
+        else:
+            _print_listing(console, info)
     return 0
+
+
+def _describe(path: str) -> dict:
+    """A vslog run log: ``inspect``; any other MCAP file or a rosbag2 directory: its listing."""
+    from vslog.errors import BadInput
+    from vslog.log import inspect
+    from vslog.log.mcap_listing import list_recording
+
+    try:
+        listing = list_recording(path)
+    except BadInput:
+        return inspect(path)  # a truncated run log, or the reader's own error for a bad file
+    return inspect(path) if listing["vslog_log"] else listing
+
+
+def _print_listing(console, info: dict) -> None:
+    from rich.table import Table
+
+    dur = info["duration_s"]
+    console.print(f"[bold]{info['path']}[/]  {info['size_bytes'] / 1e6:.1f} MB  {info['kind']}, not a vslog run log: "
+                  f"{info['messages']} messages" + (f" over {dur:.3f} s" if dur is not None else ""), soft_wrap=True)
+    if info["start_time_ns"] is not None:
+        console.print(f"time range: {info['start_time_ns'] / 1e9:.9f} .. {info['end_time_ns'] / 1e9:.9f} s",
+                      soft_wrap=True)
+    table = Table()
+    for col in ("topic", "schema", "encoding"):
+        table.add_column(col)
+    table.add_column("messages", justify="right")
+    for t in info["topics"]:
+        table.add_row(t["topic"], t["schema"], t["encoding"], str(t["messages"]))
+    console.print(table)
 
 
 def _status(info: dict) -> str:

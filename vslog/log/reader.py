@@ -348,6 +348,19 @@ class RunLog:
                 self._chunk_cache.popitem(last=False)
         return raw
 
+    # -- tables (vslog.log.tables) -------------------------------------------------------
+    def to_arrow(self):
+        """One row per step, one column per scalar (``s.0 .. s.3``, ``L.0.0 ...``): a ``pyarrow.Table``."""
+        from .tables import to_arrow
+
+        return to_arrow(self)
+
+    def to_pandas(self):
+        """The table of :meth:`to_arrow` as a ``pandas.DataFrame`` (the extra ``vslog[pandas]``)."""
+        from .tables import to_pandas
+
+        return to_pandas(self)
+
     def __repr__(self) -> str:
         return (f"RunLog({str(self.path)!r}, law={self.law!r}, steps={self.n_steps}"
                 f"{', truncated' if self.truncated else ''})")

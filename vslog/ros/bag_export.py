@@ -89,8 +89,11 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
         raise BadInput(f"{out}: cannot create its directory ({exc.strerror or exc})") from None
     if not os.access(out.parent, os.W_OK):
         raise BadInput(f"{out}: the directory {out.parent} is not writable")
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
-    shutil.rmtree(tmp, ignore_errors=True)
+    # the bag is written as <scratch>/<name> (rosbag2 names its storage file after the directory)
+    scratch = out.with_name(f".{out.name}.{os.getpid()}.partial")
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir()
+    tmp = scratch / out.name
     a = run.arrays
     t_step = np.array([int(round(float(t) * 1e9)) for t in a["sim_time"]], dtype=np.int64)
     raw = any(run.n_images(c) and run.encoded_image(c, 0).format not in ("jpeg", "jpg", "png") for c in ("l", "r"))
@@ -143,9 +146,8 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
         if out.exists():
             shutil.rmtree(out) if out.is_dir() else out.unlink()
         os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     return counts
 
 

@@ -174,7 +174,6 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     try:
         bag_topics = {t: info.msgtype for t, info in reader.topics.items()}
         topics.check_bag(bag_topics)
-        by_topic = {c.topic: c for c in reader.connections}
         role_of = {topic: role for role, topic in topics.topics.items()}
         conns = [c for c in reader.connections if c.topic in role_of]
         total = sum(c.msgcount for c in conns)
@@ -212,7 +211,8 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
                   "measured_twists": len(sc.meas_t), "joint_states": len(sc.joint_t)}
         steps = _steps(sc, topics, rig, law, np.asarray(star, dtype=float), float(pos_s), li, ri, t_pair, tw_v[k_tw])
         period_s = pairing.period_ns / 1e9
-        dt = float(np.median(np.diff(t_pair))) / 1e9 if t_pair.size > 1 else (period_s if np.isfinite(period_s) else 0.0)
+        dt = (float(np.median(np.diff(t_pair))) / 1e9 if t_pair.size > 1
+              else (period_s if np.isfinite(period_s) else 0.0))
         n_pos = int(sum(s.phase == Phase.POSITIONING for s in steps))
         meta = {
             "law": law,
@@ -222,7 +222,8 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
             "nominal_rig": rig.to_dict(),
             "config": {"law": law, "s_star": [float(x) for x in star], "lambda": topics.lam, "gamma": topics.gamma,
                        "interaction": topics.interaction, "depth": "estimated", "dt": dt,
-                       "positioning_steps": n_pos, "secondary_steps": len(steps) - n_pos, "positioning_s": float(pos_s)},
+                       "positioning_steps": n_pos, "secondary_steps": len(steps) - n_pos,
+                       "positioning_s": float(pos_s)},
             "imported": {"source_bag": str(bag.resolve()), "topics": dict(topics.topics), "ground_truth": False,
                          "frames": counts, "frame_period_s": period_s if np.isfinite(period_s) else None,
                          "first_pair_stamp_ns": int(t_pair[0]),

@@ -128,11 +128,13 @@ def rig_from_camera_infos(left: Any, right: Any, baseline: float | None, where: 
                            f"P (Tx gives {b:g} m)")
     b = b if b is not None else baseline
     if b is None:
-        raise BadInput(f"{where}: the right camera info's P has Tx = 0: give [experiment] baseline (m) in the topics file")
+        raise BadInput(f"{where}: the right camera info's P has Tx = 0: "
+                       "give [experiment] baseline (m) in the topics file")
     cams = []
     for k, info, x in ((k_l, left, -b / 2), (k_r, right, +b / 2)):
         if k.size != 9 or not (k[0] > 0 and k[4] > 0) or not (info.width > 0 and info.height > 0):
             raise BadInput(f"{where}: a camera info without a usable K ({k.tolist()}) or size "
                            f"({info.width}x{info.height})")
-        cams.append(PinholeCamera(float(k[0]), float(k[4]), translation(x, 0.0, 0.0), int(info.width), int(info.height)))
+        cams.append(PinholeCamera(float(k[0]), float(k[4]), translation(x, 0.0, 0.0), int(info.width),
+                                  int(info.height)))
     return StereoRig(left=cams[0], right=cams[1])

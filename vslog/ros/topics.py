@@ -121,7 +121,8 @@ def parse_topics(text: str, source: str = "<memory>") -> Topics:
         keys = {k for _, (tb, k, _, _) in ROLES.items() if tb == table}
         extra = set(t) - keys
         if extra:
-            raise BadInput(f"{source}: [{table}] has unknown key(s) {', '.join(sorted(extra))} (known: {', '.join(sorted(keys))})")
+            raise BadInput(f"{source}: [{table}] has unknown key(s) {', '.join(sorted(extra))} "
+                           f"(known: {', '.join(sorted(keys))})")
     for role, (table, key, _, required) in ROLES.items():
         value = _table(d, table, source).get(key)
         if value is None:
@@ -152,7 +153,8 @@ def parse_topics(text: str, source: str = "<memory>") -> Topics:
     blob = _table(d, "blob", source)
     extra = set(blob) - set(_BLOB_KEYS)
     if extra:
-        raise BadInput(f"{source}: [blob] has unknown key(s) {', '.join(sorted(extra))} (known: {', '.join(_BLOB_KEYS)})")
+        raise BadInput(f"{source}: [blob] has unknown key(s) {', '.join(sorted(extra))} "
+                       f"(known: {', '.join(_BLOB_KEYS)})")
     hsv = {}
     for k in _BLOB_KEYS[:-1]:
         if k in blob:

@@ -1,0 +1,32 @@
+"""``vslog export RUN.mcap --ros2 OUT_BAG | --parquet OUT.parquet | --csv OUT.csv``: a run log as a
+ROS 2 bag (rosbag2, MCAP storage, with the ``topics.toml`` that imports it back) or as a table
+of one row per step. See ``docs/export.md``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_path", metavar="RUN.mcap", help="a run log")
+    out = parser.add_mutually_exclusive_group(required=True)
+    out.add_argument("--ros2", metavar="OUT_BAG", help="write a rosbag2 directory (MCAP storage)")
+    out.add_argument("--parquet", metavar="OUT.parquet", help="write one row per step as Parquet")
+    out.add_argument("--csv", metavar="OUT.csv", help="write one row per step as CSV")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing output")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.ros2:
+        from vslog.ros import export_bag
+
+        counts = export_bag(args.run_path, args.ros2, force=args.force)
+        print(f"{args.ros2}: {sum(counts.values())} messages on {len(counts)} topics "
+              f"(import back with --topics {args.ros2}/topics.toml)")
+        return 0
+    from vslog.log.tables import write_table
+
+    path, fmt = (args.parquet, "parquet") if args.parquet else (args.csv, "csv")
+    rows, cols = write_table(args.run_path, path, fmt, force=args.force)
+    print(f"{path}: {rows} rows x {cols} columns")
+    return 0

@@ -1,0 +1,38 @@
+"""``vslog import BAG --topics TOPICS.toml --out DIR``: a ROS 2 recording (rosbag2 directory or its
+``.mcap``) becomes the run log ``DIR/<law>.mcap``, which every analysis command reads.
+See ``docs/real-data.md``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", metavar="BAG", help="rosbag2 directory or .mcap file")
+    parser.add_argument("--topics", required=True, metavar="TOPICS.toml", help="which topics carry what")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory: DIR/<law>.mcap")
+    parser.add_argument("--law", choices=("real_stereo", "stacked_mono"), help="the law that ran (else TOPICS.toml)")
+    parser.add_argument("--s-star", nargs=4, type=float, metavar=("U_L", "V_L", "U_R", "V_R"),
+                        help="desired features, px from the principal point (else TOPICS.toml)")
+    parser.add_argument("--positioning-s", type=float, metavar="S",
+                        help="time from the first frame pair where the secondary phase starts (else TOPICS.toml)")
+    parser.add_argument("--no-images", action="store_true", help="do not copy the camera frames into the log")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing DIR/<law>.mcap")
+
+
+def run(args: argparse.Namespace) -> int:
+    from vslog.errors import BadInput
+    from vslog.ros import import_bag, load_topics
+
+    if args.positioning_s is not None and not args.positioning_s >= 0:
+        raise BadInput(f"--positioning-s must be >= 0, got {args.positioning_s!r}")
+    topics = load_topics(args.topics)
+    res = import_bag(args.bag, topics, args.out, law=args.law, s_star=tuple(args.s_star) if args.s_star else None,
+                     positioning_s=args.positioning_s, force=args.force, images=not args.no_images,
+                     progress=sys.stderr.isatty())
+    c = res.counts
+    print(f"{res.path}: {res.steps} steps from {c['pairs_used']} frame pairs "
+          f"({c['left_dropped']} left and {c['right_dropped']} right frames unpaired, "
+          f"{c['pairs_before_first_twist']} pairs before the first twist dropped)")
+    return 0

@@ -1,0 +1,113 @@
+"""A run as a table: one row per step, one column per scalar (``RunLog.to_arrow`` / ``to_pandas``,
+``vslog export --parquet / --csv``).
+
+Columns, in this order: ``iteration``, ``sim_time`` (s), ``phase`` ("positioning" /
+"secondary"), ``phase_id`` (1 / 2), ``valid``, then every other ``/servo/step`` field: scalars as
+they are (``z_hat``, ``z_true``, ``W_rank``), vectors flattened as ``s.0 .. s.3``,
+``v_cmd.0 .. v_cmd.5``, matrices row-major as ``L.0.0, L.0.1, ... L.3.5`` (``W_kernel`` NaN-padded
+to 6 columns when the rank changes), and the blobs as ``blob_left.u``, ``blob_right.area``, ...
+The run metadata travels in the Parquet schema metadata (``vslog.run``, JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vslog.errors import BadInput
+from vslog.step import Phase
+
+_FIRST = ("iteration", "sim_time", "phase", "valid")
+_SIDES = ("left", "right")
+
+
+def columns(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The step arrays of ``read_run`` as flat, named columns (module docstring)."""
+    a = arrays
+    labels = {int(p): p.label for p in Phase}
+    out: dict[str, np.ndarray] = {
+        "iteration": np.asarray(a["iteration"]),
+        "sim_time": np.asarray(a["sim_time"], dtype=float),
+        "phase": np.array([labels.get(int(p), "unspecified") for p in a["phase"]], dtype=object),
+        "phase_id": np.asarray(a["phase"]),
+        "valid": np.asarray(a["valid"], dtype=bool),
+    }
+    for name, col in a.items():
+        if name in _FIRST:
+            continue
+        if name.startswith("blob_"):
+            field = name[len("blob_"):]
+            for j, side in enumerate(_SIDES):
+                out[f"blob_{side}.{field}"] = col[:, j].astype(object) if field == "reason" else col[:, j]
+            continue
+        col = np.asarray(col)
+        if col.ndim == 1:
+            out[name] = col
+        elif col.ndim == 2:
+            for i in range(col.shape[1]):
+                out[f"{name}.{i}"] = col[:, i]
+        elif col.ndim == 3:
+            for i in range(col.shape[1]):
+                for j in range(col.shape[2]):
+                    out[f"{name}.{i}.{j}"] = col[:, i, j]
+    return out
+
+
+def to_arrow(run: Any):
+    """A ``pyarrow.Table`` of the run (``run``: a :class:`vslog.log.RunLog`); the run metadata as
+    the schema's ``vslog.run`` metadata (JSON)."""
+    import pyarrow as pa
+
+    cols = columns(run.arrays)
+    table = pa.table({k: pa.array(v.tolist() if v.dtype == object else v) for k, v in cols.items()})
+    meta = {"vslog.run": json.dumps(run.metadata, default=str), "vslog.law": run.law}
+    return table.replace_schema_metadata(meta)
+
+
+def to_pandas(run: Any):
+    """A ``pandas.DataFrame`` of the run (one row per step); needs the extra ``vslog[pandas]``."""
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        raise ImportError("to_pandas() needs pandas: install the extra vslog[pandas] "
+                          "(pip install 'vslog[pandas]'), or use to_arrow()") from None
+    df = to_arrow(run).to_pandas()
+    df.attrs["vslog.run"] = run.metadata
+    return df
+
+
+def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *,
+                force: bool = False) -> tuple[int, int]:
+    """Write the run's table as ``fmt`` "parquet" or "csv" (written to a temporary file, moved in
+    place when complete). Returns (rows, columns)."""
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    from .reader import read_run
+
+    out = Path(out)
+    if fmt not in ("parquet", "csv"):
+        raise ValueError(f"fmt must be parquet or csv, got {fmt!r}")
+    if out.is_dir():
+        raise BadInput(f"{out} is a directory")
+    if out.exists() and not force:
+        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+    table = to_arrow(read_run(run_path))
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if fmt == "parquet":
+            pq.write_table(table, tmp)
+        else:
+            pcsv.write_csv(table, tmp)
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise BadInput(f"{out}: cannot write it ({exc.strerror or exc})") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return table.num_rows, table.num_columns
