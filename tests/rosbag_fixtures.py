@@ -72,3 +72,103 @@ def painted_run(out: Path, law: str = "stacked_mono", positioning: int = 40, sec
         run_experiment(PaintingBackend(KinematicBackend(sc)), sc,
                        ExperimentConfig(law=law, positioning_steps=positioning, secondary_steps=secondary), [sink])
     return path
+
+
+# -- bags written directly with the rosbags writer -------------------------------------------------
+FU, FV, BASELINE, W, H = 300.0, 450.0, 0.118, 640, 480
+PERIOD_NS = 33_333_333
+T0_NS = 1_700_000_000_000_000_000  # a wall-clock-like epoch, as a real recording has
+TOPICS = {"left_image": "/stereo/left/image", "right_image": "/stereo/right/image",
+          "left_camera_info": "/stereo/left/camera_info", "right_camera_info": "/stereo/right/camera_info",
+          "twist": "/arm/twist_cmd", "joint_states": "/arm/joint_states"}
+
+
+def features(k: int) -> np.ndarray:
+    """The feature track of the hand-written bags: (u_l, v_l, u_r, v_r) at frame k, px."""
+    return np.array([60.0 - 1.5 * k, 20.0 - 0.5 * k, -30.0 - 1.0 * k, 20.0 - 0.5 * k])
+
+
+def twist(k: int) -> np.ndarray:
+    return np.array([0.01, -0.02, 0.003 * k, 0.001, -0.002, 0.01 * k])
+
+
+def _encode(img: np.ndarray, enc: str, msg_header, T):
+    import cv2
+
+    if enc in ("jpeg", "png"):
+        ok, buf = cv2.imencode(".jpg" if enc == "jpeg" else ".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        assert ok
+        return "sensor_msgs/msg/CompressedImage", T["sensor_msgs/msg/CompressedImage"](
+            header=msg_header, format=enc, data=np.frombuffer(buf.tobytes(), np.uint8))
+    if enc == "bgr8":
+        px = img[..., ::-1]
+    elif enc == "mono8":
+        px = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    else:
+        px = img
+    px = np.ascontiguousarray(px)
+    ch = 1 if px.ndim == 2 else 3
+    return "sensor_msgs/msg/Image", T["sensor_msgs/msg/Image"](
+        header=msg_header, height=H, width=W, encoding=enc, is_bigendian=0, step=W * ch,
+        data=px.reshape(-1).copy())
+
+
+def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg", drop_right: tuple[int, ...] = (),
+              jitter_ns: np.ndarray | None = None, right_offset_ns: int = 0, tx: bool = True,
+              twist_stamped: bool = True, joints: bool = True) -> dict[str, str]:
+    """A rosbag2 (MCAP storage) of a stereo recording written with the ``rosbags`` writer:
+    ``n`` frame pairs at 30 Hz painted at :func:`features`, one camera info per frame, a twist
+    per frame stamped at the frame time (:func:`twist`), joint states. ``jitter_ns`` (n, 2) is
+    added to the left/right image stamps. Returns the topic names."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from vslog.model import PinholeCamera
+    from vslog.ros import messages as rm
+
+    ts = rm.typestore()
+    T = ts.types
+    jitter = np.zeros((n, 2), dtype=np.int64) if jitter_ns is None else np.asarray(jitter_ns, dtype=np.int64)
+    cam = PinholeCamera(FU, FV, width=W, height=H)
+    img_types = {"left": "sensor_msgs/msg/CompressedImage" if left in ("jpeg", "png") else "sensor_msgs/msg/Image",
+                 "right": "sensor_msgs/msg/CompressedImage" if right in ("jpeg", "png") else "sensor_msgs/msg/Image"}
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = {"left_image": w.add_connection(TOPICS["left_image"], img_types["left"], typestore=ts),
+             "right_image": w.add_connection(TOPICS["right_image"], img_types["right"], typestore=ts),
+             "left_camera_info": w.add_connection(TOPICS["left_camera_info"], "sensor_msgs/msg/CameraInfo", typestore=ts),
+             "right_camera_info": w.add_connection(TOPICS["right_camera_info"], "sensor_msgs/msg/CameraInfo",
+                                                   typestore=ts),
+             "twist": w.add_connection(TOPICS["twist"], "geometry_msgs/msg/TwistStamped" if twist_stamped
+                                       else "geometry_msgs/msg/Twist", typestore=ts)}
+        if joints:
+            c["joint_states"] = w.add_connection(TOPICS["joint_states"], "sensor_msgs/msg/JointState", typestore=ts)
+        for k in range(n):
+            t = T0_NS + k * PERIOD_NS
+            s = features(k)
+            for j, (side, enc) in enumerate((("left", left), ("right", right))):
+                if side == "right" and k in drop_right:
+                    continue
+                stamp = t + int(jitter[k, j]) + (right_offset_ns if side == "right" else 0)
+                img = paint_blob((s[2 * j], s[2 * j + 1]), W, H, radius=10.0)
+                _, msg = _encode(img, enc, rm.header(stamp, side), T)
+                w.write(c[f"{side}_image"], stamp, rm.serialize(msg))
+                info = rm.camera_info(cam, stamp, side, (-FU * BASELINE if tx else 0.0) if side == "right" else 0.0)
+                w.write(c[f"{side}_camera_info"], stamp, rm.serialize(info))
+            v = twist(k)
+            msg = rm.twist_stamped(v, t, "e") if twist_stamped else rm.twist_stamped(v, t, "e").twist
+            w.write(c["twist"], t + 1000, rm.serialize(msg))  # published just after the frame time
+            if joints:
+                w.write(c["joint_states"], t, rm.serialize(T["sensor_msgs/msg/JointState"](
+                    header=rm.header(t, "base"), name=[f"j{i}" for i in range(7)], position=np.full(7, 0.1 * k),
+                    velocity=np.full(7, 0.01), effort=np.zeros(0))))
+    return dict(TOPICS)
+
+
+def topics_file(path: Path, topics: dict[str, str], *, law: str = "real_stereo", extra: str = "") -> Path:
+    """A TOPICS.toml for :func:`write_bag`'s bags."""
+    text = (f'[left]\nimage = "{topics["left_image"]}"\ncamera_info = "{topics["left_camera_info"]}"\n'
+            f'[right]\nimage = "{topics["right_image"]}"\ncamera_info = "{topics["right_camera_info"]}"\n'
+            f'[robot]\ntwist = "{topics["twist"]}"\njoint_states = "{topics["joint_states"]}"\n'
+            f'[experiment]\nlaw = "{law}"\ns_star = [40.0, 0.0, -40.0, 0.0]\npositioning_s = 0.2\n'
+            f'baseline = {BASELINE}\n{extra}')
+    path.write_text(text, encoding="utf-8")
+    return path

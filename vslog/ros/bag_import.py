@@ -169,6 +169,12 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
         raise RunExists(f"{out} exists; not overwriting it (use --force)")
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"{out_dir}: cannot create the output directory ({exc.strerror or exc})") from None
+    if not os.access(out_dir, os.W_OK):
+        raise BadInput(f"{out_dir}: the output directory is not writable")
 
     reader = _open_reader(bag)
     try:
