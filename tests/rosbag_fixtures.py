@@ -134,7 +134,8 @@ def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c = {"left_image": w.add_connection(TOPICS["left_image"], img_types["left"], typestore=ts),
              "right_image": w.add_connection(TOPICS["right_image"], img_types["right"], typestore=ts),
-             "left_camera_info": w.add_connection(TOPICS["left_camera_info"], "sensor_msgs/msg/CameraInfo", typestore=ts),
+             "left_camera_info": w.add_connection(TOPICS["left_camera_info"], "sensor_msgs/msg/CameraInfo",
+                                                  typestore=ts),
              "right_camera_info": w.add_connection(TOPICS["right_camera_info"], "sensor_msgs/msg/CameraInfo",
                                                    typestore=ts),
              "twist": w.add_connection(TOPICS["twist"], "geometry_msgs/msg/TwistStamped" if twist_stamped

@@ -13,10 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from .rosbag_fixtures import BASELINE, FU, PERIOD_NS, T0_NS, features, topics_file, twist, write_bag
 from vslog.errors import BadInput
 from vslog.log import read_run
 from vslog.ros import import_bag, load_topics, pair_frames, parse_topics
+
+from .rosbag_fixtures import BASELINE, FU, PERIOD_NS, T0_NS, features, topics_file, twist, write_bag
 
 
 def vslog(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
