@@ -115,7 +115,7 @@ def _encode(img: np.ndarray, enc: str, msg_header, T):
 
 def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg", drop_right: tuple[int, ...] = (),
               jitter_ns: np.ndarray | None = None, right_offset_ns: int = 0, tx: bool = True,
-              twist_stamped: bool = True, joints: bool = True) -> dict[str, str]:
+              twist_stamped: bool = True, joints: bool = True, storage: str = "mcap") -> dict[str, str]:
     """A rosbag2 (MCAP storage) of a stereo recording written with the ``rosbags`` writer:
     ``n`` frame pairs at 30 Hz painted at :func:`features`, one camera info per frame, a twist
     per frame stamped at the frame time (:func:`twist`), joint states. ``jitter_ns`` (n, 2) is
@@ -131,7 +131,8 @@ def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg
     cam = PinholeCamera(FU, FV, width=W, height=H)
     img_types = {"left": "sensor_msgs/msg/CompressedImage" if left in ("jpeg", "png") else "sensor_msgs/msg/Image",
                  "right": "sensor_msgs/msg/CompressedImage" if right in ("jpeg", "png") else "sensor_msgs/msg/Image"}
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as w:
         c = {"left_image": w.add_connection(TOPICS["left_image"], img_types["left"], typestore=ts),
              "right_image": w.add_connection(TOPICS["right_image"], img_types["right"], typestore=ts),
              "left_camera_info": w.add_connection(TOPICS["left_camera_info"], "sensor_msgs/msg/CameraInfo",

@@ -4,6 +4,7 @@ dropped frames, jittered stamps, and every kind of bad input (one line, exit 2, 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -48,6 +49,25 @@ def test_import_both_image_types(tmp_path: Path, left: str, right: str) -> None:
     assert meta["source_bag"] == str(bag.resolve())
     assert np.isnan(run.arrays["z_true"]).all() and np.isnan(run.arrays["p_e_true"]).all()
     assert run.n_images("l") == n  # the frames are kept for the viewer
+
+
+def test_sqlite_storage_and_an_mcap_file(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    topics = topics_file(tmp_path / "t.toml", write_bag(bag, n=4, storage="sqlite3"))
+    res = import_bag(bag, load_topics(topics), tmp_path / "out", images=False)
+    assert res.counts["pairs_used"] == 4
+    bag2 = tmp_path / "bag2"
+    write_bag(bag2, n=4)
+    res = import_bag(bag2 / "bag2.mcap", load_topics(topics), tmp_path / "out2", images=False)
+    assert res.counts["pairs_used"] == 4
+
+
+def test_the_documented_topics_file_parses() -> None:
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "real-data.md").read_text()
+    text = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
+    t = parse_topics(text, "real-data.md")
+    assert t.topics["twist"] == "/arm/servo/twist_cmd" and t.law == "real_stereo" and t.lam == 1.0
+    assert t.detector.hsv.h_hi == 20 and t.detector.min_area == 20
 
 
 def test_mono8_images_decode_but_have_no_colour(tmp_path: Path) -> None:
