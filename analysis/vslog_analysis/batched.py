@@ -43,6 +43,7 @@ from vslog.model import (
     stereo_point_jacobian,
     triangulate,
 )
+from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
 from vslog.step import Phase
 
 from .rundata import RunData
@@ -131,8 +132,8 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     if run.imported:  # the recording's secondary task is not known
         return np.full((run.n_steps, 6), np.nan)
     sec = cfg.get("secondary", {})
-    ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", (0.6, 0.6))))
-    wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", (0.2 * np.pi, 0.2 * np.pi))))
+    ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", ORBIT_AMPLITUDE_M)))
+    wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", ORBIT_OMEGA_RAD_S)))
     it = run.arrays["iteration"].astype(float)
     t = (it - run.positioning_steps) * run.dt
     on = run.arrays["phase"] == int(Phase.SECONDARY)
