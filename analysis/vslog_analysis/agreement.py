@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vslog.json_numbers import finite_or_none
+
 from .batched import Recomputed
 from .rundata import RunData
 
@@ -33,10 +35,6 @@ _PAIRS = (
 )
 
 
-def _num(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
-
-
 @dataclass(frozen=True)
 class Item:
     name: str
@@ -48,7 +46,8 @@ class Item:
 
     def to_json(self) -> dict:
         # NaN (not compared) is not JSON: null
-        return {"logged": self.logged, "max_abs_diff": _num(self.max_abs_diff), "scale": _num(self.scale), "ok": self.ok,
+        return {"logged": self.logged, "max_abs_diff": finite_or_none(self.max_abs_diff),
+                "scale": finite_or_none(self.scale), "ok": self.ok,
                 **({"detail": self.detail} if self.detail else {})}
 
 

@@ -285,7 +285,7 @@ def not_available(run: RunData, report: dict) -> dict[str, str]:
         for name, vals in phases.items():
             if "object_distance_m" in vals:
                 out[f"phases.{name}.object_distance_m"] = why
-    if not math.isfinite(run.lam):
+    if not np.isfinite(run.lam):
         for k in ("time_constant_expected_s", "time_constant_ratio"):
             out[f"phases.positioning.{k}"] = "the gain lambda is not known (import with [experiment] lambda)"
     v_meas = run.arrays.get("v_meas")

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.step import BlobStats, Observation, Phase, ServoStep
 
@@ -154,8 +155,8 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     law = law or topics.law
     if law is None:
         raise BadInput(f"{topics.source}: which law ran? give [experiment] law or --law")
-    if law not in ("real_stereo", "stacked_mono"):
-        raise BadInput(f"law must be real_stereo or stacked_mono, got {law!r}")
+    if law not in LAW_NAMES:
+        raise BadInput(f"law must be one of {', '.join(LAW_NAMES)}, got {law!r}")
     star = s_star if s_star is not None else topics.s_star
     if star is None:
         raise BadInput(f"{topics.source}: the desired features are unknown: give [experiment] s_star or --s-star")

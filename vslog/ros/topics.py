@@ -27,19 +27,19 @@ Everything is checked here, once: a bad file is one :class:`vslog.errors.BadInpu
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vslog.defaults import LAW_NAMES as LAWS
 from vslog.errors import BadInput
+from vslog.tomlfile import parse_toml, read_text
 from vslog.vision import OBJECT_HSV, BlobDetector, HsvRange
 
 IMAGE_TYPES = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
 CAMERA_INFO_TYPES = ("sensor_msgs/msg/CameraInfo",)
 TWIST_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist")
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState",)
-LAWS = ("real_stereo", "stacked_mono")
 
 #: role -> (table, key, accepted message types, required)
 ROLES: dict[str, tuple[str, str, tuple[str, ...], bool]] = {
@@ -107,10 +107,7 @@ def s_star_from(where: str, x: Any) -> tuple[float, float, float, float]:
 
 def parse_topics(text: str, source: str = "<memory>") -> Topics:
     """Parse and check the text of a ``TOPICS.toml`` (see the module docstring)."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{source}: not valid TOML ({exc})") from None
+    d = parse_toml(text, source)
     unknown = set(d) - {"left", "right", "robot", "experiment", "blob"}
     if unknown:
         raise BadInput(f"{source}: unknown table(s) {', '.join(sorted(unknown))} "
@@ -173,13 +170,7 @@ def parse_topics(text: str, source: str = "<memory>") -> Topics:
 def load_topics(path: str | Path) -> Topics:
     """Read and check a ``TOPICS.toml`` file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"{path}: cannot read it ({exc})") from None
-    return parse_topics(text, str(path))
+    return parse_topics(read_text(path, "topics file"), str(path))
 
 
 def topics_toml(topics: dict[str, str], experiment: dict[str, Any], hsv: HsvRange = OBJECT_HSV) -> str:
