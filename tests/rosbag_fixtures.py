@@ -115,9 +115,10 @@ def _encode(img: np.ndarray, enc: str, msg_header, T):
 
 def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg", drop_right: tuple[int, ...] = (),
               jitter_ns: np.ndarray | None = None, right_offset_ns: int = 0, tx: bool = True,
-              twist_stamped: bool = True, joints: bool = True, storage: str = "mcap") -> dict[str, str]:
+              twist_stamped: bool = True, joints: bool = True, storage: str = "mcap",
+              track=features) -> dict[str, str]:
     """A rosbag2 (MCAP storage) of a stereo recording written with the ``rosbags`` writer:
-    ``n`` frame pairs at 30 Hz painted at :func:`features`, one camera info per frame, a twist
+    ``n`` frame pairs at 30 Hz painted at ``track(k)`` (:func:`features`), one camera info per frame, a twist
     per frame stamped at the frame time (:func:`twist`), joint states. ``jitter_ns`` (n, 2) is
     added to the left/right image stamps. Returns the topic names."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -145,7 +146,7 @@ def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg
             c["joint_states"] = w.add_connection(TOPICS["joint_states"], "sensor_msgs/msg/JointState", typestore=ts)
         for k in range(n):
             t = T0_NS + k * PERIOD_NS
-            s = features(k)
+            s = track(k)
             for j, (side, enc) in enumerate((("left", left), ("right", right))):
                 if side == "right" and k in drop_right:
                     continue

@@ -111,14 +111,21 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     scen = metadata.get("scenario", {})
     text = (f"# {root}\n\nlaw **{law}**, scenario **{scen.get('name', '?')}**, seed {metadata.get('seed')}\n\n"
             f"```json\n{json.dumps(info, indent=1, default=str)}\n```\n")
+    imported = metadata.get("imported")
+    if isinstance(imported, dict):  # a recording (vslog import): say what it cannot show
+        fr = imported.get("frames", {})
+        text += (f"\nimported from `{imported.get('source_bag')}`: {fr.get('pairs_used')} frame pairs "
+                 f"({fr.get('left_dropped')} left, {fr.get('right_dropped')} right frames unpaired)\n\n"
+                 "**ground truth: not available** (no true depth, no true pose, no world frames)\n")
     rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
 def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> RunView:
     """The blueprint's view of a run, with the true cameras' image sizes."""
     sizes = ((640, 480), (640, 480))
-    if "true_rig" in metadata:
-        rig = StereoRig.from_dict(metadata["true_rig"])
+    rig_d = metadata.get("true_rig") or metadata.get("nominal_rig")  # a recording has no true rig
+    if isinstance(rig_d, dict):
+        rig = StereoRig.from_dict(rig_d)
         sizes = tuple((c.width, c.height) for c in rig.cameras)
     return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
 
