@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +48,6 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, nargs="+", default=[1000, 4000])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    assert resource  # the probe uses it in the child
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.pairs:
@@ -67,9 +64,7 @@ def main() -> None:
             for label, extra in (("with_images", []), ("no_images", ["--no-images"])):
                 cmd = [sys.executable, "-m", "vslog", "import", str(bag), "--topics", str(topics),
                        "--out", str(d / label), *extra]
-                t0 = time.perf_counter()
                 dt, rss = peak_rss_mb(cmd)
-                assert time.perf_counter() - t0 >= dt
                 row[f"{label}_s"] = round(dt, 2)
                 row[f"{label}_pairs_per_s"] = round(n / dt, 1)
                 row[f"{label}_peak_rss_mb"] = round(rss, 1)

@@ -71,7 +71,8 @@ class Agreement:
 
     def summary_line(self) -> str:
         if self.ok:
-            return (f"recomputed L, W, e1 and the command agree with the logged ones on {self.steps_compared} steps "
+            what = "L, W, e1" + ("" if "v_cmd" in self.not_logged else " and the command")
+            return (f"recomputed {what} agree with the logged ones on {self.steps_compared} steps "
                     f"(max abs diff {max((i.max_abs_diff for i in self.items.values() if i.logged), default=0.0):.1e})")
         parts = [f"{k} (max abs diff {self.items[k].max_abs_diff:.3g}{'; ' + self.items[k].detail if self.items[k].detail else ''})"
                  for k in self.mismatches]

@@ -72,7 +72,8 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
         ("secondary: twist share in ker L_st", _fmt(sec.get("twist_kernel_fraction_L_st")),
          "phases.secondary.twist_kernel_fraction_L_st"),
         ("accumulated roll angle (rad)", _fmt(j["roll_angle_rad"]), "roll_angle_rad"),
-        ("depth rmse (m)", _fmt(j["depth"]["rmse_m"]), "depth.rmse_m"),
+        ("depth rmse (m)", _fmt(j["depth"]["rmse_m"]) + (f" ({j['depth']['reason']})" if j["depth"].get("reason")
+                                                          else ""), "depth.rmse_m"),
         ("joint-limit margin min (rad)", _fmt(j["joint_limits"].get("min_margin_rad"))
          if j["joint_limits"]["available"] else f"n/a ({j['joint_limits']['reason']})", "joint_limits.min_margin_rad"),
         ("agreement with the logged L, W, command", "agree" if j["agreement"]["ok"]

@@ -247,6 +247,7 @@ def _scan(reader, bag: Path, topics: Topics, conns: list, role_of: dict, progres
     bar = _progress(total, f"reading {bag.name}", progress)
     offsets: dict[str, tuple[float, float]] = {}
     pending: dict[str, list[tuple[int, Any]]] = {s: [] for s in SIDES}  # frames before their camera info
+    sizes: dict[str, set[tuple[int, int]]] = {}
     try:
         for i, (conn, t_bag, raw) in enumerate(_messages(reader, bag, conns)):
             role = role_of[conn.topic]
@@ -258,6 +259,7 @@ def _scan(reader, bag: Path, topics: Topics, conns: list, role_of: dict, progres
                 except ValueError:
                     sc.undecodable[side] += 1
                     continue
+                sizes.setdefault(side, set()).add(rgb.shape[:2])
                 blob = topics.detector(rgb)
                 stamp = rm.stamp_ns(msg.header)
                 if side in offsets:
@@ -284,6 +286,12 @@ def _scan(reader, bag: Path, topics: Topics, conns: list, role_of: dict, progres
     finally:
         if bar is not None:
             bar.stop()
+    for side, info in sc.infos.items():
+        other = sizes.get(side, set()) - {(int(info.height), int(info.width))}
+        if other:
+            h, w = sorted(other)[0]
+            raise BadInput(f"{bag}: {topics.topics[side + '_image']} has {w}x{h} images, its camera info says "
+                           f"{info.width}x{info.height}")
     return sc
 
 
