@@ -116,7 +116,7 @@ def _encode(img: np.ndarray, enc: str, msg_header, T):
 def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg", drop_right: tuple[int, ...] = (),
               jitter_ns: np.ndarray | None = None, right_offset_ns: int = 0, tx: bool = True,
               twist_stamped: bool = True, joints: bool = True, storage: str = "mcap",
-              track=features) -> dict[str, str]:
+              track=features, info_size: tuple[int, int] = (W, H)) -> dict[str, str]:
     """A rosbag2 (MCAP storage) of a stereo recording written with the ``rosbags`` writer:
     ``n`` frame pairs at 30 Hz painted at ``track(k)`` (:func:`features`), one camera info per frame, a twist
     per frame stamped at the frame time (:func:`twist`), joint states. ``jitter_ns`` (n, 2) is
@@ -129,7 +129,7 @@ def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg
     ts = rm.typestore()
     T = ts.types
     jitter = np.zeros((n, 2), dtype=np.int64) if jitter_ns is None else np.asarray(jitter_ns, dtype=np.int64)
-    cam = PinholeCamera(FU, FV, width=W, height=H)
+    cam = PinholeCamera(FU, FV, width=info_size[0], height=info_size[1])
     img_types = {"left": "sensor_msgs/msg/CompressedImage" if left in ("jpeg", "png") else "sensor_msgs/msg/Image",
                  "right": "sensor_msgs/msg/CompressedImage" if right in ("jpeg", "png") else "sensor_msgs/msg/Image"}
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3

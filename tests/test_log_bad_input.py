@@ -3,6 +3,7 @@ file is not bad input."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -84,8 +85,13 @@ def test_no_servo_step_topic(tmp_path: Path, capsys) -> None:
         w.finish()
     with pytest.raises(LogError, match="no /servo/step"):
         read_run(path)
-    rc, _, err = _cli(["info", str(path)], capsys)
-    assert rc == 2 and "no /servo/step" in err
+    # vslog info lists a file that is not a run log instead of failing (issue 15)
+    rc, out, _ = _cli(["info", str(path), "--json"], capsys)
+    info = json.loads(out)
+    assert rc == 0 and info["vslog_log"] is False
+    assert info["topics"] == [{"topic": "/other", "schema": "x", "schema_encoding": "jsonschema", "encoding": "json",
+                               "messages": 5}]
+    assert (info["start_time_ns"], info["end_time_ns"]) == (0, 4)
 
 
 def test_crc_error_in_step_chunk(good: Path, tmp_path: Path, capsys) -> None:

@@ -182,6 +182,12 @@ def test_no_frame_pairs(tmp_path: Path) -> None:
     assert not list((tmp_path / "out").glob("*"))
 
 
+def test_images_and_camera_info_disagree_on_the_size(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3, info_size=(1280, 960)))
+    _bad(vslog("import", str(bag), "--topics", str(t), "--out", str(tmp_path / "out")), "640x480", "1280x960")
+
+
 def test_corrupt_bag(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     t = topics_file(tmp_path / "t.toml", write_bag(bag, n=6))
