@@ -106,9 +106,10 @@ class Rule:
 
 @dataclass(frozen=True)
 class RuleResult:
-    """The verdict of one rule on one report: ``status`` is "pass", "fail", "skip"
-    (the rule is for another law or calibration) or "n/a" (the log cannot give the value). ``value`` is the number compared (after
-    indexing and ``reduce``), None when skipped; ``message`` says why it failed or skipped."""
+    """The verdict of one rule on one report: ``status`` is "pass", "fail", "skip" (the rule is
+    for another law or calibration) or "n/a" (the log cannot give the value). ``value`` is the
+    number compared (after indexing and ``reduce``), None when skipped; ``message`` says why it
+    failed, skipped or is not available."""
 
     rule: Rule
     status: str
@@ -122,7 +123,8 @@ class RuleResult:
     def to_dict(self) -> dict:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
-                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None, "why": r.why, "status": self.status,
+                "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None,
+                "why": r.why, "status": self.status,
                 "actual": _actual(self.value), "message": self.message}
 
 

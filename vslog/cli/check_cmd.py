@@ -8,13 +8,19 @@ import sys
 import time
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
+from vslog.errors import BadInput
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="run logs (.mcap), or report JSON files (.json from vslog report --json: one report or a list)")
     p.add_argument("--rules", default=None, metavar="FILE",
-                   help="rules TOML file (default: the shipped paper rules; see docs/ci.md)")
-    p.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                   help="rules TOML file (default: the shipped paper rules, vslog/rules/paper.toml: the "
+                        "ranks of L_st, L_sm and W, ker L_st against eq. 6, the agreement with the logged "
+                        "controller, the exponential decay, the final error, the roll rate per law and the "
+                        "secondary task; see docs/ci.md)")
+    p.add_argument("--junit", type=nonempty_path, default=None, metavar="FILE",
                    help="also write JUnit XML: one test suite per run, one test case per rule")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
 
@@ -22,8 +28,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def load_reports(path: Path) -> list[tuple[str, dict]]:
     """``(name, report JSON)`` of each run in ``path``: a run log, a report JSON file, or a
     list of them (``vslog report A.mcap B.mcap --json``, named by their ``source``)."""
-    from vslog.errors import BadInput
-
     if path.suffix.lower() == ".json":
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))
@@ -50,7 +54,6 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
 def run(args: argparse.Namespace) -> int:
     from vslog.checks.junit import RunVerdicts, write_junit
     from vslog.checks.rules import RuleError, evaluate, load_rules
-    from vslog.errors import BadInput
 
     rules = load_rules(args.rules)  # a bad rules file fails before any run is analysed
     verdicts: list[RunVerdicts] = []
@@ -102,9 +105,9 @@ def print_tables(verdicts) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    from vslog.cli._console import console
+    from vslog.cli._console import make_console
 
-    out = console()
+    out = make_console()
     style = {"pass": "green", "fail": "bold red", "skip": "dim", "n/a": "yellow"}
     for v in verdicts:
         cal = v.properties.get("calibration")

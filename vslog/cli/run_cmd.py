@@ -6,8 +6,10 @@ import argparse
 from pathlib import Path
 
 from vslog import defaults
-from vslog.cli._backends import BACKENDS
+from vslog.cli._args import nonempty_path
+from vslog.cli._backends import BACKENDS, require_backend
 from vslog.cli._rerun_option import add_rerun_argument
+from vslog.errors import BadInput, InvalidValue
 
 LAW_CHOICES = (*defaults.LAW_NAMES, "both")
 
@@ -44,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
     p.add_argument("--feature-noise", type=float, default=0.0, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
-    p.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="output directory (default ./runs)")
+    p.add_argument("--out", type=nonempty_path, default=Path("runs"), metavar="DIR",
+                   help="output directory (default ./runs)")
     p.add_argument("--force", action="store_true", help="overwrite existing run files")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="how camera images are logged (robosuite backend; default jpeg)")
@@ -56,8 +59,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _check_sink_args(args: argparse.Namespace) -> None:
     """The MCAP sink's options, checked before anything is written (the sink is made per law, later)."""
-    from vslog.errors import BadInput
-
     if args.image_every < 1:
         raise BadInput(f"--image-every must be >= 1, got {args.image_every}")
     if not 1 <= args.jpeg_quality <= 100:
@@ -67,7 +68,6 @@ def _check_sink_args(args: argparse.Namespace) -> None:
 def make_configs(args: argparse.Namespace, scenario) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option."""
-    from vslog.errors import BadInput, InvalidValue
     from vslog_sim.experiment import ExperimentConfig
     from vslog_sim.kinematic import check_feature_noise
 
@@ -88,8 +88,6 @@ def make_configs(args: argparse.Namespace, scenario) -> list:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.cli._backends import require_backend
-    from vslog.errors import BadInput
     from vslog.scenario import load_scenario
 
     _check_sink_args(args)
@@ -100,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     paths = {law: args.out / f"{law}.mcap" for law in laws}
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.force:
-        raise BadInput(f"{', '.join(existing)} already exists (use --force to overwrite, or --out DIR)")
+        raise BadInput(f"{', '.join(existing)} already {'exist' if len(existing) > 1 else 'exists'} "
+                       "(use --force to overwrite, or --out DIR)")
     from vslog.cli._rerun_option import live_sinks_from_args
 
     live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
@@ -109,11 +108,10 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise BadInput(f"cannot create --out {args.out}: {exc.strerror}") from None
 
-    from rich.console import Console
-
+    from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
 
-    console = Console(stderr=False)
+    console = make_console()
     results = run_laws(args, scenario, configs, paths, console, extra_sinks=live)
     from vslog.cli._run_table import print_summary
 

@@ -42,24 +42,17 @@ TOPICS_FILE = "topics.toml"
 
 
 def _tf_message(frames: dict[str, np.ndarray], i: int, t_ns: int):
-    from scipy.spatial.transform import Rotation
-
-    from vslog.log.schemas import FRAME_PARENTS
+    """``tf2_msgs/msg/TFMessage`` of step ``i``: each frame relative to its parent in the run's tree."""
+    from vslog.log.messages import frame_parent
+    from vslog.model.se3 import invert, matrix_to_quat
 
     T = rm.typestore().types
     present = {n: a[i] for n, a in frames.items() if np.isfinite(a[i]).all()}
-
-    def parent(name: str) -> str:
-        p = FRAME_PARENTS.get(name, "world")
-        while p != "world" and p not in present:
-            p = FRAME_PARENTS.get(p, "world")
-        return p
-
     out = []
     for name, w_T in present.items():
-        p = parent(name)
-        rel = w_T if p == "world" else np.linalg.inv(present[p]) @ w_T
-        q = Rotation.from_matrix(rel[:3, :3]).as_quat()  # x, y, z, w
+        p = frame_parent(name, present)
+        rel = w_T if p == "world" else invert(present[p]) @ w_T
+        q = matrix_to_quat(rel[:3, :3])  # x, y, z, w
         out.append(T["geometry_msgs/msg/TransformStamped"](
             header=rm.header(t_ns, p), child_frame_id=name,
             transform=T["geometry_msgs/msg/Transform"](

@@ -98,15 +98,10 @@ def array_getter(arrays: dict[str, np.ndarray]) -> Getter:
     return lambda name: np.asarray(arrays[name])
 
 
-def step_getter(step) -> Getter:
-    """A getter over one :class:`vslog.step.ServoStep`, with a leading axis of 1 (live)."""
-    return lambda name: np.asarray(getattr(step, name))[None]
-
-
 def root_names(laws: list[str], stems: list[str]) -> list[str]:
     """Entity roots for runs: the law's name, or ``<law>_<file stem>`` when two runs share a law."""
     roots = []
-    for law, stem in zip(laws, stems):
+    for law, stem in zip(laws, stems, strict=False):
         root = law if laws.count(law) == 1 else f"{law}_{stem}"
         root = re.sub(r"[^A-Za-z0-9_\-]", "_", root)
         while root in roots:
