@@ -14,7 +14,7 @@ from vslog.log import inspect, read_run
 DATA = Path(__file__).parent / "data"
 LOG = DATA / "v1_real_stereo.mcap"
 #: keys the report gained after the log was written (the rest must be unchanged)
-ADDED_KEYS = {"completeness"}
+ADDED_KEYS = {"completeness", "ground_truth", "not_available"}
 
 
 def _same(a, b, where: str = "") -> list[str]:
