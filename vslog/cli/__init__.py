@@ -15,7 +15,8 @@ import sys
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("vslog.cli.run_cmd", "simulate the two-phase experiment and log it to MCAP (one file per law)"),
-    "info": ("vslog.cli.info_cmd", "what a log holds: topics, counts, duration, run metadata, integrity (--json)"),
+    "info": ("vslog.cli.info_cmd", "what a log holds: topics, counts, duration, run metadata, integrity; "
+             "any MCAP or rosbag2: its topics, counts, time range (--json)"),
     "report": ("vslog.cli.report_cmd",
                "offline null-space report of one or more runs (Markdown/HTML + figures; --json)"),
     "view": ("vslog.cli.view_cmd", "stream logged runs to Rerun: viewer, .rrd file, or web viewer on 127.0.0.1"),
