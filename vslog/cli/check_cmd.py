@@ -95,6 +95,7 @@ def verdicts_json(verdicts, rules_source: str, allow_partial: bool = False) -> d
                       "completeness": v.properties.get("completeness"),
                       "stopped_reason": v.properties.get("stopped_reason") or None,
                       "passed": v.passed, "failures": v.failures, "skipped": v.skipped,
+                      "not_available": v.not_available,
                       "results": [r.to_dict() for r in v.results]} for v in verdicts]}
 
 
@@ -116,7 +117,7 @@ def print_tables(verdicts) -> None:
     from vslog.cli._console import make_console
 
     out = make_console()
-    style = {"pass": "green", "fail": "bold red", "skip": "dim"}
+    style = {"pass": "green", "fail": "bold red", "skip": "dim", "n/a": "yellow"}
     for v in verdicts:
         cal = v.properties.get("calibration")
         # the run's line above its table, on one line: a table title would be folded to the table's width
@@ -138,12 +139,16 @@ def print_tables(verdicts) -> None:
         for r in v.results:
             if r.status == "pass" and r.message:  # an accepted partial run: say what was accepted
                 out.print(f"[yellow]note[/] rule {r.rule.index}: {escape(r.message)}")
+            if r.status == "n/a":
+                out.print(f"[yellow]n/a[/] rule {r.rule.index}: {escape(r.message)}")
+        for r in v.results:
             if r.status == "fail":
                 out.print(f"[bold red]FAIL[/] rule {r.rule.index}: {escape(r.message)}"
                           + (f"\n  why: {escape(r.rule.why)}" if r.rule.why else ""))
     n_fail = sum(v.failures for v in verdicts)
-    n_skip = sum(v.skipped for v in verdicts)
+    n_na = sum(v.not_available for v in verdicts)
+    n_skip = sum(v.skipped for v in verdicts) - n_na
     n = sum(len(v.results) for v in verdicts)
     verdict = "[bold red]FAILED[/]" if n_fail else "[bold green]passed[/]"
-    out.print(f"{verdict}: {len(verdicts)} run(s), {n - n_fail - n_skip} rule(s) passed, {n_fail} failed, "
-                  f"{n_skip} skipped")
+    out.print(f"{verdict}: {len(verdicts)} run(s), {n - n_fail - n_skip - n_na} rule(s) passed, {n_fail} failed, "
+                  f"{n_skip} skipped" + (f", {n_na} not available" if n_na else ""))

@@ -1,0 +1,177 @@
+"""Runs with camera frames for the ROS bag tests: the kinematic backend's true projection painted
+as a disc of the object's colour (the kinematic simulator renders nothing), and bags written
+directly with the ``rosbags`` writer (not by vslog's exporter)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from vslog.step import Observation
+
+#: the scene object's colour (sim/vslog_sim/robosuite/assets/scene.xml), inside vslog.vision.OBJECT_HSV
+OBJECT_RGB = (255, 89, 0)
+BACKGROUND_RGB = (128, 128, 128)
+
+
+def paint_blob(s_uv: tuple[float, float], width: int = 640, height: int = 480, radius: float = 9.0) -> np.ndarray:
+    """An RGB frame with a disc centred at the feature ``(u, v)`` (px from the image centre):
+    the pixels whose centres lie within ``radius``; nothing when the disc would leave the image."""
+    img = np.empty((height, width, 3), np.uint8)
+    img[...] = BACKGROUND_RGB
+    u, v = s_uv
+    if not (np.isfinite(u) and np.isfinite(v)):
+        return img
+    # pixel centres in the vslog convention: u = col + 0.5 - W/2
+    cu, cv = np.arange(width) + 0.5 - width / 2, np.arange(height) + 0.5 - height / 2
+    inside = (cu[None, :] - u) ** 2 + (cv[:, None] - v) ** 2 <= radius**2
+    img[inside] = OBJECT_RGB
+    return img
+
+
+class PaintingBackend:
+    """A backend wrapper that adds camera frames painted at the true features of each step."""
+
+    def __init__(self, inner, radius: float = 9.0) -> None:
+        self.inner, self.radius = inner, radius
+        self.name, self.dt = inner.name, inner.dt
+
+    def _paint(self, obs: Observation) -> Observation:
+        s = np.asarray(obs.s, dtype=float)
+        rig = self.inner.scenario.true
+        imgs = {c: paint_blob((s[2 * i], s[2 * i + 1]), cam.width, cam.height, self.radius)
+                for i, (c, cam) in enumerate(zip("lr", rig.cameras, strict=True))}
+        return replace(obs, images=imgs, _encoded={})
+
+    def reset(self, seed: int) -> Observation:
+        return self._paint(self.inner.reset(seed))
+
+    def step(self, v):
+        return self._paint(self.inner.step(v))
+
+    def describe(self) -> dict:
+        return self.inner.describe()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def painted_run(out: Path, law: str = "stacked_mono", positioning: int = 40, secondary: int = 30,
+                scenario: str = "rough", image_format: str = "jpeg") -> Path:
+    """A short kinematic run with painted frames logged to ``out/<law>.mcap``."""
+    from vslog.log import McapSink
+    from vslog.scenario import load_scenario
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.kinematic import KinematicBackend
+
+    sc = load_scenario(scenario)
+    path = out / f"{law}.mcap"
+    with McapSink(path, image_every=1, image_format=image_format) as sink:
+        run_experiment(PaintingBackend(KinematicBackend(sc)), sc,
+                       ExperimentConfig(law=law, positioning_steps=positioning, secondary_steps=secondary), [sink])
+    return path
+
+
+# -- bags written directly with the rosbags writer -------------------------------------------------
+FU, FV, BASELINE, W, H = 300.0, 450.0, 0.118, 640, 480
+PERIOD_NS = 33_333_333
+T0_NS = 1_700_000_000_000_000_000  # a wall-clock-like epoch, as a real recording has
+TOPICS = {"left_image": "/stereo/left/image", "right_image": "/stereo/right/image",
+          "left_camera_info": "/stereo/left/camera_info", "right_camera_info": "/stereo/right/camera_info",
+          "twist": "/arm/twist_cmd", "joint_states": "/arm/joint_states"}
+
+
+def features(k: int) -> np.ndarray:
+    """The feature track of the hand-written bags: (u_l, v_l, u_r, v_r) at frame k, px."""
+    return np.array([60.0 - 1.5 * k, 20.0 - 0.5 * k, -30.0 - 1.0 * k, 20.0 - 0.5 * k])
+
+
+def twist(k: int) -> np.ndarray:
+    return np.array([0.01, -0.02, 0.003 * k, 0.001, -0.002, 0.01 * k])
+
+
+def _encode(img: np.ndarray, enc: str, msg_header, T):
+    import cv2
+
+    if enc in ("jpeg", "png"):
+        ok, buf = cv2.imencode(".jpg" if enc == "jpeg" else ".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        assert ok
+        return "sensor_msgs/msg/CompressedImage", T["sensor_msgs/msg/CompressedImage"](
+            header=msg_header, format=enc, data=np.frombuffer(buf.tobytes(), np.uint8))
+    if enc == "bgr8":
+        px = img[..., ::-1]
+    elif enc == "mono8":
+        px = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    else:
+        px = img
+    px = np.ascontiguousarray(px)
+    ch = 1 if px.ndim == 2 else 3
+    return "sensor_msgs/msg/Image", T["sensor_msgs/msg/Image"](
+        header=msg_header, height=H, width=W, encoding=enc, is_bigendian=0, step=W * ch,
+        data=px.reshape(-1).copy())
+
+
+def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg", drop_right: tuple[int, ...] = (),
+              jitter_ns: np.ndarray | None = None, right_offset_ns: int = 0, tx: bool = True,
+              twist_stamped: bool = True, joints: bool = True, storage: str = "mcap",
+              track=features, info_size: tuple[int, int] = (W, H)) -> dict[str, str]:
+    """A rosbag2 (MCAP storage) of a stereo recording written with the ``rosbags`` writer:
+    ``n`` frame pairs at 30 Hz painted at ``track(k)`` (:func:`features`), one camera info per frame, a twist
+    per frame stamped at the frame time (:func:`twist`), joint states. ``jitter_ns`` (n, 2) is
+    added to the left/right image stamps. Returns the topic names."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from vslog.model import PinholeCamera
+    from vslog.ros import messages as rm
+
+    ts = rm.typestore()
+    T = ts.types
+    jitter = np.zeros((n, 2), dtype=np.int64) if jitter_ns is None else np.asarray(jitter_ns, dtype=np.int64)
+    cam = PinholeCamera(FU, FV, width=info_size[0], height=info_size[1])
+    img_types = {"left": "sensor_msgs/msg/CompressedImage" if left in ("jpeg", "png") else "sensor_msgs/msg/Image",
+                 "right": "sensor_msgs/msg/CompressedImage" if right in ("jpeg", "png") else "sensor_msgs/msg/Image"}
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        c = {"left_image": w.add_connection(TOPICS["left_image"], img_types["left"], typestore=ts),
+             "right_image": w.add_connection(TOPICS["right_image"], img_types["right"], typestore=ts),
+             "left_camera_info": w.add_connection(TOPICS["left_camera_info"], "sensor_msgs/msg/CameraInfo",
+                                                  typestore=ts),
+             "right_camera_info": w.add_connection(TOPICS["right_camera_info"], "sensor_msgs/msg/CameraInfo",
+                                                   typestore=ts),
+             "twist": w.add_connection(TOPICS["twist"], "geometry_msgs/msg/TwistStamped" if twist_stamped
+                                       else "geometry_msgs/msg/Twist", typestore=ts)}
+        if joints:
+            c["joint_states"] = w.add_connection(TOPICS["joint_states"], "sensor_msgs/msg/JointState", typestore=ts)
+        for k in range(n):
+            t = T0_NS + k * PERIOD_NS
+            s = track(k)
+            for j, (side, enc) in enumerate((("left", left), ("right", right))):
+                if side == "right" and k in drop_right:
+                    continue
+                stamp = t + int(jitter[k, j]) + (right_offset_ns if side == "right" else 0)
+                img = paint_blob((s[2 * j], s[2 * j + 1]), W, H, radius=10.0)
+                _, msg = _encode(img, enc, rm.header(stamp, side), T)
+                w.write(c[f"{side}_image"], stamp, rm.serialize(msg))
+                info = rm.camera_info(cam, stamp, side, (-FU * BASELINE if tx else 0.0) if side == "right" else 0.0)
+                w.write(c[f"{side}_camera_info"], stamp, rm.serialize(info))
+            v = twist(k)
+            msg = rm.twist_stamped(v, t, "e") if twist_stamped else rm.twist_stamped(v, t, "e").twist
+            w.write(c["twist"], t + 1000, rm.serialize(msg))  # published just after the frame time
+            if joints:
+                w.write(c["joint_states"], t, rm.serialize(T["sensor_msgs/msg/JointState"](
+                    header=rm.header(t, "base"), name=[f"j{i}" for i in range(7)], position=np.full(7, 0.1 * k),
+                    velocity=np.full(7, 0.01), effort=np.zeros(0))))
+    return dict(TOPICS)
+
+
+def topics_file(path: Path, topics: dict[str, str], *, law: str = "real_stereo", extra: str = "") -> Path:
+    """A TOPICS.toml for :func:`write_bag`'s bags."""
+    text = (f'[left]\nimage = "{topics["left_image"]}"\ncamera_info = "{topics["left_camera_info"]}"\n'
+            f'[right]\nimage = "{topics["right_image"]}"\ncamera_info = "{topics["right_camera_info"]}"\n'
+            f'[robot]\ntwist = "{topics["twist"]}"\njoint_states = "{topics["joint_states"]}"\n'
+            f'[experiment]\nlaw = "{law}"\ns_star = [40.0, 0.0, -40.0, 0.0]\npositioning_s = 0.2\n'
+            f'baseline = {BASELINE}\n{extra}')
+    path.write_text(text, encoding="utf-8")
+    return path
