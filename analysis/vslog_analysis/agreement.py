@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vslog.json_numbers import finite_or_none
+
 from .batched import Recomputed
 from .rundata import RunData
 
@@ -43,7 +45,9 @@ class Item:
     detail: str = ""
 
     def to_json(self) -> dict:
-        return {"logged": self.logged, "max_abs_diff": self.max_abs_diff, "scale": self.scale, "ok": self.ok,
+        # NaN (not compared) is not JSON: null
+        return {"logged": self.logged, "max_abs_diff": finite_or_none(self.max_abs_diff),
+                "scale": finite_or_none(self.scale), "ok": self.ok,
                 **({"detail": self.detail} if self.detail else {})}
 
 
@@ -67,7 +71,8 @@ class Agreement:
 
     def summary_line(self) -> str:
         if self.ok:
-            return (f"recomputed L, W, e1 and the command agree with the logged ones on {self.steps_compared} steps "
+            what = "L, W, e1" + ("" if "v_cmd" in self.not_logged else " and the command")
+            return (f"recomputed {what} agree with the logged ones on {self.steps_compared} steps "
                     f"(max abs diff {max((i.max_abs_diff for i in self.items.values() if i.logged), default=0.0):.1e})")
         parts = [f"{k} (max abs diff {self.items[k].max_abs_diff:.3g}"
                  f"{'; ' + self.items[k].detail if self.items[k].detail else ''})" for k in self.mismatches]
@@ -101,6 +106,10 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
     rows = rec.analysable
     items: dict[str, Item] = {}
     for logged_name, rec_name, where in _PAIRS:
+        if run.imported and logged_name in ("v_cmd", "v_sec"):
+            # the recording's command is the data the analysis starts from: nothing to recompute
+            items[logged_name] = Item(logged_name, False, detail="imported recording: the command is data")
+            continue
         if logged_name not in a:
             items[logged_name] = Item(logged_name, False, detail="not in the log")
             continue

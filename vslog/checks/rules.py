@@ -18,6 +18,9 @@ A key segment may end in ``[i]`` to take one element of a list (``final_error_px
 negative indices count from the end). A list value needs an index or a ``reduce``: a rule
 never compares a list silently element by element.
 
+Top level, optional: ``title``, ``description`` and ``allow_partial = true`` (accept a truncated or
+stopped-early run: without it such a run fails the check, see :mod:`vslog.checks.completeness`).
+
 The engine knows nothing of where the report comes from: :func:`evaluate` takes a plain dict.
 """
 
@@ -52,7 +55,7 @@ REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
 }
 
 _RULE_KEYS = {"key", "op", "value", "law", "calibration", "points", "reduce", "tol", "name", "why"}
-_FILE_KEYS = {"rule", "title", "description"}
+_FILE_KEYS = {"rule", "title", "description", "allow_partial"}
 _SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
 _INDEX = re.compile(r"\[(-?\d+)\]")
 
@@ -66,6 +69,16 @@ class RuleError(BadInput):
     """A rules file, or a rule, that cannot be used as written."""
 
 
+class RuleSet(list):
+    """The rules of one file, in order (a list of :class:`Rule`), and the file's options:
+    ``allow_partial``: a truncated or stopped-early run may pass (default False: it fails)."""
+
+    def __init__(self, rules=(), *, allow_partial: bool = False, title: str = "") -> None:
+        super().__init__(rules)
+        self.allow_partial = allow_partial
+        self.title = title
+
+
 @dataclass(frozen=True)
 class Rule:
     """One ``[[rule]]`` table. ``index`` is its position in the file, from 1 (for messages)."""
@@ -73,7 +86,7 @@ class Rule:
     index: int
     key: str
     op: str
-    value: float | bool
+    value: float | bool | str  # str: only the built-in completeness rule (files give numbers or booleans)
     law: str | None = None
     calibration: tuple[str, ...] | None = None
     reduce: str | None = None
@@ -90,7 +103,8 @@ class Rule:
     @property
     def bound(self) -> str:
         """The bound as the table shows it: ``< 0.005``, ``== 3``, ``max_abs > 1``."""
-        value = "true" if self.value is True else "false" if self.value is False else f"{self.value:g}"
+        value = ("true" if self.value is True else "false" if self.value is False
+                 else self.value if isinstance(self.value, str) else f"{self.value:g}")
         tol = f" ± {self.tol:g}" if self.tol else ""
         return f"{self.reduce + ' ' if self.reduce else ''}{self.op} {value}{tol}"
 
@@ -112,13 +126,14 @@ class Rule:
 
 @dataclass(frozen=True)
 class RuleResult:
-    """The verdict of one rule on one report: ``status`` is "pass", "fail" or "skip"
-    (the rule is for another law or calibration). ``value`` is the number compared (after
-    indexing and ``reduce``), None when skipped; ``message`` says why it failed or skipped."""
+    """The verdict of one rule on one report: ``status`` is "pass", "fail", "skip" (the rule is
+    for another law or calibration) or "n/a" (the log cannot give the value). ``value`` is the
+    number compared (after indexing and ``reduce``), None when skipped; ``message`` says why it
+    failed, skipped or is not available."""
 
     rule: Rule
     status: str
-    value: float | bool | None = None
+    value: float | bool | str | None = None
     message: str = ""
 
     @property
@@ -135,16 +150,16 @@ class RuleResult:
 
 
 def _actual(x: Any) -> Any:
-    """The compared value for JSON: booleans and integers as they are, NaN and infinities as null
-    (the message says what they were)."""
-    return x if x is None or isinstance(x, (bool, int)) else finite_or_none(x)
+    """The compared value for JSON: booleans, integers and strings (rule 0's completeness) as they
+    are, NaN and infinities as null (the message says what they were)."""
+    return x if x is None or isinstance(x, (bool, int, str)) else finite_or_none(x)
 
 
 def _is_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
+def parse_rules(text: str, origin: str = "<string>") -> RuleSet:
     """The rules of a TOML text; every problem is a :class:`RuleError` naming the rule."""
     doc = parse_toml(text, origin, RuleError)
     unknown = set(doc) - _FILE_KEYS
@@ -153,7 +168,12 @@ def parse_rules(text: str, origin: str = "<string>") -> list[Rule]:
     tables = doc.get("rule")
     if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
         raise RuleError(f"{origin}: no [[rule]] tables")
-    return [_parse_rule(i, t, origin) for i, t in enumerate(tables, start=1)]
+    allow_partial = doc.get("allow_partial", False)
+    if not isinstance(allow_partial, bool):
+        raise RuleError(f"{origin}: 'allow_partial' must be true or false, got {allow_partial!r}")
+    title = doc.get("title", "")
+    return RuleSet((_parse_rule(i, t, origin) for i, t in enumerate(tables, start=1)),
+                   allow_partial=allow_partial, title=title if isinstance(title, str) else "")
 
 
 def _parse_rule(index: int, t: dict, origin: str) -> Rule:
@@ -220,7 +240,7 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
                 reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "", points=points)
 
 
-def load_rules(source: str | Path | None = None) -> list[Rule]:
+def load_rules(source: str | Path | None = None) -> RuleSet:
     """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"
     (``"points"``: the shipped k-point rules)."""
     if source is None or str(source) in (PAPER_RULES, POINTS_RULES):
@@ -306,6 +326,30 @@ def _compared_value(rule: Rule, raw: Any) -> float | bool:
     return raw
 
 
+#: The status of a rule whose value the log cannot give (the report's ``not_available`` says why):
+#: neither passed nor failed, reported as such.
+NOT_AVAILABLE = "n/a"
+
+
+def _not_available(report: dict, key: str) -> str | None:
+    """Why the report has no value at ``key`` (or at a table on its path), None if it has one."""
+    na = report.get("not_available")
+    if not isinstance(na, dict) or not na:
+        return None
+    try:
+        parts = split_key(key)
+    except ValueError:
+        return None
+    path = ""
+    for part in parts:
+        if not isinstance(part, str):
+            break
+        path = f"{path}.{part}" if path else part
+        if path in na:
+            return str(na[path])
+    return None
+
+
 def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResult:
     """One rule on one report (see :func:`evaluate`)."""
     law = law if law is not None else report.get("law")
@@ -318,6 +362,9 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
                 if rule.calibration is not None and calibration not in rule.calibration
                 else f"runs on {' or '.join(map(str, rule.points or ()))} points")
         return RuleResult(rule, "skip", message=f"only for {what}")
+    reason = _not_available(report, rule.key)
+    if reason is not None:  # the log cannot give this value (e.g. ground truth of a recording)
+        return RuleResult(rule, NOT_AVAILABLE, message=f"not available: {reason}")
     try:
         raw = lookup(report, rule.key)
     except KeyError as exc:
@@ -329,6 +376,7 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
     if isinstance(x, float) and math.isnan(x):
         return RuleResult(rule, "fail", x, "the report has no finite value (null or NaN)")
     if rule.op == "==" and rule.tol:
+        assert not isinstance(rule.value, str)  # parse_rule gives numbers (tol needs one)
         ok = abs(x - rule.value) <= rule.tol
     else:
         ok = OPS[rule.op](x, rule.value)

@@ -152,6 +152,8 @@ def scan(path: Path, f: BinaryIO, size: int, *, check_data_crc: bool) -> Scan:
         raise LogError(f"{path}: {exc}") from None
     except ValueError as exc:
         raise LogError(f"{path}: unreadable MCAP structure ({exc})") from None
+    except OSError as exc:  # e.g. a file system that cannot map files
+        raise LogError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
 def load_chunk(path: Path, f: BinaryIO, ref: ChunkRef) -> bytes:
@@ -392,6 +394,19 @@ class RunLog:
                 self._chunk_cache.popitem(last=False)
         return raw
 
+    # -- tables (vslog.log.tables) -------------------------------------------------------
+    def to_arrow(self):
+        """One row per step, one column per scalar (``s.0 .. s.3``, ``L.0.0 ...``): a ``pyarrow.Table``."""
+        from .tables import to_arrow
+
+        return to_arrow(self)
+
+    def to_pandas(self):
+        """The table of :meth:`to_arrow` as a ``pandas.DataFrame`` (the extra ``vslog[pandas]``)."""
+        from .tables import to_pandas
+
+        return to_pandas(self)
+
     def __repr__(self) -> str:
         return (f"RunLog({str(self.path)!r}, law={self.law!r}, steps={self.n_steps}"
                 f"{', truncated' if self.truncated else ''})")
@@ -444,7 +459,8 @@ def read_run(path: str | os.PathLike) -> RunLog:
             return ref.channels is None or bool(ref.channels & wanted) or not ref.channels <= sc.channels.keys()
 
         if STEP_TOPIC not in topic_of.values() and not any(must_read(r) for r in sc.chunks):
-            raise LogError(f"{path}: no {STEP_TOPIC} messages: not a vslog run log")
+            raise LogError(f"{path}: no {STEP_TOPIC} messages: "
+                           + ("the file is truncated before them" if sc.truncated else "not a vslog run log"))
         lists: dict[str, tuple[list, list]] = {topic: ([], []) for topic in (STEP_TOPIC, TF_TOPIC, EVENTS_TOPIC)}
         by_channel = {cid: lists[topic] for cid, topic in topic_of.items() if topic in lists}
         step_chunks: list[tuple[int, int]] = []  # (steps read before the chunk, chunk offset)

@@ -19,7 +19,7 @@ import rerun as rr
 
 from ..step import Observation, ServoStep, steps_to_arrays
 from . import columns, layout
-from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
 from .target import WebServer, note
 
 #: the MCAP log's default quality: the frame is then encoded once and shared by both sinks
@@ -180,14 +180,30 @@ class RerunSink:
         columns.send_events(self.rec, self.root, [(sim_time, level, message)], lambda _t: k)
 
     def end(self, summary: dict) -> None:
+        assert self.opened is not None, "begin() first"
         try:
-            self._flush(final=True)
-            if self._encoder is not None:
-                self._encoder.close()
-            self.rec.flush()
-        finally:
-            self.rec.disconnect()
-        assert self.opened is not None  # begin() opened it
+            try:
+                self._flush(final=True)
+                if self._encoder is not None:
+                    self._encoder.close()
+                self.rec.flush()
+            finally:
+                self.rec.disconnect()
+            self.opened.commit()  # a saved .rrd gets its name once whole
+        except BaseException as exc:
+            self.opened.discard()
+            path = self.opened.path
+            if self.opened.mode == "save" and path is not None and isinstance(exc, (RuntimeError, OSError)):
+                raise save_error(path, exc) from None  # one line, e.g. a full disk
+            raise
         if self.opened.mode == "save":
             note(f"Rerun recording of {self.law} written to {self.opened.path} "
                  f"(open it with: uv run rerun {self.opened.path})")
+
+    def abort(self) -> None:
+        """The run failed elsewhere: stop streaming; a saved .rrd being written is removed."""
+        if self.opened is not None:
+            try:
+                self.rec.disconnect()
+            finally:
+                self.opened.discard()

@@ -4,6 +4,7 @@ the desired point, series styles, run info. Shared by the live sink and the repl
 from __future__ import annotations
 
 import json
+import os
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,9 +13,10 @@ import numpy as np
 import rerun as rr
 
 from ..model import StereoRig
+from ..outputs import temporary_name
 from . import layout
 from .blueprint import RunView, make_blueprint
-from .target import WebServer, has_display, note, rerun_executable
+from .target import DEFAULT_GRPC_PORT, HOST, WebServer, display_problem, note, spawn_viewer
 
 APPLICATION_ID = "vslog"
 
@@ -32,6 +34,40 @@ class Opened:
     mode: str  # what it actually went to: "spawn", "save" (also the spawn fallback) or "serve"
     path: Path | None = None  # the .rrd written
     server: WebServer | None = None
+    writing: Path | None = None  # save: the temporary file being written, renamed to ``path`` by commit()
+    viewer_pid: int | None = None  # spawn: the viewer this started (None: an already running one)
+
+    def commit(self) -> None:
+        """Save: rename the finished recording into place (after flush and disconnect)."""
+        if self.writing is not None and self.path is not None:
+            os.replace(self.writing, self.path)
+            self.writing = None
+
+    def discard(self) -> None:
+        """Save: remove the unfinished recording (a failed or interrupted write)."""
+        if self.writing is not None:
+            self.writing.unlink(missing_ok=True)
+            self.writing = None
+
+
+def save_error(path: Path, exc: BaseException):
+    """The one-line BadInput of a failed ``.rrd`` write. Rerun's file writer reports a full disk
+    as a RuntimeError without an errno ("Failed to encode LogMsg", "File-writer thread shut down
+    prematurely"): a directory with almost no space left is taken to be the cause."""
+    import shutil
+
+    from ..errors import BadInput
+    from ..outputs import os_error_in, write_error
+
+    if os_error_in(exc) is not None:
+        return write_error(path, exc)
+    try:
+        full = shutil.disk_usage(path.parent).free < (1 << 20)
+    except OSError:
+        full = False
+    if full:
+        return BadInput(f"{path}: no space left on device")
+    return BadInput(f"cannot write {path}: {exc}")
 
 
 def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str | None = None,
@@ -45,22 +81,24 @@ def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str
     """
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
     rec.set_log_time_enabled(log_time)
-    if mode == "spawn" and not has_display():
+    if mode == "spawn" and (problem := display_problem()) is not None:
         if path is None:
             raise ValueError("spawn without a display needs a path to fall back to")
-        note(f"no display (DISPLAY/WAYLAND_DISPLAY unset) for the Rerun viewer: saving to {path} instead "
-             f"(open it later with: rerun {path})")
+        note(f"{problem}: no window for the Rerun viewer, saving to {path} instead "
+             f"(open it later with: uv run rerun {path})")
         mode = "save"
     if mode == "save":
         if path is None:
             raise ValueError("save needs a path")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(path, default_blueprint=blueprint)
-        return Opened(rec, "save", path=path)
+        writing = temporary_name(path)  # renamed to path by Opened.commit(): never a half-written .rrd
+        rec.save(writing, default_blueprint=blueprint)
+        return Opened(rec, "save", path=path, writing=writing)
     if mode == "spawn":
-        rr.spawn(recording=rec, executable_path=rerun_executable(), default_blueprint=blueprint)
-        return Opened(rec, "spawn")
+        viewer = spawn_viewer(DEFAULT_GRPC_PORT)  # its gRPC server on 127.0.0.1 only
+        rec.connect_grpc(f"rerun+http://{HOST}:{DEFAULT_GRPC_PORT}/proxy", default_blueprint=blueprint)
+        return Opened(rec, "spawn", viewer_pid=viewer.pid if viewer is not None else None)
     if mode == "serve":
         server = server or WebServer.start(web_port, detach=detach)
         rec.connect_grpc(server.grpc_url, default_blueprint=blueprint)
@@ -112,23 +150,35 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     else:
         rec.log(f"/{root}/world/object", rr.Points3D([[0.0, 0.0, 0.0]], radii=0.02, colors=(220, 30, 30),
                                                      labels="object"), static=True)
-    for s in series:
-        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), widths=list(s.widths) if s.widths
-                                                            else None), static=True)
+    for s in series:  # every line its signal's colour and name (palette), the same in every run
+        rec.log(f"/{root}/series/{s.path}", rr.SeriesLines(names=list(s.names), colors=s.line_colors(),
+                                                            widths=list(s.widths) if s.widths else None),
+                static=True)
     info = {k: metadata.get(k) for k in ("law", "seed", "vslog_version", "backend", "controller")}
     scen = metadata.get("scenario", {})
     text = (f"# {root}\n\nlaw **{law}**, scenario **{scen.get('name', '?')}**, seed {metadata.get('seed')}\n\n"
             f"```json\n{json.dumps(info, indent=1, default=str)}\n```\n")
+    imported = metadata.get("imported")
+    if isinstance(imported, dict):  # a recording (vslog import): say what it cannot show
+        fr = imported.get("frames", {})
+        text += (f"\nimported from `{imported.get('source_bag')}`: {fr.get('pairs_used')} frame pairs "
+                 f"({fr.get('left_dropped')} left, {fr.get('right_dropped')} right frames unpaired)\n\n"
+                 "**ground truth: not available** (no true depth, no true pose, no world frames)\n")
     rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def run_view(root: str, law: str, metadata: dict, analysis: bool = False) -> RunView:
-    """The blueprint's view of a run, with the true cameras' image sizes."""
+def run_view(root: str, law: str, metadata: dict, analysis: bool = False,
+             y_ranges: dict[str, tuple[float, float]] | None = None) -> RunView:
+    """The blueprint's view of a run, with the true cameras' image sizes. ``y_ranges`` (series
+    path -> range, from the data: a replay) add to the fixed ranges (ranks)."""
     sizes = ((640, 480), (640, 480))
-    if "true_rig" in metadata:
-        left, right = StereoRig.from_dict(metadata["true_rig"]).cameras
+    rig_d = metadata.get("true_rig") or metadata.get("nominal_rig")  # a recording has no true rig
+    if isinstance(rig_d, dict):
+        left, right = StereoRig.from_dict(rig_d).cameras
         sizes = ((left.width, left.height), (right.width, right.height))
-    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis)
+    fixed = {s.path: s.fixed_range for s in layout.series_for(law, root) if s.fixed_range is not None}
+    fixed["analysis/rank"] = layout.RANK_RANGE
+    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis, y_ranges={**fixed, **(y_ranges or {})})
 
 
 __all__ = ["Opened", "open_recording", "log_static", "run_view", "make_blueprint"]
