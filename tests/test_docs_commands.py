@@ -18,7 +18,9 @@ only these, are made:
 A file a document asks the reader to write ("Save this as `mine.toml`:" before a fenced block)
 is written into the directory, as the reader would, before that document's commands run.
 
-Every other command is either run or skipped for a reason listed in ``skip_reason``.
+Every other command is either run or skipped for a reason listed in ``skip_reason``. A command
+that reads what a skipped command would have written (the log of a robosuite run, a bag exported
+from it) is skipped too: the file there, if any, is not the one the document means.
 """
 
 from __future__ import annotations
@@ -53,10 +55,10 @@ MAPPED = {
 }
 
 #: vslog commands fast enough to run here (kinematic `run` and `view --save` too, see run_reason)
-FAST = {"info", "report", "check", "compare"}
+FAST = {"info", "report", "check", "compare", "export", "import"}
 
 #: placeholders of a synopsis: RUN.mcap, DIR, FILE.rrd, PORT, [--json], ...
-PLACEHOLDER = re.compile(r"\b(RUN2?|DIR|FILE|PORT|PATH|BASELINE|CANDIDATE)\b|\[|\.\.\.")
+PLACEHOLDER = re.compile(r"\b(RUN2?|DIR|FILE|PORT|PATH|BASELINE|CANDIDATE|SESSION_BAG|TOPICS)\b|\[|\.\.\.")
 
 
 @dataclass(frozen=True)
@@ -209,12 +211,35 @@ def skip_reason(cmd: Command) -> str | None:
     return f"`vslog {sub}`: not one of the fast commands this test runs"
 
 
+#: options whose value is a path a command writes
+OUTPUT_OPTIONS = ("--out", "--ros2", "--parquet", "--csv", "--save", "--junit")
+
+
+def outputs(words: list[str]) -> set[str]:
+    """The paths a vslog command line writes: its output options, and ``run``'s ``DIR/<law>.mcap``."""
+    if len(words) > 3 and words[3] == "run":  # its directory holds other runs' logs too
+        law = words[words.index("--law") + 1] if "--law" in words else "both"
+        run_dir = words[words.index("--out") + 1] if "--out" in words else "runs"
+        laws = ("stacked_mono", "real_stereo") if law == "both" else (law,)
+        return {f"{run_dir}/{name}.mcap" for name in laws}
+    return {words[i + 1] for i, w in enumerate(words[:-1]) if w in OUTPUT_OPTIONS}
+
+
+def reads_stale(words: list[str], stale: set[str]) -> str | None:
+    """The first argument that is (or lies under) a path only a skipped command would have written."""
+    for w in words[3:]:
+        if any(w == p or w.startswith(p.rstrip("/") + "/") for p in stale):
+            return w
+    return None
+
+
 def test_the_fast_commands_run_as_written_in_order(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env.update(PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}", RERUN_ANALYTICS="off", MUJOCO_GL="egl",
                PYOPENGL_PLATFORM="egl")
     ran, skipped = [], {}
     written: set[str] = set()
+    stale: set[str] = set()  # written by a skipped command: not what the documents mean
     for cmd in ALL:
         if cmd.doc not in written:  # the files this document asks the reader to write
             written.add(cmd.doc)
@@ -222,11 +247,16 @@ def test_the_fast_commands_run_as_written_in_order(tmp_path: Path) -> None:
                 (tmp_path / name).write_text(text, encoding="utf-8")
         if program_problem(cmd):
             continue  # reported by test_every_doc_command_starts_with_something_installed
+        text = MAPPED.get(cmd.text, cmd.text)
+        words = shlex.split(text)
         reason = skip_reason(cmd)
+        if reason is None and (path := reads_stale(words, stale)) is not None:
+            reason = f"reads {path}, which a skipped command writes"
         if reason:
             skipped[str(cmd)] = reason
+            stale |= outputs(words) if words[2] == "vslog" else set()
             continue
-        text = MAPPED.get(cmd.text, cmd.text)
+        stale -= outputs(words)
         out = subprocess.run(["bash", "-c", text.removeprefix("uv run ")], cwd=tmp_path, env=env,
                              capture_output=True, text=True, timeout=900)
         assert out.returncode == 0, f"{cmd}\nexit {out.returncode}\n{out.stderr[-2000:]}"
