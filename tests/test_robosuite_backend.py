@@ -15,10 +15,10 @@ pytest.importorskip("vslog_sim.robosuite")  # sets MUJOCO_GL=egl before mujoco i
 
 from vslog.model import invert, make_transform, so3_exp, transform_points, translation  # noqa: E402
 from vslog.scenario import load_scenario  # noqa: E402
+from vslog.vision import BlobDetector, HsvRange  # noqa: E402
 from vslog_sim.backend import DT, Backend  # noqa: E402
 from vslog_sim.robosuite.backend import RobosuiteBackend  # noqa: E402
 from vslog_sim.robosuite.env import RIG_OFFSET  # noqa: E402
-from vslog.vision import BlobDetector, HsvRange  # noqa: E402
 
 #: the scene's self-lit blue marker (RGB 0, 0.2, 1: hue ~113 in OpenCV units)
 MARKER = BlobDetector(hsv=HsvRange(h_lo=105, h_hi=122, s_lo=150, v_lo=100), min_area=3)
@@ -152,6 +152,24 @@ def test_runs_repeat_exactly(rough):
     np.testing.assert_array_equal(a, run(7))  # the seed jitters nothing
 
 
+def test_logged_runs_repeat_bit_for_bit(rough, tmp_path):
+    """Two closed-loop runs of a seed (concurrent cameras, MCAP log with JPEG frames) write the
+    same ``/servo/step`` messages, byte for byte, read back with the plain ``mcap`` reader."""
+    from mcap.reader import make_reader
+
+    from vslog.log import McapSink
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+
+    cfg = ExperimentConfig(law="stacked_mono", positioning_steps=40, secondary_steps=20, seed=3)
+    messages = []
+    for name in ("a", "b"):
+        run_experiment(rough, rough.scenario, cfg, [McapSink(tmp_path / f"{name}.mcap")])
+        with open(tmp_path / f"{name}.mcap", "rb") as f:
+            messages.append([m.data for _, _, m in make_reader(f).iter_messages(topics=["/servo/step"])])
+    assert len(messages[0]) == cfg.steps
+    assert messages[0] == messages[1]
+
+
 def test_closed_loop_error_decreases(rough):
     from vslog.control import make_law
 
@@ -178,9 +196,10 @@ def test_without_rendering_features_are_projections():
         o = b.step(np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]))
         np.testing.assert_allclose(o.s, sc.true.project(o.p_e_true), atol=1e-12)
         assert o.p_e_true[2] < sc.object_in_e[2]  # moved toward the object
-        assert set(b.last_stage_ms) == {"twist", "physics", "render", "vision"}
-        assert b.last_stage_ms["physics"] > 0 and b.last_stage_ms["render"] == 0
-        assert set(b.stage_medians()) == {"twist", "physics", "render", "vision", "total"}
+        stages = {"twist", "physics", "cameras", "render_l", "render_r", "vision_l", "vision_r"}
+        assert set(b.last_stage_ms) == stages
+        assert b.last_stage_ms["physics"] > 0 and b.last_stage_ms["cameras"] == b.last_stage_ms["render_l"] == 0
+        assert set(b.stage_medians()) == stages | {"total"}
     finally:
         b.close()
 

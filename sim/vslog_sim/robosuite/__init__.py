@@ -3,7 +3,8 @@
 Importing this package registers the ``"PA10"`` robot with robosuite and patches robosuite
 1.5.2's ``JOINT_VELOCITY`` controller (see :mod:`vslog_sim.robosuite.patches`). It selects EGL
 rendering unless the caller chose a GL backend already: MuJoCo reads ``MUJOCO_GL`` when it is
-first imported, so this must happen before ``import mujoco`` anywhere in the process.
+first imported, so this must happen before ``import mujoco`` anywhere in the process (and
+``LP_NUM_THREADS`` before the first GL context).
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ logging.getLogger("robosuite_logs").addFilter(lambda record: record.levelno >= _
 os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same platform as MuJoCo
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# Mesa's software rasterizer (llvmpipe, no GPU) gives every GL context as many threads as there
+# are cores; our two cameras render at once, each in its own context: half the cores each.
+os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 2) // 2)))
 
 from . import patches  # noqa: E402  (after the GL environment variables)
 from .pa10 import PA10  # noqa: E402

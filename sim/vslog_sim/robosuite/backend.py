@@ -1,11 +1,13 @@
 """``RobosuiteBackend``: the :class:`vslog_sim.backend.Backend` of vslog on robosuite 1.5 / MuJoCo 3.3.
 
 One step (``dt = 1/30`` s): the commanded twist ``v_e`` of ``F_e`` becomes joint velocities
-(:class:`~sim.robosuite.twist.TwistController`, from the MuJoCo site Jacobian of ``F_e``),
-robosuite runs 20 physics substeps of 1/600 s with its (patched) ``JOINT_VELOCITY`` controller,
-the two true cameras render 640x480 images, and the blob vision measures the features.
+(:class:`~vslog_sim.robosuite.twist.TwistController`, from the MuJoCo site Jacobian of ``F_e``),
+20 physics substeps of 1/600 s track them with robosuite's (patched) ``JOINT_VELOCITY``
+controller (:mod:`~vslog_sim.robosuite.physics`: ``env.step``'s arithmetic without its
+bookkeeping), the two true cameras render 640x480 images and the blob vision measures the
+features, both cameras at once (:mod:`~vslog_sim.robosuite.cameras`).
 
-One backend (one MuJoCo GL context) per process: see PLATFORM-NOTES on corrupt frames.
+One backend per process: robosuite's hard resets corrupt later frames (docs/simulation.md).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from array import array
 
 import mujoco
 import numpy as np
@@ -21,15 +24,22 @@ import robosuite
 from vslog.model import invert, make_transform, se3_log, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
-
 from vslog.vision import BlobDetector
+
 from . import env as _env
+from .cameras import CameraFrame, StereoCameras
 from .pa10 import HOME_QPOS, JOINT_LIMITS, JOINT_NAMES, MAX_JOINT_SPEED
+from .physics import JointVelocityPhysics
 from .twist import TwistController, site_jacobian_e
 
 #: Stages timed per step, in milliseconds (see ``RobosuiteBackend.last_stage_ms``). Named apart
 #: from the experiment loop's own stages ("backend", "control", "logging").
-STAGES = ("twist", "physics", "render", "vision")
+STAGES = ("twist", "physics", "cameras", "render_l", "render_r", "vision_l", "vision_r")
+
+
+def _blob(frame: CameraFrame) -> BlobStats:
+    assert frame.blob is not None  # captured with the detector
+    return frame.blob
 
 
 def _pose(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
@@ -46,10 +56,11 @@ class RobosuiteBackend:
     ``twist_controller`` (defaults from the PA-10 limits and home posture).
 
     After each ``reset``/``step``: ``last_stage_ms`` holds that call's timings (ms) for ``twist``
-    (Jacobian + q_dot), ``physics`` (robosuite ``env.step`` + kinematics), ``render`` (both
-    cameras, 0 without rendering) and ``vision`` (both blobs); ``timings`` the per-step lists
-    since the last reset, plus ``total`` (the whole ``step`` call); ``stage_medians()`` their
-    medians.
+    (Jacobian + q_dot), ``physics`` (the substeps + kinematics), ``cameras`` (wall time of
+    both cameras, rendered and measured concurrently) and, within it, per camera ``render_l``,
+    ``render_r``, ``vision_l``, ``vision_r`` (all 0 without rendering); ``timings`` the per-step
+    values since the last reset, plus ``total`` (the whole ``step`` call); ``stage_medians()``
+    their medians.
     """
 
     name = "robosuite"
@@ -86,27 +97,25 @@ class RobosuiteBackend:
         self._flange_body = names(mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.eef_name["right"])
         self._cams = {"l": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_L),
                       "r": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_R)}
-        self._renderer: mujoco.Renderer | None = None
-        self._scene_option = mujoco.MjvOption()
+        self._cameras: StereoCameras | None = None
         if self.render:
-            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
-            flags = self._renderer.scene.flags
-            # fast settings (PLATFORM-NOTES): no reflections, skybox, shadows
-            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            # visual geoms only (group 1): no collision duplicates (0), no robosuite markers (2)
-            self._scene_option.geomgroup[:] = 0
-            self._scene_option.geomgroup[1] = 1
-            self._scene_option.sitegroup[:] = 0
+            self._cameras = StereoCameras(self.model, self.data, self._cams, self.width, self.height)
         self._place_object()
+        self._physics = self._new_physics()
         self.seed: int | None = None
         self.last_stage_ms: dict[str, float] = dict.fromkeys(STAGES, 0.0)
-        self.timings: dict[str, list[float]] = {k: [] for k in (*STAGES, "total")}
+        self.timings: dict[str, array] = {k: array("d") for k in (*STAGES, "total")}
         self._world_T_e_prev = np.eye(4)
         self._sim_time = 0.0
 
     # -- set-up ------------------------------------------------------------------------------
+    def _new_physics(self) -> JointVelocityPhysics:
+        """The substep loop around the controller robosuite's last ``env.reset`` built."""
+        robot = self.env.robots[0]
+        substeps = int(round(self.dt / self.model.opt.timestep))
+        return JointVelocityPhysics(self.model, self.data, robot.part_controllers["right"],
+                                    np.asarray(robot._ref_actuators_indexes_dict["right"]), substeps)
+
     def _forward_kinematics(self) -> None:
         """Positions, COM frames and cameras for the current ``qpos`` (robosuite's ``lite_physics``
         leaves ``xpos`` one substep behind after ``env.step``)."""
@@ -163,16 +172,13 @@ class RobosuiteBackend:
 
     def render_images(self) -> dict[str, np.ndarray]:
         """RGB uint8 (H, W, 3), top row first, of both true cameras at the current state."""
-        if self._renderer is None:
+        if self._cameras is None:
             raise RuntimeError("this backend was made with render=False")
-        out = {}
-        for side, cam in self._cams.items():
-            self._renderer.update_scene(self.data, camera=cam, scene_option=self._scene_option)
-            out[side] = self._renderer.render()
-        return out
+        return {side: f.image for side, f in self._cameras.capture().items()}
 
     def _projected_blob(self, side: str, p_e: np.ndarray) -> BlobStats:
         cam = self.rig.left if side == "l" else self.rig.right
+        assert cam is not None  # a stereo rig has both
         if cam.to_camera(p_e)[2] <= 0:
             return BlobStats.lost("behind camera")
         uv, _ = cam.project(p_e)
@@ -184,18 +190,18 @@ class RobosuiteBackend:
         world_T = self.world_poses()
         p_e_true = transform_points(invert(world_T["e"]), world_T["object"][:3, 3])
         images = None
-        t0 = time.perf_counter()
-        if self.render:
-            images = self.render_images()
-            t1 = time.perf_counter()
-            blobs = (self.detector(images["l"]), self.detector(images["r"]))
+        if self._cameras is not None:
+            t0 = time.perf_counter()
+            frames = self._cameras.capture(self.detector)  # both cameras at once, each with its vision
+            self.last_stage_ms["cameras"] = (time.perf_counter() - t0) * 1e3
+            images = {side: f.image for side, f in frames.items()}
+            blobs = (_blob(frames["l"]), _blob(frames["r"]))
+            for side, f in frames.items():
+                self.last_stage_ms[f"render_{side}"] = f.render_ms
+                self.last_stage_ms[f"vision_{side}"] = f.vision_ms
         else:
-            t1 = t0
             blobs = (self._projected_blob("l", p_e_true), self._projected_blob("r", p_e_true))
-        t2 = time.perf_counter()
         s = np.array([blobs[0].u, blobs[0].v, blobs[1].u, blobs[1].v], dtype=float)
-        self.last_stage_ms["render"] = (t1 - t0) * 1e3
-        self.last_stage_ms["vision"] = (t2 - t1) * 1e3
         self._world_T_e_prev = world_T["e"]
         return Observation(sim_time=self._sim_time, s=s, blobs=blobs, p_e_true=p_e_true, v_meas=v_meas,
                            q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
@@ -207,11 +213,12 @@ class RobosuiteBackend:
         seed is recorded, and every run from a reset repeats exactly."""
         self.seed = int(seed)
         self.env.reset()  # hard_reset=False: mj_resetData + robot to init_qpos (= HOME_QPOS), fresh controller
+        self._physics = self._new_physics()
         self.data.qpos[self._qpos_idx] = HOME_QPOS
         self.data.qvel[self._qvel_idx] = 0.0
         self._forward_kinematics()
         self._sim_time = 0.0
-        self.timings = {k: [] for k in (*STAGES, "total")}
+        self.timings = {k: array("d") for k in (*STAGES, "total")}
         self.last_stage_ms = dict.fromkeys(STAGES, 0.0)
         return self._observe(np.zeros(6))
 
@@ -228,7 +235,7 @@ class RobosuiteBackend:
         t_start = time.perf_counter()
         qdot = self.joint_velocity(v_e)
         t_ctrl = time.perf_counter()
-        self.env.step(qdot)
+        self._physics.step(qdot)
         self._forward_kinematics()
         self._sim_time += self.dt
         t_phys = time.perf_counter()
@@ -244,7 +251,7 @@ class RobosuiteBackend:
 
     def stage_medians(self) -> dict[str, float]:
         """Median ms per stage over the steps since the last reset."""
-        return {k: float(np.median(v)) if v else float("nan") for k, v in self.timings.items()}
+        return {k: float(np.median(v)) if len(v) else float("nan") for k, v in self.timings.items()}
 
     def describe(self) -> dict:
         m = self.model
@@ -272,9 +279,9 @@ class RobosuiteBackend:
         }
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._cameras is not None:
+            self._cameras.close()
+            self._cameras = None
         if self.env is not None:
             self.env.close()
-            self.env = None
+            self.env = None  # type: ignore[assignment]  # closed: nothing may use it
