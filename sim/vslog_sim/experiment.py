@@ -8,6 +8,8 @@ from __future__ import annotations
 import platform
 import sys
 import time
+from array import array
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -19,6 +21,9 @@ from vslog.sink import MemorySink, RunSink
 from vslog.step import Observation, Phase, ServoStep
 
 from .backend import Backend
+from .run_summary import SummarySink, summarize
+
+__all__ = ["ExperimentConfig", "RunResult", "run_experiment", "run_metadata", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,9 @@ class RunResult:
     stopped_reason: str | None = None  # None: ran to the end
     stage_ms: dict[str, float] = field(default_factory=dict)  # mean per iteration
     stage_samples_ms: dict[str, np.ndarray] = field(default_factory=dict)  # one value per iteration
+    startup_s: float = 0.0  # the backend's reset and the sinks' begin, before the first iteration
+    loop_s: float = 0.0  # the iterations, first to last (what the real-time factor is of)
+    finish_s: float = 0.0  # the sinks' end (the log's last chunks and summary written)
 
     @property
     def steps(self) -> list[ServoStep]:
@@ -101,26 +109,11 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
     }
 
 
-def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
-    """The end-of-run summary: final errors, mean |W_z| per phase, real-time factor."""
-    out: dict = {"steps": len(steps), "wall_s": wall_s,
-                 "real_time_factor": (len(steps) * dt / wall_s) if wall_s > 0 else float("inf")}
-    for phase in Phase:
-        sel = [s for s in steps if s.phase == phase and s.valid]
-        if not sel:
-            continue
-        err = np.array([s.s - s.s_star for s in sel])
-        wz = np.abs(np.array([s.v_cmd[5] for s in sel]))
-        last = wz[-100:]
-        out[phase.label] = {"steps": len(sel), "final_error_px": err[-1].tolist(),
-                            "mean_abs_wz_rad_s": float(wz.mean()), "mean_abs_wz_last_100_rad_s": float(last.mean()),
-                            "error_px_rms": float(np.sqrt(np.mean(err**2)))}
-    return out
-
-
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
-                   sinks: list[RunSink] = (), *, progress=None, command_line: list[str] | None = None) -> RunResult:
-    """Run positioning then the secondary task; every step goes to each sink and to memory.
+                   sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
+                   keep_steps: bool = True) -> RunResult:
+    """Run positioning then the secondary task; every step goes to each sink (and to memory
+    with ``keep_steps``; without it the run's memory stays flat: only the summary accumulates).
 
     Lost features: the rig is held still (zero twist), an event is logged; lost longer than
     ``config.lost_timeout_s`` the run stops cleanly with everything so far logged.
@@ -129,7 +122,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     law = config.make_law(scenario)
     secondary = config.secondary_task()
     memory = MemorySink()
-    all_sinks = [memory, *sinks]
+    summary_sink = SummarySink()
+    all_sinks: list[RunSink] = [memory, summary_sink, *sinks] if keep_steps else [summary_sink, *sinks]
 
     def event(t: float, level: str, message: str) -> None:
         for sink in all_sinks:
@@ -138,7 +132,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     dt = backend.dt
     n_lost_max = int(round(config.lost_timeout_s / dt))
     # per-iteration cost of each stage; a backend may split its own ("physics", "render", ...)
-    samples: dict[str, list[float]] = {"backend": [], "control": [], "logging": []}
+    samples: dict[str, array] = {"backend": array("d"), "control": array("d"), "logging": array("d")}
     stopped: str | None = None
     t0 = time.perf_counter()
     obs: Observation = backend.reset(config.seed)
@@ -148,6 +142,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         sink.begin(meta)
     event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
     lost_run = 0
+    t_loop = time.perf_counter()
     for k in range(config.steps):
         phase = Phase.POSITIONING if k < config.positioning_steps else Phase.SECONDARY
         if k == config.positioning_steps and k > 0:
@@ -164,7 +159,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             v = cmd.v
         else:
             if lost_run == 0:
-                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs) if not b.valid)
+                why = "; ".join(f"{side}: {b.reason}" for side, b in zip("lr", obs.blobs, strict=True) if not b.valid)
                 event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
             # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
@@ -188,7 +183,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         samples["control"].append(tl - tc)
         samples["logging"].append(tb - tl)
         for name, ms in getattr(backend, "last_stage_ms", {}).items():
-            samples.setdefault(name, []).append(ms / 1000.0)
+            samples.setdefault(name, array("d")).append(ms / 1000.0)
         if progress is not None:
             progress(k + 1, config.steps)
         if lost_run > n_lost_max:
@@ -197,8 +192,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             break
         obs = backend.step(v)
         t_backend = time.perf_counter() - tb
-    wall = time.perf_counter() - t0
-    summary = summarize(memory.steps, wall, dt)
+    t_end = time.perf_counter()
+    summary = summary_sink.summary(t_end - t_loop, dt)
     summary["stopped_reason"] = stopped
     stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in samples.items()}
     stage_ms = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
@@ -206,4 +201,5 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     for sink in all_sinks:
         sink.end(summary)
     return RunResult(config=config, memory=memory, summary=summary, stopped_reason=stopped, stage_ms=stage_ms,
-                     stage_samples_ms=stage_samples_ms)
+                     stage_samples_ms=stage_samples_ms, startup_s=t_loop - t0, loop_s=t_end - t_loop,
+                     finish_s=time.perf_counter() - t_end)

@@ -34,7 +34,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                 if extra_sinks is not None:
                     sinks.extend(extra_sinks(cfg))
                 task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)
-                results.append(run_experiment(backend, scenario, cfg, sinks,
+                results.append(run_experiment(backend, scenario, cfg, sinks, keep_steps=False,  # flat memory
                                               progress=lambda k, n, t=task: progress.update(t, completed=k)))
     finally:
         backend.close()
