@@ -23,7 +23,14 @@ import sys
 import time
 from pathlib import Path
 
-TARGETS = {"run_rss_max_mb": ("<=", 600.0), "report_rss_max_mb": ("<=", 1500.0), "report_s": ("<=", 60.0)}
+from targets import Target, finish
+
+TARGETS: list[Target] = [
+    ("run_rss_max_mb", "<=", 600.0, "RSS of vslog run, throughout"),
+    ("report_rss_max_mb", "<=", 1500.0, "peak RSS of vslog report on the log"),
+    ("report_s", "<=", 60.0, "wall time of vslog report on the log"),
+]
+RSS_TARGET_MB = 600.0
 SAMPLE_EVERY = 500
 
 
@@ -100,7 +107,7 @@ def plot(result: dict, path: Path) -> None:
     rss = [s[1] for s in result["samples"]]
     fig, ax = plt.subplots(figsize=(7, 3.2), dpi=110)
     ax.plot(it, rss, lw=1.5, label="vslog run (robosuite, JPEG every 10th frame)")
-    ax.axhline(TARGETS["run_rss_max_mb"][1], color="tab:red", ls="--", lw=1, label="target 600 MB")
+    ax.axhline(RSS_TARGET_MB, color="tab:red", ls="--", lw=1, label="target 600 MB")
     if "report_rss_max_mb" in result:
         ax.axhline(result["report_rss_max_mb"], color="tab:green", ls=":", lw=1,
                    label=f"vslog report peak ({result['report_rss_max_mb']:.0f} MB, {result['report_s']:.0f} s)")
@@ -113,16 +120,6 @@ def plot(result: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def missed(result: dict) -> list[str]:
-    """The targets ``result`` misses, as ``"name value op target"``."""
-    out = []
-    for k, (op, target) in TARGETS.items():
-        v = result.get(k)
-        if v is not None and not (v <= target if op == "<=" else v >= target):
-            out.append(f"{k} {v:.1f} (target {op} {target:g})")
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,17 +135,16 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     result = run_long(args.out, args.steps, args.image_every)
     result.update(run_report(Path(result["log"]), args.out))
+    code = finish(result, TARGETS)
     (args.out / "memory.json").write_text(json.dumps(result, indent=1))
     plot(result, args.out / "memory.png")
-    bad = missed(result)
     if args.json:
         print(json.dumps({k: v for k, v in result.items() if k != "samples"}, indent=2))
     else:
         print(f"run: {result['steps']} iterations, {result['wall_s']:.0f} s, "
-              f"RSS max {result['run_rss_max_mb']:.0f} MB; report: {result['report_s']:.1f} s, peak RSS {result['report_rss_max_mb']:.0f} MB")
-    for m in bad:
-        print(f"MISSED {m}", file=sys.stderr)
-    return 1 if bad else 0
+              f"RSS max {result['run_rss_max_mb']:.0f} MB; report: {result['report_s']:.1f} s, "
+              f"peak RSS {result['report_rss_max_mb']:.0f} MB")
+    return code
 
 
 if __name__ == "__main__":

@@ -29,7 +29,13 @@ import tempfile
 import time
 from pathlib import Path
 
-TARGETS = {"recompute_steps_per_s": (">=", 100_000.0), "numbers_s": ("<=", 4.0), "default_report_s": ("<=", 10.0)}
+from targets import Target, finish
+
+TARGETS: list[Target] = [
+    ("recompute_steps_per_s", ">=", 100_000.0, "recompute of the long run"),
+    ("numbers_s", "<=", 4.0, "the report's numbers for the long run, loading included"),
+    ("default_report_s", "<=", 10.0, "the whole report with figures, default experiment, both laws"),
+]
 
 
 def _median(fn, repeats: int) -> float:
@@ -92,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
            "recompute_steps_per_s": args.steps / rec_s,
            "recompute_single_thread_cpu_s": rec_cpu_s, "read_run_s": read_s, "numbers_s": numbers_s,
            "default_report_s": report_s, "repeats": args.repeats}
-    res["targets_met"] = {k: (res[k] >= v if op == ">=" else res[k] <= v) for k, (op, v) in TARGETS.items()}
+    code = finish(res, TARGETS)
     if args.json:
         print(json.dumps(res, indent=2))
     else:
@@ -106,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                 ("default report, figures (s)", f"{report_s:.3f}", "<= 10")]
         for name, val, tgt in rows:
             print(f"{name:34s} {val:>14s}  {tgt}")
-    return 0 if all(res["targets_met"].values()) else 1
+    return code
 
 
 if __name__ == "__main__":

@@ -25,11 +25,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+from targets import Target, finish
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
 
 LIVE_TARGET_MS = 2.0
 REPLAY_TARGET_X = 10.0
+TARGETS: list[Target] = [
+    ("live.added_ms_per_iteration", "<=", LIVE_TARGET_MS, "live stream, added per iteration (worst case)"),
+    ("replay.real_time_factor", ">=", REPLAY_TARGET_X, "replay of both laws with images to an .rrd"),
+]
 
 
 def _image_backend(scenario, frames):
@@ -75,7 +80,7 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
     for kind, make in kinds.items():
         from vslog.log import McapSink
 
-        def logs(tag: str) -> list:
+        def logs(tag: str, kind: str = kind) -> list:
             return [McapSink(tmp / f"{tag}.mcap", force=True)] if "MCAP" in kind else []
 
         if kind.startswith("robosuite"):
@@ -127,7 +132,7 @@ def bench_replay(paths: list[Path], repeats: int, tmp: Path) -> dict:
         sim_s += run.n_steps * dt
         images += run.n_images("l") + run.n_images("r")
     walls = []
-    for r in range(repeats):
+    for _ in range(repeats):
         t0 = time.perf_counter()
         replay_runs(paths, "save", save_path=tmp / "replay.rrd")
         walls.append(time.perf_counter() - t0)
@@ -155,9 +160,10 @@ def main(argv: list[str] | None = None) -> int:
         runs = args.runs or make_default_runs(tmp, args.steps)
         replay = bench_replay(runs, args.repeats, tmp)
     res = {"live": live, "replay": replay}
+    code = finish(res, TARGETS)
     if args.json:
         print(json.dumps(res, indent=2))
-        return 0
+        return code
     mark = lambda ok: "ok" if ok else "MISSED"  # noqa: E731
     for kind, v in live["kinds"].items():
         print(f"live ({kind}): +{v['added_ms_per_iteration']:.3f} ms/iteration (median of {args.repeats}; "
@@ -167,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"replay: {len(replay['runs'])} runs, {replay['sim_s']:.1f} s simulated, {replay['images']} images -> "
           f"{replay['rrd_mb']:.1f} MB .rrd in {replay['wall_s']:.2f} s (median of {args.repeats}): "
           f"{replay['real_time_factor']:.1f}x real time, target >= {REPLAY_TARGET_X:g}x {mark(replay['ok'])}")
-    return 0
+    return code
 
 
 if __name__ == "__main__":

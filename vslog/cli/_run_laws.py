@@ -7,16 +7,19 @@ from pathlib import Path
 
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
-             extra_sinks=None):
+             extra_sinks=None, backend=None):
     """Run each config on one backend (robosuite allows one simulator per process: it is reset,
     not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log.
-    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream)."""
+    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream);
+    ``backend``: one already made (the caller closes it), else one is made from ``args.backend``."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli.run_cmd import make_backend
     from vslog_sim.experiment import run_experiment
 
-    backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
+    own = backend is None
+    if own:
+        backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
     results = []
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
@@ -37,5 +40,6 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                 results.append(run_experiment(backend, scenario, cfg, sinks, keep_steps=False,  # flat memory
                                               progress=lambda k, n, t=task: progress.update(t, completed=k)))
     finally:
-        backend.close()
+        if own:
+            backend.close()
     return results

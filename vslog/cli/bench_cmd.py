@@ -1,8 +1,20 @@
-"""``vslog bench``: what one iteration of the loop costs, per stage, and the real-time factor.
+"""``vslog bench``: the loop as ``vslog run`` runs it, stage by stage, against its own floor.
 
-Runs the real loop (backend, blob vision, control law, MCAP logging with images) for a short
-experiment and reports the median and 90th percentile of each stage per iteration. The
-real-time factor is ``dt / median(iteration)``: > 1 means faster than the 30 Hz loop needs.
+One run measures, for each backend asked for:
+
+* ``real_time_factor``: simulated time over the wall time of the whole loop (every iteration
+  and the log's finish; start-up excluded): what a user of ``vslog run`` sees;
+* ``real_time_factor_median``: ``dt`` over the median iteration (what the loop can do when
+  nothing else gets in the way);
+* ``floor_ms`` (robosuite): bare MuJoCo in a fresh process, no vslog code: the physics of one
+  control period at the model's timestep plus one ``mujoco.Renderer`` render of each camera,
+  one after the other; ``ratio_to_floor`` = the loop's wall time per iteration / ``floor_ms``
+  (below 1: the loop overlaps work the floor does serially);
+* ``startup_s``: imports and backend creation before the first iteration;
+* ``stages_ms``: the median of each stage per iteration.
+
+The machine's load average goes with the numbers: on shared machines compare ratios measured
+in one run, not absolute times across runs.
 """
 
 from __future__ import annotations
@@ -12,51 +24,117 @@ import json
 import os
 import platform
 import tempfile
+import time
 from pathlib import Path
+
+DT_MS = 1000.0 / 30.0
+#: Stages and where they run, for the table: (stage, thread, indent).
+ROBOSUITE_ROWS = (
+    ("backend", "control", 0), ("twist", "control", 1), ("physics", "control", 1),
+    ("cameras", "control waits", 1), ("render_l", "camera-l", 2), ("vision_l", "camera-l", 2),
+    ("render_r", "camera-r", 2), ("vision_r", "camera-r", 2),
+    ("control", "control", 0), ("logging", "control", 0), ("image_encoding", "writer", 0),
+)
+KINEMATIC_ROWS = (("backend", "control", 0), ("control", "control", 0), ("logging", "control", 0),
+                  ("image_encoding", "writer", 0))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=("robosuite", "kinematic", "all"), default="robosuite",
                    help="which backend to measure (default: robosuite, the main job; all: both)")
-    p.add_argument("--steps", type=int, default=300, metavar="N", help="iterations per backend (default 300)")
+    p.add_argument("--steps", type=int, default=600, metavar="N",
+                   help="iterations per backend: 300 positioning, then the secondary task (default 600)")
     p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="image logging format (default jpeg, as `vslog run`)")
     p.add_argument("--no-log", action="store_true", help="measure without the MCAP writer")
+    p.add_argument("--floor-repeats", type=int, default=100, metavar="N",
+                   help="repetitions of the bare-MuJoCo floor (robosuite; default 100)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def machine() -> dict:
     return {"cpus": os.cpu_count(), "machine": platform.machine(), "python": platform.python_version(),
-            "processor": platform.processor() or platform.machine()}
+            "processor": platform.processor() or platform.machine(), "load_average": list(os.getloadavg())}
 
 
-def bench_backend(name: str, args: argparse.Namespace, scenario) -> dict:
+def process_age_s() -> float:
+    """Seconds since this process started (``/proc``; 0 where there is none)."""
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0.0
+
+
+class _FirstIteration:
+    """A run sink noting when the loop starts (``begin`` comes just before the first iteration)."""
+
+    def __init__(self) -> None:
+        self.t: float | None = None
+
+    def begin(self, metadata: dict) -> None:
+        self.t = time.perf_counter()
+
+    def write_step(self, step, obs) -> None:
+        pass
+
+    def event(self, sim_time: float, level: str, message: str) -> None:
+        pass
+
+    def end(self, summary: dict) -> None:
+        pass
+
+
+def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_s: float = 0.0) -> dict:
+    """Run the loop once on backend ``name`` and measure it (see the module docstring)."""
+    t0 = time.perf_counter()
     import numpy as np
+    from rich.console import Console
 
     from vslog.cli._run_laws import run_laws
+    from vslog.cli.run_cmd import make_backend
+    from vslog.log import McapSink
     from vslog_sim.experiment import ExperimentConfig
 
+    backend = make_backend(name, scenario)
     cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, 300),
                            secondary_steps=max(args.steps - 300, 0))
-    with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
-        ns = argparse.Namespace(backend=name, no_progress=True, force=True, images=args.images, image_every=1,
-                                jpeg_quality=90, feature_noise=0.0)
-        paths = None if args.no_log else {cfg.law: Path(tmp) / f"{cfg.law}.mcap"}
-
-        from rich.console import Console
-
-        (result,) = run_laws(ns, scenario, [cfg], paths, Console(file=open(os.devnull, "w")))
-    samples = result.stage_samples_ms
-    total = samples["backend"] + samples["control"] + samples["logging"]
-    dt_ms = 1000.0 / 30.0
+    clock = _FirstIteration()
+    floor = None
+    try:
+        with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
+            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images)
+            ns = argparse.Namespace(backend=name, no_progress=True)
+            (result,) = run_laws(ns, scenario, [cfg], None, Console(file=open(os.devnull, "w")),
+                                 extra_sinks=lambda c: [clock, *([log] if log else [])], backend=backend)
+        if name == "robosuite":
+            floor = backend.measure_floor(args.floor_repeats)
+    finally:
+        backend.close()
+    samples = dict(result.stage_samples_ms)
+    n = int(samples["backend"].size)
+    iteration = samples["backend"] + samples["control"] + samples["logging"]
+    if log is not None and log.stats.images:
+        samples["image_encoding"] = np.full(n, 1e3 * log.stats.encode_s / n)  # writer thread, mean per iteration
+    wall_ms = 1e3 * (result.loop_s + result.finish_s) / n
     stages = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))} for k, v in samples.items()}
-    stages["iteration"] = {"median_ms": float(np.median(total)), "p90_ms": float(np.percentile(total, 90))}
-    return {"backend": name, "steps": int(total.size), "logging": not args.no_log, "images": args.images,
-            "real_time_factor": dt_ms / float(np.median(total)),
-            "real_time_factor_wall": float(result.summary["real_time_factor"]),
-            "stages_ms": {k: v["median_ms"] for k, v in stages.items()}, "stages": stages}
+    stages["iteration"] = {"median_ms": float(np.median(iteration)), "p90_ms": float(np.percentile(iteration, 90))}
+    out = {"backend": name, "steps": n, "logging": not args.no_log, "images": args.images,
+           "real_time_factor": DT_MS / wall_ms,
+           "real_time_factor_median": DT_MS / stages["iteration"]["median_ms"],
+           "floor_ms": None, "ratio_to_floor": None,
+           "startup_s": startup_before_s + ((clock.t or t0) - t0),
+           "stages_ms": {k: v["median_ms"] for k, v in stages.items()},
+           "wall_ms_per_iteration": wall_ms, "finish_s": result.finish_s, "stages": stages}
+    if floor is not None:
+        physics, render = float(np.median(floor["physics_ms"])), float(np.median(floor["render_ms"]))
+        out["floor"] = {"physics_ms": physics, "render_ms": render, "substeps": int(floor["substeps"][0])}
+        out["floor_ms"] = physics + render
+        out["ratio_to_floor"] = wall_ms / out["floor_ms"]
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,17 +143,24 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 10:
         raise BadInput(f"--steps must be >= 10, got {args.steps}")
+    if args.floor_repeats < 10:
+        raise BadInput(f"--floor-repeats must be >= 10, got {args.floor_repeats}")
     try:
         scenario = load_scenario(args.calibration)
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
     names = ("robosuite", "kinematic") if args.backend == "all" else (args.backend,)
-    results = [bench_backend(n, args, scenario) for n in names]
+    results = [bench_backend(n, args, scenario, process_age_s() if i == 0 else 0.0) for i, n in enumerate(names)]
     if args.json:
-        # the first backend's numbers at the top level (SPEC: {"real_time_factor": x, "stages_ms": ...})
+        # the first backend's numbers at the top level, each backend's under "backends"
         out = results[0] if len(results) == 1 else {**results[0], "backends": results}
         print(json.dumps({**out, "machine": machine()}, indent=2))
         return 0
+    print_tables(results)
+    return 0
+
+
+def print_tables(results: list[dict]) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -83,14 +168,31 @@ def run(args: argparse.Namespace) -> int:
     for r in results:
         t = Table(title=f"vslog bench - {r['backend']} backend, {r['steps']} iterations, "
                         f"logging {'on (' + r['images'] + ')' if r['logging'] else 'off'}", title_justify="left")
-        t.add_column("stage")
-        t.add_column("median ms", justify="right")
-        t.add_column("p90 ms", justify="right")
-        for k, v in r["stages"].items():
-            t.add_row(k, f"{v['median_ms']:.3f}", f"{v['p90_ms']:.3f}", style="bold" if k == "iteration" else None)
+        for col, just in (("stage", "left"), ("thread", "left"), ("median ms", "right"), ("p90 ms", "right")):
+            t.add_column(col, justify=just)  # type: ignore[arg-type]
+        rows = ROBOSUITE_ROWS if r["backend"] == "robosuite" else KINEMATIC_ROWS
+        for stage, thread, indent in rows:
+            if stage in r["stages"]:
+                v = r["stages"][stage]
+                t.add_row("  " * indent + stage, thread, f"{v['median_ms']:.3f}", f"{v['p90_ms']:.3f}")
+        v = r["stages"]["iteration"]
+        t.add_row("iteration", "control", f"{v['median_ms']:.3f}", f"{v['p90_ms']:.3f}", style="bold")
+        t.add_row("wall per iteration", "", f"{r['wall_ms_per_iteration']:.3f}", "", style="bold")
+        if r.get("floor"):
+            f = r["floor"]
+            t.add_section()
+            t.add_row(f"floor: bare physics ({f['substeps']} mj_step)", "fresh process", f"{f['physics_ms']:.3f}", "")
+            t.add_row("floor: bare render, 2 cameras serial", "fresh process", f"{f['render_ms']:.3f}", "")
+            t.add_row("floor_ms", "", f"{r['floor_ms']:.3f}", "", style="bold")
         console.print(t)
-        console.print(f"real-time factor: [bold]{r['real_time_factor']:.1f}x[/] (33.3 ms / median iteration; "
-                      f"wall clock over the whole run: {r['real_time_factor_wall']:.1f}x)")
+        if r["backend"] == "robosuite":
+            console.print("overlap: camera-l and camera-r run at once (render, then vision, each); the writer "
+                          "thread encodes images while the next iterations run")
+        line = (f"real-time factor: [bold]{r['real_time_factor']:.2f}x[/] wall clock over the whole loop, "
+                f"{r['real_time_factor_median']:.2f}x from the median iteration")
+        if r["ratio_to_floor"] is not None:
+            line += f"; ratio to floor [bold]{r['ratio_to_floor']:.2f}[/]"
+        console.print(line + f"; start-up {r['startup_s']:.2f} s")
     m = machine()
-    console.print(f"machine: {m['cpus']} CPUs, {m['machine']}, Python {m['python']}")
-    return 0
+    console.print(f"machine: {m['cpus']} CPUs, {m['machine']}, Python {m['python']}, load average "
+                  + " ".join(f"{x:.2f}" for x in m["load_average"]))

@@ -12,10 +12,15 @@ One backend per process: robosuite's hard resets corrupt later frames (docs/simu
 
 from __future__ import annotations
 
+import json
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 from array import array
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -252,6 +257,27 @@ class RobosuiteBackend:
     def stage_medians(self) -> dict[str, float]:
         """Median ms per stage over the steps since the last reset."""
         return {k: float(np.median(v)) if len(v) else float("nan") for k, v in self.timings.items()}
+
+    def measure_floor(self, repeats: int = 100) -> dict[str, list[float]]:
+        """The floor (:mod:`~vslog_sim.robosuite.floor`) on this model at the current state, in a
+        fresh process with bare MuJoCo and the user's GL environment: ms per repetition of
+        ``physics`` (one control period at the model's timestep) and ``render`` (both cameras)."""
+        from . import USER_LP_NUM_THREADS, floor
+
+        env = dict(os.environ)
+        env.pop("LP_NUM_THREADS", None)
+        if USER_LP_NUM_THREADS is not None:
+            env["LP_NUM_THREADS"] = USER_LP_NUM_THREADS
+        with tempfile.TemporaryDirectory(prefix="vslog-floor-") as tmp:
+            model_path, qpos_path = Path(tmp) / "model.mjb", Path(tmp) / "qpos.npy"
+            mujoco.mj_saveModel(self.model, str(model_path), None)
+            np.save(qpos_path, self.data.qpos)
+            cmd = [sys.executable, floor.__file__, str(model_path), str(qpos_path), str(self._cams["l"]),
+                   str(self._cams["r"]), str(self.width), str(self.height), str(int(repeats))]
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise RuntimeError(f"the floor measurement failed: {proc.stderr.strip()[-400:]}")
+        return json.loads(proc.stdout)
 
     def describe(self) -> dict:
         m = self.model

@@ -23,32 +23,14 @@ import numpy as np
 
 from vslog.step import BlobStats
 
+from .floor import make_renderer, visual_geoms_only
+
 
 class CameraFrame(NamedTuple):
     image: np.ndarray  # RGB uint8 (H, W, 3), top row first
     blob: BlobStats | None  # None when no detector was asked for
     render_ms: float
     vision_ms: float
-
-
-def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """A ``mujoco.Renderer`` with the fast settings: no reflections, skybox or shadows (MSAA and
-    the shadow map size are off in the model itself, read when the context is created)."""
-    renderer = mujoco.Renderer(model, height=height, width=width)
-    flags = renderer.scene.flags
-    flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-    flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-    flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-    return renderer
-
-
-def visual_geoms_only() -> mujoco.MjvOption:
-    """Geom group 1 only: no collision duplicates (group 0), no robosuite markers (2), no sites."""
-    option = mujoco.MjvOption()
-    option.geomgroup[:] = 0
-    option.geomgroup[1] = 1
-    option.sitegroup[:] = 0
-    return option
 
 
 class _CameraThread:
