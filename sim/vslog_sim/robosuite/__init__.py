@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
+import types
 
 # robosuite logs warnings at import that concern setups we do not use (private macro file,
 # robosuite_models, mink's GR1 IK): keep its console to errors unless asked otherwise.
@@ -25,6 +27,31 @@ if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same p
 #: The user's own LP_NUM_THREADS, if any (the floor of ``vslog bench`` renders with it).
 USER_LP_NUM_THREADS = os.environ.get("LP_NUM_THREADS")
 os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 2) // 2)))
+
+
+
+def _import_robosuite_without_numba() -> None:
+    """Import robosuite with ``numba`` stubbed out, then restore it.
+
+    robosuite imports numba (~0.9 s of CPU, a third of our start-up) only to JIT a few
+    transform helpers of its observables and controllers, which vslog's loop never calls
+    (:mod:`~vslog_sim.robosuite.physics` runs the substeps). While robosuite is imported,
+    ``numba`` is a stub whose ``jit`` returns the function unchanged; the real numba stays
+    importable afterwards, for anyone else in the process.
+    """
+    if "robosuite" in sys.modules or "numba" in sys.modules:
+        return
+    stub = types.ModuleType("numba")
+    stub.jit = lambda *args, **kwargs: (lambda func: func)  # type: ignore[attr-defined]
+    sys.modules["numba"] = stub
+    try:
+        import robosuite  # noqa: F401
+    finally:
+        if sys.modules.get("numba") is stub:
+            del sys.modules["numba"]
+
+
+_import_robosuite_without_numba()
 
 from . import patches  # noqa: E402  (after the GL environment variables)
 from .pa10 import PA10  # noqa: E402
