@@ -63,8 +63,7 @@ class RssSampler:
 
 
 def run_long(out: Path, steps: int, image_every: int) -> dict:
-    from rich.console import Console
-
+    from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
     from vslog.scenario import load_scenario
     from vslog_sim.experiment import ExperimentConfig
@@ -76,8 +75,9 @@ def run_long(out: Path, steps: int, image_every: int) -> dict:
     sampler = RssSampler()
     path = out / f"{cfg.law}.mcap"
     t0 = time.perf_counter()
-    (result,) = run_laws(ns, sc, [cfg], {cfg.law: path}, Console(file=open(os.devnull, "w")),
-                         extra_sinks=lambda c: [sampler])
+    with open(os.devnull, "w") as devnull:
+        (result,) = run_laws(ns, sc, [cfg], {cfg.law: path}, make_console(file=devnull),
+                             extra_sinks=lambda c: [sampler])
     wall = time.perf_counter() - t0
     rss = [r for _, r, _ in sampler.samples]
     return {"steps": result.summary["steps"], "image_every": image_every, "wall_s": wall,

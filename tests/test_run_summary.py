@@ -25,8 +25,8 @@ def test_summary_numbers_are_those_of_the_whole_run(run):
         got = run.summary[phase.label]
         assert got["steps"] == len(sel)
         np.testing.assert_array_equal(got["final_error_px"], err[-1])
-        assert got["mean_abs_wz_rad_s"] == pytest.approx(wz.mean(), rel=1e-12)
-        assert got["mean_abs_wz_last_100_rad_s"] == pytest.approx(wz[-100:].mean(), rel=1e-12)
+        assert got["roll_rate_rad_s_mean_abs"] == pytest.approx(wz.mean(), rel=1e-12)
+        assert got["roll_rate_rad_s_last_100"] == pytest.approx(wz[-100:].mean(), rel=1e-12)
         assert got["error_px_rms"] == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-12)
     assert run.summary["steps"] == len(run.steps) == 550
     assert run.summary["real_time_factor"] == pytest.approx(550 / 30 / run.loop_s)

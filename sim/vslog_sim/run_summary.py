@@ -1,7 +1,8 @@
 """The end-of-run summary, accumulated step by step: memory stays flat however long the run.
 
 Per phase, over its valid steps: the final feature error ``s - s*`` (px), its RMS over the
-phase, the mean ``|W_z|`` of the commanded twist and its mean over the last 100 valid steps.
+phase, the mean ``|W_z|`` of the commanded twist (the roll rate) and its mean over the last 100
+valid steps, under the report's names for the same numbers (``vslog_analysis.summary``).
 """
 
 from __future__ import annotations
@@ -11,10 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vslog.defaults import LAST_N_STEPS
 from vslog.step import Observation, Phase, ServoStep
-
-#: Steps in the "last 100" window of ``mean_abs_wz_last_100_rad_s``.
-LAST_N = 100
 
 
 @dataclass
@@ -24,7 +23,7 @@ class _PhaseStats:
     sum_abs_wz: float = 0.0
     sum_sq_error: float = 0.0
     n_error: int = 0
-    last_wz: deque = field(default_factory=lambda: deque(maxlen=LAST_N))
+    last_wz: deque = field(default_factory=lambda: deque(maxlen=LAST_N_STEPS))
 
     def add(self, step: ServoStep) -> None:
         err = np.asarray(step.s, dtype=float) - np.asarray(step.s_star, dtype=float)
@@ -38,8 +37,8 @@ class _PhaseStats:
 
     def to_dict(self) -> dict:
         return {"steps": self.steps, "final_error_px": self.final_error_px,
-                "mean_abs_wz_rad_s": self.sum_abs_wz / self.steps,
-                "mean_abs_wz_last_100_rad_s": float(np.mean(self.last_wz)),
+                "roll_rate_rad_s_mean_abs": self.sum_abs_wz / self.steps,
+                "roll_rate_rad_s_last_100": float(np.mean(self.last_wz)),
                 "error_px_rms": float(np.sqrt(self.sum_sq_error / self.n_error))}
 
 

@@ -14,7 +14,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     ``backend``: one already made (the caller closes it), else one is made from ``args.backend``."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from vslog.cli.run_cmd import make_backend
+    from vslog.cli._backends import make_backend
     from vslog_sim.experiment import run_experiment
 
     own = backend is None

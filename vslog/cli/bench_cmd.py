@@ -27,6 +27,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from vslog.cli._backends import BACKENDS
+from vslog.defaults import LAW_NAMES, POSITIONING_STEPS
+
 DT_MS = 1000.0 / 30.0
 #: Stages and where they run, for the table: (stage, thread, indent).
 ROBOSUITE_ROWS = (
@@ -40,12 +43,15 @@ KINEMATIC_ROWS = (("backend", "control", 0), ("control", "control", 0), ("loggin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--backend", choices=("robosuite", "kinematic", "all"), default="robosuite",
+    p.add_argument("--backend", choices=(*BACKENDS, "all"), default="robosuite",
                    help="which backend to measure (default: robosuite, the main job; all: both)")
     p.add_argument("--steps", type=int, default=600, metavar="N",
-                   help="iterations per backend: 300 positioning, then the secondary task (default 600)")
-    p.add_argument("--law", choices=("real_stereo", "stacked_mono"), default="real_stereo")
-    p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE")
+                   help=f"iterations per backend: {POSITIONING_STEPS} positioning, then the secondary task "
+                        "(default 600)")
+    p.add_argument("--law", choices=LAW_NAMES, default="real_stereo",
+                   help="control law of the measured run (default: real_stereo)")
+    p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
+                   help="calibration scenario: a shipped name or a TOML file (default: rough, as vslog run)")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="image logging format (default jpeg, as `vslog run`)")
     p.add_argument("--no-log", action="store_true", help="measure without the MCAP writer")
@@ -92,24 +98,29 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     """Run the loop once on backend ``name`` and measure it (see the module docstring)."""
     t0 = time.perf_counter()
     import numpy as np
-    from rich.console import Console
 
+    from vslog.cli._backends import make_backend
+    from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
-    from vslog.cli.run_cmd import make_backend
+    from vslog.errors import BadInput, InvalidValue
     from vslog.log import McapSink
     from vslog_sim.experiment import ExperimentConfig
 
+    try:
+        cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, POSITIONING_STEPS),
+                               secondary_steps=max(args.steps - POSITIONING_STEPS, 0))
+    except InvalidValue as exc:
+        raise BadInput(f"--steps {exc.problem}") from None
     backend = make_backend(name, scenario)
-    cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, 300),
-                           secondary_steps=max(args.steps - 300, 0))
     clock = _FirstIteration()
     floor = None
     try:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
             log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images)
             ns = argparse.Namespace(backend=name, no_progress=True)
-            (result,) = run_laws(ns, scenario, [cfg], None, Console(file=open(os.devnull, "w")),
-                                 extra_sinks=lambda c: [clock, *([log] if log else [])], backend=backend)
+            with open(os.devnull, "w") as devnull:
+                (result,) = run_laws(ns, scenario, [cfg], None, make_console(file=devnull),
+                                     extra_sinks=lambda c: [clock, *([log] if log else [])], backend=backend)
         if name == "robosuite":
             floor = backend.measure_floor(args.floor_repeats)
     finally:
@@ -138,18 +149,18 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
 
 
 def run(args: argparse.Namespace) -> int:
+    from vslog.cli._backends import require_backend
     from vslog.errors import BadInput
-    from vslog.scenario import ScenarioError, load_scenario
+    from vslog.scenario import load_scenario
 
     if args.steps < 10:
         raise BadInput(f"--steps must be >= 10, got {args.steps}")
     if args.floor_repeats < 10:
         raise BadInput(f"--floor-repeats must be >= 10, got {args.floor_repeats}")
-    try:
-        scenario = load_scenario(args.calibration)
-    except ScenarioError as exc:
-        raise BadInput(str(exc)) from None
-    names = ("robosuite", "kinematic") if args.backend == "all" else (args.backend,)
+    names = BACKENDS if args.backend == "all" else (args.backend,)
+    for name in names:
+        require_backend(name)
+    scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
     results = [bench_backend(n, args, scenario, process_age_s() if i == 0 else 0.0) for i, n in enumerate(names)]
     if args.json:
         # the first backend's numbers at the top level, each backend's under "backends"
@@ -161,10 +172,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_tables(results: list[dict]) -> None:
-    from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    from vslog.cli._console import make_console
+
+    console = make_console()
     for r in results:
         t = Table(title=f"vslog bench - {r['backend']} backend, {r['steps']} iterations, "
                         f"logging {'on (' + r['images'] + ')' if r['logging'] else 'off'}", title_justify="left")

@@ -7,7 +7,7 @@ controller (:mod:`~vslog_sim.robosuite.physics`: ``env.step``'s arithmetic witho
 bookkeeping), the two true cameras render 640x480 images and the blob vision measures the
 features, both cameras at once (:mod:`~vslog_sim.robosuite.cameras`).
 
-One backend per process: robosuite's hard resets corrupt later frames (docs/simulation.md).
+One backend per process: robosuite's hard resets corrupt later frames (docs/simulation.md, section 7).
 """
 
 from __future__ import annotations
