@@ -1,0 +1,50 @@
+"""The benchmarks' target checks (``benchmarks/targets.py``) and the doc blocks ``run_all`` rewrites."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+
+
+def _load(name: str):
+    sys.path.insert(0, str(BENCH))
+    try:
+        spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    finally:
+        sys.path.remove(str(BENCH))
+
+
+targets = _load("targets")
+TARGETS = [("a.x", ">=", 4.0, "x"), ("b", "<=", 0.8, "b")]
+
+
+def test_met_targets_exit_0_and_list_nothing(capsys):
+    res = {"a": {"x": 4.0}, "b": 0.8}
+    assert targets.finish(res, TARGETS) == 0 and res["missed"] == [] and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("res, key", [({"a": {"x": 3.99}, "b": 0.5}, "a.x"), ({"a": {"x": 5}, "b": 0.81}, "b"),
+                                      ({"a": {}, "b": 0.1}, "a.x"), ({"a": {"x": None}, "b": 0.1}, "a.x")])
+def test_a_missed_or_missing_value_exits_1_and_says_missed(capsys, res, key):
+    assert targets.finish(res, TARGETS) == 1
+    assert [m.split()[0] for m in res["missed"]] == [key]
+    assert capsys.readouterr().err.startswith(f"MISSED {key} ")
+
+
+def test_every_generated_block_of_the_doc_exists_and_is_replaced_alone():
+    run_all = _load("run_all")
+    text = run_all.DOC.read_text()
+    for name in ("machine", "loop", "log", "report", "viewer", "memory"):
+        new = run_all.replace_block(text, name, "NEW")
+        assert f"<!-- generated: {name} -->\nNEW\n<!-- end generated: {name} -->" in new
+        assert len(new) < len(text) + 10 and new.count("NEW") == 1
+    with pytest.raises(KeyError):
+        run_all.replace_block(text, "nonesuch", "x")
