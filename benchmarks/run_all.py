@@ -100,7 +100,9 @@ def loop_block(res: dict) -> str:
                 mark(res, "robosuite.real_time_factor")),
                ("`real_time_factor_median`", f"{r['real_time_factor_median']:.2f}x", "", ""),
                ("`ratio_to_floor`", f"{r['ratio_to_floor']:.2f}", "<= 0.8", mark(res, "robosuite.ratio_to_floor")),
-               ("`startup_s`", f"{r['startup_s']:.2f} s", "<= 3 s", mark(res, "robosuite.startup_s"))]), "",
+               ("`startup_s`", f"{r['startup_s']:.2f} s", "<= 3 s", mark(res, "robosuite.startup_s")),
+               ("both cameras (render + vision) at once / one after the other",
+                f"{r['cameras_ms']['concurrent']:.2f} / {r['cameras_ms']['serial']:.2f} ms", "", "")]), "",
            f"kinematic backend, {k['steps']} iterations, MCAP log:", "",
            table(("stage", "thread", "median ms", "p90 ms"),
                  [(stage, thread, f"{k['stages'][stage]['median_ms']:.4f}", f"{k['stages'][stage]['p90_ms']:.4f}")

@@ -38,7 +38,7 @@ def test_robosuite_bench_measures_its_floor():
     assert d["floor_ms"] == pytest.approx(f["physics_ms"] + f["render_ms"])
     assert d["ratio_to_floor"] == pytest.approx(d["wall_ms_per_iteration"] / d["floor_ms"])
     stages = {"physics", "cameras", "render_l", "render_r", "vision_l", "vision_r", "image_encoding"}
-    assert stages <= set(d["stages_ms"])
+    assert stages <= set(d["stages_ms"]) and set(d["cameras_ms"]) == {"concurrent", "serial"}
 
 
 @pytest.mark.parametrize("args, message", [

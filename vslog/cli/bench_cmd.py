@@ -11,7 +11,9 @@ One run measures, for each backend asked for:
   one after the other; ``ratio_to_floor`` = the loop's wall time per iteration / ``floor_ms``
   (below 1: the loop overlaps work the floor does serially);
 * ``startup_s``: imports and backend creation before the first iteration;
-* ``stages_ms``: the median of each stage per iteration.
+* ``stages_ms``: the median of each stage per iteration;
+* ``cameras_ms`` (robosuite): both cameras captured at once and one after the other, in
+  alternating blocks after the run: what the overlap of the two cameras gains.
 
 The machine's load average goes with the numbers: on shared machines compare ratios measured
 in one run, not absolute times across runs.
@@ -113,7 +115,7 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
         raise BadInput(f"--steps {exc.problem}") from None
     backend = make_backend(name, scenario)
     clock = _FirstIteration()
-    floor = None
+    floor = overlap = None
     try:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
             log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images)
@@ -122,6 +124,7 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
                 (result,) = run_laws(ns, scenario, [cfg], None, make_console(file=devnull),
                                      extra_sinks=lambda c: [clock, *([log] if log else [])], backend=backend)
         if name == "robosuite":
+            overlap = backend.measure_overlap(args.floor_repeats)
             floor = backend.measure_floor(args.floor_repeats)
     finally:
         backend.close()
@@ -145,6 +148,8 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
         out["floor"] = {"physics_ms": physics, "render_ms": render, "substeps": int(floor["substeps"][0])}
         out["floor_ms"] = physics + render
         out["ratio_to_floor"] = wall_ms / out["floor_ms"]
+    if overlap is not None:
+        out["cameras_ms"] = {mode: float(np.median(v)) for mode, v in overlap.items()}
     return out
 
 
@@ -200,6 +205,9 @@ def print_tables(results: list[dict]) -> None:
         if r["backend"] == "robosuite":
             console.print("overlap: camera-l and camera-r run at once (render, then vision, each); the writer "
                           "thread encodes images while the next iterations run")
+            c = r["cameras_ms"]
+            console.print(f"both cameras, render + vision: {c['concurrent']:.2f} ms at once, {c['serial']:.2f} ms "
+                          "one after the other (same threads, alternating blocks)")
         line = (f"real-time factor: [bold]{r['real_time_factor']:.2f}x[/] wall clock over the whole loop, "
                 f"{r['real_time_factor_median']:.2f}x from the median iteration")
         if r["ratio_to_floor"] is not None:

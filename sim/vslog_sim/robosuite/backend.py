@@ -258,6 +258,25 @@ class RobosuiteBackend:
         """Median ms per stage over the steps since the last reset."""
         return {k: float(np.median(v)) if len(v) else float("nan") for k, v in self.timings.items()}
 
+    def measure_overlap(self, repeats: int = 100) -> dict[str, list[float]]:
+        """ms of capturing both cameras (render + vision) at the current state, ``concurrent``
+        and ``serial`` (the same threads and contexts, one camera after the other), in
+        alternating blocks of 10 so that both see the same machine load."""
+        if self._cameras is None:
+            raise RuntimeError("this backend was made with render=False")
+        out: dict[str, list[float]] = {"concurrent": [], "serial": []}
+        try:
+            for k in range(2 * max(1, repeats // 10)):
+                mode = "concurrent" if k % 2 == 0 else "serial"
+                self._cameras.concurrent = mode == "concurrent"
+                for _ in range(10):
+                    t0 = time.perf_counter()
+                    self._cameras.capture(self.detector)
+                    out[mode].append((time.perf_counter() - t0) * 1e3)
+        finally:
+            self._cameras.concurrent = True
+        return out
+
     def measure_floor(self, repeats: int = 100) -> dict[str, list[float]]:
         """The floor (:mod:`~vslog_sim.robosuite.floor`) on this model at the current state, in a
         fresh process with bare MuJoCo and the user's GL environment: ms per repetition of
