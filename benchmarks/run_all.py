@@ -4,11 +4,12 @@
     uv run python benchmarks/run_all.py --memory   # and the one-hour run (20-40 min more)
 
 Runs each script of this folder with ``--json`` in its own process, notes the load average
-before and after it, rewrites the generated blocks of ``docs/benchmarks.md`` (between
-``<!-- generated: NAME -->`` and ``<!-- end generated: NAME -->``; the prose around them is
-kept), and exits 1 when any benchmark missed a target (each one lists its misses). Without
-``--memory`` the memory block is rebuilt from ``benchmarks/results/memory.json``, the last
-one-hour run, with the date and load of that run.
+before and after it, keeps what they measured in ``benchmarks/results/last_run.json``,
+rewrites the generated blocks of ``docs/benchmarks.md`` (between ``<!-- generated: NAME -->``
+and ``<!-- end generated: NAME -->``; the prose around them is kept), and exits 1 when any
+benchmark missed a target (each one lists its misses). Without ``--memory`` the memory block
+is rebuilt from ``benchmarks/results/memory.json``, the last one-hour run, with the date and
+load of that run.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ HERE = Path(__file__).resolve().parent
 DOC = HERE.parent / "docs" / "benchmarks.md"
 MEMORY_JSON = HERE / "results" / "memory.json"
 MEMORY_PNG = HERE.parent / "docs" / "figures" / "memory.png"
+LAST_RUN_JSON = HERE / "results" / "last_run.json"
 SCRIPTS = ("bench_loop", "bench_log", "bench_report", "bench_viewer")
 
 
@@ -174,9 +176,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--memory", action="store_true", help="also the one-hour run (20-40 min)")
     ap.add_argument("--no-write", action="store_true", help="measure and check, leave docs/benchmarks.md alone")
+    ap.add_argument("--from-last-run", action="store_true",
+                    help=f"measure nothing: rewrite the doc from {LAST_RUN_JSON.relative_to(HERE.parent)}")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(HERE))
-    results = {name: run_script(name) for name in SCRIPTS}
+    if args.from_last_run:
+        results = json.loads(LAST_RUN_JSON.read_text())
+    else:
+        results = {name: run_script(name) for name in SCRIPTS}
+        LAST_RUN_JSON.parent.mkdir(exist_ok=True)
+        LAST_RUN_JSON.write_text(json.dumps(results, indent=1) + "\n")
     if args.memory:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-memory-") as tmp:
             mem = run_script("bench_memory", "--out", tmp)
@@ -184,14 +193,16 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copy(Path(tmp) / "memory.png", MEMORY_PNG)
         mem.pop("log", None)
         MEMORY_JSON.write_text(json.dumps(mem, indent=1) + "\n")
-    results["bench_memory"] = json.loads(MEMORY_JSON.read_text())
+    if MEMORY_JSON.exists():
+        results["bench_memory"] = json.loads(MEMORY_JSON.read_text())
     if not args.no_write:
         text = DOC.read_text()
         text = replace_block(text, "machine", f"{machine()}; generated {now()} by `benchmarks/run_all.py`.")
         for name, block in (("loop", loop_block(results["bench_loop"])), ("log", log_block(results["bench_log"])),
                             ("report", report_block(results["bench_report"])),
                             ("viewer", viewer_block(results["bench_viewer"])),
-                            ("memory", memory_block(results["bench_memory"]))):
+                            ("memory", memory_block(results["bench_memory"]) if "bench_memory" in results
+                             else "(not measured yet: `uv run python benchmarks/run_all.py --memory`)")):
             text = replace_block(text, name, block)
         DOC.write_text(text)
     bad = {name: res.get("missed", []) for name, res in results.items() if res.get("missed")}
