@@ -28,8 +28,6 @@ KNOWN_DEPTH = ("estimated", "true")
 
 #: Step arrays without which nothing can be recomputed.
 REQUIRED_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s")
-#: Step arrays the agreement check compares with the recomputation (absent: "not logged").
-LOGGED_MODEL_ARRAYS = ("L", "W", "v_cmd", "e1", "z_hat", "v_ker", "v_range", "W_rank", "v_sec", "s_star")
 
 
 @dataclass
@@ -53,6 +51,7 @@ class RunData:
     source: str = "<memory>"
     q_limits: np.ndarray | None = None
     stopped_reason: str | None = None
+    completeness: str = "complete"  # "complete" | "truncated" | "stopped_early" (vslog.log.RunLog)
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
@@ -78,7 +77,8 @@ class RunData:
         return cls(arrays=dict(log.arrays), metadata=meta, law=str(getattr(log, "law", meta.get("law", ""))),
                    truncated=bool(getattr(log, "truncated", False)), frames=_LazyFrames(log),
                    events=[tuple(e) for e in (getattr(log, "events", None) or [])], source=str(path),
-                   q_limits=_q_limits_from_metadata(meta)).validated()
+                   q_limits=_q_limits_from_metadata(meta), stopped_reason=log.stopped_reason,
+                   completeness=log.completeness).validated()
 
     @classmethod
     def from_result(cls, result) -> RunData:
@@ -102,7 +102,8 @@ class RunData:
                    truncated=False, frames=frames,
                    events=[(e.sim_time, e.level, e.message) for e in memory.events],
                    source="<memory>", q_limits=q_limits if q_limits is not None else _q_limits_from_metadata(meta),
-                   stopped_reason=result.stopped_reason).validated()
+                   stopped_reason=result.stopped_reason,
+                   completeness="complete" if result.stopped_reason is None else "stopped_early").validated()
 
     # -- validation --------------------------------------------------------------------------
     def validated(self) -> RunData:
@@ -110,7 +111,8 @@ class RunData:
         where = self.source
         missing = [k for k in REQUIRED_ARRAYS if k not in self.arrays]
         if missing:
-            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} (missing /servo/step topic?)")
+            raise BadInput(f"{where}: the log has no servo steps with {', '.join(missing)} "
+                           "(missing /servo/step topic?)")
         n = self.n_steps
         if n == 0:
             raise BadInput(f"{where}: the log holds no servo steps")
@@ -136,7 +138,8 @@ class RunData:
         try:
             self.nominal_rig  # noqa: B018 - parse once to fail early
         except (KeyError, TypeError, ValueError) as exc:
-            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows ({exc})") from None
+            raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows "
+                           f"({exc})") from None
         cfg = self.config
         for key, known in (("interaction", KNOWN_INTERACTION), ("depth", KNOWN_DEPTH)):
             value = cfg.get(key, known[0])

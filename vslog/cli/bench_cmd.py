@@ -29,8 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from vslog.cli._backends import BACKENDS
+from vslog.cli._backends import BACKENDS, require_backend
 from vslog.defaults import LAW_NAMES, POSITIONING_STEPS
+from vslog.errors import BadInput, InvalidValue
 
 DT_MS = 1000.0 / 30.0
 #: Stages and where they run, for the table: (stage, thread, indent).
@@ -104,7 +105,6 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     from vslog.cli._backends import make_backend
     from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
-    from vslog.errors import BadInput, InvalidValue
     from vslog.log import McapSink
     from vslog_sim.experiment import ExperimentConfig
 
@@ -154,8 +154,6 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.cli._backends import require_backend
-    from vslog.errors import BadInput
     from vslog.scenario import load_scenario
 
     if args.steps < 10:

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from vslog.cli._args import nonempty_path
+from vslog.errors import BadInput
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,7 +34,6 @@ def default_rrd(runs: list[Path]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.errors import BadInput
     from vslog.viewer.target import note
 
     runs = [Path(r) for r in args.runs]
@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         note("sent to the Rerun viewer")
     else:
         server = opened.server
+        assert server is not None  # serve mode: replay_runs started one
         print(f"Rerun web viewer: {server.url}", flush=True)
         note("serving on 127.0.0.1 until Ctrl-C")
         try:

@@ -329,4 +329,4 @@ class RobosuiteBackend:
             self._cameras = None
         if self.env is not None:
             self.env.close()
-            self.env = None  # type: ignore[assignment]  # closed: nothing may use it
+            self.env = None  # type: ignore[assignment]  # closed: no use after close()
