@@ -86,13 +86,19 @@ def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
         rels.append((parent, name, T if parent == "world" else invert(world_T[parent]) @ T))
     if e_T_nominal and "e" in world_T:
         rels.extend(("e", name, T) for name, T in e_T_nominal.items())
-    for parent, name, rel in rels:
+    if not rels:
+        return msg
+    # one batched conversion for the whole tree: per transform, numpy's call overhead made /tf
+    # the writer thread's largest cost (the same numbers: the batch computes each matrix alike)
+    rel_T = np.stack([rel for _, _, rel in rels])
+    translations, quats = rel_T[:, :3, 3].tolist(), matrix_to_quat(rel_T[:, :3, :3]).tolist()
+    for (parent, name, _), t, q in zip(rels, translations, quats, strict=True):
         tr = msg.transforms.add()
         tr.timestamp.seconds, tr.timestamp.nanos = sec, nsec
         tr.parent_frame_id = parent
         tr.child_frame_id = name
-        tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in rel[:3, 3])
-        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = (float(v) for v in matrix_to_quat(rel[:3, :3]))
+        tr.translation.x, tr.translation.y, tr.translation.z = t
+        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = q
     return msg
 
 
