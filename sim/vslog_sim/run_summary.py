@@ -19,24 +19,25 @@ from vslog.step import Observation, Phase, ServoStep
 @dataclass
 class _PhaseStats:
     steps: int = 0
-    final_error_px: list[float] = field(default_factory=list)
+    last_error: np.ndarray | None = None  # s - s* of the last valid step
     sum_abs_wz: float = 0.0
     sum_sq_error: float = 0.0
     n_error: int = 0
     last_wz: deque = field(default_factory=lambda: deque(maxlen=LAST_N_STEPS))
 
     def add(self, step: ServoStep) -> None:
-        err = np.asarray(step.s, dtype=float) - np.asarray(step.s_star, dtype=float)
+        err = step.s - step.s_star  # a few microseconds a step: this runs in the control loop
         wz = abs(float(step.v_cmd[5]))
         self.steps += 1
-        self.final_error_px = err.tolist()
+        self.last_error = err
         self.sum_abs_wz += wz
-        self.sum_sq_error += float(np.dot(err, err))
+        self.sum_sq_error += float(err @ err)
         self.n_error += err.size
         self.last_wz.append(wz)
 
     def to_dict(self) -> dict:
-        return {"steps": self.steps, "final_error_px": self.final_error_px,
+        assert self.last_error is not None  # a phase is recorded from its first valid step on
+        return {"steps": self.steps, "final_error_px": np.asarray(self.last_error, dtype=float).tolist(),
                 "roll_rate_rad_s_mean_abs": self.sum_abs_wz / self.steps,
                 "roll_rate_rad_s_last_100": float(np.mean(self.last_wz)),
                 "error_px_rms": float(np.sqrt(self.sum_sq_error / self.n_error))}
