@@ -80,7 +80,7 @@ def bench_live(repeats: int, steps: int, tmp: Path, robosuite_steps: int = 0) ->
     for kind, make in kinds.items():
         from vslog.log import McapSink
 
-        def logs(tag: str, kind: str = kind) -> list:
+        def logs(tag: str, kind: str = kind) -> list:  # kind bound now: the loop moves on
             return [McapSink(tmp / f"{tag}.mcap", force=True)] if "MCAP" in kind else []
 
         if kind.startswith("robosuite"):
