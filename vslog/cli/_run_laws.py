@@ -49,13 +49,14 @@ def _salvage(sink, path: Path, cause: BaseException) -> LogWriteFailed:
 
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
-             extra_sinks=None, stop=None):
+             extra_sinks=None, stop=None, backend=None):
     """Run each config on one backend (robosuite allows one simulator per process: it is reset,
     not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log; each is written
     as ``<law>.partial.mcap`` and renamed into place when closed (:mod:`vslog.cli._run_dir`).
     ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream).
     ``stop``: the loop's stop callable (:func:`vslog_sim.experiment.run_experiment`); once it
     gives a reason, the laws not started yet are not run.
+    ``backend``: one already made (the caller closes it), else one is made from ``args.backend``.
     Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -64,7 +65,9 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     from vslog.outputs import os_error_in
     from vslog_sim.experiment import run_experiment
 
-    backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
+    own = backend is None
+    if own:
+        backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0))
     results = []
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
@@ -90,7 +93,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                     sinks.extend(extra_sinks(cfg))
                 task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)
                 try:
-                    results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop,
+                    # keep_steps=False: the loop's memory stays flat on long runs
+                    results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop, keep_steps=False,
                                                   progress=lambda k, n, t=task: progress.update(t, completed=k)))
                 except Exception as exc:
                     for sink in sinks:  # a live .rrd being written is removed, not left half-written
@@ -102,5 +106,6 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                         raise _salvage(log, log.path, exc) from None
                     raise
     finally:
-        backend.close()
+        if own:
+            backend.close()
     return results

@@ -3,13 +3,16 @@
 Importing this package registers the ``"PA10"`` robot with robosuite and patches robosuite
 1.5.2's ``JOINT_VELOCITY`` controller (see :mod:`vslog_sim.robosuite.patches`). It selects EGL
 rendering unless the caller chose a GL backend already: MuJoCo reads ``MUJOCO_GL`` when it is
-first imported, so this must happen before ``import mujoco`` anywhere in the process.
+first imported, so this must happen before ``import mujoco`` anywhere in the process (and
+``LP_NUM_THREADS`` before the first GL context).
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import sys
+import types
 
 # robosuite logs warnings at import that concern setups we do not use (private macro file,
 # robosuite_models, mink's GR1 IK): keep its console to errors unless asked otherwise.
@@ -19,6 +22,36 @@ logging.getLogger("robosuite_logs").addFilter(lambda record: record.levelno >= _
 os.environ.setdefault("MUJOCO_GL", "egl")
 if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same platform as MuJoCo
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# Mesa's software rasterizer (llvmpipe, no GPU) gives every GL context as many threads as there
+# are cores; our two cameras render at once, each in its own context: half the cores each.
+#: The user's own LP_NUM_THREADS, if any (the floor of ``vslog bench`` renders with it).
+USER_LP_NUM_THREADS = os.environ.get("LP_NUM_THREADS")
+os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 2) // 2)))
+
+
+
+def _import_robosuite_without_numba() -> None:
+    """Import robosuite with ``numba`` stubbed out, then restore it.
+
+    robosuite imports numba (~0.9 s of CPU, a third of our start-up) only to JIT a few
+    transform helpers of its observables and controllers, which vslog's loop never calls
+    (:mod:`~vslog_sim.robosuite.physics` runs the substeps). While robosuite is imported,
+    ``numba`` is a stub whose ``jit`` returns the function unchanged; the real numba stays
+    importable afterwards, for anyone else in the process.
+    """
+    if "robosuite" in sys.modules or "numba" in sys.modules:
+        return
+    stub = types.ModuleType("numba")
+    stub.jit = lambda *args, **kwargs: (lambda func: func)  # type: ignore[attr-defined]
+    sys.modules["numba"] = stub
+    try:
+        import robosuite  # noqa: F401
+    finally:
+        if sys.modules.get("numba") is stub:
+            del sys.modules["numba"]
+
+
+_import_robosuite_without_numba()
 
 from . import patches  # noqa: E402  (after the GL environment variables)
 from .pa10 import PA10  # noqa: E402
