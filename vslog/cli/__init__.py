@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check": ("vslog.cli.check_cmd", "CI gate: assert rules (default: the paper's claims) on runs; JUnit XML"),
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
     "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
+    "sweep": ("vslog.cli.sweep_cmd", "run a sweep file (grid x Monte Carlo) on Ray: one table DIR/results.parquet"),
 }
 
 

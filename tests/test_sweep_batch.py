@@ -1,0 +1,107 @@
+"""The batched kinematic engine against the single-run loop (`vslog run --backend kinematic`):
+the same step arrays and the same report numbers, run by run, noise and lost features included."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vslog.scenario import load_scenario
+from vslog.step import steps_to_arrays
+from vslog_analysis import RunData, analyze
+from vslog_sim.experiment import ExperimentConfig, run_experiment
+from vslog_sim.kinematic import KinematicBackend
+from vslog_sim.kinematic_batch import BatchRun, batch_key, run_batch
+from vslog_sim.sweep_runner import flatten
+
+RTOL = 1e-9
+#: Absolute floor for report numbers that are zero in exact arithmetic: the principal angles
+#: between kernels come out as up to ~1e-7 deg of rounding noise from step arrays equal to ~1e-13.
+ATOL_REPORT = 1e-8
+ATOL_ANGLE_DEG = 1e-6
+#: The exponential fits minimise a sum of squares, flat at its minimum: inputs equal to 1e-13 move
+#: the minimiser by ~sqrt(eps) and more on noisy runs (the fit's own reproducibility, whatever the engine).
+FIT_KEYS = ("time_constant", "fit_r2", "offset_px", "offset_norm_px")
+RTOL_FIT = 1e-4
+
+
+def _close(a, b) -> bool:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape:
+        return False
+    scale = max(1.0, float(np.nanmax(np.abs(a))) if a.size and np.isfinite(a).any() else 1.0)
+    return bool(np.array_equal(np.isnan(a), np.isnan(b))
+                and np.all(np.abs(np.nan_to_num(a) - np.nan_to_num(b)) <= RTOL * scale))
+
+
+def _perturbed(right_rot_x: float, right_dy: float):
+    base = load_scenario("rough")
+    from vslog.model import StereoRig
+
+    true = StereoRig.perturbed(base.nominal, left_f=(306.0, 441.0), right_offset_m=(0.0, right_dy, 0.0),
+                               right_rotation_deg=(right_rot_x, 0.0, 0.0), right_f=(297.0, 456.0))
+    return replace(base, true=true)
+
+
+CONFIGS = [
+    dict(law="stacked_mono", interaction="desired"),
+    dict(law="real_stereo", interaction="desired"),
+    dict(law="stacked_mono", interaction="current"),
+    dict(law="real_stereo", interaction="mean", depth="true"),
+    dict(law="stacked_mono", interaction="desired", s_star=(300.0, 0.0, 200.0, 0.0)),  # features lost, stops
+    dict(law="real_stereo", interaction="current", s_star=(300.0, 0.0, 200.0, 0.0)),
+]
+
+
+@pytest.mark.parametrize("options", CONFIGS, ids=lambda o: "-".join(str(v) for v in o.values()))
+def test_each_run_of_a_batch_equals_the_single_run(options):
+    cfg = ExperimentConfig(positioning_steps=80, secondary_steps=120, **options)
+    worlds = [(load_scenario("rough"), 0.0), (_perturbed(-1.0, 0.01), 0.0), (load_scenario("rough"), 0.7),
+              (_perturbed(0.3, -0.004), 3.0)]
+    runs = [BatchRun(sc, replace(cfg, seed=11 + i), noise) for i, (sc, noise) in enumerate(worlds)]
+    batch = run_batch(runs)
+    for b, r in enumerate(runs):
+        single = run_experiment(KinematicBackend(r.scenario, feature_noise_px=r.feature_noise_px), r.scenario, r.config)
+        expected = steps_to_arrays(single.steps)
+        got = batch.run_arrays(b)
+        assert sorted(got) == sorted(expected)
+        for name, a in expected.items():
+            assert _close(got[name], a), f"run {b}: {name} differs"
+        assert batch.stopped_reason[b] == single.stopped_reason
+        # the report numbers: the same code on both (vslog_analysis.analyze)
+        rep_single = flatten(analyze(RunData.from_result(single)).json)
+        rep_batch = flatten(analyze(RunData(arrays=got, metadata=batch.metadata(b), law=r.config.law,
+                                            stopped_reason=batch.stopped_reason[b]).validated()).json)
+        assert rep_batch.keys() == rep_single.keys()
+        for key, x in rep_single.items():
+            y = rep_batch[key]
+            if isinstance(x, float) and isinstance(y, float):
+                rtol = RTOL_FIT if any(f in key for f in FIT_KEYS) else RTOL
+                atol = ATOL_ANGLE_DEG if "angle" in key and key.endswith("]") else ATOL_REPORT
+                atol = RTOL_FIT if any(f in key for f in FIT_KEYS) else atol
+                assert math.isclose(x, y, rel_tol=rtol, abs_tol=atol), (b, key, x, y)
+            else:
+                assert x == y, (b, key, x, y)
+    if options.get("s_star"):
+        assert any(batch.stopped_reason) or any((~batch.arrays["valid"]).ravel()), "the lost-features case lost none"
+
+
+def test_noise_is_each_runs_own_stream():
+    cfg = ExperimentConfig(positioning_steps=30, secondary_steps=0)
+    sc = load_scenario("rough")
+    alone = run_batch([BatchRun(sc, replace(cfg, seed=5), 1.0)]).run_arrays(0)["s"]
+    together = run_batch([BatchRun(sc, replace(cfg, seed=s), 1.0) for s in (3, 5, 7)])
+    assert _close(together.run_arrays(1)["s"], alone)
+    assert not _close(together.run_arrays(0)["s"], alone)
+
+
+def test_a_batch_must_share_the_controller():
+    sc = load_scenario("rough")
+    a, b = ExperimentConfig(law="stacked_mono"), ExperimentConfig(law="real_stereo")
+    assert batch_key(sc, a) != batch_key(sc, b)
+    assert batch_key(sc, a) == batch_key(_perturbed(-1.0, 0.0), replace(a, seed=9))
+    with pytest.raises(ValueError, match="share the controller"):
+        run_batch([BatchRun(sc, a), BatchRun(sc, b)])

@@ -1,0 +1,403 @@
+"""The sweep file (TOML): a base run, grid axes, Monte Carlo draws; expanded into runs.
+
+    [run]                 any ``vslog run`` option by its long name ('-' written '_')
+    [[grid]]              key = "scenario.<toml path>" or "run.<option>", values = [...]
+    [random]              samples, seed; [[random.param]] key, uniform = [lo, hi] | normal = [mean, std]
+
+The runs are the product ``grid x samples x laws``. Each run's configuration is a plain dict
+(its ``[run]`` options and its full scenario table); its ``run_id`` is a hash of that dict, seed
+included, and its seed is derived from the base seed and the configuration *without* the law
+(both laws of one point see the same noise). Everything is validated on load: a bad sweep fails
+with one :class:`vslog.errors.BadInput` line before any run starts.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vslog.errors import BadInput
+from vslog.scenario import ScenarioError, load_scenario, parse_scenario
+
+LAWS = ("stacked_mono", "real_stereo")
+
+
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+#: ``[run]`` options: name -> (check, what it must be, default). Those of ``vslog run`` that
+#: describe a run (not where it is written or how it is shown).
+RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
+    "law": (lambda v: v in (*LAWS, "both"), "one of stacked_mono, real_stereo, both", "both"),
+    "calibration": (lambda v: isinstance(v, str) and v != "", "a scenario name or file", "rough"),
+    "backend": (lambda v: v in ("kinematic", "robosuite"), "kinematic or robosuite", "kinematic"),
+    "positioning_steps": (lambda v: _int(v) and v >= 0, "an integer >= 0", 300),
+    "secondary_steps": (lambda v: _int(v) and v >= 0, "an integer >= 0", 600),
+    "lambda": (lambda v: _num(v) and v > 0, "a number > 0", 1.0),
+    "gamma": (_num, "a finite number", 0.2),
+    "s_star": (lambda v: isinstance(v, list) and len(v) == 4 and all(_num(x) for x in v), "4 numbers",
+               [40.0, 0.0, -40.0, 0.0]),
+    "interaction": (lambda v: v in ("desired", "current", "mean"), "desired, current or mean", "desired"),
+    "depth": (lambda v: v in ("estimated", "true"), "estimated or true", "estimated"),
+    "seed": (lambda v: _int(v) and v >= 0, "an integer >= 0", 0),
+    "feature_noise": (lambda v: _num(v) and v >= 0, "a number >= 0 (px)", 0.0),
+    "images": (lambda v: v in ("jpeg", "png", "raw", "none"), "jpeg, png, raw or none", "none"),
+    "image_every": (lambda v: _int(v) and v >= 1, "an integer >= 1", 1),
+    "jpeg_quality": (lambda v: _int(v) and 1 <= v <= 100, "an integer in 1..100", 90),
+}
+
+_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?$")
+
+
+@dataclass(frozen=True)
+class Axis:
+    key: str
+    values: tuple
+
+
+@dataclass(frozen=True)
+class RandomParam:
+    key: str
+    dist: str  # "uniform" (a, b = low, high) or "normal" (a, b = mean, std)
+    a: float
+    b: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.a, self.b) if self.dist == "uniform" else rng.normal(self.a, self.b))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: its id, law, seed, swept values and its full configuration."""
+
+    run_id: str
+    law: str
+    seed: int
+    values: dict[str, Any]  # swept key -> value
+    options: dict[str, Any]  # the [run] options (law, seed included)
+    scenario: dict[str, Any]  # the full scenario table (every default filled in)
+
+    def scenario_toml(self) -> str:
+        return dump_toml(self.scenario)
+
+
+@dataclass
+class SweepSpec:
+    """A parsed, validated sweep file. ``runs()`` yields its runs lazily (a 100,000-run sweep is
+    never held in memory at once)."""
+
+    source: str  # the file's text
+    origin: str
+    base_options: dict[str, Any]
+    base_scenario: dict[str, Any]
+    grid: tuple[Axis, ...] = ()
+    samples: int = 0  # 0: no [random] table (one "sample" per grid point)
+    random_seed: int = 0
+    params: tuple[RandomParam, ...] = ()
+    laws: tuple[str, ...] = field(default=LAWS)
+
+    @property
+    def keys(self) -> list[str]:
+        """The swept keys, grid first, in file order (the results' value columns)."""
+        return [a.key for a in self.grid] + [p.key for p in self.params]
+
+    def __len__(self) -> int:
+        n = math.prod(len(a.values) for a in self.grid) * max(self.samples, 1)
+        return n * (1 if any(a.key == "run.law" for a in self.grid) else len(self.laws))
+
+    @property
+    def fingerprint(self) -> str:
+        """Identity of the sweep's content (not its formatting): a hash of the parsed file."""
+        return _hash(tomllib.loads(self.source))
+
+    def runs(self) -> Iterator[RunSpec]:
+        combos = itertools.product(*(a.values for a in self.grid))
+        for combo in combos:
+            for j in range(max(self.samples, 1)):
+                values = dict(zip((a.key for a in self.grid), combo, strict=True))
+                if self.samples:
+                    rng = np.random.default_rng([self.random_seed, j])
+                    values.update({p.key: p.draw(rng) for p in self.params})
+                yield from self._point(values)
+
+    def _point(self, values: dict[str, Any]) -> Iterator[RunSpec]:
+        options, scenario = apply_values(self.base_options, self.base_scenario, values)
+        law = options.pop("law")
+        laws = self.laws if law == "both" else (law,)
+        base_seed = options.pop("seed")
+        seed = int(_hash({"seed": base_seed, "run": options, "scenario": scenario})[:8], 16) & 0x7FFFFFFF
+        for law in laws:
+            opts = {**options, "law": law, "seed": seed}
+            rid = _hash({"run": opts, "scenario": scenario})[:16]
+            yield RunSpec(run_id=rid, law=law, seed=seed, values=values, options=opts, scenario=scenario)
+
+
+def _hash(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+# -- key paths ----------------------------------------------------------------------------------
+def split_key(key: str) -> tuple[str, list[tuple[str, int | None]]]:
+    """``"scenario.true.right.focal_px[1]"`` -> ``("scenario", [("true", None), ("right", None),
+    ("focal_px", 1)])``."""
+    if not isinstance(key, str) or "." not in key:
+        raise BadInput(f"key {key!r}: must start with 'scenario.' or 'run.'")
+    root, *parts = key.split(".")
+    if root not in ("scenario", "run"):
+        raise BadInput(f"key {key!r}: must start with 'scenario.' or 'run.'")
+    out: list[tuple[str, int | None]] = []
+    for part in parts:
+        if not _PATH.match(part):
+            raise BadInput(f"key {key!r}: {part!r} is not a name or name[index]")
+        name, _, idx = part.partition("[")
+        out.append((name, int(idx[:-1]) if idx else None))
+    return root, out
+
+
+def _get_slot(root: dict, key: str, parts: list[tuple[str, int | None]]) -> tuple[Any, Any]:
+    """The container and the index/name of the value at ``parts`` (BadInput if it does not exist)."""
+    node: Any = root
+    for i, (name, idx) in enumerate(parts):
+        last = i == len(parts) - 1
+        if not isinstance(node, dict) or name not in node:
+            where = ".".join(p for p, _ in parts[:i]) or "the top level"
+            known = ", ".join(sorted(node)) if isinstance(node, dict) else "nothing"
+            raise BadInput(f"key {key!r}: unknown key {name!r} in {where} (known: {known})")
+        if idx is None:
+            if last:
+                return node, name
+            node = node[name]
+            continue
+        seq = node[name]
+        if not isinstance(seq, list):
+            raise BadInput(f"key {key!r}: {name!r} is not a list, it cannot be indexed")
+        if idx >= len(seq):
+            raise BadInput(f"key {key!r}: index {idx} out of range ({name!r} has {len(seq)} values)")
+        if last:
+            return seq, idx
+        node = seq[idx]
+    raise BadInput(f"key {key!r}: empty path")
+
+
+def _check_type(key: str, old, new) -> None:
+    if isinstance(old, bool) or isinstance(new, bool):
+        ok = isinstance(old, bool) and isinstance(new, bool)
+    elif isinstance(old, (int, float)):
+        ok = _num(new) and (isinstance(old, float) or _int(new))  # an int value (image size) stays an int
+    elif isinstance(old, list):
+        ok = isinstance(new, list) and len(new) == len(old) and all(_num(x) for x in new)
+    else:
+        ok = isinstance(new, type(old))
+    if not ok:
+        raise BadInput(f"key {key!r}: value {new!r} has the wrong type (the base value is {old!r})")
+
+
+def apply_values(options: dict, scenario: dict, values: dict[str, Any]) -> tuple[dict, dict]:
+    """Copies of the base ``[run]`` options and scenario table with the swept values set."""
+    options, scenario = dict(options), copy.deepcopy(scenario)
+    for key, value in values.items():
+        root, parts = split_key(key)
+        if root == "run":
+            options[parts[0][0]] = value
+        else:
+            holder, slot = _get_slot(scenario, key, parts)
+            holder[slot] = float(value) if _num(value) and isinstance(holder[slot], float) else value
+    return options, scenario
+
+
+# -- scenario tables ----------------------------------------------------------------------------
+def full_scenario_table(name_or_path: str) -> dict[str, Any]:
+    """The scenario's TOML table with every default written out (so that every value has a path)."""
+    sc = load_scenario(name_or_path)
+    d = tomllib.loads(sc.source)
+    nom = sc.nominal
+    out: dict[str, Any] = {"name": sc.name, "description": sc.description,
+                           "nominal": {"fu": nom.fu, "fv": nom.fv, "baseline": nom.baseline,
+                                       "width": nom.width, "height": nom.height}, "true": {}}
+    for side in ("left", "right"):
+        cam = d.get("true", {}).get(side, {})
+        out["true"][side] = {
+            "position_offset_m": [float(x) for x in cam.get("position_offset_m", [0.0, 0.0, 0.0])],
+            "rotation_offset_deg": [float(x) for x in cam.get("rotation_offset_deg", [0.0, 0.0, 0.0])],
+            "focal_px": [float(x) for x in cam.get("focal_px", [nom.fu, nom.fv])]}
+    out["start"] = {"object_in_e_m": [float(x) for x in sc.object_in_e]}
+    return out
+
+
+def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
+    """TOML text of a scenario-like table (scalars and lists of numbers, nested tables)."""
+    def val(v) -> str:
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(float(v)) if isinstance(v, float) else str(v)
+
+    lines = [f"{k} = {val(v)}" for k, v in d.items() if not isinstance(v, dict)]
+    for k, v in d.items():
+        if isinstance(v, dict):
+            name = f"{prefix}{k}"
+            lines.append(f"\n[{name}]")
+            lines.append(dump_toml(v, name + "."))
+    return "\n".join(x for x in lines if x != "")
+
+
+def make_scenario(table: dict[str, Any]):
+    """The :class:`vslog.scenario.Scenario` of a full table (its TOML text is logged verbatim)."""
+    return parse_scenario(dump_toml(table), str(table.get("name", "sweep")))
+
+
+# -- parsing ------------------------------------------------------------------------------------
+def load_sweep(path: str | Path) -> SweepSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise BadInput(f"{path}: no such sweep file")
+    return parse_sweep(path.read_text(), str(path))
+
+
+def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = None) -> SweepSpec:
+    """Parse and validate a sweep file; every problem is one ``BadInput`` line naming the key."""
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BadInput(f"{origin}: not valid TOML ({exc})") from None
+    unknown = set(d) - {"run", "grid", "random"}
+    if unknown:
+        raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random)")
+    run = d.get("run", {})
+    if not isinstance(run, dict):
+        raise BadInput(f"{origin}: [run] must be a table")
+    options = {k: (list(v) if isinstance(v, list) else v) for k, (_, _, v) in RUN_OPTIONS.items()}
+    for k, v in run.items():
+        if k not in RUN_OPTIONS:
+            raise BadInput(f"{origin}: unknown key 'run.{k}' (known: {', '.join(RUN_OPTIONS)})")
+        check, what, _ = RUN_OPTIONS[k]
+        if not check(v):
+            raise BadInput(f"{origin}: run.{k} = {v!r}: must be {what}")
+        options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
+    calib = str(options["calibration"])
+    if base_dir is None and origin != "<string>":
+        base_dir = Path(origin).parent
+    if calib not in ("ideal", "rough") and base_dir is not None and not Path(calib).is_absolute() \
+            and (base_dir / calib).is_file():
+        calib = str(base_dir / calib)
+    try:
+        scenario = full_scenario_table(calib)
+    except ScenarioError as exc:
+        raise BadInput(f"{origin}: run.calibration: {exc}") from None
+    options["calibration"] = calib
+
+    grid_raw = d.get("grid", [])
+    if not isinstance(grid_raw, list):
+        raise BadInput(f"{origin}: grid must be an array of tables ([[grid]])")
+    grid: list[Axis] = []
+    seen: set[str] = set()
+    for i, ax in enumerate(grid_raw):
+        if not isinstance(ax, dict) or set(ax) != {"key", "values"}:
+            raise BadInput(f"{origin}: [[grid]] #{i + 1} must have exactly 'key' and 'values'")
+        key, values = ax["key"], ax["values"]
+        if not isinstance(values, list) or not values:
+            raise BadInput(f"{origin}: grid axis {key!r}: values must be a non-empty list")
+        _check_new_key(origin, key, seen)
+        for v in values:
+            _check_value(origin, key, v, options, scenario)
+        grid.append(Axis(key, tuple(values)))
+
+    random = d.get("random")
+    samples: Any = 0
+    rseed: Any = 0
+    params: list[RandomParam] = []
+    if random is not None:
+        if not isinstance(random, dict):
+            raise BadInput(f"{origin}: [random] must be a table")
+        unknown = set(random) - {"samples", "seed", "param"}
+        if unknown:
+            raise BadInput(f"{origin}: unknown key(s) {sorted(unknown)} in [random] (known: samples, seed, param)")
+        samples, rseed = random.get("samples"), random.get("seed", 0)
+        if not (_int(samples) and samples >= 1):
+            raise BadInput(f"{origin}: random.samples = {samples!r}: must be an integer >= 1")
+        if not (_int(rseed) and rseed >= 0):
+            raise BadInput(f"{origin}: random.seed = {rseed!r}: must be an integer >= 0")
+        raw = random.get("param", [])
+        if not isinstance(raw, list) or not raw:
+            raise BadInput(f"{origin}: [random] needs at least one [[random.param]]")
+        for p in raw:
+            key = p.get("key") if isinstance(p, dict) else None
+            dists = [k for k in ("uniform", "normal") if isinstance(p, dict) and k in p]
+            if not isinstance(p, dict) or set(p) - {"key", "uniform", "normal"} or len(dists) != 1 or key is None:
+                raise BadInput(f"{origin}: [[random.param]] {key!r}: needs 'key' and one of 'uniform' or 'normal'")
+            dist, ab = dists[0], p[dists[0]]
+            if not (isinstance(ab, list) and len(ab) == 2 and all(_num(x) for x in ab)):
+                raise BadInput(f"{origin}: random param {key!r}: {dist} must be 2 numbers, got {ab!r}")
+            a, b = float(ab[0]), float(ab[1])
+            if dist == "uniform" and not a < b:
+                raise BadInput(f"{origin}: random param {key!r}: uniform = [low, high] needs low < high, got {ab!r}")
+            if dist == "normal" and not b > 0:
+                raise BadInput(f"{origin}: random param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
+            _check_new_key(origin, key, seen)
+            _check_value(origin, key, a, options, scenario)
+            if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
+                raise BadInput(f"{origin}: random param {key!r}: only real-valued options can be drawn")
+            params.append(RandomParam(key, dist, a, b))
+    law_swept = any(a.key == "run.law" for a in grid)
+    if law_swept and any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
+        raise BadInput(f"{origin}: grid axis 'run.law': values must be stacked_mono or real_stereo, not both")
+    if options["positioning_steps"] + options["secondary_steps"] == 0 and not any(
+            a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
+        raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
+    return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
+                     samples=samples, random_seed=rseed, params=tuple(params))
+
+
+def _check_new_key(origin: str, key, seen: set[str]) -> None:
+    if not isinstance(key, str):
+        raise BadInput(f"{origin}: a key must be a string, got {key!r}")
+    if key in seen:
+        raise BadInput(f"{origin}: key {key!r} is swept twice")
+    seen.add(key)
+
+
+def _check_value(origin: str, key: str, value, options: dict, scenario: dict) -> None:
+    """The value must fit the key's type, and the scenario it makes must load."""
+    try:
+        root, parts = split_key(key)
+        if root == "run":
+            if len(parts) != 1 or parts[0][1] is not None or parts[0][0] not in RUN_OPTIONS:
+                raise BadInput(f"key {key!r}: unknown run option (known: {', '.join(RUN_OPTIONS)})")
+            name = parts[0][0]
+            if name == "calibration":
+                raise BadInput(f"key {key!r}: sweep the scenario's values (scenario.<path>), not its file")
+            check, what, _ = RUN_OPTIONS[name]
+            if not check(value):
+                raise BadInput(f"key {key!r}: value {value!r}: must be {what}")
+            return
+        holder, slot = _get_slot(scenario, key, parts)
+        _check_type(key, holder[slot], value)
+        if parts[0][0] in ("name", "description"):
+            raise BadInput(f"key {key!r}: not a calibration value")
+        _, table = apply_values(options, scenario, {key: value})
+        try:
+            make_scenario(table)
+        except ScenarioError as exc:
+            raise BadInput(f"key {key!r} = {value!r}: {str(exc).split(': ', 1)[-1]}") from None
+    except BadInput as exc:
+        msg = str(exc)
+        raise BadInput(msg if msg.startswith(origin) else f"{origin}: {msg}") from None
