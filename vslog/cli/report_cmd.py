@@ -16,7 +16,8 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("runs", nargs="+", metavar="RUN.mcap", help="run log(s) written by vslog run")
+    parser.add_argument("runs", nargs="+", metavar="RUN.mcap",
+                        help="run log(s) written by vslog run, or one sweep directory of vslog sweep")
     parser.add_argument("--json", action="store_true",
                         help="print the report JSON (object for one run, list for several); no files unless --out")
     parser.add_argument("--out", metavar="DIR", help="output directory (default: <first run>_report/ beside it)")
@@ -36,6 +37,10 @@ def run(args: argparse.Namespace) -> int:
     from vslog_analysis import analyze
     from vslog_analysis.render import report_files, report_payload, write_report
 
+    from vslog_analysis.sweep_report import is_sweep_dir
+
+    if len(args.runs) == 1 and is_sweep_dir(args.runs[0]):
+        return _sweep_report(args)
     analyses = [analyze(path) for path in args.runs]
     status = 0
     for a in analyses:
@@ -63,3 +68,23 @@ def run(args: argparse.Namespace) -> int:
     if not args.json:
         print(f"report: {paths['markdown']}  {paths['html']}  {paths['json']}")
     return status
+
+
+def _sweep_report(args: argparse.Namespace) -> int:
+    """``vslog report DIR`` on a sweep directory: the sweep report in ``DIR/report/`` (docs/sweeps.md)."""
+    from vslog.errors import BadInput
+    from vslog_analysis.sweep_report import REPORT_FILES, write_sweep_report
+
+    out_dir = Path(args.out) if args.out else Path(args.runs[0]) / "report"
+    existing = [out_dir / f for f in REPORT_FILES if (out_dir / f).exists()]
+    if existing and not args.force:
+        raise BadInput(f"{out_dir} already holds a sweep report ({existing[0].name}, ...); pass --force to overwrite")
+    try:
+        paths = write_sweep_report(args.runs[0], out_dir, figures=not args.no_figures)
+    except OSError as exc:
+        raise BadInput(f"cannot write the sweep report to {out_dir}: {exc.strerror or exc}") from None
+    if args.json:
+        print(paths["json"].read_text())
+    else:
+        print(f"sweep report: {paths['markdown']}  {paths['html']}  {paths['json']}")
+    return 0

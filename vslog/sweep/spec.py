@@ -353,7 +353,7 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
             if dist == "normal" and not b > 0:
                 raise BadInput(f"{origin}: random param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
             _check_new_key(origin, key, seen)
-            _check_value(origin, key, a, options, scenario)
+            _check_value(origin, key, a, options, scenario, load=False)  # a draw may still fail: its run does
             if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
                 raise BadInput(f"{origin}: random param {key!r}: only real-valued options can be drawn")
             params.append(RandomParam(key, dist, a, b))
@@ -375,8 +375,8 @@ def _check_new_key(origin: str, key, seen: set[str]) -> None:
     seen.add(key)
 
 
-def _check_value(origin: str, key: str, value, options: dict, scenario: dict) -> None:
-    """The value must fit the key's type, and the scenario it makes must load."""
+def _check_value(origin: str, key: str, value, options: dict, scenario: dict, load: bool = True) -> None:
+    """The value must fit the key's type, and (``load``) the scenario it makes must load."""
     try:
         root, parts = split_key(key)
         if root == "run":
@@ -386,13 +386,15 @@ def _check_value(origin: str, key: str, value, options: dict, scenario: dict) ->
             if name == "calibration":
                 raise BadInput(f"key {key!r}: sweep the scenario's values (scenario.<path>), not its file")
             check, what, _ = RUN_OPTIONS[name]
-            if not check(value):
+            if load and not check(value):
                 raise BadInput(f"key {key!r}: value {value!r}: must be {what}")
             return
         holder, slot = _get_slot(scenario, key, parts)
         _check_type(key, holder[slot], value)
         if parts[0][0] in ("name", "description"):
             raise BadInput(f"key {key!r}: not a calibration value")
+        if not load:
+            return
         _, table = apply_values(options, scenario, {key: value})
         try:
             make_scenario(table)

@@ -1,0 +1,409 @@
+"""The sweep report: what ``vslog report DIR`` writes for a sweep directory (``vslog sweep``).
+
+From ``DIR/results.parquet`` (one row per run, the report JSON flattened) and ``DIR/sweep.toml``:
+
+* for each grid axis, the main metrics against it for both laws (median and 10-90 % band over the
+  other axes and the Monte Carlo draws);
+* for two-axis grids, heat maps of stacked mono's roll rate;
+* the Monte Carlo distributions of the metrics, per law;
+* which swept parameter moves which metric most (the change of the metric over one standard
+  deviation of the parameter, from a least-squares slope, and its correlation);
+* the first-order prediction of stacked mono's steady roll rate, linear in the vertical disparity
+  the miscalibration causes at the desired pose (docs/theory.md, "Stacked mono's steady roll"),
+  against the sweep.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vslog.errors import BadInput
+from vslog.model import StereoRig, stacked_mono_interaction, stereo_interaction, triangulate
+
+#: metric column -> label
+METRICS: dict[str, str] = {
+    "phases.positioning.roll_rate_rad_s_last_100": "roll rate, end of positioning (rad/s)",
+    "phases.secondary.roll_rate_rad_s_rms": "roll rate rms, secondary task (rad/s)",
+    "phases.positioning.final_error_norm_px": "final feature error (px)",
+    "phases.secondary.error_px_rms": "secondary-task feature error rms (px)",
+    "depth.rmse_m": "depth error rms (m)",
+}
+LAW_STYLE = {"stacked_mono": ("tab:red", "stacked mono"), "real_stereo": ("tab:blue", "real stereo")}
+REPORT_FILES = ("sweep_report.md", "sweep_report.html", "sweep_summary.json")
+
+
+def is_sweep_dir(path: str | Path) -> bool:
+    p = Path(path)
+    return p.is_dir() and (p / "sweep.toml").is_file() and ((p / "results.parquet").is_file() or (p / "parts").is_dir())
+
+
+# -- the first-order prediction ------------------------------------------------------------------
+def roll_per_disparity(rig: StereoRig, s_star, lam: float) -> float:
+    """Stacked mono's steady roll rate per pixel of vertical disparity (rad/s per px), at ``s*``.
+
+    On the nominal (parallel) rig ``v_l - v_r`` is zero for every point, so the loop
+    ``e_dot = -lambda L_st L_sm+ e`` cannot change ``n^T e`` with ``n = (0, 1, 0, -1)/sqrt(2)``, the
+    left null vector of ``L_st`` (eq. 2, rank 3): ``n^T e = delta / sqrt(2)`` for a vertical
+    disparity ``delta``. The error settles at ``e_ss = (delta / sqrt(2)) k`` with ``k`` the null
+    vector of ``M = L_st L_sm+`` scaled to ``n^T k = 1``, and the law keeps commanding
+    ``v_ss = -lambda L_sm+ e_ss``; the roll rate is its last component. For ``v* = 0`` this is
+    ``lambda Fu / (Fv (u_l* - u_r*))`` (docs/theory.md, "Stacked mono's steady roll").
+    """
+    if not rig.is_parallel():
+        raise ValueError("the first-order roll prediction assumes a parallel nominal rig")
+    s_star = np.asarray(s_star, dtype=float)
+    p = triangulate(rig, s_star)
+    z_l, z_r = rig.depths(p)
+    L_st = stereo_interaction(rig, s_star, z_l, z_r)
+    L_sm_pinv = np.linalg.pinv(stacked_mono_interaction(rig, s_star, z_l, z_r))
+    k = np.linalg.svd(L_st @ L_sm_pinv)[2][-1]  # null vector of M (rank 3)
+    n = np.array([0.0, 1.0, 0.0, -1.0]) / np.sqrt(2.0)
+    k = k / (n @ k)
+    return float(-lam * (L_sm_pinv @ k)[5] / np.sqrt(2.0))
+
+
+def vertical_disparity_at_goal(true_rig: StereoRig, nominal: StereoRig, s_star) -> float:
+    """``v_l - v_r`` (px) of the point ``p*`` (where the nominal model sees ``s*``) through the true rig."""
+    s = true_rig.project(triangulate(nominal, np.asarray(s_star, dtype=float)))
+    return float(s[1] - s[3])
+
+
+# -- reading --------------------------------------------------------------------------------------
+@dataclass
+class SweepResults:
+    columns: dict[str, np.ndarray]
+    grid_keys: list[str]
+    random_keys: list[str]
+    spec: object  # vslog.sweep.SweepSpec
+
+    @property
+    def n(self) -> int:
+        return len(self.columns["run_id"])
+
+    def col(self, name: str) -> np.ndarray:
+        a = self.columns.get(name)
+        if a is None:
+            return np.full(self.n, np.nan)
+        try:
+            return np.asarray(a, dtype=float)
+        except (TypeError, ValueError):
+            return np.asarray(a, dtype=object)
+
+    def law(self, law: str) -> np.ndarray:
+        return (self.columns["law"] == law) & (self.columns["status"] != "failed")
+
+
+def load_results(sweep_dir: str | Path) -> SweepResults:
+    """``DIR/results.parquet`` as numpy columns (None -> NaN), with the sweep's axes."""
+    import pyarrow.parquet as pq
+
+    from vslog.sweep import parse_sweep
+
+    d = Path(sweep_dir)
+    if not (d / "results.parquet").is_file():
+        raise BadInput(f"{d}: no results.parquet (run `vslog sweep SWEEP.toml --out {d}` first)")
+    try:
+        table = pq.read_table(d / "results.parquet")
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a bad file
+        raise BadInput(f"{d / 'results.parquet'}: not a readable Parquet file ({exc})") from None
+    spec = parse_sweep((d / "sweep.toml").read_text(), str(d / "sweep.toml"))
+    cols: dict[str, np.ndarray] = {}
+    for name in table.column_names:
+        values = table.column(name).to_pylist()
+        if all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values):
+            cols[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
+        else:
+            cols[name] = np.array(values, dtype=object)
+    return SweepResults(cols, [a.key for a in spec.grid], [p.key for p in spec.params], spec)
+
+
+# -- numbers --------------------------------------------------------------------------------------
+def sensitivity(res: SweepResults) -> list[dict]:
+    """For every (law, metric, swept key): the metric's change over one standard deviation of
+    the key (least-squares slope x std) and the correlation; rows sorted by |effect|."""
+    rows = []
+    for law in LAW_STYLE:
+        sel = res.law(law)
+        for metric in METRICS:
+            y = res.col(metric)
+            for key in res.grid_keys + res.random_keys:
+                x = res.col(key)
+                if x.dtype == object:
+                    continue
+                ok = sel & np.isfinite(x) & np.isfinite(y)
+                if ok.sum() < 3 or np.std(x[ok]) == 0:
+                    continue
+                xs, ys = x[ok], y[ok]
+                slope = np.polyfit(xs, ys, 1)[0]
+                r = float(np.corrcoef(xs, ys)[0, 1]) if np.std(ys) > 0 else 0.0
+                rows.append({"law": law, "metric": metric, "key": key, "effect_per_std": float(slope * np.std(xs)),
+                             "slope": float(slope), "r": r, "runs": int(ok.sum())})
+    return sorted(rows, key=lambda d: -abs(d["effect_per_std"]))
+
+
+def predictions(res: SweepResults) -> dict[str, np.ndarray] | None:
+    """Per run: the vertical disparity its true rig causes at the goal, and the predicted roll."""
+    from vslog.sweep.spec import make_scenario
+
+    o = res.spec.base_options  # type: ignore[attr-defined]
+    if o["interaction"] != "desired":
+        return None
+    delta: dict[str, float] = {}
+    c: float | None = None
+    for run in res.spec.runs():  # type: ignore[attr-defined]
+        try:
+            sc = make_scenario(run.scenario)
+        except ValueError:
+            continue
+        s_star = run.options["s_star"]
+        if c is None:
+            c = roll_per_disparity(sc.nominal, s_star, float(run.options["lambda"]))
+        delta[run.run_id] = vertical_disparity_at_goal(sc.true, sc.nominal, s_star)
+    if c is None:
+        return None
+    d = np.array([delta.get(r, np.nan) for r in res.columns["run_id"]])
+    return {"delta_px": d, "predicted_roll_rad_s": np.abs(c * d), "rad_s_per_px": np.array(c)}
+
+
+# -- figures --------------------------------------------------------------------------------------
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    return buf.getvalue()
+
+
+def _short(key: str) -> str:
+    return key.removeprefix("scenario.").removeprefix("run.")
+
+
+def fig_axis(res: SweepResults, key: str) -> bytes:
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.9))
+    x = res.col(key)
+    for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
+        y = res.col(metric)
+        for law, (color, name) in LAW_STYLE.items():
+            sel = res.law(law)
+            xs = np.unique(x[sel & np.isfinite(x)]) if x.dtype != object else []
+            med, lo, hi = [], [], []
+            for v in xs:
+                yy = y[sel & (x == v) & np.isfinite(y)]
+                med.append(np.median(yy) if yy.size else np.nan)
+                lo.append(np.percentile(yy, 10) if yy.size else np.nan)
+                hi.append(np.percentile(yy, 90) if yy.size else np.nan)
+            if len(xs):
+                ax.plot(xs, med, "o-", color=color, label=name, ms=3)
+                ax.fill_between(xs, lo, hi, color=color, alpha=0.2)
+        ax.set_xlabel(_short(key), fontsize=7)
+        ax.set_title(label, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"metrics against {key} (median, 10-90 %)", fontsize=9)
+    return _png(fig)
+
+
+def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> bytes:
+    plt = _plt()
+    x, y, z = res.col(kx), res.col(ky), res.col(metric)
+    sel = res.law(law)
+    xs, ys = np.unique(x[sel]), np.unique(y[sel])
+    Z = np.full((ys.size, xs.size), np.nan)
+    for i, vy in enumerate(ys):
+        for j, vx in enumerate(xs):
+            zz = z[sel & (x == vx) & (y == vy) & np.isfinite(z)]
+            Z[i, j] = np.mean(zz) if zz.size else np.nan
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(xs.size), [f"{v:g}" for v in xs], fontsize=7)
+    ax.set_yticks(range(ys.size), [f"{v:g}" for v in ys], fontsize=7)
+    ax.set_xlabel(_short(kx), fontsize=8)
+    ax.set_ylabel(_short(ky), fontsize=8)
+    fig.colorbar(im, ax=ax).set_label(METRICS[metric], fontsize=7)
+    ax.set_title(f"{LAW_STYLE[law][1]}: {METRICS[metric]}", fontsize=8)
+    return _png(fig)
+
+
+def fig_distributions(res: SweepResults) -> bytes:
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.7))
+    for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
+        y = res.col(metric)
+        for law, (color, name) in LAW_STYLE.items():
+            yy = y[res.law(law) & np.isfinite(y)]
+            if yy.size:
+                ax.hist(yy, bins=40, color=color, alpha=0.5, label=f"{name} (n={yy.size})")
+        ax.set_title(label, fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Monte Carlo distributions", fontsize=9)
+    return _png(fig)
+
+
+def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    d = pred["delta_px"]
+    for law, (color, name) in LAW_STYLE.items():
+        sel = res.law(law) & np.isfinite(d)
+        ax.scatter(d[sel], res.col("phases.positioning.roll_rate_rad_s_last_100")[sel], s=8, color=color,
+                   alpha=0.6, label=f"{name}: measured")
+    grid = np.linspace(np.nanmin(d), np.nanmax(d), 100) if np.isfinite(d).any() else np.zeros(2)
+    c = float(pred["rad_s_per_px"])
+    ax.plot(grid, np.abs(c * grid), "k--", label=f"first order: |{c:.5f} delta|")
+    ax.set_xlabel("vertical disparity at the goal, v_l - v_r (px)", fontsize=8)
+    ax.set_ylabel("roll rate, end of positioning (rad/s)", fontsize=8)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax.set_title("stacked mono's steady roll against its first-order prediction", fontsize=9)
+    return _png(fig)
+
+
+# -- the documents --------------------------------------------------------------------------------
+def _fmt(x) -> str:
+    if isinstance(x, float):
+        return "-" if not np.isfinite(x) else f"{x:.4g}"
+    return str(x)
+
+
+def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
+    """Blocks (("h", text) | ("p", text) | ("table", header, rows) | ("fig", name, title, png)) and a JSON summary."""
+    blocks: list = [("h", "vslog sweep report")]
+    status = res.columns["status"]
+    counts = {s: int(np.sum(status == s)) for s in ("ok", "stopped_early", "failed")}
+    blocks.append(("p", f"{res.n} runs: {counts['ok']} ok, {counts['stopped_early']} stopped early, "
+                        f"{counts['failed']} failed. Grid axes: {', '.join(res.grid_keys) or 'none'}; "
+                        f"Monte Carlo parameters: {', '.join(res.random_keys) or 'none'}."))
+    summary: dict = {"runs": res.n, **counts, "grid": res.grid_keys, "random": res.random_keys, "metrics": {}}
+    rows = []
+    for law in LAW_STYLE:
+        sel = res.law(law)
+        for metric in METRICS:
+            y = res.col(metric)[sel]
+            y = y[np.isfinite(y)]
+            if y.size:
+                stats = {"median": float(np.median(y)), "p10": float(np.percentile(y, 10)),
+                         "p90": float(np.percentile(y, 90)), "max": float(y.max())}
+                summary["metrics"].setdefault(law, {})[metric] = stats
+                rows.append([LAW_STYLE[law][1], metric, *(_fmt(v) for v in stats.values())])
+    blocks.append(("h2", "Metrics over the whole sweep"))
+    blocks.append(("table", ["law", "metric", "median", "p10", "p90", "max"], rows))
+    sens = sensitivity(res)
+    summary["sensitivity"] = sens
+    blocks.append(("h2", "Which parameter moves which metric most"))
+    blocks.append(("p", "Effect: least-squares slope of the metric against the parameter times the parameter's "
+                        "standard deviation over the sweep (the metric's change over one standard deviation); r: "
+                        "correlation. The largest effect per law and metric first."))
+    best: dict = {}
+    for d in sens:
+        best.setdefault((d["law"], d["metric"]), d)
+    blocks.append(("table", ["law", "metric", "parameter moving it most", "effect / std", "r", "runs"],
+                   [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect_per_std"]), _fmt(d["r"]),
+                     str(d["runs"])] for d in best.values()]))
+    pred = predictions(res)
+    if pred is not None:
+        d, c = pred["delta_px"], float(pred["rad_s_per_px"])
+        roll = res.col("phases.positioning.roll_rate_rad_s_last_100")
+        sel = res.law("stacked_mono") & np.isfinite(d) & np.isfinite(roll)
+        rel = np.abs(roll[sel] - pred["predicted_roll_rad_s"][sel]) / np.maximum(pred["predicted_roll_rad_s"][sel], 1e-3)
+        summary["prediction"] = {"rad_s_per_px": c, "runs": int(sel.sum()),
+                                 "median_rel_error": float(np.median(rel)) if rel.size else None}
+        blocks.append(("h2", "Stacked mono's steady roll: first-order prediction"))
+        blocks.append(("p", f"Predicted roll rate |{c:.6f} rad/s/px x delta| with delta = v_l - v_r of the goal point "
+                            "through the true rig (docs/theory.md). Over "
+                            f"{int(sel.sum())} stacked-mono runs the median relative difference to the measured rate "
+                            f"is {summary['prediction']['median_rel_error']:.3g}."))
+        if figures:
+            blocks.append(("fig", "prediction", "roll against the vertical disparity", fig_prediction(res, pred)))
+    if figures:
+        blocks.append(("h2", "Metrics against each grid axis"))
+        for i, key in enumerate(res.grid_keys):
+            if res.col(key).dtype != object:
+                blocks.append(("fig", f"axis_{i}", f"against {key}", fig_axis(res, key)))
+        if len(res.grid_keys) == 2:
+            blocks.append(("h2", "Heat maps"))
+            for law in LAW_STYLE:
+                blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
+                               fig_heatmap(res, *res.grid_keys, "phases.positioning.roll_rate_rad_s_last_100", law)))
+        if res.random_keys:
+            blocks.append(("h2", "Monte Carlo distributions"))
+            blocks.append(("fig", "distributions", "distributions", fig_distributions(res)))
+            for i, key in enumerate(res.random_keys):
+                blocks.append(("fig", f"random_{i}", f"against {key}", fig_axis(res, key)))
+    return blocks, summary
+
+
+def to_markdown(blocks: Sequence) -> str:
+    out = []
+    for b in blocks:
+        if b[0] == "h":
+            out.append(f"# {b[1]}\n")
+        elif b[0] == "h2":
+            out.append(f"## {b[1]}\n")
+        elif b[0] == "p":
+            out.append(b[1] + "\n")
+        elif b[0] == "table":
+            out.append("| " + " | ".join(b[1]) + " |")
+            out.append("|" + "---|" * len(b[1]))
+            out.extend("| " + " | ".join(r) + " |" for r in b[2])
+            out.append("")
+        elif b[0] == "fig":
+            out.append(f"![{b[2]}](figures/{b[1]}.png)\n")
+    return "\n".join(out)
+
+
+def to_html(blocks: Sequence) -> str:
+    out = ["<!doctype html><html><head><meta charset='utf-8'><title>vslog sweep report</title>"
+           "<style>body{font-family:sans-serif;max-width:1400px;margin:auto}table{border-collapse:collapse}"
+           "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}img{max-width:100%}</style></head><body>"]
+    for b in blocks:
+        if b[0] in ("h", "h2"):
+            tag = "h1" if b[0] == "h" else "h2"
+            out.append(f"<{tag}>{html.escape(b[1])}</{tag}>")
+        elif b[0] == "p":
+            out.append(f"<p>{html.escape(b[1])}</p>")
+        elif b[0] == "table":
+            out.append("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in b[1]) + "</tr>")
+            out.extend("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in b[2])
+            out.append("</table>")
+        elif b[0] == "fig":
+            data = base64.b64encode(b[3]).decode("ascii")
+            out.append(f"<figure><img alt='{html.escape(b[2])}' src='data:image/png;base64,{data}'></figure>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_sweep_report(sweep_dir: str | Path, out_dir: str | Path, *, figures: bool = True) -> dict[str, Path]:
+    """Write ``sweep_report.md`` (figures in ``figures/``), ``sweep_report.html`` and
+    ``sweep_summary.json`` into ``out_dir``."""
+    import json
+
+    res = load_results(sweep_dir)
+    blocks, summary = build(res, figures)
+    out = Path(out_dir)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    for b in blocks:
+        if b[0] == "fig":
+            (out / "figures" / f"{b[1]}.png").write_bytes(b[3])
+    paths = {"markdown": out / REPORT_FILES[0], "html": out / REPORT_FILES[1], "json": out / REPORT_FILES[2]}
+    paths["markdown"].write_text(to_markdown(blocks))
+    paths["html"].write_text(to_html(blocks))
+    paths["json"].write_text(json.dumps(summary, indent=2, default=float))
+    return paths

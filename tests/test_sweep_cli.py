@@ -1,0 +1,261 @@
+"""`vslog sweep` through real subprocesses on a real two-node Ray cluster on this machine.
+
+One module fixture starts a head node and a second node (`ray start --head --port P --num-cpus 1`,
+`ray start --address ...`), each in its own process group, and ends exactly those process groups
+at teardown (also when a test fails). One test also starts the default local cluster.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from vslog.sweep import parse_sweep
+
+pytestmark = pytest.mark.slow
+ENV = {**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+RAY = Path(sys.executable).with_name("ray")
+
+SWEEP = """
+[run]
+backend = "kinematic"
+calibration = "rough"
+positioning_steps = 60
+secondary_steps = 60
+
+[[grid]]
+key = "scenario.true.right.rotation_offset_deg[0]"
+values = [0.0, -0.5, -1.0]
+
+[[grid]]
+key = "run.feature_noise"
+values = [0.0, 0.5]
+
+[random]
+samples = 4
+seed = 2
+[[random.param]]
+key = "scenario.true.right.position_offset_m[1]"
+uniform = [-0.004, 0.004]
+"""
+
+
+def vslog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, timeout=timeout,
+                          env=ENV)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start_node(args: list[str], log: Path) -> subprocess.Popen:
+    out = log.open("w")
+    return subprocess.Popen([str(RAY), "start", *args, "--num-cpus", "1", "--node-ip-address", "127.0.0.1",
+                             "--disable-usage-stats", "--block"], stdout=out, stderr=subprocess.STDOUT,
+                            env=ENV, start_new_session=True)
+
+
+def _wait_for(log: Path, text: str, proc: subprocess.Popen, timeout: float = 120) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if text in log.read_text():
+            return
+        if proc.poll() is not None:
+            raise RuntimeError(f"ray start exited: {log.read_text()[-2000:]}")
+        time.sleep(0.5)
+    raise TimeoutError(f"no {text!r} in {log}")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """End the node's own process group (the processes this test started, nothing else)."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=10)
+            time.sleep(1)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """ADDR of a two-node cluster: a head and a second node, one CPU each."""
+    if not RAY.exists():
+        pytest.skip("no ray CLI in this environment (vslog[sweep])")
+    tmp = tmp_path_factory.mktemp("ray")
+    port = _free_port()
+    nodes = []
+    try:
+        nodes.append(_start_node(["--head", "--port", str(port), "--include-dashboard=false",
+                                  "--temp-dir", str(tmp / "t")], tmp / "head.log"))
+        _wait_for(tmp / "head.log", "Ray runtime started", nodes[0])
+        nodes.append(_start_node(["--address", f"127.0.0.1:{port}"], tmp / "node.log"))
+        _wait_for(tmp / "node.log", "Ray runtime started", nodes[1])
+        yield f"127.0.0.1:{port}"
+    finally:
+        for p in reversed(nodes):
+            _stop(p)
+
+
+@pytest.fixture()
+def sweep_file(tmp_path) -> Path:
+    p = tmp_path / "sweep.toml"
+    p.write_text(SWEEP)
+    return p
+
+
+def _table(out: Path):
+    return pq.read_table(out / "results.parquet").to_pylist()
+
+
+def test_two_nodes_run_it_all_and_a_rerun_skips_what_is_done(cluster, sweep_file, tmp_path):
+    out = tmp_path / "res"
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    spec = parse_sweep(SWEEP)
+    assert s["runs"] == len(spec) == 48 and s["ok"] == 48 and s["failed"] == 0
+    rows = _table(out)
+    assert sorted(x["run_id"] for x in rows) == sorted(r.run_id for r in spec.runs())
+    assert len({x["node"] for x in rows}) == 2, "both nodes ran runs"
+    assert set(s["nodes"]) == {x["node"] for x in rows}
+    key = "scenario.true.right.rotation_offset_deg[0]"
+    by_id = {r.run_id: r for r in spec.runs()}
+    for x in rows:
+        assert x[key] == by_id[x["run_id"]].values[key] and x["seed"] == by_id[x["run_id"]].seed
+        assert x["status"] == "ok" and x["error"] is None and x["steps"] == 120
+        assert isinstance(x["phases.positioning.roll_rate_rad_s_last_100"], float)
+        assert x["rank.L_st.max"] == 3
+    assert (out / "sweep.toml").read_text() == SWEEP
+    # a rerun does nothing; a lost part is run again
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["skipped"] == 48 and json.loads(r.stdout)["done_now"] == 0
+    part = sorted((out / "parts").glob("*.parquet"))[0]
+    lost = pq.read_table(part).num_rows
+    part.unlink()
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json")
+    assert json.loads(r.stdout)["done_now"] == lost and len(_table(out)) == 48
+    # a different sweep in the same DIR: refused without --force
+    other = tmp_path / "other.toml"
+    other.write_text(SWEEP.replace("samples = 4", "samples = 1"))
+    r = vslog("sweep", str(other), "--out", str(out), "--address", cluster)
+    assert r.returncode == 2 and "holds the results of a different sweep" in r.stderr
+    assert r.stderr.count("\n") == 1 and len(_table(out)) == 48
+    r = vslog("sweep", str(other), "--out", str(out), "--address", cluster, "--force", "--json")
+    assert r.returncode == 0 and len(_table(out)) == 12
+    # the sweep report of the directory
+    r = vslog("report", str(out))
+    assert r.returncode == 0, r.stderr
+    assert (out / "report" / "sweep_report.md").is_file() and (out / "report" / "sweep_report.html").is_file()
+
+
+def test_a_row_equals_vslog_run_then_vslog_report(cluster, sweep_file, tmp_path):
+    text = SWEEP.replace("samples = 4", "samples = 1").replace("[0.0, -0.5, -1.0]", "[-1.0]")
+    sweep_file.write_text(text)
+    out = tmp_path / "res"
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--keep-logs")
+    assert r.returncode == 0, r.stderr
+    rows = {x["run_id"]: x for x in _table(out)}
+    spec = next(s for s in parse_sweep(text).runs() if s.options["feature_noise"] > 0)
+    row = rows[spec.run_id]
+    assert (out / "logs" / spec.run_id / f"{spec.law}.mcap").is_file()
+    (tmp_path / "scenario.toml").write_text(spec.scenario_toml())
+    from vslog_sim.sweep_runner import command_line
+
+    cmd = command_line(spec)[1:]
+    run = subprocess.run([sys.executable, "-m", "vslog", *cmd, "--out", str(tmp_path / "single"), "--no-progress"],
+                         capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=300)
+    assert run.returncode == 0, run.stderr
+    rep = vslog("report", str(tmp_path / "single" / f"{spec.law}.mcap"), "--json")
+    from vslog_sim.sweep_runner import flatten
+
+    single = flatten(json.loads(rep.stdout))
+    compared = 0
+    for k, v in single.items():
+        if k in ("source",) or "fit" in k or "time_constant" in k or "offset" in k or "angle" in k:
+            continue  # the log path; fits and kernel angles: tested at their own tolerance in test_sweep_batch
+        if isinstance(v, float):
+            assert math.isclose(row[k], v, rel_tol=1e-9, abs_tol=1e-12), (k, row[k], v)
+            compared += 1
+        elif k not in ("notes",):
+            assert row[k] == v, (k, row[k], v)
+    assert compared > 40
+
+
+def test_failed_runs_are_rows_with_their_error():
+    """The task body without Ray: a drawn value that makes no valid scenario is a failed row."""
+    from vslog_sim.sweep_runner import run_kinematic_batch
+
+    text = SWEEP.replace("samples = 4", "samples = 6") + (
+        '[[random.param]]\nkey = "scenario.start.object_in_e_m[0]"\nuniform = [-1.0, 1.0]\n')
+    specs = [r for r in parse_sweep(text).runs() if r.values["run.feature_noise"] == 0.5][:12]
+    rows, logs = run_kinematic_batch(specs)
+    assert sorted(r["run_id"] for r in rows) == sorted(s.run_id for s in specs) and logs == {}
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert failed and len(failed) < len(rows)
+    for r in failed:
+        assert "outside a true camera's image" in r["error"] and "phases.positioning.steps" not in r
+        assert abs(r["scenario.start.object_in_e_m[0]"]) > 0.1
+    assert all(r["error"] is None and r["steps"] == 120 for r in rows if r["status"] == "ok")
+
+
+def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_finishes(cluster, tmp_path):
+    text = SWEEP.replace("samples = 4", "samples = 40")
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    out = tmp_path / "res"
+    proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(out), "--address", cluster,
+                             "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    t0 = time.time()
+    while not list((out / "parts").glob("*.parquet")) and time.time() - t0 < 120:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    n = len(_table(out))
+    assert 0 < n < 480
+    r = vslog("sweep", str(p), "--out", str(out), "--address", cluster, "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["skipped"] >= n and len(_table(out)) == 480
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster reachable there"),
+    (["--address", "nowhere"], "--address nowhere: expected HOST:PORT"),
+    (["--workers", "0"], "--workers must be >= 1"),
+])
+def test_bad_options_are_one_line_and_exit_2(sweep_file, tmp_path, args, message):
+    r = vslog("sweep", str(sweep_file), "--out", str(tmp_path / "res"), *args)
+    assert r.returncode == 2 and message in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert not (tmp_path / "res" / "results.parquet").exists()
+
+
+def test_bad_sweep_file_is_one_line_and_exit_2(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SWEEP.replace("run.feature_noise", "run.feature_nois"))
+    r = vslog("sweep", str(p), "--out", str(tmp_path / "res"))
+    assert r.returncode == 2 and "unknown run option" in r.stderr and r.stderr.count("\n") == 1
+    assert not (tmp_path / "res").exists()
+
+
+def test_default_local_cluster(sweep_file, tmp_path):
+    sweep_file.write_text(SWEEP.replace("samples = 4", "samples = 1"))
+    r = vslog("sweep", str(sweep_file), "--out", str(tmp_path / "res"), "--workers", "1", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["ok"] == 12 and len(s["nodes"]) == 1 and len(_table(tmp_path / "res")) == 12
