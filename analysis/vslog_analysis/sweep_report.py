@@ -201,7 +201,7 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
         y = res.col(metric)
         for law, (color, name) in LAW_STYLE.items():
             sel = res.law(law)
-            xs = np.unique(x[sel & np.isfinite(x)]) if x.dtype != object else []
+            xs: np.ndarray = np.unique(x[sel & np.isfinite(x)]) if x.dtype != object else np.zeros(0)
             med, lo, hi = [], [], []
             for v in xs:
                 yy = y[sel & (x == v) & np.isfinite(y)]
@@ -312,8 +312,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                         "standard deviation over the sweep (the metric's change over one standard deviation); r: "
                         "correlation. The largest effect per law and metric first."))
     best: dict = {}
-    for d in sens:
-        best.setdefault((d["law"], d["metric"]), d)
+    for row in sens:
+        best.setdefault((row["law"], row["metric"]), row)
     blocks.append(("table", ["law", "metric", "parameter moving it most", "effect / std", "r", "runs"],
                    [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect_per_std"]), _fmt(d["r"]),
                      str(d["runs"])] for d in best.values()]))
@@ -322,7 +322,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
         d, c = pred["delta_px"], float(pred["rad_s_per_px"])
         roll = res.col("phases.positioning.roll_rate_rad_s_last_100")
         sel = res.law("stacked_mono") & np.isfinite(d) & np.isfinite(roll)
-        rel = np.abs(roll[sel] - pred["predicted_roll_rad_s"][sel]) / np.maximum(pred["predicted_roll_rad_s"][sel], 1e-3)
+        predicted = pred["predicted_roll_rad_s"][sel]
+        rel = np.abs(roll[sel] - predicted) / np.maximum(predicted, 1e-3)
         summary["prediction"] = {"rad_s_per_px": c, "runs": int(sel.sum()),
                                  "median_rel_error": float(np.median(rel)) if rel.size else None}
         blocks.append(("h2", "Stacked mono's steady roll: first-order prediction"))
@@ -341,7 +342,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
             blocks.append(("h2", "Heat maps"))
             for law in LAW_STYLE:
                 blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
-                               fig_heatmap(res, *res.grid_keys, "phases.positioning.roll_rate_rad_s_last_100", law)))
+                               fig_heatmap(res, res.grid_keys[0], res.grid_keys[1],
+                                           "phases.positioning.roll_rate_rad_s_last_100", law)))
         if res.random_keys:
             blocks.append(("h2", "Monte Carlo distributions"))
             blocks.append(("fig", "distributions", "distributions", fig_distributions(res)))

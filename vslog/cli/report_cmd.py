@@ -36,7 +36,6 @@ def run(args: argparse.Namespace) -> int:
     from vslog.errors import BadInput
     from vslog_analysis import analyze
     from vslog_analysis.render import report_files, report_payload, write_report
-
     from vslog_analysis.sweep_report import is_sweep_dir
 
     if len(args.runs) == 1 and is_sweep_dir(args.runs[0]):

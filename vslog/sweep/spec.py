@@ -266,10 +266,19 @@ def make_scenario(table: dict[str, Any]):
 
 
 # -- parsing ------------------------------------------------------------------------------------
+SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo")
+
+
 def load_sweep(path: str | Path) -> SweepSpec:
+    """A sweep file by path, or a shipped sweep by name (:data:`SHIPPED_SWEEPS`)."""
     path = Path(path)
+    if not path.is_file() and str(path) in SHIPPED_SWEEPS:
+        from importlib import resources
+
+        return parse_sweep(resources.files("vslog.sweeps").joinpath(f"{path}.toml").read_text(), f"{path}.toml",
+                           base_dir=Path("."))
     if not path.is_file():
-        raise BadInput(f"{path}: no such sweep file")
+        raise BadInput(f"{path}: no such sweep file (nor one of the shipped {', '.join(SHIPPED_SWEEPS)})")
     return parse_sweep(path.read_text(), str(path))
 
 
