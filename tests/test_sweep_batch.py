@@ -8,6 +8,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays
@@ -105,3 +107,12 @@ def test_a_batch_must_share_the_controller():
     assert batch_key(sc, a) == batch_key(_perturbed(-1.0, 0.0), replace(a, seed=9))
     with pytest.raises(ValueError, match="share the controller"):
         run_batch([BatchRun(sc, a), BatchRun(sc, b)])
+
+
+@given(st.lists(st.floats(-2.0, 2.0), min_size=6, max_size=6), st.floats(1e-9, 1.0))
+def test_batched_se3_exponential_equals_the_model(xi, scale):
+    from vslog.model import se3_exp
+    from vslog_sim.kinematic_batch import se3_exp_batch
+
+    twists = np.array([xi, np.array(xi) * scale, [*xi[:3], 0.0, 0.0, 0.0]])
+    np.testing.assert_allclose(se3_exp_batch(twists), se3_exp(twists), rtol=1e-12, atol=1e-12)

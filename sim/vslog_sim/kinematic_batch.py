@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vslog.control.law import RealStereoLaw, ServoLaw
-from vslog.model import kernel, numerical_rank, pinv, se3_exp, singular_values, transform_points
+from vslog.model import kernel, numerical_rank, pinv, singular_values, transform_points
 from vslog.scenario import Scenario
 from vslog.step import Phase
 
@@ -212,9 +212,34 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
                 active &= ~stop
                 v = np.where(active[:, None], v, 0.0)
             # apply (KinematicBackend.step): exact motion under the constant twist
-            world_T_e = world_T_e @ se3_exp(v * dt)
+            world_T_e = world_T_e @ se3_exp_batch(v * dt)
     return BatchResult(runs=list(runs), arrays=A, n_steps=n_steps, stopped_reason=stopped, law=law,
                        v_sec=v_sec_all, positioning_steps=cfg0.positioning_steps, dt=dt)
+
+
+def se3_exp_batch(xi: np.ndarray) -> np.ndarray:
+    """:func:`vslog.model.se3_exp` of a batch of twists (B, 6) in a few elementwise operations (the
+    batch's hot path, as ``kinematic._se3_exp_one`` is the single run's): ``R = I + a K + b K^2``,
+    ``t = (I + b K + c K^2) rho`` with ``K = [w]x`` and ``K^2 = w w^T - |w|^2 I``."""
+    B = xi.shape[0]
+    rho, w = xi[:, :3], xi[:, 3:]
+    th2 = np.einsum("bi,bi->b", w, w)
+    small = th2 < 1e-16
+    th2s = np.where(small, 1.0, th2)
+    th = np.sqrt(th2s)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / th2s)
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (th2s * th))
+    K = np.zeros((B, 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    K2 = w[:, :, None] * w[:, None, :] - th2[:, None, None] * np.eye(3)
+    T = np.zeros((B, 4, 4))
+    T[:, :3, :3] = np.eye(3) + a[:, None, None] * K + b[:, None, None] * K2
+    V = np.eye(3) + b[:, None, None] * K + c[:, None, None] * K2
+    T[:, :3, 3] = np.einsum("bij,bj->bi", V, rho)
+    T[:, 3, 3] = 1.0
+    return T
 
 
 def _linearize_batch(law: ServoLaw, s: np.ndarray, p_e_true: np.ndarray, valid: np.ndarray, desired) -> dict:
