@@ -317,6 +317,17 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
     blocks.append(("table", ["law", "metric", "parameter moving it most", "effect / std", "r", "runs"],
                    [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect_per_std"]), _fmt(d["r"]),
                      str(d["runs"])] for d in best.values()]))
+    keys = res.grid_keys + res.random_keys
+    for law in LAW_STYLE:
+        effect = {(d["key"], d["metric"]): d["effect_per_std"] for d in sens if d["law"] == law}
+        if effect:
+            blocks.append(("p", f"{LAW_STYLE[law][1]}: effect / std of every parameter on every metric "
+                                "(the largest per metric in bold)."))
+            top = {m: max((k for k in keys if (k, m) in effect), key=lambda k: abs(effect[(k, m)]), default=None)
+                   for m in METRICS}
+            blocks.append(("table", ["parameter", *METRICS],
+                           [[_short(k), *((f"**{_fmt(effect[(k, m)])}**" if top[m] == k else _fmt(effect[(k, m)]))
+                                          if (k, m) in effect else "-" for m in METRICS)] for k in keys]))
     pred = predictions(res)
     if pred is not None:
         d, c = pred["delta_px"], float(pred["rad_s_per_px"])
