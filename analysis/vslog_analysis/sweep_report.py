@@ -126,8 +126,12 @@ def load_results(sweep_dir: str | Path) -> SweepResults:
 
 # -- numbers --------------------------------------------------------------------------------------
 def sensitivity(res: SweepResults) -> list[dict]:
-    """For every (law, metric, swept key): the metric's change over one standard deviation of
-    the key (least-squares slope x std) and the correlation; rows sorted by |effect|."""
+    """For every (law, metric, swept key): how much of the metric the key alone explains. A
+    quadratic least-squares fit of the metric against the key (a magnitude such as ``|W_z|``
+    grows with an error of either sign: a straight line would miss it); ``effect`` is the standard
+    deviation of the fitted values (the metric's typical change due to the key, in the metric's
+    unit), ``r2`` the share of the metric's variance it explains, ``slope`` the linear trend per
+    unit of the key. Rows sorted by effect."""
     rows = []
     for law in LAW_STYLE:
         sel = res.law(law)
@@ -138,14 +142,17 @@ def sensitivity(res: SweepResults) -> list[dict]:
                 if x.dtype == object:
                     continue
                 ok = sel & np.isfinite(x) & np.isfinite(y)
-                if ok.sum() < 3 or np.std(x[ok]) == 0:
+                if ok.sum() < 4 or np.std(x[ok]) == 0:
                     continue
                 xs, ys = x[ok], y[ok]
-                slope = np.polyfit(xs, ys, 1)[0]
-                r = float(np.corrcoef(xs, ys)[0, 1]) if np.std(ys) > 0 else 0.0
-                rows.append({"law": law, "metric": metric, "key": key, "effect_per_std": float(slope * np.std(xs)),
-                             "slope": float(slope), "r": r, "runs": int(ok.sum())})
-    return sorted(rows, key=lambda d: -abs(d["effect_per_std"]))
+                u = (xs - xs.mean()) / xs.std()
+                deg = 2 if np.unique(u).size > 2 else 1
+                fit = np.polyval(np.polyfit(u, ys, deg), u)
+                var = float(np.var(ys))
+                rows.append({"law": law, "metric": metric, "key": key, "effect": float(np.std(fit)),
+                             "r2": float(np.var(fit) / var) if var > 0 else 0.0,
+                             "slope": float(np.polyfit(xs, ys, 1)[0]), "runs": int(ok.sum())})
+    return sorted(rows, key=lambda d: -d["effect"])
 
 
 def predictions(res: SweepResults) -> dict[str, np.ndarray] | None:
@@ -308,20 +315,21 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
     sens = sensitivity(res)
     summary["sensitivity"] = sens
     blocks.append(("h2", "Which parameter moves which metric most"))
-    blocks.append(("p", "Effect: least-squares slope of the metric against the parameter times the parameter's "
-                        "standard deviation over the sweep (the metric's change over one standard deviation); r: "
-                        "correlation. The largest effect per law and metric first."))
+    blocks.append(("p", "Effect: the standard deviation of a quadratic least-squares fit of the metric against "
+                        "the parameter alone (the metric's typical change due to that parameter, in the metric's "
+                        "unit); R2: the share of the metric's variance it explains; slope: the linear trend per "
+                        "unit of the parameter."))
     best: dict = {}
     for row in sens:
         best.setdefault((row["law"], row["metric"]), row)
-    blocks.append(("table", ["law", "metric", "parameter moving it most", "effect / std", "r", "runs"],
-                   [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect_per_std"]), _fmt(d["r"]),
-                     str(d["runs"])] for d in best.values()]))
+    blocks.append(("table", ["law", "metric", "parameter moving it most", "effect", "R2", "slope", "runs"],
+                   [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
+                     _fmt(d["slope"]), str(d["runs"])] for d in best.values()]))
     keys = res.grid_keys + res.random_keys
     for law in LAW_STYLE:
-        effect = {(d["key"], d["metric"]): d["effect_per_std"] for d in sens if d["law"] == law}
+        effect = {(d["key"], d["metric"]): d["effect"] for d in sens if d["law"] == law}
         if effect:
-            blocks.append(("p", f"{LAW_STYLE[law][1]}: effect / std of every parameter on every metric "
+            blocks.append(("p", f"{LAW_STYLE[law][1]}: the effect of every parameter on every metric "
                                 "(the largest per metric in bold)."))
             top = {m: max((k for k in keys if (k, m) in effect), key=lambda k: abs(effect[(k, m)]), default=None)
                    for m in METRICS}
