@@ -107,3 +107,12 @@ def test_bad_input_is_one_line_naming_it(text, message):
     with pytest.raises(BadInput) as exc:
         parse_sweep(text, "s.toml")
     assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_the_shipped_sweeps_load_by_name():
+    from vslog.sweep import load_sweep
+
+    grid, mc = load_sweep("right_camera_errors"), load_sweep("right_camera_monte_carlo")
+    assert len(grid) == 1250 and len(grid.grid) == 4 and not grid.params
+    assert len(mc) == 2000 and mc.samples == 1000 and len(mc.params) == 8
+    assert all(k.startswith("scenario.true.right.") for k in grid.keys + mc.keys)
