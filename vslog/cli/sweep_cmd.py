@@ -36,12 +36,12 @@ def run(args: argparse.Namespace) -> int:
 
     if importlib.util.find_spec("ray") is None:
         raise BadInput("vslog sweep needs Ray: install the extra vslog[sweep]")
-    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+    from vslog.cli._console import make_console
     from vslog_sim.sweep_runner import run_sweep
 
-    console = Console(stderr=True)
+    console = make_console(stderr=True)
     with Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("ETA"),
                   TimeRemainingColumn(), console=console,
                   disable=args.no_progress or not console.is_terminal) as bar:

@@ -27,10 +27,13 @@ from typing import Any
 
 import numpy as np
 
+from vslog import defaults
 from vslog.errors import BadInput
 from vslog.scenario import ScenarioError, load_scenario, parse_scenario
+from vslog.tomlfile import parse_toml, read_text
 
-LAWS = ("stacked_mono", "real_stereo")
+#: ``law = "both"``: one run per law, in this order.
+LAWS = defaults.BOTH_LAWS
 
 
 def _num(v) -> bool:
@@ -47,12 +50,14 @@ RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
     "law": (lambda v: v in (*LAWS, "both"), "one of stacked_mono, real_stereo, both", "both"),
     "calibration": (lambda v: isinstance(v, str) and v != "", "a scenario name or file", "rough"),
     "backend": (lambda v: v in ("kinematic", "robosuite"), "kinematic or robosuite", "kinematic"),
-    "positioning_steps": (lambda v: _int(v) and v >= 0, "an integer >= 0", 300),
-    "secondary_steps": (lambda v: _int(v) and v >= 0, "an integer >= 0", 600),
-    "lambda": (lambda v: _num(v) and v > 0, "a number > 0", 1.0),
-    "gamma": (_num, "a finite number", 0.2),
+    "positioning_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
+                          defaults.POSITIONING_STEPS),
+    "secondary_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
+                        defaults.SECONDARY_STEPS),
+    "lambda": (lambda v: _num(v) and v > 0, "a number > 0", defaults.LAMBDA),
+    "gamma": (_num, "a finite number", defaults.GAMMA),
     "s_star": (lambda v: isinstance(v, list) and len(v) == 4 and all(_num(x) for x in v), "4 numbers",
-               [40.0, 0.0, -40.0, 0.0]),
+               list(defaults.S_STAR_PX)),
     "interaction": (lambda v: v in ("desired", "current", "mean"), "desired, current or mean", "desired"),
     "depth": (lambda v: v in ("estimated", "true"), "estimated or true", "estimated"),
     "seed": (lambda v: _int(v) and v >= 0, "an integer >= 0", 0),
@@ -272,22 +277,19 @@ SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo")
 def load_sweep(path: str | Path) -> SweepSpec:
     """A sweep file by path, or a shipped sweep by name (:data:`SHIPPED_SWEEPS`)."""
     path = Path(path)
-    if not path.is_file() and str(path) in SHIPPED_SWEEPS:
+    if not path.exists() and str(path) in SHIPPED_SWEEPS:
         from importlib import resources
 
         return parse_sweep(resources.files("vslog.sweeps").joinpath(f"{path}.toml").read_text(), f"{path}.toml",
                            base_dir=Path("."))
-    if not path.is_file():
-        raise BadInput(f"{path}: no such sweep file (nor one of the shipped {', '.join(SHIPPED_SWEEPS)})")
-    return parse_sweep(path.read_text(), str(path))
+    if not path.exists():
+        raise BadInput(f"sweep file {path}: no such file (nor one of the shipped {', '.join(SHIPPED_SWEEPS)})")
+    return parse_sweep(read_text(path, "sweep file"), str(path))
 
 
 def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = None) -> SweepSpec:
     """Parse and validate a sweep file; every problem is one ``BadInput`` line naming the key."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{origin}: not valid TOML ({exc})") from None
+    d = parse_toml(text, origin)
     unknown = set(d) - {"run", "grid", "random"}
     if unknown:
         raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random)")
