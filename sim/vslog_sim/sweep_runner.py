@@ -410,6 +410,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
         actors: list = []
         idle: list = []
         actor_of: dict[Any, Any] = {}
+        runs_of: dict[Any, list[RunSpec]] = {}
         finished = 0
         if progress:
             progress(0, todo)
@@ -426,6 +427,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
                 ref = actor.run.remote(runs[0], keep_logs)
                 actor_of[ref] = actor
             pending[ref] = None
+            runs_of[ref] = runs
 
         exhausted = False
         while True:
@@ -444,12 +446,18 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
                 pending.pop(ref)
-                if ref in actor_of:
-                    idle.append(actor_of.pop(ref))
+                runs = runs_of.pop(ref)
+                actor = actor_of.pop(ref, None)
                 try:
                     rows, logs = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001 - a worker died: its runs are failed rows
-                    raise RuntimeError(f"a Ray worker failed: {exc}") from exc
+                    if actor is not None:
+                        idle.append(actor)
+                except Exception as exc:  # noqa: BLE001 - the worker died (killed, out of memory): failed rows
+                    node = "unknown"
+                    rows = [_row(r, node, error=f"the Ray worker died: {_error(exc)}") for r in runs]
+                    logs = {}
+                    if actor is not None:
+                        actors.remove(actor)  # a dead actor is replaced on the next robosuite run
                 write_part(out, rows, columns)
                 for run_id, data in logs.items():
                     law = next(r["law"] for r in rows if r["run_id"] == run_id)
