@@ -218,26 +218,26 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
 
 
 def se3_exp_batch(xi: np.ndarray) -> np.ndarray:
-    """:func:`vslog.model.se3_exp` of a batch of twists (B, 6) in a few elementwise operations (the
+    """:func:`vslog.model.se3_exp` of a batch of twists (B, 6), entry by entry on (B,) arrays (the
     batch's hot path, as ``kinematic._se3_exp_one`` is the single run's): ``R = I + a K + b K^2``,
     ``t = (I + b K + c K^2) rho`` with ``K = [w]x`` and ``K^2 = w w^T - |w|^2 I``."""
-    B = xi.shape[0]
-    rho, w = xi[:, :3], xi[:, 3:]
-    th2 = np.einsum("bi,bi->b", w, w)
+    rx, ry, rz, wx, wy, wz = xi.T
+    th2 = wx * wx + wy * wy + wz * wz
     small = th2 < 1e-16
     th2s = np.where(small, 1.0, th2)
     th = np.sqrt(th2s)
-    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / th2s)
-    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (th2s * th))
-    K = np.zeros((B, 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    K2 = w[:, :, None] * w[:, None, :] - th2[:, None, None] * np.eye(3)
-    T = np.zeros((B, 4, 4))
-    T[:, :3, :3] = np.eye(3) + a[:, None, None] * K + b[:, None, None] * K2
-    V = np.eye(3) + b[:, None, None] * K + c[:, None, None] * K2
-    T[:, :3, 3] = np.einsum("bij,bj->bi", V, rho)
+    sin, cos = np.sin(th), np.cos(th)
+    a = np.where(small, 1.0 - th2 / 6.0, sin / th)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - cos) / th2s)
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - sin) / (th2s * th))
+    xx, yy, zz, xy, xz, yz = wx * wx - th2, wy * wy - th2, wz * wz - th2, wx * wy, wx * wz, wy * wz
+    T = np.zeros((xi.shape[0], 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = 1.0 + b * xx, -a * wz + b * xy, a * wy + b * xz
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = a * wz + b * xy, 1.0 + b * yy, -a * wx + b * yz
+    T[:, 2, 0], T[:, 2, 1], T[:, 2, 2] = -a * wy + b * xz, a * wx + b * yz, 1.0 + b * zz
+    T[:, 0, 3] = (1.0 + c * xx) * rx + (-b * wz + c * xy) * ry + (b * wy + c * xz) * rz
+    T[:, 1, 3] = (b * wz + c * xy) * rx + (1.0 + c * yy) * ry + (-b * wx + c * yz) * rz
+    T[:, 2, 3] = (-b * wy + c * xz) * rx + (b * wx + c * yz) * ry + (1.0 + c * zz) * rz
     T[:, 3, 3] = 1.0
     return T
 
