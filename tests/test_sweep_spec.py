@@ -116,3 +116,35 @@ def test_the_shipped_sweeps_load_by_name():
     assert len(grid) == 1250 and len(grid.grid) == 4 and not grid.params
     assert len(mc) == 2000 and mc.samples == 1000 and len(mc.params) == 8
     assert all(k.startswith("scenario.true.right.") for k in grid.keys + mc.keys)
+
+
+def _counting(spec):
+    """Count how many runs the expansion has made so far."""
+    runs, seen = spec.runs, [0]
+
+    def counting():
+        for r in runs():
+            seen[0] += 1
+            yield r
+
+    spec.runs = counting
+    return seen
+
+
+@pytest.mark.parametrize("param, batched", [("scenario.true.right.position_offset_m[1]", True), ("run.gamma", False)])
+def test_a_100000_run_sweep_is_expanded_lazily(param, batched):
+    from vslog_sim.sweep_runner import MAX_OPEN, plan_batches
+
+    text = BASE + f"[random]\nsamples = 50000\n[[random.param]]\nkey = \"{param}\"\nuniform = [0.0, 0.003]\n"
+    spec = parse_sweep(text)
+    assert len(spec) == 100_000  # counted, not expanded
+    seen = _counting(spec)
+    batches = plan_batches(spec, set(), 64)
+    first = next(batches)
+    if batched:  # a world parameter: the runs share the controller
+        assert len(first) == 64 and seen[0] <= 2 * 64  # both laws interleave: two open batches
+    else:  # a controller parameter: batches of one, at most MAX_OPEN of them waiting
+        assert len(first) == 1 and seen[0] == MAX_OPEN + 1
+        for _ in range(1000):
+            next(batches)
+        assert seen[0] == MAX_OPEN + 1001

@@ -33,6 +33,8 @@ from vslog.sweep.spec import RunSpec, SweepSpec, make_scenario
 BASE_COLUMNS = ("run_id", "law", "seed", "status", "error", "node")
 #: Runs per kinematic task (memory ~ 60 kB per run of 600 steps while it runs).
 MAX_BATCH = 256
+#: Unfinished kinematic batches held at once while a sweep is expanded.
+MAX_OPEN = 64
 RESULTS = "results.parquet"
 PARTS = "parts"
 
@@ -227,8 +229,9 @@ def _controller_key(spec: RunSpec) -> str:
 
 
 def plan_batches(spec: SweepSpec, done: set[str], batch_size: int) -> Iterator[list[RunSpec]]:
-    """The runs not yet done, in batches sharing a controller (lazily: at most one open batch per
-    controller is held)."""
+    """The runs not yet done, in batches sharing a controller, lazily: at most ``MAX_OPEN``
+    unfinished batches are held (a sweep over a controller option, e.g. random gains, would
+    otherwise keep one open batch per run); the oldest is sent out when one more is needed."""
     open_: dict[str, list[RunSpec]] = {}
     for run in spec.runs():
         if run.run_id in done:
@@ -236,10 +239,13 @@ def plan_batches(spec: SweepSpec, done: set[str], batch_size: int) -> Iterator[l
         if run.options["backend"] != "kinematic":
             yield [run]
             continue
-        bucket = open_.setdefault(_controller_key(run), [])
+        key = _controller_key(run)
+        if key not in open_ and len(open_) >= MAX_OPEN:
+            yield open_.pop(next(iter(open_)))
+        bucket = open_.setdefault(key, [])
         bucket.append(run)
         if len(bucket) >= batch_size:
-            yield open_.pop(_controller_key(run))
+            yield open_.pop(key)
     yield from open_.values()
 
 
