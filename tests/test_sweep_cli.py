@@ -100,13 +100,23 @@ def cluster(tmp_path_factory):
         pytest.skip("no ray CLI in this environment (vslog[sweep])")
     tmp = tmp_path_factory.mktemp("ray")
     port = _free_port()
-    nodes = []
+    nodes: list[subprocess.Popen] = []
+
+    def start(args: list[str], log: Path) -> None:
+        # Ray gives a raylet 30 s (fixed) to register: a loaded machine can miss it, so try again
+        for attempt in range(3):
+            nodes.append(_start_node(args, log))
+            try:
+                return _wait_for(log, "Ray runtime started", nodes[-1])
+            except RuntimeError:
+                _stop(nodes.pop())
+                if attempt == 2:
+                    raise
+
     try:
-        nodes.append(_start_node(["--head", "--port", str(port), "--include-dashboard=false",
-                                  "--temp-dir", str(tmp / "t")], tmp / "head.log"))
-        _wait_for(tmp / "head.log", "Ray runtime started", nodes[0])
-        nodes.append(_start_node(["--address", f"127.0.0.1:{port}"], tmp / "node.log"))
-        _wait_for(tmp / "node.log", "Ray runtime started", nodes[1])
+        start(["--head", "--port", str(port), "--include-dashboard=false", "--temp-dir", str(tmp / "t")],
+              tmp / "head.log")
+        start(["--address", f"127.0.0.1:{port}"], tmp / "node.log")
         yield f"127.0.0.1:{port}"
     finally:
         for p in reversed(nodes):

@@ -412,6 +412,9 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
         cpus = int(ray.cluster_resources().get("CPU", 1))
         n_workers = max(1, min(workers or cpus, cpus))
         batch = max(1, min(MAX_BATCH, math.ceil(max(todo, 1) / (4 * n_workers))))
+        # tasks submitted at once: a queue of one per worker when the cluster has no more CPUs than
+        # --workers (Ray runs at most one per CPU); exactly --workers when it caps a larger cluster
+        in_flight = 2 * n_workers if n_workers >= cpus else n_workers
         task = ray.remote(num_cpus=1, max_retries=0)(run_kinematic_batch)
         actors: list = []
         idle: list = []
@@ -437,7 +440,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
 
         exhausted = False
         while True:
-            while not exhausted and len(pending) < 2 * n_workers:
+            while not exhausted and len(pending) < in_flight:
                 nxt = next(batches, None)
                 if nxt is None:
                     exhausted = True
