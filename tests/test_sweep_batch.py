@@ -17,7 +17,7 @@ from vslog_analysis import RunData, analyze
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
 from vslog_sim.kinematic_batch import BatchRun, batch_key, run_batch
-from vslog_sim.sweep_runner import flatten
+from vslog_sim.sweep_runner import batch_run_data, flatten
 
 RTOL = 1e-9
 #: Absolute floor for report numbers that are zero in exact arithmetic: the principal angles
@@ -75,8 +75,7 @@ def test_each_run_of_a_batch_equals_the_single_run(options):
         assert batch.stopped_reason[b] == single.stopped_reason
         # the report numbers: the same code on both (vslog_analysis.analyze)
         rep_single = flatten(analyze(RunData.from_result(single)).json)
-        rep_batch = flatten(analyze(RunData(arrays=got, metadata=batch.metadata(b), law=r.config.law,
-                                            stopped_reason=batch.stopped_reason[b]).validated()).json)
+        rep_batch = flatten(analyze(batch_run_data(batch, b)).json)
         assert rep_batch.keys() == rep_single.keys()
         for key, x in rep_single.items():
             y = rep_batch[key]

@@ -11,10 +11,11 @@ from hypothesis import strategies as st
 
 from vslog.model import StereoRig
 from vslog.scenario import load_scenario
-from vslog_analysis import RunData, analyze
+from vslog_analysis import analyze
 from vslog_analysis.sweep_report import roll_per_disparity, vertical_disparity_at_goal
 from vslog_sim.experiment import ExperimentConfig
 from vslog_sim.kinematic_batch import BatchRun, run_batch
+from vslog_sim.sweep_runner import batch_run_data
 
 
 @settings(max_examples=40, deadline=None)
@@ -37,7 +38,7 @@ def test_the_prediction_matches_kinematic_runs_for_small_disparities():
     c = roll_per_disparity(ideal.nominal, cfg.s_star, cfg.lam)
     for b, sc in enumerate(worlds):
         delta = vertical_disparity_at_goal(sc.true, sc.nominal, cfg.s_star)
-        run = RunData(arrays=batch.run_arrays(b), metadata=batch.metadata(b), law=cfg.law).validated()
+        run = batch_run_data(batch, b)
         measured = analyze(run).json["phases"]["positioning"]["roll_rate_rad_s_last_100"]
         assert 1.5 < abs(delta) < 9.0
         assert measured == pytest.approx(abs(c * delta), rel=0.05), (delta, measured)

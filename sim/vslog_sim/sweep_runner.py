@@ -136,11 +136,19 @@ def _single_run(spec: RunSpec, backend, scenario, keep_logs: bool, tmp_dir: str)
     return row, data
 
 
+def batch_run_data(batch, b: int, command_line: list[str] | None = None):
+    """Run ``b`` of a :class:`vslog_sim.kinematic_batch.BatchResult` as the analysis' input, as
+    :meth:`vslog_analysis.RunData.from_result` makes it for the single run."""
+    from vslog_analysis import RunData
+
+    stopped = batch.stopped_reason[b]
+    return RunData(arrays=batch.run_arrays(b), metadata=batch.metadata(b, command_line), law=batch.law.name,
+                   stopped_reason=stopped, completeness="complete" if stopped is None else "stopped_early").validated()
+
+
 def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[list[dict], dict[str, bytes]]:
     """A Ray task's body: the batch through the batched engine (or, with logs, one by one)."""
     import tempfile
-
-    from vslog_analysis import RunData
 
     from .kinematic import KinematicBackend
     from .kinematic_batch import BatchRun, run_batch
@@ -179,9 +187,7 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
         return rows, logs
     for b, (spec, _) in enumerate(todo):
         try:
-            run = RunData(arrays=br.run_arrays(b), metadata=br.metadata(b, command_line(spec)), law=spec.law,
-                          stopped_reason=br.stopped_reason[b]).validated()
-            rows.append(_row(spec, node, _report(run)))
+            rows.append(_row(spec, node, _report(batch_run_data(br, b, command_line(spec)))))
         except Exception as exc:  # noqa: BLE001
             rows.append(_row(spec, node, error=_error(exc)))
     return rows, logs
