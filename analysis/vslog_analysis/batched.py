@@ -35,6 +35,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
+from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
@@ -132,6 +133,8 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     """``v_sec(t) = (A_x w_x cos(w_x t), -A_y w_y sin(w_y t), 0, 0, 0, 0)`` with ``t`` from the
     start of the secondary phase (iteration - positioning_steps) * dt, zero during positioning."""
     cfg = run.config
+    if run.imported:  # the recording's secondary task is not known
+        return np.full((run.n_steps, 6), np.nan)
     sec = cfg.get("secondary", {})
     ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", ORBIT_AMPLITUDE_M)))
     wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", ORBIT_OMEGA_RAD_S)))
@@ -237,8 +240,6 @@ def _points(run: RunData, rig: StereoRig, depth: str, s: np.ndarray) -> _Points:
     n = run.n_steps
     p_true = np.asarray(a["p_e_true"], dtype=float)[:, :3] if "p_e_true" in a else np.full((n, 3), np.nan)
     if depth == "true" and "p_e_true" not in a:
-        from vslog.errors import BadInput
-
         raise BadInput(f"{run.source}: the law used true depth but the log has no p_e_true")
     ok = np.asarray(a["valid"], dtype=bool) & np.isfinite(s).all(1)
     if depth == "true":
@@ -297,6 +298,7 @@ class _Batch:
     des: _LawAt
     M_l: np.ndarray  # l_M_e, r_M_e: the screw transforms of eq. 2
     M_r: np.ndarray
+    v_cmd: np.ndarray | None  # (n, 6) an imported recording's command (data, not eq. 10-11), else None
     W_pinv: np.ndarray | None  # W+ and I - W+ W at s* (interaction='desired' only)
     P: np.ndarray | None
     out: dict[str, np.ndarray]
@@ -383,7 +385,8 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple
         svW = np.linalg.svd(Wc, compute_uv=False)
         out["L_law"][rows], out["W"][rows] = Lc, Wc
         out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
-    v = -b.lam * v_prim + b.gamma * v_sec_p
+    # an imported recording's command is data (the lab's controller), not eq. 10-11 of ours
+    v = b.v_cmd[rows] if b.v_cmd is not None else -b.lam * v_prim + b.gamma * v_sec_p
     v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
     v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
     v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
@@ -435,6 +438,7 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     W_pinv, P = _desired_law(out, des, rtol, n) if interaction == "desired" else (None, None)
     batch = _Batch(rig=rig, law=run.law, interaction=interaction, rtol=rtol, lam=run.lam, gamma=run.gamma, s=s,
                    de=s - run.s_star, v_sec=secondary_velocity(run), pts=pts, des=des,
+                   v_cmd=np.asarray(a["v_cmd"], dtype=float) if run.imported else None,
                    M_l=screw_transform(rig.e_T_l), M_r=screw_transform(rig.e_T_r), W_pinv=W_pinv, P=P, out=out)
     _run_chunks(batch, threads)
     ok = pts.ok

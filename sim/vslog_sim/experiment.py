@@ -147,12 +147,15 @@ def summarize(steps: list[ServoStep], wall_s: float, dt: float) -> dict:
 
 
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
-                   sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None) -> RunResult:
+                   sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
+                   stop=None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink and to memory.
 
     Lost features: the rig is held still (zero twist), an event is logged; lost longer than
     ``config.lost_timeout_s`` the run stops cleanly with everything so far logged.
     ``progress``: optional callable ``progress(iteration, n_steps)``.
+    ``stop``: optional callable, asked after each logged step; a reason (e.g. "interrupted")
+    ends the run there, cleanly, with ``stopped_reason`` set to it.
     """
     law = config.make_law(scenario)
     secondary = config.secondary_task()
@@ -222,6 +225,10 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         if lost_run > n_lost_max:
             stopped = f"features lost for more than {config.lost_timeout_s:g} s"
             event(obs.sim_time, "error", f"stopping: {stopped}")
+            break
+        if stop is not None and (why := stop()):
+            stopped = str(why)
+            event(obs.sim_time, "warning", f"stopping: {stopped}")
             break
         obs = backend.step(v)
         t_backend = time.perf_counter() - tb

@@ -30,7 +30,11 @@ class RunVerdicts:
 
     @property
     def skipped(self) -> int:
-        return sum(r.status == "skip" for r in self.results)
+        return sum(r.status in ("skip", "n/a") for r in self.results)
+
+    @property
+    def not_available(self) -> int:
+        return sum(r.status == "n/a" for r in self.results)
 
     @property
     def passed(self) -> bool:
@@ -65,7 +69,7 @@ def junit_xml(runs: list[RunVerdicts], suite_name: str = "vslog check") -> str:
                     body.append(f"why: {res.rule.why}")
                 failure = ET.SubElement(case, "failure", message=res.message, type="RuleFailed")
                 failure.text = "\n".join(body)
-            elif res.status == "skip":
+            elif res.status in ("skip", "n/a"):
                 ET.SubElement(case, "skipped", message=res.message)
             elif res.rule.why:
                 out = ET.SubElement(case, "system-out")
@@ -75,6 +79,8 @@ def junit_xml(runs: list[RunVerdicts], suite_name: str = "vslog check") -> str:
 
 
 def write_junit(path: Path, runs: list[RunVerdicts]) -> None:
-    """Write :func:`junit_xml` to ``path`` (its directory is created)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(junit_xml(runs), encoding="utf-8")
+    """Write :func:`junit_xml` to ``path`` whole or not at all (its directory is created);
+    a failed write is bad input naming the path (:func:`vslog.outputs.write_text`)."""
+    from vslog.outputs import write_text
+
+    write_text(path, junit_xml(runs))

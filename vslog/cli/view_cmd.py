@@ -34,7 +34,7 @@ def default_rrd(runs: list[Path]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.viewer.target import note
+    from vslog.viewer.target import DEFAULT_GRPC_PORT, note
 
     runs = [Path(r) for r in args.runs]
     for r in runs:
@@ -60,38 +60,51 @@ def run(args: argparse.Namespace) -> int:
 
     if (mode == "save" or (mode == "spawn" and not has_display())) and save_path.exists() and not args.force:
         raise BadInput(f"{save_path} already exists (use --force to overwrite, or --save FILE.rrd)")
-    probe_created = mode == "save" and not save_path.exists()
     if mode == "save":
-        try:  # probe before the (long) replay: append mode leaves an existing file as it is
-            save_path.parent.mkdir(parents=True, exist_ok=True)
-            with open(save_path, "ab"):
-                pass
-        except OSError as exc:
-            raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
+        from vslog.outputs import temporary_name, write_error
 
+        probe = temporary_name(save_path)
+        try:  # probe the directory before the (long) replay; the .rrd is written there under this name
+            save_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(probe, "ab"):
+                pass
+            probe.unlink()
+        except OSError as exc:
+            raise write_error(save_path, exc) from None
+
+    import signal
+
+    from vslog.cli._stop_signals import interrupt_on
     from vslog.viewer.replay import replay_runs
 
-    try:
-        opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
-    except BaseException as exc:
-        if probe_created:  # leave nothing behind that a re-run would refuse to overwrite
-            save_path.unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise BadInput(f"cannot write {save_path}: {exc.strerror or exc}") from None
-        raise
+    # kill PID / a closed terminal stop it as Ctrl-C does: the web viewer's child is never left behind
+    with interrupt_on(signal.SIGTERM, signal.SIGHUP):
+        try:  # the .rrd is written under a temporary name and renamed when whole (Opened.commit)
+            opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
+        except OSError as exc:
+            from vslog.outputs import write_error
+
+            raise write_error(save_path, exc) from None
+        if opened.mode == "serve":
+            _serve(opened.server)
+            return 0
     if opened.mode == "save":
         note(f"wrote {opened.path} (open it with: uv run rerun {opened.path})")
     elif opened.mode == "spawn":
-        note("sent to the Rerun viewer")
-    else:
-        server = opened.server
-        assert server is not None  # serve mode: replay_runs started one
-        print(f"Rerun web viewer: {server.url}", flush=True)
-        note("serving on 127.0.0.1 until Ctrl-C")
-        try:
-            server.process.wait()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.stop()
+        pid = f"pid {opened.viewer_pid}, " if opened.viewer_pid else "already running, "
+        note(f"sent to the Rerun viewer ({pid}listening on 127.0.0.1:{DEFAULT_GRPC_PORT})")
     return 0
+
+
+def _serve(server) -> None:
+    """Print the URL, serve until Ctrl-C, SIGTERM or SIGHUP (or the server ends), stop the server."""
+    from vslog.viewer.target import note
+
+    try:
+        print(f"Rerun web viewer: {server.url}", flush=True)
+        note("serving on 127.0.0.1 until Ctrl-C (or kill PID)")
+        server.process.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()

@@ -16,8 +16,9 @@ import numpy as np
 import rerun as rr
 
 from ..errors import BadInput
-from . import columns, layout
-from .record import Opened, log_static, make_blueprint, open_recording, run_view
+from ..log import LogError, read_run
+from . import columns, layout, palette
+from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
 from .target import note
 
 IMAGE_BLOCK = 64  # images per send_columns call: bounds the bytes held at once
@@ -27,28 +28,30 @@ _RAW = {"rgb8": (3, "RGB"), "bgr8": (3, "BGR"), "rgba8": (4, "RGBA"), "bgra8": (
 
 @dataclass(frozen=True)
 class AnalysisSeries:
-    """A recomputed series: ``/<root>/series/analysis/<path>`` from a field of ``Recomputed``."""
+    """A recomputed series: ``/<root>/series/analysis/<path>`` from a field of ``Recomputed``
+    (colours: each signal's, :mod:`vslog.viewer.palette`; y range as :class:`layout.Series`)."""
 
     path: str
     names: tuple[str, ...]
     field: str
     scale: float = 1.0
+    widths: tuple[float, ...] | None = None
+    min_span: float = 1e-3
 
 
 ANALYSIS_SERIES = (
-    AnalysisSeries("sv_L_st", tuple(f"σ{i}(L_st)" for i in range(1, 5)), "sv_L_st"),
-    AnalysisSeries("sv_L_sm", tuple(f"σ{i}(L_sm)" for i in range(1, 5)), "sv_L_sm"),
-    AnalysisSeries("rank", ("rank L_st", "rank L_sm"), ""),
+    AnalysisSeries("sv_L_st", tuple(f"σ{i}(L_st)" for i in range(1, 5)), "sv_L_st", min_span=1.0),
+    AnalysisSeries("sv_L_sm", tuple(f"σ{i}(L_sm)" for i in range(1, 5)), "sv_L_sm", min_span=1.0),
+    AnalysisSeries("rank", ("rank L_st", "rank L_sm"), "", widths=(2.0, 6.0)),  # 3 and 4: both show
     # the twist's component in ker L_st in the eq. 6 basis (v1, v2, v3): rotations about axes through p
     AnalysisSeries("kernel_eq6", ("v1", "v2", "v3"), "v_eq6"),
-    AnalysisSeries("angle_ker_L_st_eq6_deg", ("θ1", "θ2", "θ3"), "angles_st_eq6_rad", 180.0 / np.pi),
+    # ~1e-6 deg: a range of 2 deg shows they are nil, with ticks that say so
+    AnalysisSeries("angle_ker_L_st_eq6_deg", ("θ1", "θ2", "θ3"), "angles_st_eq6_rad", 180.0 / np.pi, min_span=2.0),
 )
 
 
 def load_run(path: Path):
     """``read_run`` with its errors as one-line BadInput."""
-    from ..log import LogError, read_run
-
     if not path.is_file():
         raise BadInput(f"{path}: no such file")
     try:
@@ -86,8 +89,23 @@ def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.n
     idx = columns.time_columns(k[ok], t[ok])
     for spec in ANALYSIS_SERIES:
         path = f"/{root}/series/analysis/{spec.path}"
-        rec.log(path, rr.SeriesLines(names=list(spec.names)), static=True)
+        rec.log(path, rr.SeriesLines(names=list(spec.names), colors=[palette.color(n) for n in spec.names],
+                                     widths=list(spec.widths) if spec.widths else None), static=True)
         rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=_analysis_values(rc, spec)[ok]))
+
+
+def y_ranges(run, rc=None) -> dict[str, tuple[float, float]]:
+    """Series path -> y range over the whole run (and its recomputed series, ``rc``)."""
+    a = run.arrays
+    out = layout.series_ranges(layout.series_for(run.law, None, a["s"].shape[1]), layout.array_getter(a))
+    if rc is not None:
+        ok = np.asarray(rc.analysable, dtype=bool)
+        for spec in ANALYSIS_SERIES:
+            if spec.path != "rank":  # fixed, run_view
+                r = layout.value_range(_analysis_values(rc, spec)[ok], spec.min_span)
+                if r is not None:
+                    out[f"analysis/{spec.path}"] = r
+    return out
 
 
 def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray) -> int:
@@ -100,8 +118,8 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
             block = [i for i in range(start, min(start + IMAGE_BLOCK, len(steps))) if steps[i] >= 0]
             encoded = [run.encoded_image(cam, i) for i in block]
             rows = steps[block]
-            media = [_MEDIA.get(e.format) for e in encoded]
-            if all(media):
+            media = [_MEDIA[e.format] for e in encoded if e.format in _MEDIA]
+            if len(media) == len(encoded):
                 rec.send_columns(path, indexes=columns.time_columns(k[rows], t[rows]),
                                  columns=rr.EncodedImage.columns(blob=[e.data for e in encoded],
                                                                  media_type=cast(list[str], media)))
@@ -148,15 +166,24 @@ def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, 
     runs = [load_run(p) for p in paths]
     roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
     recs = [recompute_run(r) if analysis else None for r in runs]
-    views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None)
+    views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None, y_ranges=y_ranges(r, rc))
              for root, r, rc in zip(roots, runs, recs, strict=False)]
     opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
                             log_time=False)
     try:
-        opened.rec.send_recording_name(" vs ".join(roots))
-        for root, run, rc in zip(roots, runs, recs, strict=False):
-            replay_run(opened.rec, root, run, rc)
-        opened.rec.flush()
-    finally:
-        opened.rec.disconnect()
+        try:
+            opened.rec.send_recording_name(" vs ".join(roots))
+            for root, run, rc in zip(roots, runs, recs, strict=False):
+                replay_run(opened.rec, root, run, rc)
+            opened.rec.flush()
+        finally:
+            opened.rec.disconnect()
+        opened.commit()
+    except BaseException as exc:
+        opened.discard()
+        if opened.server is not None:  # serve: a failed or interrupted replay leaves no server behind
+            opened.server.stop()
+        if opened.mode == "save" and isinstance(exc, (RuntimeError, OSError)) and opened.path is not None:
+            raise save_error(opened.path, exc) from None
+        raise
     return opened
