@@ -49,14 +49,15 @@ def _salvage(sink, path: Path, cause: BaseException) -> LogWriteFailed:
 
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
-             extra_sinks=None, stop=None, target=None):
+             extra_sinks=None, stop=None, backend=None, target=None):
     """Run each config on one backend (robosuite allows one simulator per process: it is reset,
     not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log; each is written
     as ``<law>.partial.mcap`` and renamed into place when closed (:mod:`vslog.cli._run_dir`).
     ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream).
     ``stop``: the loop's stop callable (:func:`vslog_sim.experiment.run_experiment`); once it
     gives a reason, the laws not started yet are not run.
-    ``target``: the markers (:class:`vslog.target.Target`; None: the one object point).
+    ``backend``: one already made (the caller closes it), else one is made from ``args.backend``
+    (with ``target``, the markers, :class:`vslog.target.Target`; None: the one object point).
     Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -65,8 +66,10 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     from vslog.outputs import os_error_in
     from vslog_sim.experiment import run_experiment
 
-    backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0), target=target,
-                           feature=getattr(args, "feature", "centroid"))
+    own = backend is None
+    if own:
+        backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0), target=target,
+                               feature=getattr(args, "feature", "centroid"))
     results = []
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
@@ -92,7 +95,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                     sinks.extend(extra_sinks(cfg))
                 task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)
                 try:
-                    results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop,
+                    # keep_steps=False: the loop's memory stays flat on long runs
+                    results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop, keep_steps=False,
                                                   progress=lambda k, n, t=task: progress.update(t, completed=k)))
                 except Exception as exc:
                     for sink in sinks:  # a live .rrd being written is removed, not left half-written
@@ -104,5 +108,6 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                         raise _salvage(log, log.path, exc) from None
                     raise
     finally:
-        backend.close()
+        if own:
+            backend.close()
     return results
