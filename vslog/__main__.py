@@ -1,5 +1,3 @@
-import sys
+from vslog.cli import entry
 
-from vslog.cli import main
-
-sys.exit(main())
+entry()

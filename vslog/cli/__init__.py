@@ -74,5 +74,21 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``vslog`` program: :func:`main`, then the process's exit.
+
+    A Rerun stream whose file writer died (a full disk) cannot be closed: rerun 0.41's
+    ``disconnect`` and its exit hook wait for that thread for ever. Its file is already
+    discarded and the error reported, so the process then ends without the interpreter's
+    shutdown (streams flushed first)."""
+    status = main()
+    live = sys.modules.get("vslog.viewer.live")
+    if live is not None and live.stuck_streams():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

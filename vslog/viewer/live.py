@@ -32,6 +32,16 @@ LIVE_IMAGE_EVERY = 3
 #: last: the viewer lags by about that much, and the cost is bounded per second, not per step
 MIN_BLOCK_STEPS = 5
 FLUSH_EVERY_S = 0.25
+#: how long an aborted stream may take to close before its file is discarded anyway (s)
+ABORT_WAIT_S = 5.0
+
+#: streams whose close did not return within ABORT_WAIT_S (their file writer died)
+_STUCK: list[threading.Thread] = []
+
+
+def stuck_streams() -> bool:
+    """Whether an aborted stream is still closing: Rerun then cannot shut down cleanly."""
+    return any(t.is_alive() for t in _STUCK)
 
 
 class _Session:
@@ -200,9 +210,16 @@ class RerunSink:
                  f"(open it with: uv run rerun {self.opened.path})")
 
     def abort(self) -> None:
-        """The run failed elsewhere: stop streaming; a saved .rrd being written is removed."""
+        """The run failed elsewhere: stop streaming; a saved .rrd being written is removed.
+
+        Rerun's ``disconnect`` can block for ever once its file writer has failed (a full disk):
+        it is given ``ABORT_WAIT_S`` on a daemon thread, and the file is discarded either way."""
         if self.opened is not None:
+            closer = threading.Thread(target=self.rec.disconnect, name="rerun-abort", daemon=True)
             try:
-                self.rec.disconnect()
+                closer.start()
+                closer.join(ABORT_WAIT_S)
+                if closer.is_alive():
+                    _STUCK.append(closer)
             finally:
                 self.opened.discard()
