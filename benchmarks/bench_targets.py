@@ -57,9 +57,11 @@ def main() -> None:
     for _ in range(args.repeats):
         for name in runs:
             runs[name].append(bench(name, args.steps))
+    # the cameras render and measure concurrently (one thread each): per camera, then both at once
     out: dict = {name: {"step_ms": float(min(r["step_ms"] for r in rs)),
-                        "vision_ms": float(min(r["stages_ms"]["vision"] for r in rs)),
-                        "render_ms": float(min(r["stages_ms"]["render"] for r in rs)),
+                        "vision_ms": float(min(r["stages_ms"]["vision_l"] for r in rs)),
+                        "render_ms": float(min(r["stages_ms"]["render_l"] for r in rs)),
+                        "cameras_ms": float(min(r["stages_ms"]["cameras"] for r in rs)),
                         "step_ms_repeats": [r["step_ms"] for r in rs]} for name, rs in runs.items()}
     out["ratio"] = out["point"]["step_ms"] / out[args.target]["step_ms"]
     out["load_average"] = os.getloadavg()
@@ -68,7 +70,8 @@ def main() -> None:
         return
     for name in runs:
         o = out[name]
-        print(f"{name:>8}: step {o['step_ms']:.2f} ms (render {o['render_ms']:.2f}, vision {o['vision_ms']:.2f})")
+        print(f"{name:>8}: step {o['step_ms']:.2f} ms (both cameras {o['cameras_ms']:.2f}; left camera: render "
+              f"{o['render_ms']:.2f}, vision {o['vision_ms']:.2f})")
     print(f"real-time factor of {args.target} / point: {out['ratio']:.3f} (target >= 0.9); "
           f"load average {out['load_average'][0]:.1f}")
 
