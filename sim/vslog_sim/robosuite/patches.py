@@ -21,6 +21,18 @@ def _set_use_torque_compensation(self: JointVelocityController, value) -> None:
     self.use_torque_compensation = bool(value)
 
 
+def pid_torques(pid, err: np.ndarray) -> np.ndarray:
+    """One PID update of the 1.5.2 joint-velocity controller on the velocity error ``err``:
+    ``kp e + ki sum(e) + kd mean(last de)``, the sum frozen while the last torques saturated.
+    ``pid`` holds ``kp, ki, kd, last_err, summed_err, derr_buf, saturated`` (updated here)."""
+    derr = err - pid.last_err
+    pid.last_err = err
+    pid.derr_buf.push(derr)
+    if not pid.saturated:  # anti-windup
+        pid.summed_err += err
+    return pid.kp * err + pid.ki * pid.summed_err + pid.kd * pid.derr_buf.average
+
+
 def _run_controller(self: JointVelocityController) -> np.ndarray:
     """PID on the joint-velocity error plus ``qfrc_bias`` (the 1.5.2 maths, with the flag fixed):
     ``tau = kp e + ki sum(e) + kd mean(de) [+ qfrc_bias]``, clipped to the actuator range."""
@@ -31,13 +43,7 @@ def _run_controller(self: JointVelocityController) -> np.ndarray:
         self.current_vel = self.interpolator.get_interpolated_goal()
     else:
         self.current_vel = np.array(self.goal_vel)
-    err = self.current_vel - self.joint_vel
-    derr = err - self.last_err
-    self.last_err = err
-    self.derr_buf.push(derr)
-    if not self.saturated:  # anti-windup
-        self.summed_err += err
-    torques = self.kp * err + self.ki * self.summed_err + self.kd * self.derr_buf.average
+    torques = pid_torques(self, self.current_vel - self.joint_vel)
     if getattr(self, "use_torque_compensation", True):
         torques = torques + Controller.torque_compensation.fget(self)
     self.torques = self.clip_torques(torques)

@@ -24,6 +24,8 @@ import numpy as np
 from robosuite.controllers.parts.generic.joint_vel import JointVelocityController
 from robosuite.utils.buffers import RingBuffer
 
+from .patches import pid_torques
+
 
 class JointVelocityPhysics:
     """The PID state of a robosuite ``JointVelocityController`` and the substep loop around it.
@@ -66,13 +68,7 @@ class JointVelocityPhysics:
         self.goal = goal
 
     def _torques(self) -> np.ndarray:
-        err = np.array(self.goal) - np.array(self.data.qvel[self.qvel_idx])
-        derr = err - self.last_err
-        self.last_err = err
-        self.derr_buf.push(derr)
-        if not self.saturated:  # anti-windup
-            self.summed_err += err
-        torques = self.kp * err + self.ki * self.summed_err + self.kd * self.derr_buf.average
+        torques = pid_torques(self, np.array(self.goal) - np.array(self.data.qvel[self.qvel_idx]))
         if self.torque_compensation:
             torques = torques + self.data.qfrc_bias[self.qvel_idx]
         clipped = np.clip(torques, self.tau_min, self.tau_max)
