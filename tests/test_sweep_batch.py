@@ -108,10 +108,15 @@ def test_a_batch_must_share_the_controller():
         run_batch([BatchRun(sc, a), BatchRun(sc, b)])
 
 
-@given(st.lists(st.floats(-2.0, 2.0), min_size=6, max_size=6), st.floats(1e-9, 1.0))
-def test_batched_se3_exponential_equals_the_model(xi, scale):
+@given(st.lists(st.floats(-2.0, 2.0), min_size=6, max_size=6), st.floats(1e-9, 1.0),
+       st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+def test_the_batched_motion_of_the_point_equals_the_se3_exponential(xi, scale, p):
+    """p' = R^T (p - t) for (R, t) = se3_exp(xi): what the frame's motion does to a fixed point."""
     from vslog.model import se3_exp
-    from vslog_sim.kinematic_batch import se3_exp_batch
+    from vslog_sim.kinematic_batch import move_point_batch
 
-    twists = np.array([xi, np.array(xi) * scale, [*xi[:3], 0.0, 0.0, 0.0]])
-    np.testing.assert_allclose(se3_exp_batch(twists), se3_exp(twists), rtol=1e-12, atol=1e-12)
+    twists = np.array([xi, np.array(xi) * scale, [*xi[:3], 0.0, 0.0, 0.0], [0.0] * 6])  # incl. the series branch
+    T = se3_exp(twists)
+    expected = np.einsum("bji,bj->bi", T[:, :3, :3], np.array(p) - T[:, :3, 3])
+    got = move_point_batch(np.tile(np.array(p, dtype=float)[:, None], (1, 4)), twists.T.copy())
+    np.testing.assert_allclose(got.T, expected, rtol=1e-12, atol=1e-12)

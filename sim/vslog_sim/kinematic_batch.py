@@ -13,7 +13,7 @@ seed). Each run's step arrays equal the single run's to rounding (~1e-15).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,11 +35,64 @@ class BatchRun:
     feature_noise_px: float = 0.0
 
 
+@dataclass(frozen=True)
+class _Worlds:
+    """The batch's true rigs and noise, runs last: what the loop observes with and
+    :meth:`BatchResult.run_arrays` re-observes one run with (the same arithmetic, entry by entry)."""
+
+    c_R_e: np.ndarray  # (2, 3, 3, B) the true cameras' rotations from F_e
+    c_t_e: np.ndarray  # (2, 3, B)
+    f: np.ndarray  # (2, 2, B) the true focal lengths (Fu, Fv) per camera
+    lim: np.ndarray  # (2, 2, B) half the image size less the border margin
+    noise: np.ndarray | None  # (steps + 1, 2, 2, B) each run's pixel noise; None: no noise anywhere
+
+    def run(self, b: int) -> _Worlds:
+        """Run ``b``'s world with a trailing axis of one (it then broadcasts over steps)."""
+        cut = slice(b, b + 1)
+        return _Worlds(self.c_R_e[..., cut], self.c_t_e[..., cut], self.f[..., cut], self.lim[..., cut], None)
+
+    def observe(self, p: np.ndarray, noise: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """KinematicBackend._observe of the point ``p`` (3, N) in ``F_e``: its depths ``z`` (2, N)
+        in both true cameras, its noisy pixels ``uv`` (2, 2, N) and whether each blob is seen (2, N):
+        in front of the camera and the blob's disc (radius at depth ``z``) inside the image border."""
+        R = self.c_R_e
+        P_c = (R[:, :, 0] * p[0] + R[:, :, 1] * p[1]) + R[:, :, 2] * p[2] + self.c_t_e  # (2, 3, N)
+        z = P_c[:, 2]
+        uv = self.f * P_c[:, :2] / z[:, None] + noise
+        r_uv = (_BLOB_RADIUS_M * self.f) / z[:, None]
+        inside = np.abs(uv) <= self.lim - np.maximum(r_uv[:, 0], r_uv[:, 1])[:, None]
+        return z, uv, inside[:, 0] & inside[:, 1] & (z > 0)
+
+
+@dataclass(frozen=True)
+class _DesiredLaw:
+    """The law with its matrices at ``s*`` (interaction='desired'): constant over the run."""
+
+    s_star: np.ndarray  # (4, 1)
+    E: np.ndarray  # (m, 4): e1 = E (s - s*)
+    neg_lam_W_pinv: np.ndarray  # (6, m)
+    P: np.ndarray  # (6, 6) I - W+ W
+    gamma_P_v_sec: np.ndarray  # (steps, 6, 1) gamma (I - W+ W) v_sec(t_k)
+
+    def command(self, s: np.ndarray, valid: np.ndarray, k) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(e1, v, v_ker)`` of eq. 10-11 at features ``s`` (4, N) of steps ``k`` (an index or a
+        slice of N steps): zero twist and NaN error where the features are not ``valid``."""
+        ds = np.where(valid, s - self.s_star, 0.0)
+        e1 = self.E @ ds
+        v = self.neg_lam_W_pinv @ e1
+        g = self.gamma_P_v_sec[k]
+        v += g if g.ndim == 2 else g[:, :, 0].T
+        v *= valid
+        return np.where(valid, e1, np.nan), v, self.P @ v
+
+
 @dataclass
 class BatchResult:
-    """What a batch recorded, ``(steps, B, ...)`` (constant arrays as broadcast views), the
+    """What a batch recorded, ``(steps, ..., B)`` (constant arrays as broadcast views), the
     number of steps each run really made and why it stopped early (None: ran to the end).
-    Only what the loop computes is stored; :meth:`run_arrays` derives the rest per run."""
+    Only the state is stored (the object point in ``F_e`` and which features were seen; the law's
+    outputs too when they vary per step): the first touch of fresh memory costs more than
+    recomputing, so :meth:`run_arrays` re-observes and re-evaluates one run at a time."""
 
     runs: list[BatchRun]
     arrays: dict[str, np.ndarray]
@@ -49,13 +102,25 @@ class BatchResult:
     v_sec: np.ndarray  # (steps, 6), the same for every run
     positioning_steps: int
     dt: float
+    worlds: _Worlds
+    desired: _DesiredLaw | None  # None: the law's matrices vary per step (recorded in ``arrays``)
 
     def run_arrays(self, b: int) -> dict[str, np.ndarray]:
         """Run ``b``'s step arrays, as :func:`vslog.step.steps_to_arrays` gives them for the single run."""
         n = int(self.n_steps[b])
-        A = {k: np.ascontiguousarray(v[:n, b]) for k, v in self.arrays.items()}
-        zc, blob_ok = A.pop("z_cam"), A.pop("blob_valid")
-        s, valid, v = A["s"], A["valid"], A["v_cmd"]
+        rec = {k: v[:n, ..., b] for k, v in self.arrays.items()}  # runs last
+        p_t, valid = rec.pop("p_e_true").T, rec.pop("valid")  # (3, n)
+        noise = 0.0 if self.worlds.noise is None else self.worlds.noise[:n, ..., b].transpose(1, 2, 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zc, uv, blob_ok = self.worlds.run(b).observe(p_t, noise)
+        s_t = np.where(blob_ok[:, None], uv, np.nan).reshape(4, n)
+        A = {k: np.ascontiguousarray(v) for k, v in rec.items()}
+        if self.desired is not None:
+            e1, v_t, v_ker = self.desired.command(s_t, valid, slice(0, n))
+            A.update(e1=e1.T, v_cmd=v_t.T, v_ker=v_ker.T)
+        A.update(s=np.ascontiguousarray(s_t.T), valid=np.ascontiguousarray(valid),
+                 p_e_true=np.ascontiguousarray(p_t.T))
+        s, v = A["s"], A["v_cmd"]
         it = np.arange(n, dtype=np.int64)
         A["iteration"] = it
         A["sim_time"] = it * self.dt
@@ -73,14 +138,15 @@ class BatchResult:
         # blob statistics (KinematicBackend._observe): a disc of the blob radius at the camera depth
         r = self.runs[b]
         f = np.array([[c.fu, c.fv] for c in r.scenario.true.cameras])  # (2, 2)
-        r_uv = _BLOB_RADIUS_M * f / zc[..., None]  # (n, 2, 2)
-        uv = s.reshape(n, 2, 2)
-        A["blob_valid"] = blob_ok
-        for name, val, lost in (("u", uv[..., 0], np.nan), ("v", uv[..., 1], np.nan),
+        r_uv = _BLOB_RADIUS_M * f / zc.T[..., None]  # (n, 2, 2)
+        uv_n = s.reshape(n, 2, 2)
+        blob_n = np.ascontiguousarray(blob_ok.T)
+        A["blob_valid"] = blob_n
+        for name, val, lost in (("u", uv_n[..., 0], np.nan), ("v", uv_n[..., 1], np.nan),
                                 ("area", np.pi * r_uv[..., 0] * r_uv[..., 1], 0.0),
                                 ("aspect_ratio", r_uv.min(-1) / r_uv.max(-1), np.nan),
                                 ("orientation", np.where(r_uv[..., 0] >= r_uv[..., 1], 0.0, np.pi / 2), np.nan)):
-            A[f"blob_{name}"] = np.where(blob_ok, val, lost)  # BlobStats.lost: area 0, the rest NaN
+            A[f"blob_{name}"] = np.where(blob_n, val, lost)  # BlobStats.lost: area 0, the rest NaN
         return A
 
     def metadata(self, b: int, command_line: list[str] | None = None) -> dict:
@@ -95,6 +161,19 @@ _BLOB_RADIUS_M: float = _KW["blob_radius_m"]  # the single backend's defaults
 _BORDER_MARGIN_PX: float = _KW["border_margin_px"]
 
 
+def _check_shared_controller(runs: list[BatchRun]) -> None:
+    """Every run's :func:`batch_key` must equal the first's (cheap for the common case: the same
+    nominal rig object and configs equal but for the seed)."""
+    cfg0, sc0 = runs[0].config, runs[0].scenario
+    key = None
+    for r in runs[1:]:
+        if r.scenario.nominal is sc0.nominal and replace(r.config, seed=cfg0.seed) == cfg0:
+            continue
+        key = key or batch_key(sc0, cfg0)
+        if batch_key(r.scenario, r.config) != key:
+            raise ValueError("the runs of a batch must share the controller (batch_key)")
+
+
 def batch_key(scenario: Scenario, config: ExperimentConfig) -> str:
     """Runs with equal keys share a controller and a step count: they can run in one batch."""
     d = {**config.to_dict(), "seed": None, "nominal": scenario.nominal.to_dict()}
@@ -102,13 +181,15 @@ def batch_key(scenario: Scenario, config: ExperimentConfig) -> str:
 
 
 def run_batch(runs: list[BatchRun]) -> BatchResult:
-    """Run every run of the batch (same :func:`batch_key`) to its end or its early stop."""
+    """Run every run of the batch (same :func:`batch_key`) to its end or its early stop.
+
+    The loop works on ``(component, B)`` arrays, runs last: every operation is one contiguous
+    elementwise pass over the batch (numpy's cost per call, not per run), and the rig's state is
+    the object point in ``F_e`` alone (``p' = R^T (p - t)`` for the step's exact motion ``(R, t)``)."""
     if not runs:
         raise ValueError("a batch needs at least one run")
     cfg0, sc0 = runs[0].config, runs[0].scenario
-    key = batch_key(sc0, cfg0)
-    if any(batch_key(r.scenario, r.config) != key for r in runs[1:]):
-        raise ValueError("the runs of a batch must share the controller (batch_key)")
+    _check_shared_controller(runs)
     if any(r.feature_noise_px < 0 for r in runs):
         raise ValueError("feature_noise_px must be >= 0")
     B, steps = len(runs), cfg0.steps
@@ -121,125 +202,122 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
     m = desired.W.shape[0]
     ker_dim = desired.K.shape[1]
 
-    # -- the worlds --------------------------------------------------------------------------
+    # -- the worlds, runs last -----------------------------------------------------------------
     cams = [r.scenario.true.cameras for r in runs]
-    c_R_e = np.array([[c.c_T_e[:3, :3] for c in pair] for pair in cams])  # (B, 2, 3, 3)
-    c_t_e = np.array([[c.c_T_e[:3, 3] for c in pair] for pair in cams])  # (B, 2, 3)
-    f = np.array([[[c.fu, c.fv] for c in pair] for pair in cams])  # (B, 2, 2)
-    half = np.array([[[c.width / 2, c.height / 2] for c in pair] for pair in cams])  # (B, 2, 2)
-    f_max_r = _BLOB_RADIUS_M * f.max(-1)  # (B, 2): the larger blob radius times the depth
-    world_p_obj = np.array([transform_points(WORLD_T_E0, r.scenario.object_in_e) for r in runs])  # (B, 3)
-    sigma = np.array([float(r.feature_noise_px) for r in runs])
-    noise = np.zeros((steps + 1, B, 2, 2))
-    for b, r in enumerate(runs):  # each run's own stream, in the single backend's order
-        if sigma[b]:
-            noise[:, b] = np.random.default_rng(r.config.seed).normal(0.0, sigma[b], (steps + 1, 4)).reshape(-1, 2, 2)
+    runs_last = lambda x: np.ascontiguousarray(np.moveaxis(np.array(x, dtype=float), 0, -1))  # noqa: E731
+    sigma = [float(r.feature_noise_px) for r in runs]
+    noise = None
+    if any(sigma):
+        noise = np.zeros((steps + 1, 2, 2, B))
+        for b, r in enumerate(runs):  # each run's own stream, in the single backend's order
+            if sigma[b]:
+                noise[..., b] = np.random.default_rng(r.config.seed).normal(0.0, sigma[b], (steps + 1, 2, 2))
+    worlds = _Worlds(c_R_e=runs_last([[c.c_T_e[:3, :3] for c in pair] for pair in cams]),
+                     c_t_e=runs_last([[c.c_T_e[:3, 3] for c in pair] for pair in cams]),
+                     f=runs_last([[[c.fu, c.fv] for c in pair] for pair in cams]),
+                     lim=runs_last([[[c.width / 2 - _BORDER_MARGIN_PX, c.height / 2 - _BORDER_MARGIN_PX]
+                                     for c in pair] for pair in cams]), noise=noise)
+    # the object point in F_e at the start, as the single backend's reset computes it: R^T (p_w - t)
+    world_p = np.array([transform_points(WORLD_T_E0, r.scenario.object_in_e) for r in runs])  # (B, 3)
+    p = np.ascontiguousarray(((world_p - WORLD_T_E0[:3, 3]) @ WORLD_T_E0[:3, :3]).T)  # (3, B)
 
-    # -- the record (what the loop computes; the rest is derived in run_arrays) ---------------
-    A: dict[str, np.ndarray] = {
-        "valid": np.empty((steps, B), dtype=bool), "blob_valid": np.empty((steps, B, 2), dtype=bool),
-        "s": np.empty((steps, B, 4)), "e1": np.empty((steps, B, m)), "v_cmd": np.empty((steps, B, 6)),
-        "v_ker": np.empty((steps, B, 6)), "p_e_true": np.empty((steps, B, 3)), "z_cam": np.empty((steps, B, 2)),
-    }
+    # -- the record: the state, and the law's outputs where they vary per step ------------------
+    A: dict[str, np.ndarray] = {"valid": np.empty((steps, B), dtype=bool), "p_e_true": np.empty((steps, 3, B))}
     current = law.interaction.value != "desired"
     if current:
-        A.update({"L": np.empty((steps, B, 4, 6)), "W": np.empty((steps, B, m, 6)),
-                  "W_singular_values": np.empty((steps, B, min(m, 6))), "W_rank": np.empty((steps, B), dtype=np.int64),
-                  "W_kernel": np.empty((steps, B, 6, ker_dim))})
+        A.update({"e1": np.empty((steps, m, B)), "v_cmd": np.empty((steps, 6, B)), "v_ker": np.empty((steps, 6, B)),
+                  "L": np.empty((steps, 4, 6, B)), "W": np.empty((steps, m, 6, B)),
+                  "W_singular_values": np.empty((steps, min(m, 6), B)), "W_rank": np.empty((steps, B), dtype=np.int64),
+                  "W_kernel": np.empty((steps, 6, ker_dim, B))})
     else:
-        A.update({"L": np.broadcast_to(desired.L, (steps, B, 4, 6)), "W": np.broadcast_to(desired.W, (steps, B, m, 6)),
-                  "W_singular_values": np.broadcast_to(desired.sv, (steps, B, desired.sv.size)),
+        A.update({"L": np.broadcast_to(desired.L[..., None], (steps, 4, 6, B)),
+                  "W": np.broadcast_to(desired.W[..., None], (steps, m, 6, B)),
+                  "W_singular_values": np.broadcast_to(desired.sv[:, None], (steps, desired.sv.size, B)),
                   "W_rank": np.broadcast_to(np.int64(desired.rank), (steps, B)),
-                  "W_kernel": np.broadcast_to(desired.K, (steps, B, 6, ker_dim))})
+                  "W_kernel": np.broadcast_to(desired.K[..., None], (steps, 6, ker_dim, B))})
     secondary = cfg0.secondary_task()
-    k_all = np.arange(steps)
     v_sec_all = np.array([secondary((k - cfg0.positioning_steps) * dt) if k >= cfg0.positioning_steps else np.zeros(6)
-                          for k in k_all]).reshape(steps, 6)
-    gPv_sec = np.einsum("ij,kj->ki", desired.P, v_sec_all) * law.gamma  # the desired law's secondary term
+                          for k in range(steps)]).reshape(steps, 6)
+    fixed = _DesiredLaw(s_star=law.s_star[:, None], E=desired.E, neg_lam_W_pinv=-law.lam * desired.W_pinv,
+                        P=desired.P, gamma_P_v_sec=(v_sec_all @ desired.P.T * law.gamma)[:, :, None])
+    s_star = law.s_star[:, None]
 
     # -- the loop ------------------------------------------------------------------------------
-    world_T_e = np.broadcast_to(WORLD_T_E0, (B, 4, 4)).copy()
     active = np.ones(B, dtype=bool)
     n_steps = np.full(B, steps, dtype=np.int64)
     lost_run = np.zeros(B, dtype=np.int64)
     n_lost_max = int(round(cfg0.lost_timeout_s / dt))
     stopped: list[str | None] = [None] * B
-    s_star = law.s_star
-    neg_lam_Wp = -law.lam * desired.W_pinv
     with np.errstate(divide="ignore", invalid="ignore"):
         for k in range(steps):
             # observe (KinematicBackend._observe): the point in both true cameras
-            R, t = world_T_e[:, :3, :3], world_T_e[:, :3, 3]
-            p_e = np.einsum("bji,bj->bi", R, world_p_obj - t)
-            P_c = np.einsum("bcij,bj->bci", c_R_e, p_e) + c_t_e  # (B, 2, 3)
-            z = P_c[..., 2]
-            uv = f * P_c[..., :2] / z[..., None] + noise[k]
-            margin = _BORDER_MARGIN_PX + f_max_r / z
-            blob_ok = (z > 0) & (np.abs(uv) <= half - margin[..., None]).all(-1)
-            s = np.where(blob_ok[..., None], uv, np.nan).reshape(B, 4)
-            valid = blob_ok.all(-1)  # the features are finite where the blobs are valid
+            A["p_e_true"][k] = p
+            _, uv, blob_ok = worlds.observe(p, 0.0 if noise is None else noise[k])
+            valid = A["valid"][k]
+            np.logical_and(blob_ok[0], blob_ok[1], out=valid)  # the features are finite where the blobs are
+            s = uv.reshape(4, B)
+            if not valid.all():  # a lost blob's features are NaN
+                s = np.where(blob_ok[:, None], uv, np.nan).reshape(4, B)
             # the law (ServoLaw.command), on the nominal rig
-            ds = np.where(valid[:, None], s - s_star, 0.0)
             if current:
-                lin = _linearize_batch(law, np.where(valid[:, None], s, s_star), p_e, valid, desired)
+                ds = np.where(valid, s - s_star, 0.0)
+                lin = _linearize_batch(law, np.where(valid, s, s_star).T, p.T, valid, desired)
                 for name in ("L", "W", "W_singular_values", "W_rank", "W_kernel"):
-                    A[name][k] = lin[name]
-                e1 = np.einsum("...ij,...j->...i", lin["E"], ds)
-                v = (-law.lam * np.einsum("...ij,...j->...i", lin["W_pinv"], e1)
-                     + law.gamma * np.einsum("...ij,j->...i", lin["P"], v_sec_all[k]))
-                P = lin["P"]
+                    A[name][k] = np.moveaxis(lin[name], 0, -1)
+                e1 = np.einsum("bij,jb->ib", lin["E"], ds)
+                v = (-law.lam * np.einsum("bij,jb->ib", lin["W_pinv"], e1)
+                     + law.gamma * np.einsum("bij,j->ib", lin["P"], v_sec_all[k]))
+                v = np.where(valid, v, 0.0)
+                A["e1"][k] = np.where(valid, e1, np.nan)
+                A["v_cmd"][k] = v
+                A["v_ker"][k] = np.einsum("bij,jb->ib", lin["P"], v)
             else:
-                e1 = ds @ desired.E.T
-                v = e1 @ neg_lam_Wp.T + gPv_sec[k]
-                P = desired.P
-            v = np.where(valid[:, None], v, 0.0)
-            v_ker = np.einsum("...ij,...j->...i", P, v) if current else v @ P.T
-            A["valid"][k] = valid
-            A["blob_valid"][k] = blob_ok
-            A["s"][k] = s
-            A["e1"][k] = np.where(valid[:, None], e1, np.nan)
-            A["v_cmd"][k] = v
-            A["v_ker"][k] = v_ker
-            A["p_e_true"][k] = p_e
-            A["z_cam"][k] = z
+                v = fixed.command(s, valid, k)[1]
             # lost features: held still; lost too long, the run stops after this step
-            lost_run = np.where(valid, 0, lost_run + 1)
-            if (lost_run > n_lost_max).any():
+            lost_run += 1
+            lost_run *= ~valid
+            if lost_run.max() > n_lost_max:
                 stop = active & (lost_run > n_lost_max)
                 for i in np.flatnonzero(stop).tolist():
                     n_steps[i] = k + 1
                     stopped[i] = f"features lost for more than {cfg0.lost_timeout_s:g} s"
                 active &= ~stop
-                v = np.where(active[:, None], v, 0.0)
+                v = v * active
             # apply (KinematicBackend.step): exact motion under the constant twist
-            world_T_e = world_T_e @ se3_exp_batch(v * dt)
+            p = move_point_batch(p, v * dt)
     return BatchResult(runs=list(runs), arrays=A, n_steps=n_steps, stopped_reason=stopped, law=law,
-                       v_sec=v_sec_all, positioning_steps=cfg0.positioning_steps, dt=dt)
+                       v_sec=v_sec_all, positioning_steps=cfg0.positioning_steps, dt=dt, worlds=worlds,
+                       desired=None if current else fixed)
 
 
-def se3_exp_batch(xi: np.ndarray) -> np.ndarray:
-    """:func:`vslog.model.se3_exp` of a batch of twists (B, 6), entry by entry on (B,) arrays (the
-    batch's hot path, as ``kinematic._se3_exp_one`` is the single run's): ``R = I + a K + b K^2``,
-    ``t = (I + b K + c K^2) rho`` with ``K = [w]x`` and ``K^2 = w w^T - |w|^2 I``."""
-    rx, ry, rz, wx, wy, wz = xi.T
+def move_point_batch(p: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """A fixed point's coordinates after the frame moves by :func:`vslog.model.se3_exp` of the
+    twists ``xi`` (6, B): ``p' = R^T (p - t)`` for ``(R, t) = exp(xi)``, ``p`` (3, B), entry by
+    entry on (B,) arrays (the batch's hot path, as ``kinematic._se3_exp_one`` is the single
+    run's). With ``K = [w]x``, ``K^2 = w w^T - |w|^2 I``: ``t = (I + b K + c K^2) rho`` and
+    ``R^T = I - a K + b K^2``, ``a = sin th / th``, ``b = (1 - cos th) / th^2``,
+    ``c = (th - sin th) / th^3`` (their series below th^2 = 1e-16, as the single run)."""
+    rx, ry, rz, wx, wy, wz = xi
     th2 = wx * wx + wy * wy + wz * wz
-    small = th2 < 1e-16
-    th2s = np.where(small, 1.0, th2)
-    th = np.sqrt(th2s)
+    th = np.sqrt(th2)
     sin, cos = np.sin(th), np.cos(th)
-    a = np.where(small, 1.0 - th2 / 6.0, sin / th)
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - cos) / th2s)
-    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - sin) / (th2s * th))
-    xx, yy, zz, xy, xz, yz = wx * wx - th2, wy * wy - th2, wz * wz - th2, wx * wy, wx * wz, wy * wz
-    T = np.zeros((xi.shape[0], 4, 4))
-    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = 1.0 + b * xx, -a * wz + b * xy, a * wy + b * xz
-    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = a * wz + b * xy, 1.0 + b * yy, -a * wx + b * yz
-    T[:, 2, 0], T[:, 2, 1], T[:, 2, 2] = -a * wy + b * xz, a * wx + b * yz, 1.0 + b * zz
-    T[:, 0, 3] = (1.0 + c * xx) * rx + (-b * wz + c * xy) * ry + (b * wy + c * xz) * rz
-    T[:, 1, 3] = (b * wz + c * xy) * rx + (1.0 + c * yy) * ry + (-b * wx + c * yz) * rz
-    T[:, 2, 3] = (-b * wy + c * xz) * rx + (b * wx + c * yz) * ry + (1.0 + c * zz) * rz
-    T[:, 3, 3] = 1.0
-    return T
+    with np.errstate(divide="ignore", invalid="ignore"):  # th = 0: the series below
+        a, b, c = sin / th, (1.0 - cos) / th2, (th - sin) / (th2 * th)
+    small = th2 < 1e-16
+    if small.any():
+        a = np.where(small, 1.0 - th2 / 6.0, a)
+        b = np.where(small, 0.5 - th2 / 24.0, b)
+        c = np.where(small, 1.0 / 6.0 - th2 / 120.0, c)
+    g, cd = 1.0 - c * th2, c * (wx * rx + wy * ry + wz * rz)
+    qx = p[0] - (g * rx + b * (wy * rz - wz * ry) + cd * wx)
+    qy = p[1] - (g * ry + b * (wz * rx - wx * rz) + cd * wy)
+    qz = p[2] - (g * rz + b * (wx * ry - wy * rx) + cd * wz)
+    h, bd = 1.0 - b * th2, b * (wx * qx + wy * qy + wz * qz)
+    out = np.empty_like(p)
+    out[0] = h * qx - a * (wy * qz - wz * qy) + bd * wx
+    out[1] = h * qy - a * (wz * qx - wx * qz) + bd * wy
+    out[2] = h * qz - a * (wx * qy - wy * qx) + bd * wz
+    return out
 
 
 def _linearize_batch(law: ServoLaw, s: np.ndarray, p_e_true: np.ndarray, valid: np.ndarray, desired) -> dict:
