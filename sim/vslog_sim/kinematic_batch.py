@@ -13,7 +13,7 @@ seed). Each run's step arrays equal the single run's to rounding (~1e-15).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -165,9 +165,11 @@ def _check_shared_controller(runs: list[BatchRun]) -> None:
     """Every run's :func:`batch_key` must equal the first's (cheap for the common case: the same
     nominal rig object and configs equal but for the seed)."""
     cfg0, sc0 = runs[0].config, runs[0].scenario
+    names = [f.name for f in fields(cfg0) if f.name != "seed"]
+    same = [getattr(cfg0, k) for k in names]
     key = None
     for r in runs[1:]:
-        if r.scenario.nominal is sc0.nominal and replace(r.config, seed=cfg0.seed) == cfg0:
+        if r.scenario.nominal is sc0.nominal and [getattr(r.config, k) for k in names] == same:
             continue
         key = key or batch_key(sc0, cfg0)
         if batch_key(r.scenario, r.config) != key:
