@@ -5,6 +5,7 @@
     rec = recompute(run)          # per-step L_st, L_sm, L_3D, singular values, ranks, kernels, angles
     a = analyze(run)              # + agreement check, phase statistics, fits, depth, joint limits
     a.json == report_json(run)    # the report JSON (docs/report.md)
+    analyze_many(runs)            # the same for many runs, one recomputation per group sharing a model
 
 Importable without matplotlib, robosuite or the log reader; figures live in
 :mod:`vslog_analysis.figures`, the Markdown/HTML report in :mod:`vslog_analysis.render`.
@@ -13,9 +14,10 @@ Importable without matplotlib, robosuite or the log reader; figures live in
 from .agreement import RTOL_AGREE, Agreement, check_agreement
 from .batched import Recomputed, recompute, secondary_velocity
 from .fits import ExpFit, discrete_time_constant, fit_exponential
+from .many import analyze_many, recompute_many
 from .rundata import KNOWN_LAWS, RunData
-from .summary import SCHEMA, RunAnalysis, analyze, report_json
+from .summary import SCHEMA, RunAnalysis, analyze, analyze_recomputed, report_json
 
 __all__ = ["KNOWN_LAWS", "RTOL_AGREE", "SCHEMA", "Agreement", "ExpFit", "Recomputed", "RunAnalysis", "RunData",
-           "analyze", "check_agreement", "discrete_time_constant", "fit_exponential", "recompute", "report_json",
-           "secondary_velocity"]
+           "analyze", "analyze_many", "analyze_recomputed", "check_agreement", "discrete_time_constant",
+           "fit_exponential", "recompute", "recompute_many", "report_json", "secondary_velocity"]

@@ -178,6 +178,12 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
         rec, points_series = recompute_points(run, rec0)
     else:
         rec = recompute(run) if rtol is None else recompute(run, rtol)
+    return analyze_recomputed(run, rec, points_series)
+
+
+def analyze_recomputed(run: RunData, rec: Recomputed,
+                       points_series: dict[str, np.ndarray] | None = None) -> RunAnalysis:
+    """Everything :func:`analyze` computes after the recomputation ``rec`` of ``run``."""
     agreement = check_agreement(run, rec)
     error_px = np.asarray(run.arrays["s"], dtype=float) - run.s_star
     notes: list[str] = []

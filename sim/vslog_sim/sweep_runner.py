@@ -6,10 +6,12 @@
   from run to run while the world (true rig, object start) stays the same.
 
 Each run's numbers are its report JSON (:func:`vslog_analysis.analyze`, the code of
-``vslog report --json``), flattened with dots. Crash-safe and resumable: every finished batch is
-written at once as its own small file ``DIR/parts/<batch>.parquet`` (written whole, then renamed);
-the parts are merged into ``results.parquet`` at the end (streamed, one part at a time); a rerun
-on the same DIR skips the runs already in a part. A run that raises is a ``failed`` row with its
+``vslog report --json``; a kinematic batch's through :func:`vslog_analysis.analyze_many`, the
+same numbers with one recomputation for the batch), flattened with dots. Crash-safe and
+resumable: every finished batch is written at once as its own small file
+``DIR/parts/<batch>.parquet`` (written whole, then renamed); the parts are merged into
+``results.parquet`` at the end (streamed, one part at a time); a rerun on the same DIR skips the
+runs already in a part. A run that raises is a ``failed`` row with its
 error. Ctrl-C cancels what is running and merges what is done.
 """
 
@@ -185,12 +187,33 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
             except Exception as exc:  # noqa: BLE001
                 rows.append(_row(spec, node, error=_error(exc)))
         return rows, logs
+    inputs: list[tuple[RunSpec, Any]] = []
     for b, (spec, _) in enumerate(todo):
         try:
-            rows.append(_row(spec, node, _report(batch_run_data(br, b, command_line(spec)))))
+            inputs.append((spec, batch_run_data(br, b, command_line(spec))))
         except Exception as exc:  # noqa: BLE001
             rows.append(_row(spec, node, error=_error(exc)))
+    rows.extend(_reports(inputs, node))
     return rows, logs
+
+
+def _reports(data: list[tuple[RunSpec, Any]], node: str) -> list[dict]:
+    """The rows of runs ``(spec, RunData)``: their report JSON, recomputed together
+    (:func:`vslog_analysis.analyze_many`: the numbers of ``analyze``, one recomputation per batch;
+    one thread: each Ray worker has its CPU); a batch that raises is done run by run."""
+    from vslog_analysis import analyze_many
+
+    try:
+        return [_row(spec, node, a.json) for (spec, _), a in
+                zip(data, analyze_many([d for _, d in data], threads=1), strict=True)]
+    except Exception:  # noqa: BLE001 - one run broke the batch: find which
+        rows = []
+        for spec, d in data:
+            try:
+                rows.append(_row(spec, node, _report(d)))
+            except Exception as exc:  # noqa: BLE001
+                rows.append(_row(spec, node, error=_error(exc)))
+        return rows
 
 
 class RobosuiteWorker:
