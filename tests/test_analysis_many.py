@@ -23,7 +23,8 @@ RTOL = 1e-9
 def _batch_runs(options: dict, noise=(0.0, 0.7, 3.0)):
     cfg = ExperimentConfig(positioning_steps=80, secondary_steps=120, **options)
     worlds = [load_scenario("rough"), _perturbed(-1.0, 0.01), _perturbed(0.3, -0.004)]
-    runs = [BatchRun(sc, replace(cfg, seed=21 + i), sigma) for i, (sc, sigma) in enumerate(zip(worlds, noise))]
+    runs = [BatchRun(sc, replace(cfg, seed=21 + i), sigma)
+            for i, (sc, sigma) in enumerate(zip(worlds, noise, strict=True))]
     batch = run_batch(runs)
     return [batch_run_data(batch, b) for b in range(len(runs))], batch
 
@@ -40,7 +41,11 @@ def _same(x, y) -> bool:
     dict(law="real_stereo", interaction="current"),
     dict(law="stacked_mono", s_star=(300.0, 0.0, 200.0, 0.0)),  # features lost: the runs stop early
 ], ids=lambda o: "-".join(str(v) for v in o.values()))
-def test_analyze_many_equals_analyze_run_by_run(options):
+@pytest.mark.parametrize("max_rows", [8192, 450])  # 450: a group is cut into stacks of two runs
+def test_analyze_many_equals_analyze_run_by_run(options, max_rows, monkeypatch):
+    import vslog_analysis.many
+
+    monkeypatch.setattr(vslog_analysis.many, "MAX_ROWS", max_rows)
     data, batch = _batch_runs(options)
     other, _ = _batch_runs(dict(law="real_stereo" if options["law"] == "stacked_mono" else "stacked_mono"))
     mixed = [*data, *other]  # two models in one call: two groups

@@ -24,6 +24,9 @@ from .summary import RunAnalysis, analyze, analyze_recomputed
 _STEP_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s", "p_e_true")
 #: Recomputed's fields that are not per-step arrays.
 _SCALAR_FIELDS = ("rtol", "law", "interaction", "depth")
+#: Steps recomputed in one call at most: larger stacks gain nothing per run (the per-call cost is
+#: amortised by then) and their arrays are fresh memory, whose first touch costs more.
+MAX_ROWS = 8192
 
 
 def _model_key(run: RunData) -> str | None:
@@ -41,10 +44,18 @@ def recompute_many(runs: Sequence[RunData], *, threads: int | None = None) -> li
     groups: dict[str | None, list[int]] = {}
     for i, run in enumerate(runs):
         groups.setdefault(_model_key(run), []).append(i)
-    for key, idx in groups.items():
-        if key is None or len(idx) == 1:
-            for i in idx:
-                out[i] = recompute(runs[i], threads=threads)
+    pieces: list[list[int]] = []
+    for key, idx in groups.items():  # each group cut into stacks of at most MAX_ROWS steps
+        piece: list[int] = []
+        for i in idx:
+            if piece and (key is None or sum(runs[j].n_steps for j in piece) + runs[i].n_steps > MAX_ROWS):
+                pieces.append(piece)
+                piece = []
+            piece.append(i)
+        pieces.append(piece)
+    for idx in pieces:
+        if len(idx) == 1:
+            out[idx[0]] = recompute(runs[idx[0]], threads=threads)
             continue
         first = runs[idx[0]]
         stacked = RunData(arrays={k: np.concatenate([runs[i].arrays[k] for i in idx])
