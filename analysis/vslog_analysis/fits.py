@@ -6,7 +6,7 @@ Model, for k components sharing one time constant ``tau``::
     y_j(t) = c_j + a_j exp(-t / tau)
 
 With ``tau`` fixed the model is linear in ``(c_j, a_j)``; the fit minimises the residual over
-``tau`` alone (variable projection): a log-spaced grid, then a bounded Brent refinement. For an
+``tau`` alone (variable projection): a log-spaced grid, then a golden-section refinement. For an
 ideal discrete loop ``e_{k+1} = (1 - lambda dt) e_k`` the decay is exactly exponential with
 ``tau = -dt / ln(1 - lambda dt)`` (0.983 s for lambda = 1, dt = 1/30 s), about ``1 / lambda``.
 """
@@ -36,62 +36,125 @@ class ExpFit:
         return bool(np.isfinite(self.tau_s))
 
 
-def _ssr(t: np.ndarray, y: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """Residual sum of squares of the best ``(c, a)`` for each ``tau``; (G,)."""
-    E = np.exp(-t[None, :] / taus[:, None])  # (G, T)
-    Ec = E - E.mean(1, keepdims=True)
-    yc = y - y.mean(0, keepdims=True)  # (T, k)
-    var_e = np.einsum("gt,gt->g", Ec, Ec)
-    cov = Ec @ yc  # (G, k)
-    sst = np.einsum("tk,tk->", yc, yc)
+#: Points of the log-spaced grid of time constants, and the refinement's tolerance (log tau).
+GRID = 97
+XATOL = 1e-10
+_GOLDEN = (3.0 - np.sqrt(5.0)) / 2.0
+#: Fits whose grid is evaluated in one array (fits x grid x samples doubles).
+_FITS_PER_CALL = 16
+
+
+def _ssr(t: np.ndarray, yc: np.ndarray, sst: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """Residual sum of squares of the best ``(c, a)`` for each ``tau``: ``t`` (F, T) the times of
+    F fits, ``yc`` (F, T, k) their centred samples, ``sst`` (F,) their sum of squares, ``taus``
+    (F, G); returns (F, G). Each fit's row is computed on its own (no padding, no sum across fits)."""
+    E = np.exp(-t[:, None, :] / taus[:, :, None])  # (F, G, T)
+    Ec = E - E.mean(2, keepdims=True)
+    var_e = np.einsum("fgt,fgt->fg", Ec, Ec)
+    cov = Ec @ yc  # (F, G, k)
     with np.errstate(divide="ignore", invalid="ignore"):
-        gain = np.where(var_e > 0, np.einsum("gk,gk->g", cov, cov) / var_e, 0.0)
-    return sst - gain
+        gain = np.where(var_e > 0, np.einsum("fgk,fgk->fg", cov, cov) / var_e, 0.0)
+    return sst[:, None] - gain
 
 
 def fit_exponential(t, y, *, tau_min: float | None = None, tau_max: float | None = None) -> ExpFit:
     """Fit ``y(t) = c + a exp(-t / tau)`` (shared ``tau``) to samples ``t`` (T,), ``y`` (T,) or (T, k).
 
     ``tau`` is searched in ``[tau_min, tau_max]`` (default: half the sample spacing to ten times
-    the time span). Non-finite samples are dropped.
+    the time span): the best of a log-spaced grid, refined by a golden-section search on
+    ``log tau`` between its neighbours. Non-finite samples are dropped.
     """
-    from scipy.optimize import minimize_scalar
+    return fit_exponential_many([(t, y)], tau_min=tau_min, tau_max=tau_max)[0]
 
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if y.ndim == 1:
-        y = y[:, None]
-    keep = np.isfinite(t) & np.isfinite(y).all(1)
-    t, y = t[keep], y[keep]
-    k = y.shape[1]
-    nan_fit = lambda why: ExpFit(float("nan"), np.full(k, np.nan), np.full(k, np.nan), float("nan"), int(t.size), why)  # noqa: E731
-    if t.size < 5:
-        return nan_fit(f"{t.size} points: too few to fit")
-    t = t - t[0]
-    span = float(t[-1])
-    if span <= 0:
-        return nan_fit("no time span")
-    yc = y - y.mean(0)
-    sst = float(np.einsum("tk,tk->", yc, yc))
-    if sst <= 1e-24 * max(1.0, float(np.abs(y).max()) ** 2) * y.size:
-        return nan_fit("constant signal: nothing decays")
-    step = float(np.median(np.diff(t)))
-    lo = np.log(tau_min if tau_min else 0.5 * step)
-    hi = np.log(tau_max if tau_max else 10.0 * span)
-    grid = np.linspace(lo, hi, 97)
-    ssr = _ssr(t, y, np.exp(grid))
-    i = int(np.argmin(ssr))
-    if i == grid.size - 1:
-        return nan_fit("no exponential decay within the window (best time constant at the search bound)")
-    a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-    res = minimize_scalar(lambda g: float(_ssr(t, y, np.array([np.exp(g)]))[0]), bounds=(a, b), method="bounded",
-                          options={"xatol": 1e-10})
-    tau = float(np.exp(res.x))
-    X = np.stack([np.ones_like(t), np.exp(-t / tau)], 1)
-    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    resid = y - X @ coef
-    r2 = 1.0 - float(np.einsum("tk,tk->", resid, resid)) / sst
-    return ExpFit(tau_s=tau, offset=coef[0], amplitude=coef[1], r2=r2, n_points=int(t.size))
+
+def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: float | None = None) -> list[ExpFit]:
+    """:func:`fit_exponential` of each ``(t, y)`` of ``samples``, vectorised over the fits (the
+    same arithmetic for one fit or many: a fit's result does not depend on the others)."""
+    out: list[ExpFit | None] = [None] * len(samples)
+    todo: list[tuple[int, np.ndarray, np.ndarray, float, float, float]] = []
+    for i, (t, y) in enumerate(samples):
+        t = np.asarray(t, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if y.ndim == 1:
+            y = y[:, None]
+        keep = np.isfinite(t) & np.isfinite(y).all(1)
+        t, y = t[keep], y[keep]
+        k = y.shape[1]
+        nan_fit = lambda why, t=t, k=k: ExpFit(float("nan"), np.full(k, np.nan), np.full(k, np.nan),  # noqa: E731
+                                               float("nan"), int(t.size), why)
+        if t.size < 5:
+            out[i] = nan_fit(f"{t.size} points: too few to fit")
+            continue
+        t = t - t[0]
+        span = float(t[-1])
+        if span <= 0:
+            out[i] = nan_fit("no time span")
+            continue
+        yc = y - y.mean(0)
+        sst = float(np.einsum("tk,tk->", yc, yc))
+        if sst <= 1e-24 * max(1.0, float(np.abs(y).max()) ** 2) * y.size:
+            out[i] = nan_fit("constant signal: nothing decays")
+            continue
+        step = float(np.median(np.diff(t)))
+        todo.append((i, t, y, np.log(tau_min if tau_min else 0.5 * step), np.log(tau_max if tau_max else 10.0 * span),
+                     sst))
+    groups: dict[tuple[int, int], list] = {}  # fits of one shape share the arrays (nothing padded)
+    for item in todo:
+        groups.setdefault(item[2].shape, []).append(item)
+    for items in groups.values():
+        for j in range(0, len(items), _FITS_PER_CALL):
+            for i, fit in _fit_same_shape(items[j:j + _FITS_PER_CALL]):
+                out[i] = fit
+    return [f for f in out if f is not None]
+
+
+def _fit_same_shape(items) -> list[tuple[int, ExpFit]]:
+    """The grid and the refinement of fits with samples of one shape ``(T, k)``; each fit's
+    arithmetic is its own (rows of arrays, a search that stops per fit)."""
+    F, (T, k) = len(items), items[0][2].shape
+    t = np.array([it[1] for it in items])  # (F, T)
+    y = np.array([it[2] for it in items])  # (F, T, k)
+    yc = y - y.mean(1, keepdims=True)
+    sst = np.array([it[5] for it in items])
+    grid = np.linspace([it[3] for it in items], [it[4] for it in items], GRID, axis=1)  # (F, G) log tau
+    best = np.argmin(_ssr(t, yc, sst, np.exp(grid)), axis=1)
+    rows = np.arange(F)
+    lo, hi = grid[rows, np.maximum(best - 1, 0)], grid[rows, np.minimum(best + 1, GRID - 1)]
+
+    def at(x: np.ndarray) -> np.ndarray:
+        return _ssr(t, yc, sst, np.exp(x)[:, None])[:, 0]
+
+    # golden-section search on log tau in [lo, hi] (unimodal there: the grid's minimum and its
+    # neighbours), each fit until its own interval is below XATOL
+    x1, x2 = lo + _GOLDEN * (hi - lo), hi - _GOLDEN * (hi - lo)
+    f1, f2 = at(x1), at(x2)
+    while (on := (hi - lo) > XATOL).any():
+        left = f1 <= f2  # the minimum is in [lo, x2]
+        go_l, go_r = on & left, on & ~left
+        lo, hi = np.where(go_r, x1, lo), np.where(go_l, x2, hi)
+        x1, x2 = (np.where(go_l, lo + _GOLDEN * (hi - lo), np.where(go_r, x2, x1)),
+                  np.where(go_r, hi - _GOLDEN * (hi - lo), np.where(go_l, x1, x2)))
+        fx = at(np.where(left, x1, x2))
+        f1, f2 = np.where(go_l, fx, np.where(go_r, f2, f1)), np.where(go_r, fx, np.where(go_l, f1, f2))
+    tau = np.exp(np.where(f1 <= f2, x1, x2))
+    # the linear part at tau: least squares of y on (1, exp(-t / tau)), centred
+    E = np.exp(-t / tau[:, None])
+    Em = E.mean(1)
+    Ec = E - Em[:, None]
+    amp = np.einsum("ft,ftk->fk", Ec, yc) / np.einsum("ft,ft->f", Ec, Ec)[:, None]
+    off = y.mean(1) - amp * Em[:, None]
+    resid = y - off[:, None, :] - amp[:, None, :] * E[:, :, None]
+    r2 = 1.0 - np.einsum("ftk,ftk->f", resid, resid) / sst
+    results: list[tuple[int, ExpFit]] = []
+    for f, (i, *_rest) in enumerate(items):
+        if best[f] == GRID - 1:
+            results.append((i, ExpFit(float("nan"), np.full(k, np.nan), np.full(k, np.nan), float("nan"), T,
+                                      "no exponential decay within the window (best time constant at the search "
+                                      "bound)")))
+        else:
+            results.append((i, ExpFit(tau_s=float(tau[f]), offset=off[f], amplitude=amp[f], r2=float(r2[f]),
+                                      n_points=T)))
+    return results
 
 
 def discrete_time_constant(lam: float, dt: float) -> float:

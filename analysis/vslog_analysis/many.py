@@ -4,8 +4,10 @@
 splits depend on that step alone, given the run's nominal rig, law and gains), so the steps of
 runs that share those can be stacked into one long run and recomputed in one call: the numpy
 and LAPACK calls are made once per batch instead of once per run. Each run then gets its rows
-back, and the rest of its report (statistics, fits, agreement) is :func:`analyze_recomputed`,
-the code of :func:`vslog_analysis.analyze`.
+back, the positioning phase's exponential fits of all runs are made at once
+(:func:`vslog_analysis.fits.fit_exponential_many`, the code of the single fit), and the rest of
+its report (statistics, agreement) is :func:`analyze_recomputed`, the code of
+:func:`vslog_analysis.analyze`.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ from dataclasses import fields, replace
 import numpy as np
 
 from .batched import Recomputed, recompute
+from .fits import fit_exponential_many
 from .rundata import RunData
-from .summary import RunAnalysis, analyze, analyze_recomputed
+from .summary import RunAnalysis, analyze, analyze_recomputed, positioning_fit_samples
 
 #: What :func:`recompute` reads of a run's step arrays.
 _STEP_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s", "p_e_true")
@@ -76,4 +79,8 @@ def analyze_many(runs: Sequence[RunData], *, threads: int | None = None) -> list
     group of runs sharing a model (:func:`recompute_many`)."""
     one = [i for i, run in enumerate(runs) if run.n_points == 1]
     recs = dict(zip(one, recompute_many([runs[i] for i in one], threads=threads), strict=True))
-    return [analyze_recomputed(run, recs[i]) if i in recs else analyze(run) for i, run in enumerate(runs)]
+    samples = [s for i in one for s in positioning_fit_samples(runs[i], recs[i])]
+    fits = fit_exponential_many(samples)  # two per run, vectorised over the runs
+    fits_of = {i: fits[2 * j:2 * j + 2] for j, i in enumerate(one)}
+    return [analyze_recomputed(run, recs[i], fits=fits_of[i]) if i in recs else analyze(run)
+            for i, run in enumerate(runs)]

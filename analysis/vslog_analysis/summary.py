@@ -19,7 +19,7 @@ from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement
 from .batched import KER_DIM_SM, KER_DIM_ST, Recomputed, recompute
-from .fits import ExpFit, fit_exponential
+from .fits import ExpFit, fit_exponential_many
 from .rundata import RunData
 
 #: Version of the report JSON layout (bumped when a key changes meaning or is removed).
@@ -80,7 +80,16 @@ def _ranges(iterations: np.ndarray, limit: int = 8) -> str:
     return ", ".join(parts) + (", ..." if starts.size > limit else "")
 
 
-def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Phase) -> PhaseStats:
+def positioning_fit_samples(run: RunData, rec: Recomputed) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The two exponential fits of the positioning phase: ``(t, s - s*)`` and ``(t, v)`` over its
+    analysable steps (docs/report.md: time_constant_s, velocity_time_constant_s)."""
+    sel = rec.phase_mask(Phase.POSITIONING)
+    t = rec.t[sel]
+    return [(t, (np.asarray(run.arrays["s"], dtype=float) - run.s_star)[sel]), (t, rec.v[sel])]
+
+
+def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Phase,
+                 fits: list[ExpFit] | None = None) -> PhaseStats:
     in_phase = rec.phase == int(phase)
     sel = rec.phase_mask(phase)
     cfg = run.config
@@ -123,9 +132,7 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
             dist = np.linalg.norm(np.asarray(run.arrays["p_e_true"], dtype=float)[sel, :3], axis=1)
             vals["object_distance_m"] = {"min": _f(dist.min()), "max": _f(dist.max()), "mean": _f(dist.mean())}
     if phase is Phase.POSITIONING:
-        t = rec.t[sel]
-        st.error_fit = fit_exponential(t, err)
-        st.velocity_fit = fit_exponential(t, rec.v[sel])
+        st.error_fit, st.velocity_fit = fits or fit_exponential_many(positioning_fit_samples(run, rec))
         lam = run.lam
         ef, vf = st.error_fit, st.velocity_fit
         vals.update({
@@ -181,9 +188,10 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     return analyze_recomputed(run, rec, points_series)
 
 
-def analyze_recomputed(run: RunData, rec: Recomputed,
-                       points_series: dict[str, np.ndarray] | None = None) -> RunAnalysis:
-    """Everything :func:`analyze` computes after the recomputation ``rec`` of ``run``."""
+def analyze_recomputed(run: RunData, rec: Recomputed, points_series: dict[str, np.ndarray] | None = None,
+                       fits: list[ExpFit] | None = None) -> RunAnalysis:
+    """Everything :func:`analyze` computes after the recomputation ``rec`` of ``run`` (``fits``:
+    the positioning phase's two fits of :func:`positioning_fit_samples`, when already made)."""
     agreement = check_agreement(run, rec)
     error_px = np.asarray(run.arrays["s"], dtype=float) - run.s_star
     notes: list[str] = []
@@ -202,7 +210,7 @@ def analyze_recomputed(run: RunData, rec: Recomputed,
     if degenerate_it.size:
         notes.append(f"{degenerate_it.size} steps whose features give no point in front of the rig "
                      f"(iterations {_ranges(degenerate_it)}) are excluded")
-    phases = {p.label: _phase_stats(run, rec, error_px, p) for p in Phase}
+    phases = {p.label: _phase_stats(run, rec, error_px, p, fits) for p in Phase}
     for p in phases.values():
         if not p.values["complete"]:
             notes.append(f"phase {p.name}: {p.steps} of {p.expected_steps} configured iterations in the log")
