@@ -40,7 +40,7 @@ class ExpFit:
 GRID = 97
 XATOL = 1e-10
 _GOLDEN = (3.0 - np.sqrt(5.0)) / 2.0
-#: Fits whose grid is evaluated in one array (fits x grid x samples doubles).
+#: Fits whose grid is evaluated in one array (fits x grid x samples doubles; the refinement takes them all).
 _FITS_PER_CALL = 16
 
 
@@ -102,9 +102,8 @@ def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: floa
     for item in todo:
         groups.setdefault(item[2].shape, []).append(item)
     for items in groups.values():
-        for j in range(0, len(items), _FITS_PER_CALL):
-            for i, fit in _fit_same_shape(items[j:j + _FITS_PER_CALL]):
-                out[i] = fit
+        for i, fit in _fit_same_shape(items):
+            out[i] = fit
     return [f for f in out if f is not None]
 
 
@@ -117,7 +116,8 @@ def _fit_same_shape(items) -> list[tuple[int, ExpFit]]:
     yc = y - y.mean(1, keepdims=True)
     sst = np.array([it[5] for it in items])
     grid = np.linspace([it[3] for it in items], [it[4] for it in items], GRID, axis=1)  # (F, G) log tau
-    best = np.argmin(_ssr(t, yc, sst, np.exp(grid)), axis=1)
+    best = np.concatenate([np.argmin(_ssr(t[c], yc[c], sst[c], np.exp(grid[c])), axis=1)
+                           for c in (slice(j, j + _FITS_PER_CALL) for j in range(0, F, _FITS_PER_CALL))])
     rows = np.arange(F)
     lo, hi = grid[rows, np.maximum(best - 1, 0)], grid[rows, np.minimum(best + 1, GRID - 1)]
 
