@@ -332,7 +332,7 @@ def write_part(out: Path, rows: list[dict], columns: list[str]) -> Path:
     import pyarrow.parquet as pq
 
     names = list(dict.fromkeys([*columns, *(k for r in rows for k in r)]))
-    table = pa.Table.from_pylist([{k: r.get(k) for k in names} for r in rows])
+    table = pa.table({k: [r.get(k) for r in rows] for k in names})  # by column: cheaper than from_pylist
     digest = hashlib.sha256("".join(r["run_id"] for r in rows).encode()).hexdigest()[:16]
     path = out / PARTS / f"{digest}.parquet"
     tmp = path.with_suffix(".tmp")
