@@ -8,6 +8,9 @@
    kinematic runs of 600 steps, one law, ``--workers`` workers: target <= 15 s wall for 10,000;
 3. robosuite: the single-run real-time factor, then a sweep of robosuite runs over the same world
    on ``--workers`` actors (environments reused): target >= 90 % of workers x the single-run factor.
+   A single run renders its two cameras on two threads and uses every core; each sweep worker gets
+   one. The reference is therefore the single run pinned to one core (``sched_setaffinity``: the
+   resources of one worker); the single run on every core is reported beside it.
 
 The load average is printed beside the numbers: on a shared machine they are only comparable
 within one run of this script.
@@ -96,14 +99,29 @@ def bench_robosuite(workers: int, runs_per_worker: int = 4, steps: int = 150) ->
     from vslog_sim.sweep_runner import import_ray, run_sweep
 
     sc = load_scenario("rough")
-    backend = RobosuiteBackend(sc, render=True)
     cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps, secondary_steps=0)
-    run_experiment(backend, sc, replace(cfg, positioning_steps=10))  # warm-up
-    t0 = time.perf_counter()
-    run_experiment(backend, sc, cfg)
-    single_wall = time.perf_counter() - t0
-    backend.close()
-    single_rtf = steps * backend.dt / single_wall
+
+    def single_rtf(cpus: set[int] | None) -> float:
+        """The real-time factor of one run; ``cpus``: pinned to those CPUs (the thread that builds
+        the backend, and so its camera and llvmpipe threads: the whole run)."""
+        before = os.sched_getaffinity(0)
+        if cpus is not None:
+            os.sched_setaffinity(0, cpus)
+        try:
+            backend = RobosuiteBackend(sc, render=True)
+            run_experiment(backend, sc, replace(cfg, positioning_steps=10))  # warm-up
+            t0 = time.perf_counter()
+            run_experiment(backend, sc, cfg)
+            wall = time.perf_counter() - t0
+            backend.close()
+        finally:
+            os.sched_setaffinity(0, before)
+        return steps * backend.dt / wall
+
+    # A single run renders its two cameras on two threads (and llvmpipe's own): alone it uses every
+    # core. A sweep worker gets one core; the fair reference is the single run on one core.
+    single_all = single_rtf(None)
+    single_one = single_rtf({min(os.sched_getaffinity(0))})
     n = workers * runs_per_worker
     text = f"""
 [run]
@@ -128,11 +146,13 @@ values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
         ray.shutdown()
     if s.failed:
         raise SystemExit("robosuite sweep runs failed")
-    sweep_rtf = n * steps * backend.dt / wall
-    ratio = sweep_rtf / (workers * single_rtf)
-    return {"workers": workers, "runs": n, "steps": steps, "single_rtf": single_rtf, "sweep_rtf": sweep_rtf,
-            "ratio": ratio, "target": ROBOSUITE_TARGET, "ok": ratio >= ROBOSUITE_TARGET, "load": load(),
-            "note": "wall of the sweep with Ray already up; each worker builds its environment once (included)"}
+    sweep_rtf = n * steps * RobosuiteBackend.dt / wall
+    ratio = sweep_rtf / (workers * single_one)
+    return {"workers": workers, "runs": n, "steps": steps, "single_rtf": single_one, "single_rtf_all_cores": single_all,
+            "sweep_rtf": sweep_rtf, "ratio": ratio, "ratio_vs_all_cores": sweep_rtf / (workers * single_all),
+            "target": ROBOSUITE_TARGET, "ok": ratio >= ROBOSUITE_TARGET, "load": load(),
+            "note": "single_rtf: one run pinned to one core (what a worker gets); wall of the sweep with Ray "
+                    "already up; each worker builds its environment once (included)"}
 
 
 def main() -> int:
@@ -152,8 +172,10 @@ def main() -> int:
     if not args.skip_robosuite:
         out["robosuite"] = bench_robosuite(args.workers)
         r = out["robosuite"]
-        print(f"robosuite: single RTF {r['single_rtf']:.2f}, sweep RTF {r['sweep_rtf']:.2f} on {r['workers']} "
-              f"workers = {100 * r['ratio']:.0f} % of workers x single (target 90 %) load {r['load']}", file=sys.stderr)
+        print(f"robosuite: single RTF {r['single_rtf']:.2f} on one core ({r['single_rtf_all_cores']:.2f} on all), "
+              f"sweep RTF {r['sweep_rtf']:.2f} on {r['workers']} workers = {100 * r['ratio']:.0f} % of workers x "
+              f"single on one core (target 90 %; {100 * r['ratio_vs_all_cores']:.0f} % against all cores) "
+              f"load {r['load']}", file=sys.stderr)
     if args.json:
         print(json.dumps(out, indent=2))
     return 0 if all(v["ok"] for v in out.values()) else 1
