@@ -13,7 +13,7 @@ its report (statistics, agreement) is :func:`analyze_recomputed`, the code of
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import fields, replace
 
 import numpy as np
@@ -41,46 +41,64 @@ def _model_key(run: RunData) -> str | None:
                       sort_keys=True, default=str)
 
 
-def recompute_many(runs: Sequence[RunData], *, threads: int | None = None) -> list[Recomputed]:
-    """:func:`recompute` of each run, the runs sharing a model recomputed in one call."""
-    out: list[Recomputed | None] = [None] * len(runs)
-    groups: dict[str | None, list[int]] = {}
+def _stacks(runs: Iterable[RunData]) -> Iterator[tuple[str | None, list[tuple[int, RunData]]]]:
+    """The runs ``(index, run)`` in stacks sharing a model key, at most MAX_ROWS steps each (a key
+    of None: a stack of one), each yielded as soon as it is full: only the open stacks are held."""
+    open_: dict[str, list[tuple[int, RunData]]] = {}
     for i, run in enumerate(runs):
-        groups.setdefault(_model_key(run), []).append(i)
-    pieces: list[list[int]] = []
-    for key, idx in groups.items():  # each group cut into stacks of at most MAX_ROWS steps
-        piece: list[int] = []
-        for i in idx:
-            if piece and (key is None or sum(runs[j].n_steps for j in piece) + runs[i].n_steps > MAX_ROWS):
-                pieces.append(piece)
-                piece = []
-            piece.append(i)
-        pieces.append(piece)
-    for idx in pieces:
-        if len(idx) == 1:
-            out[idx[0]] = recompute(runs[idx[0]], threads=threads)
+        key = _model_key(run)
+        if key is None:
+            yield None, [(i, run)]
             continue
-        first = runs[idx[0]]
-        stacked = RunData(arrays={k: np.concatenate([runs[i].arrays[k] for i in idx])
-                                  for k in _STEP_ARRAYS if k in first.arrays},
-                          metadata=first.metadata, law=first.law, source=first.source)
-        rec = recompute(stacked, threads=threads)
-        per_step = [f.name for f in fields(Recomputed) if f.name not in _SCALAR_FIELDS]
-        start = 0
-        for i in idx:
-            end = start + runs[i].n_steps
-            out[i] = replace(rec, **{name: getattr(rec, name)[start:end] for name in per_step})
-            start = end
-    return [r for r in out if r is not None]
+        stack = open_.setdefault(key, [])
+        if stack and sum(r.n_steps for _, r in stack) + run.n_steps > MAX_ROWS:
+            yield key, open_.pop(key)
+            stack = open_.setdefault(key, [])
+        stack.append((i, run))
+    yield from open_.items()
+
+
+def _recompute_stack(runs: list[RunData], threads: int | None) -> list[Recomputed]:
+    """:func:`recompute` of runs sharing a model, in one call on their steps end to end."""
+    if len(runs) == 1:
+        return [recompute(runs[0], threads=threads)]
+    first = runs[0]
+    arrays = {k: np.concatenate([r.arrays[k] for r in runs]) for k in _STEP_ARRAYS if k in first.arrays}
+    stacked = RunData(arrays=arrays, metadata=first.metadata, law=first.law, source=first.source)
+    rec = recompute(stacked, threads=threads)
+    per_step = [f.name for f in fields(Recomputed) if f.name not in _SCALAR_FIELDS]
+    out, start = [], 0
+    for r in runs:
+        end = start + r.n_steps
+        out.append(replace(rec, **{name: getattr(rec, name)[start:end] for name in per_step}))
+        start = end
+    return out
+
+
+def recompute_many(runs: Sequence[RunData], *, threads: int | None = None) -> list[Recomputed]:
+    """:func:`recompute` of each run, the runs sharing a model recomputed in one call per stack."""
+    out: dict[int, Recomputed] = {}
+    for _, stack in _stacks(runs):
+        out.update(zip([i for i, _ in stack], _recompute_stack([r for _, r in stack], threads), strict=True))
+    return [out[i] for i in range(len(runs))]
+
+
+def iter_analyze_many(runs: Iterable[RunData], *, threads: int | None = None) -> Iterator[tuple[int, RunAnalysis]]:
+    """``(index, analysis)`` of each run, in the order their stacks complete (a stream: the runs
+    may be made as they are asked for, and only the open stacks are held at once)."""
+    for key, stack in _stacks(runs):
+        if key is None:  # several points, or an imported recording: alone
+            yield stack[0][0], analyze(stack[0][1])
+            continue
+        recs = _recompute_stack([r for _, r in stack], threads)
+        fits = fit_exponential_many([s for (_, r), rec in zip(stack, recs, strict=True)
+                                     for s in positioning_fit_samples(r, rec)])  # two per run, vectorised
+        for j, ((i, run), rec) in enumerate(zip(stack, recs, strict=True)):
+            yield i, analyze_recomputed(run, rec, fits=fits[2 * j:2 * j + 2])
 
 
 def analyze_many(runs: Sequence[RunData], *, threads: int | None = None) -> list[RunAnalysis]:
-    """:func:`vslog_analysis.analyze` of each run (the same numbers), with one recomputation per
-    group of runs sharing a model (:func:`recompute_many`)."""
-    one = [i for i, run in enumerate(runs) if run.n_points == 1]
-    recs = dict(zip(one, recompute_many([runs[i] for i in one], threads=threads), strict=True))
-    samples = [s for i in one for s in positioning_fit_samples(runs[i], recs[i])]
-    fits = fit_exponential_many(samples)  # two per run, vectorised over the runs
-    fits_of = {i: fits[2 * j:2 * j + 2] for j, i in enumerate(one)}
-    return [analyze_recomputed(run, recs[i], fits=fits_of[i]) if i in recs else analyze(run)
-            for i, run in enumerate(runs)]
+    """:func:`vslog_analysis.analyze` of each run (the same numbers), with one recomputation and
+    one vectorised fit per stack of runs sharing a model (:func:`iter_analyze_many`)."""
+    out = dict(iter_analyze_many(runs, threads=threads))
+    return [out[i] for i in range(len(runs))]

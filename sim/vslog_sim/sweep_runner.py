@@ -187,33 +187,42 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
             except Exception as exc:  # noqa: BLE001
                 rows.append(_row(spec, node, error=_error(exc)))
         return rows, logs
-    inputs: list[tuple[RunSpec, Any]] = []
-    for b, (spec, _) in enumerate(todo):
-        try:
-            inputs.append((spec, batch_run_data(br, b, command_line(spec))))
-        except Exception as exc:  # noqa: BLE001
-            rows.append(_row(spec, node, error=_error(exc)))
-    rows.extend(_reports(inputs, node))
+    rows.extend(_reports(br, [spec for spec, _ in todo], node))
     return rows, logs
 
 
-def _reports(data: list[tuple[RunSpec, Any]], node: str) -> list[dict]:
-    """The rows of runs ``(spec, RunData)``: their report JSON, recomputed together
-    (:func:`vslog_analysis.analyze_many`: the numbers of ``analyze``, one recomputation per batch;
-    one thread: each Ray worker has its CPU); a batch that raises is done run by run."""
-    from vslog_analysis import analyze_many
+def _reports(batch, specs: list[RunSpec], node: str) -> list[dict]:
+    """The rows of a batch's runs: their report JSON, made together
+    (:func:`vslog_analysis.iter_analyze_many`: the numbers of ``analyze``, one recomputation per
+    stack of runs; one thread: each Ray worker has its CPU). Each run's input is made as the
+    analysis asks for it and dropped with its row (a batch's inputs are never all held at once);
+    a run whose input or analysis raises is a failed row (the rest then run by run)."""
+    from vslog_analysis import iter_analyze_many
+
+    rows: dict[int, dict] = {}
+    given: list[int] = []
+
+    def inputs():
+        for b, spec in enumerate(specs):
+            try:
+                data = batch_run_data(batch, b, command_line(spec))
+            except Exception as exc:  # noqa: BLE001
+                rows[b] = _row(spec, node, error=_error(exc))
+                continue
+            given.append(b)
+            yield data
 
     try:
-        return [_row(spec, node, a.json) for (spec, _), a in
-                zip(data, analyze_many([d for _, d in data], threads=1), strict=True)]
-    except Exception:  # noqa: BLE001 - one run broke the batch: find which
-        rows = []
-        for spec, d in data:
-            try:
-                rows.append(_row(spec, node, _report(d)))
-            except Exception as exc:  # noqa: BLE001
-                rows.append(_row(spec, node, error=_error(exc)))
-        return rows
+        for i, a in iter_analyze_many(inputs(), threads=1):
+            rows[given[i]] = _row(specs[given[i]], node, a.json)
+    except Exception:  # noqa: BLE001 - one run broke its stack: the rest one by one
+        for b, spec in enumerate(specs):
+            if b not in rows:
+                try:
+                    rows[b] = _row(spec, node, _report(batch_run_data(batch, b, command_line(spec))))
+                except Exception as exc:  # noqa: BLE001
+                    rows[b] = _row(spec, node, error=_error(exc))
+    return [rows[b] for b in sorted(rows)]
 
 
 class RobosuiteWorker:
