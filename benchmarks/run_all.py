@@ -31,7 +31,7 @@ DOC = HERE.parent / "docs" / "benchmarks.md"
 MEMORY_JSON = HERE / "results" / "memory.json"
 MEMORY_PNG = HERE.parent / "docs" / "figures" / "memory.png"
 LAST_RUN_JSON = HERE / "results" / "last_run.json"
-SCRIPTS = ("bench_loop", "bench_log", "bench_report", "bench_viewer")
+SCRIPTS = ("bench_loop", "bench_substeps", "bench_log", "bench_report", "bench_viewer")
 
 
 def load() -> str:
@@ -119,6 +119,26 @@ def loop_block(res: dict) -> str:
     return "\n".join(out)
 
 
+def substeps_block(res: dict) -> str:
+    rows = []
+    for r in res["runs"]:
+        sm = r["stacked_mono"]["roll_rate_rad_s_last_100"]
+        rows.append((r["substeps"], f"1/{1 / r['timestep_s']:.0f} s", f"{r['physics_ms']:.3f}",
+                     f"{r['linear_rms_mm_s']:.2f} / {r['linear_max_mm_s']:.1f}",
+                     f"{r['angular_rms_mrad_s']:.2f} / {r['angular_max_mrad_s']:.1f}",
+                     f"{sm['positioning']:.4f} / {sm['secondary']:.4f}",
+                     f"{max(r[law]['max_feature_diff_px'] for law in ('real_stereo', 'stacked_mono')):.3f}"))
+    d = res["default"]
+    return "\n".join([when(res), "", table(("substeps", "timestep", "physics ms", "linear error RMS / max, mm/s",
+                                            "angular error RMS / max, mrad/s",
+                                            "stacked mono roll, last 100 (pos. / sec.), rad/s",
+                                            "largest feature difference from 20, px"), rows), "",
+                      f"Largest timestep that tracks (RMS errors within twice the default's): "
+                      f"1/{1 / res['largest_tracking_timestep_s']:.0f} s. Target at the default: RMS <= 1 mm/s "
+                      f"and <= 2 mrad/s ({mark(res, 'default.linear_rms_mm_s')}, "
+                      f"{d['linear_rms_mm_s']:.2f} mm/s and {d['angular_rms_mrad_s']:.2f} mrad/s)."])
+
+
 def log_block(res: dict) -> str:
     log, ld = res["log"], res["load"]
     kinds = log["kinds"]
@@ -198,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_write:
         text = DOC.read_text()
         text = replace_block(text, "machine", f"{machine()}; generated {now()} by `benchmarks/run_all.py`.")
-        for name, block in (("loop", loop_block(results["bench_loop"])), ("log", log_block(results["bench_log"])),
+        for name, block in (("loop", loop_block(results["bench_loop"])),
+                            ("substeps", substeps_block(results["bench_substeps"])),
+                            ("log", log_block(results["bench_log"])),
                             ("report", report_block(results["bench_report"])),
                             ("viewer", viewer_block(results["bench_viewer"])),
                             ("memory", memory_block(results["bench_memory"]) if "bench_memory" in results

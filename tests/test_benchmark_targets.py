@@ -42,7 +42,7 @@ def test_a_missed_or_missing_value_exits_1_and_says_missed(capsys, res, key):
 def test_every_generated_block_of_the_doc_exists_and_is_replaced_alone():
     run_all = _load("run_all")
     text = run_all.DOC.read_text()
-    for name in ("machine", "loop", "log", "report", "viewer", "memory"):
+    for name in ("machine", "loop", "substeps", "log", "report", "viewer", "memory"):
         new = run_all.replace_block(text, name, "NEW")
         assert f"<!-- generated: {name} -->\nNEW\n<!-- end generated: {name} -->" in new
         assert len(new) < len(text) + 10 and new.count("NEW") == 1

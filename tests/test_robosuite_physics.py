@@ -54,3 +54,26 @@ def test_substeps_must_be_positive():
                                  np.asarray(robot._ref_actuators_indexes_dict["right"]), 0)
     finally:
         b.close()
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True, "20"])
+def test_backend_substeps_are_validated(bad):
+    with pytest.raises(ValueError, match="substeps must be an integer >= 1"):
+        RobosuiteBackend(load_scenario("rough"), render=False, substeps=bad)
+
+
+def test_fewer_substeps_use_a_larger_timestep():
+    """15 substeps: the model's timestep is 1/450 s, one step advances 1/30 s of simulated time
+    in 15 mj_step (MjData.time counts them), and the tracking of a small twist still holds."""
+    b = RobosuiteBackend(load_scenario("rough"), render=False, substeps=15)
+    try:
+        assert b.model.opt.timestep == pytest.approx(1.0 / 450.0, rel=1e-12)
+        assert b.describe()["substeps"] == 15
+        b.reset(0)
+        t0 = b.data.time
+        v = np.array([0.01, -0.005, 0.02, 0.0, 0.0, 0.05])
+        obs = [b.step(v) for _ in range(30)]
+        assert b.data.time - t0 == pytest.approx(1.0, abs=1e-9)  # 30 x 15 x 1/450 s
+        np.testing.assert_allclose(obs[-1].v_meas, v, atol=2e-3)
+    finally:
+        b.close()

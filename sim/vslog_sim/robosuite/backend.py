@@ -61,7 +61,9 @@ class RobosuiteBackend:
     ``twist_controller`` (defaults from the PA-10 limits and home posture), ``target`` (None
     or one marker: the orange object; k > 1: coloured discs at the markers, found by colour,
     see :class:`vslog.vision.MarkerDetector`), ``feature`` (the blob's point feature, when no
-    ``detector`` is given: ``centroid`` or ``bbox_center``).
+    ``detector`` is given: ``centroid`` or ``bbox_center``), ``substeps`` (physics steps per
+    control period: 20, a 1/600 s timestep; below 15 the joint-velocity PID no longer tracks,
+    docs/simulation.md section 5).
 
     After each ``reset``/``step``: ``last_stage_ms`` holds that call's timings (ms) for ``twist``
     (Jacobian + q_dot), ``physics`` (the substeps + kinematics), ``cameras`` (wall time of
@@ -76,7 +78,10 @@ class RobosuiteBackend:
 
     def __init__(self, scenario: Scenario, *, render: bool = True, image_size: tuple[int, int] = (640, 480),
                  detector: BlobDetector | None = None, twist_controller: TwistController | None = None,
-                 target=None, feature: str = "centroid") -> None:
+                 target=None, feature: str = "centroid", substeps: int = _env.SUBSTEPS) -> None:
+        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.substeps = int(substeps)
         self.scenario = scenario
         self.target = target
         #: k > 1: the markers are coloured discs on their own body, the orange object is parked away
@@ -91,11 +96,11 @@ class RobosuiteBackend:
         self.detector = detector or BlobDetector(feature=feature)
         self.twist = twist_controller or TwistController(q_limits=JOINT_LIMITS, qdot_max=MAX_JOINT_SPEED,
                                                          q_home=HOME_QPOS)
-        self.env = _env.StereoServoEnv(self.rig, target=self._k_target)
+        self.env = _env.StereoServoEnv(self.rig, target=self._k_target, timestep=self.dt / self.substeps)
         self.model: mujoco.MjModel = self.env.sim.model._model
         self.data: mujoco.MjData = self.env.sim.data._data
-        if abs(self.model.opt.timestep * 20 - self.dt) > 1e-12:
-            raise RuntimeError("physics timestep is not dt/20")
+        if abs(self.model.opt.timestep * self.substeps - self.dt) > 1e-12:
+            raise RuntimeError(f"physics timestep is not dt/{self.substeps}")
         robot = self.env.robots[0]
         self._qpos_idx = np.asarray(robot._ref_joint_pos_indexes)
         self._qvel_idx = np.asarray(robot._ref_joint_vel_indexes)
@@ -129,9 +134,8 @@ class RobosuiteBackend:
     def _new_physics(self) -> JointVelocityPhysics:
         """The substep loop around the controller robosuite's last ``env.reset`` built."""
         robot = self.env.robots[0]
-        substeps = int(round(self.dt / self.model.opt.timestep))
         return JointVelocityPhysics(self.model, self.data, robot.part_controllers["right"],
-                                    np.asarray(robot._ref_actuators_indexes_dict["right"]), substeps)
+                                    np.asarray(robot._ref_actuators_indexes_dict["right"]), self.substeps)
 
     def _forward_kinematics(self) -> None:
         """Positions, COM frames and cameras for the current ``qpos`` (robosuite's ``lite_physics``
@@ -353,7 +357,7 @@ class RobosuiteBackend:
             "gl": os.environ.get("MUJOCO_GL", ""),
             "dt_s": self.dt,
             "timestep_s": float(m.opt.timestep),
-            "substeps": int(round(self.dt / m.opt.timestep)),
+            "substeps": self.substeps,
             "robot": "PA10 (PA-10-7C-style, vslog MJCF)",
             "joints": list(JOINT_NAMES),
             "joint_limits_rad": JOINT_LIMITS.tolist(),

@@ -24,9 +24,10 @@ from vslog.model.se3 import matrix_to_quat
 
 from .pa10 import ASSETS
 
-#: Physics step (s) and control rate (Hz) of the paper's loop: 20 substeps per control step.
-TIMESTEP = 1.0 / 600.0
+#: Control rate (Hz) of the paper's loop, and its physics: 20 substeps of 1/600 s per control step.
 CONTROL_FREQ = 30
+SUBSTEPS = 20
+TIMESTEP = 1.0 / (CONTROL_FREQ * SUBSTEPS)
 #: F_e sits this far in front of the flange, along the flange axis (m).
 RIG_OFFSET = 0.05
 #: Names of what we add to the model (not prefixed by robosuite: we add them after naming).
@@ -108,18 +109,20 @@ class ServoArena(Arena):
 
 
 class StereoServoEnv(ManipulationEnv):
-    """PA10 + stereo rig + object, 30 Hz control, 1/600 s physics, joint-velocity actions.
+    """PA10 + stereo rig + object, 30 Hz control, ``timestep`` physics (1/600 s), joint-velocity actions.
 
     The action is the 7 joint velocities (rad/s) for the next control period; robosuite's
     (patched) ``JOINT_VELOCITY`` controller tracks them at the physics rate.
     """
 
-    def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET, target=None) -> None:
+    def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET, target=None,
+                 timestep: float = TIMESTEP) -> None:
         self.rig = rig
         self.rig_offset = float(rig_offset)
         self.target = target  # k-point markers (None: the orange object alone)
+        self.timestep = float(timestep)  # read by _load_model, during the base class' construction
         saved = macros.SIMULATION_TIMESTEP
-        macros.SIMULATION_TIMESTEP = TIMESTEP  # read once, in initialize_time() at construction
+        macros.SIMULATION_TIMESTEP = self.timestep  # read once, in initialize_time() at construction
         try:
             super().__init__(
                 robots="PA10",
@@ -151,7 +154,7 @@ class StereoServoEnv(ManipulationEnv):
         option = root.find("option")
         if option is None:
             option = ET.SubElement(root, "option")
-        option.set("timestep", repr(TIMESTEP))
+        option.set("timestep", repr(self.timestep))
         visual = root.find("visual")
         if visual is None:
             visual = ET.SubElement(root, "visual")
@@ -168,8 +171,8 @@ class StereoServoEnv(ManipulationEnv):
 
     def _initialize_sim(self, xml_string=None) -> None:
         super()._initialize_sim(xml_string)
-        if abs(self.sim.model.opt.timestep - TIMESTEP) > 1e-12:
-            raise RuntimeError(f"model timestep {self.sim.model.opt.timestep} != {TIMESTEP}")
+        if abs(self.sim.model.opt.timestep - self.timestep) > 1e-12:
+            raise RuntimeError(f"model timestep {self.sim.model.opt.timestep} != {self.timestep}")
 
     def reward(self, action=None) -> float:
         return 0.0

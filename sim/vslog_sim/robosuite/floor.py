@@ -2,9 +2,10 @@
 
 Run as a script (``python floor.py MODEL.mjb QPOS.npy CAM_L CAM_R WIDTH HEIGHT REPEATS``) it
 loads the compiled model, and per repetition times one control period of physics (20
-``mj_step`` of 1/600 s: 1/30 s) and one ``mujoco.Renderer`` render of each of the two cameras,
-one after the other, in one GL context; it prints ``{"physics_ms": [...], "render_ms": [...]}``.
-``vslog bench`` runs it in a fresh process with the user's GL environment.
+``mj_step`` of 1/600 s: 1/30 s, whatever the loop's own timestep) and one ``mujoco.Renderer``
+render of each of the two cameras, one after the other, in one GL context; it prints
+``{"physics_ms": [...], "render_ms": [...]}``. ``vslog bench`` runs it in a fresh process with
+the user's GL environment.
 
 The render settings live here (imported by :mod:`vslog_sim.robosuite.cameras`), so the floor
 renders exactly what the loop renders: no reflections, skybox or shadows, visual geoms only.
@@ -41,9 +42,15 @@ def visual_geoms_only() -> mujoco.MjvOption:
     return option
 
 
+#: The floor's physics step, whatever the loop's: the paper loop's 1/600 s.
+FLOOR_TIMESTEP = 1.0 / 600.0
+
+
 def measure(model: mujoco.MjModel, qpos: np.ndarray, cameras: tuple[int, int], width: int, height: int,
             repeats: int, period_s: float = 1.0 / 30.0) -> dict[str, list[float]]:
-    """Per repetition: ms of the physics of one control period and of rendering both cameras."""
+    """Per repetition: ms of the physics of one control period (at :data:`FLOOR_TIMESTEP`) and of
+    rendering both cameras."""
+    model.opt.timestep = FLOOR_TIMESTEP
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_forward(model, data)
