@@ -55,3 +55,45 @@ def test_sampled_loop_time_constant() -> None:
     e = (1 - lam * dt) ** np.arange(300)
     assert fit_exponential(np.arange(300) * dt, e).tau_s == pytest.approx(discrete_time_constant(lam, dt), rel=1e-6)
     assert discrete_time_constant(lam, dt) == pytest.approx(1 / lam, rel=0.02)
+
+
+def _random_fits(n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        T, k = int(rng.integers(20, 400)), int(rng.integers(1, 7))
+        t = rng.uniform(0, 3) + np.arange(T) / 30.0
+        y = (rng.normal(size=k) + 10 * rng.normal(size=k) * np.exp(-(t - t[0])[:, None] / rng.uniform(0.1, 5))
+             + rng.uniform(0, 1) * rng.normal(size=(T, k)))
+        out.append((t, y))
+    return out
+
+
+def test_many_fits_at_once_equal_each_fit_alone() -> None:
+    from vslog_analysis.fits import fit_exponential_many
+
+    samples = _random_fits(40)
+    samples += [samples[0]] * 3 + [samples[1]]  # several fits of one shape: one array
+    for (t, y), many in zip(samples, fit_exponential_many(samples), strict=True):
+        alone = fit_exponential(t, y)
+        assert many.reason == alone.reason and many.n_points == alone.n_points
+        np.testing.assert_array_equal([many.tau_s, many.r2, *many.offset], [alone.tau_s, alone.r2, *alone.offset])
+
+
+def test_the_vectorised_brent_search_is_scipys_bounded_brent_step_for_step() -> None:
+    from scipy.optimize import minimize_scalar
+
+    from vslog_analysis import fits
+
+    for t, y in _random_fits(30, seed=1):
+        t = t - t[0]
+        yc = y - y.mean(0)
+        sst = np.array([np.einsum("tk,tk->", yc, yc)])
+
+        def f(g: np.ndarray, t=t, yc=yc, sst=sst) -> np.ndarray:
+            return fits._ssr(t[None], yc[None], sst, np.exp(g)[:, None])[:, 0]
+
+        a, b = np.log(0.05), np.log(3.0)
+        ref = minimize_scalar(lambda g, f=f: float(f(np.array([g]))[0]), bounds=(a, b), method="bounded",
+                              options={"xatol": fits.XATOL})
+        assert fits._bounded_brent(f, np.array([a]), np.array([b]))[0] == ref.x

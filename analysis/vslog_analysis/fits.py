@@ -6,13 +6,14 @@ Model, for k components sharing one time constant ``tau``::
     y_j(t) = c_j + a_j exp(-t / tau)
 
 With ``tau`` fixed the model is linear in ``(c_j, a_j)``; the fit minimises the residual over
-``tau`` alone (variable projection): a log-spaced grid, then a golden-section refinement. For an
+``tau`` alone (variable projection): a log-spaced grid, then a bounded Brent refinement. For an
 ideal discrete loop ``e_{k+1} = (1 - lambda dt) e_k`` the decay is exactly exponential with
 ``tau = -dt / ln(1 - lambda dt)`` (0.983 s for lambda = 1, dt = 1/30 s), about ``1 / lambda``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +40,6 @@ class ExpFit:
 #: Points of the log-spaced grid of time constants, and the refinement's tolerance (log tau).
 GRID = 97
 XATOL = 1e-10
-_GOLDEN = (3.0 - np.sqrt(5.0)) / 2.0
 #: Fits whose grid is evaluated in one array (fits x grid x samples doubles; the refinement takes them all).
 _FITS_PER_CALL = 16
 
@@ -61,7 +61,7 @@ def fit_exponential(t, y, *, tau_min: float | None = None, tau_max: float | None
     """Fit ``y(t) = c + a exp(-t / tau)`` (shared ``tau``) to samples ``t`` (T,), ``y`` (T,) or (T, k).
 
     ``tau`` is searched in ``[tau_min, tau_max]`` (default: half the sample spacing to ten times
-    the time span): the best of a log-spaced grid, refined by a golden-section search on
+    the time span): the best of a log-spaced grid, refined by a bounded Brent search on
     ``log tau`` between its neighbours. Non-finite samples are dropped.
     """
     return fit_exponential_many([(t, y)], tau_min=tau_min, tau_max=tau_max)[0]
@@ -71,7 +71,7 @@ def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: floa
     """:func:`fit_exponential` of each ``(t, y)`` of ``samples``, vectorised over the fits (the
     same arithmetic for one fit or many: a fit's result does not depend on the others)."""
     out: list[ExpFit | None] = [None] * len(samples)
-    todo: list[tuple[int, np.ndarray, np.ndarray, float, float, float]] = []
+    todo: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]] = []  # (i, t, y, yc, grid, sst)
     for i, (t, y) in enumerate(samples):
         t = np.asarray(t, dtype=float)
         y = np.asarray(y, dtype=float)
@@ -96,8 +96,9 @@ def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: floa
             out[i] = nan_fit("constant signal: nothing decays")
             continue
         step = float(np.median(np.diff(t)))
-        todo.append((i, t, y, np.log(tau_min if tau_min else 0.5 * step), np.log(tau_max if tau_max else 10.0 * span),
-                     sst))
+        grid = np.linspace(np.log(tau_min if tau_min else 0.5 * step), np.log(tau_max if tau_max else 10.0 * span),
+                           GRID)
+        todo.append((i, t, y, yc, grid, sst))
     groups: dict[tuple[int, int], list] = {}  # fits of one shape share the arrays (nothing padded)
     for item in todo:
         groups.setdefault(item[2].shape, []).append(item)
@@ -113,30 +114,15 @@ def _fit_same_shape(items) -> list[tuple[int, ExpFit]]:
     F, (T, k) = len(items), items[0][2].shape
     t = np.array([it[1] for it in items])  # (F, T)
     y = np.array([it[2] for it in items])  # (F, T, k)
-    yc = y - y.mean(1, keepdims=True)
+    yc = np.array([it[3] for it in items])
+    grid = np.array([it[4] for it in items])  # (F, G) log tau
     sst = np.array([it[5] for it in items])
-    grid = np.linspace([it[3] for it in items], [it[4] for it in items], GRID, axis=1)  # (F, G) log tau
     best = np.concatenate([np.argmin(_ssr(t[c], yc[c], sst[c], np.exp(grid[c])), axis=1)
                            for c in (slice(j, j + _FITS_PER_CALL) for j in range(0, F, _FITS_PER_CALL))])
     rows = np.arange(F)
-    lo, hi = grid[rows, np.maximum(best - 1, 0)], grid[rows, np.minimum(best + 1, GRID - 1)]
-
-    def at(x: np.ndarray) -> np.ndarray:
-        return _ssr(t, yc, sst, np.exp(x)[:, None])[:, 0]
-
-    # golden-section search on log tau in [lo, hi] (unimodal there: the grid's minimum and its
-    # neighbours), each fit until its own interval is below XATOL
-    x1, x2 = lo + _GOLDEN * (hi - lo), hi - _GOLDEN * (hi - lo)
-    f1, f2 = at(x1), at(x2)
-    while (on := (hi - lo) > XATOL).any():
-        left = f1 <= f2  # the minimum is in [lo, x2]
-        go_l, go_r = on & left, on & ~left
-        lo, hi = np.where(go_r, x1, lo), np.where(go_l, x2, hi)
-        x1, x2 = (np.where(go_l, lo + _GOLDEN * (hi - lo), np.where(go_r, x2, x1)),
-                  np.where(go_r, hi - _GOLDEN * (hi - lo), np.where(go_l, x1, x2)))
-        fx = at(np.where(left, x1, x2))
-        f1, f2 = np.where(go_l, fx, np.where(go_r, f2, f1)), np.where(go_r, fx, np.where(go_l, f1, f2))
-    tau = np.exp(np.where(f1 <= f2, x1, x2))
+    x = _bounded_brent(lambda g: _ssr(t, yc, sst, np.exp(g)[:, None])[:, 0],
+                       grid[rows, np.maximum(best - 1, 0)], grid[rows, np.minimum(best + 1, GRID - 1)])
+    tau = np.exp(x)
     # the linear part at tau: least squares of y on (1, exp(-t / tau)), centred
     E = np.exp(-t / tau[:, None])
     Em = E.mean(1)
@@ -155,6 +141,65 @@ def _fit_same_shape(items) -> list[tuple[int, ExpFit]]:
             results.append((i, ExpFit(tau_s=float(tau[f]), offset=off[f], amplitude=amp[f], r2=float(r2[f]),
                                       n_points=T)))
     return results
+
+
+def _bounded_brent(func, a: np.ndarray, b: np.ndarray, xatol: float = XATOL, maxfun: int = 500) -> np.ndarray:
+    """Brent's bounded minimisation (golden sections and parabolic steps; the algorithm of
+    ``scipy.optimize.fminbound``, step for step) of F functions at once: ``func`` maps F
+    abscissae to F values; each fit's search is its own and stops on its own tolerance."""
+    sqrt_eps, golden_mean = math.sqrt(2.2e-16), 0.5 * (3.0 - math.sqrt(5.0))
+    a, b = a.astype(float), b.astype(float)
+    fulc = a + golden_mean * (b - a)
+    nfc, xf = fulc.copy(), fulc.copy()
+    rat, e = np.zeros_like(a), np.zeros_like(a)
+    fx = func(xf)
+    ffulc, fnfc = fx.copy(), fx.copy()
+    xm = 0.5 * (a + b)
+    tol1 = sqrt_eps * np.abs(xf) + xatol / 3.0
+    tol2 = 2.0 * tol1
+    num = 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        while (on := np.abs(xf - xm) > (tol2 - 0.5 * (b - a))).any() and num < maxfun:
+            para = np.abs(e) > tol1  # a parabolic fit is tried
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            p = np.where(q > 0.0, -p, p)
+            q = np.abs(q)
+            r = e
+            e = np.where(para, rat, e)
+            accept = para & (np.abs(p) < np.abs(0.5 * q * r)) & (p > q * (a - xf)) & (p < q * (b - xf))
+            x_p = xf + (p + 0.0) / q
+            near = ((x_p - a) < tol2) | ((b - x_p) < tol2)
+            si = np.sign(xm - xf) + ((xm - xf) == 0)
+            rat = np.where(accept, np.where(near, tol1 * si, (p + 0.0) / q), rat)
+            golden = ~accept  # a golden-section step
+            e = np.where(golden, np.where(xf >= xm, a - xf, b - xf), e)
+            rat = np.where(golden, golden_mean * e, rat)
+            si = np.sign(rat) + (rat == 0)
+            x = xf + si * np.maximum(np.abs(rat), tol1)
+            fu = func(x)
+            num += 1
+            better = fu <= fx
+            a_n = np.where(better, np.where(x >= xf, xf, a), np.where(x < xf, x, a))
+            b_n = np.where(better, np.where(x >= xf, b, xf), np.where(x < xf, b, x))
+            c2 = ~better & ((fu <= fnfc) | (nfc == xf))
+            c3 = ~better & ~c2 & ((fu <= ffulc) | (fulc == xf) | (fulc == nfc))
+            fulc_n = np.where(better | c2, nfc, np.where(c3, x, fulc))
+            ffulc_n = np.where(better | c2, fnfc, np.where(c3, fu, ffulc))
+            nfc_n = np.where(better, xf, np.where(c2, x, nfc))
+            fnfc_n = np.where(better, fx, np.where(c2, fu, fnfc))
+            xf_n, fx_n = np.where(better, x, xf), np.where(better, fu, fx)
+            # fits already converged keep their state (their e and rat no longer matter)
+            a, b = np.where(on, a_n, a), np.where(on, b_n, b)
+            fulc, ffulc, nfc, fnfc = (np.where(on, u, w) for u, w in ((fulc_n, fulc), (ffulc_n, ffulc),
+                                                                        (nfc_n, nfc), (fnfc_n, fnfc)))
+            xf, fx = np.where(on, xf_n, xf), np.where(on, fx_n, fx)
+            xm = 0.5 * (a + b)
+            tol1 = sqrt_eps * np.abs(xf) + xatol / 3.0
+            tol2 = 2.0 * tol1
+    return xf
 
 
 def discrete_time_constant(lam: float, dt: float) -> float:
