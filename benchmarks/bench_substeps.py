@@ -54,7 +54,7 @@ def run(substeps: int) -> dict:
 
     sc = load_scenario("rough")
     backend = RobosuiteBackend(sc, render=False, substeps=substeps)
-    out: dict = {"substeps": substeps, "timestep_s": backend.dt / substeps}
+    out: dict = {"substeps": substeps, "timestep_s": float(backend.model.opt.timestep)}
     physics_ms, worst = [], {}
     for law in LAWS:
         cfg = ExperimentConfig(law=law)

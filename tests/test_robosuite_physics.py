@@ -62,6 +62,15 @@ def test_backend_substeps_are_validated(bad):
         RobosuiteBackend(load_scenario("rough"), render=False, substeps=bad)
 
 
+def test_default_timestep_is_one_600th_to_the_last_bit():
+    """The default model keeps the paper loop's 1/600 s exactly (one ulp changes every trajectory)."""
+    b = RobosuiteBackend(load_scenario("rough"), render=False)
+    try:
+        assert b.model.opt.timestep == 1.0 / 600.0
+    finally:
+        b.close()
+
+
 def test_fewer_substeps_use_a_larger_timestep():
     """15 substeps: the model's timestep is 1/450 s, one step advances 1/30 s of simulated time
     in 15 mj_step (MjData.time counts them), and the tracking of a small twist still holds."""
