@@ -20,6 +20,14 @@ DT = 1.0 / 30.0
 FEATURES = ("centroid", "bbox_center")
 
 
+def releases_gil(backend: object) -> bool:
+    """Whether the backend's step runs mostly outside the GIL (MuJoCo stepping, EGL rendering,
+    OpenCV), so that the log's writer thread overlaps with it. A backend that holds the GIL
+    (pure Python and numpy: the kinematic one) says ``releases_gil = False``; its log is then
+    written on the loop's thread, where a writer thread would only compete for the GIL."""
+    return bool(getattr(backend, "releases_gil", True))
+
+
 @runtime_checkable
 class Backend(Protocol):
     name: str

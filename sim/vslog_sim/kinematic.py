@@ -47,6 +47,7 @@ class KinematicBackend:
 
     name = "kinematic"
     dt = DT
+    releases_gil = False  # pure Python and numpy: the log is written on the loop's thread
 
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
                  border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid") -> None:

@@ -124,9 +124,12 @@ def _single_run(spec: RunSpec, backend, scenario, keep_logs: bool, tmp_dir: str)
     if keep_logs:
         from vslog.log import McapSink
 
+        from .backend import releases_gil
+
         path = Path(tmp_dir) / f"{spec.run_id}.mcap"
         sinks.append(McapSink(path, force=True, image_format=spec.options["images"],
-                              image_every=spec.options["image_every"], jpeg_quality=spec.options["jpeg_quality"]))
+                              image_every=spec.options["image_every"], jpeg_quality=spec.options["jpeg_quality"],
+                              background=releases_gil(backend)))
     result = run_experiment(backend, scenario, cfg, sinks, command_line=command_line(spec))
     row = _row(spec, _node_id(), _report(RunData.from_result(result)))
     data = None

@@ -64,6 +64,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     from vslog.cli._run_dir import PublishOnEnd, partial_path
     from vslog.errors import BadInput
     from vslog.outputs import os_error_in
+    from vslog_sim.backend import releases_gil
     from vslog_sim.experiment import run_experiment
 
     own = backend is None
@@ -87,7 +88,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                         log = McapSink(partial_path(paths[cfg.law]), force=getattr(args, "force", False),
                                        image_format=getattr(args, "images", "jpeg"),
                                        image_every=getattr(args, "image_every", 1),
-                                       jpeg_quality=getattr(args, "jpeg_quality", 90))
+                                       jpeg_quality=getattr(args, "jpeg_quality", 90),
+                                       background=releases_gil(backend))
                     except ValueError as exc:  # the writer owns its settings
                         raise BadInput(f"{paths[cfg.law]}: {exc}") from None
                     sinks.append(PublishOnEnd(log, paths[cfg.law]))

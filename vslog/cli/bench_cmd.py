@@ -109,6 +109,7 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     from vslog.cli._run_laws import run_laws
     from vslog.cli.run_cmd import load_run_target
     from vslog.log import McapSink
+    from vslog_sim.backend import releases_gil
     from vslog_sim.experiment import ExperimentConfig
 
     target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
@@ -124,7 +125,8 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     floor = overlap = None
     try:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
-            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images)
+            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images,
+                                                    background=releases_gil(backend))
             ns = argparse.Namespace(backend=name, no_progress=True)
             with open(os.devnull, "w") as devnull:
                 (result,) = run_laws(ns, scenario, [cfg], None, make_console(file=devnull),

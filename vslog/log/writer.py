@@ -6,6 +6,10 @@ Rerun stream reuses the same bytes), builds the transforms and writes the MCAP. 
 between them keeps memory flat and bounds what a crash can lose: at most ``queue_size`` queued
 steps plus the open chunks, which are closed and flushed to the OS every ``flush_interval``
 seconds of sim time.
+
+With ``background=False`` the same work is done on the caller's thread, step by step: for a
+simulator that holds the GIL (the kinematic backend, pure Python and numpy), a writer thread
+only competes with the loop for the GIL and adds thread hand-offs; the file is the same.
 """
 
 from __future__ import annotations
@@ -118,12 +122,14 @@ class McapSink:
     ``image_format``: "jpeg" (``foxglove.CompressedImage``), "png" (same schema), "raw"
     (``foxglove.RawImage``, rgb8) or "none"; ``chunk_size`` in bytes (per chunk lane);
     ``flush_interval``: sim seconds between flushes to the OS (bounds what a crash loses).
+    ``background``: encode and write on a writer thread (the default) or on the caller's thread.
     Writes straight to ``path``; refuses an existing file unless ``force``.
     """
 
     def __init__(self, path: str | os.PathLike, *, force: bool = False, image_every: int = 1,
                  image_format: str = "jpeg", jpeg_quality: int = 90, chunk_size: int = 1 << 20,
-                 flush_interval: float = 0.5, queue_size: int = 8, png_compression: int = 1) -> None:
+                 flush_interval: float = 0.5, queue_size: int = 8, png_compression: int = 1,
+                 background: bool = True) -> None:
         self.path = Path(path)
         _validate(image_format=image_format, image_every=image_every, jpeg_quality=jpeg_quality,
                   chunk_size=chunk_size, flush_interval=flush_interval, queue_size=queue_size,
@@ -139,6 +145,7 @@ class McapSink:
         self.png_compression = int(png_compression)
         self.chunk_size = int(chunk_size)
         self.flush_interval = float(flush_interval)
+        self.background = bool(background)
         self.stats = WriterStats()
         self._queue: queue.Queue = queue.Queue(maxsize=int(queue_size))
         self._thread: threading.Thread | None = None
@@ -189,8 +196,9 @@ class McapSink:
                 self.path.unlink(missing_ok=True)
             self._writer = None
             raise _write_error(self.path, exc) from None
-        self._thread = threading.Thread(target=self._run, name=f"McapSink({self.path.name})", daemon=True)
-        self._thread.start()
+        if self.background:
+            self._thread = threading.Thread(target=self._run, name=f"McapSink({self.path.name})", daemon=True)
+            self._thread.start()
 
     def _begin_file(self, encoded: dict[str, str]) -> None:
         """The header, schemas, channels and run metadata, flushed to the OS."""
@@ -266,8 +274,8 @@ class McapSink:
     def _finish(self, summary: dict | None) -> None:
         self._check_open()
         self._put(_EndItem(summary))
-        assert self._thread is not None
-        self._thread.join()
+        if self._thread is not None:
+            self._thread.join()
         self._closed = True
         if self._error is not None:
             raise self._failure() from self._error
@@ -289,6 +297,11 @@ class McapSink:
         return RuntimeError(f"McapSink: the writer thread failed: {exc!r}")
 
     def _put(self, item: Any) -> None:
+        if self._thread is None:  # background=False: written here, now
+            self._handle(item)
+            if self._error is not None:
+                raise self._failure() from self._error
+            return
         while True:
             try:
                 self._queue.put(item, timeout=0.2)
@@ -317,26 +330,31 @@ class McapSink:
 
     # -- writer thread --------------------------------------------------------------------
     def _run(self) -> None:
+        while self._handle(self._queue.get()):
+            pass
+
+    def _handle(self, item: Any) -> bool:
+        """Write one queued item; False once the file is closed (the end, or an error kept in
+        ``_error``, which the control thread raises on its next call)."""
         w, f = self._writer, self._file
         assert w is not None and f is not None
         try:
-            while True:
-                item = self._queue.get()
-                if isinstance(item, _StepItem):
-                    self._write_step(w, item)
-                elif isinstance(item, _EventItem):
-                    msg = Log(level=LOG_LEVELS.get(item.level.lower(), Log.UNKNOWN), message=item.message,
-                              name="vslog")
-                    msg.timestamp.seconds, msg.timestamp.nanos = divmod(item.t_ns, 1_000_000_000)
-                    w.add_message("state", self._channels[EVENTS_TOPIC], item.t_ns, msg.SerializeToString())
-                    self.stats.events += 1
-                elif isinstance(item, _EndItem):
-                    if item.summary is not None:
-                        w.add_metadata(SUMMARY_METADATA, encode_metadata(item.summary))
-                    w.finish()
-                    f.close()
-                    return
-        except BaseException as exc:  # surfaced to the control thread on its next call
+            if isinstance(item, _StepItem):
+                self._write_step(w, item)
+            elif isinstance(item, _EventItem):
+                msg = Log(level=LOG_LEVELS.get(item.level.lower(), Log.UNKNOWN), message=item.message,
+                          name="vslog")
+                msg.timestamp.seconds, msg.timestamp.nanos = divmod(item.t_ns, 1_000_000_000)
+                w.add_message("state", self._channels[EVENTS_TOPIC], item.t_ns, msg.SerializeToString())
+                self.stats.events += 1
+            elif isinstance(item, _EndItem):
+                if item.summary is not None:
+                    w.add_metadata(SUMMARY_METADATA, encode_metadata(item.summary))
+                w.finish()
+                f.close()
+                return False
+            return True
+        except BaseException as exc:
             self._error = exc
             try:
                 w.flush()  # what fits still reaches the file (a full disk: nothing more)
@@ -346,6 +364,7 @@ class McapSink:
                 f.close()
             except OSError:
                 pass
+            return False
 
     def _write_step(self, w: LaneWriter, item: _StepItem) -> None:
         import time
