@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from vslog.model.se3 import invert, matrix_to_quat
+from vslog.model.se3 import invert, matrix_to_quat_one
 from vslog.step import VECTOR_FIELDS, BlobStats, ServoStep
 
 from .schemas import FRAME_PARENTS, CameraCalibration, FrameTransforms, ServoStepMsg
@@ -77,32 +77,82 @@ def frame_parent(name: str, present: set[str] | dict) -> str:
     return parent
 
 
-def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
-               e_T_nominal: dict[str, np.ndarray] | None = None) -> Any:
-    """``foxglove.FrameTransforms`` of the world poses of one step, as a tree of relative poses;
-    ``e_T_nominal`` adds the nominal camera frames under ``e`` (when ``e`` is logged)."""
-    msg = FrameTransforms()
-    sec, nsec = divmod(t_ns, 1_000_000_000)
-    rels = []
+#: one transform of /tf: parent, child, translation (x, y, z), rotation (x, y, z, w)
+TfEntry = tuple[str, str, tuple[float, float, float], tuple[float, float, float, float]]
+
+
+def _tf_entry(parent: str, name: str, T: Any) -> TfEntry:
+    # scalar arithmetic on the rows: numpy's per-call overhead made /tf the log's largest cost
+    rows = np.asarray(T, dtype=float).tolist()
+    return parent, name, (rows[0][3], rows[1][3], rows[2][3]), matrix_to_quat_one(rows)
+
+
+def tf_entries(world_T: dict[str, np.ndarray], e_T_nominal: dict[str, np.ndarray] | None = None) -> list[TfEntry]:
+    """The world poses of one step as a tree of relative poses (``parent_T_child``, each
+    parent's inverse computed once); ``e_T_nominal`` adds the nominal camera frames under
+    ``e`` (when ``e`` is logged)."""
+    inverse: dict[str, np.ndarray] = {}
+    out = []
     for name, T in world_T.items():
         parent = frame_parent(name, world_T)
-        rels.append((parent, name, T if parent == "world" else invert(world_T[parent]) @ T))
+        if parent != "world":
+            if parent not in inverse:
+                inverse[parent] = invert(np.asarray(world_T[parent], dtype=float))
+            T = inverse[parent] @ T
+        out.append(_tf_entry(parent, name, T))
     if e_T_nominal and "e" in world_T:
-        rels.extend(("e", name, T) for name, T in e_T_nominal.items())
-    if not rels:
-        return msg
-    # one batched conversion for the whole tree: per transform, numpy's call overhead made /tf
-    # the writer thread's largest cost (the same numbers: the batch computes each matrix alike)
-    rel_T = np.stack([rel for _, _, rel in rels])
-    translations, quats = rel_T[:, :3, 3].tolist(), matrix_to_quat(rel_T[:, :3, :3]).tolist()
-    for (parent, name, _), t, q in zip(rels, translations, quats, strict=True):
+        out.extend(_tf_entry("e", name, T) for name, T in e_T_nominal.items())
+    return out
+
+
+def _fill_tf(msg: Any, entries: list[TfEntry], t_ns: int) -> None:
+    sec, nsec = divmod(t_ns, 1_000_000_000)
+    for parent, name, t, q in entries:
         tr = msg.transforms.add()
         tr.timestamp.seconds, tr.timestamp.nanos = sec, nsec
         tr.parent_frame_id = parent
         tr.child_frame_id = name
         tr.translation.x, tr.translation.y, tr.translation.z = t
         tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = q
+
+
+def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
+               e_T_nominal: dict[str, np.ndarray] | None = None) -> Any:
+    """``foxglove.FrameTransforms`` of the world poses of one step, as a tree of relative poses
+    (:func:`tf_entries`)."""
+    msg = FrameTransforms()
+    _fill_tf(msg, tf_entries(world_T, e_T_nominal), t_ns)
     return msg
+
+
+class TfEncoder:
+    """The serialized ``/tf`` message of each step of one run: :func:`tf_message`'s bytes
+    (tested), from one message per frame layout that is filled in again at every step (its
+    submessages held, so a step sets 9 numbers per transform and nothing else), and the
+    nominal camera frames, constant over the run, converted once. One thread uses it."""
+
+    def __init__(self, e_T_nominal: dict[str, np.ndarray] | None = None) -> None:
+        self._nominal = [_tf_entry("e", name, T) for name, T in (e_T_nominal or {}).items()]
+        self._layouts: dict[tuple, tuple[Any, list[tuple[Any, Any, Any]]]] = {}
+
+    def encode(self, world_T: dict[str, np.ndarray], t_ns: int) -> bytes:
+        entries = tf_entries(world_T)
+        if "e" in world_T:
+            entries += self._nominal
+        key = tuple((parent, name) for parent, name, _, _ in entries)
+        layout = self._layouts.get(key)
+        if layout is None:
+            msg = FrameTransforms()
+            _fill_tf(msg, entries, t_ns)
+            layout = self._layouts[key] = (msg, [(tr.timestamp, tr.translation, tr.rotation)
+                                                 for tr in msg.transforms])
+        msg, parts = layout
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        for (stamp, tv, rq), (_, _, t, q) in zip(parts, entries, strict=True):
+            stamp.seconds, stamp.nanos = sec, nsec
+            tv.x, tv.y, tv.z = t
+            rq.x, rq.y, rq.z, rq.w = q
+        return msg.SerializeToString()
 
 
 def calibration_message(camera: Any, frame_id: str, t_ns: int) -> Any:

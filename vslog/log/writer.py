@@ -30,7 +30,7 @@ from vslog.step import VECTOR_FIELDS, Observation, ServoStep
 
 from ._lane_writer import LaneWriter
 from .errors import LogWriteError, RunExists
-from .messages import calibration_message, encode_metadata, ns, step_message, tf_message
+from .messages import TfEncoder, calibration_message, encode_metadata, ns, step_message
 from .schemas import (
     CALIBRATION_TOPICS,
     CALIBRATION_TRUE_TOPICS,
@@ -155,6 +155,7 @@ class McapSink:
         self._channels: dict[str, int] = {}
         self._rigs: dict[str, Any] = {}
         self._e_T_nominal: dict[str, np.ndarray] = {}
+        self._tf = TfEncoder()
         self._n = 0
         self._signature: tuple | None = None
         self._closed = False
@@ -177,6 +178,7 @@ class McapSink:
         self._e_T_nominal = ({NOMINAL_FRAMES[c]: np.asarray(cam.e_T_c, dtype=float)
                               for c, cam in zip(CAMERAS, nominal.cameras, strict=True)}
                              if nominal is not None else {})
+        self._tf = TfEncoder(self._e_T_nominal)
         created = not self.path.exists()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -372,8 +374,7 @@ class McapSink:
         t = item.t_ns
         w.add_message("state", self._channels[STEP_TOPIC], t, item.step_bytes)
         if item.world_T:
-            w.add_message("state", self._channels[TF_TOPIC], t,
-                          tf_message(item.world_T, t, self._e_T_nominal).SerializeToString())
+            w.add_message("state", self._channels[TF_TOPIC], t, self._tf.encode(item.world_T, t))
         if item.calibrations:
             for kind, topics in (("nominal", CALIBRATION_TOPICS), ("true", CALIBRATION_TRUE_TOPICS)):
                 rig = self._rigs.get(kind)

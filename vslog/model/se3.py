@@ -6,6 +6,9 @@ coordinates in b to coordinates in a). Everything broadcasts over leading batch 
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -84,6 +87,26 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     row = np.take_along_axis(K, case[..., None, None], axis=-2)[..., 0, :]
     q = row[..., [1, 2, 3, 0]]
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def matrix_to_quat_one(R: Sequence[Sequence[float]]) -> tuple[float, float, float, float]:
+    """:func:`matrix_to_quat` of one matrix given as rows of floats (``T.tolist()`` of a 4x4
+    will do: only its upper-left 3x3 is read), in scalar arithmetic: the same operations in the
+    same order (numpy's norm adds the four squares left to right), so the same bits (tested), at
+    a fraction of numpy's per-call cost (the log's ``/tf``, every step)."""
+    (m00, m01, m02, *_), (m10, m11, m12, *_), (m20, m21, m22, *_) = R[0], R[1], R[2]
+    t = m00 + m11 + m22
+    if t > 0:
+        q = (m21 - m12, m02 - m20, m10 - m01, 1.0 + t)
+    elif m00 > m11 and m00 > m22:
+        q = (1.0 + m00 - m11 - m22, m01 + m10, m02 + m20, m21 - m12)
+    elif m11 > m22:
+        q = (m01 + m10, 1.0 + m11 - m00 - m22, m12 + m21, m02 - m20)
+    else:
+        q = (m02 + m20, m12 + m21, 1.0 + m22 - m00 - m11, m10 - m01)
+    x, y, z, w = q
+    n = math.sqrt(x * x + y * y + z * z + w * w)  # >= 1: the chosen diagonal entry of K is, for finite R
+    return x / n, y / n, z / n, w / n
 
 
 def transform_points(a_T_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
