@@ -24,7 +24,6 @@ from mcap.records import (
     Footer,
     Header,
     McapRecord,
-    MessageIndex,
     Metadata,
     MetadataIndex,
     Schema,
@@ -43,6 +42,7 @@ from ._records import (
     U32,
     U64,
     chunk_body_size,
+    message_index_record,
 )
 
 
@@ -202,11 +202,10 @@ class LaneWriter:
         self._emit(data)
         chunk_length = self._pos - chunk_offset
         index_offsets: dict[int, int] = {}
-        rb = RecordBuilder()
+        index_bytes = bytearray()
         for channel_id, records in chunk.index.items():
-            index_offsets[channel_id] = self._pos + rb.count
-            MessageIndex(channel_id=channel_id, records=records).write(rb)
-        index_bytes = rb.end()
+            index_offsets[channel_id] = self._pos + len(index_bytes)
+            index_bytes += message_index_record(channel_id, records)
         self._emit(index_bytes)
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=chunk.start, message_end_time=chunk.end, chunk_start_offset=chunk_offset,

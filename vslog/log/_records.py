@@ -8,6 +8,7 @@ A record is ``opcode (u8) | length (u64) | body``; the sizes below are the bodie
 from __future__ import annotations
 
 import io
+import itertools
 import struct
 from typing import Any
 
@@ -60,6 +61,16 @@ def chunk_body_size(compression: str, data_length: int) -> int:
 MESSAGE_INDEX_HEAD = struct.Struct("<HI")
 MESSAGE_INDEX_ENTRY = struct.Struct("<QQ")
 MESSAGE_INDEX_ENTRY_SIZE = MESSAGE_INDEX_ENTRY.size  # 16
+
+
+def message_index_record(channel_id: int, records: list[tuple[int, int]]) -> bytes:
+    """The MessageIndex record of one channel of a chunk: its (log time, offset) pairs, packed
+    at once (the bytes of ``mcap.records.MessageIndex.write``, a tenth of its Python calls)."""
+    n = MESSAGE_INDEX_ENTRY_SIZE * len(records)
+    return (RECORD_HEAD.pack(Opcode.MESSAGE_INDEX, MESSAGE_INDEX_HEAD.size + n) + MESSAGE_INDEX_HEAD.pack(channel_id, n)
+            + struct.pack(f"<{2 * len(records)}Q", *itertools.chain.from_iterable(records)))
+
+
 #: ChunkIndex body, its first fields: message start time, end time, chunk start offset (u64 each)
 CHUNK_INDEX_HEAD = struct.Struct("<QQQ")
 
