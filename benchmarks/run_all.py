@@ -105,7 +105,8 @@ def loop_block(res: dict) -> str:
                ("`startup_s`", f"{r['startup_s']:.2f} s", "<= 3 s", mark(res, "robosuite.startup_s")),
                ("both cameras (render + vision) at once / one after the other",
                 f"{r['cameras_ms']['concurrent']:.2f} / {r['cameras_ms']['serial']:.2f} ms", "", "")]), "",
-           f"kinematic backend, {k['steps']} iterations, MCAP log:", "",
+           f"kinematic backend, {k['steps']} iterations, MCAP log written on the "
+           f"{k.get('log_writer') or 'writer thread'} (`logging`: the whole log):", "",
            table(("stage", "thread", "median ms", "p90 ms"),
                  [(stage, thread, f"{k['stages'][stage]['median_ms']:.4f}", f"{k['stages'][stage]['p90_ms']:.4f}")
                   for stage, thread, _ in KINEMATIC_ROWS if stage in k["stages"]]

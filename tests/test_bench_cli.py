@@ -24,6 +24,14 @@ def test_kinematic_bench_json_has_the_keys_and_no_floor():
     assert d["real_time_factor"] == pytest.approx(1000 / 30 / d["wall_ms_per_iteration"])
     assert d["real_time_factor_median"] == pytest.approx(1000 / 30 / d["stages_ms"]["iteration"])
     assert len(d["machine"]["load_average"]) == 3
+    # the kinematic backend holds the GIL: its log is written in the loop, inside the median
+    assert d["log_writer"] == "control thread" and d["stages_ms"]["logging"] > 0
+
+
+def test_kinematic_bench_without_a_log_has_no_writer():
+    out = vslog("bench", "--backend", "kinematic", "--steps", "10", "--no-log", "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["log_writer"] is None
 
 
 @pytest.mark.robosuite
@@ -32,7 +40,7 @@ def test_robosuite_bench_measures_its_floor():
     out = vslog("bench", "--steps", "20", "--floor-repeats", "10", "--json")
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
-    assert KEYS <= set(d) and d["backend"] == "robosuite"
+    assert KEYS <= set(d) and d["backend"] == "robosuite" and d["log_writer"] == "writer thread"
     f = d["floor"]
     assert f["substeps"] == 20 and f["physics_ms"] > 0 and f["render_ms"] > 0
     assert d["floor_ms"] == pytest.approx(f["physics_ms"] + f["render_ms"])

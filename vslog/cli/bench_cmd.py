@@ -11,7 +11,10 @@ One run measures, for each backend asked for:
   one after the other; ``ratio_to_floor`` = the loop's wall time per iteration / ``floor_ms``
   (below 1: the loop overlaps work the floor does serially);
 * ``startup_s``: imports and backend creation before the first iteration;
-* ``stages_ms``: the median of each stage per iteration;
+* ``stages_ms``: the median of each stage per iteration (``logging``: what the loop's thread
+  spends on the sinks; ``log_writer`` says where the MCAP log is written: on the ``writer
+  thread`` for robosuite, whose step releases the GIL, on the ``control thread`` for the
+  kinematic backend, whose ``logging`` stage is then the whole log);
 * ``cameras_ms`` (robosuite): both cameras captured at once and one after the other, in
   alternating blocks after the run: what the overlap of the two cameras gains.
 
@@ -145,6 +148,7 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     stages = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))} for k, v in samples.items()}
     stages["iteration"] = {"median_ms": float(np.median(iteration)), "p90_ms": float(np.percentile(iteration, 90))}
     out = {"backend": name, "target": target.name, "steps": n, "logging": not args.no_log, "images": args.images,
+           "log_writer": None if log is None else "writer thread" if log.background else "control thread",
            "real_time_factor": DT_MS / wall_ms,
            "real_time_factor_median": DT_MS / stages["iteration"]["median_ms"],
            "floor_ms": None, "ratio_to_floor": None,
@@ -208,6 +212,9 @@ def print_tables(results: list[dict]) -> None:
             t.add_row("floor: bare render, 2 cameras serial", "fresh process", f"{f['render_ms']:.3f}", "")
             t.add_row("floor_ms", "", f"{r['floor_ms']:.3f}", "", style="bold")
         console.print(t)
+        if r["log_writer"] == "control thread":
+            console.print("logging: the whole MCAP log, written on the control thread (this backend holds the GIL: "
+                          "a writer thread would only take turns with the loop)")
         if r["backend"] == "robosuite":
             console.print("overlap: camera-l and camera-r run at once (render, then vision, each); the writer "
                           "thread encodes images while the next iterations run")
