@@ -55,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
               f"ratio to floor {r['ratio_to_floor']:.2f} (floor {r['floor_ms']:.2f} ms), "
               f"start-up {r['startup_s']:.2f} s")
         print(f"kinematic: {k['real_time_factor']:.0f}x wall, {k['real_time_factor_median']:.0f}x median "
-              f"(ratio {k['wall_over_median']:.2f}); load average {res['machine']['load_average']}")
+              f"(ratio {k['wall_over_median']:.2f}; CPU per wall second {k['cpu_per_wall']:.2f}); "
+              f"load average {res['machine']['load_average']}")
     return code
 
 

@@ -116,7 +116,9 @@ def loop_block(res: dict) -> str:
                ("`real_time_factor` (wall clock)", f"{k['real_time_factor']:.0f}x", "", ""),
                ("`real_time_factor_median`", f"{k['real_time_factor_median']:.0f}x", "", ""),
                ("wall-clock / median factor", f"{k['wall_over_median']:.2f}", ">= 0.8",
-                mark(res, "kinematic.wall_over_median"))])]
+                mark(res, "kinematic.wall_over_median")),
+               *([("CPU seconds per wall second of the loop (the rest went to other jobs)",
+                   f"{k['cpu_per_wall']:.2f}", "", "")] if "cpu_per_wall" in k else [])])]
     return "\n".join(out)
 
 

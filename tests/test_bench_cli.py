@@ -26,6 +26,7 @@ def test_kinematic_bench_json_has_the_keys_and_no_floor():
     assert len(d["machine"]["load_average"]) == 3
     # the kinematic backend holds the GIL: its log is written in the loop, inside the median
     assert d["log_writer"] == "control thread" and d["stages_ms"]["logging"] > 0
+    assert 0 < d["cpu_per_wall"] < 1.5  # one thread (numpy's own may add a little)
 
 
 def test_kinematic_bench_without_a_log_has_no_writer():

@@ -11,6 +11,8 @@ One run measures, for each backend asked for:
   one after the other; ``ratio_to_floor`` = the loop's wall time per iteration / ``floor_ms``
   (below 1: the loop overlaps work the floor does serially);
 * ``startup_s``: imports and backend creation before the first iteration;
+* ``cpu_per_wall``: the process's CPU seconds (every thread) per wall second over the loop:
+  for the kinematic backend's one thread, below 1 by the share of time other jobs took;
 * ``stages_ms``: the median of each stage per iteration (``logging``: what the loop's thread
   spends on the sinks; ``log_writer`` says where the MCAP log is written: on the ``writer
   thread`` for robosuite, whose step releases the GIL, on the ``control thread`` for the
@@ -84,13 +86,16 @@ def process_age_s() -> float:
 
 
 class _FirstIteration:
-    """A run sink noting when the loop starts (``begin`` comes just before the first iteration)."""
+    """A run sink noting when the loop starts (``begin`` comes just before the first iteration),
+    on the wall clock and in the process's CPU time."""
 
     def __init__(self) -> None:
         self.t: float | None = None
+        self.cpu: float | None = None
 
     def begin(self, metadata: dict) -> None:
         self.t = time.perf_counter()
+        self.cpu = time.process_time()
 
     def write_step(self, step, obs) -> None:
         pass
@@ -134,6 +139,7 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
             with open(os.devnull, "w") as devnull:
                 (result,) = run_laws(ns, scenario, [cfg], None, make_console(file=devnull),
                                      extra_sinks=lambda c: [clock, *([log] if log else [])], backend=backend)
+            t_done, cpu_done = time.perf_counter(), time.process_time()
         if name == "robosuite":
             overlap = backend.measure_overlap(args.floor_repeats)
             floor = backend.measure_floor(args.floor_repeats)
@@ -154,7 +160,10 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
            "floor_ms": None, "ratio_to_floor": None,
            "startup_s": startup_before_s + ((clock.t or t0) - t0),
            "stages_ms": {k: v["median_ms"] for k, v in stages.items()},
-           "wall_ms_per_iteration": wall_ms, "finish_s": result.finish_s, "stages": stages}
+           "wall_ms_per_iteration": wall_ms, "finish_s": result.finish_s, "stages": stages,
+           # CPU seconds of the process (all its threads) per wall second, loop and finish: below 1
+           # for a one-thread loop, the share of the time other jobs left it (compare the load average)
+           "cpu_per_wall": (cpu_done - (clock.cpu or 0.0)) / max(t_done - (clock.t or t0), 1e-9)}
     if floor is not None:
         physics, render = float(np.median(floor["physics_ms"])), float(np.median(floor["render_ms"]))
         out["floor"] = {"physics_ms": physics, "render_ms": render, "substeps": int(floor["substeps"][0])}
@@ -225,7 +234,7 @@ def print_tables(results: list[dict]) -> None:
                 f"{r['real_time_factor_median']:.2f}x from the median iteration")
         if r["ratio_to_floor"] is not None:
             line += f"; ratio to floor [bold]{r['ratio_to_floor']:.2f}[/]"
-        console.print(line + f"; start-up {r['startup_s']:.2f} s")
+        console.print(line + f"; start-up {r['startup_s']:.2f} s; CPU per wall second {r['cpu_per_wall']:.2f}")
     m = machine()
     console.print(f"machine: {m['cpus']} CPUs, {m['machine']}, Python {m['python']}, load average "
                   + " ".join(f"{x:.2f}" for x in m["load_average"]))
