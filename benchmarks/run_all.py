@@ -108,8 +108,9 @@ def loop_block(res: dict) -> str:
            f"kinematic backend, {k['steps']} iterations, MCAP log written on the "
            f"{k.get('log_writer') or 'writer thread'} (`logging`: the whole log):", "",
            table(("stage", "thread", "median ms", "p90 ms"),
-                 [(stage, thread, f"{k['stages'][stage]['median_ms']:.4f}", f"{k['stages'][stage]['p90_ms']:.4f}")
-                  for stage, thread, _ in KINEMATIC_ROWS if stage in k["stages"]]
+                 [("&nbsp;&nbsp;" * indent + stage, thread, f"{k['stages'][stage]['median_ms']:.4f}",
+                   f"{k['stages'][stage]['p90_ms']:.4f}")
+                  for stage, thread, indent in KINEMATIC_ROWS if stage in k["stages"]]
                  + [("**iteration**", "control", f"**{k['stages']['iteration']['median_ms']:.4f}**", ""),
                     ("**wall per iteration**", "", f"**{k['wall_ms_per_iteration']:.4f}**", "")]), "",
            table(("number", "measured", "target", ""), [

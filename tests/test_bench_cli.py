@@ -27,12 +27,15 @@ def test_kinematic_bench_json_has_the_keys_and_no_floor():
     # the kinematic backend holds the GIL: its log is written in the loop, inside the median
     assert d["log_writer"] == "control thread" and d["stages_ms"]["logging"] > 0
     assert 0 < d["cpu_per_wall"] < 1.5  # one thread (numpy's own may add a little)
+    parts = {"step_message", "tf_message", "chunks"}  # the log's parts, mean per iteration
+    assert parts <= set(d["stages_ms"]) and all(d["stages_ms"][p] > 0 for p in parts)
 
 
 def test_kinematic_bench_without_a_log_has_no_writer():
     out = vslog("bench", "--backend", "kinematic", "--steps", "10", "--no-log", "--json")
     assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["log_writer"] is None
+    d = json.loads(out.stdout)
+    assert d["log_writer"] is None and not {"step_message", "tf_message", "chunks"} & set(d["stages_ms"])
 
 
 @pytest.mark.robosuite

@@ -44,10 +44,15 @@ ROBOSUITE_ROWS = (
     ("backend", "control", 0), ("twist", "control", 1), ("physics", "control", 1),
     ("cameras", "control waits", 1), ("render_l", "camera-l", 2), ("vision_l", "camera-l", 2),
     ("render_r", "camera-r", 2), ("vision_r", "camera-r", 2),
-    ("control", "control", 0), ("logging", "control", 0), ("image_encoding", "writer", 0),
+    ("control", "control", 0), ("logging", "control", 0), ("step_message", "control", 1),
+    ("image_encoding", "writer", 0), ("tf_message", "writer", 0), ("chunks", "writer", 0),
 )
 KINEMATIC_ROWS = (("backend", "control", 0), ("control", "control", 0), ("logging", "control", 0),
+                  ("step_message", "control", 1), ("tf_message", "control", 1), ("chunks", "control", 1),
                   ("image_encoding", "writer", 0))
+#: the log writer's parts: a total over the run, shown as the mean per iteration
+WRITER_PARTS = (("image_encoding", "encode_s"), ("step_message", "step_s"), ("tf_message", "tf_s"),
+                ("chunks", "chunks_s"))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -148,8 +153,10 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     samples = dict(result.stage_samples_ms)
     n = int(samples["backend"].size)
     iteration = samples["backend"] + samples["control"] + samples["logging"]
-    if log is not None and log.stats.images:
-        samples["image_encoding"] = np.full(n, 1e3 * log.stats.encode_s / n)  # writer thread, mean per iteration
+    if log is not None:
+        for stage, total in WRITER_PARTS:
+            if stage != "image_encoding" or log.stats.images:
+                samples[stage] = np.full(n, 1e3 * getattr(log.stats, total) / n)  # mean per iteration
     wall_ms = 1e3 * (result.loop_s + result.finish_s) / n
     stages = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))} for k, v in samples.items()}
     stages["iteration"] = {"median_ms": float(np.median(iteration)), "p90_ms": float(np.percentile(iteration, 90))}
@@ -224,6 +231,10 @@ def print_tables(results: list[dict]) -> None:
         if r["log_writer"] == "control thread":
             console.print("logging: the whole MCAP log, written on the control thread (this backend holds the GIL: "
                           "a writer thread would only take turns with the loop)")
+        if r["log_writer"] is not None:
+            console.print(", ".join(s for s, _ in WRITER_PARTS if s in r["stages"])
+                          + ": the log's parts, mean per iteration (chunks: compressed, indexed, written every 0.5 s "
+                            "of sim time)")
         if r["backend"] == "robosuite":
             console.print("overlap: camera-l and camera-r run at once (render, then vision, each); the writer "
                           "thread encodes images while the next iterations run")

@@ -10,6 +10,7 @@ every chunk can be read on its own. The file is a standard MCAP: any MCAP reader
 
 from __future__ import annotations
 
+import time
 import zlib
 from collections import defaultdict
 from typing import BinaryIO
@@ -94,6 +95,7 @@ class LaneWriter:
         self._counts: dict[int, int] = defaultdict(int)
         self._t0: int | None = None
         self._t1 = 0
+        self.chunks_s = 0.0  # time spent closing chunks (compressing, indexing, writing, flushing to the OS)
 
     # -- raw output -----------------------------------------------------------------------
     def _emit(self, data: bytes | bytearray | memoryview) -> int:
@@ -137,16 +139,20 @@ class LaneWriter:
         self._t0 = log_time if self._t0 is None else min(self._t0, log_time)
         self._t1 = max(self._t1, log_time)
         if len(chunk.buf) >= self._chunk_size:
+            t0 = time.perf_counter()
             self._close_chunk(chunk)
+            self.chunks_s += time.perf_counter() - t0
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         offset, length = self._emit_record(Metadata(name=name, metadata=data))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     def flush(self) -> None:
+        t0 = time.perf_counter()
         for chunk in self._lanes.values():
             self._close_chunk(chunk)
         self._out.flush()
+        self.chunks_s += time.perf_counter() - t0
 
     def finish(self) -> None:
         """Close the chunks, write DataEnd, the summary (schemas, channels, statistics, chunk

@@ -20,6 +20,7 @@ import platform
 import queue
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -110,6 +111,9 @@ class WriterStats:
     flushes: int = 0
     max_queue: int = 0
     encode_s: float = 0.0  # time spent encoding images on the writer thread
+    step_s: float = 0.0  # encoding the /servo/step messages (the caller's thread)
+    tf_s: float = 0.0  # encoding the /tf messages (the writer's thread)
+    chunks_s: float = 0.0  # closing chunks: compressing, indexing, writing them out (the writer's thread)
     image_bytes: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -237,7 +241,9 @@ class McapSink:
         elif sig != self._signature:
             raise ValueError(f"step {step.iteration}: vector/matrix sizes or law changed within the run")
         t_ns = ns(step.sim_time)
+        t0 = time.perf_counter()
         data = step_message(step).SerializeToString()
+        self.stats.step_s += time.perf_counter() - t0
         world_T = {k: np.array(v, dtype=float) for k, v in (obs.world_T or {}).items()}
         images = None
         if self.image_format != "none" and obs.images and self._n % self.image_every == 0:
@@ -369,12 +375,13 @@ class McapSink:
             return False
 
     def _write_step(self, w: LaneWriter, item: _StepItem) -> None:
-        import time
-
         t = item.t_ns
         w.add_message("state", self._channels[STEP_TOPIC], t, item.step_bytes)
         if item.world_T:
-            w.add_message("state", self._channels[TF_TOPIC], t, self._tf.encode(item.world_T, t))
+            t0 = time.perf_counter()
+            tf = self._tf.encode(item.world_T, t)
+            self.stats.tf_s += time.perf_counter() - t0
+            w.add_message("state", self._channels[TF_TOPIC], t, tf)
         if item.calibrations:
             for kind, topics in (("nominal", CALIBRATION_TOPICS), ("true", CALIBRATION_TRUE_TOPICS)):
                 rig = self._rigs.get(kind)
@@ -394,10 +401,12 @@ class McapSink:
                 self.stats.images += 1
             self.stats.encode_s += time.perf_counter() - t0
         self.stats.steps += 1
+        self.stats.chunks_s = w.chunks_s
         if self._last_flush_ns is None:
             self._last_flush_ns = t
         elif t - self._last_flush_ns >= self.flush_interval * 1e9:
             w.flush()
+            self.stats.chunks_s = w.chunks_s
             self._last_flush_ns = t
             self.stats.flushes += 1
 
