@@ -105,17 +105,21 @@ def loop_block(res: dict) -> str:
                ("`startup_s`", f"{r['startup_s']:.2f} s", "<= 3 s", mark(res, "robosuite.startup_s")),
                ("both cameras (render + vision) at once / one after the other",
                 f"{r['cameras_ms']['concurrent']:.2f} / {r['cameras_ms']['serial']:.2f} ms", "", "")]), "",
-           f"kinematic backend, {k['steps']} iterations, MCAP log:", "",
+           f"kinematic backend, {k['steps']} iterations, MCAP log written on the "
+           f"{k.get('log_writer') or 'writer thread'} (`logging`: the whole log):", "",
            table(("stage", "thread", "median ms", "p90 ms"),
-                 [(stage, thread, f"{k['stages'][stage]['median_ms']:.4f}", f"{k['stages'][stage]['p90_ms']:.4f}")
-                  for stage, thread, _ in KINEMATIC_ROWS if stage in k["stages"]]
+                 [("&nbsp;&nbsp;" * indent + stage, thread, f"{k['stages'][stage]['median_ms']:.4f}",
+                   f"{k['stages'][stage]['p90_ms']:.4f}")
+                  for stage, thread, indent in KINEMATIC_ROWS if stage in k["stages"]]
                  + [("**iteration**", "control", f"**{k['stages']['iteration']['median_ms']:.4f}**", ""),
                     ("**wall per iteration**", "", f"**{k['wall_ms_per_iteration']:.4f}**", "")]), "",
            table(("number", "measured", "target", ""), [
                ("`real_time_factor` (wall clock)", f"{k['real_time_factor']:.0f}x", "", ""),
                ("`real_time_factor_median`", f"{k['real_time_factor_median']:.0f}x", "", ""),
                ("wall-clock / median factor", f"{k['wall_over_median']:.2f}", ">= 0.8",
-                mark(res, "kinematic.wall_over_median"))])]
+                mark(res, "kinematic.wall_over_median")),
+               *([("CPU seconds per wall second of the loop (the rest went to other jobs)",
+                   f"{k['cpu_per_wall']:.2f}", "", "")] if "cpu_per_wall" in k else [])])]
     return "\n".join(out)
 
 

@@ -11,7 +11,12 @@ One run measures, for each backend asked for:
   one after the other; ``ratio_to_floor`` = the loop's wall time per iteration / ``floor_ms``
   (below 1: the loop overlaps work the floor does serially);
 * ``startup_s``: imports and backend creation before the first iteration;
-* ``stages_ms``: the median of each stage per iteration;
+* ``cpu_per_wall``: the process's CPU seconds (every thread) per wall second over the loop:
+  for the kinematic backend's one thread, below 1 by the share of time other jobs took;
+* ``stages_ms``: the median of each stage per iteration (``logging``: what the loop's thread
+  spends on the sinks; ``log_writer`` says where the MCAP log is written: on the ``writer
+  thread`` for robosuite, whose step releases the GIL, on the ``control thread`` for the
+  kinematic backend, whose ``logging`` stage is then the whole log);
 * ``cameras_ms`` (robosuite): both cameras captured at once and one after the other, in
   alternating blocks after the run: what the overlap of the two cameras gains.
 
@@ -39,10 +44,15 @@ ROBOSUITE_ROWS = (
     ("backend", "control", 0), ("twist", "control", 1), ("physics", "control", 1),
     ("cameras", "control waits", 1), ("render_l", "camera-l", 2), ("vision_l", "camera-l", 2),
     ("render_r", "camera-r", 2), ("vision_r", "camera-r", 2),
-    ("control", "control", 0), ("logging", "control", 0), ("image_encoding", "writer", 0),
+    ("control", "control", 0), ("logging", "control", 0), ("step_message", "control", 1),
+    ("image_encoding", "writer", 0), ("tf_message", "writer", 0), ("chunks", "writer", 0),
 )
 KINEMATIC_ROWS = (("backend", "control", 0), ("control", "control", 0), ("logging", "control", 0),
+                  ("step_message", "control", 1), ("tf_message", "control", 1), ("chunks", "control", 1),
                   ("image_encoding", "writer", 0))
+#: the log writer's parts: a total over the run, shown as the mean per iteration
+WRITER_PARTS = (("image_encoding", "encode_s"), ("step_message", "step_s"), ("tf_message", "tf_s"),
+                ("chunks", "chunks_s"))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,13 +91,16 @@ def process_age_s() -> float:
 
 
 class _FirstIteration:
-    """A run sink noting when the loop starts (``begin`` comes just before the first iteration)."""
+    """A run sink noting when the loop starts (``begin`` comes just before the first iteration),
+    on the wall clock and in the process's CPU time."""
 
     def __init__(self) -> None:
         self.t: float | None = None
+        self.cpu: float | None = None
 
     def begin(self, metadata: dict) -> None:
         self.t = time.perf_counter()
+        self.cpu = time.process_time()
 
     def write_step(self, step, obs) -> None:
         pass
@@ -109,6 +122,7 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     from vslog.cli._run_laws import run_laws
     from vslog.cli.run_cmd import load_run_target
     from vslog.log import McapSink
+    from vslog_sim.backend import releases_gil
     from vslog_sim.experiment import ExperimentConfig
 
     target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
@@ -124,11 +138,13 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     floor = overlap = None
     try:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
-            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images)
+            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images,
+                                                    background=releases_gil(backend))
             ns = argparse.Namespace(backend=name, no_progress=True)
             with open(os.devnull, "w") as devnull:
                 (result,) = run_laws(ns, scenario, [cfg], None, make_console(file=devnull),
                                      extra_sinks=lambda c: [clock, *([log] if log else [])], backend=backend)
+            t_done, cpu_done = time.perf_counter(), time.process_time()
         if name == "robosuite":
             overlap = backend.measure_overlap(args.floor_repeats)
             floor = backend.measure_floor(args.floor_repeats)
@@ -137,18 +153,24 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     samples = dict(result.stage_samples_ms)
     n = int(samples["backend"].size)
     iteration = samples["backend"] + samples["control"] + samples["logging"]
-    if log is not None and log.stats.images:
-        samples["image_encoding"] = np.full(n, 1e3 * log.stats.encode_s / n)  # writer thread, mean per iteration
+    if log is not None:
+        for stage, total in WRITER_PARTS:
+            if stage != "image_encoding" or log.stats.images:
+                samples[stage] = np.full(n, 1e3 * getattr(log.stats, total) / n)  # mean per iteration
     wall_ms = 1e3 * (result.loop_s + result.finish_s) / n
     stages = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))} for k, v in samples.items()}
     stages["iteration"] = {"median_ms": float(np.median(iteration)), "p90_ms": float(np.percentile(iteration, 90))}
     out = {"backend": name, "target": target.name, "steps": n, "logging": not args.no_log, "images": args.images,
+           "log_writer": None if log is None else "writer thread" if log.background else "control thread",
            "real_time_factor": DT_MS / wall_ms,
            "real_time_factor_median": DT_MS / stages["iteration"]["median_ms"],
            "floor_ms": None, "ratio_to_floor": None,
            "startup_s": startup_before_s + ((clock.t or t0) - t0),
            "stages_ms": {k: v["median_ms"] for k, v in stages.items()},
-           "wall_ms_per_iteration": wall_ms, "finish_s": result.finish_s, "stages": stages}
+           "wall_ms_per_iteration": wall_ms, "finish_s": result.finish_s, "stages": stages,
+           # CPU seconds of the process (all its threads) per wall second, loop and finish: below 1
+           # for a one-thread loop, the share of the time other jobs left it (compare the load average)
+           "cpu_per_wall": (cpu_done - (clock.cpu or 0.0)) / max(t_done - (clock.t or t0), 1e-9)}
     if floor is not None:
         physics, render = float(np.median(floor["physics_ms"])), float(np.median(floor["render_ms"]))
         out["floor"] = {"physics_ms": physics, "render_ms": render, "substeps": int(floor["substeps"][0])}
@@ -206,6 +228,13 @@ def print_tables(results: list[dict]) -> None:
             t.add_row("floor: bare render, 2 cameras serial", "fresh process", f"{f['render_ms']:.3f}", "")
             t.add_row("floor_ms", "", f"{r['floor_ms']:.3f}", "", style="bold")
         console.print(t)
+        if r["log_writer"] == "control thread":
+            console.print("logging: the whole MCAP log, written on the control thread (this backend holds the GIL: "
+                          "a writer thread would only take turns with the loop)")
+        if r["log_writer"] is not None:
+            console.print(", ".join(s for s, _ in WRITER_PARTS if s in r["stages"])
+                          + ": the log's parts, mean per iteration (chunks: compressed, indexed, written every 0.5 s "
+                            "of sim time)")
         if r["backend"] == "robosuite":
             console.print("overlap: camera-l and camera-r run at once (render, then vision, each); the writer "
                           "thread encodes images while the next iterations run")
@@ -216,7 +245,7 @@ def print_tables(results: list[dict]) -> None:
                 f"{r['real_time_factor_median']:.2f}x from the median iteration")
         if r["ratio_to_floor"] is not None:
             line += f"; ratio to floor [bold]{r['ratio_to_floor']:.2f}[/]"
-        console.print(line + f"; start-up {r['startup_s']:.2f} s")
+        console.print(line + f"; start-up {r['startup_s']:.2f} s; CPU per wall second {r['cpu_per_wall']:.2f}")
     m = machine()
     console.print(f"machine: {m['cpus']} CPUs, {m['machine']}, Python {m['python']}, load average "
                   + " ".join(f"{x:.2f}" for x in m["load_average"]))
