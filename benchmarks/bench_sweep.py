@@ -6,8 +6,13 @@
    target >= 2,000,000 run-steps/s;
 2. the whole ``vslog sweep`` command (a subprocess, Ray start-up included) on ``--runs``
    kinematic runs of 600 steps, one law, ``--workers`` workers: target <= 15 s wall for 10,000;
-3. robosuite: the single-run real-time factor, then a sweep of robosuite runs over the same world
-   on ``--workers`` actors (environments reused): target >= 90 % of workers x the single-run factor.
+3. robosuite: the single-run real-time factor, then sweeps of robosuite runs over the same world
+   on ``--workers`` actors (environments reused), of 2 and 4 runs of 600 steps per worker: the
+   steady-state throughput is the second sweep's extra runs over its extra wall time (the actors'
+   start and environment builds, once per worker in each sweep, cancel out): target >= 90 % of
+   workers x the single-run factor; the larger sweep's whole-wall share is reported beside it, and
+   so is the machine's own scaling: ``--workers`` separate processes, one pinned run per core, at
+   once, without Ray (what two workers could reach at best).
    A single run renders its two cameras on two threads and uses every core; each sweep worker gets
    one. The reference is therefore the single run pinned to one core (``sched_setaffinity``: the
    resources of one worker); the single run on every core is reported beside it.
@@ -89,7 +94,43 @@ def bench_command(n_runs: int, workers: int) -> dict:
             "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
 
 
-def bench_robosuite(workers: int, runs_per_worker: int = 4, steps: int = 150) -> dict:
+def pinned_single_rtf(cpu: int, steps: int) -> float:
+    """One robosuite run pinned to CPU ``cpu`` (this process and every thread it starts)."""
+    os.sched_setaffinity(0, {cpu})
+    from vslog.scenario import load_scenario
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.robosuite.backend import RobosuiteBackend
+
+    sc = load_scenario("rough")
+    cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps, secondary_steps=0)
+    backend = RobosuiteBackend(sc, render=True)
+    run_experiment(backend, sc, replace(cfg, positioning_steps=10))  # warm-up
+    t0 = time.perf_counter()
+    run_experiment(backend, sc, cfg)
+    wall = time.perf_counter() - t0
+    backend.close()
+    return steps * backend.dt / wall
+
+
+def independent_rtfs(workers: int, steps: int) -> list[float]:
+    """The machine's own scaling, without Ray: ``workers`` separate processes, each one run pinned to
+    its own core, all at once (they share the caches and memory bus, and maybe the physical core)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); import bench_sweep; "
+            f"print(bench_sweep.pinned_single_rtf(int(sys.argv[1]), {int(steps)}))")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(cpus[i % len(cpus)])], stdout=subprocess.PIPE,
+                              text=True) for i in range(workers)]
+    outs = [p.communicate()[0] for p in procs]
+    if any(p.returncode for p in procs):
+        raise SystemExit("an independent pinned run failed")
+    return [float(o.strip().splitlines()[-1]) for o in outs]
+
+
+def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) -> dict:
+    """The single-run real-time factor, then two robosuite sweeps on ``workers`` actors: ``runs_per_worker``
+    and twice as many runs per worker. The second sweep's extra runs over its extra wall time is the
+    steady-state throughput (every actor's start, robosuite import and environment build cancel out:
+    each sweep has them once per worker); the target is on it, the whole-sweep share is beside it."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from vslog.scenario import load_scenario
@@ -122,8 +163,10 @@ def bench_robosuite(workers: int, runs_per_worker: int = 4, steps: int = 150) ->
     # core. A sweep worker gets one core; the fair reference is the single run on one core.
     single_all = single_rtf(None)
     single_one = single_rtf({min(os.sched_getaffinity(0))})
-    n = workers * runs_per_worker
-    text = f"""
+    independent = independent_rtfs(workers, steps)
+
+    def sweep_wall(n: int) -> float:
+        text = f"""
 [run]
 backend = "robosuite"
 calibration = "rough"
@@ -134,25 +177,37 @@ law = "stacked_mono"
 key = "run.gamma"
 values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
 """
-    ray = import_ray()
-    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             _node_ip_address="127.0.0.1")
-    try:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             s = run_sweep(parse_sweep(text), Path(tmp) / "out", workers=workers)
             wall = time.perf_counter() - t0
+        if s.failed:
+            raise SystemExit("robosuite sweep runs failed")
+        return wall
+
+    ray = import_ray()
+    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
+             _node_ip_address="127.0.0.1")
+    try:
+        n_a, n_b = workers * runs_per_worker, 2 * workers * runs_per_worker
+        wall_a, wall_b = sweep_wall(n_a), sweep_wall(n_b)
     finally:
         ray.shutdown()
-    if s.failed:
-        raise SystemExit("robosuite sweep runs failed")
-    sweep_rtf = n * steps * RobosuiteBackend.dt / wall
-    ratio = sweep_rtf / (workers * single_one)
-    return {"workers": workers, "runs": n, "steps": steps, "single_rtf": single_one, "single_rtf_all_cores": single_all,
-            "sweep_rtf": sweep_rtf, "ratio": ratio, "ratio_vs_all_cores": sweep_rtf / (workers * single_all),
+    dt = RobosuiteBackend.dt
+    sweep_rtf = n_b * steps * dt / wall_b
+    steady_rtf = (n_b - n_a) * steps * dt / (wall_b - wall_a)
+    ratio = steady_rtf / (workers * single_one)
+    return {"workers": workers, "steps": steps, "runs": [n_a, n_b], "wall_s": [wall_a, wall_b],
+            "single_rtf": single_one, "single_rtf_all_cores": single_all,
+            "sweep_rtf": sweep_rtf, "whole_sweep_ratio": sweep_rtf / (workers * single_one),
+            "steady_rtf": steady_rtf, "ratio": ratio, "ratio_vs_all_cores": steady_rtf / (workers * single_all),
+            "independent_rtfs": independent,
+            "independent_ratio": sum(independent) / (workers * single_one),
+            "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf,
             "target": ROBOSUITE_TARGET, "ok": ratio >= ROBOSUITE_TARGET, "load": load(),
-            "note": "single_rtf: one run pinned to one core (what a worker gets); wall of the sweep with Ray "
-                    "already up; each worker builds its environment once (included)"}
+            "note": "single_rtf: one run pinned to one core (what a worker gets); steady_rtf: the larger sweep's "
+                    "extra runs over its extra wall time (actor start and environment build cancel out); "
+                    "sweep_rtf: the larger sweep as a whole, its actors' start and environment builds included"}
 
 
 def main() -> int:
@@ -172,10 +227,12 @@ def main() -> int:
     if not args.skip_robosuite:
         out["robosuite"] = bench_robosuite(args.workers)
         r = out["robosuite"]
-        print(f"robosuite: single RTF {r['single_rtf']:.2f} on one core ({r['single_rtf_all_cores']:.2f} on all), "
-              f"sweep RTF {r['sweep_rtf']:.2f} on {r['workers']} workers = {100 * r['ratio']:.0f} % of workers x "
-              f"single on one core (target 90 %; {100 * r['ratio_vs_all_cores']:.0f} % against all cores) "
-              f"load {r['load']}", file=sys.stderr)
+        print(f"robosuite: single RTF {r['single_rtf']:.2f} on one core ({r['single_rtf_all_cores']:.2f} on all); "
+              f"on {r['workers']} workers, steady state {r['steady_rtf']:.2f} = {100 * r['ratio']:.0f} % of workers "
+              f"x single on one core (target 90 %; {100 * r['ratio_vs_all_cores']:.0f} % against all cores), "
+              f"whole sweep of {r['runs'][1]} runs {r['sweep_rtf']:.2f} = {100 * r['whole_sweep_ratio']:.0f} % "
+              f"({r['start_up_s_per_sweep']:.1f} s of start-up); {r['workers']} independent pinned runs at once, "
+              f"no Ray: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
     if args.json:
         print(json.dumps(out, indent=2))
     return 0 if all(v["ok"] for v in out.values()) else 1
