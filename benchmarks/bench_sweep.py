@@ -94,21 +94,30 @@ def bench_command(n_runs: int, workers: int) -> dict:
             "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
 
 
-def pinned_single_rtf(cpu: int, steps: int) -> float:
-    """One robosuite run pinned to CPU ``cpu`` (this process and every thread it starts)."""
-    os.sched_setaffinity(0, {cpu})
+def single_run_rtf(steps: int, cpus: set[int] | None = None) -> float:
+    """The real-time factor of one robosuite run (rough rig, stacked mono, ``steps`` iterations);
+    ``cpus``: pinned to those CPUs (the thread that builds the backend, and so its camera and
+    llvmpipe threads: the whole run), the process's affinity restored after."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from vslog.scenario import load_scenario
     from vslog_sim.experiment import ExperimentConfig, run_experiment
     from vslog_sim.robosuite.backend import RobosuiteBackend
 
     sc = load_scenario("rough")
     cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps, secondary_steps=0)
-    backend = RobosuiteBackend(sc, render=True)
-    run_experiment(backend, sc, replace(cfg, positioning_steps=10))  # warm-up
-    t0 = time.perf_counter()
-    run_experiment(backend, sc, cfg)
-    wall = time.perf_counter() - t0
-    backend.close()
+    before = os.sched_getaffinity(0)
+    if cpus is not None:
+        os.sched_setaffinity(0, cpus)
+    try:
+        backend = RobosuiteBackend(sc, render=True)
+        run_experiment(backend, sc, replace(cfg, positioning_steps=10))  # warm-up
+        t0 = time.perf_counter()
+        run_experiment(backend, sc, cfg)
+        wall = time.perf_counter() - t0
+        backend.close()
+    finally:
+        os.sched_setaffinity(0, before)
     return steps * backend.dt / wall
 
 
@@ -117,7 +126,7 @@ def independent_rtfs(workers: int, steps: int) -> list[float]:
     its own core, all at once (they share the caches and memory bus, and maybe the physical core)."""
     cpus = sorted(os.sched_getaffinity(0))
     code = (f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); import bench_sweep; "
-            f"print(bench_sweep.pinned_single_rtf(int(sys.argv[1]), {int(steps)}))")
+            f"print(bench_sweep.single_run_rtf({int(steps)}, {{int(sys.argv[1])}}))")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(cpus[i % len(cpus)])], stdout=subprocess.PIPE,
                               text=True) for i in range(workers)]
     outs = [p.communicate()[0] for p in procs]
@@ -131,38 +140,14 @@ def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) ->
     and twice as many runs per worker. The second sweep's extra runs over its extra wall time is the
     steady-state throughput (every actor's start, robosuite import and environment build cancel out:
     each sweep has them once per worker); the target is on it, the whole-sweep share is beside it."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    from vslog.scenario import load_scenario
     from vslog.sweep import parse_sweep
-    from vslog_sim.experiment import ExperimentConfig, run_experiment
     from vslog_sim.robosuite.backend import RobosuiteBackend
     from vslog_sim.sweep_runner import import_ray, run_sweep
 
-    sc = load_scenario("rough")
-    cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps, secondary_steps=0)
-
-    def single_rtf(cpus: set[int] | None) -> float:
-        """The real-time factor of one run; ``cpus``: pinned to those CPUs (the thread that builds
-        the backend, and so its camera and llvmpipe threads: the whole run)."""
-        before = os.sched_getaffinity(0)
-        if cpus is not None:
-            os.sched_setaffinity(0, cpus)
-        try:
-            backend = RobosuiteBackend(sc, render=True)
-            run_experiment(backend, sc, replace(cfg, positioning_steps=10))  # warm-up
-            t0 = time.perf_counter()
-            run_experiment(backend, sc, cfg)
-            wall = time.perf_counter() - t0
-            backend.close()
-        finally:
-            os.sched_setaffinity(0, before)
-        return steps * backend.dt / wall
-
     # A single run renders its two cameras on two threads (and llvmpipe's own): alone it uses every
     # core. A sweep worker gets one core; the fair reference is the single run on one core.
-    single_all = single_rtf(None)
-    single_one = single_rtf({min(os.sched_getaffinity(0))})
+    single_all = single_run_rtf(steps)
+    single_one = single_run_rtf(steps, {min(os.sched_getaffinity(0))})
     independent = independent_rtfs(workers, steps)
 
     def sweep_wall(n: int) -> float:

@@ -96,9 +96,7 @@ class RobosuiteBackend:
         self.detector = detector or BlobDetector(feature=feature)
         self.twist = twist_controller or TwistController(q_limits=JOINT_LIMITS, qdot_max=MAX_JOINT_SPEED,
                                                          q_home=HOME_QPOS)
-        # 1 / (30 N), not dt / N: at N = 20 that is 1/600 to the last bit (dt / 20 is one ulp less)
-        timestep = 1.0 / (_env.CONTROL_FREQ * self.substeps)
-        self.env = _env.StereoServoEnv(self.rig, target=self._k_target, timestep=timestep)
+        self.env = _env.StereoServoEnv(self.rig, target=self._k_target, substeps=self.substeps)
         self.model: mujoco.MjModel = self.env.sim.model._model
         self.data: mujoco.MjData = self.env.sim.data._data
         if abs(self.model.opt.timestep * self.substeps - self.dt) > 1e-12:

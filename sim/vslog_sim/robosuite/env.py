@@ -27,7 +27,14 @@ from .pa10 import ASSETS
 #: Control rate (Hz) of the paper's loop, and its physics: 20 substeps of 1/600 s per control step.
 CONTROL_FREQ = 30
 SUBSTEPS = 20
-TIMESTEP = 1.0 / (CONTROL_FREQ * SUBSTEPS)
+
+
+def timestep(substeps: int) -> float:
+    """The physics step for ``substeps`` per control period: ``1 / (30 N)``, not ``(1/30) / N``,
+    so that 20 substeps give 1/600 s to the last bit (``(1/30) / 20`` is one ulp less)."""
+    return 1.0 / (CONTROL_FREQ * substeps)
+
+
 #: F_e sits this far in front of the flange, along the flange axis (m).
 RIG_OFFSET = 0.05
 #: Names of what we add to the model (not prefixed by robosuite: we add them after naming).
@@ -109,18 +116,19 @@ class ServoArena(Arena):
 
 
 class StereoServoEnv(ManipulationEnv):
-    """PA10 + stereo rig + object, 30 Hz control, ``timestep`` physics (1/600 s), joint-velocity actions.
+    """PA10 + stereo rig + object, 30 Hz control, ``substeps`` physics steps per control period
+    (20: 1/600 s), joint-velocity actions.
 
     The action is the 7 joint velocities (rad/s) for the next control period; robosuite's
     (patched) ``JOINT_VELOCITY`` controller tracks them at the physics rate.
     """
 
     def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET, target=None,
-                 timestep: float = TIMESTEP) -> None:
+                 substeps: int = SUBSTEPS) -> None:
         self.rig = rig
         self.rig_offset = float(rig_offset)
         self.target = target  # k-point markers (None: the orange object alone)
-        self.timestep = float(timestep)  # read by _load_model, during the base class' construction
+        self.timestep = timestep(substeps)  # read by _load_model, during the base class' construction
         saved = macros.SIMULATION_TIMESTEP
         macros.SIMULATION_TIMESTEP = self.timestep  # read once, in initialize_time() at construction
         try:
