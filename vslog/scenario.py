@@ -5,6 +5,7 @@ vslog (``ideal``, ``rough``) and users add their own by path.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -64,7 +65,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
 def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
     """A scenario from its TOML text; every problem is one :class:`ScenarioError` naming the key."""
-    d = parse_toml(text, origin, ScenarioError)
+    return scenario_from_table(parse_toml(text, origin, ScenarioError), text, origin)
+
+
+@functools.lru_cache(maxsize=64)
+def _nominal_rig(fu: float, fv: float, baseline: float, width: float, height: float) -> StereoRig:
+    """The nominal rig of these numbers, made (and validated) once: a sweep's scenarios share it
+    (a rig is immutable), so that its batches see one controller rig."""
+    # width and height as given: PinholeCamera checks they are whole numbers of pixels
+    return StereoRig(fu=fu, fv=fv, baseline=baseline, width=cast(int, width), height=cast(int, height))
+
+
+def scenario_from_table(d: dict, text: str, origin: str = "<string>") -> Scenario:
+    """The scenario of a parsed table ``d`` (what ``text``, logged verbatim, parses to), with every
+    check of :func:`parse_scenario`: a sweep builds each run's scenario from its table directly."""
 
     def table(obj, where: str, known: tuple[str, ...]) -> dict:
         if not isinstance(obj, dict):
@@ -91,9 +105,7 @@ def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
         nom = table(d.get("nominal", {}), "nominal", NOMINAL_KEYS)
         n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in NOMINAL_DEFAULTS.items()}
         try:
-            # width and height as given: PinholeCamera checks they are whole numbers of pixels
-            nominal = StereoRig(fu=n["fu"], fv=n["fv"], baseline=n["baseline"], width=cast(int, n["width"]),
-                                height=cast(int, n["height"]))
+            nominal = _nominal_rig(n["fu"], n["fv"], n["baseline"], n["width"], n["height"])
         except ValueError as exc:
             raise ScenarioError(f"{origin}: nominal.{exc}") from None
         cams = table(d.get("true", {}), "true", TRUE_KEYS)

@@ -8,6 +8,7 @@ different model): the report says so loudly and ``vslog report`` exits 1.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -89,7 +90,15 @@ def _compare(name: str, logged: np.ndarray, ref: np.ndarray, rtol: float) -> Ite
                     f"logged shape {logged.shape[1:]} vs recomputed {ref.shape[1:]}")
     if logged.size == 0:
         return Item(name, True, 0.0, 0.0, True)
-    diff = np.abs(np.asarray(logged, dtype=float) - ref)
+    diff = np.asarray(logged, dtype=float) - ref
+    np.abs(diff, out=diff)
+    d = float(diff.max())
+    if math.isfinite(d):
+        # the common case, without masks: a finite difference everywhere means both sides are
+        # finite everywhere (inf or NaN on either side makes it inf or NaN), so nothing is
+        # finite on one side only, and max |ref| is max(|max ref|, |min ref|)
+        scale = max(abs(float(ref.max())), abs(float(ref.min())))
+        return Item(name, True, d, scale, d <= rtol * max(1.0, scale))
     bad = ~(np.isfinite(logged) == np.isfinite(ref))  # NaN on one side only
     d = float(np.nanmax(np.where(np.isfinite(diff), diff, 0.0)))
     scale = float(np.nanmax(np.abs(ref))) if np.isfinite(ref).any() else 0.0
@@ -104,6 +113,7 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
     ``v_sec``, ``W_rank`` and ``s_star`` with their recomputation (see the module docstring)."""
     a = run.arrays
     rows = rec.analysable
+    every_row = bool(rows.all())
     items: dict[str, Item] = {}
     for logged_name, rec_name, where in _PAIRS:
         if run.imported and logged_name in ("v_cmd", "v_sec"):
@@ -113,7 +123,7 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
         if logged_name not in a:
             items[logged_name] = Item(logged_name, False, detail="not in the log")
             continue
-        sel = rows if where == "analysable" else slice(None)
+        sel = rows if where == "analysable" and not every_row else slice(None)  # no copy when all rows count
         items[logged_name] = _compare(logged_name, np.asarray(a[logged_name])[sel],
                                       np.asarray(getattr(rec, rec_name))[sel], rtol)
     if "W_rank" in a:

@@ -40,21 +40,31 @@ class ExpFit:
 #: Points of the log-spaced grid of time constants, and the refinement's tolerance (log tau).
 GRID = 97
 XATOL = 1e-10
-#: Fits whose grid is evaluated in one array (fits x grid x samples doubles; the refinement takes them all).
+#: Fits whose grid residuals are evaluated in one array (fits x grid x components doubles, on their shared basis).
 _FITS_PER_CALL = 16
+
+
+def _basis(t: np.ndarray, taus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The centred decays ``exp(-t / tau)`` (F, G, T) of ``t`` (F, T) at ``taus`` (F, G), and
+    their sums of squares (F, G): what the residual of every fit with these times shares."""
+    E = np.exp(-t[:, None, :] / taus[:, :, None])  # (F, G, T)
+    Ec = E - E.mean(2, keepdims=True)
+    return Ec, np.einsum("fgt,fgt->fg", Ec, Ec)
+
+
+def _ssr_of(Ec: np.ndarray, var_e: np.ndarray, yc: np.ndarray, sst: np.ndarray) -> np.ndarray:
+    """:func:`_ssr` from the basis of :func:`_basis` (broadcast over fits that share it)."""
+    cov = Ec @ yc  # (F, G, k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(var_e > 0, np.einsum("fgk,fgk->fg", cov, cov) / var_e, 0.0)
+    return sst[:, None] - gain
 
 
 def _ssr(t: np.ndarray, yc: np.ndarray, sst: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """Residual sum of squares of the best ``(c, a)`` for each ``tau``: ``t`` (F, T) the times of
     F fits, ``yc`` (F, T, k) their centred samples, ``sst`` (F,) their sum of squares, ``taus``
     (F, G); returns (F, G). Each fit's row is computed on its own (no padding, no sum across fits)."""
-    E = np.exp(-t[:, None, :] / taus[:, :, None])  # (F, G, T)
-    Ec = E - E.mean(2, keepdims=True)
-    var_e = np.einsum("fgt,fgt->fg", Ec, Ec)
-    cov = Ec @ yc  # (F, G, k)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gain = np.where(var_e > 0, np.einsum("fgk,fgk->fg", cov, cov) / var_e, 0.0)
-    return sst[:, None] - gain
+    return _ssr_of(*_basis(t, taus), yc, sst)
 
 
 def fit_exponential(t, y, *, tau_min: float | None = None, tau_max: float | None = None) -> ExpFit:
@@ -72,6 +82,7 @@ def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: floa
     same arithmetic for one fit or many: a fit's result does not depend on the others)."""
     out: list[ExpFit | None] = [None] * len(samples)
     todo: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]] = []  # (i, t, y, yc, grid, sst)
+    grids: dict[bytes, np.ndarray] = {}  # the grid of each distinct t (the fits of a sweep share a few)
     for i, (t, y) in enumerate(samples):
         t = np.asarray(t, dtype=float)
         y = np.asarray(y, dtype=float)
@@ -95,9 +106,11 @@ def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: floa
         if sst <= 1e-24 * max(1.0, float(np.abs(y).max()) ** 2) * y.size:
             out[i] = nan_fit("constant signal: nothing decays")
             continue
-        step = float(np.median(np.diff(t)))
-        grid = np.linspace(np.log(tau_min if tau_min else 0.5 * step), np.log(tau_max if tau_max else 10.0 * span),
-                           GRID)
+        grid = grids.get(key := t.tobytes())
+        if grid is None:
+            step = float(np.median(np.diff(t)))
+            grid = grids[key] = np.linspace(np.log(tau_min if tau_min else 0.5 * step),
+                                            np.log(tau_max if tau_max else 10.0 * span), GRID)
         todo.append((i, t, y, yc, grid, sst))
     groups: dict[tuple[int, int], list] = {}  # fits of one shape share the arrays (nothing padded)
     for item in todo:
@@ -117,8 +130,16 @@ def _fit_same_shape(items) -> list[tuple[int, ExpFit]]:
     yc = np.array([it[3] for it in items])
     grid = np.array([it[4] for it in items])  # (F, G) log tau
     sst = np.array([it[5] for it in items])
-    best = np.concatenate([np.argmin(_ssr(t[c], yc[c], sst[c], np.exp(grid[c])), axis=1)
-                           for c in (slice(j, j + _FITS_PER_CALL) for j in range(0, F, _FITS_PER_CALL))])
+    # the grid: fits with the same times (and so the same grid) share the decays' basis, made once
+    best = np.empty(F, dtype=np.int64)
+    same: dict[bytes, list[int]] = {}
+    for f, it in enumerate(items):
+        same.setdefault(it[1].tobytes() + it[4].tobytes(), []).append(f)
+    for fs in same.values():
+        Ec, var_e = _basis(t[fs[:1]], np.exp(grid[fs[:1]]))  # (1, G, T): broadcast over the fits
+        for j in range(0, len(fs), _FITS_PER_CALL):
+            c = fs[j:j + _FITS_PER_CALL]
+            best[c] = np.argmin(_ssr_of(Ec, var_e, yc[c], sst[c]), axis=1)
     rows = np.arange(F)
     x = _bounded_brent(lambda g: _ssr(t, yc, sst, np.exp(g)[:, None])[:, 0],
                        grid[rows, np.maximum(best - 1, 0)], grid[rows, np.minimum(best + 1, GRID - 1)])

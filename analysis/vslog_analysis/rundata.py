@@ -10,6 +10,8 @@ the analysis cannot interpret fails with one clear :class:`vslog.errors.BadInput
 
 from __future__ import annotations
 
+import functools
+import json
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -194,7 +196,7 @@ class RunData:
     @property
     def nominal_rig(self) -> StereoRig:
         """The calibration the controller believed (and the analysis recomputes with)."""
-        return StereoRig.from_dict(self.metadata["nominal_rig"])
+        return rig_from_dict(self.metadata["nominal_rig"])
 
     @property
     def true_rig(self) -> StereoRig | None:
@@ -255,6 +257,23 @@ class RunData:
         """A short name for headings: ``<file stem> (<law>)``."""
         stem = Path(self.source).stem if self.source != "<memory>" else "run"
         return self.law if stem == self.law else f"{stem} ({self.law})"
+
+
+def rig_from_dict(d: Any) -> StereoRig:
+    """``StereoRig.from_dict(d)``, made (and validated) once per distinct content of ``d``: the
+    runs of a sweep share their nominal rig, and a rig is immutable. Keyed by the dict's JSON
+    text, which tells every float apart (``-0.0`` from ``0.0``); a dict JSON cannot write
+    (numpy arrays in it) is converted every time."""
+    try:
+        key = json.dumps(d)
+    except (TypeError, ValueError):
+        return StereoRig.from_dict(d)
+    return _rig_of_json(key)
+
+
+@functools.lru_cache(maxsize=256)
+def _rig_of_json(key: str) -> StereoRig:
+    return StereoRig.from_dict(json.loads(key))
 
 
 class _LazyFrames(Mapping):

@@ -88,16 +88,36 @@ def positioning_fit_samples(run: RunData, rec: Recomputed) -> list[tuple[np.ndar
     return [(t, (np.asarray(run.arrays["s"], dtype=float) - run.s_star)[sel]), (t, rec.v[sel])]
 
 
+@dataclass(frozen=True)
+class _Rows:
+    """Per-step quantities both phases' statistics select from, computed once per run (a row's
+    value does not depend on which rows are selected)."""
+
+    err2: np.ndarray  # (n, 4) (s - s*)^2
+    abs_wz: np.ndarray  # (n,) |recomputed roll rate|
+    v_norm: np.ndarray  # (n,) |v|
+    v_ker_norm: np.ndarray  # (n,) |v_ker_L_st|
+    wz_meas: np.ndarray | None  # (n,) measured roll rate (None: no measured twist)
+    dist: np.ndarray | None  # (n,) |p_e_true| (None: no ground truth column)
+
+    @classmethod
+    def of(cls, run: RunData, rec: Recomputed, error_px: np.ndarray) -> _Rows:
+        v_meas = run.arrays.get("v_meas")
+        p = run.arrays.get("p_e_true")
+        return cls(err2=error_px**2, abs_wz=np.abs(rec.v[:, 5]), v_norm=np.linalg.norm(rec.v, axis=1),
+                   v_ker_norm=np.linalg.norm(rec.v_ker_L_st, axis=1),
+                   wz_meas=np.asarray(v_meas, dtype=float)[:, 5] if v_meas is not None and len(v_meas) else None,
+                   dist=None if p is None else np.linalg.norm(np.asarray(p, dtype=float)[:, :3], axis=1))
+
+
 def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Phase,
-                 fits: list[ExpFit] | None = None) -> PhaseStats:
+                 fits: list[ExpFit] | None = None, rows: _Rows | None = None) -> PhaseStats:
+    rows = rows or _Rows.of(run, rec, error_px)
     in_phase = rec.phase == int(phase)
-    sel = rec.phase_mask(phase)
+    sel = rec.analysable & in_phase  # rec.phase_mask(phase)
     cfg = run.config
     expected = cfg.get(f"{phase.label}_steps")
     st = PhaseStats(phase.label, int(in_phase.sum()), int(sel.sum()), int(expected) if expected is not None else None)
-    wz = rec.v[sel, 5]
-    err = error_px[sel]
-    dt = run.dt
     vals: dict[str, Any] = {"steps": st.steps, "analysable_steps": st.analysable_steps,
                             "complete": expected is None or st.steps >= int(expected)}
     if st.analysable_steps == 0:
@@ -106,30 +126,32 @@ def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Pha
                      "roll_rate_rad_s_max_abs": None, "roll_angle_rad": None, "final_twist": None,
                      "measured_roll_rate_rad_s_last_100": None, "measured_roll_rate_rad_s_rms": None})
     else:
+        last = int(np.flatnonzero(sel)[-1])  # the phase's last analysable step
+        wz = rec.v[sel, 5]
+        abs_wz = rows.abs_wz[sel]
+        err_last = error_px[last]
         vals.update({
-            "final_error_px": _fl(err[-1]),
-            "final_error_norm_px": _f(np.linalg.norm(err[-1])),
-            "error_px_rms": _f(np.sqrt(np.mean(err**2))),
-            "roll_rate_rad_s_last_100": _f(np.mean(np.abs(wz[-LAST_N:]))),
-            "roll_rate_rad_s_mean_abs": _f(np.mean(np.abs(wz))),
+            "final_error_px": _fl(err_last),
+            "final_error_norm_px": _f(np.linalg.norm(err_last)),
+            "error_px_rms": _f(np.sqrt(np.mean(rows.err2[sel]))),
+            "roll_rate_rad_s_last_100": _f(np.mean(abs_wz[-LAST_N:])),
+            "roll_rate_rad_s_mean_abs": _f(np.mean(abs_wz)),
             "roll_rate_rad_s_rms": _f(np.sqrt(np.mean(wz**2))),
-            "roll_rate_rad_s_max_abs": _f(np.max(np.abs(wz))),
+            "roll_rate_rad_s_max_abs": _f(np.max(abs_wz)),
             # the integral of the commanded roll rate: the roll the rig accumulates (lost steps hold still)
-            "roll_angle_rad": _f(np.sum(wz) * dt),
-            "final_twist": _fl(rec.v[sel][-1]),
-            "twist_kernel_fraction_L_st": _f(np.sum(np.linalg.norm(rec.v_ker_L_st[sel], axis=1))
-                                             / max(np.sum(np.linalg.norm(rec.v[sel], axis=1)), 1e-300)),
+            "roll_angle_rad": _f(np.sum(wz) * run.dt),
+            "final_twist": _fl(rec.v[last]),
+            "twist_kernel_fraction_L_st": _f(np.sum(rows.v_ker_norm[sel]) / max(np.sum(rows.v_norm[sel]), 1e-300)),
         })
         # the roll the rig really had (the backend's measured twist over each step): gates the arm's
         # tracking as well as the law; null where a log has no measured twist
-        v_meas = run.arrays.get("v_meas")
-        wz_meas = np.asarray(v_meas, dtype=float)[sel, 5] if v_meas is not None and len(v_meas) else None
+        wz_meas = None if rows.wz_meas is None else rows.wz_meas[sel]
         vals["measured_roll_rate_rad_s_last_100"] = vals["measured_roll_rate_rad_s_rms"] = None
-        if wz_meas is not None and np.all(np.isfinite(wz_meas)):
+        if wz_meas is not None and np.isfinite(wz_meas).all():
             vals["measured_roll_rate_rad_s_last_100"] = _f(np.mean(np.abs(wz_meas[-LAST_N:])))
             vals["measured_roll_rate_rad_s_rms"] = _f(np.sqrt(np.mean(wz_meas**2)))
-        if "p_e_true" in run.arrays:
-            dist = np.linalg.norm(np.asarray(run.arrays["p_e_true"], dtype=float)[sel, :3], axis=1)
+        if rows.dist is not None:
+            dist = rows.dist[sel]
             vals["object_distance_m"] = {"min": _f(dist.min()), "max": _f(dist.max()), "mean": _f(dist.mean())}
     if phase is Phase.POSITIONING:
         st.error_fit, st.velocity_fit = fits or fit_exponential_many(positioning_fit_samples(run, rec))
@@ -210,7 +232,8 @@ def analyze_recomputed(run: RunData, rec: Recomputed, points_series: dict[str, n
     if degenerate_it.size:
         notes.append(f"{degenerate_it.size} steps whose features give no point in front of the rig "
                      f"(iterations {_ranges(degenerate_it)}) are excluded")
-    phases = {p.label: _phase_stats(run, rec, error_px, p, fits) for p in Phase}
+    rows = _Rows.of(run, rec, error_px)
+    phases = {p.label: _phase_stats(run, rec, error_px, p, fits, rows) for p in Phase}
     for p in phases.values():
         if not p.values["complete"]:
             notes.append(f"phase {p.name}: {p.steps} of {p.expected_steps} configured iterations in the log")

@@ -5,12 +5,13 @@ One loop for every backend and law: observe, evaluate the law on the nominal rig
 
 from __future__ import annotations
 
+import copy
 import platform
 import sys
 import time
 from array import array
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -87,7 +88,10 @@ class ExperimentConfig:
                         interaction=self.interaction, depth=self.depth)
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        # the fields one by one (asdict's deep copy of every tuple costs more than the run's
+        # other metadata); a mutable value is still copied, as asdict would
+        d = {f.name: copy.deepcopy(v) if isinstance(v := getattr(self, f.name), (list, dict)) else v
+             for f in fields(self)}
         d["lambda"] = d.pop("lam")
         return d
 

@@ -114,7 +114,9 @@ class BatchResult:
         with np.errstate(divide="ignore", invalid="ignore"):
             zc, uv, blob_ok = self.worlds.run(b).observe(p_t, noise)
         s_t = np.where(blob_ok[:, None], uv, np.nan).reshape(4, n)
-        A = {k: np.ascontiguousarray(v) for k, v in rec.items()}
+        # the law's outputs as views of the batch's record (strided; broadcast, read-only, where
+        # constant): only compared with the recomputation, entry by entry, never reduced in an order
+        A = dict(rec)
         if self.desired is not None:
             e1, v_t, v_ker = self.desired.command(s_t, valid, slice(0, n))
             A.update(e1=e1.T, v_cmd=v_t.T, v_ker=v_ker.T)

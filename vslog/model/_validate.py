@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -10,7 +12,7 @@ def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> 
     arr = np.asarray(value, dtype=float)
     if tail is not None and arr.shape[arr.ndim - len(tail):] != tail or (tail and arr.ndim < len(tail)):
         raise ValueError(f"{name} must have trailing shape {tail}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # the method: no dispatch through np.all (a hot path on tiny arrays)
         bad = float(arr[~np.isfinite(arr)].ravel()[0])
         raise ValueError(f"{name} must be finite, got {bad!r}")
     return arr
@@ -18,8 +20,15 @@ def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> 
 
 def positive(name: str, value) -> np.ndarray:
     """A finite, strictly positive float (array); else ``ValueError`` naming the argument."""
+    if type(value) is float or type(value) is int:  # a Python number (most calls): no array work
+        x = float(value)
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be finite, got {x!r}")
+        if x <= 0:
+            raise ValueError(f"{name} must be > 0, got {x!r}")
+        return np.asarray(x)
     arr = as_float_array(name, value)
-    if np.any(arr <= 0):
+    if (arr <= 0).any():
         bad = float(arr[arr <= 0].ravel()[0])
         raise ValueError(f"{name} must be > 0, got {bad!r}")
     return arr

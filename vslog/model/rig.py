@@ -6,7 +6,7 @@ the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (docs/theory.md, section
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,9 @@ class PinholeCamera:
         T = _validate.transform("e_T_c", self.e_T_c)
         if T.shape != (4, 4):
             raise ValueError(f"e_T_c must be one 4x4 transform, got shape {T.shape}")
+        self._set_pose(T)
+
+    def _set_pose(self, T: np.ndarray) -> None:
         T.setflags(write=False)
         object.__setattr__(self, "e_T_c", T)
         object.__setattr__(self, "fu", float(self.fu))
@@ -44,6 +47,22 @@ class PinholeCamera:
         c_T_e = invert(T)
         c_T_e.setflags(write=False)
         object.__setattr__(self, "_c_T_e", c_T_e)
+
+    def _moved(self, fu: float, fv: float, e_T_c: np.ndarray) -> PinholeCamera:
+        """This (valid) camera with new focal lengths and a pose ``e_T_c`` that is a proper
+        transform by construction (a rotation times this camera's, its translation moved): only
+        what can still be bad is checked (the focal lengths, a non-finite pose), with the
+        messages of the full check."""
+        _validate.positive("fu", fu)
+        _validate.positive("fv", fv)
+        cam = object.__new__(type(self))
+        for name, value in (("fu", fu), ("fv", fv), ("width", self.width), ("height", self.height)):
+            object.__setattr__(cam, name, value)
+        T = _validate.as_float_array("e_T_c", e_T_c, tail=(4, 4))
+        if T.shape != (4, 4):
+            raise ValueError(f"e_T_c must be one 4x4 transform, got shape {T.shape}")
+        cam._set_pose(T)
+        return cam
 
     @property
     def c_T_e(self) -> np.ndarray:
@@ -58,7 +77,7 @@ class PinholeCamera:
         """Pixel coordinates ``(..., 2)`` and depth ``Z`` ``(...)`` of points given in ``F_e``."""
         p_c = self.to_camera(p_e)
         z = p_c[..., 2]
-        if np.any(z <= 0):
+        if (z <= 0).any():
             raise ValueError(f"p_e must lie in front of the camera (Z > 0), got Z = {float(z[z <= 0].ravel()[0])!r}")
         return np.stack([self.fu * p_c[..., 0] / z, self.fv * p_c[..., 1] / z], -1), z
 
@@ -161,9 +180,11 @@ class StereoRig:
         def one(cam: PinholeCamera, off, rot, f) -> PinholeCamera:
             off = _validate.as_float_array("offset_m", off, tail=(3,))
             rot = _validate.as_float_array("rotation_deg", rot, tail=(3,))
-            R = so3_exp(np.deg2rad(rot)) @ cam.e_T_c[:3, :3]
             fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
-            return replace(cam, fu=fu, fv=fv, e_T_c=make_transform(R, cam.e_T_c[:3, 3] + off))
+            if off.shape == rot.shape == (3,) and not (off.any() or rot.any()) and (fu, fv) == (cam.fu, cam.fv):
+                return cam  # unmoved: exp(0) R = R and t + 0 = t exactly, the camera itself (immutable)
+            R = so3_exp(np.deg2rad(rot)) @ cam.e_T_c[:3, :3]
+            return cam._moved(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + off))
 
         return cls(left=one(nominal.left, left_offset_m, left_rotation_deg, left_f),
                    right=one(nominal.right, right_offset_m, right_rotation_deg, right_f))

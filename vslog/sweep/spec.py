@@ -29,7 +29,7 @@ import numpy as np
 
 from vslog import defaults
 from vslog.errors import BadInput
-from vslog.scenario import ScenarioError, load_scenario, parse_scenario
+from vslog.scenario import ScenarioError, load_scenario, scenario_from_table
 from vslog.tomlfile import parse_toml, read_text
 
 #: ``law = "both"``: one run per law, in this order.
@@ -248,6 +248,10 @@ def full_scenario_table(name_or_path: str) -> dict[str, Any]:
 def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
     """TOML text of a scenario-like table (scalars and lists of numbers, nested tables)."""
     def val(v) -> str:
+        if type(v) is float:  # the common case first (every number of a scenario table)
+            return repr(v)
+        if type(v) is list:
+            return "[" + ", ".join(map(val, v)) + "]"
         if isinstance(v, str):
             return json.dumps(v)
         if isinstance(v, bool):
@@ -266,8 +270,10 @@ def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
 
 
 def make_scenario(table: dict[str, Any]):
-    """The :class:`vslog.scenario.Scenario` of a full table (its TOML text is logged verbatim)."""
-    return parse_scenario(dump_toml(table), str(table.get("name", "sweep")))
+    """The :class:`vslog.scenario.Scenario` of a full table (its TOML text is logged verbatim),
+    built from the table itself: :func:`dump_toml` writes every value so that the text parses
+    back to the same table, so the round trip through the text would only cost time."""
+    return scenario_from_table(table, dump_toml(table), str(table.get("name", "sweep")))
 
 
 # -- parsing ------------------------------------------------------------------------------------
