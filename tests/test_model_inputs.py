@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vslog.model import (
     PinholeCamera,
@@ -80,3 +84,57 @@ def test_the_baseline_is_the_camera_separation_and_a_disagreeing_one_is_rejected
     assert shifted.baseline == pytest.approx(0.21)
     with pytest.raises(ValueError, match="give both cameras"):
         StereoRig(left=rig.left)
+
+
+_finite3 = st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=3, max_size=3)
+_small3 = st.lists(st.floats(-0.05, 0.05, allow_nan=False), min_size=3, max_size=3)  # the right camera stays right
+_focal = st.one_of(st.none(), st.tuples(st.one_of(st.floats(-10.0, 1e4), st.just(-0.0)), st.floats(-10.0, 1e4)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(off=st.one_of(_small3, st.just([0.0, math.nan, 0.0]), st.just([math.inf, 0.0, 0.0])),
+       rot=st.one_of(_finite3, st.just([0.0, 0.0, math.nan]), st.just([0.0, 0.0, 0.0])), f=_focal)
+def test_a_perturbed_camera_is_the_fully_checked_camera_of_its_pose(off, rot, f):
+    """``StereoRig.perturbed`` checks only what a pose made from a valid one can get wrong: its
+    cameras are those the full check makes of the same numbers, and a bad value fails with the
+    full check's message."""
+    from vslog.model.se3 import make_transform, so3_exp
+
+    nominal = StereoRig(300.0, 450.0, 0.118)
+    cam = nominal.right
+    try:
+        o = np.asarray(off, dtype=float)
+        R = so3_exp(np.deg2rad(np.asarray(rot, dtype=float))) @ cam.e_T_c[:3, :3]
+        fu, fv = (cam.fu, cam.fv) if f is None else f
+        if not (np.isfinite(o).all() and np.isfinite(rot).all()):
+            raise ValueError("non-finite offset")
+        expected = PinholeCamera(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + o), cam.width, cam.height)
+    except ValueError as exc:
+        with pytest.raises(ValueError) as got:
+            StereoRig.perturbed(nominal, right_offset_m=off, right_rotation_deg=rot, right_f=f)
+        if str(exc) != "non-finite offset":
+            assert str(got.value) == str(exc)
+        return
+    got = StereoRig.perturbed(nominal, right_offset_m=off, right_rotation_deg=rot, right_f=f).right
+    assert (got.fu, got.fv, got.width, got.height) == (expected.fu, expected.fv, expected.width, expected.height)
+    assert got.e_T_c.tobytes() == expected.e_T_c.tobytes() and got.c_T_e.tobytes() == expected.c_T_e.tobytes()
+    assert not got.e_T_c.flags.writeable and not got.c_T_e.flags.writeable
+
+
+def test_an_unmoved_camera_is_the_nominal_camera_itself():
+    nominal = StereoRig(300.0, 450.0, 0.118)
+    rig = StereoRig.perturbed(nominal, left_offset_m=[0.0, -0.0, 0.0], right_f=(300.0, 450.0),
+                              right_rotation_deg=[0.0, 0.0, 0.1])
+    assert rig.left is nominal.left and rig.right is not nominal.right
+
+
+def test_a_python_number_and_an_array_fail_the_positive_check_alike():
+    from vslog.model import _validate
+
+    for bad in (0.0, -0.0, -3, math.nan, math.inf, -math.inf):
+        with pytest.raises(ValueError) as scalar:
+            _validate.positive("fu", bad)
+        with pytest.raises(ValueError) as array:
+            _validate.positive("fu", np.array(bad, dtype=float))
+        assert str(scalar.value) == str(array.value)
+    assert _validate.positive("fu", 3).dtype == float and _validate.positive("fu", 2.5).shape == ()

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vslog.errors import BadInput
 from vslog.sweep import parse_sweep
@@ -148,3 +152,95 @@ def test_a_100000_run_sweep_is_expanded_lazily(param, batched):
         for _ in range(1000):
             next(batches)
         assert seen[0] == MAX_OPEN + 1001
+
+
+# -- a run's scenario, built from its table ---------------------------------------------------------
+def _via_toml(table: dict):
+    """The scenario the table's TOML text parses to (what make_scenario built before: the reference)."""
+    from vslog.scenario import parse_scenario
+    from vslog.sweep.spec import dump_toml
+
+    return parse_scenario(dump_toml(table), str(table.get("name", "sweep")))
+
+
+def _same_scenario(a, b) -> None:
+    import numpy as np
+
+    assert (a.name, a.description, a.source) == (b.name, b.description, b.source)
+    assert a.to_dict() == b.to_dict()  # every float of both rigs and the start, exactly
+    for x, y in ((a.object_in_e, b.object_in_e), *((c.e_T_c, d.e_T_c) for c, d in zip(a.true.cameras, b.true.cameras)),
+                 *((c.c_T_e, d.c_T_e) for c, d in zip(a.true.cameras, b.true.cameras))):
+        assert np.array_equal(x, y) and x.tobytes() == y.tobytes()  # -0.0 and 0.0 told apart
+
+
+@pytest.mark.parametrize("calibration", ["ideal", "rough"])
+def test_a_shipped_scenario_from_its_table_is_its_toml_round_trip(calibration):
+    from vslog.sweep.spec import full_scenario_table
+
+    table = full_scenario_table(calibration)
+    _same_scenario(make_scenario(table), _via_toml(table))
+
+
+def test_the_shipped_monte_carlo_scenarios_are_their_toml_round_trips():
+    from itertools import islice
+
+    from vslog.sweep import load_sweep
+
+    for run in islice(load_sweep("right_camera_monte_carlo").runs(), 40):
+        _same_scenario(make_scenario(run.scenario), _via_toml(run.scenario))
+
+
+_offsets = st.lists(st.floats(-0.05, 0.05, allow_nan=False), min_size=3, max_size=3)
+_angles = st.lists(st.floats(-20.0, 20.0, allow_nan=False), min_size=3, max_size=3)
+_focals = st.lists(st.one_of(st.floats(-50.0, 2000.0), st.sampled_from([0.0, -0.0, math.nan, math.inf])),
+                   min_size=2, max_size=2)
+_starts = st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=3, max_size=3)
+
+
+@settings(max_examples=150, deadline=None)
+@given(side=st.sampled_from(["left", "right"]), off=_offsets, rot=_angles, f=_focals, start=_starts,
+       calibration=st.sampled_from(["ideal", "rough"]))
+def test_a_drawn_scenario_from_its_table_is_its_toml_round_trip_or_the_same_error(side, off, rot, f, start,
+                                                                                   calibration):
+    """Drawn offsets, rotations, focal lengths (zero, negative, NaN, infinite too) and start points
+    (behind the rig, outside an image too): the scenario built from the table is the one its TOML
+    text parses to, or both fail with the same message (a failed row names it)."""
+    from vslog.scenario import ScenarioError
+    from vslog.sweep.spec import full_scenario_table
+
+    table = full_scenario_table(calibration)
+    table["true"][side].update(position_offset_m=off, rotation_offset_deg=rot, focal_px=f)
+    table["start"]["object_in_e_m"] = start
+    try:
+        expected = _via_toml(table)
+    except ScenarioError as exc:
+        with pytest.raises(ScenarioError) as got:
+            make_scenario(table)
+        assert str(got.value) == str(exc)
+        return
+    _same_scenario(make_scenario(table), expected)
+
+
+def test_runs_of_one_sweep_share_their_nominal_rig_and_an_unmoved_camera_is_the_nominal_one():
+    runs = list(parse_sweep(GRID.replace('"rough"', '"ideal"')).runs())
+    scenarios = [make_scenario(r.scenario) for r in runs]
+    assert all(sc.nominal is scenarios[0].nominal for sc in scenarios)  # one controller rig: one batch
+    for sc, r in zip(scenarios, runs, strict=True):
+        assert sc.true.left is sc.nominal.left  # the grid moves the right camera only
+        assert (sc.true.right is sc.nominal.right) == (r.values["scenario.true.right.rotation_offset_deg[0]"] == 0)
+
+
+def test_a_bad_drawn_value_is_a_failed_row_naming_it():
+    from vslog_sim.sweep_runner import run_kinematic_batch
+
+    spec = parse_sweep(BASE + """
+[random]
+samples = 3
+seed = 1
+[[random.param]]
+key = "scenario.true.right.focal_px[0]"
+uniform = [-20.0, -10.0]
+""")
+    rows, _ = run_kinematic_batch(list(spec.runs()))
+    assert {r["status"] for r in rows} == {"failed"}
+    assert all(r["error"].startswith("ScenarioError: rough: fu must be > 0, got -1") for r in rows)

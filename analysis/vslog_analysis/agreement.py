@@ -108,6 +108,18 @@ def _compare(name: str, logged: np.ndarray, ref: np.ndarray, rtol: float) -> Ite
     return Item(name, True, d, scale, d <= rtol * max(1.0, scale))
 
 
+def _compare_rows(name: str, logged: np.ndarray, ref: np.ndarray, rows: np.ndarray | None, rtol: float) -> Item:
+    """:func:`_compare` of the steps ``rows`` (a mask; None: every step). Two arrays constant
+    along the steps (broadcast views, stride 0: the desired law's matrices) are compared on one
+    step when the difference there is finite: every step is that step."""
+    n = len(logged) if rows is None else int(rows.sum())
+    if n and logged.ndim and logged.shape == ref.shape and logged.strides[0] == 0 == ref.strides[0]:
+        one = _compare(name, logged[:1], ref[:1], rtol)
+        if math.isfinite(one.max_abs_diff):
+            return one
+    return _compare(name, logged if rows is None else logged[rows], ref if rows is None else ref[rows], rtol)
+
+
 def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> Agreement:
     """Compare the logged ``L``, ``W``, ``e1``, ``v_cmd``, ``v_ker``, ``v_range``, ``z_hat``,
     ``v_sec``, ``W_rank`` and ``s_star`` with their recomputation (see the module docstring)."""
@@ -123,9 +135,8 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
         if logged_name not in a:
             items[logged_name] = Item(logged_name, False, detail="not in the log")
             continue
-        sel = rows if where == "analysable" and not every_row else slice(None)  # no copy when all rows count
-        items[logged_name] = _compare(logged_name, np.asarray(a[logged_name])[sel],
-                                      np.asarray(getattr(rec, rec_name))[sel], rtol)
+        items[logged_name] = _compare_rows(logged_name, np.asarray(a[logged_name]), np.asarray(getattr(rec, rec_name)),
+                                           rows if where == "analysable" and not every_row else None, rtol)
     if "W_rank" in a:
         diff = np.asarray(a["W_rank"])[rows] != rec.W_rank[rows]
         items["W_rank"] = Item("W_rank", True, float(diff.sum()), 0.0, not diff.any(),
@@ -133,8 +144,8 @@ def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> 
     else:
         items["W_rank"] = Item("W_rank", False, detail="not in the log")
     if "s_star" in a:
-        items["s_star"] = _compare("s_star", np.asarray(a["s_star"], dtype=float),
-                                   np.broadcast_to(run.s_star, (len(a["s_star"]), run.s_star.size)), rtol)
+        items["s_star"] = _compare_rows("s_star", np.asarray(a["s_star"], dtype=float),
+                                        np.broadcast_to(run.s_star, (len(a["s_star"]), run.s_star.size)), None, rtol)
         if not items["s_star"].ok and not items["s_star"].detail:
             items["s_star"] = Item("s_star", True, items["s_star"].max_abs_diff, items["s_star"].scale, False,
                                    "logged s_star differs from the metadata config")

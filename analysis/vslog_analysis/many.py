@@ -19,9 +19,8 @@ from dataclasses import fields, replace
 import numpy as np
 
 from .batched import Recomputed, recompute
-from .fits import fit_exponential_many
 from .rundata import RunData
-from .summary import RunAnalysis, analyze, analyze_recomputed, positioning_fit_samples
+from .summary import RunAnalysis, analyze, analyze_recomputed_many
 
 #: What :func:`recompute` reads of a run's step arrays.
 _STEP_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s", "p_e_true")
@@ -90,11 +89,10 @@ def iter_analyze_many(runs: Iterable[RunData], *, threads: int | None = None) ->
         if key is None:  # several points, or an imported recording: alone
             yield stack[0][0], analyze(stack[0][1])
             continue
-        recs = _recompute_stack([r for _, r in stack], threads)
-        fits = fit_exponential_many([s for (_, r), rec in zip(stack, recs, strict=True)
-                                     for s in positioning_fit_samples(r, rec)])  # two per run, vectorised
-        for j, ((i, run), rec) in enumerate(zip(stack, recs, strict=True)):
-            yield i, analyze_recomputed(run, rec, fits=fits[2 * j:2 * j + 2])
+        runs = [r for _, r in stack]
+        # the fits (two per run) and the statistics of the stack's runs made together
+        yield from zip([i for i, _ in stack], analyze_recomputed_many(runs, _recompute_stack(runs, threads)),
+                       strict=True)
 
 
 def analyze_many(runs: Sequence[RunData], *, threads: int | None = None) -> list[RunAnalysis]:

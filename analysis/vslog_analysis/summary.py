@@ -88,92 +88,6 @@ def positioning_fit_samples(run: RunData, rec: Recomputed) -> list[tuple[np.ndar
     return [(t, (np.asarray(run.arrays["s"], dtype=float) - run.s_star)[sel]), (t, rec.v[sel])]
 
 
-@dataclass(frozen=True)
-class _Rows:
-    """Per-step quantities both phases' statistics select from, computed once per run (a row's
-    value does not depend on which rows are selected)."""
-
-    err2: np.ndarray  # (n, 4) (s - s*)^2
-    abs_wz: np.ndarray  # (n,) |recomputed roll rate|
-    v_norm: np.ndarray  # (n,) |v|
-    v_ker_norm: np.ndarray  # (n,) |v_ker_L_st|
-    wz_meas: np.ndarray | None  # (n,) measured roll rate (None: no measured twist)
-    dist: np.ndarray | None  # (n,) |p_e_true| (None: no ground truth column)
-
-    @classmethod
-    def of(cls, run: RunData, rec: Recomputed, error_px: np.ndarray) -> _Rows:
-        v_meas = run.arrays.get("v_meas")
-        p = run.arrays.get("p_e_true")
-        return cls(err2=error_px**2, abs_wz=np.abs(rec.v[:, 5]), v_norm=np.linalg.norm(rec.v, axis=1),
-                   v_ker_norm=np.linalg.norm(rec.v_ker_L_st, axis=1),
-                   wz_meas=np.asarray(v_meas, dtype=float)[:, 5] if v_meas is not None and len(v_meas) else None,
-                   dist=None if p is None else np.linalg.norm(np.asarray(p, dtype=float)[:, :3], axis=1))
-
-
-def _phase_stats(run: RunData, rec: Recomputed, error_px: np.ndarray, phase: Phase,
-                 fits: list[ExpFit] | None = None, rows: _Rows | None = None) -> PhaseStats:
-    rows = rows or _Rows.of(run, rec, error_px)
-    in_phase = rec.phase == int(phase)
-    sel = rec.analysable & in_phase  # rec.phase_mask(phase)
-    cfg = run.config
-    expected = cfg.get(f"{phase.label}_steps")
-    st = PhaseStats(phase.label, int(in_phase.sum()), int(sel.sum()), int(expected) if expected is not None else None)
-    vals: dict[str, Any] = {"steps": st.steps, "analysable_steps": st.analysable_steps,
-                            "complete": expected is None or st.steps >= int(expected)}
-    if st.analysable_steps == 0:
-        vals.update({"final_error_px": None, "final_error_norm_px": None, "error_px_rms": None,
-                     "roll_rate_rad_s_last_100": None, "roll_rate_rad_s_mean_abs": None, "roll_rate_rad_s_rms": None,
-                     "roll_rate_rad_s_max_abs": None, "roll_angle_rad": None, "final_twist": None,
-                     "measured_roll_rate_rad_s_last_100": None, "measured_roll_rate_rad_s_rms": None})
-    else:
-        last = int(np.flatnonzero(sel)[-1])  # the phase's last analysable step
-        wz = rec.v[sel, 5]
-        abs_wz = rows.abs_wz[sel]
-        err_last = error_px[last]
-        vals.update({
-            "final_error_px": _fl(err_last),
-            "final_error_norm_px": _f(np.linalg.norm(err_last)),
-            "error_px_rms": _f(np.sqrt(np.mean(rows.err2[sel]))),
-            "roll_rate_rad_s_last_100": _f(np.mean(abs_wz[-LAST_N:])),
-            "roll_rate_rad_s_mean_abs": _f(np.mean(abs_wz)),
-            "roll_rate_rad_s_rms": _f(np.sqrt(np.mean(wz**2))),
-            "roll_rate_rad_s_max_abs": _f(np.max(abs_wz)),
-            # the integral of the commanded roll rate: the roll the rig accumulates (lost steps hold still)
-            "roll_angle_rad": _f(np.sum(wz) * run.dt),
-            "final_twist": _fl(rec.v[last]),
-            "twist_kernel_fraction_L_st": _f(np.sum(rows.v_ker_norm[sel]) / max(np.sum(rows.v_norm[sel]), 1e-300)),
-        })
-        # the roll the rig really had (the backend's measured twist over each step): gates the arm's
-        # tracking as well as the law; null where a log has no measured twist
-        wz_meas = None if rows.wz_meas is None else rows.wz_meas[sel]
-        vals["measured_roll_rate_rad_s_last_100"] = vals["measured_roll_rate_rad_s_rms"] = None
-        if wz_meas is not None and np.isfinite(wz_meas).all():
-            vals["measured_roll_rate_rad_s_last_100"] = _f(np.mean(np.abs(wz_meas[-LAST_N:])))
-            vals["measured_roll_rate_rad_s_rms"] = _f(np.sqrt(np.mean(wz_meas**2)))
-        if rows.dist is not None:
-            dist = rows.dist[sel]
-            vals["object_distance_m"] = {"min": _f(dist.min()), "max": _f(dist.max()), "mean": _f(dist.mean())}
-    if phase is Phase.POSITIONING:
-        st.error_fit, st.velocity_fit = fits or fit_exponential_many(positioning_fit_samples(run, rec))
-        lam = run.lam
-        ef, vf = st.error_fit, st.velocity_fit
-        vals.update({
-            "time_constant_s": _f(ef.tau_s),
-            "time_constant_expected_s": _f(1.0 / lam),
-            "time_constant_ratio": _f(ef.tau_s * lam),
-            "error_fit_r2": _f(ef.r2),
-            "error_fit_points": ef.n_points,
-            "offset_px": _fl(ef.offset),
-            "offset_norm_px": _f(np.linalg.norm(ef.offset)) if ef.ok else None,
-            "velocity_time_constant_s": _f(vf.tau_s),
-            "velocity_fit_r2": _f(vf.r2),
-        })
-        if not ef.ok:
-            vals["time_constant_note"] = ef.reason
-    st.values = vals
-    return st
-
-
 def _joint_margin(run: RunData) -> tuple[np.ndarray, dict]:
     n = run.n_steps
     q = np.asarray(run.arrays.get("q", np.zeros((n, 0))), dtype=float)
@@ -210,122 +124,299 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     return analyze_recomputed(run, rec, points_series)
 
 
+def _stack(arrays) -> np.ndarray:
+    """(runs, steps, ...) of per-run arrays, C-contiguous: a reduction over a run's row of it is
+    the reduction over that run's array alone (the same elements, in the same order)."""
+    return np.stack([np.asarray(a, dtype=float) for a in arrays])
+
+
+def _take(X: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The steps ``rows`` (a mask) of every run of ``X`` (R, n, ...), C-contiguous (``X[:, rows]``
+    is not): a sum over a run's row is then numpy's pairwise sum of that run's steps alone."""
+    return np.compress(rows, X, axis=1)
+
+
+def _phase_group(runs: list[RunData], recs: list[Recomputed], E: np.ndarray, V: np.ndarray, DT: np.ndarray,
+                 phase: Phase, fits: list[list[ExpFit] | None]) -> list[PhaseStats]:
+    """The statistics of one phase of runs with the same steps (:func:`_group_key`): ``E`` (R, n,
+    4k) their ``s - s*``, ``V`` (R, n, 6) their recomputed twists, ``DT`` (R,) their periods."""
+    R, rec0 = len(runs), recs[0]
+    in_phase = rec0.phase == int(phase)
+    sel = rec0.analysable & in_phase  # rec.phase_mask(phase): the same for every run of the group
+    steps, analysable = int(in_phase.sum()), int(sel.sum())
+    num: dict[str, list] = {}  # statistic -> one value per run
+    if analysable:
+        last = int(np.flatnonzero(sel)[-1])  # the phase's last analysable step
+        wz = _take(V[..., 5], sel)
+        abs_wz = np.abs(wz)
+        V_ker = _stack([r.v_ker_L_st for r in recs])
+        arrays = {
+            "error_px_rms": np.sqrt((_take(E, sel) ** 2).reshape(R, -1).mean(axis=1)),
+            "roll_rate_rad_s_last_100": np.ascontiguousarray(abs_wz[:, -LAST_N:]).mean(axis=1),
+            "roll_rate_rad_s_mean_abs": abs_wz.mean(axis=1),
+            "roll_rate_rad_s_rms": np.sqrt((wz**2).mean(axis=1)),
+            "roll_rate_rad_s_max_abs": abs_wz.max(axis=1),
+            # the integral of the commanded roll rate: the roll the rig accumulates (lost steps hold still)
+            "roll_angle_rad": wz.sum(axis=1) * DT,
+            "twist_kernel_fraction_L_st": (_take(np.linalg.norm(V_ker, axis=2), sel).sum(1)
+                                           / np.maximum(_take(np.linalg.norm(V, axis=2), sel).sum(1), 1e-300)),
+        }
+        num = {k: v.tolist() for k, v in arrays.items()}
+        # the roll the rig really had (the backend's measured twist over each step): gates the arm's
+        # tracking as well as the law; null where a log has no measured twist
+        v_meas = runs[0].arrays.get("v_meas")
+        if v_meas is not None and len(v_meas):
+            wm = _take(_stack([r.arrays["v_meas"] for r in runs])[..., 5], sel)
+            with np.errstate(invalid="ignore"):
+                num.update(measured_ok=np.isfinite(wm).all(1).tolist(),
+                           measured_last=np.abs(np.ascontiguousarray(wm[:, -LAST_N:])).mean(axis=1).tolist(),
+                           measured_rms=np.sqrt((wm**2).mean(axis=1)).tolist())
+        if "p_e_true" in runs[0].arrays:
+            dist = _take(np.linalg.norm(_stack([r.arrays["p_e_true"] for r in runs])[..., :3], axis=2), sel)
+            num.update(dist_min=dist.min(1).tolist(), dist_max=dist.max(1).tolist(), dist_mean=dist.mean(1).tolist())
+    pos_fits: list[list[ExpFit]] = []
+    if phase is Phase.POSITIONING:  # the runs' fits not given, made together
+        made = iter(fit_exponential_many([s for f, run, rec in zip(fits, runs, recs, strict=True) if not f
+                                          for s in positioning_fit_samples(run, rec)]))
+        pos_fits = [list(f) if f else [next(made), next(made)] for f in fits]
+    out: list[PhaseStats] = []
+    for i, run in enumerate(runs):
+        expected = run.config.get(f"{phase.label}_steps")
+        st = PhaseStats(phase.label, steps, analysable, int(expected) if expected is not None else None)
+        vals: dict[str, Any] = {"steps": steps, "analysable_steps": analysable,
+                                "complete": expected is None or steps >= int(expected)}
+        if not analysable:
+            vals.update({"final_error_px": None, "final_error_norm_px": None, "error_px_rms": None,
+                         "roll_rate_rad_s_last_100": None, "roll_rate_rad_s_mean_abs": None,
+                         "roll_rate_rad_s_rms": None, "roll_rate_rad_s_max_abs": None, "roll_angle_rad": None,
+                         "final_twist": None, "measured_roll_rate_rad_s_last_100": None,
+                         "measured_roll_rate_rad_s_rms": None})
+        else:
+            vals["final_error_px"] = _fl(E[i, last])
+            vals["final_error_norm_px"] = _f(np.linalg.norm(E[i, last]))
+            vals.update({k: _f(num[k][i]) for k in ("error_px_rms", "roll_rate_rad_s_last_100",
+                                                    "roll_rate_rad_s_mean_abs", "roll_rate_rad_s_rms",
+                                                    "roll_rate_rad_s_max_abs", "roll_angle_rad")})
+            vals["final_twist"] = _fl(V[i, last])
+            vals["twist_kernel_fraction_L_st"] = _f(num["twist_kernel_fraction_L_st"][i])
+            vals["measured_roll_rate_rad_s_last_100"] = vals["measured_roll_rate_rad_s_rms"] = None
+            if "measured_ok" in num and num["measured_ok"][i]:
+                vals["measured_roll_rate_rad_s_last_100"] = _f(num["measured_last"][i])
+                vals["measured_roll_rate_rad_s_rms"] = _f(num["measured_rms"][i])
+            if "dist_min" in num:
+                vals["object_distance_m"] = {"min": _f(num["dist_min"][i]), "max": _f(num["dist_max"][i]),
+                                             "mean": _f(num["dist_mean"][i])}
+        if phase is Phase.POSITIONING:
+            ef, vf = st.error_fit, st.velocity_fit = pos_fits[i]
+            lam = run.lam
+            vals.update({
+                "time_constant_s": _f(ef.tau_s),
+                "time_constant_expected_s": _f(1.0 / lam),
+                "time_constant_ratio": _f(ef.tau_s * lam),
+                "error_fit_r2": _f(ef.r2),
+                "error_fit_points": ef.n_points,
+                "offset_px": _fl(ef.offset),
+                "offset_norm_px": _f(np.linalg.norm(ef.offset)) if ef.ok else None,
+                "velocity_time_constant_s": _f(vf.tau_s),
+                "velocity_fit_r2": _f(vf.r2),
+            })
+            if not ef.ok:
+                vals["time_constant_note"] = ef.reason
+        st.values = vals
+        out.append(st)
+    return out
+
+
+def _group_key(run: RunData, rec: Recomputed) -> tuple:
+    """Runs with equal keys have the same steps (count, iterations, which are lost, analysable,
+    of which phase, with a known true point), the same columns and the same nominal rig: their
+    statistics are made together, one reduction per statistic over their stacked arrays."""
+    a = run.arrays
+    p = a.get("p_e_true")
+    shapes = tuple(None if a.get(k) is None else np.shape(a[k]) for k in ("s", "p_e_true", "v_meas"))
+    known = b"" if p is None else np.isfinite(np.asarray(p, dtype=float)[:, :3]).all(1).tobytes()
+    masks = (np.asarray(a["valid"], dtype=bool), rec.analysable, np.asarray(rec.phase), np.asarray(a["iteration"]))
+    return (shapes, known, tuple((m.dtype.str, m.tobytes()) for m in masks),
+            None if p is None else id(run.nominal_rig))  # equal rigs are one object (rig_from_dict)
+
+
+def analyze_recomputed_many(runs: list[RunData], recs: list[Recomputed],
+                            fits: list[list[ExpFit] | None] | None = None) -> list[RunAnalysis]:
+    """:func:`analyze_recomputed` of each run (``fits``: each run's two positioning fits, or None
+    where not made yet); the statistics of runs with the same steps (:func:`_group_key`) are
+    made together: each is one reduction over a (runs, steps) array, each run's row of it the
+    same arithmetic as the run alone."""
+    groups: dict[tuple, list[int]] = {}
+    for i, (run, rec) in enumerate(zip(runs, recs, strict=True)):
+        groups.setdefault(_group_key(run, rec), []).append(i)
+    fits = fits or [None] * len(runs)
+    out: dict[int, RunAnalysis] = {}
+    for idx in groups.values():
+        out.update(zip(idx, _analyze_group([runs[i] for i in idx], [recs[i] for i in idx], [fits[i] for i in idx]),
+                       strict=True))
+    return [out[i] for i in range(len(runs))]
+
+
+def _depth_numbers(dz: np.ndarray, dp: np.ndarray) -> list[dict]:
+    """The depth errors of runs from their rows ``dz`` (R, k) (estimated minus true depth) and
+    ``dp`` (R, k') (point errors), every value finite."""
+    R = len(dz)
+    nz, npn = dz.shape[1], dp.shape[1]
+    rmse = np.sqrt((dz**2).mean(1)).tolist() if nz else [None] * R
+    max_abs = np.abs(dz).max(1).tolist() if nz else [None] * R
+    mean = dz.mean(1).tolist() if nz else [None] * R
+    prmse = np.sqrt((dp**2).mean(1)).tolist() if npn else [None] * R
+    return [{"rmse_m": _f(rmse[i]) if nz else None, "max_abs_error_m": _f(max_abs[i]) if nz else None,
+             "mean_error_m": _f(mean[i]) if nz else None, "point_rmse_m": _f(prmse[i]) if npn else None}
+            for i in range(R)]
+
+
+def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[ExpFit] | None]) -> list[RunAnalysis]:
+    """:func:`analyze_recomputed` of runs with one :func:`_group_key`."""
+    R, run0, rec0 = len(runs), runs[0], recs[0]
+    n = run0.n_steps
+    ok = rec0.analysable
+    k_ok = int(ok.sum())
+    iteration = np.asarray(run0.arrays["iteration"])
+    valid = np.asarray(run0.arrays["valid"], dtype=bool)
+    lost_it = iteration[~valid]
+    degenerate_it = iteration[valid & ~ok]
+    E = _stack([r.arrays["s"] for r in runs]) - np.stack([r.s_star for r in runs])[:, None]  # (R, n, 4k) s - s*
+    V = _stack([r.v for r in recs])
+    DT = np.array([r.dt for r in runs])
+    phase_stats = {p.label: _phase_group(runs, recs, E, V, DT, p, fits) for p in Phase}
+
+    ranks = {name: _take(_stack([getattr(r, name) for r in recs]), ok) for name in ("rank_L_st", "rank_L_sm", "W_rank")}
+    rank_num = {name: (r.min(1).tolist(), r.max(1).tolist()) if k_ok else None for name, r in ranks.items()}
+    ang_sm = np.degrees(_take(_stack([r.angles_sm_st_rad for r in recs]), ok))
+    z_true = np.full((R, n), np.nan)
+    if "p_e_true" in run0.arrays:
+        p_true = _stack([r.arrays["p_e_true"] for r in runs])[..., :3]
+        known = np.isfinite(p_true[0]).all(1)  # an imported recording has none
+        if known.any():
+            z_true[:, known] = run0.nominal_rig.depths(_take(p_true, known))[0]
+    dz = _take(_stack([r.z_hat for r in recs]) - z_true, ok)
+    p_true = _stack([r.arrays.get("p_e_true", np.full((n, 3), np.nan)) for r in runs])[..., :3]
+    dp = _take(np.linalg.norm(_stack([r.p_e_hat for r in recs]) - p_true, axis=2), ok)
+    if np.isfinite(dz).all() and np.isfinite(dp).all():
+        depth = _depth_numbers(dz, dp)
+    else:  # the finite rows of each run
+        depth = [_depth_numbers(z[np.isfinite(z)][None], p[np.isfinite(p)][None])[0]
+                 for z, p in zip(dz, dp, strict=True)]
+    if k_ok:
+        eq6 = _take(_stack([r.angles_st_eq6_rad for r in recs]), ok)
+        kernel_max = np.degrees(np.nanmax(eq6.reshape(R, -1), axis=1))
+        eq8_max = np.nanmax(_take(_stack([r.eq8_residual_rel for r in recs]), ok), axis=1).tolist()
+        fr = _take(_stack([r.feature_residual_px for r in recs]), ok)
+        fr_rms, fr_max = np.sqrt((fr**2).mean(1)).tolist(), fr.max(1).tolist()
+        ang_min, ang_max, ang_final = ang_sm.min(1), ang_sm.max(1), ang_sm[:, -1]
+    roll = (_take(V[..., 5], ok).sum(1) * DT).tolist()
+    excluded = {"count": int((~ok).sum()), "lost_features": int(lost_it.size), "degenerate": int(degenerate_it.size),
+                "iterations": _ranges(iteration[~ok])}
+    group_notes: list[str] = []
+    if lost_it.size:
+        group_notes.append(f"{lost_it.size} steps with lost features (iterations {_ranges(lost_it)}) are excluded "
+                           "from the fits and statistics")
+    if degenerate_it.size:
+        group_notes.append(f"{degenerate_it.size} steps whose features give no point in front of the rig "
+                           f"(iterations {_ranges(degenerate_it)}) are excluded")
+
+    out: list[RunAnalysis] = []
+    for i, (run, rec) in enumerate(zip(runs, recs, strict=True)):
+        agreement = check_agreement(run, rec)
+        notes: list[str] = []
+        if run.truncated:
+            notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, "
+                         "the run went further")
+        if run.stopped_reason:
+            notes.append(f"the run stopped early: {run.stopped_reason}")
+        notes += group_notes
+        phases = {name: p[i] for name, p in phase_stats.items()}
+        for p in phases.values():
+            if not p.values["complete"]:
+                notes.append(f"phase {p.name}: {p.steps} of {p.expected_steps} configured iterations in the log")
+        if not agreement.ok:
+            notes.insert(0, "AGREEMENT CHECK FAILED: " + agreement.summary_line())
+        elif agreement.not_logged:
+            unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))]
+            if unchecked:
+                notes.append(f"not in the log, so not checked: {', '.join(unchecked)}")
+        if run.imported:
+            notes.append("imported recording: the command is the recorded twist (not recomputed); "
+                         "no ground truth, so true depth and true pose are not available")
+        joint_margin, joint_json = _joint_margin(run)
+        if joint_json["available"]:
+            for phase in Phase:
+                m = joint_margin[rec.phase == int(phase)]
+                if np.isfinite(m).any():
+                    phases[phase.label].values["joint_margin_min_rad"] = _f(np.nanmin(m))
+
+        def rank_stats(name: str, expected: int | None, i: int = i) -> dict:
+            mm = rank_num[name]
+            d: dict[str, Any] = {"min": int(mm[0][i]) if mm else None, "max": int(mm[1][i]) if mm else None}
+            if expected is not None:
+                d["expected"] = expected
+                d["steps_not_expected"] = int(np.sum(ranks[name][i] != expected))
+            return d
+
+        cfg = run.config
+        report: dict[str, Any] = {
+            "schema": SCHEMA,
+            "source": run.source,
+            "law": run.law,
+            "steps": run.n_steps,
+            "analysable_steps": k_ok,
+            "calibration": run.calibration,
+            "backend": run.backend,
+            "truncated": bool(run.truncated),
+            "stopped_reason": run.stopped_reason,
+            "completeness": run.completeness,
+            "excluded_steps": dict(excluded),
+            "config": {k: cfg.get(k) for k in ("lambda", "gamma", "interaction", "depth", "dt", "positioning_steps",
+                                               "secondary_steps")},
+            "rank": {"rtol": rec.rtol, "rule": "sigma_i > rtol * sigma_max",
+                     "L_st": rank_stats("rank_L_st", EXPECTED_RANK["L_st"]),
+                     "L_sm": rank_stats("rank_L_sm", EXPECTED_RANK["L_sm"]),
+                     "W": rank_stats("W_rank", None)},
+            "kernel_vs_eq6_max_angle_deg": _f(kernel_max[i]) if k_ok else None,
+            "kernel_sm_vs_st_angles_deg": {"min": _fl(ang_min[i]) if k_ok else None,
+                                           "max": _fl(ang_max[i]) if k_ok else None,
+                                           "final": _fl(ang_final[i]) if k_ok else None},
+            "eq8_max_residual_rel": _f(eq8_max[i]) if k_ok else None,
+            "feature_residual_px": {"rms": _f(fr_rms[i]) if k_ok else None, "max": _f(fr_max[i]) if k_ok else None},
+            "phases": {name: p.values for name, p in phases.items()},
+            "roll_angle_rad": _f(roll[i]),
+            "depth": depth[i],
+            "joint_limits": joint_json,
+            "agreement": agreement.to_json(),
+            "notes": notes,
+        }
+        report["ground_truth"] = run.has_ground_truth
+        if run.imported:
+            report["imported"] = dict(run.metadata["imported"])
+        report["not_available"] = not_available(run, report)
+        if "depth.rmse_m" in report["not_available"]:
+            report["depth"]["reason"] = report["not_available"]["depth.rmse_m"]
+        out.append(RunAnalysis(run=run, rec=rec, agreement=agreement, phases=phases, error_px=E[i],
+                               joint_margin_rad=joint_margin, notes=notes, json=report))
+    return out
+
+
 def analyze_recomputed(run: RunData, rec: Recomputed, points_series: dict[str, np.ndarray] | None = None,
                        fits: list[ExpFit] | None = None) -> RunAnalysis:
     """Everything :func:`analyze` computes after the recomputation ``rec`` of ``run`` (``fits``:
-    the positioning phase's two fits of :func:`positioning_fit_samples`, when already made)."""
-    agreement = check_agreement(run, rec)
-    error_px = np.asarray(run.arrays["s"], dtype=float) - run.s_star
-    notes: list[str] = []
-    ok = rec.analysable
-    valid = np.asarray(run.arrays["valid"], dtype=bool)
-    lost_it = np.asarray(run.arrays["iteration"])[~valid]
-    degenerate_it = np.asarray(run.arrays["iteration"])[valid & ~ok]
-    if run.truncated:
-        notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, "
-                     "the run went further")
-    if run.stopped_reason:
-        notes.append(f"the run stopped early: {run.stopped_reason}")
-    if lost_it.size:
-        notes.append(f"{lost_it.size} steps with lost features (iterations {_ranges(lost_it)}) are excluded "
-                     "from the fits and statistics")
-    if degenerate_it.size:
-        notes.append(f"{degenerate_it.size} steps whose features give no point in front of the rig "
-                     f"(iterations {_ranges(degenerate_it)}) are excluded")
-    rows = _Rows.of(run, rec, error_px)
-    phases = {p.label: _phase_stats(run, rec, error_px, p, fits, rows) for p in Phase}
-    for p in phases.values():
-        if not p.values["complete"]:
-            notes.append(f"phase {p.name}: {p.steps} of {p.expected_steps} configured iterations in the log")
-    if not agreement.ok:
-        notes.insert(0, "AGREEMENT CHECK FAILED: " + agreement.summary_line())
-    elif agreement.not_logged:
-        unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))]
-        if unchecked:
-            notes.append(f"not in the log, so not checked: {', '.join(unchecked)}")
-    if run.imported:
-        notes.append("imported recording: the command is the recorded twist (not recomputed); "
-                     "no ground truth, so true depth and true pose are not available")
-    joint_margin, joint_json = _joint_margin(run)
-    if joint_json["available"]:
-        for phase in Phase:
-            m = joint_margin[rec.phase == int(phase)]
-            if np.isfinite(m).any():
-                phases[phase.label].values["joint_margin_min_rad"] = _f(np.nanmin(m))
-
-    def rank_stats(r: np.ndarray, expected: int | None) -> dict:
-        r = r[ok]
-        d: dict[str, Any] = {"min": int(r.min()) if r.size else None, "max": int(r.max()) if r.size else None}
-        if expected is not None:
-            d["expected"] = expected
-            d["steps_not_expected"] = int(np.sum(r != expected))
-        return d
-
-    ang_sm = np.degrees(rec.angles_sm_st_rad[ok])
-    z_true = np.full(run.n_steps, np.nan)
-    if "p_e_true" in run.arrays:
-        p_true = np.asarray(run.arrays["p_e_true"], dtype=float)[:, :3]
-        known = np.isfinite(p_true).all(1)  # an imported recording has none
-        if known.any():
-            z_true[known] = run.nominal_rig.depths(p_true[known])[0]
-    dz = (rec.z_hat - z_true)[ok]
-    dz = dz[np.isfinite(dz)]
-    p_true = np.asarray(run.arrays.get("p_e_true", np.full((run.n_steps, 3), np.nan)))[:, :3]
-    dp = np.linalg.norm(rec.p_e_hat - p_true, axis=1)[ok]
-    dp = dp[np.isfinite(dp)]
-    cfg = run.config
-    out: dict[str, Any] = {
-        "schema": SCHEMA,
-        "source": run.source,
-        "law": run.law,
-        "steps": run.n_steps,
-        "analysable_steps": int(ok.sum()),
-        "calibration": run.calibration,
-        "backend": run.backend,
-        "truncated": bool(run.truncated),
-        "stopped_reason": run.stopped_reason,
-        "completeness": run.completeness,
-        "excluded_steps": {"count": int((~ok).sum()), "lost_features": int(lost_it.size),
-                           "degenerate": int(degenerate_it.size),
-                           "iterations": _ranges(np.asarray(run.arrays["iteration"])[~ok])},
-        "config": {k: cfg.get(k) for k in ("lambda", "gamma", "interaction", "depth", "dt", "positioning_steps",
-                                           "secondary_steps")},
-        "rank": {"rtol": rec.rtol, "rule": "sigma_i > rtol * sigma_max",
-                 "L_st": rank_stats(rec.rank_L_st, EXPECTED_RANK["L_st"]),
-                 "L_sm": rank_stats(rec.rank_L_sm, EXPECTED_RANK["L_sm"]),
-                 "W": rank_stats(rec.W_rank, None)},
-        "kernel_vs_eq6_max_angle_deg": _f(np.degrees(np.nanmax(rec.angles_st_eq6_rad[ok]))) if ok.any() else None,
-        "kernel_sm_vs_st_angles_deg": {"min": _fl(ang_sm.min(0)) if ang_sm.size else None,
-                                       "max": _fl(ang_sm.max(0)) if ang_sm.size else None,
-                                       "final": _fl(ang_sm[-1]) if ang_sm.size else None},
-        "eq8_max_residual_rel": _f(np.nanmax(rec.eq8_residual_rel[ok])) if ok.any() else None,
-        "feature_residual_px": {"rms": _f(np.sqrt(np.mean(rec.feature_residual_px[ok] ** 2))) if ok.any() else None,
-                                "max": _f(np.max(rec.feature_residual_px[ok])) if ok.any() else None},
-        "phases": {name: p.values for name, p in phases.items()},
-        "roll_angle_rad": _f(np.sum(rec.v[ok, 5]) * run.dt),
-        "depth": {"rmse_m": _f(np.sqrt(np.mean(dz**2))) if dz.size else None,
-                  "max_abs_error_m": _f(np.max(np.abs(dz))) if dz.size else None,
-                  "mean_error_m": _f(np.mean(dz)) if dz.size else None,
-                  "point_rmse_m": _f(np.sqrt(np.mean(dp**2))) if dp.size else None},
-        "joint_limits": joint_json,
-        "agreement": agreement.to_json(),
-        "notes": notes,
-    }
-    out["ground_truth"] = run.has_ground_truth
-    if run.imported:
-        out["imported"] = dict(run.metadata["imported"])
-    out["not_available"] = not_available(run, out)
-    if "depth.rmse_m" in out["not_available"]:
-        out["depth"]["reason"] = out["not_available"]["depth.rmse_m"]
+    the positioning phase's two fits of :func:`positioning_fit_samples`, when already made):
+    :func:`analyze_recomputed_many` of this run alone."""
+    a = analyze_recomputed_many([run], [rec], [fits])[0]
     if points_series is not None:
         from .points import points_json
 
-        out["points"] = points_json(run, rec, points_series, error_px)
-        notes.append(f"{run.n_points} points: the command, the twist splits and the statistics are the k-point law's; "
-                     "rank, kernel_vs_eq6, kernel_sm_vs_st, eq8 and depth are point 0's one-point model; "
-                     "the stacked model is under 'points'")
-    return RunAnalysis(run=run, rec=rec, agreement=agreement, phases=phases, error_px=error_px,
-                       joint_margin_rad=joint_margin, notes=notes, json=out, points_series=points_series)
+        a.points_series = points_series
+        a.json["points"] = points_json(run, rec, points_series, a.error_px)
+        a.notes.append(f"{run.n_points} points: the command, the twist splits and the statistics are the k-point "
+                       "law's; rank, kernel_vs_eq6, kernel_sm_vs_st, eq8 and depth are point 0's one-point model; "
+                       "the stacked model is under 'points'")
+    return a
 
 
 def not_available(run: RunData, report: dict) -> dict[str, str]:

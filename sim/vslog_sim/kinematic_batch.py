@@ -128,7 +128,7 @@ class BatchResult:
         A["sim_time"] = it * self.dt
         A["phase"] = np.where(it < self.positioning_steps, int(Phase.POSITIONING),
                               int(Phase.SECONDARY)).astype(np.int32)
-        A["s_star"] = np.broadcast_to(self.law.s_star, (n, 4)).copy()
+        A["s_star"] = np.broadcast_to(self.law.s_star, (n, 4))  # constant: a read-only view
         A["z_true"] = A["p_e_true"][:, 2].copy()
         d = s[:, 0] - s[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -144,10 +144,11 @@ class BatchResult:
         uv_n = s.reshape(n, 2, 2)
         blob_n = np.ascontiguousarray(blob_ok.T)
         A["blob_valid"] = blob_n
+        ru, rv = r_uv[..., 0], r_uv[..., 1]  # (min, max of a 2-axis: elementwise, a reduction over 2 is slow)
         for name, val, lost in (("u", uv_n[..., 0], np.nan), ("v", uv_n[..., 1], np.nan),
-                                ("area", np.pi * r_uv[..., 0] * r_uv[..., 1], 0.0),
-                                ("aspect_ratio", r_uv.min(-1) / r_uv.max(-1), np.nan),
-                                ("orientation", np.where(r_uv[..., 0] >= r_uv[..., 1], 0.0, np.pi / 2), np.nan)):
+                                ("area", np.pi * ru * rv, 0.0),
+                                ("aspect_ratio", np.minimum(ru, rv) / np.maximum(ru, rv), np.nan),
+                                ("orientation", np.where(ru >= rv, 0.0, np.pi / 2), np.nan)):
             A[f"blob_{name}"] = np.where(blob_n, val, lost)  # BlobStats.lost: area 0, the rest NaN
         return A
 
