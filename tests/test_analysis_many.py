@@ -66,3 +66,35 @@ def test_recompute_many_gives_each_run_its_own_rows():
         for name in ("v", "sv_L_st", "rank_L_st", "angles_sm_st_rad", "e1", "z_hat", "analysable"):
             a, b = getattr(alone, name), getattr(rec, name)
             assert a.shape == b.shape and ((a == b) | ((a != a) & (b != b))).all(), name
+
+
+def test_the_statistics_of_runs_made_together_are_each_runs_alone_bit_for_bit():
+    """analyze_recomputed_many (statistics and agreement as reductions over the stacked runs) gives
+    each run the report analyze_recomputed gives it alone, every float bit for bit: runs with noise,
+    runs that stop early (a group of other steps), phases longer than numpy's pairwise-sum block
+    (128 steps), a logged quantity tampered with or not finite where it should be (those runs'
+    checks alone)."""
+    import json
+
+    import numpy as np
+
+    from vslog_analysis.summary import analyze_recomputed, analyze_recomputed_many
+
+    cfg = ExperimentConfig(positioning_steps=150, secondary_steps=200, law="stacked_mono")
+    worlds = [load_scenario("rough"), _perturbed(-1.0, 0.01), _perturbed(0.3, -0.004), _perturbed(-0.5, 0.002)]
+    runs = [BatchRun(sc, replace(cfg, seed=3 + i), sigma) for i, (sc, sigma) in enumerate(zip(worlds, (0.0, 0.7, 3.0, 1.0),
+                                                                                              strict=True))]
+    data = [batch_run_data(run_batch(runs), b) for b in range(len(runs))]
+    lost = replace(cfg, s_star=(300.0, 0.0, 200.0, 0.0))
+    batch = run_batch([BatchRun(sc, replace(lost, seed=9 + i)) for i, sc in enumerate(worlds[:2])])
+    data += [batch_run_data(batch, b) for b in range(2)]
+    assert any(batch.stopped_reason)
+    for name, row, value in (("v_cmd", 10, np.nan), ("e1", 20, 1e-3)):  # runs 1 and 2: their own checks
+        arr = np.array(data[1 if name == "v_cmd" else 2].arrays[name])
+        arr[row, 0] = value if np.isnan(value) else arr[row, 0] + value
+        data[1 if name == "v_cmd" else 2].arrays[name] = arr
+    recs = recompute_many(data)
+    together = analyze_recomputed_many(data, recs)
+    for run, rec, a in zip(data, recs, together, strict=True):
+        assert json.dumps(a.json) == json.dumps(analyze_recomputed(run, rec).json)
+    assert [a.agreement.ok for a in together[:3]] == [True, False, False]

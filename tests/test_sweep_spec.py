@@ -168,8 +168,10 @@ def _same_scenario(a, b) -> None:
 
     assert (a.name, a.description, a.source) == (b.name, b.description, b.source)
     assert a.to_dict() == b.to_dict()  # every float of both rigs and the start, exactly
-    for x, y in ((a.object_in_e, b.object_in_e), *((c.e_T_c, d.e_T_c) for c, d in zip(a.true.cameras, b.true.cameras)),
-                 *((c.c_T_e, d.c_T_e) for c, d in zip(a.true.cameras, b.true.cameras))):
+    pairs = [(a.object_in_e, b.object_in_e)]
+    for c, d in zip(a.true.cameras, b.true.cameras, strict=True):
+        pairs += [(c.e_T_c, d.e_T_c), (c.c_T_e, d.c_T_e)]
+    for x, y in pairs:
         assert np.array_equal(x, y) and x.tobytes() == y.tobytes()  # -0.0 and 0.0 told apart
 
 

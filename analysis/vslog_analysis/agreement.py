@@ -84,21 +84,29 @@ class Agreement:
                 "mismatches": self.mismatches, "items": {k: i.to_json() for k, i in self.items.items()}}
 
 
+def _max_diffs(logged: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``max |logged - ref|`` and ``max |ref|`` of each run of (R, ...) arrays of one shape. A
+    finite difference means both sides are finite everywhere (inf or NaN on either side makes it
+    inf or NaN): then nothing is finite on one side only, and the two are :func:`_compare`'s."""
+    R = len(logged)
+    diff = np.asarray(logged, dtype=float) - ref
+    np.abs(diff, out=diff)
+    ref = ref.reshape(R, -1)
+    return diff.reshape(R, -1).max(1), np.maximum(np.abs(ref.max(1)), np.abs(ref.min(1)))
+
+
 def _compare(name: str, logged: np.ndarray, ref: np.ndarray, rtol: float) -> Item:
     if logged.shape != ref.shape:
         return Item(name, True, float("inf"), float("nan"), False,
                     f"logged shape {logged.shape[1:]} vs recomputed {ref.shape[1:]}")
     if logged.size == 0:
         return Item(name, True, 0.0, 0.0, True)
-    diff = np.asarray(logged, dtype=float) - ref
-    np.abs(diff, out=diff)
-    d = float(diff.max())
-    if math.isfinite(d):
-        # the common case, without masks: a finite difference everywhere means both sides are
-        # finite everywhere (inf or NaN on either side makes it inf or NaN), so nothing is
-        # finite on one side only, and max |ref| is max(|max ref|, |min ref|)
-        scale = max(abs(float(ref.max())), abs(float(ref.min())))
+    d_one, scale_one = _max_diffs(logged[None], ref[None])
+    d = float(d_one[0])
+    if math.isfinite(d):  # the common case, without masks
+        scale = float(scale_one[0])
         return Item(name, True, d, scale, d <= rtol * max(1.0, scale))
+    diff = np.abs(np.asarray(logged, dtype=float) - ref)
     bad = ~(np.isfinite(logged) == np.isfinite(ref))  # NaN on one side only
     d = float(np.nanmax(np.where(np.isfinite(diff), diff, 0.0)))
     scale = float(np.nanmax(np.abs(ref))) if np.isfinite(ref).any() else 0.0
@@ -108,45 +116,91 @@ def _compare(name: str, logged: np.ndarray, ref: np.ndarray, rtol: float) -> Ite
     return Item(name, True, d, scale, d <= rtol * max(1.0, scale))
 
 
+def _constant(logged: np.ndarray, ref: np.ndarray) -> bool:
+    """Both constant along the steps (broadcast views, stride 0: the desired law's matrices)."""
+    return bool(logged.ndim) and logged.shape == ref.shape and logged.strides[0] == 0 == ref.strides[0]
+
+
 def _compare_rows(name: str, logged: np.ndarray, ref: np.ndarray, rows: np.ndarray | None, rtol: float) -> Item:
     """:func:`_compare` of the steps ``rows`` (a mask; None: every step). Two arrays constant
-    along the steps (broadcast views, stride 0: the desired law's matrices) are compared on one
-    step when the difference there is finite: every step is that step."""
+    along the steps are compared on one step when the difference there is finite: every step is
+    that step."""
     n = len(logged) if rows is None else int(rows.sum())
-    if n and logged.ndim and logged.shape == ref.shape and logged.strides[0] == 0 == ref.strides[0]:
+    if n and _constant(logged, ref):
         one = _compare(name, logged[:1], ref[:1], rtol)
         if math.isfinite(one.max_abs_diff):
             return one
     return _compare(name, logged if rows is None else logged[rows], ref if rows is None else ref[rows], rtol)
 
 
+def _compare_many(name: str, pairs: list[tuple[np.ndarray, np.ndarray]], rows: np.ndarray | None,
+                  rtol: float) -> list[Item]:
+    """:func:`_compare_rows` of each ``(logged, ref)`` of runs with the same steps ``rows``: of
+    one shape, stacked and compared at once (each run's maxima are its own); a run whose
+    difference is not finite somewhere, or of another shape, alone."""
+    out: list[Item | None] = [None] * len(pairs)
+    shape = pairs[0][0].shape if pairs else ()
+    n = 0 if not shape else (shape[0] if rows is None else int(rows.sum()))
+    if len(pairs) > 1 and n and all(lg.shape == shape == rf.shape for lg, rf in pairs) and np.prod(shape[1:]) > 0:
+        if all(_constant(lg, rf) for lg, rf in pairs):
+            logged, ref = np.stack([lg[:1] for lg, _ in pairs]), np.stack([rf[:1] for _, rf in pairs])
+        else:
+            logged, ref = np.stack([lg for lg, _ in pairs]), np.stack([rf for _, rf in pairs])
+            if rows is not None:
+                logged, ref = np.compress(rows, logged, axis=1), np.compress(rows, ref, axis=1)
+        d, scale = (x.tolist() for x in _max_diffs(logged, ref))
+        for j, (dj, sj) in enumerate(zip(d, scale, strict=True)):
+            if math.isfinite(dj):
+                out[j] = Item(name, True, dj, sj, dj <= rtol * max(1.0, sj))
+    return [item or _compare_rows(name, lg, rf, rows, rtol) for item, (lg, rf) in zip(out, pairs, strict=True)]
+
+
 def check_agreement(run: RunData, rec: Recomputed, rtol: float = RTOL_AGREE) -> Agreement:
     """Compare the logged ``L``, ``W``, ``e1``, ``v_cmd``, ``v_ker``, ``v_range``, ``z_hat``,
     ``v_sec``, ``W_rank`` and ``s_star`` with their recomputation (see the module docstring)."""
-    a = run.arrays
-    rows = rec.analysable
-    every_row = bool(rows.all())
-    items: dict[str, Item] = {}
-    for logged_name, rec_name, where in _PAIRS:
-        if run.imported and logged_name in ("v_cmd", "v_sec"):
-            # the recording's command is the data the analysis starts from: nothing to recompute
-            items[logged_name] = Item(logged_name, False, detail="imported recording: the command is data")
-            continue
-        if logged_name not in a:
-            items[logged_name] = Item(logged_name, False, detail="not in the log")
-            continue
-        items[logged_name] = _compare_rows(logged_name, np.asarray(a[logged_name]), np.asarray(getattr(rec, rec_name)),
-                                           rows if where == "analysable" and not every_row else None, rtol)
-    if "W_rank" in a:
-        diff = np.asarray(a["W_rank"])[rows] != rec.W_rank[rows]
-        items["W_rank"] = Item("W_rank", True, float(diff.sum()), 0.0, not diff.any(),
-                               f"{int(diff.sum())} steps differ" if diff.any() else "")
-    else:
-        items["W_rank"] = Item("W_rank", False, detail="not in the log")
-    if "s_star" in a:
-        items["s_star"] = _compare_rows("s_star", np.asarray(a["s_star"], dtype=float),
-                                        np.broadcast_to(run.s_star, (len(a["s_star"]), run.s_star.size)), None, rtol)
-        if not items["s_star"].ok and not items["s_star"].detail:
-            items["s_star"] = Item("s_star", True, items["s_star"].max_abs_diff, items["s_star"].scale, False,
-                                   "logged s_star differs from the metadata config")
-    return Agreement(items=items, steps_compared=int(rows.sum()), rtol=rtol)
+    return check_agreement_many([run], [rec], rtol)[0]
+
+
+def check_agreement_many(runs: list[RunData], recs: list[Recomputed], rtol: float = RTOL_AGREE) -> list[Agreement]:
+    """:func:`check_agreement` of each run; the runs with the same analysable steps compared
+    together (one maximum per quantity over their stacked differences)."""
+    groups: dict[bytes, list[int]] = {}
+    for i, rec in enumerate(recs):
+        groups.setdefault(rec.analysable.tobytes(), []).append(i)
+    items: list[dict[str, Item]] = [{} for _ in runs]
+    for idx in groups.values():
+        rows = recs[idx[0]].analysable
+        every_row = bool(rows.all())
+        for logged_name, rec_name, where in _PAIRS:
+            todo = []
+            for i in idx:
+                if runs[i].imported and logged_name in ("v_cmd", "v_sec"):
+                    # the recording's command is the data the analysis starts from: nothing to recompute
+                    items[i][logged_name] = Item(logged_name, False, detail="imported recording: the command is data")
+                elif logged_name not in runs[i].arrays:
+                    items[i][logged_name] = Item(logged_name, False, detail="not in the log")
+                else:
+                    todo.append(i)
+            pairs = [(np.asarray(runs[i].arrays[logged_name]), np.asarray(getattr(recs[i], rec_name))) for i in todo]
+            sel = rows if where == "analysable" and not every_row else None
+            for i, item in zip(todo, _compare_many(logged_name, pairs, sel, rtol), strict=True):
+                items[i][logged_name] = item
+        for i in idx:
+            a, rec = runs[i].arrays, recs[i]
+            if "W_rank" in a:
+                diff = np.asarray(a["W_rank"])[rows] != rec.W_rank[rows]
+                items[i]["W_rank"] = Item("W_rank", True, float(diff.sum()), 0.0, not diff.any(),
+                                          f"{int(diff.sum())} steps differ" if diff.any() else "")
+            else:
+                items[i]["W_rank"] = Item("W_rank", False, detail="not in the log")
+        with_star = [i for i in idx if "s_star" in runs[i].arrays]
+        pairs = [(np.asarray(runs[i].arrays["s_star"], dtype=float),
+                  np.broadcast_to(runs[i].s_star, (len(runs[i].arrays["s_star"]), runs[i].s_star.size)))
+                 for i in with_star]
+        for i, item in zip(with_star, _compare_many("s_star", pairs, None, rtol), strict=True):
+            if not item.ok and not item.detail:
+                item = Item("s_star", True, item.max_abs_diff, item.scale, False,
+                            "logged s_star differs from the metadata config")
+            items[i]["s_star"] = item
+    return [Agreement(items=items[i], steps_compared=int(rec.analysable.sum()), rtol=rtol)
+            for i, rec in enumerate(recs)]

@@ -17,7 +17,7 @@ from vslog import defaults
 from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.step import Phase
 
-from .agreement import Agreement, check_agreement
+from .agreement import Agreement, check_agreement_many
 from .batched import KER_DIM_SM, KER_DIM_ST, Recomputed, recompute
 from .fits import ExpFit, fit_exponential_many
 from .rundata import RunData
@@ -321,9 +321,10 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
         group_notes.append(f"{degenerate_it.size} steps whose features give no point in front of the rig "
                            f"(iterations {_ranges(degenerate_it)}) are excluded")
 
+    agreements = check_agreement_many(runs, recs)
     out: list[RunAnalysis] = []
     for i, (run, rec) in enumerate(zip(runs, recs, strict=True)):
-        agreement = check_agreement(run, rec)
+        agreement = agreements[i]
         notes: list[str] = []
         if run.truncated:
             notes.append(f"the log is TRUNCATED (no summary/end record): {run.n_steps} steps are reported, "
