@@ -82,9 +82,10 @@ def test_the_statistics_of_runs_made_together_are_each_runs_alone_bit_for_bit():
 
     cfg = ExperimentConfig(positioning_steps=150, secondary_steps=200, law="stacked_mono")
     worlds = [load_scenario("rough"), _perturbed(-1.0, 0.01), _perturbed(0.3, -0.004), _perturbed(-0.5, 0.002)]
-    runs = [BatchRun(sc, replace(cfg, seed=3 + i), sigma) for i, (sc, sigma) in enumerate(zip(worlds, (0.0, 0.7, 3.0, 1.0),
-                                                                                              strict=True))]
-    data = [batch_run_data(run_batch(runs), b) for b in range(len(runs))]
+    noise = (0.0, 0.7, 3.0, 1.0)
+    runs = [BatchRun(sc, replace(cfg, seed=3 + i), noise[i]) for i, sc in enumerate(worlds)]
+    together_batch = run_batch(runs)
+    data = [batch_run_data(together_batch, b) for b in range(len(runs))]
     lost = replace(cfg, s_star=(300.0, 0.0, 200.0, 0.0))
     batch = run_batch([BatchRun(sc, replace(lost, seed=9 + i)) for i, sc in enumerate(worlds[:2])])
     data += [batch_run_data(batch, b) for b in range(2)]

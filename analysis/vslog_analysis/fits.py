@@ -112,55 +112,79 @@ def fit_exponential_many(samples, *, tau_min: float | None = None, tau_max: floa
             grid = grids[key] = np.linspace(np.log(tau_min if tau_min else 0.5 * step),
                                             np.log(tau_max if tau_max else 10.0 * span), GRID)
         todo.append((i, t, y, yc, grid, sst))
-    groups: dict[tuple[int, int], list] = {}  # fits of one shape share the arrays (nothing padded)
+    groups: dict[tuple[int, ...], list] = {}  # fits of one shape share the arrays (nothing padded)
     for item in todo:
         groups.setdefault(item[2].shape, []).append(item)
-    for items in groups.values():
-        for i, fit in _fit_same_shape(items):
-            out[i] = fit
+    for i, fit in _fit_shapes([_Shape.of(items) for items in groups.values()]):
+        out[i] = fit
     return [f for f in out if f is not None]
 
 
-def _fit_same_shape(items) -> list[tuple[int, ExpFit]]:
-    """The grid and the refinement of fits with samples of one shape ``(T, k)``; each fit's
-    arithmetic is its own (rows of arrays, a search that stops per fit)."""
-    F, (T, k) = len(items), items[0][2].shape
-    t = np.array([it[1] for it in items])  # (F, T)
-    y = np.array([it[2] for it in items])  # (F, T, k)
-    yc = np.array([it[3] for it in items])
-    grid = np.array([it[4] for it in items])  # (F, G) log tau
-    sst = np.array([it[5] for it in items])
-    # the grid: fits with the same times (and so the same grid) share the decays' basis, made once
-    best = np.empty(F, dtype=np.int64)
-    same: dict[bytes, list[int]] = {}
-    for f, it in enumerate(items):
-        same.setdefault(it[1].tobytes() + it[4].tobytes(), []).append(f)
-    for fs in same.values():
-        Ec, var_e = _basis(t[fs[:1]], np.exp(grid[fs[:1]]))  # (1, G, T): broadcast over the fits
-        for j in range(0, len(fs), _FITS_PER_CALL):
-            c = fs[j:j + _FITS_PER_CALL]
-            best[c] = np.argmin(_ssr_of(Ec, var_e, yc[c], sst[c]), axis=1)
-    rows = np.arange(F)
-    x = _bounded_brent(lambda g: _ssr(t, yc, sst, np.exp(g)[:, None])[:, 0],
-                       grid[rows, np.maximum(best - 1, 0)], grid[rows, np.minimum(best + 1, GRID - 1)])
-    tau = np.exp(x)
-    # the linear part at tau: least squares of y on (1, exp(-t / tau)), centred
-    E = np.exp(-t / tau[:, None])
-    Em = E.mean(1)
-    Ec = E - Em[:, None]
-    amp = np.einsum("ft,ftk->fk", Ec, yc) / np.einsum("ft,ft->f", Ec, Ec)[:, None]
-    off = y.mean(1) - amp * Em[:, None]
-    resid = y - off[:, None, :] - amp[:, None, :] * E[:, :, None]
-    r2 = 1.0 - np.einsum("ftk,ftk->f", resid, resid) / sst
+@dataclass(frozen=True)
+class _Shape:
+    """The fits with samples of one shape ``(T, k)``, stacked, and the best of their grids."""
+
+    items: list
+    t: np.ndarray  # (F, T)
+    y: np.ndarray  # (F, T, k)
+    yc: np.ndarray
+    grid: np.ndarray  # (F, G) log tau
+    sst: np.ndarray  # (F,)
+    best: np.ndarray  # (F,) index of the grid's least residual
+
+    @classmethod
+    def of(cls, items: list) -> _Shape:
+        F = len(items)
+        t = np.array([it[1] for it in items])
+        yc = np.array([it[3] for it in items])
+        grid = np.array([it[4] for it in items])
+        sst = np.array([it[5] for it in items])
+        # the grid: fits with the same times (and so the same grid) share the decays' basis, made once
+        best = np.empty(F, dtype=np.int64)
+        same: dict[bytes, list[int]] = {}
+        for f, it in enumerate(items):
+            same.setdefault(it[1].tobytes() + it[4].tobytes(), []).append(f)
+        for fs in same.values():
+            Ec, var_e = _basis(t[fs[:1]], np.exp(grid[fs[:1]]))  # (1, G, T): broadcast over the fits
+            for j in range(0, len(fs), _FITS_PER_CALL):
+                c = fs[j:j + _FITS_PER_CALL]
+                best[c] = np.argmin(_ssr_of(Ec, var_e, yc[c], sst[c]), axis=1)
+        return cls(items, t, np.array([it[2] for it in items]), yc, grid, sst, best)
+
+
+def _fit_shapes(shapes: list[_Shape]) -> list[tuple[int, ExpFit]]:
+    """The refinement of every fit at once (one Brent search over all of them, each shape's
+    residuals on its own arrays), then each fit's linear part; each fit's arithmetic is its own
+    (rows of arrays, a search that stops per fit)."""
+    if not shapes:
+        return []
+    cuts = np.cumsum([0, *(len(sh.items) for sh in shapes)])
+    parts = [slice(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    lo, hi = ([sh.grid[np.arange(len(sh.items)), np.clip(sh.best + d, 0, GRID - 1)] for sh in shapes] for d in (-1, 1))
+    x = _bounded_brent(lambda g: np.concatenate([_ssr(sh.t, sh.yc, sh.sst, np.exp(g[part])[:, None])[:, 0]
+                                                 for sh, part in zip(shapes, parts, strict=True)]),
+                       np.concatenate(lo), np.concatenate(hi))
     results: list[tuple[int, ExpFit]] = []
-    for f, (i, *_rest) in enumerate(items):
-        if best[f] == GRID - 1:
-            results.append((i, ExpFit(float("nan"), np.full(k, np.nan), np.full(k, np.nan), float("nan"), T,
-                                      "no exponential decay within the window (best time constant at the search "
-                                      "bound)")))
-        else:
-            results.append((i, ExpFit(tau_s=float(tau[f]), offset=off[f], amplitude=amp[f], r2=float(r2[f]),
-                                      n_points=T)))
+    for sh, part in zip(shapes, parts, strict=True):
+        t, y, yc, sst, best = sh.t, sh.y, sh.yc, sh.sst, sh.best
+        T, k = y.shape[1:]
+        tau = np.exp(x[part])
+        # the linear part at tau: least squares of y on (1, exp(-t / tau)), centred
+        E = np.exp(-t / tau[:, None])
+        Em = E.mean(1)
+        Ec = E - Em[:, None]
+        amp = np.einsum("ft,ftk->fk", Ec, yc) / np.einsum("ft,ft->f", Ec, Ec)[:, None]
+        off = y.mean(1) - amp * Em[:, None]
+        resid = y - off[:, None, :] - amp[:, None, :] * E[:, :, None]
+        r2 = 1.0 - np.einsum("ftk,ftk->f", resid, resid) / sst
+        for f, (i, *_rest) in enumerate(sh.items):
+            if best[f] == GRID - 1:
+                results.append((i, ExpFit(float("nan"), np.full(k, np.nan), np.full(k, np.nan), float("nan"), T,
+                                          "no exponential decay within the window (best time constant at the search "
+                                          "bound)")))
+            else:
+                results.append((i, ExpFit(tau_s=float(tau[f]), offset=off[f], amplitude=amp[f], r2=float(r2[f]),
+                                          n_points=T)))
     return results
 
 
