@@ -29,6 +29,10 @@ _SCALAR_FIELDS = ("rtol", "law", "interaction", "depth")
 #: Steps recomputed in one call at most: larger stacks gain nothing per run (the per-call cost is
 #: amortised by then) and their arrays are fresh memory, whose first touch costs more.
 MAX_ROWS = 8192
+#: Steps of recomputed runs held for one analysis at most: the fits' search and the statistics cost
+#: per call, not per run (a stack of 8192 steps is ~14 runs of 600; their fits alone cost ~0.9 ms
+#: a run, ~0.45 ms when four stacks are analysed together).
+ANALYSIS_ROWS = 4 * MAX_ROWS
 
 
 def _model_key(run: RunData) -> str | None:
@@ -83,16 +87,26 @@ def recompute_many(runs: Sequence[RunData], *, threads: int | None = None) -> li
 
 
 def iter_analyze_many(runs: Iterable[RunData], *, threads: int | None = None) -> Iterator[tuple[int, RunAnalysis]]:
-    """``(index, analysis)`` of each run, in the order their stacks complete (a stream: the runs
-    may be made as they are asked for, and only the open stacks are held at once)."""
+    """``(index, analysis)`` of each run, as their analyses complete (a stream: the runs may be made
+    as they are asked for, and only the open stacks and the recomputed runs waiting for their
+    analysis, at most :data:`ANALYSIS_ROWS` steps, are held at once). The fits (two per run) and
+    the statistics of the waiting runs are made together."""
+    waiting: list[tuple[int, RunData, Recomputed]] = []
+
+    def analysed() -> Iterator[tuple[int, RunAnalysis]]:
+        done = analyze_recomputed_many([r for _, r, _ in waiting], [rec for _, _, rec in waiting])
+        yield from zip([i for i, _, _ in waiting], done, strict=True)
+        waiting.clear()
+
     for key, stack in _stacks(runs):
         if key is None:  # several points, or an imported recording: alone
             yield stack[0][0], analyze(stack[0][1])
             continue
-        runs = [r for _, r in stack]
-        # the fits (two per run) and the statistics of the stack's runs made together
-        yield from zip([i for i, _ in stack], analyze_recomputed_many(runs, _recompute_stack(runs, threads)),
-                       strict=True)
+        stack_runs = [r for _, r in stack]
+        waiting += zip([i for i, _ in stack], stack_runs, _recompute_stack(stack_runs, threads), strict=True)
+        if sum(r.n_steps for _, r, _ in waiting) > ANALYSIS_ROWS - MAX_ROWS:  # another stack would not fit
+            yield from analysed()
+    yield from analysed()
 
 
 def analyze_many(runs: Sequence[RunData], *, threads: int | None = None) -> list[RunAnalysis]:
