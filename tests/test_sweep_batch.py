@@ -120,3 +120,20 @@ def test_the_batched_motion_of_the_point_equals_the_se3_exponential(xi, scale, p
     expected = np.einsum("bji,bj->bi", T[:, :3, :3], np.array(p) - T[:, :3, 3])
     got = move_point_batch(np.tile(np.array(p, dtype=float)[:, None], (1, 4)), twists.T.copy())
     np.testing.assert_allclose(got.T, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_a_task_body_outside_ray_names_the_host_and_starts_no_ray():
+    """Called outside a Ray worker (here), a kinematic task body runs and its rows name the host;
+    it must not start a local Ray instance to ask for a node id."""
+    import socket
+
+    import ray
+
+    from vslog.sweep import parse_sweep
+    from vslog_sim.sweep_runner import run_kinematic_batch
+
+    spec = parse_sweep('[run]\nlaw = "stacked_mono"\npositioning_steps = 5\nsecondary_steps = 5\n')
+    rows, logs = run_kinematic_batch(list(spec.runs()))
+    assert [r["status"] for r in rows] == ["ok"] and not logs
+    assert rows[0]["node"] == socket.gethostname()
+    assert not ray.is_initialized()

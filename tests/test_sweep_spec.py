@@ -72,6 +72,31 @@ def test_expansion_is_stable_and_a_changed_value_changes_only_its_runs():
     assert not set(a) & {r.run_id for r in parse_sweep(seeded).runs()}
 
 
+def test_expansion_copies_only_the_swept_paths_and_equals_a_deep_copy():
+    """Runs share the unswept parts of the base table: the tables and run ids equal those of a deep
+    copy per run (a resumed DIR keeps its ids), the base is unchanged, and no run sees another's values."""
+    import copy
+    import json
+
+    from vslog.sweep.spec import _get_slot, _hash, split_key
+
+    spec = parse_sweep(MC)
+    base = copy.deepcopy(spec.base_scenario)
+    runs = list(spec.runs())
+    assert spec.base_scenario == base
+    for r in runs:
+        ref = copy.deepcopy(base)
+        for key, value in r.values.items():
+            root, parts = split_key(key)
+            if root == "scenario":
+                holder, slot = _get_slot(ref, key, parts)
+                holder[slot] = float(value)
+        assert json.dumps(r.scenario, sort_keys=True) == json.dumps(ref, sort_keys=True)
+        assert r.run_id == _hash({"run": r.options, "scenario": ref})[:16]
+    right = [r.scenario["true"]["right"]["position_offset_m"] for r in runs]
+    assert len({id(x) for x in right}) == len({r.seed for r in runs})  # one list per point, not shared
+
+
 def test_one_law_and_a_law_axis():
     assert {r.law for r in parse_sweep(BASE.replace("[run]", "[run]\nlaw = 'real_stereo'")).runs()} == {"real_stereo"}
     spec = parse_sweep(BASE + '[[grid]]\nkey = "run.law"\nvalues = ["stacked_mono", "real_stereo"]\n')

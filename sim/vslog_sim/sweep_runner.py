@@ -102,12 +102,16 @@ def _report(run_data) -> dict:
 
 
 def _node_id() -> str:
+    """The Ray node running this (outside Ray, e.g. a task body called in a test: the host; asking
+    Ray's runtime context there would start a local Ray instance)."""
     try:
         import ray
 
-        return ray.get_runtime_context().get_node_id()
-    except Exception:  # noqa: BLE001 - outside Ray (tests): the host
-        return socket.gethostname()
+        if ray.is_initialized():
+            return ray.get_runtime_context().get_node_id()
+    except Exception:  # noqa: BLE001 - Ray missing or not answering: the host
+        pass
+    return socket.gethostname()
 
 
 def _error(exc: BaseException) -> str:

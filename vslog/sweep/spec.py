@@ -13,7 +13,6 @@ with one :class:`vslog.errors.BadInput` line before any run starts.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import itertools
 import json
@@ -146,15 +145,28 @@ class SweepSpec:
         law = options.pop("law")
         laws = self.laws if law == "both" else (law,)
         base_seed = options.pop("seed")
-        seed = int(_hash({"seed": base_seed, "run": options, "scenario": scenario})[:8], 16) & 0x7FFFFFFF
+        # _hash of {"run": ..., "scenario": ..., "seed": ...} and of {"run": ..., "scenario": ...},
+        # with the scenario's canonical text made once (the same bytes: keys sort as written here)
+        sc_text = _canonical(scenario)
+        seed = int(_sha(f'{{"run":{_canonical(options)},"scenario":{sc_text},"seed":{_canonical(base_seed)}}}')[:8],
+                   16) & 0x7FFFFFFF
         for law in laws:
             opts = {**options, "law": law, "seed": seed}
-            rid = _hash({"run": opts, "scenario": scenario})[:16]
+            rid = _sha(f'{{"run":{_canonical(opts)},"scenario":{sc_text}}}')[:16]
             yield RunSpec(run_id=rid, law=law, seed=seed, values=values, options=opts, scenario=scenario)
 
 
+def _canonical(obj) -> str:
+    """The JSON text that identifies a value: keys sorted, no spaces."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"))
+
+
+def _sha(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _hash(obj) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return _sha(_canonical(obj))
 
 
 # -- key paths ----------------------------------------------------------------------------------
@@ -175,8 +187,11 @@ def split_key(key: str) -> tuple[str, list[tuple[str, int | None]]]:
     return root, out
 
 
-def _get_slot(root: dict, key: str, parts: list[tuple[str, int | None]]) -> tuple[Any, Any]:
-    """The container and the index/name of the value at ``parts`` (BadInput if it does not exist)."""
+def _get_slot(root: dict, key: str, parts: list[tuple[str, int | None]],
+              copy_path: bool = False) -> tuple[Any, Any]:
+    """The container and the index/name of the value at ``parts`` (BadInput if it does not exist).
+    ``copy_path``: every container below ``root`` on the way is replaced by a shallow copy, so that
+    setting the value changes ``root`` alone (the rest of the table stays shared)."""
     node: Any = root
     for i, (name, idx) in enumerate(parts):
         last = i == len(parts) - 1
@@ -187,15 +202,21 @@ def _get_slot(root: dict, key: str, parts: list[tuple[str, int | None]]) -> tupl
         if idx is None:
             if last:
                 return node, name
+            if copy_path:
+                node[name] = dict(node[name]) if isinstance(node[name], dict) else node[name]
             node = node[name]
             continue
         seq = node[name]
+        if copy_path and isinstance(seq, list):
+            seq = node[name] = list(seq)
         if not isinstance(seq, list):
             raise BadInput(f"key {key!r}: {name!r} is not a list, it cannot be indexed")
         if idx >= len(seq):
             raise BadInput(f"key {key!r}: index {idx} out of range ({name!r} has {len(seq)} values)")
         if last:
             return seq, idx
+        if copy_path and isinstance(seq[idx], (dict, list)):
+            seq[idx] = type(seq[idx])(seq[idx])
         node = seq[idx]
     raise BadInput(f"key {key!r}: empty path")
 
@@ -214,14 +235,16 @@ def _check_type(key: str, old, new) -> None:
 
 
 def apply_values(options: dict, scenario: dict, values: dict[str, Any]) -> tuple[dict, dict]:
-    """Copies of the base ``[run]`` options and scenario table with the swept values set."""
-    options, scenario = dict(options), copy.deepcopy(scenario)
+    """Copies of the base ``[run]`` options and scenario table with the swept values set (copied
+    along the swept paths only: the rest is shared with the base table, which nothing mutates;
+    a deep copy of every run's table was most of the cost of expanding a sweep)."""
+    options, scenario = dict(options), dict(scenario)
     for key, value in values.items():
         root, parts = split_key(key)
         if root == "run":
             options[parts[0][0]] = value
         else:
-            holder, slot = _get_slot(scenario, key, parts)
+            holder, slot = _get_slot(scenario, key, parts, copy_path=True)
             holder[slot] = float(value) if _num(value) and isinstance(holder[slot], float) else value
     return options, scenario
 
