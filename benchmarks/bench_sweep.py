@@ -2,10 +2,13 @@
 
     uv run python benchmarks/bench_sweep.py [--runs 10000] [--workers 2] [--skip-robosuite] [--json]
 
-1. the batched kinematic engine alone (``run_batch``, 1000 runs x 600 steps, one law):
+1. the batched kinematic engine alone (``run_batch``, 1000 runs x 600 steps, one law; median of 3):
    target >= 2,000,000 run-steps/s;
 2. the whole ``vslog sweep`` command (a subprocess, Ray start-up included) on ``--runs``
    kinematic runs of 600 steps, one law, ``--workers`` workers: target <= 15 s wall for 10,000;
+   beside it, where the time goes: the same command on one 2-step run per worker (its fixed
+   cost: interpreter, imports, Ray start and shutdown, merge) and one task body's cost per run
+   (``run_kinematic_batch`` on 256 runs in this process: simulation, reports, rows);
 3. robosuite: the single-run real-time factor, then sweeps of robosuite runs over the same world
    on ``--workers`` actors (environments reused), of 2 and 4 runs of 600 steps per worker: the
    steady-state throughput is the second sweep's extra runs over its extra wall time (the actors'
@@ -51,9 +54,12 @@ def bench_engine(n_runs: int = 1000, steps: int = 600) -> dict:
     cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps // 2, secondary_steps=steps - steps // 2)
     runs = [BatchRun(sc, replace(cfg, seed=i), 0.5) for i in range(n_runs)]
     run_batch(runs[:10])  # warm-up
-    t0 = time.perf_counter()
-    run_batch(runs)
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run_batch(runs)
+        walls.append(time.perf_counter() - t0)
+    wall = sorted(walls)[1]  # the median of three
     rate = n_runs * steps / wall
     return {"runs": n_runs, "steps": steps, "wall_s": wall, "run_steps_per_s": rate, "target": ENGINE_TARGET,
             "ok": rate >= ENGINE_TARGET, "load": load()}
@@ -63,8 +69,8 @@ SWEEP = """
 [run]
 backend = "kinematic"
 calibration = "rough"
-positioning_steps = 300
-secondary_steps = 300
+positioning_steps = {half}
+secondary_steps = {half}
 law = "stacked_mono"
 feature_noise = 0.5
 
@@ -77,10 +83,39 @@ uniform = [-1.0, 0.0]
 """
 
 
-def bench_command(n_runs: int, workers: int) -> dict:
+def sweep_text(n_runs: int, steps: int = 600) -> str:
+    """The benchmark's sweep: ``n_runs`` kinematic runs of ``steps`` steps, one law, noise on, a
+    random right-camera tilt (every run its own true rig)."""
+    return SWEEP.format(samples=n_runs, half=steps // 2)
+
+
+def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> dict:
+    """One Ray task's body (``run_kinematic_batch``: scenarios, the batched simulation, every
+    run's report, the rows) on ``n_runs`` runs, in this process: milliseconds per run (median of
+    ``repeats`` after a warm-up). The cost a worker pays per run, without Ray."""
+    import statistics
+
+    from vslog.sweep import parse_sweep
+    from vslog_sim.sweep_runner import run_kinematic_batch
+
+    runs = list(parse_sweep(sweep_text(n_runs * (repeats + 1), steps)).runs())
+    walls = []
+    for k in range(repeats + 1):
+        t0 = time.perf_counter()
+        rows, _ = run_kinematic_batch(runs[k * n_runs:(k + 1) * n_runs])
+        walls.append(time.perf_counter() - t0)
+        if any(r["status"] != "ok" for r in rows):
+            raise SystemExit("a benchmark run did not finish ok")
+    ms = statistics.median(walls[1:]) / n_runs * 1e3
+    return {"runs": n_runs, "steps": steps, "ms_per_run": ms, "load": load()}
+
+
+def bench_command(n_runs: int, workers: int, steps: int = 600) -> dict:
+    """The whole ``vslog sweep`` command in a subprocess (interpreter start, imports, Ray start
+    and shutdown, the runs, the merge)."""
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "bench.toml"
-        p.write_text(SWEEP.format(samples=n_runs))
+        p.write_text(sweep_text(n_runs, steps))
         t0 = time.perf_counter()
         r = subprocess.run([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
                             "--workers", str(workers), "--json", "--no-progress"], capture_output=True, text=True,
@@ -90,7 +125,7 @@ def bench_command(n_runs: int, workers: int) -> dict:
         raise SystemExit(f"vslog sweep failed: {r.stderr[-2000:]}")
     s = json.loads(r.stdout)
     target = COMMAND_TARGET_S * n_runs / 10_000
-    return {"runs": n_runs, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
+    return {"runs": n_runs, "steps": steps, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
             "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
 
 
@@ -205,9 +240,17 @@ def main() -> int:
     out = {"engine": bench_engine()}
     print(f"engine: {out['engine']['run_steps_per_s']:,.0f} run-steps/s (target {ENGINE_TARGET:,}) "
           f"load {out['engine']['load']}", file=sys.stderr)
+    body = bench_task_body()
+    fixed = bench_command(args.workers, args.workers, steps=2)
     out["command"] = bench_command(args.runs, args.workers)
     c = out["command"]
-    print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {c['target_s']:.1f} s) load {c['load']}",
+    # where the command's time goes: a fixed cost (the same command on one 2-step run per worker:
+    # interpreter, imports, Ray start and shutdown, merge) and the workers' cost per run
+    c.update(fixed_s=fixed["wall_s"], task_body_ms_per_run=body["ms_per_run"], task_body_load=body["load"],
+             runs_s_if_perfectly_parallel=args.runs * body["ms_per_run"] / 1e3 / args.workers)
+    print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {c['target_s']:.1f} s) load {c['load']}; "
+          f"fixed cost {fixed['wall_s']:.1f} s (load {fixed['load']}); a task body {body['ms_per_run']:.2f} ms per run "
+          f"(load {body['load']}): {c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
           file=sys.stderr)
     if not args.skip_robosuite:
         out["robosuite"] = bench_robosuite(args.workers)
