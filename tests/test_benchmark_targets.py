@@ -48,3 +48,17 @@ def test_every_generated_block_of_the_doc_exists_and_is_replaced_alone():
         assert len(new) < len(text) + 10 and new.count("NEW") == 1
     with pytest.raises(KeyError):
         run_all.replace_block(text, "nonesuch", "x")
+
+
+def test_the_sweep_benchmark_parts_run_on_a_small_case():
+    """bench_sweep's in-process parts run (a broken benchmark must not wait for its next use): its
+    sweep has the asked size and steps, and a task body's cost per run is measured."""
+    bench = _load("bench_sweep")
+    from vslog.sweep import parse_sweep
+
+    runs = list(parse_sweep(bench.sweep_text(3, steps=10)).runs())
+    assert len(runs) == 3 and {r.options["positioning_steps"] + r.options["secondary_steps"] for r in runs} == {10}
+    body = bench.bench_task_body(n_runs=2, steps=10, repeats=1)
+    assert body["ms_per_run"] > 0 and body["runs"] == 2
+    engine = bench.bench_engine(n_runs=12, steps=10)
+    assert engine["run_steps_per_s"] > 0
