@@ -39,12 +39,15 @@ from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
+    complement_rows_soa,
     depth_from_disparity,
     interaction_3d,
     kernel_basis_eq6,
     point_interaction,
+    rows_of,
     screw_transform,
     stereo_point_jacobian,
+    svd_rows_soa,
     triangulate,
 )
 from vslog.step import Phase
@@ -192,6 +195,10 @@ class _LawAt:
     E: np.ndarray  # (m, 4): e1 = E (s - s*)
     L3st: np.ndarray  # (4, 3)
     p: np.ndarray  # (3,)
+    # left singular vectors of L_st, L_sm at s* (None if not finite): the preconditioners of the
+    # per-step Jacobi SVDs (near s* the rotated rows U0^T L are nearly orthogonal already)
+    U0_st: np.ndarray | None
+    U0_sm: np.ndarray | None
 
 
 def _law_blocks(law: str, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray]:
@@ -218,7 +225,8 @@ def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
     L_sm = np.concatenate([L_l, L_r], -2)
     L3st = stereo_point_jacobian(rig, s_star, z_l, z_r)
     L, W = _law_blocks(law, L_st, L_sm, L3st, p)
-    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p)
+    U0_st, U0_sm = (np.linalg.svd(M)[0] if np.isfinite(M).all() else None for M in (L_st, L_sm))
+    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p, U0_st=U0_st, U0_sm=U0_sm)
 
 
 # -- the recomputation -------------------------------------------------------------------------
@@ -328,35 +336,36 @@ def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, tuple[np.ndar
     """Step 4a, one chunk: ``L_st``, ``L_sm``, ``L_3D`` at the current point, their SVDs, ranks,
     kernels, the principal angles and the eq. 8 residual, written into ``b.out``. Returns the
     row-space bases of ``L_st`` and ``L_sm`` and the eq. 6 frames' ``(K6, G_inv)`` for step 4b."""
-    out, rtol = b.out, b.rtol
+    out, rtol, des = b.out, b.rtol, b.des
     sc, pc, zl, zr = b.pts.s_hat[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
     L_st, L_sm = b.blocks(sc, zl, zr)
     L_3D = interaction_3d(pc)  # eq. 7
-    _, sv_st, Vt_st = np.linalg.svd(L_st)  # Vt: (c, 6, 6), rows = right singular vectors
-    _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
-    Vr_st = Vt_st[:, :6 - KER_DIM_ST]  # row space of L_st (3 rows)
-    Vr_sm = Vt_sm[:, :6 - KER_DIM_SM]
-    K_sm = np.swapaxes(Vt_sm[:, 6 - KER_DIM_SM:], 1, 2)
+    # SVDs by one-sided Jacobi on the rows, the stack in the last axis (vslog.model.jacobi):
+    # sv (4, c) descending, V (4, 6, c) right singular vectors as rows
+    sv_st, V_st = svd_rows_soa(rows_of(L_st), U0=des.U0_st)
+    sv_sm, V_sm = svd_rows_soa(rows_of(L_sm), U0=des.U0_sm)
+    Vr_st = V_st[:6 - KER_DIM_ST]  # row space of L_st (3 rows)
+    K_st = complement_rows_soa(Vr_st)  # (3, 6, c) its complement: ker L_st as rows
+    K_sm = complement_rows_soa(V_sm[:6 - KER_DIM_SM])  # (2, 6, c)
     # Principal angles: sines are the singular values of (I - P_ker_st) Q = Vr_st^T Vr_st Q,
     # i.e. of Vr_st Q (the sine form is accurate near 0, where arccos is not).
     Q6, K6, G_inv = _eq6_frames(pc)
-    A = Vr_st @ Q6  # (c, 3, 3)
-    sin2 = np.linalg.eigvalsh(np.swapaxes(A, 1, 2) @ A)
-    B = Vr_st @ K_sm  # (c, 3, 2)
-    g = np.einsum("nki,nkj->nij", B, B)
-    lo, hi = _sym2_eigvals(g[:, 0, 0], g[:, 0, 1], g[:, 1, 1])
+    sin = svd_rows_soa(np.einsum("kic,cil->klc", Vr_st, Q6))[0][::-1]  # (3, c) ascending
+    B = np.einsum("kic,lic->klc", Vr_st, K_sm)  # (3, 2, c): Vr_st ker_sm
+    g = np.einsum("kic,kjc->ijc", B, B)
+    lo, hi = _sym2_eigvals(g[0, 0], g[0, 1], g[1, 1])
     # Eq. 8: L_st = L_3D^st L_3D.
     L3st = stereo_point_jacobian(b.rig, sc, zl, zr)
     out["L_st"][rows], out["L_sm"][rows], out["L_3D"][rows] = L_st, L_sm, L_3D
-    out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
-    out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:, :1], axis=1)
-    out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:, :1], axis=1)
-    out["ker_L_st"][rows] = np.swapaxes(Vt_st[:, 6 - KER_DIM_ST:], 1, 2)
-    out["ker_L_sm"][rows] = K_sm
-    out["angles_st_eq6_rad"][rows] = np.arcsin(np.sqrt(np.clip(sin2, 0.0, 1.0)))
+    out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st.T, sv_sm.T
+    out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:1], axis=0)
+    out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:1], axis=0)
+    out["ker_L_st"][rows] = K_st.T
+    out["ker_L_sm"][rows] = K_sm.T
+    out["angles_st_eq6_rad"][rows] = np.arcsin(np.clip(sin.T, 0.0, 1.0))
     out["angles_sm_st_rad"][rows] = np.arcsin(np.sqrt(np.clip(np.stack([lo, hi], 1), 0.0, 1.0)))
     out["eq8_residual_rel"][rows] = np.abs(L_st - L3st @ L_3D).max(axis=(1, 2)) / np.abs(L_st).max(axis=(1, 2))
-    return Vr_st, Vr_sm, (K6, G_inv)
+    return np.moveaxis(Vr_st, -1, 0), np.moveaxis(V_sm[:6 - KER_DIM_SM], -1, 0), (K6, G_inv)
 
 
 def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple[np.ndarray, np.ndarray]) -> None:

@@ -14,6 +14,7 @@ from .interaction import (
     stereo_interaction,
     stereo_point_jacobian,
 )
+from .jacobi import complement_rows, complement_rows_soa, rows_of, svd_rows, svd_rows_soa
 from .linalg import RTOL, kernel, null_projector, numerical_rank, pinv, principal_angles, singular_values
 from .rig import PinholeCamera, StereoRig
 from .se3 import (
@@ -32,10 +33,10 @@ from .se3 import (
 from .stereo import depth_from_disparity, disparity, triangulate
 
 __all__ = [
-    "RTOL", "PinholeCamera", "StereoRig", "camera_interaction", "depth_from_disparity", "disparity",
-    "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform", "matrix_to_quat", "null_projector",
-    "numerical_rank", "pinv", "point_interaction", "principal_angles", "projection_jacobian", "quat_to_matrix",
-    "screw_transform", "se3_exp", "se3_log", "singular_values", "skew", "so3_exp", "so3_log",
-    "stacked_mono_interaction", "stereo_interaction", "stereo_point_jacobian", "transform_points",
-    "translation", "triangulate",
+    "RTOL", "PinholeCamera", "StereoRig", "camera_interaction", "complement_rows", "complement_rows_soa",
+    "depth_from_disparity", "disparity", "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform",
+    "matrix_to_quat", "null_projector", "numerical_rank", "pinv", "point_interaction", "principal_angles",
+    "projection_jacobian", "quat_to_matrix", "rows_of", "screw_transform", "se3_exp", "se3_log", "singular_values",
+    "skew", "so3_exp", "so3_log", "stacked_mono_interaction", "stereo_interaction", "stereo_point_jacobian",
+    "svd_rows", "svd_rows_soa", "transform_points", "translation", "triangulate",
 ]

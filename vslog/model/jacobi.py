@@ -1,0 +1,185 @@
+"""Stacked small-matrix SVD by one-sided (Hestenes) Jacobi, vectorised over the stack.
+
+numpy's batched ``np.linalg.svd`` makes one LAPACK call per matrix (~6 us for a 4x6); here every
+numpy operation works on the whole stack at once: the matrices are held as *structure of arrays*,
+the stack in the last axis (``R[i]``, shape ``(n, N)``, is row ``i`` of all ``N`` matrices).
+
+One-sided Jacobi on the rows of ``A`` (m x n, m <= n): rotate pairs of rows ``(r_i, r_j)`` by
+the plane rotation that makes them orthogonal, ``A <- J^T A`` (an orthogonal left factor, so the
+singular values and right singular vectors are unchanged), until every pair is orthogonal to
+working precision. Then ``A = U^T R`` with orthogonal rows ``R = Sigma V_r``: the singular values
+are the row norms ``sigma_i = |r_i|`` and the right singular vectors ``v_i = r_i / sigma_i``.
+Singular values come out with an error ~ eps * sigma_max (small ones too, unlike the eigenvalues
+of ``A A^T``, whose square roots lose half the digits of the small ones).
+
+The rotation of a pair: with ``a = |r_i|^2``, ``b = |r_j|^2``, ``c = r_i . r_j``, the 2x2 Gram
+``[[a, c], [c, b]]`` is diagonalised by ``t = tan(theta) = c / (d + sign(d) sqrt(d^2 + c^2))``,
+``d = (b - a) / 2`` (the smaller of the two roots: |theta| <= pi / 4), and
+``r_i <- cs (r_i - t r_j)``, ``r_j <- cs (r_j + t r_i)``, ``cs = 1 / sqrt(1 + t^2)``; the norms
+follow as ``a <- a - t c``, ``b <- b + t c``. A pair counts as orthogonal when
+``|c| <= tol |r_i| |r_j|`` (the relative test, which resolves small singular values); such a pair is
+not rotated (``t = 0``, the rows are left bit for bit), so a matrix stops changing at its first
+sweep without a rotation, whatever the rest of the stack does: the result of a matrix does not
+depend on the stack it is computed in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Relative orthogonality tolerance of a pair of rows: ``|r_i . r_j| <= TOL |r_i| |r_j|``.
+TOL = 4.0 * float(np.finfo(float).eps)
+#: Sweeps (every pair once) at most; well-conditioned 4x6 stacks converge in 4-7.
+MAX_SWEEPS = 30
+
+
+def rows_of(A: np.ndarray) -> np.ndarray:
+    """(N, m, n) -> (m, n, N), contiguous: the stack in the last axis."""
+    return np.ascontiguousarray(np.moveaxis(np.asarray(A, dtype=float), 0, -1))
+
+
+def jacobi_rows(R: np.ndarray, tol: float = TOL, max_sweeps: int = MAX_SWEEPS) -> tuple[list[np.ndarray], int]:
+    """Orthogonalise the rows of a stack of matrices by one-sided Jacobi rotations.
+
+    ``R``: (m, n, N), row ``i`` of matrix ``k`` is ``R[i, :, k]`` (:func:`rows_of`); read, not
+    written. Returns the rotated rows ``[r_0, ..., r_{m-1}]`` (each (n, N)), pairwise orthogonal
+    (``|r_i . r_j| <= tol |r_i| |r_j|``) and spanning the same row space with the same singular
+    values, and the number of sweeps made.
+    """
+    R = np.array(R, dtype=float, order="C")  # own copy: rotated in place
+    m, n, N = R.shape
+    rows = list(R)
+    tol2 = tol * tol
+    X = np.empty((n, N))  # spare row: the new r_i, then the buffer of the next
+    Y = np.empty((n, N))
+    c, p, q, d, h, t, cs = (np.empty(N) for _ in range(7))
+    act = np.empty(N, dtype=bool)
+    sweeps = 0
+    while sweeps < max_sweeps:
+        sweeps += 1
+        # the norms are maintained within a sweep but recomputed at its start: the updates
+        # a - t c lose the relative accuracy of a tiny row after a few rotations
+        nrm = [np.einsum("kn,kn->n", r, r) for r in rows]
+        rotated = False
+        for i in range(m - 1):
+            for j in range(i + 1, m):
+                ri, rj, a, b = rows[i], rows[j], nrm[i], nrm[j]
+                np.einsum("kn,kn->n", ri, rj, out=c)
+                np.multiply(a, b, out=p)
+                p *= tol2
+                np.multiply(c, c, out=q)
+                np.greater(q, p, out=act)  # not orthogonal yet: rotate
+                if not act.any():
+                    continue
+                rotated = True
+                np.subtract(b, a, out=d)
+                d *= 0.5
+                np.multiply(d, d, out=h)
+                h += q
+                np.sqrt(h, out=h)
+                np.copysign(h, d, out=h)
+                h += d  # sign(d) (|d| + sqrt(d^2 + c^2)), nonzero where act
+                t.fill(0.0)  # t = 0 where the pair is orthogonal (and no 0 / 0 where c = d = 0)
+                np.divide(c, h, out=t, where=act)
+                np.multiply(t, t, out=cs)
+                cs += 1.0
+                np.sqrt(cs, out=cs)
+                np.reciprocal(cs, out=cs)
+                np.multiply(t, c, out=q)
+                a -= q
+                b += q
+                np.multiply(rj, t, out=X)
+                np.subtract(ri, X, out=X)
+                np.multiply(ri, t, out=Y)
+                rj += Y
+                rj *= cs
+                X *= cs
+                rows[i], X = X, ri
+        if not rotated:
+            break
+    return rows, sweeps
+
+
+def _sort_desc(rows: list[np.ndarray], nrm: list[np.ndarray]) -> None:
+    """Sort the rows by decreasing norm, per matrix, in place (odd-even transposition network:
+    ``m (m - 1) / 2`` compare-exchanges, each skipped when no matrix needs it)."""
+    m = len(rows)
+    for rnd in range(m):
+        for i in range(rnd % 2, m - 1, 2):
+            swap = nrm[i] < nrm[i + 1]
+            if not swap.any():
+                continue
+            nrm[i], nrm[i + 1] = np.where(swap, nrm[i + 1], nrm[i]), np.where(swap, nrm[i], nrm[i + 1])
+            rows[i], rows[i + 1] = np.where(swap, rows[i + 1], rows[i]), np.where(swap, rows[i], rows[i + 1])
+
+
+def svd_rows_soa(R: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
+                 max_sweeps: int = MAX_SWEEPS) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`svd_rows` on a stack held as rows (m, n, N) (:func:`rows_of`); returns the singular
+    values (m, N), descending, and the right singular vectors as rows (m, n, N)."""
+    m, n, N = R.shape
+    if m > n:
+        raise ValueError(f"svd_rows needs m <= n, got {m} x {n}")
+    if U0 is not None:  # rows U0^T A: one matrix product for the whole stack
+        R = (np.asarray(U0, dtype=float).T @ R.reshape(m, n * N)).reshape(m, n, N)
+    rows, _ = jacobi_rows(R, tol, max_sweeps)
+    sv = [np.sqrt(np.einsum("kn,kn->n", r, r)) for r in rows]
+    _sort_desc(rows, sv)
+    S = np.stack(sv)
+    V = np.stack(rows)
+    np.divide(V, S[:, None, :], out=V, where=S[:, None, :] > 0)  # a zero row (sigma = 0) stays 0
+    return S, V
+
+
+def svd_rows(A: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
+             max_sweeps: int = MAX_SWEEPS) -> tuple[np.ndarray, np.ndarray]:
+    """Thin SVD of a stack of small matrices by one-sided Jacobi (see the module docstring).
+
+    ``A``: (N, m, n) with ``m <= n``. Returns ``(sv, Vr)``: the singular values (N, m), largest
+    first, and the right singular vectors of those values as orthonormal rows (N, m, n), so that
+    ``A = U diag(sv) Vr`` for an orthogonal ``U``. A row of a singular value that is exactly 0 is
+    0; one of a singular value at rounding level (a numerically rank-deficient matrix) is a unit
+    vector orthogonal to the others, but not determined by ``A``.
+
+    ``U0`` (m, m), orthogonal, optional: precondition by ``A <- U0^T A`` (the result is the same),
+    e.g. the left singular vectors of a matrix typical of the stack: its rows are then nearly
+    orthogonal, and fewer sweeps are needed.
+    """
+    S, V = svd_rows_soa(rows_of(A), U0=U0, tol=tol, max_sweeps=max_sweeps)
+    return np.moveaxis(S, -1, 0), np.moveaxis(V, -1, 0)
+
+
+def complement_rows_soa(V: np.ndarray) -> np.ndarray:
+    """:func:`complement_rows` on rows (r, n, N): returns the complement's basis as rows (n - r, n, N)."""
+    r, n, N = V.shape
+    basis = list(V)
+    # diagonal of the projector on the complement, P = I - sum_k v_k v_k^T
+    diag = 1.0 - np.einsum("kin,kin->in", V, V)
+    cols = np.arange(N)
+    out = []
+    for _ in range(n - r):
+        j = np.argmax(diag, axis=0)  # the column of P with the largest norm: P_jj = |P e_j|^2
+        B = np.stack(basis)  # (k, n, N)
+        # P e_j = e_j - sum_k v_k (v_k)_j
+        q = -np.einsum("kin,kn->in", B, B[:, j, cols])
+        q[j, cols] += 1.0
+        q /= np.sqrt(diag[j, cols])
+        basis.append(q)
+        out.append(q)
+        diag -= q * q
+    return np.stack(out) if out else np.empty((0, n, N))
+
+
+def complement_rows(Vr: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the orthogonal complement of orthonormal rows, as columns.
+
+    ``Vr``: (N, r, n) orthonormal rows. Returns (N, n, n - r): columns ``q`` with ``Vr q = 0`` and
+    ``q^T q = I``. ``P = I - Vr^T Vr`` is the projector on the complement; its column of largest
+    diagonal ``P_jj = |P e_j|^2`` (at least ``(n - r) / n``: the trace is ``n - r``), normalised,
+    is the first vector; ``P`` is deflated by it and the next picked the same way. The columns of
+    ``P`` are computed as ``e_j - Vr^T (Vr e_j)`` (against the rows and the vectors found so far),
+    so ``P`` is never formed. The basis is one of the complement's, not a particular one (LAPACK's
+    full SVD gives another, a rotation of it within the subspace).
+    """
+    Q = complement_rows_soa(rows_of(Vr))
+    return np.moveaxis(Q, -1, 0).swapaxes(-1, -2)
