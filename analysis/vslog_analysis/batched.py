@@ -167,6 +167,44 @@ def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return K6 @ G_inv_sqrt, K6, G_inv
 
 
+def _eq6_rows(V: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Rows times the eq. 6 basis, ``v K6 = v_top x p + v_bot`` (``K6`` as in :func:`_eq6_frames`);
+    rows ``V`` (k, 6, c), points ``p`` (3, c) -> (k, 3, c)."""
+    vt, M = V[:, :3], V[:, 3:].copy()
+    x, y, z = p
+    M[:, 0] += vt[:, 1] * z - vt[:, 2] * y
+    M[:, 1] += vt[:, 2] * x - vt[:, 0] * z
+    M[:, 2] += vt[:, 0] * y - vt[:, 1] * x
+    return M
+
+
+def _eq6_sines(Vr_st: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Sines of the principal angles between ``ker L_st`` (the complement of the orthonormal rows
+    ``Vr_st``, (3, 6, c)) and span(eq. 6) at ``p`` (3, c), ascending, (3, c).
+
+    They are the singular values of ``Vr_st Q6`` (the sine form is accurate near 0, where arccos
+    is not), ``Q6 = K6 (K6^T K6)^-1/2`` orthonormal, with ``(K6^T K6)^-1/2 = (I + (s - 1) p^ p^^T) / s``,
+    ``s = sqrt(1 + |p|^2)``, ``p^ = p / |p|`` (see :func:`_eq6_frames`): no matrix is formed. Sines
+    are at most 1, so an absolute accuracy of ~eps is all they need (``atol``).
+    """
+    M = _eq6_rows(Vr_st, p)
+    n = np.sqrt(np.einsum("ic,ic->c", p, p))
+    s = np.sqrt(1.0 + n * n)
+    ph = p / n
+    M += ((s - 1.0) * np.einsum("kic,ic->kc", M, ph))[:, None] * ph
+    M /= s
+    return svd_rows_soa(M, atol=float(np.finfo(float).eps))[0][::-1]
+
+
+def _eq6_coords(v: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Coordinates of ``v`` (c, 6) in the (non-orthogonal) eq. 6 basis at ``p`` (3, c), by least
+    squares: ``(K6^T K6)^-1 K6^T v`` with ``(K6^T K6)^-1 = (I + p p^T) / (1 + |p|^2)``; (c, 3)."""
+    w = _eq6_rows(v.T[None], p)[0]  # K6^T v, (3, c)
+    w += np.einsum("ic,ic->c", w, p) * p
+    w /= 1.0 + np.einsum("ic,ic->c", p, p)
+    return w.T
+
+
 def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (min, max) of symmetric 2x2 ``[[a, b], [b, d]]``; the small one as det / max
     (no cancellation)."""
@@ -332,10 +370,10 @@ def _desired_law(batch_out: dict[str, np.ndarray], des: _LawAt, rtol: float, n: 
     return W_pinv, P
 
 
-def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step 4a, one chunk: ``L_st``, ``L_sm``, ``L_3D`` at the current point, their SVDs, ranks,
     kernels, the principal angles and the eq. 8 residual, written into ``b.out``. Returns the
-    row-space bases of ``L_st`` and ``L_sm`` and the eq. 6 frames' ``(K6, G_inv)`` for step 4b."""
+    row-space bases of ``L_st`` and ``L_sm`` and the points (3, c) for step 4b."""
     out, rtol, des = b.out, b.rtol, b.des
     sc, pc, zl, zr = b.pts.s_hat[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
     L_st, L_sm = b.blocks(sc, zl, zr)
@@ -347,10 +385,8 @@ def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, tuple[np.ndar
     Vr_st = V_st[:6 - KER_DIM_ST]  # row space of L_st (3 rows)
     K_st = complement_rows_soa(Vr_st)  # (3, 6, c) its complement: ker L_st as rows
     K_sm = complement_rows_soa(V_sm[:6 - KER_DIM_SM])  # (2, 6, c)
-    # Principal angles: sines are the singular values of (I - P_ker_st) Q = Vr_st^T Vr_st Q,
-    # i.e. of Vr_st Q (the sine form is accurate near 0, where arccos is not).
-    Q6, K6, G_inv = _eq6_frames(pc)
-    sin = svd_rows_soa(np.einsum("kic,cil->klc", Vr_st, Q6))[0][::-1]  # (3, c) ascending
+    pT = np.ascontiguousarray(pc.T)
+    sin = _eq6_sines(Vr_st, pT)
     B = np.einsum("kic,lic->klc", Vr_st, K_sm)  # (3, 2, c): Vr_st ker_sm
     g = np.einsum("kic,kjc->ijc", B, B)
     lo, hi = _sym2_eigvals(g[0, 0], g[0, 1], g[1, 1])
@@ -365,10 +401,10 @@ def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, tuple[np.ndar
     out["angles_st_eq6_rad"][rows] = np.arcsin(np.clip(sin.T, 0.0, 1.0))
     out["angles_sm_st_rad"][rows] = np.arcsin(np.sqrt(np.clip(np.stack([lo, hi], 1), 0.0, 1.0)))
     out["eq8_residual_rel"][rows] = np.abs(L_st - L3st @ L_3D).max(axis=(1, 2)) / np.abs(L_st).max(axis=(1, 2))
-    return np.moveaxis(Vr_st, -1, 0), np.moveaxis(V_sm[:6 - KER_DIM_SM], -1, 0), (K6, G_inv)
+    return np.moveaxis(Vr_st, -1, 0), np.moveaxis(V_sm[:6 - KER_DIM_SM], -1, 0), pT
 
 
-def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple[np.ndarray, np.ndarray]) -> None:
+def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.ndarray) -> None:
     """Step 4b, one chunk: the law at its evaluation point, the command of eq. 10-11 and its
     split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``, written into ``b.out``."""
     out, rtol, des = b.out, b.rtol, b.des
@@ -399,9 +435,7 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple
     v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
     v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
     v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
-    # coordinates in the (non-orthogonal) eq. 6 basis: least squares (K6^T K6)^-1 K6^T v_ker
-    K6, G_inv = eq6
-    out["v_eq6"][rows] = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, v_ker_st))
+    out["v_eq6"][rows] = _eq6_coords(v_ker_st, pT)
     out["e1"][rows], out["v"][rows] = e1, v
     out["v_ker_W"][rows], out["v_range_W"][rows] = v_ker_W, v - v_ker_W
     out["v_ker_L_st"][rows], out["v_range_L_st"][rows] = v_ker_st, v_range_st

@@ -20,7 +20,8 @@ follow as ``a <- a - t c``, ``b <- b + t c``. A pair counts as orthogonal when
 ``|c| <= tol |r_i| |r_j|`` (the relative test, which resolves small singular values); such a pair is
 not rotated (``t = 0``, the rows are left bit for bit), so a matrix stops changing at its first
 sweep without a rotation, whatever the rest of the stack does: the result of a matrix does not
-depend on the stack it is computed in.
+depend on the stack it is computed in. (A stack of one is computed as a stack of two: numpy's
+``einsum`` sums a single column in another order, which would change the last bits.)
 """
 
 from __future__ import annotations
@@ -38,18 +39,24 @@ def rows_of(A: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(np.asarray(A, dtype=float), 0, -1))
 
 
-def jacobi_rows(R: np.ndarray, tol: float = TOL, max_sweeps: int = MAX_SWEEPS) -> tuple[list[np.ndarray], int]:
+def jacobi_rows(R: np.ndarray, tol: float = TOL, max_sweeps: int = MAX_SWEEPS,
+                atol: float = 0.0) -> tuple[list[np.ndarray], int]:
     """Orthogonalise the rows of a stack of matrices by one-sided Jacobi rotations.
 
     ``R``: (m, n, N), row ``i`` of matrix ``k`` is ``R[i, :, k]`` (:func:`rows_of`); read, not
     written. Returns the rotated rows ``[r_0, ..., r_{m-1}]`` (each (n, N)), pairwise orthogonal
     (``|r_i . r_j| <= tol |r_i| |r_j|``) and spanning the same row space with the same singular
-    values, and the number of sweeps made.
+    values, and the number of sweeps made. ``atol`` > 0: a pair with ``|r_i . r_j| <= atol^2``
+    counts as orthogonal too (singular values then carry an absolute error ~ ``atol``: for a stack
+    of known scale whose small singular values need no relative accuracy).
     """
+    if R.shape[-1] == 1:  # see the module docstring
+        rows2, sweeps = jacobi_rows(np.concatenate([R, R], -1), tol, max_sweeps, atol)
+        return [r[:, :1] for r in rows2], sweeps
     R = np.array(R, dtype=float, order="C")  # own copy: rotated in place
     m, n, N = R.shape
     rows = list(R)
-    tol2 = tol * tol
+    tol2, floor = tol * tol, atol**4  # the test: c^2 > tol^2 a b + atol^4
     X = np.empty((n, N))  # spare row: the new r_i, then the buffer of the next
     Y = np.empty((n, N))
     c, p, q, d, h, t, cs = (np.empty(N) for _ in range(7))
@@ -67,6 +74,8 @@ def jacobi_rows(R: np.ndarray, tol: float = TOL, max_sweeps: int = MAX_SWEEPS) -
                 np.einsum("kn,kn->n", ri, rj, out=c)
                 np.multiply(a, b, out=p)
                 p *= tol2
+                if floor:
+                    p += floor
                 np.multiply(c, c, out=q)
                 np.greater(q, p, out=act)  # not orthogonal yet: rotate
                 if not act.any():
@@ -114,15 +123,18 @@ def _sort_desc(rows: list[np.ndarray], nrm: list[np.ndarray]) -> None:
 
 
 def svd_rows_soa(R: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
-                 max_sweeps: int = MAX_SWEEPS) -> tuple[np.ndarray, np.ndarray]:
+                 max_sweeps: int = MAX_SWEEPS, atol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """:func:`svd_rows` on a stack held as rows (m, n, N) (:func:`rows_of`); returns the singular
     values (m, N), descending, and the right singular vectors as rows (m, n, N)."""
     m, n, N = R.shape
     if m > n:
         raise ValueError(f"svd_rows needs m <= n, got {m} x {n}")
+    if N == 1:  # see the module docstring
+        S, V = svd_rows_soa(np.concatenate([R, R], -1), U0=U0, tol=tol, max_sweeps=max_sweeps, atol=atol)
+        return S[:, :1], V[..., :1]
     if U0 is not None:  # rows U0^T A: one matrix product for the whole stack
         R = (np.asarray(U0, dtype=float).T @ R.reshape(m, n * N)).reshape(m, n, N)
-    rows, _ = jacobi_rows(R, tol, max_sweeps)
+    rows, _ = jacobi_rows(R, tol, max_sweeps, atol)
     sv = [np.sqrt(np.einsum("kn,kn->n", r, r)) for r in rows]
     _sort_desc(rows, sv)
     S = np.stack(sv)
@@ -132,7 +144,7 @@ def svd_rows_soa(R: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TO
 
 
 def svd_rows(A: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
-             max_sweeps: int = MAX_SWEEPS) -> tuple[np.ndarray, np.ndarray]:
+             max_sweeps: int = MAX_SWEEPS, atol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Thin SVD of a stack of small matrices by one-sided Jacobi (see the module docstring).
 
     ``A``: (N, m, n) with ``m <= n``. Returns ``(sv, Vr)``: the singular values (N, m), largest
@@ -143,31 +155,38 @@ def svd_rows(A: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
 
     ``U0`` (m, m), orthogonal, optional: precondition by ``A <- U0^T A`` (the result is the same),
     e.g. the left singular vectors of a matrix typical of the stack: its rows are then nearly
-    orthogonal, and fewer sweeps are needed.
+    orthogonal, and fewer sweeps are needed. ``atol``: see :func:`jacobi_rows`.
     """
-    S, V = svd_rows_soa(rows_of(A), U0=U0, tol=tol, max_sweeps=max_sweeps)
+    S, V = svd_rows_soa(rows_of(A), U0=U0, tol=tol, max_sweeps=max_sweeps, atol=atol)
     return np.moveaxis(S, -1, 0), np.moveaxis(V, -1, 0)
 
 
 def complement_rows_soa(V: np.ndarray) -> np.ndarray:
     """:func:`complement_rows` on rows (r, n, N): returns the complement's basis as rows (n - r, n, N)."""
     r, n, N = V.shape
-    basis = list(V)
+    if N == 1:  # see the module docstring
+        return complement_rows_soa(np.concatenate([V, V], -1))[..., :1]
+    basis = np.empty((n, n, N))  # the rows, then the complement's vectors as they are found
+    basis[:r] = V
     # diagonal of the projector on the complement, P = I - sum_k v_k v_k^T
     diag = 1.0 - np.einsum("kin,kin->in", V, V)
-    cols = np.arange(N)
-    out = []
-    for _ in range(n - r):
-        j = np.argmax(diag, axis=0)  # the column of P with the largest norm: P_jj = |P e_j|^2
-        B = np.stack(basis)  # (k, n, N)
-        # P e_j = e_j - sum_k v_k (v_k)_j
-        q = -np.einsum("kin,kn->in", B, B[:, j, cols])
-        q[j, cols] += 1.0
-        q /= np.sqrt(diag[j, cols])
-        basis.append(q)
-        out.append(q)
+    E = np.empty((n, N))
+    for k in range(r, n):
+        # e_j for the column of P with the largest norm (P_jj = |P e_j|^2), the first one on a tie;
+        # as a one-hot mask: cheaper than fancy indexing along a short axis
+        top = diag.max(axis=0)
+        hot = diag == top
+        seen = hot[0].copy()
+        for i in range(1, n):  # keep the first hit only (an exact tie is possible)
+            hot[i] &= ~seen
+            seen |= hot[i]
+        np.copyto(E, hot)
+        # P e_j = e_j - sum_k b_k (b_k . e_j), against the rows and the vectors found so far
+        q = basis[k]
+        np.subtract(E, np.einsum("kin,kn->in", basis[:k], np.einsum("kin,in->kn", basis[:k], E)), out=q)
+        q /= np.sqrt(top)
         diag -= q * q
-    return np.stack(out) if out else np.empty((0, n, N))
+    return basis[r:]
 
 
 def complement_rows(Vr: np.ndarray) -> np.ndarray:
