@@ -15,6 +15,11 @@ DATA = Path(__file__).parent / "data"
 LOG = DATA / "v1_real_stereo.mcap"
 #: keys the report gained after the log was written (the rest must be unchanged)
 ADDED_KEYS = {"completeness", "ground_truth", "not_available"}
+#: angles (deg) that are 0 in theory: their values are rounding noise, ~1e-9 deg from the SVDs of
+#: that version, ~1e-14 from the Jacobi SVD; they must stay noise (both below NOISE_DEG)
+ZERO_IN_THEORY = {".kernel_vs_eq6_max_angle_deg",
+                  *(f".kernel_sm_vs_st_angles_deg.{k}[0]" for k in ("min", "max", "final"))}
+NOISE_DEG = 1e-6
 
 
 def _same(a, b, where: str = "") -> list[str]:
@@ -28,6 +33,8 @@ def _same(a, b, where: str = "") -> list[str]:
         if len(a) != len(b):
             return [f"{where}: lengths {len(a)} != {len(b)}"]
         return [d for i, (x, y) in enumerate(zip(a, b, strict=True)) for d in _same(x, y, f"{where}[{i}]")]
+    if where in ZERO_IN_THEORY:
+        return [] if abs(a) < NOISE_DEG and abs(b) < NOISE_DEG else [f"{where}: {a!r}, {b!r} not both noise"]
     if isinstance(a, float) and isinstance(b, float) and not isinstance(a, bool):
         return [] if math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) else [f"{where}: {a!r} != {b!r}"]
     return [] if a == b else [f"{where}: {a!r} != {b!r}"]

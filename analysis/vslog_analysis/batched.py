@@ -21,9 +21,11 @@ This deliberately does **not** call ``vslog.control``: it rebuilds the laws from
 equations with the ``vslog.model`` primitives, so that comparing it with what the controller
 logged (:mod:`vslog_analysis.agreement`) is a real check of the controller's model.
 
-Speed: the cost is two LAPACK SVDs of 4x6 matrices per step; the batch is cut into chunks
-spread over a small thread pool (numpy's linalg releases the GIL), everything else is
-elementwise or tiny matmuls.
+Speed: the SVDs of ``L_st`` and ``L_sm`` (and the 3x3 of the principal angles) are one-sided
+Jacobi SVDs over the whole chunk at once (:mod:`vslog.model.jacobi`, the stack in the last axis:
+numpy's batched LAPACK SVD costs ~6 us per 4x6 matrix in call overhead), preconditioned by the
+left singular vectors at s*; the batch is cut into chunks (their working set fits the L2 cache)
+spread over a small thread pool, everything else is elementwise or tiny matmuls.
 """
 
 from __future__ import annotations
@@ -90,8 +92,10 @@ class Recomputed:
     sv_L_sm: np.ndarray  # (n, 4)
     rank_L_st: np.ndarray  # (n,) int
     rank_L_sm: np.ndarray  # (n,) int
-    ker_L_st: np.ndarray  # (n, 6, 3) orthonormal: right singular vectors of the 3 smallest singular values
-    ker_L_sm: np.ndarray  # (n, 6, 2) orthonormal: the 2 smallest
+    # (n, 6, 3) orthonormal basis of the complement of the 3 leading right singular vectors (some
+    # basis of the kernel: any use must not depend on which)
+    ker_L_st: np.ndarray
+    ker_L_sm: np.ndarray  # (n, 6, 2) the same, of the 4 leading ones
     angles_st_eq6_rad: np.ndarray  # (n, 3) principal angles ker L_st vs span(eq. 6), ascending
     angles_sm_st_rad: np.ndarray  # (n, 2) principal angles ker L_sm vs ker L_st, ascending
     eq8_residual_rel: np.ndarray  # (n,) max |L_st - L_3D^st L_3D| / max |L_st|
@@ -448,7 +452,7 @@ def _chunk(b: _Batch, rows) -> None:
 
 def _run_chunks(b: _Batch, threads: int | None) -> None:
     """Step 4: the analysable rows in chunks of :data:`CHUNK`, over a small thread pool (numpy's
-    linalg releases the GIL)."""
+    array operations release the GIL)."""
     idx = np.flatnonzero(b.pts.ok)
     pieces = [idx[i:i + CHUNK] for i in range(0, idx.size, CHUNK)]
     # contiguous runs of rows as slices: cheaper than fancy indexing on the hot path
