@@ -61,7 +61,6 @@ KER_DIM_ST = 3
 KER_DIM_SM = 2
 #: Rows per chunk of the batched computation (fits the working set of a chunk in L2 cache).
 CHUNK = 8192
-_EPS = float(np.finfo(float).eps)
 
 
 @dataclass(frozen=True)
@@ -221,23 +220,6 @@ def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarr
     return np.clip(lmin, 0.0, None), np.clip(lmax, 0.0, None)
 
 
-def _pinv_stack(W: np.ndarray, rtol: float, U0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pseudo-inverses of a stack ``W`` (c, m, n), ``m <= n``, by the Jacobi SVD ``W = U S V``:
-    ``W+ = V_r^T S_r^-1 U_r^T = V_r^T S_r^-2 (V_r W^T)`` over the ``r`` singular values above
-    ``rtol * sigma_max`` (``np.linalg.pinv(W, rcond=rtol)``; ``V_r W^T = S_r U_r^T`` needs no
-    ``U``, and the error stays ~eps * sigma_max / sigma_r, as LAPACK's), and the projector on the
-    kernel ``I - W+ W = I - V_r^T V_r``. Returns ``(W+ (c, n, m), I - W+ W (c, n, n), r (c,))``."""
-    sv, V = svd_rows_soa(rows_of(W), U0=U0)
-    keep = sv > rtol * sv[:1]
-    V *= keep[:, None, :]  # the rows of the dropped values: 0
-    with np.errstate(divide="ignore"):
-        inv2 = np.where(keep, 1.0 / (sv * sv), 0.0)
-    VWt = np.einsum("kic,cmi->kmc", V, W)
-    W_pinv = np.einsum("kic,kmc->cim", V, VWt * inv2[:, None, :])
-    P = np.eye(W.shape[-1]) - np.einsum("kic,kjc->cij", V, V)
-    return W_pinv, P, keep.sum(axis=0)
-
-
 def _split_kernel_range(Vr: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``v`` split along the row space spanned by the orthonormal rows ``Vr`` (range part) and
     its complement (kernel part)."""
@@ -255,12 +237,10 @@ class _LawAt:
     E: np.ndarray  # (m, 4): e1 = E (s - s*)
     L3st: np.ndarray  # (4, 3)
     p: np.ndarray  # (3,)
-    # left singular vectors of L_st, L_sm, W and L3st^T at s* (None if not finite): the
-    # preconditioners of the per-step Jacobi SVDs (near s* the rows U0^T M are nearly orthogonal)
+    # left singular vectors of L_st, L_sm at s* (None if not finite): the preconditioners of the
+    # per-step Jacobi SVDs (near s* the rotated rows U0^T L are nearly orthogonal already)
     U0_st: np.ndarray | None
     U0_sm: np.ndarray | None
-    U0_W: np.ndarray | None
-    U0_E: np.ndarray | None
 
 
 def _law_blocks(law: str, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray]:
@@ -287,10 +267,8 @@ def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
     L_sm = np.concatenate([L_l, L_r], -2)
     L3st = stereo_point_jacobian(rig, s_star, z_l, z_r)
     L, W = _law_blocks(law, L_st, L_sm, L3st, p)
-    U0_st, U0_sm, U0_W, U0_E = (np.linalg.svd(M)[0] if np.isfinite(M).all() else None
-                                for M in (L_st, L_sm, W, L3st.T))
-    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p, U0_st=U0_st, U0_sm=U0_sm, U0_W=U0_W,
-                  U0_E=U0_E)
+    U0_st, U0_sm = (np.linalg.svd(M)[0] if np.isfinite(M).all() else None for M in (L_st, L_sm))
+    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p, U0_st=U0_st, U0_sm=U0_sm)
 
 
 # -- the recomputation -------------------------------------------------------------------------
@@ -447,16 +425,15 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.nda
         Lc, Wc = _law_blocks(b.law, *b.blocks(s_raw, zl, zr), L3c, pc)
         if b.interaction == "mean":
             Lc, Wc, L3c = 0.5 * (Lc + des.L), 0.5 * (Wc + des.W), 0.5 * (L3c + des.L3st)
-        if b.law == "real_stereo":  # E = (L_3D^st)+ = ((L_3D^st)^T)+^T, numpy's default cutoff
-            E = np.swapaxes(_pinv_stack(np.swapaxes(L3c, 1, 2), 4 * _EPS, des.U0_E)[0], 1, 2)
-        else:
-            E = _error_map(b.law, L3c)
-        Wp, Pc, W_rank = _pinv_stack(Wc, rtol, des.U0_W)
+        E = _error_map(b.law, L3c)
+        Wp = np.linalg.pinv(Wc, rcond=rtol)
+        Pc = np.eye(6) - Wp @ Wc
         e1 = np.einsum("nij,nj->ni", E, b.de[rows])
         v_prim = np.einsum("nij,nj->ni", Wp, e1)
         v_sec_p = np.einsum("nij,nj->ni", Pc, b.v_sec[rows])
+        svW = np.linalg.svd(Wc, compute_uv=False)
         out["L_law"][rows], out["W"][rows] = Lc, Wc
-        out["W_rank"][rows] = W_rank
+        out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
     # an imported recording's command is data (the lab's controller), not eq. 10-11 of ours
     v = b.v_cmd[rows] if b.v_cmd is not None else -b.lam * v_prim + b.gamma * v_sec_p
     v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
