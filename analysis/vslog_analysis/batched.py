@@ -182,6 +182,13 @@ def _eq6_rows(V: np.ndarray, p: np.ndarray) -> np.ndarray:
     return M
 
 
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_i a[..., i, :] b[..., i, :]`` over an axis of 3, the stack last: written out, so that
+    the sum's order does not depend on the stack's size (``einsum`` sums a single column
+    otherwise)."""
+    return a[..., 0, :] * b[..., 0, :] + a[..., 1, :] * b[..., 1, :] + a[..., 2, :] * b[..., 2, :]
+
+
 def _eq6_sines(Vr_st: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Sines of the principal angles between ``ker L_st`` (the complement of the orthonormal rows
     ``Vr_st``, (3, 6, c)) and span(eq. 6) at ``p`` (3, c), ascending, (3, c).
@@ -192,10 +199,10 @@ def _eq6_sines(Vr_st: np.ndarray, p: np.ndarray) -> np.ndarray:
     are at most 1, so an absolute accuracy of ~eps is all they need (``atol``).
     """
     M = _eq6_rows(Vr_st, p)
-    n = np.sqrt(np.einsum("ic,ic->c", p, p))
+    n = np.sqrt(_dot3(p, p))
     s = np.sqrt(1.0 + n * n)
     ph = p / n
-    M += ((s - 1.0) * np.einsum("kic,ic->kc", M, ph))[:, None] * ph
+    M += ((s - 1.0) * _dot3(M, ph))[:, None] * ph
     M /= s
     return svd_rows_soa(M, atol=float(np.finfo(float).eps))[0][::-1]
 
@@ -204,8 +211,8 @@ def _eq6_coords(v: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Coordinates of ``v`` (c, 6) in the (non-orthogonal) eq. 6 basis at ``p`` (3, c), by least
     squares: ``(K6^T K6)^-1 K6^T v`` with ``(K6^T K6)^-1 = (I + p p^T) / (1 + |p|^2)``; (c, 3)."""
     w = _eq6_rows(v.T[None], p)[0]  # K6^T v, (3, c)
-    w += np.einsum("ic,ic->c", w, p) * p
-    w /= 1.0 + np.einsum("ic,ic->c", p, p)
+    w += _dot3(w, p) * p
+    w /= 1.0 + _dot3(p, p)
     return w.T
 
 
