@@ -30,7 +30,8 @@ import numpy as np
 
 #: Relative orthogonality tolerance of a pair of rows: ``|r_i . r_j| <= TOL |r_i| |r_j|``.
 TOL = 4.0 * float(np.finfo(float).eps)
-#: Sweeps (every pair once) at most; well-conditioned 4x6 stacks converge in 4-7.
+#: Sweeps (every pair once) at most; the interaction matrices of a run (4x6) converge in 5-6, or 3
+#: preconditioned by a typical matrix's left singular vectors (``U0`` of :func:`svd_rows`).
 MAX_SWEEPS = 30
 
 
@@ -46,9 +47,10 @@ def jacobi_rows(R: np.ndarray, tol: float = TOL, max_sweeps: int = MAX_SWEEPS,
     ``R``: (m, n, N), row ``i`` of matrix ``k`` is ``R[i, :, k]`` (:func:`rows_of`); read, not
     written. Returns the rotated rows ``[r_0, ..., r_{m-1}]`` (each (n, N)), pairwise orthogonal
     (``|r_i . r_j| <= tol |r_i| |r_j|``) and spanning the same row space with the same singular
-    values, and the number of sweeps made. ``atol`` > 0: a pair with ``|r_i . r_j| <= atol^2``
-    counts as orthogonal too (singular values then carry an absolute error ~ ``atol``: for a stack
-    of known scale whose small singular values need no relative accuracy).
+    values, and the number of sweeps made. ``atol`` > 0 loosens the test to
+    ``(r_i . r_j)^2 <= tol^2 |r_i|^2 |r_j|^2 + atol^4``: singular values then carry an absolute
+    error ~ ``atol`` (for a stack of known scale whose small singular values need no relative
+    accuracy, e.g. sines of angles).
     """
     if R.shape[-1] == 1:  # see the module docstring
         rows2, sweeps = jacobi_rows(np.concatenate([R, R], -1), tol, max_sweeps, atol)
