@@ -21,9 +21,11 @@ This deliberately does **not** call ``vslog.control``: it rebuilds the laws from
 equations with the ``vslog.model`` primitives, so that comparing it with what the controller
 logged (:mod:`vslog_analysis.agreement`) is a real check of the controller's model.
 
-Speed: the cost is two LAPACK SVDs of 4x6 matrices per step; the batch is cut into chunks
-spread over a small thread pool (numpy's linalg releases the GIL), everything else is
-elementwise or tiny matmuls.
+Speed: the SVDs of ``L_st`` and ``L_sm`` (and the 3x3 of the principal angles) are one-sided
+Jacobi SVDs over the whole chunk at once (:mod:`vslog.model.jacobi`, the stack in the last axis:
+numpy's batched LAPACK SVD costs ~6 us per 4x6 matrix in call overhead), preconditioned by the
+left singular vectors at s*; the batch is cut into chunks (their working set fits the L2 cache)
+spread over a small thread pool, everything else is elementwise or tiny matmuls.
 """
 
 from __future__ import annotations
@@ -39,12 +41,15 @@ from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
+    complement_rows_soa,
     depth_from_disparity,
     interaction_3d,
     kernel_basis_eq6,
     point_interaction,
+    rows_of,
     screw_transform,
     stereo_point_jacobian,
+    svd_rows_soa,
     triangulate,
 )
 from vslog.step import Phase
@@ -87,8 +92,10 @@ class Recomputed:
     sv_L_sm: np.ndarray  # (n, 4)
     rank_L_st: np.ndarray  # (n,) int
     rank_L_sm: np.ndarray  # (n,) int
-    ker_L_st: np.ndarray  # (n, 6, 3) orthonormal: right singular vectors of the 3 smallest singular values
-    ker_L_sm: np.ndarray  # (n, 6, 2) orthonormal: the 2 smallest
+    # (n, 6, 3) orthonormal basis of the complement of the 3 leading right singular vectors (some
+    # basis of the kernel: any use must not depend on which)
+    ker_L_st: np.ndarray
+    ker_L_sm: np.ndarray  # (n, 6, 2) the same, of the 4 leading ones
     angles_st_eq6_rad: np.ndarray  # (n, 3) principal angles ker L_st vs span(eq. 6), ascending
     angles_sm_st_rad: np.ndarray  # (n, 2) principal angles ker L_sm vs ker L_st, ascending
     eq8_residual_rel: np.ndarray  # (n,) max |L_st - L_3D^st L_3D| / max |L_st|
@@ -164,6 +171,51 @@ def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return K6 @ G_inv_sqrt, K6, G_inv
 
 
+def _eq6_rows(V: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Rows times the eq. 6 basis, ``v K6 = v_top x p + v_bot`` (``K6`` as in :func:`_eq6_frames`);
+    rows ``V`` (k, 6, c), points ``p`` (3, c) -> (k, 3, c)."""
+    vt, M = V[:, :3], V[:, 3:].copy()
+    x, y, z = p
+    M[:, 0] += vt[:, 1] * z - vt[:, 2] * y
+    M[:, 1] += vt[:, 2] * x - vt[:, 0] * z
+    M[:, 2] += vt[:, 0] * y - vt[:, 1] * x
+    return M
+
+
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_i a[..., i, :] b[..., i, :]`` over an axis of 3, the stack last: written out, so that
+    the sum's order does not depend on the stack's size (``einsum`` sums a single column
+    otherwise)."""
+    return a[..., 0, :] * b[..., 0, :] + a[..., 1, :] * b[..., 1, :] + a[..., 2, :] * b[..., 2, :]
+
+
+def _eq6_sines(Vr_st: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Sines of the principal angles between ``ker L_st`` (the complement of the orthonormal rows
+    ``Vr_st``, (3, 6, c)) and span(eq. 6) at ``p`` (3, c), ascending, (3, c).
+
+    They are the singular values of ``Vr_st Q6`` (the sine form is accurate near 0, where arccos
+    is not), ``Q6 = K6 (K6^T K6)^-1/2`` orthonormal, with ``(K6^T K6)^-1/2 = (I + (s - 1) p^ p^^T) / s``,
+    ``s = sqrt(1 + |p|^2)``, ``p^ = p / |p|`` (see :func:`_eq6_frames`): no matrix is formed. Sines
+    are at most 1, so an absolute accuracy of ~eps is all they need (``atol``).
+    """
+    M = _eq6_rows(Vr_st, p)
+    n = np.sqrt(_dot3(p, p))
+    s = np.sqrt(1.0 + n * n)
+    ph = p / n
+    M += ((s - 1.0) * _dot3(M, ph))[:, None] * ph
+    M /= s
+    return svd_rows_soa(M, atol=float(np.finfo(float).eps))[0][::-1]
+
+
+def _eq6_coords(v: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Coordinates of ``v`` (c, 6) in the (non-orthogonal) eq. 6 basis at ``p`` (3, c), by least
+    squares: ``(K6^T K6)^-1 K6^T v`` with ``(K6^T K6)^-1 = (I + p p^T) / (1 + |p|^2)``; (c, 3)."""
+    w = _eq6_rows(v.T[None], p)[0]  # K6^T v, (3, c)
+    w += _dot3(w, p) * p
+    w /= 1.0 + _dot3(p, p)
+    return w.T
+
+
 def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (min, max) of symmetric 2x2 ``[[a, b], [b, d]]``; the small one as det / max
     (no cancellation)."""
@@ -192,6 +244,10 @@ class _LawAt:
     E: np.ndarray  # (m, 4): e1 = E (s - s*)
     L3st: np.ndarray  # (4, 3)
     p: np.ndarray  # (3,)
+    # left singular vectors of L_st, L_sm at s* (None if not finite): the preconditioners of the
+    # per-step Jacobi SVDs (near s* the rotated rows U0^T L are nearly orthogonal already)
+    U0_st: np.ndarray | None
+    U0_sm: np.ndarray | None
 
 
 def _law_blocks(law: str, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray]:
@@ -218,7 +274,8 @@ def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
     L_sm = np.concatenate([L_l, L_r], -2)
     L3st = stereo_point_jacobian(rig, s_star, z_l, z_r)
     L, W = _law_blocks(law, L_st, L_sm, L3st, p)
-    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p)
+    U0_st, U0_sm = (np.linalg.svd(M)[0] if np.isfinite(M).all() else None for M in (L_st, L_sm))
+    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p, U0_st=U0_st, U0_sm=U0_sm)
 
 
 # -- the recomputation -------------------------------------------------------------------------
@@ -324,42 +381,41 @@ def _desired_law(batch_out: dict[str, np.ndarray], des: _LawAt, rtol: float, n: 
     return W_pinv, P
 
 
-def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step 4a, one chunk: ``L_st``, ``L_sm``, ``L_3D`` at the current point, their SVDs, ranks,
     kernels, the principal angles and the eq. 8 residual, written into ``b.out``. Returns the
-    row-space bases of ``L_st`` and ``L_sm`` and the eq. 6 frames' ``(K6, G_inv)`` for step 4b."""
-    out, rtol = b.out, b.rtol
+    row-space bases of ``L_st`` and ``L_sm`` and the points (3, c) for step 4b."""
+    out, rtol, des = b.out, b.rtol, b.des
     sc, pc, zl, zr = b.pts.s_hat[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
     L_st, L_sm = b.blocks(sc, zl, zr)
     L_3D = interaction_3d(pc)  # eq. 7
-    _, sv_st, Vt_st = np.linalg.svd(L_st)  # Vt: (c, 6, 6), rows = right singular vectors
-    _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
-    Vr_st = Vt_st[:, :6 - KER_DIM_ST]  # row space of L_st (3 rows)
-    Vr_sm = Vt_sm[:, :6 - KER_DIM_SM]
-    K_sm = np.swapaxes(Vt_sm[:, 6 - KER_DIM_SM:], 1, 2)
-    # Principal angles: sines are the singular values of (I - P_ker_st) Q = Vr_st^T Vr_st Q,
-    # i.e. of Vr_st Q (the sine form is accurate near 0, where arccos is not).
-    Q6, K6, G_inv = _eq6_frames(pc)
-    A = Vr_st @ Q6  # (c, 3, 3)
-    sin2 = np.linalg.eigvalsh(np.swapaxes(A, 1, 2) @ A)
-    B = Vr_st @ K_sm  # (c, 3, 2)
-    g = np.einsum("nki,nkj->nij", B, B)
-    lo, hi = _sym2_eigvals(g[:, 0, 0], g[:, 0, 1], g[:, 1, 1])
+    # SVDs by one-sided Jacobi on the rows, the stack in the last axis (vslog.model.jacobi):
+    # sv (4, c) descending, V (4, 6, c) right singular vectors as rows
+    sv_st, V_st = svd_rows_soa(rows_of(L_st), U0=des.U0_st)
+    sv_sm, V_sm = svd_rows_soa(rows_of(L_sm), U0=des.U0_sm)
+    Vr_st = V_st[:6 - KER_DIM_ST]  # row space of L_st (3 rows)
+    K_st = complement_rows_soa(Vr_st)  # (3, 6, c) its complement: ker L_st as rows
+    K_sm = complement_rows_soa(V_sm[:6 - KER_DIM_SM])  # (2, 6, c)
+    pT = np.ascontiguousarray(pc.T)
+    sin = _eq6_sines(Vr_st, pT)
+    B = np.einsum("kic,lic->klc", Vr_st, K_sm)  # (3, 2, c): Vr_st ker_sm
+    g = np.einsum("kic,kjc->ijc", B, B)
+    lo, hi = _sym2_eigvals(g[0, 0], g[0, 1], g[1, 1])
     # Eq. 8: L_st = L_3D^st L_3D.
     L3st = stereo_point_jacobian(b.rig, sc, zl, zr)
     out["L_st"][rows], out["L_sm"][rows], out["L_3D"][rows] = L_st, L_sm, L_3D
-    out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
-    out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:, :1], axis=1)
-    out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:, :1], axis=1)
-    out["ker_L_st"][rows] = np.swapaxes(Vt_st[:, 6 - KER_DIM_ST:], 1, 2)
-    out["ker_L_sm"][rows] = K_sm
-    out["angles_st_eq6_rad"][rows] = np.arcsin(np.sqrt(np.clip(sin2, 0.0, 1.0)))
+    out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st.T, sv_sm.T
+    out["rank_L_st"][rows] = np.sum(sv_st > rtol * sv_st[:1], axis=0)
+    out["rank_L_sm"][rows] = np.sum(sv_sm > rtol * sv_sm[:1], axis=0)
+    out["ker_L_st"][rows] = K_st.T
+    out["ker_L_sm"][rows] = K_sm.T
+    out["angles_st_eq6_rad"][rows] = np.arcsin(np.clip(sin.T, 0.0, 1.0))
     out["angles_sm_st_rad"][rows] = np.arcsin(np.sqrt(np.clip(np.stack([lo, hi], 1), 0.0, 1.0)))
     out["eq8_residual_rel"][rows] = np.abs(L_st - L3st @ L_3D).max(axis=(1, 2)) / np.abs(L_st).max(axis=(1, 2))
-    return Vr_st, Vr_sm, (K6, G_inv)
+    return np.moveaxis(Vr_st, -1, 0), np.moveaxis(V_sm[:6 - KER_DIM_SM], -1, 0), pT
 
 
-def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple[np.ndarray, np.ndarray]) -> None:
+def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.ndarray) -> None:
     """Step 4b, one chunk: the law at its evaluation point, the command of eq. 10-11 and its
     split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``, written into ``b.out``."""
     out, rtol, des = b.out, b.rtol, b.des
@@ -390,9 +446,7 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, eq6: tuple
     v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
     v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
     v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
-    # coordinates in the (non-orthogonal) eq. 6 basis: least squares (K6^T K6)^-1 K6^T v_ker
-    K6, G_inv = eq6
-    out["v_eq6"][rows] = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, v_ker_st))
+    out["v_eq6"][rows] = _eq6_coords(v_ker_st, pT)
     out["e1"][rows], out["v"][rows] = e1, v
     out["v_ker_W"][rows], out["v_range_W"][rows] = v_ker_W, v - v_ker_W
     out["v_ker_L_st"][rows], out["v_range_L_st"][rows] = v_ker_st, v_range_st
@@ -405,7 +459,7 @@ def _chunk(b: _Batch, rows) -> None:
 
 def _run_chunks(b: _Batch, threads: int | None) -> None:
     """Step 4: the analysable rows in chunks of :data:`CHUNK`, over a small thread pool (numpy's
-    linalg releases the GIL)."""
+    array operations release the GIL)."""
     idx = np.flatnonzero(b.pts.ok)
     pieces = [idx[i:i + CHUNK] for i in range(0, idx.size, CHUNK)]
     # contiguous runs of rows as slices: cheaper than fancy indexing on the hot path
