@@ -221,7 +221,8 @@ _offsets = st.lists(st.floats(-0.05, 0.05, allow_nan=False), min_size=3, max_siz
 _angles = st.lists(st.floats(-20.0, 20.0, allow_nan=False), min_size=3, max_size=3)
 _focals = st.lists(st.one_of(st.floats(-50.0, 2000.0), st.sampled_from([0.0, -0.0, math.nan, math.inf])),
                    min_size=2, max_size=2)
-_starts = st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=3, max_size=3)
+_starts = st.lists(st.floats(-1.0, 1.0, allow_nan=False).map(lambda x: round(x, 6)),  # no depth of 1e-300 m
+                   min_size=3, max_size=3)
 
 
 @settings(max_examples=150, deadline=None)
