@@ -138,3 +138,13 @@ def test_a_python_number_and_an_array_fail_the_positive_check_alike():
             _validate.positive("fu", np.array(bad, dtype=float))
         assert str(scalar.value) == str(array.value)
     assert _validate.positive("fu", 3).dtype == float and _validate.positive("fu", 2.5).shape == ()
+
+
+def test_a_moved_camera_is_made_once_per_numbers_and_minus_zero_is_not_zero():
+    nominal = StereoRig(300.0, 450.0, 0.118)
+    a = StereoRig.perturbed(nominal, left_f=(306.0, 441.0), right_rotation_deg=[0.1, 0.0, 0.0])
+    b = StereoRig.perturbed(nominal, left_f=(306.0, 441.0), right_rotation_deg=[0.2, 0.0, 0.0])
+    assert a.left is b.left and a.right is not b.right  # a sweep moving the right camera shares the left
+    c = StereoRig.perturbed(nominal, right_rotation_deg=[0.1, 0.0, 0.0], right_offset_m=[-0.0, 0.0, 0.001])
+    d = StereoRig.perturbed(nominal, right_rotation_deg=[0.1, 0.0, 0.0], right_offset_m=[0.0, 0.0, 0.001])
+    assert c.right is not d.right

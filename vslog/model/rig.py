@@ -6,6 +6,7 @@ the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (docs/theory.md, section
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,6 +97,16 @@ class PinholeCamera:
                    width=int(d.get("width", 640)), height=int(d.get("height", 480)))
 
 
+@functools.lru_cache(maxsize=256)
+def _moved_camera(cam: PinholeCamera, off: bytes, off_shape: tuple[int, ...], rot: bytes,
+                  rot_shape: tuple[int, ...], fu: float, fv: float) -> PinholeCamera:
+    """``cam`` displaced by ``off`` (m) and turned by ``rot`` (deg; both as float64 bytes: -0.0 is
+    not 0.0) with focal lengths ``(fu, fv)``, made once per distinct numbers (a camera is
+    immutable: the runs of a sweep that move one camera share the other)."""
+    R = so3_exp(np.deg2rad(np.frombuffer(rot).reshape(rot_shape))) @ cam.e_T_c[:3, :3]
+    return cam._moved(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + np.frombuffer(off).reshape(off_shape)))
+
+
 class StereoRig:
     """Two cameras rigidly mounted on the end effector.
 
@@ -183,8 +194,7 @@ class StereoRig:
             fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
             if off.shape == rot.shape == (3,) and not (off.any() or rot.any()) and (fu, fv) == (cam.fu, cam.fv):
                 return cam  # unmoved: exp(0) R = R and t + 0 = t exactly, the camera itself (immutable)
-            R = so3_exp(np.deg2rad(rot)) @ cam.e_T_c[:3, :3]
-            return cam._moved(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + off))
+            return _moved_camera(cam, off.tobytes(), off.shape, rot.tobytes(), rot.shape, fu, fv)
 
         return cls(left=one(nominal.left, left_offset_m, left_rotation_deg, left_f),
                    right=one(nominal.right, right_offset_m, right_rotation_deg, right_f))
