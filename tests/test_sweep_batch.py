@@ -137,3 +137,18 @@ def test_a_task_body_outside_ray_names_the_host_and_starts_no_ray():
     assert [r["status"] for r in rows] == ["ok"] and not logs
     assert rows[0]["node"] == socket.gethostname()
     assert not ray.is_initialized()
+
+
+def test_naming_the_node_imports_ray_without_its_uv_hook():
+    """Ray reads its ``uv run`` switch once, at import: a task body run before a sweep in one
+    process (the benchmark does so) must import Ray as the sweep does, or every worker of the
+    later cluster would start through ``uv run`` with the working directory packaged."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from vslog_sim.sweep_runner import _node_id; _node_id(); "
+            "from ray._private import ray_constants as c; print(c.RAY_ENABLE_UV_RUN_RUNTIME_ENV)")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_UV_RUN_RUNTIME_ENV"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.strip() == "False"

@@ -113,8 +113,7 @@ def _node_id() -> str:
     """The Ray node running this (outside Ray, e.g. a task body called in a test: the host; asking
     Ray's runtime context there would start a local Ray instance)."""
     try:
-        import ray
-
+        ray = import_ray()  # not a bare import: Ray reads the uv hook's switch once, when imported
         if ray.is_initialized():
             return ray.get_runtime_context().get_node_id()
     except Exception:  # noqa: BLE001 - Ray missing or not answering: the host
