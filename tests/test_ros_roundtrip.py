@@ -140,3 +140,26 @@ def test_export_bad_input(trip, tmp_path: Path) -> None:
     bad(vslog("export", str(blocker), "--ros2", str(tmp_path / "b2")), "not an MCAP")
     assert not (tmp_path / "b2").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "file"]  # no partial leftovers
+
+
+def test_export_reports_its_progress_over_frames_and_steps(tmp_path: Path) -> None:
+    """``export_bag(progress=...)``: from 0 to frames + steps, never backwards, ending at the total;
+    the CLI's bar is on stderr (here not a terminal: no bar) and ``--no-progress`` is accepted."""
+    from vslog.ros import bag_export, export_bag
+
+    run = tmp_path / "syn.mcap"
+    n_steps = 2 * bag_export.PROGRESS_EVERY + 7
+    with McapSink(run, image_every=50, image_format="raw") as sink:
+        sink.begin(synthetic_metadata())
+        for step, obs in synthetic_run(n_steps, with_images=True, width=32, height=24):
+            sink.write_step(step, obs)
+        sink.end({})
+    log = read_run(run)
+    total = log.n_images("l") + log.n_images("r") + n_steps
+    calls: list[tuple[int, int]] = []
+    export_bag(run, tmp_path / "bag", progress=lambda k, n: calls.append((k, n)))
+    assert calls[0] == (0, total) and calls[-1] == (total, total)
+    assert {n for _, n in calls} == {total} and all(a[0] < b[0] for a, b in zip(calls[:-1], calls[1:], strict=True))
+    assert len(calls) == 2 + total // bag_export.PROGRESS_EVERY
+    r = vslog("export", str(run), "--ros2", str(tmp_path / "bag2"), "--no-progress")
+    assert r.returncode == 0 and r.stderr == "", r.stderr

@@ -14,13 +14,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--parquet", metavar="OUT.parquet", help="write one row per step as Parquet")
     out.add_argument("--csv", metavar="OUT.csv", help="write one row per step as CSV")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (--ros2)")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.ros2:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        from vslog.cli._console import make_console
         from vslog.ros import export_bag
 
-        counts = export_bag(args.run_path, args.ros2, force=args.force)
+        console = make_console(stderr=True)
+        with Progress(TextColumn("export: frames and steps"), BarColumn(), MofNCompleteColumn(), TextColumn("ETA"),
+                      TimeRemainingColumn(), console=console,
+                      disable=args.no_progress or not console.is_terminal) as bar:
+            task = bar.add_task("export", total=None)
+            counts = export_bag(args.run_path, args.ros2, force=args.force,
+                                progress=lambda k, n: bar.update(task, completed=k, total=n))
         print(f"{args.ros2}: {sum(counts.values())} messages on {len(counts)} topics "
               f"(import back with --topics {args.ros2}/topics.toml)")
         return 0

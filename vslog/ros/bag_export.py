@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,8 @@ EXPORT_TOPICS = {
 }
 RAW_IMAGE_TOPICS = {"left_image": "/vslog/left/image_raw", "right_image": "/vslog/right/image_raw"}
 TOPICS_FILE = "topics.toml"
+#: Frames and steps written between two calls of an export's ``progress`` callback.
+PROGRESS_EVERY = 100
 
 
 def _tf_message(frames: dict[str, np.ndarray], i: int, t_ns: int):
@@ -62,9 +65,12 @@ def _tf_message(frames: dict[str, np.ndarray], i: int, t_ns: int):
 
 
 def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bool = False,
-               progress: bool = False) -> dict:
+               progress: Callable[[int, int], None] | None = None) -> dict:
     """Write the rosbag2 directory ``out`` (MCAP storage) and ``out/topics.toml``; return what was
-    written (topic -> message count). Nothing is left at ``out`` when it fails."""
+    written (topic -> message count). Nothing is left at ``out`` when it fails.
+
+    ``progress(done, total)`` is called as the frames of both cameras and then the steps are
+    written (``total`` = frames + steps; every :data:`PROGRESS_EVERY` of them and at the end)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from vslog.log import read_run
@@ -111,6 +117,17 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
                 w.write(conns[role], int(t_ns), rm.serialize(msg))
                 counts[topics[role]] = counts.get(topics[role], 0) + 1
 
+            total = run.n_images("l") + run.n_images("r") + len(t_step)
+            done = 0
+
+            def advance() -> None:
+                nonlocal done
+                done += 1
+                if progress is not None and (done % PROGRESS_EVERY == 0 or done == total):
+                    progress(done, total)
+
+            if progress is not None:
+                progress(0, total)
             # images and their camera infos, in time order per camera
             tx = -rig.right.fu * rig.baseline
             for c, side in (("l", "left"), ("r", "right")):
@@ -120,6 +137,7 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
                     t = int(round(enc.sim_time * 1e9))
                     put(f"{side}_image", t, _image_msg(enc, t, c))
                     put(f"{side}_camera_info", t, rm.camera_info(cam, t, c, tx if c == "r" else 0.0))
+                    advance()
             frames = run.frames
             T = ts.types
             for i, t in enumerate(t_step):
@@ -134,6 +152,7 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
                         effort=np.zeros(0)))
                 if frames:
                     put("tf", t, _tf_message(frames, i, t))
+                advance()
         (tmp / TOPICS_FILE).write_text(topics_toml(
             {r: topics[r] for r in types if r != "tf"}, _experiment(run)), encoding="utf-8")
         if out.exists():
