@@ -44,7 +44,6 @@ from vslog.model import (
     complement_rows_soa,
     depth_from_disparity,
     interaction_3d,
-    kernel_basis_eq6,
     point_interaction,
     rows_of,
     screw_transform,
@@ -155,25 +154,9 @@ def secondary_velocity(run: RunData) -> np.ndarray:
 
 
 # -- small closed forms ------------------------------------------------------------------------
-def _eq6_frames(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eq. 6 basis ``K6 = [[p]x^T ; I3]`` (:func:`vslog.model.kernel_basis_eq6`), orthonormalised
-    in closed form, and ``(K6^T K6)^-1``: returns ``(Q6, K6, G_inv)``.
-
-    ``K6^T K6 = I + [p]x [p]x^T = I + |p|^2 I - p p^T`` has eigenvalue 1 along ``p`` and
-    ``1 + |p|^2`` across it, so ``Q6 = K6 (K6^T K6)^-1/2`` needs no factorisation.
-    """
-    n2 = np.einsum("ni,ni->n", p, p)[:, None, None]
-    Pp = p[:, :, None] * p[:, None, :] / n2  # projector on p
-    Pperp = np.eye(3) - Pp
-    G_inv_sqrt = Pp + Pperp / np.sqrt(1.0 + n2)
-    G_inv = Pp + Pperp / (1.0 + n2)
-    K6 = kernel_basis_eq6(p)
-    return K6 @ G_inv_sqrt, K6, G_inv
-
-
 def _eq6_rows(V: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Rows times the eq. 6 basis, ``v K6 = v_top x p + v_bot`` (``K6`` as in :func:`_eq6_frames`);
-    rows ``V`` (k, 6, c), points ``p`` (3, c) -> (k, 3, c)."""
+    """Rows times the eq. 6 basis ``K6 = [[p]x^T ; I3]`` (:func:`vslog.model.kernel_basis_eq6`),
+    ``v K6 = v_top x p + v_bot``; rows ``V`` (k, 6, c), points ``p`` (3, c) -> (k, 3, c)."""
     vt, M = V[:, :3], V[:, 3:].copy()
     x, y, z = p
     M[:, 0] += vt[:, 1] * z - vt[:, 2] * y
@@ -194,8 +177,9 @@ def _eq6_sines(Vr_st: np.ndarray, p: np.ndarray) -> np.ndarray:
     ``Vr_st``, (3, 6, c)) and span(eq. 6) at ``p`` (3, c), ascending, (3, c).
 
     They are the singular values of ``Vr_st Q6`` (the sine form is accurate near 0, where arccos
-    is not), ``Q6 = K6 (K6^T K6)^-1/2`` orthonormal, with ``(K6^T K6)^-1/2 = (I + (s - 1) p^ p^^T) / s``,
-    ``s = sqrt(1 + |p|^2)``, ``p^ = p / |p|`` (see :func:`_eq6_frames`): no matrix is formed. Sines
+    is not), ``Q6 = K6 (K6^T K6)^-1/2`` orthonormal: ``K6^T K6 = I + |p|^2 I - p p^T`` has eigenvalue 1
+    along ``p`` and ``1 + |p|^2`` across it, so ``(K6^T K6)^-1/2 = (I + (s - 1) p^ p^^T) / s``,
+    ``s = sqrt(1 + |p|^2)``, ``p^ = p / |p|``: no matrix is formed. Sines
     are at most 1, so an absolute accuracy of ~eps is all they need (``atol``).
     """
     M = _eq6_rows(Vr_st, p)

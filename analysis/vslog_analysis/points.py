@@ -42,7 +42,7 @@ from vslog.model import (
 )
 from vslog.step import Phase
 
-from .batched import Recomputed, _eq6_frames, _split_kernel_range
+from .batched import Recomputed, _eq6_coords, _split_kernel_range
 from .rundata import RunData
 
 #: Iterations at the end of a phase over which the persistent rates are averaged (as the one-point report).
@@ -226,8 +226,7 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
             f[f"v_ker_{name}"][rows], f[f"v_range_{name}"][rows] = ker, rng
         # v_ker_L_st in point 0's eq. 6 basis: for two points ker L_st is the rotation about
         # their line, which passes through point 0, so it lies in that span
-        _, K6, G_inv = _eq6_frames(p[rows, 0])
-        f["v_eq6"][rows] = np.einsum("nij,nj->ni", G_inv, np.einsum("nki,nk->ni", K6, f["v_ker_L_st"][rows]))
+        f["v_eq6"][rows] = _eq6_coords(f["v_ker_L_st"][rows], np.ascontiguousarray(p[rows, 0].T))
     return replace(rec0, analysable=ok, **f), series
 
 
