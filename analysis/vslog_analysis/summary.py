@@ -15,6 +15,7 @@ import numpy as np
 
 from vslog import defaults
 from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
+from vslog.model import StereoRig
 from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement_many
@@ -227,17 +228,19 @@ def _phase_group(runs: list[RunData], recs: list[Recomputed], E: np.ndarray, V: 
     return out
 
 
-def _group_key(run: RunData, rec: Recomputed) -> tuple:
+def _group_key(run: RunData, rec: Recomputed, rig: StereoRig | None) -> tuple:
     """Runs with equal keys have the same steps (count, iterations, which are lost, analysable,
-    of which phase, with a known true point), the same columns and the same nominal rig: their
-    statistics are made together, one reduction per statistic over their stacked arrays."""
+    of which phase, with a known true point), the same columns and the same nominal rig ``rig``
+    (None when the run has no true point, the only use of the rig here): their statistics are
+    made together, one reduction per statistic over their stacked arrays. The rig is keyed by
+    identity (equal rigs are one object: :func:`vslog_analysis.rundata.rig_from_dict`); the caller
+    keeps every ``rig`` alive while the keys are in use, so no two rigs share an ``id``."""
     a = run.arrays
     p = a.get("p_e_true")
     shapes = tuple(None if a.get(k) is None else np.shape(a[k]) for k in ("s", "p_e_true", "v_meas"))
     known = b"" if p is None else np.isfinite(np.asarray(p, dtype=float)[:, :3]).all(1).tobytes()
     masks = (np.asarray(a["valid"], dtype=bool), rec.analysable, np.asarray(rec.phase), np.asarray(a["iteration"]))
-    return (shapes, known, tuple((m.dtype.str, m.tobytes()) for m in masks),
-            None if p is None else id(run.nominal_rig))  # equal rigs are one object (rig_from_dict)
+    return (shapes, known, tuple((m.dtype.str, m.tobytes()) for m in masks), None if rig is None else id(rig))
 
 
 def analyze_recomputed_many(runs: list[RunData], recs: list[Recomputed],
@@ -247,8 +250,10 @@ def analyze_recomputed_many(runs: list[RunData], recs: list[Recomputed],
     made together: each is one reduction over a (runs, steps) array, each run's row of it the
     same arithmetic as the run alone."""
     groups: dict[tuple, list[int]] = {}
+    # held for the whole grouping: a rig freed (dropped from the rig cache) could leave its id to another
+    rigs = [run.nominal_rig if "p_e_true" in run.arrays else None for run in runs]
     for i, (run, rec) in enumerate(zip(runs, recs, strict=True)):
-        groups.setdefault(_group_key(run, rec), []).append(i)
+        groups.setdefault(_group_key(run, rec, rigs[i]), []).append(i)
     fits = fits or [None] * len(runs)
     out: dict[int, RunAnalysis] = {}
     for idx in groups.values():
