@@ -202,8 +202,8 @@ def _get_slot(root: dict, key: str, parts: list[tuple[str, int | None]],
         if idx is None:
             if last:
                 return node, name
-            if copy_path:
-                node[name] = dict(node[name]) if isinstance(node[name], dict) else node[name]
+            if copy_path and isinstance(node[name], dict):
+                node[name] = dict(node[name])
             node = node[name]
             continue
         seq = node[name]
