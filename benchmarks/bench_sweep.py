@@ -8,7 +8,8 @@
    kinematic runs of 600 steps, one law, ``--workers`` workers: target <= 15 s wall for 10,000;
    beside it, where the time goes: the same command on one 2-step run per worker (its fixed
    cost: interpreter, imports, Ray start and shutdown, merge) and one task body's cost per run
-   (``run_kinematic_batch`` on 256 runs in this process: simulation, reports, rows);
+   (``run_kinematic_batch`` on 256 runs in this process: simulation, reports, rows), and the
+   report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi SVD, on a run's ``L_st``);
 3. robosuite: the single-run real-time factor, then sweeps of robosuite runs over the same world
    on ``--workers`` actors (environments reused), of 2 and 4 runs of 600 steps per worker: the
    steady-state throughput is the second sweep's extra runs over its extra wall time (the actors'
@@ -108,6 +109,44 @@ def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> di
             raise SystemExit("a benchmark run did not finish ok")
     ms = statistics.median(walls[1:]) / n_runs * 1e3
     return {"runs": n_runs, "steps": steps, "ms_per_run": ms, "load": load()}
+
+
+def bench_svd(steps: int = 600, repeats: int = 5) -> dict:
+    """The SVDs of the recomputation on a real run's ``L_st`` (``steps`` steps, rough rig, noise),
+    repeated to one chunk of the recomputation (``CHUNK`` matrices: a sweep's stacks fill it):
+    microseconds per 4x6 matrix, numpy's batched LAPACK ``np.linalg.svd`` against the stacked
+    Jacobi SVD (``vslog.model.svd_rows``, preconditioned by the left singular vectors at ``s*``
+    as the recomputation does, and without), medians of ``repeats``."""
+    import statistics
+
+    import numpy as np
+
+    from vslog.model import svd_rows
+    from vslog.scenario import load_scenario
+    from vslog_analysis import RunData
+    from vslog_analysis.batched import CHUNK, _desired, recompute
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.kinematic import KinematicBackend
+
+    sc = load_scenario("rough")
+    cfg = ExperimentConfig(law="stacked_mono", positioning_steps=steps // 2, secondary_steps=steps - steps // 2)
+    run = RunData.from_result(run_experiment(KinematicBackend(sc, feature_noise_px=0.5), sc, cfg))
+    rec = recompute(run)
+    one = rec.L_st[rec.analysable]
+    L = np.resize(one, (max(CHUNK, len(one)), 4, 6))
+    U0 = _desired(run.nominal_rig, run.law, run.s_star).U0_st  # the recomputation's preconditioner
+
+    def us(f) -> float:
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f()
+            walls.append(time.perf_counter() - t0)
+        return statistics.median(walls) / len(L) * 1e6
+
+    return {"matrices": len(L), "lapack_us": us(lambda: np.linalg.svd(L)),
+            "jacobi_us": us(lambda: svd_rows(L, U0=U0)), "jacobi_unpreconditioned_us": us(lambda: svd_rows(L)),
+            "load": load()}
 
 
 def bench_command(n_runs: int, workers: int, steps: int = 600) -> dict:
@@ -240,6 +279,9 @@ def main() -> int:
     out = {"engine": bench_engine()}
     print(f"engine: {out['engine']['run_steps_per_s']:,.0f} run-steps/s (target {ENGINE_TARGET:,}) "
           f"load {out['engine']['load']}", file=sys.stderr)
+    out["svd"] = svd = bench_svd()
+    print(f"SVD of a run's L_st (4x6): LAPACK {svd['lapack_us']:.2f} us a matrix, Jacobi {svd['jacobi_us']:.2f} us "
+          f"({svd['jacobi_unpreconditioned_us']:.2f} without the preconditioner) load {svd['load']}", file=sys.stderr)
     body = bench_task_body()
     fixed = bench_command(args.workers, args.workers, steps=2)
     out["command"] = bench_command(args.runs, args.workers)
@@ -263,7 +305,7 @@ def main() -> int:
               f"no Ray: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
     if args.json:
         print(json.dumps(out, indent=2))
-    return 0 if all(v["ok"] for v in out.values()) else 1
+    return 0 if all(v["ok"] for v in out.values() if "ok" in v) else 1
 
 
 if __name__ == "__main__":

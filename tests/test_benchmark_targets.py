@@ -62,3 +62,5 @@ def test_the_sweep_benchmark_parts_run_on_a_small_case():
     assert body["ms_per_run"] > 0 and body["runs"] == 2
     engine = bench.bench_engine(n_runs=12, steps=10)
     assert engine["run_steps_per_s"] > 0
+    svd = bench.bench_svd(steps=20, repeats=1)
+    assert svd["matrices"] >= 20 and min(svd["lapack_us"], svd["jacobi_us"], svd["jacobi_unpreconditioned_us"]) > 0
