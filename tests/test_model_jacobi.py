@@ -32,13 +32,13 @@ def _sines(Q1: np.ndarray, Q2: np.ndarray) -> np.ndarray:
 @st.composite
 def stacks(draw) -> tuple[np.ndarray, np.ndarray]:
     """(A, sv): N matrices m x n (m <= n) ``U diag(sv) V^T`` with random orthogonal U, V and
-    singular values spread over up to 10 decades, some exactly 0 (rank-deficient), scaled by
-    10^(+-6); ``sv`` (N, m) descending as built."""
+    singular values spread over up to 8 decades (a decade clear of the rank threshold 1e-9),
+    some exactly 0 (rank-deficient), scaled by 10^(+-6); ``sv`` (N, m) descending as built."""
     m = draw(st.integers(1, 5))
     n = draw(st.integers(m, 7))
     N = draw(st.integers(1, 12))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    decades = draw(st.floats(0.0, 10.0))
+    decades = draw(st.floats(0.0, 8.0))
     zeros = draw(st.integers(0, m - 1))
     sv = 10.0 ** -rng.uniform(0.0, decades, (N, m))
     sv[:, m - zeros:] = 0.0
@@ -79,12 +79,12 @@ def test_ranks_row_spaces_and_kernels_equal_lapack(case) -> None:
     _, ref, Vt = np.linalg.svd(A)
     rank = np.sum(sv > RTOL * sv[:, :1], axis=1)
     ref_rank = np.sum(ref > RTOL * ref[:, :1], axis=1)
-    # the built ranks are far from the threshold (values 10^-10 of the largest at least, or 0)
+    # the built ranks are far from the threshold (values 10^-8 of the largest at least, or 0)
     assert (rank == ref_rank).all() and (rank == np.sum(built > 0, axis=1)).all()
     for r in np.unique(rank):
         k = rank == r
         # row space of the r values above the threshold: the angle to LAPACK's is bounded by
-        # eps sigma_max / gap (Wedin), the gap to the next value being at least 10^-10 sigma_max
+        # eps sigma_max / gap (Wedin), the gap to the next value being at least 10^-8 sigma_max
         gap = ref[k, r - 1] - (ref[k, r] if r < m else 0.0)
         bound = 1e-13 * ref[k, 0] / gap + 1e-14
         assert (_sines(np.swapaxes(Vt[k, :r], 1, 2), np.swapaxes(Vr[k, :r], 1, 2)) <= bound).all()
