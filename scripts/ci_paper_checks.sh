@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The paper's result as a CI gate: simulate both laws on the `rough` rig, report, and check the
-# reports with the shipped rules (vslog/rules/paper.toml); a re-run of the same seed must be
-# identical. Then the k-point claims (vslog/rules/points.toml) on kinematic runs of the `pair`
+# reports with the shipped rules (vslog/data/rules/paper.toml); a re-run of the same seed must be
+# identical. Then the k-point claims (vslog/data/rules/points.toml) on kinematic runs of the `pair`
 # and `square` targets and a short robosuite run of `square`. Run from the repository with the project environment active (`uv run bash
 # scripts/ci_paper_checks.sh`, as .ci/run does).
 #
@@ -72,7 +72,7 @@ for backend in $BACKENDS; do
 done
 
 # k points (docs/targets.md): kinematic runs of the pair and the square and a short robosuite run
-# of the square, on the rough rig, checked with the shipped k-point rules (vslog/rules/points.toml).
+# of the square, on the rough rig, checked with the shipped k-point rules (vslog/data/rules/points.toml).
 points_runs=()
 case " $BACKENDS " in *" kinematic "*) points_runs+=("kinematic pair" "kinematic square") ;; esac
 case " $BACKENDS " in *" robosuite "*) points_runs+=("robosuite square") ;; esac

@@ -200,7 +200,7 @@ def test_rules_files_by_path(tmp_path):
 
 
 def test_the_paper_rules_ship_as_package_data_and_each_quotes_a_claim():
-    assert resources.files("vslog.rules").joinpath("paper.toml").is_file()
+    assert resources.files("vslog.data.rules").joinpath("paper.toml").is_file()
     rules = load_rules()
     assert rules == load_rules("paper")
     assert len(rules) >= 12
@@ -291,7 +291,7 @@ def test_the_paper_rules_are_in_the_wheel_and_found_from_it(tmp_path):
     if build.returncode != 0:
         pytest.skip(f"cannot build a wheel here: {build.stderr.strip().splitlines()[-1:]}")
     (wheel,) = tmp_path.glob("vslog-*.whl")
-    assert "vslog/rules/paper.toml" in zipfile.ZipFile(wheel).namelist()
+    assert "vslog/data/rules/paper.toml" in zipfile.ZipFile(wheel).namelist()
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import vslog; assert sys.argv[1] in vslog.__file__; "
             "from vslog.checks import load_rules; print(len(load_rules()))")
     out = subprocess.run([sys.executable, "-c", code, str(wheel)], capture_output=True, text=True, timeout=60,

@@ -111,8 +111,8 @@ def test_view_help_names_both_ports_plainly() -> None:
 
 def test_check_help_names_the_shipped_rules() -> None:
     out = vslog("check", "--help")
-    assert "vslog/rules/paper.toml" in "".join(out.stdout.split())
-    from vslog.rules import __file__ as rules_init
+    assert "vslog/data/rules/paper.toml" in "".join(out.stdout.split())
+    from vslog.data.rules import __file__ as rules_init
 
     assert (Path(rules_init).parent / "paper.toml").is_file()
 

@@ -9,7 +9,7 @@ import json
 import math
 from pathlib import Path
 
-from vslog.log import inspect, read_run
+from vslog.log import inspect_log, read_run
 
 DATA = Path(__file__).parent / "data"
 LOG = DATA / "v1_real_stereo.mcap"
@@ -46,7 +46,7 @@ def test_old_log_reads() -> None:
     assert run.completeness == "complete" and run.stopped_reason is None
     assert [run.n_images(c) for c in ("l", "r")] == [2, 2]
     assert run.image("l", 1).ndim == 3
-    info = inspect(LOG)
+    info = inspect_log(LOG)
     assert info["steps"] == 60 and not info["truncated"]
 
 

@@ -104,7 +104,7 @@ def test_a_second_run_into_the_same_directory_exits_2_naming_the_first(tmp_path)
 
 
 def test_names_that_look_like_markup_are_printed_as_text(tmp_path):
-    text = resources.files("vslog.scenarios").joinpath("rough.toml").read_text()
+    text = resources.files("vslog.data.scenarios").joinpath("rough.toml").read_text()
     scenario = tmp_path / "oops.toml"
     scenario.write_text(text.replace('name = "rough"', 'name = "[/oops]"'))
     run = vslog("run", "--backend", "kinematic", "--law", "real_stereo", "--positioning-steps", "60",

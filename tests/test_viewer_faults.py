@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from tests.test_run_faults import vslog
-from vslog.viewer.target import _x_server_problem, spawn_viewer
+from vslog.viewer.destination import _x_server_problem, spawn_viewer
 
 
 def free_port() -> int:

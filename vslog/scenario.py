@@ -53,7 +53,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """A shipped scenario by name (``ideal``, ``rough``) or a TOML file by path."""
     key = str(name_or_path)
     if key in SHIPPED:
-        text = resources.files("vslog.scenarios").joinpath(f"{key}.toml").read_text(encoding="utf-8")
+        text = resources.files("vslog.data.scenarios").joinpath(f"{key}.toml").read_text(encoding="utf-8")
         origin = key
     else:
         path = Path(key)

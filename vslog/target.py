@@ -135,7 +135,7 @@ def load_target(name_or_path: str | Path) -> Target:
     """A shipped target by name or a TOML file by path."""
     key = str(name_or_path)
     if key in SHIPPED:
-        return parse_target(resources.files("vslog.targets").joinpath(f"{key}.toml").read_text(), key)
+        return parse_target(resources.files("vslog.data.targets").joinpath(f"{key}.toml").read_text(), key)
     path = Path(key)
     if not path.is_file():
         raise TargetError(f"target {key!r}: not one of {', '.join(SHIPPED)} and no such file")

@@ -245,7 +245,7 @@ def load_rules(source: str | Path | None = None) -> RuleSet:
     (``"points"``: the shipped k-point rules)."""
     if source is None or str(source) in (PAPER_RULES, POINTS_RULES):
         name = f"{source or PAPER_RULES}.toml"
-        text = resources.files("vslog.rules").joinpath(name).read_text(encoding="utf-8")
+        text = resources.files("vslog.data.rules").joinpath(name).read_text(encoding="utf-8")
         return parse_rules(text, name)
     path = Path(source)
     return parse_rules(read_text(path, "rules file", RuleError), str(path))

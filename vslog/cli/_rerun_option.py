@@ -8,7 +8,7 @@ from pathlib import Path
 
 from vslog.defaults import BOTH_LAWS
 from vslog.errors import BadInput
-from vslog.viewer.target import MODES
+from vslog.viewer.destination import MODES
 
 
 def add_rerun_argument(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +24,7 @@ def add_rerun_argument(parser: argparse.ArgumentParser) -> None:
 def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dict[str, Path | None], int | None]:
     """(mode, law -> .rrd path for save/spawn fallback, web port) from ``--rerun`` values.
     BadInput on a bad mode, a bad port or a PATH.rrd given for several laws."""
-    from vslog.viewer.target import has_display
+    from vslog.viewer.destination import has_display
 
     if not values:
         values = ["spawn" if has_display() else "save"]
@@ -68,10 +68,10 @@ def live_sinks_from_args(args: argparse.Namespace):
         return None
     laws = list(BOTH_LAWS) if args.law == "both" else [args.law]
     mode, paths, web_port = parse_rerun(values, Path(args.out), laws)
-    from vslog.viewer.target import has_display
+    from vslog.viewer.destination import has_display
 
     if mode == "serve":
-        from vslog.viewer.target import check_port_free, ports_for
+        from vslog.viewer.destination import check_port_free, ports_for
 
         web, grpc = ports_for(web_port)
         check_port_free(web, "web viewer")

@@ -31,16 +31,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _describe(path: str) -> dict:
-    """A vslog run log: ``inspect``; any other MCAP file or a rosbag2 directory: its listing."""
+    """A vslog run log: ``inspect_log``; any other MCAP file or a rosbag2 directory: its listing."""
     from vslog.errors import BadInput
-    from vslog.log import inspect
+    from vslog.log import inspect_log
     from vslog.log.mcap_listing import list_recording
 
     try:
         listing = list_recording(path)
     except BadInput:
-        return inspect(path)  # a truncated run log, or the reader's own error for a bad file
-    return inspect(path) if listing["vslog_log"] else listing
+        return inspect_log(path)  # a truncated run log, or the reader's own error for a bad file
+    return inspect_log(path) if listing["vslog_log"] else listing
 
 
 def _print_listing(console, info: dict) -> None:

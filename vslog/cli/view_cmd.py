@@ -34,7 +34,7 @@ def default_rrd(runs: list[Path]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.viewer.target import DEFAULT_GRPC_PORT, note
+    from vslog.viewer.destination import DEFAULT_GRPC_PORT, note
 
     runs = [Path(r) for r in args.runs]
     for r in runs:
@@ -50,13 +50,13 @@ def run(args: argparse.Namespace) -> int:
         mode = "spawn"  # without a display open_recording saves instead, and says so
     web_port = None if args.serve in (None, -1) else args.serve
     if mode == "serve":
-        from vslog.viewer.target import check_port_free, ports_for
+        from vslog.viewer.destination import check_port_free, ports_for
 
         web, grpc = ports_for(web_port)  # before reading anything: a taken port is the user's to fix first
         check_port_free(web, "web viewer")
         check_port_free(grpc, "gRPC")
     save_path = args.save or default_rrd(runs)
-    from vslog.viewer.target import has_display
+    from vslog.viewer.destination import has_display
 
     if (mode == "save" or (mode == "spawn" and not has_display())) and save_path.exists() and not args.force:
         raise BadInput(f"{save_path} already exists (use --force to overwrite, or --save FILE.rrd)")
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _serve(server) -> None:
     """Print the URL, serve until Ctrl-C, SIGTERM or SIGHUP (or the server ends), stop the server."""
-    from vslog.viewer.target import note
+    from vslog.viewer.destination import note
 
     try:
         print(f"Rerun web viewer: {server.url}", flush=True)

@@ -14,7 +14,7 @@ The format (topics, schemas, fields, units, frames) and the verdicts are documen
 """
 
 from .errors import LogError, LogWriteError, RunExists
-from .info import inspect
+from .info import inspect_log
 from .messages import step_message
 from .reader import COMPLETENESS, EncodedImage, RunLog, read_run
 from .schemas import (
@@ -33,5 +33,5 @@ from .writer import IMAGE_FORMATS, McapSink
 __all__ = [
     "CALIBRATION_TOPICS", "CALIBRATION_TRUE_TOPICS", "COMPLETENESS", "EVENTS_TOPIC", "IMAGE_FORMATS",
     "IMAGE_TOPICS", "RUN_METADATA", "STEP_TOPIC", "SUMMARY_METADATA", "TF_TOPIC", "EncodedImage", "LogError",
-    "LogWriteError", "McapSink", "RunExists", "RunLog", "decode_steps", "inspect", "read_run", "step_message",
+    "LogWriteError", "McapSink", "RunExists", "RunLog", "decode_steps", "inspect_log", "read_run", "step_message",
 ]

@@ -1,4 +1,4 @@
-"""``inspect``: what a log holds and whether it is intact (the data behind ``vslog info``).
+"""``inspect_log``: what a log holds and whether it is intact (the data behind ``vslog info``).
 
 Unlike :func:`vslog.log.read_run`, this decompresses every chunk, images too, and checks its
 CRC; the verdict (``completeness``) is the reader's: "complete", "truncated", "stopped_early"
@@ -18,7 +18,7 @@ from .reader import _open_checked, decode_metadata, load_chunk, read_run, scan
 from .schemas import STEP_TOPIC
 
 
-def inspect(path: str | os.PathLike) -> dict:
+def inspect_log(path: str | os.PathLike) -> dict:
     """A JSON-able description of a log: topics (schema, encoding, message count), steps,
     duration, metadata records, integrity. Raises :class:`LogError` for bad files (not for a
     truncated one: ``completeness`` is then "truncated" and the counts are what can be read)."""

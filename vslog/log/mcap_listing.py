@@ -14,7 +14,7 @@ from .schemas import STEP_TOPIC
 def list_recording(path: str | os.PathLike) -> dict:
     """A JSON-able listing of an MCAP file (read with the ``mcap`` library) or a rosbag2 directory
     (read with ``rosbags``); BadInput when it cannot be read. ``vslog_log`` says whether it has
-    ``/servo/step`` (then ``vslog.log.inspect`` describes it fully)."""
+    ``/servo/step`` (then ``vslog.log.inspect_log`` describes it fully)."""
     path = Path(path)
     if not path.exists():
         raise BadInput(f"{path}: no such file")

@@ -309,7 +309,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     if not path.exists() and str(path) in SHIPPED_SWEEPS:
         from importlib import resources
 
-        return parse_sweep(resources.files("vslog.sweeps").joinpath(f"{path}.toml").read_text(), f"{path}.toml",
+        return parse_sweep(resources.files("vslog.data.sweeps").joinpath(f"{path}.toml").read_text(), f"{path}.toml",
                            base_dir=Path("."))
     if not path.exists():
         raise BadInput(f"sweep file {path}: no such file (nor one of the shipped {', '.join(SHIPPED_SWEEPS)})")

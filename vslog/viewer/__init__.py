@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import BadInput
-from .target import MODES
+from .destination import MODES
 
 if TYPE_CHECKING:
     from ..sink import RunSink

@@ -19,8 +19,8 @@ import rerun as rr
 
 from ..step import Observation, ServoStep, steps_to_arrays
 from . import columns, layout
+from .destination import WebServer, note
 from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
-from .target import WebServer, note
 
 #: the MCAP log's default quality: the frame is then encoded once and shared by both sinks
 JPEG_QUALITY = 90

@@ -16,7 +16,7 @@ from ..model import StereoRig
 from ..outputs import temporary_name
 from . import layout
 from .blueprint import RunView, make_blueprint
-from .target import DEFAULT_GRPC_PORT, HOST, WebServer, display_problem, note, spawn_viewer
+from .destination import DEFAULT_GRPC_PORT, HOST, WebServer, display_problem, note, spawn_viewer
 
 APPLICATION_ID = "vslog"
 

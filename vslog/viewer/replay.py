@@ -18,8 +18,8 @@ import rerun as rr
 from ..errors import BadInput
 from ..log import LogError, read_run
 from . import columns, layout, palette
+from .destination import note
 from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
-from .target import note
 
 IMAGE_BLOCK = 64  # images per send_columns call: bounds the bytes held at once
 _MEDIA = {"jpeg": "image/jpeg", "jpg": "image/jpeg", "png": "image/png"}

@@ -1,0 +1,1 @@
+"""Shipped sweep files (``vslog sweep NAME`` or ``vslog sweep vslog/data/sweeps/NAME.toml``; docs/sweeps.md)."""

@@ -1,1 +1,0 @@
-"""Shipped sweep files (``vslog sweep NAME`` or ``vslog sweep vslog/sweeps/NAME.toml``; docs/sweeps.md)."""
