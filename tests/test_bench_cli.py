@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
+from .conftest import vslog
+
 KEYS = {"real_time_factor", "real_time_factor_median", "floor_ms", "ratio_to_floor", "startup_s", "stages_ms"}
-
-
-def vslog(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, timeout=600)
 
 
 def test_kinematic_bench_json_has_the_keys_and_no_floor():

@@ -4,9 +4,6 @@ real kinematic runs logged to MCAP."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -14,18 +11,7 @@ import pytest
 
 from tests.test_check_rules import REPORT
 
-
-def vslog(*args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "COLUMNS": "200"}  # tables wide enough that no key is wrapped
-    return subprocess.run([sys.executable, "-m", "vslog", *map(str, args)], capture_output=True, text=True,
-                          timeout=300, env=env)
-
-
-def one_line_exit_2(out: subprocess.CompletedProcess, message: str) -> None:
-    assert out.returncode == 2, (out.returncode, out.stdout, out.stderr)
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], out.stderr
-    assert "Traceback" not in out.stderr
+from .conftest import one_line_exit_2, vslog
 
 
 @pytest.fixture

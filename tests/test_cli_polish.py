@@ -4,7 +4,6 @@ help texts, JUnit names, output paths (real subprocesses where the terminal or p
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -17,18 +16,16 @@ from vslog.errors import BadInput
 from vslog.log import McapSink
 from vslog.log.synthetic import synthetic_metadata, synthetic_run
 
-
-def vslog(*args, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k != "COLUMNS"}  # rich's own choice off a terminal
-    return subprocess.run([sys.executable, "-m", "vslog", *map(str, args)], capture_output=True, text=True,
-                          timeout=300, env=env, cwd=cwd)
+from .conftest import one_line_exit_2 as _one_line_exit_2
+from .conftest import vslog as _vslog
 
 
-def one_line_exit_2(out: subprocess.CompletedProcess, message: str) -> None:
-    assert out.returncode == 2, (out.returncode, out.stdout, out.stderr)
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], out.stderr
-    assert out.stdout == ""
+def vslog(*args, cwd=None):
+    return _vslog(*args, cwd=cwd, columns=None)  # rich's own width off a terminal
+
+
+def one_line_exit_2(out, message):
+    _one_line_exit_2(out, message, stdout_empty=True)
 
 
 @pytest.fixture(scope="module")

@@ -5,15 +5,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from vslog.cli import COMMANDS
 
-
-def vslog(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+from .conftest import vslog
 
 
 def test_help_lists_every_command_and_each_has_help():

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -14,6 +13,8 @@ import pytest
 
 from vslog.log import McapSink, read_run
 from vslog.log.synthetic import synthetic_metadata, synthetic_run
+
+from .conftest import vslog
 
 
 @pytest.fixture(scope="module")
@@ -25,10 +26,6 @@ def run_path(tmp_path_factory) -> Path:
             sink.write_step(step, obs)
         sink.end({})
     return path
-
-
-def vslog(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, timeout=120)
 
 
 def test_arrow_columns(run_path: Path) -> None:

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +11,13 @@ from vslog.log import McapSink
 from vslog.scenario import load_scenario
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
+
+from .conftest import vslog as _vslog
+
+
+def vslog(*args, cwd=None):
+    """``vslog report ARGS``."""
+    return _vslog("report", *args, cwd=cwd)
 
 
 class _EditedMetadata:
@@ -65,11 +69,6 @@ def logs(tmp_path_factory) -> dict[str, Path]:
     junk.write_bytes(b"not an mcap file at all")
     out["junk"] = junk
     return out
-
-
-def vslog(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", "report", *map(str, args)], capture_output=True, text=True,
-                          timeout=300, cwd=cwd, env={**os.environ, "MPLBACKEND": "Agg"})
 
 
 def test_two_laws_full_report(logs, tmp_path) -> None:

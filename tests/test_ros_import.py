@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +17,8 @@ from vslog.errors import BadInput
 from vslog.log import read_run
 from vslog.ros import import_bag, load_topics, pair_frames, parse_topics
 
+from .conftest import vslog
 from .rosbag_fixtures import BASELINE, FU, PERIOD_NS, T0_NS, features, topics_file, twist, write_bag
-
-
-def vslog(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
 @pytest.mark.parametrize("left, right", [("jpeg", "png"), ("rgb8", "bgr8"), ("png", "rgb8")])

@@ -8,7 +8,6 @@ from the true projection of each step (``rosbag_fixtures.PaintingBackend``), log
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +17,8 @@ from vslog.log import McapSink, read_run
 from vslog.log.synthetic import synthetic_metadata, synthetic_run
 from vslog.ros import EXPORT_TOPICS, messages
 
+from .conftest import vslog
 from .rosbag_fixtures import painted_run
-
-
-def vslog(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, timeout=300)
 
 
 @pytest.fixture(scope="module")

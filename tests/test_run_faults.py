@@ -5,7 +5,6 @@ directory (a lock: the second exits 2 naming the first), names that look like ri
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,13 +16,10 @@ import pytest
 
 from vslog.log import read_run
 
+from .conftest import vslog
+
 LONG = ("--backend", "kinematic", "--law", "both", "--positioning-steps", "300", "--secondary-steps", "100000",
         "--no-progress")
-
-
-def vslog(*args, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, "COLUMNS": "200"})
 
 
 def start(*args) -> subprocess.Popen:

@@ -22,8 +22,10 @@ import pytest
 
 from vslog.sweep import parse_sweep
 
+from .conftest import vslog, vslog_env
+
 pytestmark = pytest.mark.slow
-ENV = {**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+ENV = vslog_env()
 RAY = Path(sys.executable).with_name("ray")
 
 SWEEP = """
@@ -48,11 +50,6 @@ seed = 2
 key = "scenario.true.right.position_offset_m[1]"
 uniform = [-0.004, 0.004]
 """
-
-
-def vslog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, timeout=timeout,
-                          env=ENV)
 
 
 def _free_port() -> int:

@@ -3,8 +3,6 @@ with k markers, the log's per-marker blobs, and real ``vslog run --target`` runs
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +16,10 @@ from vslog.target import E_R_O_START, SHIPPED, TargetError, load_target, parse_t
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import WORLD_R_E0, KinematicBackend
 
+from .conftest import vslog
+
 NOMINAL = StereoRig(300.0, 450.0, 0.118)
 S_STAR = (40.0, 0.0, -40.0, 0.0)
-
-
-def vslog(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_object_frame_is_world_aligned_in_the_kinematic_world():

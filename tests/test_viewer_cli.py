@@ -24,16 +24,7 @@ from vslog.viewer.rrd import read_rrd
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
 
-
-def _env() -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    env["RERUN_ANALYTICS"] = "off"
-    return env
-
-
-def vslog(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vslog", *args], capture_output=True, text=True, env=_env(),
-                          timeout=120, **kw)
+from .conftest import vslog, vslog_env
 
 
 def free_port_pair() -> int:
@@ -129,7 +120,7 @@ def test_bad_input_is_one_line_exit_2(mcaps, tmp_path, case):
 def test_serve_binds_loopback_prints_url_and_stops_on_ctrl_c(mcaps):
     port = free_port_pair()
     proc = subprocess.Popen([sys.executable, "-m", "vslog", "view", str(mcaps[0]), str(mcaps[1]), "--serve",
-                             str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+                             str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=vslog_env())
     try:
         line = proc.stdout.readline()  # printed once the recording is served
         m = re.search(r"(http://127\.0\.0\.1:(\d+)/\?url=\S+)", line)
