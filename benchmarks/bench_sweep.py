@@ -97,7 +97,7 @@ def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> di
     import statistics
 
     from vslog.sweep import parse_sweep
-    from vslog_sim.sweep_runner import run_kinematic_batch
+    from vslog_sim.sweep_tasks import run_kinematic_batch
 
     runs = list(parse_sweep(sweep_text(n_runs * (repeats + 1), steps)).runs())
     walls = []
@@ -216,7 +216,7 @@ def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) ->
     each sweep has them once per worker); the target is on it, the whole-sweep share is beside it."""
     from vslog.sweep import parse_sweep
     from vslog_sim.robosuite.backend import RobosuiteBackend
-    from vslog_sim.sweep_runner import import_ray, run_sweep
+    from vslog_sim.sweep_runner import run_sweep
 
     # A single run renders its two cameras on two threads (and llvmpipe's own): alone it uses every
     # core. A sweep worker gets one core; the fair reference is the single run on one core.
@@ -244,14 +244,8 @@ values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
             raise SystemExit("robosuite sweep runs failed")
         return wall
 
-    ray = import_ray()
-    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             _node_ip_address="127.0.0.1")
-    try:
-        n_a, n_b = workers * runs_per_worker, 2 * workers * runs_per_worker
-        wall_a, wall_b = sweep_wall(n_a), sweep_wall(n_b)
-    finally:
-        ray.shutdown()
+    n_a, n_b = workers * runs_per_worker, 2 * workers * runs_per_worker
+    wall_a, wall_b = sweep_wall(n_a), sweep_wall(n_b)
     dt = RobosuiteBackend.dt
     sweep_rtf = n_b * steps * dt / wall_b
     steady_rtf = (n_b - n_a) * steps * dt / (wall_b - wall_a)

@@ -13,7 +13,7 @@ from vslog.scenario import load_scenario
 from vslog_analysis import analyze, analyze_many, recompute, recompute_many
 from vslog_sim.experiment import ExperimentConfig
 from vslog_sim.kinematic_batch import BatchRun, run_batch
-from vslog_sim.sweep_runner import batch_run_data, flatten
+from vslog_sim.sweep_tasks import batch_run_data, flatten
 
 from .test_sweep_batch import _perturbed
 

@@ -17,7 +17,7 @@ from vslog_analysis import RunData, analyze
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
 from vslog_sim.kinematic_batch import BatchRun, batch_key, run_batch
-from vslog_sim.sweep_runner import batch_run_data, flatten
+from vslog_sim.sweep_tasks import batch_run_data, flatten
 
 RTOL = 1e-9
 #: Absolute floor for report numbers that are zero in exact arithmetic: the principal angles
@@ -130,7 +130,7 @@ def test_a_task_body_outside_ray_names_the_host_and_starts_no_ray():
     import ray
 
     from vslog.sweep import parse_sweep
-    from vslog_sim.sweep_runner import run_kinematic_batch
+    from vslog_sim.sweep_tasks import run_kinematic_batch
 
     spec = parse_sweep('[run]\nlaw = "stacked_mono"\npositioning_steps = 5\nsecondary_steps = 5\n')
     rows, logs = run_kinematic_batch(list(spec.runs()))
@@ -139,16 +139,12 @@ def test_a_task_body_outside_ray_names_the_host_and_starts_no_ray():
     assert not ray.is_initialized()
 
 
-def test_naming_the_node_imports_ray_without_its_uv_hook():
-    """Ray reads its ``uv run`` switch once, at import: a task body run before a sweep in one
-    process (the benchmark does so) must import Ray as the sweep does, or every worker of the
-    later cluster would start through ``uv run`` with the working directory packaged."""
-    import os
+def test_naming_the_node_never_imports_ray():
+    """A local worker process is not a Ray worker: naming its node must not load Ray (seconds of
+    imports per worker; and Ray reads its ``uv run`` switch once, when first imported)."""
     import subprocess
     import sys
 
-    code = ("from vslog_sim.sweep_runner import _node_id; _node_id(); "
-            "from ray._private import ray_constants as c; print(c.RAY_ENABLE_UV_RUN_RUNTIME_ENV)")
-    env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_UV_RUN_RUNTIME_ENV"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    code = "import sys; from vslog_sim.sweep_tasks import _node_id; _node_id(); print('ray' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -183,14 +183,14 @@ def test_a_row_equals_vslog_run_then_vslog_report(cluster, sweep_file, tmp_path)
     row = rows[spec.run_id]
     assert (out / "logs" / spec.run_id / f"{spec.law}.mcap").is_file()
     (tmp_path / "scenario.toml").write_text(spec.scenario_toml())
-    from vslog_sim.sweep_runner import command_line
+    from vslog_sim.sweep_tasks import command_line
 
     cmd = command_line(spec)[1:]
     run = subprocess.run([sys.executable, "-m", "vslog", *cmd, "--out", str(tmp_path / "single"), "--no-progress"],
                          capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=300)
     assert run.returncode == 0, run.stderr
     rep = vslog("report", str(tmp_path / "single" / f"{spec.law}.mcap"), "--json")
-    from vslog_sim.sweep_runner import flatten
+    from vslog_sim.sweep_tasks import flatten
 
     single = flatten(json.loads(rep.stdout))
     compared = 0
@@ -207,7 +207,7 @@ def test_a_row_equals_vslog_run_then_vslog_report(cluster, sweep_file, tmp_path)
 
 def test_failed_runs_are_rows_with_their_error():
     """The task body without Ray: a drawn value that makes no valid scenario is a failed row."""
-    from vslog_sim.sweep_runner import run_kinematic_batch
+    from vslog_sim.sweep_tasks import run_kinematic_batch
 
     text = SWEEP.replace("samples = 4", "samples = 6") + (
         '[[random.param]]\nkey = "scenario.start.object_in_e_m[0]"\nuniform = [-1.0, 1.0]\n')

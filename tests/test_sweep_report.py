@@ -15,7 +15,7 @@ from vslog_analysis import analyze
 from vslog_analysis.sweep_report import roll_per_disparity, vertical_disparity_at_goal
 from vslog_sim.experiment import ExperimentConfig
 from vslog_sim.kinematic_batch import BatchRun, run_batch
-from vslog_sim.sweep_runner import batch_run_data
+from vslog_sim.sweep_tasks import batch_run_data
 
 
 @settings(max_examples=40, deadline=None)

@@ -27,7 +27,7 @@ values = [0.2, 0.3]
 
 
 def test_the_worker_reuses_its_environment_within_a_world():
-    from vslog_sim.sweep_runner import RobosuiteWorker
+    from vslog_sim.sweep_tasks import RobosuiteWorker
 
     runs = list(parse_sweep(SWEEP).runs())[:3]  # (tilt, gamma): (-0.5, 0.2), (-0.5, 0.3), (-0.6, 0.2)
     worker = RobosuiteWorker()

@@ -151,8 +151,8 @@ def _counting(spec):
     """Count how many runs the expansion has made so far."""
     runs, seen = spec.runs, [0]
 
-    def counting():
-        for r in runs():
+    def counting(**kwargs):
+        for r in runs(**kwargs):
             seen[0] += 1
             yield r
 
@@ -259,7 +259,7 @@ def test_runs_of_one_sweep_share_their_nominal_rig_and_an_unmoved_camera_is_the_
 
 
 def test_a_bad_drawn_value_is_a_failed_row_naming_it():
-    from vslog_sim.sweep_runner import run_kinematic_batch
+    from vslog_sim.sweep_tasks import run_kinematic_batch
 
     spec = parse_sweep(BASE + """
 [random]

@@ -1,6 +1,7 @@
 """The sweep report: what ``vslog report DIR`` writes for a sweep directory (``vslog sweep``).
 
-From ``DIR/results.parquet`` (one row per run, the report JSON flattened) and ``DIR/sweep.toml``:
+From ``DIR/results.parquet`` (one row per run, the report JSON flattened) and the sweep's
+configuration (``DIR/sweep.json``; ``DIR/sweep.toml`` for a directory of an earlier vslog):
 
 * for each grid axis, the main metrics against it for both laws (median and 10-90 % band over the
   other axes and the Monte Carlo draws);
@@ -100,20 +101,36 @@ class SweepResults:
         return (self.columns["law"] == law) & (self.columns["status"] != "failed")
 
 
+def _sweep_of(d: Path):
+    """The sweep of directory ``d``: its expanded configuration (``sweep.json``: the runs as
+    they ran, whatever has become of the calibration file since), else the copy of its file."""
+    import json
+
+    from vslog.sweep import parse_sweep
+    from vslog.sweep.spec import spec_from_config
+
+    source = (d / "sweep.toml").read_text(encoding="utf-8")
+    try:
+        config = json.loads((d / "sweep.json").read_text(encoding="utf-8"))["config"]
+    except FileNotFoundError:  # a directory of an earlier vslog
+        return parse_sweep(source, str(d / "sweep.toml"))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise BadInput(f"{d / 'sweep.json'}: not a sweep's identity ({type(exc).__name__}: {exc})") from None
+    return spec_from_config(config, source, str(d / "sweep.json"))
+
+
 def load_results(sweep_dir: str | Path) -> SweepResults:
     """``DIR/results.parquet`` as numpy columns (None -> NaN), with the sweep's axes."""
     import pyarrow.parquet as pq
 
-    from vslog.sweep import parse_sweep
-
     d = Path(sweep_dir)
     if not (d / "results.parquet").is_file():
-        raise BadInput(f"{d}: no results.parquet (run `vslog sweep SWEEP.toml --out {d}` first)")
+        raise BadInput(f"{d}: no results.parquet (a sweep writes it when it ends)")
     try:
         table = pq.read_table(d / "results.parquet")
     except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a bad file
         raise BadInput(f"{d / 'results.parquet'}: not a readable Parquet file ({exc})") from None
-    spec = parse_sweep((d / "sweep.toml").read_text(), str(d / "sweep.toml"))
+    spec = _sweep_of(d)
     cols: dict[str, np.ndarray] = {}
     for name in table.column_names:
         values = table.column(name).to_pylist()

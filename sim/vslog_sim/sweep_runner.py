@@ -1,277 +1,53 @@
-"""Run a sweep on Ray and write one table: ``DIR/results.parquet``, one row per run.
+"""Run a sweep and write one table: ``DIR/results.parquet``, one row per run.
 
-* kinematic runs: Ray **tasks**, each a batch of runs sharing a controller, simulated at once by
-  :func:`vslog_sim.kinematic_batch.run_batch`;
-* robosuite runs: one long-lived Ray **actor** per worker holding its MuJoCo environment, reused
-  from run to run while the world (true rig, object start) stays the same.
+The driver plans batches (runs sharing a controller, :func:`plan_batches`), hands them to an
+executor and stores each finished batch at once as a part (:mod:`vslog_sim.sweep_store`):
 
-Each run's numbers are its report JSON (:func:`vslog_analysis.analyze`, the code of
-``vslog report --json``; a kinematic batch's through :func:`vslog_analysis.analyze_many`, the
-same numbers with one recomputation for the batch), flattened with dots. Crash-safe and
-resumable: every finished batch is written at once as its own small file
-``DIR/parts/<batch>.parquet`` (written whole, then renamed); the parts are merged into
-``results.parquet`` at the end (streamed, one part at a time); a rerun on the same DIR skips the
-runs already in a part. A run that raises is a ``failed`` row with its
-error. Ctrl-C cancels what is running and merges what is done.
+* without ``address``: worker processes of this machine (:class:`vslog_sim.sweep_pool.LocalPool`),
+  which open no socket;
+* with ``address``: a Ray cluster (:class:`vslog_sim.sweep_ray.RayCluster`), token-authenticated.
+
+What a run does is in :mod:`vslog_sim.sweep_tasks`; its row does not depend on the executor.
+
+A row is a run's own result: ``ok``, ``stopped_early``, or ``failed`` when the run raised. A batch
+the machinery lost (its worker died, its node went away) has no result: it is run again, each run
+at most :data:`MAX_ATTEMPTS` times by its own doing (a local batch alone, so that a death is
+known to be its own; a batch that kills its worker again is run one run at a time, to find the
+run that does); a run given up is not recorded, and a rerun tries it again. When the executor
+cannot go on, or the machinery loses batch after batch with none finishing, the sweep stops at
+once. Every way of ending (done, interrupted, stopped, a full disk) merges the finished parts.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
-import shutil
-import socket
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-from vslog.errors import BadInput
-from vslog.sweep.spec import RunSpec, SweepSpec, make_scenario
+from vslog.errors import InvalidValue
+from vslog.sweep.spec import RunSpec, SweepSpec
 
-#: Row columns before the swept keys and the report's numbers.
-BASE_COLUMNS = ("run_id", "law", "seed", "status", "error", "node")
-#: Runs per kinematic task (memory ~ 60 kB per run of 600 steps while it runs).
+from .sweep_executor import Batch, ClusterLost, Executor, Outcome
+from .sweep_tasks import BASE_COLUMNS
+
+if TYPE_CHECKING:
+    import numpy as np
+
+#: Runs per kinematic batch (memory ~ 60 kB per run of 600 steps while it runs).
 MAX_BATCH = 256
 #: Unfinished kinematic batches held at once while a sweep is expanded.
 MAX_OPEN = 64
-RESULTS = "results.parquet"
-PARTS = "parts"
-
-
-# -- rows -----------------------------------------------------------------------------------------
-def flatten(d: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Every scalar of a JSON value, keyed by its dotted path (``phases.positioning.final_error_px[0]``).
-    A list of strings (``notes``) becomes one string joined by "; ". (``out``: the dict filled, in
-    place of one dict per level merged upwards.)"""
-    out = {} if out is None else out
-    if isinstance(d, dict):
-        for k, v in d.items():
-            key = f"{prefix}.{k}" if prefix else str(k)
-            if isinstance(v, (dict, list)):
-                flatten(v, key, out)
-            else:  # a scalar: no call for it (a report holds hundreds)
-                out[key] = v
-    elif isinstance(d, list):
-        if d and all(isinstance(x, str) for x in d):
-            out[prefix] = "; ".join(d)
-        elif not d:
-            out[prefix] = None
-        else:
-            for i, v in enumerate(d):
-                if isinstance(v, (dict, list)):
-                    flatten(v, f"{prefix}[{i}]", out)
-                else:
-                    out[f"{prefix}[{i}]"] = v
-    else:
-        out[prefix] = d
-    return out
-
-
-def experiment_config(spec: RunSpec):
-    from .experiment import ExperimentConfig
-
-    o = spec.options
-    return ExperimentConfig(law=spec.law, s_star=tuple(float(x) for x in o["s_star"]), lam=float(o["lambda"]),
-                            gamma=float(o["gamma"]), positioning_steps=int(o["positioning_steps"]),
-                            secondary_steps=int(o["secondary_steps"]), interaction=o["interaction"],
-                            depth=o["depth"], seed=spec.seed)
-
-
-def command_line(spec: RunSpec) -> list[str]:
-    """The ``vslog run`` command that repeats this run alone (its calibration: ``scenario.toml``)."""
-    o = spec.options
-    return ["vslog", "run", "--backend", o["backend"], "--law", spec.law, "--calibration", "scenario.toml",
-            "--positioning-steps", str(o["positioning_steps"]), "--secondary-steps", str(o["secondary_steps"]),
-            "--lambda", repr(float(o["lambda"])), "--gamma", repr(float(o["gamma"])),
-            "--s-star", *(repr(float(x)) for x in o["s_star"]), "--interaction", o["interaction"],
-            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"]))]
-
-
-def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | None = None,
-         error: str | None = None) -> dict[str, Any]:
-    row: dict[str, Any] = {"run_id": spec.run_id, "law": spec.law, "seed": spec.seed, "node": node}
-    row.update(spec.values)
-    if report is None:
-        row.update(status="failed", error=error)
-        return row
-    row.update(status=status or ("ok" if report.get("stopped_reason") is None else "stopped_early"), error=None)
-    for k, v in flatten(report).items():
-        row.setdefault(k, v)
-    return row
-
-
-def _report(run_data) -> dict:
-    from vslog_analysis import analyze
-
-    return analyze(run_data).json
-
-
-def _node_id() -> str:
-    """The Ray node running this (outside Ray, e.g. a task body called in a test: the host; asking
-    Ray's runtime context there would start a local Ray instance)."""
-    try:
-        ray = import_ray()  # not a bare import: Ray reads the uv hook's switch once, when imported
-        if ray.is_initialized():
-            return ray.get_runtime_context().get_node_id()
-    except Exception:  # noqa: BLE001 - Ray missing or not answering: the host
-        pass
-    return socket.gethostname()
-
-
-def _error(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}".replace("\n", " ")[:2000]
-
-
-def _single_run(spec: RunSpec, backend, scenario, keep_logs: bool, tmp_dir: str) -> tuple[dict, bytes | None]:
-    """One run through the ordinary loop (``vslog run``'s), optionally logged to MCAP."""
-    from vslog_analysis import RunData
-
-    from .experiment import run_experiment
-
-    cfg = experiment_config(spec)
-    sinks: list = []
-    path = None
-    if keep_logs:
-        from vslog.log import McapSink
-
-        from .backend import releases_gil
-
-        path = Path(tmp_dir) / f"{spec.run_id}.mcap"
-        sinks.append(McapSink(path, force=True, image_format=spec.options["images"],
-                              image_every=spec.options["image_every"], jpeg_quality=spec.options["jpeg_quality"],
-                              background=releases_gil(backend)))
-    result = run_experiment(backend, scenario, cfg, sinks, command_line=command_line(spec))
-    row = _row(spec, _node_id(), _report(RunData.from_result(result)))
-    data = None
-    if path is not None:
-        data = path.read_bytes()
-        path.unlink()
-    return row, data
-
-
-def batch_run_data(batch, b: int, command_line: list[str] | None = None):
-    """Run ``b`` of a :class:`vslog_sim.kinematic_batch.BatchResult` as the analysis' input, as
-    :meth:`vslog_analysis.RunData.from_result` makes it for the single run."""
-    from vslog_analysis import RunData
-
-    stopped = batch.stopped_reason[b]
-    return RunData(arrays=batch.run_arrays(b), metadata=batch.metadata(b, command_line), law=batch.law.name,
-                   stopped_reason=stopped, completeness="complete" if stopped is None else "stopped_early").validated()
-
-
-def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[list[dict], dict[str, bytes]]:
-    """A Ray task's body: the batch through the batched engine (or, with logs, one by one)."""
-    import tempfile
-
-    from .kinematic import KinematicBackend
-    from .kinematic_batch import BatchRun, run_batch
-
-    node = _node_id()
-    rows: list[dict] = []
-    logs: dict[str, bytes] = {}
-    todo: list[tuple[RunSpec, Any]] = []
-    for spec in specs:
-        try:
-            todo.append((spec, make_scenario(spec.scenario)))
-        except Exception as exc:  # noqa: BLE001 - a drawn value that makes no valid scenario
-            rows.append(_row(spec, node, error=_error(exc)))
-    if keep_logs:
-        with tempfile.TemporaryDirectory() as tmp:
-            for spec, sc in todo:
-                try:
-                    row, data = _single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                            sc, True, tmp)
-                    rows.append(row)
-                    if data is not None:
-                        logs[spec.run_id] = data
-                except Exception as exc:  # noqa: BLE001
-                    rows.append(_row(spec, node, error=_error(exc)))
-        return rows, logs
-    try:
-        br = run_batch([BatchRun(sc, experiment_config(spec), float(spec.options["feature_noise"]))
-                        for spec, sc in todo])
-    except Exception:  # noqa: BLE001 - one run broke the batch: run them alone to find which
-        for spec, sc in todo:
-            try:
-                rows.append(_single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                        sc, False, "")[0])
-            except Exception as exc:  # noqa: BLE001
-                rows.append(_row(spec, node, error=_error(exc)))
-        return rows, logs
-    rows.extend(_reports(br, [spec for spec, _ in todo], node))
-    return rows, logs
-
-
-def _reports(batch, specs: list[RunSpec], node: str) -> list[dict]:
-    """The rows of a batch's runs: their report JSON, made together
-    (:func:`vslog_analysis.iter_analyze_many`: the numbers of ``analyze``, one recomputation per
-    stack of runs; one thread: each Ray worker has its CPU). Each run's input is made as the
-    analysis asks for it and dropped with its row (a batch's inputs are never all held at once);
-    a run whose input or analysis raises is a failed row (the rest then run by run)."""
-    from vslog_analysis import iter_analyze_many
-
-    rows: dict[int, dict] = {}
-    given: list[int] = []
-
-    def inputs():
-        for b, spec in enumerate(specs):
-            try:
-                data = batch_run_data(batch, b, command_line(spec))
-            except Exception as exc:  # noqa: BLE001
-                rows[b] = _row(spec, node, error=_error(exc))
-                continue
-            given.append(b)
-            yield data
-
-    try:
-        for i, a in iter_analyze_many(inputs(), threads=1):
-            rows[given[i]] = _row(specs[given[i]], node, a.json)
-    except Exception:  # noqa: BLE001 - one run broke its stack: the rest one by one
-        for b, spec in enumerate(specs):
-            if b not in rows:
-                try:
-                    rows[b] = _row(spec, node, _report(batch_run_data(batch, b, command_line(spec))))
-                except Exception as exc:  # noqa: BLE001
-                    rows[b] = _row(spec, node, error=_error(exc))
-    return [rows[b] for b in sorted(rows)]
-
-
-class RobosuiteWorker:
-    """Holds one robosuite environment and reuses it while the world stays the same (a new true
-    rig or object start is a new MuJoCo model: the environment is rebuilt)."""
-
-    def __init__(self) -> None:
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-        self.backend: Any = None
-        self.world: str | None = None
-        self.builds = 0
-
-    def run(self, spec: RunSpec, keep_logs: bool = False) -> tuple[list[dict], dict[str, bytes]]:
-        import tempfile
-
-        try:
-            sc = make_scenario(spec.scenario)
-            world = sc.source
-            if self.world != world:
-                if self.backend is not None:
-                    self.backend.close()
-                    self.backend = None
-                from .robosuite.backend import RobosuiteBackend
-
-                self.backend = RobosuiteBackend(sc, render=True)
-                self.world = world
-                self.builds += 1
-            with tempfile.TemporaryDirectory() as tmp:
-                row, data = _single_run(spec, self.backend, sc, keep_logs, tmp)
-            row["env_builds"] = self.builds
-            return [row], ({spec.run_id: data} if data is not None else {})
-        except Exception as exc:  # noqa: BLE001
-            self.world = None  # a failed run may leave the simulator in any state: rebuild it next time
-            return [_row(spec, _node_id(), error=_error(exc))], {}
+#: Times a run may be lost by its own doing (its worker died under it) before it is given up.
+MAX_ATTEMPTS = 3
+#: Batches lost in a row, none finishing, that stop the sweep: the machinery is broken, not a run
+#: (the bound leaves room for every batch in flight to be lost and retried, and one run's retries).
+LOSSES_PER_BATCH_IN_FLIGHT = 3
+LOSSES_FLOOR = 10
 
 
 # -- planning -------------------------------------------------------------------------------------
@@ -280,14 +56,13 @@ def _controller_key(spec: RunSpec) -> str:
     return repr((sorted(o.items()), sorted(spec.scenario["nominal"].items())))
 
 
-def plan_batches(spec: SweepSpec, done: set[str], batch_size: int) -> Iterator[list[RunSpec]]:
-    """The runs not yet done, in batches sharing a controller, lazily: at most ``MAX_OPEN``
-    unfinished batches are held (a sweep over a controller option, e.g. random gains, would
-    otherwise keep one open batch per run); the oldest is sent out when one more is needed."""
+def plan_batches(spec: SweepSpec, done, batch_size: int) -> Iterator[list[RunSpec]]:
+    """The runs not yet done (``done``: their indices, any order; they are not expanded), in
+    batches sharing a controller, lazily: at most ``MAX_OPEN`` unfinished batches are held (a
+    sweep over a controller option, e.g. random gains, would otherwise keep one open batch per
+    run); the oldest is sent out when one more is needed."""
     open_: dict[str, list[RunSpec]] = {}
-    for run in spec.runs():
-        if run.run_id in done:
-            continue
+    for run in spec.runs(skip=done):
         if run.options["backend"] != "kinematic":
             yield [run]
             continue
@@ -301,118 +76,7 @@ def plan_batches(spec: SweepSpec, done: set[str], batch_size: int) -> Iterator[l
     yield from open_.values()
 
 
-# -- the output directory -------------------------------------------------------------------------
-def prepare_out_dir(spec: SweepSpec, out: Path, force: bool) -> set[str]:
-    """Check DIR (a different sweep's results: BadInput unless ``force``), write ``sweep.toml``,
-    and return the run ids already done."""
-    import tomllib
-
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {out}: exists and is not a directory")
-    copy = out / "sweep.toml"
-    has_results = (out / RESULTS).exists() or (out / PARTS).is_dir()
-    if copy.exists() or has_results:
-        same = False
-        if copy.exists():
-            try:
-                same = tomllib.loads(copy.read_text()) == tomllib.loads(spec.source)
-            except (OSError, tomllib.TOMLDecodeError):
-                same = False
-        if not same:
-            if not force:
-                raise BadInput(f"--out {out}: holds the results of a different sweep (use --force to replace "
-                               "them, or another --out)")
-            for name in (RESULTS, PARTS, "logs", "sweep.toml"):
-                p = out / name
-                if p.is_dir():
-                    shutil.rmtree(p)
-                elif p.exists():
-                    p.unlink()
-    try:
-        (out / PARTS).mkdir(parents=True, exist_ok=True)
-        if not copy.exists():
-            copy.write_text(spec.source)
-    except OSError as exc:
-        raise BadInput(f"cannot write to --out {out}: {exc.strerror or exc}") from None
-    return done_run_ids(out)
-
-
-def done_run_ids(out: Path) -> set[str]:
-    import pyarrow.parquet as pq
-
-    done: set[str] = set()
-    for part in sorted((out / PARTS).glob("*.parquet")):
-        try:
-            done.update(pq.read_table(part, columns=["run_id"]).column("run_id").to_pylist())
-        except Exception:  # noqa: BLE001 - a part cut short by a crash: its runs are run again
-            part.unlink()
-    return done
-
-
-def write_part(out: Path, rows: list[dict], columns: list[str]) -> Path:
-    """One finished batch: written to a temporary name, then renamed (never a half-written part)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    names = list(dict.fromkeys([*columns, *(k for r in rows for k in r)]))
-    table = pa.table({k: [r.get(k) for r in rows] for k in names})  # by column: cheaper than from_pylist
-    digest = hashlib.sha256("".join(r["run_id"] for r in rows).encode()).hexdigest()[:16]
-    path = out / PARTS / f"{digest}.parquet"
-    tmp = path.with_suffix(".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
-    return path
-
-
-def merge_parts(out: Path, columns: list[str]) -> int:
-    """Merge every part into ``results.parquet`` (one row group per part, streamed); rows."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    parts = sorted((out / PARTS).glob("*.parquet"))
-    if not parts:
-        return 0
-    schemas = [pq.read_schema(p) for p in parts]
-    unified = pa.unify_schemas(schemas, promote_options="permissive")
-    order = list(dict.fromkeys([*(c for c in columns if c in unified.names), *unified.names]))
-    schema = pa.schema([unified.field(n) for n in order])
-    tmp = out / (RESULTS + ".tmp")
-    n = 0
-    with pq.ParquetWriter(tmp, schema) as writer:
-        for p in parts:
-            t = pq.read_table(p)
-            cols = [t.column(name).cast(schema.field(name).type) if name in t.column_names
-                    else pa.nulls(t.num_rows, schema.field(name).type) for name in schema.names]
-            writer.write_table(pa.Table.from_arrays(cols, schema=schema))
-            n += t.num_rows
-    os.replace(tmp, out / RESULTS)
-    return n
-
-
-# -- Ray ------------------------------------------------------------------------------------------
-def import_ray():
-    """Ray, without its ``uv run`` hook: under ``uv run`` it would start every worker through
-    ``uv run`` with the working directory packaged (seconds per worker); our workers share the
-    driver's environment already."""
-    os.environ.setdefault("RAY_ENABLE_UV_RUN_RUNTIME_ENV", "0")
-    import ray
-
-    return ray
-
-
-def check_address(address: str) -> None:
-    """An unreachable ``--address`` is bad input (checked before Ray is asked: it would wait)."""
-    if address == "auto" or "://" in address:
-        return
-    host, _, port = address.rpartition(":")
-    if not host or not port.isdigit():
-        raise BadInput(f"--address {address}: expected HOST:PORT (the head's `ray start --head --port`)")
-    try:
-        socket.create_connection((host, int(port)), timeout=3).close()
-    except OSError as exc:
-        raise BadInput(f"--address {address}: no Ray cluster reachable there ({exc.strerror or exc})") from None
-
-
+# -- the summary ----------------------------------------------------------------------------------
 @dataclass
 class SweepSummary:
     runs: int = 0  # in the sweep
@@ -420,136 +84,191 @@ class SweepSummary:
     ok: int = 0
     stopped_early: int = 0
     failed: int = 0
+    lost: int = 0  # given up: their worker died MAX_ATTEMPTS times under them (not recorded)
+    retries: int = 0  # batches run again after the machinery lost them
     run_steps: int = 0
     wall_s: float = 0.0
     nodes: list[str] = field(default_factory=list)
     interrupted: bool = False
+    stopped: str | None = None  # why the sweep stopped before its end (the cluster, the disk)
+    lost_runs: list[str] = field(default_factory=list)  # "index run_id: why", the first few
     results: str = ""
 
     def to_json(self) -> dict:
         done = self.ok + self.stopped_early + self.failed
         return {"runs": self.runs, "done_now": done, "skipped": self.skipped, "ok": self.ok,
-                "stopped_early": self.stopped_early, "failed": self.failed, "wall_s": self.wall_s,
+                "stopped_early": self.stopped_early, "failed": self.failed, "lost": self.lost,
+                "retries": self.retries, "wall_s": self.wall_s,
                 "run_steps_per_s": self.run_steps / self.wall_s if self.wall_s > 0 else None,
-                "nodes": self.nodes, "interrupted": self.interrupted, "results": self.results}
+                "nodes": self.nodes, "interrupted": self.interrupted, "stopped": self.stopped,
+                "results": self.results}
 
 
+# -- the driver -----------------------------------------------------------------------------------
 def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers: int | None = None,
               keep_logs: bool = False, force: bool = False,
               progress: Callable[[int, int], None] | None = None) -> SweepSummary:
-    """Run every run of ``spec`` not yet in ``out`` on Ray; merge; return the summary.
-    ``progress(done, total)`` is called as runs finish."""
+    """Run every run of ``spec`` not yet in ``out``; merge; return the summary.
+
+    Args:
+        spec: the sweep.
+        out: its directory (created; one sweep at a time: :class:`vslog.dir_lock.DirectoryInUse`).
+        address: a Ray cluster to join; None: worker processes of this machine.
+        workers: at most this many batches at once (default: every CPU this process may use,
+            or the cluster's).
+        keep_logs: also keep each run's MCAP log in ``out/logs/<run_id>/``.
+        force: replace the results of another sweep in ``out``
+            (:class:`vslog_sim.sweep_store.DifferentSweep` otherwise).
+        progress: ``progress(done, total)``, called as runs finish.
+    """
+    from vslog.dir_lock import locked
+
+    from . import sweep_store as store
+
     t0 = time.perf_counter()
-    if address:
-        check_address(address)
     if workers is not None and workers < 1:
-        raise BadInput(f"--workers must be >= 1, got {workers}")
-    done = prepare_out_dir(spec, out, force)
-    total = len(spec)
-    summary = SweepSummary(runs=total, skipped=sum(1 for r in spec.runs() if r.run_id in done) if done else 0)
-    todo = total - summary.skipped
-    columns = [*BASE_COLUMNS, *spec.keys]
-    ray = import_ray()
+        raise InvalidValue("workers", f"must be >= 1, got {workers}")
+    if address:
+        from .sweep_ray import check_address
 
-    started = not ray.is_initialized()
-    if started:
+        check_address(address)  # before anything is written
+    store.make_out_dir(out)
+    with locked(out, "vslog sweep"):
+        # the workers first: they start while the driver reads what is done
+        executor: Executor
         if address:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+            from .sweep_ray import RayCluster
+
+            executor = RayCluster(address, workers, keep_logs)
         else:
-            ray.init(num_cpus=workers or os.cpu_count() or 1, include_dashboard=False, log_to_driver=False,
-                     configure_logging=False, _node_ip_address="127.0.0.1")
-    nodes: set[str] = set()
-    pending: dict[Any, None] = {}
-    try:
-        cpus = int(ray.cluster_resources().get("CPU", 1))
-        n_workers = max(1, min(workers or cpus, cpus))
-        batch = max(1, min(MAX_BATCH, math.ceil(max(todo, 1) / (4 * n_workers))))
-        # tasks submitted at once: a queue of one per worker when the cluster has no more CPUs than
-        # --workers (Ray runs at most one per CPU); exactly --workers when it caps a larger cluster
-        in_flight = 2 * n_workers if n_workers >= cpus else n_workers
-        task = ray.remote(num_cpus=1, max_retries=0)(run_kinematic_batch)
-        actors: list = []
-        idle: list = []
-        actor_of: dict[Any, Any] = {}
-        runs_of: dict[Any, list[RunSpec]] = {}
-        finished = 0
-        if progress:
-            progress(0, todo)
-        batches = plan_batches(spec, done, batch)
+            from .sweep_pool import LocalPool
 
-        def submit(runs: list[RunSpec]) -> None:
-            if runs[0].options["backend"] == "kinematic":
-                ref = task.remote(runs, keep_logs)
-            else:
-                if not idle:
-                    actors.append(ray.remote(num_cpus=1, max_restarts=0)(RobosuiteWorker).remote())
-                    idle.append(actors[-1])
-                actor = idle.pop()
-                ref = actor.run.remote(runs[0], keep_logs)
-                actor_of[ref] = actor
-            pending[ref] = None
-            runs_of[ref] = runs
-
-        exhausted = False
-        while True:
-            while not exhausted and len(pending) < in_flight:
-                nxt = next(batches, None)
-                if nxt is None:
-                    exhausted = True
-                    break
-                if nxt[0].options["backend"] != "kinematic" and not idle and len(actors) >= n_workers:
-                    # every actor is busy: wait for one (the run waits at the head of the queue)
-                    batches = _prepend(nxt, batches)
-                    break
-                submit(nxt)
-            if not pending:
-                break
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            for ref in ready:
-                pending.pop(ref)
-                runs = runs_of.pop(ref)
-                actor = actor_of.pop(ref, None)
-                try:
-                    rows, logs = ray.get(ref)
-                    if actor is not None:
-                        idle.append(actor)
-                except Exception as exc:  # noqa: BLE001 - the worker died (killed, out of memory): failed rows
-                    node = "unknown"
-                    rows = [_row(r, node, error=f"the Ray worker died: {_error(exc)}") for r in runs]
-                    logs = {}
-                    if actor is not None:
-                        actors.remove(actor)  # a dead actor is replaced on the next robosuite run
-                write_part(out, rows, columns)
-                for run_id, data in logs.items():
-                    law = next(r["law"] for r in rows if r["run_id"] == run_id)
-                    d = out / "logs" / run_id
-                    d.mkdir(parents=True, exist_ok=True)
-                    (d / f"{law}.mcap").write_bytes(data)
-                for r in rows:
-                    status = r["status"]
-                    setattr(summary, status, getattr(summary, status) + 1)
-                    summary.run_steps += int(r.get("steps") or 0)
-                    nodes.add(str(r["node"]))
-                finished += len(rows)
-                if progress:
-                    progress(finished, todo)
-    except KeyboardInterrupt:
-        summary.interrupted = True
-        for ref in pending:
+            executor = LocalPool(workers or _local_cpus(), keep_logs)
+        try:
+            done = store.prepare_out_dir(spec, out, force)
+        except BaseException:
+            executor.close(cancel=True)
+            raise
+        summary = SweepSummary(runs=len(spec), skipped=len(done))
+        columns = [*BASE_COLUMNS, *spec.keys]
+        nodes: set[str] = set()
+        cancel = False
+        try:
+            _drive(spec, out, done, executor, summary, columns, nodes, progress)
+        except KeyboardInterrupt:
+            summary.interrupted = cancel = True
+        except (ClusterLost, _StoreFailed) as exc:
+            summary.stopped = str(exc)
+            cancel = True
+        finally:
             try:
-                ray.cancel(ref, force=True)
-            except Exception:  # noqa: BLE001 - actor tasks cannot be force-cancelled
-                pass
-    finally:
-        if started:
-            ray.shutdown()
-        n_rows = merge_parts(out, columns)
-        summary.results = str(out / RESULTS) if n_rows else ""
-        summary.nodes = sorted(nodes)
-        summary.wall_s = time.perf_counter() - t0
+                executor.close(cancel)
+            finally:
+                try:
+                    n_rows = store.merge_parts(out, columns)
+                except OSError as exc:
+                    n_rows = 0
+                    summary.stopped = summary.stopped or (f"{store.write_error(out / store.RESULTS, exc)}; the "
+                                                          f"finished rows are in {out / store.PARTS}")
+                summary.results = str(out / store.RESULTS) if n_rows else ""
+                summary.nodes = sorted(nodes)
+                summary.wall_s = time.perf_counter() - t0
     return summary
 
 
-def _prepend(first, rest: Iterator) -> Iterator:
-    yield first
-    yield from rest
+class _StoreFailed(RuntimeError):
+    """A finished batch could not be stored (a full disk): the sweep stops."""
+
+
+def _local_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, summary: SweepSummary,
+           columns: list[str], nodes: set[str], progress: Callable[[int, int], None] | None) -> None:
+    """Submit, wait, store, retry, until every batch has ended (see the module's docstring)."""
+    from . import sweep_store as store
+
+    todo = summary.runs - summary.skipped
+    workers = getattr(executor, "workers", 1)
+    size = max(1, min(MAX_BATCH, math.ceil(max(todo, 1) / (4 * workers))))
+    plan = (Batch(runs) for runs in plan_batches(spec, done, size))
+    retry: deque[Batch] = deque()  # lost batches, run again before anything new
+    held: Batch | None = None  # the next new batch, waiting for a free worker
+    losses = 0  # lost in a row, none finishing
+    why = ""  # the last loss
+    limit = max(LOSSES_FLOOR, LOSSES_PER_BATCH_IN_FLIGHT * executor.in_flight)
+    finished = 0
+    if progress:
+        progress(0, todo)
+    while True:
+        while executor.pending() < executor.in_flight:
+            if retry:
+                if not executor.attributable and executor.pending():
+                    break  # a suspect runs alone: then a death is its own
+                if not executor.can_take(retry[0]):
+                    break
+                executor.submit(retry.popleft())
+                if not executor.attributable:
+                    break
+                continue
+            if held is None:
+                held = next(plan, None)
+                if held is None:
+                    break
+            if not executor.can_take(held):
+                break
+            executor.submit(held)
+            held = None
+        if not executor.pending():
+            break
+        if not finished:
+            store.load_writer()  # while the first batches run
+        again: list[Batch] = []
+        for outcome in executor.wait():
+            if outcome.rows is None:
+                losses += 1
+                why = outcome.lost or why
+                again += _after_loss(outcome, summary)
+                continue
+            losses = 0
+            try:
+                store.write_part(out, outcome.rows, columns)
+                store.write_logs(out, outcome.rows, outcome.logs)
+            except OSError as exc:
+                raise _StoreFailed(f"{store.write_error(out / store.PARTS, exc)}; the sweep stopped (the rows "
+                                   "stored before are kept)") from None
+            for r in outcome.rows:
+                status = r["status"]
+                setattr(summary, status, getattr(summary, status) + 1)
+                summary.run_steps += int(r.get("steps") or 0)
+                nodes.add(str(r["node"]))
+            finished += len(outcome.rows)
+            if progress:
+                progress(finished, todo)
+        if losses >= limit:
+            raise ClusterLost(f"{losses} batches lost in a row, none finished: the machinery is failing, "
+                              f"not the runs ({why})")
+        retry.extendleft(reversed(again))
+        summary.retries += len(again)
+
+
+def _after_loss(outcome: Outcome, summary: SweepSummary) -> list[Batch]:
+    """What to run again of a lost batch: all of it (not its own loss, or not yet often), its runs
+    one by one (lost too often: find the run that kills its worker), or nothing (a run lost too
+    often: given up, not recorded)."""
+    batch = outcome.batch
+    if not outcome.attributable:
+        return [batch]
+    batch.attempts += 1
+    if batch.attempts < MAX_ATTEMPTS:
+        return [batch]
+    if len(batch.runs) > 1:
+        return [Batch([run]) for run in batch.runs]
+    run = batch.runs[0]
+    summary.lost += 1
+    summary.lost_runs.append(f"run {run.index} ({run.run_id}): {outcome.lost}")
+    return []

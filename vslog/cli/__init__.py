@@ -25,7 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "import": ("vslog.cli.import_cmd", "a ROS 2 recording (rosbag2 / .mcap) -> a run log DIR/<law>.mcap"),
     "export": ("vslog.cli.export_cmd", "a run log -> a ROS 2 bag (--ros2) or a table of steps (--parquet, --csv)"),
     "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
-    "sweep": ("vslog.cli.sweep_cmd", "run a sweep file (grid x Monte Carlo) on Ray: one table DIR/results.parquet"),
+    "sweep": ("vslog.cli.sweep_cmd",
+              "run a sweep file (grid x Monte Carlo) here or on Ray: one table, DIR/results.parquet"),
 }
 
 

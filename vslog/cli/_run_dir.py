@@ -1,7 +1,8 @@
 """The run directory of ``vslog run``: one run at a time, and no log that looks finished unless it is.
 
-- An exclusive lock (``flock``) on ``DIR/.vslog.lock`` for the whole run: a second ``vslog run``
-  into the same directory exits 2 naming the process that holds it (the lock file keeps its pid).
+- An exclusive lock (:mod:`vslog.dir_lock`, ``DIR/.vslog.lock``) for the whole run: a second
+  ``vslog run`` (or a ``vslog sweep``) into the same directory exits 2 naming the process that
+  holds it (the lock file keeps its pid).
 - Each law is logged to ``DIR/<law>.partial.mcap`` and renamed to ``DIR/<law>.mcap`` once its
   file is closed with the summary and footer. A killed run leaves its readable partial log under
   the ``.partial.mcap`` name; an existing ``<law>.mcap`` is replaced only at that rename.
@@ -10,14 +11,14 @@
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from vslog import dir_lock
 from vslog.errors import BadInput
 
-LOCK_NAME = ".vslog.lock"
+LOCK_NAME = dir_lock.LOCK_NAME
 PARTIAL_SUFFIX = ".partial.mcap"
 
 
@@ -26,36 +27,16 @@ def partial_path(path: Path) -> Path:
     return path.with_name(path.name.removesuffix(".mcap") + PARTIAL_SUFFIX)
 
 
-def _holder(lock_path: Path) -> str:
-    try:
-        pid = lock_path.read_text(encoding="ascii").strip()
-    except (OSError, UnicodeDecodeError):
-        pid = ""
-    return f"pid {pid}" if pid.isdigit() else "pid unknown"
-
-
 @contextlib.contextmanager
 def locked(directory: Path) -> Iterator[Path]:
-    """Hold the exclusive lock of ``directory`` (created) until the block ends; BadInput when
-    another process holds it. The lock file stays (removing it would race with a waiting run);
-    the lock itself dies with the process, however it ends."""
-    lock_path = directory / LOCK_NAME
+    """Hold the exclusive lock of ``directory`` (:func:`vslog.dir_lock.locked`) until the block
+    ends; BadInput naming the holder when another process holds it."""
     try:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise BadInput(f"cannot lock {directory}: {exc.strerror or exc}") from None
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise BadInput(f"{directory} is in use by another vslog run ({_holder(lock_path)}); "
-                           "wait for it, or use another --out DIR") from None
-        with contextlib.suppress(OSError):  # the pid is a courtesy to the next run: a full disk may refuse it
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-        yield lock_path
-    finally:
-        os.close(fd)  # releases the lock
+        with dir_lock.locked(directory, "vslog run") as lock_path:
+            yield lock_path
+    except dir_lock.DirectoryInUse as exc:
+        raise BadInput(f"{directory} is in use by another vslog run or sweep ({exc.holder}); "
+                       "wait for it, or use another --out DIR") from None
 
 
 def publish(partial: Path, final: Path) -> None:

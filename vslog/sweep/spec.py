@@ -4,22 +4,26 @@
     [[grid]]              key = "scenario.<toml path>" or "run.<option>", values = [...]
     [random]              samples, seed; [[random.param]] key, uniform = [lo, hi] | normal = [mean, std]
 
-The runs are the product ``grid x samples x laws``. Each run's configuration is a plain dict
-(its ``[run]`` options and its full scenario table); its ``run_id`` is a hash of that dict, seed
-included, and its seed is derived from the base seed and the configuration *without* the law
-(both laws of one point see the same noise). Everything is validated on load: a bad sweep fails
-with one :class:`vslog.errors.BadInput` line before any run starts.
+The runs are the product ``grid x samples x laws``, numbered in that order (a run's ``index``):
+point ``p`` is grid combination ``p // samples`` (the last axis fastest) with draw ``p % samples``,
+and each point has one run per law. Any run is made from its index alone
+(:meth:`SweepSpec.run_at`), so that a resumed sweep skips what is done without expanding it.
+Each run's configuration is a plain dict (its ``[run]`` options and its full scenario table); its
+``run_id`` is a hash of that dict, seed included, and its seed is derived from the base seed and
+the configuration *without* the law (both laws of one point see the same noise). A sweep's
+identity (:attr:`SweepSpec.fingerprint`) is a hash of its expanded configuration, not of its
+text. Everything is validated on load: a bad sweep fails with one
+:class:`vslog.errors.BadInput` line before any run starts.
 """
 
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import re
 import tomllib
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,6 +70,10 @@ RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
     "jpeg_quality": (lambda v: _int(v) and 1 <= v <= 100, "an integer in 1..100", 90),
 }
 
+#: A normal draw ``mean + std z`` stays within ``|mean| + NORMAL_REACH std`` (numpy's normals
+#: never come near 40 standard deviations): that bound must be a finite number.
+NORMAL_REACH = 40.0
+
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?$")
 
 
@@ -88,7 +96,8 @@ class RandomParam:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of a sweep: its id, law, seed, swept values and its full configuration."""
+    """One run of a sweep: its id, law, seed, swept values, its full configuration and its index
+    in the sweep's expansion order."""
 
     run_id: str
     law: str
@@ -96,6 +105,7 @@ class RunSpec:
     values: dict[str, Any]  # swept key -> value
     options: dict[str, Any]  # the [run] options (law, seed included)
     scenario: dict[str, Any]  # the full scenario table (every default filled in)
+    index: int  # 0 <= index < len(sweep)
 
     def scenario_toml(self) -> str:
         return dump_toml(self.scenario)
@@ -104,7 +114,12 @@ class RunSpec:
 @dataclass
 class SweepSpec:
     """A parsed, validated sweep file. ``runs()`` yields its runs lazily (a 100,000-run sweep is
-    never held in memory at once)."""
+    never held in memory at once); ``len()`` counts them without expanding any.
+
+    The design is ``n_points`` points, each a dict of swept values (:meth:`point_values`), times
+    the laws (``laws``, or one run per point when ``run.law`` is a grid axis). A sampling scheme
+    is another :meth:`point_values`: the expansion, the run ids and the seeds are made from the
+    values alone."""
 
     source: str  # the file's text
     origin: str
@@ -121,26 +136,73 @@ class SweepSpec:
         """The swept keys, grid first, in file order (the results' value columns)."""
         return [a.key for a in self.grid] + [p.key for p in self.params]
 
+    @property
+    def n_points(self) -> int:
+        return math.prod(len(a.values) for a in self.grid) * max(self.samples, 1)
+
+    @property
+    def laws_per_point(self) -> int:
+        if any(a.key == "run.law" for a in self.grid):
+            return 1
+        return len(self.laws) if self.base_options.get("law", "both") == "both" else 1
+
     def __len__(self) -> int:
-        n = math.prod(len(a.values) for a in self.grid) * max(self.samples, 1)
-        return n * (1 if any(a.key == "run.law" for a in self.grid) else len(self.laws))
+        return self.n_points * self.laws_per_point
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The expanded configuration: everything the runs are made of, and nothing of the file's
+        text or where it lies. The base ``[run]`` options (``calibration`` as written), the base
+        scenario's full table (the calibration file's contents, every default written out), the
+        grid axes and the draws. Two sweeps with the same configuration have the same runs, in
+        the same order."""
+        random = None
+        if self.samples:
+            random = {"samples": self.samples, "seed": self.random_seed,
+                      "param": [{"key": p.key, p.dist: [p.a, p.b]} for p in self.params]}
+        return {"run": self.base_options, "scenario": self.base_scenario,
+                "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid], "random": random}
 
     @property
     def fingerprint(self) -> str:
-        """Identity of the sweep's content (not its formatting): a hash of the parsed file."""
-        return _hash(tomllib.loads(self.source))
+        """The sweep's identity: a hash of :attr:`config` (two files of the same text whose
+        calibration files differ are different sweeps; a reformatted file is the same one)."""
+        return _hash(self.config)
 
-    def runs(self) -> Iterator[RunSpec]:
-        combos = itertools.product(*(a.values for a in self.grid))
-        for combo in combos:
-            for j in range(max(self.samples, 1)):
-                values = dict(zip((a.key for a in self.grid), combo, strict=True))
-                if self.samples:
-                    rng = np.random.default_rng([self.random_seed, j])
-                    values.update({p.key: p.draw(rng) for p in self.params})
-                yield from self._point(values)
+    def point_values(self, p: int) -> dict[str, Any]:
+        """The swept values of point ``p``: grid combination ``p // samples`` (the last axis
+        fastest, as ``itertools.product``), draw ``p % samples`` (``default_rng([seed, draw])``,
+        parameters in file order)."""
+        combo, j = divmod(p, max(self.samples, 1))
+        digits: list[int] = []
+        for axis in reversed(self.grid):
+            combo, d = divmod(combo, len(axis.values))
+            digits.append(d)
+        values = {a.key: a.values[d] for a, d in zip(self.grid, reversed(digits), strict=True)}
+        if self.samples:
+            rng = np.random.default_rng([self.random_seed, j])
+            values.update({q.key: q.draw(rng) for q in self.params})
+        return values
 
-    def _point(self, values: dict[str, Any]) -> Iterator[RunSpec]:
+    def run_at(self, index: int) -> RunSpec:
+        """Run ``index`` (0 <= index < len(self)), made from its index alone."""
+        if not 0 <= index < len(self):
+            raise IndexError(f"run index {index} out of range (the sweep has {len(self)} runs)")
+        n = self.laws_per_point
+        return next(r for r in self._point(index // n) if r.index == index)
+
+    def runs(self, skip: Iterable[int] = ()) -> Iterator[RunSpec]:
+        """The runs in index order, lazily; the indices in ``skip`` (any order) are left out
+        without being expanded."""
+        n = self.laws_per_point
+        for lo, hi in index_gaps(skip, len(self)):
+            for p in range(lo // n, (hi - 1) // n + 1):
+                for run in self._point(p):
+                    if lo <= run.index < hi:
+                        yield run
+
+    def _point(self, p: int) -> Iterator[RunSpec]:
+        values = self.point_values(p)
         options, scenario = apply_values(self.base_options, self.base_scenario, values)
         law = options.pop("law")
         laws = self.laws if law == "both" else (law,)
@@ -150,10 +212,26 @@ class SweepSpec:
         sc_text = _canonical(scenario)
         seed = int(_sha(f'{{"run":{_canonical(options)},"scenario":{sc_text},"seed":{_canonical(base_seed)}}}')[:8],
                    16) & 0x7FFFFFFF
-        for law in laws:
+        for k, law in enumerate(laws):
             opts = {**options, "law": law, "seed": seed}
             rid = _sha(f'{{"run":{_canonical(opts)},"scenario":{sc_text}}}')[:16]
-            yield RunSpec(run_id=rid, law=law, seed=seed, values=values, options=opts, scenario=scenario)
+            yield RunSpec(run_id=rid, law=law, seed=seed, values=values, options=opts, scenario=scenario,
+                          index=p * len(laws) + k)
+
+
+def index_gaps(skip: Iterable[int], n: int) -> Iterator[tuple[int, int]]:
+    """The ranges ``[lo, hi)`` of ``0..n`` left when the indices ``skip`` are taken out, in
+    order (one sort of ``skip``: a resumed sweep with millions of runs done starts at once)."""
+    if isinstance(skip, np.ndarray):
+        s = skip.astype(np.int64, copy=False)
+    else:
+        s = np.fromiter(skip, dtype=np.int64)
+    s = np.unique(s[(s >= 0) & (s < n)])
+    starts = np.concatenate(([0], s + 1))
+    ends = np.concatenate((s, [n]))
+    keep = starts < ends
+    for lo, hi in zip(starts[keep], ends[keep], strict=True):
+        yield int(lo), int(hi)
 
 
 def _canonical(obj) -> str:
@@ -319,6 +397,8 @@ def load_sweep(path: str | Path) -> SweepSpec:
 def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = None) -> SweepSpec:
     """Parse and validate a sweep file; every problem is one ``BadInput`` line naming the key."""
     d = parse_toml(text, origin)
+    if not d:
+        raise BadInput(f"{origin}: an empty sweep file (a sweep needs at least a [run] table)")
     unknown = set(d) - {"run", "grid", "random"}
     if unknown:
         raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random)")
@@ -333,6 +413,8 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         if not check(v):
             raise BadInput(f"{origin}: run.{k} = {v!r}: must be {what}")
         options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
+    # a file relative to the sweep file (else to the working directory); the option keeps the name
+    # as written: the runs are made of the file's contents (the scenario table), not of where it lies
     calib = str(options["calibration"])
     if base_dir is None and origin != "<string>":
         base_dir = Path(origin).parent
@@ -343,7 +425,6 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         scenario = full_scenario_table(calib)
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
-    options["calibration"] = calib
 
     grid_raw = d.get("grid", [])
     if not isinstance(grid_raw, list):
@@ -392,6 +473,10 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
                 raise BadInput(f"{origin}: random param {key!r}: uniform = [low, high] needs low < high, got {ab!r}")
             if dist == "normal" and not b > 0:
                 raise BadInput(f"{origin}: random param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
+            if not math.isfinite(b - a if dist == "uniform" else abs(a) + NORMAL_REACH * b):
+                what = "high - low" if dist == "uniform" else f"|mean| + {NORMAL_REACH:g} std"
+                raise BadInput(f"{origin}: random param {key!r}: {dist} = {ab!r}: the draws overflow ({what} is "
+                               "beyond the largest float)")
             _check_new_key(origin, key, seen)
             _check_value(origin, key, a, options, scenario, load=False)  # a draw may still fail: its run does
             if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
@@ -405,6 +490,22 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
     return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
                      samples=samples, random_seed=rseed, params=tuple(params))
+
+
+def spec_from_config(config: dict[str, Any], source: str = "", origin: str = "<config>") -> SweepSpec:
+    """The sweep of an expanded configuration (:attr:`SweepSpec.config`, as ``vslog sweep``
+    stores it in ``DIR/sweep.json``): the same runs, without reading any calibration file again."""
+    try:
+        random = config["random"] or {}
+        params = tuple(RandomParam(p["key"], dist, float(p[dist][0]), float(p[dist][1]))
+                       for p in random.get("param", []) for dist in ("uniform", "normal") if dist in p)
+        return SweepSpec(source=source, origin=origin, base_options=dict(config["run"]),
+                         base_scenario=config["scenario"],
+                         grid=tuple(Axis(a["key"], tuple(a["values"])) for a in config["grid"]),
+                         samples=int(random.get("samples", 0)), random_seed=int(random.get("seed", 0)),
+                         params=params)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise BadInput(f"{origin}: not a sweep configuration ({type(exc).__name__}: {exc})") from None
 
 
 def _check_new_key(origin: str, key, seen: set[str]) -> None:

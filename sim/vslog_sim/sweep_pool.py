@@ -1,0 +1,131 @@
+"""A local sweep's workers: processes of this machine, fed over pipes (nothing listens on a socket).
+
+A :class:`concurrent.futures.ProcessPoolExecutor` of ``spawn`` ed processes, one per worker;
+each keeps what it builds from batch to batch (a robosuite run's environment,
+:func:`vslog_sim.sweep_tasks.execute`). A worker that dies (killed, out of memory) breaks the
+whole pool: every batch in it is reported lost, and a fresh pool is started. Which batch killed
+it is not known then, so the losses are not attributable (the driver runs those batches again
+one at a time). Each worker process ignores SIGINT (the driver decides what stops), runs numpy
+on one thread (one core each, as Ray's workers do) and ends itself when the driver's process
+is gone (a killed driver leaves nothing running).
+
+This module is the workers' entry point: it imports nothing heavy, so that the initializer
+sets the thread count before numpy is loaded.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+
+from .sweep_executor import Batch, ClusterLost, Outcome
+
+#: How often a worker checks that the driver is still there (s).
+PARENT_POLL_S = 0.5
+#: Fresh pools tried after a break before the machinery counts as broken.
+START_ATTEMPTS = 2
+
+
+def init_worker(driver_pid: int) -> None:
+    """Each worker process's initializer (see the module's docstring)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == driver_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)  # the driver died: nothing is waiting for this worker's results
+
+    threading.Thread(target=watch, name="vslog-driver-watch", daemon=True).start()
+
+
+def _describe(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500]
+
+
+class LocalPool:
+    """Batches on ``workers`` worker processes of this machine."""
+
+    attributable = False
+
+    def __init__(self, workers: int, keep_logs: bool = False) -> None:
+        self.workers = workers
+        self.in_flight = 2 * workers  # a queue of one batch per worker: none waits for the driver
+        self.keep_logs = keep_logs
+        self.restarts = 0
+        self._ctx = multiprocessing.get_context("spawn")
+        self._futures: dict[Future, Batch] = {}
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        """A pool with its workers starting (each submit spawns one: no batch waits for a start)."""
+        pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=init_worker,
+                                   initargs=(os.getpid(),))
+        for _ in range(self.workers):
+            pool.submit(os.getpid)
+        return pool
+
+    def can_take(self, batch: Batch) -> bool:
+        return True
+
+    def submit(self, batch: Batch) -> None:
+        from .sweep_tasks import execute
+
+        self._futures[self._pool.submit(execute, batch.runs, self.keep_logs)] = batch
+
+    def pending(self) -> int:
+        return len(self._futures)
+
+    def wait(self) -> list[Outcome]:
+        done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
+        outcomes: list[Outcome] = []
+        lost: list[Batch] = []
+        broken: BaseException | None = None
+        while done:
+            for f in done:
+                batch = self._futures.pop(f)
+                exc = f.exception()
+                if exc is None:
+                    rows, logs = f.result()
+                    outcomes.append(Outcome(batch, rows, logs))
+                elif isinstance(exc, BrokenProcessPool):
+                    broken = exc
+                    lost.append(batch)
+                else:  # the body itself raised (it records every run's own error): not a run's result
+                    outcomes.append(Outcome(batch, lost=_describe(exc)))
+            # a broken pool fails every batch in it, at once: collect them all before starting anew
+            done = wait(list(self._futures))[0] if broken is not None and self._futures else set()
+        if broken is not None:
+            why = f"a worker process died ({_describe(broken)})"
+            outcomes += [Outcome(b, lost=why, attributable=len(lost) == 1) for b in lost]
+            self._restart()
+        return outcomes
+
+    def _restart(self) -> None:
+        """A fresh pool, checked with a trivial task (ClusterLost if none can start)."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self.restarts += 1
+        for _ in range(START_ATTEMPTS):
+            self._pool = self._new_pool()
+            try:
+                self._pool.submit(os.getpid).result()
+                return
+            except BrokenProcessPool as exc:
+                self._pool.shutdown(wait=True)
+                why = _describe(exc)
+        raise ClusterLost(f"no local worker process can start ({why})")
+
+    def close(self, cancel: bool) -> None:
+        """End the workers. They hold nothing the driver still needs (every result it waits for
+        has come, or ``cancel`` drops it), so they are terminated rather than asked to finish:
+        a worker still starting, or a robosuite worker's renderer, then costs no time. (The
+        standard library has no public way to end a pool's processes before Python 3.14.)"""
+        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._futures.clear()
