@@ -1,8 +1,11 @@
-"""`vslog sweep` through real subprocesses on a real two-node Ray cluster on this machine.
+"""`vslog sweep` through real subprocesses on a real two-node Ray cluster on this machine, and
+without ``--address`` on worker processes of this machine.
 
 One module fixture starts a head node and a second node (`ray start --head --port P --num-cpus 1`,
-`ray start --address ...`), each in its own process group, and ends exactly those process groups
-at teardown (also when a test fails). One test also starts the default local cluster.
+`ray start --address ...`) with token authentication (a token made for the test, in the
+environment: nothing is written to ~/.ray), each in its own process group, waits until the
+cluster answers with both nodes' CPUs, and ends exactly those process groups at teardown (also
+when a test fails).
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -22,11 +26,15 @@ import pytest
 
 from vslog.sweep import parse_sweep
 
-from .conftest import vslog, vslog_env
+from .conftest import one_line_exit_2, vslog, vslog_env
 
 pytestmark = pytest.mark.slow
-ENV = vslog_env()
+#: The environment of the cluster's nodes and of every `vslog sweep --address` here: token
+#: authentication with a token of the test's own.
+ENV = vslog_env(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(32))
 RAY = Path(sys.executable).with_name("ray")
+#: A bound on waiting for the cluster that only a broken one reaches (a loaded machine takes minutes).
+PATIENCE_S = 600.0
 
 SWEEP = """
 [run]
@@ -65,7 +73,7 @@ def _start_node(args: list[str], log: Path) -> subprocess.Popen:
                             env=ENV, start_new_session=True)
 
 
-def _wait_for(log: Path, text: str, proc: subprocess.Popen, timeout: float = 120) -> None:
+def _wait_for(log: Path, text: str, proc: subprocess.Popen, timeout: float = PATIENCE_S) -> None:
     t0 = time.time()
     while time.time() - t0 < timeout:
         if text in log.read_text():
@@ -114,10 +122,28 @@ def cluster(tmp_path_factory):
         start(["--head", "--port", str(port), "--include-dashboard=false", "--temp-dir", str(tmp / "t")],
               tmp / "head.log")
         start(["--address", f"127.0.0.1:{port}"], tmp / "node.log")
-        yield f"127.0.0.1:{port}"
+        address = f"127.0.0.1:{port}"
+        _wait_until_answering(address, cpus=2)
+        yield address
     finally:
         for p in reversed(nodes):
             _stop(p)
+
+
+def _wait_until_answering(address: str, cpus: int) -> None:
+    """Until a driver joining ``address`` sees ``cpus`` CPUs (both nodes registered): a condition,
+    not a clock (a loaded machine registers a node late)."""
+    code = (f"import ray; ray.init(address={address!r}, log_to_driver=False, configure_logging=False); "
+            "print(int(ray.cluster_resources().get('CPU', 0)))")
+    t0 = time.monotonic()
+    while True:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV,
+                           timeout=PATIENCE_S)
+        if r.returncode == 0 and r.stdout.strip().splitlines()[-1:] == [str(cpus)]:
+            return
+        if time.monotonic() - t0 > PATIENCE_S:
+            raise TimeoutError(f"the cluster at {address} does not answer with {cpus} CPUs: {r.stderr[-2000:]}")
+        time.sleep(1)
 
 
 @pytest.fixture()
@@ -133,7 +159,7 @@ def _table(out: Path):
 
 def test_two_nodes_run_it_all_and_a_rerun_skips_what_is_done(cluster, sweep_file, tmp_path):
     out = tmp_path / "res"
-    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json")
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json", env=ENV)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     spec = parse_sweep(SWEEP)
@@ -151,20 +177,20 @@ def test_two_nodes_run_it_all_and_a_rerun_skips_what_is_done(cluster, sweep_file
         assert x["rank.L_st.max"] == 3
     assert (out / "sweep.toml").read_text() == SWEEP
     # a rerun does nothing; a lost part is run again
-    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json")
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json", env=ENV)
     assert r.returncode == 0 and json.loads(r.stdout)["skipped"] == 48 and json.loads(r.stdout)["done_now"] == 0
     part = sorted((out / "parts").glob("*.parquet"))[0]
     lost = pq.read_table(part).num_rows
     part.unlink()
-    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json")
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--json", env=ENV)
     assert json.loads(r.stdout)["done_now"] == lost and len(_table(out)) == 48
     # a different sweep in the same DIR: refused without --force
     other = tmp_path / "other.toml"
     other.write_text(SWEEP.replace("samples = 4", "samples = 1"))
-    r = vslog("sweep", str(other), "--out", str(out), "--address", cluster)
+    r = vslog("sweep", str(other), "--out", str(out), "--address", cluster, env=ENV)
     assert r.returncode == 2 and "holds the results of a different sweep" in r.stderr
     assert r.stderr.count("\n") == 1 and len(_table(out)) == 48
-    r = vslog("sweep", str(other), "--out", str(out), "--address", cluster, "--force", "--json")
+    r = vslog("sweep", str(other), "--out", str(out), "--address", cluster, "--force", "--json", env=ENV)
     assert r.returncode == 0 and len(_table(out)) == 12
     # the sweep report of the directory
     r = vslog("report", str(out))
@@ -176,7 +202,7 @@ def test_a_row_equals_vslog_run_then_vslog_report(cluster, sweep_file, tmp_path)
     text = SWEEP.replace("samples = 4", "samples = 1").replace("[0.0, -0.5, -1.0]", "[-1.0]")
     sweep_file.write_text(text)
     out = tmp_path / "res"
-    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--keep-logs")
+    r = vslog("sweep", str(sweep_file), "--out", str(out), "--address", cluster, "--keep-logs", env=ENV)
     assert r.returncode == 0, r.stderr
     rows = {x["run_id"]: x for x in _table(out)}
     spec = next(s for s in parse_sweep(text).runs() if s.options["feature_noise"] > 0)
@@ -229,40 +255,112 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_finishes(cluster, tmp_path):
     out = tmp_path / "res"
     proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(out), "--address", cluster,
                              "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    t0 = time.time()
-    while not list((out / "parts").glob("*.parquet")) and time.time() - t0 < 120:
+    t0 = time.monotonic()
+    while not [x for x in (out / "parts").glob("*.parquet") if not x.name.startswith(".")]:
+        assert proc.poll() is None and time.monotonic() - t0 < PATIENCE_S, proc.communicate()
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 130, err
     n = len(_table(out))
     assert 0 < n < 480
-    r = vslog("sweep", str(p), "--out", str(out), "--address", cluster, "--json")
+    r = vslog("sweep", str(p), "--out", str(out), "--address", cluster, "--json", env=ENV)
     assert r.returncode == 0 and json.loads(r.stdout)["skipped"] >= n and len(_table(out)) == 480
+
+
+def test_sigterm_stops_a_ray_sweep_like_ctrl_c(cluster, sweep_file, tmp_path):
+    """SIGTERM: exit 130 with the finished rows merged (ray.init's own SIGTERM handler, which
+    exits at once, does not stay), and one line on stderr."""
+    sweep_file.write_text(SWEEP.replace("samples = 4", "samples = 40"))
+    out = tmp_path / "res"
+    proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(sweep_file), "--out", str(out),
+                             "--address", cluster, "--workers", "1"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    t0 = time.monotonic()
+    while not [x for x in (out / "parts").glob("*.parquet") if not x.name.startswith(".")]:
+        assert proc.poll() is None and time.monotonic() - t0 < PATIENCE_S, proc.communicate()
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=PATIENCE_S)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["vslog sweep: interrupted; the finished runs are kept (rerun the same "
+                                        "command to go on)"], err
+    assert 0 < len(_table(out)) < 480
+
+
+def test_a_row_is_the_same_however_it_ran(cluster, sweep_file, tmp_path):
+    """In this process (the task body on the planned batches), on local worker processes and on
+    the Ray cluster: the same rows, value for value (all but ``node``, which says where)."""
+    from vslog_sim.sweep_runner import batch_size, plan_batches
+    from vslog_sim.sweep_tasks import run_kinematic_batch
+
+    spec = parse_sweep(SWEEP)
+    rows = {}
+    for where, args in (("local", []), ("ray", ["--address", cluster])):
+        out = tmp_path / where
+        r = vslog("sweep", str(sweep_file), "--out", str(out), "--workers", "2", *args, env=ENV)
+        assert r.returncode == 0, r.stderr
+        rows[where] = {x["run_index"]: x for x in _table(out)}
+    here = {}
+    for batch in plan_batches(spec, [], batch_size(len(spec), 2)):  # the batches both commands ran
+        for x in run_kinematic_batch(batch)[0]:
+            here[x["run_index"]] = x
+    assert set(rows["local"]) == set(rows["ray"]) == set(here) == set(range(len(spec)))
+    assert {x["node"] for x in rows["local"].values()} == {socket.gethostname()}
+    assert len({x["node"] for x in rows["ray"].values()}) == 2
+    compared = 0
+    for i, expected in here.items():
+        for where in ("local", "ray"):
+            got = rows[where][i]
+            assert set(got) >= set(expected) - {"node"}, (where, set(expected) - set(got))
+            for k, v in expected.items():
+                if k == "node":
+                    continue
+                same = v == got[k] or (isinstance(v, float) and math.isnan(v) and math.isnan(got[k]))
+                assert same, (where, i, k, v, got[k])
+                compared += 1
+    assert compared > 48 * 2 * 100
+
+
+def test_token_authentication_is_required_and_a_refused_token_is_one_line(cluster, sweep_file, tmp_path):
+    home = tmp_path / "home"  # no ~/.ray/auth_token there
+    home.mkdir()
+    cases = [({"RAY_AUTH_MODE": "disabled"}, "RAY_AUTH_MODE=disabled: a sweep joins only a Ray cluster with token"),
+             ({"RAY_AUTH_TOKEN": secrets.token_hex(32)}, "the cluster refused this machine's Ray token"),
+             ({"RAY_AUTH_TOKEN": ""}, "the cluster refused this machine's Ray token")]
+    for extra, message in cases:
+        env = {**ENV, "HOME": str(home), **extra}
+        if not env["RAY_AUTH_TOKEN"]:
+            del env["RAY_AUTH_TOKEN"]
+        r = vslog("sweep", str(sweep_file), "--out", str(tmp_path / "res"), "--address", cluster, env=env)
+        one_line_exit_2(r, message)
+        assert not (tmp_path / "res").exists()
+    assert not (home / ".ray").exists() or not list((home / ".ray").iterdir())  # no token made here
 
 
 @pytest.mark.parametrize("args, message", [
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster reachable there"),
+    (["--address", "ray://127.0.0.1:1"], "--address ray://127.0.0.1:1: no Ray cluster reachable there"),
     (["--address", "nowhere"], "--address nowhere: expected HOST:PORT"),
     (["--workers", "0"], "--workers must be >= 1"),
 ])
 def test_bad_options_are_one_line_and_exit_2(sweep_file, tmp_path, args, message):
     r = vslog("sweep", str(sweep_file), "--out", str(tmp_path / "res"), *args)
-    assert r.returncode == 2 and message in r.stderr and r.stderr.count("\n") == 1, r.stderr
-    assert not (tmp_path / "res" / "results.parquet").exists()
+    one_line_exit_2(r, message)
+    assert not (tmp_path / "res").exists()
 
 
 def test_bad_sweep_file_is_one_line_and_exit_2(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text(SWEEP.replace("run.feature_noise", "run.feature_nois"))
     r = vslog("sweep", str(p), "--out", str(tmp_path / "res"))
-    assert r.returncode == 2 and "unknown run option" in r.stderr and r.stderr.count("\n") == 1
+    one_line_exit_2(r, "unknown run option")
     assert not (tmp_path / "res").exists()
 
 
-def test_default_local_cluster(sweep_file, tmp_path):
+def test_without_address_the_runs_are_local(sweep_file, tmp_path):
     sweep_file.write_text(SWEEP.replace("samples = 4", "samples = 1"))
     r = vslog("sweep", str(sweep_file), "--out", str(tmp_path / "res"), "--workers", "1", "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert s["ok"] == 12 and len(s["nodes"]) == 1 and len(_table(tmp_path / "res")) == 12
+    assert s["ok"] == 12 and s["nodes"] == [socket.gethostname()] and len(_table(tmp_path / "res")) == 12

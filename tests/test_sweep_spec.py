@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -129,6 +130,12 @@ def test_one_law_and_a_law_axis():
     (BASE + '[[grid]]\nkey = "run.gamma"\nvalues = [1.0]\n[[grid]]\nkey = "run.gamma"\nvalues = [2.0]\n',
      "swept twice"),
     ("[run]\ncalibration = 'nowhere.toml'\n", "run.calibration"),
+    ("", "an empty sweep file"),
+    ("# only a comment\n", "an empty sweep file"),
+    (BASE + '[random]\nsamples = 2\n[[random.param]]\nkey = "scenario.true.right.position_offset_m[1]"\n'
+     'uniform = [-1e308, 1e308]\n', "the draws overflow (high - low"),
+    (BASE + '[random]\nsamples = 2\n[[random.param]]\nkey = "run.gamma"\nnormal = [0.0, 1e307]\n',
+     "the draws overflow (|mean| + 40 std"),
     ("[runs]\n", "unknown table"),
     ("[run\n", "not valid TOML"),
 ])
@@ -272,3 +279,112 @@ uniform = [-20.0, -10.0]
     rows, _ = run_kinematic_batch(list(spec.runs()))
     assert {r["status"] for r in rows} == {"failed"}
     assert all(r["error"].startswith("ScenarioError: rough: fu must be > 0, got -1") for r in rows)
+
+
+# -- runs by index, resuming, identity ----------------------------------------------------------------
+def _sweep_text(axes: list[int], samples: int, law: str) -> str:
+    keys = ["scenario.true.right.rotation_offset_deg[0]", "run.feature_noise", "scenario.true.left.focal_px[0]"]
+    values = [lambda i: -0.1 * i, lambda i: 0.1 * i, lambda i: 300.0 + i]
+    text = BASE + (f"law = {law!r}\n" if law != "axis" else "")
+    for n, key, val in zip(axes, keys, values, strict=False):
+        text += f'[[grid]]\nkey = "{key}"\nvalues = [{", ".join(repr(val(i)) for i in range(n))}]\n'
+    if law == "axis":
+        text += '[[grid]]\nkey = "run.law"\nvalues = ["stacked_mono", "real_stereo"]\n'
+    if samples:
+        text += (f"[random]\nsamples = {samples}\nseed = 4\n[[random.param]]\n"
+                 'key = "scenario.true.right.position_offset_m[1]"\nuniform = [-0.002, 0.002]\n')
+    return text
+
+
+_sweeps = st.builds(_sweep_text, st.lists(st.integers(1, 3), max_size=3), st.integers(0, 3),
+                    st.sampled_from(["both", "real_stereo", "axis"]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(text=_sweeps, data=st.data())
+def test_any_run_is_made_from_its_index_alone_and_skipping_leaves_out_exactly_those(text, data):
+    spec = parse_sweep(text)
+    runs = list(spec.runs())
+    assert len(runs) == len(spec) and [r.index for r in runs] == list(range(len(spec)))
+    assert len({r.run_id for r in runs}) == len(runs)
+    i = data.draw(st.integers(0, len(spec) - 1))
+    assert spec.run_at(i) == runs[i]
+    skip = data.draw(st.sets(st.integers(0, len(spec) - 1)))
+    assert [r.run_id for r in spec.runs(skip=skip)] == [r.run_id for r in runs if r.index not in skip]
+    with pytest.raises(IndexError):
+        spec.run_at(len(spec))
+
+
+def test_the_expansion_by_index_keeps_the_product_order_and_the_run_ids():
+    """Index order is the product order of the axes (the last fastest), then the draw, then the
+    law: the run ids of a sweep file are those of the expansion by nested loops."""
+    import itertools
+
+    import numpy as np
+
+    from vslog.sweep.spec import apply_values
+
+    spec = parse_sweep(MC)
+    expected = []
+    for combo in itertools.product(*(a.values for a in spec.grid)):
+        for j in range(spec.samples):
+            values = dict(zip(spec.keys, combo, strict=False))
+            rng = np.random.default_rng([spec.random_seed, j])
+            values.update({p.key: p.draw(rng) for p in spec.params})
+            _, scenario = apply_values(spec.base_options, spec.base_scenario, values)
+            expected += [(values, law) for law in spec.laws]
+    got = list(spec.runs())
+    assert [(r.values, r.law) for r in got] == expected
+
+
+def test_a_resumed_sweep_does_not_expand_what_is_done():
+    """99,990 of 100,000 runs done: the first batch comes after expanding only the runs left."""
+    import numpy as np
+
+    from vslog_sim.sweep_runner import plan_batches
+
+    spec = parse_sweep(BASE + "[random]\nsamples = 50000\n[[random.param]]\n"
+                       'key = "scenario.true.right.position_offset_m[1]"\nuniform = [0.0, 0.003]\n')
+    made = [0]
+    point = spec._point
+
+    def counting(p):
+        made[0] += 1
+        yield from point(p)
+
+    spec._point = counting  # type: ignore[method-assign]
+    left = np.array([5, 17, 40_001, 99_998, 99_999])
+    done = np.setdiff1d(np.arange(len(spec)), left)
+    batches = list(plan_batches(spec, done, 64))
+    assert sorted(r.index for b in batches for r in b) == left.tolist()
+    assert made[0] <= len(left)  # one point per run left (a point holds both laws)
+
+
+def test_len_counts_the_runs_of_one_law():
+    one = parse_sweep(GRID.replace("[run]", "[run]\nlaw = 'real_stereo'"))
+    assert len(one) == len(list(one.runs())) == 6
+
+
+def test_the_identity_is_the_expanded_configuration_not_the_text(tmp_path):
+    from vslog.sweep import load_sweep
+    from vslog.sweep.spec import spec_from_config
+
+    cal_a, cal_b = tmp_path / "a" / "cal.toml", tmp_path / "b" / "cal.toml"
+    rough = (Path(__file__).parents[1] / "vslog" / "data" / "scenarios" / "rough.toml").read_text()
+    for cal, text in ((cal_a, rough), (cal_b, rough.replace("[0.0, 0.004, 0.0]", "[0.0, 0.006, 0.0]"))):
+        cal.parent.mkdir()
+        cal.write_text(text)
+        (cal.parent / "s.toml").write_text(GRID.replace('"rough"', '"cal.toml"'))
+    a, b = load_sweep(tmp_path / "a" / "s.toml"), load_sweep(tmp_path / "b" / "s.toml")
+    assert a.source == b.source and a.fingerprint != b.fingerprint  # the same text, other calibration files
+    assert not {r.run_id for r in a.runs()} & {r.run_id for r in b.runs()}
+    # the same configuration written otherwise (comments, order, spacing) is the same sweep
+    other = tmp_path / "a" / "t.toml"
+    other.write_text("# reformatted\n" + GRID.replace('"rough"', '"cal.toml"').replace("secondary_steps = 10\n", "")
+                     .replace("positioning_steps = 10", "secondary_steps=10\npositioning_steps = 10"))
+    assert load_sweep(other).fingerprint == a.fingerprint
+    # the configuration alone gives the same sweep (what DIR/sweep.json holds), without the file
+    again = spec_from_config(a.config)
+    cal_a.unlink()
+    assert again.fingerprint == a.fingerprint
+    assert [r.run_id for r in again.runs()] == [r.run_id for r in a.runs()]

@@ -60,6 +60,8 @@ class LocalPool:
         self.restarts = 0
         self._ctx = multiprocessing.get_context("spawn")
         self._futures: dict[Future, Batch] = {}
+        self._stranded: list[Batch] = []  # batches a broken pool refused
+        self._broken: BaseException | None = None
         self._pool = self._new_pool()
 
     def _new_pool(self) -> ProcessPoolExecutor:
@@ -76,16 +78,23 @@ class LocalPool:
     def submit(self, batch: Batch) -> None:
         from .sweep_tasks import execute
 
-        self._futures[self._pool.submit(execute, batch.runs, self.keep_logs)] = batch
+        try:
+            self._futures[self._pool.submit(execute, batch.runs, self.keep_logs)] = batch
+        except BrokenProcessPool as exc:  # a worker died since the last wait: reported by the next
+            self._stranded.append(batch)
+            self._broken = exc
 
     def pending(self) -> int:
-        return len(self._futures)
+        return len(self._futures) + len(self._stranded)
 
     def wait(self) -> list[Outcome]:
-        done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
         outcomes: list[Outcome] = []
-        lost: list[Batch] = []
-        broken: BaseException | None = None
+        lost, broken = self._stranded, self._broken
+        self._stranded, self._broken = [], None
+        if broken is None:
+            done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
+        else:
+            done, _ = wait(list(self._futures))
         while done:
             for f in done:
                 batch = self._futures.pop(f)
@@ -129,3 +138,4 @@ class LocalPool:
             proc.terminate()
         self._pool.shutdown(wait=True, cancel_futures=True)
         self._futures.clear()
+        self._stranded.clear()

@@ -11,9 +11,13 @@ Ray says which task it was. A cluster with no CPU left, or one that stops answer
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
+import sys
+import tempfile
+from collections.abc import Iterator
 from typing import Any
 
 from vslog.errors import BadInput, InvalidValue
@@ -63,6 +67,28 @@ def require_token_auth() -> None:
     os.environ["RAY_AUTH_MODE"] = "token"
 
 
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[None]:
+    """Hold what is written to file descriptor 2 within the block (Ray's C++ core writes its
+    warnings there while it connects): shown after it if the block succeeds, dropped if it
+    raises (a refused join is then one line saying why)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                sys.stderr.write(held.read().decode("utf-8", "replace"))
+                sys.stderr.flush()
+
+
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return (text[0] if text else type(exc).__name__)[:300]
@@ -82,7 +108,8 @@ class RayCluster:
         if self.started:
             sigterm = signal.getsignal(signal.SIGTERM)
             try:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+                with _stderr_held():
+                    ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
             except ray.exceptions.AuthenticationError:
                 raise InvalidValue("address", f"{address}: the cluster refused this machine's Ray token (or it has "
                                    "none): put the head's `ray get-auth-token` in ~/.ray/auth_token, or in "

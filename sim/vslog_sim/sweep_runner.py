@@ -20,6 +20,7 @@ once. Every way of ending (done, interrupted, stopped, a full disk) merges the f
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from vslog.errors import InvalidValue
+from vslog.outputs import write_error
 from vslog.sweep.spec import RunSpec, SweepSpec
 
 from .sweep_executor import Batch, ClusterLost, Executor, Outcome
@@ -54,6 +56,12 @@ LOSSES_FLOOR = 10
 def _controller_key(spec: RunSpec) -> str:
     o = {k: v for k, v in spec.options.items() if k not in ("seed", "feature_noise")}
     return repr((sorted(o.items()), sorted(spec.scenario["nominal"].items())))
+
+
+def batch_size(todo: int, workers: int) -> int:
+    """Runs per kinematic batch: four batches per worker (the last ones spread the end over the
+    workers), at most :data:`MAX_BATCH`."""
+    return max(1, min(MAX_BATCH, math.ceil(max(todo, 1) / (4 * workers))))
 
 
 def plan_batches(spec: SweepSpec, done, batch_size: int) -> Iterator[list[RunSpec]]:
@@ -128,23 +136,21 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
     t0 = time.perf_counter()
     if workers is not None and workers < 1:
         raise InvalidValue("workers", f"must be >= 1, got {workers}")
+    # the workers first: a cluster that cannot be joined is refused before anything is written,
+    # and local workers start while the driver reads what is done
+    executor: Executor
     if address:
-        from .sweep_ray import check_address
+        from .sweep_ray import RayCluster
 
-        check_address(address)  # before anything is written
-    store.make_out_dir(out)
-    with locked(out, "vslog sweep"):
-        # the workers first: they start while the driver reads what is done
-        executor: Executor
-        if address:
-            from .sweep_ray import RayCluster
+        executor = RayCluster(address, workers, keep_logs)
+    else:
+        from .sweep_pool import LocalPool
 
-            executor = RayCluster(address, workers, keep_logs)
-        else:
-            from .sweep_pool import LocalPool
-
-            executor = LocalPool(workers or _local_cpus(), keep_logs)
+        executor = LocalPool(workers or _local_cpus(), keep_logs)
+    with contextlib.ExitStack() as stack:
         try:
+            store.make_out_dir(out)
+            stack.enter_context(locked(out, "vslog sweep"))
             done = store.prepare_out_dir(spec, out, force)
         except BaseException:
             executor.close(cancel=True)
@@ -168,8 +174,12 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
                     n_rows = store.merge_parts(out, columns)
                 except OSError as exc:
                     n_rows = 0
-                    summary.stopped = summary.stopped or (f"{store.write_error(out / store.RESULTS, exc)}; the "
-                                                          f"finished rows are in {out / store.PARTS}")
+                    unmerged = f"the finished rows are in {out / store.PARTS}, not merged"
+                    summary.stopped = (f"{summary.stopped}; {unmerged}" if summary.stopped
+                                       else f"{write_error(out / store.RESULTS, exc)}: {unmerged}")
+                else:
+                    if summary.stopped:
+                        summary.stopped += f"; the finished rows are merged into {out / store.RESULTS}"
                 summary.results = str(out / store.RESULTS) if n_rows else ""
                 summary.nodes = sorted(nodes)
                 summary.wall_s = time.perf_counter() - t0
@@ -193,9 +203,7 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
     from . import sweep_store as store
 
     todo = summary.runs - summary.skipped
-    workers = getattr(executor, "workers", 1)
-    size = max(1, min(MAX_BATCH, math.ceil(max(todo, 1) / (4 * workers))))
-    plan = (Batch(runs) for runs in plan_batches(spec, done, size))
+    plan = (Batch(runs) for runs in plan_batches(spec, done, batch_size(todo, executor.workers)))
     retry: deque[Batch] = deque()  # lost batches, run again before anything new
     held: Batch | None = None  # the next new batch, waiting for a free worker
     losses = 0  # lost in a row, none finishing
@@ -239,8 +247,7 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
                 store.write_part(out, outcome.rows, columns)
                 store.write_logs(out, outcome.rows, outcome.logs)
             except OSError as exc:
-                raise _StoreFailed(f"{store.write_error(out / store.PARTS, exc)}; the sweep stopped (the rows "
-                                   "stored before are kept)") from None
+                raise _StoreFailed(str(write_error(out / store.PARTS, exc))) from None
             for r in outcome.rows:
                 status = r["status"]
                 setattr(summary, status, getattr(summary, status) + 1)

@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
                                 keep_logs=args.keep_logs, force=args.force,
                                 progress=lambda k, n: bar.update(task, completed=k, total=n))
     except DifferentSweep as exc:
-        raise BadInput(f"--out {exc.problem} (use --force to replace them, or another --out)") from None
+        raise BadInput(f"--out {exc.problem}; use --force to replace them, or another --out") from None
     except DirectoryInUse as exc:
         raise BadInput(f"--out {exc.directory} is in use by another vslog sweep or run ({exc.holder}); wait for it, "
                        "or use another --out") from None
