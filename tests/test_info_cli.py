@@ -81,3 +81,28 @@ def test_bad_file_exit_2(tmp_path: Path) -> None:
 def test_help() -> None:
     proc = subprocess.run([sys.executable, "-m", "vslog", "info", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "--json" in proc.stdout
+
+
+def _backend_row(out: str) -> str:
+    return next(line for line in out.splitlines() if line.strip().startswith("backend"))
+
+
+def test_backend_row_names_the_simulator_of_either_backend(tmp_path: Path, capsys) -> None:
+    """One key, ``backend.name``, for every backend: a kinematic run's, and the robosuite log of
+    vslog 0.1 (which wrote ``backend.backend``: read under ``name``). The robosuite backend's own
+    fresh log: tests/test_robosuite_backend.py."""
+    from vslog.log import read_run
+    from vslog.scenario import load_scenario
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.kinematic import KinematicBackend
+
+    kin = tmp_path / "kin.mcap"
+    run_experiment(KinematicBackend(load_scenario("rough")), load_scenario("rough"),
+                   ExperimentConfig(positioning_steps=3, secondary_steps=0), [McapSink(kin)])
+    old = Path(__file__).parent / "data" / "v1_real_stereo.mcap"
+    for path, name in ((kin, "kinematic"), (old, "robosuite")):
+        assert read_run(path).metadata["backend"]["name"] == name
+        assert "backend" not in read_run(path).metadata["backend"]
+        assert main(["info", str(path)]) == 0
+        row = _backend_row(capsys.readouterr().out)
+        assert row.split()[:2] == ["backend", name] and "?" not in row, row

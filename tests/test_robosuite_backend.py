@@ -170,6 +170,22 @@ def test_logged_runs_repeat_bit_for_bit(rough, tmp_path):
     assert messages[0] == messages[1]
 
 
+def test_its_log_names_the_backend_under_the_documented_key(rough, tmp_path, capsys):
+    """``backend.name`` = "robosuite" in the metadata (docs/log-format.md), as the kinematic
+    backend writes it: ``vslog info`` shows it, ``compare`` lines the two up key by key."""
+    from vslog.cli import main
+    from vslog.log import McapSink, read_run
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+
+    assert rough.describe()["name"] == "robosuite" and "backend" not in rough.describe()
+    path = tmp_path / "r.mcap"
+    run_experiment(rough, rough.scenario, ExperimentConfig(positioning_steps=2, secondary_steps=0), [McapSink(path)])
+    assert read_run(path).metadata["backend"]["name"] == "robosuite"
+    assert main(["info", str(path)]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.strip().startswith("backend"))
+    assert row.split()[:2] == ["backend", "robosuite"], row
+
+
 def test_closed_loop_error_decreases(rough):
     from vslog.control import make_law
 

@@ -214,7 +214,7 @@ class RunData:
         """The simulator's name ("kinematic", "robosuite", ...)."""
         b = self.metadata.get("backend")
         if isinstance(b, dict):
-            return str(b.get("name", b.get("backend", "unknown")))
+            return str(b.get("name", "unknown"))
         return str(b) if b else "unknown"
 
     @property

@@ -113,8 +113,18 @@ def decode_metadata(path: Path, sc: Scan) -> dict[str, dict]:
             if want is not None and not isinstance(d[k], want):
                 raise LogError(f"{path}: damaged metadata at byte {at}: {m.name} {k!r} is "
                                f"{_type_names(type(d[k]))}, not {_type_names(want)}")
+        if m.name == RUN_METADATA:
+            _name_the_backend(d)
         out[m.name] = d
     return out
+
+
+def _name_the_backend(meta: dict[str, Any]) -> None:
+    """``backend.name`` names the simulator in every log: the robosuite backend of vslog 0.1 wrote
+    it as ``backend.backend``, read here under the documented key (one key for every reader)."""
+    b = meta.get("backend")
+    if isinstance(b, dict) and "name" not in b and isinstance(b.get("backend"), str):
+        meta["backend"] = {"name": b["backend"], **{k: v for k, v in b.items() if k != "backend"}}
 
 
 def _type_names(t: type | tuple[type, ...]) -> str:

@@ -350,7 +350,7 @@ class RobosuiteBackend:
     def describe(self) -> dict:
         m = self.model
         return {
-            "backend": self.name,
+            "name": self.name,
             "robosuite": robosuite.__version__,
             "mujoco": mujoco.__version__,
             "python": platform.python_version(),
