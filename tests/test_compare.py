@@ -88,7 +88,38 @@ def test_nan_matches_nan_only():
     c = b.copy()
     c[1, 0] = 5.0  # a feature the baseline lost and the candidate saw
     d = diff_field("s", b, c, Tolerance(1e9, 1e9))
-    assert not d.passed and d.first_violation_step == 1 and d.max_abs == np.inf
+    assert not d.passed and d.first_violation_step == 1 and d.first_diff_step == 1
+    # counted as what it is, not as an infinite difference (the numbers that differ: none)
+    assert d.nan_mismatches == 1 and d.max_abs == 0.0 and d.to_dict()["nan_mismatches"] == 1
+    c[2, 1] = 0.5
+    d = diff_field("s", b, c, Tolerance())
+    assert d.nan_mismatches == 1 and d.max_abs == 0.5 and d.n_violations == 2
+
+
+def test_compare_cli_says_nan_against_a_number(tmp_path):
+    """``vslog compare`` prints a NaN met by a number as that, never as ``inf``."""
+    from vslog.cli import main
+    from vslog.log import McapSink
+    from vslog.log.synthetic import synthetic_metadata, synthetic_run
+
+    paths = []
+    for name, lose in (("b", False), ("c", True)):
+        sink = McapSink(tmp_path / f"{name}.mcap")
+        sink.begin(synthetic_metadata())
+        for st, ob in synthetic_run(6):
+            if lose and st.iteration == 3:
+                st.z_hat = float("nan")
+            sink.write_step(st, ob)
+        sink.end({"steps": 6})
+        paths.append(str(tmp_path / f"{name}.mcap"))
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["compare", *paths]) == 1
+    text = out.getvalue()
+    assert "1 NaN vs number" in text and "inf" not in text, text
 
 
 def test_the_kernel_is_compared_by_its_projector():

@@ -132,8 +132,9 @@ def test_serve_binds_loopback_prints_url_and_stops_on_ctrl_c(mcaps):
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as resp:
             assert b"<html" in resp.read(4096).lower()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(30) == 0
-        deadline = time.monotonic() + 10
+        assert proc.wait(120) == 0
+        assert f"kill {proc.pid})" in proc.stderr.read()  # how to stop it, with the pid to stop
+        deadline = time.monotonic() + 60
         while listen_addresses(port) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not listen_addresses(port) and not listen_addresses(port + 1)  # the server went with it

@@ -78,9 +78,10 @@ IGNORED_METADATA = ("command_line", "*created*", "*time_utc*", "*timestamp*", "*
 
 @dataclass
 class FieldDiff:
-    """How one field differs: the largest absolute and relative difference, the first step
-    (row) with any difference and the first beyond tolerance (None: none), and how many
-    steps are beyond tolerance."""
+    """How one field differs: the largest absolute and relative difference between numbers, the
+    first step (row) with any difference and the first beyond tolerance (None: none), how many
+    steps are beyond tolerance, and how many values are NaN in one run and a number in the other
+    (always beyond tolerance; not a size of difference, so not in ``max_abs``)."""
 
     field: str
     shape: tuple[int, ...]
@@ -90,6 +91,7 @@ class FieldDiff:
     first_diff_step: int | None
     first_violation_step: int | None
     n_violations: int
+    nan_mismatches: int = 0
 
     @property
     def passed(self) -> bool:
@@ -104,7 +106,7 @@ class FieldDiff:
                 "rel_tol": self.tolerance.rel, "max_abs_diff": finite_or_none(self.max_abs),
                 "max_rel_diff": finite_or_none(self.max_rel), "first_diff_step": self.first_diff_step,
                 "first_violation_step": self.first_violation_step, "violations": self.n_violations,
-                "passed": self.passed}
+                "nan_mismatches": self.nan_mismatches, "passed": self.passed}
 
 
 @dataclass(frozen=True)
@@ -193,22 +195,24 @@ def diff_field(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> Field
         return _diff_labels(name, b, c, tol)
     bf, cf = b.astype(float).reshape(n, -1), c.astype(float).reshape(n, -1)
     nan_b, nan_c = np.isnan(bf), np.isnan(cf)
+    one_nan = nan_b ^ nan_c  # NaN against a number: a difference of kind, with no size
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         diff = np.abs(bf - cf)
         # NaN against NaN (a lost feature in both), and equal infinities (inf - inf is NaN), are equal
-        diff = np.where((nan_b & nan_c) | (bf == cf), 0.0, diff)
-        diff = np.where(np.isnan(diff), np.inf, diff)  # NaN against a number
+        diff = np.where((nan_b & nan_c) | (bf == cf) | one_nan, 0.0, diff)
+        diff = np.where(np.isnan(diff), np.inf, diff)  # opposite infinities
         rel = np.where(diff == 0, 0.0, diff / np.abs(bf))
         rel = np.where(np.isnan(rel), np.inf, rel)
-        bad = diff > tol.abs + tol.rel * np.where(np.isfinite(bf), np.abs(bf), 0.0)
-    differ = diff != 0
+        bad = (diff > tol.abs + tol.rel * np.where(np.isfinite(bf), np.abs(bf), 0.0)) | one_nan
+    differ = (diff != 0) | one_nan
     differ_step = differ.any(axis=1) if differ.size else np.zeros(n, dtype=bool)
     bad_step = bad.any(axis=1) if bad.size else np.zeros(n, dtype=bool)
     first = int(np.argmax(differ_step)) if differ_step.any() else None
     first_bad = int(np.argmax(bad_step)) if bad_step.any() else None
     return FieldDiff(field=name, shape=tuple(b.shape), tolerance=tol,
                      max_abs=float(diff.max()) if diff.size else 0.0, max_rel=float(rel.max()) if rel.size else 0.0,
-                     first_diff_step=first, first_violation_step=first_bad, n_violations=int(bad_step.sum()))
+                     first_diff_step=first, first_violation_step=first_bad, n_violations=int(bad_step.sum()),
+                     nan_mismatches=int(one_nan.sum()))
 
 
 def _diff_labels(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> FieldDiff:

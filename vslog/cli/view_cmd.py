@@ -4,6 +4,7 @@ on 127.0.0.1), in the paper's figure layout, with the offline analysis as extra 
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from vslog.cli._args import nonempty_path
@@ -102,7 +103,7 @@ def _serve(server) -> None:
 
     try:
         print(f"Rerun web viewer: {server.url}", flush=True)
-        note("serving on 127.0.0.1 until Ctrl-C (or kill PID)")
+        note(f"serving on 127.0.0.1 until Ctrl-C (or kill {os.getpid()})")
         server.process.wait()
     except KeyboardInterrupt:
         pass
