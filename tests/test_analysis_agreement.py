@@ -67,3 +67,37 @@ def test_runs_the_analysis_does_not_know_are_bad_input(edit, message) -> None:
     edit(run)
     with pytest.raises(BadInput, match=message.replace("(", r"\(").replace("?", r"\?")):
         run.validated()
+
+
+def test_a_log_without_a_vslog_controller_says_what_could_not_be_checked(tmp_path) -> None:
+    """A loop of the user's own, logged with McapSink (no ``controller`` record): its commands are
+    compared with vslog's rebuild all the same, and a difference says what could not be checked,
+    not that a controller is wrong; ``vslog report`` exits 0. The same log claiming vslog's
+    controller of its law is a real disagreement (exit 1)."""
+    from vslog.cli import main
+    from vslog.log import McapSink
+    from vslog.log.synthetic import synthetic_metadata, synthetic_run
+
+    def write(path, meta):
+        sink = McapSink(path)
+        sink.begin(meta)
+        for st, ob in synthetic_run(40):
+            sink.write_step(st, ob)
+        sink.end({"steps": 40})
+        return path
+
+    own = write(tmp_path / "own.mcap", synthetic_metadata())
+    a = analyze(own)
+    assert not a.agreement.ok and not a.agreement.controller_recorded and not a.agreement.failed
+    assert a.json["agreement"]["controller_recorded"] is False
+    line = a.agreement.summary_line()
+    assert line.startswith("not checked: the log records no vslog controller") and "DISAGREE" not in line
+    assert not any("AGREEMENT CHECK FAILED" in n for n in a.json["notes"])
+    assert main(["report", str(own), "--out", str(tmp_path / "own_report")]) == 0
+    md = (tmp_path / "own_report" / "report.md").read_text()
+    assert "DISAGREE" not in md and "not checked (the log records no vslog controller)" in md
+
+    claimed = write(tmp_path / "claimed.mcap", {**synthetic_metadata(), "controller": {"law": "real_stereo"}})
+    b = analyze(claimed)
+    assert b.agreement.failed and "DISAGREE" in b.agreement.summary_line()
+    assert main(["report", str(claimed), "--out", str(tmp_path / "claimed_report")]) == 1

@@ -3,7 +3,10 @@
 The controller (``vslog.control``) and the analysis (:mod:`vslog_analysis.batched`) build ``L``,
 ``W``, ``e1`` and the command from the same paper equations but independently. A difference
 beyond rounding means they disagree on the model (a bug on one side, or a log written by a
-different model): the report says so loudly and ``vslog report`` exits 1.
+different model): the report says so loudly and ``vslog report`` exits 1. A log whose metadata
+records no vslog controller (``controller``, written by vslog's experiment loop: a loop of the
+user's own, logged with ``McapSink``) is compared all the same, but a difference then only says
+what the analysis could not confirm, not that a controller is wrong.
 """
 
 from __future__ import annotations
@@ -57,6 +60,13 @@ class Agreement:
     items: dict[str, Item] = field(default_factory=dict)
     steps_compared: int = 0
     rtol: float = RTOL_AGREE
+    controller_recorded: bool = True  # the log says its commands came from vslog's controller of its law
+
+    @property
+    def failed(self) -> bool:
+        """A disagreement with the controller the log says it ran (not: an unknown controller's
+        commands that differ from vslog's rebuild)."""
+        return not self.ok and self.controller_recorded
 
     @property
     def ok(self) -> bool:
@@ -77,10 +87,15 @@ class Agreement:
                     f"(max abs diff {max((i.max_abs_diff for i in self.items.values() if i.logged), default=0.0):.1e})")
         parts = [f"{k} (max abs diff {self.items[k].max_abs_diff:.3g}"
                  f"{'; ' + self.items[k].detail if self.items[k].detail else ''})" for k in self.mismatches]
+        if not self.controller_recorded:
+            return ("not checked: the log records no vslog controller (a loop of your own?), so a difference "
+                    "cannot tell another law from a defect; the logged values differ from vslog's rebuild of the "
+                    "law in " + ", ".join(parts))
         return "the controller and the analysis DISAGREE on the model: " + ", ".join(parts)
 
     def to_json(self) -> dict:
-        return {"ok": self.ok, "rtol": self.rtol, "steps_compared": self.steps_compared,
+        return {"ok": self.ok, "controller_recorded": self.controller_recorded, "rtol": self.rtol,
+                "steps_compared": self.steps_compared,
                 "mismatches": self.mismatches, "items": {k: i.to_json() for k, i in self.items.items()}}
 
 
@@ -202,5 +217,6 @@ def check_agreement_many(runs: list[RunData], recs: list[Recomputed], rtol: floa
                 item = Item("s_star", True, item.max_abs_diff, item.scale, False,
                             "logged s_star differs from the metadata config")
             items[i]["s_star"] = item
-    return [Agreement(items=items[i], steps_compared=int(rec.analysable.sum()), rtol=rtol)
+    return [Agreement(items=items[i], steps_compared=int(rec.analysable.sum()), rtol=rtol,
+                      controller_recorded=runs[i].controller_recorded)
             for i, rec in enumerate(recs)]

@@ -78,9 +78,17 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
                                                           else ""), "depth.rmse_m"),
         ("joint-limit margin min (rad)", _fmt(j["joint_limits"].get("min_margin_rad"))
          if j["joint_limits"]["available"] else f"n/a ({j['joint_limits']['reason']})", "joint_limits.min_margin_rad"),
-        ("agreement with the logged L, W, command", "agree" if j["agreement"]["ok"]
-         else "DISAGREE: " + ", ".join(j["agreement"]["mismatches"]), "agreement.ok"),
+        ("agreement with the logged L, W, command", _agreement_cell(j["agreement"]), "agreement.ok"),
     ] + (_points_rows(j["points"]) if "points" in j else [])
+
+
+def _agreement_cell(agreement: dict) -> str:
+    if agreement["ok"]:
+        return "agree"
+    if not agreement.get("controller_recorded", True):
+        return "not checked (the log records no vslog controller); differs from the rebuild in " + ", ".join(
+            agreement["mismatches"])
+    return "DISAGREE: " + ", ".join(agreement["mismatches"])
 
 
 def _points_rows(pts: dict) -> list[tuple[str, str, str]]:
@@ -120,9 +128,9 @@ def build_blocks(analyses: Sequence[RunAnalysis], figures: Sequence[RenderedFigu
                          "and the nominal calibration in the run metadata (Martinet & Cervera, ICRA 2001, eq. 2-11), "
                          f"not copied from the controller's log. Rank tolerance: sigma_i > {runs[0].rec.rtol:g} "
                          "* sigma_max. docs/report.md explains every number and figure."))
-    bad = [a for a in runs if not a.agreement.ok]
-    for a in bad:
-        b.append(_Block("alert", f"{a.run.label}: {a.agreement.summary_line()}"))
+    for a in runs:
+        if not a.agreement.ok:  # a disagreement, or what could not be checked (no vslog controller)
+            b.append(_Block("alert" if a.agreement.failed else "p", f"{a.run.label}: {a.agreement.summary_line()}"))
     for a in runs:
         if a.run.truncated:
             b.append(_Block("alert",

@@ -233,6 +233,15 @@ class RunData:
         return float("nan") if x is None else float(x)
 
     @property
+    def controller_recorded(self) -> bool:
+        """Whether the log says its commands came from vslog's controller of its law (the
+        ``controller`` record of vslog's experiment loop, or a ``vslog import``, which evaluates
+        the law at the recorded features); a loop of the user's own, logged with ``McapSink``,
+        has none."""
+        c = self.metadata.get("controller")
+        return self.imported or (isinstance(c, dict) and c.get("law") == self.law)
+
+    @property
     def imported(self) -> bool:
         """A run imported from a recording (``vslog import``): its command is data, not the
         simulator's law, and it has no ground truth (true depth, true pose)."""

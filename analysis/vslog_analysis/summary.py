@@ -341,8 +341,10 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
         for p in phases.values():
             if not p.values["complete"]:
                 notes.append(f"phase {p.name}: {p.steps} of {p.expected_steps} configured iterations in the log")
-        if not agreement.ok:
+        if agreement.failed:
             notes.insert(0, "AGREEMENT CHECK FAILED: " + agreement.summary_line())
+        elif not agreement.ok:
+            notes.insert(0, agreement.summary_line())
         elif agreement.not_logged:
             unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))]
             if unchecked:

@@ -54,9 +54,11 @@ def run(args: argparse.Namespace) -> int:
     analyses = [analyze(path) for path in args.runs]
     status = 0
     for a in analyses:
-        if not a.agreement.ok:
+        if a.agreement.failed:
             print(f"vslog report: WARNING: {a.run.label}: {a.agreement.summary_line()}", file=sys.stderr)
             status = 1
+        elif not a.agreement.ok:
+            print(f"vslog report: note: {a.run.label}: {a.agreement.summary_line()}", file=sys.stderr)
         if a.run.truncated:
             print(f"vslog report: note: {a.run.source} is truncated; reporting its {a.run.n_steps} steps",
                   file=sys.stderr)
