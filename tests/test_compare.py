@@ -106,10 +106,10 @@ def test_compare_cli_says_nan_against_a_number(tmp_path):
     for name, lose in (("b", False), ("c", True)):
         sink = McapSink(tmp_path / f"{name}.mcap")
         sink.begin(synthetic_metadata())
-        for st, ob in synthetic_run(6):
-            if lose and st.iteration == 3:
-                st.z_hat = float("nan")
-            sink.write_step(st, ob)
+        for step, ob in synthetic_run(6):
+            if lose and step.iteration == 3:
+                step.z_hat = float("nan")
+            sink.write_step(step, ob)
         sink.end({"steps": 6})
         paths.append(str(tmp_path / f"{name}.mcap"))
     import contextlib

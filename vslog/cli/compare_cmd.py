@@ -104,8 +104,8 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
         for f in differing:
             verdict = "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
             nan = f" [bold red]+ {f.nan_mismatches} NaN vs number[/]" if f.nan_mismatches else ""
-            t.add_row(escape(f.field), "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}{nan}", f"{f.max_rel:.3g}",
-                      f"{f.tolerance.abs:g}", f"{f.tolerance.rel:g}", step(f.first_diff_step),
+            t.add_row(escape(f.field), "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}{nan}",
+                      f"{f.max_rel:.3g}", f"{f.tolerance.abs:g}", f"{f.tolerance.rel:g}", step(f.first_diff_step),
                       step(f.first_violation_step), str(f.n_violations), verdict)
         console.print(t)
     if same:
