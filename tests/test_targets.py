@@ -226,3 +226,27 @@ def test_feature_option_is_recorded(tmp_path):
     assert out.returncode == 0, out.stderr
     backend = read_run(tmp_path / "real_stereo.mcap").metadata["backend"]
     assert backend["feature"] == "bbox_center" and "projected" in backend["feature_note"]
+
+
+@pytest.mark.parametrize("k", [1, 4, 8])
+def test_the_run_table_gives_a_row_per_marker_or_the_norm_per_marker(k):
+    """The final-error row of ``vslog run``'s table: a point's 4 features; up to six markers a row
+    per marker; beyond, one row of the error norm per marker (a table as wide as a terminal)."""
+    from types import SimpleNamespace
+
+    from vslog.cli._run_table import MAX_MARKER_ROWS, summary_rows
+
+    err = [float(i) for i in range(4 * k)]
+    result = SimpleNamespace(config=SimpleNamespace(s_star=(0.0,) * (4 * k)), summary={
+        "steps": 3, "real_time_factor": 2.0, "positioning": {"final_error_px": err, "roll_rate_rad_s_last_100": 0.0},
+        "secondary": {}})
+    rows = {key: v for key, v in summary_rows(result, None).items() if key.startswith("final error")}
+    if k == 1:
+        assert rows == {"final error, positioning (px)": "(+0.00, +1.00, +2.00, +3.00)"}
+    elif k <= MAX_MARKER_ROWS:
+        assert len(rows) == k and rows["final error, positioning, marker 1 (px)"] == "(+4.00, +5.00, +6.00, +7.00)"
+    else:
+        (key, value), = rows.items()
+        assert key == f"final error norm per marker 0-{k - 1}, positioning (px)"
+        assert value.strip("()").split(", ")[1] == f"{np.linalg.norm(err[4:8]):.2f}"
+    assert max(len(v) for v in rows.values()) <= 40

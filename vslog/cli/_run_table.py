@@ -2,17 +2,36 @@
 
 from __future__ import annotations
 
+import math
+
+#: Up to this many markers the final error has a row per marker (its features); beyond, one row
+#: of the error norm per marker, so that the table stays as wide as a terminal.
+MAX_MARKER_ROWS = 6
+
 
 def _fmt_err(err) -> str:
     return "(" + ", ".join(f"{e:+.2f}" for e in err) + ")"
 
 
-def summary_rows(result, path) -> dict[str, str]:
+def _final_error_rows(pos: dict, per_point: int, k: int) -> dict[str, str]:
+    err = pos.get("final_error_px") if pos else None
+    if k == 1:
+        return {"final error, positioning (px)": _fmt_err(err) if err else "-"}
+    blocks = [err[i * per_point:(i + 1) * per_point] for i in range(k)] if err else [None] * k
+    if k <= MAX_MARKER_ROWS:
+        return {f"final error, positioning, marker {i} (px)": _fmt_err(b) if b else "-" for i, b in enumerate(blocks)}
+    norms = "(" + ", ".join(f"{math.hypot(*b):.2f}" for b in blocks) + ")" if err else "-"
+    return {f"final error norm per marker 0-{k - 1}, positioning (px)": norms}
+
+
+def summary_rows(result, path, per_point: int = 4) -> dict[str, str]:
+    """The column of one law's run; ``per_point``: features per marker (2 per camera)."""
     s = result.summary
     pos, sec = s.get("positioning", {}), s.get("secondary", {})
+    k = max(1, len(result.config.s_star) // per_point)
     return {
         "steps": str(s["steps"]),
-        "final error, positioning (px)": _fmt_err(pos["final_error_px"]) if pos else "-",
+        **_final_error_rows(pos, per_point, k),
         "mean |W_z|, last 100 positioning (rad/s)": f"{pos['roll_rate_rad_s_last_100']:.2e}" if pos else "-",
         "mean |W_z|, secondary (rad/s)": f"{sec['roll_rate_rad_s_mean_abs']:.2e}" if sec else "-",
         "error RMS, secondary (px)": f"{sec['error_px_rms']:.2f}" if sec else "-",
@@ -28,7 +47,8 @@ def print_summary(console, scenario, results, paths) -> None:
     # names and reasons come from files: text, never markup
     t = Table(title=escape(f"vslog run: calibration {scenario.name}"), title_justify="left")
     t.add_column("")
-    rows = [summary_rows(r, paths[r.config.law] if paths else None) for r in results]
+    per_point = 2 * len(scenario.nominal.cameras)
+    rows = [summary_rows(r, paths[r.config.law] if paths else None, per_point) for r in results]
     for r in results:
         t.add_column(r.config.law, justify="right")
     for key in rows[0]:
