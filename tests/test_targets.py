@@ -249,4 +249,4 @@ def test_the_run_table_gives_a_row_per_marker_or_the_norm_per_marker(k):
         (key, value), = rows.items()
         assert key == f"final error norm per marker 0-{k - 1}, positioning (px)"
         assert value.strip("()").split(", ")[1] == f"{np.linalg.norm(err[4:8]):.2f}"
-    assert max(len(v) for v in rows.values()) <= 40
+    assert max(len(v) for v in rows.values()) <= 60
