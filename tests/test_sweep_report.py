@@ -45,3 +45,33 @@ def test_the_prediction_matches_kinematic_runs_for_small_disparities():
     # and no disparity, no roll
     assert vertical_disparity_at_goal(ideal.true, ideal.nominal, cfg.s_star) == pytest.approx(0.0, abs=1e-9)
     assert np.isfinite(c)
+
+
+def test_monte_carlo_draws_are_binned_not_joined_and_grid_values_are_grouped():
+    """Against a Monte Carlo parameter the median is taken over quantile bins of it (a median per
+    distinct draw would be each draw itself, joined into a zigzag); against a grid axis, per value."""
+    from vslog_analysis.sweep_report import MC_BINS, MIN_PER_BIN, _band
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=400)
+    y = x**2 + rng.normal(scale=0.01, size=400)
+    xs, med, lo, hi = _band(x, y, continuous=True)
+    assert xs.size == MC_BINS and np.all(np.diff(xs) > 0) and np.all((lo <= med) & (med <= hi))
+    assert np.allclose(med, xs**2, atol=0.3)  # the binned median follows the trend, not the noise
+    assert _band(x[: 2 * MIN_PER_BIN], y[: 2 * MIN_PER_BIN], continuous=True)[0].size == 2
+    grid = np.repeat([0.0, 1.0, 2.0], 10)
+    xs, med, _, _ = _band(grid, grid * 3, continuous=False)
+    assert xs.tolist() == [0.0, 1.0, 2.0] and med.tolist() == [0.0, 3.0, 6.0]
+
+
+def test_distribution_bins_follow_the_data():
+    """Histogram bins are shared by the laws, span the data (not numpy's +-0.5 around a constant),
+    and are logarithmic for positive values over more than two decades."""
+    from vslog_analysis.sweep_report import _hist_bins
+
+    bins, log = _hist_bins(np.array([1e-6, 3e-4, 0.02, 0.09]))
+    assert log and bins[0] == 1e-6 and bins[-1] == pytest.approx(0.09)
+    bins, log = _hist_bins(np.array([0.0, 0.0, 0.0]))
+    assert not log and bins[-1] - bins[0] < 1e-9
+    bins, log = _hist_bins(np.array([0.5, 1.0, 4.0]))
+    assert not log and (bins[0], bins[-1]) == (0.5, 4.0)

@@ -200,30 +200,61 @@ def _short(key: str) -> str:
     return key.removeprefix("scenario.").removeprefix("run.")
 
 
+#: Monte Carlo draws are binned by the parameter's quantiles into this many bins (fewer when there
+#: are too few runs for MIN_PER_BIN in each): a median of one draw per value would join random
+#: draws into a zigzag.
+MC_BINS = 12
+MIN_PER_BIN = 5
+
+
+def _quantile_bins(x: np.ndarray) -> np.ndarray:
+    """Bin edges of equal counts over the finite ``x`` (at least MIN_PER_BIN runs a bin)."""
+    n = int(min(MC_BINS, x.size // MIN_PER_BIN))
+    return np.unique(np.quantile(x, np.linspace(0.0, 1.0, n + 1))) if n >= 1 else np.zeros(0)
+
+
+def _band(x: np.ndarray, y: np.ndarray, continuous: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where to draw the median and 10-90 % band of ``y`` against ``x``: at each grid value, or
+    (``continuous``: random draws) at the median ``x`` of each quantile bin."""
+    if not continuous:
+        groups = [(v, y[x == v]) for v in np.unique(x)]
+    else:
+        edges = _quantile_bins(x)
+        idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(edges.size - 2, 0))
+        groups = [(float(np.median(x[idx == b])), y[idx == b]) for b in range(edges.size - 1) if (idx == b).any()]
+    xs = np.array([g[0] for g in groups], dtype=float)
+    stats = np.array([[np.median(g), np.percentile(g, 10), np.percentile(g, 90)] if g.size else [np.nan] * 3
+                      for _, g in groups]).reshape(-1, 3)
+    return xs, stats[:, 0], stats[:, 1], stats[:, 2]
+
+
 def fig_axis(res: SweepResults, key: str) -> bytes:
+    """The main metrics against one swept key, per law: over a grid axis the median and 10-90 %
+    band at each value; over a Monte Carlo parameter every run as a dot, with the median and band
+    over quantile bins of the parameter."""
     plt = _plt()
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.9))
+    continuous = key in res.random_keys
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 3.1), layout="constrained")
     x = res.col(key)
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
         for law, (color, name) in LAW_STYLE.items():
-            sel = res.law(law)
-            xs: np.ndarray = np.unique(x[sel & np.isfinite(x)]) if x.dtype != object else np.zeros(0)
-            med, lo, hi = [], [], []
-            for v in xs:
-                yy = y[sel & (x == v) & np.isfinite(y)]
-                med.append(np.median(yy) if yy.size else np.nan)
-                lo.append(np.percentile(yy, 10) if yy.size else np.nan)
-                hi.append(np.percentile(yy, 90) if yy.size else np.nan)
-            if len(xs):
-                ax.plot(xs, med, "o-", color=color, label=name, ms=3)
-                ax.fill_between(xs, lo, hi, color=color, alpha=0.2)
+            sel = res.law(law) & np.isfinite(x) & np.isfinite(y) if x.dtype != object else np.zeros(len(y), bool)
+            if not sel.any():
+                continue
+            if continuous:
+                ax.scatter(x[sel], y[sel], s=4, color=color, alpha=0.25, linewidths=0)
+            xs, med, lo, hi = _band(x[sel], y[sel], continuous)
+            ax.plot(xs, med, "o-", color=color, label=name, ms=3)
+            ax.fill_between(xs, lo, hi, color=color, alpha=0.2)
         ax.set_xlabel(_short(key), fontsize=7)
         ax.set_title(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"metrics against {key} (median, 10-90 %)", fontsize=9)
+    how = (f"each run, and the median and 10-90 % over {MC_BINS} bins of equal count" if continuous
+           else "median, 10-90 %")
+    fig.suptitle(f"metrics against {key} ({how})", fontsize=9)
     return _png(fig)
 
 
@@ -248,16 +279,36 @@ def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> b
     return _png(fig)
 
 
+def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Shared bin edges for the laws' values of one metric, and whether the axis is logarithmic:
+    positive values spanning more than two decades (real stereo's roll rate is rounding noise
+    where stacked mono's is 1e-2 rad/s) get log-spaced bins, else 40 linear ones over the data
+    (never numpy's +-0.5 around a constant)."""
+    lo, hi = float(values.min()), float(values.max())
+    if lo > 0 and hi / lo > 100:
+        return np.geomspace(lo, hi, 41), True
+    if hi <= lo:
+        pad = max(abs(lo) * 1e-3, 1e-12)
+        lo, hi = lo - pad, hi + pad
+    return np.linspace(lo, hi, 41), False
+
+
 def fig_distributions(res: SweepResults) -> bytes:
     plt = _plt()
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.7))
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.9), layout="constrained")
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
+        finite = y[np.isfinite(y)]
+        if not finite.size:
+            continue
+        bins, log = _hist_bins(finite)
         for law, (color, name) in LAW_STYLE.items():
             yy = y[res.law(law) & np.isfinite(y)]
             if yy.size:
-                ax.hist(yy, bins=40, color=color, alpha=0.5, label=f"{name} (n={yy.size})")
-        ax.set_title(label, fontsize=8)
+                ax.hist(yy, bins=bins, color=color, alpha=0.5, label=f"{name} (n={yy.size})")
+        if log:
+            ax.set_xscale("log")
+        ax.set_title(label + (" (log)" if log else ""), fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
     fig.suptitle("Monte Carlo distributions", fontsize=9)
