@@ -5,9 +5,11 @@ indented or unlabelled blocks whose first line starts like a command). Each must
 ``uv run PROGRAM`` where PROGRAM is installed in the project environment (a ``vslog`` command
 must exist), or be one of the set-up lines that install that environment (``SETUP``).
 
-Then the fast ones run, in the order a newcomer reads them (README.md first, then docs/*.md by
-name), in one temporary directory, without a display, and must exit 0. Two substitutions, and
-only these, are made:
+Then the fast ones run as a newcomer would: the README's first, in a directory of their own; then
+each of docs/*.md in a copy of that directory (what the README left, as a reader who did its
+session has it), one copy per document, so that a document whose commands would overwrite the
+README's outputs, or another document's, fails here as it would for a reader (exit 2). Without a
+display; every command must exit 0. Two substitutions, and only these, are made:
 
 - ``uv run PROGRAM`` runs PROGRAM from this test's environment (the project's ``.venv``, whose
   ``bin`` is put first on ``PATH``): ``uv run`` outside the project directory would not find it.
@@ -18,7 +20,8 @@ only these, are made:
 A file a document asks the reader to write ("Save this as `mine.toml`:" before a fenced block)
 is written into the directory, as the reader would, before that document's commands run.
 
-Every other command is either run or skipped for a reason listed in ``skip_reason``. A command
+A short robosuite ``run`` (at most ``SHORT_ROBOSUITE_STEPS`` iterations: a worked example) runs as
+written. Every other command is either run or skipped for a reason listed in ``skip_reason``. A command
 that reads what a skipped command would have written (the log of a robosuite run, a bag exported
 from it) is skipped too: the file there, if any, is not the one the document means.
 """
@@ -28,6 +31,7 @@ from __future__ import annotations
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -56,6 +60,8 @@ MAPPED = {
 
 #: vslog commands fast enough to run here (kinematic `run` and `view --save` too, see run_reason)
 FAST = {"info", "report", "check", "compare", "export", "import"}
+#: a robosuite run this short (both phases) is a worked example: it runs as written
+SHORT_ROBOSUITE_STEPS = 200
 
 #: placeholders of a synopsis: RUN.mcap, DIR, FILE.rrd, PORT, [--json], ...
 PLACEHOLDER = re.compile(r"\b(RUN2?|DIR|FILE|PORT|PATH|BASELINE|CANDIDATE|SESSION_BAG|TOPICS)\b|\[|\.\.\.")
@@ -203,12 +209,21 @@ def skip_reason(cmd: Command) -> str | None:
         return "a benchmark: it measures (minutes on the robosuite backend)"
     if sub == "run":
         backend = rest[rest.index("--backend") + 1] if "--backend" in rest else "robosuite"
-        return None if backend == "kinematic" else "robosuite backend: minutes of simulation per law"
+        if backend == "kinematic" or _steps(rest) <= SHORT_ROBOSUITE_STEPS:
+            return None
+        return "robosuite backend: minutes of simulation per law"
     if sub == "view":
         return None  # --save, or (without a display) the saved default
     if sub in FAST:
         return None
     return f"`vslog {sub}`: not one of the fast commands this test runs"
+
+
+def _steps(rest: list[str]) -> int:
+    """The iterations of a ``vslog run`` command line (both phases; the paper's 300 + 600 by default)."""
+    def opt(name: str, default: int) -> int:
+        return int(rest[rest.index(name) + 1]) if name in rest else default
+    return opt("--positioning-steps", 300) + opt("--secondary-steps", 600)
 
 
 #: options whose value is a path a command writes
@@ -233,38 +248,62 @@ def reads_stale(words: list[str], stale: set[str]) -> str | None:
     return None
 
 
+@dataclass
+class _Session:
+    """What the commands run so far have done: run, skipped (with why), and the paths only a
+    skipped command would have written (not what the documents mean)."""
+
+    env: dict[str, str]
+    ran: list[Command]
+    skipped: dict[str, str]
+    stale: set[str]
+
+    def follow(self, doc_commands: list[Command], cwd: Path) -> None:
+        """Run one document's commands in order in ``cwd``, after writing the files it asks for."""
+        for name, text in saved_files(ROOT / doc_commands[0].doc):
+            (cwd / name).write_text(text, encoding="utf-8")
+        for cmd in doc_commands:
+            if program_problem(cmd):
+                continue  # reported by test_every_doc_command_starts_with_something_installed
+            text = MAPPED.get(cmd.text, cmd.text)
+            words = shlex.split(text)
+            reason = skip_reason(cmd)
+            if reason is None and (path := reads_stale(words, self.stale)) is not None:
+                reason = f"reads {path}, which a skipped command writes"
+            if reason:
+                self.skipped[str(cmd)] = reason
+                self.stale |= outputs(words) if words[2] == "vslog" else set()
+                continue
+            self.stale -= outputs(words)
+            out = subprocess.run(["bash", "-c", text.removeprefix("uv run ")], cwd=cwd, env=self.env,
+                                 capture_output=True, text=True, timeout=1800)
+            assert out.returncode == 0, f"{cmd} (in {cwd.name}/)\nexit {out.returncode}\n{out.stderr[-2000:]}"
+            assert "Traceback" not in out.stderr, f"{cmd}\n{out.stderr[-2000:]}"
+            self.ran.append(cmd)
+
+
+@pytest.mark.slow
 def test_the_fast_commands_run_as_written_in_order(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env.update(PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}", RERUN_ANALYTICS="off", MUJOCO_GL="egl",
                PYOPENGL_PLATFORM="egl")
-    ran, skipped = [], {}
-    written: set[str] = set()
-    stale: set[str] = set()  # written by a skipped command: not what the documents mean
+    session = _Session(env, [], {}, set())
+    by_doc: dict[str, list[Command]] = {}
     for cmd in ALL:
-        if cmd.doc not in written:  # the files this document asks the reader to write
-            written.add(cmd.doc)
-            for name, text in saved_files(ROOT / cmd.doc):
-                (tmp_path / name).write_text(text, encoding="utf-8")
-        if program_problem(cmd):
-            continue  # reported by test_every_doc_command_starts_with_something_installed
-        text = MAPPED.get(cmd.text, cmd.text)
-        words = shlex.split(text)
-        reason = skip_reason(cmd)
-        if reason is None and (path := reads_stale(words, stale)) is not None:
-            reason = f"reads {path}, which a skipped command writes"
-        if reason:
-            skipped[str(cmd)] = reason
-            stale |= outputs(words) if words[2] == "vslog" else set()
-            continue
-        stale -= outputs(words)
-        out = subprocess.run(["bash", "-c", text.removeprefix("uv run ")], cwd=tmp_path, env=env,
-                             capture_output=True, text=True, timeout=900)
-        assert out.returncode == 0, f"{cmd}\nexit {out.returncode}\n{out.stderr[-2000:]}"
-        assert "Traceback" not in out.stderr, f"{cmd}\n{out.stderr[-2000:]}"
-        ran.append(cmd)
-    docs_run = {c.doc for c in ran}
-    assert {"README.md", "docs/report.md", "docs/viewer.md"} <= docs_run, (docs_run, skipped)
-    assert (tmp_path / "runs" / "both.rrd").is_file() and (tmp_path / "runs" / "stacked_mono_report").is_dir()
+        by_doc.setdefault(cmd.doc, []).append(cmd)
+    readme = tmp_path / "README"
+    readme.mkdir()
+    session.follow(by_doc.pop("README.md"), readme)
+    after_readme = set(session.stale)
+    for doc, doc_commands in by_doc.items():
+        here = tmp_path / Path(doc).stem
+        shutil.copytree(readme, here, symlinks=True)
+        session.stale = set(after_readme)
+        session.follow(doc_commands, here)
+    docs_run = {c.doc for c in session.ran}
+    assert {"README.md", "docs/report.md", "docs/viewer.md", "docs/real-data.md"} <= docs_run, (docs_run,
+                                                                                               session.skipped)
+    assert (readme / "runs" / "both.rrd").is_file() and (readme / "runs" / "stacked_mono_report").is_dir()
 
 
 @pytest.mark.parametrize("line, expected", [
