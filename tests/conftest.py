@@ -1,7 +1,18 @@
+"""What every test shares: the hypothesis profile, the fast default and ``--all``, one ``vslog``
+subprocess helper, and the kinematic runs that tests only read.
+
+``uv run pytest`` runs the fast default: every test but those marked ``slow`` (subprocess-heavy:
+the doc commands, the sweep CLI, a full disk, the fuzzers, signals and servers) and ``robosuite``
+(rendered simulation, slow too). ``uv run pytest --all`` runs everything, as CI does. Naming test
+files or nodes on the command line, or a ``-m`` expression, runs what they select, slow or not.
+"""
+
 import os
 import subprocess
 import sys
+from pathlib import Path
 
+import pytest
 from hypothesis import settings
 
 os.environ.setdefault("RERUN_ANALYTICS", "off")
@@ -52,3 +63,51 @@ def one_line_exit_2(out: subprocess.CompletedProcess, message: str = "", *, stdo
     assert "Traceback" not in out.stderr
     if stdout_empty:
         assert out.stdout == "", out.stdout
+
+
+# -- the fast default ----------------------------------------------------------------------------
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--all", action="store_true", dest="run_all",
+                     help="run the slow and robosuite tests too (what CI runs); without it, and without file "
+                          "arguments or -m, only the fast default runs")
+
+
+def _everything_selected(config: pytest.Config) -> bool:
+    """``--all``, a ``-m`` expression, or files and nodes named: run what that selects."""
+    return bool(config.getoption("run_all") or config.option.markexpr
+                or config.args_source != pytest.Config.ArgsSource.TESTPATHS)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("robosuite"):
+            item.add_marker(pytest.mark.slow)
+    if _everything_selected(config):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    if _everything_selected(config):
+        return "vslog: every selected test (slow ones included)"
+    return "vslog: the fast default (slow and robosuite tests deselected; `uv run pytest --all` runs them, as CI does)"
+
+
+# -- runs that tests only read -------------------------------------------------------------------
+#: CI's length of a run (scripts/ci_paper_checks.sh): the paper's 300 positioning iterations, a
+#: short secondary phase
+CI_LENGTH = ("--positioning-steps", "300", "--secondary-steps", "60")
+
+
+@pytest.fixture(scope="session")
+def ci_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A directory with both laws' logs of one ``vslog run --backend kinematic`` (rough rig, CI
+    length, seed 0), made once per session. Read them; never write into it."""
+    out = tmp_path_factory.mktemp("ci_runs") / "runs"
+    done = vslog("run", "--backend", "kinematic", "--law", "both", "--calibration", "rough", *CI_LENGTH,
+                 "--no-progress", "--out", out)
+    assert done.returncode == 0, done.stderr
+    return out

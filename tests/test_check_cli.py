@@ -11,7 +11,7 @@ import pytest
 
 from tests.test_check_rules import REPORT
 
-from .conftest import one_line_exit_2, vslog
+from .conftest import CI_LENGTH, one_line_exit_2, vslog
 
 
 @pytest.fixture
@@ -107,17 +107,19 @@ def test_check_bad_inputs(tmp_path, reports):
 # -- real runs, logged to MCAP ---------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> dict[str, Path]:
-    """Two kinematic runs of both laws, same seed, short (CI length), and one with a gain changed."""
+def runs(tmp_path_factory, ci_runs) -> dict[str, Path]:
+    """Two kinematic runs of both laws, same seed, short (CI length: ``a`` is the session's), and
+    one with a gain changed."""
     base = tmp_path_factory.mktemp("runs")
-    short = ["--positioning-steps", "300", "--secondary-steps", "60", "--no-progress"]
-    for name, extra in (("a", []), ("b", []), ("gain", ["--lambda", "1.2"])):
+    short = [*CI_LENGTH, "--no-progress"]
+    for name, extra in (("b", []), ("gain", ["--lambda", "1.2"])):
         out = vslog("run", "--backend", "kinematic", "--law", "both", "--calibration", "rough",
                     "--out", base / name, *short, *extra)
         assert out.returncode == 0, out.stderr
-    return {name: base / name for name in ("a", "b", "gain")}
+    return {"a": ci_runs, **{name: base / name for name in ("b", "gain")}}
 
 
+@pytest.mark.slow
 def test_check_real_runs_with_the_shipped_rules(runs, tmp_path):
     junit = tmp_path / "j.xml"
     out = vslog("check", runs["a"] / "stacked_mono.mcap", runs["a"] / "real_stereo.mcap", "--junit", junit, "--json")
@@ -161,6 +163,7 @@ def test_compare_a_changed_gain_fails_and_says_where_and_what(runs):
     assert loose.returncode == 0 and json.loads(loose.stdout)["identical"] is False
 
 
+@pytest.mark.slow
 def test_compare_bad_inputs(runs, tmp_path):
     a = runs["a"]
     one_line_exit_2(vslog("compare", a / "stacked_mono.mcap", a / "real_stereo.mcap"),

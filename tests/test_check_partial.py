@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_check_cli import vslog
 from tests.test_check_rules import REPORT
 from vslog.checks.completeness import completeness, completeness_result
+
+from .conftest import vslog
 
 ALLOW = """allow_partial = true
 
@@ -27,12 +28,8 @@ value = 3
 
 
 @pytest.fixture(scope="module")
-def kinematic_run(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("runs")
-    out = vslog("run", "--backend", "kinematic", "--law", "stacked_mono", "--positioning-steps", "300",
-                "--secondary-steps", "60", "--out", d, "--no-progress")
-    assert out.returncode == 0, out.stderr
-    return d / "stacked_mono.mcap"
+def kinematic_run(ci_runs) -> Path:
+    return ci_runs / "stacked_mono.mcap"
 
 
 def truncated_copy(src: Path, dst: Path, fraction: float = 0.5) -> Path:

@@ -12,6 +12,8 @@ import pytest
 from tests.test_run_faults import vslog
 from vslog.log import read_run
 
+pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
+
 SHORT = ("--backend", "kinematic", "--positioning-steps", "300", "--secondary-steps", "600", "--no-progress")
 
 

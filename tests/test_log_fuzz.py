@@ -24,6 +24,8 @@ import pytest
 
 from vslog.cli import main
 
+pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
+
 GOOD = Path(__file__).parent / "data" / "v1_real_stereo.mcap"
 STEPS = 60
 SEED = 20260101

@@ -88,6 +88,7 @@ def test_one_point_report_has_no_points_section():
     assert "points" not in analyze(kinematic_run("real_stereo")).json
 
 
+@pytest.mark.slow
 def test_report_cli_on_a_pair_writes_the_per_marker_figures(tmp_path):
     run = subprocess.run([sys.executable, "-m", "vslog", "run", "--backend", "kinematic", "--target", "pair",
                           "--positioning-steps", "60", "--secondary-steps", "30", "--out", str(tmp_path),

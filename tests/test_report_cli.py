@@ -71,6 +71,7 @@ def logs(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
+@pytest.mark.slow
 def test_two_laws_full_report(logs, tmp_path) -> None:
     out = tmp_path / "rep"
     p = vslog(logs["stacked_mono"], logs["real_stereo"], "--out", out)

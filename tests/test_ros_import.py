@@ -198,6 +198,7 @@ def test_corrupt_bag(tmp_path: Path) -> None:
     _bad(vslog("info", str(garbage)))
 
 
+@pytest.mark.slow
 def test_existing_or_unwritable_out(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3))

@@ -20,6 +20,8 @@ from vslog.ros import EXPORT_TOPICS, messages
 from .conftest import vslog
 from .rosbag_fixtures import painted_run
 
+pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
+
 
 @pytest.fixture(scope="module")
 def trip(tmp_path_factory) -> dict[str, Path]:

@@ -18,6 +18,8 @@ from vslog.log import read_run
 
 from .conftest import vslog
 
+pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
+
 LONG = ("--backend", "kinematic", "--law", "both", "--positioning-steps", "300", "--secondary-steps", "100000",
         "--no-progress")
 

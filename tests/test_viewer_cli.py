@@ -117,6 +117,7 @@ def test_bad_input_is_one_line_exit_2(mcaps, tmp_path, case):
         assert "not available" in lines[0]
 
 
+@pytest.mark.slow
 def test_serve_binds_loopback_prints_url_and_stops_on_ctrl_c(mcaps):
     port = free_port_pair()
     proc = subprocess.Popen([sys.executable, "-m", "vslog", "view", str(mcaps[0]), str(mcaps[1]), "--serve",

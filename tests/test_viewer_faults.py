@@ -18,6 +18,8 @@ import pytest
 from tests.test_run_faults import vslog
 from vslog.viewer.destination import _x_server_problem, spawn_viewer
 
+pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
+
 
 def free_port() -> int:
     with socket.socket() as s:

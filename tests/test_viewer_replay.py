@@ -48,6 +48,7 @@ def runs(tmp_path_factory):
     return {"mcap": mcaps, "live": lives, "rrd": read_rrd(out)}
 
 
+@pytest.mark.slow
 def test_two_runs_side_by_side_in_one_recording(runs):
     rrd = runs["rrd"]
     assert len(rrd.recording_ids) == 1 and rrd.n_blueprints == 1
