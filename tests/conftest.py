@@ -65,6 +65,19 @@ def one_line_exit_2(out: subprocess.CompletedProcess, message: str = "", *, stdo
         assert out.stdout == "", out.stdout
 
 
+# -- the float-sensitive tests -------------------------------------------------------------------
+#: Modules whose tests compare floats made through numpy's BLAS and LAPACK across code paths (a
+#: batch against one run, the controller against the analysis, a Jacobi SVD against LAPACK) or
+#: against a stored report: the bits of such floats depend on the BLAS kernel OpenBLAS picks for
+#: the CPU and on its thread count, so each comparison must hold at the precision of its method
+#: on any of them. They are marked ``numerics``; CI runs them under every OpenBLAS kernel the CPU
+#: can run, with 1 and 2 BLAS threads (scripts/blas_kernels.py, .ci/run).
+NUMERICS = {"test_log_compat", "test_analysis_many", "test_analysis_recompute", "test_analysis_fits",
+            "test_analysis_agreement", "test_analysis_claims", "test_sweep_batch", "test_model_jacobi",
+            "test_model_theory", "test_points_theory", "test_control", "test_check_paper",
+            "test_kinematic_experiment", "test_sweep_report"}
+
+
 # -- the fast default ----------------------------------------------------------------------------
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--all", action="store_true", dest="run_all",
@@ -82,6 +95,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.get_closest_marker("robosuite"):
             item.add_marker(pytest.mark.slow)
+        if item.module is not None and item.module.__name__.rpartition(".")[2] in NUMERICS:
+            item.add_marker(pytest.mark.numerics)
     if _everything_selected(config):
         return
     slow = [item for item in items if item.get_closest_marker("slow")]
@@ -90,10 +105,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         items[:] = [item for item in items if not item.get_closest_marker("slow")]
 
 
-def pytest_report_header(config: pytest.Config) -> str:
-    if _everything_selected(config):
-        return "vslog: every selected test (slow ones included)"
-    return "vslog: the fast default (slow and robosuite tests deselected; `uv run pytest --all` runs them, as CI does)"
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    from threadpoolctl import threadpool_info
+
+    blas = [f"{i.get('internal_api')} {i.get('version')}, kernel {i.get('architecture')}, {i.get('num_threads')} "
+            "threads" for i in threadpool_info() if i.get("user_api") == "blas"]
+    which = ("vslog: every selected test (slow ones included)" if _everything_selected(config) else
+             "vslog: the fast default (slow and robosuite tests deselected; `uv run pytest --all` runs them, as CI does)")
+    return [which, f"numpy's BLAS: {'; '.join(blas) or 'unknown'}"]
 
 
 # -- runs that tests only read -------------------------------------------------------------------

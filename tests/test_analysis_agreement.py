@@ -93,11 +93,11 @@ def test_a_log_without_a_vslog_controller_says_what_could_not_be_checked(tmp_pat
     line = a.agreement.summary_line()
     assert line.startswith("not checked: the log records no vslog controller") and "DISAGREE" not in line
     assert not any("AGREEMENT CHECK FAILED" in n for n in a.json["notes"])
-    assert main(["report", str(own), "--out", str(tmp_path / "own_report")]) == 0
+    assert main(["report", str(own), "--no-figures", "--out", str(tmp_path / "own_report")]) == 0
     md = (tmp_path / "own_report" / "report.md").read_text()
     assert "DISAGREE" not in md and "not checked (the log records no vslog controller)" in md
 
     claimed = write(tmp_path / "claimed.mcap", {**synthetic_metadata(), "controller": {"law": "real_stereo"}})
     b = analyze(claimed)
     assert b.agreement.failed and "DISAGREE" in b.agreement.summary_line()
-    assert main(["report", str(claimed), "--out", str(tmp_path / "claimed_report")]) == 1
+    assert main(["report", str(claimed), "--no-figures", "--out", str(tmp_path / "claimed_report")]) == 1
