@@ -111,7 +111,8 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
     blas = [f"{i.get('internal_api')} {i.get('version')}, kernel {i.get('architecture')}, {i.get('num_threads')} "
             "threads" for i in threadpool_info() if i.get("user_api") == "blas"]
     which = ("vslog: every selected test (slow ones included)" if _everything_selected(config) else
-             "vslog: the fast default (slow and robosuite tests deselected; `uv run pytest --all` runs them, as CI does)")
+             "vslog: the fast default (slow and robosuite tests deselected; `uv run pytest --all` runs them, "
+             "as CI does)")
     return [which, f"numpy's BLAS: {'; '.join(blas) or 'unknown'}"]
 
 

@@ -17,10 +17,12 @@ def _final_error_rows(pos: dict, per_point: int, k: int) -> dict[str, str]:
     err = pos.get("final_error_px") if pos else None
     if k == 1:
         return {"final error, positioning (px)": _fmt_err(err) if err else "-"}
-    blocks = [err[i * per_point:(i + 1) * per_point] for i in range(k)] if err else [None] * k
+    if not err:
+        return {f"final error, positioning, marker {i} (px)": "-" for i in range(min(k, MAX_MARKER_ROWS))}
+    blocks = [err[i * per_point:(i + 1) * per_point] for i in range(k)]
     if k <= MAX_MARKER_ROWS:
-        return {f"final error, positioning, marker {i} (px)": _fmt_err(b) if b else "-" for i, b in enumerate(blocks)}
-    norms = "(" + ", ".join(f"{math.hypot(*b):.2f}" for b in blocks) + ")" if err else "-"
+        return {f"final error, positioning, marker {i} (px)": _fmt_err(b) for i, b in enumerate(blocks)}
+    norms = "(" + ", ".join(f"{math.hypot(*b):.2f}" for b in blocks) + ")"
     return {f"final error norm per marker 0-{k - 1}, positioning (px)": norms}
 
 
