@@ -14,16 +14,16 @@ def _fmt_err(err) -> str:
 
 
 def _final_error_rows(pos: dict, per_point: int, k: int) -> dict[str, str]:
+    """The final-error rows, the same keys whether or not the phase has a valid step (``-``)."""
     err = pos.get("final_error_px") if pos else None
     if k == 1:
         return {"final error, positioning (px)": _fmt_err(err) if err else "-"}
-    if not err:
-        return {f"final error, positioning, marker {i} (px)": "-" for i in range(min(k, MAX_MARKER_ROWS))}
-    blocks = [err[i * per_point:(i + 1) * per_point] for i in range(k)]
-    if k <= MAX_MARKER_ROWS:
-        return {f"final error, positioning, marker {i} (px)": _fmt_err(b) for i, b in enumerate(blocks)}
-    norms = "(" + ", ".join(f"{math.hypot(*b):.2f}" for b in blocks) + ")"
-    return {f"final error norm per marker 0-{k - 1}, positioning (px)": norms}
+    if k > MAX_MARKER_ROWS:
+        norms = [math.hypot(*err[i * per_point:(i + 1) * per_point]) for i in range(k)] if err else []
+        return {f"final error norm per marker 0-{k - 1}, positioning (px)":
+                "(" + ", ".join(f"{n:.2f}" for n in norms) + ")" if err else "-"}
+    return {f"final error, positioning, marker {i} (px)": _fmt_err(err[i * per_point:(i + 1) * per_point])
+            if err else "-" for i in range(k)}
 
 
 def summary_rows(result, path, per_point: int = 4) -> dict[str, str]:
