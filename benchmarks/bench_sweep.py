@@ -4,19 +4,21 @@
 
 1. the batched kinematic engine alone (``run_batch``, 1000 runs x 600 steps, one law; median of 3):
    target >= 2,000,000 run-steps/s;
-2. the whole ``vslog sweep`` command (a subprocess, Ray start-up included) on ``--runs``
-   kinematic runs of 600 steps, one law, ``--workers`` workers: target <= 15 s wall for 10,000;
-   beside it, where the time goes: the same command on one 2-step run per worker (its fixed
-   cost: interpreter, imports, Ray start and shutdown, merge) and one task body's cost per run
-   (``run_kinematic_batch`` on 256 runs in this process: simulation, reports, rows), and the
-   report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi SVD, on a run's ``L_st``);
+2. the whole ``vslog sweep`` command (a subprocess on local worker processes, their start
+   included) on ``--runs`` kinematic runs of 600 steps, one law, ``--workers`` workers: target
+   <= 15 s wall for 10,000; beside it, where the time goes: the same command on one 2-step run
+   per worker (its fixed cost: interpreter, imports, the workers' start and end, merge; and its
+   first-row latency: from the command's start to its first part file, target <= 1 s), and one
+   task body's cost per run (``run_kinematic_batch`` on 256 runs in this process: simulation,
+   reports, rows), and the report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi
+   SVD, on a run's ``L_st``);
 3. robosuite: the single-run real-time factor, then sweeps of robosuite runs over the same world
-   on ``--workers`` actors (environments reused), of 2 and 4 runs of 600 steps per worker: the
-   steady-state throughput is the second sweep's extra runs over its extra wall time (the actors'
+   on ``--workers`` worker processes (environments reused), of 2 and 4 runs of 600 steps per worker: the
+   steady-state throughput is the second sweep's extra runs over its extra wall time (the workers'
    start and environment builds, once per worker in each sweep, cancel out): target >= 90 % of
    workers x the single-run factor; the larger sweep's whole-wall share is reported beside it, and
    so is the machine's own scaling: ``--workers`` separate processes, one pinned run per core, at
-   once, without Ray (what two workers could reach at best).
+   once, without a sweep (what two workers could reach at best).
    A single run renders its two cameras on two threads and uses every core; each sweep worker gets
    one. The reference is therefore the single run pinned to one core (``sched_setaffinity``: the
    resources of one worker); the single run on every core is reported beside it.
@@ -39,6 +41,7 @@ from pathlib import Path
 
 ENGINE_TARGET = 2_000_000  # run-steps/s
 COMMAND_TARGET_S = 15.0  # for 10,000 runs on 2 cores
+FIRST_ROW_TARGET_S = 1.0  # from the command's start to its first stored row (an upper bound of the first run's start)
 ROBOSUITE_TARGET = 0.9  # of workers x single-run real-time factor
 
 
@@ -91,9 +94,9 @@ def sweep_text(n_runs: int, steps: int = 600) -> str:
 
 
 def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> dict:
-    """One Ray task's body (``run_kinematic_batch``: scenarios, the batched simulation, every
-    run's report, the rows) on ``n_runs`` runs, in this process: milliseconds per run (median of
-    ``repeats`` after a warm-up). The cost a worker pays per run, without Ray."""
+    """One batch's body (``run_kinematic_batch``: scenarios, the batched simulation, every run's
+    report, the rows) on ``n_runs`` runs, in this process: milliseconds per run (median of
+    ``repeats`` after a warm-up). The cost a worker pays per run, without the sweep around it."""
     import statistics
 
     from vslog.sweep import parse_sweep
@@ -150,22 +153,31 @@ def bench_svd(steps: int = 600, repeats: int = 5) -> dict:
 
 
 def bench_command(n_runs: int, workers: int, steps: int = 600) -> dict:
-    """The whole ``vslog sweep`` command in a subprocess (interpreter start, imports, Ray start
-    and shutdown, the runs, the merge)."""
+    """The whole ``vslog sweep`` command in a subprocess (interpreter start, imports, the workers'
+    start and end, the runs, the merge), and the time from its start to its first part file (the
+    first batch stored: an upper bound of when the first run started)."""
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "bench.toml"
         p.write_text(sweep_text(n_runs, steps))
+        parts = Path(tmp) / "out" / "parts"
         t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
-                            "--workers", str(workers), "--json", "--no-progress"], capture_output=True, text=True,
-                           env={**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"})
+        proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
+                                 "--workers", str(workers), "--json", "--no-progress"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        first = None
+        while proc.poll() is None:
+            if first is None and parts.is_dir() and any(not q.name.startswith(".") for q in parts.iterdir()):
+                first = time.perf_counter() - t0
+            time.sleep(0.002)
         wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise SystemExit(f"vslog sweep failed: {r.stderr[-2000:]}")
-    s = json.loads(r.stdout)
+        stdout, stderr = proc.communicate()
+    if proc.returncode != 0:
+        raise SystemExit(f"vslog sweep failed: {stderr[-2000:]}")
+    s = json.loads(stdout)
     target = COMMAND_TARGET_S * n_runs / 10_000
     return {"runs": n_runs, "steps": steps, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
-            "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
+            "first_row_s": first if first is not None else wall, "run_steps_per_s": s["run_steps_per_s"],
+            "target_s": target, "ok": wall <= target, "load": load()}
 
 
 def single_run_rtf(steps: int, cpus: set[int] | None = None) -> float:
@@ -196,7 +208,7 @@ def single_run_rtf(steps: int, cpus: set[int] | None = None) -> float:
 
 
 def independent_rtfs(workers: int, steps: int) -> list[float]:
-    """The machine's own scaling, without Ray: ``workers`` separate processes, each one run pinned to
+    """The machine's own scaling, without a sweep: ``workers`` separate processes, each one run pinned to
     its own core, all at once (they share the caches and memory bus, and maybe the physical core)."""
     cpus = sorted(os.sched_getaffinity(0))
     code = (f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); import bench_sweep; "
@@ -210,9 +222,9 @@ def independent_rtfs(workers: int, steps: int) -> list[float]:
 
 
 def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) -> dict:
-    """The single-run real-time factor, then two robosuite sweeps on ``workers`` actors: ``runs_per_worker``
+    """The single-run real-time factor, then two robosuite sweeps on ``workers`` workers: ``runs_per_worker``
     and twice as many runs per worker. The second sweep's extra runs over its extra wall time is the
-    steady-state throughput (every actor's start, robosuite import and environment build cancel out:
+    steady-state throughput (every worker's start, robosuite import and environment build cancel out:
     each sweep has them once per worker); the target is on it, the whole-sweep share is beside it."""
     from vslog.sweep import parse_sweep
     from vslog_sim.robosuite.backend import RobosuiteBackend
@@ -259,8 +271,8 @@ values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
             "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf,
             "target": ROBOSUITE_TARGET, "ok": ratio >= ROBOSUITE_TARGET, "load": load(),
             "note": "single_rtf: one run pinned to one core (what a worker gets); steady_rtf: the larger sweep's "
-                    "extra runs over its extra wall time (actor start and environment build cancel out); "
-                    "sweep_rtf: the larger sweep as a whole, its actors' start and environment builds included"}
+                    "extra runs over its extra wall time (worker start and environment build cancel out); "
+                    "sweep_rtf: the larger sweep as a whole, its workers' start and environment builds included"}
 
 
 def main() -> int:
@@ -278,14 +290,17 @@ def main() -> int:
           f"({svd['jacobi_unpreconditioned_us']:.2f} without the preconditioner) load {svd['load']}", file=sys.stderr)
     body = bench_task_body()
     fixed = bench_command(args.workers, args.workers, steps=2)
+    out["first_row"] = {"first_row_s": fixed["first_row_s"], "target_s": FIRST_ROW_TARGET_S,
+                        "ok": fixed["first_row_s"] <= FIRST_ROW_TARGET_S, "load": fixed["load"]}
     out["command"] = bench_command(args.runs, args.workers)
     c = out["command"]
     # where the command's time goes: a fixed cost (the same command on one 2-step run per worker:
-    # interpreter, imports, Ray start and shutdown, merge) and the workers' cost per run
+    # interpreter, imports, the workers' start and end, merge) and the workers' cost per run
     c.update(fixed_s=fixed["wall_s"], task_body_ms_per_run=body["ms_per_run"], task_body_load=body["load"],
              runs_s_if_perfectly_parallel=args.runs * body["ms_per_run"] / 1e3 / args.workers)
     print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {c['target_s']:.1f} s) load {c['load']}; "
-          f"fixed cost {fixed['wall_s']:.1f} s (load {fixed['load']}); a task body {body['ms_per_run']:.2f} ms per run "
+          f"fixed cost {fixed['wall_s']:.1f} s, first row after {fixed['first_row_s']:.2f} s (target "
+          f"{FIRST_ROW_TARGET_S:.0f} s; load {fixed['load']}); a task body {body['ms_per_run']:.2f} ms per run "
           f"(load {body['load']}): {c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
           file=sys.stderr)
     if not args.skip_robosuite:
@@ -296,7 +311,7 @@ def main() -> int:
               f"x single on one core (target 90 %; {100 * r['ratio_vs_all_cores']:.0f} % against all cores), "
               f"whole sweep of {r['runs'][1]} runs {r['sweep_rtf']:.2f} = {100 * r['whole_sweep_ratio']:.0f} % "
               f"({r['start_up_s_per_sweep']:.1f} s of start-up); {r['workers']} independent pinned runs at once, "
-              f"no Ray: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
+              f"no sweep: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
     if args.json:
         print(json.dumps(out, indent=2))
     return 0 if all(v["ok"] for v in out.values() if "ok" in v) else 1

@@ -146,6 +146,14 @@ def _wait_until_answering(address: str, cpus: int) -> None:
         time.sleep(1)
 
 
+def _wait_for_a_part(out: Path, proc: subprocess.Popen) -> None:
+    """Until the sweep has stored a batch (it must still be running)."""
+    t0 = time.monotonic()
+    while not [x for x in (out / "parts").glob("*.parquet") if not x.name.startswith(".")]:
+        assert proc.poll() is None and time.monotonic() - t0 < PATIENCE_S, proc.communicate()
+        time.sleep(0.2)
+
+
 @pytest.fixture()
 def sweep_file(tmp_path) -> Path:
     p = tmp_path / "sweep.toml"
@@ -255,10 +263,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_finishes(cluster, tmp_path):
     out = tmp_path / "res"
     proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(out), "--address", cluster,
                              "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    t0 = time.monotonic()
-    while not [x for x in (out / "parts").glob("*.parquet") if not x.name.startswith(".")]:
-        assert proc.poll() is None and time.monotonic() - t0 < PATIENCE_S, proc.communicate()
-        time.sleep(0.2)
+    _wait_for_a_part(out, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 130, err
@@ -276,10 +281,7 @@ def test_sigterm_stops_a_ray_sweep_like_ctrl_c(cluster, sweep_file, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(sweep_file), "--out", str(out),
                              "--address", cluster, "--workers", "1"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
-    t0 = time.monotonic()
-    while not [x for x in (out / "parts").glob("*.parquet") if not x.name.startswith(".")]:
-        assert proc.poll() is None and time.monotonic() - t0 < PATIENCE_S, proc.communicate()
-        time.sleep(0.2)
+    _wait_for_a_part(out, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 130, err

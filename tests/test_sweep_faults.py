@@ -21,30 +21,15 @@ from tests.test_disk_full import disk, fill  # noqa: F401 - the tmpfs fixture
 from vslog.sweep import parse_sweep
 
 from .conftest import one_line_exit_2, vslog, vslog_env
+from .test_sweep_cli import SWEEP as CLI_SWEEP
 
 pytestmark = pytest.mark.slow
 
 #: A bound on waiting for a condition that only a hung sweep misses.
 PATIENCE_S = 600.0
 
-SWEEP = """
-[run]
-backend = "kinematic"
-calibration = "rough"
-positioning_steps = 60
-secondary_steps = 60
-
-[[grid]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-values = [0.0, -0.5, -1.0]
-
-[random]
-samples = SAMPLES
-seed = 2
-[[random.param]]
-key = "scenario.true.right.position_offset_m[1]"
-uniform = [-0.004, 0.004]
-"""
+#: test_sweep_cli's sweep (3 tilts x 2 noise levels x SAMPLES draws x 2 laws), of SAMPLES draws
+SWEEP = CLI_SWEEP.replace("samples = 4", "samples = SAMPLES")
 
 
 def _sweep_file(tmp_path: Path, samples: int, name: str = "s.toml") -> Path:
@@ -104,7 +89,7 @@ def _table(out: Path) -> list[dict]:
 
 
 def test_a_worker_killed_mid_sweep_costs_a_retry_and_never_a_row(tmp_path):
-    p = _sweep_file(tmp_path, 150)
+    p = _sweep_file(tmp_path, 75)
     out = tmp_path / "res"
     proc = _start(p, "--out", out, "--workers", "2", "--json")
     _wait_until(lambda: _parts(out) and len(_workers(proc.pid)) == 2, proc, "a batch finished")
@@ -150,11 +135,12 @@ def test_a_worker_that_dies_once_is_retried_and_the_sweep_ends_ok(tmp_path):
               env=vslog_env(VSLOG_SWEEP_TEST_KILL_RUN=f"3:{tmp_path / 'killed-once'}"))
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert (tmp_path / "killed-once").exists() and s["retries"] >= 1 and s["ok"] == len(_table(out)) == 24
+    n = len(parse_sweep(p.read_text()))
+    assert (tmp_path / "killed-once").exists() and s["retries"] >= 1 and s["ok"] == len(_table(out)) == n
 
 
 def test_two_sweeps_into_one_directory_and_sigterm(tmp_path):
-    p = _sweep_file(tmp_path, 150)
+    p = _sweep_file(tmp_path, 75)
     out = tmp_path / "res"
     first = _start(p, "--out", out, "--workers", "1")
     try:
@@ -179,7 +165,7 @@ def test_two_sweeps_into_one_directory_and_sigterm(tmp_path):
 
 
 def test_a_killed_driver_leaves_no_worker_behind(tmp_path):
-    p = _sweep_file(tmp_path, 150)
+    p = _sweep_file(tmp_path, 75)
     proc = _start(p, "--out", tmp_path / "res", "--workers", "2")
     _wait_until(lambda: len(_workers(proc.pid)) == 2, proc, "the workers started")
     children = _children(proc.pid)
@@ -228,7 +214,7 @@ def test_a_local_sweep_opens_no_socket(tmp_path):
         probe.bind(("127.0.0.1", 0))
         probe.listen()
         assert _listening({os.getpid()})
-    p = _sweep_file(tmp_path, 150)
+    p = _sweep_file(tmp_path, 75)
     proc = _start(p, "--out", tmp_path / "res", "--workers", "2")
     try:
         _wait_until(lambda: _parts(tmp_path / "res") and len(_workers(proc.pid)) == 2, proc, "the runs went on")
@@ -255,7 +241,7 @@ def test_bad_sweep_files_are_one_line_and_exit_2(tmp_path):
 
 # -- a full disk (the tmpfs of test_disk_full) --------------------------------------------------------
 def test_a_sweep_that_fills_the_disk_stops_in_one_line_and_leaves_no_temporary_file(disk):  # noqa: F811
-    p = _sweep_file(disk.parent, 40)
+    p = _sweep_file(disk.parent, 20)
     out = disk / "res"
     r = vslog("sweep", p, "--out", out, "--workers", "2")
     assert r.returncode == 1, (r.stdout, r.stderr)
