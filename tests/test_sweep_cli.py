@@ -18,6 +18,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -98,14 +99,11 @@ def _stop(proc: subprocess.Popen) -> None:
             pass
 
 
-@pytest.fixture(scope="module")
-def cluster(tmp_path_factory):
-    """ADDR of a two-node cluster: a head and a second node, one CPU each."""
-    if not RAY.exists():
-        pytest.skip("no ray CLI in this environment (vslog[sweep])")
-    tmp = tmp_path_factory.mktemp("ray")
+def _start_cluster(tmp: Path, nodes: list[subprocess.Popen], n_nodes: int, temp: str) -> str:
+    """A head and ``n_nodes - 1`` more nodes, one CPU each (their processes appended to
+    ``nodes``; Ray's own files in ``temp``: a short path, AF_UNIX paths are limited to 107
+    bytes), answering with every CPU: its address."""
     port = _free_port()
-    nodes: list[subprocess.Popen] = []
 
     def start(args: list[str], log: Path) -> None:
         # Ray gives a raylet 30 s (fixed) to register: a loaded machine can miss it, so try again
@@ -118,16 +116,31 @@ def cluster(tmp_path_factory):
                 if attempt == 2:
                     raise
 
-    try:
-        start(["--head", "--port", str(port), "--include-dashboard=false", "--temp-dir", str(tmp / "t")],
-              tmp / "head.log")
-        start(["--address", f"127.0.0.1:{port}"], tmp / "node.log")
-        address = f"127.0.0.1:{port}"
-        _wait_until_answering(address, cpus=2)
-        yield address
-    finally:
-        for p in reversed(nodes):
-            _stop(p)
+    start(["--head", "--port", str(port), "--include-dashboard=false", "--temp-dir", temp], tmp / "head.log")
+    for i in range(1, n_nodes):
+        start(["--address", f"127.0.0.1:{port}"], tmp / f"node{i}.log")
+    address = f"127.0.0.1:{port}"
+    _wait_until_answering(address, cpus=n_nodes)
+    return address
+
+
+def _ray_temp():
+    """A short directory for Ray's own files (removed after)."""
+    return tempfile.TemporaryDirectory(prefix="vslog-ray-", dir="/tmp", ignore_cleanup_errors=True)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """ADDR of a two-node cluster: a head and a second node, one CPU each."""
+    if not RAY.exists():
+        pytest.skip("no ray CLI in this environment (vslog[sweep])")
+    nodes: list[subprocess.Popen] = []
+    with _ray_temp() as temp:
+        try:
+            yield _start_cluster(tmp_path_factory.mktemp("ray"), nodes, 2, temp)
+        finally:
+            for p in reversed(nodes):
+                _stop(p)
 
 
 def _wait_until_answering(address: str, cpus: int) -> None:
@@ -322,6 +335,43 @@ def test_a_row_is_the_same_however_it_ran(cluster, sweep_file, tmp_path):
                 assert same, (where, i, k, v, got[k])
                 compared += 1
     assert compared > 48 * 2 * 100
+
+
+def test_a_cluster_that_goes_away_stops_the_sweep_at_once_with_the_finished_rows_merged(sweep_file, tmp_path):
+    """The raylet of the driver's node killed mid-sweep (a cluster of its own: this one dies):
+    exit 1 at once with one line saying so; the rows finished before are merged; no run that never
+    ran is recorded as failed."""
+    if not RAY.exists():
+        pytest.skip("no ray CLI in this environment (vslog[sweep])")
+    nodes: list[subprocess.Popen] = []
+    with _ray_temp() as temp:
+        _sweep_on_a_cluster_that_dies(sweep_file, tmp_path, nodes, temp)
+
+
+def _sweep_on_a_cluster_that_dies(sweep_file: Path, tmp_path: Path, nodes: list[subprocess.Popen], temp: str) -> None:
+    try:
+        address = _start_cluster(tmp_path, nodes, 1, temp)
+        sweep_file.write_text(SWEEP.replace("samples = 4", "samples = 80"))
+        out = tmp_path / "res"
+        proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(sweep_file), "--out", str(out),
+                                 "--address", address, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=ENV)
+        _wait_for_a_part(out, proc)
+        raylets = [int(x) for x in subprocess.run(["pgrep", "-g", str(nodes[0].pid), "raylet"], capture_output=True,
+                                                  text=True).stdout.split()]
+        assert len(raylets) == 1
+        os.kill(raylets[0], signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=PATIENCE_S)
+    finally:
+        for p in reversed(nodes):
+            _stop(p)
+    assert proc.returncode == 1 and stdout.lstrip().startswith("{"), (proc.returncode, stdout[:3000], stderr[-3000:])
+    s = json.loads(stdout)
+    assert s["stopped"] and "Ray" in s["stopped"] and "rows are merged" in s["stopped"] and s["failed"] == 0, s
+    assert [x for x in stderr.strip().splitlines() if x.startswith("vslog sweep:")] == [
+        f"vslog sweep: stopped: {s['stopped']}; rerun the same command to go on"]
+    rows = _table(out)
+    assert 0 < len(rows) == s["ok"] < 960 and {x["status"] for x in rows} == {"ok"}
 
 
 def test_token_authentication_is_required_and_a_refused_token_is_one_line(cluster, sweep_file, tmp_path):

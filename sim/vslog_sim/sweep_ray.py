@@ -2,6 +2,12 @@
 on one long-lived Ray actor per worker (its MuJoCo environment reused while the world stays the
 same).
 
+The Ray driver is a child process of the sweep's (:class:`RayCluster` talks to it over a pipe):
+Ray ends a driver whose raylet dies (at once, in C++, skipping every ``finally``), and the sweep
+must outlive that to merge its rows and say what happened. The child's Ray output goes to
+standard error, never to the sweep's standard output (its ``--json`` summary); it ignores
+SIGINT (the sweep decides what stops) and ends when the sweep's process does.
+
 The cluster must use token authentication (``RAY_AUTH_MODE=token``, Ray's default since 2.61:
 whoever reaches a cluster's ports with its token can run code on it); the token is Ray's own
 (``RAY_AUTH_TOKEN``, the file ``RAY_AUTH_TOKEN_PATH`` names, or ``~/.ray/auth_token``).
@@ -12,11 +18,14 @@ Ray says which task it was. A cluster with no CPU left, or one that stops answer
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
+import queue
 import signal
 import socket
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -26,6 +35,10 @@ from .sweep_executor import Batch, ClusterLost, Outcome
 
 #: How long the reachability check of ``address`` waits for the TCP handshake (s).
 CONNECT_TIMEOUT_S = 3.0
+#: How long the Ray driver process waits on its tasks before it looks for new batches (s).
+POLL_S = 0.05
+#: How long closing waits for the Ray driver process to end before it is killed (s).
+CLOSE_WAIT_S = 60.0
 
 
 def import_ray():
@@ -94,14 +107,14 @@ def _first_line(exc: BaseException) -> str:
     return (text[0] if text else type(exc).__name__)[:300]
 
 
-class RayCluster:
-    """Batches on the Ray cluster at ``address`` (``workers``: at most that many at once)."""
+def _robosuite(runs: list) -> bool:
+    return runs[0].options["backend"] != "kinematic"
 
-    attributable = True
 
-    def __init__(self, address: str, workers: int | None, keep_logs: bool = False) -> None:
-        check_address(address)
-        require_token_auth()
+class _RayDriver:
+    """The Ray side, in the driver process: batches in by id, their outcomes out."""
+
+    def __init__(self, address: str, workers: int | None, keep_logs: bool) -> None:
         ray = self.ray = import_ray()
         self.keep_logs = keep_logs
         self.started = not ray.is_initialized()
@@ -118,8 +131,7 @@ class RayCluster:
                 raise InvalidValue("address", f"{address}: cannot join the Ray cluster there "
                                    f"({type(exc).__name__}: {_first_line(exc)})") from None
             finally:
-                # ray.init makes SIGTERM exit the process at once: keep the caller's handling
-                # (vslog sweep: like Ctrl-C, the finished rows merged)
+                # ray.init makes SIGTERM exit the process at once: keep the process's own handling
                 if sigterm is not None:
                     signal.signal(signal.SIGTERM, sigterm)
         cpus = int(ray.cluster_resources().get("CPU", 1))
@@ -134,54 +146,46 @@ class RayCluster:
         self._actors: list = []
         self._idle: list = []
         self._actor_of: dict[Any, Any] = {}
-        self._pending: dict[Any, Batch] = {}
+        self._pending: dict[Any, int] = {}
 
-    def _robosuite(self, batch: Batch) -> bool:
-        return batch.runs[0].options["backend"] != "kinematic"
-
-    def can_take(self, batch: Batch) -> bool:
-        return not self._robosuite(batch) or bool(self._idle) or len(self._actors) < self.workers
-
-    def submit(self, batch: Batch) -> None:
-        if not self._robosuite(batch):
-            ref = self._task.remote(batch.runs, self.keep_logs)
-        else:
+    def submit(self, key: int, runs: list) -> None:
+        if not _robosuite(runs):
+            ref = self._task.remote(runs, self.keep_logs)
+        else:  # the sweep sends no more robosuite runs at once than there are workers
             if not self._idle:
                 self._actors.append(self._actor_class.remote())
                 self._idle.append(self._actors[-1])
             actor = self._idle.pop()
-            ref = actor.run.remote(batch.runs[0], self.keep_logs)
+            ref = actor.run.remote(runs[0], self.keep_logs)
             self._actor_of[ref] = actor
-        self._pending[ref] = batch
+        self._pending[ref] = key
 
-    def pending(self) -> int:
-        return len(self._pending)
-
-    def wait(self) -> list[Outcome]:
+    def wait(self, timeout: float) -> list[tuple[int, list[dict] | None, dict[str, bytes], str | None]]:
+        """The batches ended within ``timeout``: (key, rows, logs, why lost); ClusterLost."""
         ray = self.ray
+        if not self._pending:
+            return []
         try:
-            ready, _ = ray.wait(list(self._pending), num_returns=1)
+            ready, _ = ray.wait(list(self._pending), num_returns=1, timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - the driver lost its cluster
             raise ClusterLost(f"the Ray cluster stopped answering ({type(exc).__name__}: {_first_line(exc)})") from None
-        outcomes: list[Outcome] = []
+        ended: list[tuple[int, list[dict] | None, dict[str, bytes], str | None]] = []
         for ref in ready:
-            batch = self._pending.pop(ref)
+            key = self._pending.pop(ref)
             actor = self._actor_of.pop(ref, None)
             try:
                 rows, logs = ray.get(ref)
             except Exception as exc:  # noqa: BLE001 - a worker or node died, or the body raised: no result
-                outcomes.append(Outcome(batch, lost=f"{type(exc).__name__}: {_first_line(exc)}"))
+                ended.append((key, None, {}, f"{type(exc).__name__}: {_first_line(exc)}"))
                 if actor is not None:
                     self._actors.remove(actor)  # a new actor takes the next robosuite run
-                    try:
+                    with contextlib.suppress(Exception):
                         ray.kill(actor)
-                    except Exception:  # noqa: BLE001 - already dead
-                        pass
                 continue
             if actor is not None:
                 self._idle.append(actor)
-            outcomes.append(Outcome(batch, rows, logs))
-        if any(o.lost for o in outcomes):
+            ended.append((key, rows, logs, None))
+        if any(e[3] for e in ended):
             try:
                 cpus = ray.cluster_resources().get("CPU", 0)
             except Exception as exc:  # noqa: BLE001
@@ -189,19 +193,134 @@ class RayCluster:
                                   f"{_first_line(exc)})") from None
             if cpus <= 0:
                 raise ClusterLost("the Ray cluster has no CPU left (its nodes died)")
-        return outcomes
+        return ended
 
     def close(self, cancel: bool) -> None:
         ray = self.ray
         if cancel:
             for ref in self._pending:
-                try:
+                with contextlib.suppress(Exception):
                     ray.cancel(ref, force=ref not in self._actor_of)  # actor tasks cannot be force-cancelled
-                except Exception:  # noqa: BLE001
-                    pass
         self._pending.clear()
         if self.started:
-            try:
+            with contextlib.suppress(Exception):  # a cluster already gone
                 ray.shutdown()
-            except Exception:  # noqa: BLE001 - a cluster already gone
-                pass
+
+
+def _driver_main(conn, address: str, workers: int | None, keep_logs: bool) -> None:
+    """The Ray driver process: ``("ready", workers, in_flight)`` or ``("refused", problem)``, then
+    ``("ended", [(key, rows, logs, lost), ...])`` as batches end, or ``("lost", why)``; it takes
+    ``("submit", key, runs)`` and ``("close", cancel)`` (an end of the pipe: the sweep is gone)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.dup2(2, 1)  # Ray's prints (a dead raylet's last words) to stderr, not into the sweep's stdout
+    try:
+        driver = _RayDriver(address, workers, keep_logs)
+    except InvalidValue as exc:
+        conn.send(("refused", exc.problem))
+        return
+    conn.send(("ready", driver.workers, driver.in_flight))
+    commands: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                msg = ("close", True)
+            commands.put(msg)
+            if msg[0] == "close":
+                return
+
+    threading.Thread(target=read, name="vslog-ray-commands", daemon=True).start()
+    cancel = True
+    try:
+        while True:
+            try:
+                msg = commands.get(timeout=POLL_S) if not driver._pending else commands.get_nowait()
+            except queue.Empty:
+                msg = None
+            if msg is not None and msg[0] == "close":
+                cancel = msg[1]
+                break
+            if msg is not None:
+                driver.submit(msg[1], msg[2])
+                continue
+            ended = driver.wait(POLL_S)
+            if ended:
+                conn.send(("ended", ended))
+    except ClusterLost as exc:
+        with contextlib.suppress(OSError):
+            conn.send(("lost", str(exc)))
+    except (BrokenPipeError, EOFError):  # the sweep is gone
+        pass
+    finally:
+        driver.close(cancel)
+
+
+class RayCluster:
+    """Batches on the Ray cluster at ``address`` (``workers``: at most that many at once), through
+    a Ray driver process of its own (see the module's docstring)."""
+
+    attributable = True
+
+    def __init__(self, address: str, workers: int | None, keep_logs: bool = False) -> None:
+        check_address(address)
+        require_token_auth()
+        import_ray()  # the uv hook's switch, in the environment the driver process inherits
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, theirs = ctx.Pipe()
+        self._proc = ctx.Process(target=_driver_main, args=(theirs, address, workers, keep_logs),
+                                 name="vslog-ray-driver")
+        self._proc.start()
+        theirs.close()
+        msg = self._recv()
+        if msg is None or msg[0] != "ready":
+            self._proc.join()
+            raise InvalidValue("address", msg[1] if msg is not None else
+                               f"{address}: the Ray driver process ended while joining (exit code "
+                               f"{self._proc.exitcode})")
+        self.workers, self.in_flight = msg[1], msg[2]
+        self._batches: dict[int, Batch] = {}
+        self._keys = iter(range(1 << 62))
+
+    def _recv(self):
+        try:
+            return self._conn.recv()
+        except (EOFError, OSError):
+            return None
+
+    def can_take(self, batch: Batch) -> bool:
+        if not _robosuite(batch.runs):
+            return True
+        return sum(_robosuite(b.runs) for b in self._batches.values()) < self.workers
+
+    def submit(self, batch: Batch) -> None:
+        key = next(self._keys)
+        self._batches[key] = batch
+        try:
+            self._conn.send(("submit", key, batch.runs))
+        except OSError:  # the driver process is gone: the next wait says so
+            pass
+
+    def pending(self) -> int:
+        return len(self._batches)
+
+    def wait(self) -> list[Outcome]:
+        msg = self._recv()
+        if msg is None:
+            self._proc.join(CLOSE_WAIT_S)
+            raise ClusterLost(f"the Ray driver process ended (exit code {self._proc.exitcode}): the cluster went "
+                              "away under it (Ray ends a driver whose raylet died)")
+        if msg[0] == "lost":
+            raise ClusterLost(msg[1])
+        return [Outcome(self._batches.pop(key), rows, logs, lost) for key, rows, logs, lost in msg[1]]
+
+    def close(self, cancel: bool) -> None:
+        with contextlib.suppress(OSError):
+            self._conn.send(("close", cancel))
+        self._proc.join(CLOSE_WAIT_S)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join()
+        self._conn.close()
+        self._batches.clear()
