@@ -46,6 +46,9 @@ def _import_with_blocked(modules: list[str], blocked: list[str]) -> subprocess.C
     (["vslog_sim.experiment", "vslog_sim.kinematic", "vslog_sim.backend"], HEAVY),
     # the analysis: matplotlib only when a figure is drawn
     (["vslog_analysis", "vslog_analysis.render"], HEAVY),
+    # the sweep's local workers start in vslog_sim.sweep_pool: numpy loads after its initializer has
+    # set the thread count, Ray never
+    (["vslog_sim.sweep_pool"], ["numpy", *HEAVY]),
     # the command line: every command's arguments, with nothing heavy
     (["vslog.cli", "vslog.cli.run_cmd", "vslog.cli.view_cmd", "vslog.cli.bench_cmd", "vslog.viewer"], HEAVY),
 ])
