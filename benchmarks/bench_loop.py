@@ -3,7 +3,7 @@
     uv run python benchmarks/bench_loop.py [--steps 600] [--json]
 
 A fresh process (its start-up is real): robosuite (the main job: MCAP log with JPEG frames)
-then kinematic (log on). Targets, on an idle machine (the load average is in the result):
+then kinematic (log on). Targets (each holds at the load benchmarks/targets.py says):
 robosuite ``real_time_factor`` >= 4 (wall clock over the whole loop), ``ratio_to_floor`` <= 0.8
 (the loop's wall time per iteration over bare MuJoCo's physics + serial render),
 ``startup_s`` <= 3; kinematic wall-clock factor >= 0.8 x its median-based factor.
@@ -19,7 +19,7 @@ import sys
 from targets import Target, finish
 
 TARGETS: list[Target] = [
-    ("robosuite.real_time_factor", ">=", 4.0, "robosuite, wall clock, idle machine"),
+    ("robosuite.real_time_factor", ">=", 4.0, "robosuite, wall clock"),
     ("robosuite.ratio_to_floor", "<=", 0.8, "loop wall time / bare MuJoCo floor"),
     ("robosuite.startup_s", "<=", 3.0, "imports and environment before the first iteration"),
     ("kinematic.wall_over_median", ">=", 0.8, "kinematic: wall-clock factor / median-based factor"),
@@ -36,6 +36,9 @@ def measure(steps: int) -> dict:
     res = {b["backend"]: b for b in out["backends"]}
     k = res["kinematic"]
     k["wall_over_median"] = k["real_time_factor"] / k["real_time_factor_median"]
+    # measured in one run, the two backends' factors move together with the load: their ratio is
+    # what a page can quote
+    res["kinematic_over_robosuite"] = k["real_time_factor"] / res["robosuite"]["real_time_factor"]
     res["machine"] = out["machine"]
     return res
 
@@ -57,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kinematic: {k['real_time_factor']:.0f}x wall, {k['real_time_factor_median']:.0f}x median "
               f"(ratio {k['wall_over_median']:.2f}; CPU per wall second {k['cpu_per_wall']:.2f}); "
               f"load average {res['machine']['load_average']}")
+        print(f"kinematic / robosuite, wall clock: {res['kinematic_over_robosuite']:.0f}x")
     return code
 
 

@@ -23,11 +23,11 @@ import sys
 import time
 from pathlib import Path
 
-from targets import Target, finish
+from targets import ANY_LOAD, Target, finish
 
 TARGETS: list[Target] = [
-    ("run_rss_max_mb", "<=", 600.0, "RSS of vslog run, throughout"),
-    ("report_rss_max_mb", "<=", 1500.0, "peak RSS of vslog report on the log"),
+    ("run_rss_max_mb", "<=", 600.0, "RSS of vslog run, throughout", ANY_LOAD),
+    ("report_rss_max_mb", "<=", 1500.0, "peak RSS of vslog report on the log", ANY_LOAD),
     ("report_s", "<=", 60.0, "wall time of vslog report on the log"),
 ]
 RSS_TARGET_MB = 600.0

@@ -27,11 +27,11 @@ import os
 import sys
 
 import numpy as np
-from targets import Target, finish
+from targets import ANY_LOAD, Target, finish
 
 TARGETS: list[Target] = [
-    ("default.linear_rms_mm_s", "<=", 1.0, "twist tracking at the default timestep, linear"),
-    ("default.angular_rms_mrad_s", "<=", 2.0, "twist tracking at the default timestep, angular"),
+    ("default.linear_rms_mm_s", "<=", 1.0, "twist tracking at the default timestep, linear", ANY_LOAD),
+    ("default.angular_rms_mrad_s", "<=", 2.0, "twist tracking at the default timestep, angular", ANY_LOAD),
 ]
 LAWS = ("real_stereo", "stacked_mono")
 

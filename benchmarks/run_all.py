@@ -72,7 +72,12 @@ def when(res: dict) -> str:
 
 
 def mark(res: dict, key: str) -> str:
-    return "**missed**" if any(m.startswith(key + " ") for m in res.get("missed", [])) else "met"
+    """met, **missed**, or not judged (the load was above the one the target holds at)."""
+    if any(m.startswith(key + " ") for m in res.get("missed", [])):
+        return "**missed**"
+    if any(m.startswith(key + " ") for m in res.get("not_judged", [])):
+        return f"not judged (load {res['load_average']['per_core']:.2f} per core)"
+    return "met"
 
 
 def table(header: tuple[str, ...], rows: list[tuple]) -> str:
@@ -98,7 +103,7 @@ def loop_block(res: dict) -> str:
     out = [when(res), "", f"robosuite backend, {r['steps']} iterations, MCAP log with JPEG frames:", "",
            table(("stage", "thread", "median ms", "p90 ms"), rows), "",
            table(("number", "measured", "target", ""), [
-               ("`real_time_factor` (wall clock, whole loop)", f"{r['real_time_factor']:.2f}x", ">= 4 (idle)",
+               ("`real_time_factor` (wall clock, whole loop)", f"{r['real_time_factor']:.2f}x", ">= 4",
                 mark(res, "robosuite.real_time_factor")),
                ("`real_time_factor_median`", f"{r['real_time_factor_median']:.2f}x", "", ""),
                ("`ratio_to_floor`", f"{r['ratio_to_floor']:.2f}", "<= 0.8", mark(res, "robosuite.ratio_to_floor")),
@@ -119,7 +124,9 @@ def loop_block(res: dict) -> str:
                ("wall-clock / median factor", f"{k['wall_over_median']:.2f}", ">= 0.8",
                 mark(res, "kinematic.wall_over_median")),
                *([("CPU seconds per wall second of the loop (the rest went to other jobs)",
-                   f"{k['cpu_per_wall']:.2f}", "", "")] if "cpu_per_wall" in k else [])])]
+                   f"{k['cpu_per_wall']:.2f}", "", "")] if "cpu_per_wall" in k else []),
+               ("**kinematic over robosuite**, wall-clock factors of this run",
+                f"**{res['kinematic_over_robosuite']:.0f}x**", "", "")])]
     return "\n".join(out)
 
 
@@ -232,10 +239,16 @@ def main(argv: list[str] | None = None) -> int:
             text = replace_block(text, name, block)
         DOC.write_text(text)
     bad = {name: res.get("missed", []) for name, res in results.items() if res.get("missed")}
+    unjudged = {name: res.get("not_judged", []) for name, res in results.items() if res.get("not_judged")}
     for name, misses in bad.items():
         for m in misses:
             print(f"MISSED {name}: {m}")
-    print("all targets met" if not bad else f"{sum(map(len, bad.values()))} target(s) missed")
+    for name, misses in unjudged.items():
+        for m in misses:
+            print(f"NOT JUDGED {name}: {m}")
+    n_unjudged = sum(map(len, unjudged.values()))
+    print(("all judged targets met" if not bad else f"{sum(map(len, bad.values()))} target(s) missed")
+          + (f"; {n_unjudged} not judged (the machine was busier than they hold at)" if n_unjudged else ""))
     return 1 if bad else 0
 
 

@@ -24,17 +24,33 @@ def _load(name: str):
 
 targets = _load("targets")
 TARGETS = [("a.x", ">=", 4.0, "x"), ("b", "<=", 0.8, "b")]
+QUIET = {"start": 0.2, "end": 0.4, "cores": 2, "per_core": 0.2}
+BUSY = {"start": 9.0, "end": 11.0, "cores": 2, "per_core": 5.5}
 
 
 def test_met_targets_exit_0_and_list_nothing(capsys):
     res = {"a": {"x": 4.0}, "b": 0.8}
-    assert targets.finish(res, TARGETS) == 0 and res["missed"] == [] and capsys.readouterr().err == ""
+    assert targets.finish(res, TARGETS, QUIET) == 0 and res["missed"] == [] and capsys.readouterr().err == ""
+    assert res["load_average"] == QUIET and res["not_judged"] == []
+
+
+def test_a_speed_target_missed_on_a_busy_machine_is_not_judged_and_others_still_are(capsys):
+    """A target holds at the load it states: above it a miss is not judged (exit 0, said so);
+    a target that holds at any load (memory, accuracy) is judged whatever the load."""
+    res = {"a": {"x": 3.0}, "b": 0.9}
+    assert targets.finish(res, TARGETS, BUSY) == 0 and res["missed"] == []
+    assert [m.split()[0] for m in res["not_judged"]] == ["a.x", "b"]
+    assert "at load 5.50 per core, above the 1 it holds at" in res["not_judged"][0]
+    assert capsys.readouterr().err.startswith("NOT JUDGED a.x ")
+    anyload = [("a.x", ">=", 4.0, "x", targets.ANY_LOAD)]
+    assert targets.finish(res, anyload, BUSY) == 1 and [m.split()[0] for m in res["missed"]] == ["a.x"]
+    assert targets.load_during()["cores"] >= 1
 
 
 @pytest.mark.parametrize("res, key", [({"a": {"x": 3.99}, "b": 0.5}, "a.x"), ({"a": {"x": 5}, "b": 0.81}, "b"),
                                       ({"a": {}, "b": 0.1}, "a.x"), ({"a": {"x": None}, "b": 0.1}, "a.x")])
 def test_a_missed_or_missing_value_exits_1_and_says_missed(capsys, res, key):
-    assert targets.finish(res, TARGETS) == 1
+    assert targets.finish(res, TARGETS, QUIET) == 1
     assert [m.split()[0] for m in res["missed"]] == [key]
     assert capsys.readouterr().err.startswith(f"MISSED {key} ")
 

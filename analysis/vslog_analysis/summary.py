@@ -15,6 +15,7 @@ import numpy as np
 
 from vslog import defaults
 from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
+from vslog.keys import get
 from vslog.model import StereoRig
 from vslog.step import Phase
 
@@ -452,12 +453,12 @@ def not_available(run: RunData, report: dict) -> dict[str, str]:
 
 
 def _lookup_none(report: dict, key: str) -> bool:
-    node: Any = report
-    for part in key.split("."):
-        if not isinstance(node, dict) or part not in node:
-            return False
-        node = node[part]
+    """Whether the report holds ``key`` and it is null (a table: all its values null)."""
+    node = get(report, key, _MISSING)
     return node is None or (isinstance(node, dict) and all(v is None for v in node.values()))
+
+
+_MISSING = object()
 
 
 def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import operator
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
@@ -38,6 +37,7 @@ from typing import Any
 from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.json_numbers import finite_or_none
+from vslog.keys import lookup, split_key
 from vslog.tomlfile import parse_toml, read_text
 
 OPS: dict[str, Callable[[Any, Any], bool]] = {
@@ -56,8 +56,6 @@ REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
 
 _RULE_KEYS = {"key", "op", "value", "law", "calibration", "points", "reduce", "tol", "name", "why"}
 _FILE_KEYS = {"rule", "title", "description", "allow_partial"}
-_SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
-_INDEX = re.compile(r"\[(-?\d+)\]")
 
 #: The rules that ship with vslog: the paper's claims (docs/ci.md, docs/theory.md section 5).
 PAPER_RULES = "paper"
@@ -249,41 +247,6 @@ def load_rules(source: str | Path | None = None) -> RuleSet:
         return parse_rules(text, name)
     path = Path(source)
     return parse_rules(read_text(path, "rules file", RuleError), str(path))
-
-
-def split_key(key: str) -> list[str | int]:
-    """``"a.b[1].c"`` -> ``["a", "b", 1, "c"]``; ValueError on an empty or malformed segment."""
-    parts: list[str | int] = []
-    for seg in key.split("."):
-        m = _SEGMENT.match(seg)
-        if not m:
-            raise ValueError(f"malformed key segment {seg!r} (write a.b.c, or a.b[1] for a list element)")
-        parts.append(m.group(1))
-        parts.extend(int(i) for i in _INDEX.findall(m.group(2)))
-    return parts
-
-
-def lookup(report: dict, key: str) -> Any:
-    """The value at a dotted key; KeyError with a message saying where the path stops."""
-    node: Any = report
-    done: list[str] = []
-    for part in split_key(key):
-        if isinstance(part, int):
-            if not isinstance(node, list):
-                raise KeyError(f"{'.'.join(done) or 'the report'} is not a list, cannot take [{part}]")
-            if not -len(node) <= part < len(node):
-                raise KeyError(f"index [{part}] out of range: {'.'.join(done)} has {len(node)} elements")
-            node = node[part]
-            done[-1] += f"[{part}]"
-        else:
-            if not isinstance(node, dict) or part not in node:
-                here = ".".join(done) or "the report"
-                known = sorted(node) if isinstance(node, dict) else []
-                hint = f" (it has {', '.join(known)})" if known else f" ({here} is not a table)"
-                raise KeyError(f"no {part!r} in {here}{hint}")
-            node = node[part]
-            done.append(part)
-    return node
 
 
 def _empty_table(report: dict, key: str) -> str | None:
