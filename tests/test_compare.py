@@ -14,10 +14,10 @@ from vslog.checks.compare import (
     diff_field,
     flatten,
     load_tolerances,
-    parse_tol_option,
+    parse_tolerance,
     with_derived,
 )
-from vslog.errors import BadInput
+from vslog.errors import BadInput, InvalidValue
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays
 from vslog_sim.experiment import ExperimentConfig, run_experiment
@@ -219,11 +219,12 @@ def test_default_tolerances_cover_every_logged_field(mono):
 
 
 def test_tolerance_options_and_files(tmp_path):
-    assert parse_tol_option("v_cmd=1e-6,1e-4") == ("v_cmd", Tolerance(1e-6, 1e-4))
-    assert parse_tol_option("s=0.5") == ("s", Tolerance(0.5, 0.0))
+    assert parse_tolerance("v_cmd=1e-6,1e-4") == ("v_cmd", Tolerance(1e-6, 1e-4))
+    assert parse_tolerance("s=0.5") == ("s", Tolerance(0.5, 0.0))
     for bad in ("v_cmd", "v_cmd=", "=1", "v_cmd=a", "v_cmd=1,2,3", "v_cmd=-1", "v_cmd=inf"):
-        with pytest.raises(BadInput, match="--tol"):
-            parse_tol_option(bad)
+        with pytest.raises(InvalidValue, match="^tolerance ") as err:  # the library names no option
+            parse_tolerance(bad)
+        assert err.value.name == "tolerance" and "--" not in str(err.value)
     f = tmp_path / "tol.toml"
     f.write_text("[tolerance.s]\nabs = 0.01\n[tolerance.v_cmd]\nabs = 1e-6\nrel = 1e-3\n")
     assert load_tolerances(f) == {"s": Tolerance(0.01, 0.0), "v_cmd": Tolerance(1e-6, 1e-3)}

@@ -160,7 +160,9 @@ def test_refuses_to_overwrite(tmp_path: Path) -> None:
     path.write_bytes(b"precious")
     with pytest.raises(RunExists) as err:
         McapSink(path)
-    assert isinstance(err.value, BadInput) and "--force" in str(err.value)
+    # the library speaks Python (the CLI says --force: tests/test_cli_run.py)
+    assert isinstance(err.value, BadInput) and "force=True" in str(err.value) and "--" not in str(err.value)
+    assert err.value.path == path
     assert path.read_bytes() == b"precious"
     write_run(path, n=3, with_images=False, force=True)
     assert read_run(path).n_steps == 3

@@ -1,4 +1,8 @@
-"""Errors that mean "bad input": the CLI prints them as one line and exits with code 2."""
+"""Errors that mean "bad input": the CLI prints them as one line and exits with code 2.
+
+The library's messages speak Python (a parameter's name, ``force=True``); the CLI says which
+option answers them (``vslog.cli._errors``).
+"""
 
 from __future__ import annotations
 
@@ -15,3 +19,11 @@ class InvalidValue(ValueError):
     def __init__(self, name: str, problem: str) -> None:
         super().__init__(f"{name} {problem}")
         self.name, self.problem = name, problem
+
+
+class OutputExists(BadInput):
+    """An output that exists and that overwriting was not asked for (``force=True`` overwrites)."""
+
+    def __init__(self, path: object) -> None:
+        super().__init__(f"{path} exists; not overwriting it (force=True overwrites)")
+        self.path = path

@@ -108,7 +108,7 @@ def load_results(sweep_dir: str | Path) -> SweepResults:
 
     d = Path(sweep_dir)
     if not (d / "results.parquet").is_file():
-        raise BadInput(f"{d}: no results.parquet (run `vslog sweep SWEEP.toml --out {d}` first)")
+        raise BadInput(f"{d}: no results.parquet (the sweep has not finished, or this is not its directory)")
     try:
         table = pq.read_table(d / "results.parquet")
     except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a bad file

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, InvalidValue
 from vslog.json_numbers import finite_or_none
 from vslog.tomlfile import parse_toml, read_text
 
@@ -319,20 +319,21 @@ def compare_runs(law_b: str, arrays_b: dict[str, np.ndarray], meta_b: dict,
                       steps_baseline=nb, steps_candidate=nc)
 
 
-def parse_tol_option(text: str) -> tuple[str, Tolerance]:
-    """``FIELD=ABS[,REL]`` (a ``--tol`` option) -> (field, Tolerance); REL defaults to 0."""
+def parse_tolerance(text: str) -> tuple[str, Tolerance]:
+    """``FIELD=ABS[,REL]`` -> (field, Tolerance); REL defaults to 0. A malformed ``text`` is
+    :class:`InvalidValue` ``tolerance``."""
     name, sep, rest = text.partition("=")
     name = name.strip()
     if not sep or not name or not rest:
-        raise BadInput(f"--tol {text!r}: write FIELD=ABS or FIELD=ABS,REL, e.g. --tol v_cmd=1e-6,1e-4")
+        raise InvalidValue("tolerance", f"{text!r}: write FIELD=ABS or FIELD=ABS,REL, e.g. v_cmd=1e-6,1e-4")
     parts = rest.split(",")
     if len(parts) > 2:
-        raise BadInput(f"--tol {text!r}: at most two numbers (ABS,REL)")
+        raise InvalidValue("tolerance", f"{text!r}: at most two numbers (ABS,REL)")
     try:
         nums = [float(p) for p in parts]
         return name, Tolerance(nums[0], nums[1] if len(nums) > 1 else 0.0)
     except ValueError:
-        raise BadInput(f"--tol {text!r}: ABS and REL must be finite numbers >= 0") from None
+        raise InvalidValue("tolerance", f"{text!r}: ABS and REL must be finite numbers >= 0") from None
 
 
 def load_tolerances(path: Path) -> dict[str, Tolerance]:

@@ -43,13 +43,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (module, help_) in COMMANDS.items():
         p = sub.add_parser(name, help=help_, description=help_)
-        p.set_defaults(_module=module)
+        p.set_defaults(_module=module, _parser=p)
         importlib.import_module(module).add_arguments(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    from vslog.errors import BadInput
+    from vslog.cli._errors import message
+    from vslog.errors import BadInput, InvalidValue
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -66,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         # Point stdout at /dev/null so that the interpreter's final flush does not raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, what a shell reports for a command killed by the closed pipe
-    except BadInput as exc:
-        print(f"vslog {args.command}: {exc}", file=sys.stderr)
+    except (BadInput, InvalidValue) as exc:
+        print(f"vslog {args.command}: {message(exc, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"vslog {args.command}: interrupted", file=sys.stderr)

@@ -9,6 +9,9 @@ from pathlib import Path
 
 from vslog.errors import BadInput
 
+#: the library's parameter -> this command's option (vslog.cli._errors)
+OPTION_OF = {"tolerance": "--tol"}
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("baseline", type=Path, metavar="BASELINE", help="the reference run (.mcap)")
@@ -40,14 +43,14 @@ def run(args: argparse.Namespace) -> int:
         check_tolerance_fields,
         compare_runs,
         load_tolerances,
-        parse_tol_option,
+        parse_tolerance,
         with_derived,
     )
 
     explicit: dict[str, Tolerance] = {}
     if args.tolerances is not None:
         explicit.update(load_tolerances(args.tolerances))
-    explicit.update(dict(parse_tol_option(t) for t in args.tol))
+    explicit.update(dict(parse_tolerance(t) for t in args.tol))
     base, cand = _load(args.baseline), _load(args.candidate)
     fields = set(with_derived(base.arrays)) | set(with_derived(cand.arrays))
     check_tolerance_fields(explicit, fields)

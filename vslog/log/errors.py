@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, OutputExists
 
 
 class LogError(BadInput):
@@ -13,8 +13,8 @@ class LogError(BadInput):
     so in ``completeness``.)"""
 
 
-class RunExists(BadInput):
-    """The output file exists and overwriting it was not asked for (``force=True`` / ``--force``)."""
+class RunExists(OutputExists):
+    """The log file exists and overwriting it was not asked for (``force=True``)."""
 
 
 class LogWriteError(BadInput):

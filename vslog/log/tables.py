@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, OutputExists
 from vslog.step import Phase
 
 _FIRST = ("iteration", "sim_time", "phase", "valid")
@@ -95,7 +95,7 @@ def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
     if out.exists() and not force:
-        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+        raise OutputExists(out)
     table = to_arrow(read_run(run_path))
     tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
     try:

@@ -141,7 +141,7 @@ class McapSink:
         if self.path.is_dir():
             raise ValueError(f"{self.path} is a directory")
         if self.path.exists() and not force:
-            raise RunExists(f"{self.path} exists; not overwriting it (use --force)")
+            raise RunExists(self.path)
         self.force = bool(force)
         self.image_every = int(image_every)
         self.image_format = image_format
@@ -188,7 +188,7 @@ class McapSink:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "wb" if self.force else "xb")
         except FileExistsError:
-            raise RunExists(f"{self.path} exists; not overwriting it (use --force)") from None
+            raise RunExists(self.path) from None
         except OSError as exc:
             raise _write_error(self.path, exc) from None
         try:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, OutputExists
 
 from . import messages as rm
 from .topics import topics_toml
@@ -78,7 +78,7 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
     run = read_run(run_path)
     out = Path(out)
     if out.exists() and not force:
-        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+        raise OutputExists(out)
     rig = run.calibration_nominal
     if rig is None:
         raise BadInput(f"{run_path}: the run metadata has no nominal_rig: the camera infos cannot be written")

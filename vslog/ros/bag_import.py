@@ -167,7 +167,7 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     out_dir = Path(out_dir)
     out = out_dir / f"{law}.mcap"
     if out.exists() and not force:
-        raise RunExists(f"{out} exists; not overwriting it (use --force)")
+        raise RunExists(out)
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
     try:

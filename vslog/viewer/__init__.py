@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import BadInput
+from ..errors import InvalidValue
 from .destination import MODES
 
 if TYPE_CHECKING:
@@ -36,9 +36,9 @@ def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
     3, i.e. 10 Hz: the budget of 2 ms per iteration on two cores; 0: no images).
     """
     if mode not in MODES:
-        raise BadInput(f"unknown Rerun mode {mode!r} (choose one of {', '.join(MODES)})")
+        raise InvalidValue("mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
     if mode == "save" and path is None:
-        raise BadInput("--rerun save needs a path")
+        raise InvalidValue("path", "must be given to save a recording (mode 'save')")
     from .live import LIVE_IMAGE_EVERY, RerunSink
 
     return RerunSink(mode, cfg.law, path=None if path is None else Path(path), web_port=web_port,

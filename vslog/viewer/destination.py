@@ -28,6 +28,14 @@ DEFAULT_GRPC_PORT = 9876
 MODES = ("spawn", "save", "serve")
 
 
+class ViewerExited(BadInput):
+    """The native viewer exited as it started (no display it can use, a broken GL)."""
+
+
+class PortUnavailable(BadInput):
+    """A port on 127.0.0.1 that cannot be bound (in use, or not allowed)."""
+
+
 X_PROBE_TIMEOUT_S = 2.0  # an X server answers a connection setup in milliseconds
 
 
@@ -110,8 +118,7 @@ def spawn_viewer(port: int = DEFAULT_GRPC_PORT, timeout_s: float = 20.0) -> subp
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise BadInput(f"the Rerun viewer exited at start (exit code {proc.returncode}); "
-                           "use --save FILE.rrd or --serve instead")
+            raise ViewerExited(f"the Rerun viewer exited at start (exit code {proc.returncode})")
         if _listening(port):
             return proc
         time.sleep(0.05)
@@ -121,15 +128,14 @@ def spawn_viewer(port: int = DEFAULT_GRPC_PORT, timeout_s: float = 20.0) -> subp
 
 
 def check_port_free(port: int, what: str) -> None:
-    """BadInput when ``port`` on 127.0.0.1 cannot be bound (in use, or not allowed)."""
+    """:class:`PortUnavailable` when ``port`` on 127.0.0.1 cannot be bound (in use, or not allowed)."""
     if not 0 < port < 65536:
-        raise BadInput(f"{what} port must be in 1..65535, got {port}")
+        raise PortUnavailable(f"{what} port must be in 1..65535, got {port}")
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         try:
             s.bind((HOST, port))
         except OSError as exc:
-            raise BadInput(f"{what} port {port} on {HOST} is not available ({exc.strerror}): "
-                           f"pick another with --serve PORT") from None
+            raise PortUnavailable(f"{what} port {port} on {HOST} is not available ({exc.strerror})") from None
 
 
 def ports_for(web_port: int | None) -> tuple[int, int]:
