@@ -138,3 +138,26 @@ def test_the_module_level_scan_sees_imports():
     law = _module_level_imports(ROOT / "vslog" / "control" / "law.py")
     assert {"vslog.defaults", "vslog.model", "vslog.model._validate"} <= set(law)
     assert not _allowed("vslog.log", BOTTOM_LAYERS["control"]) and _allowed("math", BOTTOM_LAYERS["model"])
+
+
+def _all_imports(path: Path) -> list[str]:
+    """Every module ``path`` imports, at module level or inside functions (relative ones resolved)."""
+    package = _package_of(path)
+    found: list[str] = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found.extend(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level + 1] if node.level else []
+            found.extend([".".join([*base, node.module])] if node.module else
+                         [".".join([*base, a.name]) for a in node.names])
+    return found
+
+
+def test_commands_never_import_each_other():
+    """What two commands share lives in a ``vslog/cli/_*.py`` module (docs/architecture.md)."""
+    commands = {p.stem for p in (ROOT / "vslog" / "cli").glob("*_cmd.py")}
+    assert {"run_cmd", "bench_cmd"} <= commands
+    bad = [f"{p.relative_to(ROOT)}: {m}" for p in sorted((ROOT / "vslog" / "cli").glob("*.py"))
+           for m in _all_imports(p) if m.startswith("vslog.cli.") and m.rpartition(".")[2] in commands - {p.stem}]
+    assert bad == []

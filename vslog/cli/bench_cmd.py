@@ -120,13 +120,12 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     from vslog.cli._backends import make_backend
     from vslog.cli._console import make_console
     from vslog.cli._run_laws import run_laws
-    from vslog.cli.run_cmd import load_run_target
+    from vslog.cli._targets import load_run_target
     from vslog.log import McapSink
     from vslog_sim.backend import releases_gil
     from vslog_sim.experiment import ExperimentConfig
 
-    target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
-                                                        s_star=S_STAR_PX), scenario)
+    target, s_star = load_run_target(getattr(args, "target", "point"), scenario, S_STAR_PX)
     try:
         cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, POSITIONING_STEPS),
                                secondary_steps=max(args.steps - POSITIONING_STEPS, 0),

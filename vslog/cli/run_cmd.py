@@ -15,6 +15,7 @@ from vslog import defaults
 from vslog.cli._args import nonempty_path
 from vslog.cli._backends import BACKENDS, require_backend
 from vslog.cli._rerun_option import add_rerun_argument
+from vslog.cli._targets import load_run_target
 from vslog.errors import BadInput, InvalidValue
 
 LAW_CHOICES = (*defaults.LAW_NAMES, "both")
@@ -77,22 +78,6 @@ def _check_sink_args(args: argparse.Namespace) -> None:
         raise BadInput(f"--jpeg-quality must be in 1..100, got {args.jpeg_quality}")
 
 
-def load_run_target(args: argparse.Namespace, scenario):
-    """The ``--target`` and the desired features ``s*`` (4k,) it gives, checked before the run:
-    every marker in view of the true cameras at the start and of the nominal ones at the
-    desired pose (:mod:`vslog.target`)."""
-    from vslog.target import TargetError, check_in_view, load_target
-
-    try:
-        target = load_target(args.target)
-        if target.k > 1 or target.points_o().any():
-            check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
-        s_star = target.desired_features(scenario.nominal, args.s_star)
-    except TargetError as exc:
-        raise BadInput(str(exc)) from None
-    return target, s_star
-
-
 def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option. ``s_star``: the desired features
@@ -123,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     _check_sink_args(args)
     require_backend(args.backend)
     scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
-    target, s_star = load_run_target(args, scenario)
+    target, s_star = load_run_target(args.target, scenario, args.s_star)
     configs = make_configs(args, scenario, s_star)
     laws = [cfg.law for cfg in configs]
     paths = {law: args.out / f"{law}.mcap" for law in laws}
