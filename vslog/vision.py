@@ -64,8 +64,8 @@ def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "cen
     point ``u``, ``v`` are (module docstring). ``mask`` may be a window of a larger image: its
     top-left pixel at column, row ``origin`` of an image of ``image_size`` (W, H)."""
     H, W = mask.shape if image_size is None else (int(image_size[1]), int(image_size[0]))
-    # Label only inside the bounding box of all set pixels: every blob lies in it, and labelling
-    # the whole frame costs ~1 ms, 10x the rest (the object covers ~1 % of the image).
+    # Label only inside the bounding box of all set pixels: every blob lies in it, and the object
+    # covers ~1 % of the image, so labelling the whole frame would cost most of the vision stage.
     bx, by, bw, bh = cv2.boundingRect(mask)
     if bw == 0 or bh == 0:
         return BlobStats.lost("missing")

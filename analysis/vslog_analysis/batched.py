@@ -23,7 +23,8 @@ logged (:mod:`vslog_analysis.agreement`) is a real check of the controller's mod
 
 Speed: the SVDs of ``L_st`` and ``L_sm`` (and the 3x3 of the principal angles) are one-sided
 Jacobi SVDs over the whole chunk at once (:mod:`vslog.model.jacobi`, the stack in the last axis:
-numpy's batched LAPACK SVD costs ~4 us per 4x6 matrix in call overhead), preconditioned by the
+numpy's batched LAPACK SVD costs more in call overhead per 4x6 matrix than its arithmetic;
+benchmarks/bench_sweep.py prints both per matrix), preconditioned by the
 left singular vectors at s*; the batch is cut into chunks (their working set fits the L2 cache)
 spread over a small thread pool, everything else is elementwise or tiny matmuls.
 """

@@ -30,8 +30,8 @@ _SCALAR_FIELDS = ("rtol", "law", "interaction", "depth")
 #: amortised by then) and their arrays are fresh memory, whose first touch costs more.
 MAX_ROWS = 8192
 #: Steps of recomputed runs held for one analysis at most: the fits' search and the statistics cost
-#: per call, not per run (a stack of 8192 steps is ~14 runs of 600; their fits alone cost ~0.9 ms
-#: a run, ~0.45 ms when four stacks are analysed together).
+#: per call, not per run, so four stacks analysed together halve the fits' cost per run
+#: (benchmarks/bench_sweep.py measures a task's cost per run).
 ANALYSIS_ROWS = 4 * MAX_ROWS
 
 

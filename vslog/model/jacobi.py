@@ -1,6 +1,7 @@
 """Stacked small-matrix SVD by one-sided (Hestenes) Jacobi, vectorised over the stack.
 
-numpy's batched ``np.linalg.svd`` makes one LAPACK call per matrix (~4 us for a 4x6); here every
+numpy's batched ``np.linalg.svd`` makes one LAPACK call per matrix, whose overhead outweighs the
+arithmetic of a 4x6 (benchmarks/bench_sweep.py prints both per matrix); here every
 numpy operation works on the whole stack at once: the matrices are held as *structure of arrays*,
 the stack in the last axis (``R[i]``, shape ``(n, N)``, is row ``i`` of all ``N`` matrices).
 

@@ -1,9 +1,10 @@
 """Steps to Rerun in bulk (``send_columns``): one call per entity for a block of steps.
 
 The replay sends a whole run as one block; the live sink sends a block every few tenths of a
-second (one ``log`` per entity and step costs ~0.1 ms with the SDK's threads competing for two
-cores: measured 2-3 ms per iteration, over the 2 ms budget; a block of ~20 entities costs
-~5 ms whatever its length). The rows do not depend on where blocks start or end.
+second: one ``log`` per entity and step pays the SDK's cost per call on every step, over the live
+stream's budget per iteration, where a block costs about the same whatever its length
+(benchmarks/bench_viewer.py measures the stream). The rows do not depend on where blocks start
+or end.
 """
 
 from __future__ import annotations

@@ -24,9 +24,9 @@ from .record import Opened, log_static, make_blueprint, open_recording, run_view
 
 #: the MCAP log's default quality: the frame is then encoded once and shared by both sinks
 JPEG_QUALITY = 90
-#: camera frames streamed live: every 3rd (10 Hz at 30 Hz). Measured on 2 cores with robosuite
-#: rendering: +4.7 ms per iteration for every frame, +2.4 every 2nd, +1.3 every 3rd (the JPEG
-#: encoder competes with the renderer for the cores). The replay sends every logged frame.
+#: camera frames streamed live: every 3rd (10 Hz at 30 Hz): the JPEG encoder competes with the
+#: renderer for the cores, and every frame goes over the live stream's budget per iteration
+#: (benchmarks/bench_viewer.py measures it, docs/benchmarks.md). The replay sends every logged frame.
 LIVE_IMAGE_EVERY = 3
 #: a block is sent when it holds MIN_BLOCK_STEPS steps and FLUSH_EVERY_S have passed since the
 #: last: the viewer lags by about that much, and the cost is bounded per second, not per step

@@ -173,7 +173,7 @@ class StereoServoEnv(ManipulationEnv):
         quality.set("offsamples", "0")
         quality.set("shadowsize", "0")
         # coarser tessellation of spheres/capsules/cylinders: llvmpipe pays per vertex, and the
-        # arm (out of view) is all cylinders; 2 x 640x480 went from ~7.5 to ~5 ms
+        # arm (out of view) is all cylinders (docs/simulation.md, section 7)
         quality.set("numslices", "12")
         quality.set("numstacks", "6")
 

@@ -4,8 +4,9 @@ robosuite 1.5.2's ``env.step(qdot)`` with ``lite_physics`` runs, per substep, ``
 (patched) ``JOINT_VELOCITY`` controller, ``mj_step2``, and then updates every observable; before
 each controller evaluation ``Controller.update`` computes the end-effector Jacobians and the
 joint-space mass matrix, which a joint-velocity PID never reads, and after the last substep it
-builds the whole observation dictionary. For our arm that bookkeeping costs ~1.7 ms of the
-~1.9 ms of a control period; the 20 ``mj_step`` of 1/600 s cost ~0.2 ms.
+builds the whole observation dictionary. For our arm that bookkeeping costs most of a control
+period's physics, several times the 20 ``mj_step`` of 1/600 s themselves (``vslog bench``'s
+``physics`` stage and its bare-physics floor show what is left).
 
 ``JointVelocityPhysics.step`` does the same arithmetic in the same order (so the states are
 bit-identical to ``env.step``, see ``tests/test_robosuite_physics.py``), per substep:
