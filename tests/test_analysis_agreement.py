@@ -75,18 +75,9 @@ def test_a_log_without_a_vslog_controller_says_what_could_not_be_checked(tmp_pat
     not that a controller is wrong; ``vslog report`` exits 0. The same log claiming vslog's
     controller of its law is a real disagreement (exit 1)."""
     from vslog.cli import main
-    from vslog.log import McapSink
-    from vslog.log.synthetic import synthetic_metadata, synthetic_run
+    from vslog.log.synthetic import synthetic_metadata, write_synthetic_log
 
-    def write(path, meta):
-        sink = McapSink(path)
-        sink.begin(meta)
-        for st, ob in synthetic_run(40):
-            sink.write_step(st, ob)
-        sink.end({"steps": 40})
-        return path
-
-    own = write(tmp_path / "own.mcap", synthetic_metadata())
+    own = write_synthetic_log(tmp_path / "own.mcap", 40)
     a = analyze(own)
     assert not a.agreement.ok and not a.agreement.controller_recorded and not a.agreement.failed
     assert a.json["agreement"]["controller_recorded"] is False
@@ -97,7 +88,8 @@ def test_a_log_without_a_vslog_controller_says_what_could_not_be_checked(tmp_pat
     md = (tmp_path / "own_report" / "report.md").read_text()
     assert "DISAGREE" not in md and "not checked (the log records no vslog controller)" in md
 
-    claimed = write(tmp_path / "claimed.mcap", {**synthetic_metadata(), "controller": {"law": "real_stereo"}})
+    claimed = write_synthetic_log(tmp_path / "claimed.mcap", 40,
+                                  metadata={**synthetic_metadata(), "controller": {"law": "real_stereo"}})
     b = analyze(claimed)
     assert b.agreement.failed and "DISAGREE" in b.agreement.summary_line()
     assert main(["report", str(claimed), "--no-figures", "--out", str(tmp_path / "claimed_report")]) == 1

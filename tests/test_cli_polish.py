@@ -13,8 +13,7 @@ import pytest
 
 from vslog.cli import build_parser, main
 from vslog.errors import BadInput
-from vslog.log import McapSink
-from vslog.log.synthetic import synthetic_metadata, synthetic_run
+from vslog.log.synthetic import synthetic_metadata, write_synthetic_log
 
 from .conftest import one_line_exit_2 as _one_line_exit_2
 from .conftest import vslog as _vslog
@@ -35,12 +34,7 @@ def run_path(tmp_path_factory) -> Path:
     path = d / "stacked_mono.mcap"
     meta = synthetic_metadata(law="stacked_mono")
     meta["backend"] = {"name": "kinematic", "dt": 1 / 30, "feature_noise_px": 0.0}
-    sink = McapSink(path)
-    sink.begin(meta)
-    for st, ob in synthetic_run(20):
-        sink.write_step(st, ob)
-    sink.end({"steps": 20})
-    return path
+    return write_synthetic_log(path, 20, metadata=meta, law="real_stereo")
 
 
 def test_a_closed_pipe_is_quiet(run_path: Path) -> None:

@@ -99,19 +99,14 @@ def test_nan_matches_nan_only():
 def test_compare_cli_says_nan_against_a_number(tmp_path):
     """``vslog compare`` prints a NaN met by a number as that, never as ``inf``."""
     from vslog.cli import main
-    from vslog.log import McapSink
-    from vslog.log.synthetic import synthetic_metadata, synthetic_run
+    from vslog.log.synthetic import write_synthetic_log
 
-    paths = []
-    for name, lose in (("b", False), ("c", True)):
-        sink = McapSink(tmp_path / f"{name}.mcap")
-        sink.begin(synthetic_metadata())
-        for step, ob in synthetic_run(6):
-            if lose and step.iteration == 3:
-                step.z_hat = float("nan")
-            sink.write_step(step, ob)
-        sink.end({"steps": 6})
-        paths.append(str(tmp_path / f"{name}.mcap"))
+    def lose_z_hat(step):
+        if step.iteration == 3:
+            step.z_hat = float("nan")
+
+    paths = [str(write_synthetic_log(tmp_path / "b.mcap", 6)),
+             str(write_synthetic_log(tmp_path / "c.mcap", 6, edit=lose_z_hat))]
     import contextlib
     import io
 

@@ -89,3 +89,18 @@ def synthetic_metadata(law: str = "real_stereo") -> dict:
             "nominal_rig": nominal.to_dict(), "true_rig": true.to_dict(),
             "config": {"lambda": 1.0, "gamma": 0.2, "dt": 1 / 30, "s_star": [40, 0, -40, 0]},
             "command_line": ["vslog", "run", "--law", law], "vslog_version": "test"}
+
+
+def write_synthetic_log(path, n: int, *, metadata: dict | None = None, law: str = "real_stereo", edit=None):
+    """A closed run log of ``n`` synthetic steps at ``path`` (metadata: :func:`synthetic_metadata`
+    unless given); ``edit(step)``, if given, may change each step before it is written."""
+    from .writer import McapSink
+
+    sink = McapSink(path)
+    sink.begin(synthetic_metadata(law) if metadata is None else metadata)
+    for step, obs in synthetic_run(n, law=law):
+        if edit is not None:
+            edit(step)
+        sink.write_step(step, obs)
+    sink.end({"steps": n})
+    return path
