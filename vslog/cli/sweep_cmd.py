@@ -11,9 +11,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-#: The library's parameter names -> this command's options.
-OPTION_OF = {"out": "--out", "address": "--address", "workers": "--workers"}
-
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (docs/sweeps.md), or a shipped sweep by name: "
@@ -36,12 +33,10 @@ def run(args: argparse.Namespace) -> int:
 
     from vslog.cli._stop_signals import interrupt_on
     from vslog.dir_lock import DirectoryInUse
-    from vslog.errors import BadInput, InvalidValue
+    from vslog.errors import BadInput
     from vslog.sweep import load_sweep
 
     spec = load_sweep(args.sweep)
-    if args.workers is not None and args.workers < 1:
-        raise BadInput(f"--workers must be >= 1, got {args.workers}")
     if args.address:
         import importlib.util
 
@@ -69,8 +64,6 @@ def run(args: argparse.Namespace) -> int:
     except DirectoryInUse as exc:
         raise BadInput(f"--out {exc.directory} is in use by another vslog sweep or run ({exc.holder}); wait for it, "
                        "or use another --out") from None
-    except InvalidValue as exc:
-        raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
     s = summary.to_json()
     if args.json:
         print(json.dumps(s, indent=2))
