@@ -66,15 +66,21 @@ def _children(pid: int) -> list[int]:
         return []
 
 
+def _descendants(pid: int) -> list[int]:
+    kids = _children(pid)
+    return [*kids, *(d for k in kids for d in _descendants(k))]
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except FileNotFoundError:
+        return b""
+
+
 def _workers(pid: int) -> list[int]:
-    out = []
-    for c in _children(pid):
-        try:
-            if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes():
-                out.append(c)
-        except FileNotFoundError:
-            pass
-    return out
+    """The sweep's worker processes: the children of its fork server."""
+    return [w for c in _children(pid) if b"multiprocessing.forkserver" in _cmdline(c) for w in _children(c)]
 
 
 def _alive(pid: int) -> bool:
@@ -168,7 +174,7 @@ def test_a_killed_driver_leaves_no_worker_behind(tmp_path):
     p = _sweep_file(tmp_path, 75)
     proc = _start(p, "--out", tmp_path / "res", "--workers", "2")
     _wait_until(lambda: len(_workers(proc.pid)) == 2, proc, "the workers started")
-    children = _children(proc.pid)
+    children = _descendants(proc.pid)
     proc.kill()
     proc.communicate(timeout=60)
     _wait_until(lambda: not any(_alive(c) for c in children), what="the workers ended")
@@ -218,8 +224,8 @@ def test_a_local_sweep_opens_no_socket(tmp_path):
     proc = _start(p, "--out", tmp_path / "res", "--workers", "2")
     try:
         _wait_until(lambda: _parts(tmp_path / "res") and len(_workers(proc.pid)) == 2, proc, "the runs went on")
-        pids = {proc.pid, *_children(proc.pid)}
-        assert len(pids) >= 3
+        pids = {proc.pid, *_descendants(proc.pid)}
+        assert len(pids) >= 4  # the driver, the fork server, two workers (and the resource tracker)
         assert _listening(pids) == []  # not even on loopback: the workers are fed over pipes
     finally:
         proc.send_signal(signal.SIGTERM)

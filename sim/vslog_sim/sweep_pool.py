@@ -1,47 +1,72 @@
-"""A local sweep's workers: processes of this machine, fed over pipes (nothing listens on a socket).
+"""A local sweep's workers: processes of this machine, fed over pipes (no network socket).
 
-A :class:`concurrent.futures.ProcessPoolExecutor` of ``spawn`` ed processes, one per worker;
-each keeps what it builds from batch to batch (a robosuite run's environment,
+A :class:`concurrent.futures.ProcessPoolExecutor`, one process per worker, forked by
+multiprocessing's fork server (started once, with a batch's imports loaded once: :data:`PRELOAD`;
+a fresh pool after a break starts in milliseconds; the server talks to the driver over a
+Unix-domain socket in a private temporary directory). Each worker keeps what it builds from
+batch to batch (a robosuite run's environment,
 :func:`vslog_sim.sweep_tasks.execute`). A worker that dies (killed, out of memory) breaks the
 whole pool: every batch in it is reported lost, and a fresh pool is started. Which batch killed
 it is not known then, so the losses are not attributable (the driver runs those batches again
 one at a time). Each worker process ignores SIGINT (the driver decides what stops), runs numpy
-on one thread (one core each, as Ray's workers do) and ends itself when the driver's process
-is gone (a killed driver leaves nothing running).
+on one thread (one core each, as Ray's workers do) and ends itself as soon as the driver's
+process is gone (a killed driver leaves nothing running).
 
-This module is the workers' entry point: it imports nothing heavy, so that the initializer
-sets the thread count before numpy is loaded.
+This module is the workers' entry point and imports nothing heavy: numpy is loaded by the fork
+server, which starts with ``OMP_NUM_THREADS=1`` (unless the caller set it).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
 import threading
-import time
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from multiprocessing.connection import Connection
 
 from .sweep_executor import Batch, ClusterLost, Outcome
 
-#: How often a worker checks that the driver is still there (s).
-PARENT_POLL_S = 0.5
 #: Fresh pools tried after a break before the machinery counts as broken.
 START_ATTEMPTS = 2
 
 
-def init_worker(driver_pid: int) -> None:
-    """Each worker process's initializer (see the module's docstring)."""
+#: What the fork server imports once, for every worker it forks: a batch's body and its imports.
+PRELOAD = ["vslog_sim.sweep_tasks", "vslog_sim.kinematic_batch", "vslog_analysis"]
+
+
+def init_worker(driver_alive: Connection) -> None:
+    """Each worker process's initializer (see the module's docstring). ``driver_alive``: the
+    read end of a pipe whose only write end the driver holds: it reads the end of the pipe when
+    the driver's process is gone, however it ended."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
-        while os.getppid() == driver_pid:
-            time.sleep(PARENT_POLL_S)
-        os._exit(1)  # the driver died: nothing is waiting for this worker's results
+        with contextlib.suppress(EOFError, OSError):
+            while True:
+                driver_alive.recv_bytes()  # nothing is ever sent: this returns only at the end
+        os._exit(1)  # the driver died: nothing waits for this worker's results
 
     threading.Thread(target=watch, name="vslog-driver-watch", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _environment(**values: str) -> Iterator[None]:
+    """``os.environ`` with ``values`` within the block (what a process started there inherits)."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _describe(exc: BaseException) -> str:
@@ -58,7 +83,11 @@ class LocalPool:
         self.in_flight = 2 * workers  # a queue of one batch per worker: none waits for the driver
         self.keep_logs = keep_logs
         self.restarts = 0
-        self._ctx = multiprocessing.get_context("spawn")
+        self._ctx = multiprocessing.get_context("forkserver")
+        self._ctx.set_forkserver_preload(PRELOAD)
+        # the workers' end of the driver's life (the fork server is no watch: every worker it forks
+        # keeps it alive)
+        self._alive_r, self._alive_w = self._ctx.Pipe(duplex=False)
         self._futures: dict[Future, Batch] = {}
         self._stranded: list[Batch] = []  # batches a broken pool refused
         self._broken: BaseException | None = None
@@ -67,9 +96,11 @@ class LocalPool:
     def _new_pool(self) -> ProcessPoolExecutor:
         """A pool with its workers starting (each submit spawns one: no batch waits for a start)."""
         pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=init_worker,
-                                   initargs=(os.getpid(),))
-        for _ in range(self.workers):
-            pool.submit(os.getpid)
+                                   initargs=(self._alive_r,))
+        # the fork server starts with the first worker and loads numpy once for all: on one thread
+        with _environment(OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1")):
+            for _ in range(self.workers):
+                pool.submit(os.getpid)
         return pool
 
     def can_take(self, batch: Batch) -> bool:
@@ -139,3 +170,5 @@ class LocalPool:
         self._pool.shutdown(wait=True, cancel_futures=True)
         self._futures.clear()
         self._stranded.clear()
+        self._alive_r.close()
+        self._alive_w.close()
