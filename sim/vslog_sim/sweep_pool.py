@@ -91,6 +91,7 @@ class LocalPool:
         self._futures: dict[Future, Batch] = {}
         self._stranded: list[Batch] = []  # batches a broken pool refused
         self._broken: BaseException | None = None
+        self._failed: ClusterLost | None = None  # no worker can start: raised by the next wait
         self._pool = self._new_pool()
 
     def _new_pool(self) -> ProcessPoolExecutor:
@@ -109,6 +110,9 @@ class LocalPool:
     def submit(self, batch: Batch) -> None:
         from .sweep_tasks import execute
 
+        if self._failed is not None:  # no pool any more: the next wait says so
+            self._stranded.append(batch)
+            return
         try:
             self._futures[self._pool.submit(execute, batch.runs, self.keep_logs)] = batch
         except BrokenProcessPool as exc:  # a worker died since the last wait: reported by the next
@@ -119,6 +123,8 @@ class LocalPool:
         return len(self._futures) + len(self._stranded)
 
     def wait(self) -> list[Outcome]:
+        if self._failed is not None:
+            raise self._failed
         outcomes: list[Outcome] = []
         lost, broken = self._stranded, self._broken
         self._stranded, self._broken = [], None
@@ -143,7 +149,10 @@ class LocalPool:
         if broken is not None:
             why = f"a worker process died ({_describe(broken)})"
             outcomes += [Outcome(b, lost=why, attributable=len(lost) == 1) for b in lost]
-            self._restart()
+            try:
+                self._restart()
+            except ClusterLost as exc:  # the rows that came with the break are still stored
+                self._failed = exc
         return outcomes
 
     def _restart(self) -> None:

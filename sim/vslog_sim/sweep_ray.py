@@ -160,15 +160,17 @@ class _RayDriver:
             self._actor_of[ref] = actor
         self._pending[ref] = key
 
-    def wait(self, timeout: float) -> list[tuple[int, list[dict] | None, dict[str, bytes], str | None]]:
-        """The batches ended within ``timeout``: (key, rows, logs, why lost); ClusterLost."""
+    def wait(self, timeout: float) -> tuple[list[tuple[int, list[dict] | None, dict[str, bytes], str | None]],
+                                            str | None]:
+        """The batches ended within ``timeout``, as (key, rows, logs, why lost), and why the
+        cluster is lost (None: it is not)."""
         ray = self.ray
         if not self._pending:
-            return []
+            return [], None
         try:
             ready, _ = ray.wait(list(self._pending), num_returns=1, timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - the driver lost its cluster
-            raise ClusterLost(f"the Ray cluster stopped answering ({type(exc).__name__}: {_first_line(exc)})") from None
+            return [], f"the Ray cluster stopped answering ({type(exc).__name__}: {_first_line(exc)})"
         ended: list[tuple[int, list[dict] | None, dict[str, bytes], str | None]] = []
         for ref in ready:
             key = self._pending.pop(ref)
@@ -187,13 +189,11 @@ class _RayDriver:
             ended.append((key, rows, logs, None))
         if any(e[3] for e in ended):
             try:
-                cpus = ray.cluster_resources().get("CPU", 0)
+                if ray.cluster_resources().get("CPU", 0) <= 0:
+                    return ended, "the Ray cluster has no CPU left (its nodes died)"
             except Exception as exc:  # noqa: BLE001
-                raise ClusterLost(f"the Ray cluster stopped answering ({type(exc).__name__}: "
-                                  f"{_first_line(exc)})") from None
-            if cpus <= 0:
-                raise ClusterLost("the Ray cluster has no CPU left (its nodes died)")
-        return ended
+                return ended, f"the Ray cluster stopped answering ({type(exc).__name__}: {_first_line(exc)})"
+        return ended, None
 
     def close(self, cancel: bool) -> None:
         ray = self.ray
@@ -245,12 +245,12 @@ def _driver_main(conn, address: str, workers: int | None, keep_logs: bool) -> No
             if msg is not None:
                 driver.submit(msg[1], msg[2])
                 continue
-            ended = driver.wait(POLL_S)
+            ended, lost = driver.wait(POLL_S)
             if ended:
                 conn.send(("ended", ended))
-    except ClusterLost as exc:
-        with contextlib.suppress(OSError):
-            conn.send(("lost", str(exc)))
+            if lost:  # after the rows that came with it
+                conn.send(("lost", lost))
+                break
     except (BrokenPipeError, EOFError):  # the sweep is gone
         pass
     finally:

@@ -99,7 +99,7 @@ class SweepSummary:
     nodes: list[str] = field(default_factory=list)
     interrupted: bool = False
     stopped: str | None = None  # why the sweep stopped before its end (the cluster, the disk)
-    lost_runs: list[str] = field(default_factory=list)  # "index run_id: why", the first few
+    lost_runs: list[str] = field(default_factory=list)  # "run INDEX (RUN_ID): why", of each run lost
     results: str = ""
 
     def to_json(self) -> dict:
@@ -210,6 +210,7 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
     why = ""  # the last loss
     limit = max(LOSSES_FLOOR, LOSSES_PER_BATCH_IN_FLIGHT * executor.in_flight)
     finished = 0
+    writer = False  # the parts' writer loaded
     if progress:
         progress(0, todo)
     while True:
@@ -233,8 +234,9 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
             held = None
         if not executor.pending():
             break
-        if not finished:
+        if not writer:
             store.load_writer()  # while the first batches run
+            writer = True
         again: list[Batch] = []
         for outcome in executor.wait():
             if outcome.rows is None:
