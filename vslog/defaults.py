@@ -1,17 +1,15 @@
 """The experiment's names and defaults, in one place (the paper's values, section 4).
 
-Everything that names a law or falls back to a default reads it from here: the control laws,
-the experiment config, the CLI options, the rules engine, the analysis and the viewer. This
-module imports nothing, so the lightest parts of vslog (the CLI's argument parsing, the rules
-engine) can use it for free.
+Everything that falls back to a default reads it from here: the control laws, the experiment
+config, the CLI options, the analysis and the viewer (the laws themselves are named by
+:mod:`vslog.control.registry`). This module imports nothing, so the lightest parts of vslog (the
+CLI's argument parsing, the rules engine) can use it for free.
 """
 
 from __future__ import annotations
 
 import math
 
-#: The two control laws of section 3 (``vslog.control.law``).
-LAW_NAMES: tuple[str, ...] = ("real_stereo", "stacked_mono")
 #: ``--law both``: the order the laws run in, are logged, tabulated and shown (the wrong law
 #: first, then the right one, as the paper's figures read).
 BOTH_LAWS: tuple[str, ...] = ("stacked_mono", "real_stereo")

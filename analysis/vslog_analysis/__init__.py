@@ -15,9 +15,11 @@ from .agreement import RTOL_AGREE, Agreement, check_agreement
 from .batched import Recomputed, recompute, secondary_velocity
 from .fits import ExpFit, discrete_time_constant, fit_exponential
 from .many import analyze_many, iter_analyze_many, recompute_many
-from .rundata import KNOWN_LAWS, RunData
+from .law_source import REBUILT_LAWS, LawSource, law_source
+from .rundata import RunData
 from .summary import SCHEMA, RunAnalysis, analyze, analyze_recomputed, report_json
 
-__all__ = ["KNOWN_LAWS", "RTOL_AGREE", "SCHEMA", "Agreement", "ExpFit", "Recomputed", "RunAnalysis", "RunData",
+__all__ = ["REBUILT_LAWS", "RTOL_AGREE", "SCHEMA", "Agreement", "ExpFit", "LawSource", "Recomputed", "RunAnalysis",
+           "RunData", "law_source",
            "analyze", "analyze_many", "analyze_recomputed", "check_agreement", "discrete_time_constant",
            "fit_exponential", "iter_analyze_many", "recompute", "recompute_many", "report_json", "secondary_velocity"]

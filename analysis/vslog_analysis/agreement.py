@@ -36,6 +36,10 @@ _PAIRS = (
 )
 
 
+#: What a law taken from the log (law_source mode "logged") gives the analysis as data.
+_LAW_FIELDS = ("L", "W", "e1")
+
+
 @dataclass(frozen=True)
 class Item:
     name: str
@@ -177,6 +181,8 @@ def check_agreement_many(runs: list[RunData], recs: list[Recomputed], rtol: floa
                 if runs[i].imported and logged_name in ("v_cmd", "v_sec"):
                     # the recording's command is the data the analysis starts from: nothing to recompute
                     items[i][logged_name] = Item(logged_name, False, detail="imported recording: the command is data")
+                elif recs[i].law_source.mode == "logged" and logged_name in _LAW_FIELDS:
+                    items[i][logged_name] = Item(logged_name, False, detail="the law's own, as logged: not recomputed")
                 elif logged_name not in runs[i].arrays:
                     items[i][logged_name] = Item(logged_name, False, detail="not in the log")
                 else:

@@ -17,9 +17,11 @@ From the logged features ``s`` (and ``p_e_true`` when the law used true depth) a
   features, estimated / true depth), the command ``v = -lambda W+ e1 + gamma (I - W+ W) v_sec``
   (eq. 10-11), and that twist split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``.
 
-This deliberately does **not** call ``vslog.control``: it rebuilds the laws from the paper's
-equations with the ``vslog.model`` primitives, so that comparing it with what the controller
-logged (:mod:`vslog_analysis.agreement`) is a real check of the controller's model.
+This deliberately does **not** call ``vslog.control`` for the paper's two laws: it rebuilds them
+from the paper's equations with the ``vslog.model`` primitives, so that comparing it with what
+the controller logged (:mod:`vslog_analysis.agreement`) is a real check of the controller's
+model. Any other law is evaluated with its own methods, or taken from the log
+(:mod:`vslog_analysis.law_source`).
 
 Speed: the SVDs of ``L_st`` and ``L_sm`` (and the 3x3 of the principal angles) are one-sided
 Jacobi SVDs over the whole chunk at once (:mod:`vslog.model.jacobi`, the stack in the last axis:
@@ -53,6 +55,7 @@ from vslog.model import (
 )
 from vslog.step import Phase
 
+from .law_source import LawSource, law_source
 from .rundata import RunData
 
 #: Expected kernel dimensions for one point (paper section 2.3).
@@ -73,7 +76,8 @@ class Recomputed:
 
     rtol: float  # rank tolerance: sigma_i counts when > rtol * sigma_max
     law: str
-    interaction: str  # where the law's matrices are evaluated: desired / current / mean
+    law_source: LawSource  # how the law was evaluated: rebuilt, its own methods, or as logged
+    interaction: str  # where the law's matrices are evaluated: desired / current / mean (logged: as logged)
     depth: str  # which depth the matrices use at the current features: estimated / true
     analysable: np.ndarray  # (n,) bool
     iteration: np.ndarray  # (n,) int
@@ -221,11 +225,12 @@ def _split_kernel_range(Vr: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.n
 # -- the law at its evaluation point -----------------------------------------------------------
 @dataclass(frozen=True)
 class _LawAt:
-    """The law's matrices at the desired features (constant over the run)."""
+    """The law's matrices at the desired features (constant over the run; None for a law taken
+    from the log, whose matrices are the logged ones)."""
 
-    L: np.ndarray  # (4, 6)
-    W: np.ndarray  # (m, 6)
-    E: np.ndarray  # (m, 4): e1 = E (s - s*)
+    L: np.ndarray | None  # (4, 6)
+    W: np.ndarray | None  # (m, 6)
+    E: np.ndarray | None  # (m, 4): e1 = E (s - s*)
     L3st: np.ndarray  # (4, 3)
     p: np.ndarray  # (3,)
     # left singular vectors of L_st, L_sm at s* (None if not finite): the preconditioners of the
@@ -249,7 +254,16 @@ def _error_map(law: str, L3st: np.ndarray) -> np.ndarray:
     return np.broadcast_to(np.eye(4), L3st.shape[:-2] + (4, 4))
 
 
-def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
+def _law_at(src: LawSource, s: np.ndarray, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(L, W, E)`` of the law at features ``s`` (N, 4) with points ``p`` (N, 3): the rebuild of
+    the paper's laws, or the law's own methods (``src.mode == "law"``)."""
+    if src.mode == "law":
+        return src.blocks(s[:, None], p[:, None], L3st[:, None])
+    L, W = _law_blocks(src.name, L_st, L_sm, L3st, p)
+    return L, W, _error_map(src.name, L3st)
+
+
+def _desired(rig: StereoRig, src: LawSource, s_star: np.ndarray) -> _LawAt:
     p = triangulate(rig, s_star)
     z_l, z_r = rig.depths(p)
     L_l = point_interaction(s_star[0], s_star[1], z_l, rig.left.fu, rig.left.fv)
@@ -257,9 +271,11 @@ def _desired(rig: StereoRig, law: str, s_star: np.ndarray) -> _LawAt:
     L_st = np.concatenate([L_l @ screw_transform(rig.e_T_l), L_r @ screw_transform(rig.e_T_r)], -2)
     L_sm = np.concatenate([L_l, L_r], -2)
     L3st = stereo_point_jacobian(rig, s_star, z_l, z_r)
-    L, W = _law_blocks(law, L_st, L_sm, L3st, p)
+    L = W = E = None
+    if src.mode != "logged":
+        L, W, E = (x[0] for x in _law_at(src, s_star[None], L_st[None], L_sm[None], L3st[None], p[None]))
     U0_st, U0_sm = (np.linalg.svd(M)[0] if np.isfinite(M).all() else None for M in (L_st, L_sm))
-    return _LawAt(L=L, W=W, E=_error_map(law, L3st), L3st=L3st, p=p, U0_st=U0_st, U0_sm=U0_sm)
+    return _LawAt(L=L, W=W, E=E, L3st=L3st, p=p, U0_st=U0_st, U0_sm=U0_sm)
 
 
 # -- the recomputation -------------------------------------------------------------------------
@@ -327,8 +343,8 @@ class _Batch:
     writes its own rows)."""
 
     rig: StereoRig
-    law: str
-    interaction: str
+    law: LawSource
+    interaction: str  # desired / current / mean; "logged" for a law taken from the log
     rtol: float
     lam: float
     gamma: float
@@ -340,6 +356,7 @@ class _Batch:
     M_l: np.ndarray  # l_M_e, r_M_e: the screw transforms of eq. 2
     M_r: np.ndarray
     v_cmd: np.ndarray | None  # (n, 6) an imported recording's command (data, not eq. 10-11), else None
+    logged: dict[str, np.ndarray] | None  # the logged L, W, e1 of a law taken from the log, else None
     W_pinv: np.ndarray | None  # W+ and I - W+ W at s* (interaction='desired' only)
     P: np.ndarray | None
     out: dict[str, np.ndarray]
@@ -355,6 +372,7 @@ class _Batch:
 def _desired_law(batch_out: dict[str, np.ndarray], des: _LawAt, rtol: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Step 3 (interaction='desired'): the law's matrices are constant over the run: one
     pseudo-inverse, broadcast views (no per-step copies). Returns ``(W+, I - W+ W)``."""
+    assert des.W is not None and des.L is not None
     m = des.W.shape[0]
     W_pinv = np.linalg.pinv(des.W, rcond=rtol)
     P = np.eye(6) - W_pinv @ des.W
@@ -410,16 +428,20 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.nda
         v_sec_p = b.v_sec[rows] @ b.P.T
         Pc = b.P
     else:
-        # The controller evaluates at the measured s (with the depths of p), not at s_hat.
-        s_raw, pc, zl, zr = b.s[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
-        L3c = stereo_point_jacobian(b.rig, s_raw, zl, zr)
-        Lc, Wc = _law_blocks(b.law, *b.blocks(s_raw, zl, zr), L3c, pc)
-        if b.interaction == "mean":
-            Lc, Wc, L3c = 0.5 * (Lc + des.L), 0.5 * (Wc + des.W), 0.5 * (L3c + des.L3st)
-        E = _error_map(b.law, L3c)
+        if b.logged is not None:  # the law's matrices and error as logged (law_source mode "logged")
+            Lc, Wc, e1 = b.logged["L"][rows], b.logged["W"][rows], b.logged["e1"][rows]
+        else:
+            # The controller evaluates at the measured s (with the depths of p), not at s_hat.
+            s_raw, pc, zl, zr = b.s[rows], b.pts.p[rows], b.pts.z_l[rows], b.pts.z_r[rows]
+            L3c = stereo_point_jacobian(b.rig, s_raw, zl, zr)
+            Lc, Wc, E = _law_at(b.law, s_raw, *b.blocks(s_raw, zl, zr), L3c, pc)
+            if b.interaction == "mean":
+                assert des.L is not None and des.W is not None
+                Lc, Wc, L3c = 0.5 * (Lc + des.L), 0.5 * (Wc + des.W), 0.5 * (L3c + des.L3st)
+                E = _law_at(b.law, s_raw, *b.blocks(s_raw, zl, zr), L3c, pc)[2]
+            e1 = np.einsum("nij,nj->ni", E, b.de[rows])
         Wp = np.linalg.pinv(Wc, rcond=rtol)
         Pc = np.eye(6) - Wp @ Wc
-        e1 = np.einsum("nij,nj->ni", E, b.de[rows])
         v_prim = np.einsum("nij,nj->ni", Wp, e1)
         v_sec_p = np.einsum("nij,nj->ni", Pc, b.v_sec[rows])
         svW = np.linalg.svd(Wc, compute_uv=False)
@@ -457,6 +479,16 @@ def _run_chunks(b: _Batch, threads: int | None) -> None:
             _chunk(b, j)
 
 
+def _logged_law(run: RunData) -> dict[str, np.ndarray]:
+    """The logged ``L``, ``W`` and ``e1`` of a law the analysis cannot evaluate (BadInput when the
+    log lacks them)."""
+    missing = [k for k in ("L", "W", "e1") if k not in run.arrays or np.size(run.arrays[k]) == 0]
+    if missing:
+        raise BadInput(f"{run.source}: law {run.law!r} cannot be evaluated here and the log has no "
+                       f"{', '.join(missing)} to report from")
+    return {k: np.asarray(run.arrays[k], dtype=float) for k in ("L", "W", "e1")}
+
+
 def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -> Recomputed:
     """Recompute the model over every step of ``run`` (see the module docstring).
 
@@ -465,17 +497,19 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     """
     rig = run.nominal_rig
     cfg = run.config
-    interaction = str(cfg.get("interaction", "desired"))
+    src = law_source(run)
+    interaction = str(cfg.get("interaction", "desired")) if src.mode != "logged" else "logged"
     depth = str(cfg.get("depth", "estimated"))
     a = run.arrays
     n = run.n_steps
     s = np.asarray(a["s"], dtype=float)
     pts = _points(run, rig, depth, s)
-    des = _desired(rig, run.law, run.s_star)
-    out = _empty_outputs(n, des.W.shape[0])
+    des = _desired(rig, src, run.s_star)
+    logged = _logged_law(run) if src.mode == "logged" else None
+    out = _empty_outputs(n, (logged["W"] if logged is not None else des.W).shape[-2])
     W_pinv, P = _desired_law(out, des, rtol, n) if interaction == "desired" else (None, None)
-    batch = _Batch(rig=rig, law=run.law, interaction=interaction, rtol=rtol, lam=run.lam, gamma=run.gamma, s=s,
-                   de=s - run.s_star, v_sec=secondary_velocity(run), pts=pts, des=des,
+    batch = _Batch(rig=rig, law=src, interaction=interaction, rtol=rtol, lam=run.lam, gamma=run.gamma, s=s,
+                   de=s - run.s_star, v_sec=secondary_velocity(run), pts=pts, des=des, logged=logged,
                    v_cmd=np.asarray(a["v_cmd"], dtype=float) if run.imported else None,
                    M_l=screw_transform(rig.e_T_l), M_r=screw_transform(rig.e_T_r), W_pinv=W_pinv, P=P, out=out)
     _run_chunks(batch, threads)
@@ -485,7 +519,8 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
         positive = ok & ((s[:, 0] - s[:, 2]) > 0)
     if positive.any():
         z_hat[positive] = depth_from_disparity(rig, s[positive])  # eq. 14
-    return Recomputed(rtol=float(rtol), law=run.law, interaction=interaction, depth=depth, analysable=ok,
+    return Recomputed(rtol=float(rtol), law=run.law, law_source=src, interaction=interaction, depth=depth,
+                      analysable=ok,
                       iteration=np.asarray(a["iteration"]), t=np.asarray(a["sim_time"], dtype=float),
                       phase=np.asarray(a["phase"]), p_e_hat=pts.p_hat, p_e=np.where(ok[:, None], pts.p, np.nan),
                       s_hat=pts.s_hat, feature_residual_px=np.linalg.norm(s - pts.s_hat, axis=1),

@@ -19,13 +19,14 @@ from dataclasses import fields, replace
 import numpy as np
 
 from .batched import Recomputed, recompute
+from .law_source import REBUILT_LAWS
 from .rundata import RunData
 from .summary import RunAnalysis, analyze, analyze_recomputed_many
 
 #: What :func:`recompute` reads of a run's step arrays.
 _STEP_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s", "p_e_true")
 #: Recomputed's fields that are not per-step arrays.
-_SCALAR_FIELDS = ("rtol", "law", "interaction", "depth")
+_SCALAR_FIELDS = ("rtol", "law", "law_source", "interaction", "depth")
 #: Steps recomputed in one call at most: larger stacks gain nothing per run (the per-call cost is
 #: amortised by then) and their arrays are fresh memory, whose first touch costs more.
 MAX_ROWS = 8192
@@ -36,8 +37,9 @@ ANALYSIS_ROWS = 4 * MAX_ROWS
 
 
 def _model_key(run: RunData) -> str | None:
-    """Runs with equal keys recompute with the same model (None: recompute it alone)."""
-    if run.n_points != 1 or run.imported:
+    """Runs with equal keys recompute with the same model (None: recompute it alone: several
+    points, an imported recording, a law the analysis does not rebuild itself)."""
+    if run.n_points != 1 or run.imported or run.law not in REBUILT_LAWS or "law_plugin" in run.metadata:
         return None
     cfg = {k: v for k, v in run.config.items() if k != "seed"}
     return json.dumps([run.law, run.metadata.get("nominal_rig"), cfg, "p_e_true" in run.arrays],

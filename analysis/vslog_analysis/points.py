@@ -42,7 +42,10 @@ from vslog.model import (
 )
 from vslog.step import Phase
 
+from vslog.errors import BadInput
+
 from .batched import Recomputed, _eq6_coords, _split_kernel_range
+from .law_source import LawSource, law_source
 from .rundata import RunData
 
 #: Iterations at the end of a phase over which the persistent rates are averaged (as the one-point report).
@@ -89,9 +92,15 @@ def _block_pinv(L3st: np.ndarray) -> np.ndarray:
     return E
 
 
-def _law(law: str, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(L, W, E)`` of a law for k points (the table under eq. 11, stacked per point)."""
-    if law == "real_stereo":
+def _law(src: LawSource, L_st, L_sm, L3st, p, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(L, W, E)`` of a law for k points at features ``s`` (..., k, 4): the table under eq. 11,
+    stacked per point, or the law's own methods (:mod:`vslog_analysis.law_source`)."""
+    if src.mode == "law":
+        lead = s.shape[:-2]
+        flat = src.blocks(s.reshape(-1, *s.shape[-2:]), p.reshape(-1, *p.shape[-2:]),
+                          L3st.reshape(-1, *L3st.shape[-3:]))
+        return tuple(x.reshape(*lead, *x.shape[1:]) for x in flat)  # type: ignore[return-value]
+    if src.name == "real_stereo":
         W = interaction_3d(p)
         return L_st, W.reshape(*W.shape[:-3], -1, 6), _block_pinv(L3st)
     return L_sm, L_sm, np.broadcast_to(np.eye(L_sm.shape[-2]), L_sm.shape[:-2] + (L_sm.shape[-2],) * 2)
@@ -167,16 +176,20 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
     ``L_sm`` (n, 4k, 6), their singular values and ranks, ``p`` (n, k, 3), ``s_hat``."""
     from dataclasses import replace
 
-    rig, law, rtol = run.nominal_rig, run.law, rec0.rtol
+    rig, rtol = run.nominal_rig, rec0.rtol
     k, n = run.n_points, run.n_steps
     cfg = run.config
     interaction = str(cfg.get("interaction", "desired"))
+    src = law_source(run)
+    if src.mode == "logged":
+        raise BadInput(f"{run.source}: a {k}-point run of law {run.law!r}, which cannot be evaluated here "
+                       f"({src.detail.split(':')[0]}): the k-point analysis needs the law")
     p, s_hat, ok = points_at(run, rec0.analysable)
     s = np.asarray(run.arrays["s"], dtype=float).reshape(n, k, 4)
     s_star = run.s_star.reshape(k, 4)
     p_star = triangulate(rig, s_star)
-    Ld, Wd, Ed = _law(law, *stacked(rig, s_star, p_star), p_star)
     L3d = stacked(rig, s_star, p_star)[2]
+    Ld, Wd, Ed = _law(src, *stacked(rig, s_star, p_star), p_star, s_star)
     m = Wd.shape[0]
     nan = np.nan
     series = {"L_st": np.full((n, 4 * k, 6), nan), "L_sm": np.full((n, 4 * k, 6), nan),
@@ -203,10 +216,10 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
         else:
             # the controller evaluates at the measured s (with the depths of p), not at s_hat
             Lc_st, Lc_sm, L3c = stacked(rig, s[rows], p[rows])
-            L, W, E = _law(law, Lc_st, Lc_sm, L3c, p[rows])
+            L, W, E = _law(src, Lc_st, Lc_sm, L3c, p[rows], s[rows])
             if interaction == "mean":
                 L, W = 0.5 * (L + Ld), 0.5 * (W + Wd)
-                E = _law(law, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows])[2]
+                E = _law(src, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows], s[rows])[2]
         Wp = np.linalg.pinv(W, rcond=rtol)
         P = np.eye(6) - Wp @ W
         e1 = np.einsum("nij,nj->ni", E, de)

@@ -19,13 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.model import StereoRig
 from vslog.step import steps_to_arrays
 
-#: Laws whose ``W`` and ``e1`` the analysis knows how to rebuild (vslog.control.law).
-KNOWN_LAWS = LAW_NAMES
 KNOWN_INTERACTION = ("desired", "current", "mean")
 KNOWN_DEPTH = ("estimated", "true")
 
@@ -126,9 +123,8 @@ class RunData:
         if not self.law:
             self.law = str(self.metadata.get("law", ""))
         meta_law = str(self.metadata.get("law", self.law))
-        for law in (self.law, meta_law):
-            if law not in KNOWN_LAWS:
-                raise BadInput(f"{where}: law {law!r} is not one the analysis knows ({', '.join(KNOWN_LAWS)})")
+        if not self.law:
+            raise BadInput(f"{where}: the log does not name its law")
         if meta_law != self.law:
             raise BadInput(f"{where}: the steps say law {self.law!r}, the run metadata {meta_law!r}")
         if not self.metadata:

@@ -344,12 +344,15 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
         if not agreement.ok:
             notes.insert(0, "AGREEMENT CHECK FAILED: " + agreement.summary_line())
         elif agreement.not_logged:
-            unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))]
+            unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))
+                         and not (rec.law_source.mode == "logged" and k in ("L", "W", "e1"))]
             if unchecked:
                 notes.append(f"not in the log, so not checked: {', '.join(unchecked)}")
         if run.imported:
             notes.append("imported recording: the command is the recorded twist (not recomputed); "
                          "no ground truth, so true depth and true pose are not available")
+        if rec.law_source.mode != "rebuilt":
+            notes.append(f"law {run.law}: {rec.law_source.detail}")
         joint_margin, joint_json = _joint_margin(run)
         if joint_json["available"]:
             for phase in Phase:
@@ -397,6 +400,8 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
             "agreement": agreement.to_json(),
             "notes": notes,
         }
+        if rec.law_source.mode != "rebuilt":  # a built-in law's report stays as it was
+            report["law_source"] = rec.law_source.to_json()
         report["ground_truth"] = run.has_ground_truth
         if run.imported:
             report["imported"] = dict(run.metadata["imported"])

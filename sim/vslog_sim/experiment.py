@@ -11,13 +11,15 @@ import sys
 import time
 from array import array
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 import vslog
 from vslog import defaults
-from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoLaw, make_law
+from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoCommand, ServoLaw, check_command
+from vslog.control.contract import failure
+from vslog.control.registry import LawRef, law_ref_of, make_law, resolve_law
 from vslog.errors import InvalidValue
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
@@ -40,7 +42,7 @@ class ExperimentConfig:
     :class:`vslog.errors.InvalidValue` naming the field (the CLI names the option instead).
     """
 
-    law: str = "real_stereo"
+    law: str = "real_stereo"  # a law name or spec (vslog.control.registry); a file spec is made absolute
     s_star: tuple[float, ...] = defaults.S_STAR_PX
     lam: float = defaults.LAMBDA
     gamma: float = defaults.GAMMA
@@ -54,8 +56,7 @@ class ExperimentConfig:
     lost_timeout_s: float = 1.0  # features lost longer than this: the run stops cleanly
 
     def __post_init__(self) -> None:
-        if self.law not in defaults.LAW_NAMES:
-            raise InvalidValue("law", f"must be one of {', '.join(defaults.LAW_NAMES)}, got {self.law!r}")
+        object.__setattr__(self, "law", resolve_law(self.law).spec)  # InvalidValue("law", ...) naming it
         for name in ("positioning_steps", "secondary_steps", "seed"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
@@ -83,9 +84,25 @@ class ExperimentConfig:
     def secondary_task(self) -> OrbitTask:
         return OrbitTask(*self.amplitude_m, *self.omega_rad_s)
 
+    def law_ref(self) -> LawRef:
+        """The law this config names, resolved (:func:`vslog.control.registry.resolve_law`)."""
+        return resolve_law(self.law)
+
+    @property
+    def law_name(self) -> str:
+        """The law's own name (its log is ``<law_name>.mcap``)."""
+        return self.law_ref().name
+
     def make_law(self, scenario: Scenario) -> ServoLaw:
         return make_law(self.law, scenario.nominal, self.s_star, lam=self.lam, gamma=self.gamma,
                         interaction=self.interaction, depth=self.depth)
+
+    def with_law(self, law: ServoLaw) -> ExperimentConfig:
+        """This config with ``law``'s spec and its options (gains, interaction, depth, ``s*``):
+        what the log then records is what the law does."""
+        return replace(self, law=law_ref_of(type(law)).spec, lam=law.lam, gamma=law.gamma,
+                       interaction=law.interaction.value, depth=law.depth.value,
+                       s_star=tuple(float(x) for x in law.s_star))
 
     def to_dict(self) -> dict:
         # the fields one by one (asdict's deep copy of every tuple costs more than the run's
@@ -120,11 +137,13 @@ class RunResult:
 
 
 def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend, law: ServoLaw,
-                 command_line: list[str] | None = None) -> dict:
+                 command_line: list[str] | None = None, law_ref: LawRef | None = None) -> dict:
     """What the ``vslog.run`` metadata record holds (``target``: only for a target other than
-    the shipped one-point ``point``, so that one-point logs stay as they were)."""
+    the shipped one-point ``point``, so that one-point logs stay as they were; ``law_plugin``:
+    only for a law that is not built in, :meth:`vslog.control.registry.LawRef.metadata`).
+    ``law_ref``: how the law was named (default: the config's law)."""
     meta = {
-        "law": config.law,
+        "law": law.name,
         "seed": config.seed,
         "vslog_version": vslog.__version__,
         "backend": backend.describe(),
@@ -137,15 +156,41 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
+    plugin = (law_ref or config.law_ref()).metadata()
+    if plugin is not None:  # a built-in law's log stays as it was
+        meta["law_plugin"] = plugin
     target = getattr(backend, "target", None)
     if target is not None and (target.k > 1 or target.name != "point"):
         meta["target"] = {**target.to_dict(), "toml": target.source}
     return meta
 
 
+def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
+    """The law's command at the observation; lost features: the law's matrices at s* (p* stands
+    in for the ground truth of depth='true'), for the record. A non-finite twist is the law's
+    failure (ValueError)."""
+    if obs.valid:
+        cmd = law.command(obs.s, v_sec, obs.p_e_true)
+        if not np.isfinite(cmd.v).all():
+            raise ValueError(f"the law commanded a non-finite twist {cmd.v.tolist()}")
+        return cmd
+    return law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
+
+
+def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
+    """The command of iteration 0, checked against the law contract: a failure is
+    :class:`vslog.control.LawFailed` (bad input: nothing has been written yet)."""
+    try:
+        cmd = _command(law, obs, v_sec)
+        check_command(law, cmd)
+    except Exception as exc:  # noqa: BLE001 - whatever the law did, it is named
+        raise failure(law, exc, "at the first step") from None
+    return cmd
+
+
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
                    sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
-                   stop=None, keep_steps: bool = True) -> RunResult:
+                   stop=None, keep_steps: bool = True, law: ServoLaw | None = None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink (and to memory
     with ``keep_steps``; without it the run's memory stays flat: only the summary accumulates).
 
@@ -154,8 +199,24 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     ``progress``: optional callable ``progress(iteration, n_steps)``.
     ``stop``: optional callable, asked after each logged step; a reason (e.g. "interrupted")
     ends the run there, cleanly, with ``stopped_reason`` set to it.
+    ``law``: a law instance to run instead of the config's (a :class:`vslog.control.ServoLaw`
+    built on the scenario's nominal rig); the config then takes its spec and options
+    (:meth:`ExperimentConfig.with_law`), so that the log records them.
+
+    The law's first command is evaluated before any sink begins: a law that raises there, or
+    gives back the wrong shapes, is :class:`vslog.control.LawFailed` with nothing written. A
+    law that raises later (or commands a non-finite twist) stops the run there with
+    ``stopped_reason = "law_error"`` (the error in the summary's ``law_error`` and an event),
+    everything before that step logged.
     """
-    law = config.make_law(scenario)
+    if law is None:
+        ref = config.law_ref()
+        law = config.make_law(scenario)
+    else:
+        if not isinstance(law, ServoLaw):
+            raise InvalidValue("law", f"must be a vslog.control.ServoLaw, got {type(law).__name__}")
+        ref = law_ref_of(type(law))
+        config = config.with_law(law)
     secondary = config.secondary_task()
     memory = MemorySink()
     summary_sink = SummarySink()
@@ -170,13 +231,17 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     # per-iteration cost of each stage; a backend may split its own ("physics", "render", ...)
     samples: dict[str, array] = {"backend": array("d"), "control": array("d"), "logging": array("d")}
     stopped: str | None = None
+    law_error: str | None = None
     t0 = time.perf_counter()
     obs: Observation = backend.reset(config.seed)
     t_backend = time.perf_counter() - t0
-    meta = run_metadata(config, scenario, backend, law, command_line)  # after reset: describe() is current
+    meta = run_metadata(config, scenario, backend, law, command_line, ref)  # after reset: describe() is current
+    # iteration 0's command, as the loop makes it, before any sink begins: a law failing at once writes nothing
+    v_sec0 = secondary((0 - config.positioning_steps) * dt) if config.positioning_steps == 0 else np.zeros(6)
+    first: ServoCommand | None = _first_command(law, obs, v_sec0)
     for sink in all_sinks:
         sink.begin(meta)
-    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
+    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {law.name}")
     lost_run = 0
     t_loop = time.perf_counter()
     for k in range(config.steps):
@@ -187,25 +252,32 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         t_sec = (k - config.positioning_steps) * dt
         v_sec = secondary(t_sec) if phase is Phase.SECONDARY else np.zeros(6)
         valid = obs.valid
+        if valid and lost_run:
+            event(obs.sim_time, "info", f"features back after {lost_run} iterations")
+        elif not valid and lost_run == 0:
+            many = len(obs.extra_blobs) > 0
+            why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
+                            for i, pair in enumerate(obs.marker_blobs)
+                            for side, b in zip("lr", pair, strict=True) if not b.valid)
+            event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
+        try:
+            if first is not None:
+                cmd, first = first, None
+            else:
+                cmd = _command(law, obs, v_sec)
+        except Exception as exc:  # noqa: BLE001 - the law's own failure ends the run, logged
+            law_error = f"{law.name} at iteration {k}: {type(exc).__name__}: {exc}"
+            stopped = "law_error"
+            event(obs.sim_time, "error", f"stopping: the law failed: {law_error}")
+            break
         if valid:
-            if lost_run:
-                event(obs.sim_time, "info", f"features back after {lost_run} iterations")
             lost_run = 0
-            cmd = law.command(obs.s, v_sec, obs.p_e_true)
             v = cmd.v
         else:
-            if lost_run == 0:
-                many = len(obs.extra_blobs) > 0
-                why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
-                                for i, pair in enumerate(obs.marker_blobs)
-                                for side, b in zip("lr", pair, strict=True) if not b.valid)
-                event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
-            # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
-            cmd = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
             v = np.zeros(6)
         step = ServoStep(
-            iteration=k, sim_time=obs.sim_time, phase=phase, law=config.law, valid=valid,
+            iteration=k, sim_time=obs.sim_time, phase=phase, law=law.name, valid=valid,
             s=np.asarray(obs.s, dtype=float).copy(), s_star=law.s_star.copy(),
             e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
             z_hat=cmd.z_hat if valid else float("nan"),
@@ -239,6 +311,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     t_end = time.perf_counter()
     summary = summary_sink.summary(t_end - t_loop, dt)
     summary["stopped_reason"] = stopped
+    if law_error is not None:
+        summary["law_error"] = law_error
     stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in samples.items()}
     stage_ms = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
     summary["stages_ms"] = stage_ms

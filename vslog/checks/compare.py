@@ -223,24 +223,35 @@ def _diff_labels(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> Fie
                      n_violations=int(step.sum()))
 
 
+#: Fields of a law's own making (its matrices, its task error): of other shapes for another law.
+LAW_FIELDS = ("e1", "L", "W", "W_singular_values", "W_kernel_projector")
+
+
 def compare_arrays(baseline: dict[str, np.ndarray], candidate: dict[str, np.ndarray],
-                   tolerances: dict[str, Tolerance] | None = None) -> tuple[list[FieldDiff], list[str], list[str]]:
+                   tolerances: dict[str, Tolerance] | None = None, *,
+                   laws_differ: bool = False) -> tuple[list[FieldDiff], list[str], list[str]]:
     """Every field the two runs share, step-aligned over their common steps (the first
     ``min(len(baseline), len(candidate))``; :func:`compare_runs` counts a length difference as a
     difference). Returns ``(diffs, only_in_baseline, only_in_candidate)``. ``tolerances``
     overrides :data:`DEFAULT_TOLERANCES` per field. A field whose shape per step differs is
-    :class:`BadInput`: the two runs cannot be compared at all."""
+    :class:`BadInput`: the two runs cannot be compared at all; with ``laws_differ`` (runs of
+    two laws) a law's own field (:data:`LAW_FIELDS`) of other shapes is left out instead, listed
+    on both sides."""
     tols = {**DEFAULT_TOLERANCES, **(tolerances or {})}
     b, c = with_derived(baseline), with_derived(candidate)
     n = min(_n_steps(b), _n_steps(c))
     b, c = {k: v[:n] for k, v in b.items()}, {k: v[:n] for k, v in c.items()}
     diffs = []
+    apart: list[str] = []
     for name in sorted(set(b) & set(c), key=_field_order):
         if np.shape(b[name]) != np.shape(c[name]):
+            if laws_differ and name in LAW_FIELDS:
+                apart.append(name)
+                continue
             raise BadInput(f"field {name}: shape {np.shape(b[name])} in the baseline, {np.shape(c[name])} in the "
                            "candidate (different numbers of points or a different law?)")
         diffs.append(diff_field(name, b[name], c[name], tols.get(name, FALLBACK_TOLERANCE)))
-    return diffs, sorted(set(b) - set(c)), sorted(set(c) - set(b))
+    return diffs, sorted({*(set(b) - set(c)), *apart}), sorted({*(set(c) - set(b)), *apart})
 
 
 def _n_steps(arrays: dict[str, np.ndarray]) -> int:
@@ -297,19 +308,22 @@ def compare_runs(law_b: str, arrays_b: dict[str, np.ndarray], meta_b: dict,
                  law_c: str, arrays_c: dict[str, np.ndarray], meta_c: dict,
                  tolerances: dict[str, Tolerance] | None = None,
                  ignore_metadata: tuple[str, ...] = IGNORED_METADATA) -> Comparison:
-    """Compare two runs of one law over their common steps; a length difference is a difference
-    (the comparison fails). Different laws: :class:`BadInput` (nothing to compare)."""
-    if law_b != law_c:
-        raise BadInput(f"runs of different laws: baseline {law_b}, candidate {law_c} "
-                       "(compare a law with itself; vslog report shows two laws side by side)")
-    diffs, only_b, only_c = compare_arrays(arrays_b, arrays_c, tolerances)
+    """Compare two runs over their common steps; a length difference is a difference (the
+    comparison fails). Runs of two laws (a run and its replay with another law, two laws on one
+    experiment) compare what they share: the commands, the features, the state; a law's own
+    matrices of other shapes are left out (:func:`compare_arrays`), and a note says so."""
+    differ = law_b != law_c
+    diffs, only_b, only_c = compare_arrays(arrays_b, arrays_c, tolerances, laws_differ=differ)
     nb, nc = _n_steps(with_derived(arrays_b)), _n_steps(with_derived(arrays_c))
     notes = []
+    if differ:
+        notes.append(f"runs of two laws: baseline {law_b}, candidate {law_c}; the differences are what the "
+                     "laws do differently (v_cmd: the commands)")
     if nb != nc:
         notes.append(f"runs of different lengths: baseline {nb} steps, candidate {nc}; compared the first "
                      f"{min(nb, nc)}, the {abs(nb - nc)} step(s) only the {'baseline' if nb > nc else 'candidate'} "
                      "has count as a difference")
-    return Comparison(law=law_b, n_steps=min(nb, nc), fields=diffs,
+    return Comparison(law=law_b if not differ else f"{law_b} vs {law_c}", n_steps=min(nb, nc), fields=diffs,
                       metadata=diff_metadata(meta_b, meta_c, ignore_metadata),
                       only_in_baseline=only_b, only_in_candidate=only_c, notes=notes,
                       steps_baseline=nb, steps_candidate=nc)

@@ -35,7 +35,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.json_numbers import finite_or_none
 from vslog.tomlfile import parse_toml, read_text
@@ -43,8 +42,6 @@ from vslog.tomlfile import parse_toml, read_text
 OPS: dict[str, Callable[[Any, Any], bool]] = {
     "<": operator.lt, "<=": operator.le, "==": operator.eq, ">=": operator.ge, ">": operator.gt,
 }
-
-LAWS = LAW_NAMES
 
 REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
     "abs": lambda xs: abs(xs[0]),
@@ -222,8 +219,8 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
         if v is not None and not isinstance(v, str):
             raise RuleError(f"{where}: {field!r} must be a string, got {type(v).__name__} {v!r}")
         strings[field] = v
-    if strings["law"] is not None and strings["law"] not in LAWS:
-        raise RuleError(f"{where}: 'law' must be one of {', '.join(LAWS)}, got {strings['law']!r}")
+    if strings["law"] is not None and not strings["law"].strip():
+        raise RuleError(f"{where}: 'law' must name a law (any law's name: a rule applies to its runs), got ''")
     if strings["reduce"] is not None:
         if strings["reduce"] not in REDUCTIONS:
             raise RuleError(f"{where}: 'reduce' must be one of {', '.join(REDUCTIONS)}, got {strings['reduce']!r}")

@@ -60,13 +60,15 @@ def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dic
     return mode, paths, web_port
 
 
-def live_sinks_from_args(args: argparse.Namespace):
+def live_sinks_from_args(args: argparse.Namespace, laws: list[str] | None = None):
     """For ``run_laws(extra_sinks=...)``: None without ``--rerun``, else ``cfg -> [sink]``.
-    Checks ``--rerun`` (and a serve port being free) before anything runs."""
+    ``laws``: the names of the laws that run (default: from ``--law``). Checks ``--rerun`` (and a
+    serve port being free) before anything runs."""
     values = getattr(args, "rerun", None)
     if values is None:
         return None
-    laws = list(BOTH_LAWS) if args.law == "both" else [args.law]
+    if laws is None:
+        laws = list(BOTH_LAWS) if args.law == "both" else [args.law]
     mode, paths, web_port = parse_rerun(values, Path(args.out), laws)
     from vslog.viewer.destination import has_display
 
@@ -83,4 +85,4 @@ def live_sinks_from_args(args: argparse.Namespace):
                            "(use --force to overwrite)")
     from vslog.viewer import live_sink
 
-    return lambda cfg: [live_sink(mode, paths.get(cfg.law), cfg, web_port=web_port)]
+    return lambda cfg: [live_sink(mode, paths.get(cfg.law_name), cfg, web_port=web_port)]

@@ -95,7 +95,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                     sinks.append(PublishOnEnd(log, paths[cfg.law]))
                 if extra_sinks is not None:
                     sinks.extend(extra_sinks(cfg))
-                task = progress.add_task(f"{cfg.law:<13}", total=cfg.steps)
+                task = progress.add_task(f"{cfg.law_name:<13}", total=cfg.steps)
                 try:
                     # keep_steps=False: the loop's memory stays flat on long runs
                     results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop, keep_steps=False,

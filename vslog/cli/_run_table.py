@@ -30,11 +30,12 @@ def print_summary(console, scenario, results, paths) -> None:
     t.add_column("")
     rows = [summary_rows(r, paths[r.config.law] if paths else None) for r in results]
     for r in results:
-        t.add_column(r.config.law, justify="right")
+        t.add_column(escape(r.config.law_name), justify="right")
     for key in rows[0]:
         t.add_row(escape(key), *(escape(row[key]) for row in rows))
     console.print(t)
     for r in results:
         if r.stopped_reason:
-            console.print(f"[bold red]{r.config.law}: stopped early: {escape(r.stopped_reason)}[/] "
+            why = r.stopped_reason + (f" ({r.summary['law_error']})" if r.summary.get("law_error") else "")
+            console.print(f"[bold red]{escape(r.config.law_name)}: stopped early: {escape(why)}[/] "
                           "(everything up to then is logged)")

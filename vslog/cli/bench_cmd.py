@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from vslog.cli._backends import BACKENDS, require_backend
-from vslog.defaults import LAW_NAMES, POSITIONING_STEPS, S_STAR_PX
+from vslog.defaults import POSITIONING_STEPS, S_STAR_PX
 from vslog.errors import BadInput, InvalidValue
 
 DT_MS = 1000.0 / 30.0
@@ -61,8 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=600, metavar="N",
                    help=f"iterations per backend: {POSITIONING_STEPS} positioning, then the secondary task "
                         "(default 600)")
-    p.add_argument("--law", choices=LAW_NAMES, default="real_stereo",
-                   help="control law of the measured run (default: real_stereo)")
+    p.add_argument("--law", default="real_stereo", metavar="LAW",
+                   help="control law of the measured run: a built-in or plug-in law's name, MODULE:CLASS or "
+                        "FILE.py:CLASS (default: real_stereo)")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough, as vslog run)")
     p.add_argument("--target", default="point", metavar="point|pair|triangle|square|FILE",
@@ -132,13 +133,13 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
                                secondary_steps=max(args.steps - POSITIONING_STEPS, 0),
                                s_star=tuple(float(x) for x in s_star))
     except InvalidValue as exc:
-        raise BadInput(f"--steps {exc.problem}") from None
+        raise BadInput(f"{'--law' if exc.name == 'law' else '--steps'} {exc.problem}") from None
     backend = make_backend(name, scenario, target=target)
     clock = _FirstIteration()
     floor = overlap = None
     try:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
-            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images,
+            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law_name}.mcap", image_format=args.images,
                                                     background=releases_gil(backend))
             ns = argparse.Namespace(backend=name, no_progress=True)
             with open(os.devnull, "w") as devnull:

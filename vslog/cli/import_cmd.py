@@ -12,9 +12,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", metavar="BAG", help="rosbag2 directory or .mcap file")
     parser.add_argument("--topics", required=True, metavar="TOPICS.toml", help="which topics carry what")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory: DIR/<law>.mcap")
-    from vslog.defaults import LAW_NAMES
-
-    parser.add_argument("--law", choices=LAW_NAMES, help="the law that ran (else TOPICS.toml)")
+    parser.add_argument("--law", metavar="LAW", help="the law that ran: a built-in or plug-in law's name, "
+                        "MODULE:CLASS or FILE.py:CLASS (else TOPICS.toml; docs/laws.md)")
     parser.add_argument("--s-star", nargs=4, type=float, metavar=("U_L", "V_L", "U_R", "V_R"),
                         help="desired features, px from the principal point (else TOPICS.toml)")
     parser.add_argument("--positioning-s", type=float, metavar="S",

@@ -17,8 +17,6 @@ from vslog.cli._backends import BACKENDS, require_backend
 from vslog.cli._rerun_option import add_rerun_argument
 from vslog.errors import BadInput, InvalidValue
 
-LAW_CHOICES = (*defaults.LAW_NAMES, "both")
-
 #: ExperimentConfig field (or backend argument) -> the option that sets it, for error messages.
 OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioning_steps": "--positioning-steps",
              "secondary_steps": "--secondary-steps", "steps": "the step count (--positioning-steps + "
@@ -27,7 +25,9 @@ OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioni
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--law", choices=LAW_CHOICES, default="both", help="control law (default: both, one file each)")
+    p.add_argument("--law", default="both", metavar="LAW",
+                   help="control law: real_stereo, stacked_mono, both (one file each; the default), the name of an "
+                        "installed plug-in (entry points vslog.laws), MODULE:CLASS or FILE.py:CLASS (docs/laws.md)")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough)")
     p.add_argument("--backend", choices=BACKENDS, default="robosuite",
@@ -97,6 +97,7 @@ def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option. ``s_star``: the desired features
     (4k, from the target; default ``--s-star``)."""
+    from vslog.control import probe_law
     from vslog_sim.experiment import ExperimentConfig
     from vslog_sim.kinematic import check_feature_noise
 
@@ -111,9 +112,15 @@ def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
         raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
     for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
         try:
-            cfg.make_law(scenario)
+            law = cfg.make_law(scenario)
+            if not cfg.law_ref().builtin:
+                probe_law(law)  # a plug-in's outputs at s*: the contract's shapes, finite
+        except InvalidValue as exc:
+            raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
         except ValueError as exc:
             raise BadInput(f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}: {exc}") from None
+    if len({cfg.law_name for cfg in configs}) < len(configs):
+        raise BadInput(f"--law {args.law}: two laws of one name")
     return configs
 
 
@@ -125,12 +132,12 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
     target, s_star = load_run_target(args, scenario)
     configs = make_configs(args, scenario, s_star)
-    laws = [cfg.law for cfg in configs]
-    paths = {law: args.out / f"{law}.mcap" for law in laws}
+    paths = {cfg.law: args.out / f"{cfg.law_name}.mcap" for cfg in configs}  # spec -> DIR/<name>.mcap
     _refuse_existing(paths, args.force)
     from vslog.cli._rerun_option import live_sinks_from_args
 
-    live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
+    # --rerun checked (values, port, existing .rrd) before the run
+    live = live_sinks_from_args(args, [cfg.law_name for cfg in configs])
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -140,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from vslog.cli._run_dir import locked
     from vslog.cli._run_laws import LogWriteFailed, run_laws
     from vslog.cli._stop_signals import stop_on_signals
+    from vslog.control import LawFailed
 
     console = make_console()
     with locked(args.out):
@@ -151,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
         except LogWriteFailed as exc:
             print(f"vslog run: {exc}", file=sys.stderr)
             return exc.exit_code
+        except LawFailed as exc:  # the law failed at its first step: nothing of it was written
+            raise BadInput(f"--law {exc.problem}") from None
     from vslog.cli._run_table import print_summary
 
     if results:

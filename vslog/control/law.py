@@ -233,12 +233,5 @@ class StackedMonoLaw(ServoLaw):
         return np.eye(4 * L3st.shape[0])
 
 
+#: The built-in laws by name; :mod:`vslog.control.registry` is where laws are looked up.
 LAWS: dict[str, type[ServoLaw]] = {RealStereoLaw.name: RealStereoLaw, StackedMonoLaw.name: StackedMonoLaw}
-
-
-def make_law(name: str, rig: StereoRig, s_star, **options) -> ServoLaw:
-    """A law by name (``real_stereo`` or ``stacked_mono``)."""
-    try:
-        return LAWS[name](rig, s_star, **options)
-    except KeyError:
-        raise ValueError(f"law must be one of {', '.join(LAWS)}, got {name!r}") from None

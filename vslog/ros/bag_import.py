@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 
-from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
 from vslog.step import BlobStats, Observation, Phase, ServoStep
 
@@ -155,8 +154,13 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     law = law or topics.law
     if law is None:
         raise BadInput(f"{topics.source}: which law ran? give [experiment] law or --law")
-    if law not in LAW_NAMES:
-        raise BadInput(f"law must be one of {', '.join(LAW_NAMES)}, got {law!r}")
+    from vslog.control import resolve_law
+    from vslog.errors import InvalidValue
+
+    try:
+        law_ref = resolve_law(law)
+    except InvalidValue as exc:
+        raise BadInput(str(exc)) from None
     star = s_star if s_star is not None else topics.s_star
     if star is None:
         raise BadInput(f"{topics.source}: the desired features are unknown: give [experiment] s_star or --s-star")
@@ -165,7 +169,7 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
         raise BadInput(f"{topics.source}: where does the secondary phase start? give [experiment] positioning_s "
                        "or --positioning-s (a large value: positioning only)")
     out_dir = Path(out_dir)
-    out = out_dir / f"{law}.mcap"
+    out = out_dir / f"{law_ref.name}.mcap"
     if out.exists() and not force:
         raise RunExists(f"{out} exists; not overwriting it (use --force)")
     if out.is_dir():
@@ -216,18 +220,18 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
                   "pairs_before_first_twist": before, "undecodable_left": sc.undecodable["left"],
                   "undecodable_right": sc.undecodable["right"], "twists": len(sc.twist_t),
                   "measured_twists": len(sc.meas_t), "joint_states": len(sc.joint_t)}
-        steps = _steps(sc, topics, rig, law, np.asarray(star, dtype=float), float(pos_s), li, ri, t_pair, tw_v[k_tw])
+        steps = _steps(sc, topics, rig, law_ref, np.asarray(star, dtype=float), float(pos_s), li, ri, t_pair, tw_v[k_tw])
         period_s = pairing.period_ns / 1e9
         dt = (float(np.median(np.diff(t_pair))) / 1e9 if t_pair.size > 1
               else (period_s if np.isfinite(period_s) else 0.0))
         n_pos = int(sum(s.phase == Phase.POSITIONING for s in steps))
         meta = {
-            "law": law,
+            "law": law_ref.name,
             "seed": None,
             "backend": {"name": "imported", "bag": str(bag)},
             "scenario": {"name": "imported"},
             "nominal_rig": rig.to_dict(),
-            "config": {"law": law, "s_star": [float(x) for x in star], "lambda": topics.lam, "gamma": topics.gamma,
+            "config": {"law": law_ref.spec, "s_star": [float(x) for x in star], "lambda": topics.lam, "gamma": topics.gamma,
                        "interaction": topics.interaction, "depth": "estimated", "dt": dt,
                        "positioning_steps": n_pos, "secondary_steps": len(steps) - n_pos,
                        "positioning_s": float(pos_s)},
@@ -236,6 +240,8 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
                          "first_pair_stamp_ns": int(t_pair[0]),
                          "blob_hsv": topics.detector.hsv.__dict__, "blob_min_area": topics.detector.min_area},
         }
+        if law_ref.metadata() is not None:
+            meta["law_plugin"] = law_ref.metadata()
         _write(out, force, meta, steps, sc, reader, bag, topics, li, ri, images, progress, McapSink)
         return ImportResult(out, len(steps), counts)
     finally:
@@ -316,11 +322,11 @@ def _last_at_or_before(t: np.ndarray, values: list[np.ndarray], t_pair: np.ndarr
     return out
 
 
-def _steps(sc: _Scan, topics: Topics, rig, law_name: str, s_star: np.ndarray, pos_s: float, li: np.ndarray,
+def _steps(sc: _Scan, topics: Topics, rig, law_ref, s_star: np.ndarray, pos_s: float, li: np.ndarray,
            ri: np.ndarray, t_pair: np.ndarray, v_cmd: np.ndarray) -> list[ServoStep]:
     from vslog.control import make_law
 
-    law = make_law(law_name, rig, s_star, lam=topics.lam or 1.0, gamma=topics.gamma or 0.0,
+    law = make_law(law_ref, rig, s_star, lam=topics.lam or 1.0, gamma=topics.gamma or 0.0,
                    interaction=topics.interaction)
     t0 = int(t_pair[0])
     v_meas = _last_at_or_before(np.array(sc.meas_t), sc.meas_v, t_pair, 6)
@@ -343,7 +349,7 @@ def _steps(sc: _Scan, topics: Topics, rig, law_name: str, s_star: np.ndarray, po
         t_s = (int(t_pair[k]) - t0) / 1e9
         e1 = cmd.e1 if valid else np.full_like(cmd.e1, np.nan)
         steps.append(ServoStep(
-            iteration=k, sim_time=t_s, phase=Phase.POSITIONING if t_s < pos_s else Phase.SECONDARY, law=law_name,
+            iteration=k, sim_time=t_s, phase=Phase.POSITIONING if t_s < pos_s else Phase.SECONDARY, law=law_ref.name,
             valid=valid, s=s, s_star=s_star, e1=e1, z_hat=cmd.z_hat if valid else float("nan"),
             z_true=float("nan"), blobs=(bl, br), v_cmd=v, v_meas=v_meas[k], v_sec=nan6, L=cmd.L, W=cmd.W,
             W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank,

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from vslog.defaults import LAW_NAMES as LAWS
 from vslog.errors import BadInput
 from vslog.tomlfile import parse_toml, read_text
 from vslog.vision import OBJECT_HSV, BlobDetector, HsvRange
@@ -137,8 +136,8 @@ def parse_topics(text: str, source: str = "<memory>") -> Topics:
         raise BadInput(f"{source}: [experiment] has unknown key(s) {', '.join(sorted(extra))} "
                        f"(known: {', '.join(_EXPERIMENT_KEYS)})")
     law = exp.get("law")
-    if law is not None and law not in LAWS:
-        raise BadInput(f"{source}: [experiment] law must be one of {', '.join(LAWS)}, got {law!r}")
+    if law is not None and (not isinstance(law, str) or not law.strip()):
+        raise BadInput(f"{source}: [experiment] law must be a law's name or spec (docs/laws.md), got {law!r}")
     interaction = exp.get("interaction", "desired")
     if interaction not in ("desired", "current", "mean"):
         raise BadInput(f"{source}: [experiment] interaction must be desired, current or mean, got {interaction!r}")

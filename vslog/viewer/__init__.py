@@ -41,7 +41,7 @@ def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
         raise BadInput("--rerun save needs a path")
     from .live import LIVE_IMAGE_EVERY, RerunSink
 
-    return RerunSink(mode, cfg.law, path=None if path is None else Path(path), web_port=web_port,
+    return RerunSink(mode, getattr(cfg, "law_name", cfg.law), path=None if path is None else Path(path), web_port=web_port,
                      image_every=LIVE_IMAGE_EVERY if image_every is None else image_every)
 
 
