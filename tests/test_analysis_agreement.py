@@ -52,7 +52,7 @@ def test_missing_logged_arrays_are_not_checked_and_said_so() -> None:
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda r: r.metadata.update(law="visual_magic"), "law 'visual_magic' is not one the analysis knows"),
+    (lambda r: r.metadata.pop("law"), "the log does not name its law"),
     (lambda r: r.metadata.pop("nominal_rig"), "no 'nominal_rig'"),
     (lambda r: r.metadata.update(nominal_rig={"baseline": 0.1}), "not a calibration the analysis knows"),
     (lambda r: r.metadata["config"].update(interaction="sideways"), "interaction='sideways'"),

@@ -124,10 +124,8 @@ def test_runs_of_different_lengths_compare_their_common_steps_and_differ(mono):
     assert same.passed and same.identical and not same.lengths_differ and same.notes == []
 
 
-def test_different_laws_or_shapes_are_bad_input(mono):
+def test_different_shapes_of_one_law_are_bad_input(mono):
     arrays, _ = mono
-    with pytest.raises(BadInput, match="runs of different laws: baseline stacked_mono, candidate real_stereo"):
-        compare_runs("stacked_mono", arrays, {}, "real_stereo", arrays, {})
     wider = {**arrays, "e1": np.zeros((len(arrays["e1"]), 3))}
     with pytest.raises(BadInput, match=r"field e1: shape \(150, 4\) in the baseline, \(150, 3\) in the candidate"):
         compare_arrays(arrays, wider)
@@ -157,12 +155,21 @@ def test_metadata_changes_ignore_what_is_expected_to_differ():
     assert flatten({"a": {"b": {"c": 1}, "d": {}}}) == {"a.b.c": 1, "a.d": {}}
 
 
-def test_two_laws_differ_in_everything_that_matters():
-    # the comparison is of one law with itself; a real-stereo candidate is refused, not diffed
+def test_two_laws_compare_what_they_share():
+    # a law's own matrices of other shapes (W 4x6 against 3x6, e1 px against m) are left out and
+    # listed; the commands, the features and the state are compared, and differ
     sm, _ = simulate("stacked_mono")
     rs, _ = simulate("real_stereo")
-    with pytest.raises(BadInput, match="different laws"):
-        compare_runs("stacked_mono", sm, {}, "real_stereo", rs, {})
+    res = compare_runs("stacked_mono", sm, {}, "real_stereo", rs, {})
+    assert res.law == "stacked_mono vs real_stereo" and not res.passed
+    apart = ["W", "W_singular_values", "e1"]
+    assert res.only_in_baseline == apart == res.only_in_candidate
+    fields = {f.field: f for f in res.fields}
+    assert not set(apart) & set(fields) and {"L", "v_cmd", "s"} <= set(fields)
+    assert fields["v_cmd"].first_violation_step == 0 and fields["iteration"].identical
+    assert any("runs of two laws" in n for n in res.notes)
+    with pytest.raises(BadInput, match="field e1: shape"):  # one law: other shapes are not comparable
+        compare_runs("stacked_mono", sm, {}, "stacked_mono", rs, {})
 
 
 def test_a_changed_gain_shows_in_twists_and_metadata():
