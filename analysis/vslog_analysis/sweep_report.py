@@ -36,6 +36,8 @@ METRICS: dict[str, str] = {
     "depth.rmse_m": "depth error rms (m)",
 }
 LAW_STYLE = {"stacked_mono": ("tab:red", "stacked mono"), "real_stereo": ("tab:blue", "real stereo")}
+#: Colours of the other laws in a sweep (plug-ins), in the order of their names.
+_OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:cyan", "tab:pink", "tab:olive", "tab:brown")
 REPORT_FILES = ("sweep_report.md", "sweep_report.html", "sweep_summary.json")
 
 
@@ -99,6 +101,12 @@ class SweepResults:
     def law(self, law: str) -> np.ndarray:
         return (self.columns["law"] == law) & (self.columns["status"] != "failed")
 
+    def styles(self) -> dict[str, tuple[str, str]]:
+        """law -> (colour, label): the paper's two (:data:`LAW_STYLE`), then every other law in the
+        results (plug-ins) by name."""
+        others = sorted({str(x) for x in self.columns["law"]} - set(LAW_STYLE))
+        return {**LAW_STYLE, **{law: (_OTHER_COLORS[i % len(_OTHER_COLORS)], law) for i, law in enumerate(others)}}
+
 
 def load_results(sweep_dir: str | Path) -> SweepResults:
     """``DIR/results.parquet`` as numpy columns (None -> NaN), with the sweep's axes."""
@@ -133,7 +141,7 @@ def sensitivity(res: SweepResults) -> list[dict]:
     unit), ``r2`` the share of the metric's variance it explains, ``slope`` the linear trend per
     unit of the key. Rows sorted by effect."""
     rows = []
-    for law in LAW_STYLE:
+    for law in res.styles():
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)
@@ -206,7 +214,7 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     x = res.col(key)
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
-        for law, (color, name) in LAW_STYLE.items():
+        for law, (color, name) in res.styles().items():
             sel = res.law(law)
             xs: np.ndarray = np.unique(x[sel & np.isfinite(x)]) if x.dtype != object else np.zeros(0)
             med, lo, hi = [], [], []
@@ -244,7 +252,7 @@ def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> b
     ax.set_xlabel(_short(kx), fontsize=8)
     ax.set_ylabel(_short(ky), fontsize=8)
     fig.colorbar(im, ax=ax).set_label(METRICS[metric], fontsize=7)
-    ax.set_title(f"{LAW_STYLE[law][1]}: {METRICS[metric]}", fontsize=8)
+    ax.set_title(f"{res.styles()[law][1]}: {METRICS[metric]}", fontsize=8)
     return _png(fig)
 
 
@@ -253,7 +261,7 @@ def fig_distributions(res: SweepResults) -> bytes:
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.7))
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
-        for law, (color, name) in LAW_STYLE.items():
+        for law, (color, name) in res.styles().items():
             yy = y[res.law(law) & np.isfinite(y)]
             if yy.size:
                 ax.hist(yy, bins=40, color=color, alpha=0.5, label=f"{name} (n={yy.size})")
@@ -268,7 +276,7 @@ def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     d = pred["delta_px"]
-    for law, (color, name) in LAW_STYLE.items():
+    for law, (color, name) in res.styles().items():
         sel = res.law(law) & np.isfinite(d)
         ax.scatter(d[sel], res.col("phases.positioning.roll_rate_rad_s_last_100")[sel], s=8, color=color,
                    alpha=0.6, label=f"{name}: measured")
@@ -300,7 +308,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                         f"Monte Carlo parameters: {', '.join(res.random_keys) or 'none'}."))
     summary: dict = {"runs": res.n, **counts, "grid": res.grid_keys, "random": res.random_keys, "metrics": {}}
     rows = []
-    for law in LAW_STYLE:
+    styles = res.styles()
+    for law in styles:
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)[sel]
@@ -309,7 +318,7 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                 stats = {"median": float(np.median(y)), "p10": float(np.percentile(y, 10)),
                          "p90": float(np.percentile(y, 90)), "max": float(y.max())}
                 summary["metrics"].setdefault(law, {})[metric] = stats
-                rows.append([LAW_STYLE[law][1], metric, *(_fmt(v) for v in stats.values())])
+                rows.append([styles[law][1], metric, *(_fmt(v) for v in stats.values())])
     blocks.append(("h2", "Metrics over the whole sweep"))
     blocks.append(("table", ["law", "metric", "median", "p10", "p90", "max"], rows))
     sens = sensitivity(res)
@@ -323,13 +332,13 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
     for row in sens:
         best.setdefault((row["law"], row["metric"]), row)
     blocks.append(("table", ["law", "metric", "parameter moving it most", "effect", "R2", "slope", "runs"],
-                   [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
+                   [[styles[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
                      _fmt(d["slope"]), str(d["runs"])] for d in best.values()]))
     keys = res.grid_keys + res.random_keys
-    for law in LAW_STYLE:
+    for law in styles:
         effect = {(d["key"], d["metric"]): d["effect"] for d in sens if d["law"] == law}
         if effect:
-            blocks.append(("p", f"{LAW_STYLE[law][1]}: the effect of every parameter on every metric "
+            blocks.append(("p", f"{styles[law][1]}: the effect of every parameter on every metric "
                                 "(the largest per metric in bold)."))
             top = {m: max((k for k in keys if (k, m) in effect), key=lambda k: abs(effect[(k, m)]), default=None)
                    for m in METRICS}
@@ -359,7 +368,7 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                 blocks.append(("fig", f"axis_{i}", f"against {key}", fig_axis(res, key)))
         if len(res.grid_keys) == 2:
             blocks.append(("h2", "Heat maps"))
-            for law in LAW_STYLE:
+            for law in styles:
                 blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
                                fig_heatmap(res, res.grid_keys[0], res.grid_keys[1],
                                            "phases.positioning.roll_rate_rad_s_last_100", law)))

@@ -185,6 +185,13 @@ def batch_key(scenario: Scenario, config: ExperimentConfig) -> str:
     return json.dumps(d, sort_keys=True, default=list)
 
 
+def batchable(config: ExperimentConfig) -> bool:
+    """Whether the batched engine can run this config's law: every law at the desired features
+    (its matrices are constant, made once by the law itself), the built-in laws at the current
+    or mean features too (there the engine evaluates the paper's error maps for the batch)."""
+    return config.interaction == "desired" or config.law_ref().builtin
+
+
 def run_batch(runs: list[BatchRun]) -> BatchResult:
     """Run every run of the batch (same :func:`batch_key`) to its end or its early stop.
 
@@ -198,6 +205,9 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
     if any(r.feature_noise_px < 0 for r in runs):
         raise ValueError("feature_noise_px must be >= 0")
     B, steps = len(runs), cfg0.steps
+    if not batchable(cfg0):
+        raise ValueError(f"law {cfg0.law_name}: the batched engine evaluates a plug-in law at the desired features "
+                         "only (run it through run_experiment)")
     law = cfg0.make_law(sc0)
     if law.n_points != 1:
         raise ValueError("the batched engine simulates one point")

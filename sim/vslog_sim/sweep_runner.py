@@ -98,6 +98,7 @@ def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | 
         row.update(status="failed", error=error)
         return row
     row.update(status=status or ("ok" if report.get("stopped_reason") is None else "stopped_early"), error=None)
+    row["law"] = report.get("law", spec.law)  # the law's name (a plug-in's spec names it in command_line)
     for k, v in flatten(report).items():
         row.setdefault(k, v)
     return row
@@ -167,7 +168,7 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
     import tempfile
 
     from .kinematic import KinematicBackend
-    from .kinematic_batch import BatchRun, run_batch
+    from .kinematic_batch import BatchRun, batchable, run_batch
 
     node = _node_id()
     rows: list[dict] = []
@@ -178,12 +179,12 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
             todo.append((spec, make_scenario(spec.scenario)))
         except Exception as exc:  # noqa: BLE001 - a drawn value that makes no valid scenario
             rows.append(_row(spec, node, error=_error(exc)))
-    if keep_logs:
+    if keep_logs or (todo and not batchable(experiment_config(todo[0][0]))):
         with tempfile.TemporaryDirectory() as tmp:
             for spec, sc in todo:
                 try:
                     row, data = _single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                            sc, True, tmp)
+                                            sc, keep_logs, tmp)
                     rows.append(row)
                     if data is not None:
                         logs[spec.run_id] = data

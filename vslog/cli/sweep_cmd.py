@@ -30,6 +30,14 @@ def run(args: argparse.Namespace) -> int:
     from vslog.sweep import load_sweep
 
     spec = load_sweep(args.sweep)
+    from vslog.control import resolve_law
+    from vslog.errors import InvalidValue
+
+    for law in spec.law_specs():  # a plug-in that does not import is bad input before anything runs
+        try:
+            resolve_law(law)
+        except InvalidValue as exc:
+            raise BadInput(f"{args.sweep}: run.law {exc.problem}") from None
     if args.workers is not None and args.workers < 1:
         raise BadInput(f"--workers must be >= 1, got {args.workers}")
     import importlib.util

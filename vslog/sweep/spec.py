@@ -46,7 +46,9 @@ def _int(v) -> bool:
 #: ``[run]`` options: name -> (check, what it must be, default). Those of ``vslog run`` that
 #: describe a run (not where it is written or how it is shown).
 RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
-    "law": (lambda v: v in (*LAWS, "both"), "one of stacked_mono, real_stereo, both", "both"),
+    "law": (lambda v: isinstance(v, str) and v.strip() != "",
+            "both, a law's name (real_stereo, stacked_mono, an installed plug-in), MODULE:CLASS or FILE.py:CLASS",
+            "both"),
     "calibration": (lambda v: isinstance(v, str) and v != "", "a scenario name or file", "rough"),
     "backend": (lambda v: v in ("kinematic", "robosuite"), "kinematic or robosuite", "kinematic"),
     "positioning_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
@@ -124,6 +126,14 @@ class SweepSpec:
     def __len__(self) -> int:
         n = math.prod(len(a.values) for a in self.grid) * max(self.samples, 1)
         return n * (1 if any(a.key == "run.law" for a in self.grid) else len(self.laws))
+
+    def law_specs(self) -> list[str]:
+        """Every law the sweep's runs name (to check they import before anything runs)."""
+        named = {v for a in self.grid if a.key == "run.law" for v in a.values}
+        if not named:
+            law = self.base_options["law"]
+            named = set(self.laws) if law == "both" else {law}
+        return sorted(named)
 
     @property
     def fingerprint(self) -> str:
@@ -344,6 +354,7 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
     options["calibration"] = calib
+    options["law"] = law_path(options["law"], base_dir)
 
     grid_raw = d.get("grid", [])
     if not isinstance(grid_raw, list):
@@ -399,12 +410,23 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
             params.append(RandomParam(key, dist, a, b))
     law_swept = any(a.key == "run.law" for a in grid)
     if law_swept and any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
-        raise BadInput(f"{origin}: grid axis 'run.law': values must be stacked_mono or real_stereo, not both")
+        raise BadInput(f"{origin}: grid axis 'run.law': values must be laws (stacked_mono, real_stereo, a plug-in), "
+                       "not both")
+    grid = [Axis(a.key, tuple(law_path(v, base_dir) for v in a.values)) if a.key == "run.law" else a for a in grid]
     if options["positioning_steps"] + options["secondary_steps"] == 0 and not any(
             a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
         raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
     return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
                      samples=samples, random_seed=rseed, params=tuple(params))
+
+
+def law_path(law: str, base_dir: Path | None) -> str:
+    """A law spec as the runs get it: ``FILE.py:CLASS`` with a relative file made absolute, relative
+    to the sweep file's directory (a worker runs elsewhere); anything else as it is."""
+    where, sep, attr = law.rpartition(":")
+    if not sep or not where.endswith(".py") or base_dir is None or Path(where).is_absolute():
+        return law
+    return f"{(base_dir / where).resolve()}:{attr}"
 
 
 def _check_new_key(origin: str, key, seen: set[str]) -> None:
