@@ -14,8 +14,8 @@ Importable without matplotlib, robosuite or the log reader; figures live in
 from .agreement import RTOL_AGREE, Agreement, check_agreement
 from .batched import Recomputed, recompute, secondary_velocity
 from .fits import ExpFit, discrete_time_constant, fit_exponential
-from .many import analyze_many, iter_analyze_many, recompute_many
 from .law_source import REBUILT_LAWS, LawSource, law_source
+from .many import analyze_many, iter_analyze_many, recompute_many
 from .rundata import RunData
 from .summary import SCHEMA, RunAnalysis, analyze, analyze_recomputed, report_json
 

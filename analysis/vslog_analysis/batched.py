@@ -422,7 +422,7 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.nda
     split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``, written into ``b.out``."""
     out, rtol, des = b.out, b.rtol, b.des
     if b.interaction == "desired":
-        assert b.W_pinv is not None and b.P is not None
+        assert b.W_pinv is not None and b.P is not None and des.E is not None
         e1 = b.de[rows] @ des.E.T
         v_prim = e1 @ b.W_pinv.T
         v_sec_p = b.v_sec[rows] @ b.P.T
@@ -506,7 +506,9 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     pts = _points(run, rig, depth, s)
     des = _desired(rig, src, run.s_star)
     logged = _logged_law(run) if src.mode == "logged" else None
-    out = _empty_outputs(n, (logged["W"] if logged is not None else des.W).shape[-2])
+    W0 = logged["W"] if logged is not None else des.W
+    assert W0 is not None
+    out = _empty_outputs(n, W0.shape[-2])
     W_pinv, P = _desired_law(out, des, rtol, n) if interaction == "desired" else (None, None)
     batch = _Batch(rig=rig, law=src, interaction=interaction, rtol=rtol, lam=run.lam, gamma=run.gamma, s=s,
                    de=s - run.s_star, v_sec=secondary_velocity(run), pts=pts, des=des, logged=logged,

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
@@ -41,8 +42,6 @@ from vslog.model import (
     triangulate,
 )
 from vslog.step import Phase
-
-from vslog.errors import BadInput
 
 from .batched import Recomputed, _eq6_coords, _split_kernel_range
 from .law_source import LawSource, law_source

@@ -204,7 +204,7 @@ def law_ref_of(cls: type) -> LawRef:
         if cls is builtin:
             return LawRef(name, "builtin", name, builtin)
     spec = f"{cls.__module__}:{cls.__qualname__}"
-    check_law_class(spec, cls)
+    cls = check_law_class(spec, cls)
     source, sha = _source_of(cls)
     module = sys.modules.get(cls.__module__)
     from_file = cls.__module__ == "__main__" or cls.__module__.startswith("vslog_law_")

@@ -220,7 +220,8 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
                   "pairs_before_first_twist": before, "undecodable_left": sc.undecodable["left"],
                   "undecodable_right": sc.undecodable["right"], "twists": len(sc.twist_t),
                   "measured_twists": len(sc.meas_t), "joint_states": len(sc.joint_t)}
-        steps = _steps(sc, topics, rig, law_ref, np.asarray(star, dtype=float), float(pos_s), li, ri, t_pair, tw_v[k_tw])
+        steps = _steps(sc, topics, rig, law_ref, np.asarray(star, dtype=float), float(pos_s), li, ri, t_pair,
+                       tw_v[k_tw])
         period_s = pairing.period_ns / 1e9
         dt = (float(np.median(np.diff(t_pair))) / 1e9 if t_pair.size > 1
               else (period_s if np.isfinite(period_s) else 0.0))
@@ -231,7 +232,8 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
             "backend": {"name": "imported", "bag": str(bag)},
             "scenario": {"name": "imported"},
             "nominal_rig": rig.to_dict(),
-            "config": {"law": law_ref.spec, "s_star": [float(x) for x in star], "lambda": topics.lam, "gamma": topics.gamma,
+            "config": {"law": law_ref.spec, "s_star": [float(x) for x in star], "lambda": topics.lam,
+                       "gamma": topics.gamma,
                        "interaction": topics.interaction, "depth": "estimated", "dt": dt,
                        "positioning_steps": n_pos, "secondary_steps": len(steps) - n_pos,
                        "positioning_s": float(pos_s)},

@@ -354,7 +354,7 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
     options["calibration"] = calib
-    options["law"] = law_path(options["law"], base_dir)
+    options["law"] = law_path(str(options["law"]), base_dir)
 
     grid_raw = d.get("grid", [])
     if not isinstance(grid_raw, list):

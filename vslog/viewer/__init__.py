@@ -41,8 +41,8 @@ def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
         raise BadInput("--rerun save needs a path")
     from .live import LIVE_IMAGE_EVERY, RerunSink
 
-    return RerunSink(mode, getattr(cfg, "law_name", cfg.law), path=None if path is None else Path(path), web_port=web_port,
-                     image_every=LIVE_IMAGE_EVERY if image_every is None else image_every)
+    return RerunSink(mode, getattr(cfg, "law_name", cfg.law), path=None if path is None else Path(path),
+                     web_port=web_port, image_every=LIVE_IMAGE_EVERY if image_every is None else image_every)
 
 
 __all__ = ["MODES", "live_sink"]
