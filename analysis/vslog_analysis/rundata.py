@@ -244,6 +244,12 @@ class RunData:
         return isinstance(self.metadata.get("imported"), dict)
 
     @property
+    def replay(self) -> bool:
+        """An open-loop replay (``vslog replay``): the features are the source run's, not the
+        result of this law's commands."""
+        return isinstance(self.metadata.get("replay"), dict)
+
+    @property
     def has_ground_truth(self) -> bool:
         """Whether the log holds the true object point (``p_e_true``) at some step."""
         p = self.arrays.get("p_e_true")

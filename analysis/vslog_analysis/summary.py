@@ -407,6 +407,12 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
         report["ground_truth"] = run.has_ground_truth
         if run.imported:
             report["imported"] = dict(run.metadata["imported"])
+        if run.replay:
+            report["replay"] = dict(run.metadata["replay"])
+            _open_loop(report)
+            notes.append(f"a replay (open loop) of {run.metadata['replay'].get('source')}: the commands are this "
+                         "law's at the source run's features; the closed-loop quantities (trajectory, final error, "
+                         "fits, depth error, joint margins) are not applicable")
         report["not_available"] = not_available(run, report)
         if "depth.rmse_m" in report["not_available"]:
             report["depth"]["reason"] = report["not_available"]["depth.rmse_m"]
@@ -432,12 +438,41 @@ def analyze_recomputed(run: RunData, rec: Recomputed, points_series: dict[str, n
     return a
 
 
+#: What a replay cannot say (its features are the source run's: the loop was not closed with this
+#: law): per phase, and of the run.
+OPEN_LOOP_PHASE_KEYS = ("final_error_px", "final_error_norm_px", "error_px_rms", "object_distance_m",
+                        "measured_roll_rate_rad_s_last_100", "measured_roll_rate_rad_s_rms", "joint_margin_min_rad",
+                        "roll_angle_rad", "time_constant_s", "time_constant_ratio", "error_fit_r2", "offset_px",
+                        "offset_norm_px", "velocity_time_constant_s", "velocity_fit_r2")
+OPEN_LOOP_KEYS = ("roll_angle_rad", "depth.rmse_m", "depth.max_abs_error_m", "depth.mean_error_m",
+                  "depth.point_rmse_m")
+OPEN_LOOP_REASON = ("a replay (open loop): the features are the source run's, not the result of this law's "
+                    "commands")
+
+
+def _open_loop(report: dict) -> None:
+    """A replay's closed-loop numbers set to null (:func:`not_available` says why)."""
+    for vals in report["phases"].values():
+        for k in OPEN_LOOP_PHASE_KEYS:
+            if k in vals:
+                vals[k] = None
+        vals.pop("time_constant_note", None)
+    for key in OPEN_LOOP_KEYS:
+        node = report
+        *parents, last = key.split(".")
+        for part in parents:
+            node = node[part]
+        node[last] = None
+    report["joint_limits"] = {"available": False, "reason": OPEN_LOOP_REASON}
+
+
 def not_available(run: RunData, report: dict) -> dict[str, str]:
     """Dotted report key -> why its value is null: what the log cannot give (ground truth, an
-    unknown gain, no measured twist). ``vslog check`` reports rules on these keys as "n/a"."""
+    unknown gain, no measured twist; a replay's closed-loop numbers). ``vslog check`` reports
+    rules on these keys as "n/a"."""
     out: dict[str, str] = {}
     phases = report["phases"]
-    if not run.has_ground_truth:
+    if not run.has_ground_truth and not run.replay:
         why = ("no ground truth: an imported recording has no true depth or true pose" if run.imported
                else "no ground truth (p_e_true) in the log")
         for k in ("rmse_m", "max_abs_error_m", "mean_error_m", "point_rmse_m"):
@@ -453,6 +488,10 @@ def not_available(run: RunData, report: dict) -> dict[str, str]:
         for name in phases:
             for k in ("measured_roll_rate_rad_s_last_100", "measured_roll_rate_rad_s_rms"):
                 out[f"phases.{name}.{k}"] = "no measured twist in the log"
+    if run.replay:
+        for name, vals in phases.items():
+            out.update({f"phases.{name}.{k}": OPEN_LOOP_REASON for k in OPEN_LOOP_PHASE_KEYS if k in vals})
+        out.update(dict.fromkeys(OPEN_LOOP_KEYS, OPEN_LOOP_REASON))
     return {k: v for k, v in out.items() if _lookup_none(report, k)}
 
 

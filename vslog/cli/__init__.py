@@ -24,6 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
     "import": ("vslog.cli.import_cmd", "a ROS 2 recording (rosbag2 / .mcap) -> a run log DIR/<law>.mcap"),
     "export": ("vslog.cli.export_cmd", "a run log -> a ROS 2 bag (--ros2) or a table of steps (--parquet, --csv)"),
+    "replay": ("vslog.cli.replay_cmd", "what another law would have commanded at every step of a run (open loop): "
+               "DIR/<law>.mcap"),
     "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
     "sweep": ("vslog.cli.sweep_cmd", "run a sweep file (grid x Monte Carlo) on Ray: one table DIR/results.parquet"),
 }

@@ -21,6 +21,7 @@ import queue
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -258,6 +259,31 @@ class McapSink:
         calib = self._n == 0 or images is not None
         self._n += 1
         self._put(_StepItem(t_ns, data, world_T, images, calib))
+
+    def write_encoded_steps(self, sim_times: Sequence[float], datas: Sequence[bytes]) -> None:
+        """Write steps already encoded as ``vslog.ServoStep`` payloads
+        (:func:`vslog.log.step_encoding.encode_steps`), with no frames and no images (a replay's
+        steps), on this thread (``background=False``), in chunks of ``chunk_size``. The
+        calibrations go with the first step of the run, as :meth:`write_step` writes them."""
+        self._check_open()
+        if self._thread is not None:
+            raise RuntimeError("McapSink.write_encoded_steps needs background=False")
+        if len(sim_times) != len(datas):
+            raise ValueError(f"{len(sim_times)} times for {len(datas)} steps")
+        if not datas:
+            return
+        t = [ns(x) for x in sim_times]
+        self._put(_StepItem(t[0], datas[0], {}, None, self._n == 0))
+        w, channel = self._writer, self._channels[STEP_TOPIC]
+        assert w is not None
+        try:
+            for t_ns, data in zip(t[1:], datas[1:], strict=True):
+                w.add_message("state", channel, t_ns, data)
+        except BaseException as exc:
+            self._error = exc
+            raise self._failure() from exc
+        self._n += len(datas)
+        self.stats.steps += len(datas) - 1  # the first counted as it was written
 
     def event(self, sim_time: float, level: str, message: str) -> None:
         self._check_open()

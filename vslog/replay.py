@@ -1,0 +1,219 @@
+"""``vslog replay``: what another law would have commanded at every step of a logged run.
+
+Open loop: at each logged step the law is evaluated at the logged features ``s`` (with the
+logged ``v_sec`` and, for ``depth='true'``, the logged ``p_e_true``), on the log's nominal rig,
+with the log's ``s*`` and options unless overridden. The result is a run log of the same schema
+(``/servo/step``, ``/events``, the calibrations), its steps the source's with the law's
+``e1``, ``L``, ``W``, rank, kernel, command and its kernel components in place of the
+source's, and a ``replay`` record in its run metadata (the source's path and SHA-256, its law,
+the overridden options): ``report``, ``view``, ``check`` and ``compare`` read it as any run.
+Replaying a run with its own law and options gives back its logged commands (to rounding).
+
+A law evaluated at the desired features (the default) has constant matrices: the whole run is
+a few matrix products and one batch encoding of the steps (:mod:`vslog.log.step_encoding`);
+at the current or mean features the law is evaluated step by step.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__, defaults
+from .errors import BadInput
+
+#: The law options a replay takes from the log unless given (the names of ``ExperimentConfig``).
+OPTIONS = ("lam", "gamma", "interaction", "depth", "s_star")
+#: Step arrays a replay cannot do without.
+NEEDED = ("iteration", "sim_time", "phase", "valid", "s")
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    path: Path
+    law: str
+    steps: int
+    source: Path
+    options: dict[str, Any]
+
+
+def _options(meta: dict, given: dict[str, Any], imported: bool) -> dict[str, Any]:
+    """The law's options: given ones, else the log's config, else the paper's defaults."""
+    cfg = meta.get("config") if isinstance(meta.get("config"), dict) else {}
+    logged = {"lam": cfg.get("lambda"), "gamma": cfg.get("gamma"), "interaction": cfg.get("interaction"),
+              "depth": cfg.get("depth"), "s_star": cfg.get("s_star")}
+    fallback = {"lam": defaults.LAMBDA, "gamma": defaults.GAMMA, "interaction": "desired", "depth": "estimated",
+                "s_star": None}
+    out = {}
+    for k in OPTIONS:
+        v = given.get(k)
+        out[k] = v if v is not None else logged[k] if logged[k] is not None else fallback[k]
+    if out["s_star"] is None:
+        raise BadInput("the log's config has no s_star: give the desired features")
+    out["s_star"] = tuple(float(x) for x in out["s_star"])
+    return out
+
+
+def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, *, force: bool = False,
+               command_line: list[str] | None = None, **given: Any) -> ReplayResult:
+    """Replay ``source`` with ``law`` (a name or spec, :mod:`vslog.control.registry`) into
+    ``out_dir/<law name>.mcap``. ``given``: law options overriding the log's (``lam``, ``gamma``,
+    ``interaction``, ``depth``, ``s_star``; None: the log's). BadInput (naming what is wrong or
+    missing) before anything is written; InvalidValue("law", ...) for a law that does not import
+    or breaks the contract."""
+    from .control import probe_law
+    from .control.registry import make_law, resolve_law
+    from .log import LogError, McapSink, read_run
+    from .model import StereoRig
+
+    source = Path(source)
+    if not source.is_file():
+        raise BadInput(f"{source}: no such file")
+    unknown = set(given) - set(OPTIONS)
+    if unknown:
+        raise TypeError(f"replay_run() got unknown options {sorted(unknown)}")
+    try:
+        log = read_run(source)
+    except LogError as exc:
+        msg = str(exc)
+        raise BadInput(msg if msg.startswith(str(source)) else f"{source}: {msg}") from None
+    meta, a = dict(log.metadata), log.arrays
+    missing = [k for k in NEEDED if k not in a]
+    if missing or log.n_steps == 0:
+        raise BadInput(f"{source}: cannot replay: the log has no servo steps with {', '.join(missing or NEEDED)}")
+    if not isinstance(meta.get("nominal_rig"), dict):
+        raise BadInput(f"{source}: cannot replay: the run metadata has no nominal_rig (the law needs the rig)")
+    try:
+        rig = StereoRig.from_dict(meta["nominal_rig"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BadInput(f"{source}: cannot replay: nominal_rig is not a stereo rig ({exc})") from None
+    imported = isinstance(meta.get("imported"), dict)
+    opts = _options(meta, given, imported)
+    ref = resolve_law(law)
+    law_obj = make_law(ref, rig, opts["s_star"], lam=opts["lam"], gamma=opts["gamma"],
+                       interaction=opts["interaction"], depth=opts["depth"])
+    if not ref.builtin:
+        probe_law(law_obj)
+    s = np.asarray(a["s"], dtype=float)
+    if s.shape[1] != law_obj.s_star.size:
+        raise BadInput(f"{source}: cannot replay: the log's s has {s.shape[1]} features, s* {law_obj.s_star.size}")
+    p_true = np.asarray(a.get("p_e_true", np.full((log.n_steps, 0), np.nan)), dtype=float)
+    if law_obj.depth.value == "true" and (p_true.shape[1] != 3 * law_obj.n_points or not np.isfinite(p_true).any()):
+        raise BadInput(f"{source}: cannot replay with depth 'true': the log has no ground truth p_e_true")
+    out_dir = Path(out_dir)
+    out = out_dir / f"{ref.name}.mcap"
+    if out.resolve() == source.resolve():
+        raise BadInput(f"{out}: the replay would overwrite its source (give another --out)")
+    if out.exists() and not force:
+        raise BadInput(f"{out} already exists (use --force to overwrite, or --out DIR)")
+    steps = _commands(law_obj, a, p_true, imported)
+    replay_meta = _metadata(meta, law_obj, ref, opts, given, source, log.law, imported, command_line)
+    from .log.step_encoding import encode_steps
+
+    datas = encode_steps(steps, ref.name)
+    partial = out.with_name(out.stem + ".partial.mcap")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        sink = McapSink(partial, force=True, image_format="none", background=False)
+        sink.begin(replay_meta)
+        t = np.asarray(a["sim_time"], dtype=float)
+        sink.event(float(t[0]), "info", f"replay of {source} (law {log.law}) with law {ref.name}: open loop")
+        for e in log.events or ():
+            sink.event(*e)
+        sink.write_encoded_steps(t.tolist(), datas)
+        stopped = log.stopped_reason or ("the source log is truncated" if log.truncated else None)
+        sink.end({"steps": len(datas), "stopped_reason": stopped, "replay": True})
+        partial.replace(out)
+    except OSError as exc:
+        partial.unlink(missing_ok=True)
+        raise BadInput(f"{out}: cannot write the replay: {exc.strerror or exc}") from None
+    return ReplayResult(out, ref.name, len(datas), source, {k: v for k, v in opts.items()})
+
+
+def _commands(law, a: dict[str, np.ndarray], p_true: np.ndarray, imported: bool) -> dict[str, np.ndarray]:
+    """The replay's step arrays: the source's, with the law's outputs at its features."""
+    n = len(a["iteration"])
+    s = np.asarray(a["s"], dtype=float)
+    valid = np.asarray(a["valid"], dtype=bool) & np.isfinite(s).all(1)
+    v_sec = np.asarray(a.get("v_sec", np.zeros((n, 6))), dtype=float)
+    if imported or v_sec.shape != (n, 6) or not np.isfinite(v_sec).all():
+        v_sec = np.zeros((n, 6))  # a recording's secondary task is not known: none
+    out = {k: v for k, v in a.items() if k not in ("e1", "z_hat", "v_cmd", "v_sec", "L", "W", "W_singular_values",
+                                                     "W_rank", "W_kernel", "v_ker", "v_range", "s_star")}
+    out["valid"] = np.asarray(a["valid"], dtype=bool)
+    out["v_sec"] = v_sec
+    out["s_star"] = np.broadcast_to(law.s_star, (n, law.s_star.size))
+    for k in ("z_true", "v_meas"):
+        if k not in out:
+            out[k] = np.full((n,) if k == "z_true" else (n, 6), np.nan)
+    for k in ("q", "qdot"):
+        out.setdefault(k, np.zeros((n, 0)))
+    out.setdefault("p_e_true", p_true)
+    at_star = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))  # lost steps record the law at s*
+    d = s[:, 0] - s[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_hat = np.where(valid & (d > 0), law.rig.baseline * law.rig.fu / d, np.nan)
+    if law.interaction.value == "desired":
+        lin = law._linearize(law.s_star.reshape(-1, 4), None)  # the law's constant matrices at s*
+        e1 = (np.where(valid[:, None], s, law.s_star) - law.s_star) @ lin.E.T
+        v = -law.lam * (e1 @ lin.W_pinv.T) + law.gamma * (v_sec @ lin.P.T)
+        v[~valid] = 0.0
+        v_ker = v @ lin.P.T
+        e1[~valid] = np.nan
+        m, r = lin.W.shape[0], lin.rank
+        out.update(e1=e1, v_cmd=v, v_ker=v_ker, v_range=v - v_ker, z_hat=z_hat,
+                   L=np.broadcast_to(lin.L, (n, *lin.L.shape)), W=np.broadcast_to(lin.W, (n, m, 6)),
+                   W_singular_values=np.broadcast_to(lin.sv, (n, lin.sv.size)), W_rank=np.full(n, r, dtype=np.int64),
+                   W_kernel=np.broadcast_to(lin.K, (n, 6, 6 - r)))
+        return out
+    cmds = []
+    for i in range(n):
+        if valid[i]:
+            cmds.append(law.command(s[i], v_sec[i], p_true[i] if p_true.shape[1] else None))
+        else:
+            cmds.append(at_star)
+    width = max(c.W_kernel.shape[1] for c in cmds)
+    kernel = np.full((n, 6, width), np.nan)
+    for i, c in enumerate(cmds):
+        kernel[i, :, :c.W_kernel.shape[1]] = c.W_kernel
+    v = np.stack([c.v for c in cmds])
+    v[~valid] = 0.0
+    v_ker = np.stack([c.v_ker for c in cmds])
+    v_ker[~valid] = 0.0
+    e1 = np.stack([c.e1 for c in cmds])
+    e1[~valid] = np.nan
+    out.update(e1=e1, v_cmd=v, v_ker=v_ker, v_range=v - v_ker, z_hat=z_hat, L=np.stack([c.L for c in cmds]),
+               W=np.stack([c.W for c in cmds]), W_singular_values=np.stack([c.W_singular_values for c in cmds]),
+               W_rank=np.array([c.W_rank for c in cmds], dtype=np.int64), W_kernel=kernel)
+    return out
+
+
+def _metadata(meta: dict, law, ref, opts: dict, given: dict, source: Path, source_law: str, imported: bool,
+              command_line: list[str] | None) -> dict:
+    """The replay's run metadata: the source's (its scenario, rigs, backend, target), with the
+    law, its options and controller, and the ``replay`` record."""
+    from .control.registry import file_sha256
+
+    out = {k: v for k, v in meta.items() if k not in ("law_plugin", "imported", "log", "versions", "command_line")}
+    cfg = dict(meta.get("config") or {})
+    cfg.update({"law": ref.spec, "lambda": law.lam, "gamma": law.gamma, "interaction": law.interaction.value,
+                "depth": law.depth.value, "s_star": law.s_star.tolist()})
+    if imported:  # the recording's secondary task is unknown: the replay has none
+        cfg["secondary"] = {"amplitude_m": [0.0, 0.0], "omega_rad_s": list(defaults.ORBIT_OMEGA_RAD_S)}
+    out.update(law=ref.name, config=cfg, controller=law.describe(), vslog_version=__version__,
+               command_line=list(sys.argv if command_line is None else command_line))
+    if ref.metadata() is not None:
+        out["law_plugin"] = ref.metadata()
+    out["replay"] = {
+        "source": str(source.resolve()), "source_sha256": file_sha256(source), "source_law": source_law,
+        "source_imported": imported, "closed_loop": False,
+        "overridden": sorted(k for k in OPTIONS if given.get(k) is not None),
+        **({"source_imported_record": meta["imported"]} if imported else {}),
+    }
+    return out
+
