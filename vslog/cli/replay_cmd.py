@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from vslog.cli._args import nonempty_path
 from vslog.errors import BadInput, InvalidValue
