@@ -55,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args._argv = list(sys.argv[1:] if argv is None else argv)  # which options were given (vslog run --from)
     if args.command is None:
         parser.print_help(sys.stderr)
         print("vslog: error: a command is needed (see the list above; vslog COMMAND --help)", file=sys.stderr)

@@ -25,6 +25,9 @@ OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioni
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--from", dest="from_log", type=nonempty_path, default=None, metavar="RUN.mcap",
+                   help="every setting (scenario, target, law and its options, seed, backend, log options) from this "
+                        "run's log; an option given here overrides it (docs/replay.md)")
     p.add_argument("--law", default="both", metavar="LAW",
                    help="control law: real_stereo, stacked_mono, both (one file each; the default), the name of an "
                         "installed plug-in (entry points vslog.laws), MODULE:CLASS or FILE.py:CLASS (docs/laws.md)")
@@ -77,14 +80,14 @@ def _check_sink_args(args: argparse.Namespace) -> None:
         raise BadInput(f"--jpeg-quality must be in 1..100, got {args.jpeg_quality}")
 
 
-def load_run_target(args: argparse.Namespace, scenario):
-    """The ``--target`` and the desired features ``s*`` (4k,) it gives, checked before the run:
-    every marker in view of the true cameras at the start and of the nominal ones at the
-    desired pose (:mod:`vslog.target`)."""
+def load_run_target(args: argparse.Namespace, scenario, target=None):
+    """The ``--target`` (or ``target``, a :class:`vslog.target.Target`) and the desired features
+    ``s*`` (4k,) it gives, checked before the run: every marker in view of the true cameras at
+    the start and of the nominal ones at the desired pose (:mod:`vslog.target`)."""
     from vslog.target import TargetError, check_in_view, load_target
 
     try:
-        target = load_target(args.target)
+        target = load_target(args.target) if target is None else target
         if target.k > 1 or target.points_o().any():
             check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
         s_star = target.desired_features(scenario.nominal, args.s_star)
@@ -93,10 +96,11 @@ def load_run_target(args: argparse.Namespace, scenario):
     return target, s_star
 
 
-def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
+def make_configs(args: argparse.Namespace, scenario, s_star=None, extra: dict | None = None) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option. ``s_star``: the desired features
-    (4k, from the target; default ``--s-star``)."""
+    (4k, from the target; default ``--s-star``); ``extra``: config fields without an option
+    (the secondary task's amplitudes and frequencies, the lost-features timeout: ``--from``)."""
     from vslog.control import probe_law
     from vslog_sim.experiment import ExperimentConfig
     from vslog_sim.kinematic import check_feature_noise
@@ -107,7 +111,8 @@ def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
         check_feature_noise(args.feature_noise)
         configs = [ExperimentConfig(law=law, s_star=s_star, lam=args.lam, gamma=args.gamma,
                                     positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
-                                    interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
+                                    interaction=args.interaction, depth=args.depth, seed=args.seed, **(extra or {}))
+                   for law in laws]
     except InvalidValue as exc:
         raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
     for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
@@ -127,11 +132,28 @@ def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
 def run(args: argparse.Namespace) -> int:
     from vslog.scenario import load_scenario
 
+    settings, given = None, set()
+    if args.from_log is not None:  # the log's settings for every option not given here
+        from vslog.cli._from_log import apply, given_options, read_settings
+
+        settings = read_settings(args.from_log)
+        argv = list(getattr(args, "_argv", []))
+        given = given_options(add_arguments, argv[argv.index("run") + 1:] if "run" in argv else argv)
+        apply(args, settings, given)
+        for note in settings.notes:
+            print(f"vslog run: note: {note}", file=sys.stderr)
     _check_sink_args(args)
     require_backend(args.backend)
-    scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
-    target, s_star = load_run_target(args, scenario)
-    configs = make_configs(args, scenario, s_star)
+    if settings is not None and "calibration" not in given:
+        scenario = settings.scenario
+    else:
+        scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
+    if settings is not None and not given & {"target", "s_star", "calibration"}:
+        target, s_star = settings.target, settings.s_star
+    else:
+        target, s_star = load_run_target(args, scenario, settings.target if settings and "target" not in given
+                                         else None)
+    configs = make_configs(args, scenario, s_star, settings.config_extra if settings is not None else None)
     paths = {cfg.law: args.out / f"{cfg.law_name}.mcap" for cfg in configs}  # spec -> DIR/<name>.mcap
     _refuse_existing(paths, args.force)
     from vslog.cli._rerun_option import live_sinks_from_args
