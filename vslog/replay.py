@@ -44,7 +44,7 @@ class ReplayResult:
 
 def _options(meta: dict, given: dict[str, Any], imported: bool) -> dict[str, Any]:
     """The law's options: given ones, else the log's config, else the paper's defaults."""
-    cfg = meta.get("config") if isinstance(meta.get("config"), dict) else {}
+    cfg: dict = meta["config"] if isinstance(meta.get("config"), dict) else {}
     logged = {"lam": cfg.get("lambda"), "gamma": cfg.get("gamma"), "interaction": cfg.get("interaction"),
               "depth": cfg.get("depth"), "s_star": cfg.get("s_star")}
     fallback = {"lam": defaults.LAMBDA, "gamma": defaults.GAMMA, "interaction": "desired", "depth": "estimated",
@@ -55,7 +55,7 @@ def _options(meta: dict, given: dict[str, Any], imported: bool) -> dict[str, Any
         out[k] = v if v is not None else logged[k] if logged[k] is not None else fallback[k]
     if out["s_star"] is None:
         raise BadInput("the log's config has no s_star: give the desired features")
-    out["s_star"] = tuple(float(x) for x in out["s_star"])
+    out["s_star"] = tuple(float(x) for x in np.asarray(out["s_star"], dtype=float).reshape(-1))
     return out
 
 

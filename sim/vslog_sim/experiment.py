@@ -21,6 +21,7 @@ from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoCommand, S
 from vslog.control.contract import failure
 from vslog.control.registry import LawRef, law_ref_of, make_law, resolve_law
 from vslog.errors import InvalidValue
+from vslog.loop import servo_step
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
 from vslog.step import Observation, Phase, ServoStep
@@ -276,17 +277,11 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         else:
             lost_run += 1
             v = np.zeros(6)
-        step = ServoStep(
-            iteration=k, sim_time=obs.sim_time, phase=phase, law=law.name, valid=valid,
-            s=np.asarray(obs.s, dtype=float).copy(), s_star=law.s_star.copy(),
-            e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
-            z_hat=cmd.z_hat if valid else float("nan"),
-            z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
-            blobs=obs.blobs, v_cmd=v, v_meas=obs.v_meas, v_sec=v_sec, L=cmd.L, W=cmd.W,
-            W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank, W_kernel=cmd.W_kernel,
-            v_ker=cmd.v_ker if valid else np.zeros(6), v_range=cmd.v_range if valid else np.zeros(6),
-            q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy(),
-            extra_blobs=obs.extra_blobs)
+        step = servo_step(law, cmd, iteration=k, sim_time=obs.sim_time, phase=phase, valid=valid, s=obs.s,
+                          v_sec=v_sec, v_cmd=v,
+                          z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
+                          blobs=obs.blobs, v_meas=obs.v_meas, q=obs.q, qdot=obs.qdot, p_e_true=obs.p_e_true,
+                          extra_blobs=obs.extra_blobs)
         tl = time.perf_counter()
         for sink in all_sinks:
             sink.write_step(step, obs)

@@ -1,0 +1,99 @@
+"""Your own servo loop, logged as ``vslog run`` logs one: the run metadata of a law and a
+:class:`vslog.step.ServoStep` per iteration, from the law's :class:`vslog.control.ServoCommand`.
+
+    sink.begin(loop_metadata(law, dt=1 / 30, positioning_steps=300))
+    cmd = law.command(s, v_sec)
+    sink.write_step(*loop_step(law, cmd, iteration=k, sim_time=t, s=s, v_sec=v_sec))
+
+A log written this way is read by every command as a simulated run's (``report`` rebuilds or
+re-imports the law, ``check``, ``view``, ``compare``, ``replay``); it holds what the loop knows:
+no ground truth unless given (``p_e_true``), no images.
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import __version__
+from .control import OrbitTask, ServoCommand, ServoLaw
+from .control.registry import law_ref_of
+from .step import BlobStats, Observation, Phase, ServoStep
+
+
+def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary_steps: int = 0,
+                  secondary: OrbitTask | None = None, name: str = "own loop", **extra) -> dict:
+    """The ``vslog.run`` metadata of a loop running ``law`` every ``dt`` seconds: the nominal rig,
+    the law's spec, options and controller, the phases (``positioning_steps`` then
+    ``secondary_steps`` with the secondary task ``secondary``; None: none). ``name`` names the
+    scenario; ``extra`` keys are added as they are (e.g. ``true_rig``, ``seed``)."""
+    if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a number of seconds > 0, got {dt!r}")
+    task = secondary if secondary is not None else OrbitTask(0.0, 0.0)
+    ref = law_ref_of(type(law))
+    meta = {
+        "law": law.name,
+        "scenario": {"name": name},
+        "backend": {"name": "own loop"},
+        "nominal_rig": law.rig.to_dict(),
+        "config": {"law": ref.spec, "s_star": law.s_star.tolist(), "lambda": law.lam, "gamma": law.gamma,
+                   "interaction": law.interaction.value, "depth": law.depth.value, "dt": float(dt),
+                   "positioning_steps": int(positioning_steps), "secondary_steps": int(secondary_steps),
+                   "secondary": task.to_dict()},
+        "controller": law.describe(),
+        "vslog_version": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "command_line": list(sys.argv),
+        **extra,
+    }
+    if ref.metadata() is not None:
+        meta["law_plugin"] = ref.metadata()
+    return meta
+
+
+def servo_step(law: ServoLaw, cmd: ServoCommand, *, iteration: int, sim_time: float, phase: Phase, valid: bool,
+               s: np.ndarray, v_sec: np.ndarray, v_cmd: np.ndarray, z_true: float, blobs: tuple[BlobStats, BlobStats],
+               v_meas: np.ndarray, q: np.ndarray, qdot: np.ndarray, p_e_true: np.ndarray,
+               extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()) -> ServoStep:
+    """The record of one iteration: the law's command ``cmd`` and the twist ``v_cmd`` applied
+    (zero while the features are lost: then ``cmd`` is the law at s*, for the record, and its
+    task error and kernel components are not logged as the loop's)."""
+    return ServoStep(
+        iteration=iteration, sim_time=sim_time, phase=phase, law=law.name, valid=valid,
+        s=np.asarray(s, dtype=float).copy(), s_star=law.s_star.copy(),
+        e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
+        z_hat=cmd.z_hat if valid else float("nan"), z_true=z_true, blobs=blobs, v_cmd=v_cmd, v_meas=v_meas,
+        v_sec=v_sec, L=cmd.L, W=cmd.W, W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank,
+        W_kernel=cmd.W_kernel, v_ker=cmd.v_ker if valid else np.zeros(6),
+        v_range=cmd.v_range if valid else np.zeros(6), q=q, qdot=qdot,
+        p_e_true=np.asarray(p_e_true, dtype=float).copy(), extra_blobs=extra_blobs)
+
+
+def loop_step(law: ServoLaw, cmd: ServoCommand | None, *, iteration: int, sim_time: float, s: Sequence[float],
+              v_sec: Sequence[float] | None = None, phase: Phase = Phase.POSITIONING,
+              p_e_true: Sequence[float] | None = None, v_meas: Sequence[float] | None = None,
+              q: Sequence[float] = (), qdot: Sequence[float] = ()) -> tuple[ServoStep, Observation]:
+    """``(step, observation)`` for ``sink.write_step`` of one iteration of one's own loop: ``cmd``
+    the law's command at ``s`` (None: the features were lost this iteration, the rig held still).
+    ``p_e_true``: the true object point(s) in ``F_e`` if known (else NaN: no ground truth)."""
+    s_arr = np.asarray(s, dtype=float).reshape(-1)
+    valid = cmd is not None and bool(np.isfinite(s_arr).all())
+    if cmd is None:
+        cmd = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
+    v_sec_arr = np.zeros(6) if v_sec is None else np.asarray(v_sec, dtype=float)
+    p = np.full(3 * law.n_points, np.nan) if p_e_true is None else np.asarray(p_e_true, dtype=float).reshape(-1)
+    seen = (BlobStats(True, s_arr[0], s_arr[1]), BlobStats(True, s_arr[2], s_arr[3])) if valid else \
+        (BlobStats.lost("not seen"), BlobStats.lost("not seen"))
+    extra = tuple((BlobStats(valid, *s_arr[4 * i:4 * i + 2]), BlobStats(valid, *s_arr[4 * i + 2:4 * i + 4]))
+                  for i in range(1, law.n_points))
+    vm = np.full(6, np.nan) if v_meas is None else np.asarray(v_meas, dtype=float)
+    qa, qda = np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)
+    step = servo_step(law, cmd, iteration=int(iteration), sim_time=float(sim_time), phase=Phase(phase), valid=valid,
+                      s=s_arr, v_sec=v_sec_arr, v_cmd=cmd.v if valid else np.zeros(6), z_true=float(p[2]),
+                      blobs=seen, v_meas=vm, q=qa, qdot=qda, p_e_true=p, extra_blobs=extra)
+    return step, Observation(sim_time=float(sim_time), s=s_arr, blobs=seen, p_e_true=p, v_meas=vm, q=qa, qdot=qda,
+                             extra_blobs=extra)
