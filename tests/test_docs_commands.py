@@ -59,7 +59,13 @@ MAPPED = {
 }
 
 #: vslog commands fast enough to run here (kinematic `run` and `view --save` too, see run_reason)
-FAST = {"info", "report", "check", "compare", "export", "import"}
+FAST = {"info", "report", "check", "compare", "export", "import", "replay"}
+
+#: commands that exit other than 0 as written, and why (a comparison of two laws: they differ)
+EXPECTED_EXIT = {
+    "uv run vslog compare runs/stacked_mono.mcap replays/real_stereo.mcap": 1,
+    "uv run vslog compare own/real_stereo.mcap own/replays/stacked_mono.mcap": 1,
+}
 #: a robosuite run this short (both phases) is a worked example: it runs as written
 SHORT_ROBOSUITE_STEPS = 200
 
@@ -198,6 +204,8 @@ def skip_reason(cmd: Command) -> str | None:
         return "the test suite itself"
     if prog == "rerun":
         return "the native Rerun viewer: needs a display"
+    if prog == "python" and rest and rest[0] in {name for name, _ in saved_files(ROOT / cmd.doc)}:
+        return None  # a script the document asks the reader to save
     if prog != "vslog":
         return f"`{prog}` (a script or a benchmark): covered by its own tests, not run here"
     sub = rest[0] if rest else ""
@@ -277,7 +285,8 @@ class _Session:
             self.stale -= outputs(words)
             out = subprocess.run(["bash", "-c", text.removeprefix("uv run ")], cwd=cwd, env=self.env,
                                  capture_output=True, text=True, timeout=1800)
-            assert out.returncode == 0, f"{cmd} (in {cwd.name}/)\nexit {out.returncode}\n{out.stderr[-2000:]}"
+            expected = EXPECTED_EXIT.get(cmd.text, 0)
+            assert out.returncode == expected, f"{cmd} (in {cwd.name}/)\nexit {out.returncode}\n{out.stderr[-2000:]}"
             assert "Traceback" not in out.stderr, f"{cmd}\n{out.stderr[-2000:]}"
             self.ran.append(cmd)
 
