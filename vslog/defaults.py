@@ -35,3 +35,11 @@ LAST_N_STEPS = 100
 #: Largest number of iterations of one run (both phases): 10^7 steps are 3.9 days of simulated
 #: time at 30 Hz and a log of some GB; more is a typo, refused before anything is written.
 MAX_STEPS = 10_000_000
+
+#: ViSP's task options (vslog.control.projector, vslog.control.joint_limits): the switch of the
+#: large projection operator between |e1| = e0 and e1 (ViSP's, vslog.model.projection.E0, E1),
+#: the pseudo-inverse threshold (vslog.model.RTOL), and the joint-limit avoidance's rho, rho1,
+#: lambda_tune (ViSP's example values).
+PROJECTOR_SWITCH: tuple[float, float] = (0.1, 0.7)
+PINV_THRESHOLD = 1e-9
+JOINT_LIMIT_AVOIDANCE: tuple[float, float, float] = (0.1, 0.3, 0.7)

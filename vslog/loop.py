@@ -58,19 +58,25 @@ def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary
 def servo_step(law: ServoLaw, cmd: ServoCommand, *, iteration: int, sim_time: float, phase: Phase, valid: bool,
                s: np.ndarray, v_sec: np.ndarray, v_cmd: np.ndarray, z_true: float, blobs: tuple[BlobStats, BlobStats],
                v_meas: np.ndarray, q: np.ndarray, qdot: np.ndarray, p_e_true: np.ndarray,
-               extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()) -> ServoStep:
+               extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = (), v_ker: np.ndarray | None = None,
+               v_jla: np.ndarray | None = None) -> ServoStep:
     """The record of one iteration: the law's command ``cmd`` and the twist ``v_cmd`` applied
     (zero while the features are lost: then ``cmd`` is the law at s*, for the record, and its
-    task error and kernel components are not logged as the loop's)."""
+    task error and kernel components are not logged as the loop's). ``v_ker``: the part of
+    ``v_cmd`` in ``ker W`` when ``v_cmd`` is not ``cmd.v`` alone (``v_jla``, the joint-limit
+    avoidance's twist, added to it)."""
+    if v_ker is None:
+        v_ker = cmd.v_ker if valid else np.zeros(6)
+    extra = {} if v_jla is None else {"v_jla": v_jla}
     return ServoStep(
         iteration=iteration, sim_time=sim_time, phase=phase, law=law.name, valid=valid,
         s=np.asarray(s, dtype=float).copy(), s_star=law.s_star.copy(),
         e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
         z_hat=cmd.z_hat if valid else float("nan"), z_true=z_true, blobs=blobs, v_cmd=v_cmd, v_meas=v_meas,
         v_sec=v_sec, L=cmd.L, W=cmd.W, W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank,
-        W_kernel=cmd.W_kernel, v_ker=cmd.v_ker if valid else np.zeros(6),
-        v_range=cmd.v_range if valid else np.zeros(6), q=q, qdot=qdot,
-        p_e_true=np.asarray(p_e_true, dtype=float).copy(), extra_blobs=extra_blobs)
+        W_kernel=cmd.W_kernel, v_ker=v_ker, v_range=v_cmd - v_ker if v_jla is not None else
+        (cmd.v_range if valid else np.zeros(6)), q=q, qdot=qdot,
+        p_e_true=np.asarray(p_e_true, dtype=float).copy(), extra_blobs=extra_blobs, **extra)
 
 
 def loop_step(law: ServoLaw, cmd: ServoCommand | None, *, iteration: int, sim_time: float, s: Sequence[float],

@@ -28,7 +28,7 @@ from . import __version__, defaults
 from .errors import BadInput
 
 #: The law options a replay takes from the log unless given (the names of ``ExperimentConfig``).
-OPTIONS = ("lam", "gamma", "interaction", "depth", "s_star")
+OPTIONS = ("lam", "gamma", "interaction", "depth", "s_star", "projector", "projector_switch", "pinv_threshold")
 #: Step arrays a replay cannot do without.
 NEEDED = ("iteration", "sim_time", "phase", "valid", "s")
 
@@ -46,9 +46,11 @@ def _options(meta: dict, given: dict[str, Any], imported: bool) -> dict[str, Any
     """The law's options: given ones, else the log's config, else the paper's defaults."""
     cfg: dict = meta["config"] if isinstance(meta.get("config"), dict) else {}
     logged = {"lam": cfg.get("lambda"), "gamma": cfg.get("gamma"), "interaction": cfg.get("interaction"),
-              "depth": cfg.get("depth"), "s_star": cfg.get("s_star")}
+              "depth": cfg.get("depth"), "s_star": cfg.get("s_star"), "projector": cfg.get("projector"),
+              "projector_switch": cfg.get("projector_switch"), "pinv_threshold": cfg.get("pinv_threshold")}
     fallback = {"lam": defaults.LAMBDA, "gamma": defaults.GAMMA, "interaction": "desired", "depth": "estimated",
-                "s_star": None}
+                "s_star": None, "projector": "classic", "projector_switch": defaults.PROJECTOR_SWITCH,
+                "pinv_threshold": defaults.PINV_THRESHOLD}
     out = {}
     for k in OPTIONS:
         v = given.get(k)
@@ -56,6 +58,7 @@ def _options(meta: dict, given: dict[str, Any], imported: bool) -> dict[str, Any
     if out["s_star"] is None:
         raise BadInput("the log's config has no s_star: give the desired features")
     out["s_star"] = tuple(float(x) for x in np.asarray(out["s_star"], dtype=float).reshape(-1))
+    out["projector_switch"] = tuple(float(x) for x in np.asarray(out["projector_switch"], dtype=float))
     return out
 
 
@@ -67,6 +70,7 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     missing) before anything is written; InvalidValue("law", ...) for a law that does not import
     or breaks the contract."""
     from .control import probe_law
+    from .control.projector import Projector
     from .control.registry import make_law, resolve_law
     from .log import LogError, McapSink, read_run
     from .model import StereoRig
@@ -95,8 +99,13 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     imported = isinstance(meta.get("imported"), dict)
     opts = _options(meta, given, imported)
     ref = resolve_law(law)
+    task: dict[str, Any] = {}  # ViSP's task options, passed only when set (a plug-in may not take them)
+    if opts["projector"] != "classic":
+        task["projector"] = Projector(opts["projector"], *opts["projector_switch"])
+    if opts["pinv_threshold"] != defaults.PINV_THRESHOLD:
+        task["rtol"] = float(opts["pinv_threshold"])
     law_obj = make_law(ref, rig, opts["s_star"], lam=opts["lam"], gamma=opts["gamma"],
-                       interaction=opts["interaction"], depth=opts["depth"])
+                       interaction=opts["interaction"], depth=opts["depth"], **task)
     if not ref.builtin:
         probe_law(law_obj)
     s = np.asarray(a["s"], dtype=float)
@@ -143,8 +152,10 @@ def _commands(law, a: dict[str, np.ndarray], p_true: np.ndarray, imported: bool)
     v_sec = np.asarray(a.get("v_sec", np.zeros((n, 6))), dtype=float)
     if imported or v_sec.shape != (n, 6) or not np.isfinite(v_sec).all():
         v_sec = np.zeros((n, 6))  # a recording's secondary task is not known: none
+    # the law's outputs are replaced; a joint-limit avoidance twist (the source loop's, in joint space) is not
+    # the replayed law's
     out = {k: v for k, v in a.items() if k not in ("e1", "z_hat", "v_cmd", "v_sec", "L", "W", "W_singular_values",
-                                                     "W_rank", "W_kernel", "v_ker", "v_range", "s_star")}
+                                                     "W_rank", "W_kernel", "v_ker", "v_range", "s_star", "v_jla")}
     out["valid"] = np.asarray(a["valid"], dtype=bool)
     out["v_sec"] = v_sec
     out["s_star"] = np.broadcast_to(law.s_star, (n, law.s_star.size))
@@ -161,7 +172,11 @@ def _commands(law, a: dict[str, np.ndarray], p_true: np.ndarray, imported: bool)
     if law.interaction.value == "desired":
         lin = law._linearize(law.s_star.reshape(-1, 4), None)  # the law's constant matrices at s*
         e1 = (np.where(valid[:, None], s, law.s_star) - law.s_star) @ lin.E.T
-        v = -law.lam * (e1 @ lin.W_pinv.T) + law.gamma * (v_sec @ lin.P.T)
+        if law.projector.classic:
+            v_sec_p = v_sec @ lin.P.T
+        else:  # the large operator varies with e1: one per step (NaN rows of lost steps: zeroed below)
+            v_sec_p = np.einsum("nij,nj->ni", law.projector.matrix(lin.W, e1, lin.P), v_sec)
+        v = -law.lam * (e1 @ lin.W_pinv.T) + law.gamma * v_sec_p
         v[~valid] = 0.0
         v_ker = v @ lin.P.T
         e1[~valid] = np.nan
@@ -203,6 +218,12 @@ def _metadata(meta: dict, law, ref, opts: dict, given: dict, source: Path, sourc
     cfg = dict(meta.get("config") or {})
     cfg.update({"law": ref.spec, "lambda": law.lam, "gamma": law.gamma, "interaction": law.interaction.value,
                 "depth": law.depth.value, "s_star": law.s_star.tolist()})
+    for key in ("projector", "projector_switch", "pinv_threshold", "joint_limit_avoidance"):
+        cfg.pop(key, None)  # the replayed law's, when not the defaults
+    if not law.projector.classic:
+        cfg.update(projector=law.projector.kind, projector_switch=[law.projector.e0, law.projector.e1])
+    if law.rtol != defaults.PINV_THRESHOLD:
+        cfg["pinv_threshold"] = law.rtol
     if imported:  # the recording's secondary task is unknown: the replay has none
         cfg["secondary"] = {"amplitude_m": [0.0, 0.0], "omega_rad_s": list(defaults.ORBIT_OMEGA_RAD_S)}
     out.update(law=ref.name, config=cfg, controller=law.describe(), vslog_version=__version__,

@@ -107,7 +107,9 @@ class ServoStep:
     ``W_singular_values`` (min(m, 6),); ``W_kernel`` (6, 6 - rank) orthonormal columns;
     ``v_ker`` / ``v_range`` the components of ``v_cmd`` in ``ker W`` and its orthogonal
     complement (``v_ker + v_range == v_cmd``); twists (6,) in ``F_e``; ``blobs`` marker 0's,
-    ``extra_blobs`` markers 1..n-1 (left, right); ``z_true`` marker 0's depth; ``p_e_true`` (3n,).
+    ``extra_blobs`` markers 1..n-1 (left, right); ``z_true`` marker 0's depth; ``p_e_true`` (3n,);
+    ``v_jla`` (6,) the joint-limit avoidance's part of ``v_cmd``, or empty (the option off: a
+    log's steps then have no ``v_jla`` array).
     """
 
     iteration: int
@@ -135,6 +137,8 @@ class ServoStep:
     qdot: np.ndarray
     p_e_true: np.ndarray
     extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()
+    # the joint-limit avoidance's twist, part of v_cmd (vslog.control.joint_limits); empty when off
+    v_jla: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def marker_blobs(self) -> tuple[tuple[BlobStats, BlobStats], ...]:
@@ -162,7 +166,7 @@ def steps_to_arrays(steps: list[ServoStep]) -> dict[str, np.ndarray]:
         raise ValueError("steps must not be empty")
     out: dict[str, np.ndarray] = {}
     for name in ServoStep.__dataclass_fields__:
-        if name in ("blobs", "law", "extra_blobs"):
+        if name in ("blobs", "law", "extra_blobs") or (name == "v_jla" and not steps[0].v_jla.size):
             continue
         col = [getattr(s, name) for s in steps]
         if name == "phase":

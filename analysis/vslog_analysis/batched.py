@@ -38,7 +38,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S
+from vslog.defaults import ORBIT_AMPLITUDE_M, ORBIT_OMEGA_RAD_S, PROJECTOR_SWITCH
 from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
@@ -46,6 +46,7 @@ from vslog.model import (
     complement_rows_soa,
     depth_from_disparity,
     interaction_3d,
+    large_projection_operator,
     point_interaction,
     rows_of,
     screw_transform,
@@ -355,6 +356,9 @@ class _Batch:
     des: _LawAt
     M_l: np.ndarray  # l_M_e, r_M_e: the screw transforms of eq. 2
     M_r: np.ndarray
+    law_rtol: float  # the law's pseudo-inverse threshold (its W+ and W's rank): the run's pinv_threshold
+    switch: tuple[float, float] | None  # the large projector's (e0, e1) for the secondary task; None: classic
+    v_jla: np.ndarray | None  # (n, 6) the logged joint-limit avoidance twist (in v_cmd), else None
     v_cmd: np.ndarray | None  # (n, 6) an imported recording's command (data, not eq. 10-11), else None
     logged: dict[str, np.ndarray] | None  # the logged L, W, e1 of a law taken from the log, else None
     W_pinv: np.ndarray | None  # W+ and I - W+ W at s* (interaction='desired' only)
@@ -420,12 +424,16 @@ def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.ndarray) -> None:
     """Step 4b, one chunk: the law at its evaluation point, the command of eq. 10-11 and its
     split into kernel and range parts of ``W``, ``L_st`` and ``L_sm``, written into ``b.out``."""
-    out, rtol, des = b.out, b.rtol, b.des
+    out, rtol, des = b.out, b.law_rtol, b.des
     if b.interaction == "desired":
-        assert b.W_pinv is not None and b.P is not None and des.E is not None
+        assert b.W_pinv is not None and b.P is not None and des.E is not None and des.W is not None
         e1 = b.de[rows] @ des.E.T
         v_prim = e1 @ b.W_pinv.T
-        v_sec_p = b.v_sec[rows] @ b.P.T
+        if b.switch is None:
+            v_sec_p = b.v_sec[rows] @ b.P.T
+        else:  # the large projection operator, per step (it depends on e1)
+            P_sec = large_projection_operator(des.W, e1, b.P, *b.switch)
+            v_sec_p = np.einsum("nij,nj->ni", P_sec, b.v_sec[rows])
         Pc = b.P
     else:
         if b.logged is not None:  # the law's matrices and error as logged (law_source mode "logged")
@@ -443,12 +451,15 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.nda
         Wp = np.linalg.pinv(Wc, rcond=rtol)
         Pc = np.eye(6) - Wp @ Wc
         v_prim = np.einsum("nij,nj->ni", Wp, e1)
-        v_sec_p = np.einsum("nij,nj->ni", Pc, b.v_sec[rows])
+        P_sec = Pc if b.switch is None else large_projection_operator(Wc, e1, Pc, *b.switch)
+        v_sec_p = np.einsum("nij,nj->ni", P_sec, b.v_sec[rows])
         svW = np.linalg.svd(Wc, compute_uv=False)
         out["L_law"][rows], out["W"][rows] = Lc, Wc
         out["W_rank"][rows] = np.sum(svW > rtol * svW[:, :1], axis=1)
     # an imported recording's command is data (the lab's controller), not eq. 10-11 of ours
     v = b.v_cmd[rows] if b.v_cmd is not None else -b.lam * v_prim + b.gamma * v_sec_p
+    if b.v_jla is not None:  # the joint-limit avoidance's twist: logged (it needs the arm's Jacobian)
+        v = v + b.v_jla[rows]
     v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
     v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
     v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
@@ -509,9 +520,14 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     W0 = logged["W"] if logged is not None else des.W
     assert W0 is not None
     out = _empty_outputs(n, W0.shape[-2])
-    W_pinv, P = _desired_law(out, des, rtol, n) if interaction == "desired" else (None, None)
+    law_rtol = float(cfg.get("pinv_threshold", rtol))
+    W_pinv, P = _desired_law(out, des, law_rtol, n) if interaction == "desired" else (None, None)
+    switch = tuple(float(x) for x in cfg.get("projector_switch", PROJECTOR_SWITCH)) \
+        if cfg.get("projector", "classic") == "large" else None
+    v_jla = np.asarray(a["v_jla"], dtype=float) if "v_jla" in a else None
     batch = _Batch(rig=rig, law=src, interaction=interaction, rtol=rtol, lam=run.lam, gamma=run.gamma, s=s,
                    de=s - run.s_star, v_sec=secondary_velocity(run), pts=pts, des=des, logged=logged,
+                   law_rtol=law_rtol, switch=switch, v_jla=v_jla,  # type: ignore[arg-type]
                    v_cmd=np.asarray(a["v_cmd"], dtype=float) if run.imported else None,
                    M_l=screw_transform(rig.e_T_l), M_r=screw_transform(rig.e_T_r), W_pinv=W_pinv, P=P, out=out)
     _run_chunks(batch, threads)

@@ -30,11 +30,13 @@ from typing import Any
 
 import numpy as np
 
+from vslog.defaults import PROJECTOR_SWITCH
 from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
     interaction_3d,
+    large_projection_operator,
     principal_angles,
     stacked_mono_interaction,
     stereo_interaction,
@@ -219,14 +221,19 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
             if interaction == "mean":
                 L, W = 0.5 * (L + Ld), 0.5 * (W + Wd)
                 E = _law(src, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows], s[rows])[2]
-        Wp = np.linalg.pinv(W, rcond=rtol)
+        law_rtol = float(cfg.get("pinv_threshold", rtol))  # the law's W+ and W's rank
+        Wp = np.linalg.pinv(W, rcond=law_rtol)
         P = np.eye(6) - Wp @ W
         e1 = np.einsum("nij,nj->ni", E, de)
         v_sec = rec0.v_sec[rows]
-        v = -run.lam * np.einsum("nij,nj->ni", Wp, e1) + run.gamma * np.einsum("nij,nj->ni", P, v_sec)
+        P_sec = P if cfg.get("projector", "classic") != "large" else large_projection_operator(
+            W, e1, P, *(float(x) for x in cfg.get("projector_switch", PROJECTOR_SWITCH)))
+        v = -run.lam * np.einsum("nij,nj->ni", Wp, e1) + run.gamma * np.einsum("nij,nj->ni", P_sec, v_sec)
+        if "v_jla" in run.arrays:  # the joint-limit avoidance's twist: logged
+            v = v + np.asarray(run.arrays["v_jla"], dtype=float)[rows]
         v_ker = np.einsum("nij,nj->ni", P, v)
         svW = np.linalg.svd(W, compute_uv=False)
-        f["L_law"][rows], f["W"][rows], f["W_rank"][rows] = L, W, _rank(svW, rtol)
+        f["L_law"][rows], f["W"][rows], f["W_rank"][rows] = L, W, _rank(svW, law_rtol)
         f["e1"][rows], f["v"][rows], f["v_ker_W"][rows], f["v_range_W"][rows] = e1, v, v_ker, v - v_ker
         # twist splits along the row spaces of the stacked matrices (their ranks vary with k)
         for name, Vt, r in (("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)):

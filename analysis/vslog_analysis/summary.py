@@ -402,6 +402,9 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
             "agreement": agreement.to_json(),
             "notes": notes,
         }
+        for key in ("projector", "projector_switch", "pinv_threshold", "joint_limit_avoidance"):
+            if key in cfg:  # ViSP's task options, when a run sets them
+                report["config"][key] = cfg[key]
         if rec.law_source.mode != "rebuilt":  # a built-in law's report stays as it was
             report["law_source"] = rec.law_source.to_json()
         report["ground_truth"] = run.has_ground_truth

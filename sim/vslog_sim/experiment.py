@@ -19,9 +19,13 @@ import vslog
 from vslog import defaults
 from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoCommand, ServoLaw, check_command
 from vslog.control.contract import failure
+from vslog.control.joint_limits import JointLimitAvoidance
+from vslog.control.projector import Projector
 from vslog.control.registry import LawRef, law_ref_of, make_law, resolve_law
 from vslog.errors import InvalidValue
 from vslog.loop import servo_step
+from vslog.model import RTOL, pinv
+from vslog.model.projection import E0, E1
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
 from vslog.step import Observation, Phase, ServoStep
@@ -33,6 +37,11 @@ __all__ = ["ExperimentConfig", "RunResult", "run_experiment", "run_metadata", "s
 
 #: Seeds are 32-bit: every backend's generator (numpy, MuJoCo, robosuite) takes them.
 MAX_SEED = 2**32 - 1
+
+
+#: ViSP's task options and their defaults: a config's record leaves them out when they are default.
+_TASK_OPTION_DEFAULTS: dict[str, object] = {"projector": "classic", "projector_switch": (E0, E1),
+                                            "pinv_threshold": RTOL, "joint_limit_avoidance": None}
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,11 @@ class ExperimentConfig:
     depth: str = "estimated"
     seed: int = 0
     lost_timeout_s: float = 1.0  # features lost longer than this: the run stops cleanly
+    # ViSP's task options (vslog.control.projector, vslog.control.joint_limits); logged only when set
+    projector: str = "classic"  # the secondary task's projection operator: classic or large
+    projector_switch: tuple[float, float] = (E0, E1)  # the large operator's switch, in the units of e1
+    pinv_threshold: float = RTOL  # W+ drops singular values below this times the largest (ViSP's threshold)
+    joint_limit_avoidance: tuple[float, float, float] | None = None  # (rho, rho1, lambda_tune); None: off
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "law", resolve_law(self.law).spec)  # InvalidValue("law", ...) naming it
@@ -73,6 +87,12 @@ class ExperimentConfig:
             raise InvalidValue("steps", f"must be at most {defaults.MAX_STEPS:_} (positioning_steps + "
                                         f"secondary_steps), got {self.steps:_}")
         ServoLaw.check_gains(self.lam, self.gamma)
+        self.projection()  # InvalidValue("projector" / "projector_switch", ...)
+        t = self.pinv_threshold
+        if not (isinstance(t, (int, float)) and not isinstance(t, bool) and 0 < t < 1):
+            raise InvalidValue("pinv_threshold", f"must be a number in (0, 1), got {t!r}")
+        if self.joint_limit_avoidance is not None:
+            JointLimitAvoidance(*self.joint_limit_avoidance)  # InvalidValue naming rho, rho1 or lambda_tune
         for name in ("interaction", "depth"):
             known = [m.value for m in (InteractionAt if name == "interaction" else DepthSource)]
             if getattr(self, name) not in known:
@@ -94,9 +114,18 @@ class ExperimentConfig:
         """The law's own name (its log is ``<law_name>.mcap``)."""
         return self.law_ref().name
 
+    def projection(self) -> Projector:
+        """The secondary task's projection operator (:mod:`vslog.control.projector`)."""
+        return Projector(self.projector, *self.projector_switch)
+
     def make_law(self, scenario: Scenario) -> ServoLaw:
+        options: dict[str, object] = {}
+        if self.projector != "classic":  # a plug-in written before the option takes what it took
+            options["projector"] = self.projection()
+        if self.pinv_threshold != RTOL:
+            options["rtol"] = self.pinv_threshold
         return make_law(self.law, scenario.nominal, self.s_star, lam=self.lam, gamma=self.gamma,
-                        interaction=self.interaction, depth=self.depth)
+                        interaction=self.interaction, depth=self.depth, **options)
 
     def with_law(self, law: ServoLaw) -> ExperimentConfig:
         """This config with ``law``'s spec and its options (gains, interaction, depth, ``s*``):
@@ -111,6 +140,9 @@ class ExperimentConfig:
         d = {f.name: copy.deepcopy(v) if isinstance(v := getattr(self, f.name), (list, dict)) else v
              for f in fields(self)}
         d["lambda"] = d.pop("lam")
+        for name, default in _TASK_OPTION_DEFAULTS.items():  # a default run's record as it was
+            if d[name] == default:
+                del d[name]
         return d
 
 
@@ -178,6 +210,20 @@ def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand
     return law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
 
 
+def _joint_limit_twist(jla: JointLimitAvoidance, law: ServoLaw, cmd: ServoCommand, backend: Backend,
+                       obs: Observation) -> np.ndarray:
+    """The twist ``J_e q2`` of ViSP's joint-limit avoidance (:mod:`vslog.control.joint_limits`):
+    in joint space the task's Jacobian is ``J1 = W J_e``, its projection operator the law's
+    (classic ``I - J1+ J1``, or large), the primary joint velocity ``J_e+ v``."""
+    J_e: np.ndarray = backend.joint_jacobian()  # type: ignore[attr-defined]  # an optional method
+    J1 = cmd.W @ J_e
+    P = law.projector.matrix(J1, cmd.e1, np.eye(J_e.shape[1]) - pinv(J1, law.rtol) @ J1)
+    q_limits = obs.q_limits
+    if q_limits is None:
+        raise ValueError("joint-limit avoidance: the backend gives no joint limits")
+    return J_e @ jla.joint_velocity(obs.q, pinv(J_e) @ cmd.v, q_limits, P)
+
+
 def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
     """The command of iteration 0, checked against the law contract: a failure is
     :class:`vslog.control.LawFailed` (bad input: nothing has been written yet)."""
@@ -219,6 +265,12 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         ref = law_ref_of(type(law))
         config = config.with_law(law)
     secondary = config.secondary_task()
+    jla = None
+    if config.joint_limit_avoidance is not None:
+        if not callable(getattr(backend, "joint_jacobian", None)):
+            raise InvalidValue("joint_limit_avoidance", f"needs a backend with joints and their Jacobian "
+                                                        f"(robosuite), not {getattr(backend, 'name', 'this one')}")
+        jla = JointLimitAvoidance(*config.joint_limit_avoidance)
     memory = MemorySink()
     summary_sink = SummarySink()
     all_sinks: list[RunSink] = [memory, summary_sink, *sinks] if keep_steps else [summary_sink, *sinks]
@@ -271,17 +323,23 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             stopped = "law_error"
             event(obs.sim_time, "error", f"stopping: the law failed: {law_error}")
             break
+        v_jla = v_ker = None
         if valid:
             lost_run = 0
             v = cmd.v
+            if jla is not None:  # the secondary task in joint space: a twist added to the law's
+                v_jla = _joint_limit_twist(jla, law, cmd, backend, obs)
+                v = v + v_jla
+                v_ker = cmd.projector @ v
         else:
             lost_run += 1
             v = np.zeros(6)
+            v_jla = None if jla is None else np.zeros(6)
         step = servo_step(law, cmd, iteration=k, sim_time=obs.sim_time, phase=phase, valid=valid, s=obs.s,
                           v_sec=v_sec, v_cmd=v,
                           z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
                           blobs=obs.blobs, v_meas=obs.v_meas, q=obs.q, qdot=obs.qdot, p_e_true=obs.p_e_true,
-                          extra_blobs=obs.extra_blobs)
+                          extra_blobs=obs.extra_blobs, v_ker=v_ker, v_jla=v_jla)
         tl = time.perf_counter()
         for sink in all_sinks:
             sink.write_step(step, obs)

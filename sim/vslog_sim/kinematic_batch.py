@@ -188,7 +188,10 @@ def batch_key(scenario: Scenario, config: ExperimentConfig) -> str:
 def batchable(config: ExperimentConfig) -> bool:
     """Whether the batched engine can run this config's law: every law at the desired features
     (its matrices are constant, made once by the law itself), the built-in laws at the current
-    or mean features too (there the engine evaluates the paper's error maps for the batch)."""
+    or mean features too (there the engine evaluates the paper's error maps for the batch), with
+    the classic projector of the secondary task."""
+    if config.projector != "classic" or config.joint_limit_avoidance is not None:
+        return False  # the large projector varies per step with e1: the single loop
     return config.interaction == "desired" or config.law_ref().builtin
 
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vslog import defaults
 from vslog.errors import BadInput
 from vslog.sweep.spec import RunSpec, SweepSpec, make_scenario
 
@@ -74,10 +75,16 @@ def experiment_config(spec: RunSpec):
     from .experiment import ExperimentConfig
 
     o = spec.options
+    jla = (float(o["jla_rho"]), float(o["jla_rho1"]), float(o["jla_lambda_tune"])) \
+        if o.get("joint_limit_avoidance") else None
+    e0, e1 = o.get("projector_switch", defaults.PROJECTOR_SWITCH)
     return ExperimentConfig(law=spec.law, s_star=tuple(float(x) for x in o["s_star"]), lam=float(o["lambda"]),
                             gamma=float(o["gamma"]), positioning_steps=int(o["positioning_steps"]),
                             secondary_steps=int(o["secondary_steps"]), interaction=o["interaction"],
-                            depth=o["depth"], seed=spec.seed)
+                            depth=o["depth"], seed=spec.seed, projector=o.get("projector", "classic"),
+                            projector_switch=(float(e0), float(e1)),
+                            pinv_threshold=float(o.get("pinv_threshold", defaults.PINV_THRESHOLD)),
+                            joint_limit_avoidance=jla)
 
 
 def command_line(spec: RunSpec) -> list[str]:
@@ -87,7 +94,21 @@ def command_line(spec: RunSpec) -> list[str]:
             "--positioning-steps", str(o["positioning_steps"]), "--secondary-steps", str(o["secondary_steps"]),
             "--lambda", repr(float(o["lambda"])), "--gamma", repr(float(o["gamma"])),
             "--s-star", *(repr(float(x)) for x in o["s_star"]), "--interaction", o["interaction"],
-            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"]))]
+            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"])),
+            *task_option_args(o)]
+
+
+def task_option_args(o: dict) -> list[str]:
+    """``vslog run``'s options for the ViSP task options a run sets (none for their defaults)."""
+    out: list[str] = []
+    if o.get("projector", "classic") != "classic":
+        out += ["--projector", o["projector"], "--projector-switch", *(repr(float(x)) for x in o["projector_switch"])]
+    if o.get("pinv_threshold", defaults.PINV_THRESHOLD) != defaults.PINV_THRESHOLD:
+        out += ["--pinv-threshold", repr(float(o["pinv_threshold"]))]
+    if o.get("joint_limit_avoidance"):
+        out += ["--joint-limit-avoidance", "--jla-rho", repr(float(o["jla_rho"])), "--jla-rho1",
+                repr(float(o["jla_rho1"])), "--jla-lambda-tune", repr(float(o["jla_lambda_tune"]))]
+    return out
 
 
 def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | None = None,

@@ -23,7 +23,8 @@ OPTIONS: dict[str, tuple[str, str]] = {
     "interaction": ("config", "interaction"), "depth": ("config", "depth"), "seed": ("config", "seed"),
     "backend": ("backend", "name"), "feature_noise": ("backend", "feature_noise_px"),
     "feature": ("backend", "feature"), "images": ("log", "image_format"), "image_every": ("log", "image_every"),
-    "jpeg_quality": ("log", "jpeg_quality"),
+    "jpeg_quality": ("log", "jpeg_quality"), "projector": ("config", "projector"),
+    "projector_switch": ("config", "projector_switch"), "pinv_threshold": ("config", "pinv_threshold"),
 }
 #: ExperimentConfig fields with no option of their own, taken from the log as they are
 CONFIG_FIELDS = ("amplitude_m", "omega_rad_s", "lost_timeout_s")
@@ -70,6 +71,9 @@ def read_settings(path: Path) -> FromLog:
                        "run metadata: not a vslog run)")
     records = {"config": meta["config"], "backend": meta["backend"], "log": meta.get("log") or {}}
     values = {dest: records[rec][key] for dest, (rec, key) in OPTIONS.items() if key in records[rec]}
+    jla = meta["config"].get("joint_limit_avoidance")
+    if jla is not None:
+        values.update(joint_limit_avoidance=True, jla_rho=jla[0], jla_rho1=jla[1], jla_lambda_tune=jla[2])
     values.setdefault("feature", "centroid")
     values.setdefault("feature_noise", 0.0)
     plugin = meta.get("law_plugin")

@@ -10,7 +10,8 @@ from vslog.errors import BadInput, InvalidValue
 
 #: replay_run's option -> the option that sets it, for error messages.
 OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "law": "--law", "interaction": "--interaction",
-             "depth": "--depth", "s_star": "--s-star"}
+             "depth": "--depth", "s_star": "--s-star", "projector": "--projector",
+             "projector_switch": "--projector-switch", "rtol": "--pinv-threshold"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -28,6 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where the law's matrices are evaluated (default: the log's)")
     p.add_argument("--depth", choices=("estimated", "true"), default=None,
                    help="depth at the current features (default: the log's; true needs the log's ground truth)")
+    p.add_argument("--projector", choices=("classic", "large"), default=None,
+                   help="the secondary task's projection operator (default: the log's; docs/laws.md)")
+    p.add_argument("--projector-switch", type=float, nargs=2, default=None, metavar=("E0", "E1"),
+                   help="the large operator's switch, in e1's units (default: the log's)")
+    p.add_argument("--pinv-threshold", type=float, default=None, metavar="X",
+                   help="W+ drops singular values below X times the largest (default: the log's)")
     p.add_argument("--force", action="store_true", help="overwrite DIR/<law>.mcap")
     p.add_argument("--json", action="store_true", help="print what was written as JSON")
 
@@ -39,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
     from vslog.replay import replay_run
 
     given = {"lam": args.lam, "gamma": args.gamma, "interaction": args.interaction, "depth": args.depth,
-             "s_star": args.s_star}
+             "s_star": args.s_star, "projector": args.projector, "projector_switch": args.projector_switch,
+             "pinv_threshold": args.pinv_threshold}
     try:
         res = replay_run(args.run_log, args.law, args.out, force=args.force, **given)
     except InvalidValue as exc:

@@ -21,7 +21,10 @@ from vslog.errors import BadInput, InvalidValue
 OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioning_steps": "--positioning-steps",
              "secondary_steps": "--secondary-steps", "steps": "the step count (--positioning-steps + "
              "--secondary-steps)", "interaction": "--interaction", "depth": "--depth", "law": "--law",
-             "feature_noise_px": "--feature-noise"}
+             "feature_noise_px": "--feature-noise", "projector": "--projector",
+             "projector_switch": "--projector-switch", "pinv_threshold": "--pinv-threshold",
+             "joint_limit_avoidance": "--joint-limit-avoidance", "rho": "--jla-rho", "rho1": "--jla-rho1",
+             "lambda_tune": "--jla-lambda-tune"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -58,6 +61,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where the interaction matrix is evaluated (default: desired, as in the paper)")
     p.add_argument("--depth", choices=("estimated", "true"), default="estimated",
                    help="depth at the current features: disparity (eq. 14) or ground truth")
+    task = p.add_argument_group("ViSP's task options (docs/laws.md#visps-task-options)")
+    task.add_argument("--projector", choices=("classic", "large"), default="classic",
+                      help="projection operator of the secondary task: classic I - W+ W (the paper's), or large "
+                           "(Marey & Chaumette 2010: keeps only |e1| far from the goal; default classic)")
+    task.add_argument("--projector-switch", type=float, nargs=2, default=defaults.PROJECTOR_SWITCH,
+                      metavar=("E0", "E1"), help="the large operator's switch to the classic one, between |e1| = E0 "
+                      "and E1, in e1's units (m for real stereo, px for stacked mono; default ViSP's 0.1 0.7)")
+    task.add_argument("--pinv-threshold", type=float, default=defaults.PINV_THRESHOLD, metavar="X",
+                      help=f"W+ drops singular values below X times the largest (default {defaults.PINV_THRESHOLD:g})")
+    task.add_argument("--joint-limit-avoidance", action="store_true",
+                      help="robosuite backend: ViSP's joint-limit avoidance as a secondary task (--jla-*)")
+    rho, rho1, tune = defaults.JOINT_LIMIT_AVOIDANCE
+    task.add_argument("--jla-rho", type=float, default=rho, metavar="RHO",
+                      help=f"act in the outer RHO of each joint's range (default {rho:g})")
+    task.add_argument("--jla-rho1", type=float, default=rho1, metavar="RHO1",
+                      help=f"the smooth onset over RHO1 of that band (default {rho1:g})")
+    task.add_argument("--jla-lambda-tune", type=float, default=tune, metavar="L",
+                      help=f"the correction's extra gain (default {tune:g})")
     p.add_argument("--seed", type=int, default=0, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
     p.add_argument("--feature-noise", type=float, default=0.0, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
@@ -107,11 +128,19 @@ def make_configs(args: argparse.Namespace, scenario, s_star=None, extra: dict | 
 
     laws = defaults.BOTH_LAWS if args.law == "both" else (args.law,)
     s_star = tuple(float(x) for x in (args.s_star if s_star is None else s_star))
+    jla = (args.jla_rho, args.jla_rho1, args.jla_lambda_tune) if getattr(args, "joint_limit_avoidance", False) \
+        else None
+    if jla is not None and args.backend != "robosuite":
+        raise BadInput(f"--joint-limit-avoidance needs the robosuite backend (the {args.backend} one has no joints)")
+    task = {"projector": getattr(args, "projector", "classic"),
+            "projector_switch": tuple(getattr(args, "projector_switch", defaults.PROJECTOR_SWITCH)),
+            "pinv_threshold": getattr(args, "pinv_threshold", defaults.PINV_THRESHOLD), "joint_limit_avoidance": jla}
     try:
         check_feature_noise(args.feature_noise)
         configs = [ExperimentConfig(law=law, s_star=s_star, lam=args.lam, gamma=args.gamma,
                                     positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
-                                    interaction=args.interaction, depth=args.depth, seed=args.seed, **(extra or {}))
+                                    interaction=args.interaction, depth=args.depth, seed=args.seed,
+                                    **{**task, **(extra or {})})
                    for law in laws]
     except InvalidValue as exc:
         raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
@@ -169,7 +198,6 @@ def run(args: argparse.Namespace) -> int:
     from vslog.cli._run_dir import locked
     from vslog.cli._run_laws import LogWriteFailed, run_laws
     from vslog.cli._stop_signals import stop_on_signals
-    from vslog.control import LawFailed
 
     console = make_console()
     with locked(args.out):
@@ -181,8 +209,8 @@ def run(args: argparse.Namespace) -> int:
         except LogWriteFailed as exc:
             print(f"vslog run: {exc}", file=sys.stderr)
             return exc.exit_code
-        except LawFailed as exc:  # the law failed at its first step: nothing of it was written
-            raise BadInput(f"--law {exc.problem}") from None
+        except InvalidValue as exc:  # the law failed at its first step (LawFailed), or the backend cannot
+            raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None  # nothing written
     from vslog.cli._run_table import print_summary
 
     if results:

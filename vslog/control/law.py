@@ -37,6 +37,7 @@ from ..model import (
     triangulate,
 )
 from ..model._validate import as_float_array
+from .projector import Projector
 
 
 class InteractionAt(str, enum.Enum):  # noqa: UP042 (str() and format() as before)
@@ -116,7 +117,8 @@ class ServoLaw(ABC):
 
     def __init__(self, rig: StereoRig, s_star, *, lam: float = defaults.LAMBDA, gamma: float = defaults.GAMMA,
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
-                 depth: DepthSource | str = DepthSource.ESTIMATED, rtol: float = RTOL) -> None:
+                 depth: DepthSource | str = DepthSource.ESTIMATED, rtol: float = RTOL,
+                 projector: Projector | str = "classic") -> None:
         self.check_gains(lam, gamma)
         self.rig = rig
         self.s_star = _points("s_star", s_star).reshape(-1)
@@ -124,6 +126,7 @@ class ServoLaw(ABC):
         self.lam, self.gamma, self.rtol = float(lam), float(gamma), rtol
         self.interaction = InteractionAt(interaction)
         self.depth = DepthSource(depth)
+        self.projector = Projector.of(projector)  # of the secondary task (vslog.control.projector)
         self._desired: _Linearization | None = None
 
     @staticmethod
@@ -186,7 +189,8 @@ class ServoLaw(ABC):
         v_sec = _ZERO6 if v_sec is None else as_float_array("v_sec", v_sec, tail=(6,))
         lin = self._linearize(s4, p_e_true)
         e1 = lin.E @ (s4.reshape(-1) - self.s_star)
-        v = -self.lam * (lin.W_pinv @ e1) + self.gamma * (lin.P @ v_sec)
+        P_sec = lin.P if self.projector.classic else self.projector.matrix(lin.W, e1, lin.P)
+        v = -self.lam * (lin.W_pinv @ e1) + self.gamma * (P_sec @ v_sec)
         v_ker = lin.P @ v
         d = s4[0, 0] - s4[0, 2]
         z_hat = self.rig.baseline * self.rig.fu / d if d > 0 else float("nan")
@@ -195,9 +199,12 @@ class ServoLaw(ABC):
                             z_hat=float(z_hat))
 
     def describe(self) -> dict:
-        return {"law": self.name, "lambda": self.lam, "gamma": self.gamma, "interaction": self.interaction.value,
-                "depth": self.depth.value, "rtol": self.rtol, "s_star": self.s_star.tolist(),
-                "p_star": self.p_star.tolist()}
+        d = {"law": self.name, "lambda": self.lam, "gamma": self.gamma, "interaction": self.interaction.value,
+             "depth": self.depth.value, "rtol": self.rtol, "s_star": self.s_star.tolist(),
+             "p_star": self.p_star.tolist()}
+        if not self.projector.classic:  # a classic law's record as it was
+            d["projector"] = self.projector.to_dict()
+        return d
 
 
 class RealStereoLaw(ServoLaw):

@@ -57,6 +57,8 @@ def step_message(step: ServoStep) -> Any:
     m.W_rank = int(step.W_rank)
     for name in VECTOR_FIELDS:
         getattr(m, name).extend(_vec(getattr(step, name)))
+    if step.v_jla.size:  # joint-limit avoidance on (else not on the wire: the message as it was)
+        m.v_jla.extend(_vec(step.v_jla))
     _set_blob(m.blob_left, step.blobs[0])
     _set_blob(m.blob_right, step.blobs[1])
     for b_l, b_r in step.extra_blobs:  # markers 1..k-1

@@ -229,7 +229,8 @@ class RunLog:
                 v_cmd=a["v_cmd"][i], v_meas=a["v_meas"][i], v_sec=a["v_sec"][i], L=a["L"][i], W=a["W"][i],
                 W_singular_values=a["W_singular_values"][i], W_rank=rank, W_kernel=kernel,
                 v_ker=a["v_ker"][i], v_range=a["v_range"][i], q=a["q"][i], qdot=a["qdot"][i],
-                p_e_true=a["p_e_true"][i], extra_blobs=_extra_blobs(a, i))
+                p_e_true=a["p_e_true"][i], extra_blobs=_extra_blobs(a, i),
+                **({"v_jla": a["v_jla"][i]} if "v_jla" in a else {}))
 
     def __len__(self) -> int:
         return self.n_steps

@@ -49,6 +49,11 @@ def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | N
         if len(col) != n * width:
             return None
         a[name] = col.reshape(n, width)
+    jla = np.array(c.v_jla, dtype=float)
+    if len(jla) not in (0, 6 * n):
+        return None
+    if len(jla):
+        a["v_jla"] = jla.reshape(n, 6)
     for name in MATRIX_FIELDS:
         m = getattr(c, name)
         rows, cols = np.array(m.rows, dtype=np.int64), np.array(m.cols, dtype=np.int64)
@@ -120,6 +125,8 @@ def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
             v = getattr(m, name)
             col[i, :len(v)] = v
         a[name] = col
+    if any(len(m.v_jla) for m in msgs):
+        a["v_jla"] = np.array([list(m.v_jla) if len(m.v_jla) == 6 else [np.nan] * 6 for m in msgs], dtype=float)
     for name in MATRIX_FIELDS:
         mats = [getattr(m, name) for m in msgs]
         rows = np.array([x.rows for x in mats], dtype=np.int64)

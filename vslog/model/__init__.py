@@ -16,6 +16,7 @@ from .interaction import (
 )
 from .jacobi import complement_rows, complement_rows_soa, rows_of, svd_rows, svd_rows_soa
 from .linalg import RTOL, kernel, null_projector, numerical_rank, pinv, principal_angles, singular_values
+from .projection import large_projection_operator, projection_switch
 from .rig import PinholeCamera, StereoRig
 from .se3 import (
     invert,
@@ -33,10 +34,11 @@ from .se3 import (
 from .stereo import depth_from_disparity, disparity, triangulate
 
 __all__ = [
-    "RTOL", "PinholeCamera", "StereoRig", "camera_interaction", "complement_rows", "complement_rows_soa",
-    "depth_from_disparity", "disparity", "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform",
-    "matrix_to_quat", "null_projector", "numerical_rank", "pinv", "point_interaction", "principal_angles",
-    "projection_jacobian", "quat_to_matrix", "rows_of", "screw_transform", "se3_exp", "se3_log", "singular_values",
-    "skew", "so3_exp", "so3_log", "stacked_mono_interaction", "stereo_interaction", "stereo_point_jacobian",
-    "svd_rows", "svd_rows_soa", "transform_points", "translation", "triangulate",
+    "RTOL", "camera_interaction", "complement_rows", "complement_rows_soa", "depth_from_disparity", "disparity",
+    "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "large_projection_operator", "make_transform",
+    "matrix_to_quat", "null_projector", "numerical_rank", "PinholeCamera", "pinv", "point_interaction",
+    "principal_angles", "projection_jacobian", "projection_switch", "quat_to_matrix", "rows_of", "screw_transform",
+    "se3_exp", "se3_log", "singular_values", "skew", "so3_exp", "so3_log", "stacked_mono_interaction",
+    "stereo_interaction", "stereo_point_jacobian", "StereoRig", "svd_rows", "svd_rows_soa", "transform_points",
+    "translation", "triangulate",
 ]

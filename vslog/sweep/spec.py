@@ -66,7 +66,20 @@ RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
     "images": (lambda v: v in ("jpeg", "png", "raw", "none"), "jpeg, png, raw or none", "none"),
     "image_every": (lambda v: _int(v) and v >= 1, "an integer >= 1", 1),
     "jpeg_quality": (lambda v: _int(v) and 1 <= v <= 100, "an integer in 1..100", 90),
+    # ViSP's task options (docs/laws.md): left out of a run's id while default, so that the ids of
+    # sweeps that do not set them stay as they were
+    "projector": (lambda v: v in ("classic", "large"), "classic or large", "classic"),
+    "projector_switch": (lambda v: isinstance(v, list) and len(v) == 2 and all(_num(x) for x in v)
+                         and 0 <= v[0] < v[1], "two numbers 0 <= e0 < e1", list(defaults.PROJECTOR_SWITCH)),
+    "pinv_threshold": (lambda v: _num(v) and 0 < v < 1, "a number in (0, 1)", defaults.PINV_THRESHOLD),
+    "joint_limit_avoidance": (lambda v: isinstance(v, bool), "true or false (robosuite backend)", False),
+    "jla_rho": (lambda v: _num(v) and 0 < v < 0.5, "a number in (0, 0.5)", defaults.JOINT_LIMIT_AVOIDANCE[0]),
+    "jla_rho1": (lambda v: _num(v) and 0 < v <= 1, "a number in (0, 1]", defaults.JOINT_LIMIT_AVOIDANCE[1]),
+    "jla_lambda_tune": (lambda v: _num(v) and v >= 0, "a number >= 0", defaults.JOINT_LIMIT_AVOIDANCE[2]),
 }
+#: The options above that a run's id leaves out while they have their default.
+TASK_OPTIONS = ("projector", "projector_switch", "pinv_threshold", "joint_limit_avoidance", "jla_rho", "jla_rho1",
+                "jla_lambda_tune")
 
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?$")
 
@@ -158,11 +171,12 @@ class SweepSpec:
         # _hash of {"run": ..., "scenario": ..., "seed": ...} and of {"run": ..., "scenario": ...},
         # with the scenario's canonical text made once (the same bytes: keys sort as written here)
         sc_text = _canonical(scenario)
-        seed = int(_sha(f'{{"run":{_canonical(options)},"scenario":{sc_text},"seed":{_canonical(base_seed)}}}')[:8],
+        named = {k: v for k, v in options.items() if k not in TASK_OPTIONS or v != RUN_OPTIONS[k][2]}
+        seed = int(_sha(f'{{"run":{_canonical(named)},"scenario":{sc_text},"seed":{_canonical(base_seed)}}}')[:8],
                    16) & 0x7FFFFFFF
         for law in laws:
             opts = {**options, "law": law, "seed": seed}
-            rid = _sha(f'{{"run":{_canonical(opts)},"scenario":{sc_text}}}')[:16]
+            rid = _sha(f'{{"run":{_canonical({**named, "law": law, "seed": seed})},"scenario":{sc_text}}}')[:16]
             yield RunSpec(run_id=rid, law=law, seed=seed, values=values, options=opts, scenario=scenario)
 
 

@@ -276,6 +276,11 @@ class RobosuiteBackend:
         self.last_stage_ms = dict.fromkeys(STAGES, 0.0)
         return self._observe(np.zeros(6))
 
+    def joint_jacobian(self) -> np.ndarray:
+        """``J_e`` (6, 7) at the current state: ``v_e = J_e q_dot`` (twist of ``F_e`` in ``F_e``);
+        what the loop's joint-limit avoidance needs (:mod:`vslog.control.joint_limits`)."""
+        return site_jacobian_e(self.model, self.data, self._e_site, self._qvel_idx)
+
     def joint_velocity(self, v_e: np.ndarray) -> np.ndarray:
         """``q_dot`` (7,) the twist controller commands for the twist ``v_e`` (6,) of ``F_e``."""
         q = self.data.qpos[self._qpos_idx]
