@@ -63,13 +63,16 @@ def test_encode_steps_gives_the_logged_bytes(runs, which):
 
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 3_000_000), st.integers(0, 3)), min_size=1, max_size=12),
-       st.sampled_from(["real_stereo", "stacked_mono"]))
-def test_encode_steps_is_step_message(rows, law):
-    """Iterations of every varint width, kernels of every width, lost blobs with their reasons."""
+       st.sampled_from(["real_stereo", "stacked_mono"]), st.booleans())
+def test_encode_steps_is_step_message(rows, law, jla):
+    """Iterations of every varint width, kernels of every width, lost blobs with their reasons,
+    with and without a joint-limit avoidance twist."""
     rng = np.random.default_rng(len(rows))
     steps = [synthetic_step(i, law=law, rng=rng, rank=r)[0] for i, r in rows]
     for k, (i, _) in enumerate(rows):
         steps[k].iteration = i
+        if jla:
+            steps[k].v_jla = rng.normal(size=6)
     arrays = steps_to_arrays([replace(s, W_kernel=np.zeros((6, 6))) for s in steps])  # widths vary: below
     arrays["blob_reason"] = np.array([[b.reason for b in s.blobs] for s in steps])
     width = max(s.W_kernel.shape[1] for s in steps)

@@ -30,6 +30,11 @@ def releases_gil(backend: object) -> bool:
 
 @runtime_checkable
 class Backend(Protocol):
+    """What the loop needs of a simulator. A backend with joints may also offer joint-limit
+    avoidance (:mod:`vslog.control.joint_limits`): ``joint_jacobian() -> J_e`` (6, n), with
+    ``v_e = J_e q_dot``, and ``step(v_e, qdot_null=q2)`` adding the part of the joint velocities
+    ``q2`` in the null space of ``J_e`` (the robosuite backend does)."""
+
     name: str
     dt: float
 

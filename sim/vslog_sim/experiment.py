@@ -210,18 +210,20 @@ def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand
     return law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
 
 
-def _joint_limit_twist(jla: JointLimitAvoidance, law: ServoLaw, cmd: ServoCommand, backend: Backend,
-                       obs: Observation) -> np.ndarray:
-    """The twist ``J_e q2`` of ViSP's joint-limit avoidance (:mod:`vslog.control.joint_limits`):
-    in joint space the task's Jacobian is ``J1 = W J_e``, its projection operator the law's
-    (classic ``I - J1+ J1``, or large), the primary joint velocity ``J_e+ v``."""
+def _joint_limit_avoidance(jla: JointLimitAvoidance, law: ServoLaw, cmd: ServoCommand, backend: Backend,
+                           obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """ViSP's joint-limit avoidance (:mod:`vslog.control.joint_limits`): ``(q2, J_e q2)``, the
+    secondary joint velocity and its twist. In joint space the task's Jacobian is ``J1 = W J_e``,
+    its projection operator the law's (classic ``I - J1+ J1``, or large), the primary joint
+    velocity ``J_e+ v``. The backend realises ``J_e+ (v + J_e q2) + (I - J_e+ J_e) q2 = J_e+ v + q2``."""
     J_e: np.ndarray = backend.joint_jacobian()  # type: ignore[attr-defined]  # an optional method
     J1 = cmd.W @ J_e
     P = law.projector.matrix(J1, cmd.e1, np.eye(J_e.shape[1]) - pinv(J1, law.rtol) @ J1)
     q_limits = obs.q_limits
     if q_limits is None:
         raise ValueError("joint-limit avoidance: the backend gives no joint limits")
-    return J_e @ jla.joint_velocity(obs.q, pinv(J_e) @ cmd.v, q_limits, P)
+    q2 = jla.joint_velocity(obs.q, pinv(J_e) @ cmd.v, q_limits, P)
+    return q2, J_e @ q2
 
 
 def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
@@ -323,12 +325,12 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             stopped = "law_error"
             event(obs.sim_time, "error", f"stopping: the law failed: {law_error}")
             break
-        v_jla = v_ker = None
+        v_jla = v_ker = q2 = None
         if valid:
             lost_run = 0
             v = cmd.v
-            if jla is not None:  # the secondary task in joint space: a twist added to the law's
-                v_jla = _joint_limit_twist(jla, law, cmd, backend, obs)
+            if jla is not None:  # the secondary task in joint space: its twist added to the law's
+                q2, v_jla = _joint_limit_avoidance(jla, law, cmd, backend, obs)
                 v = v + v_jla
                 v_ker = cmd.projector @ v
         else:
@@ -359,7 +361,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             stopped = str(why)
             event(obs.sim_time, "warning", f"stopping: {stopped}")
             break
-        obs = backend.step(v)
+        obs = backend.step(v) if q2 is None else backend.step(v, qdot_null=q2)  # type: ignore[call-arg]
         t_backend = time.perf_counter() - tb
     t_end = time.perf_counter()
     summary = summary_sink.summary(t_end - t_loop, dt)

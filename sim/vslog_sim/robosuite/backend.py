@@ -281,18 +281,22 @@ class RobosuiteBackend:
         what the loop's joint-limit avoidance needs (:mod:`vslog.control.joint_limits`)."""
         return site_jacobian_e(self.model, self.data, self._e_site, self._qvel_idx)
 
-    def joint_velocity(self, v_e: np.ndarray) -> np.ndarray:
-        """``q_dot`` (7,) the twist controller commands for the twist ``v_e`` (6,) of ``F_e``."""
+    def joint_velocity(self, v_e: np.ndarray, qdot_null: np.ndarray | None = None) -> np.ndarray:
+        """``q_dot`` (7,) the twist controller commands for the twist ``v_e`` (6,) of ``F_e``
+        (``qdot_null``: joint velocities added in the null space of ``J_e``)."""
         q = self.data.qpos[self._qpos_idx]
         J_e = site_jacobian_e(self.model, self.data, self._e_site, self._qvel_idx)
-        return self.twist.joint_velocity(J_e, v_e, q)
+        return self.twist.joint_velocity(J_e, v_e, q, qdot_null)
 
-    def step(self, v_e: np.ndarray) -> Observation:
+    def step(self, v_e: np.ndarray, qdot_null: np.ndarray | None = None) -> Observation:
+        """Apply the twist ``v_e`` for one period; ``qdot_null`` (7,): joint velocities whose part
+        in the null space of ``J_e`` is added (the self-motion a joint-space secondary task asks
+        for; the twist then still is ``v_e``)."""
         v_e = np.asarray(v_e, dtype=float).reshape(6)
         if not np.all(np.isfinite(v_e)):
             raise ValueError(f"v_e must be finite, got {v_e}")
         t_start = time.perf_counter()
-        qdot = self.joint_velocity(v_e)
+        qdot = self.joint_velocity(v_e, qdot_null)
         t_ctrl = time.perf_counter()
         self._physics.step(qdot)
         self._forward_kinematics()

@@ -73,11 +73,15 @@ class TwistController:
         d_hi, d_lo = np.maximum(hi - q, 1e-6), np.maximum(q - lo, 1e-6)
         return (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * d_hi**2 * d_lo**2)
 
-    def joint_velocity(self, J_e: np.ndarray, v_e: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Joint velocities (n,) realising the twist ``v_e`` (6,) of ``F_e``, in ``F_e``."""
+    def joint_velocity(self, J_e: np.ndarray, v_e: np.ndarray, q: np.ndarray,
+                       qdot_null: np.ndarray | None = None) -> np.ndarray:
+        """Joint velocities (n,) realising the twist ``v_e`` (6,) of ``F_e``, in ``F_e``;
+        ``qdot_null`` (n,): joint velocities whose part in ``ker J_e`` is added too (a secondary
+        task in joint space: the loop's joint-limit avoidance)."""
         J_pinv = damped_pinv(J_e, self.eps, self.lambda_max)
         N = np.eye(J_e.shape[1]) - J_pinv @ J_e
-        qdot = J_pinv @ np.asarray(v_e, dtype=float) + N @ self.null_velocity(q)
+        null = self.null_velocity(q) if qdot_null is None else self.null_velocity(q) + qdot_null
+        qdot = J_pinv @ np.asarray(v_e, dtype=float) + N @ null
         ratio = np.max(np.abs(qdot) / (self.speed_margin * self.qdot_max))
         self.last_scale = 1.0 if ratio <= 1.0 else 1.0 / ratio
         return qdot * self.last_scale
