@@ -157,7 +157,8 @@ def test_the_onset_is_visps_logistic_with_a_clamped_size():
     np.testing.assert_allclose(q2, -0.5 * 1.5 * 0.4 * P[:, 0], rtol=1e-12)
 
 
-@pytest.mark.parametrize("kw, name", [({"rho": 0.5}, "rho"), ({"rho1": 0.0}, "rho1"), ({"lambda_tune": -1}, "lambda_tune")])
+@pytest.mark.parametrize("kw, name", [({"rho": 0.5}, "rho"), ({"rho1": 0.0}, "rho1"),
+                                      ({"lambda_tune": -1}, "lambda_tune")])
 def test_bad_joint_limit_options_name_themselves(kw, name):
     with pytest.raises(InvalidValue) as exc:
         JointLimitAvoidance(**kw)
