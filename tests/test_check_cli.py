@@ -166,8 +166,9 @@ def test_compare_a_changed_gain_fails_and_says_where_and_what(runs):
 @pytest.mark.slow
 def test_compare_bad_inputs(runs, tmp_path):
     a = runs["a"]
-    one_line_exit_2(vslog("compare", a / "stacked_mono.mcap", a / "real_stereo.mcap"),
-                    "runs of different laws: baseline stacked_mono, candidate real_stereo")
+    two = vslog("compare", a / "stacked_mono.mcap", a / "real_stereo.mcap")  # two laws: what they share
+    assert two.returncode == 1 and "stacked_mono vs real_stereo" in two.stdout, two.stdout + two.stderr
+    assert "note: runs of two laws: baseline stacked_mono, candidate real_stereo" in two.stdout
     short = tmp_path / "short"
     assert vslog("run", "--backend", "kinematic", "--law", "real_stereo", "--positioning-steps", "300",
                  "--secondary-steps", "10", "--out", short, "--no-progress").returncode == 0

@@ -131,7 +131,8 @@ def test_disagreeing_model_exits_1_loudly(logs, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("which, message", [("missing", "no such file"), ("junk", "junk.mcap"),
-                                            ("unknown_law", "law 'visual_magic' is not one the analysis knows")])
+                                            ("unknown_law", "the steps say law 'real_stereo', the run metadata "
+                                                            "'visual_magic'")])
 def test_bad_input_one_line_exit_2(logs, tmp_path, which, message) -> None:
     path = tmp_path / "nope.mcap" if which == "missing" else logs[which]
     p = vslog(path, "--json")

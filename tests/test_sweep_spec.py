@@ -82,7 +82,7 @@ def test_expansion_copies_only_the_swept_paths_and_equals_a_deep_copy():
     import copy
     import json
 
-    from vslog.sweep.spec import _get_slot, _hash, split_key
+    from vslog.sweep.spec import _get_slot, _hash, identity, split_key
 
     spec = parse_sweep(MC)
     base = copy.deepcopy(spec.base_scenario)
@@ -96,7 +96,7 @@ def test_expansion_copies_only_the_swept_paths_and_equals_a_deep_copy():
                 holder, slot = _get_slot(ref, key, parts)
                 holder[slot] = float(value)
         assert json.dumps(r.scenario, sort_keys=True) == json.dumps(ref, sort_keys=True)
-        assert r.run_id == _hash({"run": r.options, "scenario": ref})[:16]
+        assert r.run_id == _hash({"run": identity(r.options), "scenario": ref})[:16]
     right = [r.scenario["true"]["right"]["position_offset_m"] for r in runs]
     assert len({id(x) for x in right}) == len({r.seed for r in runs})  # one list per point, not shared
 

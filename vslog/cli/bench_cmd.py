@@ -64,6 +64,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--law", default="real_stereo", metavar="LAW",
                    help="control law of the measured run: a built-in or plug-in law's name, MODULE:CLASS or "
                         "FILE.py:CLASS (default: real_stereo)")
+    p.add_argument("--interaction", choices=("desired", "current", "mean"), default="desired",
+                   help="where the law's matrices are evaluated (default desired: once; current, mean: every step)")
     p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough, as vslog run)")
     p.add_argument("--target", default="point", metavar="point|pair|triangle|square|FILE",
@@ -129,7 +131,8 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
     target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
                                                         s_star=S_STAR_PX), scenario)
     try:
-        cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, POSITIONING_STEPS),
+        cfg = ExperimentConfig(law=args.law, interaction=getattr(args, "interaction", "desired"),
+                               positioning_steps=min(args.steps, POSITIONING_STEPS),
                                secondary_steps=max(args.steps - POSITIONING_STEPS, 0),
                                s_star=tuple(float(x) for x in s_star))
     except InvalidValue as exc:

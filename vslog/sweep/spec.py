@@ -171,13 +171,20 @@ class SweepSpec:
         # _hash of {"run": ..., "scenario": ..., "seed": ...} and of {"run": ..., "scenario": ...},
         # with the scenario's canonical text made once (the same bytes: keys sort as written here)
         sc_text = _canonical(scenario)
-        named = {k: v for k, v in options.items() if k not in TASK_OPTIONS or v != RUN_OPTIONS[k][2]}
+        named = identity(options)
         seed = int(_sha(f'{{"run":{_canonical(named)},"scenario":{sc_text},"seed":{_canonical(base_seed)}}}')[:8],
                    16) & 0x7FFFFFFF
         for law in laws:
             opts = {**options, "law": law, "seed": seed}
             rid = _sha(f'{{"run":{_canonical({**named, "law": law, "seed": seed})},"scenario":{sc_text}}}')[:16]
             yield RunSpec(run_id=rid, law=law, seed=seed, values=values, options=opts, scenario=scenario)
+
+
+def identity(options: dict[str, Any]) -> dict[str, Any]:
+    """The options that identify a run (its id and seed hash them): all but the task options
+    (:data:`TASK_OPTIONS`) that have their default, so that sweeps not setting them keep the
+    ids they had before the options existed."""
+    return {k: v for k, v in options.items() if k not in TASK_OPTIONS or v != RUN_OPTIONS[k][2]}
 
 
 def _canonical(obj) -> str:
