@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from vslog.model import StereoRig
+from vslog.model import Rig, StereoRig
 
 finite = dict(allow_nan=False, allow_infinity=False)
 
@@ -53,3 +53,27 @@ def rigs_with_goal(draw, parallel: bool = False) -> tuple[StereoRig, np.ndarray]
     """
     rig = draw(rigs(parallel=parallel))
     return rig, rig.project(draw(points_in_front()))
+
+
+@st.composite
+def n_rigs(draw, n: int | None = None) -> Rig:
+    """Rigs of ``n`` (default: 1 to 4) cameras: centres on a circle of radius 3-15 cm about the
+    ``F_e`` origin (in its x-y plane) at angles at least 40 deg apart, each turned by a rotation
+    vector of at most 3 deg per axis, focal lengths 100-1500 px. Every point of
+    ``points_in_front`` is then at least 0.15 m in front of every camera (as for ``rigs``)."""
+    from vslog.model import PinholeCamera, Rig, make_transform, so3_exp
+
+    count = draw(st.integers(1, 4)) if n is None else n
+    radius = draw(st.floats(0.03, 0.15, **finite))
+    start = draw(st.floats(0.0, 360.0, **finite))
+    gaps = [draw(st.floats(40.0, 360.0 / count if count > 1 else 360.0, **finite)) for _ in range(count)]
+    cams = []
+    angle = start
+    for i in range(count):
+        a = np.radians(angle)
+        rot = np.radians(draw(st.lists(st.floats(-3.0, 3.0, **finite), min_size=3, max_size=3)))
+        fu, fv = draw(st.floats(100, 1500, **finite)), draw(st.floats(100, 1500, **finite))
+        cams.append(PinholeCamera(fu, fv, make_transform(so3_exp(np.array(rot)), radius * np.array(
+            [np.cos(a), np.sin(a), 0.0]))))
+        angle += gaps[i]
+    return Rig(cams)

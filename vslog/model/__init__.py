@@ -1,4 +1,4 @@
-"""The stereo visual-servoing model: rig, projections, interaction matrices (paper section 2).
+"""The visual-servoing model: rigs of 1-4 cameras, projections, interaction matrices (paper section 2).
 
 Importable without robosuite; everything broadcasts over leading batch dimensions.
 """
@@ -7,8 +7,11 @@ from .interaction import (
     camera_interaction,
     interaction_3d,
     kernel_basis_eq6,
+    naive_interaction,
     point_interaction,
     projection_jacobian,
+    rig_interaction,
+    rig_point_jacobian,
     screw_transform,
     stacked_mono_interaction,
     stereo_interaction,
@@ -16,7 +19,7 @@ from .interaction import (
 )
 from .jacobi import complement_rows, complement_rows_soa, rows_of, svd_rows, svd_rows_soa
 from .linalg import RTOL, kernel, null_projector, numerical_rank, pinv, principal_angles, singular_values
-from .rig import PinholeCamera, StereoRig
+from .rig import MAX_CAMERAS, PinholeCamera, Rig, StereoRig, perturb_camera
 from .se3 import (
     invert,
     make_transform,
@@ -30,13 +33,16 @@ from .se3 import (
     transform_points,
     translation,
 )
+from .stacking import Stacking, expected_naive_rank, expected_proper_rank, stacked_interactions, stacking_at
 from .stereo import depth_from_disparity, disparity, triangulate
 
 __all__ = [
-    "RTOL", "PinholeCamera", "StereoRig", "camera_interaction", "complement_rows", "complement_rows_soa",
-    "depth_from_disparity", "disparity", "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform",
-    "matrix_to_quat", "null_projector", "numerical_rank", "pinv", "point_interaction", "principal_angles",
-    "projection_jacobian", "quat_to_matrix", "rows_of", "screw_transform", "se3_exp", "se3_log", "singular_values",
-    "skew", "so3_exp", "so3_log", "stacked_mono_interaction", "stereo_interaction", "stereo_point_jacobian",
-    "svd_rows", "svd_rows_soa", "transform_points", "translation", "triangulate",
+    "MAX_CAMERAS", "PinholeCamera", "RTOL", "Rig", "Stacking", "StereoRig", "camera_interaction", "complement_rows",
+    "complement_rows_soa", "depth_from_disparity", "disparity", "expected_naive_rank", "expected_proper_rank",
+    "interaction_3d", "invert", "kernel", "kernel_basis_eq6", "make_transform", "matrix_to_quat",
+    "naive_interaction", "null_projector", "numerical_rank", "perturb_camera", "pinv", "point_interaction",
+    "principal_angles", "projection_jacobian", "quat_to_matrix", "rig_interaction", "rig_point_jacobian", "rows_of",
+    "screw_transform", "se3_exp", "se3_log", "singular_values", "skew", "so3_exp", "so3_log",
+    "stacked_interactions", "stacked_mono_interaction", "stacking_at", "stereo_interaction",
+    "stereo_point_jacobian", "svd_rows", "svd_rows_soa", "transform_points", "translation", "triangulate",
 ]

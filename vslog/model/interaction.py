@@ -1,6 +1,9 @@
-"""Interaction matrices of a point seen by a stereo rig (paper section 2).
+"""Interaction matrices of a point seen by a rig of N cameras (paper section 2).
 
-Twists are ``v = (T_x, T_y, T_z, W_x, W_y, W_z)`` of ``F_e``, expressed in ``F_e``. All
+Twists are ``v = (T_x, T_y, T_z, W_x, W_y, W_z)`` of ``F_e``, expressed in ``F_e``. Features of
+a point are the cameras' pixel pairs in rig order (2N numbers); depths are one per camera. Two
+stackings of the cameras' blocks: **proper** (each block through its camera's screw transform
+``i_M_e``, eq. 2 for two cameras) and **naive** (as if every camera sat at ``F_e``, eq. 5). All
 functions broadcast over leading batch dimensions.
 """
 
@@ -9,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _validate
-from .rig import PinholeCamera, StereoRig
+from .rig import PinholeCamera, Rig, StereoRig
 from .se3 import invert, skew
 
 
@@ -47,8 +50,20 @@ def screw_transform(e_T_i) -> np.ndarray:
     return M
 
 
-def _as_features(s) -> np.ndarray:
-    return _validate.as_float_array("s", s, tail=(4,))
+def _as_features(s, rig: Rig) -> np.ndarray:
+    return _validate.as_float_array("s", s, tail=(rig.features_per_point,))
+
+
+def _per_camera(rig: Rig, z) -> tuple:
+    """The depths ``z`` as one entry per camera: a sequence of N, or an array (..., N)."""
+    if isinstance(z, (tuple, list)):
+        if len(z) != rig.n_cameras:
+            raise ValueError(f"z must hold one depth per camera ({rig.n_cameras}), got {len(z)}")
+        return tuple(z)
+    z = np.asarray(z, dtype=float)
+    if z.shape[-1:] != (rig.n_cameras,):
+        raise ValueError(f"z must have trailing shape ({rig.n_cameras},), one depth per camera, got {z.shape}")
+    return tuple(z[..., i] for i in range(rig.n_cameras))
 
 
 def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
@@ -56,18 +71,33 @@ def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
     return point_interaction(uv[..., 0], uv[..., 1], z, cam.fu, cam.fv) @ screw_transform(cam.e_T_c)
 
 
+def rig_interaction(rig: Rig, s, z) -> np.ndarray:
+    """Proper stacking: ``L = [L_0 0_M_e ; ... ; L_{N-1} (N-1)_M_e]``, each camera's block through
+    its own screw transform (eq. 2 for N = 2); ``s`` (..., 2N), ``z`` one depth per camera;
+    (..., 2N, 6)."""
+    s = _as_features(s, rig)
+    zs = _per_camera(rig, z)
+    return np.concatenate([camera_interaction(cam, s[..., 2 * i:2 * i + 2], zs[i])
+                           for i, cam in enumerate(rig.cameras)], -2)
+
+
+def naive_interaction(rig: Rig, s, z) -> np.ndarray:
+    """Naive stacking: ``[L_0 ; ... ; L_{N-1}]``, the screw transforms neglected (as if every
+    camera sat at ``F_e``; eq. 5 for N = 2); (..., 2N, 6)."""
+    s = _as_features(s, rig)
+    zs = _per_camera(rig, z)
+    return np.concatenate([point_interaction(s[..., 2 * i], s[..., 2 * i + 1], zs[i], cam.fu, cam.fv)
+                           for i, cam in enumerate(rig.cameras)], -2)
+
+
 def stereo_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, (..., 4, 6), rank 3."""
-    s = _as_features(s)
-    return np.concatenate([camera_interaction(rig.left, s[..., 0:2], z_l),
-                           camera_interaction(rig.right, s[..., 2:4], z_r)], -2)
+    return rig_interaction(rig, s, (z_l, z_r))
 
 
 def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected), (..., 4, 6)."""
-    s = _as_features(s)
-    return np.concatenate([point_interaction(s[..., 0], s[..., 1], z_l, rig.left.fu, rig.left.fv),
-                           point_interaction(s[..., 2], s[..., 3], z_r, rig.right.fu, rig.right.fv)], -2)
+    return naive_interaction(rig, s, (z_l, z_r))
 
 
 def interaction_3d(p_e) -> np.ndarray:
@@ -94,15 +124,23 @@ def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
     return J
 
 
+def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
+    """``L_3D^st = [ds_0/dp_0 0_R_e ; ... ; ds_{N-1}/dp_{N-1} (N-1)_R_e]``: how the features move
+    with the point ``p`` of ``F_e`` (eq. 9 for N = 2), so that the properly stacked ``L`` is
+    ``L_3D^st L_3D`` (eq. 8); (..., 2N, 3), rank 3 for N >= 2, 2 for one camera."""
+    s = _as_features(s, rig)
+    zs = _per_camera(rig, z)
+    blocks = []
+    for i, cam in enumerate(rig.cameras):
+        i_R_e = np.swapaxes(cam.e_T_c[:3, :3], -1, -2)
+        blocks.append(projection_jacobian(s[..., 2 * i:2 * i + 2], zs[i], cam.fu, cam.fv) @ i_R_e)
+    return np.concatenate(blocks, -2)
+
+
 def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, (..., 4, 3), rank 3, so that
     ``L_st = L_3D^st L_3D`` (eq. 8)."""
-    s = _as_features(s)
-    blocks = []
-    for cam, uv, z in ((rig.left, s[..., 0:2], z_l), (rig.right, s[..., 2:4], z_r)):
-        i_R_e = np.swapaxes(cam.e_T_c[:3, :3], -1, -2)
-        blocks.append(projection_jacobian(uv, z, cam.fu, cam.fv) @ i_R_e)
-    return np.concatenate(blocks, -2)
+    return rig_point_jacobian(rig, s, (z_l, z_r))
 
 
 def kernel_basis_eq6(p_e) -> np.ndarray:

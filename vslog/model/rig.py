@@ -1,12 +1,17 @@
-"""Pinhole cameras and the stereo rig, in the end-effector frame ``F_e``.
+"""Pinhole cameras and the rigs of 1 to 4 of them, in the end-effector frame ``F_e``.
 
 Camera frames: x right, y down, z along the optical axis. Pixel coordinates are measured from
-the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (docs/theory.md, section 1).
+the principal point: ``u = Fu X / Z``, ``v = Fv Y / Z`` (docs/theory.md, section 1). A
+:class:`Rig` holds N cameras in order; its features per point are the cameras' pixel pairs in
+that order, ``(u_0, v_0, ..., u_{N-1}, v_{N-1})``. :class:`StereoRig` is the paper's two-camera
+rig (left, right, baseline).
 """
 
 from __future__ import annotations
 
 import functools
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,17 +22,27 @@ from .se3 import invert, make_transform, so3_exp, transform_points, translation
 #: Largest image width or height a camera may have (16k: beyond any real camera; a larger value is
 #: a typo that would make a renderer allocate gigabytes).
 MAX_IMAGE_SIDE_PX = 16384
+#: Largest number of cameras a :class:`Rig` may hold.
+MAX_CAMERAS = 4
+#: What a camera's name may be made of (it names log topics: ``/camera/<name>/image``).
+CAMERA_NAME = re.compile(r"[A-Za-z0-9_-]{1,32}")
 
 
 @dataclass(frozen=True, eq=False)
 class PinholeCamera:
-    """An ideal pinhole camera: focal lengths in pixels and its pose ``e_T_c`` in ``F_e``."""
+    """An ideal pinhole camera: focal lengths in pixels and its pose ``e_T_c`` in ``F_e``.
+
+    ``cx``, ``cy``: the principal point in pixels from the image's top-left corner (default: the
+    image centre); features are measured from it.
+    """
 
     fu: float
     fv: float
     e_T_c: np.ndarray = field(default_factory=lambda: np.eye(4))
     width: int = 640
     height: int = 480
+    cx: float | None = None
+    cy: float | None = None
     _c_T_e: np.ndarray = field(init=False, repr=False, compare=False)  # set in __post_init__
 
     def __post_init__(self) -> None:
@@ -35,6 +50,12 @@ class PinholeCamera:
         _validate.positive("fv", self.fv)
         object.__setattr__(self, "width", _validate.image_side("width", self.width, MAX_IMAGE_SIDE_PX))
         object.__setattr__(self, "height", _validate.image_side("height", self.height, MAX_IMAGE_SIDE_PX))
+        for name, side in (("cx", self.width), ("cy", self.height)):
+            value = getattr(self, name)
+            value = side / 2 if value is None else float(_validate.as_float_array(name, value))
+            if not 0 <= value <= side:
+                raise ValueError(f"{name} must lie in the image (0..{side} px), got {value!r}")
+            object.__setattr__(self, name, value)
         T = _validate.transform("e_T_c", self.e_T_c)
         if T.shape != (4, 4):
             raise ValueError(f"e_T_c must be one 4x4 transform, got shape {T.shape}")
@@ -57,7 +78,8 @@ class PinholeCamera:
         _validate.positive("fu", fu)
         _validate.positive("fv", fv)
         cam = object.__new__(type(self))
-        for name, value in (("fu", fu), ("fv", fv), ("width", self.width), ("height", self.height)):
+        for name, value in (("fu", fu), ("fv", fv), ("width", self.width), ("height", self.height),
+                            ("cx", self.cx), ("cy", self.cy)):
             object.__setattr__(cam, name, value)
         T = _validate.as_float_array("e_T_c", e_T_c, tail=(4, 4))
         if T.shape != (4, 4):
@@ -82,19 +104,41 @@ class PinholeCamera:
             raise ValueError(f"p_e must lie in front of the camera (Z > 0), got Z = {float(z[z <= 0].ravel()[0])!r}")
         return np.stack([self.fu * p_c[..., 0] / z, self.fv * p_c[..., 1] / z], -1), z
 
+    def back_project(self, uv: np.ndarray, z) -> np.ndarray:
+        """The point of ``F_e`` seen at centred pixels ``uv`` (..., 2) at depth ``z`` (...) along
+        this camera's optical axis: ``e_T_c (u z / Fu, v z / Fv, z)``; (..., 3)."""
+        uv = _validate.as_float_array("uv", uv, tail=(2,))
+        z = _validate.positive("z", z)
+        p_c = np.stack(np.broadcast_arrays(uv[..., 0] * z / self.fu, uv[..., 1] * z / self.fv, z), -1)
+        return transform_points(self.e_T_c, p_c)
+
+    @property
+    def centred_principal_point(self) -> bool:
+        """Whether the principal point is the image centre (the default)."""
+        return self.cx == self.width / 2 and self.cy == self.height / 2
+
     def in_image(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Whether centred pixel coordinates lie inside the image (at least ``margin`` px in)."""
         uv = np.asarray(uv, dtype=float)
-        return (np.abs(uv[..., 0]) <= self.width / 2 - margin) & (np.abs(uv[..., 1]) <= self.height / 2 - margin)
+        if self.centred_principal_point:
+            return (np.abs(uv[..., 0]) <= self.width / 2 - margin) & (np.abs(uv[..., 1]) <= self.height / 2 - margin)
+        u, v = uv[..., 0], uv[..., 1]
+        cx, cy = float(self.cx), float(self.cy)  # type: ignore[arg-type]
+        return ((u >= margin - cx) & (u <= self.width - cx - margin)
+                & (v >= margin - cy) & (v <= self.height - cy - margin))
 
     def to_dict(self) -> dict:
-        return {"fu": self.fu, "fv": self.fv, "width": self.width, "height": self.height,
-                "e_T_c": np.asarray(self.e_T_c).tolist()}
+        d = {"fu": self.fu, "fv": self.fv, "width": self.width, "height": self.height,
+             "e_T_c": np.asarray(self.e_T_c).tolist()}
+        if not self.centred_principal_point:  # a centred one is left out: the logs of such rigs stay as they were
+            d["cx"], d["cy"] = self.cx, self.cy
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> PinholeCamera:
         return cls(fu=d["fu"], fv=d["fv"], e_T_c=np.array(d["e_T_c"], dtype=float),
-                   width=int(d.get("width", 640)), height=int(d.get("height", 480)))
+                   width=int(d.get("width", 640)), height=int(d.get("height", 480)),
+                   cx=d.get("cx"), cy=d.get("cy"))
 
 
 @functools.lru_cache(maxsize=256)
@@ -107,7 +151,104 @@ def _moved_camera(cam: PinholeCamera, off: bytes, off_shape: tuple[int, ...], ro
     return cam._moved(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + np.frombuffer(off).reshape(off_shape)))
 
 
-class StereoRig:
+def perturb_camera(cam: PinholeCamera, offset_m=(0, 0, 0), rotation_deg=(0, 0, 0), f=None) -> PinholeCamera:
+    """A true camera: ``cam`` displaced by an offset (in ``F_e``, metres), turned by a rotation
+    vector (degrees, in ``F_e`` about the camera centre) and given focal lengths ``f = (Fu, Fv)``
+    (default: ``cam``'s)."""
+    off = _validate.as_float_array("offset_m", offset_m, tail=(3,))
+    rot = _validate.as_float_array("rotation_deg", rotation_deg, tail=(3,))
+    fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
+    if off.shape == rot.shape == (3,) and not (off.any() or rot.any()) and (fu, fv) == (cam.fu, cam.fv):
+        return cam  # unmoved: exp(0) R = R and t + 0 = t exactly, the camera itself (immutable)
+    return _moved_camera(cam, off.tobytes(), off.shape, rot.tobytes(), rot.shape, fu, fv)
+
+
+class Rig:
+    """1 to :data:`MAX_CAMERAS` cameras rigidly mounted on the end effector, in order.
+
+    The features of a point are the cameras' pixel pairs in rig order, ``(u_0, v_0, ...,
+    u_{N-1}, v_{N-1})``. ``names`` name the cameras (log topics ``/camera/<name>/...``; default
+    ``cam0``, ``cam1``, ...); ``frame_ids`` are their frames on ``/tf`` (``c0``, ``c1``, ...; the
+    stereo rig's are ``l``, ``r``). No two cameras may sit at the same pose.
+    """
+
+    def __init__(self, cameras: Sequence[PinholeCamera], names: Sequence[str] | None = None) -> None:
+        cams = tuple(cameras)
+        if not 1 <= len(cams) <= MAX_CAMERAS:
+            raise ValueError(f"cameras must be 1 to {MAX_CAMERAS}, got {len(cams)}")
+        if not all(isinstance(c, PinholeCamera) for c in cams):
+            raise ValueError("cameras must be PinholeCamera objects")
+        names = tuple(f"cam{i}" for i in range(len(cams))) if names is None else tuple(str(n) for n in names)
+        if len(names) != len(cams):
+            raise ValueError(f"names must name each of the {len(cams)} cameras, got {len(names)}")
+        for n in names:
+            if not CAMERA_NAME.fullmatch(n):
+                raise ValueError(f"camera name {n!r} must be 1-32 letters, digits, '_' or '-'")
+        if len(set(names)) != len(names):
+            raise ValueError(f"camera names must be distinct, got {list(names)}")
+        for i in range(len(cams)):
+            for j in range(i):
+                if np.array_equal(cams[i].e_T_c, cams[j].e_T_c):
+                    raise ValueError(f"cameras {names[j]!r} and {names[i]!r} are at the same pose")
+        self._set_cameras(cams, names, tuple(f"c{i}" for i in range(len(cams))))
+
+    def _set_cameras(self, cameras: tuple[PinholeCamera, ...], names: tuple[str, ...],
+                     frame_ids: tuple[str, ...]) -> None:
+        self._cameras, self.names, self.frame_ids = cameras, names, frame_ids
+
+    @property
+    def cameras(self) -> tuple[PinholeCamera, ...]:
+        return self._cameras
+
+    @property
+    def n_cameras(self) -> int:
+        return len(self._cameras)
+
+    @property
+    def features_per_point(self) -> int:
+        """2N: one pixel pair per camera."""
+        return 2 * len(self._cameras)
+
+    def project(self, p_e: np.ndarray) -> np.ndarray:
+        """Features ``(u_0, v_0, ..., u_{N-1}, v_{N-1})`` of points given in ``F_e``; (..., 3) -> (..., 2N)."""
+        return np.concatenate([cam.project(p_e)[0] for cam in self._cameras], -1)
+
+    def depths(self, p_e: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Depths of points given in ``F_e`` along each camera's optical axis, one array per camera."""
+        return tuple(cam.to_camera(p_e)[..., 2] for cam in self._cameras)
+
+    def is_parallel(self, atol: float = 1e-12) -> bool:
+        """Whether eq. 14 (depth from disparity) applies: only a parallel stereo rig."""
+        return False
+
+    def perturbed_cameras(self, offsets: Sequence[dict | None]) -> Rig:
+        """A real rig: camera ``i`` moved by ``offsets[i]`` (keys ``offset_m``, ``rotation_deg``,
+        ``f`` of :func:`perturb_camera`; None: unmoved)."""
+        if len(offsets) != self.n_cameras:
+            raise ValueError(f"offsets must be given for each of the {self.n_cameras} cameras, got {len(offsets)}")
+        cams = [cam if o is None else perturb_camera(cam, **o) for cam, o in zip(self._cameras, offsets, strict=True)]
+        return Rig(cams, self.names)
+
+    def to_dict(self) -> dict:
+        return {"cameras": [{"name": n, **c.to_dict()} for n, c in zip(self.names, self._cameras, strict=True)]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Rig:
+        """A rig from :meth:`to_dict`; a stereo rig's dict (``left``, ``right``) gives a :class:`StereoRig`."""
+        if "left" in d or "right" in d:
+            return StereoRig.from_dict(d)
+        cams = d["cameras"]
+        if not isinstance(cams, list):
+            raise ValueError(f"cameras must be a list, got {cams!r}")
+        return Rig([PinholeCamera.from_dict(c) for c in cams], [c["name"] for c in cams])
+
+    def __repr__(self) -> str:
+        cams = ", ".join(f"{n}=({c.fu:g}, {c.fv:g}) px at {np.round(c.e_T_c[:3, 3], 4)}"
+                         for n, c in zip(self.names, self._cameras, strict=True))
+        return f"Rig({cams})"
+
+
+class StereoRig(Rig):
     """Two cameras rigidly mounted on the end effector.
 
     ``StereoRig(fu, fv, baseline)`` is the nominal parallel rig of the paper: identical cameras,
@@ -125,6 +266,7 @@ class StereoRig:
             left = PinholeCamera(fu, fv, translation(-b / 2, 0.0, 0.0), width, height)
             right = PinholeCamera(fu, fv, translation(+b / 2, 0.0, 0.0), width, height)
         self.left, self.right = left, right
+        self._set_cameras((left, right), ("left", "right"), ("l", "r"))
         # The baseline is the x separation of the optical centres in F_e: derived from the poses,
         # so that eq. 14 and the interaction matrices can never disagree about it.
         b_poses = float(right.e_T_c[0, 3] - left.e_T_c[0, 3])
@@ -160,10 +302,6 @@ class StereoRig:
     def e_T_r(self) -> np.ndarray:
         return self.right.e_T_c
 
-    @property
-    def cameras(self) -> tuple[PinholeCamera, PinholeCamera]:
-        return (self.left, self.right)
-
     def project(self, p_e: np.ndarray) -> np.ndarray:
         """Features ``s = (u_l, v_l, u_r, v_r)`` of points given in ``F_e``; (..., 3) -> (..., 4)."""
         (uv_l, _), (uv_r, _) = self.left.project(p_e), self.right.project(p_e)
@@ -188,19 +326,18 @@ class StereoRig:
         rotation vector (degrees, in ``F_e`` about the camera centre) and given focal lengths
         ``(Fu, Fv)`` (default: the nominal ones)."""
 
-        def one(cam: PinholeCamera, off, rot, f) -> PinholeCamera:
-            off = _validate.as_float_array("offset_m", off, tail=(3,))
-            rot = _validate.as_float_array("rotation_deg", rot, tail=(3,))
-            fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
-            if off.shape == rot.shape == (3,) and not (off.any() or rot.any()) and (fu, fv) == (cam.fu, cam.fv):
-                return cam  # unmoved: exp(0) R = R and t + 0 = t exactly, the camera itself (immutable)
-            return _moved_camera(cam, off.tobytes(), off.shape, rot.tobytes(), rot.shape, fu, fv)
-
-        return cls(left=one(nominal.left, left_offset_m, left_rotation_deg, left_f),
-                   right=one(nominal.right, right_offset_m, right_rotation_deg, right_f))
+        return cls(left=perturb_camera(nominal.left, left_offset_m, left_rotation_deg, left_f),
+                   right=perturb_camera(nominal.right, right_offset_m, right_rotation_deg, right_f))
 
     def to_dict(self) -> dict:
         return {"baseline": self.baseline, "left": self.left.to_dict(), "right": self.right.to_dict()}
+
+    def perturbed_cameras(self, offsets: Sequence[dict | None]) -> StereoRig:
+        if len(offsets) != 2:
+            raise ValueError(f"offsets must be given for each of the 2 cameras, got {len(offsets)}")
+        left, right = (cam if o is None else perturb_camera(cam, **o)
+                       for cam, o in zip(self.cameras, offsets, strict=True))
+        return StereoRig(left=left, right=right)
 
     @classmethod
     def from_dict(cls, d: dict) -> StereoRig:

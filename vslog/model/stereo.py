@@ -1,11 +1,11 @@
-"""Depth and 3D point from stereo features (paper section 4.1)."""
+"""Depth and 3D point from the features of two or more cameras (paper section 4.1)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from . import _validate
-from .rig import StereoRig
+from .rig import Rig, StereoRig
 
 
 def disparity(s) -> np.ndarray:
@@ -27,20 +27,23 @@ def depth_from_disparity(rig: StereoRig, s) -> np.ndarray | float:
     return float(z) if np.ndim(z) == 0 else z
 
 
-def triangulate(rig: StereoRig, s) -> np.ndarray:
-    """The 3D point ``p_e`` (in ``F_e``) seen at features ``s``; (..., 4) -> (..., 3).
+def triangulate(rig: Rig, s) -> np.ndarray:
+    """The 3D point ``p_e`` (in ``F_e``) seen at features ``s``; (..., 2N) -> (..., 3), N >= 2.
 
-    Linear least squares over the four projection equations ``u_i Z_i = Fu_i X_i``,
+    Linear least squares over the 2N projection equations ``u_i Z_i = Fu_i X_i``,
     ``v_i Z_i = Fv_i Y_i`` with ``(X_i, Y_i, Z_i) = i_R_e p + i_t_e``: exact for noise-free
-    features on any rig. On a parallel rig with ``v_l = v_r`` its depth equals eq. 14.
+    features on any rig. On a parallel stereo rig with ``v_l = v_r`` its depth equals eq. 14.
     """
-    s = _validate.as_float_array("s", s, tail=(4,))
-    disparity_ok = rig.is_parallel() and np.all(disparity(s) > 0)
-    if rig.is_parallel() and not disparity_ok:
+    if rig.n_cameras < 2:
+        raise ValueError("triangulation needs 2 or more cameras; with one camera the depth must be given "
+                         "(true, desired or a constant)")
+    s = _validate.as_float_array("s", s, tail=(rig.features_per_point,))
+    if rig.is_parallel() and not np.all(disparity(s) > 0):
         d = disparity(s)
         raise ValueError(f"disparity u_l - u_r must be > 0, got {float(d[d <= 0].ravel()[0])!r} px")
     rows, rhs = [], []
-    for cam, uv in ((rig.left, s[..., 0:2]), (rig.right, s[..., 2:4])):
+    for i, cam in enumerate(rig.cameras):
+        uv = s[..., 2 * i:2 * i + 2]
         c_T_e = cam.c_T_e
         R, t = c_T_e[:3, :3], c_T_e[:3, 3]
         for k, f in ((0, cam.fu), (1, cam.fv)):
@@ -48,8 +51,8 @@ def triangulate(rig: StereoRig, s) -> np.ndarray:
             # (w R_2 - f R_k) p = f t_k - w t_2
             rows.append(w * R[2] - f * R[k])
             rhs.append(f * t[k] - w[..., 0] * t[2])
-    A = np.stack(rows, -2)  # (..., 4, 3)
-    b = np.stack(rhs, -1)  # (..., 4)
+    A = np.stack(rows, -2)  # (..., 2N, 3)
+    b = np.stack(rhs, -1)  # (..., 2N)
     At = np.swapaxes(A, -1, -2)
     p = np.linalg.solve(At @ A, np.einsum("...ij,...j->...i", At, b)[..., None])[..., 0]
     if np.any(~np.isfinite(p)):
