@@ -1,6 +1,11 @@
 """Calibration scenarios: the nominal rig the controller uses, the true rig the simulator renders
 with, and the starting point of the object. Scenarios are data (TOML files); two ship with
 vslog (``ideal``, ``rough``) and users add their own by path.
+
+Two formats (docs/scenarios.md): the stereo one (``[nominal]`` with a baseline, ``[true.left]``,
+``[true.right]``), which gives a :class:`vslog.model.StereoRig`, and a list of 1 to 4 cameras
+(``[[camera]]``, each with its nominal pose and its ``[camera.true]`` offsets), which gives a
+:class:`vslog.model.Rig`.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from typing import cast
 import numpy as np
 
 from .errors import BadInput
-from .model import StereoRig
+from .model import MAX_CAMERAS, PinholeCamera, Rig, StereoRig, make_transform, so3_exp
 from .tomlfile import parse_toml, read_text
 
 SHIPPED = ("ideal", "rough")
@@ -26,12 +31,14 @@ class ScenarioError(BadInput):
 
 #: Every table and key a scenario may hold (docs/scenarios.md): anything else is an error
 #: naming it, so that a misspelt ``[true.rigth]`` cannot silently leave the ideal camera.
-TOP_KEYS = ("name", "description", "nominal", "true", "start")
+TOP_KEYS = ("name", "description", "nominal", "true", "start", "camera")
 NOMINAL_KEYS = ("fu", "fv", "baseline", "width", "height")
 NOMINAL_DEFAULTS = {"fu": 300.0, "fv": 450.0, "baseline": 0.118, "width": 640, "height": 480}
 TRUE_KEYS = ("left", "right")
 CAMERA_KEYS = ("position_offset_m", "rotation_offset_deg", "focal_px")
 START_KEYS = ("object_in_e_m",)
+#: The keys of one ``[[camera]]`` of the camera-list format, and their defaults.
+LIST_CAMERA_KEYS = ("name", "fu", "fv", "principal_point_px", "width", "height", "position_m", "rotation_deg", "true")
 DEFAULT_OBJECT_IN_E_M = (0.05, -0.03, 0.6)
 
 
@@ -39,8 +46,8 @@ DEFAULT_OBJECT_IN_E_M = (0.05, -0.03, 0.6)
 class Scenario:
     name: str
     description: str
-    nominal: StereoRig
-    true: StereoRig
+    nominal: Rig  # a StereoRig for the stereo format
+    true: Rig
     object_in_e: np.ndarray  # start: the object point in F_e, metres
     source: str  # the TOML text it was read from (logged verbatim in the run metadata)
 
@@ -102,27 +109,18 @@ def scenario_from_table(d: dict, text: str, origin: str = "<string>") -> Scenari
 
     try:
         table(d, "", TOP_KEYS)
-        nom = table(d.get("nominal", {}), "nominal", NOMINAL_KEYS)
-        n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in NOMINAL_DEFAULTS.items()}
-        try:
-            nominal = _nominal_rig(n["fu"], n["fv"], n["baseline"], n["width"], n["height"])
-        except ValueError as exc:
-            raise ScenarioError(f"{origin}: nominal.{exc}") from None
-        cams = table(d.get("true", {}), "true", TRUE_KEYS)
-        kwargs: dict[str, list[float] | None] = {}
-        for side in TRUE_KEYS:
-            c = table(cams.get(side, {}), f"true.{side}", CAMERA_KEYS)
-            kwargs[f"{side}_offset_m"] = numbers(c.get("position_offset_m", [0, 0, 0]), 3,
-                                                 f"true.{side}.position_offset_m")
-            kwargs[f"{side}_rotation_deg"] = numbers(c.get("rotation_offset_deg", [0, 0, 0]), 3,
-                                                     f"true.{side}.rotation_offset_deg")
-            kwargs[f"{side}_f"] = (numbers(c["focal_px"], 2, f"true.{side}.focal_px") if "focal_px" in c else None)
-        true = StereoRig.perturbed(nominal, **kwargs)
+        if "camera" in d:
+            nominal, true = _camera_list(d, origin, table, numbers, number)
+        else:
+            nominal, true = _stereo(d, origin, table, numbers, number)
         start_table = table(d.get("start", {}), "start", START_KEYS)
         start = np.asarray(numbers(start_table.get("object_in_e_m", list(DEFAULT_OBJECT_IN_E_M)), 3,
                                    "start.object_in_e_m"))
         if not (np.all(np.isfinite(start)) and start[2] > 0):
             raise ScenarioError(f"{origin}: start.object_in_e_m must be 3 numbers with z > 0, got {start.tolist()}")
+        for name, cam in zip(true.names, true.cameras, strict=True):
+            if cam.to_camera(start)[2] <= 0:
+                raise ScenarioError(f"{origin}: the start point {start.tolist()} is behind the true camera {name!r}")
         for cam in true.cameras:
             uv, _ = cam.project(start)
             if not cam.in_image(uv):
@@ -133,3 +131,70 @@ def scenario_from_table(d: dict, text: str, origin: str = "<string>") -> Scenari
         raise ScenarioError(f"{origin}: {exc}") from None
     return Scenario(name=str(d.get("name", Path(origin).stem)), description=str(d.get("description", "")),
                     nominal=nominal, true=true, object_in_e=start, source=text)
+
+
+def _stereo(d: dict, origin: str, table, numbers, number) -> tuple[StereoRig, StereoRig]:
+    """The stereo format: ``[nominal]`` (a parallel rig with a baseline), ``[true.left]``, ``[true.right]``."""
+    nom = table(d.get("nominal", {}), "nominal", NOMINAL_KEYS)
+    n = {k: number(nom.get(k, v), f"nominal.{k}") for k, v in NOMINAL_DEFAULTS.items()}
+    try:
+        nominal = _nominal_rig(n["fu"], n["fv"], n["baseline"], n["width"], n["height"])
+    except ValueError as exc:
+        raise ScenarioError(f"{origin}: nominal.{exc}") from None
+    cams = table(d.get("true", {}), "true", TRUE_KEYS)
+    kwargs: dict[str, list[float] | None] = {}
+    for side in TRUE_KEYS:
+        c = table(cams.get(side, {}), f"true.{side}", CAMERA_KEYS)
+        kwargs[f"{side}_offset_m"] = numbers(c.get("position_offset_m", [0, 0, 0]), 3,
+                                             f"true.{side}.position_offset_m")
+        kwargs[f"{side}_rotation_deg"] = numbers(c.get("rotation_offset_deg", [0, 0, 0]), 3,
+                                                 f"true.{side}.rotation_offset_deg")
+        kwargs[f"{side}_f"] = (numbers(c["focal_px"], 2, f"true.{side}.focal_px") if "focal_px" in c else None)
+    return nominal, StereoRig.perturbed(nominal, **kwargs)
+
+
+def _camera_list(d: dict, origin: str, table, numbers, number) -> tuple[Rig, Rig]:
+    """The camera-list format: 1 to 4 ``[[camera]]`` tables, each a nominal camera and its true offsets."""
+    for key in ("nominal", "true"):
+        if key in d:
+            raise ScenarioError(f"{origin}: [{key}] belongs to the stereo format; with [[camera]] each camera "
+                                "holds its own pose and [camera.true] offsets")
+    raw = d["camera"]
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_CAMERAS:
+        n = len(raw) if isinstance(raw, list) else "not a list of"
+        raise ScenarioError(f"{origin}: [[camera]] must be 1 to {MAX_CAMERAS} cameras, got {n}")
+    nominal_cams, names, offsets = [], [], []
+    for i, c in enumerate(raw):
+        where = f"camera[{i}]"
+        c = table(c, where, LIST_CAMERA_KEYS)
+        name = c.get("name", f"cam{i}")
+        if not isinstance(name, str):
+            raise ScenarioError(f"{origin}: {where}.name must be a string, got {name!r}")
+        fu, fv = number(c.get("fu", 300.0), f"{where}.fu"), number(c.get("fv", c.get("fu", 300.0)), f"{where}.fv")
+        width, height = number(c.get("width", 640), f"{where}.width"), number(c.get("height", 480), f"{where}.height")
+        pp = numbers(c["principal_point_px"], 2, f"{where}.principal_point_px") if "principal_point_px" in c \
+            else [None, None]
+        position = numbers(c.get("position_m", [0, 0, 0]), 3, f"{where}.position_m")
+        rotation = numbers(c.get("rotation_deg", [0, 0, 0]), 3, f"{where}.rotation_deg")
+        try:
+            cam = PinholeCamera(fu, fv, make_transform(so3_exp(np.deg2rad(rotation)), np.asarray(position)),
+                                cast(int, width), cast(int, height), cx=pp[0], cy=pp[1])
+        except ValueError as exc:
+            raise ScenarioError(f"{origin}: {where}.{exc}") from None
+        tr = table(c.get("true", {}), f"{where}.true", CAMERA_KEYS)
+        offsets.append({"offset_m": numbers(tr.get("position_offset_m", [0, 0, 0]), 3,
+                                            f"{where}.true.position_offset_m"),
+                        "rotation_deg": numbers(tr.get("rotation_offset_deg", [0, 0, 0]), 3,
+                                                f"{where}.true.rotation_offset_deg"),
+                        "f": numbers(tr["focal_px"], 2, f"{where}.true.focal_px") if "focal_px" in tr else None})
+        nominal_cams.append(cam)
+        names.append(name)
+    try:
+        nominal = Rig(nominal_cams, names)
+    except ValueError as exc:
+        raise ScenarioError(f"{origin}: [[camera]]: {exc}") from None
+    try:
+        true = nominal.perturbed_cameras(offsets)
+    except ValueError as exc:
+        raise ScenarioError(f"{origin}: [[camera]] true offsets: {exc}") from None
+    return nominal, true
