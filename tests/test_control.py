@@ -106,7 +106,7 @@ def test_two_points_leave_the_rotation_about_their_line_three_points_nothing():
 
 def test_bad_law_options_are_rejected():
     rig = StereoRig()
-    with pytest.raises(ValueError, match="law must be one of real_stereo, stacked_mono, got 'mono'"):
+    with pytest.raises(ValueError, match="law must be one of real_stereo, stacked_mono, ibvs, got 'mono'"):
         make_law("mono", rig, S_STAR)
     with pytest.raises(ValueError, match=r"lam must be a finite number in \(0, 1000\]"):
         make_law("real_stereo", rig, S_STAR, lam=0.0)

@@ -183,7 +183,7 @@ def test_a_100000_run_sweep_is_expanded_lazily(param, batched):
 def _via_toml(table: dict):
     """The scenario the table's TOML text parses to (what make_scenario built before: the reference)."""
     from vslog.scenario import parse_scenario
-    from vslog.sweep.spec import dump_toml
+    from vslog.tomlfile import dump_toml
 
     return parse_scenario(dump_toml(table), str(table.get("name", "sweep")))
 

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import math
 
-#: The two control laws of section 3 (``vslog.control.law``).
-LAW_NAMES: tuple[str, ...] = ("real_stereo", "stacked_mono")
+#: The built-in control laws (``vslog.control.law``): the two of section 3 and classic IBVS on the
+#: properly stacked Jacobian (ViSP's and MVTB's law with one camera).
+LAW_NAMES: tuple[str, ...] = ("real_stereo", "stacked_mono", "ibvs")
 #: ``--law both``: the order the laws run in, are logged, tabulated and shown (the wrong law
 #: first, then the right one, as the paper's figures read).
 BOTH_LAWS: tuple[str, ...] = ("stacked_mono", "real_stereo")

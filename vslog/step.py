@@ -49,18 +49,20 @@ class Observation:
     """What a backend returns after each step (and at reset).
 
     ``s`` are the measured features through the *true* cameras (pixels from the principal
-    point; 4 per marker), ``blobs`` the per-camera blob statistics of the first marker,
-    ``extra_blobs`` those of markers 1..k-1 (empty for one point), ``p_e_true`` the object
-    point(s) in ``F_e`` (ground truth, 3 per marker), ``v_meas`` the twist the rig actually had over the
-    last step (in ``F_e``), ``world_T`` poses of named frames in the world ("base", "flange",
-    "e", "l", "r", "object"), ``images`` RGB uint8 (H, W, 3), top row first, keyed "l" / "r".
+    point; one pixel pair per camera per marker, 4 per marker on a stereo rig), ``blobs`` the
+    per-camera blob statistics of the first marker (one per camera, rig order), ``extra_blobs``
+    those of markers 1..k-1 (empty for one point), ``p_e_true`` the object point(s) in ``F_e``
+    (ground truth, 3 per marker), ``v_meas`` the twist the rig actually had over the last step (in
+    ``F_e``), ``world_T`` poses of named frames in the world ("base", "flange", "e", the cameras'
+    frames "l", "r" or "c0", "c1", ..., "object"), ``images`` RGB uint8 (H, W, 3), top row first,
+    keyed by camera frame ("l" / "r", or "c0", ...).
     A backend never modifies an image after returning it: sinks may encode it later, on their
     own threads (:meth:`encoded_image`).
     """
 
     sim_time: float
     s: np.ndarray
-    blobs: tuple[BlobStats, BlobStats]
+    blobs: tuple[BlobStats, ...]
     p_e_true: np.ndarray
     v_meas: np.ndarray = field(default_factory=lambda: np.zeros(6))
     q: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -68,7 +70,7 @@ class Observation:
     world_T: dict[str, np.ndarray] = field(default_factory=dict)
     images: dict[str, np.ndarray] | None = None
     q_limits: np.ndarray | None = None  # (n_joints, 2) lower/upper, radians
-    extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()  # markers 1..k-1, (left, right) each
+    extra_blobs: tuple[tuple[BlobStats, ...], ...] = ()  # markers 1..k-1, one per camera each
     _encoded: dict = field(default_factory=dict, repr=False, compare=False)
     _encode_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -87,13 +89,13 @@ class Observation:
         return data
 
     @property
-    def marker_blobs(self) -> tuple[tuple[BlobStats, BlobStats], ...]:
-        """(left, right) blob statistics of every marker, marker 0 first."""
+    def marker_blobs(self) -> tuple[tuple[BlobStats, ...], ...]:
+        """Per-camera blob statistics of every marker, marker 0 first."""
         return (self.blobs, *self.extra_blobs)
 
     @property
     def valid(self) -> bool:
-        return (self.blobs[0].valid and self.blobs[1].valid and all(l.valid and r.valid for l, r in self.extra_blobs)
+        return (all(b.valid for b in self.blobs) and all(b.valid for pair in self.extra_blobs for b in pair)
                 and bool(np.isfinite(self.s).all()))
 
 
@@ -101,13 +103,13 @@ class Observation:
 class ServoStep:
     """Everything the controller did at one iteration; one ``/servo/step`` message.
 
-    Shapes, with ``n`` points and ``m`` rows of the law's ``W``: ``s``, ``s_star`` (4n,);
-    ``e1`` (m,) or (3n,); ``L`` (4n, 6) the law's interaction matrix (``L_st`` for real stereo,
-    ``L_sm`` for stacked mono) as the controller evaluated it; ``W`` (m, 6);
+    Shapes, with ``n`` points, ``N`` cameras and ``m`` rows of the law's ``W``: ``s``, ``s_star``
+    (2Nn,); ``e1`` (m,) or (3n,); ``L`` (2Nn, 6) the law's interaction matrix (``L_st`` for real
+    stereo and ibvs, ``L_sm`` for stacked mono) as the controller evaluated it; ``W`` (m, 6);
     ``W_singular_values`` (min(m, 6),); ``W_kernel`` (6, 6 - rank) orthonormal columns;
     ``v_ker`` / ``v_range`` the components of ``v_cmd`` in ``ker W`` and its orthogonal
-    complement (``v_ker + v_range == v_cmd``); twists (6,) in ``F_e``; ``blobs`` marker 0's,
-    ``extra_blobs`` markers 1..n-1 (left, right); ``z_true`` marker 0's depth; ``p_e_true`` (3n,).
+    complement (``v_ker + v_range == v_cmd``); twists (6,) in ``F_e``; ``blobs`` marker 0's (one
+    per camera), ``extra_blobs`` markers 1..n-1; ``z_true`` marker 0's depth; ``p_e_true`` (3n,).
     """
 
     iteration: int
@@ -120,7 +122,7 @@ class ServoStep:
     e1: np.ndarray
     z_hat: float
     z_true: float
-    blobs: tuple[BlobStats, BlobStats]
+    blobs: tuple[BlobStats, ...]
     v_cmd: np.ndarray
     v_meas: np.ndarray
     v_sec: np.ndarray
@@ -134,11 +136,11 @@ class ServoStep:
     q: np.ndarray
     qdot: np.ndarray
     p_e_true: np.ndarray
-    extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = ()
+    extra_blobs: tuple[tuple[BlobStats, ...], ...] = ()
 
     @property
-    def marker_blobs(self) -> tuple[tuple[BlobStats, BlobStats], ...]:
-        """(left, right) blob statistics of every marker, marker 0 first."""
+    def marker_blobs(self) -> tuple[tuple[BlobStats, ...], ...]:
+        """Per-camera blob statistics of every marker, marker 0 first."""
         return (self.blobs, *self.extra_blobs)
 
 
@@ -146,8 +148,8 @@ class ServoStep:
 VECTOR_FIELDS = ("s", "s_star", "e1", "v_cmd", "v_meas", "v_sec", "W_singular_values", "v_ker", "v_range",
                  "q", "qdot", "p_e_true")
 MATRIX_FIELDS = ("L", "W", "W_kernel")
-#: Per-camera blob statistics, as arrays ``blob_<name>`` of shape (n, 2): column 0 left, 1 right
-#: (``reason`` is text, ``blob_reason``).
+#: Per-camera blob statistics, as arrays ``blob_<name>`` of shape (n, N): one column per camera in
+#: rig order (stereo: 0 left, 1 right; ``reason`` is text, ``blob_reason``).
 BLOB_FIELDS = ("valid", "u", "v", "area", "aspect_ratio", "orientation")
 
 
@@ -155,8 +157,8 @@ def steps_to_arrays(steps: list[ServoStep]) -> dict[str, np.ndarray]:
     """One array per :class:`ServoStep` field, stacked over steps (the analysis' input).
 
     ``phase`` becomes ints (:class:`Phase` values), ``blobs`` becomes ``blob_valid``,
-    ``blob_u``, ... of shape (n, 2); ``law`` is dropped (one law per run: see the metadata).
-    With several markers, ``markers_<name>`` (n, k, 2) hold every marker's blobs too.
+    ``blob_u``, ... of shape (n, N); ``law`` is dropped (one law per run: see the metadata).
+    With several markers, ``markers_<name>`` (n, k, N) hold every marker's blobs too.
     """
     if not steps:
         raise ValueError("steps must not be empty")

@@ -1,6 +1,8 @@
 """The two-phase experiment of the paper (section 4): positioning, then the secondary task.
 
 One loop for every backend and law: observe, evaluate the law on the nominal rig, log, apply.
+A stop rule (:mod:`vslog.control.stop`) may end positioning early, at the first step where it
+holds (ViSP's and MVTB's convergence tests); the secondary phase, if any, follows.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import numpy as np
 
 import vslog
 from vslog import defaults
-from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoLaw, make_law
+from vslog.control import AdaptiveGain, InteractionAt, OrbitTask, ServoLaw, depth_option, depth_value, make_law
+from vslog.control.stop import StopRule
 from vslog.errors import InvalidValue
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
@@ -38,20 +41,29 @@ class ExperimentConfig:
 
     Every field is checked here, once, when the config is made: a bad one is an
     :class:`vslog.errors.InvalidValue` naming the field (the CLI names the option instead).
+    ``lam``: a constant gain or an :class:`~vslog.control.AdaptiveGain`. ``depth``: ``estimated``,
+    ``true``, ``desired`` or a depth in metres (one camera). ``p_star``: the desired points in
+    ``F_e`` (3 per point), needed with one camera. ``stop_sumsq`` / ``stop_px``: the stop rules
+    of positioning (:mod:`vslog.control.stop`; at most one). The fields after ``lost_timeout_s``
+    are written in the run metadata only when set, so that the logs of the paper's runs stay as
+    they were.
     """
 
     law: str = "real_stereo"
     s_star: tuple[float, ...] = defaults.S_STAR_PX
-    lam: float = defaults.LAMBDA
+    lam: float | AdaptiveGain = defaults.LAMBDA
     gamma: float = defaults.GAMMA
     positioning_steps: int = defaults.POSITIONING_STEPS
     secondary_steps: int = defaults.SECONDARY_STEPS
     amplitude_m: tuple[float, float] = defaults.ORBIT_AMPLITUDE_M
     omega_rad_s: tuple[float, float] = defaults.ORBIT_OMEGA_RAD_S
     interaction: str = "desired"
-    depth: str = "estimated"
+    depth: str | float = "estimated"
     seed: int = 0
     lost_timeout_s: float = 1.0  # features lost longer than this: the run stops cleanly
+    p_star: tuple[float, ...] | None = None
+    stop_sumsq: float | None = None
+    stop_px: float | None = None
 
     def __post_init__(self) -> None:
         if self.law not in defaults.LAW_NAMES:
@@ -70,11 +82,28 @@ class ExperimentConfig:
         if self.steps > defaults.MAX_STEPS:
             raise InvalidValue("steps", f"must be at most {defaults.MAX_STEPS:_} (positioning_steps + "
                                         f"secondary_steps), got {self.steps:_}")
-        ServoLaw.check_gains(self.lam, self.gamma)
-        for name in ("interaction", "depth"):
-            known = [m.value for m in (InteractionAt if name == "interaction" else DepthSource)]
-            if getattr(self, name) not in known:
-                raise InvalidValue(name, f"must be one of {', '.join(known)}, got {getattr(self, name)!r}")
+        if isinstance(self.lam, AdaptiveGain):
+            ServoLaw.check_gains(self.lam.at_zero, self.gamma)
+        else:
+            ServoLaw.check_gains(self.lam, self.gamma)
+        known = [m.value for m in InteractionAt]
+        if self.interaction not in known:
+            raise InvalidValue("interaction", f"must be one of {', '.join(known)}, got {self.interaction!r}")
+        object.__setattr__(self, "depth", depth_value(depth_option(self.depth)))
+        if self.stop_sumsq is not None and self.stop_px is not None:
+            raise InvalidValue("stop_px", "and stop_sumsq exclude each other: give one stop rule")
+        for kind in ("sumsq", "px"):
+            if getattr(self, f"stop_{kind}") is not None:
+                StopRule(kind, getattr(self, f"stop_{kind}"))
+
+    @property
+    def stop_rule(self) -> StopRule | None:
+        """The positioning phase's stop rule, if any."""
+        if self.stop_sumsq is not None:
+            return StopRule("sumsq", self.stop_sumsq)
+        if self.stop_px is not None:
+            return StopRule("px", self.stop_px)
+        return None
 
     @property
     def steps(self) -> int:
@@ -84,16 +113,25 @@ class ExperimentConfig:
         return OrbitTask(*self.amplitude_m, *self.omega_rad_s)
 
     def make_law(self, scenario: Scenario) -> ServoLaw:
+        extra = {} if self.p_star is None else {"p_star": np.asarray(self.p_star, dtype=float).reshape(-1, 3)}
         return make_law(self.law, scenario.nominal, self.s_star, lam=self.lam, gamma=self.gamma,
-                        interaction=self.interaction, depth=self.depth)
+                        interaction=self.interaction, depth=self.depth, **extra)
 
     def to_dict(self) -> dict:
         # the fields one by one (asdict's deep copy of every tuple costs more than the run's
         # other metadata); a mutable value is still copied, as asdict would
         d = {f.name: copy.deepcopy(v) if isinstance(v := getattr(self, f.name), (list, dict)) else v
-             for f in fields(self)}
-        d["lambda"] = d.pop("lam")
+             for f in fields(self) if f.name not in _ONLY_WHEN_SET or getattr(self, f.name) is not None}
+        lam = d.pop("lam")
+        if isinstance(lam, AdaptiveGain):
+            d["lambda"], d["gain"] = lam.at_zero, lam.to_dict()
+        else:
+            d["lambda"] = lam
         return d
+
+
+#: ExperimentConfig fields written in the metadata only when set (the paper's logs stay as they were).
+_ONLY_WHEN_SET = ("p_star", "stop_sumsq", "stop_px")
 
 
 @dataclass
@@ -145,7 +183,7 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
 
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
                    sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
-                   stop=None, keep_steps: bool = True) -> RunResult:
+                   stop=None, keep_steps: bool = True, extra_metadata: dict | None = None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink (and to memory
     with ``keep_steps``; without it the run's memory stays flat: only the summary accumulates).
 
@@ -154,6 +192,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     ``progress``: optional callable ``progress(iteration, n_steps)``.
     ``stop``: optional callable, asked after each logged step; a reason (e.g. "interrupted")
     ends the run there, cleanly, with ``stopped_reason`` set to it.
+    ``extra_metadata``: entries added to the run metadata (an experiment file's record).
     """
     law = config.make_law(scenario)
     secondary = config.secondary_task()
@@ -174,17 +213,26 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     obs: Observation = backend.reset(config.seed)
     t_backend = time.perf_counter() - t0
     meta = run_metadata(config, scenario, backend, law, command_line)  # after reset: describe() is current
+    if extra_metadata:
+        meta.update(extra_metadata)
     for sink in all_sinks:
         sink.begin(meta)
-    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
+    rule = config.stop_rule
+    positioning_end = config.positioning_steps  # the first secondary iteration (a stop rule moves it)
+    n_steps = config.steps
+    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}"
+          + (f", until {rule.kind} < {rule.threshold:g}" if rule is not None else ""))
     lost_run = 0
+    converged: int | None = None
+    cameras = scenario.true.frame_ids
     t_loop = time.perf_counter()
-    for k in range(config.steps):
-        phase = Phase.POSITIONING if k < config.positioning_steps else Phase.SECONDARY
-        if k == config.positioning_steps and k > 0:
+    k = -1
+    while (k := k + 1) < n_steps:
+        phase = Phase.POSITIONING if k < positioning_end else Phase.SECONDARY
+        if k == positioning_end and k > 0:
             event(obs.sim_time, "info", f"phase secondary: {config.secondary_steps} iterations")
         tc = time.perf_counter()
-        t_sec = (k - config.positioning_steps) * dt
+        t_sec = (k - positioning_end) * dt
         v_sec = secondary(t_sec) if phase is Phase.SECONDARY else np.zeros(6)
         valid = obs.valid
         if valid:
@@ -193,12 +241,17 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             lost_run = 0
             cmd = law.command(obs.s, v_sec, obs.p_e_true)
             v = cmd.v
+            if rule is not None and phase is Phase.POSITIONING and rule.reached(law.rig, obs.s, law.s_star):
+                converged, positioning_end = k, k + 1
+                n_steps = positioning_end + config.secondary_steps
+                event(obs.sim_time, "info", f"converged at iteration {k}: {rule.kind} "
+                                            f"{rule.error(law.rig, obs.s, law.s_star):.6g} < {rule.threshold:g}")
         else:
             if lost_run == 0:
                 many = len(obs.extra_blobs) > 0
                 why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
                                 for i, pair in enumerate(obs.marker_blobs)
-                                for side, b in zip("lr", pair, strict=True) if not b.valid)
+                                for side, b in zip(cameras, pair, strict=True) if not b.valid)
                 event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
             # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
@@ -225,7 +278,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         for name, ms in getattr(backend, "last_stage_ms", {}).items():
             samples.setdefault(name, array("d")).append(ms / 1000.0)
         if progress is not None:
-            progress(k + 1, config.steps)
+            progress(k + 1, n_steps)
         if lost_run > n_lost_max:
             stopped = f"features lost for more than {config.lost_timeout_s:g} s"
             event(obs.sim_time, "error", f"stopping: {stopped}")
@@ -239,6 +292,8 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     t_end = time.perf_counter()
     summary = summary_sink.summary(t_end - t_loop, dt)
     summary["stopped_reason"] = stopped
+    if rule is not None:
+        summary["convergence"] = {"rule": rule.to_dict(), "iteration": converged}
     stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in samples.items()}
     stage_ms = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
     summary["stages_ms"] = stage_ms

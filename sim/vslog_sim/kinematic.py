@@ -1,8 +1,9 @@
 """Kinematic simulator: no physics, no rendering. The fast path for tests and CPU-only users.
 
-The rig moves exactly with the commanded twist (constant over the control period, integrated
-in closed form on SE(3)); the target's markers are projected through the *true* cameras of the
-scenario; the controller, elsewhere, only knows the nominal rig.
+The rig is a free-flying frame (ViSP's ``vpSimulatorCamera``): it moves exactly with the
+commanded twist, constant over the control period ``dt`` (``world_T_e <- world_T_e exp(v dt)``,
+in closed form on SE(3)); the target's markers are projected through every *true* camera of the
+scenario (1 to 4); the controller, elsewhere, only knows the nominal rig.
 
 There is no image: the projected marker centre serves as every point feature (``--feature
 centroid`` and ``bbox_center`` alike; :meth:`KinematicBackend.describe` says so).
@@ -27,6 +28,14 @@ from .backend import DT, FEATURES
 #: is the transpose of :data:`vslog.target.E_R_O_START` (tested).
 WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 WORLD_T_E0 = make_transform(WORLD_R_E0, np.array([0.0, 0.0, 1.0]))
+#: Longest control period the kinematic backend takes, s (MVTB's examples use a unit step of 1 s).
+MAX_PERIOD_S = 10.0
+
+
+def check_period(dt: float) -> None:
+    """The control period must be a finite number of seconds in (0, 10] (:class:`InvalidValue` otherwise)."""
+    if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= MAX_PERIOD_S):
+        raise InvalidValue("dt", f"must be a finite number of seconds in (0, {MAX_PERIOD_S:g}], got {dt!r}")
 
 
 def check_feature_noise(feature_noise_px: float) -> None:
@@ -42,31 +51,48 @@ class KinematicBackend:
     standard deviation of Gaussian pixel noise on every feature (seeded). ``blob_radius_m``:
     radius of the disc each marker's blob area is computed from (for the blob record).
     ``feature``: the point feature asked for (``centroid`` or ``bbox_center``): both are the
-    projected marker centre here.
+    projected marker centre here. ``dt``: the control period, s (default the paper's 1/30).
+    ``e_T_object``: the object's pose in ``F_e`` at the start (4x4; an experiment's start pose);
+    default: at ``scenario.object_in_e`` with the world-aligned axes of :data:`WORLD_R_E0`.
     """
 
     name = "kinematic"
-    dt = DT
+    dt: float = DT  # the default; an instance's own period is set in __init__
     releases_gil = False  # pure Python and numpy: the log is written on the loop's thread
 
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
-                 border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid") -> None:
+                 border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid",
+                 dt: float = DT, e_T_object: np.ndarray | None = None) -> None:
         check_feature_noise(feature_noise_px)
+        check_period(dt)
         if feature not in FEATURES:
             raise InvalidValue("feature", f"must be one of {', '.join(FEATURES)}, got {feature!r}")
+        self.dt = float(dt)
         self.target = target
         self.feature = feature
         self.scenario = scenario
         self.feature_noise_px = float(feature_noise_px)
         self.blob_radius_m = float(blob_radius_m)
         self.border_margin_px = float(border_margin_px)
-        self.world_T_object = make_transform(t=transform_points(WORLD_T_E0, scenario.object_in_e))
-        # markers in the world (the object frame is world-aligned); None: the object point alone
-        self._world_markers = (None if target is None or (target.k == 1 and not target.points_o().any())
-                               else self.world_T_object[:3, 3] + target.points_o())
+        self._e_T_object = None if e_T_object is None else np.asarray(e_T_object, dtype=float)
+        if e_T_object is None:
+            self.world_T_object = make_transform(t=transform_points(WORLD_T_E0, scenario.object_in_e))
+            # markers in the world (the object frame is world-aligned); None: the object point alone
+            self._world_markers = (None if target is None or (target.k == 1 and not target.points_o().any())
+                                   else self.world_T_object[:3, 3] + target.points_o())
+        else:
+            self.world_T_object = WORLD_T_E0 @ np.asarray(e_T_object, dtype=float)
+            points_o = np.zeros((1, 3)) if target is None else target.points_o()
+            self._world_markers = transform_points(self.world_T_object, points_o)
         self._rng = np.random.default_rng(0)
-        self._c_R_e = np.stack([c.c_T_e[:3, :3] for c in scenario.true.cameras])  # (2, 3, 3)
-        self._c_t_e = np.stack([c.c_T_e[:3, 3] for c in scenario.true.cameras])  # (2, 3)
+        true = scenario.true
+        self._n_cameras = true.n_cameras
+        self._c_R_e = np.stack([c.c_T_e[:3, :3] for c in true.cameras])  # (N, 3, 3)
+        self._c_t_e = np.stack([c.c_T_e[:3, 3] for c in true.cameras])  # (N, 3)
+        # the image bounds about the principal point: u in [-left, right], v in [-top, bottom]
+        self._bounds = [(float(c.cx), c.width - float(c.cx), float(c.cy), c.height - float(c.cy))  # type: ignore[arg-type]
+                        for c in true.cameras]
+        self._frames = [(f, c.e_T_c) for f, c in zip(true.frame_ids, true.cameras, strict=True)]
         self.world_T_e = WORLD_T_E0.copy()
         self.sim_time = 0.0
         self._k = 0
@@ -94,25 +120,33 @@ class KinematicBackend:
             p_e = R.T @ (self.world_T_object[:3, 3] - t)
             blobs, s = self._project(p_e)
             extra: tuple = ()
+        elif len(self._world_markers) == 1:
+            p_e = (self._world_markers[0] - t) @ R
+            blobs, s = self._project(p_e)
+            extra = ()
         else:
             p_all = (self._world_markers - t) @ R  # (k, 3): R^T (p_w - t) per marker
             per = [self._project(p) for p in p_all]
             blobs, s = per[0][0], [x for _, si in per for x in si]
-            extra = tuple((b[0], b[1]) for b, _ in per[1:])
+            extra = tuple(tuple(b) for b, _ in per[1:])
             p_e = p_all.reshape(-1)
-        world_T = {"e": self.world_T_e, "l": self.world_T_e @ self.scenario.true.e_T_l,
-                   "r": self.world_T_e @ self.scenario.true.e_T_r, "object": self.world_T_object}
-        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=(blobs[0], blobs[1]), p_e_true=p_e,
+        world_T = {"e": self.world_T_e}
+        for frame, e_T_c in self._frames:
+            world_T[frame] = self.world_T_e @ e_T_c
+        world_T["object"] = self.world_T_object
+        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=tuple(blobs), p_e_true=p_e,
                            v_meas=v_meas, world_T=world_T, extra_blobs=extra)
 
     def _project(self, p_e: np.ndarray) -> tuple[list[BlobStats], list[float]]:
-        """One marker at ``p_e`` (3,) through both true cameras: its blobs and 4 features (NaN when lost)."""
+        """One marker at ``p_e`` (3,) through every true camera: its blobs and 2N features (NaN when lost)."""
         true = self.scenario.true
-        P_c = (self._c_R_e @ p_e + self._c_t_e).tolist()  # the point in both cameras, as floats
+        n = self._n_cameras
+        P_c = (self._c_R_e @ p_e + self._c_t_e).tolist()  # the point in every camera, as floats
         if self.feature_noise_px:
-            noise = self._rng.normal(0.0, self.feature_noise_px, 4).tolist()
-        blobs, s = [], [math.nan] * 4
-        for i, (cam, (x, y, z)) in enumerate(zip(true.cameras, P_c, strict=True)):
+            noise = self._rng.normal(0.0, self.feature_noise_px, 2 * n).tolist()
+        blobs, s = [], [math.nan] * (2 * n)
+        for i, (cam, (x, y, z), (left, right, top, bottom)) in enumerate(zip(true.cameras, P_c, self._bounds,
+                                                                               strict=True)):
             if z <= 0:
                 blobs.append(BlobStats.lost("behind the camera"))
                 continue
@@ -121,7 +155,8 @@ class KinematicBackend:
                 u, v = u + noise[2 * i], v + noise[2 * i + 1]
             r_u, r_v = self.blob_radius_m * cam.fu / z, self.blob_radius_m * cam.fv / z
             margin = self.border_margin_px + max(r_u, r_v)
-            if abs(u) > cam.width / 2 - margin or abs(v) > cam.height / 2 - margin:
+            # with the principal point at the centre: |u| > W/2 - margin, as a stereo rig always had it
+            if u > right - margin or -u > left - margin or v > bottom - margin or -v > top - margin:
                 blobs.append(BlobStats.lost("touches border"))
                 continue
             blobs.append(BlobStats(True, u, v, math.pi * r_u * r_v, min(r_u, r_v) / max(r_u, r_v),
@@ -132,6 +167,8 @@ class KinematicBackend:
     def describe(self) -> dict:
         d = {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,
              "integration": "exact SE(3) exponential of the constant commanded twist"}
+        if self._e_T_object is not None:
+            d["e_T_object_start"] = self._e_T_object.tolist()
         if self.feature != "centroid" or self._world_markers is not None:  # the one-point default is logged as before
             d["feature"] = self.feature
             d["feature_note"] = ("no image: the projected marker centre is the point feature "

@@ -49,7 +49,7 @@ def _salvage(sink, path: Path, cause: BaseException) -> LogWriteFailed:
 
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
-             extra_sinks=None, stop=None, backend=None, target=None):
+             extra_sinks=None, stop=None, backend=None, target=None, setup=None):
     """Run each config on one backend (robosuite allows one simulator per process: it is reset,
     not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log; each is written
     as ``<law>.partial.mcap`` and renamed into place when closed (:mod:`vslog.cli._run_dir`).
@@ -58,6 +58,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     gives a reason, the laws not started yet are not run.
     ``backend``: one already made (the caller closes it), else one is made from ``args.backend``
     (with ``target``, the markers, :class:`vslog.target.Target`; None: the one object point).
+    ``setup``: the run's :class:`vslog.cli._experiment.RunSetup` (the start pose, the period and
+    the experiment file's record for the metadata), when there is one.
     Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -70,7 +72,9 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     own = backend is None
     if own:
         backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0), target=target,
-                               feature=getattr(args, "feature", "centroid"))
+                               feature=getattr(args, "feature", "centroid"), period=getattr(args, "period", None),
+                               e_T_object=None if setup is None else setup.e_T_object)
+    extra_metadata = None if setup is None or setup.experiment is None else {"experiment": setup.experiment}
     results = []
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
@@ -99,7 +103,9 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                 try:
                     # keep_steps=False: the loop's memory stays flat on long runs
                     results.append(run_experiment(backend, scenario, cfg, sinks, stop=stop, keep_steps=False,
-                                                  progress=lambda k, n, t=task: progress.update(t, completed=k)))
+                                                  progress=lambda k, n, t=task: progress.update(t, completed=k,
+                                                                                                 total=n),
+                                                  extra_metadata=extra_metadata))
                 except Exception as exc:
                     for sink in sinks:  # a live .rrd being written is removed, not left half-written
                         abort = getattr(sink, "abort", None)

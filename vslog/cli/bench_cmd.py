@@ -35,10 +35,9 @@ import time
 from pathlib import Path
 
 from vslog.cli._backends import BACKENDS, require_backend
-from vslog.defaults import LAW_NAMES, POSITIONING_STEPS, S_STAR_PX
+from vslog.defaults import LAW_NAMES, POSITIONING_STEPS
 from vslog.errors import BadInput, InvalidValue
 
-DT_MS = 1000.0 / 30.0
 #: Stages and where they run, for the table: (stage, thread, indent).
 ROBOSUITE_ROWS = (
     ("backend", "control", 0), ("twist", "control", 1), ("physics", "control", 1),
@@ -61,12 +60,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=600, metavar="N",
                    help=f"iterations per backend: {POSITIONING_STEPS} positioning, then the secondary task "
                         "(default 600)")
-    p.add_argument("--law", choices=LAW_NAMES, default="real_stereo",
-                   help="control law of the measured run (default: real_stereo)")
-    p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
+    p.add_argument("--law", choices=LAW_NAMES, default=None,
+                   help="control law of the measured run (default: real_stereo, or the experiment's)")
+    p.add_argument("--calibration", default=None, metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough, as vslog run)")
-    p.add_argument("--target", default="point", metavar="point|pair|triangle|square|FILE",
+    p.add_argument("--target", default=None, metavar="point|pair|triangle|square|FILE",
                    help="the markers on the object (default: point; docs/targets.md)")
+    p.add_argument("--experiment", metavar="NAME|FILE", default=None,
+                   help="measure an experiment file's run instead (its rig, target, law, gain, period and stop "
+                        "rule; --steps still bounds it; docs/experiments.md)")
     p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
                    help="image logging format (default jpeg, as `vslog run`)")
     p.add_argument("--no-log", action="store_true", help="measure without the MCAP writer")
@@ -112,28 +114,44 @@ class _FirstIteration:
         pass
 
 
-def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_s: float = 0.0) -> dict:
+def bench_backend(name: str, args: argparse.Namespace, startup_before_s: float = 0.0) -> dict:
     """Run the loop once on backend ``name`` and measure it (see the module docstring)."""
     t0 = time.perf_counter()
     import numpy as np
 
     from vslog.cli._backends import make_backend
     from vslog.cli._console import make_console
+    from vslog.cli._experiment import parse_gain_option, resolve, setup
     from vslog.cli._run_laws import run_laws
-    from vslog.cli.run_cmd import load_run_target
     from vslog.log import McapSink
     from vslog_sim.backend import releases_gil
     from vslog_sim.experiment import ExperimentConfig
 
-    target, s_star = load_run_target(argparse.Namespace(target=getattr(args, "target", "point"),
-                                                        s_star=S_STAR_PX), scenario)
+    ns = argparse.Namespace(experiment=args.experiment, law=args.law, calibration=args.calibration,
+                            target=args.target, s_star=None, backend=name, positioning_steps=None,
+                            secondary_steps=None, gamma=None, feature=None, interaction=None, depth=None, seed=None,
+                            feature_noise=None, period=None, stop_sumsq=None, stop_px=None, gain=None, lam=None,
+                            start_pose=None, images=None, image_every=None, jpeg_quality=None)
+    exp = resolve(ns)
+    if ns.law == "both":
+        ns.law = "real_stereo"  # one law is measured
+    run_setup = setup(ns, exp)
+    scenario = run_setup.scenario
+    positioning = min(args.steps, ns.positioning_steps if exp is not None else POSITIONING_STEPS)
     try:
-        cfg = ExperimentConfig(law=args.law, positioning_steps=min(args.steps, POSITIONING_STEPS),
-                               secondary_steps=max(args.steps - POSITIONING_STEPS, 0),
-                               s_star=tuple(float(x) for x in s_star))
+        cfg = ExperimentConfig(law=ns.law, positioning_steps=positioning,
+                               secondary_steps=max(args.steps - positioning, 0) if exp is None
+                               else min(ns.secondary_steps, args.steps - positioning),
+                               s_star=run_setup.s_star, p_star=run_setup.p_star, lam=parse_gain_option(ns),
+                               gamma=ns.gamma, interaction=ns.interaction, depth=ns.depth,
+                               stop_sumsq=ns.stop_sumsq, stop_px=ns.stop_px)
     except InvalidValue as exc:
         raise BadInput(f"--steps {exc.problem}") from None
-    backend = make_backend(name, scenario, target=target)
+    if ns.period is not None and name != "kinematic":
+        raise BadInput(f"the experiment's period {ns.period:g} s needs --backend kinematic")
+    backend = make_backend(name, scenario, target=run_setup.target, period=ns.period,
+                           e_T_object=run_setup.e_T_object)
+    target = run_setup.target
     clock = _FirstIteration()
     floor = overlap = None
     try:
@@ -158,12 +176,15 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
             if stage != "image_encoding" or log.stats.images:
                 samples[stage] = np.full(n, 1e3 * getattr(log.stats, total) / n)  # mean per iteration
     wall_ms = 1e3 * (result.loop_s + result.finish_s) / n
+    dt_ms = 1e3 * backend.dt
     stages = {k: {"median_ms": float(np.median(v)), "p90_ms": float(np.percentile(v, 90))} for k, v in samples.items()}
     stages["iteration"] = {"median_ms": float(np.median(iteration)), "p90_ms": float(np.percentile(iteration, 90))}
-    out = {"backend": name, "target": target.name, "steps": n, "logging": not args.no_log, "images": args.images,
+    out = {"backend": name, "target": target.name, "experiment": None if exp is None else exp.name,
+           "cameras": scenario.nominal.n_cameras, "law": cfg.law, "steps": n, "logging": not args.no_log,
+           "images": args.images,
            "log_writer": None if log is None else "writer thread" if log.background else "control thread",
-           "real_time_factor": DT_MS / wall_ms,
-           "real_time_factor_median": DT_MS / stages["iteration"]["median_ms"],
+           "real_time_factor": dt_ms / wall_ms,
+           "real_time_factor_median": dt_ms / stages["iteration"]["median_ms"],
            "floor_ms": None, "ratio_to_floor": None,
            "startup_s": startup_before_s + ((clock.t or t0) - t0),
            "stages_ms": {k: v["median_ms"] for k, v in stages.items()},
@@ -182,8 +203,6 @@ def bench_backend(name: str, args: argparse.Namespace, scenario, startup_before_
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.scenario import load_scenario
-
     if args.steps < 10:
         raise BadInput(f"--steps must be >= 10, got {args.steps}")
     if args.floor_repeats < 10:
@@ -191,8 +210,7 @@ def run(args: argparse.Namespace) -> int:
     names = BACKENDS if args.backend == "all" else (args.backend,)
     for name in names:
         require_backend(name)
-    scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
-    results = [bench_backend(n, args, scenario, process_age_s() if i == 0 else 0.0) for i, n in enumerate(names)]
+    results = [bench_backend(n, args, process_age_s() if i == 0 else 0.0) for i, n in enumerate(names)]
     if args.json:
         # the first backend's numbers at the top level, each backend's under "backends"
         out = results[0] if len(results) == 1 else {**results[0], "backends": results}

@@ -14,6 +14,7 @@ from pathlib import Path
 from vslog import defaults
 from vslog.cli._args import nonempty_path
 from vslog.cli._backends import BACKENDS, require_backend
+from vslog.cli._experiment import add_experiment_arguments, parse_gain_option, resolve, setup
 from vslog.cli._rerun_option import add_rerun_argument
 from vslog.errors import BadInput, InvalidValue
 
@@ -23,48 +24,64 @@ LAW_CHOICES = (*defaults.LAW_NAMES, "both")
 OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioning_steps": "--positioning-steps",
              "secondary_steps": "--secondary-steps", "steps": "the step count (--positioning-steps + "
              "--secondary-steps)", "interaction": "--interaction", "depth": "--depth", "law": "--law",
-             "feature_noise_px": "--feature-noise"}
+             "feature_noise_px": "--feature-noise", "dt": "--period", "stop_sumsq": "--stop-sumsq",
+             "stop_px": "--stop-px"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--law", choices=LAW_CHOICES, default="both", help="control law (default: both, one file each)")
-    p.add_argument("--calibration", default="rough", metavar="ideal|rough|FILE",
+    add_experiment_arguments(p)
+    p.add_argument("--law", choices=LAW_CHOICES, default=None,
+                   help="control law (default: both: stacked_mono and real_stereo, one file each; ibvs: classic "
+                        "IBVS on the properly stacked Jacobian)")
+    p.add_argument("--calibration", default=None, metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough)")
-    p.add_argument("--backend", choices=BACKENDS, default="robosuite",
+    p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="robosuite: the PA-10 arm in MuJoCo with rendered cameras; kinematic: no physics, "
                         "no rendering, >100x real time (default: robosuite)")
-    p.add_argument("--positioning-steps", type=int, default=defaults.POSITIONING_STEPS, metavar="N",
-                   help=f"phase 1 iterations (default {defaults.POSITIONING_STEPS}; both phases together at most "
-                        f"{defaults.MAX_STEPS:_})")
-    p.add_argument("--secondary-steps", type=int, default=defaults.SECONDARY_STEPS, metavar="N",
+    p.add_argument("--positioning-steps", type=int, default=None, metavar="N",
+                   help=f"phase 1 iterations (default {defaults.POSITIONING_STEPS}; with a stop rule, at most; both "
+                        f"phases together at most {defaults.MAX_STEPS:_})")
+    p.add_argument("--secondary-steps", type=int, default=None, metavar="N",
                    help=f"phase 2 iterations (default {defaults.SECONDARY_STEPS})")
-    p.add_argument("--lambda", dest="lam", type=float, default=defaults.LAMBDA,
-                   help=f"primary-task gain, 1/s (default {defaults.LAMBDA:g})")
-    p.add_argument("--gamma", type=float, default=defaults.GAMMA,
+    p.add_argument("--gain", default=None, metavar="G|adaptive:L0,LINF,SLOPE0",
+                   help=f"primary-task gain lambda, 1/s (default {defaults.LAMBDA:g}), or ViSP's adaptive gain "
+                        "lambda(x) = (L0 - LINF) exp(-SLOPE0 x / (L0 - LINF)) + LINF at x = |W+ e1|_inf")
+    p.add_argument("--lambda", dest="lam", type=float, default=None, help="the constant gain (as --gain G)")
+    p.add_argument("--gamma", type=float, default=None,
                    help=f"secondary-task gain (default {defaults.GAMMA:g})")
-    p.add_argument("--s-star", type=float, nargs=4, default=defaults.S_STAR_PX, metavar=("UL", "VL", "UR", "VR"),
+    p.add_argument("--s-star", type=float, nargs=4, default=None, metavar=("UL", "VL", "UR", "VR"),
                    help="desired features in px from the principal point (default "
                         f"{' '.join(f'{x:g}' for x in defaults.S_STAR_PX)}); with several markers, the point "
-                        "they imply is where the object origin is wanted (docs/targets.md)")
-    p.add_argument("--target", default="point", metavar="point|pair|triangle|square|FILE",
+                        "they imply is where the object origin is wanted (docs/targets.md); an experiment's "
+                        "[goal] gives them instead")
+    p.add_argument("--target", default=None, metavar="point|pair|triangle|square|FILE",
                    help="the markers on the object: a shipped target or a TOML file (default: point, one marker)")
-    p.add_argument("--feature", choices=("centroid", "bbox_center"), default="centroid",
+    p.add_argument("--feature", choices=("centroid", "bbox_center"), default=None,
                    help="point feature of each blob: moments centroid or bounding-box centre (default: centroid; "
                         "the kinematic backend has no image and uses the projected point for both)")
-    p.add_argument("--interaction", choices=("desired", "current", "mean"), default="desired",
+    p.add_argument("--interaction", choices=("desired", "current", "mean"), default=None,
                    help="where the interaction matrix is evaluated (default: desired, as in the paper)")
-    p.add_argument("--depth", choices=("estimated", "true"), default="estimated",
-                   help="depth at the current features: disparity (eq. 14) or ground truth")
-    p.add_argument("--seed", type=int, default=0, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
-    p.add_argument("--feature-noise", type=float, default=0.0, metavar="PX",
+    p.add_argument("--depth", default=None, metavar="estimated|true|desired|METRES",
+                   help="depth at the current features: triangulated (estimated; eq. 14 on a stereo rig), ground "
+                        "truth, or with one camera the goal's depth (desired) or a constant in metres "
+                        "(default: estimated)")
+    p.add_argument("--period", type=float, default=None, metavar="S",
+                   help="control period in seconds (kinematic backend; default 1/30 s, the paper's 30 Hz)")
+    p.add_argument("--stop-sumsq", type=float, default=None, metavar="X",
+                   help="end positioning at the first step whose error in normalised image coordinates has a sum "
+                        "of squares below X (ViSP's getError().sumSquare())")
+    p.add_argument("--stop-px", type=float, default=None, metavar="X",
+                   help="end positioning at the first step whose pixel error |s - s*| is below X (MVTB's eterm)")
+    p.add_argument("--seed", type=int, default=None, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
+    p.add_argument("--feature-noise", type=float, default=None, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
     p.add_argument("--out", type=nonempty_path, default=Path("runs"), metavar="DIR",
                    help="output directory (default ./runs)")
     p.add_argument("--force", action="store_true", help="overwrite existing run files")
-    p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default="jpeg",
+    p.add_argument("--images", choices=("jpeg", "png", "raw", "none"), default=None,
                    help="how camera images are logged (robosuite backend; default jpeg)")
-    p.add_argument("--image-every", type=int, default=1, metavar="N", help="log every Nth frame (default 1)")
-    p.add_argument("--jpeg-quality", type=int, default=90, metavar="Q", help="JPEG quality 1-100 (default 90)")
+    p.add_argument("--image-every", type=int, default=None, metavar="N", help="log every Nth frame (default 1)")
+    p.add_argument("--jpeg-quality", type=int, default=None, metavar="Q", help="JPEG quality 1-100 (default 90)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_rerun_argument(p)
 
@@ -77,54 +94,50 @@ def _check_sink_args(args: argparse.Namespace) -> None:
         raise BadInput(f"--jpeg-quality must be in 1..100, got {args.jpeg_quality}")
 
 
-def load_run_target(args: argparse.Namespace, scenario):
-    """The ``--target`` and the desired features ``s*`` (4k,) it gives, checked before the run:
-    every marker in view of the true cameras at the start and of the nominal ones at the
-    desired pose (:mod:`vslog.target`)."""
-    from vslog.target import TargetError, check_in_view, load_target
-
-    try:
-        target = load_target(args.target)
-        if target.k > 1 or target.points_o().any():
-            check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
-        s_star = target.desired_features(scenario.nominal, args.s_star)
-    except TargetError as exc:
-        raise BadInput(str(exc)) from None
-    return target, s_star
-
-
-def make_configs(args: argparse.Namespace, scenario, s_star=None) -> list:
+def make_configs(args: argparse.Namespace, scenario, s_star=None, p_star=None) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option. ``s_star``: the desired features
-    (4k, from the target; default ``--s-star``)."""
+    (2N per point, from the target or the goal; default ``--s-star``); ``p_star``: the desired
+    points (one camera)."""
     from vslog_sim.experiment import ExperimentConfig
-    from vslog_sim.kinematic import check_feature_noise
+    from vslog_sim.kinematic import check_feature_noise, check_period
 
     laws = defaults.BOTH_LAWS if args.law == "both" else (args.law,)
     s_star = tuple(float(x) for x in (args.s_star if s_star is None else s_star))
+    gain = parse_gain_option(args)
     try:
         check_feature_noise(args.feature_noise)
-        configs = [ExperimentConfig(law=law, s_star=s_star, lam=args.lam, gamma=args.gamma,
+        if args.period is not None:
+            check_period(args.period)
+        configs = [ExperimentConfig(law=law, s_star=s_star, lam=gain, gamma=args.gamma,
                                     positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
-                                    interaction=args.interaction, depth=args.depth, seed=args.seed) for law in laws]
+                                    interaction=args.interaction, depth=args.depth, seed=args.seed, p_star=p_star,
+                                    stop_sumsq=args.stop_sumsq, stop_px=args.stop_px) for law in laws]
     except InvalidValue as exc:
-        raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
+        option = args.gain_option if exc.name == "lam" else OPTION_OF.get(exc.name, exc.name)
+        raise BadInput(f"{option} {exc.problem}") from None
     for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
         try:
             cfg.make_law(scenario)
+        except InvalidValue as exc:
+            raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
         except ValueError as exc:
-            raise BadInput(f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}: {exc}") from None
+            where = (f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}" if s_star == tuple(args.s_star)
+                     else "the goal")
+            raise BadInput(f"{where}: {exc}") from None
     return configs
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.scenario import load_scenario
-
+    exp = resolve(args)
     _check_sink_args(args)
     require_backend(args.backend)
-    scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
-    target, s_star = load_run_target(args, scenario)
-    configs = make_configs(args, scenario, s_star)
+    if args.period is not None and args.backend != "kinematic":
+        raise BadInput(f"--period {args.period:g}: the {args.backend} backend runs at the paper's 30 Hz; "
+                       "another period needs --backend kinematic")
+    run_setup = setup(args, exp)
+    scenario = run_setup.scenario
+    configs = make_configs(args, scenario, run_setup.s_star, run_setup.p_star)
     laws = [cfg.law for cfg in configs]
     paths = {law: args.out / f"{law}.mcap" for law in laws}
     _refuse_existing(paths, args.force)
@@ -147,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             with stop_on_signals() as stop:
                 results = run_laws(args, scenario, configs, paths, console, extra_sinks=live, stop=stop.reason,
-                                   target=target)
+                                   target=run_setup.target, setup=run_setup)
         except LogWriteFailed as exc:
             print(f"vslog run: {exc}", file=sys.stderr)
             return exc.exit_code

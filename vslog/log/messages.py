@@ -57,11 +57,17 @@ def step_message(step: ServoStep) -> Any:
     m.W_rank = int(step.W_rank)
     for name in VECTOR_FIELDS:
         getattr(m, name).extend(_vec(getattr(step, name)))
-    _set_blob(m.blob_left, step.blobs[0])
-    _set_blob(m.blob_right, step.blobs[1])
-    for b_l, b_r in step.extra_blobs:  # markers 1..k-1
-        _set_blob(m.blobs_left.add(), b_l)
-        _set_blob(m.blobs_right.add(), b_r)
+    if len(step.blobs) == 2:
+        _set_blob(m.blob_left, step.blobs[0])
+        _set_blob(m.blob_right, step.blobs[1])
+        for b_l, b_r in step.extra_blobs:  # markers 1..k-1
+            _set_blob(m.blobs_left.add(), b_l)
+            _set_blob(m.blobs_right.add(), b_r)
+    else:  # 1, 3 or 4 cameras: every blob in one field, marker-major
+        m.n_cameras = len(step.blobs)
+        for marker in step.marker_blobs:
+            for b in marker:
+                _set_blob(m.blobs.add(), b)
     _set_matrix(m.L, step.L)
     _set_matrix(m.W, step.W)
     kernel = np.asarray(step.W_kernel, dtype=float).reshape(6, -1)
@@ -156,9 +162,12 @@ class TfEncoder:
 
 
 def calibration_message(camera: Any, frame_id: str, t_ns: int) -> Any:
-    """``foxglove.CameraCalibration`` of a pinhole camera (no distortion). Our pixel coordinates
-    are centred, so the principal point is the image centre: cx = W/2, cy = H/2."""
-    fx, fy, cx, cy = camera.fu, camera.fv, camera.width / 2, camera.height / 2
+    """``foxglove.CameraCalibration`` of a pinhole camera (no distortion): the principal point is
+    the camera's (by default the image centre, cx = W/2, cy = H/2), from the top-left corner."""
+    fx, fy = camera.fu, camera.fv
+    cx, cy = getattr(camera, "cx", None), getattr(camera, "cy", None)
+    cx = camera.width / 2 if cx is None else cx
+    cy = camera.height / 2 if cy is None else cy
     m = CameraCalibration(frame_id=frame_id, width=int(camera.width), height=int(camera.height),
                           distortion_model="plumb_bob", D=[0.0] * 5,
                           K=[fx, 0, cx, 0, fy, cy, 0, 0, 1], R=[1, 0, 0, 0, 1, 0, 0, 0, 1],

@@ -29,9 +29,7 @@ from ._records import MAGIC
 from ._scanner import ChunkRef, CorruptLog, Scan
 from .errors import LogError
 from .schemas import (
-    CAMERAS,
     EVENTS_TOPIC,
-    IMAGE_TOPICS,
     LEVEL_NAMES,
     RUN_METADATA,
     STEP_TOPIC,
@@ -41,6 +39,8 @@ from .schemas import (
     FrameTransforms,
     Log,
     RawImage,
+    image_topic,
+    rig_cameras,
 )
 from .step_decoding import decode_steps
 
@@ -218,14 +218,14 @@ class RunLog:
                                     v=float(a["blob_v"][i, j]), area=float(a["blob_area"][i, j]),
                                     aspect_ratio=float(a["blob_aspect_ratio"][i, j]),
                                     orientation=float(a["blob_orientation"][i, j]),
-                                    reason=str(a["blob_reason"][i, j])) for j in range(2))
+                                    reason=str(a["blob_reason"][i, j])) for j in range(a["blob_valid"].shape[1]))
             phase = int(a["phase"][i])
             yield ServoStep(
                 iteration=int(a["iteration"][i]), sim_time=float(a["sim_time"][i]),
                 phase=Phase(phase) if phase in Phase._value2member_map_ else phase,  # type: ignore[arg-type]
                 law=self.law,
                 valid=bool(a["valid"][i]), s=a["s"][i], s_star=a["s_star"][i], e1=a["e1"][i],
-                z_hat=float(a["z_hat"][i]), z_true=float(a["z_true"][i]), blobs=blobs,  # type: ignore[arg-type]
+                z_hat=float(a["z_hat"][i]), z_true=float(a["z_true"][i]), blobs=blobs,
                 v_cmd=a["v_cmd"][i], v_meas=a["v_meas"][i], v_sec=a["v_sec"][i], L=a["L"][i], W=a["W"][i],
                 W_singular_values=a["W_singular_values"][i], W_rank=rank, W_kernel=kernel,
                 v_ker=a["v_ker"][i], v_range=a["v_range"][i], q=a["q"][i], qdot=a["qdot"][i],
@@ -297,10 +297,21 @@ class RunLog:
         return self._rig("true_rig")
 
     def _rig(self, key: str):
-        from vslog.model import StereoRig
+        from vslog.model import Rig
 
         d = self.metadata.get(key)
-        return StereoRig.from_dict(d) if isinstance(d, dict) else None
+        return Rig.from_dict(d) if isinstance(d, dict) else None
+
+    @cached_property
+    def cameras(self) -> tuple[str, ...]:
+        """The cameras' frame ids in rig order (``l``, ``r`` for a stereo rig; ``c0``, ... otherwise):
+        what :meth:`image` and :meth:`n_images` take."""
+        return tuple(c for c, _ in self._camera_names)
+
+    @cached_property
+    def _camera_names(self) -> tuple[tuple[str, str], ...]:
+        rig = self.calibration_nominal if "nominal_rig" in self.metadata else self.calibration_true
+        return rig_cameras(rig)
 
     # -- images ---------------------------------------------------------------------------
     def image_steps(self, camera: str) -> np.ndarray:
@@ -359,24 +370,31 @@ class RunLog:
             img = np.repeat(img, 3, axis=2)
         return np.ascontiguousarray(img[..., :3])
 
+    def _image_topic(self, camera: str) -> str:
+        names = dict(self._camera_names)
+        if camera not in names:
+            raise ValueError(f"camera must be one of {tuple(names)}, got {camera!r}")
+        return image_topic(names[camera])
+
     def _image_schema(self, camera: str) -> str | None:
+        topic = self._image_topic(camera)
         for ch in self._scan.channels.values():
-            if ch.topic == IMAGE_TOPICS[camera]:
+            if ch.topic == topic:
                 s = self._scan.schemas.get(ch.schema_id)
                 return s.name if s else None
         return None
 
     def _image_refs(self, camera: str) -> list[_ImageRef]:
-        if camera not in CAMERAS:
-            raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
+        self._image_topic(camera)  # a known camera
         if self._images is None:
             self._images = self._index_images()
         return self._images.get(camera, [])
 
     def _index_images(self) -> dict[str, list[_ImageRef]]:
         """Image positions from the chunks' message indexes (no image is decompressed)."""
-        ids = {ch.id: c for ch in self._scan.channels.values() for c in CAMERAS if ch.topic == IMAGE_TOPICS[c]}
-        out: dict[str, list[_ImageRef]] = {c: [] for c in CAMERAS}
+        topics = {image_topic(name): c for c, name in self._camera_names}
+        ids = {ch.id: topics[ch.topic] for ch in self._scan.channels.values() if ch.topic in topics}
+        out: dict[str, list[_ImageRef]] = {c: [] for c in self.cameras}
         for k, ref in enumerate(self._scan.chunks):
             if ref.channels is None:
                 raw = self._chunk(k)
@@ -534,17 +552,18 @@ def _check_rigs(path: Path, run: RunLog) -> None:
             try:
                 run._rig(key)
             except (KeyError, TypeError, ValueError, IndexError) as exc:
-                raise LogError(f"{path}: damaged metadata: {RUN_METADATA} {key!r} is not a stereo rig "
+                raise LogError(f"{path}: damaged metadata: {RUN_METADATA} {key!r} is not a rig "
                                f"({exc!r})") from None
 
 
 def _extra_blobs(a: dict[str, np.ndarray], i: int) -> tuple:
-    """Markers 1..k-1 of step ``i`` as (left, right) :class:`BlobStats` pairs (empty for one point)."""
+    """Markers 1..k-1 of step ``i`` as per-camera :class:`BlobStats` tuples (empty for one point)."""
     if "markers_valid" not in a:
         return ()
-    k = a["markers_valid"].shape[1]
+    k, n_cam = a["markers_valid"].shape[1:]
     return tuple(tuple(BlobStats(valid=bool(a["markers_valid"][i, m, j]), u=float(a["markers_u"][i, m, j]),
                                  v=float(a["markers_v"][i, m, j]), area=float(a["markers_area"][i, m, j]),
                                  aspect_ratio=float(a["markers_aspect_ratio"][i, m, j]),
                                  orientation=float(a["markers_orientation"][i, m, j]),
-                                 reason=str(a["markers_reason"][i, m, j])) for j in range(2)) for m in range(1, k))
+                                 reason=str(a["markers_reason"][i, m, j])) for j in range(n_cam))
+                 for m in range(1, k))

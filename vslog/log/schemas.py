@@ -27,11 +27,31 @@ CALIBRATION_TOPICS = {c: f"/camera/{CAMERA_NAMES[c]}/calibration" for c in CAMER
 CALIBRATION_TRUE_TOPICS = {c: f"/camera/{CAMERA_NAMES[c]}/calibration_true" for c in CAMERAS}
 
 #: the frame tree on /tf: child -> parent (a frame whose parent is not logged hangs from the world).
-#: "l", "r" are the true camera poses; "l_nominal", "r_nominal" the poses the controller assumed.
+#: "l", "r" (a stereo rig) or "c0".."c3" (other rigs) are the true camera poses; "<frame>_nominal"
+#: the poses the controller assumed.
+RIG_FRAMES = ("l", "r", "c0", "c1", "c2", "c3")
 FRAME_PARENTS = {"base": "world", "flange": "base", "e": "world", "l": "e", "r": "e", "object": "world",
-                 "l_nominal": "e", "r_nominal": "e"}
-NOMINAL_FRAMES = {"l": "l_nominal", "r": "r_nominal"}
+                 "l_nominal": "e", "r_nominal": "e",
+                 **{f: "e" for c in RIG_FRAMES[2:] for f in (c, f"{c}_nominal")}}
+NOMINAL_FRAMES = {c: f"{c}_nominal" for c in RIG_FRAMES}
 FRAMES = ("base", "flange", "e", "l", "r", "object")
+
+
+def image_topic(name: str) -> str:
+    """The image topic of the camera named ``name`` (``left``, ``right``, or a rig's camera name)."""
+    return f"/camera/{name}/image"
+
+
+def calibration_topic(name: str, true: bool = False) -> str:
+    return f"/camera/{name}/calibration{'_true' if true else ''}"
+
+
+def rig_cameras(rig: Any) -> tuple[tuple[str, str], ...]:
+    """``(frame id, name)`` of each camera of a rig, in order: ``(("l", "left"), ("r", "right"))``
+    for a stereo rig (and for a log without one)."""
+    if rig is None:
+        return tuple((c, CAMERA_NAMES[c]) for c in CAMERAS)
+    return tuple(zip(rig.frame_ids, rig.names, strict=True))
 
 RUN_METADATA = "vslog.run"
 SUMMARY_METADATA = "vslog.summary"
@@ -63,7 +83,7 @@ def file_descriptor_set(message_class: Any) -> bytes:
 
 __all__ = [
     "CALIBRATION_TOPICS", "CALIBRATION_TRUE_TOPICS", "CAMERAS", "EVENTS_TOPIC", "FRAMES", "FRAME_PARENTS",
-    "IMAGE_TOPICS", "RUN_METADATA", "STEP_TOPIC", "SUMMARY_METADATA", "TF_TOPIC", "CameraCalibration",
-    "CompressedImage", "FrameTransforms", "Log", "RawImage", "ServoStepColumns", "ServoStepMsg",
-    "file_descriptor_set",
+    "IMAGE_TOPICS", "NOMINAL_FRAMES", "RIG_FRAMES", "RUN_METADATA", "STEP_TOPIC", "SUMMARY_METADATA", "TF_TOPIC",
+    "CameraCalibration", "CompressedImage", "FrameTransforms", "Log", "RawImage", "ServoStepColumns", "ServoStepMsg",
+    "calibration_topic", "file_descriptor_set", "image_topic", "rig_cameras",
 ]

@@ -56,6 +56,17 @@ def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | N
         if len(rows) != n or len(cols) != n or len(data) != int(np.sum(rows * cols)):
             return None
         a[name] = _stack_matrices(data, rows, cols)
+    if first.HasField("n_cameras"):
+        n_cam = first.n_cameras
+        per = len(first.blobs)
+        if (n_cam == 0 or per % n_cam or len(c.n_cameras) != n or bool(np.any(np.asarray(c.n_cameras) != n_cam))
+                or any(len(getattr(c.blobs, fld)) != n * per for fld in (*BLOB_FIELDS, "reason"))):
+            return None
+        _blobs_of_cameras(a, lambda fld: getattr(c.blobs, fld), n, per // n_cam, n_cam)
+        laws = set(c.law)
+        if len(c.law) != n or len(laws) > 1:
+            return None
+        return a, first.law
     for blob in (c.blob_left, c.blob_right):
         for fld in BLOB_FIELDS:
             if len(getattr(blob, fld)) != n:
@@ -78,6 +89,18 @@ def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | N
     if len(c.law) != n or len(laws) > 1:
         return None
     return a, first.law
+
+
+def _blobs_of_cameras(a: dict[str, np.ndarray], column, n: int, k: int, n_cam: int) -> None:
+    """``blob_<field>`` (n, N) and, with k > 1 markers, ``markers_<field>`` (n, k, N) from the
+    ``blobs`` field of a rig of 1, 3 or 4 cameras: ``column(field)`` holds n * k * N values,
+    step-major, then marker, then camera."""
+    for fld in (*BLOB_FIELDS, "reason"):
+        dtype = bool if fld == "valid" else str if fld == "reason" else float
+        every = np.array(list(column(fld)), dtype=dtype).reshape(n, k, n_cam)
+        a[f"blob_{fld}"] = np.ascontiguousarray(every[:, 0])
+        if k > 1:
+            a[f"markers_{fld}"] = every
 
 
 def _stack_markers(a: dict[str, np.ndarray], column, n: int, extra: int) -> None:
@@ -128,6 +151,16 @@ def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
         if len(data) != int(np.sum(rows * cols)):
             raise LogError(f"a {name} matrix does not match its rows x cols")
         a[name] = _stack_matrices(data, rows, cols)
+    if msgs and msgs[0].HasField("n_cameras"):
+        n_cam = msgs[0].n_cameras
+        per = len(msgs[0].blobs)
+        if n_cam == 0 or per % n_cam or any(m.n_cameras != n_cam or len(m.blobs) != per for m in msgs):
+            raise LogError("the steps of one run have different numbers of cameras or markers")
+        _blobs_of_cameras(a, lambda fld: [getattr(b, fld) for m in msgs for b in m.blobs], n, per // n_cam, n_cam)
+        laws = {m.law for m in msgs}
+        if len(laws) > 1:
+            raise LogError(f"the steps of one run have different laws: {sorted(laws)}")
+        return a, msgs[0].law
     for fld in BLOB_FIELDS:
         dtype = bool if fld == "valid" else float
         default = False if fld == "valid" else np.nan

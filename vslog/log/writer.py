@@ -33,12 +33,8 @@ from ._lane_writer import LaneWriter
 from .errors import LogWriteError, RunExists
 from .messages import TfEncoder, calibration_message, encode_metadata, ns, step_message
 from .schemas import (
-    CALIBRATION_TOPICS,
-    CALIBRATION_TRUE_TOPICS,
-    CAMERAS,
     EVENTS_TOPIC,
     FORMAT_VERSION,
-    IMAGE_TOPICS,
     LOG_LEVELS,
     NOMINAL_FRAMES,
     RUN_METADATA,
@@ -51,7 +47,10 @@ from .schemas import (
     Log,
     RawImage,
     ServoStepMsg,
+    calibration_topic,
     file_descriptor_set,
+    image_topic,
+    rig_cameras,
 )
 
 __all__ = ["IMAGE_FORMATS", "McapSink", "WriterStats", "step_message"]
@@ -63,7 +62,8 @@ _FIXED_MATRICES = ("L", "W")  # fixed shape per run; W_kernel's column count fol
 def _shape_signature(step: ServoStep) -> tuple:
     """Sizes that must stay fixed over a run (the reader stacks steps into arrays)."""
     return (tuple(np.size(getattr(step, n)) for n in VECTOR_FIELDS)
-            + tuple(np.shape(getattr(step, n)) for n in _FIXED_MATRICES) + (str(step.law), len(step.extra_blobs)))
+            + tuple(np.shape(getattr(step, n)) for n in _FIXED_MATRICES)
+            + (str(step.law), len(step.extra_blobs), len(step.blobs)))
 
 
 def versions() -> dict[str, str]:
@@ -158,6 +158,8 @@ class McapSink:
         self._writer: LaneWriter | None = None
         self._channels: dict[str, int] = {}
         self._rigs: dict[str, Any] = {}
+        self._cameras: tuple[tuple[str, str], ...] = rig_cameras(None)  # (frame id, name) per camera
+        self._image_topics: dict[str, str] = {}
         self._e_T_nominal: dict[str, np.ndarray] = {}
         self._tf = TfEncoder()
         self._n = 0
@@ -179,8 +181,10 @@ class McapSink:
         encoded = encode_metadata(meta)  # fail on bad metadata before touching the disk
         self._rigs = self._rigs_from(meta)
         nominal = self._rigs.get("nominal")
+        self._cameras = rig_cameras(nominal if nominal is not None else self._rigs.get("true"))
+        self._image_topics = {c: image_topic(name) for c, name in self._cameras}
         self._e_T_nominal = ({NOMINAL_FRAMES[c]: np.asarray(cam.e_T_c, dtype=float)
-                              for c, cam in zip(CAMERAS, nominal.cameras, strict=True)}
+                              for (c, _), cam in zip(self._cameras, nominal.cameras, strict=True)}
                              if nominal is not None else {})
         self._tf = TfEncoder(self._e_T_nominal)
         created = not self.path.exists()
@@ -223,12 +227,13 @@ class McapSink:
         self._channels[TF_TOPIC] = w.add_channel(TF_TOPIC, sid[FrameTransforms])
         self._channels[EVENTS_TOPIC] = w.add_channel(EVENTS_TOPIC, sid[Log])
         if self.image_format != "none":
-            for c in CAMERAS:
-                self._channels[IMAGE_TOPICS[c]] = w.add_channel(IMAGE_TOPICS[c], sid[classes[-1]])
-        for kind, topics in (("nominal", CALIBRATION_TOPICS), ("true", CALIBRATION_TRUE_TOPICS)):
+            for _, name in self._cameras:
+                self._channels[image_topic(name)] = w.add_channel(image_topic(name), sid[classes[-1]])
+        for kind in ("nominal", "true"):
             if kind in self._rigs:
-                for c in CAMERAS:
-                    self._channels[topics[c]] = w.add_channel(topics[c], sid[CameraCalibration])
+                for _, name in self._cameras:
+                    topic = calibration_topic(name, kind == "true")
+                    self._channels[topic] = w.add_channel(topic, sid[CameraCalibration])
         w.add_metadata(RUN_METADATA, encoded)
         w.flush()
 
@@ -249,7 +254,7 @@ class McapSink:
         if self.image_format != "none" and obs.images and self._n % self.image_every == 0:
             # no copy: a backend never modifies an image it returned, and the writer thread
             # encodes through obs.encoded_image, which shares the bytes with other sinks
-            images = {c: obs for c in CAMERAS if c in obs.images}
+            images = {c: obs for c, _ in self._cameras if c in obs.images}
             for c in images:
                 img = obs.images[c]
                 if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
@@ -322,16 +327,16 @@ class McapSink:
 
     @staticmethod
     def _rigs_from(meta: dict) -> dict[str, Any]:
-        from vslog.model import StereoRig
+        from vslog.model import Rig
 
         rigs = {}
         for kind, key in (("nominal", "nominal_rig"), ("true", "true_rig")):
             d = meta.get(key)
             if isinstance(d, dict):
                 try:
-                    rigs[kind] = StereoRig.from_dict(d)
+                    rigs[kind] = Rig.from_dict(d)
                 except (KeyError, TypeError, ValueError) as exc:
-                    raise ValueError(f"metadata {key!r} is not a stereo rig ({exc!r})") from None
+                    raise ValueError(f"metadata {key!r} is not a rig ({exc!r})") from None
             elif d is not None and hasattr(d, "to_dict"):
                 rigs[kind] = d
         return rigs
@@ -383,21 +388,21 @@ class McapSink:
             self.stats.tf_s += time.perf_counter() - t0
             w.add_message("state", self._channels[TF_TOPIC], t, tf)
         if item.calibrations:
-            for kind, topics in (("nominal", CALIBRATION_TOPICS), ("true", CALIBRATION_TRUE_TOPICS)):
+            for kind in ("nominal", "true"):
                 rig = self._rigs.get(kind)
                 if rig is not None:
                     # the true calibration sits in the image's frame; the nominal one in the
                     # frame the controller believed the camera to be in
-                    for c, cam in zip(CAMERAS, rig.cameras, strict=True):
+                    for (c, name), cam in zip(self._cameras, rig.cameras, strict=True):
                         frame = c if kind == "true" else NOMINAL_FRAMES[c]
-                        w.add_message("state", self._channels[topics[c]], t,
+                        w.add_message("state", self._channels[calibration_topic(name, kind == "true")], t,
                                       calibration_message(cam, frame, t).SerializeToString())
         if item.images:
             t0 = time.perf_counter()
             for c, obs in item.images.items():
                 data = self._encode_image(obs, c, t)
                 self.stats.image_bytes += len(data)
-                w.add_message("images", self._channels[IMAGE_TOPICS[c]], t, data)
+                w.add_message("images", self._channels[self._image_topics[c]], t, data)
                 self.stats.images += 1
             self.stats.encode_s += time.perf_counter() - t0
         self.stats.steps += 1

@@ -28,43 +28,15 @@ import numpy as np
 
 from vslog import defaults
 from vslog.errors import BadInput
+from vslog.run_options import RUN_OPTIONS
+from vslog.run_options import is_integer as _int
+from vslog.run_options import is_number as _num
 from vslog.scenario import ScenarioError, load_scenario, scenario_from_table
-from vslog.tomlfile import parse_toml, read_text
+from vslog.tomlfile import dump_toml, parse_toml, read_text
 
 #: ``law = "both"``: one run per law, in this order.
 LAWS = defaults.BOTH_LAWS
 
-
-def _num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-#: ``[run]`` options: name -> (check, what it must be, default). Those of ``vslog run`` that
-#: describe a run (not where it is written or how it is shown).
-RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
-    "law": (lambda v: v in (*LAWS, "both"), "one of stacked_mono, real_stereo, both", "both"),
-    "calibration": (lambda v: isinstance(v, str) and v != "", "a scenario name or file", "rough"),
-    "backend": (lambda v: v in ("kinematic", "robosuite"), "kinematic or robosuite", "kinematic"),
-    "positioning_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
-                          defaults.POSITIONING_STEPS),
-    "secondary_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
-                        defaults.SECONDARY_STEPS),
-    "lambda": (lambda v: _num(v) and v > 0, "a number > 0", defaults.LAMBDA),
-    "gamma": (_num, "a finite number", defaults.GAMMA),
-    "s_star": (lambda v: isinstance(v, list) and len(v) == 4 and all(_num(x) for x in v), "4 numbers",
-               list(defaults.S_STAR_PX)),
-    "interaction": (lambda v: v in ("desired", "current", "mean"), "desired, current or mean", "desired"),
-    "depth": (lambda v: v in ("estimated", "true"), "estimated or true", "estimated"),
-    "seed": (lambda v: _int(v) and v >= 0, "an integer >= 0", 0),
-    "feature_noise": (lambda v: _num(v) and v >= 0, "a number >= 0 (px)", 0.0),
-    "images": (lambda v: v in ("jpeg", "png", "raw", "none"), "jpeg, png, raw or none", "none"),
-    "image_every": (lambda v: _int(v) and v >= 1, "an integer >= 1", 1),
-    "jpeg_quality": (lambda v: _int(v) and 1 <= v <= 100, "an integer in 1..100", 90),
-}
 
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?$")
 
@@ -268,30 +240,6 @@ def full_scenario_table(name_or_path: str) -> dict[str, Any]:
     return out
 
 
-def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
-    """TOML text of a scenario-like table (scalars and lists of numbers, nested tables)."""
-    def val(v) -> str:
-        if type(v) is float:  # the common case first (every number of a scenario table)
-            return repr(v)
-        if type(v) is list:
-            return "[" + ", ".join(map(val, v)) + "]"
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(float(v)) if isinstance(v, float) else str(v)
-
-    lines = [f"{k} = {val(v)}" for k, v in d.items() if not isinstance(v, dict)]
-    for k, v in d.items():
-        if isinstance(v, dict):
-            name = f"{prefix}{k}"
-            lines.append(f"\n[{name}]")
-            lines.append(dump_toml(v, name + "."))
-    return "\n".join(x for x in lines if x != "")
-
-
 def make_scenario(table: dict[str, Any]):
     """The :class:`vslog.scenario.Scenario` of a full table (its TOML text is logged verbatim),
     built from the table itself: :func:`dump_toml` writes every value so that the text parses
@@ -325,7 +273,8 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
     run = d.get("run", {})
     if not isinstance(run, dict):
         raise BadInput(f"{origin}: [run] must be a table")
-    options = {k: (list(v) if isinstance(v, list) else v) for k, (_, _, v) in RUN_OPTIONS.items()}
+    # options without a sweep default (None) are absent unless set: a sweep's run ids stay what they were
+    options = {k: (list(v) if isinstance(v, list) else v) for k, (_, _, v) in RUN_OPTIONS.items() if v is not None}
     for k, v in run.items():
         if k not in RUN_OPTIONS:
             raise BadInput(f"{origin}: unknown key 'run.{k}' (known: {', '.join(RUN_OPTIONS)})")

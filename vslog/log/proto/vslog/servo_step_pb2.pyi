@@ -45,7 +45,7 @@ class BlobStats(_message.Message):
     def __init__(self, valid: _Optional[bool] = ..., u: _Optional[float] = ..., v: _Optional[float] = ..., area: _Optional[float] = ..., aspect_ratio: _Optional[float] = ..., orientation: _Optional[float] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class ServoStep(_message.Message):
-    __slots__ = ("iteration", "sim_time", "phase", "law", "valid", "s", "s_star", "e1", "z_hat", "z_true", "blob_left", "blob_right", "v_cmd", "v_meas", "v_sec", "L", "W", "W_singular_values", "W_rank", "W_kernel", "v_ker", "v_range", "q", "qdot", "p_e_true", "blobs_left", "blobs_right")
+    __slots__ = ("iteration", "sim_time", "phase", "law", "valid", "s", "s_star", "e1", "z_hat", "z_true", "blob_left", "blob_right", "v_cmd", "v_meas", "v_sec", "L", "W", "W_singular_values", "W_rank", "W_kernel", "v_ker", "v_range", "q", "qdot", "p_e_true", "blobs_left", "blobs_right", "blobs", "n_cameras")
     ITERATION_FIELD_NUMBER: _ClassVar[int]
     SIM_TIME_FIELD_NUMBER: _ClassVar[int]
     PHASE_FIELD_NUMBER: _ClassVar[int]
@@ -73,6 +73,8 @@ class ServoStep(_message.Message):
     P_E_TRUE_FIELD_NUMBER: _ClassVar[int]
     BLOBS_LEFT_FIELD_NUMBER: _ClassVar[int]
     BLOBS_RIGHT_FIELD_NUMBER: _ClassVar[int]
+    BLOBS_FIELD_NUMBER: _ClassVar[int]
+    N_CAMERAS_FIELD_NUMBER: _ClassVar[int]
     iteration: int
     sim_time: float
     phase: Phase
@@ -100,7 +102,9 @@ class ServoStep(_message.Message):
     p_e_true: _containers.RepeatedScalarFieldContainer[float]
     blobs_left: _containers.RepeatedCompositeFieldContainer[BlobStats]
     blobs_right: _containers.RepeatedCompositeFieldContainer[BlobStats]
-    def __init__(self, iteration: _Optional[int] = ..., sim_time: _Optional[float] = ..., phase: _Optional[_Union[Phase, str]] = ..., law: _Optional[str] = ..., valid: _Optional[bool] = ..., s: _Optional[_Iterable[float]] = ..., s_star: _Optional[_Iterable[float]] = ..., e1: _Optional[_Iterable[float]] = ..., z_hat: _Optional[float] = ..., z_true: _Optional[float] = ..., blob_left: _Optional[_Union[BlobStats, _Mapping]] = ..., blob_right: _Optional[_Union[BlobStats, _Mapping]] = ..., v_cmd: _Optional[_Iterable[float]] = ..., v_meas: _Optional[_Iterable[float]] = ..., v_sec: _Optional[_Iterable[float]] = ..., L: _Optional[_Union[Matrix, _Mapping]] = ..., W: _Optional[_Union[Matrix, _Mapping]] = ..., W_singular_values: _Optional[_Iterable[float]] = ..., W_rank: _Optional[int] = ..., W_kernel: _Optional[_Union[Matrix, _Mapping]] = ..., v_ker: _Optional[_Iterable[float]] = ..., v_range: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., p_e_true: _Optional[_Iterable[float]] = ..., blobs_left: _Optional[_Iterable[_Union[BlobStats, _Mapping]]] = ..., blobs_right: _Optional[_Iterable[_Union[BlobStats, _Mapping]]] = ...) -> None: ...
+    blobs: _containers.RepeatedCompositeFieldContainer[BlobStats]
+    n_cameras: int
+    def __init__(self, iteration: _Optional[int] = ..., sim_time: _Optional[float] = ..., phase: _Optional[_Union[Phase, str]] = ..., law: _Optional[str] = ..., valid: _Optional[bool] = ..., s: _Optional[_Iterable[float]] = ..., s_star: _Optional[_Iterable[float]] = ..., e1: _Optional[_Iterable[float]] = ..., z_hat: _Optional[float] = ..., z_true: _Optional[float] = ..., blob_left: _Optional[_Union[BlobStats, _Mapping]] = ..., blob_right: _Optional[_Union[BlobStats, _Mapping]] = ..., v_cmd: _Optional[_Iterable[float]] = ..., v_meas: _Optional[_Iterable[float]] = ..., v_sec: _Optional[_Iterable[float]] = ..., L: _Optional[_Union[Matrix, _Mapping]] = ..., W: _Optional[_Union[Matrix, _Mapping]] = ..., W_singular_values: _Optional[_Iterable[float]] = ..., W_rank: _Optional[int] = ..., W_kernel: _Optional[_Union[Matrix, _Mapping]] = ..., v_ker: _Optional[_Iterable[float]] = ..., v_range: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., p_e_true: _Optional[_Iterable[float]] = ..., blobs_left: _Optional[_Iterable[_Union[BlobStats, _Mapping]]] = ..., blobs_right: _Optional[_Iterable[_Union[BlobStats, _Mapping]]] = ..., blobs: _Optional[_Iterable[_Union[BlobStats, _Mapping]]] = ..., n_cameras: _Optional[int] = ...) -> None: ...
 
 class MatrixColumns(_message.Message):
     __slots__ = ("rows", "cols", "data")
@@ -131,7 +135,7 @@ class BlobStatsColumns(_message.Message):
     def __init__(self, valid: _Optional[_Iterable[bool]] = ..., u: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., area: _Optional[_Iterable[float]] = ..., aspect_ratio: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., reason: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class ServoStepColumns(_message.Message):
-    __slots__ = ("iteration", "sim_time", "phase", "law", "valid", "s", "s_star", "e1", "z_hat", "z_true", "blob_left", "blob_right", "v_cmd", "v_meas", "v_sec", "L", "W", "W_singular_values", "W_rank", "W_kernel", "v_ker", "v_range", "q", "qdot", "p_e_true", "blobs_left", "blobs_right")
+    __slots__ = ("iteration", "sim_time", "phase", "law", "valid", "s", "s_star", "e1", "z_hat", "z_true", "blob_left", "blob_right", "v_cmd", "v_meas", "v_sec", "L", "W", "W_singular_values", "W_rank", "W_kernel", "v_ker", "v_range", "q", "qdot", "p_e_true", "blobs_left", "blobs_right", "blobs", "n_cameras")
     ITERATION_FIELD_NUMBER: _ClassVar[int]
     SIM_TIME_FIELD_NUMBER: _ClassVar[int]
     PHASE_FIELD_NUMBER: _ClassVar[int]
@@ -159,6 +163,8 @@ class ServoStepColumns(_message.Message):
     P_E_TRUE_FIELD_NUMBER: _ClassVar[int]
     BLOBS_LEFT_FIELD_NUMBER: _ClassVar[int]
     BLOBS_RIGHT_FIELD_NUMBER: _ClassVar[int]
+    BLOBS_FIELD_NUMBER: _ClassVar[int]
+    N_CAMERAS_FIELD_NUMBER: _ClassVar[int]
     iteration: _containers.RepeatedScalarFieldContainer[int]
     sim_time: _containers.RepeatedScalarFieldContainer[float]
     phase: _containers.RepeatedScalarFieldContainer[int]
@@ -186,4 +192,6 @@ class ServoStepColumns(_message.Message):
     p_e_true: _containers.RepeatedScalarFieldContainer[float]
     blobs_left: BlobStatsColumns
     blobs_right: BlobStatsColumns
-    def __init__(self, iteration: _Optional[_Iterable[int]] = ..., sim_time: _Optional[_Iterable[float]] = ..., phase: _Optional[_Iterable[int]] = ..., law: _Optional[_Iterable[str]] = ..., valid: _Optional[_Iterable[bool]] = ..., s: _Optional[_Iterable[float]] = ..., s_star: _Optional[_Iterable[float]] = ..., e1: _Optional[_Iterable[float]] = ..., z_hat: _Optional[_Iterable[float]] = ..., z_true: _Optional[_Iterable[float]] = ..., blob_left: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., blob_right: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., v_cmd: _Optional[_Iterable[float]] = ..., v_meas: _Optional[_Iterable[float]] = ..., v_sec: _Optional[_Iterable[float]] = ..., L: _Optional[_Union[MatrixColumns, _Mapping]] = ..., W: _Optional[_Union[MatrixColumns, _Mapping]] = ..., W_singular_values: _Optional[_Iterable[float]] = ..., W_rank: _Optional[_Iterable[int]] = ..., W_kernel: _Optional[_Union[MatrixColumns, _Mapping]] = ..., v_ker: _Optional[_Iterable[float]] = ..., v_range: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., p_e_true: _Optional[_Iterable[float]] = ..., blobs_left: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., blobs_right: _Optional[_Union[BlobStatsColumns, _Mapping]] = ...) -> None: ...
+    blobs: BlobStatsColumns
+    n_cameras: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, iteration: _Optional[_Iterable[int]] = ..., sim_time: _Optional[_Iterable[float]] = ..., phase: _Optional[_Iterable[int]] = ..., law: _Optional[_Iterable[str]] = ..., valid: _Optional[_Iterable[bool]] = ..., s: _Optional[_Iterable[float]] = ..., s_star: _Optional[_Iterable[float]] = ..., e1: _Optional[_Iterable[float]] = ..., z_hat: _Optional[_Iterable[float]] = ..., z_true: _Optional[_Iterable[float]] = ..., blob_left: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., blob_right: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., v_cmd: _Optional[_Iterable[float]] = ..., v_meas: _Optional[_Iterable[float]] = ..., v_sec: _Optional[_Iterable[float]] = ..., L: _Optional[_Union[MatrixColumns, _Mapping]] = ..., W: _Optional[_Union[MatrixColumns, _Mapping]] = ..., W_singular_values: _Optional[_Iterable[float]] = ..., W_rank: _Optional[_Iterable[int]] = ..., W_kernel: _Optional[_Union[MatrixColumns, _Mapping]] = ..., v_ker: _Optional[_Iterable[float]] = ..., v_range: _Optional[_Iterable[float]] = ..., q: _Optional[_Iterable[float]] = ..., qdot: _Optional[_Iterable[float]] = ..., p_e_true: _Optional[_Iterable[float]] = ..., blobs_left: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., blobs_right: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., blobs: _Optional[_Union[BlobStatsColumns, _Mapping]] = ..., n_cameras: _Optional[_Iterable[int]] = ...) -> None: ...

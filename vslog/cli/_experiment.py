@@ -1,0 +1,161 @@
+"""Shared by ``vslog run`` and ``vslog bench``: a run's settings from the command line, an experiment
+file (``--experiment``) and the defaults, in that order of precedence; the scenario, the target,
+the start pose and the goal they give, each checked before anything runs."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+
+from vslog import defaults
+from vslog.errors import BadInput
+
+#: ``vslog run`` options an experiment file's ``[run]`` may set: argparse dest -> (file key, default).
+#: Every option is None on the command line unless given, so that a file's value can stand in.
+RUN_DEFAULTS: dict[str, tuple[str, object]] = {
+    "law": ("law", "both"),
+    "calibration": ("calibration", "rough"),
+    "backend": ("backend", "robosuite"),
+    "positioning_steps": ("positioning_steps", defaults.POSITIONING_STEPS),
+    "secondary_steps": ("secondary_steps", defaults.SECONDARY_STEPS),
+    "gamma": ("gamma", defaults.GAMMA),
+    "s_star": ("s_star", defaults.S_STAR_PX),
+    "target": ("target", "point"),
+    "feature": ("feature", "centroid"),
+    "interaction": ("interaction", "desired"),
+    "depth": ("depth", "estimated"),
+    "seed": ("seed", 0),
+    "feature_noise": ("feature_noise", 0.0),
+    "period": ("period", None),
+    "stop_sumsq": ("stop_sumsq", None),
+    "stop_px": ("stop_px", None),
+    "images": ("images", "jpeg"),
+    "image_every": ("image_every", 1),
+    "jpeg_quality": ("jpeg_quality", 90),
+}
+
+
+def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
+    """``--experiment`` and ``--start-pose``."""
+    p.add_argument("--experiment", metavar="NAME|FILE", default=None,
+                   help="an experiment file (its [run] options, scenario, target, start and goal poses; every "
+                        "other option overrides it): a shipped name (paper, visp-4pts, visp-4pts-adaptive, "
+                        "mvtb-ibvs, three-cameras) or a TOML file (docs/experiments.md)")
+    p.add_argument("--start-pose", type=float, nargs=6, default=None, metavar=("TX", "TY", "TZ", "TUX", "TUY", "TUZ"),
+                   help="the object's start pose in the first camera: translation (m), theta-u rotation (deg); "
+                        "overrides the experiment's [start]")
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """What a run is made of besides its config: the scenario, the target, the desired features
+    ``s_star`` (2N per point) and, with one camera, the desired points ``p_star`` (3 per point,
+    ``F_e``); ``e_T_object``: the object's start pose in ``F_e`` (None: the scenario's start point);
+    ``experiment``: the file's record for the run metadata (None without ``--experiment``)."""
+
+    scenario: object
+    target: object
+    s_star: tuple[float, ...]
+    p_star: tuple[float, ...] | None
+    e_T_object: np.ndarray | None
+    experiment: dict | None
+
+
+def resolve(args: argparse.Namespace):
+    """Fill every option left unset on the command line from ``--experiment`` (its ``[run]``), else
+    from the defaults; returns the experiment (or None). ``args.gain_option`` names where the
+    gain came from (``--gain``, ``--lambda`` or the file's key), for error messages."""
+    from vslog.experiment_file import load_experiment
+
+    exp = load_experiment(args.experiment) if getattr(args, "experiment", None) else None
+    opts = exp.options if exp is not None else {}
+    args.given = {dest for dest in RUN_DEFAULTS if getattr(args, dest, None) is not None}
+    for dest, (key, default) in RUN_DEFAULTS.items():
+        if hasattr(args, dest) and getattr(args, dest) is None:
+            value = opts.get(key, default)
+            setattr(args, dest, tuple(value) if isinstance(value, list) else value)
+    gain, lam = getattr(args, "gain", None), getattr(args, "lam", None)
+    if gain is not None and lam is not None:
+        raise BadInput("--gain and --lambda set the same gain: give one")
+    if gain is not None:
+        args.gain_value, args.gain_option = gain, "--gain"
+    elif lam is not None:
+        args.gain_value, args.gain_option = lam, "--lambda"
+    elif "gain" in opts or "lambda" in opts:
+        key = "gain" if "gain" in opts else "lambda"
+        args.gain_value, args.gain_option = opts[key], f"{exp.origin}: run.{key}"  # type: ignore[union-attr]
+    else:
+        args.gain_value, args.gain_option = defaults.LAMBDA, "--gain"
+    return exp
+
+
+def parse_gain_option(args: argparse.Namespace):
+    """The resolved gain as a number or an :class:`~vslog.control.AdaptiveGain`; BadInput naming its option."""
+    from vslog.control import parse_gain
+    from vslog.errors import InvalidValue
+
+    try:
+        return parse_gain(args.gain_value)
+    except InvalidValue as exc:
+        raise BadInput(f"{args.gain_option} {exc.problem}") from None
+
+
+def setup(args: argparse.Namespace, exp) -> RunSetup:
+    """The scenario, target, start pose and goal of a run (options resolved by :func:`resolve`)."""
+    from vslog.experiment_file import (
+        ExperimentError,
+        check_markers_in_view,
+        e_T_object,
+        markers_in_e,
+        pose_from_vector,
+    )
+    from vslog.scenario import load_scenario
+    from vslog.target import TargetError, check_in_view, load_target
+
+    given = getattr(args, "given", set(RUN_DEFAULTS))
+    if exp is not None and exp.scenario is not None and "calibration" not in given:
+        scenario = exp.scenario
+    else:
+        scenario = load_scenario(args.calibration)  # a ScenarioError is BadInput
+    try:
+        target = exp.target if (exp is not None and exp.target is not None and "target" not in given) \
+            else load_target(args.target)
+    except TargetError as exc:
+        raise BadInput(str(exc)) from None
+    names = tuple(m.name for m in target.markers)
+    start = None
+    if getattr(args, "start_pose", None) is not None:
+        start = pose_from_vector(args.start_pose, "--start-pose")
+    elif exp is not None:
+        start = exp.start_c_T_o
+    e_T_o = None
+    try:
+        if start is not None:
+            e_T_o = e_T_object(scenario.true, start)  # the object as the true first camera sees it
+            check_markers_in_view(scenario.true, markers_in_e(target, e_T_o), "at the start", names)
+        elif target.k > 1 or target.points_o().any():
+            check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
+        goal = exp.goal_c_T_o if exp is not None else None
+        nominal = scenario.nominal
+        p_star = None
+        if goal is not None:
+            p = markers_in_e(target, e_T_object(nominal, goal))  # the goal as the controller believes it
+            check_markers_in_view(nominal, p, "at the goal", names)
+            s_star = tuple(float(x) for x in nominal.project(p).ravel())
+            if nominal.n_cameras == 1:
+                p_star = tuple(float(x) for x in p.ravel())
+        elif nominal.n_cameras == 2:
+            if len(args.s_star) != 4:
+                raise BadInput(f"--s-star must be 4 numbers (u_0, v_0, u_1, v_1), got {len(args.s_star)}")
+            s_star = tuple(float(x) for x in target.desired_features(nominal, args.s_star))
+        else:
+            raise BadInput(f"a rig of {nominal.n_cameras} camera{'s' if nominal.n_cameras > 1 else ''} needs a "
+                           "goal pose: --s-star gives a stereo pair's features (use an experiment file with [goal])")
+    except (TargetError, ExperimentError) as exc:
+        raise BadInput(str(exc)) from None
+    except ValueError as exc:  # a marker behind a nominal camera at the desired pose
+        raise BadInput(f"the goal: {exc}") from None
+    return RunSetup(scenario=scenario, target=target, s_star=s_star, p_star=p_star, e_T_object=e_T_o,
+                    experiment=None if exp is None else exp.to_dict())

@@ -1,0 +1,181 @@
+"""Experiment files: one TOML holds a whole experiment (docs/experiments.md).
+
+    name, description
+    [run]          vslog run options by long name ('-' written '_'), as in a sweep file
+    scenario       a shipped scenario name, a path (relative to the file), or an inline [scenario] table
+    target         a shipped target name, a path, or an inline [target] table
+    [start]        object_in_camera = [tx, ty, tz, tux, tuy, tuz]: the object's pose in the first
+                   camera (cMo; m, then a theta-u rotation vector in degrees)
+    [goal]         object_in_camera = [...]: the desired pose (cdMo); s* is the markers' projection
+                   through the nominal rig there
+
+Without ``[start]`` the object starts where the scenario says (``start.object_in_e_m``, the
+target's axes as at the paper's start); without ``[goal]`` the desired features are
+``--s-star`` (and the target's ``[desired]``) as for a plain ``vslog run``. Several ship with
+vslog (:data:`SHIPPED`, in ``vslog/data/experiments/``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BadInput
+from .model import Rig, invert, make_transform, so3_exp, transform_points
+from .run_options import RUN_OPTIONS
+from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_table
+from .target import Target, TargetError, load_target, parse_target
+from .tomlfile import dump_toml, parse_toml, read_text
+
+SHIPPED = ("paper", "visp-4pts", "visp-4pts-adaptive", "mvtb-ibvs", "three-cameras")
+TOP_KEYS = ("name", "description", "run", "scenario", "target", "start", "goal")
+POSE_KEYS = ("object_in_camera",)
+
+
+class ExperimentError(BadInput):
+    """An experiment file that cannot be read or holds a bad value (bad input: one line, exit 2)."""
+
+
+def pose_from_vector(x, where: str = "pose") -> np.ndarray:
+    """``[tx, ty, tz, tux, tuy, tuz]`` (m, then a theta-u rotation vector in degrees) -> a 4x4
+    transform (ViSP's ``vpHomogeneousMatrix(tx, ty, tz, tux, tuy, tuz)`` with the angles in deg)."""
+    v = np.asarray(x, dtype=float)
+    if v.shape != (6,) or not np.isfinite(v).all():
+        raise ValueError(f"{where} must be 6 finite numbers (tx, ty, tz in m, theta-u in deg), got {x!r}")
+    return make_transform(so3_exp(np.deg2rad(v[3:])), v[:3])
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A parsed experiment: its ``[run]`` options, scenario, target and poses (``c_T_o``: the
+    object in the first camera, 4x4; None where the file has none)."""
+
+    name: str
+    description: str
+    options: dict
+    scenario: Scenario | None  # None: the file names none (--calibration or the default decides)
+    target: Target | None
+    start_c_T_o: np.ndarray | None
+    goal_c_T_o: np.ndarray | None
+    source: str
+    origin: str
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "description": self.description, "run": dict(self.options),
+                "start_object_in_camera": None if self.start_c_T_o is None else self.start_c_T_o.tolist(),
+                "goal_object_in_camera": None if self.goal_c_T_o is None else self.goal_c_T_o.tolist(),
+                "toml": self.source}
+
+
+def e_T_object(rig: Rig, c_T_o: np.ndarray) -> np.ndarray:
+    """The object's pose in ``F_e`` from its pose in the rig's first camera: ``e_T_c0 c0_T_o``."""
+    return rig.cameras[0].e_T_c @ c_T_o
+
+
+def object_in_camera(rig: Rig, e_T_o: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`e_T_object`: ``c0_T_e e_T_o``."""
+    return invert(rig.cameras[0].e_T_c) @ e_T_o
+
+
+def markers_in_e(target: Target | None, e_T_o: np.ndarray) -> np.ndarray:
+    """(k, 3) the target's markers (the object origin alone without a target) in ``F_e``."""
+    points_o = np.zeros((1, 3)) if target is None else target.points_o()
+    return transform_points(e_T_o, points_o)
+
+
+def check_markers_in_view(rig: Rig, p_e: np.ndarray, where: str, names: tuple[str, ...] | None = None) -> None:
+    """Every point of ``p_e`` (k, 3) in front of every camera of ``rig`` and inside its image; else
+    :class:`ExperimentError` naming the marker, the camera and ``where`` ("at the start", ...)."""
+    for j, p in enumerate(np.asarray(p_e, dtype=float).reshape(-1, 3)):
+        marker = names[j] if names else f"point {j}"
+        for cam_name, cam in zip(rig.names, rig.cameras, strict=True):
+            z = float(cam.to_camera(p)[2])
+            if z <= 0:
+                raise ExperimentError(f"marker {marker!r} is behind camera {cam_name!r} {where} (z = {z:.3g} m)")
+            uv, _ = cam.project(p)
+            if not cam.in_image(uv):
+                raise ExperimentError(f"marker {marker!r} is outside camera {cam_name!r}'s image {where} "
+                                      f"(u, v = {uv[0]:.0f}, {uv[1]:.0f} px from the principal point)")
+
+
+def load_experiment(name_or_path: str | Path) -> Experiment:
+    """A shipped experiment by name (:data:`SHIPPED`) or a TOML file by path."""
+    key = str(name_or_path)
+    if key in SHIPPED and not Path(key).is_file():
+        text = resources.files("vslog.data.experiments").joinpath(f"{key}.toml").read_text(encoding="utf-8")
+        return parse_experiment(text, key, base_dir=None)
+    path = Path(key)
+    if not path.is_file():
+        raise ExperimentError(f"experiment {key!r}: not one of {', '.join(SHIPPED)} and no such file")
+    return parse_experiment(read_text(path, "experiment", ExperimentError), str(path), base_dir=path.parent)
+
+
+def _named_or_inline(value, what: str, origin: str, base_dir: Path | None):
+    """A scenario or target by shipped name, by path (relative to the file), or an inline table."""
+    if isinstance(value, dict):
+        return value
+    if not isinstance(value, str) or not value:
+        raise ExperimentError(f"{origin}: {what} must be a name, a path or a [{what}] table, got {value!r}")
+    if base_dir is not None and not Path(value).is_absolute() and (base_dir / value).is_file():
+        return str(base_dir / value)
+    return value
+
+
+def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None = None) -> Experiment:
+    """An experiment from its TOML text; every problem is one :class:`ExperimentError` naming the key."""
+    d = parse_toml(text, origin, ExperimentError)
+    unknown = sorted(set(d) - set(TOP_KEYS))
+    if unknown:
+        raise ExperimentError(f"{origin}: unknown key(s) {unknown}; the known ones are {', '.join(TOP_KEYS)}")
+    run = d.get("run", {})
+    if not isinstance(run, dict):
+        raise ExperimentError(f"{origin}: [run] must be a table")
+    for k, v in run.items():
+        if k not in RUN_OPTIONS:
+            raise ExperimentError(f"{origin}: unknown key 'run.{k}' (known: {', '.join(RUN_OPTIONS)})")
+        check, what, _ = RUN_OPTIONS[k]
+        if not check(v):
+            raise ExperimentError(f"{origin}: run.{k} must be {what}, got {v!r}")
+    for k, top in (("calibration", "scenario"), ("target", "target")):
+        if k in run and top in d:
+            raise ExperimentError(f"{origin}: run.{k} and the top-level {top} both name one: give it once")
+    scenario: Scenario | None = None
+    raw_sc = d.get("scenario", run.get("calibration"))
+    if raw_sc is not None:
+        sc = _named_or_inline(raw_sc, "scenario", origin, base_dir)
+        try:
+            scenario = (scenario_from_table(sc, dump_toml(sc), f"{origin} [scenario]") if isinstance(sc, dict)
+                        else load_scenario(sc))
+        except ScenarioError as exc:
+            raise ExperimentError(str(exc)) from None
+    target: Target | None = None
+    raw_t = d.get("target", run.get("target"))
+    if raw_t is not None:
+        tg = _named_or_inline(raw_t, "target", origin, base_dir)
+        try:
+            target = parse_target(dump_toml(tg), f"{origin} [target]") if isinstance(tg, dict) else load_target(tg)
+        except TargetError as exc:
+            raise ExperimentError(str(exc)) from None
+    poses = {}
+    for key in ("start", "goal"):
+        table = d.get(key)
+        if table is None:
+            poses[key] = None
+            continue
+        if not isinstance(table, dict) or set(table) - set(POSE_KEYS) or "object_in_camera" not in table:
+            raise ExperimentError(f"{origin}: [{key}] takes object_in_camera = [tx, ty, tz, tux, tuy, tuz] only, "
+                                  f"got {table!r}")
+        v = table["object_in_camera"]
+        if not (isinstance(v, list) and len(v) == 6 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                            and math.isfinite(x) for x in v)):
+            raise ExperimentError(f"{origin}: {key}.object_in_camera must be 6 finite numbers "
+                                  f"(tx, ty, tz in m, theta-u in deg), got {v!r}")
+        poses[key] = pose_from_vector(v, f"{key}.object_in_camera")
+    options = {k: v for k, v in run.items() if k not in ("calibration", "target")}
+    return Experiment(name=str(d.get("name", Path(origin).stem)), description=str(d.get("description", "")),
+                      options=options, scenario=scenario, target=target, start_c_T_o=poses["start"],
+                      goal_c_T_o=poses["goal"], source=text, origin=origin)
