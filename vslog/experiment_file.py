@@ -160,7 +160,7 @@ def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None 
             target = parse_target(dump_toml(tg), f"{origin} [target]") if isinstance(tg, dict) else load_target(tg)
         except TargetError as exc:
             raise ExperimentError(str(exc)) from None
-    poses = {}
+    poses: dict[str, np.ndarray | None] = {}
     for key in ("start", "goal"):
         table = d.get(key)
         if table is None:

@@ -43,6 +43,7 @@ RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
     "gain": (lambda v: (is_number(v) and v > 0) or (isinstance(v, str) and v.startswith("adaptive:")),
              "a number > 0 or \"adaptive:L0,LINF,SLOPE0\"", None),
     "period": (lambda v: is_number(v) and v > 0, "a number of seconds > 0", None),
+    "integration": (lambda v: v in ("exact", "first_order"), "exact or first_order", None),
     "stop_sumsq": (lambda v: is_number(v) and v > 0, "a number > 0", None),
     "stop_px": (lambda v: is_number(v) and v > 0, "a number > 0 (px)", None),
     "target": (lambda v: isinstance(v, str) and v != "", "a target name or file", None),

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import StereoRig, so3_exp, triangulate
+from .model import Rig, so3_exp, triangulate
 
 SHIPPED = ("point", "pair", "triangle", "square")
 
@@ -91,14 +91,14 @@ class Target:
         """(k, 3) marker positions in ``F_e`` for the object origin at ``object_in_e`` with axes ``e_R_o``."""
         return np.asarray(object_in_e, dtype=float) + self.points_o() @ np.asarray(e_R_o).T
 
-    def desired_points_e(self, rig: StereoRig, s_star) -> np.ndarray:
+    def desired_points_e(self, rig: Rig, s_star) -> np.ndarray:
         """(k, 3) the markers in ``F_e`` at the desired pose (module docstring)."""
         s_star = np.asarray(s_star, dtype=float)
         origin = (self.desired_object_in_e if self.desired_object_in_e is not None
                   else triangulate(rig, s_star[:4]))
         return self.points_e(origin, so3_exp(np.deg2rad(self.desired_rotation_deg)) @ E_R_O_START)
 
-    def desired_features(self, rig: StereoRig, s_star) -> np.ndarray:
+    def desired_features(self, rig: Rig, s_star) -> np.ndarray:
         """``s*`` (4k,): ``s_star`` itself for one marker, else the nominal projection of the
         markers at the desired pose. Raises :class:`TargetError` when a marker would be behind a
         camera or outside an image there."""
@@ -118,10 +118,10 @@ class Target:
                 "desired_rotation_deg": self.desired_rotation_deg.tolist()}
 
 
-def check_in_view(target: Target, rig: StereoRig, p_e: np.ndarray, where: str) -> None:
-    """Every marker of ``p_e`` (k, 3) in front of both cameras of ``rig`` and inside their images."""
+def check_in_view(target: Target, rig: Rig, p_e: np.ndarray, where: str) -> None:
+    """Every marker of ``p_e`` (k, 3) in front of every camera of ``rig`` and inside its image."""
     for m, p in zip(target.markers, np.asarray(p_e, dtype=float), strict=True):
-        for side, cam in zip(("left", "right"), rig.cameras, strict=True):
+        for side, cam in zip(rig.names, rig.cameras, strict=True):
             z = float(cam.to_camera(p)[2])
             if z <= 0:
                 raise TargetError(f"target {target.name}: marker {m.name!r} is behind the {side} camera {where}")

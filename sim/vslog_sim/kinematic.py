@@ -30,6 +30,10 @@ WORLD_R_E0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 WORLD_T_E0 = make_transform(WORLD_R_E0, np.array([0.0, 0.0, 1.0]))
 #: Longest control period the kinematic backend takes, s (MVTB's examples use a unit step of 1 s).
 MAX_PERIOD_S = 10.0
+#: How the commanded twist moves the rig over a period: the exact exponential (ViSP's
+#: ``vpExponentialMap::direct``), or MVTB's first-order ``SE3.Delta`` (``I + [v dt]^``, the rotation
+#: re-orthonormalised by spatialmath's ``trnorm``), to compare with that toolbox's runs.
+INTEGRATIONS = ("exact", "first_order")
 
 
 def check_period(dt: float) -> None:
@@ -54,6 +58,7 @@ class KinematicBackend:
     projected marker centre here. ``dt``: the control period, s (default the paper's 1/30).
     ``e_T_object``: the object's pose in ``F_e`` at the start (4x4; an experiment's start pose);
     default: at ``scenario.object_in_e`` with the world-aligned axes of :data:`WORLD_R_E0`.
+    ``integration``: one of :data:`INTEGRATIONS` (default exact).
     """
 
     name = "kinematic"
@@ -62,9 +67,13 @@ class KinematicBackend:
 
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
                  border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid",
-                 dt: float = DT, e_T_object: np.ndarray | None = None) -> None:
+                 dt: float = DT, e_T_object: np.ndarray | None = None, integration: str = "exact") -> None:
         check_feature_noise(feature_noise_px)
         check_period(dt)
+        if integration not in INTEGRATIONS:
+            raise InvalidValue("integration", f"must be one of {', '.join(INTEGRATIONS)}, got {integration!r}")
+        self.integration = integration
+        self._step = _se3_exp_one if integration == "exact" else _first_order_step
         if feature not in FEATURES:
             raise InvalidValue("feature", f"must be one of {', '.join(FEATURES)}, got {feature!r}")
         self.dt = float(dt)
@@ -109,7 +118,7 @@ class KinematicBackend:
         if v_e.shape != (6,) or not np.isfinite(v_e).all():
             raise ValueError(f"v_e must be 6 finite numbers, got {v_e!r}")
         # a new array each step (never mutated in place), so observations may keep references
-        self.world_T_e = self.world_T_e @ _se3_exp_one(v_e * self.dt)
+        self.world_T_e = self.world_T_e @ self._step(v_e * self.dt)
         self._k += 1
         self.sim_time = self._k * self.dt  # integer steps: no accumulated float drift
         return self._observe(v_e.copy())
@@ -166,7 +175,8 @@ class KinematicBackend:
 
     def describe(self) -> dict:
         d = {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,
-             "integration": "exact SE(3) exponential of the constant commanded twist"}
+             "integration": ("exact SE(3) exponential of the constant commanded twist" if self.integration == "exact"
+                             else "first order: I + [v dt]^, rotation re-orthonormalised (MVTB's SE3.Delta)")}
         if self._e_T_object is not None:
             d["e_T_object_start"] = self._e_T_object.tolist()
         if self.feature != "centroid" or self._world_markers is not None:  # the one-point default is logged as before
@@ -199,3 +209,17 @@ def _se3_exp_one(xi: np.ndarray) -> np.ndarray:
          (-b * wy + c * xz, b * wx + c * yz, 1.0 + c * zz))
     t = [V[i][0] * rx + V[i][1] * ry + V[i][2] * rz for i in range(3)]
     return np.array([[*R[0], t[0]], [*R[1], t[1]], [*R[2], t[2]], [0.0, 0.0, 0.0, 1.0]])
+
+
+def _first_order_step(xi: np.ndarray) -> np.ndarray:
+    """MVTB's ``SE3.Delta(xi)``: ``trnorm(I + [xi]^)``, spatialmath's normalisation (``a`` kept,
+    ``n = o x a``, ``o = a x n``, each column made a unit vector)."""
+    rx, ry, rz, wx, wy, wz = xi.tolist()
+    o = np.array([-wz, 1.0, wx])
+    a = np.array([wy, -wx, 1.0])
+    n = np.cross(o, a)
+    o = np.cross(a, n)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = n / np.linalg.norm(n), o / np.linalg.norm(o), a / np.linalg.norm(a)
+    T[:3, 3] = (rx, ry, rz)
+    return T

@@ -19,18 +19,21 @@ def require_backend(name: str) -> None:
 
 
 def make_backend(name: str, scenario, feature_noise_px: float = 0.0, render: bool = True, target=None,
-                 feature: str = "centroid", period: float | None = None, e_T_object=None):
+                 feature: str = "centroid", period: float | None = None, e_T_object=None,
+                 integration: str = "exact"):
     """The backend by name (``BACKENDS``); ``target``: the markers (:mod:`vslog.target`; None: the
     one object point), ``feature``: the blob's point feature (``centroid`` or ``bbox_center``),
     ``period``: the control period (kinematic; None: 1/30 s), ``e_T_object``: the object's start
-    pose in ``F_e`` (None: the scenario's start point)."""
+    pose in ``F_e`` (None: the scenario's start point), ``integration``: the kinematic backend's
+    (``exact`` or ``first_order``)."""
     require_backend(name)
     if name == "kinematic":
         from vslog_sim.backend import DT
         from vslog_sim.kinematic import KinematicBackend
 
         return KinematicBackend(scenario, feature_noise_px=feature_noise_px, target=target, feature=feature,
-                                dt=DT if period is None else period, e_T_object=e_T_object)
+                                dt=DT if period is None else period, e_T_object=e_T_object,
+                                integration=integration)
     from vslog_sim.robosuite.backend import RobosuiteBackend
 
     if e_T_object is not None:

@@ -6,11 +6,17 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vslog import defaults
 from vslog.errors import BadInput
+
+if TYPE_CHECKING:
+    from vslog.experiment_file import Experiment
+    from vslog.scenario import Scenario
+    from vslog.target import Target
 
 #: ``vslog run`` options an experiment file's ``[run]`` may set: argparse dest -> (file key, default).
 #: Every option is None on the command line unless given, so that a file's value can stand in.
@@ -29,6 +35,7 @@ RUN_DEFAULTS: dict[str, tuple[str, object]] = {
     "seed": ("seed", 0),
     "feature_noise": ("feature_noise", 0.0),
     "period": ("period", None),
+    "integration": ("integration", "exact"),
     "stop_sumsq": ("stop_sumsq", None),
     "stop_px": ("stop_px", None),
     "images": ("images", "jpeg"),
@@ -55,15 +62,15 @@ class RunSetup:
     ``F_e``); ``e_T_object``: the object's start pose in ``F_e`` (None: the scenario's start point);
     ``experiment``: the file's record for the run metadata (None without ``--experiment``)."""
 
-    scenario: object
-    target: object
+    scenario: Scenario
+    target: Target
     s_star: tuple[float, ...]
     p_star: tuple[float, ...] | None
     e_T_object: np.ndarray | None
     experiment: dict | None
 
 
-def resolve(args: argparse.Namespace):
+def resolve(args: argparse.Namespace) -> Experiment | None:
     """Fill every option left unset on the command line from ``--experiment`` (its ``[run]``), else
     from the defaults; returns the experiment (or None). ``args.gain_option`` names where the
     gain came from (``--gain``, ``--lambda`` or the file's key), for error messages."""
@@ -102,7 +109,7 @@ def parse_gain_option(args: argparse.Namespace):
         raise BadInput(f"{args.gain_option} {exc.problem}") from None
 
 
-def setup(args: argparse.Namespace, exp) -> RunSetup:
+def setup(args: argparse.Namespace, exp: Experiment | None) -> RunSetup:
     """The scenario, target, start pose and goal of a run (options resolved by :func:`resolve`)."""
     from vslog.experiment_file import (
         ExperimentError,

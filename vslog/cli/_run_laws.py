@@ -73,6 +73,7 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
     if own:
         backend = make_backend(args.backend, scenario, getattr(args, "feature_noise", 0.0), target=target,
                                feature=getattr(args, "feature", "centroid"), period=getattr(args, "period", None),
+                               integration=getattr(args, "integration", "exact"),
                                e_T_object=None if setup is None else setup.e_T_object)
     extra_metadata = None if setup is None or setup.experiment is None else {"experiment": setup.experiment}
     results = []

@@ -67,6 +67,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: estimated)")
     p.add_argument("--period", type=float, default=None, metavar="S",
                    help="control period in seconds (kinematic backend; default 1/30 s, the paper's 30 Hz)")
+    p.add_argument("--integration", choices=("exact", "first_order"), default=None,
+                   help="kinematic backend: the rig moves by the exact exponential of the twist (default, as "
+                        "ViSP's simulator) or by MVTB's first-order step SE3.Delta")
     p.add_argument("--stop-sumsq", type=float, default=None, metavar="X",
                    help="end positioning at the first step whose error in normalised image coordinates has a sum "
                         "of squares below X (ViSP's getError().sumSquare())")
@@ -135,6 +138,9 @@ def run(args: argparse.Namespace) -> int:
     if args.period is not None and args.backend != "kinematic":
         raise BadInput(f"--period {args.period:g}: the {args.backend} backend runs at the paper's 30 Hz; "
                        "another period needs --backend kinematic")
+    if args.integration != "exact" and args.backend != "kinematic":
+        raise BadInput(f"--integration {args.integration}: the {args.backend} backend integrates its own physics; "
+                       "it needs --backend kinematic")
     run_setup = setup(args, exp)
     scenario = run_setup.scenario
     configs = make_configs(args, scenario, run_setup.s_star, run_setup.p_star)

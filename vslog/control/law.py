@@ -256,7 +256,8 @@ class ServoLaw(ABC):
         """Everything the law needs at its evaluation point; constant (computed once) at s*."""
         if self.interaction is InteractionAt.DESIRED:
             if self._desired is None:
-                self._desired = _Linearization.of(*self._at(self.s_star.reshape(-1, self._per_point), self.p_star), self)
+                s_star = self.s_star.reshape(-1, self._per_point)
+                self._desired = _Linearization.of(*self._at(s_star, self.p_star), self)
             return self._desired
         L, W, S = self._at(s, self._current_points(s, p_e_true))
         if self.interaction is InteractionAt.MEAN:

@@ -28,6 +28,7 @@ import numpy as np
 
 from vslog import defaults
 from vslog.errors import BadInput
+from vslog.model import StereoRig
 from vslog.run_options import RUN_OPTIONS
 from vslog.run_options import is_integer as _int
 from vslog.run_options import is_number as _num
@@ -227,6 +228,9 @@ def full_scenario_table(name_or_path: str) -> dict[str, Any]:
     sc = load_scenario(name_or_path)
     d = tomllib.loads(sc.source)
     nom = sc.nominal
+    if not isinstance(nom, StereoRig):  # a camera list: its own table, the start filled in
+        return {**d, "name": sc.name, "description": sc.description,
+                "start": {"object_in_e_m": [float(x) for x in sc.object_in_e]}}
     out: dict[str, Any] = {"name": sc.name, "description": sc.description,
                            "nominal": {"fu": nom.fu, "fv": nom.fv, "baseline": nom.baseline,
                                        "width": nom.width, "height": nom.height}, "true": {}}
