@@ -2,7 +2,9 @@
 # The paper's result as a CI gate: simulate both laws on the `rough` rig, report, and check the
 # reports with the shipped rules (vslog/data/rules/paper.toml); a re-run of the same seed must be
 # identical. Then the k-point claims (vslog/data/rules/points.toml) on kinematic runs of the `pair`
-# and `square` targets and a short robosuite run of `square`. Run from the repository with the project environment active (`uv run bash
+# and `square` targets and a short robosuite run of `square`. Then the field's reference runs (ViSP's
+# 191 and 91 iterations, MVTB's example; vslog/data/rules/references.toml, docs/experiments.md) on
+# the kinematic backend. Run from the repository with the project environment active (`uv run bash
 # scripts/ci_paper_checks.sh`, as .ci/run does).
 #
 #   VSLOG_CI_OUT       where runs, reports and JUnit files go (default: a new temporary directory)
@@ -93,6 +95,28 @@ for spec in "${points_runs[@]}"; do
   $VSLOG check "$dir/report.json" --rules points --junit "$OUT/junit-$backend-$target.xml"
   note $? "$backend $target check"
 done
+
+# The reference runs (docs/experiments.md): one camera, the kinematic backend (a free-flying rig, as
+# ViSP's simulator), checked with the shipped reference rules.
+case " $BACKENDS " in
+  *" kinematic "*)
+    refs=()
+    for experiment in visp-4pts visp-4pts-adaptive mvtb-ibvs; do
+      step "kinematic: vslog run --experiment $experiment"
+      if $VSLOG run --experiment "$experiment" --backend kinematic --out "$OUT/references/$experiment" --force \
+           --no-progress > /dev/null; then
+        refs+=("$OUT/references/$experiment/ibvs.mcap")
+      else
+        note 2 "$experiment run"
+      fi
+    done
+    if [ "${#refs[@]}" -gt 0 ]; then
+      step "references: vslog check --rules references"
+      $VSLOG check "${refs[@]}" --rules references --junit "$OUT/junit-references.xml"
+      note $? "references check"
+    fi
+    ;;
+esac
 
 echo
 echo "runs, reports and JUnit files in $OUT"

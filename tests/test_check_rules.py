@@ -171,7 +171,7 @@ def test_law_and_calibration_filters_skip_other_runs():
     (rule_toml(key="a..b"), "rule 1 (a..b): malformed key segment ''"),
     (rule_toml(key="a[x]"), "rule 1 (a[x]): malformed key segment 'a[x]'"),
     (rule_toml(vlaue="3"), "rule 1 (rank.L_st.max): unknown field(s) ['vlaue']"),
-    (rule_toml(law='"stereo"'), "rule 1 (rank.L_st.max): 'law' must be one of real_stereo, stacked_mono, got 'stereo'"),
+    (rule_toml(law='"stereo"'), "rule 1 (rank.L_st.max): 'law' must be one of real_stereo, stacked_mono, ibvs, got 'stereo'"),
     (rule_toml(calibration="3"), "'calibration' must be a scenario name or a list of names, got 3"),
     (rule_toml(calibration="[]"), "'calibration' must be a scenario name or a list of names, got []"),
     (rule_toml(why="3"), "rule 1 (rank.L_st.max): 'why' must be a string, got int 3"),

@@ -164,3 +164,15 @@ def test_mvtb_first_order_step_converges_at_the_same_step(capsys, tmp_path):
     ne, nd = (np.linalg.norm(r.arrays["s"] - r.arrays["s_star"], axis=1) for r in (exact, delta))
     assert np.all(nd[1:] > ne[1:])  # the first-order step is slower from the first command on
     assert ne[83] == pytest.approx(0.5216, abs=1e-3) and nd[83] == pytest.approx(0.5420, abs=1e-3)
+
+
+def test_the_reference_rules_pass_on_the_reference_runs_and_fail_on_others(capsys, tmp_path):
+    """``vslog check --rules references`` (CI's gate): the three reference runs pass; the ViSP run
+    with another gain is still the visp-4pts experiment, and its count fails the rule."""
+    logs = [_run(capsys, tmp_path / e, "--experiment", e) / "ibvs.mcap"
+            for e in ("visp-4pts", "visp-4pts-adaptive", "mvtb-ibvs")]
+    code, err = run_in_process(capsys, "check", "--rules", "references", *map(str, logs))
+    assert code == 0, err
+    other = _run(capsys, tmp_path / "other", "--experiment", "visp-4pts", "--gain", "0.6") / "ibvs.mcap"
+    code, _ = run_in_process(capsys, "check", "--rules", "references", str(other))
+    assert code == 1

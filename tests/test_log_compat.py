@@ -14,7 +14,7 @@ from vslog.log import inspect_log, read_run
 DATA = Path(__file__).parent / "data"
 LOG = DATA / "v1_real_stereo.mcap"
 #: keys the report gained after the log was written (the rest must be unchanged)
-ADDED_KEYS = {"completeness", "ground_truth", "not_available", "agreement.controller_recorded"}
+ADDED_KEYS = {"completeness", "ground_truth", "not_available", "agreement.controller_recorded", "convergence"}
 
 # How precisely each number must match, by the method that makes it (the stored report was made on
 # an Intel Xeon; this test must pass on any x86-64 or arm64 CPU, whichever BLAS kernel numpy's

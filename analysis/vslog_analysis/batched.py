@@ -145,8 +145,12 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", ORBIT_AMPLITUDE_M)))
     wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", ORBIT_OMEGA_RAD_S)))
     it = run.arrays["iteration"].astype(float)
-    t = (it - run.positioning_steps) * run.dt
     on = run.arrays["phase"] == int(Phase.SECONDARY)
+    # from the first secondary iteration: the configured positioning steps, or earlier where a stop
+    # rule ended positioning
+    stopping = cfg.get("stop_sumsq") is not None or cfg.get("stop_px") is not None
+    first = float(it[on][0]) if on.any() and stopping else run.positioning_steps
+    t = (it - first) * run.dt
     v = np.zeros((len(it), 6))
     v[on, 0] = ax * wx * np.cos(wx * t[on])
     v[on, 1] = -ay * wy * np.sin(wy * t[on])

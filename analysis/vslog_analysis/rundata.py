@@ -21,13 +21,13 @@ import numpy as np
 
 from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
-from vslog.model import StereoRig
+from vslog.model import Rig
 from vslog.step import steps_to_arrays
 
 #: Laws whose ``W`` and ``e1`` the analysis knows how to rebuild (vslog.control.law).
 KNOWN_LAWS = LAW_NAMES
 KNOWN_INTERACTION = ("desired", "current", "mean")
-KNOWN_DEPTH = ("estimated", "true")
+KNOWN_DEPTH = ("estimated", "true", "desired")  # or a constant depth in metres (a number > 0)
 
 #: Step arrays without which nothing can be recomputed.
 REQUIRED_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s")
@@ -121,8 +121,8 @@ class RunData:
             if len(a) != n:
                 raise BadInput(f"{where}: step array {k!r} has {len(a)} rows, expected {n}")
         s = self.arrays["s"]
-        if s.ndim != 2 or s.shape[1] == 0 or s.shape[1] % 4:
-            raise BadInput(f"{where}: s must hold 4 features per point, got s of shape {s.shape[1:]}")
+        if s.ndim != 2 or s.shape[1] == 0:
+            raise BadInput(f"{where}: s must hold the features of at least one point, got s of shape {s.shape[1:]}")
         if not self.law:
             self.law = str(self.metadata.get("law", ""))
         meta_law = str(self.metadata.get("law", self.law))
@@ -137,15 +137,21 @@ class RunData:
             if not isinstance(self.metadata.get(key), dict):
                 raise BadInput(f"{where}: run metadata has no {key!r}: the analysis needs the nominal calibration")
         try:
-            self.nominal_rig  # noqa: B018 - parse once to fail early
+            rig = self.nominal_rig
         except (KeyError, TypeError, ValueError) as exc:
             raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows "
                            f"({exc})") from None
+        per = rig.features_per_point
+        if s.shape[1] % per:
+            what = "4 features per point" if per == 4 else f"{per} features per point (2 per camera)"
+            raise BadInput(f"{where}: s must hold {what}, got s of shape {s.shape[1:]}")
         cfg = self.config
         for key, known in (("interaction", KNOWN_INTERACTION), ("depth", KNOWN_DEPTH)):
             value = cfg.get(key, known[0])
-            if value not in known:
-                raise BadInput(f"{where}: config {key}={value!r} is not one the analysis knows ({', '.join(known)})")
+            constant = key == "depth" and isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+            if value not in known and not constant:
+                raise BadInput(f"{where}: config {key}={value!r} is not one the analysis knows ({', '.join(known)}"
+                               + (" or a depth in metres)" if key == "depth" else ")"))
         for key in ("lambda", "gamma", "dt"):
             if self.imported and key != "dt" and cfg.get(key) is None:
                 continue  # a recording need not say its gains: the numbers that need them are "not available"
@@ -157,7 +163,7 @@ class RunData:
                 raise BadInput(f"{where}: run metadata config has no valid {key!r}")
         star = np.asarray(cfg.get("s_star", ()), dtype=float)
         if star.shape != (s.shape[1],):
-            raise BadInput(f"{where}: config s_star must hold {s.shape[1]} features (4 per point, as s), "
+            raise BadInput(f"{where}: config s_star must hold {s.shape[1]} features ({per} per point, as s), "
                            f"got {star.tolist()}")
         p = self.arrays.get("p_e_true")
         if p is not None and p.ndim == 2 and p.shape[1] not in (0, 3 * self.n_points):
@@ -167,19 +173,25 @@ class RunData:
     @property
     def n_points(self) -> int:
         """k: the number of points (markers) the run servoed on."""
-        return int(self.arrays["s"].shape[1] // 4)
+        return int(self.arrays["s"].shape[1] // self.nominal_rig.features_per_point)
+
+    @property
+    def n_cameras(self) -> int:
+        """N: the cameras of the (nominal) rig."""
+        return self.nominal_rig.n_cameras
 
     def point_view(self, i: int = 0) -> RunData:
         """This run as if it had servoed on point ``i`` alone: ``s``, ``s_star`` and
         ``p_e_true`` (arrays and config) cut to that point; everything else shared. The
         one-point analysis of the paper (section 2.3) runs on it."""
         a = dict(self.arrays)
-        a["s"] = self.arrays["s"][:, 4 * i:4 * i + 4]
+        per = self.nominal_rig.features_per_point
+        a["s"] = self.arrays["s"][:, per * i:per * i + per]
         if "s_star" in a:
-            a["s_star"] = self.arrays["s_star"][:, 4 * i:4 * i + 4]
+            a["s_star"] = self.arrays["s_star"][:, per * i:per * i + per]
         if "p_e_true" in a and a["p_e_true"].shape[1]:
             a["p_e_true"] = self.arrays["p_e_true"][:, 3 * i:3 * i + 3]
-        meta = {**self.metadata, "config": {**self.config, "s_star": list(self.s_star[4 * i:4 * i + 4])}}
+        meta = {**self.metadata, "config": {**self.config, "s_star": list(self.s_star[per * i:per * i + per])}}
         return RunData(arrays=a, metadata=meta, law=self.law, truncated=self.truncated, frames=self.frames,
                        events=self.events, source=self.source, q_limits=self.q_limits,
                        stopped_reason=self.stopped_reason)
@@ -194,14 +206,15 @@ class RunData:
         return self.metadata.get("config", {})
 
     @property
-    def nominal_rig(self) -> StereoRig:
-        """The calibration the controller believed (and the analysis recomputes with)."""
+    def nominal_rig(self) -> Rig:
+        """The calibration the controller believed (and the analysis recomputes with): a
+        ``StereoRig`` for the paper's rig, a ``Rig`` of 1-4 cameras otherwise."""
         return rig_from_dict(self.metadata["nominal_rig"])
 
     @property
-    def true_rig(self) -> StereoRig | None:
+    def true_rig(self) -> Rig | None:
         d = self.metadata.get("true_rig")
-        return StereoRig.from_dict(d) if isinstance(d, dict) else None
+        return Rig.from_dict(d) if isinstance(d, dict) else None
 
     @property
     def calibration(self) -> str:
@@ -268,21 +281,21 @@ class RunData:
         return self.law if stem == self.law else f"{stem} ({self.law})"
 
 
-def rig_from_dict(d: Any) -> StereoRig:
-    """``StereoRig.from_dict(d)``, made (and validated) once per distinct content of ``d``: the
+def rig_from_dict(d: Any) -> Rig:
+    """``Rig.from_dict(d)``, made (and validated) once per distinct content of ``d``: the
     runs of a sweep share their nominal rig, and a rig is immutable. Keyed by the dict's JSON
     text, which tells every float apart (``-0.0`` from ``0.0``); a dict JSON cannot write
     (numpy arrays in it) is converted every time."""
     try:
         key = json.dumps(d)
     except (TypeError, ValueError):
-        return StereoRig.from_dict(d)
+        return Rig.from_dict(d)
     return _rig_of_json(key)
 
 
 @functools.lru_cache(maxsize=256)
-def _rig_of_json(key: str) -> StereoRig:
-    return StereoRig.from_dict(json.loads(key))
+def _rig_of_json(key: str) -> Rig:
+    return Rig.from_dict(json.loads(key))
 
 
 class _LazyFrames(Mapping):

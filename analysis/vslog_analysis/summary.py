@@ -115,7 +115,11 @@ def analyze(run_or_path: RunData | str | Path, *, rtol: float | None = None) -> 
     """Load (if a path), recompute, check agreement and compute every number of the report."""
     run = run_or_path if isinstance(run_or_path, RunData) else RunData.from_log(run_or_path)
     points_series = None
-    if run.n_points > 1:  # point 0's one-point model, the law and the twist for all k points
+    from .rigs import needs_rig_path, recompute_rig
+
+    if needs_rig_path(run):  # N cameras, ibvs, an adaptive gain: every point and camera at once
+        rec = recompute_rig(run) if rtol is None else recompute_rig(run, rtol)
+    elif run.n_points > 1:  # point 0's one-point model, the law and the twist for all k points
         from .points import recompute_points
 
         rec0 = recompute(run.point_view(0)) if rtol is None else recompute(run.point_view(0), rtol)
@@ -291,6 +295,9 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
     DT = np.array([r.dt for r in runs])
     phase_stats = {p.label: _phase_group(runs, recs, E, V, DT, p, fits) for p in Phase}
 
+    from .rigs import needs_rig_path
+
+    general = needs_rig_path(run0)  # the group shares its rig and law: N cameras, ibvs, ...
     ranks = {name: _take(_stack([getattr(r, name) for r in recs]), ok) for name in ("rank_L_st", "rank_L_sm", "W_rank")}
     rank_num = {name: (r.min(1).tolist(), r.max(1).tolist()) if k_ok else None for name, r in ranks.items()}
     ang_sm = np.degrees(_take(_stack([r.angles_sm_st_rad for r in recs]), ok))
@@ -299,7 +306,9 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
         p_true = _stack([r.arrays["p_e_true"] for r in runs])[..., :3]
         known = np.isfinite(p_true[0]).all(1)  # an imported recording has none
         if known.any():
-            z_true[:, known] = run0.nominal_rig.depths(_take(p_true, known))[0]
+            # the depth z_hat estimates: along the left camera (eq. 14), else the point's z in F_e
+            z_true[:, known] = _take(p_true, known)[..., 2] if general else \
+                run0.nominal_rig.depths(_take(p_true, known))[0]
     dz = _take(_stack([r.z_hat for r in recs]) - z_true, ok)
     p_true = _stack([r.arrays.get("p_e_true", np.full((n, 3), np.nan)) for r in runs])[..., :3]
     dp = _take(np.linalg.norm(_stack([r.p_e_hat for r in recs]) - p_true, axis=2), ok)
@@ -310,11 +319,22 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
                  for z, p in zip(dz, dp, strict=True)]
     if k_ok:
         eq6 = _take(_stack([r.angles_st_eq6_rad for r in recs]), ok)
-        kernel_max = np.degrees(np.nanmax(eq6.reshape(R, -1), axis=1))
+        # no eq. 6 angles (k points, or a kernel of another dimension on N cameras): null
+        kernel_max = (np.degrees(np.nanmax(eq6.reshape(R, -1), axis=1)) if eq6.shape[-1]
+                      else np.full(R, np.nan))
         eq8_max = np.nanmax(_take(_stack([r.eq8_residual_rel for r in recs]), ok), axis=1).tolist()
         fr = _take(_stack([r.feature_residual_px for r in recs]), ok)
         fr_rms, fr_max = np.sqrt((fr**2).mean(1)).tolist(), fr.max(1).tolist()
         ang_min, ang_max, ang_final = ang_sm.min(1), ang_sm.max(1), ang_sm[:, -1]
+    expected_rank = EXPECTED_RANK
+    if general:
+        from vslog.model import stacking_at
+
+        from .rigs import desired_points
+
+        rig0 = run0.nominal_rig
+        nominal = stacking_at(rig0, desired_points(run0, rig0), rec0.rtol)
+        expected_rank = {"L_st": nominal.proper_rank, "L_sm": nominal.naive_rank}
     roll = (_take(V[..., 5], ok).sum(1) * DT).tolist()
     excluded = {"count": int((~ok).sum()), "lost_features": int(lost_it.size), "degenerate": int(degenerate_it.size),
                 "iterations": _ranges(iteration[~ok])}
@@ -383,8 +403,8 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
             "config": {k: cfg.get(k) for k in ("lambda", "gamma", "interaction", "depth", "dt", "positioning_steps",
                                                "secondary_steps")},
             "rank": {"rtol": rec.rtol, "rule": "sigma_i > rtol * sigma_max",
-                     "L_st": rank_stats("rank_L_st", EXPECTED_RANK["L_st"]),
-                     "L_sm": rank_stats("rank_L_sm", EXPECTED_RANK["L_sm"]),
+                     "L_st": rank_stats("rank_L_st", expected_rank["L_st"]),
+                     "L_sm": rank_stats("rank_L_sm", expected_rank["L_sm"]),
                      "W": rank_stats("W_rank", None)},
             "kernel_vs_eq6_max_angle_deg": _f(kernel_max[i]) if k_ok else None,
             "kernel_sm_vs_st_angles_deg": {"min": _fl(ang_min[i]) if k_ok else None,
@@ -399,6 +419,16 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
             "agreement": agreement.to_json(),
             "notes": notes,
         }
+        report["convergence"] = convergence_json(run)
+        if report["convergence"]["iterations"] is not None:
+            report["phases"]["positioning"]["complete"] = True  # positioning ended where its stop rule held
+            notes[:] = [x for x in notes if not x.startswith("phase positioning:")]
+        if isinstance(run.metadata.get("experiment"), dict):
+            report["experiment"] = run.metadata["experiment"].get("name")
+        if general:
+            from .rigs import rig_json
+
+            report["rig"] = rig_json(run, rec)
         report["ground_truth"] = run.has_ground_truth
         if run.imported:
             report["imported"] = dict(run.metadata["imported"])
@@ -465,3 +495,51 @@ def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:
     if isinstance(path_or_run, RunAnalysis):
         return path_or_run.json
     return analyze(path_or_run).json
+
+
+def convergence_json(run: RunData) -> dict:
+    """The report's ``convergence`` section, recomputed from the log: the run's stop rule (its
+    config's ``stop_sumsq`` or ``stop_px``), the first positioning step where it holds
+    (``iterations``: its index from 0, the commands applied before it; null if never), the error
+    there, and ``final_object_in_camera``: the true pose of the object in the first camera at that
+    step (translation in m, theta-u in deg; from ``/tf``), null without the frames."""
+    cfg = run.config
+    kind = "sumsq" if cfg.get("stop_sumsq") is not None else "px" if cfg.get("stop_px") is not None else None
+    out: dict[str, Any] = {"rule": None, "threshold": None, "iterations": None, "error": None,
+                           "final_object_in_camera": None}
+    if kind is None:
+        out["note"] = "no stop rule: positioning ran its configured iterations"
+        return out
+    threshold = float(cfg[f"stop_{kind}"])
+    out["rule"], out["threshold"] = kind, threshold
+    a = run.arrays
+    e = np.asarray(a["s"], dtype=float) - run.s_star
+    if kind == "sumsq":
+        rig = run.nominal_rig
+        scale = np.array([1.0 / f for cam in rig.cameras for f in (cam.fu, cam.fv)])
+        en = e.reshape(len(e), -1, scale.size) * scale
+        err = np.sum(en.reshape(len(e), -1) ** 2, axis=1)
+    else:
+        err = np.linalg.norm(e, axis=1)
+    pos = (np.asarray(a["phase"]) == int(Phase.POSITIONING)) & np.asarray(a["valid"], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        hit = np.flatnonzero(pos & (err < threshold))
+    if not hit.size:
+        smallest = _f(np.nanmin(err[pos])) if pos.any() else None
+        out["note"] = f"the rule never held in positioning (smallest {kind} {smallest})"
+        return out
+    i = int(hit[0])
+    out["iterations"], out["error"] = int(a["iteration"][i]), _f(err[i])
+    cam = run.nominal_rig.frame_ids[0]
+    try:
+        frames = run.frames
+        if cam in frames and "object" in frames:
+            from vslog.model import invert, so3_log
+
+            c_T_o = invert(frames[cam][i]) @ frames["object"][i]
+            if np.isfinite(c_T_o).all():
+                out["final_object_in_camera"] = [*(_f(x) for x in c_T_o[:3, 3]),
+                                                 *(_f(x) for x in np.degrees(so3_log(c_T_o[:3, :3])))]
+    except (KeyError, ValueError):
+        pass
+    return out

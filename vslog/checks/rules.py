@@ -54,7 +54,7 @@ REDUCTIONS: dict[str, Callable[[list[float]], float]] = {
     "norm": lambda xs: math.sqrt(sum(x * x for x in xs)),
 }
 
-_RULE_KEYS = {"key", "op", "value", "law", "calibration", "points", "reduce", "tol", "name", "why"}
+_RULE_KEYS = {"key", "op", "value", "law", "calibration", "points", "experiment", "reduce", "tol", "name", "why"}
 _FILE_KEYS = {"rule", "title", "description", "allow_partial"}
 _SEGMENT = re.compile(r"^([^\[\]]+)((?:\[-?\d+\])*)$")
 _INDEX = re.compile(r"\[(-?\d+)\]")
@@ -63,6 +63,9 @@ _INDEX = re.compile(r"\[(-?\d+)\]")
 PAPER_RULES = "paper"
 #: The shipped k-point claims (``--rules points``): runs on several markers.
 POINTS_RULES = "points"
+#: The field's reference runs (``--rules references``): ViSP's and MVTB's IBVS examples.
+REFERENCES_RULES = "references"
+SHIPPED_RULES = (PAPER_RULES, POINTS_RULES, REFERENCES_RULES)
 
 
 class RuleError(BadInput):
@@ -94,6 +97,7 @@ class Rule:
     name: str | None = None
     why: str = ""
     points: tuple[int, ...] | None = None  # only runs on this many points (report key points.k; 1 without it)
+    experiment: tuple[str, ...] | None = None  # only runs of these experiment files (report key experiment)
 
     @property
     def label(self) -> str:
@@ -113,15 +117,18 @@ class Rule:
         """The test-case name: ``name`` if given, else ``key bound``."""
         return self.name or f"{self.key} {self.bound}"
 
-    def applies_to(self, law: str | None, calibration: str | None, points: int = 1) -> bool:
+    def applies_to(self, law: str | None, calibration: str | None, points: int = 1,
+                   experiment: str | None = None) -> bool:
         return ((self.law is None or self.law == law) and (self.calibration is None or calibration in self.calibration)
-                and (self.points is None or points in self.points))
+                and (self.points is None or points in self.points)
+                and (self.experiment is None or experiment in self.experiment))
 
     @property
     def scope(self) -> str:
         """Which runs the rule is for: ``all``, ``real_stereo``, ``stacked_mono, rough``, ``rough|mine``."""
         k = f"k={'|'.join(map(str, self.points))}" if self.points else ""
-        return ", ".join(x for x in (self.law, "|".join(self.calibration or ()), k) if x) or "all"
+        return ", ".join(x for x in (self.law, "|".join(self.calibration or ()), k, "|".join(self.experiment or ()))
+                         if x) or "all"
 
 
 @dataclass(frozen=True)
@@ -144,6 +151,7 @@ class RuleResult:
         r = self.rule
         return {"index": r.index, "name": r.title, "key": r.key, "op": r.op, "value": r.value, "reduce": r.reduce,
                 "tol": r.tol, "law": r.law, "calibration": list(r.calibration) if r.calibration else None,
+                **({"experiment": list(r.experiment)} if r.experiment else {}),
                 "why": r.why, "status": self.status,
                 "actual": _actual(self.value), "message": self.message,
                 **({"points": list(r.points)} if r.points else {})}
@@ -203,13 +211,17 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
     else:
         raise RuleError(f"{where}: 'value' must be a number or a boolean, got {type(value).__name__} {value!r}")
     strings = {}
-    calibration = t.get("calibration")
-    if isinstance(calibration, str):
-        calibration = (calibration,)
-    elif calibration is not None:
-        if not isinstance(calibration, list) or not calibration or not all(isinstance(c, str) for c in calibration):
-            raise RuleError(f"{where}: 'calibration' must be a scenario name or a list of names, got {calibration!r}")
-        calibration = tuple(calibration)
+    names: dict[str, tuple[str, ...] | None] = {}
+    for field, what in (("calibration", "a scenario name"), ("experiment", "an experiment name")):
+        v = t.get(field)
+        if isinstance(v, str):
+            v = (v,)
+        elif v is not None:
+            if not isinstance(v, list) or not v or not all(isinstance(c, str) for c in v):
+                raise RuleError(f"{where}: {field!r} must be {what} or a list of names, got {v!r}")
+            v = tuple(v)
+        names[field] = v
+    calibration = names["calibration"]
     points = t.get("points")
     if points is not None:
         pts = [points] if isinstance(points, int) and not isinstance(points, bool) else points
@@ -237,13 +249,14 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
             raise RuleError(f"{where}: 'tol' must be a number >= 0 with a numeric value, got {tol!r}")
         tol = float(tol)
     return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=calibration,
-                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "", points=points)
+                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "", points=points,
+                experiment=names["experiment"])
 
 
 def load_rules(source: str | Path | None = None) -> RuleSet:
     """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"
-    (``"points"``: the shipped k-point rules)."""
-    if source is None or str(source) in (PAPER_RULES, POINTS_RULES):
+    (``"points"``: the shipped k-point rules; ``"references"``: ViSP's and MVTB's reference runs)."""
+    if source is None or str(source) in SHIPPED_RULES:
         name = f"{source or PAPER_RULES}.toml"
         text = resources.files("vslog.data.rules").joinpath(name).read_text(encoding="utf-8")
         return parse_rules(text, name)
@@ -354,12 +367,15 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
     """One rule on one report (see :func:`evaluate`)."""
     law = law if law is not None else report.get("law")
     calibration = report.get("calibration")
-    pts = report.get("points")
-    k = int(pts.get("k", 1)) if isinstance(pts, dict) else 1
-    if not rule.applies_to(law, calibration, k):
+    pts, rig = report.get("points"), report.get("rig")
+    k = int(pts.get("k", 1)) if isinstance(pts, dict) else int(rig.get("points", 1)) if isinstance(rig, dict) else 1
+    experiment = report.get("experiment")
+    if not rule.applies_to(law, calibration, k, experiment):
         what = (f"law {rule.law}" if rule.law is not None and rule.law != law
                 else f"calibration {' or '.join(rule.calibration or ())}"
                 if rule.calibration is not None and calibration not in rule.calibration
+                else f"experiment {' or '.join(rule.experiment or ())}"
+                if rule.experiment is not None and experiment not in rule.experiment
                 else f"runs on {' or '.join(map(str, rule.points or ()))} points")
         return RuleResult(rule, "skip", message=f"only for {what}")
     reason = _not_available(report, rule.key)

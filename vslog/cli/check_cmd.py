@@ -19,7 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="rules TOML file, or a shipped set: paper (the default, vslog/data/rules/paper.toml: the "
                         "ranks of L_st, L_sm and W, ker L_st against eq. 6, the agreement with the logged "
                         "controller, the exponential decay, the final error, the roll rate per law and the "
-                        "secondary task) or points (k-point targets, vslog/data/rules/points.toml); see docs/ci.md")
+                        "secondary task), points (k-point targets, vslog/data/rules/points.toml) or references "
+                        "(ViSP's and MVTB's reference runs, vslog/data/rules/references.toml); see docs/ci.md")
     p.add_argument("--junit", type=nonempty_path, default=None, metavar="FILE",
                    help="also write JUnit XML: one test suite per run, one test case per rule")
     p.add_argument("--json", action="store_true", help="print the verdicts as JSON instead of tables")
