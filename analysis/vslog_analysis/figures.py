@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from vslog.defaults import BOTH_LAWS
+from vslog.model import StereoRig
 from vslog.step import Phase
 
 from .summary import RunAnalysis
@@ -110,12 +111,24 @@ def _phase_sel(a: RunAnalysis, phase: Phase | None) -> np.ndarray:
     return np.ones(a.rec.n, dtype=bool) if phase is None else (a.rec.phase == int(phase))
 
 
+def feature_labels(a: RunAnalysis) -> tuple[str, ...]:
+    """The first point's feature names: ``u_l, v_l, u_r, v_r`` on a stereo rig, ``u_<camera>,
+    v_<camera>`` per camera otherwise."""
+    rig = a.run.nominal_rig
+    if isinstance(rig, StereoRig):
+        return _FEATURE_LABELS
+    return tuple(f"{c}_{name}" for name in rig.names for c in "uv")
+
+
 def _signals(analyses, title, phase: Phase | None, series: Callable[[RunAnalysis], np.ndarray], labels, ylabel):
+    """One panel per run of ``series`` over iterations; ``labels`` a tuple, or a function of the
+    run giving its own (the features of a rig of N cameras)."""
     fig, axes = _grid(analyses, title)
     for j, a in enumerate(analyses):
         sel = _phase_sel(a, phase)
         ax = axes[0, j]
-        _lines(ax, a.rec.iteration[sel], _masked(a, series(a))[sel], labels, ylabel if j == 0 else None)
+        names = labels(a) if callable(labels) else labels
+        _lines(ax, a.rec.iteration[sel], _masked(a, series(a))[sel], names, ylabel if j == 0 else None)
         ax.set_xlabel("iteration", fontsize=8)
         if phase is None:
             _phase_line(ax, a)
@@ -126,7 +139,7 @@ def _signals(analyses, title, phase: Phase | None, series: Callable[[RunAnalysis
 def fig_features(analyses):
     """Fig. 3: the sensor signals s = (u_l, v_l, u_r, v_r) over the whole task."""
     return _signals(analyses, "Sensor signals during the whole task (paper Fig. 3)", None,
-                    lambda a: a.run.arrays["s"], _FEATURE_LABELS, "px")
+                    lambda a: a.run.arrays["s"], feature_labels, "px")
 
 
 def _zoom(u: np.ndarray, v: np.ndarray, margin: float = 0.12, min_px: float = 10.0) -> tuple[tuple, tuple]:
@@ -166,13 +179,16 @@ def fig_image_trajectories(analyses):
         ax = axes[0, j]
         s = _masked(a, a.run.arrays["s"])
         rig = a.run.nominal_rig
-        w, h = rig.width / 2, rig.height / 2
-        su, sv = np.concatenate([s[:, 0], s[:, 2], a.run.s_star[[0, 2]]]), np.concatenate(
-            [s[:, 1], s[:, 3], a.run.s_star[[1, 3]]])
+        cam0 = rig.cameras[0]
+        w, h = cam0.width / 2, cam0.height / 2
+        cams = [((2 * i, 2 * i + 1), name, "C0" if i == 0 else "C3" if i == 1 else f"C{i + 1}")
+                for i, name in enumerate(rig.names)]
+        su = np.concatenate([s[:, iu] for (iu, _), _, _ in cams] + [a.run.s_star[[iu for (iu, _), _, _ in cams]]])
+        sv = np.concatenate([s[:, iv] for (_, iv), _, _ in cams] + [a.run.s_star[[iv for (_, iv), _, _ in cams]]])
         (u0, u1), (v0, v1) = _zoom(su, sv)
         inset = ax.inset_axes(_emptiest_corner(su, sv, (u0, u1), (v0, v1)))
         for target in (ax, inset):
-            for (iu, iv), name, c in (((0, 1), "left", "C0"), ((2, 3), "right", "C3")):
+            for (iu, iv), name, c in cams:
                 target.plot(s[:, iu], s[:, iv], lw=1.0, color=c, label=f"{name} point")
                 first = np.flatnonzero(np.isfinite(s[:, iu]))
                 if first.size and target is ax:
@@ -201,7 +217,7 @@ def fig_image_trajectories(analyses):
 
 def fig_errors(analyses, phase: Phase, paper_fig: int):
     return _signals(analyses, f"Errors s - s* during the {phase.label} task (paper Fig. {paper_fig})", phase,
-                    lambda a: a.error_px, tuple(f"e_{lab}" for lab in _FEATURE_LABELS), "px")
+                    lambda a: a.error_px, lambda a: tuple(f"e_{lab}" for lab in feature_labels(a)), "px")
 
 
 def fig_translation(analyses, phase: Phase, paper_fig: int):
@@ -266,7 +282,8 @@ def fig_depth(analyses):
             p_true = np.asarray(a.run.arrays["p_e_true"], dtype=float)[:, :3]
             known = np.isfinite(p_true).all(1)
             z_true = np.full(len(x), np.nan)
-            z_true[known] = a.run.nominal_rig.depths(p_true[known])[0]
+            rig = a.run.nominal_rig
+            z_true[known] = rig.depths(p_true[known])[0] if isinstance(rig, StereoRig) else p_true[known, 2]
             ax.plot(x, z_true, lw=1.0, ls="--", label="true depth")
         else:
             ax.text(0.5, 0.9, "true depth: not available (no ground truth)", transform=ax.transAxes,

@@ -82,7 +82,11 @@ def fig_unwanted_rotation(analyses: Sequence[RunAnalysis]):
 
 
 def points_figures(analyses: Sequence[RunAnalysis]) -> list[tuple[FigureSpec, object]]:
-    """(spec, matplotlib figure) of the k-point figures; empty when every run has one point."""
+    """(spec, matplotlib figure) of the k-point figures of stereo runs (their ``points`` analysis);
+    empty when every run has one point or another rig (its ``rig`` section covers the k points)."""
+    analyses = [a for a in analyses if a.points_series is not None]
+    if not analyses:
+        return []
     k = max(a.run.n_points for a in analyses)
     if k < 2:
         return []

@@ -48,11 +48,15 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
     """(quantity, value, JSON key) rows of one run's table."""
     pos, sec = j["phases"]["positioning"], j["phases"]["secondary"]
     r = j["rank"]
+    # on a rig of N cameras L_st and L_sm are the proper and naive stacks (their expected ranks at s*)
+    st, sm = ("L_st", "L_sm") if "rig" not in j else ("proper stack", "naive stack")
     return [
         ("law / calibration", f"{j['law']} / {j['calibration']}", "law, calibration"),
         ("steps (analysable)", f"{j['steps']} ({j['analysable_steps']})", "steps, analysable_steps"),
-        ("rank L_st (min-max, expected 3)", f"{r['L_st']['min']}-{r['L_st']['max']}", "rank.L_st"),
-        ("rank L_sm (min-max, expected 4)", f"{r['L_sm']['min']}-{r['L_sm']['max']}", "rank.L_sm"),
+        (f"rank {st} (min-max, expected {r['L_st']['expected']})", f"{r['L_st']['min']}-{r['L_st']['max']}",
+         "rank.L_st"),
+        (f"rank {sm} (min-max, expected {r['L_sm']['expected']})", f"{r['L_sm']['min']}-{r['L_sm']['max']}",
+         "rank.L_sm"),
         ("rank W (min-max)", f"{r['W']['min']}-{r['W']['max']}", "rank.W"),
         ("max angle ker L_st vs eq. 6 span (deg)", _fmt(j["kernel_vs_eq6_max_angle_deg"]),
          "kernel_vs_eq6_max_angle_deg"),
@@ -79,7 +83,32 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
         ("joint-limit margin min (rad)", _fmt(j["joint_limits"].get("min_margin_rad"))
          if j["joint_limits"]["available"] else f"n/a ({j['joint_limits']['reason']})", "joint_limits.min_margin_rad"),
         ("agreement with the logged L, W, command", _agreement_cell(j["agreement"]), "agreement.ok"),
-    ] + (_points_rows(j["points"]) if "points" in j else [])
+    ] + _convergence_rows(j.get("convergence")) + (_points_rows(j["points"]) if "points" in j else []) \
+        + (_rig_rows(j["rig"]) if "rig" in j else [])
+
+
+def _convergence_rows(c: dict | None) -> list[tuple[str, str, str]]:
+    """The stop rule's rows (runs with one: ``convergence``)."""
+    if not c or c.get("rule") is None:
+        return []
+    where = "never" if c["iterations"] is None else f"iteration {c['iterations']} ({c['rule']} {_fmt(c['error'])})"
+    return [(f"converged ({c['rule']} < {c['threshold']:g})", where, "convergence.iterations"),
+            ("object in camera 0 there (m, theta-u deg)", _fmt(c.get("final_object_in_camera"), 4),
+             "convergence.final_object_in_camera")]
+
+
+def _rig_rows(rig: dict) -> list[tuple[str, str, str]]:
+    """The rows of a rig of N cameras (the ``rig`` section)."""
+    rows = [("cameras", ", ".join(rig["names"]), "rig.names")]
+    for name in ("proper", "naive"):
+        s = rig[name]
+        rows.append((f"{name} stack at s*: rank / kernel", f"{s['rank']} / {s['what']} (dim {s['kernel_dim']})",
+                     f"rig.{name}"))
+    rows.append(("per-camera rank at s*", ", ".join(f"{c['name']} {c['rank_at_s_star']}" for c in rig["per_camera"]),
+                 "rig.per_camera"))
+    rows.append(("ker W dimension (secondary task)", str(rig["secondary_task"]["kernel_dim_W"]),
+                 "rig.secondary_task.kernel_dim_W"))
+    return rows
 
 
 def _agreement_cell(agreement: dict) -> str:
