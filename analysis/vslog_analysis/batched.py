@@ -467,7 +467,7 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     ``rtol``: the relative rank tolerance (default ``vslog.model.RTOL``). ``threads``: worker
     threads for the chunked SVDs (default: up to 2, the CPU count).
     """
-    rig = run.nominal_rig
+    rig = run.stereo_rig
     cfg = run.config
     interaction = str(cfg.get("interaction", "desired"))
     depth = str(cfg.get("depth", "estimated"))

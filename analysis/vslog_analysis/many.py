@@ -37,7 +37,9 @@ ANALYSIS_ROWS = 4 * MAX_ROWS
 
 def _model_key(run: RunData) -> str | None:
     """Runs with equal keys recompute with the same model (None: recompute it alone)."""
-    if run.n_points != 1 or run.imported:
+    from .rigs import needs_rig_path
+
+    if run.n_points != 1 or run.imported or needs_rig_path(run):
         return None
     cfg = {k: v for k, v in run.config.items() if k != "seed"}
     return json.dumps([run.law, run.metadata.get("nominal_rig"), cfg, "p_e_true" in run.arrays],
@@ -64,7 +66,9 @@ def _stacks(runs: Iterable[RunData]) -> Iterator[tuple[str | None, list[tuple[in
 def _recompute_stack(runs: list[RunData], threads: int | None) -> list[Recomputed]:
     """:func:`recompute` of runs sharing a model, in one call on their steps end to end."""
     if len(runs) == 1:
-        return [recompute(runs[0], threads=threads)]
+        from .rigs import recompute_any
+
+        return [recompute_any(runs[0], threads=threads)]
     first = runs[0]
     arrays = {k: np.concatenate([r.arrays[k] for r in runs]) for k in _STEP_ARRAYS if k in first.arrays}
     stacked = RunData(arrays=arrays, metadata=first.metadata, law=first.law, source=first.source)

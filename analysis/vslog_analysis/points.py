@@ -139,7 +139,7 @@ def points_at(run: RunData, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     """Per step: the points the matrices use (n, k, 3) (triangulated from ``s``, or the true ones
     for depth='true'), their nominal projections ``s_hat`` (n, k, 4) and the analysable rows
     (all points finite, positive disparity, in front of both cameras)."""
-    rig, k, n = run.nominal_rig, run.n_points, run.n_steps
+    rig, k, n = run.stereo_rig, run.n_points, run.n_steps
     s = np.asarray(run.arrays["s"], dtype=float).reshape(n, k, 4)
     ok = ok & np.isfinite(s).all((1, 2))
     if rig.is_parallel():
@@ -167,7 +167,7 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
     ``L_sm`` (n, 4k, 6), their singular values and ranks, ``p`` (n, k, 3), ``s_hat``."""
     from dataclasses import replace
 
-    rig, law, rtol = run.nominal_rig, run.law, rec0.rtol
+    rig, law, rtol = run.stereo_rig, run.law, rec0.rtol
     k, n = run.n_points, run.n_steps
     cfg = run.config
     interaction = str(cfg.get("interaction", "desired"))
@@ -246,7 +246,7 @@ def points_json(run: RunData, rec: Recomputed, series: dict[str, np.ndarray], er
 
     k = run.n_points
     ok = rec.analysable
-    nominal = nominal_case(run.nominal_rig, run.s_star, rec.rtol)
+    nominal = nominal_case(run.stereo_rig, run.s_star, rec.rtol)
     exp = {name: nominal[name]["rank"] for name in ("L_st", "L_sm")}  # at s*: the geometry decides L_sm's
 
     def rank_stats(r: np.ndarray, expected: int) -> dict:

@@ -43,7 +43,7 @@ def fig_marker_trajectories(analyses: Sequence[RunAnalysis]):
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         s = _masked(a, a.run.arrays["s"])
-        rig = a.run.nominal_rig
+        rig = a.run.stereo_rig
         for i in range(a.run.n_points):
             c = f"C{i}"
             for off, ls, side in ((0, "-", "left"), (2, "--", "right")):

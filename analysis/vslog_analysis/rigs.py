@@ -119,7 +119,7 @@ def _error_map(law: str, L3st: np.ndarray) -> np.ndarray:
 
 
 def _rank(sv: np.ndarray, rtol: float) -> np.ndarray:
-    return np.sum(sv > rtol * sv[..., :1], axis=-1)
+    return np.asarray(np.sum(sv > rtol * sv[..., :1], axis=-1))
 
 
 def z_hat_of(rig: Rig, s: np.ndarray, p0: np.ndarray) -> np.ndarray:
@@ -301,3 +301,14 @@ def rig_json(run: RunData, rec: Recomputed) -> dict:
         "note": f"rank.L_st and rank.L_sm are the proper and the naive stack of the {rig.n_cameras} camera(s), "
                 f"{2 * rig.n_cameras * k} x 6",
     }
+
+
+def recompute_any(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -> Recomputed:
+    """The recomputation a run needs: :func:`recompute_rig` for the runs :func:`needs_rig_path`
+    names, else the stereo fast path (one point; point 0's model for k points, as
+    :func:`vslog_analysis.summary.analyze` completes with the k-point law)."""
+    from .batched import recompute
+
+    if needs_rig_path(run):
+        return recompute_rig(run, rtol)
+    return recompute(run, rtol, threads=threads)

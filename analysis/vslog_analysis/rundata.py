@@ -21,7 +21,7 @@ import numpy as np
 
 from vslog.defaults import LAW_NAMES
 from vslog.errors import BadInput
-from vslog.model import Rig
+from vslog.model import Rig, StereoRig
 from vslog.step import steps_to_arrays
 
 #: Laws whose ``W`` and ``e1`` the analysis knows how to rebuild (vslog.control.law).
@@ -210,6 +210,16 @@ class RunData:
         """The calibration the controller believed (and the analysis recomputes with): a
         ``StereoRig`` for the paper's rig, a ``Rig`` of 1-4 cameras otherwise."""
         return rig_from_dict(self.metadata["nominal_rig"])
+
+    @property
+    def stereo_rig(self) -> StereoRig:
+        """The nominal rig of a run on the paper's stereo rig (what the stereo fast path and the
+        k-point analysis work with); BadInput for another rig."""
+        rig = self.nominal_rig
+        if not isinstance(rig, StereoRig):
+            raise BadInput(f"{self.source}: the rig has {rig.n_cameras} camera(s), not the stereo pair this "
+                           "analysis is for (vslog_analysis.rigs recomputes runs on any rig)")
+        return rig
 
     @property
     def true_rig(self) -> Rig | None:

@@ -16,7 +16,7 @@ import numpy as np
 from vslog import defaults
 from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.keys import get
-from vslog.model import StereoRig
+from vslog.model import Rig
 from vslog.step import Phase
 
 from .agreement import Agreement, check_agreement_many
@@ -233,7 +233,7 @@ def _phase_group(runs: list[RunData], recs: list[Recomputed], E: np.ndarray, V: 
     return out
 
 
-def _group_key(run: RunData, rec: Recomputed, rig: StereoRig | None) -> tuple:
+def _group_key(run: RunData, rec: Recomputed, rig: Rig | None) -> tuple:
     """Runs with equal keys have the same steps (count, iterations, which are lost, analysable,
     of which phase, with a known true point), the same columns and the same nominal rig ``rig``
     (None when the run has no true point, the only use of the rig here): their statistics are

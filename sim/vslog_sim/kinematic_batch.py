@@ -17,8 +17,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from vslog.control import AdaptiveGain
 from vslog.control.law import RealStereoLaw, ServoLaw
-from vslog.model import kernel, numerical_rank, pinv, singular_values, transform_points
+from vslog.model import StereoRig, kernel, numerical_rank, pinv, singular_values, transform_points
 from vslog.scenario import Scenario
 from vslog.step import Phase
 
@@ -132,7 +133,9 @@ class BatchResult:
         A["z_true"] = A["p_e_true"][:, 2].copy()
         d = s[:, 0] - s[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            A["z_hat"] = np.where(valid & (d > 0), self.law.rig.baseline * self.law.rig.fu / d, np.nan)
+            rig = self.law.rig
+            assert isinstance(rig, StereoRig)  # run_batch refuses other rigs
+            A["z_hat"] = np.where(valid & (d > 0), rig.baseline * rig.fu / d, np.nan)
         A["v_meas"] = np.concatenate([np.zeros((1, 6)), v[:-1]])  # the twist applied over the previous step
         A["v_sec"] = self.v_sec[:n].copy()
         A["v_range"] = v - A["v_ker"]
@@ -179,6 +182,14 @@ def _check_shared_controller(runs: list[BatchRun]) -> None:
             raise ValueError("the runs of a batch must share the controller (batch_key)")
 
 
+def batchable(scenario: Scenario, config: ExperimentConfig) -> bool:
+    """Whether the batched engine can run this: the paper's two laws on a stereo rig, a constant
+    gain, estimated or true depth, no stop rule (other runs go through the ordinary loop)."""
+    return (isinstance(scenario.nominal, StereoRig) and config.law in ("real_stereo", "stacked_mono")
+            and not isinstance(config.lam, AdaptiveGain) and config.depth in ("estimated", "true")
+            and config.stop_rule is None and config.p_star is None)
+
+
 def batch_key(scenario: Scenario, config: ExperimentConfig) -> str:
     """Runs with equal keys share a controller and a step count: they can run in one batch."""
     d = {**config.to_dict(), "seed": None, "nominal": scenario.nominal.to_dict()}
@@ -198,6 +209,9 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
     if any(r.feature_noise_px < 0 for r in runs):
         raise ValueError("feature_noise_px must be >= 0")
     B, steps = len(runs), cfg0.steps
+    if not batchable(sc0, cfg0):
+        raise ValueError("the batched engine simulates the paper's stereo laws on one point of a stereo rig "
+                         "(constant gain, no stop rule)")
     law = cfg0.make_law(sc0)
     if law.n_points != 1:
         raise ValueError("the batched engine simulates one point")
@@ -330,7 +344,7 @@ def _linearize_batch(law: ServoLaw, s: np.ndarray, p_e_true: np.ndarray, valid: 
     Lost runs get the law at s* (what the loop records for them)."""
     B = s.shape[0]
     s4 = s.reshape(B, 1, 4)
-    p_true = np.where(valid[:, None], p_e_true, law.p_star.reshape(3)) if law.depth.value == "true" else None
+    p_true = np.where(valid[:, None], p_e_true, law.p_star.reshape(3)) if law.depth == "true" else None
     p = law._current_points(s4, p_true).reshape(B, 1, 3)
     L, W, S = law._at(s4, p)
     L, W, S = L.reshape(B, 4, 6), W.reshape(B, -1, 6), S.reshape(B, 4, 3)

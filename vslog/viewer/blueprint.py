@@ -27,7 +27,10 @@ class RunView:
 
     root: str
     law: str
-    image_sizes: tuple[tuple[int, int], tuple[int, int]] = ((640, 480), (640, 480))  # (w, h) left, right
+    image_sizes: tuple[tuple[int, int], ...] = ((640, 480), (640, 480))  # (w, h) of each camera
+    # (entity, index, frame) of each camera: a stereo rig's left and right, or a rig's N cameras
+    cameras: tuple[tuple[str, int, str], ...] = (("left", 0, "l"), ("right", 1, "r"))
+    principal_points: tuple[tuple[float, float] | None, ...] = (None, None)  # (cx, cy) of each; None: the centre
     analysis: bool = False  # recomputed series under /<root>/series/analysis
     y_ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
@@ -43,8 +46,8 @@ def _up_to_cursor() -> list[rrb.VisibleTimeRange]:
                                  end=rrb.TimeRangeBoundary.cursor_relative()) for tl in (STEP, SIM_TIME)]
 
 
-def _camera(run: RunView, side: str) -> rrb.Spatial2DView:
-    w, h = run.image_sizes[0 if side == "left" else 1]
+def _camera(run: RunView, side: str, index: int) -> rrb.Spatial2DView:
+    w, h = run.image_sizes[index]
     return rrb.Spatial2DView(origin=f"/{run.root}/camera/{side}", name=f"{side} camera",
                              visual_bounds=rrb.VisualBounds2D(x_range=[0, w], y_range=[0, h]))
 
@@ -72,9 +75,10 @@ def _rotation(run: RunView) -> rrb.TimeSeriesView:
 
 def run_tab(run: RunView) -> rrb.Container:
     """The dashboard of one run."""
-    top = rrb.Horizontal(_camera(run, "left"), _camera(run, "right"), _image_plane(run),
+    cams = [_camera(run, side, i) for side, i, _ in run.cameras]
+    top = rrb.Horizontal(*cams, _image_plane(run),
                          rrb.Spatial3DView(origin=f"/{run.root}/world", name="3D: rig, cameras, object"),
-                         column_shares=[1, 1, 1, 1.3])
+                         column_shares=[1] * (len(cams) + 1) + [1.3])
     middle = rrb.Horizontal(_series(run, "error", "errors s - s* (px)"),
                             _series(run, "velocity/translation", "translation velocities (m/s)"),
                             _rotation(run))

@@ -38,17 +38,19 @@ class TrailState:
     """Carried across blocks: the pixel centroids of every marker over the last TRAIL_STEPS
     iterations, (steps, k, 2) per camera, and the world frames already given their axes."""
 
-    def __init__(self) -> None:
-        self.history: dict[str, np.ndarray | None] = {side: None for side, _ in layout.CAMERAS}
+    def __init__(self, cameras: tuple[tuple[str, int, str], ...] = layout.STEREO_CAMERAS) -> None:
+        self.history: dict[str, np.ndarray | None] = {side: None for side, _, _ in cameras}
         self.frames_seen: set[str] = set()
 
 
 def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, ...], g: layout.Getter,
-               world_T: dict[str, np.ndarray], image_sizes, trail: TrailState) -> None:
+               world_T: dict[str, np.ndarray], image_sizes, trail: TrailState,
+               cameras: tuple[tuple[str, int, str], ...] = layout.STEREO_CAMERAS, principal_points=None) -> None:
     """A block of ``n`` steps: scalar series, centroids, trails, image-plane points, world frames.
 
     ``g`` returns arrays over the block's steps (names as in ``steps_to_arrays``); ``world_T``
-    maps frame names to (n, 4, 4) world poses (missing frames are skipped).
+    maps frame names to (n, 4, 4) world poses (missing frames are skipped); ``cameras``: the
+    rig's (entity, index, frame), with their ``image_sizes`` and ``principal_points``.
     """
     k, t = g("iteration"), g("sim_time")
     idx = time_columns(k, t)
@@ -56,10 +58,12 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
         rec.send_columns(f"/{root}/series/{s.path}", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.asarray(s.fn(g), dtype=float)))
     feats = g("s")
-    n_pts = feats.shape[1] // 4
-    for (side, i), (w, h) in zip(layout.CAMERAS, image_sizes, strict=False):
-        uv = feats.reshape(len(feats), n_pts, 4)[:, :, 2 * i:2 * i + 2]  # (n, k, 2): every marker
-        px = layout.pixel_coords(uv, w, h)
+    per = 2 * len(cameras)
+    n_pts = feats.shape[1] // per
+    pps = principal_points or (None,) * len(cameras)
+    for (side, i, _), (w, h), pp in zip(cameras, image_sizes, pps, strict=False):
+        uv = feats.reshape(len(feats), n_pts, per)[:, :, 2 * i:2 * i + 2]  # (n, k, 2): every marker
+        px = layout.pixel_coords(uv, w, h, *(pp or (None, None)))
         _points(rec, f"/{root}/image_plane/{side}", idx, uv)
         _points(rec, f"/{root}/camera/{side}/centroid", idx, px)
         prev = trail.history[side]

@@ -4,7 +4,8 @@ Both paths compute every series with the same functions (on a getter that return
 arrays named as in :func:`vslog.step.steps_to_arrays`), so a live ``.rrd`` and the replay of the
 run's MCAP hold the same values at the same entity paths. No Rerun import here.
 
-One root per run (``/<root>``, normally the law's name)::
+One root per run (``/<root>``, normally the law's name); ``{left,right}`` are a stereo rig's
+cameras, a rig of N cameras has one entity per camera, named as the camera::
 
     /<root>/camera/{left,right}/image          EncodedImage (JPEG/PNG, as logged)
     /<root>/camera/{left,right}/centroid       Points2D, pixel coordinates (top-left origin)
@@ -30,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import RTOL, singular_values
+from ..model import RTOL, StereoRig, singular_values
 from . import palette
 
 #: Timelines: the control iteration (sequence) and the simulated time (duration, seconds).
@@ -38,10 +39,20 @@ STEP = "step"
 SIM_TIME = "sim_time"
 
 CAMERAS = (("left", 0), ("right", 1))  # entity name, index into s = (u_l, v_l, u_r, v_r)
+#: A stereo rig's cameras: (entity name, index of its pixel pair in a point's features, frame id).
+STEREO_CAMERAS: tuple[tuple[str, int, str], ...] = (("left", 0, "l"), ("right", 1, "r"))
+
+
+def cameras_of(rig) -> tuple[tuple[str, int, str], ...]:
+    """``(entity name, index, frame id)`` of each camera of a rig (:data:`STEREO_CAMERAS` for a
+    stereo rig or none): a rig of N cameras names its entities after its cameras."""
+    if rig is None or isinstance(rig, StereoRig):
+        return STEREO_CAMERAS
+    return tuple((name, i, frame) for i, (name, frame) in enumerate(zip(rig.names, rig.frame_ids, strict=True)))
 TRAIL_STEPS = 150  # 5 s at 30 Hz: a trail, not the whole trajectory (that is image_plane)
 
 #: The paper's matrix name for each law's interaction matrix L.
-L_NAME = {"real_stereo": "L_st", "stacked_mono": "L_sm"}
+L_NAME = {"real_stereo": "L_st", "stacked_mono": "L_sm", "ibvs": "L_st"}
 
 Getter = Callable[[str], np.ndarray]  # name -> array with a leading step axis
 
@@ -123,17 +134,29 @@ _TWIST = ("T_x", "T_y", "T_z", "W_x", "W_y", "W_z")
 RANK_RANGE = (-0.25, 6.25)
 
 
-def series_for(law: str, root: str | None = None, n_features: int = 4) -> tuple[Series, ...]:
+def feature_names(cameras: tuple[tuple[str, int, str], ...] = STEREO_CAMERAS) -> tuple[str, ...]:
+    """A point's features: ``u_l, v_l, u_r, v_r`` on a stereo rig, ``u_<camera>, v_<camera>`` per camera."""
+    if cameras == STEREO_CAMERAS:
+        return _FEATURES
+    return tuple(f"{c}_{name}" for name, _, _ in cameras for c in "uv")
+
+
+def series_for(law: str, root: str | None = None, n_features: int = 4,
+               cameras: tuple[tuple[str, int, str], ...] = STEREO_CAMERAS) -> tuple[Series, ...]:
     """The scalar series of a run of ``law`` under ``/<root>`` (first point's features when
     there are several). W_z is also sent as ``compare/W_z``, named and coloured after the run,
     for the plot of every run's W_z."""
     L = L_NAME.get(law, "L")
     root = root or law
+    per = 2 * len(cameras)
+    names = feature_names(cameras)
+    # a stereo rig's features have their signal colours; N cameras' take the cycle, in order
+    colors = None if cameras == STEREO_CAMERAS else tuple(_CYCLE[i % len(_CYCLE)] for i in range(per))
     sv_names = tuple(f"σ{i + 1}({L})" for i in range(min(n_features, 6)))
     return (
-        Series("features", _FEATURES, lambda g: g("s")[:, :4], min_span=2.0),
-        Series("error", tuple(f"{f} - {f}*" for f in _FEATURES), lambda g: (g("s") - g("s_star"))[:, :4],
-               min_span=2.0),
+        Series("features", names, lambda g: g("s")[:, :per], colors=colors, min_span=2.0),
+        Series("error", tuple(f"{f} - {f}*" for f in names), lambda g: (g("s") - g("s_star"))[:, :per],
+               colors=colors, min_span=2.0),
         Series("velocity/translation", _TWIST[:3], lambda g: g("v_cmd")[:, :3]),
         Series("velocity/rotation", _TWIST[3:5], lambda g: g("v_cmd")[:, 3:5]),
         # W_z on its own entity: the paper's point (fig. 7/10), drawn thick
@@ -146,18 +169,20 @@ def series_for(law: str, root: str | None = None, n_features: int = 4) -> tuple[
         Series("rank", (f"rank {L}", "rank W"), _rank, widths=(6.0, 2.0), fixed_range=RANK_RANGE),
         Series("kernel/v_ker", _TWIST, lambda g: g("v_ker")),
         Series("kernel/norm", ("|v_ker|", "|v_range|"), _norms),
-    ) + _marker_errors(n_features // 4)
+    ) + _marker_errors(n_features // per, per)
 
 
-def _marker_errors(k: int) -> tuple[Series, ...]:
+_CYCLE = (palette.BLUE, palette.ORANGE, palette.GREEN, palette.RED, palette.PURPLE, palette.BROWN, palette.PINK,
+          palette.CYAN, palette.OLIVE, palette.GRAY)
+
+
+def _marker_errors(k: int, per: int = 4) -> tuple[Series, ...]:
     """Several markers: each one's error norm ``|s_i - s_i*|`` (px), under the error view."""
     if k < 2:
         return ()
-    cycle = (palette.BLUE, palette.ORANGE, palette.GREEN, palette.RED, palette.PURPLE, palette.BROWN, palette.PINK,
-             palette.CYAN, palette.OLIVE, palette.GRAY)
     return (Series("error/markers", tuple(f"|s_{i} - s_{i}*|" for i in range(k)),
-                   lambda g: np.linalg.norm((g("s") - g("s_star")).reshape(len(g("s")), k, 4), axis=2),
-                   colors=tuple(cycle[i % len(cycle)] for i in range(k)), min_span=2.0),)
+                   lambda g: np.linalg.norm((g("s") - g("s_star")).reshape(len(g("s")), k, per), axis=2),
+                   colors=tuple(_CYCLE[i % len(_CYCLE)] for i in range(k)), min_span=2.0),)
 
 
 def array_getter(arrays: dict[str, np.ndarray]) -> Getter:
@@ -177,7 +202,10 @@ def root_names(laws: list[str], stems: list[str]) -> list[str]:
     return roots
 
 
-def pixel_coords(s_uv: np.ndarray, width: int, height: int) -> np.ndarray:
+def pixel_coords(s_uv: np.ndarray, width: int, height: int, cx: float | None = None,
+                 cy: float | None = None) -> np.ndarray:
     """Centred pixels (from the principal point, the model's convention) to image pixels
-    (top-left origin), for drawing on the camera image; the principal point is the centre."""
-    return np.asarray(s_uv, dtype=float) + np.array([width / 2.0, height / 2.0])
+    (top-left origin), for drawing on the camera image; the principal point is the centre
+    unless ``cx``, ``cy`` say otherwise."""
+    return np.asarray(s_uv, dtype=float) + np.array([width / 2.0 if cx is None else cx,
+                                                     height / 2.0 if cy is None else cy])

@@ -114,7 +114,9 @@ class RerunSink:
         self._last_flush = time.perf_counter()
         self._encoder: _ImageEncoder | None = None
         self._n = 0
-        self._sizes = ((640, 480), (640, 480))
+        self._sizes: tuple[tuple[int, int], ...] = ((640, 480), (640, 480))
+        self._cameras = layout.STEREO_CAMERAS
+        self._pps: tuple = (None, None)
 
     @property
     def rec(self) -> rr.RecordingStream:
@@ -123,7 +125,8 @@ class RerunSink:
 
     def begin(self, metadata: dict) -> None:
         view = run_view(self.root, self.law, metadata)
-        self._sizes = view.image_sizes
+        self._sizes, self._cameras, self._pps = view.image_sizes, view.cameras, view.principal_points
+        self._trail = columns.TrailState(view.cameras)
         session = _SESSIONS.setdefault(self._mode, _Session()) if self._mode != "save" else None
         if session is not None:
             session.views = [v for v in session.views if v.root != self.root] + [view]
@@ -144,7 +147,8 @@ class RerunSink:
             # the viewer already holds the first law's blueprint: make the one with all laws active
             self.rec.send_blueprint(make_blueprint(views), make_active=True)
         s_star = np.asarray(metadata.get("config", {}).get("s_star", [np.nan] * 4), dtype=float)
-        self._series = layout.series_for(self.law, self.root, s_star.size)  # one error norm per marker if k > 1
+        # one error norm per marker if k > 1
+        self._series = layout.series_for(self.law, self.root, s_star.size, self._cameras)
         log_static(self.rec, self.root, self.law, metadata, s_star, self._series)
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:
@@ -154,11 +158,11 @@ class RerunSink:
         self._n = int(step.iteration) + 1
         self._t = float(step.sim_time)
         if obs.images is not None and self.image_every and step.iteration % self.image_every == 0:
-            for side, _ in layout.CAMERAS:
-                if side[0] in obs.images:
+            for side, _, frame in self._cameras:
+                if frame in obs.images:
                     if self._encoder is None:
                         self._encoder = _ImageEncoder(self.rec, self.root)
-                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs, side[0])
+                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs, frame)
         if len(self._block) >= MIN_BLOCK_STEPS and time.perf_counter() - self._last_flush >= FLUSH_EVERY_S:
             self._flush()
 
@@ -175,7 +179,7 @@ class RerunSink:
         frames = {name: np.stack([w[name] if name in w else np.full((4, 4), np.nan) for w in self._world])
                   for name in {n for w in self._world for n in w}}
         columns.send_steps(self.rec, self.root, self._series, layout.array_getter(arrays), frames, self._sizes,
-                           self._trail)
+                           self._trail, self._cameras, self._pps)
         if "e" in frames:
             start = len(self._path_pts)
             self._path_pts.extend(frames["e"][:, :3, 3])

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from ..model import StereoRig
+from ..model import Rig
 from ..outputs import temporary_name
 from . import layout
 from .blueprint import RunView, make_blueprint
@@ -24,6 +24,8 @@ CENTROID = (230, 40, 40)
 DESIRED = (40, 200, 60)
 TRAIL = (255, 170, 0)
 SIDE_COLOR = {"left": (60, 120, 255), "right": (255, 120, 40)}
+#: the cameras of a rig of N cameras, in order (a stereo rig's keep SIDE_COLOR)
+CAMERA_COLORS = ((60, 120, 255), (255, 120, 40), (40, 180, 80), (170, 60, 200))
 
 
 @dataclass
@@ -115,26 +117,31 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     """Everything of a run that does not change with time."""
     rec.log(f"/{root}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(f"/{root}/world/rig", rr.TransformAxes3D(0.08), static=True)
-    true_rig = StereoRig.from_dict(metadata["true_rig"]) if "true_rig" in metadata else None
-    for (side, i), cam in zip(layout.CAMERAS, true_rig.cameras if true_rig else (None, None), strict=False):
+    true_rig = Rig.from_dict(metadata["true_rig"]) if "true_rig" in metadata else None
+    rig_d = metadata.get("true_rig") or metadata.get("nominal_rig")
+    cams = layout.cameras_of(Rig.from_dict(rig_d) if isinstance(rig_d, dict) else None)
+    per = 2 * len(cams)
+    for (side, i, _), cam in zip(cams, true_rig.cameras if true_rig else (None,) * len(cams), strict=False):
+        color = SIDE_COLOR.get(side, CAMERA_COLORS[i % len(CAMERA_COLORS)])
+        pp: tuple[float | None, float | None] = (None, None)
         if cam is not None:
             # the frustum shows the *true* camera (what the simulator rendered), not the nominal one
             rec.log(f"/{root}/world/rig/{side}", _transform(cam.e_T_c),
-                    rr.Pinhole(focal_length=[cam.fu, cam.fv], principal_point=[cam.width / 2, cam.height / 2],
+                    rr.Pinhole(focal_length=[cam.fu, cam.fv], principal_point=[float(cam.cx), float(cam.cy)],  # type: ignore[arg-type]
                                width=cam.width, height=cam.height, image_plane_distance=0.08,
-                               color=SIDE_COLOR[side]), static=True)
+                               color=color), static=True)
             w, h = cam.width, cam.height
+            pp = (cam.cx, cam.cy)
         else:
             w, h = 640, 480
-        star = s_star.reshape(-1, 4)[:, 2 * i:2 * i + 2]  # every marker's desired point
+        star = s_star.reshape(-1, per)[:, 2 * i:2 * i + 2]  # every marker's desired point
         rec.log(f"/{root}/camera/{side}/desired",
-                rr.Points2D(layout.pixel_coords(star, w, h), radii=5.0, colors=DESIRED,
+                rr.Points2D(layout.pixel_coords(star, w, h, *pp), radii=5.0, colors=DESIRED,
                             labels="s*" if len(star) == 1 else [f"s{q}*" for q in range(len(star))],
                             draw_order=40.0), static=True)
         # styles once, static: the per-step rows carry positions only. Negative radii are UI
         # points: the image-plane view zooms onto trajectories a few tens of pixels long
-        rec.log(f"/{root}/image_plane/{side}", rr.Points2D.from_fields(radii=-1.5, colors=SIDE_COLOR[side]),
-                static=True)
+        rec.log(f"/{root}/image_plane/{side}", rr.Points2D.from_fields(radii=-1.5, colors=color), static=True)
         rec.log(f"/{root}/camera/{side}/centroid", rr.Points2D.from_fields(radii=4.0, colors=CENTROID,
                                                                            draw_order=50.0), static=True)
         rec.log(f"/{root}/camera/{side}/trail", rr.LineStrips2D.from_fields(radii=1.0, colors=TRAIL,
@@ -171,14 +178,17 @@ def run_view(root: str, law: str, metadata: dict, analysis: bool = False,
              y_ranges: dict[str, tuple[float, float]] | None = None) -> RunView:
     """The blueprint's view of a run, with the true cameras' image sizes. ``y_ranges`` (series
     path -> range, from the data: a replay) add to the fixed ranges (ranks)."""
-    sizes = ((640, 480), (640, 480))
+    sizes: tuple[tuple[int, int], ...] = ((640, 480), (640, 480))
+    pps: tuple[tuple[float, float] | None, ...] = (None, None)
     rig_d = metadata.get("true_rig") or metadata.get("nominal_rig")  # a recording has no true rig
-    if isinstance(rig_d, dict):
-        left, right = StereoRig.from_dict(rig_d).cameras
-        sizes = ((left.width, left.height), (right.width, right.height))
+    rig = Rig.from_dict(rig_d) if isinstance(rig_d, dict) else None
+    if rig is not None:
+        sizes = tuple((c.width, c.height) for c in rig.cameras)
+        pps = tuple((float(c.cx), float(c.cy)) for c in rig.cameras)  # type: ignore[arg-type]
     fixed = {s.path: s.fixed_range for s in layout.series_for(law, root) if s.fixed_range is not None}
     fixed["analysis/rank"] = layout.RANK_RANGE
-    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis, y_ranges={**fixed, **(y_ranges or {})})
+    return RunView(root=root, law=law, image_sizes=sizes, analysis=analysis, y_ranges={**fixed, **(y_ranges or {})},
+                   cameras=layout.cameras_of(rig), principal_points=pps)
 
 
 __all__ = ["Opened", "open_recording", "log_static", "run_view", "make_blueprint"]

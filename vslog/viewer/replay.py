@@ -69,9 +69,12 @@ def recompute_run(run):
     """``vslog_analysis.recompute`` of a RunLog, or None (with a note) when the analysis cannot take it."""
     try:
         from vslog_analysis import RunData, recompute
+        from vslog_analysis.rigs import needs_rig_path, recompute_rig
 
         data = RunData(arrays=dict(run.arrays), metadata=dict(run.metadata), law=run.law, truncated=run.truncated,
                        frames=dict(run.frames), events=list(run.events), source=str(run.path)).validated()
+        if needs_rig_path(data):  # N cameras, ibvs: every camera and point at once
+            return recompute_rig(data)
         if data.n_points > 1:  # the recomputed series are the paper's one-point model: point 0's
             note(f"{run.path}: {data.n_points} points; the recomputed series are point 0's one-point model")
             return recompute(data.point_view(0))
@@ -100,7 +103,8 @@ def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.n
 def y_ranges(run, rc=None) -> dict[str, tuple[float, float]]:
     """Series path -> y range over the whole run (and its recomputed series, ``rc``)."""
     a = run.arrays
-    out = layout.series_ranges(layout.series_for(run.law, None, a["s"].shape[1]), layout.array_getter(a))
+    cams = layout.cameras_of(run.calibration_nominal if "nominal_rig" in run.metadata else run.calibration_true)
+    out = layout.series_ranges(layout.series_for(run.law, None, a["s"].shape[1], cams), layout.array_getter(a))
     if rc is not None:
         ok = np.asarray(rc.analysable, dtype=bool)
         for spec in ANALYSIS_SERIES:
@@ -111,10 +115,11 @@ def y_ranges(run, rc=None) -> dict[str, tuple[float, float]]:
     return out
 
 
-def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray) -> int:
-    """Every logged frame of both cameras, as logged; returns the number of frames sent."""
+def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.ndarray,
+                cameras: tuple[tuple[str, int, str], ...] = layout.STEREO_CAMERAS) -> int:
+    """Every logged frame of every camera, as logged; returns the number of frames sent."""
     sent = 0
-    for (side, _), cam in zip(layout.CAMERAS, ("l", "r"), strict=False):
+    for side, _, cam in cameras:
         steps = run.image_steps(cam)
         path = f"/{root}/camera/{side}/image"
         for start in range(0, len(steps), IMAGE_BLOCK):
@@ -143,17 +148,18 @@ def replay_run(rec: rr.RecordingStream, root: str, run, rc=None) -> dict:
     """One run under ``/<root>``; returns counts (steps, images) for the caller's message."""
     a = run.arrays
     k, t = np.asarray(a["iteration"], dtype=np.int64), np.asarray(a["sim_time"], dtype=float)
-    series = layout.series_for(run.law, root, a["s"].shape[1])
     meta = dict(run.metadata)
+    view = run_view(root, run.law, meta)
+    series = layout.series_for(run.law, root, a["s"].shape[1], view.cameras)
     s_star = np.asarray(a["s_star"][0], dtype=float)
     log_static(rec, root, run.law, meta, s_star, series)
-    view = run_view(root, run.law, meta)
     frames = run.frames
-    columns.send_steps(rec, root, series, layout.array_getter(a), frames, view.image_sizes, columns.TrailState())
+    columns.send_steps(rec, root, series, layout.array_getter(a), frames, view.image_sizes,
+                       columns.TrailState(view.cameras), view.cameras, view.principal_points)
     if "e" in frames:
         columns.send_trajectory(rec, root, frames["e"][:, :3, 3], k, t)
     columns.send_events(rec, root, run.events, lambda x: int(np.searchsorted(t, x - 1e-9, side="left")))
-    images = send_images(rec, root, run, k, t)
+    images = send_images(rec, root, run, k, t, view.cameras)
     if rc is not None:
         send_analysis(rec, root, rc, k, t)
     return {"steps": int(len(k)), "images": images}
