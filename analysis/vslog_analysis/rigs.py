@@ -229,10 +229,10 @@ def recompute_rig(run: RunData, rtol: float = RTOL) -> Recomputed:
         v_ker = np.einsum("cij,cj->ci", P, v)
         out["L_law"][rows], out["W"][rows], out["W_rank"][rows] = L, W, _rank(svW, rtol)
         out["e1"][rows], out["v"][rows], out["v_ker_W"][rows], out["v_range_W"][rows] = e1, v, v_ker, v - v_ker
-        for name, Vt, r in (("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)):
+        for name, Vt, ranks in (("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)):
             ker, rng = np.empty((c, 6)), np.empty((c, 6))
-            for rank in np.unique(r):
-                sel = r == rank
+            for rank in np.unique(ranks):
+                sel = ranks == rank
                 ker[sel], rng[sel] = _split_kernel_range(Vt[sel, :rank], v[sel])
             out[f"v_ker_{name}"][rows], out[f"v_range_{name}"][rows] = ker, rng
         if k == 1:
