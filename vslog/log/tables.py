@@ -6,7 +6,8 @@ Columns, in this order: ``iteration``, ``sim_time`` (s), ``phase`` ("positioning
 they are (``z_hat``, ``z_true``, ``W_rank``), vectors flattened as ``s.0 .. s.3``,
 ``v_cmd.0 .. v_cmd.5``, matrices row-major as ``L.0.0, L.0.1, ... L.3.5`` (``W_kernel`` NaN-padded
 to 6 columns when the rank changes), and the blobs as ``blob_left.u``, ``blob_right.area``, ...
-The run metadata travels in the Parquet schema metadata (``vslog.run``, JSON).
+(on a rig of N cameras ``blob_<camera>.u``, named after its cameras). The run metadata travels
+in the Parquet schema metadata (``vslog.run``, JSON).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ _FIRST = ("iteration", "sim_time", "phase", "valid")
 _SIDES = ("left", "right")
 
 
-def columns(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The step arrays of ``read_run`` as flat, named columns (module docstring)."""
+def columns(arrays: dict[str, np.ndarray], cameras: tuple[str, ...] = _SIDES) -> dict[str, np.ndarray]:
+    """The step arrays of ``read_run`` as flat, named columns (module docstring); ``cameras``
+    names the blob columns (a stereo rig's ``left``, ``right``)."""
     a = arrays
     labels = {int(p): p.label for p in Phase}
     out: dict[str, np.ndarray] = {
@@ -41,7 +43,7 @@ def columns(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             continue
         if name.startswith("blob_"):
             field = name[len("blob_"):]
-            for j, side in enumerate(_SIDES):
+            for j, side in enumerate(cameras):
                 out[f"blob_{side}.{field}"] = col[:, j].astype(object) if field == "reason" else col[:, j]
             continue
         col = np.asarray(col)
@@ -62,7 +64,8 @@ def to_arrow(run: Any):
     the schema's ``vslog.run`` metadata (JSON)."""
     import pyarrow as pa
 
-    cols = columns(run.arrays)
+    rig = run.calibration_nominal if "nominal_rig" in run.metadata else run.calibration_true
+    cols = columns(run.arrays, _SIDES if rig is None else rig.names)  # a stereo rig's are left, right
     table = pa.table({k: pa.array(v.tolist() if v.dtype == object else v) for k, v in cols.items()})
     meta = {"vslog.run": json.dumps(run.metadata, default=str), "vslog.law": run.law}
     return table.replace_schema_metadata(meta)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from vslog.errors import BadInput
+from vslog.model import StereoRig
 
 from . import messages as rm
 from .topics import topics_toml
@@ -82,6 +83,9 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
     rig = run.calibration_nominal
     if rig is None:
         raise BadInput(f"{run_path}: the run metadata has no nominal_rig: the camera infos cannot be written")
+    if not isinstance(rig, StereoRig):
+        raise BadInput(f"{run_path}: a rig of {rig.n_cameras} camera(s): the ROS 2 bag's layout (and vslog import) "
+                       "is a stereo pair's; export this run with --parquet or --csv")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
