@@ -135,8 +135,9 @@ def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None 
     if not isinstance(run, dict):
         raise ExperimentError(f"{origin}: [run] must be a table")
     for k, v in run.items():
-        if k not in RUN_OPTIONS:
-            raise ExperimentError(f"{origin}: unknown key 'run.{k}' (known: {', '.join(RUN_OPTIONS)})")
+        if k not in RUN_OPTIONS or k == "experiment":
+            known = ", ".join(k for k in RUN_OPTIONS if k != "experiment")
+            raise ExperimentError(f"{origin}: unknown key 'run.{k}' (known: {known})")
         check, what, _ = RUN_OPTIONS[k]
         if not check(v):
             raise ExperimentError(f"{origin}: run.{k} must be {what}, got {v!r}")
@@ -179,3 +180,51 @@ def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None 
     return Experiment(name=str(d.get("name", Path(origin).stem)), description=str(d.get("description", "")),
                       options=options, scenario=scenario, target=target, start_c_T_o=poses["start"],
                       goal_c_T_o=poses["goal"], source=text, origin=origin)
+
+
+@dataclass(frozen=True)
+class RunPoses:
+    """What a run's poses give (:func:`run_poses`): the desired features ``s_star`` (2N per
+    point), the desired points ``p_star`` (3 per point, ``F_e``; one camera only, else None) and
+    the object's start pose ``e_T_object`` in ``F_e`` (None: the scenario's start point)."""
+
+    s_star: tuple[float, ...]
+    p_star: tuple[float, ...] | None
+    e_T_object: np.ndarray | None
+
+
+def run_poses(scenario: Scenario, target: Target, start_c_T_o: np.ndarray | None, goal_c_T_o: np.ndarray | None,
+              s_star_pair=None) -> RunPoses:
+    """The desired features and the start of a run: the start pose taken in the *true* first
+    camera (where the object is), the goal in the *nominal* one (what the controller is asked to
+    reach), every marker checked in front of every camera and inside its image; without a goal,
+    ``s_star_pair`` (a stereo pair's 4 features, ``--s-star``) and the target's ``[desired]``.
+    Every problem is one :class:`ExperimentError` (or the target's :class:`TargetError`)."""
+    from .target import check_in_view
+
+    names = tuple(m.name for m in target.markers)
+    e_T_o = None
+    if start_c_T_o is not None:
+        e_T_o = e_T_object(scenario.true, start_c_T_o)
+        check_markers_in_view(scenario.true, markers_in_e(target, e_T_o), "at the start", names)
+    elif target.k > 1 or target.points_o().any():
+        check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
+    nominal = scenario.nominal
+    p_star = None
+    if goal_c_T_o is not None:
+        p = markers_in_e(target, e_T_object(nominal, goal_c_T_o))
+        check_markers_in_view(nominal, p, "at the goal", names)
+        s_star = tuple(float(x) for x in nominal.project(p).ravel())
+        if nominal.n_cameras == 1:
+            p_star = tuple(float(x) for x in p.ravel())
+    elif nominal.n_cameras == 2 and s_star_pair is not None:
+        if len(s_star_pair) != 4:
+            raise ExperimentError(f"s_star must be 4 numbers (u_0, v_0, u_1, v_1), got {len(s_star_pair)}")
+        try:
+            s_star = tuple(float(x) for x in target.desired_features(nominal, s_star_pair))
+        except ValueError as exc:
+            raise ExperimentError(f"the goal: {exc}") from None
+    else:
+        raise ExperimentError(f"a rig of {nominal.n_cameras} camera{'s' if nominal.n_cameras > 1 else ''} needs a "
+                              "goal pose: --s-star gives a stereo pair's features (use an experiment file with [goal])")
+    return RunPoses(s_star=s_star, p_star=p_star, e_T_object=e_T_o)

@@ -48,4 +48,6 @@ RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
     "stop_px": (lambda v: is_number(v) and v > 0, "a number > 0 (px)", None),
     "target": (lambda v: isinstance(v, str) and v != "", "a target name or file", None),
     "feature": (lambda v: v in ("centroid", "bbox_center"), "centroid or bbox_center", None),
+    # a sweep's runs start from an experiment file's settings (its rig, target, poses, [run])
+    "experiment": (lambda v: isinstance(v, str) and v != "", "an experiment name or file", None),
 }

@@ -17,7 +17,9 @@ error. Ctrl-C cancels what is running and merges what is done.
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import json
 import math
 import os
 import shutil
@@ -70,20 +72,71 @@ def flatten(d: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict
     return out
 
 
-def experiment_config(spec: RunSpec):
+def experiment_config(spec: RunSpec, scenario=None):
+    """The run's :class:`ExperimentConfig`; a run of an experiment file (``run.experiment``)
+    takes its desired features from the experiment's goal (``scenario``: the run's)."""
+    from vslog.control import parse_gain
+
     from .experiment import ExperimentConfig
 
     o = spec.options
-    return ExperimentConfig(law=spec.law, s_star=tuple(float(x) for x in o["s_star"]), lam=float(o["lambda"]),
-                            gamma=float(o["gamma"]), positioning_steps=int(o["positioning_steps"]),
-                            secondary_steps=int(o["secondary_steps"]), interaction=o["interaction"],
-                            depth=o["depth"], seed=spec.seed)
+    s_star, p_star = tuple(float(x) for x in o["s_star"]), None
+    if "experiment" in o:
+        poses = _experiment_poses(spec, make_scenario(spec.scenario) if scenario is None else scenario)
+        s_star, p_star = poses.s_star, poses.p_star
+    return ExperimentConfig(law=spec.law, s_star=s_star, lam=parse_gain(o["gain"]) if "gain" in o
+                            else float(o["lambda"]), gamma=float(o["gamma"]),
+                            positioning_steps=int(o["positioning_steps"]), secondary_steps=int(o["secondary_steps"]),
+                            interaction=o["interaction"], depth=o["depth"], seed=spec.seed, p_star=p_star,
+                            stop_sumsq=o.get("stop_sumsq"), stop_px=o.get("stop_px"))
+
+
+@functools.lru_cache(maxsize=16)
+def _experiment(name: str):
+    from vslog.experiment_file import load_experiment
+
+    return load_experiment(name)
+
+
+def _experiment_target(spec: RunSpec):
+    from vslog.target import load_target
+
+    o = spec.options
+    exp = _experiment(o["experiment"]) if "experiment" in o else None
+    if "target" in o:
+        return load_target(o["target"])
+    return exp.target if exp is not None and exp.target is not None else None
+
+
+def _experiment_poses(spec: RunSpec, scenario):
+    from vslog.experiment_file import run_poses
+    from vslog.target import load_target
+
+    exp = _experiment(spec.options["experiment"])
+    target = _experiment_target(spec) or load_target("point")
+    return run_poses(scenario, target, exp.start_c_T_o, exp.goal_c_T_o, spec.options.get("s_star"))
+
+
+def kinematic_backend(spec: RunSpec, scenario):
+    """The kinematic backend of one run (an experiment's target, start pose and period)."""
+    from .backend import DT
+    from .kinematic import KinematicBackend
+
+    o = spec.options
+    if "experiment" not in o and "period" not in o:
+        return KinematicBackend(scenario, feature_noise_px=o["feature_noise"])
+    target = _experiment_target(spec)
+    poses = _experiment_poses(spec, scenario) if "experiment" in o else None
+    return KinematicBackend(scenario, feature_noise_px=o["feature_noise"], target=target,
+                            dt=float(o.get("period", DT)), e_T_object=None if poses is None else poses.e_T_object,
+                            integration=o.get("integration", "exact"))
 
 
 def command_line(spec: RunSpec) -> list[str]:
     """The ``vslog run`` command that repeats this run alone (its calibration: ``scenario.toml``)."""
     o = spec.options
-    return ["vslog", "run", "--backend", o["backend"], "--law", spec.law, "--calibration", "scenario.toml",
+    exp = ["--experiment", o["experiment"]] if "experiment" in o else []
+    return ["vslog", "run", *exp, "--backend", o["backend"], "--law", spec.law, "--calibration", "scenario.toml",
             "--positioning-steps", str(o["positioning_steps"]), "--secondary-steps", str(o["secondary_steps"]),
             "--lambda", repr(float(o["lambda"])), "--gamma", repr(float(o["gamma"])),
             "--s-star", *(repr(float(x)) for x in o["s_star"]), "--interaction", o["interaction"],
@@ -131,7 +184,7 @@ def _single_run(spec: RunSpec, backend, scenario, keep_logs: bool, tmp_dir: str)
 
     from .experiment import run_experiment
 
-    cfg = experiment_config(spec)
+    cfg = experiment_config(spec, scenario)
     sinks: list = []
     path = None
     if keep_logs:
@@ -166,7 +219,6 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
     """A Ray task's body: the batch through the batched engine (or, with logs, one by one)."""
     import tempfile
 
-    from .kinematic import KinematicBackend
     from .kinematic_batch import BatchRun, run_batch
 
     node = _node_id()
@@ -178,12 +230,24 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
             todo.append((spec, make_scenario(spec.scenario)))
         except Exception as exc:  # noqa: BLE001 - a drawn value that makes no valid scenario
             rows.append(_row(spec, node, error=_error(exc)))
+    from .kinematic_batch import batchable
+
+    alone = [(spec, sc) for spec, sc in todo if "experiment" in spec.options or "period" in spec.options
+             or not batchable(sc, experiment_config(spec, sc))]
+    if alone and not keep_logs:  # what the batched engine does not simulate: the ordinary loop, run by run
+        for spec, sc in alone:
+            try:
+                rows.append(_single_run(spec, kinematic_backend(spec, sc), sc, False, "")[0])
+            except Exception as exc:  # noqa: BLE001
+                rows.append(_row(spec, node, error=_error(exc)))
+        todo = [x for x in todo if x not in alone]
+        if not todo:
+            return rows, logs
     if keep_logs:
         with tempfile.TemporaryDirectory() as tmp:
             for spec, sc in todo:
                 try:
-                    row, data = _single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                            sc, True, tmp)
+                    row, data = _single_run(spec, kinematic_backend(spec, sc), sc, True, tmp)
                     rows.append(row)
                     if data is not None:
                         logs[spec.run_id] = data
@@ -196,8 +260,7 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
     except Exception:  # noqa: BLE001 - one run broke the batch: run them alone to find which
         for spec, sc in todo:
             try:
-                rows.append(_single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                        sc, False, "")[0])
+                rows.append(_single_run(spec, kinematic_backend(spec, sc), sc, False, "")[0])
             except Exception as exc:  # noqa: BLE001
                 rows.append(_row(spec, node, error=_error(exc)))
         return rows, logs
@@ -277,7 +340,8 @@ class RobosuiteWorker:
 # -- planning -------------------------------------------------------------------------------------
 def _controller_key(spec: RunSpec) -> str:
     o = {k: v for k, v in spec.options.items() if k not in ("seed", "feature_noise")}
-    return repr((sorted(o.items()), sorted(spec.scenario["nominal"].items())))
+    nominal = spec.scenario.get("nominal", spec.scenario.get("camera"))  # a stereo rig's, or a camera list
+    return repr((sorted(o.items()), json.dumps(nominal, sort_keys=True)))
 
 
 def plan_batches(spec: SweepSpec, done: set[str], batch_size: int) -> Iterator[list[RunSpec]]:

@@ -111,15 +111,9 @@ def parse_gain_option(args: argparse.Namespace):
 
 def setup(args: argparse.Namespace, exp: Experiment | None) -> RunSetup:
     """The scenario, target, start pose and goal of a run (options resolved by :func:`resolve`)."""
-    from vslog.experiment_file import (
-        ExperimentError,
-        check_markers_in_view,
-        e_T_object,
-        markers_in_e,
-        pose_from_vector,
-    )
+    from vslog.experiment_file import ExperimentError, pose_from_vector, run_poses
     from vslog.scenario import load_scenario
-    from vslog.target import TargetError, check_in_view, load_target
+    from vslog.target import TargetError, load_target
 
     given = getattr(args, "given", set(RUN_DEFAULTS))
     if exp is not None and exp.scenario is not None and "calibration" not in given:
@@ -129,40 +123,12 @@ def setup(args: argparse.Namespace, exp: Experiment | None) -> RunSetup:
     try:
         target = exp.target if (exp is not None and exp.target is not None and "target" not in given) \
             else load_target(args.target)
-    except TargetError as exc:
-        raise BadInput(str(exc)) from None
-    names = tuple(m.name for m in target.markers)
-    start = None
-    if getattr(args, "start_pose", None) is not None:
-        start = pose_from_vector(args.start_pose, "--start-pose")
-    elif exp is not None:
-        start = exp.start_c_T_o
-    e_T_o = None
-    try:
-        if start is not None:
-            e_T_o = e_T_object(scenario.true, start)  # the object as the true first camera sees it
-            check_markers_in_view(scenario.true, markers_in_e(target, e_T_o), "at the start", names)
-        elif target.k > 1 or target.points_o().any():
-            check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
-        goal = exp.goal_c_T_o if exp is not None else None
-        nominal = scenario.nominal
-        p_star = None
-        if goal is not None:
-            p = markers_in_e(target, e_T_object(nominal, goal))  # the goal as the controller believes it
-            check_markers_in_view(nominal, p, "at the goal", names)
-            s_star = tuple(float(x) for x in nominal.project(p).ravel())
-            if nominal.n_cameras == 1:
-                p_star = tuple(float(x) for x in p.ravel())
-        elif nominal.n_cameras == 2:
-            if len(args.s_star) != 4:
-                raise BadInput(f"--s-star must be 4 numbers (u_0, v_0, u_1, v_1), got {len(args.s_star)}")
-            s_star = tuple(float(x) for x in target.desired_features(nominal, args.s_star))
-        else:
-            raise BadInput(f"a rig of {nominal.n_cameras} camera{'s' if nominal.n_cameras > 1 else ''} needs a "
-                           "goal pose: --s-star gives a stereo pair's features (use an experiment file with [goal])")
+        start = (pose_from_vector(args.start_pose, "--start-pose") if getattr(args, "start_pose", None) is not None
+                 else exp.start_c_T_o if exp is not None else None)
+        poses = run_poses(scenario, target, start, exp.goal_c_T_o if exp is not None else None, args.s_star)
     except (TargetError, ExperimentError) as exc:
         raise BadInput(str(exc)) from None
     except ValueError as exc:  # a marker behind a nominal camera at the desired pose
         raise BadInput(f"the goal: {exc}") from None
-    return RunSetup(scenario=scenario, target=target, s_star=s_star, p_star=p_star, e_T_object=e_T_o,
-                    experiment=None if exp is None else exp.to_dict())
+    return RunSetup(scenario=scenario, target=target, s_star=poses.s_star, p_star=poses.p_star,
+                    e_T_object=poses.e_T_object, experiment=None if exp is None else exp.to_dict())

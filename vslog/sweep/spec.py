@@ -222,10 +222,34 @@ def apply_values(options: dict, scenario: dict, values: dict[str, Any]) -> tuple
     return options, scenario
 
 
+def _experiment_base(options: dict, run: dict, origin: str, base_dir: Path | None):
+    """``[run] experiment = ...``: the options take the experiment's ``[run]`` where the sweep's
+    own ``[run]`` does not set them; the experiment's scenario (None: it names none) is returned.
+    The experiment is named in the options by the path it was found at (a runner loads it again)."""
+    from vslog.experiment_file import SHIPPED, ExperimentError, load_experiment
+
+    name = str(options["experiment"])
+    if name not in SHIPPED and base_dir is not None and not Path(name).is_absolute() and (base_dir / name).is_file():
+        name = str(base_dir / name)
+    try:
+        exp = load_experiment(name)
+    except ExperimentError as exc:
+        raise BadInput(f"{origin}: run.experiment: {exc}") from None
+    for k, v in exp.options.items():
+        if k not in run:
+            options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
+    options["experiment"] = name
+    return exp.scenario
+
+
 # -- scenario tables ----------------------------------------------------------------------------
 def full_scenario_table(name_or_path: str) -> dict[str, Any]:
     """The scenario's TOML table with every default written out (so that every value has a path)."""
-    sc = load_scenario(name_or_path)
+    return scenario_table(load_scenario(name_or_path))
+
+
+def scenario_table(sc) -> dict[str, Any]:
+    """:func:`full_scenario_table` of a loaded :class:`vslog.scenario.Scenario`."""
     d = tomllib.loads(sc.source)
     nom = sc.nominal
     if not isinstance(nom, StereoRig):  # a camera list: its own table, the start filled in
@@ -286,14 +310,18 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         if not check(v):
             raise BadInput(f"{origin}: run.{k} = {v!r}: must be {what}")
         options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
-    calib = str(options["calibration"])
     if base_dir is None and origin != "<string>":
         base_dir = Path(origin).parent
+    exp_scenario = None
+    if "experiment" in options:  # the experiment's settings, under the sweep's own [run]
+        exp_scenario = _experiment_base(options, run, origin, base_dir)
+    calib = str(options["calibration"])
     if calib not in ("ideal", "rough") and base_dir is not None and not Path(calib).is_absolute() \
             and (base_dir / calib).is_file():
         calib = str(base_dir / calib)
     try:
-        scenario = full_scenario_table(calib)
+        scenario = (scenario_table(exp_scenario) if exp_scenario is not None and "calibration" not in run
+                    else full_scenario_table(calib))
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
     options["calibration"] = calib
