@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 import robosuite
 
-from vslog.model import invert, make_transform, se3_log, transform_points
+from vslog.model import invert, make_transform, matrix_to_quat, se3_log, transform_points
 from vslog.scenario import Scenario
 from vslog.step import BlobStats, Observation
 from vslog.vision import BlobDetector, MarkerDetector
@@ -52,7 +52,8 @@ def _pose(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
 
 
 class RobosuiteBackend:
-    """The PA10 with the scenario's *true* stereo rig, servoing on the orange object.
+    """The PA10 with the scenario's *true* rig (the stereo pair, or 1-4 cameras), servoing on the
+    orange object or a target's markers.
 
     Parameters: ``scenario`` (its ``true`` rig is built into the model, its ``object_in_e`` fixes
     where the object stands), ``render`` (False: no images, features from projecting the true
@@ -63,7 +64,8 @@ class RobosuiteBackend:
     see :class:`vslog.vision.MarkerDetector`), ``feature`` (the blob's point feature, when no
     ``detector`` is given: ``centroid`` or ``bbox_center``), ``substeps`` (physics steps per
     control period: 20, a 1/600 s timestep; below 15 the joint-velocity PID no longer tracks,
-    docs/simulation.md section 5).
+    docs/simulation.md section 5), ``e_T_object`` (the object's start pose in ``F_e`` at the home
+    posture, 4x4: an experiment's; default: ``object_in_e`` with world-aligned axes).
 
     After each ``reset``/``step``: ``last_stage_ms`` holds that call's timings (ms) for ``twist``
     (Jacobian + q_dot), ``physics`` (the substeps + kinematics), ``cameras`` (wall time of
@@ -78,14 +80,17 @@ class RobosuiteBackend:
 
     def __init__(self, scenario: Scenario, *, render: bool = True, image_size: tuple[int, int] = (640, 480),
                  detector: BlobDetector | None = None, twist_controller: TwistController | None = None,
-                 target=None, feature: str = "centroid", substeps: int = _env.SUBSTEPS) -> None:
+                 target=None, feature: str = "centroid", substeps: int = _env.SUBSTEPS,
+                 e_T_object: np.ndarray | None = None) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         self.scenario = scenario
         self.target = target
-        #: k > 1: the markers are coloured discs on their own body, the orange object is parked away
-        self._k_target = target if target is not None and target.k > 1 else None
+        self._e_T_object = None if e_T_object is None else np.asarray(e_T_object, dtype=float)
+        #: k > 1 (or a posed object): the markers are coloured discs on their own body, the orange
+        #: object is parked away
+        self._k_target = target if target is not None and (target.k > 1 or self._e_T_object is not None) else None
         self.rig = scenario.true
         self.render = bool(render)
         self.width, self.height = (int(image_size[0]), int(image_size[1]))
@@ -96,7 +101,9 @@ class RobosuiteBackend:
         self.detector = detector or BlobDetector(feature=feature)
         self.twist = twist_controller or TwistController(q_limits=JOINT_LIMITS, qdot_max=MAX_JOINT_SPEED,
                                                          q_home=HOME_QPOS)
-        self.env = _env.StereoServoEnv(self.rig, target=self._k_target, substeps=self.substeps)
+        # the discs face the rig at the start: along the object frame's direction to F_e's origin
+        facing = (1.0, 0.0, 0.0) if self._e_T_object is None else tuple(invert(self._e_T_object)[:3, 3])
+        self.env = _env.StereoServoEnv(self.rig, target=self._k_target, substeps=self.substeps, facing=facing)
         self.model: mujoco.MjModel = self.env.sim.model._model
         self.data: mujoco.MjData = self.env.sim.data._data
         if abs(self.model.opt.timestep * self.substeps - self.dt) > 1e-12:
@@ -112,8 +119,7 @@ class RobosuiteBackend:
         self._marker_body = names(mujoco.mjtObj.mjOBJ_BODY, _env.MARKER_BODY)
         self._base_body = names(mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.root_body)
         self._flange_body = names(mujoco.mjtObj.mjOBJ_BODY, robot.robot_model.eef_name["right"])
-        self._cams = {"l": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_L),
-                      "r": names(mujoco.mjtObj.mjOBJ_CAMERA, _env.CAM_R)}
+        self._cams = {f: names(mujoco.mjtObj.mjOBJ_CAMERA, _env.camera_name(self.rig, f)) for f in self.rig.frame_ids}
         if self._k_target is not None:
             self._target_body = names(mujoco.mjtObj.mjOBJ_BODY, _env.TARGET_BODY)
             self._target_sites = [names(mujoco.mjtObj.mjOBJ_SITE, _env.TARGET_SITE.format(i))
@@ -151,13 +157,17 @@ class RobosuiteBackend:
         self.data.qpos[self._qpos_idx] = HOME_QPOS
         self._forward_kinematics()
         world_T_e = self._site_pose(self._e_site)
-        world_p = transform_points(world_T_e, self.scenario.object_in_e)
+        world_p = transform_points(world_T_e, self.scenario.object_in_e if self._e_T_object is None
+                                   else self._e_T_object[:3, 3])
         # the centroid site is at the object body's origin
         self.model.body_pos[self._obj_body] = world_p
         self.model.body_pos[self._stand_body] = [world_p[0], world_p[1], 0.0]
         body = self._obj_body
         if self._k_target is not None:  # the markers' body in the object's place; the object under the floor
             self.model.body_pos[self._target_body] = world_p
+            if self._e_T_object is not None:  # the experiment's start pose: the object frame turned too
+                self.model.body_quat[self._target_body] = matrix_to_quat(
+                    world_T_e[:3, :3] @ self._e_T_object[:3, :3])[[3, 0, 1, 2]]
             self.model.body_pos[self._obj_body] = [world_p[0], world_p[1], -5.0]
             body = self._target_body
         self._forward_kinematics()
@@ -188,14 +198,16 @@ class RobosuiteBackend:
         return world_T_mj @ make_transform(_env.MJCAM_R_CAM)
 
     def world_poses(self) -> dict[str, np.ndarray]:
-        """4x4 world poses of "base", "flange", "e", "l", "r", "object"."""
+        """4x4 world poses of "base", "flange", "e", each camera ("l", "r" or "c0", ...), "object"."""
         d = self.data
-        return {"base": _pose(d.xpos[self._base_body], d.xmat[self._base_body]),
-                "flange": _pose(d.xpos[self._flange_body], d.xmat[self._flange_body]),
-                "e": self._site_pose(self._e_site),
-                "l": self._camera_pose("l"), "r": self._camera_pose("r"),
-                "object": (self._site_pose(self._obj_site) if self._k_target is None else
-                           _pose(self.data.xpos[self._target_body], self.data.xmat[self._target_body]))}
+        out = {"base": _pose(d.xpos[self._base_body], d.xmat[self._base_body]),
+               "flange": _pose(d.xpos[self._flange_body], d.xmat[self._flange_body]),
+               "e": self._site_pose(self._e_site)}
+        for f in self._cams:
+            out[f] = self._camera_pose(f)
+        out["object"] = (self._site_pose(self._obj_site) if self._k_target is None else
+                         _pose(self.data.xpos[self._target_body], self.data.xmat[self._target_body]))
+        return out
 
     def render_images(self) -> dict[str, np.ndarray]:
         """RGB uint8 (H, W, 3), top row first, of both true cameras at the current state."""
@@ -204,8 +216,7 @@ class RobosuiteBackend:
         return {side: f.image for side, f in self._cameras.capture().items()}
 
     def _projected_blob(self, side: str, p_e: np.ndarray) -> BlobStats:
-        cam = self.rig.left if side == "l" else self.rig.right
-        assert cam is not None  # a stereo rig has both
+        cam = self.rig.cameras[self.rig.frame_ids.index(side)]
         if cam.to_camera(p_e)[2] <= 0:
             return BlobStats.lost("behind camera")
         uv, _ = cam.project(p_e)
@@ -224,13 +235,13 @@ class RobosuiteBackend:
             frames = self._cameras.capture(self.detector)  # both cameras at once, each with its vision
             self.last_stage_ms["cameras"] = (time.perf_counter() - t0) * 1e3
             images = {side: f.image for side, f in frames.items()}
-            blobs = (_blob(frames["l"]), _blob(frames["r"]))
+            blobs = tuple(_blob(frames[side]) for side in self._cams)
             for side, f in frames.items():
                 self.last_stage_ms[f"render_{side}"] = f.render_ms
                 self.last_stage_ms[f"vision_{side}"] = f.vision_ms
         else:
-            blobs = (self._projected_blob("l", p_e_true), self._projected_blob("r", p_e_true))
-        s = np.array([blobs[0].u, blobs[0].v, blobs[1].u, blobs[1].v], dtype=float)
+            blobs = tuple(self._projected_blob(side, p_e_true) for side in self._cams)
+        s = np.array([x for b in blobs for x in (b.u, b.v)], dtype=float)
         self._world_T_e_prev = world_T["e"]
         return Observation(sim_time=self._sim_time, s=s, blobs=blobs, p_e_true=p_e_true, v_meas=v_meas,
                            q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
@@ -248,14 +259,14 @@ class RobosuiteBackend:
             frames = self._cameras.capture(self.marker_detector)  # type: ignore[arg-type]  # k blobs per frame
             self.last_stage_ms["cameras"] = (time.perf_counter() - t0) * 1e3
             images = {side: f.image for side, f in frames.items()}
-            per_side = (frames["l"].blob, frames["r"].blob)  # type: ignore[assignment]
+            per_side = tuple(frames[side].blob for side in self._cams)  # type: ignore[misc]
             for side, f in frames.items():
                 self.last_stage_ms[f"render_{side}"] = f.render_ms
                 self.last_stage_ms[f"vision_{side}"] = f.vision_ms
         else:
-            per_side = tuple(tuple(self._projected_blob(side, p) for p in p_e) for side in ("l", "r"))
-        pairs = tuple(zip(per_side[0], per_side[1], strict=True))
-        s = np.array([x for b_l, b_r in pairs for x in (b_l.u, b_l.v, b_r.u, b_r.v)], dtype=float)
+            per_side = tuple(tuple(self._projected_blob(side, p) for p in p_e) for side in self._cams)
+        pairs = tuple(zip(*per_side, strict=True))  # per marker, one blob per camera
+        s = np.array([x for marker in pairs for b in marker for x in (b.u, b.v)], dtype=float)
         self._world_T_e_prev = world_T["e"]
         return Observation(sim_time=self._sim_time, s=s, blobs=pairs[0], p_e_true=p_e.reshape(-1), v_meas=v_meas,
                            q=self.data.qpos[self._qpos_idx].copy(), qdot=self.data.qvel[self._qvel_idx].copy(),
@@ -368,6 +379,7 @@ class RobosuiteBackend:
             "image_size": [self.width, self.height],
             "rig_offset_m": _env.RIG_OFFSET,
             "object_in_e_m": np.asarray(self.scenario.object_in_e).tolist(),
+            **({"e_T_object_start": self._e_T_object.tolist()} if self._e_T_object is not None else {}),
             "true_rig": self.rig.to_dict(),
             "seed": self.seed,
             **({"feature": self.detector.feature} if self.detector.feature != "centroid" else {}),

@@ -1,4 +1,5 @@
-"""The robosuite task of vslog: the PA10 with the stereo rig on its flange, in front of the object.
+"""The robosuite task of vslog: the PA10 with the stereo rig (or a rig of 1-4 cameras) on its
+flange, in front of the object.
 
 ``StereoServoEnv`` is a ``ManipulationEnv`` like the stock tasks: robosuite builds the robot
 (``PA10``, no gripper, no mount), merges our arena (``assets/scene.xml``) and compiles. We add
@@ -19,7 +20,7 @@ from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import Arena
 from robosuite.models.tasks import ManipulationTask
 
-from vslog.model import StereoRig
+from vslog.model import Rig, StereoRig
 from vslog.model.se3 import matrix_to_quat
 
 from .pa10 import ASSETS
@@ -55,10 +56,16 @@ def _fmt(a) -> str:
     return " ".join(repr(float(x)) for x in np.ravel(a))
 
 
-def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
+def camera_name(rig: Rig, frame: str) -> str:
+    """The MuJoCo name of a rig camera: the stereo pair's ``vslog_cam_l``, ``vslog_cam_r`` (as
+    ever), ``vslog_cam_c0``, ... for a rig of N cameras."""
+    return {"l": CAM_L, "r": CAM_R}[frame] if isinstance(rig, StereoRig) else f"vslog_cam_{frame}"
+
+
+def rig_body(rig: Rig, offset: float = RIG_OFFSET) -> ET.Element:
     """The rig as an MJCF body for the flange: frame ``F_e`` at ``offset`` along the flange z axis,
     turned 180 deg about it (so that, with the arm at home, x is right and y down), the ``F_e``
-    site, a bar with two camera housings behind the optical centres, and the two true cameras.
+    site, a bar with a camera housing behind each optical centre, and the true cameras.
 
     A camera of ours with pose ``e_T_c`` becomes a MuJoCo camera at ``e_t_c`` with orientation
     ``e_R_c diag(1, -1, -1)`` (MuJoCo cameras look along their -Z with Y up).
@@ -72,7 +79,8 @@ def rig_body(rig: StereoRig, offset: float = RIG_OFFSET) -> ET.Element:
                   pos=_fmt([0, 0, 0.006 - offset]), rgba=grey, **common)
     ET.SubElement(body, "geom", name="vslog_rig_bar", type="box", size=_fmt([0.085, 0.016, 0.010]),
                   pos=_fmt([0, 0, 0.022 - offset]), rgba=grey, **common)
-    for side, cam, name in (("l", rig.left, CAM_L), ("r", rig.right, CAM_R)):
+    for side, cam in zip(rig.frame_ids, rig.cameras, strict=True):
+        name = camera_name(rig, side)
         t = cam.e_T_c[:3, 3]
         # housings end 4 mm behind the optical centre: nothing of the rig is in the field of view
         ET.SubElement(body, "geom", name=f"vslog_rig_housing_{side}", type="box", size=_fmt([0.016, 0.016, 0.012]),
@@ -92,15 +100,16 @@ TARGET_SITE = "vslog_target_marker{}"
 MARKER_DISC = (0.015, 0.001)
 
 
-def target_body(target) -> ET.Element:
+def target_body(target, facing=(1.0, 0.0, 0.0)) -> ET.Element:
     """The markers of a :class:`vslog.target.Target` as one static body (the object frame,
-    world-aligned; placed at reset): per marker a site at its position and a disc of its colour
-    facing the rig (a flat patch: its silhouette centroid is its centre, seen head-on)."""
+    world-aligned unless an experiment poses it; placed at reset): per marker a site at its
+    position and a disc of its colour facing the rig along ``facing`` (in the object frame; a
+    flat patch: its silhouette centroid is its centre, seen head-on)."""
     body = ET.Element("body", name=TARGET_BODY, pos="0 0 -5")
     for i, m in enumerate(target.markers):
         ET.SubElement(body, "site", name=TARGET_SITE.format(i), pos=_fmt(m.position_o), size="0.002", group="5")
         ET.SubElement(body, "geom", name=f"vslog_target_disc{i}", type="cylinder", pos=_fmt(m.position_o),
-                      size=_fmt(MARKER_DISC), zaxis="1 0 0", rgba=_fmt([*m.colour.rgb, 1.0]), contype="0",
+                      size=_fmt(MARKER_DISC), zaxis=_fmt(facing), rgba=_fmt([*m.colour.rgb, 1.0]), contype="0",
                       conaffinity="0", group="1")
     return body
 
@@ -109,10 +118,10 @@ class ServoArena(Arena):
     """``assets/scene.xml``: grey floor and walls, the object on its stand, the test marker;
     with a k-point ``target``, its markers too (:func:`target_body`)."""
 
-    def __init__(self, target=None) -> None:
+    def __init__(self, target=None, facing=(1.0, 0.0, 0.0)) -> None:
         super().__init__(str(SCENE_XML))
         if target is not None:
-            self.worldbody.append(target_body(target))
+            self.worldbody.append(target_body(target, facing))
 
 
 class StereoServoEnv(ManipulationEnv):
@@ -123,11 +132,12 @@ class StereoServoEnv(ManipulationEnv):
     (patched) ``JOINT_VELOCITY`` controller tracks them at the physics rate.
     """
 
-    def __init__(self, rig: StereoRig, *, rig_offset: float = RIG_OFFSET, target=None,
-                 substeps: int = SUBSTEPS) -> None:
+    def __init__(self, rig: Rig, *, rig_offset: float = RIG_OFFSET, target=None,
+                 substeps: int = SUBSTEPS, facing=(1.0, 0.0, 0.0)) -> None:
         self.rig = rig
         self.rig_offset = float(rig_offset)
         self.target = target  # k-point markers (None: the orange object alone)
+        self.facing = tuple(float(x) for x in facing)  # the markers' discs, in the object frame
         self.timestep = timestep(substeps)  # read by _load_model, during the base class' construction
         saved = macros.SIMULATION_TIMESTEP
         macros.SIMULATION_TIMESTEP = self.timestep  # read once, in initialize_time() at construction
@@ -157,7 +167,7 @@ class StereoServoEnv(ManipulationEnv):
         robot_model.set_base_xpos([0.0, 0.0, 0.0])
         hand = robot_model.worldbody.find(f".//body[@name='{robot_model.eef_name['right']}']")
         hand.append(rig_body(self.rig, self.rig_offset))
-        self.model = ManipulationTask(mujoco_arena=ServoArena(self.target), mujoco_robots=[robot_model])
+        self.model = ManipulationTask(mujoco_arena=ServoArena(self.target, self.facing), mujoco_robots=[robot_model])
         root = self.model.root
         option = root.find("option")
         if option is None:
