@@ -70,7 +70,7 @@ def test_bad_calibration_files(capsys, tmp_path, content, message):
 
 
 def test_a_calibration_directory_is_bad_input(capsys, tmp_path):
-    assert_refused(capsys, tmp_path, ["--calibration", str(tmp_path)], "no such file")
+    assert_refused(capsys, tmp_path, ["--calibration", str(tmp_path)], "is a directory")
 
 
 @pytest.mark.parametrize("rules, message", [

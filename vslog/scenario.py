@@ -57,15 +57,21 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         origin = key
     else:
         path = Path(key)
-        if not path.is_file():
+        if not path.exists():
             raise ScenarioError(f"calibration {key!r}: not one of {', '.join(SHIPPED)} and no such file")
         text, origin = read_text(path, "calibration", ScenarioError), str(path)
     return parse_scenario(text, origin)
 
 
 def parse_scenario(text: str, origin: str = "<string>") -> Scenario:
-    """A scenario from its TOML text; every problem is one :class:`ScenarioError` naming the key."""
-    return scenario_from_table(parse_toml(text, origin, ScenarioError), text, origin)
+    """A scenario from its TOML text; every problem is one :class:`ScenarioError` naming the key.
+    A text without a single key (an empty file, or only comments) is refused: every key has a
+    default, so it would silently be the ideal rig under the file's name."""
+    d = parse_toml(text, origin, ScenarioError)
+    if not d:
+        raise ScenarioError(f"{origin}: no key at all (an empty scenario): give at least its name "
+                            f"(known keys: {', '.join(TOP_KEYS)}; the ideal rig ships as 'ideal')")
+    return scenario_from_table(d, text, origin)
 
 
 @functools.lru_cache(maxsize=64)

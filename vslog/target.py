@@ -18,14 +18,15 @@ nominal rig: ``s*_i = project_nominal(p*_o + e_R_o m_i)``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from .errors import BadInput
 from .model import StereoRig, so3_exp, triangulate
+from .tomlfile import parse_toml, read_text
 
 SHIPPED = ("point", "pair", "triangle", "square")
 
@@ -59,7 +60,7 @@ COLOURS: dict[str, Colour] = {c.name: c for c in (
 )}
 
 
-class TargetError(ValueError):
+class TargetError(BadInput):
     """A target file that cannot be read or holds a bad value."""
 
 
@@ -137,9 +138,9 @@ def load_target(name_or_path: str | Path) -> Target:
     if key in SHIPPED:
         return parse_target(resources.files("vslog.data.targets").joinpath(f"{key}.toml").read_text(), key)
     path = Path(key)
-    if not path.is_file():
+    if not path.exists():
         raise TargetError(f"target {key!r}: not one of {', '.join(SHIPPED)} and no such file")
-    return parse_target(path.read_text(), str(path))
+    return parse_target(read_text(path, "target", TargetError), str(path))
 
 
 def _numbers(value, n: int, where: str, origin: str, integer: bool = False) -> list[float]:
@@ -176,10 +177,7 @@ def _colours(d: dict, origin: str) -> dict[str, Colour]:
 
 def parse_target(text: str, origin: str = "<string>") -> Target:
     """A target from its TOML text (format: docs/targets.md); every check is a :class:`TargetError`."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TargetError(f"{origin}: not valid TOML ({exc})") from None
+    d = parse_toml(text, origin, TargetError)
     unknown = set(d) - {"name", "description", "marker", "colours", "desired"}
     if unknown:
         raise TargetError(f"{origin}: unknown key(s) {sorted(unknown)}")

@@ -1,25 +1,69 @@
-"""Reading the TOML files a user hands vslog (scenarios, rules, tolerances): every way a file
-can be unusable (missing, unreadable, not UTF-8, not TOML, nested beyond reason) is one
-:class:`vslog.errors.BadInput` line naming the file, never a traceback."""
+"""Reading the files a user hands vslog (scenarios, rules, tolerances, topics, sweeps, targets,
+report JSON): every way a file can be unusable (missing, not a regular file, larger than any such
+file can reasonably be, unreadable, not UTF-8, not TOML, nested beyond reason) is one
+:class:`vslog.errors.BadInput` line naming the file, never a traceback, a hang or a read until
+memory runs out.
+
+Only a regular file is opened: a FIFO would block the open (and the read) until some other
+process writes, a device such as ``/dev/zero`` never ends. :func:`regular_file_problem` is that
+check for the readers of other files (run logs, bags).
+"""
 
 from __future__ import annotations
 
+import os
+import stat
 import tomllib
 from pathlib import Path
 
 from .errors import BadInput
 
+#: The largest text input read whole (bytes): 1 MiB, about a hundred times the largest file
+#: vslog ships (the paper's rules, 9 KB).
+MAX_TEXT_BYTES = 1 << 20
 
-def read_text(path: Path, what: str, error: type[BadInput] = BadInput) -> str:
-    """The UTF-8 text of ``path``; ``what`` names the file in messages ("rules file", ...)."""
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def regular_file_problem(mode: int) -> str | None:
+    """None for a regular file's ``st_mode``, else what it is instead ("a FIFO (named pipe)", ...)."""
+    if stat.S_ISREG(mode):
+        return None
+    return next((what for test, what in _KINDS if test(mode)), "not a regular file")
+
+
+def read_bytes(path: Path, what: str, error: type[BadInput] = BadInput, max_bytes: int = MAX_TEXT_BYTES) -> bytes:
+    """The bytes of the regular file ``path``, at most ``max_bytes`` of them (else ``error``);
+    ``what`` names the file in messages ("rules file", ...)."""
     try:
-        data = path.read_bytes()
+        st = os.stat(path)  # before opening: opening a FIFO blocks until a writer comes
     except FileNotFoundError:
         raise error(f"{what} {path}: no such file") from None
-    except IsADirectoryError:
-        raise error(f"{what} {path}: is a directory") from None
     except OSError as exc:
         raise error(f"{what} {path}: cannot read it ({exc.strerror or exc})") from None
+    problem = regular_file_problem(st.st_mode)
+    if problem == "a directory":
+        raise error(f"{what} {path}: is a directory")
+    if problem is not None:
+        raise error(f"{what} {path}: {problem}, not a regular file")
+    try:
+        # O_NONBLOCK: should the path have become a FIFO since the stat, the open still returns
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as f:
+            if regular_file_problem(os.fstat(f.fileno()).st_mode) is not None:
+                raise error(f"{what} {path}: not a regular file")
+            data = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise error(f"{what} {path}: cannot read it ({exc.strerror or exc})") from None
+    if len(data) > max_bytes:
+        raise error(f"{what} {path}: more than {_size(max_bytes)}, the most vslog reads of such a file")
+    return data
+
+
+def read_text(path: Path, what: str, error: type[BadInput] = BadInput, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of the regular file ``path`` (:func:`read_bytes`)."""
+    data = read_bytes(path, what, error, max_bytes)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -35,3 +79,7 @@ def parse_toml(text: str, origin: str, error: type[BadInput] = BadInput) -> dict
         raise error(f"{origin}: not valid TOML ({exc})") from None
     except RecursionError:  # tomllib recurses per nesting level: thousands of [[[...]]] exhaust the stack
         raise error(f"{origin}: not valid TOML (arrays or tables nested too deeply)") from None
+
+
+def _size(n: int) -> str:
+    return f"{n / (1 << 20):g} MiB" if n >= 1 << 20 else f"{n:,} bytes"

@@ -63,7 +63,7 @@ class RunData:
         path = Path(path)
         if path.is_dir():
             raise BadInput(f"{path}: is a directory, not a run log")
-        if not path.is_file():
+        if not path.exists():
             raise BadInput(f"{path}: no such file")
         try:
             from vslog.log import LogError, read_run

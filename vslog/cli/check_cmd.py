@@ -11,9 +11,13 @@ from pathlib import Path
 from vslog.cli._args import nonempty_path
 from vslog.errors import BadInput
 
+#: The largest report JSON read (bytes): one run's report is a few tens of KB; a list of a
+#: thousand of them fits.
+MAX_REPORT_JSON_BYTES = 64 << 20
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+    p.add_argument("runs", nargs="+", type=nonempty_path, metavar="RUN",
                    help="run logs (.mcap), or report JSON files (.json from vslog report --json: one report or a list)")
     p.add_argument("--rules", default=None, metavar="FILE",
                    help="rules TOML file, or a shipped set: paper (the default, vslog/data/rules/paper.toml: the "
@@ -30,11 +34,12 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
     """``(name, report JSON)`` of each run in ``path``: a run log, a report JSON file, or a
     list of them (``vslog report A.mcap B.mcap --json``, named by their ``source``)."""
     if path.suffix.lower() == ".json":
+        from vslog.tomlfile import read_text
+
+        text = read_text(path, "report JSON", max_bytes=MAX_REPORT_JSON_BYTES)
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise BadInput(f"{path}: no such file") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
             raise BadInput(f"{path}: not a readable report JSON ({exc})") from None
         except RecursionError:  # json recurses per nesting level; a report is a few levels deep
             raise BadInput(f"{path}: not a report JSON (nested too deeply)") from None
@@ -45,7 +50,7 @@ def load_reports(path: Path) -> list[tuple[str, dict]]:
         if len(docs) == 1:
             return [(str(path), docs[0])]
         return [(str(d.get("source") or f"{path}[{i}]"), d) for i, d in enumerate(docs)]
-    if not path.is_file():
+    if not path.exists():
         raise BadInput(f"{path}: no such file")
     from vslog_analysis import report_json
 

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
 from vslog.errors import BadInput
 
 
@@ -16,7 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tol", action="append", default=[], metavar="FIELD=ABS[,REL]",
                    help="tolerance of one field: pass when |c - b| <= ABS + REL |b| (repeatable; "
                         "e.g. --tol v_cmd=1e-6,1e-4); see docs/ci.md for the defaults")
-    p.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
+    p.add_argument("--tolerances", type=nonempty_path, default=None, metavar="FILE",
                    help="TOML file of [tolerance.FIELD] tables with abs and/or rel (--tol wins over it)")
     p.add_argument("--exact", action="store_true",
                    help="every tolerance zero: any difference fails (a re-run of the same seed passes)")
@@ -28,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _load(path: Path):
     from vslog.log import read_run
 
-    if not path.is_file():
+    if not path.exists():
         raise BadInput(f"{path}: no such file")
     return read_run(path)
 

@@ -52,7 +52,7 @@ ANALYSIS_SERIES = (
 
 def load_run(path: Path):
     """``read_run`` with its errors as one-line BadInput."""
-    if not path.is_file():
+    if not path.exists():
         raise BadInput(f"{path}: no such file")
     try:
         run = read_run(path)
