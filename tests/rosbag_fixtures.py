@@ -116,11 +116,14 @@ def _encode(img: np.ndarray, enc: str, msg_header, T):
 def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg", drop_right: tuple[int, ...] = (),
               jitter_ns: np.ndarray | None = None, right_offset_ns: int = 0, tx: bool = True,
               twist_stamped: bool = True, joints: bool = True, storage: str = "mcap",
-              track=features, info_size: tuple[int, int] = (W, H)) -> dict[str, str]:
+              track=features, info_size: tuple[int, int] = (W, H),
+              raw: dict[tuple[str, int], bytes] | None = None) -> dict[str, str]:
     """A rosbag2 (MCAP storage) of a stereo recording written with the ``rosbags`` writer:
     ``n`` frame pairs at 30 Hz painted at ``track(k)`` (:func:`features`), one camera info per frame, a twist
     per frame stamped at the frame time (:func:`twist`), joint states. ``jitter_ns`` (n, 2) is
-    added to the left/right image stamps. Returns the topic names."""
+    added to the left/right image stamps. ``raw`` replaces the serialized message of a role
+    (a key of :data:`TOPICS`) at frame ``k`` with the given bytes (a hostile bag). Returns the
+    topic names."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from vslog.model import PinholeCamera
@@ -129,6 +132,10 @@ def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg
     ts = rm.typestore()
     T = ts.types
     jitter = np.zeros((n, 2), dtype=np.int64) if jitter_ns is None else np.asarray(jitter_ns, dtype=np.int64)
+    raw = raw or {}
+
+    def cdr(role: str, k: int, msg) -> bytes:
+        return raw[role, k] if (role, k) in raw else rm.serialize(msg)
     cam = PinholeCamera(FU, FV, width=info_size[0], height=info_size[1])
     img_types = {"left": "sensor_msgs/msg/CompressedImage" if left in ("jpeg", "png") else "sensor_msgs/msg/Image",
                  "right": "sensor_msgs/msg/CompressedImage" if right in ("jpeg", "png") else "sensor_msgs/msg/Image"}
@@ -153,12 +160,13 @@ def write_bag(path: Path, n: int = 12, *, left: str = "jpeg", right: str = "jpeg
                 stamp = t + int(jitter[k, j]) + (right_offset_ns if side == "right" else 0)
                 img = paint_blob((s[2 * j], s[2 * j + 1]), W, H, radius=10.0)
                 _, msg = _encode(img, enc, rm.header(stamp, side), T)
-                w.write(c[f"{side}_image"], stamp, rm.serialize(msg))
+                w.write(c[f"{side}_image"], stamp, cdr(f"{side}_image", k, msg))
                 info = rm.camera_info(cam, stamp, side, (-FU * BASELINE if tx else 0.0) if side == "right" else 0.0)
-                w.write(c[f"{side}_camera_info"], stamp, rm.serialize(info))
+                w.write(c[f"{side}_camera_info"], stamp, cdr(f"{side}_camera_info", k, info))
             v = twist(k)
             msg = rm.twist_stamped(v, t, "e") if twist_stamped else rm.twist_stamped(v, t, "e").twist
-            w.write(c["twist"], t + 1000, rm.serialize(msg))  # published just after the frame time
+            # published just after the frame time
+            w.write(c["twist"], t + 1000, cdr("twist", k, msg))
             if joints:
                 w.write(c["joint_states"], t, rm.serialize(T["sensor_msgs/msg/JointState"](
                     header=rm.header(t, "base"), name=[f"j{i}" for i in range(7)], position=np.full(7, 0.1 * k),

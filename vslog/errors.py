@@ -15,3 +15,12 @@ class InvalidValue(ValueError):
     def __init__(self, name: str, problem: str) -> None:
         super().__init__(f"{name} {problem}")
         self.name, self.problem = name, problem
+
+
+class OutputExists(BadInput):
+    """An output that exists, and overwriting it was not asked for (``force=False``). ``path``
+    is the output; the CLI names the option that overwrites it (``--force``)."""
+
+    def __init__(self, path: object) -> None:
+        super().__init__(f"{path} exists; not overwriting it (force=True overwrites it)")
+        self.path = path

@@ -1,4 +1,6 @@
-"""JPEG/PNG encoding of camera frames, shared by every sink that needs the bytes.
+"""JPEG/PNG encoding of camera frames, shared by every sink that needs the bytes, and the size
+of an encoded frame read from its header (:func:`encoded_size`: a reader checks it before it
+decodes anything).
 
 The MCAP log and the live Rerun stream both want JPEG frames; :meth:`Observation.encoded_image`
 encodes each frame once per format and setting, whichever sink's worker thread asks first
@@ -28,3 +30,50 @@ def encode_image(rgb: np.ndarray, fmt: str, param: int) -> bytes:
     if not ok:
         raise RuntimeError(f"OpenCV could not encode a {img.shape} image as {fmt}")
     return buf.tobytes()
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: JPEG start-of-frame markers (baseline, extended, progressive, lossless; Huffman or arithmetic):
+#: 0xC0-0xCF except DHT (0xC4), JPG (0xC8) and DAC (0xCC).
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+_JPEG_NO_LENGTH = frozenset([0x01, *range(0xD0, 0xD8)])  # TEM, RST0-7: markers without a segment
+
+
+def encoded_size(data: bytes | memoryview | np.ndarray) -> tuple[int, int] | None:
+    """``(width, height)`` of a PNG (its IHDR) or JPEG (its start-of-frame segment) read from the
+    header alone, no pixel decoded (OpenCV has no call for it: ``imdecode`` allocates the whole
+    frame first); None when ``data`` is neither, or its header is cut or damaged."""
+    b = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+    if b[:8].tobytes() == _PNG_SIGNATURE:
+        if len(b) < 24 or b[12:16].tobytes() != b"IHDR":
+            return None
+        return _be(b[16:20]), _be(b[20:24])
+    if b[:2].tobytes() != b"\xff\xd8":
+        return None
+    i, n = 2, len(b)
+    while i + 4 <= n:
+        if int(b[i]) != 0xFF:
+            return None
+        marker = int(b[i + 1])
+        if marker == 0xFF:  # fill byte before a marker
+            i += 1
+            continue
+        if marker in _JPEG_NO_LENGTH:
+            i += 2
+            continue
+        length = _be(b[i + 2:i + 4])
+        if length < 2:
+            return None
+        if marker in _JPEG_SOF:
+            if length < 7 or i + 9 > n:
+                return None
+            return _be(b[i + 7:i + 9]), _be(b[i + 5:i + 7])
+        if marker in (0xD9, 0xDA):  # end of image, start of scan: no frame header before the data
+            return None
+        i += 2 + length
+    return None
+
+
+def _be(b: np.ndarray) -> int:
+    """A big-endian unsigned integer."""
+    return int.from_bytes(b.tobytes(), "big")

@@ -5,13 +5,19 @@ See ``docs/real-data.md``."""
 from __future__ import annotations
 
 import argparse
-import sys
+
+from vslog.cli._args import nonempty_path
+
+#: ``import_bag`` parameter -> the option that sets it, for error messages.
+OPTION_OF = {"law": "--law", "s_star": "--s-star", "positioning_s": "--positioning-s"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", metavar="BAG", help="rosbag2 directory or .mcap file")
-    parser.add_argument("--topics", required=True, metavar="TOPICS.toml", help="which topics carry what")
-    parser.add_argument("--out", required=True, metavar="DIR", help="output directory: DIR/<law>.mcap")
+    parser.add_argument("bag", metavar="BAG", type=nonempty_path, help="rosbag2 directory or .mcap file")
+    parser.add_argument("--topics", required=True, metavar="TOPICS.toml", type=nonempty_path,
+                        help="which topics carry what")
+    parser.add_argument("--out", required=True, metavar="DIR", type=nonempty_path,
+                        help="output directory: DIR/<law>.mcap")
     from vslog.defaults import LAW_NAMES
 
     parser.add_argument("--law", choices=LAW_NAMES, help="the law that ran (else TOPICS.toml)")
@@ -21,20 +27,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="time from the first frame pair where the secondary phase starts (else TOPICS.toml)")
     parser.add_argument("--no-images", action="store_true", help="do not copy the camera frames into the log")
     parser.add_argument("--force", action="store_true", help="overwrite an existing DIR/<law>.mcap")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.errors import BadInput
+    from vslog.cli._progress import progress_bar
+    from vslog.errors import BadInput, InvalidValue
     from vslog.ros import import_bag, load_topics
 
-    if args.positioning_s is not None and not args.positioning_s >= 0:
-        raise BadInput(f"--positioning-s must be >= 0, got {args.positioning_s!r}")
     topics = load_topics(args.topics)
-    res = import_bag(args.bag, topics, args.out, law=args.law, s_star=tuple(args.s_star) if args.s_star else None,
-                     positioning_s=args.positioning_s, force=args.force, images=not args.no_images,
-                     progress=sys.stderr.isatty())
+    try:
+        with progress_bar("import: bag messages", disabled=args.no_progress) as progress:
+            res = import_bag(args.bag, topics, args.out, law=args.law,
+                             s_star=tuple(args.s_star) if args.s_star else None, positioning_s=args.positioning_s,
+                             force=args.force, images=not args.no_images, progress=progress)
+    except InvalidValue as exc:
+        raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
     c = res.counts
+    skipped = c["undecodable_left"] + c["undecodable_right"]
     print(f"{res.path}: {res.steps} steps from {c['pairs_used']} frame pairs "
           f"({c['left_dropped']} left and {c['right_dropped']} right frames unpaired, "
-          f"{c['pairs_before_first_twist']} pairs before the first twist dropped)")
+          f"{c['pairs_before_first_twist']} pairs before the first twist dropped"
+          + (f", {c['undecodable_left']} left and {c['undecodable_right']} right frames without pixels "
+             "or undecodable skipped" if skipped else "") + ")")
     return 0

@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
+
+from vslog.cli._args import nonempty_path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("runs", nargs="+", metavar="RUN.mcap", help="run log(s) to describe")
+    parser.add_argument("runs", nargs="+", metavar="RUN.mcap", type=nonempty_path, help="run log(s) to describe")
     parser.add_argument("--json", action="store_true", help="print JSON (a list when several runs are given)")
 
 
@@ -30,8 +33,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _describe(path: str) -> dict:
-    """A vslog run log: ``inspect_log``; any other MCAP file or a rosbag2 directory: its listing."""
+def _describe(path: Path) -> dict:
+    """A vslog run log: ``inspect_log``; any other MCAP file or a rosbag2 directory: its listing
+    (after the same structure and CRC checks as every command's reader of run logs)."""
     from vslog.errors import BadInput
     from vslog.log import inspect_log
     from vslog.log.mcap_listing import list_recording
@@ -39,6 +43,8 @@ def _describe(path: str) -> dict:
     try:
         listing = list_recording(path)
     except BadInput:
+        if path.is_dir():  # a bag directory: its reader's error is the one to show
+            raise
         return inspect_log(path)  # a truncated run log, or the reader's own error for a bad file
     return inspect_log(path) if listing["vslog_log"] else listing
 

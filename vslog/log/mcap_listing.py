@@ -35,6 +35,14 @@ def list_recording(path: str | os.PathLike) -> dict:
 def _mcap(path: Path) -> tuple[list[dict], dict]:
     from mcap.reader import make_reader
 
+    from .reader import _open_checked, scan
+    from .rosbag2_reader import one_line
+
+    # the structure and the summary CRC first, as every reader of run logs checks them: the mcap
+    # library reads the summary as it is, and one flipped bit there renames a topic
+    f, size = _open_checked(path)  # a regular MCAP file (a FIFO is refused, not opened)
+    with f:
+        scan(path, f, size, check_data_crc=False)
     try:
         with open(path, "rb") as f:
             reader = make_reader(f)
@@ -60,7 +68,7 @@ def _mcap(path: Path) -> tuple[list[dict], dict]:
                 meta_names = sorted({m.name for m in summary.metadata_indexes})
                 start, end = summary.statistics.message_start_time, summary.statistics.message_end_time
     except Exception as exc:  # the mcap library raises its own errors, struct.error, ... on garbage
-        raise BadInput(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+        raise BadInput(f"{path}: not a readable MCAP file ({one_line(exc)})") from None
     topics = []
     for cid, ch in sorted(channels.items()):
         s = schemas.get(ch.schema_id)
@@ -75,16 +83,18 @@ def _mcap(path: Path) -> tuple[list[dict], dict]:
 
 
 def _rosbag2(path: Path) -> tuple[list[dict], dict]:
-    from rosbags.rosbag2 import Reader
+    from .rosbag2_reader import one_line, open_bag
 
+    reader = open_bag(path)
     try:
-        with Reader(path) as reader:
-            topics = [{"topic": t, "schema": info.msgtype or "", "schema_encoding": "ros2msg", "encoding": "cdr",
-                       "messages": int(info.msgcount), "first_ns": None, "last_ns": None}
-                      for t, info in sorted(reader.topics.items())]
-            extra = {"kind": "rosbag2", "size_bytes": sum(p.stat().st_size for p in path.rglob("*") if p.is_file()),
-                     "ros_distro": reader.ros_distro, "start_ns": reader.start_time if reader.message_count else None,
-                     "end_ns": reader.end_time if reader.message_count else None}
+        topics = [{"topic": t, "schema": info.msgtype or "", "schema_encoding": "ros2msg", "encoding": "cdr",
+                   "messages": int(info.msgcount), "first_ns": None, "last_ns": None}
+                  for t, info in sorted(reader.topics.items())]
+        extra = {"kind": "rosbag2", "size_bytes": sum(p.stat().st_size for p in path.rglob("*") if p.is_file()),
+                 "ros_distro": reader.ros_distro, "start_ns": reader.start_time if reader.message_count else None,
+                 "end_ns": reader.end_time if reader.message_count else None}
     except Exception as exc:  # rosbags raises ReaderError, but also KeyError/ValueError on garbage
-        raise BadInput(f"{path}: not a readable rosbag2 directory ({type(exc).__name__}: {exc})") from None
+        raise BadInput(f"{path}: cannot read the bag ({one_line(exc)})") from None
+    finally:
+        reader.close()
     return topics, extra

@@ -8,6 +8,14 @@ loaded whole):
    of each camera (all small);
 2. if the log keeps images (the default), the frames of the kept pairs again, to store them.
 
+Before either pass, the first ``CameraInfo`` of each camera is read: it gives the nominal rig and
+the frame size, and every frame's size is read from its header (PNG IHDR, JPEG start of frame,
+the raw ``Image`` fields) and checked against it before a pixel is decoded, so that memory stays
+bounded by the largest valid frame (:data:`MAX_FRAME_PIXELS` at most). A message that is not
+valid CDR for its type, or a frame of another size than its camera info, is bad input naming
+the topic and the message's index; a frame without pixels (empty, zero-sized) or that does not
+decode is skipped and counted (``undecodable_left``, ``undecodable_right``), like a dropped one.
+
 Frames are paired by header stamp: left and right frames that are each other's nearest, less
 than half a frame period apart (the period: median stamp step of each camera). A pair's time is
 its later stamp; its twist the last one commanded at or before it (the stamp of a
@@ -23,8 +31,9 @@ measured-twist topic.
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,13 +41,18 @@ from typing import Any
 import numpy as np
 
 from vslog.defaults import LAW_NAMES
-from vslog.errors import BadInput
+from vslog.errors import BadInput, InvalidValue, OutputExists
 from vslog.step import BlobStats, Observation, Phase, ServoStep
 
 from . import messages as rm
 from .topics import Topics
 
 SIDES = ("left", "right")
+#: The largest frame imported (pixels, 8192 x 8192): decoding one and finding its blob holds about
+#: 14 bytes a pixel (the decoded frame, its RGB and HSV copies, the mask, the labels).
+MAX_FRAME_PIXELS = 1 << 26
+#: Messages read between two calls of an import's ``progress`` callback.
+PROGRESS_EVERY = 16
 
 
 @dataclass
@@ -102,39 +116,88 @@ def pair_frames(t_left: np.ndarray, t_right: np.ndarray) -> Pairing:
     return Pairing(li, ri, period, int(len(L) - keep.sum()), int(len(R) - keep.sum()))
 
 
-def _open_reader(bag: Path):
-    from rosbags.rosbag2 import Reader
+def _messages(reader, bag: Path, conns: list) -> Iterator[tuple[Any, int, bytes, int]]:
+    """``(connection, bag time, raw CDR, index)`` of the messages on ``conns``, ``index`` counting
+    each topic's messages from 0 (bag order, as ``ros2 bag`` numbers them)."""
+    from vslog.log.rosbag2_reader import one_line
 
-    if not bag.exists():
-        raise BadInput(f"{bag}: no such bag (a rosbag2 directory or its .mcap file)")
+    seen: dict[str, int] = {}
     try:
-        reader = Reader(bag)
-        reader.open()
-    except Exception as exc:  # rosbags raises ReaderError, but also KeyError/ValueError on garbage
-        raise BadInput(f"{bag}: cannot read the bag ({type(exc).__name__}: {exc})") from None
-    return reader
-
-
-def _messages(reader, bag: Path, conns: list) -> Iterator[tuple[Any, int, bytes]]:
-    try:
-        yield from reader.messages(connections=conns)
+        for conn, t_bag, raw in reader.messages(connections=conns):
+            k = seen.get(conn.topic, 0)
+            seen[conn.topic] = k + 1
+            yield conn, t_bag, raw, k
     except BadInput:
         raise
     except Exception as exc:
-        raise BadInput(f"{bag}: the bag is corrupt or truncated ({type(exc).__name__}: {exc})") from None
+        raise BadInput(f"{bag}: the bag is corrupt or truncated ({one_line(exc)})") from None
 
 
-def _progress(total: int, label: str, enabled: bool):
-    if not enabled:
+def _deserialize(raw: bytes, conn, k: int, bag: Path) -> Any:
+    """The message, or BadInput naming its topic and index: bytes that are not CDR of the topic's
+    type mean a damaged bag or a wrong type in its metadata, nothing a skipped frame would mend."""
+    from vslog.log.rosbag2_reader import one_line
+
+    try:
+        return rm.deserialize(raw, conn.msgtype)
+    except Exception as exc:  # rosbags' SerdeError, and whatever else garbage makes its parser raise
+        raise BadInput(f"{bag}: {conn.topic} message {k} is not a valid {conn.msgtype} ({one_line(exc)})") from None
+
+
+class _Ticker:
+    """Calls ``progress(done, total)`` every :data:`PROGRESS_EVERY` messages (and at 0 and the end)."""
+
+    def __init__(self, progress: Callable[[int, int], None] | None, total: int) -> None:
+        self.progress, self.total, self.done = progress, total, 0
+        if progress is not None:
+            progress(0, total)
+
+    def tick(self) -> None:
+        self.done += 1
+        if self.progress is not None and (self.done % PROGRESS_EVERY == 0 or self.done == self.total):
+            self.progress(self.done, self.total)
+
+    def finish(self) -> None:
+        """The end (``total`` comes from the bag's metadata, which may miscount)."""
+        if self.progress is not None and self.done != self.total:
+            self.progress(self.done, self.done)
+
+
+def _camera_infos(reader, bag: Path, topics: Topics) -> dict[str, Any]:
+    """The first ``CameraInfo`` of each camera (read until both are found: normally the first
+    messages of the bag), checked: a usable size, at most :data:`MAX_FRAME_PIXELS`."""
+    roles = {topics.topics[f"{side}_camera_info"]: side for side in SIDES}
+    conns = [c for c in reader.connections if c.topic in roles]
+    infos: dict[str, Any] = {}
+    for conn, _t, raw, k in _messages(reader, bag, conns):
+        side = roles[conn.topic]
+        if side not in infos:
+            infos[side] = _deserialize(raw, conn, k, bag)
+            if len(infos) == len(SIDES):
+                break
+    for side in SIDES:
+        if side not in infos:
+            raise BadInput(f"{bag}: no CameraInfo message on {topics.topics[side + '_camera_info']}")
+        w, h = int(infos[side].width), int(infos[side].height)
+        if w * h > MAX_FRAME_PIXELS:
+            raise BadInput(f"{bag}: {topics.topics[side + '_camera_info']} says {w}x{h} images, more than the "
+                           f"{MAX_FRAME_PIXELS:,} px a frame may have")
+    return infos
+
+
+def _frame(msg, conn, k: int, bag: Path, size: tuple[int, int]) -> np.ndarray | None:
+    """The frame as RGB, or None when it has no pixels or does not decode (skipped and counted);
+    BadInput when its header claims another size than its camera info (checked before decoding)."""
+    claimed = rm.image_size(msg, conn.msgtype)
+    if claimed is None:
         return None
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                 console=Console(stderr=True), transient=True)
-    p.start()
-    p.add_task(label, total=total)
-    return p
+    if claimed != size:
+        raise BadInput(f"{bag}: {conn.topic} message {k} is a {claimed[0]}x{claimed[1]} image, its camera info "
+                       f"says {size[0]}x{size[1]}")
+    try:
+        return rm.image_rgb(msg, conn.msgtype)
+    except ValueError:
+        return None
 
 
 @dataclass(frozen=True)
@@ -146,28 +209,45 @@ class ImportResult:
 
 def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLike, *, law: str | None = None,
                s_star: tuple[float, ...] | None = None, positioning_s: float | None = None, force: bool = False,
-               images: bool = True, progress: bool = False) -> ImportResult:
-    """Build ``out_dir/<law>.mcap`` from a recording (module docstring); BadInput for bad input,
-    with nothing left at the output path."""
-    from vslog.log import McapSink, RunExists
+               images: bool = True, progress: Callable[[int, int], None] | None = None) -> ImportResult:
+    """Build ``out_dir/<law>.mcap`` from a recording (module docstring), with nothing left at the
+    output path when it fails.
+
+    Args:
+        law, s_star, positioning_s: the law that ran, the desired features (px) and where the
+            secondary phase starts (s from the first pair); None: ``topics``'s ``[experiment]``
+            values. Missing or bad: :class:`vslog.errors.InvalidValue` naming the parameter.
+        force: overwrite an existing log (else :class:`vslog.errors.OutputExists`).
+        images: copy the kept frames into the log (a second pass over the bag).
+        progress: called as ``progress(done, total)`` while the bag's messages are read
+            (``total``: those of the topics read, twice the image topics' with ``images``).
+
+    Any other bad input (the bag, its messages, the output directory) is
+    :class:`vslog.errors.BadInput`."""
+    from vslog.log import McapSink
 
     bag = Path(bag)
     law = law or topics.law
     if law is None:
-        raise BadInput(f"{topics.source}: which law ran? give [experiment] law or --law")
+        raise InvalidValue("law", f"is not given, and {topics.source} has no [experiment] law")
     if law not in LAW_NAMES:
-        raise BadInput(f"law must be one of {', '.join(LAW_NAMES)}, got {law!r}")
+        raise InvalidValue("law", f"must be one of {', '.join(LAW_NAMES)}, got {law!r}")
     star = s_star if s_star is not None else topics.s_star
     if star is None:
-        raise BadInput(f"{topics.source}: the desired features are unknown: give [experiment] s_star or --s-star")
+        raise InvalidValue("s_star", f"is not given, and {topics.source} has no [experiment] s_star "
+                           "(the desired features)")
+    if len(star) != 4 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in star):
+        raise InvalidValue("s_star", f"must be 4 finite numbers (u_l, v_l, u_r, v_r; px), got {star!r}")
     pos_s = positioning_s if positioning_s is not None else topics.positioning_s
     if pos_s is None:
-        raise BadInput(f"{topics.source}: where does the secondary phase start? give [experiment] positioning_s "
-                       "or --positioning-s (a large value: positioning only)")
+        raise InvalidValue("positioning_s", f"is not given, and {topics.source} has no [experiment] positioning_s "
+                           "(where the secondary phase starts; a large value: positioning only)")
+    if not pos_s >= 0:
+        raise InvalidValue("positioning_s", f"must be >= 0, got {pos_s!r}")
     out_dir = Path(out_dir)
     out = out_dir / f"{law}.mcap"
     if out.exists() and not force:
-        raise RunExists(f"{out} exists; not overwriting it (use --force)")
+        raise OutputExists(out)
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
     try:
@@ -177,22 +257,28 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     if not os.access(out_dir, os.W_OK):
         raise BadInput(f"{out_dir}: the output directory is not writable")
 
-    reader = _open_reader(bag)
+    from vslog.log.rosbag2_reader import open_bag
+
+    reader = open_bag(bag)
     try:
         bag_topics = {t: info.msgtype for t, info in reader.topics.items()}
         topics.check_bag(bag_topics)
-        role_of = {topic: role for role, topic in topics.topics.items()}
+        infos = _camera_infos(reader, bag, topics)
+        rig = rm.rig_from_camera_infos(infos["left"], infos["right"], topics.baseline, str(bag))
+        # pass 1 reads every configured topic but the camera infos (only their first message counts)
+        role_of = {topic: role for role, topic in topics.topics.items() if not role.endswith("_camera_info")}
         conns = [c for c in reader.connections if c.topic in role_of]
-        total = sum(c.msgcount for c in conns)
-        sc = _scan(reader, bag, topics, conns, role_of, progress, total)
+        n_images = sum(c.msgcount for c in conns if role_of[c.topic].endswith("_image"))
+        ticker = _Ticker(progress, sum(c.msgcount for c in conns) + (n_images if images else 0))
+        sc = _scan(reader, bag, topics, conns, role_of, infos, ticker)
         for side in SIDES:
-            if side not in sc.infos:
-                raise BadInput(f"{bag}: no CameraInfo message on {topics.topics[side + '_camera_info']}")
             if not sc.frames[side]:
-                raise BadInput(f"{bag}: no decodable image on {topics.topics[side + '_image']}")
+                skipped = sc.undecodable[side]
+                raise BadInput(f"{bag}: no decodable image on {topics.topics[side + '_image']}"
+                               + (f" ({skipped} frames without pixels, or not PNG or JPEG, or damaged)"
+                                  if skipped else ""))
         if not sc.twist_t:
             raise BadInput(f"{bag}: no twist message on {topics.topics['twist']}")
-        rig = rm.rig_from_camera_infos(sc.infos["left"], sc.infos["right"], topics.baseline, str(bag))
         t_l = np.array([f.stamp for f in sc.frames["left"]], dtype=np.int64)
         t_r = np.array([f.stamp for f in sc.frames["right"]], dtype=np.int64)
         pairing = pair_frames(t_l, t_r)
@@ -236,62 +322,38 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
                          "first_pair_stamp_ns": int(t_pair[0]),
                          "blob_hsv": topics.detector.hsv.__dict__, "blob_min_area": topics.detector.min_area},
         }
-        _write(out, force, meta, steps, sc, reader, bag, topics, li, ri, images, progress, McapSink)
+        _write(out, meta, steps, sc, reader, bag, topics, li, ri, images, ticker, McapSink)
+        ticker.finish()
         return ImportResult(out, len(steps), counts)
     finally:
         reader.close()
 
 
-def _scan(reader, bag: Path, topics: Topics, conns: list, role_of: dict, progress: bool, total: int) -> _Scan:
-    sc = _Scan()
-    bar = _progress(total, f"reading {bag.name}", progress)
-    offsets: dict[str, tuple[float, float]] = {}
-    pending: dict[str, list[tuple[int, Any]]] = {s: [] for s in SIDES}  # frames before their camera info
-    sizes: dict[str, set[tuple[int, int]]] = {}
-    try:
-        for i, (conn, t_bag, raw) in enumerate(_messages(reader, bag, conns)):
-            role = role_of[conn.topic]
-            msg = rm.deserialize(raw, conn.msgtype)
-            if role.endswith("_image"):
-                side = role.split("_")[0]
-                try:
-                    rgb = rm.image_rgb(msg, conn.msgtype)
-                except ValueError:
-                    sc.undecodable[side] += 1
-                    continue
-                sizes.setdefault(side, set()).add(rgb.shape[:2])
-                blob = topics.detector(rgb)
-                stamp = rm.stamp_ns(msg.header)
-                if side in offsets:
-                    sc.frames[side].append(_Frame(stamp, _shift(blob, offsets[side])))
-                else:
-                    pending[side].append((stamp, blob))
-            elif role.endswith("_camera_info"):
-                side = role.split("_")[0]
-                if side not in sc.infos:
-                    sc.infos[side] = msg
-                    offsets[side] = rm.principal_offset(msg)
-                    sc.frames[side].extend(_Frame(t, _shift(b, offsets[side])) for t, b in pending[side])
-                    pending[side].clear()
-            elif role in ("twist", "twist_measured"):
-                t = rm.stamp_ns(msg.header) if hasattr(msg, "header") else int(t_bag)
-                (sc.twist_t if role == "twist" else sc.meas_t).append(t)
-                (sc.twist_v if role == "twist" else sc.meas_v).append(rm.twist_vector(msg))
-            elif role == "joint_states":
-                sc.joint_t.append(rm.stamp_ns(msg.header))
-                sc.joint_q.append(np.asarray(msg.position, dtype=float).copy())
-                sc.joint_qdot.append(np.asarray(msg.velocity, dtype=float).copy())
-            if bar is not None and i % 16 == 0:
-                bar.update(bar.task_ids[0], completed=i)
-    finally:
-        if bar is not None:
-            bar.stop()
-    for side, info in sc.infos.items():
-        other = sizes.get(side, set()) - {(int(info.height), int(info.width))}
-        if other:
-            h, w = sorted(other)[0]
-            raise BadInput(f"{bag}: {topics.topics[side + '_image']} has {w}x{h} images, its camera info says "
-                           f"{info.width}x{info.height}")
+def _scan(reader, bag: Path, topics: Topics, conns: list, role_of: dict, infos: dict[str, Any],
+          ticker: _Ticker) -> _Scan:
+    sc = _Scan(infos=infos)
+    offsets = {side: rm.principal_offset(info) for side, info in infos.items()}
+    sizes = {side: (int(info.width), int(info.height)) for side, info in infos.items()}
+    for conn, t_bag, raw, k in _messages(reader, bag, conns):
+        ticker.tick()
+        role = role_of[conn.topic]
+        msg = _deserialize(raw, conn, k, bag)
+        if role.endswith("_image"):
+            side = role.split("_")[0]
+            rgb = _frame(msg, conn, k, bag, sizes[side])
+            if rgb is None:
+                sc.undecodable[side] += 1
+                continue
+            blob = topics.detector(rgb)
+            sc.frames[side].append(_Frame(rm.stamp_ns(msg.header), _shift(blob, offsets[side])))
+        elif role in ("twist", "twist_measured"):
+            t = rm.stamp_ns(msg.header) if hasattr(msg, "header") else int(t_bag)
+            (sc.twist_t if role == "twist" else sc.meas_t).append(t)
+            (sc.twist_v if role == "twist" else sc.meas_v).append(rm.twist_vector(msg))
+        elif role == "joint_states":
+            sc.joint_t.append(rm.stamp_ns(msg.header))
+            sc.joint_q.append(np.asarray(msg.position, dtype=float).copy())
+            sc.joint_qdot.append(np.asarray(msg.velocity, dtype=float).copy())
     return sc
 
 
@@ -352,8 +414,8 @@ def _steps(sc: _Scan, topics: Topics, rig, law_name: str, s_star: np.ndarray, po
     return steps
 
 
-def _write(out: Path, force: bool, meta: dict, steps: list[ServoStep], sc: _Scan, reader, bag: Path,
-           topics: Topics, li: np.ndarray, ri: np.ndarray, images: bool, progress: bool, McapSink) -> None:
+def _write(out: Path, meta: dict, steps: list[ServoStep], sc: _Scan, reader, bag: Path,
+           topics: Topics, li: np.ndarray, ri: np.ndarray, images: bool, ticker: _Ticker, McapSink) -> None:
     """Write the log to a temporary file next to ``out`` and move it in place when complete."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
@@ -362,7 +424,7 @@ def _write(out: Path, force: bool, meta: dict, steps: list[ServoStep], sc: _Scan
         sink.begin(meta)
         sink.event(0.0, "info", f"imported from {bag} ({len(steps)} frame pairs; no ground truth)")
         if images:
-            _write_with_images(sink, steps, reader, bag, topics, li, ri, sc, progress)
+            _write_with_images(sink, steps, reader, bag, topics, li, ri, sc, ticker)
         else:
             for k, st in enumerate(steps):
                 _put(sink, st, None, steps[k - 1] if k else None)
@@ -387,37 +449,30 @@ def _put(sink, st: ServoStep, imgs: dict[str, np.ndarray] | None, prev: ServoSte
 
 
 def _write_with_images(sink, steps: list[ServoStep], reader, bag: Path, topics: Topics, li: np.ndarray,
-                       ri: np.ndarray, sc: _Scan, progress: bool) -> None:
+                       ri: np.ndarray, sc: _Scan, ticker: _Ticker) -> None:
     """Pass 2: the kept frames, written with their step as soon as both are read (bag order is
     close to stamp order, so few decoded frames wait)."""
     # frame index (per side, in pass-1 order) -> step index
     want = {"left": {int(j): k for k, j in enumerate(li)}, "right": {int(j): k for k, j in enumerate(ri)}}
     side_of = {topics.topics["left_image"]: "left", topics.topics["right_image"]: "right"}
+    sizes = {side: (int(info.width), int(info.height)) for side, info in sc.infos.items()}
     conns = [c for c in reader.connections if c.topic in side_of]
     seen = {s: -1 for s in SIDES}
     got: dict[int, dict[str, np.ndarray]] = {}
     nxt = 0
-    bar = _progress(len(steps), "writing the log", progress)
-    try:
-        for conn, _t, raw in _messages(reader, bag, conns):
-            side = side_of[conn.topic]
-            msg = rm.deserialize(raw, conn.msgtype)
-            try:
-                rgb = rm.image_rgb(msg, conn.msgtype)
-            except ValueError:
-                continue  # skipped in pass 1 too: it has no index
-            seen[side] += 1
-            k = want[side].get(seen[side])
-            if k is None:
-                continue
-            got.setdefault(k, {})["l" if side == "left" else "r"] = rgb
-            while nxt in got and len(got[nxt]) == 2:
-                _put(sink, steps[nxt], got.pop(nxt), steps[nxt - 1] if nxt else None)
-                nxt += 1
-                if bar is not None:
-                    bar.update(bar.task_ids[0], completed=nxt)
-    finally:
-        if bar is not None:
-            bar.stop()
+    for conn, _t, raw, k_msg in _messages(reader, bag, conns):
+        ticker.tick()
+        side = side_of[conn.topic]
+        rgb = _frame(_deserialize(raw, conn, k_msg, bag), conn, k_msg, bag, sizes[side])
+        if rgb is None:
+            continue  # skipped in pass 1 too: it has no index
+        seen[side] += 1
+        k = want[side].get(seen[side])
+        if k is None:
+            continue
+        got.setdefault(k, {})["l" if side == "left" else "r"] = rgb
+        while nxt in got and len(got[nxt]) == 2:
+            _put(sink, steps[nxt], got.pop(nxt), steps[nxt - 1] if nxt else None)
+            nxt += 1
     if nxt != len(steps):
         raise BadInput(f"{bag}: the bag changed between the two reads ({nxt} of {len(steps)} pairs found again)")

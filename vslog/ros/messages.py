@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from vslog.errors import BadInput
+from vslog.image_codec import encoded_size
 
 #: Raw ``sensor_msgs/msg/Image`` encodings the importer reads -> channels.
 RAW_ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1, "rgba8": 4, "bgra8": 4}
@@ -47,13 +48,29 @@ def header(t_ns: int, frame_id: str) -> Any:
     return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id)
 
 
+def image_size(msg: Any, msgtype: str) -> tuple[int, int] | None:
+    """``(width, height)`` that a ``CompressedImage`` (its PNG or JPEG header) or a raw ``Image``
+    (its fields) claims, read before any pixel is decoded; None for a frame without pixels (no
+    data, a zero width or height) or a compressed one that is neither PNG nor JPEG."""
+    if msgtype.endswith("CompressedImage"):
+        size = encoded_size(np.asarray(msg.data, dtype=np.uint8))
+    else:
+        size = (int(msg.width), int(msg.height))
+    return None if size is None or 0 in size else size
+
+
 def image_rgb(msg: Any, msgtype: str) -> np.ndarray:
     """A ``CompressedImage`` (JPEG/PNG) or raw ``Image`` (rgb8, bgr8, mono8, rgba8, bgra8) as RGB
-    uint8 (H, W, 3); ValueError for what cannot be decoded."""
+    uint8 (H, W, 3); ValueError for what cannot be decoded. Check :func:`image_size` first: this
+    allocates the whole frame the header claims."""
     import cv2
 
     if msgtype.endswith("CompressedImage"):
-        bgr = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+        data = np.asarray(msg.data, dtype=np.uint8)
+        try:  # OpenCV raises (rather than returning None) for an empty buffer or a size beyond its limit
+            bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+        except cv2.error:
+            bgr = None
         if bgr is None:
             raise ValueError(f"a {msg.format or 'compressed'} image that does not decode")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
@@ -63,7 +80,7 @@ def image_rgb(msg: Any, msgtype: str) -> np.ndarray:
         raise ValueError(f"raw image encoding {msg.encoding!r} (supported: {', '.join(RAW_ENCODINGS)})")
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     px = np.asarray(msg.data, dtype=np.uint8)
-    if step < w * ch or px.size < step * h:
+    if h <= 0 or w <= 0 or step < w * ch or px.size < step * h:
         raise ValueError(f"a {w}x{h} {enc} image with step {step} and {px.size} bytes")
     img = px[: step * h].reshape(h, step)[:, : w * ch].reshape(h, w, ch)
     if enc.startswith("bgr"):
@@ -135,6 +152,9 @@ def rig_from_camera_infos(left: Any, right: Any, baseline: float | None, where: 
         if k.size != 9 or not (k[0] > 0 and k[4] > 0) or not (info.width > 0 and info.height > 0):
             raise BadInput(f"{where}: a camera info without a usable K ({k.tolist()}) or size "
                            f"({info.width}x{info.height})")
-        cams.append(PinholeCamera(float(k[0]), float(k[4]), translation(x, 0.0, 0.0), int(info.width),
-                                  int(info.height)))
+        try:  # the camera checks its own numbers (finite focal lengths, image sides up to 16384 px)
+            cams.append(PinholeCamera(float(k[0]), float(k[4]), translation(x, 0.0, 0.0), int(info.width),
+                                      int(info.height)))
+        except ValueError as exc:
+            raise BadInput(f"{where}: a camera info that is not a usable camera: {exc}") from None
     return StereoRig(left=cams[0], right=cams[1])
