@@ -1,8 +1,9 @@
 """The ``vslog`` command line: one entry point, one module per command (imported lazily so that
 ``vslog --help`` and the light commands never import robosuite, MuJoCo or Rerun).
 
-Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 141 when the
-reader of stdout closed the pipe early (``| head``), quietly.
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 130 after
+Ctrl-C or SIGTERM (nothing half-written is left); 141 when the reader of stdout closed the pipe
+early (``| head``), quietly.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -49,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from vslog.errors import BadInput
+    from vslog.errors import BadInput, OutputExists
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -57,8 +59,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         print("vslog: error: a command is needed (see the list above; vslog COMMAND --help)", file=sys.stderr)
         return 2
+    from vslog.cli._stop_signals import interrupt_on
+
     try:
-        status = int(importlib.import_module(args._module).run(args) or 0)
+        with interrupt_on(signal.SIGINT, signal.SIGTERM):  # ``kill PID`` as Ctrl-C: nothing half-written is left
+            status = int(importlib.import_module(args._module).run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
     except BrokenPipeError:
@@ -66,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
         # Point stdout at /dev/null so that the interpreter's final flush does not raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, what a shell reports for a command killed by the closed pipe
+    except OutputExists as exc:  # the library names its parameter (force=True), the command its option
+        print(f"vslog {args.command}: {exc.path} exists; not overwriting it (use --force)", file=sys.stderr)
+        return 2
     except BadInput as exc:
         print(f"vslog {args.command}: {exc}", file=sys.stderr)
         return 2

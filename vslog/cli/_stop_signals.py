@@ -4,8 +4,10 @@ SIGINT (Ctrl-C) and SIGTERM during ``vslog run``: finish the current step, close
 properly with ``stopped_reason = "interrupted"``, exit 130. A second signal stops at once
 (KeyboardInterrupt: the log stays under its ``.partial.mcap`` name, readable up to its last flush).
 
-:func:`interrupt_on`: SIGTERM and SIGHUP as Ctrl-C (KeyboardInterrupt), so that ``finally``
-blocks run (``vslog view --serve`` stops its web-viewer child on ``kill PID`` too)."""
+:func:`interrupt_on`: SIGINT and SIGTERM (and SIGHUP) raise KeyboardInterrupt, so that ``finally``
+blocks run: every command runs under ``interrupt_on(SIGINT, SIGTERM)`` (``vslog.cli.main``), so
+that Ctrl-C and ``kill PID`` alike remove what a command was writing and exit 130; ``vslog view
+--serve`` adds SIGHUP (its web-viewer child is never left behind)."""
 
 from __future__ import annotations
 
@@ -19,6 +21,13 @@ INTERRUPTED = "interrupted"
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+class Interrupted(KeyboardInterrupt):
+    """The KeyboardInterrupt that vslog's signal handlers raise. A subclass, because CPython 3.11
+    flags a plain KeyboardInterrupt that leaves an ``exec`` of source text (rosbags compiles its
+    (de)serializers that way, lazily) as unhandled, and then ends the process by SIGINT (exit
+    status -2, not 130) however the program itself exits; the flag tests the exact type."""
+
+
 class StopRequest:
     """Set by the first signal; ``reason()`` is the experiment loop's ``stop`` callable."""
 
@@ -30,7 +39,7 @@ class StopRequest:
 
     def _handle(self, signum: int, frame) -> None:
         if self.signal is not None:
-            raise KeyboardInterrupt
+            raise Interrupted
         self.signal = signum
         print(f"vslog run: {signal.Signals(signum).name}: finishing the current step and closing the log "
               "(again to stop at once)", file=sys.stderr, flush=True)
@@ -55,15 +64,17 @@ def stop_on_signals() -> Iterator[StopRequest]:
 
 @contextlib.contextmanager
 def interrupt_on(*signals: int) -> Iterator[None]:
-    """Within the block, ``signals`` raise KeyboardInterrupt as SIGINT does (main thread only)."""
+    """Within the block, ``signals`` raise :class:`Interrupted` (a KeyboardInterrupt) as SIGINT
+    does (main thread only); a signal the parent set to be ignored (``nohup``'s SIGHUP, a
+    background job's SIGINT) stays ignored."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handle(signum: int, frame) -> None:
-        raise KeyboardInterrupt
+        raise Interrupted
 
-    previous = {s: signal.signal(s, handle) for s in signals}
+    previous = {s: signal.signal(s, handle) for s in signals if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield
     finally:

@@ -6,37 +6,32 @@ from __future__ import annotations
 
 import argparse
 
+from vslog.cli._args import nonempty_path
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_path", metavar="RUN.mcap", help="a run log")
+    parser.add_argument("run_path", metavar="RUN.mcap", type=nonempty_path, help="a run log")
     out = parser.add_mutually_exclusive_group(required=True)
-    out.add_argument("--ros2", metavar="OUT_BAG", help="write a rosbag2 directory (MCAP storage)")
-    out.add_argument("--parquet", metavar="OUT.parquet", help="write one row per step as Parquet")
-    out.add_argument("--csv", metavar="OUT.csv", help="write one row per step as CSV")
+    out.add_argument("--ros2", metavar="OUT_BAG", type=nonempty_path, help="write a rosbag2 directory (MCAP storage)")
+    out.add_argument("--parquet", metavar="OUT.parquet", type=nonempty_path, help="write one row per step as Parquet")
+    out.add_argument("--csv", metavar="OUT.csv", type=nonempty_path, help="write one row per step as CSV")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (--ros2)")
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.ros2:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        from vslog.cli._console import make_console
+    if args.ros2 is not None:
+        from vslog.cli._progress import progress_bar
         from vslog.ros import export_bag
 
-        console = make_console(stderr=True)
-        with Progress(TextColumn("export: frames and steps"), BarColumn(), MofNCompleteColumn(), TextColumn("ETA"),
-                      TimeRemainingColumn(), console=console,
-                      disable=args.no_progress or not console.is_terminal) as bar:
-            task = bar.add_task("export", total=None)
-            counts = export_bag(args.run_path, args.ros2, force=args.force,
-                                progress=lambda k, n: bar.update(task, completed=k, total=n))
+        with progress_bar("export: frames and steps", disabled=args.no_progress) as progress:
+            counts = export_bag(args.run_path, args.ros2, force=args.force, progress=progress)
         print(f"{args.ros2}: {sum(counts.values())} messages on {len(counts)} topics "
               f"(import back with --topics {args.ros2}/topics.toml)")
         return 0
     from vslog.log.tables import write_table
 
-    path, fmt = (args.parquet, "parquet") if args.parquet else (args.csv, "csv")
+    path, fmt = (args.parquet, "parquet") if args.parquet is not None else (args.csv, "csv")
     rows, cols = write_table(args.run_path, path, fmt, force=args.force)
     print(f"{path}: {rows} rows x {cols} columns")
     return 0

@@ -20,7 +20,7 @@ from vslog.errors import BadInput
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("runs", nargs="+", metavar="RUN.mcap",
+    parser.add_argument("runs", nargs="+", metavar="RUN.mcap", type=nonempty_path,
                         help="run log(s) written by vslog run, or one sweep directory of vslog sweep")
     parser.add_argument("--json", action="store_true",
                         help="print the report JSON (object for one run, list for several); no files unless --out")
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:  # written beside out_dir first, moved in when whole: a full disk leaves no half report
         with staged_directory(out_dir) as staging:
-            staged = write_report(analyses, staging, command="vslog report " + " ".join(args.runs),
+            staged = write_report(analyses, staging, command="vslog report " + " ".join(map(str, args.runs)),
                                   figures=not args.no_figures)
     except OSError as exc:
         raise write_error(out_dir, exc) from None

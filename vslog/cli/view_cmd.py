@@ -6,8 +6,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vslog.cli._args import nonempty_path
+from vslog.cli._args import nonempty_path, port_pair
 from vslog.errors import BadInput
+
+#: ``--serve`` without PORT (argparse does not pass ``const`` through ``type``, so no PORT a user
+#: types can equal it).
+DEFAULT_PORTS = "default"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run log(s); two runs (e.g. the two laws) go side by side in one recording")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--save", type=nonempty_path, metavar="FILE.rrd", help="write a Rerun recording file")
-    target.add_argument("--serve", nargs="?", type=int, const=-1, default=None, metavar="PORT",
+    target.add_argument("--serve", nargs="?", type=port_pair, const=DEFAULT_PORTS, default=None, metavar="PORT",
                         help="serve a web viewer on 127.0.0.1, print its URL and keep serving until Ctrl-C. "
                              "It takes two ports: without PORT, 9090 (the page) and 9876 (the data stream, "
                              "gRPC); with PORT, PORT and PORT+1")
@@ -38,8 +42,10 @@ def run(args: argparse.Namespace) -> int:
 
     runs = [Path(r) for r in args.runs]
     for r in runs:
-        if not r.is_file():
+        if not r.exists():
             raise BadInput(f"{r}: no such file")
+        if not r.is_file():  # checked before any port is taken or file written
+            raise BadInput(f"{r}: {'is a directory' if r.is_dir() else 'not a regular file'}, not a run log")
     if args.save is not None and args.save.suffix != ".rrd":
         raise BadInput(f"--save {args.save}: the file name must end in .rrd (the viewer recognises it by that)")
     if args.serve is not None:
@@ -48,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         mode = "save"
     else:
         mode = "spawn"  # without a display open_recording saves instead, and says so
-    web_port = None if args.serve in (None, -1) else args.serve
+    web_port = None if args.serve in (None, DEFAULT_PORTS) else args.serve
     if mode == "serve":
         from vslog.viewer.destination import check_port_free, ports_for
 

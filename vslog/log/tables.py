@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, OutputExists
+from vslog.outputs import write_error
 from vslog.step import Phase
 
 _FIRST = ("iteration", "sim_time", "phase", "valid")
@@ -95,7 +96,7 @@ def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
     if out.exists() and not force:
-        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+        raise OutputExists(out)
     table = to_arrow(read_run(run_path))
     tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
     try:
@@ -106,7 +107,7 @@ def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *
             pcsv.write_csv(table, tmp)
         os.replace(tmp, out)
     except OSError as exc:
-        raise BadInput(f"{out}: cannot write it ({exc.strerror or exc})") from None
+        raise write_error(out, exc) from None
     finally:
         if tmp.exists():
             tmp.unlink()

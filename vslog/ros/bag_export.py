@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, OutputExists
+from vslog.outputs import write_error
 
 from . import messages as rm
 from .topics import topics_toml
@@ -71,14 +72,12 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
 
     ``progress(done, total)`` is called as the frames of both cameras and then the steps are
     written (``total`` = frames + steps; every :data:`PROGRESS_EVERY` of them and at the end)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     from vslog.log import read_run
 
     run = read_run(run_path)
     out = Path(out)
     if out.exists() and not force:
-        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+        raise OutputExists(out)
     rig = run.calibration_nominal
     if rig is None:
         raise BadInput(f"{run_path}: the run metadata has no nominal_rig: the camera infos cannot be written")
@@ -88,11 +87,21 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
         raise BadInput(f"{out}: cannot create its directory ({exc.strerror or exc})") from None
     if not os.access(out.parent, os.W_OK):
         raise BadInput(f"{out}: the directory {out.parent} is not writable")
-    # the bag is written as <scratch>/<name> (rosbag2 names its storage file after the directory)
     scratch = out.with_name(f".{out.name}.{os.getpid()}.partial")
-    shutil.rmtree(scratch, ignore_errors=True)
-    scratch.mkdir()
-    tmp = scratch / out.name
+    try:
+        counts = _write_bag(run, rig, scratch, out, progress)
+    except OSError as exc:  # a full disk, a file system that refuses: one line naming the bag
+        raise write_error(out, exc) from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return counts
+
+
+def _write_bag(run, rig, scratch: Path, out: Path, progress: Callable[[int, int], None] | None) -> dict:
+    """The bag written as ``scratch/<name>`` (rosbag2 names its storage file after the directory),
+    then moved to ``out``; topic -> message count."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
     a = run.arrays
     t_step = np.array([int(round(float(t) * 1e9)) for t in a["sim_time"]], dtype=np.int64)
     raw = any(run.n_images(c) and run.encoded_image(c, 0).format not in ("jpeg", "jpg", "png") for c in ("l", "r"))
@@ -101,65 +110,65 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
     has_meas = bool(np.isfinite(a["v_meas"]).any())
     counts: dict[str, int] = {}
     ts = rm.typestore()
-    try:
-        with Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-            img_type = "sensor_msgs/msg/Image" if raw else "sensor_msgs/msg/CompressedImage"
-            types = {"left_image": img_type, "right_image": img_type, "left_camera_info": "sensor_msgs/msg/CameraInfo",
-                     "right_camera_info": "sensor_msgs/msg/CameraInfo", "twist": "geometry_msgs/msg/TwistStamped",
-                     "tf": "tf2_msgs/msg/TFMessage"}
-            if has_meas:
-                types["twist_measured"] = "geometry_msgs/msg/TwistStamped"
-            if has_q:
-                types["joint_states"] = "sensor_msgs/msg/JointState"
-            conns = {role: w.add_connection(topics[role], mt, typestore=ts) for role, mt in types.items()}
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir()
+    tmp = scratch / out.name
+    with Writer(tmp, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        img_type = "sensor_msgs/msg/Image" if raw else "sensor_msgs/msg/CompressedImage"
+        types = {"left_image": img_type, "right_image": img_type, "left_camera_info": "sensor_msgs/msg/CameraInfo",
+                 "right_camera_info": "sensor_msgs/msg/CameraInfo", "twist": "geometry_msgs/msg/TwistStamped",
+                 "tf": "tf2_msgs/msg/TFMessage"}
+        if has_meas:
+            types["twist_measured"] = "geometry_msgs/msg/TwistStamped"
+        if has_q:
+            types["joint_states"] = "sensor_msgs/msg/JointState"
+        conns = {role: w.add_connection(topics[role], mt, typestore=ts) for role, mt in types.items()}
 
-            def put(role: str, t_ns: int, msg) -> None:
-                w.write(conns[role], int(t_ns), rm.serialize(msg))
-                counts[topics[role]] = counts.get(topics[role], 0) + 1
+        def put(role: str, t_ns: int, msg) -> None:
+            w.write(conns[role], int(t_ns), rm.serialize(msg))
+            counts[topics[role]] = counts.get(topics[role], 0) + 1
 
-            total = run.n_images("l") + run.n_images("r") + len(t_step)
-            done = 0
+        total = run.n_images("l") + run.n_images("r") + len(t_step)
+        done = 0
 
-            def advance() -> None:
-                nonlocal done
-                done += 1
-                if progress is not None and (done % PROGRESS_EVERY == 0 or done == total):
-                    progress(done, total)
+        def advance() -> None:
+            nonlocal done
+            done += 1
+            if progress is not None and (done % PROGRESS_EVERY == 0 or done == total):
+                progress(done, total)
 
-            if progress is not None:
-                progress(0, total)
-            # images and their camera infos, in time order per camera
-            tx = -rig.right.fu * rig.baseline
-            for c, side in (("l", "left"), ("r", "right")):
-                cam = rig.left if c == "l" else rig.right
-                for k in range(run.n_images(c)):
-                    enc = run.encoded_image(c, k)
-                    t = int(round(enc.sim_time * 1e9))
-                    put(f"{side}_image", t, _image_msg(enc, t, c))
-                    put(f"{side}_camera_info", t, rm.camera_info(cam, t, c, tx if c == "r" else 0.0))
-                    advance()
-            frames = run.frames
-            T = ts.types
-            for i, t in enumerate(t_step):
-                put("twist", t, rm.twist_stamped(a["v_cmd"][i], t, "e"))
-                if has_meas and np.isfinite(a["v_meas"][i]).all():
-                    put("twist_measured", t, rm.twist_stamped(a["v_meas"][i], t, "e"))
-                if has_q:
-                    q = a["q"][i]
-                    put("joint_states", t, T["sensor_msgs/msg/JointState"](
-                        header=rm.header(t, "base"), name=[f"joint{j + 1}" for j in range(q.size)],
-                        position=np.asarray(q, dtype=float), velocity=np.asarray(a["qdot"][i], dtype=float),
-                        effort=np.zeros(0)))
-                if frames:
-                    put("tf", t, _tf_message(frames, i, t))
+        if progress is not None:
+            progress(0, total)
+        # images and their camera infos, in time order per camera
+        tx = -rig.right.fu * rig.baseline
+        for c, side in (("l", "left"), ("r", "right")):
+            cam = rig.left if c == "l" else rig.right
+            for k in range(run.n_images(c)):
+                enc = run.encoded_image(c, k)
+                t = int(round(enc.sim_time * 1e9))
+                put(f"{side}_image", t, _image_msg(enc, t, c))
+                put(f"{side}_camera_info", t, rm.camera_info(cam, t, c, tx if c == "r" else 0.0))
                 advance()
-        (tmp / TOPICS_FILE).write_text(topics_toml(
-            {r: topics[r] for r in types if r != "tf"}, _experiment(run)), encoding="utf-8")
-        if out.exists():
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
-        os.replace(tmp, out)
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+        frames = run.frames
+        T = ts.types
+        for i, t in enumerate(t_step):
+            put("twist", t, rm.twist_stamped(a["v_cmd"][i], t, "e"))
+            if has_meas and np.isfinite(a["v_meas"][i]).all():
+                put("twist_measured", t, rm.twist_stamped(a["v_meas"][i], t, "e"))
+            if has_q:
+                q = a["q"][i]
+                put("joint_states", t, T["sensor_msgs/msg/JointState"](
+                    header=rm.header(t, "base"), name=[f"joint{j + 1}" for j in range(q.size)],
+                    position=np.asarray(q, dtype=float), velocity=np.asarray(a["qdot"][i], dtype=float),
+                    effort=np.zeros(0)))
+            if frames:
+                put("tf", t, _tf_message(frames, i, t))
+            advance()
+    (tmp / TOPICS_FILE).write_text(topics_toml(
+        {r: topics[r] for r in types if r != "tf"}, _experiment(run)), encoding="utf-8")
+    if out.exists():
+        shutil.rmtree(out) if out.is_dir() else out.unlink()
+    os.replace(tmp, out)
     return counts
 
 
