@@ -183,3 +183,54 @@ def topics_file(path: Path, topics: dict[str, str], *, law: str = "real_stereo",
             f'baseline = {BASELINE}\n{extra}')
     path.write_text(text, encoding="utf-8")
     return path
+
+
+# -- hostile messages (the raw CDR that write_bag's ``raw`` takes) ------------------------------------
+def _png_chunk(tag: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
+
+
+def png_of_zeros(width: int, height: int, rows: int | None = None) -> bytes:
+    """An RGB PNG of ``width`` x ``height`` black pixels, compressed row by row (never held
+    whole: 16,000^2 px is 746 KB of PNG for 768 MB of pixels); ``rows`` < height writes only
+    that many rows (a header that claims more than the data holds)."""
+    import struct
+    import zlib
+
+    z = zlib.compressobj(9)
+    row = bytes(1 + 3 * width)  # filter byte 0, then the pixels
+    idat = b"".join(z.compress(row) for _ in range(height if rows is None else rows)) + z.flush()
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+            + _png_chunk(b"IDAT", idat) + _png_chunk(b"IEND", b""))
+
+
+def compressed_image_cdr(data: bytes, k: int, side: str = "left", fmt: str = "png") -> bytes:
+    """A ``CompressedImage`` of frame ``k`` (stamped as write_bag stamps it) holding ``data``."""
+    from vslog.ros import messages as rm
+
+    T = rm.typestore().types
+    return rm.serialize(T["sensor_msgs/msg/CompressedImage"](header=rm.header(T0_NS + k * PERIOD_NS, side),
+                                                             format=fmt, data=np.frombuffer(data, np.uint8)))
+
+
+def raw_image_cdr(width: int, height: int, data: bytes, k: int, side: str = "left") -> bytes:
+    """A raw rgb8 ``Image`` of frame ``k`` claiming ``width`` x ``height`` and holding ``data``."""
+    from vslog.ros import messages as rm
+
+    T = rm.typestore().types
+    return rm.serialize(T["sensor_msgs/msg/Image"](header=rm.header(T0_NS + k * PERIOD_NS, side), height=height,
+                                                   width=width, encoding="rgb8", is_bigendian=0, step=3 * width,
+                                                   data=np.frombuffer(data, np.uint8)))
+
+
+def set_message_count(bag: Path, value: str, topic: bool = True) -> None:
+    """Write ``value`` as the ``message_count`` of the first topic in ``bag/metadata.yaml``
+    (``topic=False``: as the bag's own count)."""
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    key = "  - message_count: " if topic else "\n  message_count: "
+    i = text.index(key, text.index("topics_with_message_count") if topic else 0) + len(key)
+    meta.write_text(text[:i] + value + text[text.index("\n", i):])

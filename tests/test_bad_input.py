@@ -3,6 +3,7 @@ the option or key, exit 2, before any output exists (issue 11 item 9, issue 12 i
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,11 @@ import pytest
 
 from vslog import defaults
 from vslog.cli import main
+from vslog.cli.check_cmd import MAX_REPORT_JSON_BYTES
 from vslog.errors import InvalidValue
+from vslog.tomlfile import MAX_TEXT_BYTES
+
+from .conftest import one_line_exit_2, vslog
 
 NESTED_TOML = "a = " + "[" * 100_000 + "]" * 100_000 + "\n"
 
@@ -56,6 +61,8 @@ def test_bad_run_options(capsys, tmp_path, argv, message):
     (b"[nominal]\nwidth = inf\n", "nominal.width must be a whole number of pixels in 1..16384, got inf"),
     (b"[nominal]\nwidth = 1e12\n", "nominal.width must be a whole number of pixels in 1..16384, got 1000000000000.0"),
     (b"[nominal]\nheight = 0\n", "nominal.height must be a whole number of pixels in 1..16384, got 0"),
+    (b"", "no key at all (an empty scenario)"),
+    (b"# a comment, nothing else\n\n", "no key at all (an empty scenario)"),
     (b"[true.rigth]\nfocal_px = [300.0, 450.0]\n",
      "unknown key(s) ['rigth'] in [true]; the known ones are left, right"),
     (b"[start]\nobject = [0, 0, 1]\n", "unknown key(s) ['object'] in [start]; the known ones are object_in_e_m"),
@@ -154,3 +161,88 @@ def test_bad_seed_through_a_real_subprocess(tmp_path):
                           "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and out.stderr == "vslog run: --seed must be >= 0, got -1\n"
     assert not (tmp_path / "o").exists()
+
+
+# -- inputs that are not regular files (issue 22 item 4): one line, exit 2, no hang, no read until
+# memory runs out. Real subprocesses with a timeout: a hang fails the test instead of blocking it.
+NOT_FILE_MESSAGE = {"fifo": "a FIFO (named pipe), not a regular file",
+                    "device": "a character device, not a regular file",
+                    "too-large": "more than 1 MiB, the most vslog reads of such a file"}
+
+
+def _not_a_file(path: Path, kind: str, max_bytes: int = MAX_TEXT_BYTES) -> Path:
+    """``path`` made a FIFO, a link to ``/dev/zero`` (the name keeps its suffix) or a regular
+    file one byte over ``max_bytes`` (sparse: nothing is written)."""
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "device":
+        path.symlink_to("/dev/zero")
+    else:
+        with open(path, "wb") as f:
+            f.truncate(max_bytes + 1)
+    return path
+
+
+@pytest.mark.parametrize("kind", sorted(NOT_FILE_MESSAGE))
+@pytest.mark.parametrize("argv, what", [
+    (["check", "RUN.mcap", "--rules", "{}"], "rules file"),
+    (["compare", "A.mcap", "B.mcap", "--tolerances", "{}"], "tolerance file"),
+    (["import", "BAG", "--topics", "{}", "--out", "OUT"], "topics file"),
+    (["sweep", "{}", "--out", "OUT"], "sweep file"),
+    (["run", "--backend", "kinematic", "--calibration", "{}", "--out", "OUT"], "calibration"),
+    (["run", "--backend", "kinematic", "--target", "{}", "--out", "OUT"], "target"),
+], ids=["rules", "tolerances", "topics", "sweep", "calibration", "target"])
+def test_a_toml_input_that_is_not_a_regular_file(tmp_path: Path, argv: list[str], what: str, kind: str) -> None:
+    path = _not_a_file(tmp_path / "input.toml", kind)
+    r = vslog(*[str(path) if a == "{}" else str(tmp_path / a) if a.isupper() or "." in a else a for a in argv],
+              timeout=60)
+    one_line_exit_2(r, f"{what} {path}: {NOT_FILE_MESSAGE[kind]}", stdout_empty=True)
+    assert not (tmp_path / "OUT").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "too-large"])
+def test_a_report_json_that_is_not_a_regular_file(tmp_path: Path, kind: str) -> None:
+    path = _not_a_file(tmp_path / "report.json", kind, MAX_REPORT_JSON_BYTES)
+    message = NOT_FILE_MESSAGE[kind].replace("1 MiB", "64 MiB")
+    one_line_exit_2(vslog("check", path, timeout=60), f"report JSON {path}: {message}", stdout_empty=True)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+@pytest.mark.parametrize("argv", [["info", "{}"], ["report", "{}"], ["check", "{}"], ["compare", "{}", "{}"],
+                                  ["view", "{}", "--save", "OUT.rrd"], ["export", "{}", "--csv", "OUT.csv"],
+                                  ["import", "{}", "--topics", "T.toml", "--out", "OUT"]],
+                         ids=["info", "report", "check", "compare", "view", "export", "import"])
+def test_a_run_log_or_bag_that_is_not_a_regular_file(tmp_path: Path, argv: list[str], kind: str) -> None:
+    """The FIFO hung ``info``: every reader of logs and bags refuses it before opening it."""
+    path = _not_a_file(tmp_path / "run.mcap", kind)
+    (tmp_path / "T.toml").write_text('[left]\nimage = "/l"\ncamera_info = "/li"\n[right]\nimage = "/r"\n'
+                                     'camera_info = "/ri"\n[robot]\ntwist = "/t"\n[experiment]\nlaw = "real_stereo"\n'
+                                     's_star = [40.0, 0.0, -40.0, 0.0]\npositioning_s = 1.0\n')
+    r = vslog(*[str(path) if a == "{}" else str(tmp_path / a) if a.isupper() or "." in a else a for a in argv],
+              timeout=60)
+    what = "a FIFO (named pipe)" if kind == "fifo" else "a character device"
+    one_line_exit_2(r, f"{what}, not a bag" if argv[0] == "import" else "not a regular file")
+    assert not list(tmp_path.glob("OUT*"))
+
+
+def test_empty_paths_are_refused_by_the_option(capsys) -> None:
+    """``Path("")`` is the current directory: ``report ""`` and ``export --ros2 ""`` raised, and
+    ``import --out ""`` wrote into the current directory."""
+    for argv, option in ((["report", ""], "RUN.mcap"), (["export", "r.mcap", "--ros2", ""], "--ros2"),
+                         (["export", "r.mcap", "--parquet", ""], "--parquet"), (["export", "", "--csv", "x"], "RUN"),
+                         (["import", "b", "--topics", "t", "--out", ""], "--out"), (["info", ""], "RUN.mcap"),
+                         (["compare", "a", "b", "--tolerances", ""], "--tolerances")):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exit_.value.code == 2 and len(err) == 1, (argv, err)
+        assert f"argument {option}" in err[0] and "an empty path" in err[0], (argv, err)
+
+
+@pytest.mark.parametrize("port", ["-1", "0", "65535", "70000", "http"])
+def test_view_serve_takes_only_a_port_pair(capsys, port: str) -> None:
+    """-1 was the option's internal "no PORT given": ``--serve -1`` served on the default ports."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["view", "run.mcap", "--serve", port])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1 and "argument --serve" in err[0], err

@@ -104,3 +104,11 @@ def test_run_with_a_live_rrd_on_a_full_disk_leaves_no_half_rrd(disk):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "no space left" in lines[0] and "Traceback" not in out.stderr, out.stderr
     assert not [p.name for p in (disk / "r").iterdir() if p.suffix == ".rrd"]  # neither the .rrd nor its temporary
+
+
+@pytest.mark.parametrize("fmt", ["--ros2", "--parquet"])
+def test_export_on_a_full_disk(disk, run_log, fmt):
+    fill(disk)
+    out = vslog("export", run_log, fmt, disk / "out", "--no-progress")
+    one_line(out, 2, disk / "out")
+    assert [p.name for p in disk.iterdir()] == ["filler"]  # no .out.<pid>.partial/ left

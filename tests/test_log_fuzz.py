@@ -137,8 +137,10 @@ def test_mutants(tmp_path: Path) -> None:
             rep = json.loads(out)
             assert rep["completeness"] != "complete" and rep["steps"] <= STEPS, f"{where}: {rep['completeness']}"
             readable += 1
+        rc_info = rc
         rc, _, err = _run(["check", str(path)])
         assert rc in (0, 1, 2), f"{where}: check exit {rc}: {err}"
+        assert (rc == 2) == (rc_info == 2), f"{where}: info exit {rc_info}, check exit {rc}: {err}"
         if "dup-chunk" in name:
             assert rc == 2, f"{where}: a duplicated chunk is corruption"
         rc, _, err = _run(["compare", str(GOOD), str(path)])
@@ -177,3 +179,31 @@ def test_a_cut_is_never_corrupt(tmp_path: Path) -> None:
         assert run.completeness == "truncated" and last <= run.n_steps <= STEPS, f"cut at {at}: {run.n_steps}"
         last = run.n_steps
     assert last == STEPS  # the last cuts (in the summary) hold every step
+
+
+def test_info_checks_the_summary_crc_as_check_does(tmp_path: Path) -> None:
+    """A flipped bit in the summary section (each byte of its ``/servo/step`` topic names, and
+    bytes drawn from the rest) is corruption to ``info`` as to ``check``: exit 2, the same one line
+    (mostly the summary CRC), never "not a vslog run log" (a flip there renames the step topic)."""
+    data = GOOD.read_bytes()
+    recs = records(data)
+    start = next(off + HEAD.size + length for off, op, length in recs if op == DATA_END)
+    footer = next(off for off, op, _ in recs if op == FOOTER)
+    names = [i for i in range(start, footer) if data.startswith(b"/servo/step", i)]
+    assert names  # the summary repeats the channel records
+    rng = random.Random(SEED)
+    where = sorted({i + d for i in names for d in range(len("/servo/step"))}
+                   | set(rng.sample(range(start, footer), 20)))
+    path = tmp_path / "flipped.mcap"
+    crc = 0
+    for at in where:
+        b = bytearray(data)
+        b[at] ^= 1 << rng.randrange(8)
+        path.write_bytes(b)
+        rc_info, _, err_info = _run(["info", str(path)])
+        rc_check, _, err_check = _run(["check", str(path)])
+        assert rc_info == rc_check == 2, (at, err_info, err_check)
+        assert "corrupt at byte" in err_info and len(err_info.strip().splitlines()) == 1, err_info
+        assert err_info.split(": ", 1)[1] == err_check.split(": ", 1)[1], (err_info, err_check)
+        crc += "summary-section CRC does not match" in err_info
+    assert crc > len(where) // 2  # most flips are caught by the CRC (others first break a record)

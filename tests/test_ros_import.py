@@ -4,8 +4,10 @@ dropped frames, jittered stamps, and every kind of bad input (one line, exit 2, 
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +19,24 @@ from vslog.errors import BadInput
 from vslog.log import read_run
 from vslog.ros import import_bag, load_topics, pair_frames, parse_topics
 
-from .conftest import vslog
-from .rosbag_fixtures import BASELINE, FU, PERIOD_NS, T0_NS, features, topics_file, twist, write_bag
+from .conftest import one_line_exit_2, vslog, vslog_env
+from .rosbag_fixtures import (
+    BASELINE,
+    FU,
+    PERIOD_NS,
+    T0_NS,
+    TOPICS,
+    H,
+    W,
+    compressed_image_cdr,
+    features,
+    png_of_zeros,
+    raw_image_cdr,
+    set_message_count,
+    topics_file,
+    twist,
+    write_bag,
+)
 
 
 @pytest.mark.parametrize("left, right", [("jpeg", "png"), ("rgb8", "bgr8"), ("png", "rgb8")])
@@ -269,3 +287,154 @@ def test_pairing_property(n: int, drop: set[int], seed: int) -> None:
     p = pair_frames(t_l, t_r)
     assert p.left.tolist() == keep.tolist() and p.right.tolist() == list(range(keep.size))
     assert (p.dropped_left, p.dropped_right) == (n - keep.size, 0)
+
+
+# -- hostile bags (issue 22): one line naming the topic and message, or the frame skipped and counted --
+def _garbage(n: int) -> bytes:
+    return b"\x00\x01\x00\x00" + np.random.default_rng(n).bytes(n)  # a CDR header, then noise
+
+
+def _short_image() -> bytes:
+    full = compressed_image_cdr(png_of_zeros(W, H), 3)
+    return full[: len(full) // 2]
+
+
+@pytest.mark.parametrize("role, k, raw, msgtype", [
+    ("left_image", 3, _garbage(100), "sensor_msgs/msg/CompressedImage"),   # garbage CDR
+    ("left_image", 3, _short_image(), "sensor_msgs/msg/CompressedImage"),  # short CDR (SerdeError)
+    ("twist", 2, _garbage(6), "geometry_msgs/msg/TwistStamped"),
+    ("left_camera_info", 0, _garbage(6), "sensor_msgs/msg/CameraInfo"),
+], ids=["garbage-image", "short-image", "garbage-twist", "garbage-camera-info"])
+def test_a_message_that_is_not_cdr_is_one_line_naming_its_topic_and_index(tmp_path: Path, role: str, k: int,
+                                                                          raw: bytes, msgtype: str) -> None:
+    bag = tmp_path / "bag"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=6, left="png", raw={(role, k): raw}))
+    r = vslog("import", bag, "--topics", t, "--out", tmp_path / "out")
+    one_line_exit_2(r, f"{TOPICS[role]} message {k} is not a valid {msgtype}", stdout_empty=True)
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
+
+
+@pytest.mark.parametrize("raw", [compressed_image_cdr(b"", 2),      # an empty CompressedImage
+                                 compressed_image_cdr(b"\x89PNG\r\n", 2),  # a header cut short
+                                 raw_image_cdr(0, 0, b"", 2)],      # a zero-size raw image
+                         ids=["empty-compressed", "cut-png", "zero-size-raw"])
+def test_a_frame_without_pixels_is_skipped_and_counted(tmp_path: Path, raw: bytes) -> None:
+    bag = tmp_path / "bag"
+    left = "rgb8" if b"rgb8" in raw else "png"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=6, left=left, right=left, raw={("left_image", 2): raw}))
+    r = vslog("import", bag, "--topics", t, "--out", tmp_path / "out", "--force")
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert "1 left and 0 right frames without pixels or undecodable skipped" in r.stdout
+    run = read_run(tmp_path / "out" / "real_stereo.mcap")
+    frames = run.metadata["imported"]["frames"]
+    assert (frames["undecodable_left"], frames["left_frames"], frames["pairs_used"], frames["right_dropped"]) == \
+        (1, 5, 5, 1)
+    kept = [k for k in range(6) if k != 2]
+    assert np.max(np.abs(run.arrays["s"] - [features(k) for k in kept])) < 0.05  # the others, exactly
+
+
+def test_a_frame_larger_than_its_camera_info_is_refused_before_decoding(tmp_path: Path) -> None:
+    """A PNG whose header claims 100,000 x 100,000 px (OpenCV refuses to decode beyond 2^30 px,
+    with an exception) holds one row: refused from its header, naming topic and message."""
+    bag = tmp_path / "bag"
+    raw = {("left_image", 3): compressed_image_cdr(png_of_zeros(100_000, 100_000, rows=1), 3)}
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=6, left="png", raw=raw))
+    r = vslog("import", bag, "--topics", t, "--out", tmp_path / "out")
+    one_line_exit_2(r, f"{TOPICS['left_image']} message 3 is a 100000x100000 image, its camera info says {W}x{H}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("topic", [True, False], ids=["topic", "bag"])
+def test_a_message_count_that_is_not_a_count(tmp_path: Path, topic: bool) -> None:
+    bag = tmp_path / "bag"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3))
+    set_message_count(bag, "lots", topic=topic)
+    for r in (vslog("import", bag, "--topics", t, "--out", tmp_path / "out"), vslog("info", bag)):
+        one_line_exit_2(r, "message_count of 'lots', not a count of messages")
+
+
+@pytest.mark.slow
+def test_a_bag_directory_holding_a_fifo_is_refused_without_opening_it(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3))
+    (bag / "bag.mcap").unlink()
+    os.mkfifo(bag / "bag.mcap")  # rosbags would block in its open until a writer came
+    for r in (vslog("import", bag, "--topics", t, "--out", tmp_path / "out", timeout=60),
+              vslog("info", bag, timeout=60)):
+        one_line_exit_2(r, "bag.mcap is a FIFO (named pipe), not a file of a bag")
+
+
+def _max_rss_mb(*args) -> tuple[int, str, float]:
+    """Exit code, stderr and peak resident memory (MB) of one ``vslog`` subprocess (``wait4``:
+    this child's own figure, not the largest of every child so far)."""
+    proc = subprocess.Popen([sys.executable, "-m", "vslog", *map(str, args)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=vslog_env())
+    assert proc.stderr is not None
+    err = proc.stderr.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return proc.returncode, err, usage.ru_maxrss / 1024
+
+
+@pytest.mark.slow
+def test_three_huge_pngs_are_refused_at_the_first_header_in_bounded_memory(tmp_path: Path) -> None:
+    """Three 16,000 x 16,000 PNGs (746 KB each, 768 MB of pixels each) against a 640x480 camera
+    info: refused at the first one, from its header, with the memory an import of a good bag of
+    the same length takes (decoding one of them would take more than 768 MB more)."""
+    huge = png_of_zeros(16_000, 16_000)
+    assert len(huge) < 1_000_000
+    bag, good = tmp_path / "bag", tmp_path / "good"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3, left="png",
+                                                   raw={("left_image", k): compressed_image_cdr(huge, k)
+                                                        for k in range(3)}))
+    write_bag(good, n=3, left="png")
+    rc, err, rss = _max_rss_mb("import", bag, "--topics", t, "--out", tmp_path / "out")
+    assert rc == 2 and f"{TOPICS['left_image']} message 0 is a 16000x16000 image" in err, err
+    rc, err, rss_good = _max_rss_mb("import", good, "--topics", t, "--out", tmp_path / "out_good")
+    assert rc == 0, err
+    assert rss < rss_good + 256, (rss, rss_good)  # a quarter of one decoded frame: nothing was decoded
+
+
+@pytest.mark.slow
+def test_import_reports_progress_through_a_callback(tmp_path: Path) -> None:
+    """``import_bag(progress=...)``: from 0, never backwards, to the messages read in both passes
+    (pass 1: images, twists, joint states; pass 2: the images again)."""
+    bag = tmp_path / "bag"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=20))
+    calls: list[tuple[int, int]] = []
+    import_bag(bag, load_topics(t), tmp_path / "out", progress=lambda k, n: calls.append((k, n)))
+    n_msgs = 20 * 4  # two images, a twist, a joint state per frame
+    total = n_msgs + 20 * 2
+    assert calls[0] == (0, total) and calls[-1] == (total, total)
+    assert all(b[0] >= a[0] and b[1] == total for a, b in zip(calls, calls[1:], strict=False))
+    r = vslog("import", bag, "--topics", t, "--out", tmp_path / "out2", "--no-progress")
+    assert r.returncode == 0 and r.stderr == "", r.stderr  # no bar off a terminal
+
+
+@pytest.mark.slow
+def test_the_library_names_its_parameters_and_the_cli_its_options(tmp_path: Path) -> None:
+    from vslog.errors import InvalidValue, OutputExists
+
+    bag = tmp_path / "bag"
+    t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3))
+    t.write_text(t.read_text().replace("positioning_s = 0.2\n", "").replace('law = "real_stereo"\n', ""))
+    topics = load_topics(t)
+    with pytest.raises(InvalidValue) as err:
+        import_bag(bag, topics, tmp_path / "o", images=False)
+    assert err.value.name == "law" and "--" not in str(err.value)
+    with pytest.raises(InvalidValue) as err:
+        import_bag(bag, topics, tmp_path / "o", law="real_stereo", images=False)
+    assert err.value.name == "positioning_s" and "--" not in str(err.value)
+    with pytest.raises(InvalidValue) as err:
+        import_bag(bag, topics, tmp_path / "o", law="real_stereo", positioning_s=1.0, s_star=(0, 0, float("nan"), 0))
+    assert err.value.name == "s_star"
+    one_line_exit_2(vslog("import", bag, "--topics", t, "--out", tmp_path / "o"),
+                    f"--law is not given, and {t} has no [experiment] law")
+    one_line_exit_2(vslog("import", bag, "--topics", t, "--out", tmp_path / "o", "--law", "real_stereo"),
+                    "--positioning-s is not given")
+    one_line_exit_2(vslog("import", bag, "--topics", t, "--out", tmp_path / "o", "--law", "real_stereo",
+                          "--positioning-s", "-1"), "--positioning-s must be >= 0, got -1.0")
+    import_bag(bag, topics, tmp_path / "o", law="real_stereo", positioning_s=1.0, images=False)
+    with pytest.raises(OutputExists, match="force=True") as exists:
+        import_bag(bag, topics, tmp_path / "o", law="real_stereo", positioning_s=1.0, images=False)
+    assert exists.value.path == tmp_path / "o" / "real_stereo.mcap"

@@ -31,6 +31,7 @@ measured-twist topic.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Callable, Iterator
@@ -195,9 +196,12 @@ def _frame(msg, conn, k: int, bag: Path, size: tuple[int, int]) -> np.ndarray | 
         raise BadInput(f"{bag}: {conn.topic} message {k} is a {claimed[0]}x{claimed[1]} image, its camera info "
                        f"says {size[0]}x{size[1]}")
     try:
-        return rm.image_rgb(msg, conn.msgtype)
+        rgb = rm.image_rgb(msg, conn.msgtype)
     except ValueError:
         return None
+    if rgb.shape[1::-1] != size:  # a decoder that disagrees with the header: not the frame it claims
+        return None
+    return rgb
 
 
 @dataclass(frozen=True)
@@ -250,12 +254,7 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
         raise OutputExists(out)
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadInput(f"{out_dir}: cannot create the output directory ({exc.strerror or exc})") from None
-    if not os.access(out_dir, os.W_OK):
-        raise BadInput(f"{out_dir}: the output directory is not writable")
+    _check_out_dir(out_dir)  # now, before the passes; it is created only when the log is written
 
     from vslog.log.rosbag2_reader import open_bag
 
@@ -414,13 +413,34 @@ def _steps(sc: _Scan, topics: Topics, rig, law_name: str, s_star: np.ndarray, po
     return steps
 
 
+def _check_out_dir(out_dir: Path) -> None:
+    """BadInput unless ``out_dir`` is, or can be made as, a writable directory."""
+    existing = out_dir
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise BadInput(f"{out_dir}: cannot create the output directory ({existing} is not a directory)")
+    if not os.access(existing, os.W_OK):
+        raise BadInput(f"{out_dir}: the output directory is not writable")
+
+
 def _write(out: Path, meta: dict, steps: list[ServoStep], sc: _Scan, reader, bag: Path,
            topics: Topics, li: np.ndarray, ri: np.ndarray, images: bool, ticker: _Ticker, McapSink) -> None:
-    """Write the log to a temporary file next to ``out`` and move it in place when complete."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
-    sink = McapSink(tmp, image_every=1, image_format="jpeg" if images else "none", force=True)
+    """Write the log to a temporary file next to ``out`` and move it in place when complete; on
+    failure neither it nor the directories made for it are left."""
+    made = []  # the directories created for the log, deepest first
+    d = out.parent
+    while not d.exists():
+        made.append(d)
+        d = d.parent
     try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"{out.parent}: cannot create the output directory ({exc.strerror or exc})") from None
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
+    sink = None
+    try:
+        sink = McapSink(tmp, image_every=1, image_format="jpeg" if images else "none", force=True)
         sink.begin(meta)
         sink.event(0.0, "info", f"imported from {bag} ({len(steps)} frame pairs; no ground truth)")
         if images:
@@ -432,11 +452,14 @@ def _write(out: Path, meta: dict, steps: list[ServoStep], sc: _Scan, reader, bag
         os.replace(tmp, out)
     except BaseException:
         try:
-            sink.close()
+            if sink is not None:
+                sink.close()
         except Exception:
             pass
-        if tmp.exists():
-            tmp.unlink()
+        tmp.unlink(missing_ok=True)
+        for d in made:
+            with contextlib.suppress(OSError):  # not empty: something else wrote there meanwhile
+                d.rmdir()
         raise
 
 

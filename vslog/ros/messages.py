@@ -67,8 +67,11 @@ def image_rgb(msg: Any, msgtype: str) -> np.ndarray:
 
     if msgtype.endswith("CompressedImage"):
         data = np.asarray(msg.data, dtype=np.uint8)
-        try:  # OpenCV raises (rather than returning None) for an empty buffer or a size beyond its limit
-            bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+        # the raster as the camera wrote it (its camera info describes that one): an EXIF
+        # orientation would turn the frame; OpenCV raises (rather than returning None) for an
+        # empty buffer or a size beyond its limit
+        try:
+            bgr = cv2.imdecode(data, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION) if data.size else None
         except cv2.error:
             bgr = None
         if bgr is None:
