@@ -14,10 +14,10 @@ from vslog.checks.compare import (
     diff_field,
     flatten,
     load_tolerances,
-    parse_tol_option,
+    parse_tolerance,
     with_derived,
 )
-from vslog.errors import BadInput
+from vslog.errors import BadInput, InvalidValue
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays
 from vslog_sim.experiment import ExperimentConfig, run_experiment
@@ -88,7 +88,33 @@ def test_nan_matches_nan_only():
     c = b.copy()
     c[1, 0] = 5.0  # a feature the baseline lost and the candidate saw
     d = diff_field("s", b, c, Tolerance(1e9, 1e9))
-    assert not d.passed and d.first_violation_step == 1 and d.max_abs == np.inf
+    assert not d.passed and d.first_violation_step == 1 and d.first_diff_step == 1
+    # counted as what it is, not as an infinite difference (the numbers that differ: none)
+    assert d.nan_mismatches == 1 and d.max_abs == 0.0 and d.to_dict()["nan_mismatches"] == 1
+    c[2, 1] = 0.5
+    d = diff_field("s", b, c, Tolerance())
+    assert d.nan_mismatches == 1 and d.max_abs == 0.5 and d.n_violations == 2
+
+
+def test_compare_cli_says_nan_against_a_number(tmp_path):
+    """``vslog compare`` prints a NaN met by a number as that, never as ``inf``."""
+    from vslog.cli import main
+    from vslog.log.synthetic import write_synthetic_log
+
+    def lose_z_hat(step):
+        if step.iteration == 3:
+            step.z_hat = float("nan")
+
+    paths = [str(write_synthetic_log(tmp_path / "b.mcap", 6)),
+             str(write_synthetic_log(tmp_path / "c.mcap", 6, edit=lose_z_hat))]
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["compare", *paths]) == 1
+    text = out.getvalue()
+    assert "1 NaN vs number" in text and "inf" not in text, text
 
 
 def test_the_kernel_is_compared_by_its_projector():
@@ -188,11 +214,12 @@ def test_default_tolerances_cover_every_logged_field(mono):
 
 
 def test_tolerance_options_and_files(tmp_path):
-    assert parse_tol_option("v_cmd=1e-6,1e-4") == ("v_cmd", Tolerance(1e-6, 1e-4))
-    assert parse_tol_option("s=0.5") == ("s", Tolerance(0.5, 0.0))
+    assert parse_tolerance("v_cmd=1e-6,1e-4") == ("v_cmd", Tolerance(1e-6, 1e-4))
+    assert parse_tolerance("s=0.5") == ("s", Tolerance(0.5, 0.0))
     for bad in ("v_cmd", "v_cmd=", "=1", "v_cmd=a", "v_cmd=1,2,3", "v_cmd=-1", "v_cmd=inf"):
-        with pytest.raises(BadInput, match="--tol"):
-            parse_tol_option(bad)
+        with pytest.raises(InvalidValue, match="^tolerance ") as err:  # the library names no option
+            parse_tolerance(bad)
+        assert err.value.name == "tolerance" and "--" not in str(err.value)
     f = tmp_path / "tol.toml"
     f.write_text("[tolerance.s]\nabs = 0.01\n[tolerance.v_cmd]\nabs = 1e-6\nrel = 1e-3\n")
     assert load_tolerances(f) == {"s": Tolerance(0.01, 0.0), "v_cmd": Tolerance(1e-6, 1e-3)}

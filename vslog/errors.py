@@ -1,4 +1,8 @@
-"""Errors that mean "bad input": the CLI prints them as one line and exits with code 2."""
+"""Errors that mean "bad input": the CLI prints them as one line and exits with code 2.
+
+The library's messages speak Python (a parameter's name, ``force=True``); the CLI says which
+option answers them (``vslog.cli._errors``).
+"""
 
 from __future__ import annotations
 
@@ -18,9 +22,8 @@ class InvalidValue(ValueError):
 
 
 class OutputExists(BadInput):
-    """An output that exists, and overwriting it was not asked for (``force=False``). ``path``
-    is the output; the CLI names the option that overwrites it (``--force``)."""
+    """An output that exists and that overwriting was not asked for (``force=True`` overwrites)."""
 
     def __init__(self, path: object) -> None:
-        super().__init__(f"{path} exists; not overwriting it (force=True overwrites it)")
+        super().__init__(f"{path} exists; not overwriting it (force=True overwrites)")
         self.path = path

@@ -214,7 +214,7 @@ class RunData:
         """The simulator's name ("kinematic", "robosuite", ...)."""
         b = self.metadata.get("backend")
         if isinstance(b, dict):
-            return str(b.get("name", b.get("backend", "unknown")))
+            return str(b.get("name", "unknown"))
         return str(b) if b else "unknown"
 
     @property
@@ -231,6 +231,15 @@ class RunData:
     def gamma(self) -> float:
         x = self.config.get("gamma")
         return float("nan") if x is None else float(x)
+
+    @property
+    def controller_recorded(self) -> bool:
+        """Whether the log says its commands came from vslog's controller of its law (the
+        ``controller`` record of vslog's experiment loop, or a ``vslog import``, which evaluates
+        the law at the recorded features); a loop of the user's own, logged with ``McapSink``,
+        has none."""
+        c = self.metadata.get("controller")
+        return self.imported or (isinstance(c, dict) and c.get("law") == self.law)
 
     @property
     def imported(self) -> bool:

@@ -15,6 +15,7 @@ import numpy as np
 
 from vslog import defaults
 from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
+from vslog.keys import get
 from vslog.model import StereoRig
 from vslog.step import Phase
 
@@ -341,8 +342,10 @@ def _analyze_group(runs: list[RunData], recs: list[Recomputed], fits: list[list[
         for p in phases.values():
             if not p.values["complete"]:
                 notes.append(f"phase {p.name}: {p.steps} of {p.expected_steps} configured iterations in the log")
-        if not agreement.ok:
+        if agreement.failed:
             notes.insert(0, "AGREEMENT CHECK FAILED: " + agreement.summary_line())
+        elif not agreement.ok:
+            notes.insert(0, agreement.summary_line())
         elif agreement.not_logged:
             unchecked = [k for k in agreement.not_logged if not (run.imported and k in ("v_cmd", "v_sec"))]
             if unchecked:
@@ -450,12 +453,12 @@ def not_available(run: RunData, report: dict) -> dict[str, str]:
 
 
 def _lookup_none(report: dict, key: str) -> bool:
-    node: Any = report
-    for part in key.split("."):
-        if not isinstance(node, dict) or part not in node:
-            return False
-        node = node[part]
+    """Whether the report holds ``key`` and it is null (a table: all its values null)."""
+    node = get(report, key, _MISSING)
     return node is None or (isinstance(node, dict) and all(v is None for v in node.values()))
+
+
+_MISSING = object()
 
 
 def report_json(path_or_run: RunData | RunAnalysis | str | Path) -> dict:

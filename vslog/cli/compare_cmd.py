@@ -10,6 +10,9 @@ from pathlib import Path
 from vslog.cli._args import nonempty_path
 from vslog.errors import BadInput
 
+#: the library's parameter -> this command's option (vslog.cli._errors)
+OPTION_OF = {"tolerance": "--tol"}
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("baseline", type=Path, metavar="BASELINE", help="the reference run (.mcap)")
@@ -41,14 +44,14 @@ def run(args: argparse.Namespace) -> int:
         check_tolerance_fields,
         compare_runs,
         load_tolerances,
-        parse_tol_option,
+        parse_tolerance,
         with_derived,
     )
 
     explicit: dict[str, Tolerance] = {}
     if args.tolerances is not None:
         explicit.update(load_tolerances(args.tolerances))
-    explicit.update(dict(parse_tol_option(t) for t in args.tol))
+    explicit.update(dict(parse_tolerance(t) for t in args.tol))
     base, cand = _load(args.baseline), _load(args.candidate)
     fields = set(with_derived(base.arrays)) | set(with_derived(cand.arrays))
     check_tolerance_fields(explicit, fields)
@@ -104,8 +107,9 @@ def print_comparison(result, baseline: Path, candidate: Path, iterations=None) -
             t.add_column(col, justify=just)  # type: ignore[arg-type]  # rich's Literal of justifications
         for f in differing:
             verdict = "[yellow]within tol[/]" if f.passed else "[bold red]DIFFERS[/]"
-            t.add_row(escape(f.field), "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}", f"{f.max_rel:.3g}",
-                      f"{f.tolerance.abs:g}", f"{f.tolerance.rel:g}", step(f.first_diff_step),
+            nan = f" [bold red]+ {f.nan_mismatches} NaN vs number[/]" if f.nan_mismatches else ""
+            t.add_row(escape(f.field), "x".join(map(str, f.shape[1:])) or "1", f"{f.max_abs:.3g}{nan}",
+                      f"{f.max_rel:.3g}", f"{f.tolerance.abs:g}", f"{f.tolerance.rel:g}", step(f.first_diff_step),
                       step(f.first_violation_step), str(f.n_violations), verdict)
         console.print(t)
     if same:

@@ -8,9 +8,6 @@ import argparse
 
 from vslog.cli._args import nonempty_path
 
-#: ``import_bag`` parameter -> the option that sets it, for error messages.
-OPTION_OF = {"law": "--law", "s_star": "--s-star", "positioning_s": "--positioning-s"}
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", metavar="BAG", type=nonempty_path, help="rosbag2 directory or .mcap file")
@@ -32,17 +29,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vslog.cli._progress import progress_bar
-    from vslog.errors import BadInput, InvalidValue
     from vslog.ros import import_bag, load_topics
 
-    topics = load_topics(args.topics)
-    try:
-        with progress_bar("import: bag messages", disabled=args.no_progress) as progress:
-            res = import_bag(args.bag, topics, args.out, law=args.law,
-                             s_star=tuple(args.s_star) if args.s_star else None, positioning_s=args.positioning_s,
-                             force=args.force, images=not args.no_images, progress=progress)
-    except InvalidValue as exc:
-        raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
+    topics = load_topics(args.topics)  # import_bag's InvalidValue names law, s_star, ...: main() says the option
+    with progress_bar("import: bag messages", disabled=args.no_progress) as progress:
+        res = import_bag(args.bag, topics, args.out, law=args.law, s_star=tuple(args.s_star) if args.s_star else None,
+                         positioning_s=args.positioning_s, force=args.force, images=not args.no_images,
+                         progress=progress)
     c = res.counts
     skipped = c["undecodable_left"] + c["undecodable_right"]
     print(f"{res.path}: {res.steps} steps from {c['pairs_used']} frame pairs "

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from vslog.defaults import LAW_NAMES
-from vslog.errors import BadInput, InvalidValue, OutputExists
+from vslog.errors import BadInput, InvalidValue
 from vslog.step import BlobStats, Observation, Phase, ServoStep
 
 from . import messages as rm
@@ -221,14 +221,14 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
         law, s_star, positioning_s: the law that ran, the desired features (px) and where the
             secondary phase starts (s from the first pair); None: ``topics``'s ``[experiment]``
             values. Missing or bad: :class:`vslog.errors.InvalidValue` naming the parameter.
-        force: overwrite an existing log (else :class:`vslog.errors.OutputExists`).
+        force: overwrite an existing log (else :class:`vslog.log.RunExists`, an ``OutputExists``).
         images: copy the kept frames into the log (a second pass over the bag).
         progress: called as ``progress(done, total)`` while the bag's messages are read
             (``total``: those of the topics read, twice the image topics' with ``images``).
 
     Any other bad input (the bag, its messages, the output directory) is
     :class:`vslog.errors.BadInput`."""
-    from vslog.log import McapSink
+    from vslog.log import McapSink, RunExists
 
     bag = Path(bag)
     law = law or topics.law
@@ -251,7 +251,7 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     out_dir = Path(out_dir)
     out = out_dir / f"{law}.mcap"
     if out.exists() and not force:
-        raise OutputExists(out)
+        raise RunExists(out)
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
     _check_out_dir(out_dir)  # now, before the passes; it is created only when the log is written
