@@ -183,7 +183,11 @@ def _not_a_file(path: Path, kind: str, max_bytes: int = MAX_TEXT_BYTES) -> Path:
     return path
 
 
-@pytest.mark.parametrize("kind", sorted(NOT_FILE_MESSAGE))
+#: the FIFO (a hang) for every reader in the default run, the other kinds with the slow tests
+KINDS = ["fifo", pytest.param("device", marks=pytest.mark.slow), pytest.param("too-large", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("argv, what", [
     (["check", "RUN.mcap", "--rules", "{}"], "rules file"),
     (["compare", "A.mcap", "B.mcap", "--tolerances", "{}"], "tolerance file"),
@@ -200,14 +204,14 @@ def test_a_toml_input_that_is_not_a_regular_file(tmp_path: Path, argv: list[str]
     assert not (tmp_path / "OUT").exists()
 
 
-@pytest.mark.parametrize("kind", ["fifo", "device", "too-large"])
+@pytest.mark.parametrize("kind", KINDS)
 def test_a_report_json_that_is_not_a_regular_file(tmp_path: Path, kind: str) -> None:
     path = _not_a_file(tmp_path / "report.json", kind, MAX_REPORT_JSON_BYTES)
     message = NOT_FILE_MESSAGE[kind].replace("1 MiB", "64 MiB")
     one_line_exit_2(vslog("check", path, timeout=60), f"report JSON {path}: {message}", stdout_empty=True)
 
 
-@pytest.mark.parametrize("kind", ["fifo", "device"])
+@pytest.mark.parametrize("kind", KINDS[:2])
 @pytest.mark.parametrize("argv", [["info", "{}"], ["report", "{}"], ["check", "{}"], ["compare", "{}", "{}"],
                                   ["view", "{}", "--save", "OUT.rrd"], ["export", "{}", "--csv", "OUT.csv"],
                                   ["import", "{}", "--topics", "T.toml", "--out", "OUT"]],
