@@ -1,8 +1,9 @@
 """The ``vslog`` command line: one entry point, one module per command (imported lazily so that
 ``vslog --help`` and the light commands never import robosuite, MuJoCo or Rerun).
 
-Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 141 when the
-reader of stdout closed the pipe early (``| head``), quietly.
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 130 after
+Ctrl-C or SIGTERM (nothing half-written is left); 141 when the reader of stdout closed the pipe
+early (``| head``), quietly.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -58,8 +60,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         print("vslog: error: a command is needed (see the list above; vslog COMMAND --help)", file=sys.stderr)
         return 2
+    from vslog.cli._stop_signals import interrupt_on
+
     try:
-        status = int(importlib.import_module(args._module).run(args) or 0)
+        with interrupt_on(signal.SIGINT, signal.SIGTERM):  # ``kill PID`` as Ctrl-C: nothing half-written is left
+            status = int(importlib.import_module(args._module).run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
     except BrokenPipeError:
