@@ -128,10 +128,24 @@ class _Linearization:
 
     @classmethod
     def of(cls, L: np.ndarray, W: np.ndarray, L3st: np.ndarray, law: ServoLaw) -> _Linearization:
+        if not isinstance(law.rig, StereoRig):
+            return cls.of_one_svd(L, W, L3st, law)
+        # the stereo rig's, as vslog has always computed them (its logs stay bit for bit)
         W_pinv = pinv(W, law.rtol)
         rank = int(numerical_rank(W, law.rtol))
         return cls(L=L, W=W, E=law.compute_error_map(L3st), W_pinv=W_pinv, P=np.eye(6) - W_pinv @ W,
                    sv=singular_values(W), rank=rank, K=kernel(W, dim=6 - rank))
+
+    @classmethod
+    def of_one_svd(cls, L: np.ndarray, W: np.ndarray, L3st: np.ndarray, law: ServoLaw) -> _Linearization:
+        """:meth:`of` from one SVD of ``W``: its singular values, rank, pseudo-inverse (singular
+        values below ``rtol * sigma_max`` dropped) and kernel (a rig of N cameras evaluating at
+        the current features pays one SVD a step, not four)."""
+        U, sv, Vt = np.linalg.svd(W, full_matrices=True)
+        rank = int(np.sum(sv > law.rtol * sv[0])) if sv.size and sv[0] > 0 else 0
+        W_pinv = (Vt[:rank].T / sv[:rank]) @ U[:, :rank].T
+        return cls(L=L, W=W, E=law.compute_error_map(L3st), W_pinv=W_pinv, P=np.eye(6) - W_pinv @ W,
+                   sv=sv, rank=rank, K=Vt[rank:].T)
 
 
 def _points(name: str, s, per_point: int = 4) -> np.ndarray:
@@ -156,6 +170,9 @@ class ServoLaw(ABC):
     name: str = ""
     #: Fewest cameras the law works with (``real_stereo`` triangulates: 2).
     min_cameras: int = 1
+    #: Whether :meth:`compute_error_map` reads the blocks ``L_3D^st`` (False: only their shape,
+    #: the pixel laws' identity; they are then not computed at the current features).
+    uses_point_jacobian: bool = True
 
     def __init__(self, rig: Rig, s_star, *, lam: Gain = defaults.LAMBDA, gamma: float = defaults.GAMMA,
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
@@ -238,6 +255,8 @@ class ServoLaw(ABC):
 
     def _at(self, s: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         L, W = self.compute_jacobian(s, p)
+        if not self.uses_point_jacobian:
+            return L, W, np.zeros((s.shape[0], s.shape[1], 3))  # the shape is all the error map reads
         return L, W, rig_point_jacobian(self.rig, s, self.rig.depths(p))
 
     def _z_hat(self, s: np.ndarray, p_e_true: np.ndarray | None) -> float:
@@ -320,6 +339,7 @@ class StackedMonoLaw(ServoLaw):
     ``s*, z*`` for two cameras), ``e1 = s - s*``."""
 
     name = "stacked_mono"
+    uses_point_jacobian = False
 
     def compute_jacobian(self, s, p):
         L = naive_interaction(self.rig, s, self.rig.depths(p)).reshape(-1, 6)
@@ -335,6 +355,7 @@ class IbvsLaw(ServoLaw):
     ``IBVS``; with two it is the real-stereo Jacobian of eq. 2 used directly."""
 
     name = "ibvs"
+    uses_point_jacobian = False
 
     def compute_jacobian(self, s, p):
         L = rig_interaction(self.rig, s, self.rig.depths(p)).reshape(-1, 6)

@@ -9,6 +9,8 @@ functions broadcast over leading batch dimensions.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from . import _validate
@@ -23,8 +25,12 @@ def point_interaction(u, v, z, fu, fv) -> np.ndarray:
     """
     u, v = _validate.as_float_array("u", u), _validate.as_float_array("v", v)
     z, fu, fv = _validate.positive("z", z), _validate.positive("fu", fu), _validate.positive("fv", fv)
-    u, v, z, fu, fv = np.broadcast_arrays(u, v, z, fu, fv)
-    L = np.zeros(u.shape + (2, 6))
+    return _point_interaction(*np.broadcast_arrays(u, v, z, fu, fv))
+
+
+def _point_interaction(u, v, z, fu, fv) -> np.ndarray:
+    """:func:`point_interaction` of checked arguments (broadcastable; the same arithmetic)."""
+    L = np.zeros(np.broadcast_shapes(np.shape(u), np.shape(v), np.shape(z), np.shape(fu), np.shape(fv)) + (2, 6))
     L[..., 0, 0] = -fu / z
     L[..., 0, 2] = u / z
     L[..., 0, 3] = u * v / fv
@@ -66,9 +72,19 @@ def _per_camera(rig: Rig, z) -> tuple:
     return tuple(z[..., i] for i in range(rig.n_cameras))
 
 
+@functools.lru_cache(maxsize=256)
+def camera_screw(cam: PinholeCamera) -> np.ndarray:
+    """``i_M_e`` of a camera (:func:`screw_transform` of its pose), made once per camera (a camera
+    is immutable; the same numbers as computing it each time); read-only, (6, 6)."""
+    M = screw_transform(cam.e_T_c)
+    M.setflags(write=False)
+    return M
+
+
 def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
     """``L_i  i_M_e``: interaction of one camera's point with the twist of ``F_e``; (..., 2, 6)."""
-    return point_interaction(uv[..., 0], uv[..., 1], z, cam.fu, cam.fv) @ screw_transform(cam.e_T_c)
+    uv = _validate.as_float_array("uv", uv, tail=(2,))
+    return _point_interaction(uv[..., 0], uv[..., 1], _validate.positive("z", z), cam.fu, cam.fv) @ camera_screw(cam)
 
 
 def rig_interaction(rig: Rig, s, z) -> np.ndarray:
@@ -86,7 +102,8 @@ def naive_interaction(rig: Rig, s, z) -> np.ndarray:
     camera sat at ``F_e``; eq. 5 for N = 2); (..., 2N, 6)."""
     s = _as_features(s, rig)
     zs = _per_camera(rig, z)
-    return np.concatenate([point_interaction(s[..., 2 * i], s[..., 2 * i + 1], zs[i], cam.fu, cam.fv)
+    return np.concatenate([_point_interaction(s[..., 2 * i], s[..., 2 * i + 1], _validate.positive("z", zs[i]),
+                                              cam.fu, cam.fv)
                            for i, cam in enumerate(rig.cameras)], -2)
 
 
