@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import __version__
-from .control import OrbitTask, ServoCommand, ServoLaw
+from .control import OrbitTask, ServoCommand, ServoLaw, depth_value
 from .control.registry import law_ref_of
 from .step import BlobStats, Observation, Phase, ServoStep
 
@@ -40,7 +40,7 @@ def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary
         "backend": {"name": "own loop"},
         "nominal_rig": law.rig.to_dict(),
         "config": {"law": ref.spec, "s_star": law.s_star.tolist(), "lambda": law.lam, "gamma": law.gamma,
-                   "interaction": law.interaction.value, "depth": law.depth.value, "dt": float(dt),
+                   "interaction": law.interaction.value, "depth": depth_value(law.depth), "dt": float(dt),
                    "positioning_steps": int(positioning_steps), "secondary_steps": int(secondary_steps),
                    "secondary": task.to_dict()},
         "controller": law.describe(),
@@ -56,9 +56,9 @@ def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary
 
 
 def servo_step(law: ServoLaw, cmd: ServoCommand, *, iteration: int, sim_time: float, phase: Phase, valid: bool,
-               s: np.ndarray, v_sec: np.ndarray, v_cmd: np.ndarray, z_true: float, blobs: tuple[BlobStats, BlobStats],
+               s: np.ndarray, v_sec: np.ndarray, v_cmd: np.ndarray, z_true: float, blobs: tuple[BlobStats, ...],
                v_meas: np.ndarray, q: np.ndarray, qdot: np.ndarray, p_e_true: np.ndarray,
-               extra_blobs: tuple[tuple[BlobStats, BlobStats], ...] = (), v_ker: np.ndarray | None = None,
+               extra_blobs: tuple[tuple[BlobStats, ...], ...] = (), v_ker: np.ndarray | None = None,
                v_jla: np.ndarray | None = None) -> ServoStep:
     """The record of one iteration: the law's command ``cmd`` and the twist ``v_cmd`` applied
     (zero while the features are lost: then ``cmd`` is the law at s*, for the record, and its
@@ -92,10 +92,11 @@ def loop_step(law: ServoLaw, cmd: ServoCommand | None, *, iteration: int, sim_ti
         cmd = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
     v_sec_arr = np.zeros(6) if v_sec is None else np.asarray(v_sec, dtype=float)
     p = np.full(3 * law.n_points, np.nan) if p_e_true is None else np.asarray(p_e_true, dtype=float).reshape(-1)
-    seen = (BlobStats(True, s_arr[0], s_arr[1]), BlobStats(True, s_arr[2], s_arr[3])) if valid else \
-        (BlobStats.lost("not seen"), BlobStats.lost("not seen"))
-    extra = tuple((BlobStats(valid, *s_arr[4 * i:4 * i + 2]), BlobStats(valid, *s_arr[4 * i + 2:4 * i + 4]))
-                  for i in range(1, law.n_points))
+    n_cam, per = law.rig.n_cameras, law.rig.features_per_point
+    seen = tuple(BlobStats(True, s_arr[2 * c], s_arr[2 * c + 1]) if valid else BlobStats.lost("not seen")
+                 for c in range(n_cam))
+    extra = tuple(tuple(BlobStats(valid, s_arr[per * m + 2 * c], s_arr[per * m + 2 * c + 1]) for c in range(n_cam))
+                  for m in range(1, law.n_points))
     vm = np.full(6, np.nan) if v_meas is None else np.asarray(v_meas, dtype=float)
     qa, qda = np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)
     step = servo_step(law, cmd, iteration=int(iteration), sim_time=float(sim_time), phase=Phase(phase), valid=valid,

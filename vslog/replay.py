@@ -26,6 +26,7 @@ import numpy as np
 
 from . import __version__, defaults
 from .errors import BadInput
+from .model import StereoRig
 
 #: The law options a replay takes from the log unless given (the names of ``ExperimentConfig``).
 OPTIONS = ("lam", "gamma", "interaction", "depth", "s_star", "projector", "projector_switch", "pinv_threshold")
@@ -69,11 +70,11 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     ``interaction``, ``depth``, ``s_star``; None: the log's). BadInput (naming what is wrong or
     missing) before anything is written; InvalidValue("law", ...) for a law that does not import
     or breaks the contract."""
-    from .control import probe_law
+    from .control import depth_value, probe_law
     from .control.projector import Projector
     from .control.registry import make_law, resolve_law
     from .log import LogError, McapSink, read_run
-    from .model import StereoRig
+    from .model import Rig
 
     source = Path(source)
     if not source.is_file():
@@ -93,7 +94,7 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     if not isinstance(meta.get("nominal_rig"), dict):
         raise BadInput(f"{source}: cannot replay: the run metadata has no nominal_rig (the law needs the rig)")
     try:
-        rig = StereoRig.from_dict(meta["nominal_rig"])
+        rig = Rig.from_dict(meta["nominal_rig"])
     except (KeyError, TypeError, ValueError) as exc:
         raise BadInput(f"{source}: cannot replay: nominal_rig is not a stereo rig ({exc})") from None
     imported = isinstance(meta.get("imported"), dict)
@@ -104,6 +105,9 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
         task["projector"] = Projector(opts["projector"], *opts["projector_switch"])
     if opts["pinv_threshold"] != defaults.PINV_THRESHOLD:
         task["rtol"] = float(opts["pinv_threshold"])
+    p_star = (meta.get("config") or {}).get("p_star")
+    if p_star is not None and rig.n_cameras == 1:  # one camera: the goal's points, as logged
+        task["p_star"] = np.asarray(p_star, dtype=float).reshape(-1, 3)
     law_obj = make_law(ref, rig, opts["s_star"], lam=opts["lam"], gamma=opts["gamma"],
                        interaction=opts["interaction"], depth=opts["depth"], **task)
     if not ref.builtin:
@@ -112,7 +116,8 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     if s.shape[1] != law_obj.s_star.size:
         raise BadInput(f"{source}: cannot replay: the log's s has {s.shape[1]} features, s* {law_obj.s_star.size}")
     p_true = np.asarray(a.get("p_e_true", np.full((log.n_steps, 0), np.nan)), dtype=float)
-    if law_obj.depth.value == "true" and (p_true.shape[1] != 3 * law_obj.n_points or not np.isfinite(p_true).any()):
+    no_truth = p_true.shape[1] != 3 * law_obj.n_points or not np.isfinite(p_true).any()
+    if depth_value(law_obj.depth) == "true" and no_truth:
         raise BadInput(f"{source}: cannot replay with depth 'true': the log has no ground truth p_e_true")
     out_dir = Path(out_dir)
     out = out_dir / f"{ref.name}.mcap"
@@ -124,7 +129,10 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     replay_meta = _metadata(meta, law_obj, ref, opts, given, source, log.law, imported, command_line)
     from .log.step_encoding import encode_steps
 
-    datas = encode_steps(steps, ref.name)
+    try:
+        datas = encode_steps(steps, ref.name)
+    except ValueError:  # a layout the bulk encoder does not write (a rig of 1, 3 or 4 cameras): step by step
+        datas = _encode_each(log, steps, ref.name)
     partial = out.with_name(out.stem + ".partial.mcap")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -142,6 +150,23 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
         partial.unlink(missing_ok=True)
         raise BadInput(f"{out}: cannot write the replay: {exc.strerror or exc}") from None
     return ReplayResult(out, ref.name, len(datas), source, {k: v for k, v in opts.items()})
+
+
+def _encode_each(log, steps: dict[str, np.ndarray], law: str) -> list[bytes]:
+    """The replay's payloads one message at a time: the source's steps with the law's fields."""
+    from dataclasses import replace
+
+    from .log import step_message
+
+    fields = ("e1", "z_hat", "v_cmd", "v_sec", "L", "W", "W_singular_values", "W_rank", "v_ker", "v_range", "s_star")
+    out = []
+    for i, step in enumerate(log.iter_steps()):
+        rank = int(steps["W_rank"][i])
+        new = {k: (float(steps[k][i]) if k == "z_hat" else rank if k == "W_rank" else np.asarray(steps[k][i]))
+               for k in fields}
+        out.append(step_message(replace(step, law=law, W_kernel=np.asarray(steps["W_kernel"][i])[:, :6 - rank],
+                                        v_jla=np.zeros(0), **new)).SerializeToString())
+    return out
 
 
 def _commands(law, a: dict[str, np.ndarray], p_true: np.ndarray, imported: bool) -> dict[str, np.ndarray]:
@@ -166,11 +191,16 @@ def _commands(law, a: dict[str, np.ndarray], p_true: np.ndarray, imported: bool)
         out.setdefault(k, np.zeros((n, 0)))
     out.setdefault("p_e_true", p_true)
     at_star = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))  # lost steps record the law at s*
-    d = s[:, 0] - s[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z_hat = np.where(valid & (d > 0), law.rig.baseline * law.rig.fu / d, np.nan)
+    per = law.rig.features_per_point
+    if isinstance(law.rig, StereoRig):  # eq. 14 on the first point, as the law computes it
+        d = s[:, 0] - s[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z_hat = np.where(valid & (d > 0), law.rig.baseline * law.rig.fu / d, np.nan)
+    else:
+        z_hat = np.array([law._z_hat(s[i].reshape(-1, per), p_true[i] if p_true.shape[1] else None) if valid[i]
+                          else np.nan for i in range(n)])
     if law.interaction.value == "desired":
-        lin = law._linearize(law.s_star.reshape(-1, 4), None)  # the law's constant matrices at s*
+        lin = law._linearize(law.s_star.reshape(-1, per), None)  # the law's constant matrices at s*
         e1 = (np.where(valid[:, None], s, law.s_star) - law.s_star) @ lin.E.T
         if law.projector.classic:
             v_sec_p = v_sec @ lin.P.T
@@ -212,12 +242,13 @@ def _metadata(meta: dict, law, ref, opts: dict, given: dict, source: Path, sourc
               command_line: list[str] | None) -> dict:
     """The replay's run metadata: the source's (its scenario, rigs, backend, target), with the
     law, its options and controller, and the ``replay`` record."""
+    from .control import depth_value
     from .control.registry import file_sha256
 
     out = {k: v for k, v in meta.items() if k not in ("law_plugin", "imported", "log", "versions", "command_line")}
     cfg = dict(meta.get("config") or {})
     cfg.update({"law": ref.spec, "lambda": law.lam, "gamma": law.gamma, "interaction": law.interaction.value,
-                "depth": law.depth.value, "s_star": law.s_star.tolist()})
+                "depth": depth_value(law.depth), "s_star": law.s_star.tolist()})
     for key in ("projector", "projector_switch", "pinv_threshold", "joint_limit_avoidance"):
         cfg.pop(key, None)  # the replayed law's, when not the defaults
     if not law.projector.classic:

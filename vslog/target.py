@@ -18,14 +18,15 @@ nominal rig: ``s*_i = project_nominal(p*_o + e_R_o m_i)``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from .model import StereoRig, so3_exp, triangulate
+from .errors import BadInput
+from .model import Rig, so3_exp, triangulate
+from .tomlfile import parse_toml, read_text
 
 SHIPPED = ("point", "pair", "triangle", "square")
 
@@ -59,7 +60,7 @@ COLOURS: dict[str, Colour] = {c.name: c for c in (
 )}
 
 
-class TargetError(ValueError):
+class TargetError(BadInput):
     """A target file that cannot be read or holds a bad value."""
 
 
@@ -91,14 +92,14 @@ class Target:
         """(k, 3) marker positions in ``F_e`` for the object origin at ``object_in_e`` with axes ``e_R_o``."""
         return np.asarray(object_in_e, dtype=float) + self.points_o() @ np.asarray(e_R_o).T
 
-    def desired_points_e(self, rig: StereoRig, s_star) -> np.ndarray:
+    def desired_points_e(self, rig: Rig, s_star) -> np.ndarray:
         """(k, 3) the markers in ``F_e`` at the desired pose (module docstring)."""
         s_star = np.asarray(s_star, dtype=float)
         origin = (self.desired_object_in_e if self.desired_object_in_e is not None
                   else triangulate(rig, s_star[:4]))
         return self.points_e(origin, so3_exp(np.deg2rad(self.desired_rotation_deg)) @ E_R_O_START)
 
-    def desired_features(self, rig: StereoRig, s_star) -> np.ndarray:
+    def desired_features(self, rig: Rig, s_star) -> np.ndarray:
         """``s*`` (4k,): ``s_star`` itself for one marker, else the nominal projection of the
         markers at the desired pose. Raises :class:`TargetError` when a marker would be behind a
         camera or outside an image there."""
@@ -118,10 +119,10 @@ class Target:
                 "desired_rotation_deg": self.desired_rotation_deg.tolist()}
 
 
-def check_in_view(target: Target, rig: StereoRig, p_e: np.ndarray, where: str) -> None:
-    """Every marker of ``p_e`` (k, 3) in front of both cameras of ``rig`` and inside their images."""
+def check_in_view(target: Target, rig: Rig, p_e: np.ndarray, where: str) -> None:
+    """Every marker of ``p_e`` (k, 3) in front of every camera of ``rig`` and inside its image."""
     for m, p in zip(target.markers, np.asarray(p_e, dtype=float), strict=True):
-        for side, cam in zip(("left", "right"), rig.cameras, strict=True):
+        for side, cam in zip(rig.names, rig.cameras, strict=True):
             z = float(cam.to_camera(p)[2])
             if z <= 0:
                 raise TargetError(f"target {target.name}: marker {m.name!r} is behind the {side} camera {where}")
@@ -137,9 +138,9 @@ def load_target(name_or_path: str | Path) -> Target:
     if key in SHIPPED:
         return parse_target(resources.files("vslog.data.targets").joinpath(f"{key}.toml").read_text(), key)
     path = Path(key)
-    if not path.is_file():
+    if not path.exists():
         raise TargetError(f"target {key!r}: not one of {', '.join(SHIPPED)} and no such file")
-    return parse_target(path.read_text(), str(path))
+    return parse_target(read_text(path, "target", TargetError), str(path))
 
 
 def _numbers(value, n: int, where: str, origin: str, integer: bool = False) -> list[float]:
@@ -176,10 +177,7 @@ def _colours(d: dict, origin: str) -> dict[str, Colour]:
 
 def parse_target(text: str, origin: str = "<string>") -> Target:
     """A target from its TOML text (format: docs/targets.md); every check is a :class:`TargetError`."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TargetError(f"{origin}: not valid TOML ({exc})") from None
+    d = parse_toml(text, origin, TargetError)
     unknown = set(d) - {"name", "description", "marker", "colours", "desired"}
     if unknown:
         raise TargetError(f"{origin}: unknown key(s) {sorted(unknown)}")

@@ -25,7 +25,8 @@ model. Any other law is evaluated with its own methods, or taken from the log
 
 Speed: the SVDs of ``L_st`` and ``L_sm`` (and the 3x3 of the principal angles) are one-sided
 Jacobi SVDs over the whole chunk at once (:mod:`vslog.model.jacobi`, the stack in the last axis:
-numpy's batched LAPACK SVD costs ~4 us per 4x6 matrix in call overhead), preconditioned by the
+numpy's batched LAPACK SVD costs more in call overhead per 4x6 matrix than its arithmetic;
+benchmarks/bench_sweep.py prints both per matrix), preconditioned by the
 left singular vectors at s*; the batch is cut into chunks (their working set fits the L2 cache)
 spread over a small thread pool, everything else is elementwise or tiny matmuls.
 """
@@ -150,8 +151,12 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", ORBIT_AMPLITUDE_M)))
     wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", ORBIT_OMEGA_RAD_S)))
     it = run.arrays["iteration"].astype(float)
-    t = (it - run.positioning_steps) * run.dt
     on = run.arrays["phase"] == int(Phase.SECONDARY)
+    # from the first secondary iteration: the configured positioning steps, or earlier where a stop
+    # rule ended positioning
+    stopping = cfg.get("stop_sumsq") is not None or cfg.get("stop_px") is not None
+    first = float(it[on][0]) if on.any() and stopping else run.positioning_steps
+    t = (it - first) * run.dt
     v = np.zeros((len(it), 6))
     v[on, 0] = ax * wx * np.cos(wx * t[on])
     v[on, 1] = -ay * wy * np.sin(wy * t[on])
@@ -506,7 +511,7 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     ``rtol``: the relative rank tolerance (default ``vslog.model.RTOL``). ``threads``: worker
     threads for the chunked SVDs (default: up to 2, the CPU count).
     """
-    rig = run.nominal_rig
+    rig = run.stereo_rig
     cfg = run.config
     src = law_source(run)
     interaction = str(cfg.get("interaction", "desired")) if src.mode != "logged" else "logged"

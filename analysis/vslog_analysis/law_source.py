@@ -25,8 +25,9 @@ import numpy as np
 
 from .rundata import RunData
 
-#: The laws whose ``W`` and ``e1`` the analysis rebuilds from the paper (section 3).
-REBUILT_LAWS = ("real_stereo", "stacked_mono")
+#: The laws whose ``W`` and ``e1`` the analysis rebuilds (section 3; ``ibvs`` on the rig path,
+#: :mod:`vslog_analysis.rigs`).
+REBUILT_LAWS = ("real_stereo", "stacked_mono", "ibvs")
 MODES = ("rebuilt", "law", "logged")
 
 

@@ -31,15 +31,19 @@ _SCALAR_FIELDS = ("rtol", "law", "law_source", "interaction", "depth")
 #: amortised by then) and their arrays are fresh memory, whose first touch costs more.
 MAX_ROWS = 8192
 #: Steps of recomputed runs held for one analysis at most: the fits' search and the statistics cost
-#: per call, not per run (a stack of 8192 steps is ~14 runs of 600; their fits alone cost ~0.9 ms
-#: a run, ~0.45 ms when four stacks are analysed together).
+#: per call, not per run, so four stacks analysed together halve the fits' cost per run
+#: (benchmarks/bench_sweep.py measures a task's cost per run).
 ANALYSIS_ROWS = 4 * MAX_ROWS
 
 
 def _model_key(run: RunData) -> str | None:
     """Runs with equal keys recompute with the same model (None: recompute it alone: several
-    points, an imported recording, a law the analysis does not rebuild itself)."""
-    if run.n_points != 1 or run.imported or run.law not in REBUILT_LAWS or "law_plugin" in run.metadata:
+    points, an imported recording, a rig or law of the general path, a law the analysis does not
+    rebuild itself)."""
+    from .rigs import needs_rig_path
+
+    if (run.n_points != 1 or run.imported or needs_rig_path(run) or run.law not in REBUILT_LAWS
+            or "law_plugin" in run.metadata):
         return None
     cfg = {k: v for k, v in run.config.items() if k != "seed"}
     return json.dumps([run.law, run.metadata.get("nominal_rig"), cfg, "p_e_true" in run.arrays],
@@ -66,7 +70,9 @@ def _stacks(runs: Iterable[RunData]) -> Iterator[tuple[str | None, list[tuple[in
 def _recompute_stack(runs: list[RunData], threads: int | None) -> list[Recomputed]:
     """:func:`recompute` of runs sharing a model, in one call on their steps end to end."""
     if len(runs) == 1:
-        return [recompute(runs[0], threads=threads)]
+        from .rigs import recompute_any
+
+        return [recompute_any(runs[0], threads=threads)]
     first = runs[0]
     arrays = {k: np.concatenate([r.arrays[k] for r in runs]) for k in _STEP_ARRAYS if k in first.arrays}
     stacked = RunData(arrays=arrays, metadata=first.metadata, law=first.law, source=first.source)

@@ -1,8 +1,9 @@
 """The ``vslog`` command line: one entry point, one module per command (imported lazily so that
 ``vslog --help`` and the light commands never import robosuite, MuJoCo or Rerun).
 
-Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 141 when the
-reader of stdout closed the pipe early (``| head``), quietly.
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 130 after
+Ctrl-C or SIGTERM (nothing half-written is left); 141 when the reader of stdout closed the pipe
+early (``| head``), quietly.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -45,13 +47,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (module, help_) in COMMANDS.items():
         p = sub.add_parser(name, help=help_, description=help_)
-        p.set_defaults(_module=module)
+        p.set_defaults(_module=module, _parser=p)
         importlib.import_module(module).add_arguments(p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    from vslog.errors import BadInput
+    from vslog.cli._errors import message
+    from vslog.errors import BadInput, InvalidValue
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -60,8 +63,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         print("vslog: error: a command is needed (see the list above; vslog COMMAND --help)", file=sys.stderr)
         return 2
+    from vslog.cli._stop_signals import interrupt_on
+
     try:
-        status = int(importlib.import_module(args._module).run(args) or 0)
+        with interrupt_on(signal.SIGINT, signal.SIGTERM):  # ``kill PID`` as Ctrl-C: nothing half-written is left
+            status = int(importlib.import_module(args._module).run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
     except BrokenPipeError:
@@ -69,8 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         # Point stdout at /dev/null so that the interpreter's final flush does not raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, what a shell reports for a command killed by the closed pipe
-    except BadInput as exc:
-        print(f"vslog {args.command}: {exc}", file=sys.stderr)
+    except (BadInput, InvalidValue) as exc:
+        print(f"vslog {args.command}: {message(exc, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"vslog {args.command}: interrupted", file=sys.stderr)

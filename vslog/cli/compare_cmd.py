@@ -7,7 +7,11 @@ import json
 import sys
 from pathlib import Path
 
+from vslog.cli._args import nonempty_path
 from vslog.errors import BadInput
+
+#: the library's parameter -> this command's option (vslog.cli._errors)
+OPTION_OF = {"tolerance": "--tol"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -16,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tol", action="append", default=[], metavar="FIELD=ABS[,REL]",
                    help="tolerance of one field: pass when |c - b| <= ABS + REL |b| (repeatable; "
                         "e.g. --tol v_cmd=1e-6,1e-4); see docs/ci.md for the defaults")
-    p.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
+    p.add_argument("--tolerances", type=nonempty_path, default=None, metavar="FILE",
                    help="TOML file of [tolerance.FIELD] tables with abs and/or rel (--tol wins over it)")
     p.add_argument("--exact", action="store_true",
                    help="every tolerance zero: any difference fails (a re-run of the same seed passes)")
@@ -28,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _load(path: Path):
     from vslog.log import read_run
 
-    if not path.is_file():
+    if not path.exists():
         raise BadInput(f"{path}: no such file")
     return read_run(path)
 
@@ -40,14 +44,14 @@ def run(args: argparse.Namespace) -> int:
         check_tolerance_fields,
         compare_runs,
         load_tolerances,
-        parse_tol_option,
+        parse_tolerance,
         with_derived,
     )
 
     explicit: dict[str, Tolerance] = {}
     if args.tolerances is not None:
         explicit.update(load_tolerances(args.tolerances))
-    explicit.update(dict(parse_tol_option(t) for t in args.tol))
+    explicit.update(dict(parse_tolerance(t) for t in args.tol))
     base, cand = _load(args.baseline), _load(args.candidate)
     fields = set(with_derived(base.arrays)) | set(with_derived(cand.arrays))
     check_tolerance_fields(explicit, fields)

@@ -1,8 +1,9 @@
 """What a law must give back, checked where a plug-in first runs.
 
 A law (:class:`vslog.control.ServoLaw`) gives ``compute_jacobian(s, p) -> (L, W)`` with ``s``
-(n, 4) features and ``p`` (n, 3) points, ``L`` (4n, 6) and ``W`` (m, 6), and
-``compute_error_map(L3st) -> E`` (m, 4n) from the per-point blocks ``L_3D^st`` (n, 4, 3), so that
+(n, 2N) features (N cameras; a stereo pair's (n, 4)) and ``p`` (n, 3) points, ``L`` (2Nn, 6) and
+``W`` (m, 6), and ``compute_error_map(L3st) -> E`` (m, 2Nn) from the per-point blocks ``L_3D^st``
+(n, 2N, 3), so that
 ``e1 = E (s - s*)`` and ``v = -lambda W+ e1 + gamma (I - W+ W) v_sec`` (eq. 10-11). A law that
 raises, or returns other shapes or non-finite values, fails here with one line naming it.
 """
@@ -12,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidValue
-from ..model import stereo_point_jacobian
+from ..model import rig_point_jacobian
 from .law import ServoCommand, ServoLaw
 
 
@@ -38,17 +39,17 @@ def _shape(what: str, a: object, expected: tuple[int | None, ...]) -> np.ndarray
 def probe_law(law: ServoLaw) -> None:
     """Evaluate ``law`` at its desired features (its two methods, then a whole command) and
     check the shapes of the contract; :class:`LawFailed` naming the law otherwise."""
-    n = law.n_points
-    s4 = law.s_star.reshape(-1, 4)
+    per = law.rig.features_per_point
+    nf = per * law.n_points
+    s_pts = law.s_star.reshape(-1, per)
     try:
-        L, W = law.compute_jacobian(s4, law.p_star)
-        _shape("compute_jacobian's L", L, (4 * n, 6))
+        L, W = law.compute_jacobian(s_pts, law.p_star)
+        _shape("compute_jacobian's L", L, (nf, 6))
         W = _shape("compute_jacobian's W", W, (None, 6))
         if W.shape[0] == 0:
             raise _Contract("compute_jacobian's W has no rows")
-        z_l, z_r = law.rig.depths(law.p_star)
-        E = law.compute_error_map(stereo_point_jacobian(law.rig, s4, z_l, z_r))
-        _shape("compute_error_map's E", E, (W.shape[0], 4 * n))
+        E = law.compute_error_map(rig_point_jacobian(law.rig, s_pts, law.rig.depths(law.p_star)))
+        _shape("compute_error_map's E", E, (W.shape[0], nf))
         check_command(law, law.command(law.s_star, np.zeros(6), law.p_star.reshape(-1)))
     except LawFailed:
         raise
@@ -59,9 +60,8 @@ def probe_law(law: ServoLaw) -> None:
 def check_command(law: ServoLaw, cmd: ServoCommand) -> None:
     """The command's twist and matrices have the contract's shapes and are finite (a ValueError
     saying which is not)."""
-    n = law.n_points
     _shape("the twist v", cmd.v, (6,))
-    _shape("L", cmd.L, (4 * n, 6))
+    _shape("L", cmd.L, (law.rig.features_per_point * law.n_points, 6))
     W = _shape("W", cmd.W, (None, 6))
     _shape("e1", cmd.e1, (W.shape[0],))
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InvalidValue
-from ..model import StereoRig
+from ..model import Rig
 from .law import LAWS, ServoLaw
 
 #: The built-in laws, by name (the paper's two, section 3).
@@ -219,7 +219,7 @@ def law_ref_of(cls: type) -> LawRef:
     return LawRef(cls.name, "module", spec, cls, source, sha)
 
 
-def make_law(law: str | LawRef, rig: StereoRig, s_star, **options) -> ServoLaw:
+def make_law(law: str | LawRef, rig: Rig, s_star, **options) -> ServoLaw:
     """A law instance: ``law`` a name or spec (:func:`resolve_law`) or a resolved :class:`LawRef`;
     ``options`` the :class:`ServoLaw` keywords (``lam``, ``gamma``, ``interaction``, ``depth``, ...).
     A plug-in that fails to be made is InvalidValue("law", ...) naming it."""

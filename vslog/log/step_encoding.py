@@ -7,7 +7,8 @@ vectors are packed doubles), so steps with the same layout (the same widths of t
 the same kernel width, the same blob reasons) are columns of one byte matrix. A replay writes
 100,000 steps in a fraction of the time the per-step messages take.
 
-The input is the arrays of :func:`vslog.step.steps_to_arrays` / ``read_run(...).arrays`` (the
+The input is the arrays of :func:`vslog.step.steps_to_arrays` / ``read_run(...).arrays`` of a
+stereo rig (other rigs' blobs are one repeated field: ValueError, encode those step by step) (the
 kernel ``W_kernel`` (n, 6, c) NaN-padded, its width per step ``6 - W_rank``), with the law's
 name and, for k markers, ``markers_<field>`` (n, k, 2) including ``markers_reason``.
 """
@@ -128,6 +129,9 @@ def encode_steps(arrays: Mapping[str, np.ndarray], law: str) -> list[bytes]:
     it = np.asarray(a["iteration"], dtype=np.int64)
     if (it < 0).any() or (rank < 0).any() or (rank > 6).any():
         raise ValueError("iteration must be >= 0 and W_rank in 0..6")
+    if np.shape(a["blob_valid"])[1:] != (2,):
+        raise ValueError("the bulk encoding writes a stereo pair's blobs (blob_left, blob_right); a rig of 1, 3 or "
+                         "4 cameras is encoded step by step (step_message)")
     markers = "markers_valid" in a
     reasons = np.asarray(a["markers_reason"] if markers else a["blob_reason"]).astype(str).reshape(n, -1)
     it_len = _varint_len(it)

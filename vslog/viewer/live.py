@@ -24,9 +24,9 @@ from .record import Opened, log_static, make_blueprint, open_recording, run_view
 
 #: the MCAP log's default quality: the frame is then encoded once and shared by both sinks
 JPEG_QUALITY = 90
-#: camera frames streamed live: every 3rd (10 Hz at 30 Hz). Measured on 2 cores with robosuite
-#: rendering: +4.7 ms per iteration for every frame, +2.4 every 2nd, +1.3 every 3rd (the JPEG
-#: encoder competes with the renderer for the cores). The replay sends every logged frame.
+#: camera frames streamed live: every 3rd (10 Hz at 30 Hz): the JPEG encoder competes with the
+#: renderer for the cores, and every frame goes over the live stream's budget per iteration
+#: (benchmarks/bench_viewer.py measures it, docs/benchmarks.md). The replay sends every logged frame.
 LIVE_IMAGE_EVERY = 3
 #: a block is sent when it holds MIN_BLOCK_STEPS steps and FLUSH_EVERY_S have passed since the
 #: last: the viewer lags by about that much, and the cost is bounded per second, not per step
@@ -114,7 +114,9 @@ class RerunSink:
         self._last_flush = time.perf_counter()
         self._encoder: _ImageEncoder | None = None
         self._n = 0
-        self._sizes = ((640, 480), (640, 480))
+        self._sizes: tuple[tuple[int, int], ...] = ((640, 480), (640, 480))
+        self._cameras = layout.STEREO_CAMERAS
+        self._pps: tuple = (None, None)
 
     @property
     def rec(self) -> rr.RecordingStream:
@@ -123,7 +125,8 @@ class RerunSink:
 
     def begin(self, metadata: dict) -> None:
         view = run_view(self.root, self.law, metadata)
-        self._sizes = view.image_sizes
+        self._sizes, self._cameras, self._pps = view.image_sizes, view.cameras, view.principal_points
+        self._trail = columns.TrailState(view.cameras)
         session = _SESSIONS.setdefault(self._mode, _Session()) if self._mode != "save" else None
         if session is not None:
             session.views = [v for v in session.views if v.root != self.root] + [view]
@@ -144,7 +147,8 @@ class RerunSink:
             # the viewer already holds the first law's blueprint: make the one with all laws active
             self.rec.send_blueprint(make_blueprint(views), make_active=True)
         s_star = np.asarray(metadata.get("config", {}).get("s_star", [np.nan] * 4), dtype=float)
-        self._series = layout.series_for(self.law, self.root, s_star.size)  # one error norm per marker if k > 1
+        # one error norm per marker if k > 1
+        self._series = layout.series_for(self.law, self.root, s_star.size, self._cameras)
         log_static(self.rec, self.root, self.law, metadata, s_star, self._series)
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:
@@ -154,11 +158,11 @@ class RerunSink:
         self._n = int(step.iteration) + 1
         self._t = float(step.sim_time)
         if obs.images is not None and self.image_every and step.iteration % self.image_every == 0:
-            for side, _ in layout.CAMERAS:
-                if side[0] in obs.images:
+            for side, _, frame in self._cameras:
+                if frame in obs.images:
                     if self._encoder is None:
                         self._encoder = _ImageEncoder(self.rec, self.root)
-                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs, side[0])
+                    self._encoder.put(int(step.iteration), float(step.sim_time), side, obs, frame)
         if len(self._block) >= MIN_BLOCK_STEPS and time.perf_counter() - self._last_flush >= FLUSH_EVERY_S:
             self._flush()
 
@@ -175,7 +179,7 @@ class RerunSink:
         frames = {name: np.stack([w[name] if name in w else np.full((4, 4), np.nan) for w in self._world])
                   for name in {n for w in self._world for n in w}}
         columns.send_steps(self.rec, self.root, self._series, layout.array_getter(arrays), frames, self._sizes,
-                           self._trail)
+                           self._trail, self._cameras, self._pps)
         if "e" in frames:
             start = len(self._path_pts)
             self._path_pts.extend(frames["e"][:, :3, 3])
