@@ -195,13 +195,19 @@ def test_the_analysis_rebuilds_the_task_options(law, switch, interaction):
 
 
 def test_the_sweep_keys_run_and_leave_default_ids_alone():
+    """The task options are absent from a run's options unless set, as every option of
+    vslog.run_options with no sweep default: the ids of sweeps that do not set them stay as they were."""
+    from vslog.run_options import RUN_OPTIONS
     from vslog.sweep import parse_sweep
-    from vslog.sweep.spec import TASK_OPTIONS, _canonical, _sha
     from vslog_sim.sweep_runner import command_line, experiment_config
 
+    task = ("projector", "projector_switch", "pinv_threshold", "joint_limit_avoidance", "jla_rho", "jla_rho1",
+            "jla_lambda_tune")
+    assert all(RUN_OPTIONS[k][2] is None for k in task)
     plain = next(parse_sweep('[run]\nlaw = "real_stereo"\n').runs())
-    old = {k: v for k, v in plain.options.items() if k not in TASK_OPTIONS}  # a run's options before the keys
-    assert plain.run_id == _sha(f'{{"run":{_canonical(old)},"scenario":{_canonical(plain.scenario)}}}')[:16]
+    assert not set(task) & set(plain.options)
+    cfg = experiment_config(plain)
+    assert (cfg.projector, cfg.pinv_threshold, cfg.joint_limit_avoidance) == ("classic", 1e-9, None)
     spec = next(parse_sweep('[run]\nlaw = "real_stereo"\nprojector = "large"\npinv_threshold = 1e-6\n'
                             'joint_limit_avoidance = true\njla_rho = 0.2\nbackend = "robosuite"\n').runs())
     cfg = experiment_config(spec)

@@ -189,7 +189,7 @@ def _encode_group(a: Mapping[str, np.ndarray], rows: np.ndarray, law: bytes, it_
                 r.const(_tag(field, 2) + _varint(_BLOB_SIZE + len(_varint(len(reason))) + len(reason)))
                 _blob_body(r, {f: take(f"markers_{f}")[:, m, side] for f in BLOB_FIELDS}, reason)
     if "v_jla" in a:
-        _packed(r, 28, take("v_jla"))
+        _packed(r, 30, take("v_jla"))
     M = r.bytes_matrix()
     buf, w = M.tobytes(), M.shape[1]
     return [buf[i * w:(i + 1) * w] for i in range(n)]
