@@ -10,7 +10,10 @@ From ``DIR/results.parquet`` (one row per run, the report JSON flattened) and ``
   deviation of the parameter, from a least-squares slope, and its correlation);
 * the first-order prediction of stacked mono's steady roll rate, linear in the vertical disparity
   the miscalibration causes at the desired pose (docs/theory.md, "Stacked mono's steady roll"),
-  against the sweep.
+  against the sweep;
+* for a ``[sobol]`` or ``[morris]`` sweep, the global sensitivity of every metric (and of the
+  predicted roll) to every parameter (:mod:`vslog_analysis.global_sensitivity`), a ranked figure
+  per metric.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import base64
 import html
 import io
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +85,7 @@ class SweepResults:
     grid_keys: list[str]
     random_keys: list[str]
     spec: object  # vslog.sweep.SweepSpec
+    design_keys: list[str] = field(default_factory=list)  # a [sobol] / [morris] design's
 
     @property
     def n(self) -> int:
@@ -121,7 +125,8 @@ def load_results(sweep_dir: str | Path) -> SweepResults:
             cols[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
         else:
             cols[name] = np.array(values, dtype=object)
-    return SweepResults(cols, [a.key for a in spec.grid], [p.key for p in spec.params], spec)
+    return SweepResults(cols, [a.key for a in spec.grid], [p.key for p in spec.params], spec,
+                        spec.design.keys if spec.design is not None else [])
 
 
 # -- numbers --------------------------------------------------------------------------------------
@@ -137,7 +142,7 @@ def sensitivity(res: SweepResults) -> list[dict]:
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)
-            for key in res.grid_keys + res.random_keys:
+            for key in res.grid_keys + res.random_keys + res.design_keys:
                 x = res.col(key)
                 if x.dtype == object:
                     continue
@@ -153,6 +158,33 @@ def sensitivity(res: SweepResults) -> list[dict]:
                              "r2": float(np.var(fit) / var) if var > 0 else 0.0,
                              "slope": float(np.polyfit(xs, ys, 1)[0]), "runs": int(ok.sum())})
     return sorted(rows, key=lambda d: -d["effect"])
+
+
+#: the first-order prediction of stacked mono's roll as a metric of the global sensitivity
+PREDICTED_ROLL = "predicted.roll_rate_rad_s"
+
+
+def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None) -> tuple[list[dict], list[dict]]:
+    """The rows of a [sobol] / [morris] sweep (:func:`vslog_analysis.global_sensitivity.design_rows`)
+    for every law and metric, and for stacked mono's predicted roll (:func:`predictions`) beside
+    its measured one; and the (law, metric) pairs left without indices, with why."""
+    from .global_sensitivity import design_rows, values_in_design_order
+
+    design = res.spec.design  # type: ignore[attr-defined]
+    order: dict[str, list[str]] = {}
+    for run in res.spec.runs():  # type: ignore[attr-defined]
+        order.setdefault(run.law, []).append(run.run_id)
+    ok = res.columns["status"] != "failed"
+    run_ids = res.columns["run_id"]
+    values: dict[tuple[str, str], np.ndarray] = {}
+    for law in LAW_STYLE:
+        if law not in order:
+            continue
+        for metric in METRICS:
+            values[(law, metric)] = values_in_design_order(order[law], run_ids[ok], res.col(metric)[ok])
+        if law == "stacked_mono" and pred is not None:
+            values[(law, PREDICTED_ROLL)] = values_in_design_order(order[law], run_ids, pred["predicted_roll_rad_s"])
+    return design_rows(design, values)
 
 
 def predictions(res: SweepResults) -> dict[str, np.ndarray] | None:
@@ -352,7 +384,9 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                             f"is {summary['prediction']['median_rel_error']:.3g}."))
         if figures:
             blocks.append(("fig", "prediction", "roll against the vertical disparity", fig_prediction(res, pred)))
-    if figures:
+    if res.design_keys:
+        _design_blocks(res, pred, blocks, summary, figures)
+    if figures and res.grid_keys:
         blocks.append(("h2", "Metrics against each grid axis"))
         for i, key in enumerate(res.grid_keys):
             if res.col(key).dtype != object:
@@ -369,6 +403,56 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
             for i, key in enumerate(res.random_keys):
                 blocks.append(("fig", f"random_{i}", f"against {key}", fig_axis(res, key)))
     return blocks, summary
+
+
+def _design_blocks(res: SweepResults, pred, blocks: list, summary: dict, figures: bool) -> None:
+    """The global sensitivity section of a [sobol] / [morris] sweep (summary keys ``sobol`` or
+    ``morris``, and ``global_sensitivity``: the design and the pairs without indices)."""
+    from .global_sensitivity import fig_ranked
+
+    design = res.spec.design  # type: ignore[attr-defined]
+    rows, skipped = global_sensitivity(res, pred)
+    summary[design.method] = rows
+    summary["global_sensitivity"] = {"method": design.method, "samples": design.samples, "block": design.block,
+                                     "parameters": design.keys, "second_order": design.second_order,
+                                     "levels": design.levels if design.method == "morris" else None,
+                                     "without_indices": skipped}
+    labels = {**METRICS, PREDICTED_ROLL: "first-order prediction of the roll rate (rad/s)"}
+    if design.method == "sobol":
+        blocks.append(("h2", "Global sensitivity (Sobol' indices)"))
+        blocks.append(("p", f"{design.samples} Sobol' samples of {len(design.keys)} parameters ({design.block} runs "
+                            "each, per law). S1: the share of the metric's variance the parameter explains alone; ST: "
+                            "its share with all its interactions; +-: half-width of the bootstrap 95 % confidence "
+                            "interval. 'samples': the samples whose runs all succeeded."))
+        head = ["law", "metric", "parameter", "S1", "+-", "ST", "+-", "samples"]
+        table = [[LAW_STYLE[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["S1"]), _fmt(r["S1_conf"]),
+                  _fmt(r["ST"]), _fmt(r["ST_conf"]), str(r["samples"])] for r in rows]
+    else:
+        blocks.append(("h2", "Global sensitivity (Morris screening)"))
+        blocks.append(("p", f"{design.samples} Morris trajectories of {len(design.keys)} parameters on {design.levels} "
+                            "levels. mu*: the mean magnitude of the elementary effects (the metric's change over the "
+                            "parameter's whole range), +-: its bootstrap 95 % confidence half-width; sigma: their "
+                            "spread (non-linearity or interactions)."))
+        head = ["law", "metric", "parameter", "mu*", "+-", "sigma", "trajectories"]
+        table = [[LAW_STYLE[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["mu_star"]),
+                  _fmt(r["mu_star_conf"]), _fmt(r["sigma"]), str(r["trajectories"])] for r in rows]
+    blocks.append(("table", head, table))
+    if design.method == "sobol" and design.second_order:
+        pairs = [[LAW_STYLE[r["law"]][1], r["metric"], f"{_short(r['key'])} x {_short(k)}", _fmt(v),
+                  _fmt(r["S2_conf"][k])] for r in rows for k, v in r["S2"].items() if r["key"] < k]
+        blocks.append(("p", "Second-order indices S2: the share of the variance a pair explains beyond its two "
+                            "first-order shares."))
+        blocks.append(("table", ["law", "metric", "pair", "S2", "+-"], pairs))
+    if skipped:
+        blocks.append(("p", "Without indices: " + "; ".join(
+            f"{LAW_STYLE[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
+    if figures:
+        plt = _plt()
+        for i, metric in enumerate(dict.fromkeys(r["metric"] for r in rows)):
+            fig = fig_ranked(plt, [r for r in rows if r["metric"] == metric], design.method,
+                             f"{labels[metric]}: {'Sobol indices' if design.method == 'sobol' else 'Morris'} "
+                             "(95 % confidence)", {k: v[1] for k, v in LAW_STYLE.items()}, _short)
+            blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}", _png(fig)))
 
 
 def to_markdown(blocks: Sequence) -> str:

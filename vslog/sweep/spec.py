@@ -3,12 +3,14 @@
     [run]                 any ``vslog run`` option by its long name ('-' written '_')
     [[grid]]              key = "scenario.<toml path>" or "run.<option>", values = [...]
     [random]              samples, seed; [[random.param]] key, uniform = [lo, hi] | normal = [mean, std]
+    [sobol] | [morris]    a global sensitivity design (vslog.sweep.sensitivity), params as [random]'s
 
-The runs are the product ``grid x samples x laws``. Each run's configuration is a plain dict
-(its ``[run]`` options and its full scenario table); its ``run_id`` is a hash of that dict, seed
-included, and its seed is derived from the base seed and the configuration *without* the law
-(both laws of one point see the same noise). Everything is validated on load: a bad sweep fails
-with one :class:`vslog.errors.BadInput` line before any run starts.
+The runs are the product ``grid x samples x laws`` (with a design: its points x laws). Each
+run's configuration is a plain dict (its ``[run]`` options and its full scenario table); its
+``run_id`` is a hash of that dict, seed included, and its seed is derived from the base seed and
+the configuration *without* the law (both laws of one point see the same noise). Everything is
+validated on load: a bad sweep fails with one :class:`vslog.errors.BadInput` line before any run
+starts.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ from vslog import defaults
 from vslog.errors import BadInput
 from vslog.scenario import ScenarioError, load_scenario, scenario_from_table
 from vslog.tomlfile import parse_toml, read_text
+
+from .sensitivity import METHODS, Design, parse_design
 
 #: ``law = "both"``: one run per law, in this order.
 LAWS = defaults.BOTH_LAWS
@@ -115,15 +119,20 @@ class SweepSpec:
     random_seed: int = 0
     params: tuple[RandomParam, ...] = ()
     laws: tuple[str, ...] = field(default=LAWS)
+    design: Design | None = None  # [sobol] or [morris] (alone: no grid, no [random])
 
     @property
     def keys(self) -> list[str]:
         """The swept keys, grid first, in file order (the results' value columns)."""
-        return [a.key for a in self.grid] + [p.key for p in self.params]
+        return [a.key for a in self.grid] + [p.key for p in self.params] + (self.design.keys if self.design else [])
 
     def __len__(self) -> int:
-        n = math.prod(len(a.values) for a in self.grid) * max(self.samples, 1)
-        return n * (1 if any(a.key == "run.law" for a in self.grid) else len(self.laws))
+        # runs per point: one law when [run] names one or a grid axis sweeps it, else every law
+        one_law = self.base_options.get("law", "both") != "both" or any(a.key == "run.law" for a in self.grid)
+        per_point = 1 if one_law else len(self.laws)
+        if self.design is not None:
+            return len(self.design) * per_point
+        return math.prod(len(a.values) for a in self.grid) * max(self.samples, 1) * per_point
 
     @property
     def fingerprint(self) -> str:
@@ -131,6 +140,11 @@ class SweepSpec:
         return _hash(tomllib.loads(self.source))
 
     def runs(self) -> Iterator[RunSpec]:
+        if self.design is not None:  # the design's points, in its order (its analysis needs it)
+            keys = self.design.keys
+            for row in self.design.points():
+                yield from self._point(dict(zip(keys, map(float, row), strict=True)))
+            return
         combos = itertools.product(*(a.values for a in self.grid))
         for combo in combos:
             for j in range(max(self.samples, 1)):
@@ -319,9 +333,14 @@ def load_sweep(path: str | Path) -> SweepSpec:
 def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = None) -> SweepSpec:
     """Parse and validate a sweep file; every problem is one ``BadInput`` line naming the key."""
     d = parse_toml(text, origin)
-    unknown = set(d) - {"run", "grid", "random"}
+    unknown = set(d) - {"run", "grid", "random", *METHODS}
     if unknown:
-        raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random)")
+        raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random, {', '.join(METHODS)})")
+    designs = [m for m in METHODS if m in d]
+    if designs and (len(designs) > 1 or "random" in d or "grid" in d):
+        others = [f"[{t}]" for t in (*designs, "random") if t in d] + (["[[grid]]"] if "grid" in d else [])
+        raise BadInput(f"{origin}: {' and '.join(others)} cannot be combined: a [{designs[0]}] design is a sweep "
+                       "of its own (its analysis needs its points alone); write one sweep file per design")
     run = d.get("run", {})
     if not isinstance(run, dict):
         raise BadInput(f"{origin}: [run] must be a table")
@@ -379,24 +398,13 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         raw = random.get("param", [])
         if not isinstance(raw, list) or not raw:
             raise BadInput(f"{origin}: [random] needs at least one [[random.param]]")
-        for p in raw:
-            key = p.get("key") if isinstance(p, dict) else None
-            dists = [k for k in ("uniform", "normal") if isinstance(p, dict) and k in p]
-            if not isinstance(p, dict) or set(p) - {"key", "uniform", "normal"} or len(dists) != 1 or key is None:
-                raise BadInput(f"{origin}: [[random.param]] {key!r}: needs 'key' and one of 'uniform' or 'normal'")
-            dist, ab = dists[0], p[dists[0]]
-            if not (isinstance(ab, list) and len(ab) == 2 and all(_num(x) for x in ab)):
-                raise BadInput(f"{origin}: random param {key!r}: {dist} must be 2 numbers, got {ab!r}")
-            a, b = float(ab[0]), float(ab[1])
-            if dist == "uniform" and not a < b:
-                raise BadInput(f"{origin}: random param {key!r}: uniform = [low, high] needs low < high, got {ab!r}")
-            if dist == "normal" and not b > 0:
-                raise BadInput(f"{origin}: random param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
-            _check_new_key(origin, key, seen)
-            _check_value(origin, key, a, options, scenario, load=False)  # a draw may still fail: its run does
-            if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
-                raise BadInput(f"{origin}: random param {key!r}: only real-valued options can be drawn")
-            params.append(RandomParam(key, dist, a, b))
+        params = _parse_params(origin, "random", raw, options, scenario, seen)
+    design = None
+    for method in designs:
+        raw = d[method].get("param", []) if isinstance(d[method], dict) else []
+        if not isinstance(raw, list):
+            raise BadInput(f"{origin}: {method}.param must be an array of tables ([[{method}.param]])")
+        design = parse_design(method, d[method], origin, _parse_params(origin, method, raw, options, scenario, seen))
     law_swept = any(a.key == "run.law" for a in grid)
     if law_swept and any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
         raise BadInput(f"{origin}: grid axis 'run.law': values must be stacked_mono or real_stereo, not both")
@@ -404,7 +412,33 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
             a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
         raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
     return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
-                     samples=samples, random_seed=rseed, params=tuple(params))
+                     samples=samples, random_seed=rseed, params=tuple(params), design=design)
+
+
+def _parse_params(origin: str, table: str, raw: list, options: dict, scenario: dict,
+                  seen: set[str]) -> list[RandomParam]:
+    """The ``[[<table>.param]]`` entries (``[random]``, ``[sobol]``, ``[morris]``): ``key`` and one of
+    ``uniform = [low, high]`` or ``normal = [mean, std]``."""
+    params: list[RandomParam] = []
+    for p in raw:
+        key = p.get("key") if isinstance(p, dict) else None
+        dists = [k for k in ("uniform", "normal") if isinstance(p, dict) and k in p]
+        if not isinstance(p, dict) or set(p) - {"key", "uniform", "normal"} or len(dists) != 1 or key is None:
+            raise BadInput(f"{origin}: [[{table}.param]] {key!r}: needs 'key' and one of 'uniform' or 'normal'")
+        dist, ab = dists[0], p[dists[0]]
+        if not (isinstance(ab, list) and len(ab) == 2 and all(_num(x) for x in ab)):
+            raise BadInput(f"{origin}: {table} param {key!r}: {dist} must be 2 numbers, got {ab!r}")
+        a, b = float(ab[0]), float(ab[1])
+        if dist == "uniform" and not a < b:
+            raise BadInput(f"{origin}: {table} param {key!r}: uniform = [low, high] needs low < high, got {ab!r}")
+        if dist == "normal" and not b > 0:
+            raise BadInput(f"{origin}: {table} param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
+        _check_new_key(origin, key, seen)
+        _check_value(origin, key, a, options, scenario, load=False)  # a draw may still fail: its run does
+        if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
+            raise BadInput(f"{origin}: {table} param {key!r}: only real-valued options can be drawn")
+        params.append(RandomParam(key, dist, a, b))
+    return params
 
 
 def _check_new_key(origin: str, key, seen: set[str]) -> None:
