@@ -249,3 +249,13 @@ def test_the_sweep_report_ranks_the_parameters_with_sobol_indices(sobol_dir, tmp
     md = (tmp_path / "rep" / "sweep_report.md").read_text()
     assert "## Global sensitivity (Sobol' indices)" in md and "figures/sobol_0.png" in md
     assert (tmp_path / "rep" / "figures" / "sobol_0.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_shipped_sobol_sweep_draws_the_monte_carlo_errors():
+    from vslog.sweep import load_sweep
+
+    sobol, mc = load_sweep("right_camera_sobol"), load_sweep("right_camera_monte_carlo")
+    assert sobol.design.method == "sobol" and sobol.design.samples == 512 and not sobol.design.second_order
+    assert len(sobol) == 512 * (8 + 2) * 2
+    assert [(p.key, p.dist, p.a, p.b) for p in sobol.design.params] == [(p.key, p.dist, p.a, p.b) for p in mc.params]
+    assert sobol.base_options["feature_noise"] == 0.0  # all the variance is the errors'

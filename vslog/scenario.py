@@ -6,10 +6,11 @@ vslog (``ideal``, ``rough``) and users add their own by path.
 from __future__ import annotations
 
 import functools
+import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -61,6 +62,24 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ScenarioError(f"calibration {key!r}: not one of {', '.join(SHIPPED)} and no such file")
         text, origin = read_text(path, "calibration", ScenarioError), str(path)
     return parse_scenario(text, origin)
+
+
+def scenario_table(sc: Scenario) -> dict[str, Any]:
+    """The scenario's TOML table with every default written out, so that every value has a path
+    (``true.right.focal_px[1]``: the keys of sweep files and of run configurations)."""
+    d = tomllib.loads(sc.source)
+    nom = sc.nominal
+    out: dict[str, Any] = {"name": sc.name, "description": sc.description,
+                           "nominal": {"fu": nom.fu, "fv": nom.fv, "baseline": nom.baseline,
+                                       "width": nom.width, "height": nom.height}, "true": {}}
+    for side in TRUE_KEYS:
+        cam = d.get("true", {}).get(side, {})
+        out["true"][side] = {
+            "position_offset_m": [float(x) for x in cam.get("position_offset_m", [0.0, 0.0, 0.0])],
+            "rotation_offset_deg": [float(x) for x in cam.get("rotation_offset_deg", [0.0, 0.0, 0.0])],
+            "focal_px": [float(x) for x in cam.get("focal_px", [nom.fu, nom.fv])]}
+    out["start"] = {"object_in_e_m": [float(x) for x in sc.object_in_e]}
+    return out
 
 
 def parse_scenario(text: str, origin: str = "<string>") -> Scenario:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from vslog.errors import BadInput
+from vslog.flat_keys import flatten
 from vslog.sweep.spec import RunSpec, SweepSpec, make_scenario
 
 #: Row columns before the swept keys and the report's numbers.
@@ -42,34 +43,6 @@ PARTS = "parts"
 
 
 # -- rows -----------------------------------------------------------------------------------------
-def flatten(d: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Every scalar of a JSON value, keyed by its dotted path (``phases.positioning.final_error_px[0]``).
-    A list of strings (``notes``) becomes one string joined by "; ". (``out``: the dict filled, in
-    place of one dict per level merged upwards.)"""
-    out = {} if out is None else out
-    if isinstance(d, dict):
-        for k, v in d.items():
-            key = f"{prefix}.{k}" if prefix else str(k)
-            if isinstance(v, (dict, list)):
-                flatten(v, key, out)
-            else:  # a scalar: no call for it (a report holds hundreds)
-                out[key] = v
-    elif isinstance(d, list):
-        if d and all(isinstance(x, str) for x in d):
-            out[prefix] = "; ".join(d)
-        elif not d:
-            out[prefix] = None
-        else:
-            for i, v in enumerate(d):
-                if isinstance(v, (dict, list)):
-                    flatten(v, f"{prefix}[{i}]", out)
-                else:
-                    out[f"{prefix}[{i}]"] = v
-    else:
-        out[prefix] = d
-    return out
-
-
 def experiment_config(spec: RunSpec):
     from .experiment import ExperimentConfig
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (docs/sweeps.md), or a shipped sweep by name: "
-                   "right_camera_errors, right_camera_monte_carlo")
+                   "right_camera_errors, right_camera_monte_carlo, right_camera_sobol")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="results directory; a rerun on the same DIR skips the runs already done")
     p.add_argument("--address", metavar="HOST:PORT", help="join this Ray cluster (default: start a local one)")

@@ -440,6 +440,16 @@ def _resolve(name: str, rel: dict[str, tuple[str, np.ndarray]], world: dict[str,
     return world[name]
 
 
+def read_metadata(path: str | os.PathLike) -> dict:
+    """The run metadata (the ``vslog.run`` record) of a log, without reading its steps: the
+    structure is scanned (a damaged one is :class:`LogError`), no chunk is decompressed."""
+    path = Path(path)
+    f, size = _open_checked(path)
+    with f:
+        sc = scan(path, f, size, check_data_crc=False)
+        return decode_metadata(path, sc).get(RUN_METADATA, {})
+
+
 def read_run(path: str | os.PathLike) -> RunLog:
     """Read a run log. Raises :class:`LogError` for a file that is missing, empty, not MCAP,
     corrupt (the data-section and summary CRCs, the CRC of every chunk holding steps,

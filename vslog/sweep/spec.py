@@ -30,7 +30,7 @@ import numpy as np
 
 from vslog import defaults
 from vslog.errors import BadInput
-from vslog.scenario import ScenarioError, load_scenario, scenario_from_table
+from vslog.scenario import ScenarioError, load_scenario, scenario_from_table, scenario_table
 from vslog.tomlfile import parse_toml, read_text
 
 from .sensitivity import METHODS, Design, parse_design
@@ -266,20 +266,7 @@ def apply_values(options: dict, scenario: dict, values: dict[str, Any]) -> tuple
 # -- scenario tables ----------------------------------------------------------------------------
 def full_scenario_table(name_or_path: str) -> dict[str, Any]:
     """The scenario's TOML table with every default written out (so that every value has a path)."""
-    sc = load_scenario(name_or_path)
-    d = tomllib.loads(sc.source)
-    nom = sc.nominal
-    out: dict[str, Any] = {"name": sc.name, "description": sc.description,
-                           "nominal": {"fu": nom.fu, "fv": nom.fv, "baseline": nom.baseline,
-                                       "width": nom.width, "height": nom.height}, "true": {}}
-    for side in ("left", "right"):
-        cam = d.get("true", {}).get(side, {})
-        out["true"][side] = {
-            "position_offset_m": [float(x) for x in cam.get("position_offset_m", [0.0, 0.0, 0.0])],
-            "rotation_offset_deg": [float(x) for x in cam.get("rotation_offset_deg", [0.0, 0.0, 0.0])],
-            "focal_px": [float(x) for x in cam.get("focal_px", [nom.fu, nom.fv])]}
-    out["start"] = {"object_in_e_m": [float(x) for x in sc.object_in_e]}
-    return out
+    return scenario_table(load_scenario(name_or_path))
 
 
 def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
@@ -314,7 +301,7 @@ def make_scenario(table: dict[str, Any]):
 
 
 # -- parsing ------------------------------------------------------------------------------------
-SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo")
+SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo", "right_camera_sobol")
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
