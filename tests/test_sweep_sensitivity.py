@@ -17,6 +17,7 @@ from vslog.sweep.spec import RandomParam
 from vslog_analysis.global_sensitivity import complete_blocks, design_rows, morris_indices, sobol_indices
 
 from .conftest import one_line_exit_2, vslog
+from .sweep_fixtures import make_sweep_dir
 
 BASE = """
 [run]
@@ -210,16 +211,8 @@ def test_the_command_refuses_a_bad_design_before_running(tmp_path, change, messa
 @pytest.fixture(scope="module")
 def sobol_dir(tmp_path_factory):
     """A small Sobol' sweep's directory, its runs made by the runner's task body (no Ray)."""
-    from vslog_sim.sweep_runner import BASE_COLUMNS, merge_parts, prepare_out_dir, run_kinematic_batch, write_part
-
-    spec = parse_sweep(SOBOL.replace("samples = 16", "samples = 8").replace("positioning_steps = 10",
-                                                                             "positioning_steps = 300"))
-    out = tmp_path_factory.mktemp("sobol") / "sweep"
-    prepare_out_dir(spec, out, force=False)
-    rows, _ = run_kinematic_batch(list(spec.runs()))
-    write_part(out, rows, [*BASE_COLUMNS, *spec.keys])
-    merge_parts(out, [*BASE_COLUMNS, *spec.keys])
-    return out
+    text = SOBOL.replace("samples = 16", "samples = 8").replace("positioning_steps = 10", "positioning_steps = 300")
+    return make_sweep_dir(text, tmp_path_factory.mktemp("sobol") / "sweep")
 
 
 @pytest.mark.slow

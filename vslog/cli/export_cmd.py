@@ -1,6 +1,7 @@
 """``vslog export RUN.mcap --ros2 OUT_BAG | --parquet OUT.parquet | --csv OUT.csv``: a run log as a
 ROS 2 bag (rosbag2, MCAP storage, with the ``topics.toml`` that imports it back) or as a table
-of one row per step. See ``docs/export.md``."""
+of one row per step; ``vslog export RUN... | DIR [--where EXPR] --parquet F``: many runs as one
+long table (``vslog.read_runs``). See ``docs/export.md``."""
 
 from __future__ import annotations
 
@@ -8,17 +9,29 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_path", metavar="RUN.mcap", help="a run log")
+    from vslog.cli._runs import add_where
+
+    parser.add_argument("runs", nargs="+", metavar="RUN", help="a run log; with --parquet or --csv, also several "
+                        "logs, run directories or a sweep's directory (its kept logs): one table of all their steps")
     out = parser.add_mutually_exclusive_group(required=True)
     out.add_argument("--ros2", metavar="OUT_BAG", help="write a rosbag2 directory (MCAP storage)")
     out.add_argument("--parquet", metavar="OUT.parquet", help="write one row per step as Parquet")
     out.add_argument("--csv", metavar="OUT.csv", help="write one row per step as CSV")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (--ros2)")
+    add_where(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from vslog.errors import BadInput
+
+    one_file = len(args.runs) == 1 and not Path(args.runs[0]).is_dir() and args.where is None
+    if args.ros2 and not one_file:
+        raise BadInput("--ros2 exports one run: give one RUN.mcap (no directory, no --where)")
     if args.ros2:
+        run_path = args.runs[0]
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         from vslog.cli._console import make_console
@@ -29,14 +42,22 @@ def run(args: argparse.Namespace) -> int:
                       TimeRemainingColumn(), console=console,
                       disable=args.no_progress or not console.is_terminal) as bar:
             task = bar.add_task("export", total=None)
-            counts = export_bag(args.run_path, args.ros2, force=args.force,
+            counts = export_bag(run_path, args.ros2, force=args.force,
                                 progress=lambda k, n: bar.update(task, completed=k, total=n))
         print(f"{args.ros2}: {sum(counts.values())} messages on {len(counts)} topics "
               f"(import back with --topics {args.ros2}/topics.toml)")
         return 0
-    from vslog.log.tables import write_table
+    from vslog.log.tables import check_output, write_arrow, write_table
 
     path, fmt = (args.parquet, "parquet") if args.parquet else (args.csv, "csv")
-    rows, cols = write_table(args.run_path, path, fmt, force=args.force)
-    print(f"{path}: {rows} rows x {cols} columns")
+    if one_file:
+        rows, cols = write_table(args.runs[0], path, fmt, force=args.force)
+        print(f"{path}: {rows} rows x {cols} columns")
+        return 0
+    from vslog.cli._runs import select_runs
+
+    check_output(path, fmt, args.force)  # before reading the runs
+    runs = select_runs(args.runs, args.where)
+    rows, cols = write_arrow(runs.to_arrow(), path, fmt, force=args.force)
+    print(f"{path}: {rows} rows x {cols} columns from {len(runs)} runs")
     return 0

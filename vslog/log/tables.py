@@ -84,11 +84,14 @@ def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *
                 force: bool = False) -> tuple[int, int]:
     """Write the run's table as ``fmt`` "parquet" or "csv" (written to a temporary file, moved in
     place when complete). Returns (rows, columns)."""
-    import pyarrow.csv as pcsv
-    import pyarrow.parquet as pq
-
     from .reader import read_run
 
+    check_output(out, fmt, force)
+    return write_arrow(to_arrow(read_run(run_path)), out, fmt, force=force)
+
+
+def check_output(out: str | os.PathLike, fmt: str, force: bool) -> None:
+    """Before the (long) reading: ``out`` is no directory, and not overwritten without ``force``."""
     out = Path(out)
     if fmt not in ("parquet", "csv"):
         raise ValueError(f"fmt must be parquet or csv, got {fmt!r}")
@@ -96,7 +99,16 @@ def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *
         raise BadInput(f"{out} is a directory")
     if out.exists() and not force:
         raise BadInput(f"{out} exists; not overwriting it (use --force)")
-    table = to_arrow(read_run(run_path))
+
+
+def write_arrow(table, out: str | os.PathLike, fmt: str, *, force: bool = False) -> tuple[int, int]:
+    """Write a ``pyarrow.Table`` as Parquet or CSV under a temporary name, moved in place when
+    complete (a failed write leaves nothing). Returns (rows, columns)."""
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    check_output(out, fmt, force)
+    out = Path(out)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -46,12 +46,15 @@ class Where:
             return False
 
     def check_keys(self, known: Iterable[str]) -> None:
-        """InvalidValue naming the first key that none of the runs has."""
+        """InvalidValue naming the first key that none of the runs has, with the known keys that
+        end like it (``known`` in the order they are offered: the keys that differ first)."""
         known = list(known)
         for k in self.keys:
             if k not in known:
-                near = [x for x in known if x.rsplit(".", 1)[-1] == k.rsplit(".", 1)[-1]]
-                hint = f"did you mean {near[0]!r}?" if near else "known: " + ", ".join(_summary(known))
+                near = [x for x in known if x.endswith("." + k)] or [
+                    x for x in known if x.rsplit(".", 1)[-1] == k.rsplit(".", 1)[-1]]
+                hint = ("did you mean " + " or ".join(map(repr, near[:3])) + "?" if near
+                        else "known: " + ", ".join(_summary(known)))
                 raise InvalidValue("where", f"{self.text!r}: unknown key {k!r} ({hint})")
 
 
