@@ -60,7 +60,7 @@ def test_the_many_runs_example_runs_on_the_documents_sweep(tmp_path, monkeypatch
     assert out.index("4 runs") < out.index("logged_W_z")
     rows = [line.split() for line in out.splitlines()[3:]]
     assert [float(r[0]) for r in rows] == [-1.0, -0.5, -0.25, 0.0]
-    for tilt, logged, report in rows:
+    for _tilt, logged, report in rows:
         assert logged == report  # the controller's W_z and the recomputed report agree to 4 digits
     quoted = re.search(r"the same, (.*?) rad/s for tilts", text, re.S).group(1).replace("\n", " ")
     assert [float(r[1]) for r in rows[::-1]] == [float(x) for x in re.split(r",? and |, ", quoted)]

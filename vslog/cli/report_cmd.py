@@ -20,14 +20,18 @@ from vslog.errors import BadInput
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("runs", nargs="+", metavar="RUN.mcap",
-                        help="run log(s) written by vslog run, or one sweep directory of vslog sweep")
+    from vslog.cli._runs import add_where
+
+    parser.add_argument("runs", nargs="+", metavar="RUN",
+                        help="run logs written by vslog run, run directories (every *.mcap under them), or one "
+                             "sweep directory of vslog sweep (its sweep report; with --where, its kept logs as runs)")
     parser.add_argument("--json", action="store_true",
                         help="print the report JSON (object for one run, list for several); no files unless --out")
     parser.add_argument("--out", metavar="DIR", type=nonempty_path,
                         help="output directory (default: <first run>_report/ beside it)")
     parser.add_argument("--force", action="store_true", help="overwrite the files of an existing report in DIR")
     parser.add_argument("--no-figures", action="store_true", help="numbers and documents only, no PNG figures")
+    add_where(parser)
 
 
 def default_out_dir(first_run: str | Path) -> Path:
@@ -37,21 +41,31 @@ def default_out_dir(first_run: str | Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from vslog_analysis import analyze
-    from vslog_analysis.render import report_files, report_payload, write_report
+    from vslog_analysis.render import MANY, report_files, report_payload, write_report
     from vslog_analysis.sweep_report import is_sweep_dir
 
-    if len(args.runs) == 1 and is_sweep_dir(args.runs[0]):
+    if len(args.runs) == 1 and is_sweep_dir(args.runs[0]) and args.where is None:
         return _sweep_report(args)
+    run_files = list(args.runs)
+    if args.where is not None or any(Path(p).is_dir() for p in run_files):  # directories, a selection
+        from vslog.cli._runs import select_runs
+
+        run_files = [str(p) for p in select_runs(run_files, args.where).paths]
     # Where the report goes is settled before the (long) analysis and before any JSON is printed.
     out_dir = None
     if args.out is not None or not args.json:
-        out_dir = args.out if args.out is not None else default_out_dir(args.runs[0])
+        out_dir = args.out if args.out is not None else default_out_dir(run_files[0])
         if out_dir.exists() and not out_dir.is_dir():
             raise BadInput(f"--out {out_dir}: exists and is not a directory")
         existing = [p for p in report_files(out_dir) if p.exists()] + sorted((out_dir / "figures").glob("*.png"))
         if existing and not args.force:
             raise BadInput(f"{out_dir} already holds a report ({existing[0].name}, ...); pass --force to overwrite")
-    analyses = [analyze(path) for path in args.runs]
+    if len(run_files) >= MANY:  # runs sharing a model are recomputed together: the same numbers
+        from vslog_analysis import RunData, analyze_many
+
+        analyses = analyze_many([RunData.from_log(p) for p in run_files])
+    else:
+        analyses = [analyze(path) for path in run_files]
     status = 0
     for a in analyses:
         if a.agreement.failed:
@@ -70,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:  # written beside out_dir first, moved in when whole: a full disk leaves no half report
         with staged_directory(out_dir) as staging:
-            staged = write_report(analyses, staging, command="vslog report " + " ".join(args.runs),
+            staged = write_report(analyses, staging, command="vslog report " + " ".join(args.runs)
+                                  + (f" --where {args.where!r}" if args.where else ""),
                                   figures=not args.no_figures)
     except OSError as exc:
         raise write_error(out_dir, exc) from None

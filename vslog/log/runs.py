@@ -114,11 +114,12 @@ def differing(configs: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def short_key(key: str, among: Sequence[str] = ()) -> str:
-    """``scenario.true.right.rotation_offset_deg[0]`` -> ``true.right.rotation_offset_deg[0]``;
-    its last part alone (``rotation_offset_deg[0]``) when no other key of ``among`` ends alike."""
+    """``run.lambda`` -> ``lambda``, ``scenario.nominal.fu`` -> ``nominal.fu``; a deeper path's last
+    part alone (``scenario.true.right.rotation_offset_deg[0]`` -> ``rotation_offset_deg[0]``) when no
+    other key of ``among`` ends alike."""
     short = key.removeprefix("scenario.").removeprefix("run.")
     last = short.rsplit(".", 1)[-1]
-    if sum(1 for k in among if k.rsplit(".", 1)[-1] == last) == 1:
+    if short.count(".") >= 2 and sum(1 for k in among if k.rsplit(".", 1)[-1] == last) == 1:
         return last
     return short
 
@@ -146,6 +147,27 @@ def labels(configs: Sequence[dict[str, Any]], fallback: Sequence[str]) -> list[s
         out.append(", ".join(parts) if parts else fallback[i])
     repeated = {lab for lab in out if out.count(lab) > 1}
     return [f"{lab} #{i + 1}" if lab in repeated else lab for i, lab in enumerate(out)]
+
+
+def order(configs: Sequence[dict[str, Any]]) -> list[int]:
+    """Indices of the runs in the order of what differs between them: law (stacked mono first, as
+    in the paper), then the other differing keys' values (numbers before text, the seed last)."""
+    from vslog.defaults import BOTH_LAWS
+
+    keys = [k for k in differing(configs) if k != "law" and k not in _QUIET]
+    keys += [k for k in _QUIET if k in differing(configs)]
+
+    def rank(v: Any) -> tuple:
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            return (0, float(v), "")
+        return (1, 0.0, "" if v is None else str(v))
+
+    def key(i: int) -> tuple:
+        law = configs[i].get("law")
+        return (BOTH_LAWS.index(law) if law in BOTH_LAWS else len(BOTH_LAWS), str(law),
+                *(rank(configs[i].get(k)) for k in keys))
+
+    return sorted(range(len(configs)), key=key)
 
 
 @dataclass
