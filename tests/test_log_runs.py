@@ -151,9 +151,13 @@ def test_configuration_differing_and_labels_of_plain_runs(tmp_path):
     # the same run twice: nothing differs, the labels are the file names, numbered
     assert labels([cfg, cfg], ["stacked_mono", "stacked_mono"]) == ["stacked_mono #1", "stacked_mono #2"]
     assert differing([cfg, {**cfg, "extra": 1}]) == ["extra"]
-    # many differing keys: the law and the run's number
-    many = [{**cfg, **{f"k{j}": i + j for j in range(4)}} for i in range(3)]
+    # many differing keys (four ways to split three runs): the law and the run's number
+    splits = ([0, 1, 2], [0, 0, 1], [0, 1, 1], [0, 1, 0])
+    many = [{**cfg, **{f"k{j}": float(split[i]) for j, split in enumerate(splits)}} for i in range(3)]
     assert labels(many, ["a", "b", "c"]) == ["stacked_mono, #1", "stacked_mono, #2", "stacked_mono, #3"]
+    # keys that split the runs alike count once: the first without an index
+    alike = [{**cfg, "run.s_star[4]": float(i), "target.name": f"t{i}", "target.k": i} for i in range(3)]
+    assert labels(alike, ["a", "b", "c"]) == ["target.name=t0", "target.name=t1", "target.name=t2"]
     with pytest.raises(BadInput, match="no such file or directory"):
         vslog.read_runs([tmp_path / "nope"])
     (tmp_path / "empty").mkdir()

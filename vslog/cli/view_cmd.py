@@ -8,12 +8,15 @@ import os
 from pathlib import Path
 
 from vslog.cli._args import nonempty_path
-from vslog.errors import BadInput
+from vslog.errors import BadInput, InvalidValue
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN.mcap",
-                   help="run log(s); two runs (e.g. the two laws) go side by side in one recording")
+    from vslog.cli._runs import add_where
+
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+                   help="run logs or directories (every *.mcap under them: a sweep's kept logs, ...); two runs (e.g. "
+                        "the two laws) go side by side in one recording, three or more are overlaid")
     target = p.add_mutually_exclusive_group()
     target.add_argument("--save", type=nonempty_path, metavar="FILE.rrd", help="write a Rerun recording file")
     target.add_argument("--serve", nargs="?", type=int, const=-1, default=None, metavar="PORT",
@@ -26,11 +29,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite an existing .rrd")
     p.add_argument("--no-analysis", action="store_true",
                    help="leave out the recomputed series (vslog_analysis.recompute) of the report")
+    p.add_argument("--overlay", action="append", metavar="FIELD",
+                   help="plot this step field for every run in one view of an 'overlay' tab, one colour per run "
+                        "(a column of vslog export's table: v_cmd.5 is W_z, s.1 is v_l; repeatable; default with "
+                        "three runs or more: v_cmd.5)")
+    add_where(p)
 
 
 def default_rrd(runs: list[Path]) -> Path:
-    """Next to the first run: ``RUN.rrd``, or ``RUN+RUN2.rrd`` for several runs."""
+    """Next to the first run: ``RUN.rrd``, ``RUN+RUN2.rrd`` for two runs, ``RUN+N_more.rrd`` for more."""
     first = runs[0]
+    if len(runs) > 2:
+        return first.with_name(f"{first.stem}+{len(runs) - 1}_more.rrd")
     return first.with_name("+".join(p.stem for p in runs) + ".rrd")
 
 
@@ -38,6 +48,12 @@ def run(args: argparse.Namespace) -> int:
     from vslog.viewer.destination import DEFAULT_GRPC_PORT, note
 
     runs = [Path(r) for r in args.runs]
+    labels = None
+    if args.where is not None or any(r.is_dir() for r in runs):  # directories, a selection
+        from vslog.cli._runs import select_runs
+
+        selected = select_runs(runs, args.where)
+        runs, labels = selected.paths, selected.labels
     for r in runs:
         if not r.is_file():
             raise BadInput(f"{r}: no such file")
@@ -81,7 +97,10 @@ def run(args: argparse.Namespace) -> int:
     # kill PID / a closed terminal stop it as Ctrl-C does: the web viewer's child is never left behind
     with interrupt_on(signal.SIGTERM, signal.SIGHUP):
         try:  # the .rrd is written under a temporary name and renamed when whole (Opened.commit)
-            opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis)
+            opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis,
+                                 overlay_fields=args.overlay, labels=labels)
+        except InvalidValue as exc:  # a field no run has: before anything is written
+            raise BadInput(f"--overlay {exc.problem}") from None
         except OSError as exc:
             from vslog.outputs import write_error
 

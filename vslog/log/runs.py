@@ -130,13 +130,28 @@ def _value(v: Any) -> str:
     return "-" if v is None else str(v)
 
 
+def _one_per_partition(configs: Sequence[dict[str, Any]], keys: list[str]) -> list[str]:
+    """One key of each set of keys that split the runs alike (``target.name``, ``target.k`` and
+    ``run.s_star[4]`` all tell the pair runs from the point runs): the first without an index."""
+    groups: dict[tuple[int, ...], list[str]] = {}
+    for k in keys:
+        seen: dict[str, int] = {}
+        pattern = tuple(seen.setdefault(json.dumps(c.get(k), sort_keys=True, default=str), len(seen))
+                        for c in configs)
+        groups.setdefault(pattern, []).append(k)
+    chosen = {min(g, key=lambda k: ("[" in k, keys.index(k))) for g in groups.values()}
+    return [k for k in keys if k in chosen]
+
+
 def labels(configs: Sequence[dict[str, Any]], fallback: Sequence[str]) -> list[str]:
     """A short name per run from what differs between the runs: the law, then ``key=value`` of
-    up to :data:`LABEL_KEYS` other differing keys (the seed only when nothing else differs); with
+    up to :data:`LABEL_KEYS` other differing keys (the seed only when nothing else differs; of keys
+    that split the runs alike, one); with
     more, the law and the run's number (``#3``: the report's table of configurations says the
     rest). ``fallback`` (file names) when nothing differs; repeated labels get ``#i``."""
     diff = differing(configs)
     keys = [k for k in diff if k != "law" and k not in _QUIET] or [k for k in diff if k != "law"]
+    keys = _one_per_partition(configs, keys)
     out = []
     for i, c in enumerate(configs):
         if len(keys) > LABEL_KEYS:

@@ -4,8 +4,10 @@ One tab per run (the law's dashboard): both camera images with the centroid, the
 point and a trail; the image-plane trajectories (fig. 4); the 3D scene; the four errors
 (fig. 5/8), translation (fig. 6/9) and rotation velocities with W_z drawn thick (fig. 7/10);
 singular values and ranks of L_st / L_sm, kernel components of the twist; events.
-With two runs or more a first tab, "compare", puts them side by side as the paper does
-(stacked mono left, real stereo right) plus, on the right, one plot of W_z for all runs. Every
+With two runs a first tab, "compare", puts them side by side as the paper does (stacked mono
+left, real stereo right) plus, on the right, one plot of W_z for all runs. With three runs or
+more (or ``--overlay``) a first tab, "overlay", plots each overlaid field for every run, one line
+and colour per run, beside the rigs' trajectories of every run in one 3D view. Every
 line has its signal's colour (:mod:`vslog.viewer.palette`), every plot a legend of all its lines
 and a y range over its data (the same in both columns of the compare tab).
 """
@@ -14,10 +16,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import rerun.blueprint as rrb
 
 from .layout import L_NAME, SIM_TIME, STEP, union_range
+
+if TYPE_CHECKING:
+    from .overlay import Overlay
 
 
 @dataclass(frozen=True)
@@ -119,13 +125,35 @@ def compare_tab(runs: list[RunView]) -> rrb.Container:
     return rrb.Horizontal(*columns, wz, column_shares=[2] * len(columns) + [1], name="compare")
 
 
-def make_blueprint(runs: list[RunView], active_tab: int | str = 0) -> rrb.Blueprint:
+def overlay_tab(ov: Overlay) -> rrb.Container:
+    """Each overlaid field of every run that has it, one line per run (named and coloured by the
+    run), on one y range; the rigs' trajectories of every run in one 3D view."""
+    from .overlay import overlay_path
+
+    plots = [rrb.TimeSeriesView(origin="/", name=f"{name}, all runs",
+                                contents=[f"+ {overlay_path(r, name)}" for r in ov.roots.get(name, [])],
+                                plot_legend=_legend(),
+                                axis_y=rrb.ScalarAxis(range=ov.y_ranges[name]) if name in ov.y_ranges else None)
+             for name in ov.fields]
+    views: list[rrb.View | rrb.Container] = [rrb.Vertical(*plots) if len(plots) > 1 else plots[0]]
+    if ov.trajectories:
+        views.append(rrb.Spatial3DView(origin="/", name="rig trajectories, all runs",
+                                       contents=[f"+ /{r}/world/trajectory" for r in ov.trajectories]
+                                       + [f"+ /{r}/world/object" for r in ov.trajectories[:1]]))
+    return rrb.Horizontal(*views, column_shares=[2, 1][:len(views)], name="overlay")
+
+
+def make_blueprint(runs: list[RunView], active_tab: int | str = 0, overlay: Overlay | None = None) -> rrb.Blueprint:
     """The blueprint for one or more runs (one entity root each); ``active_tab``: index or name
-    ("compare", or a run's root)."""
+    ("overlay", "compare", or a run's root). ``overlay``: the fields overlaid across the runs (a
+    first tab); the compare tab is made for two runs."""
     if not runs:
         raise ValueError("make_blueprint needs at least one run")
-    tabs = [compare_tab(runs)] if len(runs) > 1 else []
-    names = ["compare"] if len(runs) > 1 else []
+    tabs = [overlay_tab(overlay)] if overlay is not None else []
+    names = ["overlay"] if overlay is not None else []
+    if len(runs) == 2:
+        tabs.append(compare_tab(runs))
+        names.append("compare")
     for r in runs:
         tabs.append(run_tab(r))
         names.append(r.root)

@@ -47,6 +47,26 @@ def color(name: str) -> RGB:
     return SIGNAL_COLOR[name]
 
 
+#: Tableau 20 (matplotlib's ``tab20``, whose even entries are Tableau 10): the report of many runs
+#: colours its runs in the same order
+_TAB20 = (BLUE, (174, 199, 232), ORANGE, (255, 187, 120), GREEN, (152, 223, 138), RED, (255, 152, 150), PURPLE,
+          (197, 176, 213), BROWN, (196, 156, 148), PINK, (247, 182, 210), GRAY, (199, 199, 199), OLIVE,
+          (219, 219, 141), CYAN, (158, 218, 229))
+_TAB10 = (BLUE, ORANGE, GREEN, RED, PURPLE, BROWN, PINK, GRAY, OLIVE, CYAN)
+
+
+def run_colors(n: int) -> list[RGB]:
+    """One colour per run of ``n`` (the viewer of many runs: every view of a run draws it in its
+    colour): Tableau 10 up to 10 runs, Tableau 20 up to 20, then hues evenly around the wheel."""
+    if n <= 10:
+        return list(_TAB10[:n])
+    if n <= 20:
+        return list(_TAB20[:n])
+    import colorsys
+
+    return [tuple(int(255 * c) for c in colorsys.hsv_to_rgb(i / n, 0.75, 0.9)) for i in range(n)]  # type: ignore[misc]
+
+
 def run_color(root: str, law: str) -> RGB:
     """A run's colour in the all-runs plot: its law's, or (a second run of a law, ``<law>_<stem>``)
     one of the others, fixed by the root's name."""

@@ -4,6 +4,9 @@ Every run goes under its own entity root (the law's name), so that two runs (the
 share one timeline. Scalars go in bulk (``send_columns``), images pass through as they were
 logged (JPEG/PNG bytes: no decode, no re-encode), and the offline analysis
 (:func:`vslog_analysis.recompute`) adds recomputed series under ``/<root>/series/analysis``.
+Three runs or more (or fields to overlay): each run's root is its label, made of what differs
+between the runs (``vslog.log.runs.labels``), and every run has one colour in the overlaid plots
+and its trajectory (:mod:`vslog.viewer.overlay`).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import rerun as rr
 
 from ..errors import BadInput
 from ..log import LogError, read_run
-from . import columns, layout, palette
+from . import columns, layout, overlay, palette
 from .destination import note
 from .record import Opened, log_static, make_blueprint, open_recording, run_view, save_error
 
@@ -139,7 +142,16 @@ def send_images(rec: rr.RecordingStream, root: str, run, k: np.ndarray, t: np.nd
     return sent
 
 
-def replay_run(rec: rr.RecordingStream, root: str, run, rc=None) -> dict:
+@dataclass(frozen=True)
+class RunStyle:
+    """How a run of many is shown: its label, its colour, its values of the overlaid fields."""
+
+    label: str
+    color: palette.RGB
+    fields: dict[str, np.ndarray]
+
+
+def replay_run(rec: rr.RecordingStream, root: str, run, rc=None, style: RunStyle | None = None) -> dict:
     """One run under ``/<root>``; returns counts (steps, images) for the caller's message."""
     a = run.arrays
     k, t = np.asarray(a["iteration"], dtype=np.int64), np.asarray(a["sim_time"], dtype=float)
@@ -147,6 +159,8 @@ def replay_run(rec: rr.RecordingStream, root: str, run, rc=None) -> dict:
     meta = dict(run.metadata)
     s_star = np.asarray(a["s_star"][0], dtype=float)
     log_static(rec, root, run.law, meta, s_star, series)
+    if style is not None:
+        _send_style(rec, root, style, k, t)
     view = run_view(root, run.law, meta)
     frames = run.frames
     columns.send_steps(rec, root, series, layout.array_getter(a), frames, view.image_sizes, columns.TrailState())
@@ -159,25 +173,67 @@ def replay_run(rec: rr.RecordingStream, root: str, run, rc=None) -> dict:
     return {"steps": int(len(k)), "images": images}
 
 
+def _send_style(rec: rr.RecordingStream, root: str, style: RunStyle, k: np.ndarray, t: np.ndarray) -> None:
+    """The run's overlaid fields (a line each, named by the run, in its colour) and its trajectory
+    and info in its colour and label."""
+    for name, values in style.fields.items():
+        path = overlay.overlay_path(root, name)
+        rec.log(path, rr.SeriesLines(names=[style.label], colors=[style.color], widths=[2.0]), static=True)
+        rec.send_columns(path, indexes=columns.time_columns(k, t), columns=rr.Scalars.columns(scalars=values))
+    rec.log(f"/{root}/world/trajectory", rr.LineStrips3D.from_fields(radii=0.003, colors=style.color), static=True)
+    rec.log(f"/{root}/label", rr.TextDocument(f"# {style.label}\n", media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+#: from this many runs on, the runs are named by their labels and overlaid
+MANY = 3
+
+
 def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, web_port: int | None = None,
-                analysis: bool = True) -> Opened:
+                analysis: bool = True, overlay_fields: list[str] | None = None,
+                labels: list[str] | None = None) -> Opened:
     """Replay runs (one or more MCAP logs) to ``mode`` ("save", "spawn", "serve").
 
     ``save_path``: the ``.rrd`` for "save" and the fallback of "spawn" without a display.
-    Returns the opened target (flushed and disconnected; a "serve" server still runs)."""
+    ``overlay_fields``: table columns to plot for every run in one view each (default with
+    :data:`MANY` runs or more: W_z, ``v_cmd.5``); ``labels``: the runs' names (default: what
+    differs between them). Returns the opened target (flushed and disconnected; a "serve" server
+    still runs). InvalidValue("overlay", ...) for a field no run has."""
     paths = [Path(p) for p in paths]
     runs = [load_run(p) for p in paths]
-    roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
+    many = len(runs) >= MANY or bool(overlay_fields)
+    styles: list[RunStyle | None] = [None] * len(runs)
+    ov = None
+    if many:
+        from ..log.runs import configuration, order
+        from ..log.runs import labels as run_labels
+
+        configs = [configuration(r.metadata) for r in runs]
+        if labels is None:
+            labels = run_labels(configs, [p.stem for p in paths])
+        if len(runs) >= MANY:  # in the order of what differs, as the report of many runs: the same colours
+            by = order(configs)
+            runs, paths, labels = [runs[i] for i in by], [paths[i] for i in by], [labels[i] for i in by]
+        roots = overlay.label_roots(labels) if len(runs) >= MANY else layout.root_names(
+            [r.law for r in runs], [p.stem for p in paths])
+        ov, values, notes = overlay.overlay_fields(runs, roots, labels, overlay_fields or list(overlay.DEFAULT_FIELDS))
+        for n in notes:
+            note(n)
+        ov.trajectories = [root for root, r in zip(roots, runs, strict=True) if "e" in r.frames]
+        colors = palette.run_colors(len(runs))
+        styles = [RunStyle(lab, c, {f: values[(root, f)] for f in ov.fields if (root, f) in values})
+                  for root, lab, c in zip(roots, labels, colors, strict=True)]
+    else:
+        roots = layout.root_names([r.law for r in runs], [p.stem for p in paths])
     recs = [recompute_run(r) if analysis else None for r in runs]
     views = [run_view(root, r.law, dict(r.metadata), analysis=rc is not None, y_ranges=y_ranges(r, rc))
              for root, r, rc in zip(roots, runs, recs, strict=False)]
-    opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views), web_port=web_port,
+    opened = open_recording(mode, path=save_path, blueprint=make_blueprint(views, overlay=ov), web_port=web_port,
                             log_time=False)
     try:
         try:
-            opened.rec.send_recording_name(" vs ".join(roots))
-            for root, run, rc in zip(roots, runs, recs, strict=False):
-                replay_run(opened.rec, root, run, rc)
+            opened.rec.send_recording_name(" vs ".join(roots) if len(roots) < MANY else f"{len(roots)} runs")
+            for root, run, rc, style in zip(roots, runs, recs, styles, strict=False):
+                replay_run(opened.rec, root, run, rc, style)
             opened.rec.flush()
         finally:
             opened.rec.disconnect()
