@@ -2,7 +2,8 @@
 
 The one reader of such keys for everything that names a number of a report or a result: the
 rules of ``vslog check``, the report's own notes of what is not available, the benchmarks'
-targets. (A sweep's keys name slots of a scenario table to write, not values to read:
+targets; and their writer (:func:`flatten`): a sweep's result columns, a run's configuration
+keys (``vslog.log.runs``). (A sweep's keys name slots of a scenario table to write, not values to read:
 :mod:`vslog.sweep.spec` parses those.)
 """
 
@@ -56,3 +57,31 @@ def get(value: Any, key: str, default: Any = None) -> Any:
         return lookup(value, key)
     except KeyError:
         return default
+
+
+def flatten(d: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every scalar of a JSON value, keyed by its dotted path (``phases.positioning.final_error_px[0]``).
+    A list of strings (``notes``) becomes one string joined by "; ". (``out``: the dict filled, in
+    place of one dict per level merged upwards.)"""
+    out = {} if out is None else out
+    if isinstance(d, dict):
+        for k, v in d.items():
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if isinstance(v, (dict, list)):
+                flatten(v, key, out)
+            else:  # a scalar: no call for it (a report holds hundreds)
+                out[key] = v
+    elif isinstance(d, list):
+        if d and all(isinstance(x, str) for x in d):
+            out[prefix] = "; ".join(d)
+        elif not d:
+            out[prefix] = None
+        else:
+            for i, v in enumerate(d):
+                if isinstance(v, (dict, list)):
+                    flatten(v, f"{prefix}[{i}]", out)
+                else:
+                    out[f"{prefix}[{i}]"] = v
+    else:
+        out[prefix] = d
+    return out

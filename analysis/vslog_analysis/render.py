@@ -178,9 +178,9 @@ HEADLINE = (("rank L_st", "rank.L_st"), ("rank L_sm", "rank.L_sm"),
 
 
 def _at(report: dict, path: str):
-    j: Any = report
-    for part in path.split("."):
-        j = j.get(part) if isinstance(j, dict) else None
+    from vslog.keys import get
+
+    j = get(report, path)
     if isinstance(j, dict) and "min" in j and "max" in j:  # a rank
         return f"{j['min']}-{j['max']}" if j["min"] != j["max"] else str(j["min"])
     return _fmt(j)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from vslog.errors import BadInput
-from vslog.flat_keys import flatten
+from vslog.keys import flatten
 from vslog.sweep.spec import RunSpec, SweepSpec, make_scenario
 
 #: Row columns before the swept keys and the report's numbers.

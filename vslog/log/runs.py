@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from vslog.errors import BadInput, InvalidValue
-from vslog.flat_keys import flatten
+from vslog.keys import flatten
 from vslog.scenario import ScenarioError, parse_scenario, scenario_table
 
 from .errors import LogError
