@@ -90,6 +90,21 @@ def test_calibrations_rebuilt(jpeg_run) -> None:
     np.testing.assert_array_equal(true.e_T_r, StereoRig.from_dict(meta["true_rig"]).e_T_r)
 
 
+def test_frames_of_one_tree_at_once_equal_message_by_message(jpeg_run) -> None:
+    from vslog.log.reader import _world_poses, _world_poses_each
+
+    run = jpeg_run[-1]
+    decoded = run._tf_messages()
+    tree = tuple((tr.child_frame_id, tr.parent_frame_id) for tr in decoded[0][1])
+    twice = decoded + [(decoded[5][0], decoded[2][1])]  # a second message at step 5: the last one wins
+    for msgs in (decoded, twice):
+        at_once, each = _world_poses(msgs, tree, run.n_steps), _world_poses_each(msgs, run.n_steps)
+        assert sorted(at_once) == sorted(each) and "e" in at_once
+        for name in each:
+            np.testing.assert_allclose(at_once[name], each[name], rtol=0, atol=1e-15, err_msg=name)
+    assert not np.allclose(_world_poses(twice, tree, run.n_steps)["e"][5], run.frames["e"][5])
+
+
 def test_frames_are_world_poses(jpeg_run) -> None:
     _, _, obs, meta, run = jpeg_run
     for name in ("base", "flange", "e", "l", "r", "object"):

@@ -91,7 +91,7 @@ def _signals(plt, runs, labels, colors, title: str, panels: Sequence[Panel], nco
             ax.set_yscale("log")  # plain "1e-05" labels: mathtext's parser costs a second a figure
             ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=True))
             ax.yaxis.set_minor_formatter(NullFormatter())
-        ax.set_title(p.title, fontsize=8)
+        _dress(ax, p.title)
         ax.set_ylabel(p.ylabel, fontsize=7)
         ax.set_xlabel("iteration", fontsize=7)
         ax.tick_params(labelsize=7)
@@ -103,12 +103,39 @@ def _signals(plt, runs, labels, colors, title: str, panels: Sequence[Panel], nco
     return fig
 
 
+def _dress(ax, title: str) -> None:
+    """A panel's title at a fixed height (matplotlib otherwise measures every tick label to place
+    it: a third of the figure's cost) and at most 5 ticks a side (fewer labels to lay out)."""
+    ax.set_title(title, fontsize=8, y=1.0, pad=4)
+    ax.locator_params(axis="x", nbins=5)
+    if ax.get_yscale() == "linear":
+        ax.locator_params(axis="y", nbins=5)
+
+
+def legend_entries(labels: Sequence[str]) -> tuple[str, list[str]]:
+    """The legend's title and entries: the ``key=`` parts every label has at the same place go to
+    the title (``rotation_offset_deg[0]``), the entries keep the rest (``-0.5``)."""
+    parts = [lab.split(", ") for lab in labels]
+    if len({len(p) for p in parts}) != 1:
+        return "runs", list(labels)
+    common = []
+    for j in range(len(parts[0])):
+        keys = {p[j].split("=", 1)[0] if "=" in p[j] else None for p in parts}
+        common.append(keys.pop() if len(keys) == 1 and None not in keys else None)
+    if not any(common):
+        return "runs", list(labels)
+    title = ", ".join(k if k else "run" for k in common)
+    return title, [", ".join(x.split("=", 1)[1] if k else x for x, k in zip(p, common, strict=True)) for p in parts]
+
+
 def _legend(fig, ax, n: int) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         right = fig.subplotpars.right
-        fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(right + 0.01, fig.subplotpars.top),
-                   fontsize=7, ncols=1 if n <= 14 else 2, title="runs", title_fontsize=7, frameon=False)
+        title, entries = legend_entries(labels)
+        fig.legend(handles, entries, loc="upper left", bbox_to_anchor=(right + 0.01, fig.subplotpars.top),
+                   fontsize=7, ncols=1 if n <= 14 else 2, title=title, title_fontsize=7, frameon=False,
+                   handlelength=1.5)
 
 
 def _feature(i: int) -> Callable[[RunAnalysis], np.ndarray]:
@@ -164,7 +191,7 @@ def fig_image_planes(plt, runs, labels, colors):
             ax.plot(a.run.s_star[iu], a.run.s_star[iv], "x", ms=7, color="k")
         ax.invert_yaxis()  # v points down, as in the image
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"{side} image (point 0; o: start, x: s*)", fontsize=8)
+        _dress(ax, f"{side} image (point 0; o: start, x: s*)")
         ax.set_xlabel("u (px from the principal point)", fontsize=7)
         ax.set_ylabel("v (px, down)", fontsize=7)
         ax.tick_params(labelsize=7)
@@ -211,12 +238,13 @@ def _figures(has_joints: bool) -> list[tuple[FigureSpec, Callable, bool]]:
         (FigureSpec("fig10_secondary_rotation", "Secondary task: rotation velocities (Fig. 10), all runs",
                     "W_x, W_y, W_z (rad/s)."),
          signals("Rotation velocities during the secondary task (paper Fig. 10)", _twist_panels(S, "W"), 3), False),
-        (FigureSpec("singular_values", "Singular values of L_st and L_sm, all runs", "At the current point, log "
-                    "scale: sigma_4(L_st) at rounding level (rank 3), L_sm keeps four."),
-         signals("Singular values at the current point: L_st (top), L_sm (bottom)",
+        (FigureSpec("singular_values", "Smallest singular values of L_st and L_sm, all runs", "At the current "
+                    "point: sigma_4(L_st) at rounding level (rank 3; log scale), L_sm keeps four; sigma_3 of each "
+                    "beside it (the per-run report shows all four)."),
+         signals("Smallest singular values at the current point",
                  # sigma_4(L_st) is at rounding level (1e-14): on a log scale; the others span less than a decade
                  [Panel(f"sigma_{k + 1}({m})", "", _sv(m, k), log=(m, k) == ("L_st", 3)) for m in ("L_st", "L_sm")
-                  for k in range(4)]), False),
+                  for k in (2, 3)]), False),
         (FigureSpec("twist_kernel", "Kernel components of the twist, all runs", "The twist's component in ker L_st "
                     "in eq. 6 coordinates (v3: the roll about the axis through the point) and the norm of its part "
                     "outside ker L_st."),

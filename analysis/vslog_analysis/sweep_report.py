@@ -72,9 +72,11 @@ def roll_per_disparity(rig: StereoRig, s_star, lam: float) -> float:
     return float(-lam * (L_sm_pinv @ k)[5] / np.sqrt(2.0))
 
 
-def vertical_disparity_at_goal(true_rig: StereoRig, nominal: StereoRig, s_star) -> float:
-    """``v_l - v_r`` (px) of the point ``p*`` (where the nominal model sees ``s*``) through the true rig."""
-    s = true_rig.project(triangulate(nominal, np.asarray(s_star, dtype=float)))
+def vertical_disparity_at_goal(true_rig: StereoRig, nominal: StereoRig, s_star, p_star=None) -> float:
+    """``v_l - v_r`` (px) of the point ``p*`` (where the nominal model sees ``s*``; ``p_star``: it,
+    already triangulated) through the true rig."""
+    p = triangulate(nominal, np.asarray(s_star, dtype=float)) if p_star is None else p_star
+    s = true_rig.project(p)
     return float(s[1] - s[3])
 
 
@@ -118,9 +120,16 @@ def load_results(sweep_dir: str | Path) -> SweepResults:
     except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a bad file
         raise BadInput(f"{d / 'results.parquet'}: not a readable Parquet file ({exc})") from None
     spec = parse_sweep((d / "sweep.toml").read_text(), str(d / "sweep.toml"))
+    import pyarrow as pa
+
     cols: dict[str, np.ndarray] = {}
     for name in table.column_names:
-        values = table.column(name).to_pylist()
+        column = table.column(name)
+        if pa.types.is_integer(column.type) or pa.types.is_floating(column.type) or pa.types.is_null(column.type):
+            # numbers (None -> NaN) through pyarrow's own conversion: a Python list per column costs seconds
+            cols[name] = np.asarray(column.to_numpy(zero_copy_only=False), dtype=float)
+            continue
+        values = column.to_pylist()
         if all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values):
             cols[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
         else:
@@ -164,16 +173,15 @@ def sensitivity(res: SweepResults) -> list[dict]:
 PREDICTED_ROLL = "predicted.roll_rate_rad_s"
 
 
-def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None) -> tuple[list[dict], list[dict]]:
+def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None,
+                       order: dict[str, list[str]]) -> tuple[list[dict], list[dict]]:
     """The rows of a [sobol] / [morris] sweep (:func:`vslog_analysis.global_sensitivity.design_rows`)
     for every law and metric, and for stacked mono's predicted roll (:func:`predictions`) beside
-    its measured one; and the (law, metric) pairs left without indices, with why."""
+    its measured one; and the (law, metric) pairs left without indices, with why. ``order``: each
+    law's run ids in the design's order (:func:`predictions` makes it)."""
     from .global_sensitivity import design_rows, values_in_design_order
 
     design = res.spec.design  # type: ignore[attr-defined]
-    order: dict[str, list[str]] = {}
-    for run in res.spec.runs():  # type: ignore[attr-defined]
-        order.setdefault(run.law, []).append(run.run_id)
     ok = res.columns["status"] != "failed"
     run_ids = res.columns["run_id"]
     values: dict[tuple[str, str], np.ndarray] = {}
@@ -187,28 +195,46 @@ def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None) ->
     return design_rows(design, values)
 
 
-def predictions(res: SweepResults) -> dict[str, np.ndarray] | None:
-    """Per run: the vertical disparity its true rig causes at the goal, and the predicted roll."""
+def predictions(res: SweepResults, order: dict[str, list[str]] | None = None) -> dict[str, np.ndarray] | None:
+    """Per run: the vertical disparity its true rig causes at the goal, and the predicted roll.
+    ``order``: filled with each law's run ids in the sweep's order, in the same pass over its runs
+    (a design's analysis needs them)."""
+    import json
+
     from vslog.sweep.spec import make_scenario
 
     o = res.spec.base_options  # type: ignore[attr-defined]
-    if o["interaction"] != "desired":
+    want = o["interaction"] == "desired"
+    if not want and order is None:
         return None
     delta: dict[str, float] = {}
     c: float | None = None
+    goals: dict[tuple, np.ndarray] = {}  # p* per nominal rig and s*: the runs share it
+    table, d = None, float("nan")
     for run in res.spec.runs():  # type: ignore[attr-defined]
-        try:
-            sc = make_scenario(run.scenario)
-        except ValueError:
+        if order is not None:
+            order.setdefault(run.law, []).append(run.run_id)
+        if not want:
             continue
         s_star = run.options["s_star"]
-        if c is None:
-            c = roll_per_disparity(sc.nominal, s_star, float(run.options["lambda"]))
-        delta[run.run_id] = vertical_disparity_at_goal(sc.true, sc.nominal, s_star)
+        if run.scenario is not table:  # both laws of a point share its table, and its prediction
+            table, d = run.scenario, float("nan")
+            try:
+                sc = make_scenario(run.scenario)
+            except ValueError:
+                continue
+            goal = (tuple(s_star), json.dumps(run.scenario["nominal"], sort_keys=True))
+            if goal not in goals:
+                goals[goal] = triangulate(sc.nominal, np.asarray(s_star, dtype=float))
+            if c is None:
+                c = roll_per_disparity(sc.nominal, s_star, float(run.options["lambda"]))
+            d = vertical_disparity_at_goal(sc.true, sc.nominal, s_star, goals[goal])
+        if np.isfinite(d):
+            delta[run.run_id] = d
     if c is None:
         return None
-    d = np.array([delta.get(r, np.nan) for r in res.columns["run_id"]])
-    return {"delta_px": d, "predicted_roll_rad_s": np.abs(c * d), "rad_s_per_px": np.array(c)}
+    per_row = np.array([delta.get(r, np.nan) for r in res.columns["run_id"]])
+    return {"delta_px": per_row, "predicted_roll_rad_s": np.abs(c * per_row), "rad_s_per_px": np.array(c)}
 
 
 # -- figures --------------------------------------------------------------------------------------
@@ -419,7 +445,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
             blocks.append(("table", ["parameter", *METRICS],
                            [[_short(k), *((f"**{_fmt(effect[(k, m)])}**" if top[m] == k else _fmt(effect[(k, m)]))
                                           if (k, m) in effect else "-" for m in METRICS)] for k in keys]))
-    pred = predictions(res)
+    order: dict[str, list[str]] | None = {} if res.design_keys else None
+    pred = predictions(res, order)
     if pred is not None:
         d, c = pred["delta_px"], float(pred["rad_s_per_px"])
         roll = res.col("phases.positioning.roll_rate_rad_s_last_100")
@@ -435,8 +462,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                             f"is {summary['prediction']['median_rel_error']:.3g}."))
         if figures:
             blocks.append(("fig", "prediction", "roll against the vertical disparity", fig_prediction(res, pred)))
-    if res.design_keys:
-        _design_blocks(res, pred, blocks, summary, figures)
+    if order is not None:
+        _design_blocks(res, pred, order, blocks, summary, figures)
     if figures and res.grid_keys:
         blocks.append(("h2", "Metrics against each grid axis"))
         for i, key in enumerate(res.grid_keys):
@@ -456,13 +483,14 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
     return blocks, summary
 
 
-def _design_blocks(res: SweepResults, pred, blocks: list, summary: dict, figures: bool) -> None:
+def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks: list, summary: dict,
+                   figures: bool) -> None:
     """The global sensitivity section of a [sobol] / [morris] sweep (summary keys ``sobol`` or
     ``morris``, and ``global_sensitivity``: the design and the pairs without indices)."""
     from .global_sensitivity import fig_ranked
 
     design = res.spec.design  # type: ignore[attr-defined]
-    rows, skipped = global_sensitivity(res, pred)
+    rows, skipped = global_sensitivity(res, pred, order)
     summary[design.method] = rows
     summary["global_sensitivity"] = {"method": design.method, "samples": design.samples, "block": design.block,
                                      "parameters": design.keys, "second_order": design.second_order,

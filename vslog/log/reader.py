@@ -244,32 +244,24 @@ class RunLog:
     @cached_property
     def frames(self) -> dict[str, np.ndarray]:
         """Frame name -> (n, 4, 4) world poses at each step (NaN where a step has none)."""
-        out: dict[str, np.ndarray] = {}
-        n = self.n_steps
+        decoded = self._tf_messages()
+        trees = {tuple((tr.child_frame_id, tr.parent_frame_id) for tr in msg) for _, msg in decoded}
+        if len(trees) == 1:  # every message the same tree (vslog's logs): all steps at once
+            return _world_poses(decoded, trees.pop(), self.n_steps)
+        return _world_poses_each(decoded, self.n_steps)
+
+    def _tf_messages(self) -> list[tuple[int, Any]]:
+        """(step, transforms) of every /tf message at or after the first step, in log order."""
+        decoded = []
         for t, data in self._tf:
             i = self._step_index(t)
             if i is None:
                 continue
             try:
-                transforms = FrameTransforms.FromString(data).transforms
+                decoded.append((i, FrameTransforms.FromString(data).transforms))
             except DecodeError:
                 raise LogError(f"{self.path}: a {TF_TOPIC} message does not decode: the file is corrupt") from None
-            R = quat_to_matrix(np.array([(tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
-                                         for tr in transforms], dtype=float).reshape(-1, 4))
-            rel: dict[str, tuple[str, np.ndarray]] = {}
-            for tr, R_k in zip(transforms, R, strict=True):
-                T = np.eye(4)
-                T[:3, :3] = R_k
-                T[:3, 3] = (tr.translation.x, tr.translation.y, tr.translation.z)
-                rel[tr.child_frame_id] = (tr.parent_frame_id, T)
-            world: dict[str, np.ndarray | None] = {}
-            for name in rel:
-                w_T = _resolve(name, rel, world)
-                if w_T is not None:
-                    if name not in out:
-                        out[name] = np.full((n, 4, 4), np.nan)
-                    out[name][i] = w_T
-        return out
+        return decoded
 
     def _step_index(self, t: int) -> int | None:
         """The step logged at ``t`` ns, else the last one before it."""
@@ -448,6 +440,67 @@ def _resolve(name: str, rel: dict[str, tuple[str, np.ndarray]], world: dict[str,
     base = _resolve(parent, rel, world, depth + 1)
     world[name] = None if base is None else base @ T
     return world[name]
+
+
+def _world_poses_each(decoded: list, n: int) -> dict[str, np.ndarray]:
+    """:attr:`RunLog.frames` message by message (``decoded``: (step, transforms) in log order),
+    for logs whose tree changes from message to message."""
+    out: dict[str, np.ndarray] = {}
+    for i, transforms in decoded:
+        R = quat_to_matrix(np.array([(tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
+                                     for tr in transforms], dtype=float).reshape(-1, 4))
+        rel: dict[str, tuple[str, np.ndarray]] = {}
+        for tr, R_k in zip(transforms, R, strict=True):
+            T = np.eye(4)
+            T[:3, :3] = R_k
+            T[:3, 3] = (tr.translation.x, tr.translation.y, tr.translation.z)
+            rel[tr.child_frame_id] = (tr.parent_frame_id, T)
+        world: dict[str, np.ndarray | None] = {}
+        for name in rel:
+            w_T = _resolve(name, rel, world)
+            if w_T is not None:
+                if name not in out:
+                    out[name] = np.full((n, 4, 4), np.nan)
+                out[name][i] = w_T
+    return out
+
+
+def _world_poses(decoded: list, tree: tuple[tuple[str, str], ...], n: int) -> dict[str, np.ndarray]:
+    """:attr:`RunLog.frames` of messages that all hold the same tree (child, parent pairs, in the
+    same order): each frame's relative poses stacked over the messages, chained to the world by
+    one batched product per frame, the message logged last at a step winning, as one by one."""
+    steps = np.array([i for i, _ in decoded], dtype=np.int64)
+    keep = np.unique(len(steps) - 1 - np.unique(steps[::-1], return_index=True)[1])  # last message per step
+    steps = steps[keep]
+    raw = np.array([[(tr.translation.x, tr.translation.y, tr.translation.z, tr.rotation.x, tr.rotation.y,
+                      tr.rotation.z, tr.rotation.w) for tr in decoded[j][1]] for j in keep], dtype=float)
+    raw = raw.reshape(len(keep), len(tree), 7)
+    T = np.zeros((len(keep), len(tree), 4, 4))
+    T[..., :3, :3] = quat_to_matrix(raw[..., 3:])
+    T[..., :3, 3] = raw[..., :3]
+    T[..., 3, 3] = 1.0
+    rel = {child: (parent, T[:, k]) for k, (child, parent) in enumerate(tree)}  # a later duplicate wins
+    world: dict[str, np.ndarray | None] = {}
+
+    def resolve(name: str, depth: int = 0) -> np.ndarray | None:
+        if name == "world":
+            return np.broadcast_to(np.eye(4), (len(keep), 4, 4))
+        if name in world:
+            return world[name]
+        if name not in rel or depth > 32:
+            return None
+        parent, rel_T = rel[name]
+        base = resolve(parent, depth + 1)
+        world[name] = None if base is None else base @ rel_T
+        return world[name]
+
+    out: dict[str, np.ndarray] = {}
+    for name in rel:
+        w_T = resolve(name)
+        if w_T is not None:
+            out[name] = np.full((n, 4, 4), np.nan)
+            out[name][steps] = w_T
+    return out
 
 
 def read_metadata(path: str | os.PathLike) -> dict:

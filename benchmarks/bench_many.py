@@ -1,0 +1,136 @@
+"""Benchmark of many runs at once: a Sobol' sweep and its report, the report and the viewer of 20 runs.
+
+    uv run python benchmarks/bench_many.py [--samples 1024] [--runs 20] [--workers 2] [--json]
+
+* ``vslog sweep`` of a Sobol' design of 3 parameters of the right camera (tilt, vertical offset,
+  vertical focal length), ``samples`` N = 1024: N (D + 2) = 5120 kinematic runs of 300 steps (one
+  law; Ray's start included), then ``vslog report DIR`` on it (the Sobol' indices, the figures):
+  the two commands' wall time together.
+* ``vslog report`` of ``runs`` runs of 900 steps (300 + 600, kinematic, the tilt of each its
+  own), figures on: the command's wall time.
+* ``vslog view`` of the same runs ``--save FILE.rrd`` (the recomputed series included).
+
+Each command runs once, as a subprocess (its imports included), in a temporary directory; the
+runs are made first, outside the measurement. Exit 1 when a target is missed at a load it holds
+at (benchmarks/targets.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from targets import Target, finish
+
+os.environ.setdefault("RERUN_ANALYTICS", "off")
+
+TARGETS: list[Target] = [
+    ("sobol.wall_s", "<=", 60.0, "a Sobol' sweep of 3 parameters, N = 1024 (5120 runs of 300 steps), and its report"),
+    ("report.wall_s", "<=", 10.0, "vslog report of 20 runs of 900 steps, figures on"),
+    ("view.wall_s", "<=", 10.0, "vslog view --save of 20 runs of 900 steps"),
+]
+
+SOBOL = """
+[run]
+backend = "kinematic"
+calibration = "ideal"
+positioning_steps = 300
+secondary_steps = 0
+law = "stacked_mono"
+
+[sobol]
+samples = {samples}
+seed = 7
+[[sobol.param]]
+key = "scenario.true.right.rotation_offset_deg[0]"
+uniform = [-1.0, 1.0]
+[[sobol.param]]
+key = "scenario.true.right.position_offset_m[1]"
+uniform = [-0.008, 0.008]
+[[sobol.param]]
+key = "scenario.true.right.focal_px[1]"
+uniform = [440.0, 460.0]
+"""
+
+
+def _vslog(*args) -> tuple[float, subprocess.CompletedProcess]:
+    env = {**os.environ, "MPLBACKEND": "Agg", "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("DISPLAY", None)
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "vslog", *map(str, args)], capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise RuntimeError(f"vslog {' '.join(map(str, args))} failed ({p.returncode}): {p.stderr.strip()[-600:]}")
+    return wall, p
+
+
+def bench_sobol(tmp: Path, samples: int, workers: int) -> dict:
+    sweep = tmp / "sobol.toml"
+    sweep.write_text(SOBOL.format(samples=samples))
+    out = tmp / "sobol"
+    t_sweep, p = _vslog("sweep", sweep, "--out", out, "--workers", workers, "--json", "--no-progress")
+    summary = json.loads(p.stdout)
+    t_report, _ = _vslog("report", out, "--out", out / "report")
+    report = json.loads((out / "report" / "sweep_summary.json").read_text())
+    return {"runs": summary["runs"], "ok": summary["ok"], "sweep_s": t_sweep, "report_s": t_report,
+            "wall_s": t_sweep + t_report, "sobol_rows": len(report.get("sobol", []))}
+
+
+def make_runs(tmp: Path, n: int) -> list[Path]:
+    """``n`` stacked-mono runs of 300 + 600 steps, tilts spread over 0 to -1 deg."""
+    from dataclasses import replace
+
+    from vslog.log import McapSink
+    from vslog.model import StereoRig
+    from vslog.scenario import load_scenario
+    from vslog_sim.experiment import ExperimentConfig, run_experiment
+    from vslog_sim.kinematic import KinematicBackend
+
+    ideal = load_scenario("ideal")
+    paths = []
+    for i in range(n):
+        tilt = -i / max(n - 1, 1)
+        sc = replace(ideal, true=StereoRig.perturbed(ideal.nominal, right_rotation_deg=(tilt, 0.0, 0.0)),
+                     name=f"tilt {tilt:.3f}")
+        path = tmp / "runs" / f"run{i:02d}" / "stacked_mono.mcap"
+        run_experiment(KinematicBackend(sc), sc, ExperimentConfig(law="stacked_mono"), [McapSink(path, force=True)])
+        paths.append(path)
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--samples", type=int, default=1024, help="Sobol' N (default 1024: 5120 runs)")
+    p.add_argument("--runs", type=int, default=20, help="runs of the report and the viewer (default 20)")
+    p.add_argument("--workers", type=int, default=2, help="sweep workers (default 2)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        paths = make_runs(tmp, args.runs)
+        res: dict = {}
+        res["report"] = {"runs": len(paths), "wall_s": _vslog("report", *paths, "--out", tmp / "report")[0]}
+        res["view"] = {"runs": len(paths), "wall_s": _vslog("view", *paths, "--save", tmp / "all.rrd")[0],
+                       "rrd_mb": (tmp / "all.rrd").stat().st_size / 1e6}
+        res["sobol"] = bench_sobol(tmp, args.samples, args.workers)
+    status = finish(res, TARGETS)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        s = res["sobol"]
+        print(f"Sobol' sweep, {s['runs']} runs: {s['sweep_s']:.1f} s + report {s['report_s']:.1f} s = "
+              f"{s['wall_s']:.1f} s (target <= 60)")
+        print(f"vslog report of {args.runs} runs: {res['report']['wall_s']:.1f} s (target <= 10)")
+        print(f"vslog view --save of {args.runs} runs: {res['view']['wall_s']:.1f} s (target <= 10)")
+        print(f"load average {res['load_average']}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
