@@ -116,3 +116,14 @@ def test_bad_selections_are_one_line(sweep_dir, tmp_path, args, message):
 def test_a_directory_without_logs_is_one_line(tmp_path):
     (tmp_path / "empty").mkdir()
     one_line_exit_2(vslog("report", tmp_path / "empty", "--no-figures"), "a directory without run logs")
+
+
+def test_the_legend_takes_the_keys_every_label_shares():
+    from vslog_analysis.overlay import legend_entries
+
+    assert legend_entries(["stacked_mono, tilt=-1", "real_stereo, tilt=0"]) == ("tilt", ["stacked_mono, -1",
+                                                                                        "real_stereo, 0"])
+    assert legend_entries(["a=1, b=2", "a=3, b=4"]) == ("a, b", ["1, 2", "3, 4"])
+    assert legend_entries(["stacked_mono, #1", "stacked_mono, #2"]) == ("runs", ["stacked_mono, #1",
+                                                                                 "stacked_mono, #2"])
+    assert legend_entries(["a=1", "b=2, c=3"]) == ("runs", ["a=1", "b=2, c=3"])

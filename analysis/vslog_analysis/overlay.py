@@ -124,7 +124,7 @@ def legend_entries(labels: Sequence[str]) -> tuple[str, list[str]]:
         common.append(keys.pop() if len(keys) == 1 and None not in keys else None)
     if not any(common):
         return "runs", list(labels)
-    title = ", ".join(k if k else "run" for k in common)
+    title = ", ".join(k for k in common if k)
     return title, [", ".join(x.split("=", 1)[1] if k else x for x, k in zip(p, common, strict=True)) for p in parts]
 
 
