@@ -24,3 +24,21 @@ def make_sweep_dir(text: str, out: Path, *, keep_logs: bool = False) -> Path:
         (out / "logs" / run_id).mkdir(parents=True, exist_ok=True)
         (out / "logs" / run_id / f"{law[run_id]}.mcap").write_bytes(data)
     return out
+
+
+#: the right camera's tilt, the key of the small sweeps of the tests of many runs
+TILT = "scenario.true.right.rotation_offset_deg[0]"
+
+
+def tilt_sweep(tilts, positioning_steps: int, secondary_steps: int) -> str:
+    """A sweep file of both laws over the right camera's tilt on the ideal rig."""
+    return f"""
+[run]
+calibration = "ideal"
+positioning_steps = {positioning_steps}
+secondary_steps = {secondary_steps}
+law = "both"
+[[grid]]
+key = "{TILT}"
+values = {list(map(float, tilts))}
+"""

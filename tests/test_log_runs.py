@@ -17,19 +17,9 @@ from vslog.log.where import parse_where
 
 from .conftest import one_line_exit_2
 from .conftest import vslog as vslog_cmd
-from .sweep_fixtures import make_sweep_dir
+from .sweep_fixtures import TILT, make_sweep_dir, tilt_sweep
 
-TILT = "scenario.true.right.rotation_offset_deg[0]"
-SWEEP = f"""
-[run]
-calibration = "ideal"
-positioning_steps = 40
-secondary_steps = 20
-law = "both"
-[[grid]]
-key = "{TILT}"
-values = [0.0, -0.5, -1.0]
-"""
+SWEEP = tilt_sweep((0.0, -0.5, -1.0), 40, 20)
 
 
 @pytest.fixture(scope="module")

@@ -15,19 +15,9 @@ from vslog_analysis import RunData, analyze, analyze_many
 from vslog_analysis.overlay import left_out
 
 from .conftest import one_line_exit_2, vslog
-from .sweep_fixtures import make_sweep_dir
+from .sweep_fixtures import TILT, make_sweep_dir, tilt_sweep
 
-TILT = "scenario.true.right.rotation_offset_deg[0]"
-SWEEP = f"""
-[run]
-calibration = "ideal"
-positioning_steps = 60
-secondary_steps = 30
-law = "both"
-[[grid]]
-key = "{TILT}"
-values = [0.0, -0.25, -0.5, -1.0]
-"""
+SWEEP = tilt_sweep((0.0, -0.25, -0.5, -1.0), 60, 30)
 
 
 @pytest.fixture(scope="module")
