@@ -15,11 +15,8 @@ def add_where(parser: argparse.ArgumentParser) -> None:
 
 
 def select_runs(paths, where: str | None):
-    """:func:`vslog.log.runs.read_runs` with the library's ``where`` errors said as ``--where``."""
-    from vslog.errors import BadInput, InvalidValue
+    """:func:`vslog.log.runs.read_runs` (its ``where`` errors are said as ``--where`` by the CLI's
+    error translation, ``vslog.cli._errors``)."""
     from vslog.log.runs import read_runs
 
-    try:
-        return read_runs(paths, where)
-    except InvalidValue as exc:
-        raise BadInput(f"--where {exc.problem}") from None
+    return read_runs(paths, where)

@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 from vslog.cli._args import nonempty_path
-from vslog.errors import BadInput, InvalidValue
+from vslog.errors import BadInput
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -99,8 +99,6 @@ def run(args: argparse.Namespace) -> int:
         try:  # the .rrd is written under a temporary name and renamed when whole (Opened.commit)
             opened = replay_runs(runs, mode, save_path=save_path, web_port=web_port, analysis=not args.no_analysis,
                                  overlay_fields=args.overlay, labels=labels)
-        except InvalidValue as exc:  # a field no run has: before anything is written
-            raise BadInput(f"--overlay {exc.problem}") from None
         except OSError as exc:
             from vslog.outputs import write_error
 

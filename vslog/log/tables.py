@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from vslog.errors import BadInput
+from vslog.errors import BadInput, OutputExists
 from vslog.step import Phase
 
 _FIRST = ("iteration", "sim_time", "phase", "valid")
@@ -98,7 +98,7 @@ def check_output(out: str | os.PathLike, fmt: str, force: bool) -> None:
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
     if out.exists() and not force:
-        raise BadInput(f"{out} exists; not overwriting it (use --force)")
+        raise OutputExists(out)
 
 
 def write_arrow(table, out: str | os.PathLike, fmt: str, *, force: bool = False) -> tuple[int, int]:
