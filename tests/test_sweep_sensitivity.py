@@ -252,3 +252,26 @@ def test_the_shipped_sobol_sweep_draws_the_monte_carlo_errors():
     assert len(sobol) == 512 * (8 + 2) * 2
     assert [(p.key, p.dist, p.a, p.b) for p in sobol.design.params] == [(p.key, p.dist, p.a, p.b) for p in mc.params]
     assert sobol.base_options["feature_noise"] == 0.0  # all the variance is the errors'
+
+
+@pytest.mark.slow
+def test_the_sweep_report_screens_the_parameters_with_morris(tmp_path):
+    from vslog_analysis.sweep_report import write_sweep_report
+
+    text = MORRIS.replace("positioning_steps = 10", "positioning_steps = 200").replace(
+        "secondary_steps = 10", "secondary_steps = 0").replace(
+        "[[morris.param]]", f'[[morris.param]]\nkey = "{FV}"\nuniform = [440.0, 460.0]\n[[morris.param]]', 1)
+    sweep = make_sweep_dir(text, tmp_path / "sweep")
+    paths = write_sweep_report(sweep, tmp_path / "rep")
+    import json
+
+    summary = json.loads(paths["json"].read_text())
+    rows = summary["morris"]
+    assert set(rows[0]) == {"law", "metric", "key", "mu_star", "mu_star_conf", "sigma", "mu", "trajectories"}
+    assert summary["global_sensitivity"]["method"] == "morris" and summary["global_sensitivity"]["levels"] == 4
+    metric = "phases.positioning.roll_rate_rad_s_last_100"
+    roll = [r for r in rows if r["law"] == "stacked_mono" and r["metric"] == metric]
+    assert [r["key"] for r in roll][-1] == FV  # Fv moves no vertical disparity: screened out
+    assert roll[0]["mu_star"] > 20 * roll[-1]["mu_star"] and all(r["trajectories"] == 5 for r in roll)
+    md = paths["markdown"].read_text()
+    assert "## Global sensitivity (Morris screening)" in md and "figures/morris_0.png" in md
