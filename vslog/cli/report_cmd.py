@@ -22,7 +22,7 @@ from vslog.errors import BadInput
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from vslog.cli._runs import add_where
 
-    parser.add_argument("runs", nargs="+", metavar="RUN",
+    parser.add_argument("runs", nargs="+", metavar="RUN", type=nonempty_path,
                         help="run logs written by vslog run, run directories (every *.mcap under them), or one "
                              "sweep directory of vslog sweep (its sweep report; with --where, its kept logs as runs)")
     parser.add_argument("--json", action="store_true",
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:  # written beside out_dir first, moved in when whole: a full disk leaves no half report
         with staged_directory(out_dir) as staging:
-            staged = write_report(analyses, staging, command="vslog report " + " ".join(args.runs)
+            staged = write_report(analyses, staging, command="vslog report " + " ".join(map(str, args.runs))
                                   + (f" --where {args.where!r}" if args.where else ""),
                                   figures=not args.no_figures)
     except OSError as exc:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from vslog.errors import BadInput, OutputExists
+from vslog.outputs import write_error
 from vslog.step import Phase
 
 _FIRST = ("iteration", "sim_time", "phase", "valid")
@@ -118,7 +119,7 @@ def write_arrow(table, out: str | os.PathLike, fmt: str, *, force: bool = False)
             pcsv.write_csv(table, tmp)
         os.replace(tmp, out)
     except OSError as exc:
-        raise BadInput(f"{out}: cannot write it ({exc.strerror or exc})") from None
+        raise write_error(out, exc) from None
     finally:
         if tmp.exists():
             tmp.unlink()
