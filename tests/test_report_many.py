@@ -33,7 +33,7 @@ def test_a_sweeps_kept_logs_make_one_overlaid_report(sweep_dir, tmp_path):
     md = (out / "report.md").read_text()
     assert "## Runs" in md and "## Headline numbers" in md and "## Run stacked_mono" not in md
     # the law is the same: only the keys that differ
-    assert f"labelled by what differs between the runs: `run.seed`, `{TILT}`." in md
+    assert f"labelled by what differs between the runs: `{TILT}`, `run.seed`." in md
     table = md[md.index("## Runs"):md.index("## Headline numbers")]
     rows = [line for line in table.splitlines() if line.startswith("| rotation_offset_deg[0]=")]
     # ordered by what differs (the tilt), not by file name
@@ -76,7 +76,10 @@ def test_runs_on_other_targets_are_overlaid_on_what_they_share(sweep_dir, tmp_pa
     md = (out / "report.md").read_text()
     assert "Runs with several points: " in md and "(k = 2)" in md and "per-marker figures are left out" in md
     assert not list((out / "figures").glob("points_*.png"))  # the k-point figures: with runs of one target
-    assert "| target.name | target.k |" in md  # the target is among what differs
+    header = next(line for line in md.splitlines() if line.startswith("| run | law |"))
+    # the target is among what differs; target.k and s_star[4..7] split the runs alike: one column for them
+    assert "| target.name |" in header and "target.k" not in header and "s_star" not in header
+    assert "more keys differ along with these" in md
 
 
 def test_runs_with_other_cameras_are_left_out_of_the_feature_figures(sweep_dir):
@@ -117,3 +120,24 @@ def test_the_legend_takes_the_keys_every_label_shares():
     assert legend_entries(["stacked_mono, #1", "stacked_mono, #2"]) == ("runs", ["stacked_mono, #1",
                                                                                  "stacked_mono, #2"])
     assert legend_entries(["a=1", "b=2, c=3"]) == ("runs", ["a=1", "b=2, c=3"])
+
+
+@pytest.mark.slow
+def test_a_run_of_three_cameras_is_overlaid_on_what_it_shares(sweep_dir, tmp_path):
+    p = vslog("run", "--experiment", "three-cameras", "--law", "stacked_mono", "--backend", "kinematic",
+              "--positioning-steps", "60", "--secondary-steps", "30", "--out", tmp_path / "three")
+    assert p.returncode in (0, 1), p.stderr
+    runs = [tmp_path / "three" / "stacked_mono.mcap", *sorted((sweep_dir / "logs").glob("*/stacked_mono.mcap"))[:2]]
+    p = vslog("report", *runs, "--out", tmp_path / "rep")
+    assert p.returncode == 0, p.stderr
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Left out of the feature figures (3, 4, 5, 8): name=three-cameras" in md and "(3 cameras)" in md
+    assert "| name=three-cameras, rotation_offset_deg[0]=- |" in md  # in the tables with the others
+    for name in ("fig03_features", "fig07_positioning_rotation", "singular_values"):
+        assert (tmp_path / "rep" / "figures" / f"{name}.png").is_file()
+    p = vslog("view", *runs, "--save", tmp_path / "all.rrd")  # the viewer overlays W_z of all three
+    assert p.returncode == 0, p.stderr
+    from vslog.viewer.rrd import read_rrd
+
+    overlaid = [e for e in read_rrd(tmp_path / "all.rrd").entities if e.endswith("/series/overlay/v_cmd_5")]
+    assert len(overlaid) == 3

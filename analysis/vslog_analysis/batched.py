@@ -146,8 +146,12 @@ def secondary_velocity(run: RunData) -> np.ndarray:
     ax, ay = (float(a) for a in sec.get("amplitude_m", cfg.get("amplitude_m", ORBIT_AMPLITUDE_M)))
     wx, wy = (float(w) for w in sec.get("omega_rad_s", cfg.get("omega_rad_s", ORBIT_OMEGA_RAD_S)))
     it = run.arrays["iteration"].astype(float)
-    t = (it - run.positioning_steps) * run.dt
     on = run.arrays["phase"] == int(Phase.SECONDARY)
+    # from the first secondary iteration: the configured positioning steps, or earlier where a stop
+    # rule ended positioning
+    stopping = cfg.get("stop_sumsq") is not None or cfg.get("stop_px") is not None
+    first = float(it[on][0]) if on.any() and stopping else run.positioning_steps
+    t = (it - first) * run.dt
     v = np.zeros((len(it), 6))
     v[on, 0] = ax * wx * np.cos(wx * t[on])
     v[on, 1] = -ay * wy * np.sin(wy * t[on])
@@ -464,7 +468,7 @@ def recompute(run: RunData, rtol: float = RTOL, *, threads: int | None = None) -
     ``rtol``: the relative rank tolerance (default ``vslog.model.RTOL``). ``threads``: worker
     threads for the chunked SVDs (default: up to 2, the CPU count).
     """
-    rig = run.nominal_rig
+    rig = run.stereo_rig
     cfg = run.config
     interaction = str(cfg.get("interaction", "desired"))
     depth = str(cfg.get("depth", "estimated"))

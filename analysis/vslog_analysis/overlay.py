@@ -49,6 +49,28 @@ def cameras(a: RunAnalysis) -> int:
     return len(cams) if isinstance(cams, (list, dict)) else 2
 
 
+def feature_names(n_cameras: int) -> tuple[str, ...]:
+    """Point 0's features, camera by camera: the paper's ``u_l, v_l, u_r, v_r`` on the stereo
+    rig, ``u_0, v_0, u_1, ...`` on a rig of another number of cameras."""
+    if n_cameras == 2:
+        return _FEATURES
+    return tuple(f"{c}_{i}" for i in range(n_cameras) for c in ("u", "v"))
+
+
+#: panel title -> labels of the runs that have no value there (filled while the figures are drawn)
+Missing = dict[str, list[str]]
+
+
+def _value(p: Panel, a: RunAnalysis) -> np.ndarray | None:
+    """The panel's values of run ``a``; None when the run has no such series (another rig's
+    recomputation holds other matrices: a singular value it has not, a depth it does not make)."""
+    try:
+        y = p.y(a)
+    except (AttributeError, IndexError, KeyError, ValueError):
+        return None
+    return None if y is None or np.shape(y) != (a.rec.n,) else y
+
+
 @dataclass(frozen=True)
 class Panel:
     """One signal: ``y(a)`` (n,) over the iterations of ``phase`` (None: the whole run)."""
@@ -75,13 +97,14 @@ def _figure(plt, rows: int, ncols: int, panel_w: float, panel_h: float, n_runs: 
     return fig, axes
 
 
-def _signals(plt, runs, labels, colors, title: str, panels: Sequence[Panel], ncols: int):
+def _signals(plt, runs, labels, colors, missing: Missing, title: str, panels: Sequence[Panel], ncols: int):
     rows = -(-len(panels) // ncols)
     fig, axes = _figure(plt, rows, ncols, 3.4, 2.3, len(runs))
     for ax, p in zip(axes.flat, panels, strict=False):
         for a, label, color in zip(runs, labels, colors, strict=True):
-            y = p.y(a)
+            y = _value(p, a)
             if y is None:
+                missing.setdefault(p.title, []).append(label)
                 continue
             sel = _phase_sel(a, p.phase)
             ax.plot(a.rec.iteration[sel], _masked(a, y)[sel], lw=0.9, color=color, label=label)
@@ -173,15 +196,16 @@ def _twist_panels(phase: Phase, which: str) -> list[Panel]:
     return [Panel(n, unit, _twist(base + k), phase) for k, n in enumerate(names)]
 
 
-def _feature_panels(phase: Phase | None, error: bool) -> list[Panel]:
+def _feature_panels(phase: Phase | None, error: bool, n_cameras: int) -> list[Panel]:
     return [Panel(f"e_{f}" if error else f, "px", (_error if error else _feature)(i), phase)
-            for i, f in enumerate(_FEATURES)]
+            for i, f in enumerate(feature_names(n_cameras))]
 
 
-def fig_image_planes(plt, runs, labels, colors):
+def fig_image_planes(plt, runs, labels, colors, missing: Missing, n_cameras: int):
     """Fig. 4 overlaid: each camera's image plane, every run's point-0 trajectory, x: s*."""
-    fig, axes = _figure(plt, 1, 2, 4.6, 3.6, len(runs))
-    for ax, (iu, iv), side in zip(axes[0], ((0, 1), (2, 3)), ("left", "right"), strict=True):
+    sides = ("left", "right") if n_cameras == 2 else tuple(f"camera {i}" for i in range(n_cameras))
+    fig, axes = _figure(plt, 1, n_cameras, 4.6, 3.6, len(runs))
+    for ax, (iu, iv), side in zip(axes[0], ((2 * c, 2 * c + 1) for c in range(n_cameras)), sides, strict=True):
         for a, label, color in zip(runs, labels, colors, strict=True):
             s = _masked(a, a.run.arrays["s"])
             ax.plot(s[:, iu], s[:, iv], lw=0.9, color=color, label=label)
@@ -209,20 +233,27 @@ def _sv(name: str, k: int) -> Callable[[RunAnalysis], np.ndarray]:
     return lambda a: getattr(a.rec, f"sv_{name}")[:, k]
 
 
-#: (spec, panels or a builder, uses the image features)
-def _figures(has_joints: bool) -> list[tuple[FigureSpec, Callable, bool]]:
+#: (spec, builder ``(plt, runs, labels, colors, missing) -> figure``, uses the image features)
+def _figures(has_joints: bool, n_cameras: int = 2) -> list[tuple[FigureSpec, Callable, bool]]:
     def signals(title: str, panels: list[Panel], ncols: int = 4) -> Callable:
-        return lambda plt, runs, labels, colors: _signals(plt, runs, labels, colors, title, panels, ncols)
+        return lambda plt, runs, labels, colors, missing: _signals(plt, runs, labels, colors, missing, title,
+                                                                  panels, ncols)
+
+    def planes(plt, runs, labels, colors, missing):
+        return fig_image_planes(plt, runs, labels, colors, missing, n_cameras)
+
+    feats = ", ".join(feature_names(n_cameras))
 
     out = [
-        (FigureSpec("fig03_features", "Sensor signals (Fig. 3), all runs", "Point 0's u_l, v_l, u_r, v_r (px) over "
-                    "the whole task, one line per run."),
-         signals("Sensor signals during the whole task (paper Fig. 3)", _feature_panels(None, False)), True),
+        (FigureSpec("fig03_features", "Sensor signals (Fig. 3), all runs", f"Point 0's {feats} (px) over the whole "
+                    "task, one line per run."),
+         signals("Sensor signals during the whole task (paper Fig. 3)", _feature_panels(None, False, n_cameras),
+                 2 * n_cameras if n_cameras <= 2 else 4), True),
         (FigureSpec("fig04_image_trajectories", "Image point trajectories (Fig. 4), all runs", "Each camera's image "
-                    "plane (v down): point 0's trajectory of every run; o: start, x: s*."), fig_image_planes, True),
+                    "plane (v down): point 0's trajectory of every run; o: start, x: s*."), planes, True),
         (FigureSpec("fig05_positioning_errors", "Positioning: errors (Fig. 5), all runs", "s - s* (px) during "
                     "positioning."), signals("Errors s - s* during positioning (paper Fig. 5)",
-                                             _feature_panels(P, True)), True),
+                                             _feature_panels(P, True, n_cameras)), True),
         (FigureSpec("fig06_positioning_translation", "Positioning: translation velocities (Fig. 6), all runs",
                     "T_x, T_y, T_z of the recomputed command (m/s, F_e)."),
          signals("Translation velocities during positioning (paper Fig. 6)", _twist_panels(P, "T"), 3), False),
@@ -231,7 +262,8 @@ def _figures(has_joints: bool) -> list[tuple[FigureSpec, Callable, bool]]:
          signals("Rotation velocities during positioning (paper Fig. 7)", _twist_panels(P, "W"), 3), False),
         (FigureSpec("fig08_secondary_errors", "Secondary task: errors (Fig. 8), all runs", "s - s* (px) while "
                     "turning around the object."),
-         signals("Errors s - s* during the secondary task (paper Fig. 8)", _feature_panels(S, True)), True),
+         signals("Errors s - s* during the secondary task (paper Fig. 8)", _feature_panels(S, True, n_cameras)),
+         True),
         (FigureSpec("fig09_secondary_translation", "Secondary task: translation velocities (Fig. 9), all runs",
                     "T_x, T_y, T_z (m/s)."),
          signals("Translation velocities during the secondary task (paper Fig. 9)", _twist_panels(S, "T"), 3), False),
@@ -264,18 +296,25 @@ def _figures(has_joints: bool) -> list[tuple[FigureSpec, Callable, bool]]:
     return out
 
 
+def reference_cameras(analyses: Sequence[RunAnalysis]) -> int:
+    """The number of cameras the feature figures are drawn for: that of most runs (the first
+    run's among equals)."""
+    counts = [cameras(a) for a in analyses]
+    return max(dict.fromkeys(counts), key=counts.count)
+
+
 def left_out(analyses: Sequence[RunAnalysis], labels: Sequence[str]) -> tuple[list[bool], list[str]]:
-    """Which runs the feature figures can overlay (the first run's layout: one left/right pair per
-    point, as the others), and sentences saying what was left out and why."""
+    """Which runs the feature figures can overlay (the camera layout of most runs), and sentences
+    saying what was left out and why."""
     notes = []
-    ref = cameras(analyses[0])
+    ref = reference_cameras(analyses)
     feature_ok = [cameras(a) == ref for a in analyses]
     if not all(feature_ok):
         out = [f"{lab} ({cameras(a)} cameras)" for a, lab, ok in zip(analyses, labels, feature_ok, strict=True)
                if not ok]
         notes.append(f"Left out of the feature figures (3, 4, 5, 8): {', '.join(out)}: their image features are "
                      f"not the {ref}-camera layout of the others; the twist, singular-value and depth figures "
-                     "show every run.")
+                     "show every run that has them.")
     many = [f"{lab} (k = {a.run.n_points})" for a, lab in zip(analyses, labels, strict=True) if a.run.n_points > 1]
     if many:
         notes.append(f"Runs with several points: {', '.join(many)}. Every figure shows point 0 (its features and its "
@@ -287,7 +326,8 @@ def left_out(analyses: Sequence[RunAnalysis], labels: Sequence[str]) -> tuple[li
 def render_overlays(analyses: Sequence[RunAnalysis], labels: Sequence[str], out_dir=None) -> tuple[
         list[RenderedFigure], list[str]]:
     """Draw every figure overlaid across the runs (in the order given); write ``<name>.png`` into
-    ``out_dir`` when given. Returns the figures and the sentences of :func:`left_out`."""
+    ``out_dir`` when given. Returns the figures and the sentences saying what was left out
+    (:func:`left_out`, and the panels a run has no series for)."""
     import io
     from pathlib import Path
 
@@ -296,9 +336,13 @@ def render_overlays(analyses: Sequence[RunAnalysis], labels: Sequence[str], out_
     feature_ok, notes = left_out(analyses, labels)
     has_joints = any(np.isfinite(a.joint_margin_rad).any() for a in analyses)
     out: list[RenderedFigure] = []
-    for spec, build, uses_features in _figures(has_joints):
+    for spec, build, uses_features in _figures(has_joints, reference_cameras(analyses)):
         keep = [i for i in range(len(analyses)) if feature_ok[i] or not uses_features]
-        fig = build(plt, [analyses[i] for i in keep], [labels[i] for i in keep], [colors[i] for i in keep])
+        missing: Missing = {}
+        fig = build(plt, [analyses[i] for i in keep], [labels[i] for i in keep], [colors[i] for i in keep], missing)
+        for panel, runs in missing.items():
+            if not (spec.name == "depth" and panel == "z_hat - true depth"):  # no ground truth: said by the report
+                notes.append(f"Left out of {spec.name} ({panel}): {', '.join(runs)} (no such series for their rig)")
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=DPI)
         plt.close(fig)

@@ -43,7 +43,7 @@ def fig_marker_trajectories(analyses: Sequence[RunAnalysis]):
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         s = _masked(a, a.run.arrays["s"])
-        rig = a.run.nominal_rig
+        rig = a.run.stereo_rig
         for i in range(a.run.n_points):
             c = f"C{i}"
             for off, ls, side in ((0, "-", "left"), (2, "--", "right")):
@@ -82,7 +82,11 @@ def fig_unwanted_rotation(analyses: Sequence[RunAnalysis]):
 
 
 def points_figures(analyses: Sequence[RunAnalysis]) -> list[tuple[FigureSpec, object]]:
-    """(spec, matplotlib figure) of the k-point figures; empty when every run has one point."""
+    """(spec, matplotlib figure) of the k-point figures of stereo runs (their ``points`` analysis);
+    empty when every run has one point or another rig (its ``rig`` section covers the k points)."""
+    analyses = [a for a in analyses if a.points_series is not None]
+    if not analyses:
+        return []
     k = max(a.run.n_points for a in analyses)
     if k < 2:
         return []

@@ -132,15 +132,23 @@ def _value(v: Any) -> str:
 
 def _one_per_partition(configs: Sequence[dict[str, Any]], keys: list[str]) -> list[str]:
     """One key of each set of keys that split the runs alike (``target.name``, ``target.k`` and
-    ``run.s_star[4]`` all tell the pair runs from the point runs): the first without an index."""
+    ``run.s_star[4]`` all tell the pair runs from the point runs): a name, else the first key
+    without an index."""
     groups: dict[tuple[int, ...], list[str]] = {}
     for k in keys:
         seen: dict[str, int] = {}
         pattern = tuple(seen.setdefault(json.dumps(c.get(k), sort_keys=True, default=str), len(seen))
                         for c in configs)
         groups.setdefault(pattern, []).append(k)
-    chosen = {min(g, key=lambda k: ("[" in k, keys.index(k))) for g in groups.values()}
+    chosen = {min(g, key=lambda k: (not k.endswith(".name"), "[" in k, keys.index(k))) for g in groups.values()}
     return [k for k in keys if k in chosen]
+
+
+def telling_keys(configs: Sequence[dict[str, Any]]) -> list[str]:
+    """The differing keys other than the law that tell the runs apart: one of each set that splits
+    the runs alike (a ``.name`` first, then a key without an index), the seed last."""
+    diff = [k for k in differing(configs) if k != "law"]
+    return _one_per_partition(configs, [k for k in diff if k not in _QUIET]) + [k for k in diff if k in _QUIET]
 
 
 def labels(configs: Sequence[dict[str, Any]], fallback: Sequence[str]) -> list[str]:
