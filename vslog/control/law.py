@@ -256,7 +256,7 @@ class ServoLaw(ABC):
     def _at(self, s: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         L, W = self.compute_jacobian(s, p)
         if not self.uses_point_jacobian:
-            return L, W, np.zeros((s.shape[0], s.shape[1], 3))  # the shape is all the error map reads
+            return L, W, np.zeros(s.shape + (3,))  # (..., n, 2N, 3): the shape is all the error map reads
         return L, W, rig_point_jacobian(self.rig, s, self.rig.depths(p))
 
     def _z_hat(self, s: np.ndarray, p_e_true: np.ndarray | None) -> float:
