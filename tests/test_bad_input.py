@@ -232,7 +232,7 @@ def test_a_run_log_or_bag_that_is_not_a_regular_file(tmp_path: Path, argv: list[
 def test_empty_paths_are_refused_by_the_option(capsys) -> None:
     """``Path("")`` is the current directory: ``report ""`` and ``export --ros2 ""`` raised, and
     ``import --out ""`` wrote into the current directory."""
-    for argv, option in ((["report", ""], "RUN.mcap"), (["export", "r.mcap", "--ros2", ""], "--ros2"),
+    for argv, option in ((["report", ""], "RUN"), (["export", "r.mcap", "--ros2", ""], "--ros2"),
                          (["export", "r.mcap", "--parquet", ""], "--parquet"), (["export", "", "--csv", "x"], "RUN"),
                          (["import", "b", "--topics", "t", "--out", ""], "--out"), (["info", ""], "RUN.mcap"),
                          (["compare", "a", "b", "--tolerances", ""], "--tolerances")):
