@@ -30,13 +30,13 @@ _EXPORTS = {
     "Scenario": "vslog.scenario", "load_scenario": "vslog.scenario",
     "McapSink": "vslog.log", "read_run": "vslog.log", "RunLog": "vslog.log",
     "loop_metadata": "vslog.loop", "loop_step": "vslog.loop",
-    "replay_run": "vslog.replay",
+    "replay_run": "vslog.replay", "read_runs": "vslog.log.runs",
 }
 
 __all__ = ["BlobStats", "McapSink", "MemorySink", "Observation", "OrbitTask", "Phase", "PinholeCamera",
            "RealStereoLaw", "RunLog", "RunSink", "Scenario", "ServoCommand", "ServoLaw", "ServoStep",
            "StackedMonoLaw", "StereoRig", "__version__", "load_scenario", "loop_metadata", "loop_step", "make_law",
-           "read_run", "replay_run", "resolve_law"]
+           "read_run", "read_runs", "replay_run", "resolve_law"]
 
 if TYPE_CHECKING:
     from .control import (
@@ -49,6 +49,7 @@ if TYPE_CHECKING:
         resolve_law,
     )
     from .log import McapSink, RunLog, read_run
+    from .log.runs import read_runs
     from .loop import loop_metadata, loop_step
     from .model import PinholeCamera, StereoRig
     from .replay import replay_run
