@@ -35,7 +35,8 @@ def test_light_commands_do_not_import_robosuite():
     (["--calibration", "nowhere.toml"], "calibration 'nowhere.toml': not one of ideal, rough and no such file"),
     (["--positioning-steps", "-1"], "--positioning-steps must be >= 0, got -1"),
     (["--lambda", "0"], "--lambda must be a finite number in (0, 1000], got 0"),
-    (["--law", "mono"], "--law mono: no such law (laws: real_stereo, stacked_mono, ibvs, MODULE:CLASS or FILE.py:CLASS)"),
+    (["--law", "mono"], "--law mono: no such law (laws: real_stereo, stacked_mono, ibvs, MODULE:CLASS or "
+                        "FILE.py:CLASS)"),
     (["--jpeg-quality", "0"], "--jpeg-quality must be in 1..100, got 0"),
 ])
 def test_bad_options_give_one_line_and_exit_2(tmp_path, args, message):
