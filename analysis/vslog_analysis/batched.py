@@ -269,7 +269,10 @@ def _law_at(src: LawSource, s: np.ndarray, L_st, L_sm, L3st, p) -> tuple[np.ndar
     return L, W, _error_map(src.name, L3st)
 
 
-def _desired(rig: StereoRig, src: LawSource, s_star: np.ndarray) -> _LawAt:
+def _desired(rig: StereoRig, src: LawSource | str, s_star: np.ndarray) -> _LawAt:
+    """The law's matrices at ``s*`` (``src``: a law source, or the name of a law rebuilt here)."""
+    if isinstance(src, str):
+        src = LawSource(src, "rebuilt", "")
     p = triangulate(rig, s_star)
     z_l, z_r = rig.depths(p)
     L_l = point_interaction(s_star[0], s_star[1], z_l, rig.left.fu, rig.left.fv)
