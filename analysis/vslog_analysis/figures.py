@@ -9,9 +9,7 @@ not be analysed (lost features) are gaps in the curves.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +18,17 @@ from vslog.defaults import BOTH_LAWS
 from vslog.model import StereoRig
 from vslog.step import Phase
 
+from .plotting import (
+    FigureSpec,
+    RenderedFigure,
+    masked,
+    phase_line,
+    phase_steps,
+    png_bytes,
+    run_columns,
+    time_axis,
+)
+from .points_figures import points_figures
 from .summary import RunAnalysis
 
 DPI = 100
@@ -29,67 +38,9 @@ _T_LABELS = ("T_x", "T_y", "T_z")
 _W_LABELS = ("W_x", "W_y", "W_z")
 
 
-@dataclass(frozen=True)
-class FigureSpec:
-    """One figure of the report: file stem, title, what it shows (and which paper figure)."""
-
-    name: str
-    title: str
-    caption: str
-
-
-@dataclass(frozen=True)
-class RenderedFigure:
-    spec: FigureSpec
-    png: bytes
-    path: Path | None = None
-
-
 def order_runs(analyses: Sequence[RunAnalysis]) -> list[RunAnalysis]:
     """Paper order: stacked mono first (left), real stereo second (right), others after; stable."""
     return sorted(analyses, key=lambda a: _LAW_ORDER.get(a.law, 2))
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _masked(a: RunAnalysis, y: np.ndarray) -> np.ndarray:
-    y = np.array(y, dtype=float, copy=True)
-    y[~a.rec.analysable] = np.nan
-    return y
-
-
-def _grid(analyses, title: str, *, rows: int = 1, height: float = 2.8, sharey: bool = True):
-    plt = _plt()
-    n = len(analyses)
-    fig, axes = plt.subplots(rows, n, figsize=(4.6 * n + 0.6, height * rows + 0.5), squeeze=False,
-                             sharey="row" if sharey else False, layout="constrained")
-    fig.suptitle(title, fontsize=10)
-    for j, a in enumerate(analyses):
-        axes[0, j].set_title(f"{a.law.replace('_', ' ')} ({a.run.calibration})", fontsize=9)
-    return fig, axes
-
-
-def _phase_line(ax, a: RunAnalysis) -> None:
-    sec = a.rec.iteration[a.rec.phase == int(Phase.SECONDARY)]
-    if sec.size:
-        ax.axvline(sec[0], color="0.6", lw=0.8, ls=":")
-
-
-def _time_axis(ax, a: RunAnalysis, first: bool, ylabel: str, grid_which: str = "major") -> None:
-    """The common dress of a panel over iterations: phase change, grid, labels (y on the left only)."""
-    _phase_line(ax, a)
-    ax.grid(True, lw=0.3, which=grid_which)
-    ax.tick_params(labelsize=7)
-    ax.set_xlabel("iteration", fontsize=8)
-    if first:
-        ax.set_ylabel(ylabel, fontsize=8)
 
 
 def _lines(ax, x, Y, labels, ylabel: str | None = None) -> None:
@@ -107,10 +58,6 @@ def _legend_outside(ax, **kw) -> None:
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
 
 
-def _phase_sel(a: RunAnalysis, phase: Phase | None) -> np.ndarray:
-    return np.ones(a.rec.n, dtype=bool) if phase is None else (a.rec.phase == int(phase))
-
-
 def feature_labels(a: RunAnalysis) -> tuple[str, ...]:
     """The first point's feature names: ``u_l, v_l, u_r, v_r`` on a stereo rig, ``u_<camera>,
     v_<camera>`` per camera otherwise."""
@@ -123,15 +70,15 @@ def feature_labels(a: RunAnalysis) -> tuple[str, ...]:
 def _signals(analyses, title, phase: Phase | None, series: Callable[[RunAnalysis], np.ndarray], labels, ylabel):
     """One panel per run of ``series`` over iterations; ``labels`` a tuple, or a function of the
     run giving its own (the features of a rig of N cameras)."""
-    fig, axes = _grid(analyses, title)
+    fig, axes = run_columns(analyses, title)
     for j, a in enumerate(analyses):
-        sel = _phase_sel(a, phase)
+        sel = phase_steps(a, phase)
         ax = axes[0, j]
         names = labels(a) if callable(labels) else labels
-        _lines(ax, a.rec.iteration[sel], _masked(a, series(a))[sel], names, ylabel if j == 0 else None)
+        _lines(ax, a.rec.iteration[sel], masked(a, series(a))[sel], names, ylabel if j == 0 else None)
         ax.set_xlabel("iteration", fontsize=8)
         if phase is None:
-            _phase_line(ax, a)
+            phase_line(ax, a)
     _legend_outside(axes[0, -1])
     return fig
 
@@ -174,10 +121,10 @@ def fig_image_trajectories(analyses):
     zoomed to the data; the inset shows the whole image (its frame outlined) and the zoomed box."""
     from matplotlib.patches import Rectangle
 
-    fig, axes = _grid(analyses, "Image point trajectories (paper Fig. 4)", height=3.4, sharey=False)
+    fig, axes = run_columns(analyses, "Image point trajectories (paper Fig. 4)", height=3.4, sharey=False)
     for j, a in enumerate(analyses):
         ax = axes[0, j]
-        s = _masked(a, a.run.arrays["s"])
+        s = masked(a, a.run.arrays["s"])
         rig = a.run.nominal_rig
         cam0 = rig.cameras[0]
         w, h = cam0.width / 2, cam0.height / 2
@@ -233,17 +180,17 @@ def fig_rotation(analyses, phase: Phase, paper_fig: int):
 def fig_singular_values(analyses):
     """Singular values of L_st (rank 3: sigma_4 at rounding level) and L_sm (rank 4) over time,
     one row per matrix, log scale, with each matrix's rank threshold."""
-    fig, axes = _grid(analyses, "Singular values at the current point (log scale): L_st (top), L_sm (bottom)",
+    fig, axes = run_columns(analyses, "Singular values at the current point (log scale): L_st (top), L_sm (bottom)",
                       rows=2, height=2.4)
     for j, a in enumerate(analyses):
         x = a.rec.iteration
         for row, (name, sv) in enumerate((("L_st", a.rec.sv_L_st), ("L_sm", a.rec.sv_L_sm))):
             ax = axes[row, j]
             for k in range(sv.shape[1]):
-                ax.semilogy(x, _masked(a, sv[:, k]), lw=1.0, color=f"C{k}", label=f"sigma_{k + 1}")
-            ax.semilogy(x, a.rec.rtol * _masked(a, sv[:, 0]), lw=0.8, color="k", ls=":",
+                ax.semilogy(x, masked(a, sv[:, k]), lw=1.0, color=f"C{k}", label=f"sigma_{k + 1}")
+            ax.semilogy(x, a.rec.rtol * masked(a, sv[:, 0]), lw=0.8, color="k", ls=":",
                         label="rank threshold\nrtol * sigma_1")
-            _time_axis(ax, a, j == 0, f"sigma({name})", grid_which="major")
+            time_axis(ax, a, j == 0, f"sigma({name})", grid_which="major")
     for row in range(2):
         _legend_outside(axes[row, -1])
     return fig
@@ -253,18 +200,18 @@ def fig_twist_kernel(analyses):
     """The commanded twist in ker L_st, in eq. 6 coordinates (v1, v2, v3: rotation rates about
     axes through the point parallel to x, y, z of F_e), and the norm of its range part (the part
     that moves the images)."""
-    fig, axes = _grid(analyses, "Twist in ker L_st (eq. 6 coordinates) and its range part", rows=2, height=2.3)
+    fig, axes = run_columns(analyses, "Twist in ker L_st (eq. 6 coordinates) and its range part", rows=2, height=2.3)
     for j, a in enumerate(analyses):
         x = a.rec.iteration
         ax = axes[0, j]
-        _lines(ax, x, _masked(a, a.rec.v_eq6), ("v1 (about x)", "v2 (about y)", "v3 (about z: roll)"),
+        _lines(ax, x, masked(a, a.rec.v_eq6), ("v1 (about x)", "v2 (about y)", "v3 (about z: roll)"),
                "rad/s" if j == 0 else None)
-        _phase_line(ax, a)
+        phase_line(ax, a)
         ax = axes[1, j]
         rng = np.stack([np.linalg.norm(a.rec.v_range_L_st, axis=1), np.linalg.norm(a.rec.v_range_L_sm, axis=1)], 1)
-        _lines(ax, x, _masked(a, rng), ("|v in range L_st^T|", "|v in range L_sm^T|"), "norm" if j == 0 else None)
+        _lines(ax, x, masked(a, rng), ("|v in range L_st^T|", "|v in range L_sm^T|"), "norm" if j == 0 else None)
         ax.set_yscale("symlog", linthresh=1e-4)
-        _phase_line(ax, a)
+        phase_line(ax, a)
         ax.set_xlabel("iteration", fontsize=8)
     _legend_outside(axes[0, -1])
     _legend_outside(axes[1, -1])
@@ -273,11 +220,11 @@ def fig_twist_kernel(analyses):
 
 def fig_depth(analyses):
     """Claim 4: the disparity depth (eq. 14) against the true depth."""
-    fig, axes = _grid(analyses, "Depth from disparity (eq. 14) vs true depth")
+    fig, axes = run_columns(analyses, "Depth from disparity (eq. 14) vs true depth")
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         x = a.rec.iteration
-        ax.plot(x, _masked(a, a.rec.z_hat), lw=1.0, label="z_hat (eq. 14)")
+        ax.plot(x, masked(a, a.rec.z_hat), lw=1.0, label="z_hat (eq. 14)")
         if a.run.has_ground_truth:
             p_true = np.asarray(a.run.arrays["p_e_true"], dtype=float)[:, :3]
             known = np.isfinite(p_true).all(1)
@@ -288,7 +235,7 @@ def fig_depth(analyses):
         else:
             ax.text(0.5, 0.9, "true depth: not available (no ground truth)", transform=ax.transAxes,
                     ha="center", fontsize=8, color="0.4")
-        _time_axis(ax, a, j == 0, "m")
+        time_axis(ax, a, j == 0, "m")
     axes[0, -1].legend(fontsize=7)
     return fig
 
@@ -296,12 +243,12 @@ def fig_depth(analyses):
 def fig_joint_margin(analyses):
     """Distance to the nearest joint limit (the paper's warning: unwanted rolls drive the arm
     into its limits)."""
-    fig, axes = _grid(analyses, "Distance to the nearest joint limit")
+    fig, axes = run_columns(analyses, "Distance to the nearest joint limit")
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         ax.plot(a.rec.iteration, a.joint_margin_rad, lw=1.0)
         ax.axhline(0.0, color="r", lw=0.8)
-        _time_axis(ax, a, j == 0, "rad")
+        time_axis(ax, a, j == 0, "rad")
     return fig
 
 
@@ -345,18 +292,12 @@ FIGURES: tuple[tuple[FigureSpec, Callable], ...] = (
 def render_figures(analyses: Sequence[RunAnalysis], out_dir: Path | None = None) -> list[RenderedFigure]:
     """Draw every figure for these runs (paper order of columns); write ``<name>.png`` files to
     ``out_dir`` when given. The joint-limit figure is drawn only when some run has the data."""
-    plt = _plt()
     runs = order_runs(analyses)
     has_joints = any(np.isfinite(a.joint_margin_rad).any() for a in runs)
     out: list[RenderedFigure] = []
-    from .points_figures import points_figures
-
     built = [(spec, build(runs)) for spec, build in FIGURES if spec.name != "joint_margin" or has_joints]
     for spec, fig in built + points_figures(runs):  # then the k-point figures (runs with several markers)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=DPI)
-        plt.close(fig)
-        png = buf.getvalue()
+        png = png_bytes(fig, dpi=DPI)
         path = None
         if out_dir is not None:
             path = Path(out_dir) / f"{spec.name}.png"

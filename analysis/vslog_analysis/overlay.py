@@ -20,7 +20,7 @@ import numpy as np
 
 from vslog.step import Phase
 
-from .figures import FigureSpec, RenderedFigure, _masked, _phase_sel, _plt
+from .plotting import FigureSpec, RenderedFigure, masked, phase_steps, png_bytes, pyplot
 from .summary import RunAnalysis
 
 DPI = 100
@@ -106,8 +106,8 @@ def _signals(plt, runs, labels, colors, missing: Missing, title: str, panels: Se
             if y is None:
                 missing.setdefault(p.title, []).append(label)
                 continue
-            sel = _phase_sel(a, p.phase)
-            ax.plot(a.rec.iteration[sel], _masked(a, y)[sel], lw=0.9, color=color, label=label)
+            sel = phase_steps(a, p.phase)
+            ax.plot(a.rec.iteration[sel], masked(a, y)[sel], lw=0.9, color=color, label=label)
         if p.log:
             from matplotlib.ticker import LogFormatter, NullFormatter
 
@@ -207,7 +207,7 @@ def fig_image_planes(plt, runs, labels, colors, missing: Missing, n_cameras: int
     fig, axes = _figure(plt, 1, n_cameras, 4.6, 3.6, len(runs))
     for ax, (iu, iv), side in zip(axes[0], ((2 * c, 2 * c + 1) for c in range(n_cameras)), sides, strict=True):
         for a, label, color in zip(runs, labels, colors, strict=True):
-            s = _masked(a, a.run.arrays["s"])
+            s = masked(a, a.run.arrays["s"])
             ax.plot(s[:, iu], s[:, iv], lw=0.9, color=color, label=label)
             first = np.flatnonzero(np.isfinite(s[:, iu]))
             if first.size:
@@ -328,10 +328,9 @@ def render_overlays(analyses: Sequence[RunAnalysis], labels: Sequence[str], out_
     """Draw every figure overlaid across the runs (in the order given); write ``<name>.png`` into
     ``out_dir`` when given. Returns the figures and the sentences saying what was left out
     (:func:`left_out`, and the panels a run has no series for)."""
-    import io
     from pathlib import Path
 
-    plt = _plt()
+    plt = pyplot()
     colors = run_colors(len(analyses))
     feature_ok, notes = left_out(analyses, labels)
     has_joints = any(np.isfinite(a.joint_margin_rad).any() for a in analyses)
@@ -343,12 +342,10 @@ def render_overlays(analyses: Sequence[RunAnalysis], labels: Sequence[str], out_
         for panel, runs in missing.items():
             if not (spec.name == "depth" and panel == "z_hat - true depth"):  # no ground truth: said by the report
                 notes.append(f"Left out of {spec.name} ({panel}): {', '.join(runs)} (no such series for their rig)")
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=DPI)
-        plt.close(fig)
+        png = png_bytes(fig, dpi=DPI)
         path = None
         if out_dir is not None:
             path = Path(out_dir) / f"{spec.name}.png"
-            path.write_bytes(buf.getvalue())
-        out.append(RenderedFigure(spec, buf.getvalue(), path))
+            path.write_bytes(png)
+        out.append(RenderedFigure(spec, png, path))
     return out, notes

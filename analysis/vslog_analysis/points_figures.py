@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .figures import FigureSpec, _grid, _masked, _phase_line, _time_axis
+from .plotting import FigureSpec, masked, phase_line, run_columns, time_axis
 from .summary import RunAnalysis
 
 _FEATURES = ("u_l", "v_l", "u_r", "v_r")
@@ -24,25 +24,25 @@ def _marker_name(a: RunAnalysis, i: int) -> str:
 
 def fig_marker_errors(analyses: Sequence[RunAnalysis], i: int):
     """Marker ``i``'s errors s_i - s_i* (px) over the whole task; runs with fewer markers stay empty."""
-    fig, axes = _grid(analyses, f"Errors of marker {i} over the whole task")
+    fig, axes = run_columns(analyses, f"Errors of marker {i} over the whole task")
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         if i < a.run.n_points:
-            err = _masked(a, a.error_px[:, 4 * i:4 * i + 4])
+            err = masked(a, a.error_px[:, 4 * i:4 * i + 4])
             for c, lab in enumerate(_FEATURES):
                 ax.plot(a.rec.iteration, err[:, c], lw=1.0, label=f"e_{lab}")
             ax.set_title(f"{a.law.replace('_', ' ')} ({a.run.calibration}): {_marker_name(a, i)}", fontsize=9)
-        _time_axis(ax, a, j == 0, "px")
+        time_axis(ax, a, j == 0, "px")
     axes[0, -1].legend(fontsize=7, loc="best")
     return fig
 
 
 def fig_marker_trajectories(analyses: Sequence[RunAnalysis]):
     """Every marker's image trajectory, left (solid) and right (dashed) in one image plane."""
-    fig, axes = _grid(analyses, "Image trajectories of every marker", height=3.4)
+    fig, axes = run_columns(analyses, "Image trajectories of every marker", height=3.4)
     for j, a in enumerate(analyses):
         ax = axes[0, j]
-        s = _masked(a, a.run.arrays["s"])
+        s = masked(a, a.run.arrays["s"])
         rig = a.run.stereo_rig
         for i in range(a.run.n_points):
             c = f"C{i}"
@@ -63,20 +63,20 @@ def fig_marker_trajectories(analyses: Sequence[RunAnalysis]):
 def fig_unwanted_rotation(analyses: Sequence[RunAnalysis]):
     """The roll rate W_z (about the optical axis) and the rotation rate about the line through
     markers 0 and 1 (current triangulated points), rad/s."""
-    fig, axes = _grid(analyses, "Rotation rates about the optical axis and about the marker line")
+    fig, axes = run_columns(analyses, "Rotation rates about the optical axis and about the marker line")
     for j, a in enumerate(analyses):
         ax = axes[0, j]
         v = a.rec.v
-        ax.plot(a.rec.iteration, _masked(a, v[:, 5]), lw=1.0, label="W_z (optical axis)")
+        ax.plot(a.rec.iteration, masked(a, v[:, 5]), lw=1.0, label="W_z (optical axis)")
         if a.points_series is not None:
             p = a.points_series["p"]
             d = p[:, 1] - p[:, 0]
             d = d / np.linalg.norm(d, axis=1, keepdims=True)
-            ax.plot(a.rec.iteration, _masked(a, np.einsum("ni,ni->n", v[:, 3:], d)), lw=1.0,
+            ax.plot(a.rec.iteration, masked(a, np.einsum("ni,ni->n", v[:, 3:], d)), lw=1.0,
                     label="W . d (marker line)")
         ax.set_yscale("symlog", linthresh=1e-5)
-        _time_axis(ax, a, j == 0, "rad/s")
-        _phase_line(ax, a)
+        time_axis(ax, a, j == 0, "rad/s")
+        phase_line(ax, a)
     axes[0, -1].legend(fontsize=7, loc="best")
     return fig
 

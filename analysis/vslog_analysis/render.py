@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .figures import RenderedFigure, order_runs
+from .figures import order_runs
+from .plotting import RenderedFigure
 from .summary import RunAnalysis
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,8 @@ import numpy as np
 
 from vslog.errors import BadInput
 from vslog.model import StereoRig, stacked_mono_interaction, stereo_interaction, triangulate
+
+from .plotting import png_bytes, pyplot
 
 #: metric column -> label
 METRICS: dict[str, str] = {
@@ -39,6 +40,8 @@ METRICS: dict[str, str] = {
     "depth.rmse_m": "depth error rms (m)",
 }
 LAW_STYLE = {"stacked_mono": ("tab:red", "stacked mono"), "real_stereo": ("tab:blue", "real stereo")}
+#: the sweep report's figures (wide rows of small panels)
+SWEEP_DPI = 110
 REPORT_FILES = ("sweep_report.md", "sweep_report.html", "sweep_summary.json")
 
 
@@ -238,22 +241,6 @@ def predictions(res: SweepResults, order: dict[str, list[str]] | None = None) ->
 
 
 # -- figures --------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    _plt().close(fig)
-    return buf.getvalue()
-
-
 def _short(key: str) -> str:
     return key.removeprefix("scenario.").removeprefix("run.")
 
@@ -290,7 +277,7 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     """The main metrics against one swept key, per law: over a grid axis the median and 10-90 %
     band at each value; over a Monte Carlo parameter every run as a dot, with the median and band
     over quantile bins of the parameter."""
-    plt = _plt()
+    plt = pyplot()
     continuous = key in res.random_keys
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 3.1), layout="constrained")
     x = res.col(key)
@@ -313,11 +300,11 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     how = (f"each run, and the median and 10-90 % over {MC_BINS} bins of equal count" if continuous
            else "median, 10-90 %")
     fig.suptitle(f"metrics against {key} ({how})", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     x, y, z = res.col(kx), res.col(ky), res.col(metric)
     sel = res.law(law)
     xs, ys = np.unique(x[sel]), np.unique(y[sel])
@@ -334,7 +321,7 @@ def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> b
     ax.set_ylabel(_short(ky), fontsize=8)
     fig.colorbar(im, ax=ax).set_label(METRICS[metric], fontsize=7)
     ax.set_title(f"{LAW_STYLE[law][1]}: {METRICS[metric]}", fontsize=8)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -352,7 +339,7 @@ def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def fig_distributions(res: SweepResults) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.9), layout="constrained")
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
@@ -370,11 +357,11 @@ def fig_distributions(res: SweepResults) -> bytes:
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
     fig.suptitle("Monte Carlo distributions", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     d = pred["delta_px"]
     for law, (color, name) in LAW_STYLE.items():
@@ -389,7 +376,7 @@ def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     ax.set_title("stacked mono's steady roll against its first-order prediction", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 # -- the documents --------------------------------------------------------------------------------
@@ -526,12 +513,13 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
         blocks.append(("p", "Without indices: " + "; ".join(
             f"{LAW_STYLE[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
     if figures:
-        plt = _plt()
+        plt = pyplot()
         for i, metric in enumerate(dict.fromkeys(r["metric"] for r in rows)):
             fig = fig_ranked(plt, [r for r in rows if r["metric"] == metric], design.method,
                              f"{labels[metric]}: {'Sobol indices' if design.method == 'sobol' else 'Morris'} "
                              "(95 % confidence)", {k: v[1] for k, v in LAW_STYLE.items()}, _short)
-            blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}", _png(fig)))
+            blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}",
+                           png_bytes(fig, dpi=SWEEP_DPI, tight=True)))
 
 
 def to_markdown(blocks: Sequence) -> str:
