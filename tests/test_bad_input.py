@@ -16,7 +16,7 @@ from vslog.cli.check_cmd import MAX_REPORT_JSON_BYTES
 from vslog.errors import InvalidValue
 from vslog.tomlfile import MAX_TEXT_BYTES
 
-from .conftest import one_line_exit_2, vslog
+from .conftest import SUBPROCESS_TIMEOUT_S, one_line_exit_2, vslog
 
 NESTED_TOML = "a = " + "[" * 100_000 + "]" * 100_000 + "\n"
 
@@ -149,16 +149,16 @@ def test_the_largest_gain_runs_without_a_traceback(tmp_path):
     features leave the image, the run stops early: exit 1) and leaves a readable log."""
     out = subprocess.run([sys.executable, "-m", "vslog", "run", "--backend", "kinematic", "--law", "real_stereo",
                           "--lambda", "1000", "--positioning-steps", "60", "--secondary-steps", "0",
-                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
     assert out.returncode in (0, 1) and "Traceback" not in out.stderr, out.stderr
     info = subprocess.run([sys.executable, "-m", "vslog", "info", str(tmp_path / "real_stereo.mcap")],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
     assert info.returncode == 0, info.stderr
 
 
 def test_bad_seed_through_a_real_subprocess(tmp_path):
     out = subprocess.run([sys.executable, "-m", "vslog", "run", "--backend", "kinematic", "--seed", "-1",
-                          "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+                          "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
     assert out.returncode == 2 and out.stderr == "vslog run: --seed must be >= 0, got -1\n"
     assert not (tmp_path / "o").exists()
 
@@ -199,7 +199,7 @@ KINDS = ["fifo", pytest.param("device", marks=pytest.mark.slow), pytest.param("t
 def test_a_toml_input_that_is_not_a_regular_file(tmp_path: Path, argv: list[str], what: str, kind: str) -> None:
     path = _not_a_file(tmp_path / "input.toml", kind)
     r = vslog(*[str(path) if a == "{}" else str(tmp_path / a) if a.isupper() or "." in a else a for a in argv],
-              timeout=60)
+              timeout=SUBPROCESS_TIMEOUT_S)
     one_line_exit_2(r, f"{what} {path}: {NOT_FILE_MESSAGE[kind]}", stdout_empty=True)
     assert not (tmp_path / "OUT").exists()
 
@@ -208,7 +208,8 @@ def test_a_toml_input_that_is_not_a_regular_file(tmp_path: Path, argv: list[str]
 def test_a_report_json_that_is_not_a_regular_file(tmp_path: Path, kind: str) -> None:
     path = _not_a_file(tmp_path / "report.json", kind, MAX_REPORT_JSON_BYTES)
     message = NOT_FILE_MESSAGE[kind].replace("1 MiB", "64 MiB")
-    one_line_exit_2(vslog("check", path, timeout=60), f"report JSON {path}: {message}", stdout_empty=True)
+    one_line_exit_2(vslog("check", path, timeout=SUBPROCESS_TIMEOUT_S), f"report JSON {path}: {message}",
+                    stdout_empty=True)
 
 
 @pytest.mark.parametrize("kind", KINDS[:2])
@@ -223,7 +224,7 @@ def test_a_run_log_or_bag_that_is_not_a_regular_file(tmp_path: Path, argv: list[
                                      'camera_info = "/ri"\n[robot]\ntwist = "/t"\n[experiment]\nlaw = "real_stereo"\n'
                                      's_star = [40.0, 0.0, -40.0, 0.0]\npositioning_s = 1.0\n')
     r = vslog(*[str(path) if a == "{}" else str(tmp_path / a) if a.isupper() or "." in a else a for a in argv],
-              timeout=60)
+              timeout=SUBPROCESS_TIMEOUT_S)
     what = "a FIFO (named pipe)" if kind == "fifo" else "a character device"
     one_line_exit_2(r, f"{what}, not a bag" if argv[0] == "import" else "not a regular file")
     assert not list(tmp_path.glob("OUT*"))

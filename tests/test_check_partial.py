@@ -16,7 +16,7 @@ import pytest
 from tests.test_check_rules import REPORT
 from vslog.checks.completeness import completeness, completeness_result
 
-from .conftest import vslog
+from .conftest import SUBPROCESS_TIMEOUT_S, vslog
 
 ALLOW = """allow_partial = true
 
@@ -133,7 +133,7 @@ def test_markup_in_names_is_printed_as_text(tmp_path, kinematic_run):
     rules.write_text('[[rule]]\nname = "[/oops]"\nkey = "rank.L_st.max"\nop = "=="\nvalue = 4\nwhy = "[red]x[/"\n')
     env = {k: v for k, v in os.environ.items() if k != "COLUMNS"}  # off a terminal: lines are not folded
     out = subprocess.run([sys.executable, "-m", "vslog", "check", str(p), "--rules", str(rules)],
-                         capture_output=True, text=True, timeout=300, env=env)
+                         capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S, env=env)
     assert out.returncode == 1, out.stdout + out.stderr
     assert "Traceback" not in out.stderr and "[/oops]" in out.stdout and str(p) in out.stdout
     assert "why: [red]x[/" in out.stdout

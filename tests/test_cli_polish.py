@@ -15,6 +15,7 @@ from vslog.cli import build_parser, main
 from vslog.errors import BadInput
 from vslog.log.synthetic import synthetic_metadata, write_synthetic_log
 
+from .conftest import SUBPROCESS_TIMEOUT_S
 from .conftest import one_line_exit_2 as _one_line_exit_2
 from .conftest import vslog as _vslog
 
@@ -42,7 +43,7 @@ def test_a_closed_pipe_is_quiet(run_path: Path) -> None:
     args = " ".join([str(run_path)] * 200)
     assert len(json.dumps(main_json(run_path))) * 200 > 1 << 17
     out = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m vslog info --json {args} | head -n 2"],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
     assert out.stdout.splitlines() == ["[", "  {"]
     assert "Traceback" not in out.stderr and "BrokenPipe" not in out.stderr, out.stderr
     assert out.stderr == ""

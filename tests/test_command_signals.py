@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import vslog, vslog_env
+from .conftest import SUBPROCESS_TIMEOUT_S, vslog, vslog_env
 from .rosbag_fixtures import painted_run
 
 pytestmark = pytest.mark.slow
@@ -30,7 +30,8 @@ def run_and_bag(tmp_path_factory) -> tuple[Path, Path]:
     return run, d / "bag"
 
 
-def _signal_while_writing(argv: list, temporary: str, sig: int, timeout: float = 300) -> subprocess.CompletedProcess:
+def _signal_while_writing(argv: list, temporary: str, sig: int,
+                          timeout: float = SUBPROCESS_TIMEOUT_S) -> subprocess.CompletedProcess:
     """Run ``vslog ARGV``, send ``sig`` once a path matching the glob ``temporary`` exists, and
     wait for the end (the child's SIGINT handler restored: a background job's would be ignored)."""
     proc = subprocess.Popen([sys.executable, "-m", "vslog", *map(str, argv)], stdout=subprocess.PIPE,

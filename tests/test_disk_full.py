@@ -12,6 +12,8 @@ import pytest
 from tests.test_run_faults import vslog
 from vslog.log import read_run
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
 
 SHORT = ("--backend", "kinematic", "--positioning-steps", "300", "--secondary-steps", "600", "--no-progress")
@@ -24,7 +26,7 @@ def disk(tmp_path) -> Path:
     d.mkdir()
     try:
         out = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(d)], capture_output=True,
-                             text=True, timeout=30)
+                             text=True, timeout=SUBPROCESS_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as exc:
         pytest.skip(f"cannot run mount: {exc}")
     if out.returncode != 0:
@@ -32,7 +34,7 @@ def disk(tmp_path) -> Path:
     try:
         yield d
     finally:
-        subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=30)
+        subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=SUBPROCESS_TIMEOUT_S)
 
 
 def fill(disk: Path) -> Path:

@@ -11,6 +11,8 @@ from pathlib import Path
 from vslog import scenario as sc
 from vslog.log import read_run
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 DOC = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
 
 
@@ -52,7 +54,7 @@ def test_the_camera_list_example_loads(tmp_path):
 
 def test_the_example_backend_runs_and_logs(tmp_path):
     out = subprocess.run([sys.executable, "-c", _block("python")], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=300)
+                         timeout=SUBPROCESS_TIMEOUT_S)
     assert out.returncode == 0, out.stderr
     log = read_run(tmp_path / "runs_drift" / "real_stereo.mcap")
     assert log.metadata["backend"]["name"] == "drifting" and len(log.arrays["iteration"]) == 360

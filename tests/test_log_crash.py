@@ -15,6 +15,8 @@ import pytest
 from vslog.cli import main
 from vslog.log import read_run
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 DT = 1 / 30
 
 CHILD = r"""
@@ -39,7 +41,7 @@ def test_sigkill_loses_at_most_one_second(tmp_path: Path, capsys, pause: float) 
                             text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     assert proc.stdout is not None
     last = -1
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + SUBPROCESS_TIMEOUT_S
     while last < 200:
         line = proc.stdout.readline()
         assert line, "the child died before the kill"

@@ -11,6 +11,8 @@ import pytest
 from vslog.log import LogError, LogWriteError, McapSink, read_run
 from vslog.log.synthetic import synthetic_metadata, synthetic_run
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 N = 40
 
 
@@ -231,7 +233,8 @@ def test_full_disk_during_a_run(tmp_path: Path) -> None:
     script.write_text(_FILL)
     log = mnt / "run.mcap"
     cmd = f"mount -t tmpfs -o size=256k tmpfs {mnt} && {sys.executable} {script} {log}"
-    res = subprocess.run(["unshare", "-rm", "sh", "-c", cmd], capture_output=True, text=True, timeout=300)
+    res = subprocess.run(["unshare", "-rm", "sh", "-c", cmd], capture_output=True, text=True,
+                         timeout=SUBPROCESS_TIMEOUT_S)
     if "mount:" in res.stderr and res.returncode:
         pytest.skip(f"cannot mount a tmpfs: {res.stderr.strip()}")
     assert res.returncode == 0, res.stderr

@@ -18,6 +18,8 @@ from vslog_analysis.rundata import RunData
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 
 @cache
 def _result(target: str, law: str, calibration: str = "rough", interaction: str = "desired", depth: str = "estimated"):
@@ -93,11 +95,11 @@ def test_report_cli_on_a_pair_writes_the_per_marker_figures(tmp_path):
     run = subprocess.run([sys.executable, "-m", "vslog", "run", "--backend", "kinematic", "--target", "pair",
                           "--positioning-steps", "60", "--secondary-steps", "30", "--out", str(tmp_path),
                           "--no-progress"],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
     assert run.returncode == 0, run.stderr
     rep = subprocess.run([sys.executable, "-m", "vslog", "report", str(tmp_path / "stacked_mono.mcap"),
                           str(tmp_path / "real_stereo.mcap"), "--out", str(tmp_path / "rep")],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
     assert rep.returncode == 0, rep.stderr
     names = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
     assert {"points_marker0_errors.png", "points_marker1_errors.png", "points_trajectories.png",

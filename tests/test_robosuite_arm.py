@@ -14,6 +14,8 @@ from vslog_sim.robosuite import pa10  # noqa: E402
 from vslog_sim.robosuite.env import RIG_OFFSET  # noqa: E402
 from vslog_sim.robosuite.twist import TwistController, damped_pinv  # noqa: E402
 
+from .conftest import SUBPROCESS_TIMEOUT_S  # noqa: E402
+
 
 def test_pa10_is_registered_and_lift_runs():
     import robosuite as suite
@@ -126,5 +128,5 @@ def test_import_selects_egl_when_unset():
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     out = subprocess.run([sys.executable, "-c", "import vslog_sim.robosuite, os, mujoco; "
                           "print(os.environ['MUJOCO_GL'], os.environ['PYOPENGL_PLATFORM'])"],
-                         env=env, capture_output=True, text=True, timeout=120, check=True)
+                         env=env, capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S, check=True)
     assert out.stdout.split()[-2:] == ["egl", "egl"]

@@ -17,6 +17,8 @@ from vslog.scenario import load_scenario  # noqa: E402
 from vslog.target import load_target  # noqa: E402
 from vslog_sim.robosuite.backend import RobosuiteBackend  # noqa: E402
 
+from .conftest import SUBPROCESS_TIMEOUT_S  # noqa: E402
+
 
 @pytest.fixture(scope="module")
 def square():
@@ -47,7 +49,8 @@ def test_the_orange_object_is_parked_out_of_view(square):
 def test_a_short_square_run_logs_every_marker(tmp_path):
     out = subprocess.run([sys.executable, "-m", "vslog", "run", "--target", "square", "--law", "real_stereo",
                           "--positioning-steps", "20", "--secondary-steps", "0", "--images", "none",
-                          "--out", str(tmp_path), "--no-progress"], capture_output=True, text=True, timeout=600)
+                          "--out", str(tmp_path), "--no-progress"], capture_output=True, text=True,
+                         timeout=SUBPROCESS_TIMEOUT_S)
     assert out.returncode == 0, out.stderr
     run = read_run(tmp_path / "real_stereo.mcap")
     assert run.arrays["s"].shape == (20, 16) and run.arrays["markers_valid"].all()

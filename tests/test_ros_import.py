@@ -19,7 +19,7 @@ from vslog.errors import BadInput
 from vslog.log import read_run
 from vslog.ros import import_bag, load_topics, pair_frames, parse_topics
 
-from .conftest import one_line_exit_2, vslog, vslog_env
+from .conftest import SUBPROCESS_TIMEOUT_S, one_line_exit_2, vslog, vslog_env
 from .rosbag_fixtures import (
     BASELINE,
     FU,
@@ -360,8 +360,8 @@ def test_a_bag_directory_holding_a_fifo_is_refused_without_opening_it(tmp_path: 
     t = topics_file(tmp_path / "t.toml", write_bag(bag, n=3))
     (bag / "bag.mcap").unlink()
     os.mkfifo(bag / "bag.mcap")  # rosbags would block in its open until a writer came
-    for r in (vslog("import", bag, "--topics", t, "--out", tmp_path / "out", timeout=60),
-              vslog("info", bag, timeout=60)):
+    for r in (vslog("import", bag, "--topics", t, "--out", tmp_path / "out", timeout=SUBPROCESS_TIMEOUT_S),
+              vslog("info", bag, timeout=SUBPROCESS_TIMEOUT_S)):
         one_line_exit_2(r, "bag.mcap is a FIFO (named pipe), not a file of a bag")
 
 

@@ -16,7 +16,7 @@ import pytest
 
 from vslog.log import read_run
 
-from .conftest import vslog
+from .conftest import SUBPROCESS_TIMEOUT_S, vslog
 
 pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
 
@@ -31,7 +31,8 @@ def start(*args) -> subprocess.Popen:
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
-def wait_for_steps(path: Path, proc: subprocess.Popen, min_bytes: int = 60_000, timeout: float = 120) -> None:
+def wait_for_steps(path: Path, proc: subprocess.Popen, min_bytes: int = 60_000,
+                   timeout: float = SUBPROCESS_TIMEOUT_S) -> None:
     """Until the log holds flushed steps (it grows by a flush every 0.5 s of sim time)."""
     deadline = time.monotonic() + timeout
     while not (path.exists() and path.stat().st_size >= min_bytes):
@@ -45,7 +46,7 @@ def test_a_signal_finishes_the_step_closes_the_log_and_exits_130(tmp_path, sig):
     proc = start("run", *LONG, "--out", tmp_path)
     wait_for_steps(tmp_path / "stacked_mono.partial.mcap", proc)
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
     assert proc.returncode == 130, (out, err)
     assert "Traceback" not in err and signal.Signals(sig).name in err
     log = read_run(tmp_path / "stacked_mono.mcap")  # renamed into place: the file is whole
@@ -65,7 +66,7 @@ def test_sigkill_leaves_a_partial_log_that_every_command_calls_partial(tmp_path)
     partial = tmp_path / "stacked_mono.partial.mcap"
     wait_for_steps(partial, proc)
     proc.kill()
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
     assert not (tmp_path / "stacked_mono.mcap").exists()
     assert read_run(partial).truncated
     info = vslog("info", partial)
@@ -93,7 +94,7 @@ def test_a_second_run_into_the_same_directory_exits_2_naming_the_first(tmp_path)
         assert first.poll() is None  # undisturbed
     finally:
         first.send_signal(signal.SIGTERM)
-        first.communicate(timeout=120)
+        first.communicate(timeout=SUBPROCESS_TIMEOUT_S)
     assert first.returncode == 130
     assert read_run(tmp_path / "stacked_mono.mcap").summary["stopped_reason"] == "interrupted"
     # the lock died with the process: the directory is free again

@@ -24,7 +24,7 @@ from vslog.viewer.rrd import read_rrd
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
 
-from .conftest import vslog, vslog_env
+from .conftest import SUBPROCESS_TIMEOUT_S, vslog, vslog_env
 
 
 def free_port_pair() -> int:
@@ -130,12 +130,12 @@ def test_serve_binds_loopback_prints_url_and_stops_on_ctrl_c(mcaps):
         for p in (port, port + 1):
             addrs = listen_addresses(p)
             assert addrs and addrs <= {"0100007F"}, (p, addrs)  # 127.0.0.1 only
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as resp:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=SUBPROCESS_TIMEOUT_S) as resp:
             assert b"<html" in resp.read(4096).lower()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(120) == 0
+        assert proc.wait(SUBPROCESS_TIMEOUT_S) == 0
         assert f"kill {proc.pid})" in proc.stderr.read()  # how to stop it, with the pid to stop
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + SUBPROCESS_TIMEOUT_S
         while listen_addresses(port) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not listen_addresses(port) and not listen_addresses(port + 1)  # the server went with it

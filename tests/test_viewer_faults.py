@@ -18,6 +18,8 @@ import pytest
 from tests.test_run_faults import vslog
 from vslog.viewer.destination import _x_server_problem, spawn_viewer
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
 
 
@@ -106,7 +108,7 @@ def test_x_probe_tells_a_silent_or_absent_server_from_one_that_answers(silent_x)
 
     t = threading.Thread(target=answer, daemon=True)
     t.start()
-    assert _x_server_problem(f"127.0.0.1:{answering.getsockname()[1] - 6000}", timeout_s=5) is None
+    assert _x_server_problem(f"127.0.0.1:{answering.getsockname()[1] - 6000}", timeout_s=60) is None
     t.join(5)
     answering.close()
 
@@ -115,7 +117,7 @@ def test_view_with_a_display_but_no_x_server_saves_instead_of_hanging(tmp_path, 
     env = {**os.environ, "DISPLAY": silent_x.display}
     env.pop("WAYLAND_DISPLAY", None)
     out = subprocess.run([sys.executable, "-m", "vslog", "view", str(run_log), "--no-analysis"],
-                         capture_output=True, text=True, timeout=120, env=env)
+                         capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S, env=env)
     assert out.returncode == 0, out.stderr
     assert "does not answer" in out.stderr and "saving to" in out.stderr
     assert run_log.with_suffix(".rrd").is_file()
@@ -124,17 +126,17 @@ def test_view_with_a_display_but_no_x_server_saves_instead_of_hanging(tmp_path, 
 def test_the_spawned_viewer_listens_on_loopback_only(silent_x, monkeypatch):
     monkeypatch.setenv("DISPLAY", silent_x.display)  # the viewer waits for this X server: it stays up
     port = free_port()
-    proc = spawn_viewer(port, timeout_s=60)
+    proc = spawn_viewer(port, timeout_s=SUBPROCESS_TIMEOUT_S)
     assert proc is not None
     try:
         addrs = listening_addresses(port)
         assert addrs and all(a == "0100007F" for a in addrs), addrs  # 127.0.0.1, no 0.0.0.0 or ::
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(30)
+        proc.wait(SUBPROCESS_TIMEOUT_S)
 
 
-def wait_until(cond, timeout: float = 60) -> None:
+def wait_until(cond, timeout: float = SUBPROCESS_TIMEOUT_S) -> None:
     deadline = time.monotonic() + timeout
     while not cond():
         assert time.monotonic() < deadline
@@ -161,7 +163,7 @@ def test_serve_stops_its_web_viewer_child_on_a_signal(run_log, sig):
         children = [int(p) for p in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
         assert children and listening_addresses(web) == ["0100007F"]
         proc.send_signal(sig)
-        proc.wait(60)
+        proc.wait(SUBPROCESS_TIMEOUT_S)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

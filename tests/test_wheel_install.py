@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 ROOT = Path(__file__).resolve().parents[1]
 UNREACHABLE = ("error sending request", "Failed to fetch", "dns error", "Connection refused", "timed out",
                "failed to lookup address", "Could not connect", "network")
@@ -21,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 
 def _uv(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(["uv", *args], capture_output=True, text=True, cwd=cwd, timeout=300,
+    return subprocess.run(["uv", *args], capture_output=True, text=True, cwd=cwd, timeout=SUBPROCESS_TIMEOUT_S,
                           env={**os.environ, "UV_NO_PROGRESS": "1"})
 
 
@@ -48,8 +50,8 @@ def base_env(tmp_path_factory) -> Path:
 def _vslog(bin_dir: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
     env["RERUN_ANALYTICS"] = "off"
-    return subprocess.run([str(bin_dir / "vslog"), *args], capture_output=True, text=True, cwd=cwd, timeout=300,
-                          env=env)
+    return subprocess.run([str(bin_dir / "vslog"), *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=SUBPROCESS_TIMEOUT_S, env=env)
 
 
 def test_the_wheel_holds_three_vslog_packages_and_no_generic_names(base_env):
@@ -57,8 +59,8 @@ def test_the_wheel_holds_three_vslog_packages_and_no_generic_names(base_env):
             "print(json.dumps({m: u.find_spec(m) is not None for m in "
             "('robosuite', 'mujoco', 'sim', 'analysis', 'vslog_sim', 'vslog_analysis')} | "
             "{'vslog_file': vslog.__file__}))")
-    out = subprocess.run([str(base_env / "python"), "-c", code], capture_output=True, text=True, timeout=120,
-                         cwd=base_env)
+    out = subprocess.run([str(base_env / "python"), "-c", code], capture_output=True, text=True,
+                         timeout=SUBPROCESS_TIMEOUT_S, cwd=base_env)
     assert out.returncode == 0, out.stderr
     found = json.loads(out.stdout)
     assert not found["robosuite"] and not found["mujoco"], "the base install must not pull the sim extra"
