@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,8 @@ import numpy as np
 
 from vslog.errors import BadInput
 from vslog.model import StereoRig, stacked_mono_interaction, stereo_interaction, triangulate
+
+from .plotting import png_bytes, pyplot
 
 #: metric column -> label
 METRICS: dict[str, str] = {
@@ -41,6 +42,8 @@ METRICS: dict[str, str] = {
 LAW_STYLE = {"stacked_mono": ("tab:red", "stacked mono"), "real_stereo": ("tab:blue", "real stereo")}
 #: Colours of the other laws in a sweep (plug-ins), in the order of their names.
 _OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:cyan", "tab:pink", "tab:olive", "tab:brown")
+#: the sweep report's figures (wide rows of small panels)
+SWEEP_DPI = 110
 REPORT_FILES = ("sweep_report.md", "sweep_report.html", "sweep_summary.json")
 
 
@@ -193,7 +196,7 @@ def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None,
     ok = res.columns["status"] != "failed"
     run_ids = res.columns["run_id"]
     values: dict[tuple[str, str], np.ndarray] = {}
-    for law in LAW_STYLE:
+    for law in res.styles():
         if law not in order:
             continue
         for metric in METRICS:
@@ -246,22 +249,6 @@ def predictions(res: SweepResults, order: dict[str, list[str]] | None = None) ->
 
 
 # -- figures --------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    _plt().close(fig)
-    return buf.getvalue()
-
-
 def _short(key: str) -> str:
     return key.removeprefix("scenario.").removeprefix("run.")
 
@@ -298,7 +285,7 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     """The main metrics against one swept key, per law: over a grid axis the median and 10-90 %
     band at each value; over a Monte Carlo parameter every run as a dot, with the median and band
     over quantile bins of the parameter."""
-    plt = _plt()
+    plt = pyplot()
     continuous = key in res.random_keys
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 3.1), layout="constrained")
     x = res.col(key)
@@ -321,11 +308,11 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     how = (f"each run, and the median and 10-90 % over {MC_BINS} bins of equal count" if continuous
            else "median, 10-90 %")
     fig.suptitle(f"metrics against {key} ({how})", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     x, y, z = res.col(kx), res.col(ky), res.col(metric)
     sel = res.law(law)
     xs, ys = np.unique(x[sel]), np.unique(y[sel])
@@ -342,7 +329,7 @@ def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> b
     ax.set_ylabel(_short(ky), fontsize=8)
     fig.colorbar(im, ax=ax).set_label(METRICS[metric], fontsize=7)
     ax.set_title(f"{res.styles()[law][1]}: {METRICS[metric]}", fontsize=8)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -360,7 +347,7 @@ def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def fig_distributions(res: SweepResults) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.9), layout="constrained")
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
@@ -378,11 +365,11 @@ def fig_distributions(res: SweepResults) -> bytes:
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
     fig.suptitle("Monte Carlo distributions", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     d = pred["delta_px"]
     for law, (color, name) in res.styles().items():
@@ -397,7 +384,7 @@ def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     ax.set_title("stacked mono's steady roll against its first-order prediction", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 # -- the documents --------------------------------------------------------------------------------
@@ -499,6 +486,7 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
     from .global_sensitivity import fig_ranked
 
     design = res.spec.design  # type: ignore[attr-defined]
+    styles = res.styles()
     rows, skipped = global_sensitivity(res, pred, order)
     summary[design.method] = rows
     summary["global_sensitivity"] = {"method": design.method, "samples": design.samples, "block": design.block,
@@ -513,7 +501,7 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
                             "its share with all its interactions; +-: half-width of the bootstrap 95 % confidence "
                             "interval. 'samples': the samples whose runs all succeeded."))
         head = ["law", "metric", "parameter", "S1", "+-", "ST", "+-", "samples"]
-        table = [[LAW_STYLE[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["S1"]), _fmt(r["S1_conf"]),
+        table = [[styles[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["S1"]), _fmt(r["S1_conf"]),
                   _fmt(r["ST"]), _fmt(r["ST_conf"]), str(r["samples"])] for r in rows]
     else:
         blocks.append(("h2", "Global sensitivity (Morris screening)"))
@@ -522,25 +510,26 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
                             "parameter's whole range), +-: its bootstrap 95 % confidence half-width; sigma: their "
                             "spread (non-linearity or interactions)."))
         head = ["law", "metric", "parameter", "mu*", "+-", "sigma", "trajectories"]
-        table = [[LAW_STYLE[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["mu_star"]),
+        table = [[styles[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["mu_star"]),
                   _fmt(r["mu_star_conf"]), _fmt(r["sigma"]), str(r["trajectories"])] for r in rows]
     blocks.append(("table", head, table))
     if design.method == "sobol" and design.second_order:
-        pairs = [[LAW_STYLE[r["law"]][1], r["metric"], f"{_short(r['key'])} x {_short(k)}", _fmt(v),
+        pairs = [[styles[r["law"]][1], r["metric"], f"{_short(r['key'])} x {_short(k)}", _fmt(v),
                   _fmt(r["S2_conf"][k])] for r in rows for k, v in r["S2"].items() if r["key"] < k]
         blocks.append(("p", "Second-order indices S2: the share of the variance a pair explains beyond its two "
                             "first-order shares."))
         blocks.append(("table", ["law", "metric", "pair", "S2", "+-"], pairs))
     if skipped:
         blocks.append(("p", "Without indices: " + "; ".join(
-            f"{LAW_STYLE[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
+            f"{styles[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
     if figures:
-        plt = _plt()
+        plt = pyplot()
         for i, metric in enumerate(dict.fromkeys(r["metric"] for r in rows)):
             fig = fig_ranked(plt, [r for r in rows if r["metric"] == metric], design.method,
                              f"{labels[metric]}: {'Sobol indices' if design.method == 'sobol' else 'Morris'} "
-                             "(95 % confidence)", {k: v[1] for k, v in LAW_STYLE.items()}, _short)
-            blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}", _png(fig)))
+                             "(95 % confidence)", {k: v[1] for k, v in styles.items()}, _short)
+            blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}",
+                           png_bytes(fig, dpi=SWEEP_DPI, tight=True)))
 
 
 def to_markdown(blocks: Sequence) -> str:
