@@ -1,18 +1,15 @@
 """The experiment's names and defaults, in one place (the paper's values, section 4).
 
-Everything that names a law or falls back to a default reads it from here: the control laws,
-the experiment config, the CLI options, the rules engine, the analysis and the viewer. This
-module imports nothing, so the lightest parts of vslog (the CLI's argument parsing, the rules
-engine) can use it for free.
+Everything that falls back to a default reads it from here: the control laws, the experiment
+config, the CLI options, the analysis and the viewer (the laws themselves are named by
+:mod:`vslog.control.registry`). This module imports nothing, so the lightest parts of vslog (the
+CLI's argument parsing, the rules engine) can use it for free.
 """
 
 from __future__ import annotations
 
 import math
 
-#: The built-in control laws (``vslog.control.law``): the two of section 3 and classic IBVS on the
-#: properly stacked Jacobian (ViSP's and MVTB's law with one camera).
-LAW_NAMES: tuple[str, ...] = ("real_stereo", "stacked_mono", "ibvs")
 #: ``--law both``: the order the laws run in, are logged, tabulated and shown (the wrong law
 #: first, then the right one, as the paper's figures read).
 BOTH_LAWS: tuple[str, ...] = ("stacked_mono", "real_stereo")
@@ -38,3 +35,11 @@ LAST_N_STEPS = 100
 #: Largest number of iterations of one run (both phases): 10^7 steps are 3.9 days of simulated
 #: time at 30 Hz and a log of some GB; more is a typo, refused before anything is written.
 MAX_STEPS = 10_000_000
+
+#: ViSP's task options (vslog.control.projector, vslog.control.joint_limits): the switch of the
+#: large projection operator between |e1| = e0 and e1 (ViSP's, vslog.model.projection.E0, E1),
+#: the pseudo-inverse threshold (vslog.model.RTOL), and the joint-limit avoidance's rho, rho1,
+#: lambda_tune (ViSP's example values).
+PROJECTOR_SWITCH: tuple[float, float] = (0.1, 0.7)
+PINV_THRESHOLD = 1e-9
+JOINT_LIMIT_AVOIDANCE: tuple[float, float, float] = (0.1, 0.3, 0.7)

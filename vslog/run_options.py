@@ -21,7 +21,9 @@ def is_integer(v) -> bool:
 #: ``[run]`` options: name -> (check, what it must be, a sweep's default; None: absent unless set).
 #: Those of ``vslog run`` that describe a run (not where it is written or how it is shown).
 RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
-    "law": (lambda v: v in (*defaults.LAW_NAMES, "both"), f"one of {', '.join(defaults.LAW_NAMES)}, both", "both"),
+    "law": (lambda v: isinstance(v, str) and v.strip() != "",
+            "both, a law's name (real_stereo, stacked_mono, ibvs, an installed plug-in), MODULE:CLASS or FILE.py:CLASS",
+            "both"),
     "calibration": (lambda v: isinstance(v, str) and v != "", "a scenario name or file", "rough"),
     "backend": (lambda v: v in ("kinematic", "robosuite"), "kinematic or robosuite", "kinematic"),
     "positioning_steps": (lambda v: is_integer(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
@@ -50,4 +52,13 @@ RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
     "feature": (lambda v: v in ("centroid", "bbox_center"), "centroid or bbox_center", None),
     # a sweep's runs start from an experiment file's settings (its rig, target, poses, [run])
     "experiment": (lambda v: isinstance(v, str) and v != "", "an experiment name or file", None),
+    # ViSP's task options (docs/laws.md)
+    "projector": (lambda v: v in ("classic", "large"), "classic or large", None),
+    "projector_switch": (lambda v: isinstance(v, list) and len(v) == 2 and all(is_number(x) for x in v)
+                         and 0 <= v[0] < v[1], "two numbers 0 <= e0 < e1", None),
+    "pinv_threshold": (lambda v: is_number(v) and 0 < v < 1, "a number in (0, 1)", None),
+    "joint_limit_avoidance": (lambda v: isinstance(v, bool), "true or false (robosuite backend)", None),
+    "jla_rho": (lambda v: is_number(v) and 0 < v < 0.5, "a number in (0, 0.5)", None),
+    "jla_rho1": (lambda v: is_number(v) and 0 < v <= 1, "a number in (0, 1]", None),
+    "jla_lambda_tune": (lambda v: is_number(v) and v >= 0, "a number >= 0", None),
 }

@@ -41,9 +41,12 @@ from vslog.model import (
 )
 
 from .batched import Recomputed, _eq6_coords, _split_kernel_range, secondary_velocity
+from .law_source import LawSource
 from .rundata import RunData
 
 LAWS = ("real_stereo", "stacked_mono", "ibvs")
+#: The law source of a run this path rebuilds (vslog_analysis.law_source).
+REBUILT = "the analysis rebuilds the law from the paper's equations, independently of the controller"
 
 
 def needs_rig_path(run: RunData) -> bool:
@@ -238,7 +241,8 @@ def recompute_rig(run: RunData, rtol: float = RTOL) -> Recomputed:
         if k == 1:
             out["v_eq6"][rows] = _eq6_coords(out["v_ker_L_st"][rows], np.ascontiguousarray(ps[:, 0].T))
     p0 = p[:, 0]
-    return Recomputed(rtol=float(rtol), law=law, interaction=interaction, depth=str(depth), analysable=ok,
+    return Recomputed(rtol=float(rtol), law=law, law_source=LawSource(law, "rebuilt", REBUILT), interaction=interaction,
+                      depth=str(depth), analysable=ok,
                       iteration=np.asarray(a["iteration"]), t=np.asarray(a["sim_time"], dtype=float),
                       phase=np.asarray(a["phase"]), p_e_hat=np.where(ok[:, None], p0, nan),
                       p_e=np.where(ok[:, None], p0, nan), s_hat=s_hat[:, 0],

@@ -40,6 +40,8 @@ METRICS: dict[str, str] = {
     "depth.rmse_m": "depth error rms (m)",
 }
 LAW_STYLE = {"stacked_mono": ("tab:red", "stacked mono"), "real_stereo": ("tab:blue", "real stereo")}
+#: Colours of the other laws in a sweep (plug-ins), in the order of their names.
+_OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:cyan", "tab:pink", "tab:olive", "tab:brown")
 #: the sweep report's figures (wide rows of small panels)
 SWEEP_DPI = 110
 REPORT_FILES = ("sweep_report.md", "sweep_report.html", "sweep_summary.json")
@@ -108,6 +110,12 @@ class SweepResults:
     def law(self, law: str) -> np.ndarray:
         return (self.columns["law"] == law) & (self.columns["status"] != "failed")
 
+    def styles(self) -> dict[str, tuple[str, str]]:
+        """law -> (colour, label): the paper's two (:data:`LAW_STYLE`), then every other law in the
+        results (plug-ins) by name."""
+        others = sorted({str(x) for x in self.columns["law"]} - set(LAW_STYLE))
+        return {**LAW_STYLE, **{law: (_OTHER_COLORS[i % len(_OTHER_COLORS)], law) for i, law in enumerate(others)}}
+
 
 def load_results(sweep_dir: str | Path) -> SweepResults:
     """``DIR/results.parquet`` as numpy columns (None -> NaN), with the sweep's axes."""
@@ -150,7 +158,7 @@ def sensitivity(res: SweepResults) -> list[dict]:
     unit), ``r2`` the share of the metric's variance it explains, ``slope`` the linear trend per
     unit of the key. Rows sorted by effect."""
     rows = []
-    for law in LAW_STYLE:
+    for law in res.styles():
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)
@@ -188,7 +196,7 @@ def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None,
     ok = res.columns["status"] != "failed"
     run_ids = res.columns["run_id"]
     values: dict[tuple[str, str], np.ndarray] = {}
-    for law in LAW_STYLE:
+    for law in res.styles():
         if law not in order:
             continue
         for metric in METRICS:
@@ -283,7 +291,7 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     x = res.col(key)
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
-        for law, (color, name) in LAW_STYLE.items():
+        for law, (color, name) in res.styles().items():
             sel = res.law(law) & np.isfinite(x) & np.isfinite(y) if x.dtype != object else np.zeros(len(y), bool)
             if not sel.any():
                 continue
@@ -320,7 +328,7 @@ def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> b
     ax.set_xlabel(_short(kx), fontsize=8)
     ax.set_ylabel(_short(ky), fontsize=8)
     fig.colorbar(im, ax=ax).set_label(METRICS[metric], fontsize=7)
-    ax.set_title(f"{LAW_STYLE[law][1]}: {METRICS[metric]}", fontsize=8)
+    ax.set_title(f"{res.styles()[law][1]}: {METRICS[metric]}", fontsize=8)
     return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
@@ -347,7 +355,7 @@ def fig_distributions(res: SweepResults) -> bytes:
         if not finite.size:
             continue
         bins, log = _hist_bins(finite)
-        for law, (color, name) in LAW_STYLE.items():
+        for law, (color, name) in res.styles().items():
             yy = y[res.law(law) & np.isfinite(y)]
             if yy.size:
                 ax.hist(yy, bins=bins, color=color, alpha=0.5, label=f"{name} (n={yy.size})")
@@ -364,7 +372,7 @@ def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     d = pred["delta_px"]
-    for law, (color, name) in LAW_STYLE.items():
+    for law, (color, name) in res.styles().items():
         sel = res.law(law) & np.isfinite(d)
         ax.scatter(d[sel], res.col("phases.positioning.roll_rate_rad_s_last_100")[sel], s=8, color=color,
                    alpha=0.6, label=f"{name}: measured")
@@ -396,7 +404,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                         f"Monte Carlo parameters: {', '.join(res.random_keys) or 'none'}."))
     summary: dict = {"runs": res.n, **counts, "grid": res.grid_keys, "random": res.random_keys, "metrics": {}}
     rows = []
-    for law in LAW_STYLE:
+    styles = res.styles()
+    for law in styles:
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)[sel]
@@ -405,7 +414,7 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                 stats = {"median": float(np.median(y)), "p10": float(np.percentile(y, 10)),
                          "p90": float(np.percentile(y, 90)), "max": float(y.max())}
                 summary["metrics"].setdefault(law, {})[metric] = stats
-                rows.append([LAW_STYLE[law][1], metric, *(_fmt(v) for v in stats.values())])
+                rows.append([styles[law][1], metric, *(_fmt(v) for v in stats.values())])
     blocks.append(("h2", "Metrics over the whole sweep"))
     blocks.append(("table", ["law", "metric", "median", "p10", "p90", "max"], rows))
     sens = sensitivity(res)
@@ -419,13 +428,13 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
     for row in sens:
         best.setdefault((row["law"], row["metric"]), row)
     blocks.append(("table", ["law", "metric", "parameter moving it most", "effect", "R2", "slope", "runs"],
-                   [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
+                   [[styles[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
                      _fmt(d["slope"]), str(d["runs"])] for d in best.values()]))
     keys = res.grid_keys + res.random_keys
-    for law in LAW_STYLE:
+    for law in styles:
         effect = {(d["key"], d["metric"]): d["effect"] for d in sens if d["law"] == law}
         if effect:
-            blocks.append(("p", f"{LAW_STYLE[law][1]}: the effect of every parameter on every metric "
+            blocks.append(("p", f"{styles[law][1]}: the effect of every parameter on every metric "
                                 "(the largest per metric in bold)."))
             top = {m: max((k for k in keys if (k, m) in effect), key=lambda k: abs(effect[(k, m)]), default=None)
                    for m in METRICS}
@@ -458,7 +467,7 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                 blocks.append(("fig", f"axis_{i}", f"against {key}", fig_axis(res, key)))
         if len(res.grid_keys) == 2:
             blocks.append(("h2", "Heat maps"))
-            for law in LAW_STYLE:
+            for law in styles:
                 blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
                                fig_heatmap(res, res.grid_keys[0], res.grid_keys[1],
                                            "phases.positioning.roll_rate_rad_s_last_100", law)))
@@ -477,6 +486,7 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
     from .global_sensitivity import fig_ranked
 
     design = res.spec.design  # type: ignore[attr-defined]
+    styles = res.styles()
     rows, skipped = global_sensitivity(res, pred, order)
     summary[design.method] = rows
     summary["global_sensitivity"] = {"method": design.method, "samples": design.samples, "block": design.block,
@@ -491,7 +501,7 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
                             "its share with all its interactions; +-: half-width of the bootstrap 95 % confidence "
                             "interval. 'samples': the samples whose runs all succeeded."))
         head = ["law", "metric", "parameter", "S1", "+-", "ST", "+-", "samples"]
-        table = [[LAW_STYLE[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["S1"]), _fmt(r["S1_conf"]),
+        table = [[styles[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["S1"]), _fmt(r["S1_conf"]),
                   _fmt(r["ST"]), _fmt(r["ST_conf"]), str(r["samples"])] for r in rows]
     else:
         blocks.append(("h2", "Global sensitivity (Morris screening)"))
@@ -500,24 +510,24 @@ def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks:
                             "parameter's whole range), +-: its bootstrap 95 % confidence half-width; sigma: their "
                             "spread (non-linearity or interactions)."))
         head = ["law", "metric", "parameter", "mu*", "+-", "sigma", "trajectories"]
-        table = [[LAW_STYLE[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["mu_star"]),
+        table = [[styles[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["mu_star"]),
                   _fmt(r["mu_star_conf"]), _fmt(r["sigma"]), str(r["trajectories"])] for r in rows]
     blocks.append(("table", head, table))
     if design.method == "sobol" and design.second_order:
-        pairs = [[LAW_STYLE[r["law"]][1], r["metric"], f"{_short(r['key'])} x {_short(k)}", _fmt(v),
+        pairs = [[styles[r["law"]][1], r["metric"], f"{_short(r['key'])} x {_short(k)}", _fmt(v),
                   _fmt(r["S2_conf"][k])] for r in rows for k, v in r["S2"].items() if r["key"] < k]
         blocks.append(("p", "Second-order indices S2: the share of the variance a pair explains beyond its two "
                             "first-order shares."))
         blocks.append(("table", ["law", "metric", "pair", "S2", "+-"], pairs))
     if skipped:
         blocks.append(("p", "Without indices: " + "; ".join(
-            f"{LAW_STYLE[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
+            f"{styles[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
     if figures:
         plt = pyplot()
         for i, metric in enumerate(dict.fromkeys(r["metric"] for r in rows)):
             fig = fig_ranked(plt, [r for r in rows if r["metric"] == metric], design.method,
                              f"{labels[metric]}: {'Sobol indices' if design.method == 'sobol' else 'Morris'} "
-                             "(95 % confidence)", {k: v[1] for k, v in LAW_STYLE.items()}, _short)
+                             "(95 % confidence)", {k: v[1] for k, v in styles.items()}, _short)
             blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}",
                            png_bytes(fig, dpi=SWEEP_DPI, tight=True)))
 

@@ -184,10 +184,12 @@ def _check_shared_controller(runs: list[BatchRun]) -> None:
 
 def batchable(scenario: Scenario, config: ExperimentConfig) -> bool:
     """Whether the batched engine can run this: the paper's two laws on a stereo rig, a constant
-    gain, estimated or true depth, no stop rule (other runs go through the ordinary loop)."""
+    gain, estimated or true depth, no stop rule, the classic projector of the secondary task, no
+    joint-limit avoidance (other runs, plug-in laws among them, go through the ordinary loop)."""
     return (isinstance(scenario.nominal, StereoRig) and config.law in ("real_stereo", "stacked_mono")
             and not isinstance(config.lam, AdaptiveGain) and config.depth in ("estimated", "true")
-            and config.stop_rule is None and config.p_star is None)
+            and config.stop_rule is None and config.p_star is None and config.projector == "classic"
+            and config.joint_limit_avoidance is None)
 
 
 def batch_key(scenario: Scenario, config: ExperimentConfig) -> str:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vslog import defaults
 from vslog.errors import BadInput
 from vslog.keys import flatten
 from vslog.sweep.spec import RunSpec, SweepSpec, make_scenario
@@ -61,7 +62,31 @@ def experiment_config(spec: RunSpec, scenario=None):
                             else float(o["lambda"]), gamma=float(o["gamma"]),
                             positioning_steps=int(o["positioning_steps"]), secondary_steps=int(o["secondary_steps"]),
                             interaction=o["interaction"], depth=o["depth"], seed=spec.seed, p_star=p_star,
-                            stop_sumsq=o.get("stop_sumsq"), stop_px=o.get("stop_px"))
+                            stop_sumsq=o.get("stop_sumsq"), stop_px=o.get("stop_px"), **task_options(o))
+
+
+def task_options(o: dict) -> dict:
+    """The ExperimentConfig fields of ViSP's task options a run's options set (docs/laws.md)."""
+    rho, rho1, tune = defaults.JOINT_LIMIT_AVOIDANCE
+    e0, e1 = o.get("projector_switch", defaults.PROJECTOR_SWITCH)
+    jla = (float(o.get("jla_rho", rho)), float(o.get("jla_rho1", rho1)), float(o.get("jla_lambda_tune", tune)))
+    return {"projector": o.get("projector", "classic"), "projector_switch": (float(e0), float(e1)),
+            "pinv_threshold": float(o.get("pinv_threshold", defaults.PINV_THRESHOLD)),
+            "joint_limit_avoidance": jla if o.get("joint_limit_avoidance") else None}
+
+
+def task_option_args(o: dict) -> list[str]:
+    """``vslog run``'s options for the ViSP task options a run sets."""
+    out: list[str] = []
+    for key, option in (("projector", "--projector"), ("pinv_threshold", "--pinv-threshold"),
+                        ("jla_rho", "--jla-rho"), ("jla_rho1", "--jla-rho1"), ("jla_lambda_tune", "--jla-lambda-tune")):
+        if key in o:
+            out += [option, o[key] if isinstance(o[key], str) else repr(float(o[key]))]
+    if "projector_switch" in o:
+        out += ["--projector-switch", *(repr(float(x)) for x in o["projector_switch"])]
+    if o.get("joint_limit_avoidance"):
+        out.append("--joint-limit-avoidance")
+    return out
 
 
 @functools.lru_cache(maxsize=16)
@@ -113,7 +138,8 @@ def command_line(spec: RunSpec) -> list[str]:
             "--positioning-steps", str(o["positioning_steps"]), "--secondary-steps", str(o["secondary_steps"]),
             "--lambda", repr(float(o["lambda"])), "--gamma", repr(float(o["gamma"])),
             "--s-star", *(repr(float(x)) for x in o["s_star"]), "--interaction", o["interaction"],
-            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"]))]
+            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"])),
+            *task_option_args(o)]
 
 
 def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | None = None,
@@ -124,6 +150,7 @@ def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | 
         row.update(status="failed", error=error)
         return row
     row.update(status=status or ("ok" if report.get("stopped_reason") is None else "stopped_early"), error=None)
+    row["law"] = report.get("law", spec.law)  # the law's name (a plug-in's spec names it in command_line)
     for k, v in flatten(report).items():
         row.setdefault(k, v)
     return row

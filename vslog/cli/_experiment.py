@@ -41,6 +41,14 @@ RUN_DEFAULTS: dict[str, tuple[str, object]] = {
     "images": ("images", "jpeg"),
     "image_every": ("image_every", 1),
     "jpeg_quality": ("jpeg_quality", 90),
+    # ViSP's task options (docs/laws.md)
+    "projector": ("projector", "classic"),
+    "projector_switch": ("projector_switch", defaults.PROJECTOR_SWITCH),
+    "pinv_threshold": ("pinv_threshold", defaults.PINV_THRESHOLD),
+    "joint_limit_avoidance": ("joint_limit_avoidance", False),
+    "jla_rho": ("jla_rho", defaults.JOINT_LIMIT_AVOIDANCE[0]),
+    "jla_rho1": ("jla_rho1", defaults.JOINT_LIMIT_AVOIDANCE[1]),
+    "jla_lambda_tune": ("jla_lambda_tune", defaults.JOINT_LIMIT_AVOIDANCE[2]),
 }
 
 
@@ -53,6 +61,38 @@ def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-pose", type=float, nargs=6, default=None, metavar=("TX", "TY", "TZ", "TUX", "TUY", "TUZ"),
                    help="the object's start pose in the first camera: translation (m), theta-u rotation (deg); "
                         "overrides the experiment's [start]")
+
+
+def add_task_arguments(p: argparse.ArgumentParser) -> None:
+    """ViSP's task options (:mod:`vslog.control.projector`, :mod:`vslog.control.joint_limits`)."""
+    task = p.add_argument_group("ViSP's task options (docs/laws.md)")
+    task.add_argument("--projector", choices=("classic", "large"), default=None,
+                      help="projection operator of the secondary task: classic I - W+ W (the paper's, default), or "
+                           "large (Marey & Chaumette 2010: far from the goal only |e1| is kept)")
+    task.add_argument("--projector-switch", type=float, nargs=2, default=None, metavar=("E0", "E1"),
+                      help="the large operator's switch to the classic one, between |e1| = E0 and E1, in e1's units "
+                           "(m for real stereo, px for stacked mono and ibvs; default ViSP's 0.1 0.7)")
+    task.add_argument("--pinv-threshold", type=float, default=None, metavar="X",
+                      help=f"W+ drops singular values below X times the largest (default {defaults.PINV_THRESHOLD:g})")
+    task.add_argument("--joint-limit-avoidance", action="store_const", const=True, default=None,
+                      help="robosuite backend: ViSP's joint-limit avoidance as a secondary task (--jla-*)")
+    rho, rho1, tune = defaults.JOINT_LIMIT_AVOIDANCE
+    task.add_argument("--jla-rho", type=float, default=None, metavar="RHO",
+                      help=f"act in the outer RHO of each joint's range (default {rho:g})")
+    task.add_argument("--jla-rho1", type=float, default=None, metavar="RHO1",
+                      help=f"the smooth onset over RHO1 of that band (default {rho1:g})")
+    task.add_argument("--jla-lambda-tune", type=float, default=None, metavar="L",
+                      help=f"the correction's extra gain (default {tune:g})")
+
+
+def task_options(args: argparse.Namespace) -> dict:
+    """The :class:`vslog_sim.experiment.ExperimentConfig` fields of the task options (resolved by
+    :func:`resolve`); BadInput for joint-limit avoidance without joints."""
+    jla = (args.jla_rho, args.jla_rho1, args.jla_lambda_tune) if args.joint_limit_avoidance else None
+    if jla is not None and args.backend != "robosuite":
+        raise BadInput(f"--joint-limit-avoidance needs the robosuite backend (the {args.backend} one has no joints)")
+    return {"projector": args.projector, "projector_switch": tuple(float(x) for x in args.projector_switch),
+            "pinv_threshold": args.pinv_threshold, "joint_limit_avoidance": jla}
 
 
 @dataclass(frozen=True)
@@ -70,13 +110,15 @@ class RunSetup:
     experiment: dict | None
 
 
-def resolve(args: argparse.Namespace) -> Experiment | None:
-    """Fill every option left unset on the command line from ``--experiment`` (its ``[run]``), else
-    from the defaults; returns the experiment (or None). ``args.gain_option`` names where the
-    gain came from (``--gain``, ``--lambda`` or the file's key), for error messages."""
+def resolve(args: argparse.Namespace, exp: Experiment | None = None) -> Experiment | None:
+    """Fill every option left unset on the command line from ``--experiment`` (its ``[run]``; or
+    ``exp``, e.g. a logged run's settings), else from the defaults; returns the experiment (or
+    None). ``args.gain_option`` names where the gain came from (``--gain``, ``--lambda`` or the
+    file's key), for error messages."""
     from vslog.experiment_file import load_experiment
 
-    exp = load_experiment(args.experiment) if getattr(args, "experiment", None) else None
+    if exp is None and getattr(args, "experiment", None):
+        exp = load_experiment(args.experiment)
     opts = exp.options if exp is not None else {}
     args.given = {dest for dest in RUN_DEFAULTS if getattr(args, dest, None) is not None}
     for dest, (key, default) in RUN_DEFAULTS.items():

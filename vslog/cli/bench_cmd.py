@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from vslog.cli._backends import BACKENDS, require_backend
-from vslog.defaults import LAW_NAMES, POSITIONING_STEPS
+from vslog.defaults import POSITIONING_STEPS
 from vslog.errors import BadInput, InvalidValue
 
 #: Stages and where they run, for the table: (stage, thread, indent).
@@ -60,8 +60,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=600, metavar="N",
                    help=f"iterations per backend: {POSITIONING_STEPS} positioning, then the secondary task "
                         "(default 600)")
-    p.add_argument("--law", choices=LAW_NAMES, default=None,
-                   help="control law of the measured run (default: real_stereo, or the experiment's)")
+    p.add_argument("--law", default=None, metavar="LAW",
+                   help="control law of the measured run: a built-in or plug-in law's name, MODULE:CLASS or "
+                        "FILE.py:CLASS (default: real_stereo, or the experiment's)")
+    p.add_argument("--interaction", choices=("desired", "current", "mean"), default=None,
+                   help="where the law's matrices are evaluated (default desired: once; current, mean: every step)")
     p.add_argument("--calibration", default=None, metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough, as vslog run)")
     p.add_argument("--target", default=None, metavar="point|pair|triangle|square|FILE",
@@ -129,7 +132,8 @@ def bench_backend(name: str, args: argparse.Namespace, startup_before_s: float =
 
     ns = argparse.Namespace(experiment=args.experiment, law=args.law, calibration=args.calibration,
                             target=args.target, s_star=None, backend=name, positioning_steps=None,
-                            secondary_steps=None, gamma=None, feature=None, interaction=None, depth=None, seed=None,
+                            secondary_steps=None, gamma=None, feature=None, interaction=args.interaction, depth=None,
+                            seed=None,
                             feature_noise=None, period=None, stop_sumsq=None, stop_px=None, gain=None, lam=None,
                             start_pose=None, images=None, image_every=None, jpeg_quality=None)
     exp = resolve(ns)
@@ -146,7 +150,7 @@ def bench_backend(name: str, args: argparse.Namespace, startup_before_s: float =
                                gamma=ns.gamma, interaction=ns.interaction, depth=ns.depth,
                                stop_sumsq=ns.stop_sumsq, stop_px=ns.stop_px)
     except InvalidValue as exc:
-        raise BadInput(f"--steps {exc.problem}") from None
+        raise BadInput(f"{'--law' if exc.name == 'law' else '--steps'} {exc.problem}") from None
     if ns.period is not None and name != "kinematic":
         raise BadInput(f"the experiment's period {ns.period:g} s needs --backend kinematic")
     backend = make_backend(name, scenario, target=run_setup.target, period=ns.period,
@@ -156,7 +160,7 @@ def bench_backend(name: str, args: argparse.Namespace, startup_before_s: float =
     floor = overlap = None
     try:
         with tempfile.TemporaryDirectory(prefix="vslog-bench-") as tmp:
-            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law}.mcap", image_format=args.images,
+            log = None if args.no_log else McapSink(Path(tmp) / f"{cfg.law_name}.mcap", image_format=args.images,
                                                     background=releases_gil(backend))
             ns = argparse.Namespace(backend=name, no_progress=True)
             with open(os.devnull, "w") as devnull:

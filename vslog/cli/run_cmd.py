@@ -14,25 +14,36 @@ from pathlib import Path
 from vslog import defaults
 from vslog.cli._args import nonempty_path
 from vslog.cli._backends import BACKENDS, require_backend
-from vslog.cli._experiment import add_experiment_arguments, parse_gain_option, resolve, setup
+from vslog.cli._experiment import (
+    add_experiment_arguments,
+    add_task_arguments,
+    parse_gain_option,
+    resolve,
+    setup,
+    task_options,
+)
 from vslog.cli._rerun_option import add_rerun_argument
 from vslog.errors import BadInput, InvalidValue
-
-LAW_CHOICES = (*defaults.LAW_NAMES, "both")
 
 #: ExperimentConfig field (or backend argument) -> the option that sets it, for error messages.
 OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "seed": "--seed", "positioning_steps": "--positioning-steps",
              "secondary_steps": "--secondary-steps", "steps": "the step count (--positioning-steps + "
              "--secondary-steps)", "interaction": "--interaction", "depth": "--depth", "law": "--law",
              "feature_noise_px": "--feature-noise", "dt": "--period", "stop_sumsq": "--stop-sumsq",
-             "stop_px": "--stop-px"}
+             "stop_px": "--stop-px", "projector": "--projector", "projector_switch": "--projector-switch",
+             "pinv_threshold": "--pinv-threshold", "joint_limit_avoidance": "--joint-limit-avoidance",
+             "rho": "--jla-rho", "rho1": "--jla-rho1", "lambda_tune": "--jla-lambda-tune"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_experiment_arguments(p)
-    p.add_argument("--law", choices=LAW_CHOICES, default=None,
-                   help="control law (default: both: stacked_mono and real_stereo, one file each; ibvs: classic "
-                        "IBVS on the properly stacked Jacobian)")
+    p.add_argument("--from", dest="from_log", type=nonempty_path, default=None, metavar="RUN.mcap",
+                   help="every setting (scenario, target, poses, law and its options, seed, backend, log options) "
+                        "from this run's log; an option given here overrides it (docs/replay.md)")
+    p.add_argument("--law", default=None, metavar="LAW",
+                   help="control law: both (the default: stacked_mono and real_stereo, one file each), real_stereo, "
+                        "stacked_mono, ibvs (classic IBVS on the properly stacked Jacobian), an installed plug-in "
+                        "(entry points vslog.laws), MODULE:CLASS or FILE.py:CLASS (docs/laws.md)")
     p.add_argument("--calibration", default=None, metavar="ideal|rough|FILE",
                    help="calibration scenario: a shipped name or a TOML file (default: rough)")
     p.add_argument("--backend", choices=BACKENDS, default=None,
@@ -75,6 +86,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "of squares below X (ViSP's getError().sumSquare())")
     p.add_argument("--stop-px", type=float, default=None, metavar="X",
                    help="end positioning at the first step whose pixel error |s - s*| is below X (MVTB's eterm)")
+    add_task_arguments(p)
     p.add_argument("--seed", type=int, default=None, help="random seed, 0..2^32-1: a run repeats exactly for a seed")
     p.add_argument("--feature-noise", type=float, default=None, metavar="PX",
                    help="kinematic backend: Gaussian pixel noise on the features (default 0)")
@@ -97,17 +109,20 @@ def _check_sink_args(args: argparse.Namespace) -> None:
         raise BadInput(f"--jpeg-quality must be in 1..100, got {args.jpeg_quality}")
 
 
-def make_configs(args: argparse.Namespace, scenario, s_star=None, p_star=None) -> list:
+def make_configs(args: argparse.Namespace, scenario, s_star=None, p_star=None, extra: dict | None = None) -> list:
     """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
     backend); a refused value is BadInput naming the option. ``s_star``: the desired features
     (2N per point, from the target or the goal; default ``--s-star``); ``p_star``: the desired
-    points (one camera)."""
+    points (one camera); ``extra``: config fields without an option (the secondary task's
+    amplitudes and frequencies, the lost-features timeout: ``--from``)."""
+    from vslog.control import probe_law
     from vslog_sim.experiment import ExperimentConfig
     from vslog_sim.kinematic import check_feature_noise, check_period
 
     laws = defaults.BOTH_LAWS if args.law == "both" else (args.law,)
     s_star = tuple(float(x) for x in (args.s_star if s_star is None else s_star))
     gain = parse_gain_option(args)
+    task = task_options(args)
     try:
         check_feature_noise(args.feature_noise)
         if args.period is not None:
@@ -115,24 +130,38 @@ def make_configs(args: argparse.Namespace, scenario, s_star=None, p_star=None) -
         configs = [ExperimentConfig(law=law, s_star=s_star, lam=gain, gamma=args.gamma,
                                     positioning_steps=args.positioning_steps, secondary_steps=args.secondary_steps,
                                     interaction=args.interaction, depth=args.depth, seed=args.seed, p_star=p_star,
-                                    stop_sumsq=args.stop_sumsq, stop_px=args.stop_px) for law in laws]
+                                    stop_sumsq=args.stop_sumsq, stop_px=args.stop_px, **{**task, **(extra or {})})
+                   for law in laws]
     except InvalidValue as exc:
         option = args.gain_option if exc.name == "lam" else OPTION_OF.get(exc.name, exc.name)
         raise BadInput(f"{option} {exc.problem}") from None
     for cfg in configs:  # the law's own checks (s* with a positive disparity, ...) before anything is written
         try:
-            cfg.make_law(scenario)
+            law = cfg.make_law(scenario)
+            if not cfg.law_ref().builtin:
+                probe_law(law)  # a plug-in's outputs at s*: the contract's shapes, finite
         except InvalidValue as exc:
             raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
         except ValueError as exc:
             where = (f"--s-star {' '.join(f'{x:g}' for x in args.s_star)}" if s_star == tuple(args.s_star)
                      else "the goal")
             raise BadInput(f"{where}: {exc}") from None
+    if len({cfg.law_name for cfg in configs}) < len(configs):
+        raise BadInput(f"--law {args.law}: two laws of one name")
     return configs
 
 
 def run(args: argparse.Namespace) -> int:
-    exp = resolve(args)
+    settings = None
+    if args.from_log is not None:  # the log's settings stand in for every option not given here
+        from vslog.cli._from_log import read_settings
+
+        if getattr(args, "experiment", None) is not None:
+            raise BadInput("--from and --experiment both give a run's settings: give one")
+        settings = read_settings(args.from_log)
+        for note in settings.notes:
+            print(f"vslog run: note: {note}", file=sys.stderr)
+    exp = resolve(args, settings.experiment if settings is not None else None)
     _check_sink_args(args)
     require_backend(args.backend)
     if args.period is not None and args.backend != "kinematic":
@@ -142,14 +171,17 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(f"--integration {args.integration}: the {args.backend} backend integrates its own physics; "
                        "it needs --backend kinematic")
     run_setup = setup(args, exp)
+    if settings is not None:
+        run_setup = settings.setup(run_setup, args.given | ({"start_pose"} if args.start_pose is not None else set()))
     scenario = run_setup.scenario
-    configs = make_configs(args, scenario, run_setup.s_star, run_setup.p_star)
-    laws = [cfg.law for cfg in configs]
-    paths = {law: args.out / f"{law}.mcap" for law in laws}
+    configs = make_configs(args, scenario, run_setup.s_star, run_setup.p_star,
+                           settings.config_extra if settings is not None else None)
+    paths = {cfg.law: args.out / f"{cfg.law_name}.mcap" for cfg in configs}  # spec -> DIR/<name>.mcap
     _refuse_existing(paths, args.force)
     from vslog.cli._rerun_option import live_sinks_from_args
 
-    live = live_sinks_from_args(args)  # --rerun checked (values, port, existing .rrd) before the run
+    # --rerun checked (values, port, existing .rrd) before the run
+    live = live_sinks_from_args(args, [cfg.law_name for cfg in configs])
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -170,6 +202,8 @@ def run(args: argparse.Namespace) -> int:
         except LogWriteFailed as exc:
             print(f"vslog run: {exc}", file=sys.stderr)
             return exc.exit_code
+        except InvalidValue as exc:  # the law failed at its first step (LawFailed), or the backend cannot
+            raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None  # nothing written
     from vslog.cli._run_table import print_summary
 
     if results:

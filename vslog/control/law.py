@@ -41,6 +41,7 @@ from ..model import (
 )
 from ..model._validate import as_float_array
 from .gain import MAX_GAIN, AdaptiveGain, Gain
+from .projector import Projector
 
 
 class InteractionAt(str, enum.Enum):  # noqa: UP042 (str() and format() as before)
@@ -177,7 +178,7 @@ class ServoLaw(ABC):
     def __init__(self, rig: Rig, s_star, *, lam: Gain = defaults.LAMBDA, gamma: float = defaults.GAMMA,
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
                  depth: DepthSource | str | float = DepthSource.ESTIMATED, rtol: float = RTOL,
-                 p_star=None) -> None:
+                 p_star=None, projector: Projector | str = "classic") -> None:
         self.gain = lam if isinstance(lam, AdaptiveGain) else None
         lam_value = lam.at_zero if isinstance(lam, AdaptiveGain) else lam
         self.check_gains(lam_value, gamma)
@@ -211,6 +212,7 @@ class ServoLaw(ABC):
         self.lam = float(lam_value)
         self.gamma, self.rtol = float(gamma), rtol
         self.interaction = InteractionAt(interaction)
+        self.projector = Projector.of(projector)  # of the secondary task (vslog.control.projector)
         self._desired: _Linearization | None = None
 
     @staticmethod
@@ -294,7 +296,8 @@ class ServoLaw(ABC):
         e1 = lin.E @ (s_pts.reshape(-1) - self.s_star)
         v_task = lin.W_pinv @ e1  # the primary task's twist before the gain
         lam = self.lam if self.gain is None else self.gain(float(np.abs(v_task).max()))
-        v = -lam * v_task + self.gamma * (lin.P @ v_sec)
+        P_sec = lin.P if self.projector.classic else self.projector.matrix(lin.W, e1, lin.P)
+        v = -lam * v_task + self.gamma * (P_sec @ v_sec)
         v_ker = lin.P @ v
         return ServoCommand(v=v, e1=e1, L=lin.L, W=lin.W, W_singular_values=lin.sv, W_rank=lin.rank,
                             W_kernel=lin.K, projector=lin.P, v_sec=v_sec, v_ker=v_ker, v_range=v - v_ker,
@@ -306,6 +309,8 @@ class ServoLaw(ABC):
              "p_star": self.p_star.tolist()}
         if self.gain is not None:
             d["gain"] = self.gain.to_dict()
+        if not self.projector.classic:  # a classic law's record as it was
+            d["projector"] = self.projector.to_dict()
         return d
 
 
@@ -365,13 +370,7 @@ class IbvsLaw(ServoLaw):
         return np.eye(L3st.shape[0] * L3st.shape[1])
 
 
+#: The built-in laws by name; :mod:`vslog.control.registry` is where laws are looked up.
 LAWS: dict[str, type[ServoLaw]] = {RealStereoLaw.name: RealStereoLaw, StackedMonoLaw.name: StackedMonoLaw,
                                    IbvsLaw.name: IbvsLaw}
 
-
-def make_law(name: str, rig: Rig, s_star, **options) -> ServoLaw:
-    """A law by name (``real_stereo``, ``stacked_mono`` or ``ibvs``)."""
-    try:
-        return LAWS[name](rig, s_star, **options)
-    except KeyError:
-        raise ValueError(f"law must be one of {', '.join(LAWS)}, got {name!r}") from None

@@ -106,6 +106,14 @@ class SweepSpec:
             return len(self.design) * per_point
         return math.prod(len(a.values) for a in self.grid) * max(self.samples, 1) * per_point
 
+    def law_specs(self) -> list[str]:
+        """Every law the sweep's runs name (to check they import before anything runs)."""
+        named = {v for a in self.grid if a.key == "run.law" for v in a.values}
+        if not named:
+            law = self.base_options["law"]
+            named = set(self.laws) if law == "both" else {law}
+        return sorted(named)
+
     @property
     def fingerprint(self) -> str:
         """Identity of the sweep's content (not its formatting): a hash of the parsed file."""
@@ -323,6 +331,7 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
     options["calibration"] = calib
+    options["law"] = law_path(str(options["law"]), base_dir)
 
     grid_raw = d.get("grid", [])
     if not isinstance(grid_raw, list):
@@ -367,7 +376,9 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         design = parse_design(method, d[method], origin, _parse_params(origin, method, raw, options, scenario, seen))
     law_swept = any(a.key == "run.law" for a in grid)
     if law_swept and any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
-        raise BadInput(f"{origin}: grid axis 'run.law': values must be stacked_mono or real_stereo, not both")
+        raise BadInput(f"{origin}: grid axis 'run.law': values must be laws (stacked_mono, real_stereo, a plug-in), "
+                       "not both")
+    grid = [Axis(a.key, tuple(law_path(v, base_dir) for v in a.values)) if a.key == "run.law" else a for a in grid]
     if options["positioning_steps"] + options["secondary_steps"] == 0 and not any(
             a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
         raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
@@ -399,6 +410,15 @@ def _parse_params(origin: str, table: str, raw: list, options: dict, scenario: d
             raise BadInput(f"{origin}: {table} param {key!r}: only real-valued options can be drawn")
         params.append(RandomParam(key, dist, a, b))
     return params
+
+
+def law_path(law: str, base_dir: Path | None) -> str:
+    """A law spec as the runs get it: ``FILE.py:CLASS`` with a relative file made absolute, relative
+    to the sweep file's directory (a worker runs elsewhere); anything else as it is."""
+    where, sep, attr = law.rpartition(":")
+    if not sep or not where.endswith(".py") or base_dir is None or Path(where).is_absolute():
+        return law
+    return f"{(base_dir / where).resolve()}:{attr}"
 
 
 def _check_new_key(origin: str, key, seen: set[str]) -> None:
