@@ -12,6 +12,8 @@ import pytest
 from tests.test_run_faults import vslog
 from vslog.log import read_run
 
+from .conftest import SUBPROCESS_TIMEOUT_S
+
 pytestmark = pytest.mark.slow  # subprocess-heavy: `uv run pytest --all` (CI) runs it
 
 SHORT = ("--backend", "kinematic", "--positioning-steps", "300", "--secondary-steps", "600", "--no-progress")
@@ -24,7 +26,7 @@ def disk(tmp_path) -> Path:
     d.mkdir()
     try:
         out = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(d)], capture_output=True,
-                             text=True, timeout=30)
+                             text=True, timeout=SUBPROCESS_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as exc:
         pytest.skip(f"cannot run mount: {exc}")
     if out.returncode != 0:
@@ -32,7 +34,7 @@ def disk(tmp_path) -> Path:
     try:
         yield d
     finally:
-        subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=30)
+        subprocess.run(["umount", "-l", str(d)], capture_output=True, timeout=SUBPROCESS_TIMEOUT_S)
 
 
 def fill(disk: Path) -> Path:
@@ -106,3 +108,11 @@ def test_run_with_a_live_rrd_on_a_full_disk_leaves_no_half_rrd(disk):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "no space left" in lines[0] and "Traceback" not in out.stderr, out.stderr
     assert not [p.name for p in (disk / "r").iterdir() if p.suffix == ".rrd"]  # neither the .rrd nor its temporary
+
+
+@pytest.mark.parametrize("fmt", ["--ros2", "--parquet"])
+def test_export_on_a_full_disk(disk, run_log, fmt):
+    fill(disk)
+    out = vslog("export", run_log, fmt, disk / "out", "--no-progress")
+    one_line(out, 2, disk / "out")
+    assert [p.name for p in disk.iterdir()] == ["filler"]  # no .out.<pid>.partial/ left

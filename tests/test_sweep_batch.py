@@ -11,13 +11,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from vslog.keys import flatten
 from vslog.scenario import load_scenario
 from vslog.step import steps_to_arrays
 from vslog_analysis import RunData, analyze
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend
 from vslog_sim.kinematic_batch import BatchRun, batch_key, run_batch
-from vslog_sim.sweep_tasks import batch_run_data, flatten
+from vslog_sim.sweep_tasks import batch_run_data
 
 RTOL = 1e-9
 #: Absolute floor for report numbers that are zero in exact arithmetic: the principal angles

@@ -237,7 +237,7 @@ def test_a_row_equals_vslog_run_then_vslog_report(cluster, sweep_file, tmp_path)
                          capture_output=True, text=True, cwd=tmp_path, env=ENV, timeout=300)
     assert run.returncode == 0, run.stderr
     rep = vslog("report", str(tmp_path / "single" / f"{spec.law}.mcap"), "--json")
-    from vslog_sim.sweep_tasks import flatten
+    from vslog.keys import flatten
 
     single = flatten(json.loads(rep.stdout))
     compared = 0

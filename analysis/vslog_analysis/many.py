@@ -19,13 +19,14 @@ from dataclasses import fields, replace
 import numpy as np
 
 from .batched import Recomputed, recompute
+from .law_source import REBUILT_LAWS
 from .rundata import RunData
 from .summary import RunAnalysis, analyze, analyze_recomputed_many
 
 #: What :func:`recompute` reads of a run's step arrays.
 _STEP_ARRAYS = ("iteration", "sim_time", "phase", "valid", "s", "p_e_true")
 #: Recomputed's fields that are not per-step arrays.
-_SCALAR_FIELDS = ("rtol", "law", "interaction", "depth")
+_SCALAR_FIELDS = ("rtol", "law", "law_source", "interaction", "depth")
 #: Steps recomputed in one call at most: larger stacks gain nothing per run (the per-call cost is
 #: amortised by then) and their arrays are fresh memory, whose first touch costs more.
 MAX_ROWS = 8192
@@ -36,8 +37,13 @@ ANALYSIS_ROWS = 4 * MAX_ROWS
 
 
 def _model_key(run: RunData) -> str | None:
-    """Runs with equal keys recompute with the same model (None: recompute it alone)."""
-    if run.n_points != 1 or run.imported:
+    """Runs with equal keys recompute with the same model (None: recompute it alone: several
+    points, an imported recording, a rig or law of the general path, a law the analysis does not
+    rebuild itself)."""
+    from .rigs import needs_rig_path
+
+    if (run.n_points != 1 or run.imported or needs_rig_path(run) or run.law not in REBUILT_LAWS
+            or "law_plugin" in run.metadata):
         return None
     cfg = {k: v for k, v in run.config.items() if k != "seed"}
     return json.dumps([run.law, run.metadata.get("nominal_rig"), cfg, "p_e_true" in run.arrays],
@@ -64,7 +70,9 @@ def _stacks(runs: Iterable[RunData]) -> Iterator[tuple[str | None, list[tuple[in
 def _recompute_stack(runs: list[RunData], threads: int | None) -> list[Recomputed]:
     """:func:`recompute` of runs sharing a model, in one call on their steps end to end."""
     if len(runs) == 1:
-        return [recompute(runs[0], threads=threads)]
+        from .rigs import recompute_any
+
+        return [recompute_any(runs[0], threads=threads)]
     first = runs[0]
     arrays = {k: np.concatenate([r.arrays[k] for r in runs]) for k in _STEP_ARRAYS if k in first.arrays}
     stacked = RunData(arrays=arrays, metadata=first.metadata, law=first.law, source=first.source)

@@ -30,10 +30,13 @@ from typing import Any
 
 import numpy as np
 
+from vslog.defaults import PROJECTOR_SWITCH
+from vslog.errors import BadInput
 from vslog.model import (
     RTOL,
     StereoRig,
     interaction_3d,
+    large_projection_operator,
     principal_angles,
     stacked_mono_interaction,
     stereo_interaction,
@@ -43,6 +46,7 @@ from vslog.model import (
 from vslog.step import Phase
 
 from .batched import Recomputed, _eq6_coords, _split_kernel_range
+from .law_source import LawSource, law_source
 from .rundata import RunData
 
 #: Iterations at the end of a phase over which the persistent rates are averaged (as the one-point report).
@@ -89,9 +93,15 @@ def _block_pinv(L3st: np.ndarray) -> np.ndarray:
     return E
 
 
-def _law(law: str, L_st, L_sm, L3st, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(L, W, E)`` of a law for k points (the table under eq. 11, stacked per point)."""
-    if law == "real_stereo":
+def _law(src: LawSource, L_st, L_sm, L3st, p, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(L, W, E)`` of a law for k points at features ``s`` (..., k, 4): the table under eq. 11,
+    stacked per point, or the law's own methods (:mod:`vslog_analysis.law_source`)."""
+    if src.mode == "law":
+        lead = s.shape[:-2]
+        flat = src.blocks(s.reshape(-1, *s.shape[-2:]), p.reshape(-1, *p.shape[-2:]),
+                          L3st.reshape(-1, *L3st.shape[-3:]))
+        return tuple(x.reshape(*lead, *x.shape[1:]) for x in flat)  # type: ignore[return-value]
+    if src.name == "real_stereo":
         W = interaction_3d(p)
         return L_st, W.reshape(*W.shape[:-3], -1, 6), _block_pinv(L3st)
     return L_sm, L_sm, np.broadcast_to(np.eye(L_sm.shape[-2]), L_sm.shape[:-2] + (L_sm.shape[-2],) * 2)
@@ -139,7 +149,7 @@ def points_at(run: RunData, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     """Per step: the points the matrices use (n, k, 3) (triangulated from ``s``, or the true ones
     for depth='true'), their nominal projections ``s_hat`` (n, k, 4) and the analysable rows
     (all points finite, positive disparity, in front of both cameras)."""
-    rig, k, n = run.nominal_rig, run.n_points, run.n_steps
+    rig, k, n = run.stereo_rig, run.n_points, run.n_steps
     s = np.asarray(run.arrays["s"], dtype=float).reshape(n, k, 4)
     ok = ok & np.isfinite(s).all((1, 2))
     if rig.is_parallel():
@@ -167,16 +177,20 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
     ``L_sm`` (n, 4k, 6), their singular values and ranks, ``p`` (n, k, 3), ``s_hat``."""
     from dataclasses import replace
 
-    rig, law, rtol = run.nominal_rig, run.law, rec0.rtol
+    rig, rtol = run.stereo_rig, rec0.rtol
     k, n = run.n_points, run.n_steps
     cfg = run.config
     interaction = str(cfg.get("interaction", "desired"))
+    src = law_source(run)
+    if src.mode == "logged":
+        raise BadInput(f"{run.source}: a {k}-point run of law {run.law!r}, which cannot be evaluated here "
+                       f"({src.detail.split(':')[0]}): the k-point analysis needs the law")
     p, s_hat, ok = points_at(run, rec0.analysable)
     s = np.asarray(run.arrays["s"], dtype=float).reshape(n, k, 4)
     s_star = run.s_star.reshape(k, 4)
     p_star = triangulate(rig, s_star)
-    Ld, Wd, Ed = _law(law, *stacked(rig, s_star, p_star), p_star)
     L3d = stacked(rig, s_star, p_star)[2]
+    Ld, Wd, Ed = _law(src, *stacked(rig, s_star, p_star), p_star, s_star)
     m = Wd.shape[0]
     nan = np.nan
     series = {"L_st": np.full((n, 4 * k, 6), nan), "L_sm": np.full((n, 4 * k, 6), nan),
@@ -203,18 +217,23 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
         else:
             # the controller evaluates at the measured s (with the depths of p), not at s_hat
             Lc_st, Lc_sm, L3c = stacked(rig, s[rows], p[rows])
-            L, W, E = _law(law, Lc_st, Lc_sm, L3c, p[rows])
+            L, W, E = _law(src, Lc_st, Lc_sm, L3c, p[rows], s[rows])
             if interaction == "mean":
                 L, W = 0.5 * (L + Ld), 0.5 * (W + Wd)
-                E = _law(law, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows])[2]
-        Wp = np.linalg.pinv(W, rcond=rtol)
+                E = _law(src, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows], s[rows])[2]
+        law_rtol = float(cfg.get("pinv_threshold", rtol))  # the law's W+ and W's rank
+        Wp = np.linalg.pinv(W, rcond=law_rtol)
         P = np.eye(6) - Wp @ W
         e1 = np.einsum("nij,nj->ni", E, de)
         v_sec = rec0.v_sec[rows]
-        v = -run.lam * np.einsum("nij,nj->ni", Wp, e1) + run.gamma * np.einsum("nij,nj->ni", P, v_sec)
+        P_sec = P if cfg.get("projector", "classic") != "large" else large_projection_operator(
+            W, e1, P, *(float(x) for x in cfg.get("projector_switch", PROJECTOR_SWITCH)))
+        v = -run.lam * np.einsum("nij,nj->ni", Wp, e1) + run.gamma * np.einsum("nij,nj->ni", P_sec, v_sec)
+        if "v_jla" in run.arrays:  # the joint-limit avoidance's twist: logged
+            v = v + np.asarray(run.arrays["v_jla"], dtype=float)[rows]
         v_ker = np.einsum("nij,nj->ni", P, v)
         svW = np.linalg.svd(W, compute_uv=False)
-        f["L_law"][rows], f["W"][rows], f["W_rank"][rows] = L, W, _rank(svW, rtol)
+        f["L_law"][rows], f["W"][rows], f["W_rank"][rows] = L, W, _rank(svW, law_rtol)
         f["e1"][rows], f["v"][rows], f["v_ker_W"][rows], f["v_range_W"][rows] = e1, v, v_ker, v - v_ker
         # twist splits along the row spaces of the stacked matrices (their ranks vary with k)
         for name, Vt, r in (("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)):
@@ -246,7 +265,7 @@ def points_json(run: RunData, rec: Recomputed, series: dict[str, np.ndarray], er
 
     k = run.n_points
     ok = rec.analysable
-    nominal = nominal_case(run.nominal_rig, run.s_star, rec.rtol)
+    nominal = nominal_case(run.stereo_rig, run.s_star, rec.rtol)
     exp = {name: nominal[name]["rank"] for name in ("L_st", "L_sm")}  # at s*: the geometry decides L_sm's
 
     def rank_stats(r: np.ndarray, expected: int) -> dict:

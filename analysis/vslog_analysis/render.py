@@ -3,7 +3,10 @@
 
 Layout: a header (runs, rank tolerance, agreement verdict), one section per run (its numbers,
 its notes), a side-by-side comparison when the runs use different laws, then the figures
-(one column per run: stacked mono left, real stereo right, as in the paper).
+(one column per run: stacked mono left, real stereo right, as in the paper). Three runs or more
+(:func:`build_many_blocks`): a table of what differs between the runs, one of their headline
+numbers, their notes, then each figure overlaid across the runs (:mod:`vslog_analysis.overlay`),
+every run labelled by what differs.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .figures import RenderedFigure, order_runs
+from .figures import order_runs
+from .plotting import RenderedFigure
 from .summary import RunAnalysis
 
 
@@ -48,11 +52,15 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
     """(quantity, value, JSON key) rows of one run's table."""
     pos, sec = j["phases"]["positioning"], j["phases"]["secondary"]
     r = j["rank"]
+    # on a rig of N cameras L_st and L_sm are the proper and naive stacks (their expected ranks at s*)
+    st, sm = ("L_st", "L_sm") if "rig" not in j else ("proper stack", "naive stack")
     return [
         ("law / calibration", f"{j['law']} / {j['calibration']}", "law, calibration"),
         ("steps (analysable)", f"{j['steps']} ({j['analysable_steps']})", "steps, analysable_steps"),
-        ("rank L_st (min-max, expected 3)", f"{r['L_st']['min']}-{r['L_st']['max']}", "rank.L_st"),
-        ("rank L_sm (min-max, expected 4)", f"{r['L_sm']['min']}-{r['L_sm']['max']}", "rank.L_sm"),
+        (f"rank {st} (min-max, expected {r['L_st']['expected']})", f"{r['L_st']['min']}-{r['L_st']['max']}",
+         "rank.L_st"),
+        (f"rank {sm} (min-max, expected {r['L_sm']['expected']})", f"{r['L_sm']['min']}-{r['L_sm']['max']}",
+         "rank.L_sm"),
         ("rank W (min-max)", f"{r['W']['min']}-{r['W']['max']}", "rank.W"),
         ("max angle ker L_st vs eq. 6 span (deg)", _fmt(j["kernel_vs_eq6_max_angle_deg"]),
          "kernel_vs_eq6_max_angle_deg"),
@@ -79,7 +87,32 @@ def _rows(j: dict) -> list[tuple[str, str, str]]:
         ("joint-limit margin min (rad)", _fmt(j["joint_limits"].get("min_margin_rad"))
          if j["joint_limits"]["available"] else f"n/a ({j['joint_limits']['reason']})", "joint_limits.min_margin_rad"),
         ("agreement with the logged L, W, command", _agreement_cell(j["agreement"]), "agreement.ok"),
-    ] + (_points_rows(j["points"]) if "points" in j else [])
+    ] + _convergence_rows(j.get("convergence")) + (_points_rows(j["points"]) if "points" in j else []) \
+        + (_rig_rows(j["rig"]) if "rig" in j else [])
+
+
+def _convergence_rows(c: dict | None) -> list[tuple[str, str, str]]:
+    """The stop rule's rows (runs with one: ``convergence``)."""
+    if not c or c.get("rule") is None:
+        return []
+    where = "never" if c["iterations"] is None else f"iteration {c['iterations']} ({c['rule']} {_fmt(c['error'])})"
+    return [(f"converged ({c['rule']} < {c['threshold']:g})", where, "convergence.iterations"),
+            ("object in camera 0 there (m, theta-u deg)", _fmt(c.get("final_object_in_camera"), 4),
+             "convergence.final_object_in_camera")]
+
+
+def _rig_rows(rig: dict) -> list[tuple[str, str, str]]:
+    """The rows of a rig of N cameras (the ``rig`` section)."""
+    rows = [("cameras", ", ".join(rig["names"]), "rig.names")]
+    for name in ("proper", "naive"):
+        s = rig[name]
+        rows.append((f"{name} stack at s*: rank / kernel", f"{s['rank']} / {s['what']} (dim {s['kernel_dim']})",
+                     f"rig.{name}"))
+    rows.append(("per-camera rank at s*", ", ".join(f"{c['name']} {c['rank_at_s_star']}" for c in rig["per_camera"]),
+                 "rig.per_camera"))
+    rows.append(("ker W dimension (secondary task)", str(rig["secondary_task"]["kernel_dim_W"]),
+                 "rig.secondary_task.kernel_dim_W"))
+    return rows
 
 
 def _agreement_cell(agreement: dict) -> str:
@@ -165,6 +198,76 @@ def build_blocks(analyses: Sequence[RunAnalysis], figures: Sequence[RenderedFigu
     return b
 
 
+#: configuration keys shown as columns of the table of many runs, at most
+TABLE_KEYS = 8
+#: the headline numbers of a run in the table of many runs: (column, JSON path)
+HEADLINE = (("rank L_st", "rank.L_st"), ("rank L_sm", "rank.L_sm"),
+            ("final error (px)", "phases.positioning.final_error_norm_px"),
+            ("W_z, last 100 (rad/s)", "phases.positioning.roll_rate_rad_s_last_100"),
+            ("tau (s)", "phases.positioning.time_constant_s"),
+            ("secondary W_z rms (rad/s)", "phases.secondary.roll_rate_rad_s_rms"),
+            ("secondary error rms (px)", "phases.secondary.error_px_rms"), ("depth rmse (m)", "depth.rmse_m"))
+
+
+def _at(report: dict, path: str):
+    from vslog.keys import get
+
+    j = get(report, path)
+    if isinstance(j, dict) and "min" in j and "max" in j:  # a rank
+        return f"{j['min']}-{j['max']}" if j["min"] != j["max"] else str(j["min"])
+    return _fmt(j)
+
+
+def build_many_blocks(analyses: Sequence[RunAnalysis], labels: Sequence[str], configurations: Sequence[dict],
+                      figures: Sequence[RenderedFigure], left_out: Sequence[str], command: str) -> list[_Block]:
+    """The report of three runs or more, in the order given (module docstring)."""
+    from vslog.log.runs import differing, short_key, telling_keys
+
+    diff = differing(configurations)
+    telling = telling_keys(configurations)
+    keys = telling[:TABLE_KEYS]
+    b: list[_Block] = [_Block("h1", "vslog null-space report")]
+    b.append(_Block("p", f"Generated by `{command}`: {len(analyses)} runs. Every number is recomputed from the logged "
+                         "features, depths and the nominal calibration in the run metadata (Martinet & Cervera, ICRA "
+                         f"2001, eq. 2-11). Rank tolerance: sigma_i > {analyses[0].rec.rtol:g} * sigma_max. "
+                         "docs/report.md explains every number and figure; report.json holds each run's numbers."))
+    for a, lab in zip(analyses, labels, strict=True):
+        if not a.agreement.ok:
+            b.append(_Block("alert" if a.agreement.failed else "p", f"{lab}: {a.agreement.summary_line()}"))
+        if a.run.truncated:
+            b.append(_Block("alert", f"{lab}: the log is truncated; the report covers its {a.run.n_steps} steps."))
+    b.append(_Block("h2", "Runs"))
+    b.append(_Block("p", "Each run is labelled by what differs between the runs" + (
+        ": " + ", ".join(f"`{k}`" for k in ["law", *telling] if k in diff) if diff else
+        " (nothing does: by file name)") + "." + (
+        f" {len(diff) - len(telling) - ('law' in diff)} more keys differ along with these (the same split of "
+        "the runs)." if len(diff) - ("law" in diff) > len(telling) else "") + (
+        f" The table shows the first {TABLE_KEYS} of {len(telling)}; every run's configuration is in its "
+        "metadata (`vslog export --parquet` has them as columns)." if len(telling) > TABLE_KEYS else "")))
+    short = [short_key(k, keys) for k in keys]
+    b.append(_Block("table", (["run", "law", *short, "source"],
+                              [[lab, a.law, *(_fmt(c.get(k)) for k in keys), f"`{a.run.source}`"]
+                               for a, lab, c in zip(analyses, labels, configurations, strict=True)])))
+    b.append(_Block("h2", "Headline numbers"))
+    b.append(_Block("table", (["run", *(h for h, _ in HEADLINE), "agreement"],
+                              [[lab, *(_at(a.json, k) for _, k in HEADLINE),
+                                "agree" if a.agreement.ok else ("DISAGREE" if a.agreement.failed else "not checked")]
+                               for a, lab in zip(analyses, labels, strict=True)])))
+    notes = [f"{lab}: {n}" for a, lab in zip(analyses, labels, strict=True) for n in a.notes]
+    if notes:
+        b.append(_Block("h2", "Notes"))
+        b.append(_Block("list", notes))
+    if figures:
+        b.append(_Block("h2", "Figures"))
+        b.append(_Block("p", "Every figure overlays the runs, one colour and one label per run."))
+        for sentence in left_out:
+            b.append(_Block("p", sentence))
+        for f in figures:
+            b.append(_Block("h3", f.spec.title))
+            b.append(_Block("figure", f))
+    return b
+
+
 def _md_cell(x: str) -> str:
     return str(x).replace("|", "\\|")
 
@@ -237,17 +340,38 @@ def report_payload(analyses: Sequence[RunAnalysis]) -> dict | list:
     return items[0] if len(items) == 1 else items
 
 
+#: from this many runs on, the report overlays them (:func:`build_many_blocks`)
+MANY = 3
+
+
 def write_report(analyses: Sequence[RunAnalysis], out_dir: Path, *, command: str = "vslog report",
-                 figures: bool = True) -> dict[str, Path]:
+                 figures: bool = True, labels: Sequence[str] | None = None) -> dict[str, Path]:
     """Write ``report.md``, ``report.html``, ``report.json`` and ``figures/*.png`` into ``out_dir``
-    (created; the caller decides about overwriting). Returns the written paths by kind."""
+    (created; the caller decides about overwriting). Returns the written paths by kind. With
+    :data:`MANY` runs or more, the report of many runs, labelled by ``labels`` (default: what
+    differs between their configurations, ``vslog.log.runs.labels``)."""
     from .figures import render_figures
 
     out_dir = Path(out_dir)
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
-    rendered = render_figures(analyses, fig_dir) if figures else []
-    blocks = build_blocks(analyses, rendered, command)
+    if len(analyses) >= MANY:
+        from vslog.log.runs import configuration, order
+        from vslog.log.runs import labels as run_labels
+
+        from .overlay import left_out, render_overlays
+
+        configs = [configuration(a.run.metadata) for a in analyses]
+        labels = list(labels) if labels is not None else run_labels(configs, [Path(a.run.source).stem
+                                                                             for a in analyses])
+        by = order(configs)  # tables and legends in the order of what differs (report.json: as given)
+        configs, labels = [configs[i] for i in by], [labels[i] for i in by]
+        shown = [analyses[i] for i in by]
+        rendered, notes = render_overlays(shown, labels, fig_dir) if figures else ([], left_out(shown, labels)[1])
+        blocks = build_many_blocks(shown, labels, configs, rendered, notes, command)
+    else:
+        rendered = render_figures(analyses, fig_dir) if figures else []
+        blocks = build_blocks(analyses, rendered, command)
     paths = {"markdown": out_dir / "report.md", "html": out_dir / "report.html", "json": out_dir / "report.json"}
     paths["markdown"].write_text(to_markdown(blocks))
     paths["html"].write_text(to_html(blocks))

@@ -11,22 +11,26 @@ configuration (``DIR/sweep.json``; ``DIR/sweep.toml`` for a directory of an earl
   deviation of the parameter, from a least-squares slope, and its correlation);
 * the first-order prediction of stacked mono's steady roll rate, linear in the vertical disparity
   the miscalibration causes at the desired pose (docs/theory.md, "Stacked mono's steady roll"),
-  against the sweep.
+  against the sweep;
+* for a ``[sobol]`` or ``[morris]`` sweep, the global sensitivity of every metric (and of the
+  predicted roll) to every parameter (:mod:`vslog_analysis.global_sensitivity`), a ranked figure
+  per metric.
 """
 
 from __future__ import annotations
 
 import base64
 import html
-import io
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from vslog.errors import BadInput
 from vslog.model import StereoRig, stacked_mono_interaction, stereo_interaction, triangulate
+
+from .plotting import png_bytes, pyplot
 
 #: metric column -> label
 METRICS: dict[str, str] = {
@@ -37,6 +41,10 @@ METRICS: dict[str, str] = {
     "depth.rmse_m": "depth error rms (m)",
 }
 LAW_STYLE = {"stacked_mono": ("tab:red", "stacked mono"), "real_stereo": ("tab:blue", "real stereo")}
+#: Colours of the other laws in a sweep (plug-ins), in the order of their names.
+_OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:cyan", "tab:pink", "tab:olive", "tab:brown")
+#: the sweep report's figures (wide rows of small panels)
+SWEEP_DPI = 110
 REPORT_FILES = ("sweep_report.md", "sweep_report.html", "sweep_summary.json")
 
 
@@ -70,9 +78,11 @@ def roll_per_disparity(rig: StereoRig, s_star, lam: float) -> float:
     return float(-lam * (L_sm_pinv @ k)[5] / np.sqrt(2.0))
 
 
-def vertical_disparity_at_goal(true_rig: StereoRig, nominal: StereoRig, s_star) -> float:
-    """``v_l - v_r`` (px) of the point ``p*`` (where the nominal model sees ``s*``) through the true rig."""
-    s = true_rig.project(triangulate(nominal, np.asarray(s_star, dtype=float)))
+def vertical_disparity_at_goal(true_rig: StereoRig, nominal: StereoRig, s_star, p_star=None) -> float:
+    """``v_l - v_r`` (px) of the point ``p*`` (where the nominal model sees ``s*``; ``p_star``: it,
+    already triangulated) through the true rig."""
+    p = triangulate(nominal, np.asarray(s_star, dtype=float)) if p_star is None else p_star
+    s = true_rig.project(p)
     return float(s[1] - s[3])
 
 
@@ -83,6 +93,7 @@ class SweepResults:
     grid_keys: list[str]
     random_keys: list[str]
     spec: object  # vslog.sweep.SweepSpec
+    design_keys: list[str] = field(default_factory=list)  # a [sobol] / [morris] design's
 
     @property
     def n(self) -> int:
@@ -99,6 +110,12 @@ class SweepResults:
 
     def law(self, law: str) -> np.ndarray:
         return (self.columns["law"] == law) & (self.columns["status"] != "failed")
+
+    def styles(self) -> dict[str, tuple[str, str]]:
+        """law -> (colour, label): the paper's two (:data:`LAW_STYLE`), then every other law in the
+        results (plug-ins) by name."""
+        others = sorted({str(x) for x in self.columns["law"]} - set(LAW_STYLE))
+        return {**LAW_STYLE, **{law: (_OTHER_COLORS[i % len(_OTHER_COLORS)], law) for i, law in enumerate(others)}}
 
 
 def _sweep_of(d: Path):
@@ -131,14 +148,22 @@ def load_results(sweep_dir: str | Path) -> SweepResults:
     except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a bad file
         raise BadInput(f"{d / 'results.parquet'}: not a readable Parquet file ({exc})") from None
     spec = _sweep_of(d)
+    import pyarrow as pa
+
     cols: dict[str, np.ndarray] = {}
     for name in table.column_names:
-        values = table.column(name).to_pylist()
+        column = table.column(name)
+        if pa.types.is_integer(column.type) or pa.types.is_floating(column.type) or pa.types.is_null(column.type):
+            # numbers (None -> NaN) through pyarrow's own conversion: a Python list per column costs seconds
+            cols[name] = np.asarray(column.to_numpy(zero_copy_only=False), dtype=float)
+            continue
+        values = column.to_pylist()
         if all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values):
             cols[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
         else:
             cols[name] = np.array(values, dtype=object)
-    return SweepResults(cols, [a.key for a in spec.grid], [p.key for p in spec.params], spec)
+    return SweepResults(cols, [a.key for a in spec.grid], [p.key for p in spec.params], spec,
+                        spec.design.keys if spec.design is not None else [])
 
 
 # -- numbers --------------------------------------------------------------------------------------
@@ -150,11 +175,11 @@ def sensitivity(res: SweepResults) -> list[dict]:
     unit), ``r2`` the share of the metric's variance it explains, ``slope`` the linear trend per
     unit of the key. Rows sorted by effect."""
     rows = []
-    for law in LAW_STYLE:
+    for law in res.styles():
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)
-            for key in res.grid_keys + res.random_keys:
+            for key in res.grid_keys + res.random_keys + res.design_keys:
                 x = res.col(key)
                 if x.dtype == object:
                     continue
@@ -172,47 +197,75 @@ def sensitivity(res: SweepResults) -> list[dict]:
     return sorted(rows, key=lambda d: -d["effect"])
 
 
-def predictions(res: SweepResults) -> dict[str, np.ndarray] | None:
-    """Per run: the vertical disparity its true rig causes at the goal, and the predicted roll."""
+#: the first-order prediction of stacked mono's roll as a metric of the global sensitivity
+PREDICTED_ROLL = "predicted.roll_rate_rad_s"
+
+
+def global_sensitivity(res: SweepResults, pred: dict[str, np.ndarray] | None,
+                       order: dict[str, list[str]]) -> tuple[list[dict], list[dict]]:
+    """The rows of a [sobol] / [morris] sweep (:func:`vslog_analysis.global_sensitivity.design_rows`)
+    for every law and metric, and for stacked mono's predicted roll (:func:`predictions`) beside
+    its measured one; and the (law, metric) pairs left without indices, with why. ``order``: each
+    law's run ids in the design's order (:func:`predictions` makes it)."""
+    from .global_sensitivity import design_rows, values_in_design_order
+
+    design = res.spec.design  # type: ignore[attr-defined]
+    ok = res.columns["status"] != "failed"
+    run_ids = res.columns["run_id"]
+    values: dict[tuple[str, str], np.ndarray] = {}
+    for law in res.styles():
+        if law not in order:
+            continue
+        for metric in METRICS:
+            values[(law, metric)] = values_in_design_order(order[law], run_ids[ok], res.col(metric)[ok])
+        if law == "stacked_mono" and pred is not None:
+            values[(law, PREDICTED_ROLL)] = values_in_design_order(order[law], run_ids, pred["predicted_roll_rad_s"])
+    return design_rows(design, values)
+
+
+def predictions(res: SweepResults, order: dict[str, list[str]] | None = None) -> dict[str, np.ndarray] | None:
+    """Per run: the vertical disparity its true rig causes at the goal, and the predicted roll.
+    ``order``: filled with each law's run ids in the sweep's order, in the same pass over its runs
+    (a design's analysis needs them)."""
+    import json
+
     from vslog.sweep.spec import make_scenario
 
     o = res.spec.base_options  # type: ignore[attr-defined]
-    if o["interaction"] != "desired":
+    want = o["interaction"] == "desired"
+    if not want and order is None:
         return None
     delta: dict[str, float] = {}
     c: float | None = None
+    goals: dict[tuple, np.ndarray] = {}  # p* per nominal rig and s*: the runs share it
+    table, d = None, float("nan")
     for run in res.spec.runs():  # type: ignore[attr-defined]
-        try:
-            sc = make_scenario(run.scenario)
-        except ValueError:
+        if order is not None:
+            order.setdefault(run.law, []).append(run.run_id)
+        if not want:
             continue
         s_star = run.options["s_star"]
-        if c is None:
-            c = roll_per_disparity(sc.nominal, s_star, float(run.options["lambda"]))
-        delta[run.run_id] = vertical_disparity_at_goal(sc.true, sc.nominal, s_star)
+        if run.scenario is not table:  # both laws of a point share its table, and its prediction
+            table, d = run.scenario, float("nan")
+            try:
+                sc = make_scenario(run.scenario)
+            except ValueError:
+                continue
+            goal = (tuple(s_star), json.dumps(run.scenario["nominal"], sort_keys=True))
+            if goal not in goals:
+                goals[goal] = triangulate(sc.nominal, np.asarray(s_star, dtype=float))
+            if c is None:
+                c = roll_per_disparity(sc.nominal, s_star, float(run.options["lambda"]))
+            d = vertical_disparity_at_goal(sc.true, sc.nominal, s_star, goals[goal])
+        if np.isfinite(d):
+            delta[run.run_id] = d
     if c is None:
         return None
-    d = np.array([delta.get(r, np.nan) for r in res.columns["run_id"]])
-    return {"delta_px": d, "predicted_roll_rad_s": np.abs(c * d), "rad_s_per_px": np.array(c)}
+    per_row = np.array([delta.get(r, np.nan) for r in res.columns["run_id"]])
+    return {"delta_px": per_row, "predicted_roll_rad_s": np.abs(c * per_row), "rad_s_per_px": np.array(c)}
 
 
 # -- figures --------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    _plt().close(fig)
-    return buf.getvalue()
-
-
 def _short(key: str) -> str:
     return key.removeprefix("scenario.").removeprefix("run.")
 
@@ -249,13 +302,13 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     """The main metrics against one swept key, per law: over a grid axis the median and 10-90 %
     band at each value; over a Monte Carlo parameter every run as a dot, with the median and band
     over quantile bins of the parameter."""
-    plt = _plt()
+    plt = pyplot()
     continuous = key in res.random_keys
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 3.1), layout="constrained")
     x = res.col(key)
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
-        for law, (color, name) in LAW_STYLE.items():
+        for law, (color, name) in res.styles().items():
             sel = res.law(law) & np.isfinite(x) & np.isfinite(y) if x.dtype != object else np.zeros(len(y), bool)
             if not sel.any():
                 continue
@@ -272,11 +325,11 @@ def fig_axis(res: SweepResults, key: str) -> bytes:
     how = (f"each run, and the median and 10-90 % over {MC_BINS} bins of equal count" if continuous
            else "median, 10-90 %")
     fig.suptitle(f"metrics against {key} ({how})", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     x, y, z = res.col(kx), res.col(ky), res.col(metric)
     sel = res.law(law)
     xs, ys = np.unique(x[sel]), np.unique(y[sel])
@@ -292,8 +345,8 @@ def fig_heatmap(res: SweepResults, kx: str, ky: str, metric: str, law: str) -> b
     ax.set_xlabel(_short(kx), fontsize=8)
     ax.set_ylabel(_short(ky), fontsize=8)
     fig.colorbar(im, ax=ax).set_label(METRICS[metric], fontsize=7)
-    ax.set_title(f"{LAW_STYLE[law][1]}: {METRICS[metric]}", fontsize=8)
-    return _png(fig)
+    ax.set_title(f"{res.styles()[law][1]}: {METRICS[metric]}", fontsize=8)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -311,7 +364,7 @@ def _hist_bins(values: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def fig_distributions(res: SweepResults) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(METRICS), figsize=(3.3 * len(METRICS), 2.9), layout="constrained")
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         y = res.col(metric)
@@ -319,7 +372,7 @@ def fig_distributions(res: SweepResults) -> bytes:
         if not finite.size:
             continue
         bins, log = _hist_bins(finite)
-        for law, (color, name) in LAW_STYLE.items():
+        for law, (color, name) in res.styles().items():
             yy = y[res.law(law) & np.isfinite(y)]
             if yy.size:
                 ax.hist(yy, bins=bins, color=color, alpha=0.5, label=f"{name} (n={yy.size})")
@@ -329,14 +382,14 @@ def fig_distributions(res: SweepResults) -> bytes:
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
     fig.suptitle("Monte Carlo distributions", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     d = pred["delta_px"]
-    for law, (color, name) in LAW_STYLE.items():
+    for law, (color, name) in res.styles().items():
         sel = res.law(law) & np.isfinite(d)
         ax.scatter(d[sel], res.col("phases.positioning.roll_rate_rad_s_last_100")[sel], s=8, color=color,
                    alpha=0.6, label=f"{name}: measured")
@@ -348,7 +401,7 @@ def fig_prediction(res: SweepResults, pred: dict[str, np.ndarray]) -> bytes:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     ax.set_title("stacked mono's steady roll against its first-order prediction", fontsize=9)
-    return _png(fig)
+    return png_bytes(fig, dpi=SWEEP_DPI, tight=True)
 
 
 # -- the documents --------------------------------------------------------------------------------
@@ -368,7 +421,8 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                         f"Monte Carlo parameters: {', '.join(res.random_keys) or 'none'}."))
     summary: dict = {"runs": res.n, **counts, "grid": res.grid_keys, "random": res.random_keys, "metrics": {}}
     rows = []
-    for law in LAW_STYLE:
+    styles = res.styles()
+    for law in styles:
         sel = res.law(law)
         for metric in METRICS:
             y = res.col(metric)[sel]
@@ -377,7 +431,7 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                 stats = {"median": float(np.median(y)), "p10": float(np.percentile(y, 10)),
                          "p90": float(np.percentile(y, 90)), "max": float(y.max())}
                 summary["metrics"].setdefault(law, {})[metric] = stats
-                rows.append([LAW_STYLE[law][1], metric, *(_fmt(v) for v in stats.values())])
+                rows.append([styles[law][1], metric, *(_fmt(v) for v in stats.values())])
     blocks.append(("h2", "Metrics over the whole sweep"))
     blocks.append(("table", ["law", "metric", "median", "p10", "p90", "max"], rows))
     sens = sensitivity(res)
@@ -391,20 +445,21 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
     for row in sens:
         best.setdefault((row["law"], row["metric"]), row)
     blocks.append(("table", ["law", "metric", "parameter moving it most", "effect", "R2", "slope", "runs"],
-                   [[LAW_STYLE[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
+                   [[styles[d["law"]][1], d["metric"], d["key"], _fmt(d["effect"]), _fmt(d["r2"]),
                      _fmt(d["slope"]), str(d["runs"])] for d in best.values()]))
     keys = res.grid_keys + res.random_keys
-    for law in LAW_STYLE:
+    for law in styles:
         effect = {(d["key"], d["metric"]): d["effect"] for d in sens if d["law"] == law}
         if effect:
-            blocks.append(("p", f"{LAW_STYLE[law][1]}: the effect of every parameter on every metric "
+            blocks.append(("p", f"{styles[law][1]}: the effect of every parameter on every metric "
                                 "(the largest per metric in bold)."))
             top = {m: max((k for k in keys if (k, m) in effect), key=lambda k: abs(effect[(k, m)]), default=None)
                    for m in METRICS}
             blocks.append(("table", ["parameter", *METRICS],
                            [[_short(k), *((f"**{_fmt(effect[(k, m)])}**" if top[m] == k else _fmt(effect[(k, m)]))
                                           if (k, m) in effect else "-" for m in METRICS)] for k in keys]))
-    pred = predictions(res)
+    order: dict[str, list[str]] | None = {} if res.design_keys else None
+    pred = predictions(res, order)
     if pred is not None:
         d, c = pred["delta_px"], float(pred["rad_s_per_px"])
         roll = res.col("phases.positioning.roll_rate_rad_s_last_100")
@@ -420,14 +475,16 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                             f"is {summary['prediction']['median_rel_error']:.3g}."))
         if figures:
             blocks.append(("fig", "prediction", "roll against the vertical disparity", fig_prediction(res, pred)))
-    if figures:
+    if order is not None:
+        _design_blocks(res, pred, order, blocks, summary, figures)
+    if figures and res.grid_keys:
         blocks.append(("h2", "Metrics against each grid axis"))
         for i, key in enumerate(res.grid_keys):
             if res.col(key).dtype != object:
                 blocks.append(("fig", f"axis_{i}", f"against {key}", fig_axis(res, key)))
         if len(res.grid_keys) == 2:
             blocks.append(("h2", "Heat maps"))
-            for law in LAW_STYLE:
+            for law in styles:
                 blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
                                fig_heatmap(res, res.grid_keys[0], res.grid_keys[1],
                                            "phases.positioning.roll_rate_rad_s_last_100", law)))
@@ -437,6 +494,59 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
             for i, key in enumerate(res.random_keys):
                 blocks.append(("fig", f"random_{i}", f"against {key}", fig_axis(res, key)))
     return blocks, summary
+
+
+def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks: list, summary: dict,
+                   figures: bool) -> None:
+    """The global sensitivity section of a [sobol] / [morris] sweep (summary keys ``sobol`` or
+    ``morris``, and ``global_sensitivity``: the design and the pairs without indices)."""
+    from .global_sensitivity import fig_ranked
+
+    design = res.spec.design  # type: ignore[attr-defined]
+    styles = res.styles()
+    rows, skipped = global_sensitivity(res, pred, order)
+    summary[design.method] = rows
+    summary["global_sensitivity"] = {"method": design.method, "samples": design.samples, "block": design.block,
+                                     "parameters": design.keys, "second_order": design.second_order,
+                                     "levels": design.levels if design.method == "morris" else None,
+                                     "without_indices": skipped}
+    labels = {**METRICS, PREDICTED_ROLL: "first-order prediction of the roll rate (rad/s)"}
+    if design.method == "sobol":
+        blocks.append(("h2", "Global sensitivity (Sobol' indices)"))
+        blocks.append(("p", f"{design.samples} Sobol' samples of {len(design.keys)} parameters ({design.block} runs "
+                            "each, per law). S1: the share of the metric's variance the parameter explains alone; ST: "
+                            "its share with all its interactions; +-: half-width of the bootstrap 95 % confidence "
+                            "interval. 'samples': the samples whose runs all succeeded."))
+        head = ["law", "metric", "parameter", "S1", "+-", "ST", "+-", "samples"]
+        table = [[styles[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["S1"]), _fmt(r["S1_conf"]),
+                  _fmt(r["ST"]), _fmt(r["ST_conf"]), str(r["samples"])] for r in rows]
+    else:
+        blocks.append(("h2", "Global sensitivity (Morris screening)"))
+        blocks.append(("p", f"{design.samples} Morris trajectories of {len(design.keys)} parameters on {design.levels} "
+                            "levels. mu*: the mean magnitude of the elementary effects (the metric's change over the "
+                            "parameter's whole range), +-: its bootstrap 95 % confidence half-width; sigma: their "
+                            "spread (non-linearity or interactions)."))
+        head = ["law", "metric", "parameter", "mu*", "+-", "sigma", "trajectories"]
+        table = [[styles[r["law"]][1], r["metric"], _short(r["key"]), _fmt(r["mu_star"]),
+                  _fmt(r["mu_star_conf"]), _fmt(r["sigma"]), str(r["trajectories"])] for r in rows]
+    blocks.append(("table", head, table))
+    if design.method == "sobol" and design.second_order:
+        pairs = [[styles[r["law"]][1], r["metric"], f"{_short(r['key'])} x {_short(k)}", _fmt(v),
+                  _fmt(r["S2_conf"][k])] for r in rows for k, v in r["S2"].items() if r["key"] < k]
+        blocks.append(("p", "Second-order indices S2: the share of the variance a pair explains beyond its two "
+                            "first-order shares."))
+        blocks.append(("table", ["law", "metric", "pair", "S2", "+-"], pairs))
+    if skipped:
+        blocks.append(("p", "Without indices: " + "; ".join(
+            f"{styles[s['law']][1]} {s['metric']} ({s['reason']})" for s in skipped) + "."))
+    if figures:
+        plt = pyplot()
+        for i, metric in enumerate(dict.fromkeys(r["metric"] for r in rows)):
+            fig = fig_ranked(plt, [r for r in rows if r["metric"] == metric], design.method,
+                             f"{labels[metric]}: {'Sobol indices' if design.method == 'sobol' else 'Morris'} "
+                             "(95 % confidence)", {k: v[1] for k, v in styles.items()}, _short)
+            blocks.append(("fig", f"{design.method}_{i}", f"{design.method}: {metric}",
+                           png_bytes(fig, dpi=SWEEP_DPI, tight=True)))
 
 
 def to_markdown(blocks: Sequence) -> str:

@@ -1,6 +1,8 @@
 """The two-phase experiment of the paper (section 4): positioning, then the secondary task.
 
 One loop for every backend and law: observe, evaluate the law on the nominal rig, log, apply.
+A stop rule (:mod:`vslog.control.stop`) may end positioning early, at the first step where it
+holds (ViSP's and MVTB's convergence tests); the secondary phase, if any, follows.
 """
 
 from __future__ import annotations
@@ -11,14 +13,30 @@ import sys
 import time
 from array import array
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 import vslog
 from vslog import defaults
-from vslog.control import DepthSource, InteractionAt, OrbitTask, ServoLaw, make_law
+from vslog.control import (
+    AdaptiveGain,
+    InteractionAt,
+    OrbitTask,
+    ServoCommand,
+    ServoLaw,
+    check_command,
+    depth_option,
+    depth_value,
+)
+from vslog.control.contract import failure
+from vslog.control.joint_limits import JointLimitAvoidance
+from vslog.control.projector import Projector
+from vslog.control.registry import LawRef, law_ref_of, make_law, resolve_law
+from vslog.control.stop import StopRule
 from vslog.errors import InvalidValue
+from vslog.loop import servo_step
+from vslog.model import pinv
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
 from vslog.step import Observation, Phase, ServoStep
@@ -38,24 +56,38 @@ class ExperimentConfig:
 
     Every field is checked here, once, when the config is made: a bad one is an
     :class:`vslog.errors.InvalidValue` naming the field (the CLI names the option instead).
+    ``lam``: a constant gain or an :class:`~vslog.control.AdaptiveGain`. ``depth``: ``estimated``,
+    ``true``, ``desired`` or a depth in metres (one camera). ``p_star``: the desired points in
+    ``F_e`` (3 per point), needed with one camera. ``stop_sumsq`` / ``stop_px``: the stop rules
+    of positioning (:mod:`vslog.control.stop`; at most one). ``projector``, ``projector_switch``,
+    ``pinv_threshold``, ``joint_limit_avoidance``: ViSP's task options (docs/laws.md). The fields
+    after ``lost_timeout_s`` are written in the run metadata only when set (the task options:
+    when not their defaults), so that the logs of the paper's runs stay as they were.
     """
 
-    law: str = "real_stereo"
+    law: str = "real_stereo"  # a law name or spec (vslog.control.registry); a file spec is made absolute
     s_star: tuple[float, ...] = defaults.S_STAR_PX
-    lam: float = defaults.LAMBDA
+    lam: float | AdaptiveGain = defaults.LAMBDA
     gamma: float = defaults.GAMMA
     positioning_steps: int = defaults.POSITIONING_STEPS
     secondary_steps: int = defaults.SECONDARY_STEPS
     amplitude_m: tuple[float, float] = defaults.ORBIT_AMPLITUDE_M
     omega_rad_s: tuple[float, float] = defaults.ORBIT_OMEGA_RAD_S
     interaction: str = "desired"
-    depth: str = "estimated"
+    depth: str | float = "estimated"
     seed: int = 0
     lost_timeout_s: float = 1.0  # features lost longer than this: the run stops cleanly
+    p_star: tuple[float, ...] | None = None
+    stop_sumsq: float | None = None
+    stop_px: float | None = None
+    # ViSP's task options (vslog.control.projector, vslog.control.joint_limits)
+    projector: str = "classic"  # the secondary task's projection operator: classic or large
+    projector_switch: tuple[float, float] = defaults.PROJECTOR_SWITCH  # the large one's switch, in e1's units
+    pinv_threshold: float = defaults.PINV_THRESHOLD  # W+ drops singular values below this times the largest
+    joint_limit_avoidance: tuple[float, float, float] | None = None  # (rho, rho1, lambda_tune); None: off
 
     def __post_init__(self) -> None:
-        if self.law not in defaults.LAW_NAMES:
-            raise InvalidValue("law", f"must be one of {', '.join(defaults.LAW_NAMES)}, got {self.law!r}")
+        object.__setattr__(self, "law", resolve_law(self.law).spec)  # InvalidValue("law", ...) naming it
         for name in ("positioning_steps", "secondary_steps", "seed"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
@@ -70,11 +102,34 @@ class ExperimentConfig:
         if self.steps > defaults.MAX_STEPS:
             raise InvalidValue("steps", f"must be at most {defaults.MAX_STEPS:_} (positioning_steps + "
                                         f"secondary_steps), got {self.steps:_}")
-        ServoLaw.check_gains(self.lam, self.gamma)
-        for name in ("interaction", "depth"):
-            known = [m.value for m in (InteractionAt if name == "interaction" else DepthSource)]
-            if getattr(self, name) not in known:
-                raise InvalidValue(name, f"must be one of {', '.join(known)}, got {getattr(self, name)!r}")
+        if isinstance(self.lam, AdaptiveGain):
+            ServoLaw.check_gains(self.lam.at_zero, self.gamma)
+        else:
+            ServoLaw.check_gains(self.lam, self.gamma)
+        known = [m.value for m in InteractionAt]
+        if self.interaction not in known:
+            raise InvalidValue("interaction", f"must be one of {', '.join(known)}, got {self.interaction!r}")
+        object.__setattr__(self, "depth", depth_value(depth_option(self.depth)))
+        if self.stop_sumsq is not None and self.stop_px is not None:
+            raise InvalidValue("stop_px", "and stop_sumsq exclude each other: give one stop rule")
+        for kind in ("sumsq", "px"):
+            if getattr(self, f"stop_{kind}") is not None:
+                StopRule(kind, getattr(self, f"stop_{kind}"))
+        self.projection()  # InvalidValue("projector" / "projector_switch", ...)
+        t = self.pinv_threshold
+        if not (isinstance(t, (int, float)) and not isinstance(t, bool) and 0 < t < 1):
+            raise InvalidValue("pinv_threshold", f"must be a number in (0, 1), got {t!r}")
+        if self.joint_limit_avoidance is not None:
+            JointLimitAvoidance(*self.joint_limit_avoidance)  # InvalidValue naming rho, rho1 or lambda_tune
+
+    @property
+    def stop_rule(self) -> StopRule | None:
+        """The positioning phase's stop rule, if any."""
+        if self.stop_sumsq is not None:
+            return StopRule("sumsq", self.stop_sumsq)
+        if self.stop_px is not None:
+            return StopRule("px", self.stop_px)
+        return None
 
     @property
     def steps(self) -> int:
@@ -83,17 +138,58 @@ class ExperimentConfig:
     def secondary_task(self) -> OrbitTask:
         return OrbitTask(*self.amplitude_m, *self.omega_rad_s)
 
+    def law_ref(self) -> LawRef:
+        """The law this config names, resolved (:func:`vslog.control.registry.resolve_law`)."""
+        return resolve_law(self.law)
+
+    @property
+    def law_name(self) -> str:
+        """The law's own name (its log is ``<law_name>.mcap``)."""
+        return self.law_ref().name
+
+    def projection(self) -> Projector:
+        """The secondary task's projection operator (:mod:`vslog.control.projector`)."""
+        return Projector(self.projector, *self.projector_switch)
+
     def make_law(self, scenario: Scenario) -> ServoLaw:
+        extra: dict[str, object] = {} if self.p_star is None else {
+            "p_star": np.asarray(self.p_star, dtype=float).reshape(-1, 3)}
+        if self.projector != "classic":  # a plug-in written before the option takes what it took
+            extra["projector"] = self.projection()
+        if self.pinv_threshold != defaults.PINV_THRESHOLD:
+            extra["rtol"] = self.pinv_threshold
         return make_law(self.law, scenario.nominal, self.s_star, lam=self.lam, gamma=self.gamma,
-                        interaction=self.interaction, depth=self.depth)
+                        interaction=self.interaction, depth=self.depth, **extra)
+
+    def with_law(self, law: ServoLaw) -> ExperimentConfig:
+        """This config with ``law``'s spec and its options (gains, interaction, depth, ``s*``):
+        what the log then records is what the law does."""
+        return replace(self, law=law_ref_of(type(law)).spec, lam=law.gain if law.gain is not None else law.lam,
+                       gamma=law.gamma, interaction=law.interaction.value, depth=depth_value(law.depth),
+                       s_star=tuple(float(x) for x in law.s_star))
 
     def to_dict(self) -> dict:
         # the fields one by one (asdict's deep copy of every tuple costs more than the run's
         # other metadata); a mutable value is still copied, as asdict would
         d = {f.name: copy.deepcopy(v) if isinstance(v := getattr(self, f.name), (list, dict)) else v
-             for f in fields(self)}
-        d["lambda"] = d.pop("lam")
+             for f in fields(self) if f.name not in _ONLY_WHEN_SET or getattr(self, f.name) is not None}
+        lam = d.pop("lam")
+        if isinstance(lam, AdaptiveGain):
+            d["lambda"], d["gain"] = lam.at_zero, lam.to_dict()
+        else:
+            d["lambda"] = lam
+        for name, default in _TASK_OPTION_DEFAULTS.items():  # a default run's record as it was
+            if d[name] == default:
+                del d[name]
         return d
+
+
+#: ExperimentConfig fields written in the metadata only when set (the paper's logs stay as they were).
+_ONLY_WHEN_SET = ("p_star", "stop_sumsq", "stop_px")
+#: ViSP's task options and their defaults: a config's record leaves them out when they are default.
+_TASK_OPTION_DEFAULTS: dict[str, object] = {"projector": "classic", "projector_switch": defaults.PROJECTOR_SWITCH,
+                                            "pinv_threshold": defaults.PINV_THRESHOLD,
+                                            "joint_limit_avoidance": None}
 
 
 @dataclass
@@ -120,11 +216,13 @@ class RunResult:
 
 
 def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend, law: ServoLaw,
-                 command_line: list[str] | None = None) -> dict:
+                 command_line: list[str] | None = None, law_ref: LawRef | None = None) -> dict:
     """What the ``vslog.run`` metadata record holds (``target``: only for a target other than
-    the shipped one-point ``point``, so that one-point logs stay as they were)."""
+    the shipped one-point ``point``, so that one-point logs stay as they were; ``law_plugin``:
+    only for a law that is not built in, :meth:`vslog.control.registry.LawRef.metadata`).
+    ``law_ref``: how the law was named (default: the config's law)."""
     meta = {
-        "law": config.law,
+        "law": law.name,
         "seed": config.seed,
         "vslog_version": vslog.__version__,
         "backend": backend.describe(),
@@ -137,15 +235,58 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
         "python": platform.python_version(),
         "numpy": np.__version__,
     }
+    plugin = (law_ref or config.law_ref()).metadata()
+    if plugin is not None:  # a built-in law's log stays as it was
+        meta["law_plugin"] = plugin
     target = getattr(backend, "target", None)
     if target is not None and (target.k > 1 or target.name != "point"):
         meta["target"] = {**target.to_dict(), "toml": target.source}
     return meta
 
 
+def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
+    """The law's command at the observation; lost features: the law's matrices at s* (p* stands
+    in for the ground truth of depth='true'), for the record. A non-finite twist is the law's
+    failure (ValueError)."""
+    if obs.valid:
+        cmd = law.command(obs.s, v_sec, obs.p_e_true)
+        if not np.isfinite(cmd.v).all():
+            raise ValueError(f"the law commanded a non-finite twist {cmd.v.tolist()}")
+        return cmd
+    return law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
+
+
+def _joint_limit_avoidance(jla: JointLimitAvoidance, law: ServoLaw, cmd: ServoCommand, backend: Backend,
+                           obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """ViSP's joint-limit avoidance (:mod:`vslog.control.joint_limits`): ``(q2, J_e q2)``, the
+    secondary joint velocity and its twist. In joint space the task's Jacobian is ``J1 = W J_e``,
+    its projection operator the law's (classic ``I - J1+ J1``, or large), the primary joint
+    velocity ``J_e+ v``. The backend realises ``J_e+ (v + J_e q2) + (I - J_e+ J_e) q2 = J_e+ v + q2``."""
+    J_e: np.ndarray = backend.joint_jacobian()  # type: ignore[attr-defined]  # an optional method
+    J1 = cmd.W @ J_e
+    P = law.projector.matrix(J1, cmd.e1, np.eye(J_e.shape[1]) - pinv(J1, law.rtol) @ J1)
+    q_limits = obs.q_limits
+    if q_limits is None:
+        raise ValueError("joint-limit avoidance: the backend gives no joint limits")
+    q2 = jla.joint_velocity(obs.q, pinv(J_e) @ cmd.v, q_limits, P)
+    return q2, J_e @ q2
+
+
+def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
+    """The command of iteration 0, checked against the law contract: a failure is
+    :class:`vslog.control.LawFailed` (bad input: nothing has been written yet)."""
+    try:
+        cmd = _command(law, obs, v_sec)
+        check_command(law, cmd)
+    except Exception as exc:  # noqa: BLE001 - whatever the law did, it is named
+        raise failure(law, exc, "at the first step") from None
+    return cmd
+
+
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
                    sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
-                   stop=None, keep_steps: bool = True) -> RunResult:
+                   stop=None, keep_steps: bool = True, extra_metadata: dict | None = None,
+                   law: ServoLaw | None = None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink (and to memory
     with ``keep_steps``; without it the run's memory stays flat: only the summary accumulates).
 
@@ -154,9 +295,32 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     ``progress``: optional callable ``progress(iteration, n_steps)``.
     ``stop``: optional callable, asked after each logged step; a reason (e.g. "interrupted")
     ends the run there, cleanly, with ``stopped_reason`` set to it.
+    ``extra_metadata``: entries added to the run metadata (an experiment file's record).
+    ``law``: a law instance to run instead of the config's (a :class:`vslog.control.ServoLaw`
+    built on the scenario's nominal rig); the config then takes its spec and options
+    (:meth:`ExperimentConfig.with_law`), so that the log records them.
+
+    The law's first command is evaluated before any sink begins: a law that raises there, or
+    gives back the wrong shapes, is :class:`vslog.control.LawFailed` with nothing written. A
+    law that raises later (or commands a non-finite twist) stops the run there with
+    ``stopped_reason = "law_error"`` (the error in the summary's ``law_error`` and an event),
+    everything before that step logged.
     """
-    law = config.make_law(scenario)
+    if law is None:
+        ref = config.law_ref()
+        law = config.make_law(scenario)
+    else:
+        if not isinstance(law, ServoLaw):
+            raise InvalidValue("law", f"must be a vslog.control.ServoLaw, got {type(law).__name__}")
+        ref = law_ref_of(type(law))
+        config = config.with_law(law)
     secondary = config.secondary_task()
+    jla = None
+    if config.joint_limit_avoidance is not None:
+        if not callable(getattr(backend, "joint_jacobian", None)):
+            raise InvalidValue("joint_limit_avoidance", f"needs a backend with joints and their Jacobian "
+                                                        f"(robosuite), not {getattr(backend, 'name', 'this one')}")
+        jla = JointLimitAvoidance(*config.joint_limit_avoidance)
     memory = MemorySink()
     summary_sink = SummarySink()
     all_sinks: list[RunSink] = [memory, summary_sink, *sinks] if keep_steps else [summary_sink, *sinks]
@@ -170,51 +334,76 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     # per-iteration cost of each stage; a backend may split its own ("physics", "render", ...)
     samples: dict[str, array] = {"backend": array("d"), "control": array("d"), "logging": array("d")}
     stopped: str | None = None
+    law_error: str | None = None
     t0 = time.perf_counter()
     obs: Observation = backend.reset(config.seed)
     t_backend = time.perf_counter() - t0
-    meta = run_metadata(config, scenario, backend, law, command_line)  # after reset: describe() is current
+    meta = run_metadata(config, scenario, backend, law, command_line, ref)  # after reset: describe() is current
+    if extra_metadata:
+        meta.update(extra_metadata)
+    # iteration 0's command, as the loop makes it, before any sink begins: a law failing at once writes nothing
+    v_sec0 = secondary((0 - config.positioning_steps) * dt) if config.positioning_steps == 0 else np.zeros(6)
+    first: ServoCommand | None = _first_command(law, obs, v_sec0)
     for sink in all_sinks:
         sink.begin(meta)
-    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {config.law}")
+    rule = config.stop_rule
+    positioning_end = config.positioning_steps  # the first secondary iteration (a stop rule moves it)
+    n_steps = config.steps
+    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {law.name}"
+          + (f", until {rule.kind} < {rule.threshold:g}" if rule is not None else ""))
     lost_run = 0
+    converged: int | None = None
+    cameras = scenario.true.frame_ids
     t_loop = time.perf_counter()
-    for k in range(config.steps):
-        phase = Phase.POSITIONING if k < config.positioning_steps else Phase.SECONDARY
-        if k == config.positioning_steps and k > 0:
+    k = -1
+    while (k := k + 1) < n_steps:
+        phase = Phase.POSITIONING if k < positioning_end else Phase.SECONDARY
+        if k == positioning_end and k > 0:
             event(obs.sim_time, "info", f"phase secondary: {config.secondary_steps} iterations")
         tc = time.perf_counter()
-        t_sec = (k - config.positioning_steps) * dt
+        t_sec = (k - positioning_end) * dt
         v_sec = secondary(t_sec) if phase is Phase.SECONDARY else np.zeros(6)
         valid = obs.valid
+        if valid and lost_run:
+            event(obs.sim_time, "info", f"features back after {lost_run} iterations")
+        elif not valid and lost_run == 0:
+            many = len(obs.extra_blobs) > 0
+            why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
+                            for i, pair in enumerate(obs.marker_blobs)
+                            for side, b in zip(cameras, pair, strict=True) if not b.valid)
+            event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
+        try:
+            if first is not None:
+                cmd, first = first, None
+            else:
+                cmd = _command(law, obs, v_sec)
+        except Exception as exc:  # noqa: BLE001 - the law's own failure ends the run, logged
+            law_error = f"{law.name} at iteration {k}: {type(exc).__name__}: {exc}"
+            stopped = "law_error"
+            event(obs.sim_time, "error", f"stopping: the law failed: {law_error}")
+            break
+        v_jla = v_ker = q2 = None
         if valid:
-            if lost_run:
-                event(obs.sim_time, "info", f"features back after {lost_run} iterations")
             lost_run = 0
-            cmd = law.command(obs.s, v_sec, obs.p_e_true)
             v = cmd.v
+            if jla is not None:  # the secondary task in joint space: its twist added to the law's
+                q2, v_jla = _joint_limit_avoidance(jla, law, cmd, backend, obs)
+                v = v + v_jla
+                v_ker = cmd.projector @ v
+            if rule is not None and phase is Phase.POSITIONING and rule.reached(law.rig, obs.s, law.s_star):
+                converged, positioning_end = k, k + 1
+                n_steps = positioning_end + config.secondary_steps
+                event(obs.sim_time, "info", f"converged at iteration {k}: {rule.kind} "
+                                            f"{rule.error(law.rig, obs.s, law.s_star):.6g} < {rule.threshold:g}")
         else:
-            if lost_run == 0:
-                many = len(obs.extra_blobs) > 0
-                why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
-                                for i, pair in enumerate(obs.marker_blobs)
-                                for side, b in zip("lr", pair, strict=True) if not b.valid)
-                event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
             lost_run += 1
-            # the law's matrices at s* (p* stands in for the ground truth of depth='true'), for the record
-            cmd = law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
             v = np.zeros(6)
-        step = ServoStep(
-            iteration=k, sim_time=obs.sim_time, phase=phase, law=config.law, valid=valid,
-            s=np.asarray(obs.s, dtype=float).copy(), s_star=law.s_star.copy(),
-            e1=cmd.e1 if valid else np.full_like(cmd.e1, np.nan),
-            z_hat=cmd.z_hat if valid else float("nan"),
-            z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
-            blobs=obs.blobs, v_cmd=v, v_meas=obs.v_meas, v_sec=v_sec, L=cmd.L, W=cmd.W,
-            W_singular_values=cmd.W_singular_values, W_rank=cmd.W_rank, W_kernel=cmd.W_kernel,
-            v_ker=cmd.v_ker if valid else np.zeros(6), v_range=cmd.v_range if valid else np.zeros(6),
-            q=obs.q, qdot=obs.qdot, p_e_true=np.asarray(obs.p_e_true, dtype=float).copy(),
-            extra_blobs=obs.extra_blobs)
+            v_jla = None if jla is None else np.zeros(6)
+        step = servo_step(law, cmd, iteration=k, sim_time=obs.sim_time, phase=phase, valid=valid, s=obs.s,
+                          v_sec=v_sec, v_cmd=v,
+                          z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
+                          blobs=obs.blobs, v_meas=obs.v_meas, q=obs.q, qdot=obs.qdot, p_e_true=obs.p_e_true,
+                          extra_blobs=obs.extra_blobs, v_ker=v_ker, v_jla=v_jla)
         tl = time.perf_counter()
         for sink in all_sinks:
             sink.write_step(step, obs)
@@ -225,7 +414,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
         for name, ms in getattr(backend, "last_stage_ms", {}).items():
             samples.setdefault(name, array("d")).append(ms / 1000.0)
         if progress is not None:
-            progress(k + 1, config.steps)
+            progress(k + 1, n_steps)
         if lost_run > n_lost_max:
             stopped = f"features lost for more than {config.lost_timeout_s:g} s"
             event(obs.sim_time, "error", f"stopping: {stopped}")
@@ -234,11 +423,15 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
             stopped = str(why)
             event(obs.sim_time, "warning", f"stopping: {stopped}")
             break
-        obs = backend.step(v)
+        obs = backend.step(v) if q2 is None else backend.step(v, qdot_null=q2)  # type: ignore[call-arg]
         t_backend = time.perf_counter() - tb
     t_end = time.perf_counter()
     summary = summary_sink.summary(t_end - t_loop, dt)
     summary["stopped_reason"] = stopped
+    if law_error is not None:
+        summary["law_error"] = law_error
+    if rule is not None:
+        summary["convergence"] = {"rule": rule.to_dict(), "iteration": converged}
     stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in samples.items()}
     stage_ms = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
     summary["stages_ms"] = stage_ms

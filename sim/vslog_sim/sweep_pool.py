@@ -12,8 +12,8 @@ one at a time). Each worker process ignores SIGINT (the driver decides what stop
 on one thread (one core each, as Ray's workers do) and ends itself as soon as the driver's
 process is gone (a killed driver leaves nothing running).
 
-This module is the workers' entry point and imports nothing heavy: numpy is loaded by the fork
-server, which starts with ``OMP_NUM_THREADS=1`` (unless the caller set it).
+This module is the workers' entry point and imports nothing heavy (no Ray); numpy is loaded by
+the fork server, which starts with ``OMP_NUM_THREADS=1`` (unless the caller set it).
 """
 
 from __future__ import annotations
@@ -42,7 +42,6 @@ def init_worker(driver_alive: Connection) -> None:
     """Each worker process's initializer (see the module's docstring). ``driver_alive``: the
     read end of a pipe whose only write end the driver holds: it reads the end of the pipe when
     the driver's process is gone, however it ended."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:

@@ -21,6 +21,7 @@ once. Every way of ending (done, interrupted, stopped, a full disk) merges the f
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import time
@@ -55,7 +56,8 @@ LOSSES_FLOOR = 10
 # -- planning -------------------------------------------------------------------------------------
 def _controller_key(spec: RunSpec) -> str:
     o = {k: v for k, v in spec.options.items() if k not in ("seed", "feature_noise")}
-    return repr((sorted(o.items()), sorted(spec.scenario["nominal"].items())))
+    nominal = spec.scenario.get("nominal", spec.scenario.get("camera"))  # a stereo rig's, or a camera list
+    return repr((sorted(o.items()), json.dumps(nominal, sort_keys=True)))
 
 
 def batch_size(todo: int, workers: int) -> int:

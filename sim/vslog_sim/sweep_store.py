@@ -75,7 +75,7 @@ def prepare_out_dir(spec: SweepSpec, out: Path, force: bool) -> np.ndarray:
     for stale in [*out.glob(".*.tmp.*"), *(out / PARTS).glob(".*.tmp.*")]:
         stale.unlink(missing_ok=True)  # a killed writer's temporary file (the caller holds the lock)
     try:
-        (out / PARTS).mkdir(exist_ok=True)
+        (out / PARTS).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise write_error(out / PARTS, exc) from None
     if not (out / COPY).exists():

@@ -15,6 +15,7 @@ same numbers with one recomputation for the batch), flattened with dots. A run t
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import socket
@@ -22,6 +23,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from vslog import defaults
+from vslog.keys import flatten
 from vslog.sweep.spec import RunSpec, make_scenario
 
 #: Row columns before the swept keys and the report's numbers.
@@ -34,52 +37,100 @@ KILL_HOOK = "VSLOG_SWEEP_TEST_KILL_RUN"
 
 
 # -- rows -----------------------------------------------------------------------------------------
-def flatten(d: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Every scalar of a JSON value, keyed by its dotted path (``phases.positioning.final_error_px[0]``).
-    A list of strings (``notes``) becomes one string joined by "; ". (``out``: the dict filled, in
-    place of one dict per level merged upwards.)"""
-    out = {} if out is None else out
-    if isinstance(d, dict):
-        for k, v in d.items():
-            key = f"{prefix}.{k}" if prefix else str(k)
-            if isinstance(v, (dict, list)):
-                flatten(v, key, out)
-            else:  # a scalar: no call for it (a report holds hundreds)
-                out[key] = v
-    elif isinstance(d, list):
-        if d and all(isinstance(x, str) for x in d):
-            out[prefix] = "; ".join(d)
-        elif not d:
-            out[prefix] = None
-        else:
-            for i, v in enumerate(d):
-                if isinstance(v, (dict, list)):
-                    flatten(v, f"{prefix}[{i}]", out)
-                else:
-                    out[f"{prefix}[{i}]"] = v
-    else:
-        out[prefix] = d
-    return out
+def experiment_config(spec: RunSpec, scenario=None):
+    """The run's :class:`ExperimentConfig`; a run of an experiment file (``run.experiment``)
+    takes its desired features from the experiment's goal (``scenario``: the run's)."""
+    from vslog.control import parse_gain
 
-
-def experiment_config(spec: RunSpec):
     from .experiment import ExperimentConfig
 
     o = spec.options
-    return ExperimentConfig(law=spec.law, s_star=tuple(float(x) for x in o["s_star"]), lam=float(o["lambda"]),
-                            gamma=float(o["gamma"]), positioning_steps=int(o["positioning_steps"]),
-                            secondary_steps=int(o["secondary_steps"]), interaction=o["interaction"],
-                            depth=o["depth"], seed=spec.seed)
+    s_star, p_star = tuple(float(x) for x in o["s_star"]), None
+    if "experiment" in o:
+        poses = _experiment_poses(spec, make_scenario(spec.scenario) if scenario is None else scenario)
+        s_star, p_star = poses.s_star, poses.p_star
+    return ExperimentConfig(law=spec.law, s_star=s_star, lam=parse_gain(o["gain"]) if "gain" in o
+                            else float(o["lambda"]), gamma=float(o["gamma"]),
+                            positioning_steps=int(o["positioning_steps"]), secondary_steps=int(o["secondary_steps"]),
+                            interaction=o["interaction"], depth=o["depth"], seed=spec.seed, p_star=p_star,
+                            stop_sumsq=o.get("stop_sumsq"), stop_px=o.get("stop_px"), **task_options(o))
+
+
+def task_options(o: dict) -> dict:
+    """The ExperimentConfig fields of ViSP's task options a run's options set (docs/laws.md)."""
+    rho, rho1, tune = defaults.JOINT_LIMIT_AVOIDANCE
+    e0, e1 = o.get("projector_switch", defaults.PROJECTOR_SWITCH)
+    jla = (float(o.get("jla_rho", rho)), float(o.get("jla_rho1", rho1)), float(o.get("jla_lambda_tune", tune)))
+    return {"projector": o.get("projector", "classic"), "projector_switch": (float(e0), float(e1)),
+            "pinv_threshold": float(o.get("pinv_threshold", defaults.PINV_THRESHOLD)),
+            "joint_limit_avoidance": jla if o.get("joint_limit_avoidance") else None}
+
+
+def task_option_args(o: dict) -> list[str]:
+    """``vslog run``'s options for the ViSP task options a run sets."""
+    out: list[str] = []
+    for key, option in (("projector", "--projector"), ("pinv_threshold", "--pinv-threshold"),
+                        ("jla_rho", "--jla-rho"), ("jla_rho1", "--jla-rho1"), ("jla_lambda_tune", "--jla-lambda-tune")):
+        if key in o:
+            out += [option, o[key] if isinstance(o[key], str) else repr(float(o[key]))]
+    if "projector_switch" in o:
+        out += ["--projector-switch", *(repr(float(x)) for x in o["projector_switch"])]
+    if o.get("joint_limit_avoidance"):
+        out.append("--joint-limit-avoidance")
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _experiment(name: str):
+    from vslog.experiment_file import load_experiment
+
+    return load_experiment(name)
+
+
+def _experiment_target(spec: RunSpec):
+    from vslog.target import load_target
+
+    o = spec.options
+    exp = _experiment(o["experiment"]) if "experiment" in o else None
+    if "target" in o:
+        return load_target(o["target"])
+    return exp.target if exp is not None and exp.target is not None else None
+
+
+def _experiment_poses(spec: RunSpec, scenario):
+    from vslog.experiment_file import run_poses
+    from vslog.target import load_target
+
+    exp = _experiment(spec.options["experiment"])
+    target = _experiment_target(spec) or load_target("point")
+    return run_poses(scenario, target, exp.start_c_T_o, exp.goal_c_T_o, spec.options.get("s_star"))
+
+
+def kinematic_backend(spec: RunSpec, scenario):
+    """The kinematic backend of one run (an experiment's target, start pose and period)."""
+    from .backend import DT
+    from .kinematic import KinematicBackend
+
+    o = spec.options
+    if "experiment" not in o and "period" not in o:
+        return KinematicBackend(scenario, feature_noise_px=o["feature_noise"])
+    target = _experiment_target(spec)
+    poses = _experiment_poses(spec, scenario) if "experiment" in o else None
+    return KinematicBackend(scenario, feature_noise_px=o["feature_noise"], target=target,
+                            dt=float(o.get("period", DT)), e_T_object=None if poses is None else poses.e_T_object,
+                            integration=o.get("integration", "exact"))
 
 
 def command_line(spec: RunSpec) -> list[str]:
     """The ``vslog run`` command that repeats this run alone (its calibration: ``scenario.toml``)."""
     o = spec.options
-    return ["vslog", "run", "--backend", o["backend"], "--law", spec.law, "--calibration", "scenario.toml",
+    exp = ["--experiment", o["experiment"]] if "experiment" in o else []
+    return ["vslog", "run", *exp, "--backend", o["backend"], "--law", spec.law, "--calibration", "scenario.toml",
             "--positioning-steps", str(o["positioning_steps"]), "--secondary-steps", str(o["secondary_steps"]),
             "--lambda", repr(float(o["lambda"])), "--gamma", repr(float(o["gamma"])),
             "--s-star", *(repr(float(x)) for x in o["s_star"]), "--interaction", o["interaction"],
-            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"]))]
+            "--depth", o["depth"], "--seed", str(spec.seed), "--feature-noise", repr(float(o["feature_noise"])),
+            *task_option_args(o)]
 
 
 def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | None = None,
@@ -91,6 +142,7 @@ def _row(spec: RunSpec, node: str, report: dict | None = None, *, status: str | 
         row.update(status="failed", error=error)
         return row
     row.update(status=status or ("ok" if report.get("stopped_reason") is None else "stopped_early"), error=None)
+    row["law"] = report.get("law", spec.law)  # the law's name (a plug-in's spec names it in command_line)
     for k, v in flatten(report).items():
         row.setdefault(k, v)
     return row
@@ -142,7 +194,7 @@ def _single_run(spec: RunSpec, backend, scenario, keep_logs: bool, tmp_dir: str)
 
     from .experiment import run_experiment
 
-    cfg = experiment_config(spec)
+    cfg = experiment_config(spec, scenario)
     sinks: list = []
     path = None
     if keep_logs:
@@ -174,10 +226,10 @@ def batch_run_data(batch, b: int, command_line: list[str] | None = None):
 
 
 def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[list[dict], dict[str, bytes]]:
-    """A kinematic batch's body: the batch through the batched engine (or, with logs, one by one)."""
+    """A kinematic batch's body: the batch through the batched engine (or, with logs, or for what
+    that engine does not simulate, one by one)."""
     import tempfile
 
-    from .kinematic import KinematicBackend
     from .kinematic_batch import BatchRun, run_batch
 
     _fault_hook(specs)
@@ -190,12 +242,24 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
             todo.append((spec, make_scenario(spec.scenario)))
         except Exception as exc:  # noqa: BLE001 - a drawn value that makes no valid scenario
             rows.append(_row(spec, node, error=_error(exc)))
+    from .kinematic_batch import batchable
+
+    alone = [(spec, sc) for spec, sc in todo if "experiment" in spec.options or "period" in spec.options
+             or not batchable(sc, experiment_config(spec, sc))]
+    if alone and not keep_logs:  # what the batched engine does not simulate: the ordinary loop, run by run
+        for spec, sc in alone:
+            try:
+                rows.append(_single_run(spec, kinematic_backend(spec, sc), sc, False, "")[0])
+            except Exception as exc:  # noqa: BLE001
+                rows.append(_row(spec, node, error=_error(exc)))
+        todo = [x for x in todo if x not in alone]
+        if not todo:
+            return rows, logs
     if keep_logs:
         with tempfile.TemporaryDirectory() as tmp:
             for spec, sc in todo:
                 try:
-                    row, data = _single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                            sc, True, tmp)
+                    row, data = _single_run(spec, kinematic_backend(spec, sc), sc, True, tmp)
                     rows.append(row)
                     if data is not None:
                         logs[spec.run_id] = data
@@ -208,8 +272,7 @@ def run_kinematic_batch(specs: list[RunSpec], keep_logs: bool = False) -> tuple[
     except Exception:  # noqa: BLE001 - one run broke the batch: run them alone to find which
         for spec, sc in todo:
             try:
-                rows.append(_single_run(spec, KinematicBackend(sc, feature_noise_px=spec.options["feature_noise"]),
-                                        sc, False, "")[0])
+                rows.append(_single_run(spec, kinematic_backend(spec, sc), sc, False, "")[0])
             except Exception as exc:  # noqa: BLE001
                 rows.append(_row(spec, node, error=_error(exc)))
         return rows, logs

@@ -1,8 +1,9 @@
 """The ``vslog`` command line: one entry point, one module per command (imported lazily so that
 ``vslog --help`` and the light commands never import robosuite, MuJoCo or Rerun).
 
-Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 141 when the
-reader of stdout closed the pipe early (``| head``), quietly.
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, no traceback); 130 after
+Ctrl-C or SIGTERM (nothing half-written is left); 141 when the reader of stdout closed the pipe
+early (``| head``), quietly.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 #: command -> (module, one-line help). Each module has ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -24,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("vslog.cli.compare_cmd", "step-aligned differences of two runs with tolerances; metadata changes"),
     "import": ("vslog.cli.import_cmd", "a ROS 2 recording (rosbag2 / .mcap) -> a run log DIR/<law>.mcap"),
     "export": ("vslog.cli.export_cmd", "a run log -> a ROS 2 bag (--ros2) or a table of steps (--parquet, --csv)"),
+    "replay": ("vslog.cli.replay_cmd", "what another law would have commanded at every step of a run (open loop): "
+               "DIR/<law>.mcap"),
     "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
     "sweep": ("vslog.cli.sweep_cmd",
               "run a sweep file (grid x Monte Carlo) here or on Ray: one table, DIR/results.parquet"),
@@ -55,12 +59,16 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args._argv = list(sys.argv[1:] if argv is None else argv)  # which options were given (vslog run --from)
     if args.command is None:
         parser.print_help(sys.stderr)
         print("vslog: error: a command is needed (see the list above; vslog COMMAND --help)", file=sys.stderr)
         return 2
+    from vslog.cli._stop_signals import interrupt_on
+
     try:
-        status = int(importlib.import_module(args._module).run(args) or 0)
+        with interrupt_on(signal.SIGINT, signal.SIGTERM):  # ``kill PID`` as Ctrl-C: nothing half-written is left
+            status = int(importlib.import_module(args._module).run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
     except BrokenPipeError:

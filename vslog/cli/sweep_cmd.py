@@ -14,7 +14,7 @@ from pathlib import Path
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (docs/sweeps.md), or a shipped sweep by name: "
-                   "right_camera_errors, right_camera_monte_carlo")
+                   "right_camera_errors, right_camera_monte_carlo, right_camera_sobol")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="results directory; a rerun on the same DIR skips the runs already done")
     p.add_argument("--address", metavar="HOST:PORT",
@@ -32,16 +32,23 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from vslog.cli._stop_signals import interrupt_on
+    from vslog.control import resolve_law
     from vslog.dir_lock import DirectoryInUse
-    from vslog.errors import BadInput
+    from vslog.errors import BadInput, InvalidValue
     from vslog.sweep import load_sweep
 
     spec = load_sweep(args.sweep)
-    if args.address:
-        import importlib.util
+    for law in spec.law_specs():  # a plug-in that does not import is bad input before anything runs
+        try:
+            resolve_law(law)
+        except InvalidValue as exc:
+            raise BadInput(f"{args.sweep}: run.law {exc.problem}") from None
+    import importlib.util
 
-        if importlib.util.find_spec("ray") is None:
-            raise BadInput("vslog sweep --address needs Ray: install the extra vslog[sweep]")
+    if args.address and importlib.util.find_spec("ray") is None:
+        raise BadInput("vslog sweep --address needs Ray: install the extra vslog[sweep]")
+    if spec.design is not None and importlib.util.find_spec("SALib") is None:
+        raise BadInput(f"{args.sweep}: a [{spec.design.method}] design needs SALib: install the extra vslog[sweep]")
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli._console import make_console

@@ -29,9 +29,7 @@ from ._records import MAGIC
 from ._scanner import ChunkRef, CorruptLog, Scan
 from .errors import LogError
 from .schemas import (
-    CAMERAS,
     EVENTS_TOPIC,
-    IMAGE_TOPICS,
     LEVEL_NAMES,
     RUN_METADATA,
     STEP_TOPIC,
@@ -41,6 +39,8 @@ from .schemas import (
     FrameTransforms,
     Log,
     RawImage,
+    image_topic,
+    rig_cameras,
 )
 from .step_decoding import decode_steps
 
@@ -218,18 +218,19 @@ class RunLog:
                                     v=float(a["blob_v"][i, j]), area=float(a["blob_area"][i, j]),
                                     aspect_ratio=float(a["blob_aspect_ratio"][i, j]),
                                     orientation=float(a["blob_orientation"][i, j]),
-                                    reason=str(a["blob_reason"][i, j])) for j in range(2))
+                                    reason=str(a["blob_reason"][i, j])) for j in range(a["blob_valid"].shape[1]))
             phase = int(a["phase"][i])
             yield ServoStep(
                 iteration=int(a["iteration"][i]), sim_time=float(a["sim_time"][i]),
                 phase=Phase(phase) if phase in Phase._value2member_map_ else phase,  # type: ignore[arg-type]
                 law=self.law,
                 valid=bool(a["valid"][i]), s=a["s"][i], s_star=a["s_star"][i], e1=a["e1"][i],
-                z_hat=float(a["z_hat"][i]), z_true=float(a["z_true"][i]), blobs=blobs,  # type: ignore[arg-type]
+                z_hat=float(a["z_hat"][i]), z_true=float(a["z_true"][i]), blobs=blobs,
                 v_cmd=a["v_cmd"][i], v_meas=a["v_meas"][i], v_sec=a["v_sec"][i], L=a["L"][i], W=a["W"][i],
                 W_singular_values=a["W_singular_values"][i], W_rank=rank, W_kernel=kernel,
                 v_ker=a["v_ker"][i], v_range=a["v_range"][i], q=a["q"][i], qdot=a["qdot"][i],
-                p_e_true=a["p_e_true"][i], extra_blobs=_extra_blobs(a, i))
+                p_e_true=a["p_e_true"][i], extra_blobs=_extra_blobs(a, i),
+                **({"v_jla": a["v_jla"][i]} if "v_jla" in a else {}))
 
     def __len__(self) -> int:
         return self.n_steps
@@ -244,32 +245,24 @@ class RunLog:
     @cached_property
     def frames(self) -> dict[str, np.ndarray]:
         """Frame name -> (n, 4, 4) world poses at each step (NaN where a step has none)."""
-        out: dict[str, np.ndarray] = {}
-        n = self.n_steps
+        decoded = self._tf_messages()
+        trees = {tuple((tr.child_frame_id, tr.parent_frame_id) for tr in msg) for _, msg in decoded}
+        if len(trees) == 1:  # every message the same tree (vslog's logs): all steps at once
+            return _world_poses(decoded, trees.pop(), self.n_steps)
+        return _world_poses_each(decoded, self.n_steps)
+
+    def _tf_messages(self) -> list[tuple[int, Any]]:
+        """(step, transforms) of every /tf message at or after the first step, in log order."""
+        decoded = []
         for t, data in self._tf:
             i = self._step_index(t)
             if i is None:
                 continue
             try:
-                transforms = FrameTransforms.FromString(data).transforms
+                decoded.append((i, FrameTransforms.FromString(data).transforms))
             except DecodeError:
                 raise LogError(f"{self.path}: a {TF_TOPIC} message does not decode: the file is corrupt") from None
-            R = quat_to_matrix(np.array([(tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
-                                         for tr in transforms], dtype=float).reshape(-1, 4))
-            rel: dict[str, tuple[str, np.ndarray]] = {}
-            for tr, R_k in zip(transforms, R, strict=True):
-                T = np.eye(4)
-                T[:3, :3] = R_k
-                T[:3, 3] = (tr.translation.x, tr.translation.y, tr.translation.z)
-                rel[tr.child_frame_id] = (tr.parent_frame_id, T)
-            world: dict[str, np.ndarray | None] = {}
-            for name in rel:
-                w_T = _resolve(name, rel, world)
-                if w_T is not None:
-                    if name not in out:
-                        out[name] = np.full((n, 4, 4), np.nan)
-                    out[name][i] = w_T
-        return out
+        return decoded
 
     def _step_index(self, t: int) -> int | None:
         """The step logged at ``t`` ns, else the last one before it."""
@@ -297,10 +290,21 @@ class RunLog:
         return self._rig("true_rig")
 
     def _rig(self, key: str):
-        from vslog.model import StereoRig
+        from vslog.model import Rig
 
         d = self.metadata.get(key)
-        return StereoRig.from_dict(d) if isinstance(d, dict) else None
+        return Rig.from_dict(d) if isinstance(d, dict) else None
+
+    @cached_property
+    def cameras(self) -> tuple[str, ...]:
+        """The cameras' frame ids in rig order (``l``, ``r`` for a stereo rig; ``c0``, ... otherwise):
+        what :meth:`image` and :meth:`n_images` take."""
+        return tuple(c for c, _ in self._camera_names)
+
+    @cached_property
+    def _camera_names(self) -> tuple[tuple[str, str], ...]:
+        rig = self.calibration_nominal if "nominal_rig" in self.metadata else self.calibration_true
+        return rig_cameras(rig)
 
     # -- images ---------------------------------------------------------------------------
     def image_steps(self, camera: str) -> np.ndarray:
@@ -359,24 +363,31 @@ class RunLog:
             img = np.repeat(img, 3, axis=2)
         return np.ascontiguousarray(img[..., :3])
 
+    def _image_topic(self, camera: str) -> str:
+        names = dict(self._camera_names)
+        if camera not in names:
+            raise ValueError(f"camera must be one of {tuple(names)}, got {camera!r}")
+        return image_topic(names[camera])
+
     def _image_schema(self, camera: str) -> str | None:
+        topic = self._image_topic(camera)
         for ch in self._scan.channels.values():
-            if ch.topic == IMAGE_TOPICS[camera]:
+            if ch.topic == topic:
                 s = self._scan.schemas.get(ch.schema_id)
                 return s.name if s else None
         return None
 
     def _image_refs(self, camera: str) -> list[_ImageRef]:
-        if camera not in CAMERAS:
-            raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
+        self._image_topic(camera)  # a known camera
         if self._images is None:
             self._images = self._index_images()
         return self._images.get(camera, [])
 
     def _index_images(self) -> dict[str, list[_ImageRef]]:
         """Image positions from the chunks' message indexes (no image is decompressed)."""
-        ids = {ch.id: c for ch in self._scan.channels.values() for c in CAMERAS if ch.topic == IMAGE_TOPICS[c]}
-        out: dict[str, list[_ImageRef]] = {c: [] for c in CAMERAS}
+        topics = {image_topic(name): c for c, name in self._camera_names}
+        ids = {ch.id: topics[ch.topic] for ch in self._scan.channels.values() if ch.topic in topics}
+        out: dict[str, list[_ImageRef]] = {c: [] for c in self.cameras}
         for k, ref in enumerate(self._scan.chunks):
             if ref.channels is None:
                 raw = self._chunk(k)
@@ -448,6 +459,77 @@ def _resolve(name: str, rel: dict[str, tuple[str, np.ndarray]], world: dict[str,
     base = _resolve(parent, rel, world, depth + 1)
     world[name] = None if base is None else base @ T
     return world[name]
+
+
+def _world_poses_each(decoded: list, n: int) -> dict[str, np.ndarray]:
+    """:attr:`RunLog.frames` message by message (``decoded``: (step, transforms) in log order),
+    for logs whose tree changes from message to message."""
+    out: dict[str, np.ndarray] = {}
+    for i, transforms in decoded:
+        R = quat_to_matrix(np.array([(tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
+                                     for tr in transforms], dtype=float).reshape(-1, 4))
+        rel: dict[str, tuple[str, np.ndarray]] = {}
+        for tr, R_k in zip(transforms, R, strict=True):
+            T = np.eye(4)
+            T[:3, :3] = R_k
+            T[:3, 3] = (tr.translation.x, tr.translation.y, tr.translation.z)
+            rel[tr.child_frame_id] = (tr.parent_frame_id, T)
+        world: dict[str, np.ndarray | None] = {}
+        for name in rel:
+            w_T = _resolve(name, rel, world)
+            if w_T is not None:
+                if name not in out:
+                    out[name] = np.full((n, 4, 4), np.nan)
+                out[name][i] = w_T
+    return out
+
+
+def _world_poses(decoded: list, tree: tuple[tuple[str, str], ...], n: int) -> dict[str, np.ndarray]:
+    """:attr:`RunLog.frames` of messages that all hold the same tree (child, parent pairs, in the
+    same order): each frame's relative poses stacked over the messages, chained to the world by
+    one batched product per frame, the message logged last at a step winning, as one by one."""
+    steps = np.array([i for i, _ in decoded], dtype=np.int64)
+    keep = np.unique(len(steps) - 1 - np.unique(steps[::-1], return_index=True)[1])  # last message per step
+    steps = steps[keep]
+    raw = np.array([[(tr.translation.x, tr.translation.y, tr.translation.z, tr.rotation.x, tr.rotation.y,
+                      tr.rotation.z, tr.rotation.w) for tr in decoded[j][1]] for j in keep], dtype=float)
+    raw = raw.reshape(len(keep), len(tree), 7)
+    T = np.zeros((len(keep), len(tree), 4, 4))
+    T[..., :3, :3] = quat_to_matrix(raw[..., 3:])
+    T[..., :3, 3] = raw[..., :3]
+    T[..., 3, 3] = 1.0
+    rel = {child: (parent, T[:, k]) for k, (child, parent) in enumerate(tree)}  # a later duplicate wins
+    world: dict[str, np.ndarray | None] = {}
+
+    def resolve(name: str, depth: int = 0) -> np.ndarray | None:
+        if name == "world":
+            return np.broadcast_to(np.eye(4), (len(keep), 4, 4))
+        if name in world:
+            return world[name]
+        if name not in rel or depth > 32:
+            return None
+        parent, rel_T = rel[name]
+        base = resolve(parent, depth + 1)
+        world[name] = None if base is None else base @ rel_T
+        return world[name]
+
+    out: dict[str, np.ndarray] = {}
+    for name in rel:
+        w_T = resolve(name)
+        if w_T is not None:
+            out[name] = np.full((n, 4, 4), np.nan)
+            out[name][steps] = w_T
+    return out
+
+
+def read_metadata(path: str | os.PathLike) -> dict:
+    """The run metadata (the ``vslog.run`` record) of a log, without reading its steps: the
+    structure is scanned (a damaged one is :class:`LogError`), no chunk is decompressed."""
+    path = Path(path)
+    f, size = _open_checked(path)
+    with f:
+        sc = scan(path, f, size, check_data_crc=False)
+        return decode_metadata(path, sc).get(RUN_METADATA, {})
 
 
 def read_run(path: str | os.PathLike) -> RunLog:
@@ -534,17 +616,18 @@ def _check_rigs(path: Path, run: RunLog) -> None:
             try:
                 run._rig(key)
             except (KeyError, TypeError, ValueError, IndexError) as exc:
-                raise LogError(f"{path}: damaged metadata: {RUN_METADATA} {key!r} is not a stereo rig "
+                raise LogError(f"{path}: damaged metadata: {RUN_METADATA} {key!r} is not a rig "
                                f"({exc!r})") from None
 
 
 def _extra_blobs(a: dict[str, np.ndarray], i: int) -> tuple:
-    """Markers 1..k-1 of step ``i`` as (left, right) :class:`BlobStats` pairs (empty for one point)."""
+    """Markers 1..k-1 of step ``i`` as per-camera :class:`BlobStats` tuples (empty for one point)."""
     if "markers_valid" not in a:
         return ()
-    k = a["markers_valid"].shape[1]
+    k, n_cam = a["markers_valid"].shape[1:]
     return tuple(tuple(BlobStats(valid=bool(a["markers_valid"][i, m, j]), u=float(a["markers_u"][i, m, j]),
                                  v=float(a["markers_v"][i, m, j]), area=float(a["markers_area"][i, m, j]),
                                  aspect_ratio=float(a["markers_aspect_ratio"][i, m, j]),
                                  orientation=float(a["markers_orientation"][i, m, j]),
-                                 reason=str(a["markers_reason"][i, m, j])) for j in range(2)) for m in range(1, k))
+                                 reason=str(a["markers_reason"][i, m, j])) for j in range(n_cam))
+                 for m in range(1, k))

@@ -3,17 +3,18 @@
     [run]                 any ``vslog run`` option by its long name ('-' written '_')
     [[grid]]              key = "scenario.<toml path>" or "run.<option>", values = [...]
     [random]              samples, seed; [[random.param]] key, uniform = [lo, hi] | normal = [mean, std]
+    [sobol] | [morris]    a global sensitivity design (vslog.sweep.sensitivity), params as [random]'s
 
-The runs are the product ``grid x samples x laws``, numbered in that order (a run's ``index``):
-point ``p`` is grid combination ``p // samples`` (the last axis fastest) with draw ``p % samples``,
-and each point has one run per law. Any run is made from its index alone
-(:meth:`SweepSpec.run_at`), so that a resumed sweep skips what is done without expanding it.
-Each run's configuration is a plain dict (its ``[run]`` options and its full scenario table); its
-``run_id`` is a hash of that dict, seed included, and its seed is derived from the base seed and
-the configuration *without* the law (both laws of one point see the same noise). A sweep's
-identity (:attr:`SweepSpec.fingerprint`) is a hash of its expanded configuration, not of its
-text. Everything is validated on load: a bad sweep fails with one
-:class:`vslog.errors.BadInput` line before any run starts.
+The runs are the product ``grid x samples x laws`` (with a design: its points x laws), numbered
+in that order (a run's ``index``): point ``p`` is grid combination ``p // samples`` (the last axis
+fastest) with draw ``p % samples``, or a design's row ``p``, and each point has one run per law.
+Any run is made from its index alone (:meth:`SweepSpec.run_at`), so that a resumed sweep skips
+what is done without expanding it. Each run's configuration is a plain dict (its ``[run]``
+options and its full scenario table); its ``run_id`` is a hash of that dict, seed included, and
+its seed is derived from the base seed and the configuration *without* the law (both laws of one
+point see the same noise). A sweep's identity (:attr:`SweepSpec.fingerprint`) is a hash of its
+expanded configuration, not of its text. Everything is validated on load: a bad sweep fails with
+one :class:`vslog.errors.BadInput` line before any run starts.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,43 +32,17 @@ import numpy as np
 
 from vslog import defaults
 from vslog.errors import BadInput
-from vslog.scenario import ScenarioError, load_scenario, scenario_from_table
-from vslog.tomlfile import parse_toml, read_text
+from vslog.run_options import RUN_OPTIONS
+from vslog.run_options import is_integer as _int
+from vslog.run_options import is_number as _num
+from vslog.scenario import ScenarioError, load_scenario, scenario_from_table, scenario_table
+from vslog.tomlfile import dump_toml, parse_toml, read_text
+
+from .sensitivity import METHODS, Design, parse_design
 
 #: ``law = "both"``: one run per law, in this order.
 LAWS = defaults.BOTH_LAWS
 
-
-def _num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-#: ``[run]`` options: name -> (check, what it must be, default). Those of ``vslog run`` that
-#: describe a run (not where it is written or how it is shown).
-RUN_OPTIONS: dict[str, tuple[Any, str, Any]] = {
-    "law": (lambda v: v in (*LAWS, "both"), "one of stacked_mono, real_stereo, both", "both"),
-    "calibration": (lambda v: isinstance(v, str) and v != "", "a scenario name or file", "rough"),
-    "backend": (lambda v: v in ("kinematic", "robosuite"), "kinematic or robosuite", "kinematic"),
-    "positioning_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
-                          defaults.POSITIONING_STEPS),
-    "secondary_steps": (lambda v: _int(v) and 0 <= v <= defaults.MAX_STEPS, "an integer >= 0",
-                        defaults.SECONDARY_STEPS),
-    "lambda": (lambda v: _num(v) and v > 0, "a number > 0", defaults.LAMBDA),
-    "gamma": (_num, "a finite number", defaults.GAMMA),
-    "s_star": (lambda v: isinstance(v, list) and len(v) == 4 and all(_num(x) for x in v), "4 numbers",
-               list(defaults.S_STAR_PX)),
-    "interaction": (lambda v: v in ("desired", "current", "mean"), "desired, current or mean", "desired"),
-    "depth": (lambda v: v in ("estimated", "true"), "estimated or true", "estimated"),
-    "seed": (lambda v: _int(v) and v >= 0, "an integer >= 0", 0),
-    "feature_noise": (lambda v: _num(v) and v >= 0, "a number >= 0 (px)", 0.0),
-    "images": (lambda v: v in ("jpeg", "png", "raw", "none"), "jpeg, png, raw or none", "none"),
-    "image_every": (lambda v: _int(v) and v >= 1, "an integer >= 1", 1),
-    "jpeg_quality": (lambda v: _int(v) and 1 <= v <= 100, "an integer in 1..100", 90),
-}
 
 #: A normal draw ``mean + std z`` stays within ``|mean| + NORMAL_REACH std`` (numpy's normals
 #: never come near 40 standard deviations): that bound must be a finite number.
@@ -130,14 +104,17 @@ class SweepSpec:
     random_seed: int = 0
     params: tuple[RandomParam, ...] = ()
     laws: tuple[str, ...] = field(default=LAWS)
+    design: Design | None = None  # [sobol] or [morris] (alone: no grid, no [random])
 
     @property
     def keys(self) -> list[str]:
         """The swept keys, grid first, in file order (the results' value columns)."""
-        return [a.key for a in self.grid] + [p.key for p in self.params]
+        return [a.key for a in self.grid] + [p.key for p in self.params] + (self.design.keys if self.design else [])
 
     @property
     def n_points(self) -> int:
+        if self.design is not None:
+            return len(self.design)
         return math.prod(len(a.values) for a in self.grid) * max(self.samples, 1)
 
     @property
@@ -149,19 +126,33 @@ class SweepSpec:
     def __len__(self) -> int:
         return self.n_points * self.laws_per_point
 
+    def law_specs(self) -> list[str]:
+        """Every law the sweep's runs name (to check they import before anything runs)."""
+        named = {v for a in self.grid if a.key == "run.law" for v in a.values}
+        if not named:
+            law = self.base_options["law"]
+            named = set(self.laws) if law == "both" else {law}
+        return sorted(named)
+
     @property
     def config(self) -> dict[str, Any]:
         """The expanded configuration: everything the runs are made of, and nothing of the file's
         text or where it lies. The base ``[run]`` options (``calibration`` as written), the base
         scenario's full table (the calibration file's contents, every default written out), the
-        grid axes and the draws. Two sweeps with the same configuration have the same runs, in
-        the same order."""
+        grid axes, the draws and the design. Two sweeps with the same configuration have the same
+        runs, in the same order."""
         random = None
         if self.samples:
             random = {"samples": self.samples, "seed": self.random_seed,
                       "param": [{"key": p.key, p.dist: [p.a, p.b]} for p in self.params]}
+        design = None
+        if self.design is not None:
+            d = self.design
+            design = {"method": d.method, "samples": d.samples, "seed": d.seed, "second_order": d.second_order,
+                      "levels": d.levels, "param": [{"key": p.key, p.dist: [p.a, p.b]} for p in d.params]}
         return {"run": self.base_options, "scenario": self.base_scenario,
-                "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid], "random": random}
+                "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid], "random": random,
+                "design": design}
 
     @property
     def fingerprint(self) -> str:
@@ -170,9 +161,11 @@ class SweepSpec:
         return _hash(self.config)
 
     def point_values(self, p: int) -> dict[str, Any]:
-        """The swept values of point ``p``: grid combination ``p // samples`` (the last axis
-        fastest, as ``itertools.product``), draw ``p % samples`` (``default_rng([seed, draw])``,
-        parameters in file order)."""
+        """The swept values of point ``p``: a design's row ``p`` (in its order: its analysis needs
+        it), or grid combination ``p // samples`` (the last axis fastest, as ``itertools.product``)
+        with draw ``p % samples`` (``default_rng([seed, draw])``, parameters in file order)."""
+        if self.design is not None:
+            return dict(zip(self.design.keys, map(float, self.design.points()[p]), strict=True))
         combo, j = divmod(p, max(self.samples, 1))
         digits: list[int] = []
         for axis in reversed(self.grid):
@@ -327,47 +320,30 @@ def apply_values(options: dict, scenario: dict, values: dict[str, Any]) -> tuple
     return options, scenario
 
 
+def _experiment_base(options: dict, run: dict, origin: str, base_dir: Path | None):
+    """``[run] experiment = ...``: the options take the experiment's ``[run]`` where the sweep's
+    own ``[run]`` does not set them; the experiment's scenario (None: it names none) is returned.
+    The experiment is named in the options by the path it was found at (a runner loads it again)."""
+    from vslog.experiment_file import SHIPPED, ExperimentError, load_experiment
+
+    name = str(options["experiment"])
+    if name not in SHIPPED and base_dir is not None and not Path(name).is_absolute() and (base_dir / name).is_file():
+        name = str(base_dir / name)
+    try:
+        exp = load_experiment(name)
+    except ExperimentError as exc:
+        raise BadInput(f"{origin}: run.experiment: {exc}") from None
+    for k, v in exp.options.items():
+        if k not in run:
+            options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
+    options["experiment"] = name
+    return exp.scenario
+
+
 # -- scenario tables ----------------------------------------------------------------------------
 def full_scenario_table(name_or_path: str) -> dict[str, Any]:
     """The scenario's TOML table with every default written out (so that every value has a path)."""
-    sc = load_scenario(name_or_path)
-    d = tomllib.loads(sc.source)
-    nom = sc.nominal
-    out: dict[str, Any] = {"name": sc.name, "description": sc.description,
-                           "nominal": {"fu": nom.fu, "fv": nom.fv, "baseline": nom.baseline,
-                                       "width": nom.width, "height": nom.height}, "true": {}}
-    for side in ("left", "right"):
-        cam = d.get("true", {}).get(side, {})
-        out["true"][side] = {
-            "position_offset_m": [float(x) for x in cam.get("position_offset_m", [0.0, 0.0, 0.0])],
-            "rotation_offset_deg": [float(x) for x in cam.get("rotation_offset_deg", [0.0, 0.0, 0.0])],
-            "focal_px": [float(x) for x in cam.get("focal_px", [nom.fu, nom.fv])]}
-    out["start"] = {"object_in_e_m": [float(x) for x in sc.object_in_e]}
-    return out
-
-
-def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
-    """TOML text of a scenario-like table (scalars and lists of numbers, nested tables)."""
-    def val(v) -> str:
-        if type(v) is float:  # the common case first (every number of a scenario table)
-            return repr(v)
-        if type(v) is list:
-            return "[" + ", ".join(map(val, v)) + "]"
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(float(v)) if isinstance(v, float) else str(v)
-
-    lines = [f"{k} = {val(v)}" for k, v in d.items() if not isinstance(v, dict)]
-    for k, v in d.items():
-        if isinstance(v, dict):
-            name = f"{prefix}{k}"
-            lines.append(f"\n[{name}]")
-            lines.append(dump_toml(v, name + "."))
-    return "\n".join(x for x in lines if x != "")
+    return scenario_table(load_scenario(name_or_path))
 
 
 def make_scenario(table: dict[str, Any]):
@@ -378,7 +354,7 @@ def make_scenario(table: dict[str, Any]):
 
 
 # -- parsing ------------------------------------------------------------------------------------
-SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo")
+SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo", "right_camera_sobol")
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
@@ -399,13 +375,19 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
     d = parse_toml(text, origin)
     if not d:
         raise BadInput(f"{origin}: an empty sweep file (a sweep needs at least a [run] table)")
-    unknown = set(d) - {"run", "grid", "random"}
+    unknown = set(d) - {"run", "grid", "random", *METHODS}
     if unknown:
-        raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random)")
+        raise BadInput(f"{origin}: unknown table(s) {sorted(unknown)} (known: run, grid, random, {', '.join(METHODS)})")
+    designs = [m for m in METHODS if m in d]
+    if designs and (len(designs) > 1 or "random" in d or "grid" in d):
+        others = [f"[{t}]" for t in (*designs, "random") if t in d] + (["[[grid]]"] if "grid" in d else [])
+        raise BadInput(f"{origin}: {' and '.join(others)} cannot be combined: a [{designs[0]}] design is a sweep "
+                       "of its own (its analysis needs its points alone); write one sweep file per design")
     run = d.get("run", {})
     if not isinstance(run, dict):
         raise BadInput(f"{origin}: [run] must be a table")
-    options = {k: (list(v) if isinstance(v, list) else v) for k, (_, _, v) in RUN_OPTIONS.items()}
+    # options without a sweep default (None) are absent unless set: a sweep's run ids stay what they were
+    options = {k: (list(v) if isinstance(v, list) else v) for k, (_, _, v) in RUN_OPTIONS.items() if v is not None}
     for k, v in run.items():
         if k not in RUN_OPTIONS:
             raise BadInput(f"{origin}: unknown key 'run.{k}' (known: {', '.join(RUN_OPTIONS)})")
@@ -415,16 +397,21 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
     # a file relative to the sweep file (else to the working directory); the option keeps the name
     # as written: the runs are made of the file's contents (the scenario table), not of where it lies
-    calib = str(options["calibration"])
     if base_dir is None and origin != "<string>":
         base_dir = Path(origin).parent
+    exp_scenario = None
+    if "experiment" in options:  # the experiment's settings, under the sweep's own [run]
+        exp_scenario = _experiment_base(options, run, origin, base_dir)
+    calib = str(options["calibration"])
     if calib not in ("ideal", "rough") and base_dir is not None and not Path(calib).is_absolute() \
             and (base_dir / calib).is_file():
         calib = str(base_dir / calib)
     try:
-        scenario = full_scenario_table(calib)
+        scenario = (scenario_table(exp_scenario) if exp_scenario is not None and "calibration" not in run
+                    else full_scenario_table(calib))
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
+    options["law"] = law_path(str(options["law"]), base_dir)
 
     grid_raw = d.get("grid", [])
     if not isinstance(grid_raw, list):
@@ -460,50 +447,81 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         raw = random.get("param", [])
         if not isinstance(raw, list) or not raw:
             raise BadInput(f"{origin}: [random] needs at least one [[random.param]]")
-        for p in raw:
-            key = p.get("key") if isinstance(p, dict) else None
-            dists = [k for k in ("uniform", "normal") if isinstance(p, dict) and k in p]
-            if not isinstance(p, dict) or set(p) - {"key", "uniform", "normal"} or len(dists) != 1 or key is None:
-                raise BadInput(f"{origin}: [[random.param]] {key!r}: needs 'key' and one of 'uniform' or 'normal'")
-            dist, ab = dists[0], p[dists[0]]
-            if not (isinstance(ab, list) and len(ab) == 2 and all(_num(x) for x in ab)):
-                raise BadInput(f"{origin}: random param {key!r}: {dist} must be 2 numbers, got {ab!r}")
-            a, b = float(ab[0]), float(ab[1])
-            if dist == "uniform" and not a < b:
-                raise BadInput(f"{origin}: random param {key!r}: uniform = [low, high] needs low < high, got {ab!r}")
-            if dist == "normal" and not b > 0:
-                raise BadInput(f"{origin}: random param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
-            if not math.isfinite(b - a if dist == "uniform" else abs(a) + NORMAL_REACH * b):
-                what = "high - low" if dist == "uniform" else f"|mean| + {NORMAL_REACH:g} std"
-                raise BadInput(f"{origin}: random param {key!r}: {dist} = {ab!r}: the draws overflow ({what} is "
-                               "beyond the largest float)")
-            _check_new_key(origin, key, seen)
-            _check_value(origin, key, a, options, scenario, load=False)  # a draw may still fail: its run does
-            if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
-                raise BadInput(f"{origin}: random param {key!r}: only real-valued options can be drawn")
-            params.append(RandomParam(key, dist, a, b))
+        params = _parse_params(origin, "random", raw, options, scenario, seen)
+    design = None
+    for method in designs:
+        raw = d[method].get("param", []) if isinstance(d[method], dict) else []
+        if not isinstance(raw, list):
+            raise BadInput(f"{origin}: {method}.param must be an array of tables ([[{method}.param]])")
+        design = parse_design(method, d[method], origin, _parse_params(origin, method, raw, options, scenario, seen))
     law_swept = any(a.key == "run.law" for a in grid)
     if law_swept and any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
-        raise BadInput(f"{origin}: grid axis 'run.law': values must be stacked_mono or real_stereo, not both")
+        raise BadInput(f"{origin}: grid axis 'run.law': values must be laws (stacked_mono, real_stereo, a plug-in), "
+                       "not both")
+    grid = [Axis(a.key, tuple(law_path(v, base_dir) for v in a.values)) if a.key == "run.law" else a for a in grid]
     if options["positioning_steps"] + options["secondary_steps"] == 0 and not any(
             a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
         raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
     return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
-                     samples=samples, random_seed=rseed, params=tuple(params))
+                     samples=samples, random_seed=rseed, params=tuple(params), design=design)
+
+
+def _parse_params(origin: str, table: str, raw: list, options: dict, scenario: dict,
+                  seen: set[str]) -> list[RandomParam]:
+    """The ``[[<table>.param]]`` entries (``[random]``, ``[sobol]``, ``[morris]``): ``key`` and one of
+    ``uniform = [low, high]`` or ``normal = [mean, std]``."""
+    params: list[RandomParam] = []
+    for p in raw:
+        key = p.get("key") if isinstance(p, dict) else None
+        dists = [k for k in ("uniform", "normal") if isinstance(p, dict) and k in p]
+        if not isinstance(p, dict) or set(p) - {"key", "uniform", "normal"} or len(dists) != 1 or key is None:
+            raise BadInput(f"{origin}: [[{table}.param]] {key!r}: needs 'key' and one of 'uniform' or 'normal'")
+        dist, ab = dists[0], p[dists[0]]
+        if not (isinstance(ab, list) and len(ab) == 2 and all(_num(x) for x in ab)):
+            raise BadInput(f"{origin}: {table} param {key!r}: {dist} must be 2 numbers, got {ab!r}")
+        a, b = float(ab[0]), float(ab[1])
+        if dist == "uniform" and not a < b:
+            raise BadInput(f"{origin}: {table} param {key!r}: uniform = [low, high] needs low < high, got {ab!r}")
+        if dist == "normal" and not b > 0:
+            raise BadInput(f"{origin}: {table} param {key!r}: normal = [mean, std] needs std > 0, got {ab!r}")
+        if not math.isfinite(b - a if dist == "uniform" else abs(a) + NORMAL_REACH * b):
+            what = "high - low" if dist == "uniform" else f"|mean| + {NORMAL_REACH:g} std"
+            raise BadInput(f"{origin}: {table} param {key!r}: {dist} = {ab!r}: the draws overflow ({what} is beyond "
+                           "the largest float)")
+        _check_new_key(origin, key, seen)
+        _check_value(origin, key, a, options, scenario, load=False)  # a draw may still fail: its run does
+        if key.startswith("run.") and not isinstance(RUN_OPTIONS[key[4:]][2], float):
+            raise BadInput(f"{origin}: {table} param {key!r}: only real-valued options can be drawn")
+        params.append(RandomParam(key, dist, a, b))
+    return params
+
+
+def law_path(law: str, base_dir: Path | None) -> str:
+    """A law spec as the runs get it: ``FILE.py:CLASS`` with a relative file made absolute, relative
+    to the sweep file's directory (a worker runs elsewhere); anything else as it is."""
+    where, sep, attr = law.rpartition(":")
+    if not sep or not where.endswith(".py") or base_dir is None or Path(where).is_absolute():
+        return law
+    return f"{(base_dir / where).resolve()}:{attr}"
 
 
 def spec_from_config(config: dict[str, Any], source: str = "", origin: str = "<config>") -> SweepSpec:
     """The sweep of an expanded configuration (:attr:`SweepSpec.config`, as ``vslog sweep``
     stores it in ``DIR/sweep.json``): the same runs, without reading any calibration file again."""
+    def params(entries: list[dict]) -> tuple[RandomParam, ...]:
+        return tuple(RandomParam(p["key"], dist, float(p[dist][0]), float(p[dist][1]))
+                     for p in entries for dist in ("uniform", "normal") if dist in p)
+
     try:
         random = config["random"] or {}
-        params = tuple(RandomParam(p["key"], dist, float(p[dist][0]), float(p[dist][1]))
-                       for p in random.get("param", []) for dist in ("uniform", "normal") if dist in p)
+        d = config.get("design")
+        design = None if d is None else Design(d["method"], params(d["param"]), int(d["samples"]), int(d["seed"]),
+                                               second_order=bool(d["second_order"]), levels=int(d["levels"]))
         return SweepSpec(source=source, origin=origin, base_options=dict(config["run"]),
                          base_scenario=config["scenario"],
                          grid=tuple(Axis(a["key"], tuple(a["values"])) for a in config["grid"]),
                          samples=int(random.get("samples", 0)), random_seed=int(random.get("seed", 0)),
-                         params=params)
+                         params=params(random.get("param", [])), design=design)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise BadInput(f"{origin}: not a sweep configuration ({type(exc).__name__}: {exc})") from None
 
