@@ -8,7 +8,8 @@
    included) on ``--runs`` kinematic runs of 600 steps, one law, ``--workers`` workers: target
    <= 15 s wall for 10,000; beside it, where the time goes: the same command on one 2-step run
    per worker (its fixed cost: interpreter, imports, the workers' start and end, merge; and its
-   first-row latency: from the command's start to its first part file, target <= 1 s), and one
+   first-row latency: from the command's start to its first part file, target <= 1 s; and when
+   run 0 reaches a worker, marked by the tests' fault-injection hook), and one
    task body's cost per run (``run_kinematic_batch`` on 256 runs in this process: simulation,
    reports, rows), and the report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi
    SVD, on a run's ``L_st``);
@@ -23,8 +24,10 @@
    one. The reference is therefore the single run pinned to one core (``sched_setaffinity``: the
    resources of one worker); the single run on every core is reported beside it.
 
-The load average is printed beside the numbers: on a shared machine they are only comparable
-within one run of this script.
+``--against CHECKOUT`` also times the command of another checkout (its own ``.venv``) against this
+one's, alternating and swapping the order every round (a comparison of two versions in the same
+minutes). The load average is printed beside the numbers: on a shared machine they are only
+comparable within one run of this script.
 """
 
 from __future__ import annotations
@@ -152,18 +155,27 @@ def bench_svd(steps: int = 600, repeats: int = 5) -> dict:
             "load": load()}
 
 
-def bench_command(n_runs: int, workers: int, steps: int = 600) -> dict:
+def bench_command(n_runs: int, workers: int, steps: int = 600, checkout: Path | None = None,
+                  mark_first_run: bool = False) -> dict:
     """The whole ``vslog sweep`` command in a subprocess (interpreter start, imports, the workers'
     start and end, the runs, the merge), and the time from its start to its first part file (the
-    first batch stored: an upper bound of when the first run started)."""
+    first batch stored: an upper bound of when the first run started). ``checkout``: the command
+    of another checkout of vslog (its own environment), for a comparison in the same minutes.
+    ``mark_first_run``: also when run 0 reaches a worker (the tests' fault-injection hook in its
+    once mode marks it, and the worker then dies once: its batch is run again)."""
+    python = sys.executable if checkout is None else str(checkout / ".venv" / "bin" / "python")
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "bench.toml"
         p.write_text(sweep_text(n_runs, steps))
         parts = Path(tmp) / "out" / "parts"
-        t0 = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
+        mark = Path(tmp) / "first-run"
+        env = {**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"}
+        if mark_first_run:
+            env["VSLOG_SWEEP_TEST_KILL_RUN"] = f"0:{mark}"
+        start, t0 = time.time(), time.perf_counter()
+        proc = subprocess.Popen([python, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
                                  "--workers", str(workers), "--json", "--no-progress"], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.PIPE, text=True, env=env, cwd=checkout)
         first = None
         while proc.poll() is None:
             if first is None and parts.is_dir() and any(not q.name.startswith(".") for q in parts.iterdir()):
@@ -171,13 +183,29 @@ def bench_command(n_runs: int, workers: int, steps: int = 600) -> dict:
             time.sleep(0.002)
         wall = time.perf_counter() - t0
         stdout, stderr = proc.communicate()
+        first_run = mark.stat().st_mtime - start if mark_first_run and mark.exists() else None
     if proc.returncode != 0:
         raise SystemExit(f"vslog sweep failed: {stderr[-2000:]}")
     s = json.loads(stdout)
     target = COMMAND_TARGET_S * n_runs / 10_000
     return {"runs": n_runs, "steps": steps, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
-            "first_row_s": first if first is not None else wall, "run_steps_per_s": s["run_steps_per_s"],
-            "target_s": target, "ok": wall <= target, "load": load()}
+            "first_row_s": first if first is not None else wall, "first_run_s": first_run,
+            "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
+
+
+def bench_against(checkout: Path, n_runs: int, workers: int, rounds: int = 2) -> list[dict]:
+    """This checkout's command and ``checkout``'s, alternating, the order swapped every round:
+    the fixed cost (one 2-step run per worker) and ``n_runs`` runs of each."""
+    out = []
+    for r in range(rounds):
+        trees = [("this", None), ("against", checkout)]
+        for kind, n, steps in (("fixed", workers, 2), ("command", n_runs, 600)):
+            for name, tree in trees if r % 2 == 0 else trees[::-1]:
+                m = bench_command(n, workers, steps, checkout=tree)
+                out.append({"round": r, "what": kind, "code": name, **m})
+                print(f"round {r} {kind} {name}: {m['wall_s']:.2f} s, first row {m['first_row_s']:.2f} s, "
+                      f"load {m['load']}", file=sys.stderr)
+    return out
 
 
 def single_run_rtf(steps: int, cpus: set[int] | None = None) -> float:
@@ -281,6 +309,8 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-robosuite", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--against", type=Path, metavar="CHECKOUT",
+                    help="also run the command of another checkout of vslog (with its .venv), alternating")
     args = ap.parse_args()
     out = {"engine": bench_engine()}
     print(f"engine: {out['engine']['run_steps_per_s']:,.0f} run-steps/s (target {ENGINE_TARGET:,}) "
@@ -290,8 +320,10 @@ def main() -> int:
           f"({svd['jacobi_unpreconditioned_us']:.2f} without the preconditioner) load {svd['load']}", file=sys.stderr)
     body = bench_task_body()
     fixed = bench_command(args.workers, args.workers, steps=2)
-    out["first_row"] = {"first_row_s": fixed["first_row_s"], "target_s": FIRST_ROW_TARGET_S,
-                        "ok": fixed["first_row_s"] <= FIRST_ROW_TARGET_S, "load": fixed["load"]}
+    marked = bench_command(args.workers, args.workers, steps=2, mark_first_run=True)
+    out["first_row"] = {"first_row_s": fixed["first_row_s"], "first_run_s": marked["first_run_s"],
+                        "target_s": FIRST_ROW_TARGET_S, "ok": fixed["first_row_s"] <= FIRST_ROW_TARGET_S,
+                        "load": fixed["load"]}
     out["command"] = bench_command(args.runs, args.workers)
     c = out["command"]
     # where the command's time goes: a fixed cost (the same command on one 2-step run per worker:
@@ -300,8 +332,10 @@ def main() -> int:
              runs_s_if_perfectly_parallel=args.runs * body["ms_per_run"] / 1e3 / args.workers)
     print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {c['target_s']:.1f} s) load {c['load']}; "
           f"fixed cost {fixed['wall_s']:.1f} s, first row after {fixed['first_row_s']:.2f} s (target "
-          f"{FIRST_ROW_TARGET_S:.0f} s; load {fixed['load']}); a task body {body['ms_per_run']:.2f} ms per run "
-          f"(load {body['load']}): {c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
+          f"{FIRST_ROW_TARGET_S:.0f} s; load {fixed['load']}), first run at a worker after "
+          f"{marked['first_run_s'] or float('nan'):.2f} s (load {marked['load']}); a task body "
+          f"{body['ms_per_run']:.2f} ms per run (load {body['load']}): "
+          f"{c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
           file=sys.stderr)
     if not args.skip_robosuite:
         out["robosuite"] = bench_robosuite(args.workers)
@@ -312,6 +346,8 @@ def main() -> int:
               f"whole sweep of {r['runs'][1]} runs {r['sweep_rtf']:.2f} = {100 * r['whole_sweep_ratio']:.0f} % "
               f"({r['start_up_s_per_sweep']:.1f} s of start-up); {r['workers']} independent pinned runs at once, "
               f"no sweep: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
+    if args.against:
+        out["against"] = {"checkout": str(args.against), "rows": bench_against(args.against, args.runs, args.workers)}
     if args.json:
         print(json.dumps(out, indent=2))
     return 0 if all(v["ok"] for v in out.values() if "ok" in v) else 1
