@@ -12,7 +12,7 @@ import platform
 import sys
 import time
 from array import array
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
@@ -88,6 +88,14 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "law", resolve_law(self.law).spec)  # InvalidValue("law", ...) naming it
+        self._check_counts()
+        self._check_law_options()
+        self._check_stop_rules()
+        self._check_task_options()
+
+    def _check_counts(self) -> None:
+        """The step counts and the seed: integers >= 0, the seed 32-bit, at least one step in all
+        and at most :data:`vslog.defaults.MAX_STEPS`."""
         for name in ("positioning_steps", "secondary_steps", "seed"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
@@ -102,6 +110,10 @@ class ExperimentConfig:
         if self.steps > defaults.MAX_STEPS:
             raise InvalidValue("steps", f"must be at most {defaults.MAX_STEPS:_} (positioning_steps + "
                                         f"secondary_steps), got {self.steps:_}")
+
+    def _check_law_options(self) -> None:
+        """The law's gains (:meth:`vslog.control.ServoLaw.check_gains`; an adaptive gain's at
+        zero), where its matrices are evaluated, and its depth (kept as the log records it)."""
         if isinstance(self.lam, AdaptiveGain):
             ServoLaw.check_gains(self.lam.at_zero, self.gamma)
         else:
@@ -110,11 +122,17 @@ class ExperimentConfig:
         if self.interaction not in known:
             raise InvalidValue("interaction", f"must be one of {', '.join(known)}, got {self.interaction!r}")
         object.__setattr__(self, "depth", depth_value(depth_option(self.depth)))
+
+    def _check_stop_rules(self) -> None:
+        """At most one stop rule, and a valid one (:class:`vslog.control.stop.StopRule` checks it)."""
         if self.stop_sumsq is not None and self.stop_px is not None:
             raise InvalidValue("stop_px", "and stop_sumsq exclude each other: give one stop rule")
         for kind in ("sumsq", "px"):
             if getattr(self, f"stop_{kind}") is not None:
                 StopRule(kind, getattr(self, f"stop_{kind}"))
+
+    def _check_task_options(self) -> None:
+        """ViSP's task options: the projection operator, W+'s threshold, the joint-limit avoidance."""
         self.projection()  # InvalidValue("projector" / "projector_switch", ...)
         t = self.pinv_threshold
         if not (isinstance(t, (int, float)) and not isinstance(t, bool) and 0 < t < 1):
@@ -283,6 +301,196 @@ def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoC
     return cmd
 
 
+def _resolve_law(config: ExperimentConfig, scenario: Scenario,
+                 law: ServoLaw | None) -> tuple[ServoLaw, LawRef, ExperimentConfig]:
+    """``(law, ref, config)``: the law to run, how it is named, and the config the log records:
+    the config's own law, or the instance given, whose spec and options the config then takes."""
+    if law is None:
+        ref = config.law_ref()
+        return config.make_law(scenario), ref, config
+    if not isinstance(law, ServoLaw):
+        raise InvalidValue("law", f"must be a vslog.control.ServoLaw, got {type(law).__name__}")
+    return law, law_ref_of(type(law)), config.with_law(law)
+
+
+def _joint_limit_task(config: ExperimentConfig, backend: Backend) -> JointLimitAvoidance | None:
+    """The joint-limit avoidance the config asks for, if any: it needs the backend's joint
+    Jacobian (:func:`_joint_limit_avoidance`)."""
+    if config.joint_limit_avoidance is None:
+        return None
+    if not callable(getattr(backend, "joint_jacobian", None)):
+        raise InvalidValue("joint_limit_avoidance", f"needs a backend with joints and their Jacobian "
+                                                    f"(robosuite), not {getattr(backend, 'name', 'this one')}")
+    return JointLimitAvoidance(*config.joint_limit_avoidance)
+
+
+def _why_lost(obs: Observation, cameras: Sequence[str]) -> str:
+    """Which blobs are lost and why, ``camera: reason`` each (``marker i camera: reason`` with
+    several markers); empty when every blob is seen (the features are then not finite)."""
+    many = len(obs.extra_blobs) > 0
+    return "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
+                     for i, pair in enumerate(obs.marker_blobs)
+                     for side, b in zip(cameras, pair, strict=True) if not b.valid)
+
+
+class _Loop:
+    """One run's iterations and their state: where positioning ends (a stop rule moves it), how
+    long the features have been lost, why the run stopped, and each stage's cost per iteration."""
+
+    def __init__(self, backend: Backend, config: ExperimentConfig, law: ServoLaw,
+                 jla: JointLimitAvoidance | None, sinks: Sequence[RunSink], cameras: Sequence[str]) -> None:
+        self.backend, self.config, self.law, self.jla, self.sinks = backend, config, law, jla, sinks
+        self.cameras = cameras
+        self.dt = backend.dt
+        self.secondary = config.secondary_task()
+        self.rule = config.stop_rule
+        self.positioning_end = config.positioning_steps  # the first secondary iteration (a stop rule moves it)
+        self.n_steps = config.steps
+        self.n_lost_max = int(round(config.lost_timeout_s / self.dt))
+        self.lost_run = 0  # iterations the features have been lost, up to now
+        self.converged: int | None = None
+        self.stopped: str | None = None
+        self.law_error: str | None = None
+        # per-iteration cost of each stage; a backend may split its own ("physics", "render", ...)
+        self.samples: dict[str, array] = {"backend": array("d"), "control": array("d"), "logging": array("d")}
+
+    def event(self, t: float, level: str, message: str) -> None:
+        for sink in self.sinks:
+            sink.event(t, level, message)
+
+    def secondary_twist(self, k: int) -> np.ndarray:
+        """``v_sec`` at iteration ``k``: the orbit, timed from the first secondary iteration; zero before."""
+        if k < self.positioning_end:
+            return np.zeros(6)
+        return self.secondary((k - self.positioning_end) * self.dt)
+
+    def announce_positioning(self, t: float) -> None:
+        """The positioning phase's event: its length, the law, the stop rule if any."""
+        rule = self.rule
+        self.event(t, "info", f"phase positioning: {self.config.positioning_steps} iterations, law {self.law.name}"
+                   + (f", until {rule.kind} < {rule.threshold:g}" if rule is not None else ""))
+
+    def run(self, obs: Observation, first: ServoCommand, t_backend: float,
+            progress: Callable[[int, int], object] | None, stop: Callable[[], object] | None) -> None:
+        """The iterations from the backend's first observation ``obs`` (``first``: the law's
+        command there, already made; ``t_backend``: what the reset took) to the last, or an early stop."""
+        backend, sinks = self.backend, self.sinks
+        pending: ServoCommand | None = first
+        k = -1
+        while (k := k + 1) < self.n_steps:
+            phase = Phase.POSITIONING if k < self.positioning_end else Phase.SECONDARY
+            if k == self.positioning_end and k > 0:
+                self.event(obs.sim_time, "info", f"phase secondary: {self.config.secondary_steps} iterations")
+            tc = time.perf_counter()
+            v_sec = self.secondary_twist(k)
+            valid = obs.valid
+            self._announce_features(obs, valid)
+            if pending is None:
+                cmd = self._command(k, obs, v_sec)
+                if cmd is None:  # the law failed: logged, the run ends before this step
+                    break
+            else:
+                cmd, pending = pending, None
+            v, v_jla, v_ker, q2 = self._twist(k, phase, obs, cmd, valid)
+            step = servo_step(self.law, cmd, iteration=k, sim_time=obs.sim_time, phase=phase, valid=valid, s=obs.s,
+                              v_sec=v_sec, v_cmd=v,
+                              z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
+                              blobs=obs.blobs, v_meas=obs.v_meas, q=obs.q, qdot=obs.qdot, p_e_true=obs.p_e_true,
+                              extra_blobs=obs.extra_blobs, v_ker=v_ker, v_jla=v_jla)
+            tl = time.perf_counter()
+            for sink in sinks:
+                sink.write_step(step, obs)
+            tb = time.perf_counter()
+            self._time_stages(t_backend, tl - tc, tb - tl)
+            if progress is not None:
+                progress(k + 1, self.n_steps)
+            if self._stopping(obs, stop):
+                break
+            obs = backend.step(v) if q2 is None else backend.step(v, qdot_null=q2)  # type: ignore[call-arg]
+            t_backend = time.perf_counter() - tb
+
+    def _announce_features(self, obs: Observation, valid: bool) -> None:
+        """An event where the features are lost (why, blob by blob) or come back."""
+        if valid and self.lost_run:
+            self.event(obs.sim_time, "info", f"features back after {self.lost_run} iterations")
+        elif not valid and self.lost_run == 0:
+            why = _why_lost(obs, self.cameras)
+            self.event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
+
+    def _command(self, k: int, obs: Observation, v_sec: np.ndarray) -> ServoCommand | None:
+        """The law's command at iteration ``k``; None when the law fails (it ends the run: the
+        error is logged as an event and kept for the summary)."""
+        try:
+            return _command(self.law, obs, v_sec)
+        except Exception as exc:  # noqa: BLE001 - the law's own failure ends the run, logged
+            self.law_error = f"{self.law.name} at iteration {k}: {type(exc).__name__}: {exc}"
+            self.stopped = "law_error"
+            self.event(obs.sim_time, "error", f"stopping: the law failed: {self.law_error}")
+            return None
+
+    def _twist(self, k: int, phase: Phase, obs: Observation, cmd: ServoCommand, valid: bool
+               ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """``(v, v_jla, v_ker, q2)`` of iteration ``k``: the twist applied (the law's, plus the
+        joint-limit avoidance's twist ``v_jla`` from the joint velocity ``q2``; zero while the
+        features are lost) and its part ``v_ker`` in the kernel. Positioning's stop rule is tested here."""
+        if not valid:
+            self.lost_run += 1
+            return np.zeros(6), None if self.jla is None else np.zeros(6), None, None
+        self.lost_run = 0
+        v, v_jla, v_ker, q2 = cmd.v, None, None, None
+        if self.jla is not None:  # the secondary task in joint space: its twist added to the law's
+            q2, v_jla = _joint_limit_avoidance(self.jla, self.law, cmd, self.backend, obs)
+            v = v + v_jla
+            v_ker = cmd.projector @ v
+        if self.rule is not None and phase is Phase.POSITIONING:
+            self._test_convergence(k, obs)
+        return v, v_jla, v_ker, q2
+
+    def _test_convergence(self, k: int, obs: Observation) -> None:
+        """Positioning ends after iteration ``k`` where the stop rule holds there; the secondary
+        phase, its length unchanged, follows at once."""
+        law, rule = self.law, self.rule
+        assert rule is not None
+        if rule.reached(law.rig, obs.s, law.s_star):
+            self.converged, self.positioning_end = k, k + 1
+            self.n_steps = self.positioning_end + self.config.secondary_steps
+            self.event(obs.sim_time, "info", f"converged at iteration {k}: {rule.kind} "
+                                             f"{rule.error(law.rig, obs.s, law.s_star):.6g} < {rule.threshold:g}")
+
+    def _time_stages(self, backend_s: float, control_s: float, logging_s: float) -> None:
+        samples = self.samples
+        samples["backend"].append(backend_s)
+        samples["control"].append(control_s)
+        samples["logging"].append(logging_s)
+        for name, ms in getattr(self.backend, "last_stage_ms", {}).items():
+            samples.setdefault(name, array("d")).append(ms / 1000.0)
+
+    def _stopping(self, obs: Observation, stop: Callable[[], object] | None) -> bool:
+        """Whether the run ends after this step: the features lost too long, or ``stop()`` gives a reason."""
+        if self.lost_run > self.n_lost_max:
+            self.stopped = f"features lost for more than {self.config.lost_timeout_s:g} s"
+            self.event(obs.sim_time, "error", f"stopping: {self.stopped}")
+            return True
+        if stop is not None and (why := stop()):
+            self.stopped = str(why)
+            self.event(obs.sim_time, "warning", f"stopping: {self.stopped}")
+            return True
+        return False
+
+    def summary(self, summary_sink: SummarySink, loop_s: float) -> tuple[dict, dict[str, np.ndarray]]:
+        """The run's summary (the steps' statistics, why it stopped, the stop rule's outcome, each
+        stage's mean cost) and each stage's cost per iteration, in ms."""
+        summary = summary_sink.summary(loop_s, self.dt)
+        summary["stopped_reason"] = self.stopped
+        if self.law_error is not None:
+            summary["law_error"] = self.law_error
+        if self.rule is not None:
+            summary["convergence"] = {"rule": self.rule.to_dict(), "iteration": self.converged}
+        stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in self.samples.items()}
+        summary["stages_ms"] = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
+        return summary, stage_samples_ms
+
+
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
                    sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
                    stop=None, keep_steps: bool = True, extra_metadata: dict | None = None,
@@ -292,49 +500,27 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
 
     Lost features: the rig is held still (zero twist), an event is logged; lost longer than
     ``config.lost_timeout_s`` the run stops cleanly with everything so far logged.
-    ``progress``: optional callable ``progress(iteration, n_steps)``.
-    ``stop``: optional callable, asked after each logged step; a reason (e.g. "interrupted")
-    ends the run there, cleanly, with ``stopped_reason`` set to it.
-    ``extra_metadata``: entries added to the run metadata (an experiment file's record).
-    ``law``: a law instance to run instead of the config's (a :class:`vslog.control.ServoLaw`
-    built on the scenario's nominal rig); the config then takes its spec and options
-    (:meth:`ExperimentConfig.with_law`), so that the log records them.
 
     The law's first command is evaluated before any sink begins: a law that raises there, or
     gives back the wrong shapes, is :class:`vslog.control.LawFailed` with nothing written. A
     law that raises later (or commands a non-finite twist) stops the run there with
     ``stopped_reason = "law_error"`` (the error in the summary's ``law_error`` and an event),
     everything before that step logged.
+
+    Args:
+        progress: optional callable ``progress(iteration, n_steps)``.
+        stop: optional callable, asked after each logged step; a reason (e.g. "interrupted")
+            ends the run there, cleanly, with ``stopped_reason`` set to it.
+        extra_metadata: entries added to the run metadata (an experiment file's record).
+        law: a law instance to run instead of the config's (a :class:`vslog.control.ServoLaw`
+            built on the scenario's nominal rig); the config then takes its spec and options
+            (:meth:`ExperimentConfig.with_law`), so that the log records them.
     """
-    if law is None:
-        ref = config.law_ref()
-        law = config.make_law(scenario)
-    else:
-        if not isinstance(law, ServoLaw):
-            raise InvalidValue("law", f"must be a vslog.control.ServoLaw, got {type(law).__name__}")
-        ref = law_ref_of(type(law))
-        config = config.with_law(law)
-    secondary = config.secondary_task()
-    jla = None
-    if config.joint_limit_avoidance is not None:
-        if not callable(getattr(backend, "joint_jacobian", None)):
-            raise InvalidValue("joint_limit_avoidance", f"needs a backend with joints and their Jacobian "
-                                                        f"(robosuite), not {getattr(backend, 'name', 'this one')}")
-        jla = JointLimitAvoidance(*config.joint_limit_avoidance)
-    memory = MemorySink()
-    summary_sink = SummarySink()
+    law, ref, config = _resolve_law(config, scenario, law)
+    jla = _joint_limit_task(config, backend)
+    memory, summary_sink = MemorySink(), SummarySink()
     all_sinks: list[RunSink] = [memory, summary_sink, *sinks] if keep_steps else [summary_sink, *sinks]
-
-    def event(t: float, level: str, message: str) -> None:
-        for sink in all_sinks:
-            sink.event(t, level, message)
-
-    dt = backend.dt
-    n_lost_max = int(round(config.lost_timeout_s / dt))
-    # per-iteration cost of each stage; a backend may split its own ("physics", "render", ...)
-    samples: dict[str, array] = {"backend": array("d"), "control": array("d"), "logging": array("d")}
-    stopped: str | None = None
-    law_error: str | None = None
+    loop = _Loop(backend, config, law, jla, all_sinks, scenario.true.frame_ids)
     t0 = time.perf_counter()
     obs: Observation = backend.reset(config.seed)
     t_backend = time.perf_counter() - t0
@@ -342,101 +528,16 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     if extra_metadata:
         meta.update(extra_metadata)
     # iteration 0's command, as the loop makes it, before any sink begins: a law failing at once writes nothing
-    v_sec0 = secondary((0 - config.positioning_steps) * dt) if config.positioning_steps == 0 else np.zeros(6)
-    first: ServoCommand | None = _first_command(law, obs, v_sec0)
+    first = _first_command(law, obs, loop.secondary_twist(0))
     for sink in all_sinks:
         sink.begin(meta)
-    rule = config.stop_rule
-    positioning_end = config.positioning_steps  # the first secondary iteration (a stop rule moves it)
-    n_steps = config.steps
-    event(obs.sim_time, "info", f"phase positioning: {config.positioning_steps} iterations, law {law.name}"
-          + (f", until {rule.kind} < {rule.threshold:g}" if rule is not None else ""))
-    lost_run = 0
-    converged: int | None = None
-    cameras = scenario.true.frame_ids
+    loop.announce_positioning(obs.sim_time)
     t_loop = time.perf_counter()
-    k = -1
-    while (k := k + 1) < n_steps:
-        phase = Phase.POSITIONING if k < positioning_end else Phase.SECONDARY
-        if k == positioning_end and k > 0:
-            event(obs.sim_time, "info", f"phase secondary: {config.secondary_steps} iterations")
-        tc = time.perf_counter()
-        t_sec = (k - positioning_end) * dt
-        v_sec = secondary(t_sec) if phase is Phase.SECONDARY else np.zeros(6)
-        valid = obs.valid
-        if valid and lost_run:
-            event(obs.sim_time, "info", f"features back after {lost_run} iterations")
-        elif not valid and lost_run == 0:
-            many = len(obs.extra_blobs) > 0
-            why = "; ".join(f"{f'marker {i} ' if many else ''}{side}: {b.reason}"
-                            for i, pair in enumerate(obs.marker_blobs)
-                            for side, b in zip(cameras, pair, strict=True) if not b.valid)
-            event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
-        try:
-            if first is not None:
-                cmd, first = first, None
-            else:
-                cmd = _command(law, obs, v_sec)
-        except Exception as exc:  # noqa: BLE001 - the law's own failure ends the run, logged
-            law_error = f"{law.name} at iteration {k}: {type(exc).__name__}: {exc}"
-            stopped = "law_error"
-            event(obs.sim_time, "error", f"stopping: the law failed: {law_error}")
-            break
-        v_jla = v_ker = q2 = None
-        if valid:
-            lost_run = 0
-            v = cmd.v
-            if jla is not None:  # the secondary task in joint space: its twist added to the law's
-                q2, v_jla = _joint_limit_avoidance(jla, law, cmd, backend, obs)
-                v = v + v_jla
-                v_ker = cmd.projector @ v
-            if rule is not None and phase is Phase.POSITIONING and rule.reached(law.rig, obs.s, law.s_star):
-                converged, positioning_end = k, k + 1
-                n_steps = positioning_end + config.secondary_steps
-                event(obs.sim_time, "info", f"converged at iteration {k}: {rule.kind} "
-                                            f"{rule.error(law.rig, obs.s, law.s_star):.6g} < {rule.threshold:g}")
-        else:
-            lost_run += 1
-            v = np.zeros(6)
-            v_jla = None if jla is None else np.zeros(6)
-        step = servo_step(law, cmd, iteration=k, sim_time=obs.sim_time, phase=phase, valid=valid, s=obs.s,
-                          v_sec=v_sec, v_cmd=v,
-                          z_true=float(obs.p_e_true[2]),  # the depth eq. 14 estimates: z of the point in F_e
-                          blobs=obs.blobs, v_meas=obs.v_meas, q=obs.q, qdot=obs.qdot, p_e_true=obs.p_e_true,
-                          extra_blobs=obs.extra_blobs, v_ker=v_ker, v_jla=v_jla)
-        tl = time.perf_counter()
-        for sink in all_sinks:
-            sink.write_step(step, obs)
-        tb = time.perf_counter()
-        samples["backend"].append(t_backend)
-        samples["control"].append(tl - tc)
-        samples["logging"].append(tb - tl)
-        for name, ms in getattr(backend, "last_stage_ms", {}).items():
-            samples.setdefault(name, array("d")).append(ms / 1000.0)
-        if progress is not None:
-            progress(k + 1, n_steps)
-        if lost_run > n_lost_max:
-            stopped = f"features lost for more than {config.lost_timeout_s:g} s"
-            event(obs.sim_time, "error", f"stopping: {stopped}")
-            break
-        if stop is not None and (why := stop()):
-            stopped = str(why)
-            event(obs.sim_time, "warning", f"stopping: {stopped}")
-            break
-        obs = backend.step(v) if q2 is None else backend.step(v, qdot_null=q2)  # type: ignore[call-arg]
-        t_backend = time.perf_counter() - tb
+    loop.run(obs, first, t_backend, progress, stop)
     t_end = time.perf_counter()
-    summary = summary_sink.summary(t_end - t_loop, dt)
-    summary["stopped_reason"] = stopped
-    if law_error is not None:
-        summary["law_error"] = law_error
-    if rule is not None:
-        summary["convergence"] = {"rule": rule.to_dict(), "iteration": converged}
-    stage_samples_ms = {k: 1000.0 * np.asarray(v) for k, v in samples.items()}
-    stage_ms = {k: float(v.mean()) if v.size else 0.0 for k, v in stage_samples_ms.items()}
-    summary["stages_ms"] = stage_ms
+    summary, stage_samples_ms = loop.summary(summary_sink, t_end - t_loop)
     for sink in all_sinks:
         sink.end(summary)
-    return RunResult(config=config, memory=memory, summary=summary, stopped_reason=stopped, stage_ms=stage_ms,
-                     stage_samples_ms=stage_samples_ms, startup_s=t_loop - t0, loop_s=t_end - t_loop,
-                     finish_s=time.perf_counter() - t_end)
+    return RunResult(config=config, memory=memory, summary=summary, stopped_reason=loop.stopped,
+                     stage_ms=summary["stages_ms"], stage_samples_ms=stage_samples_ms, startup_s=t_loop - t0,
+                     loop_s=t_end - t_loop, finish_s=time.perf_counter() - t_end)
