@@ -47,6 +47,16 @@ class _Worlds:
     lim: np.ndarray  # (2, 2, B) half the image size less the border margin
     noise: np.ndarray | None  # (steps + 1, 2, 2, B) each run's pixel noise; None: no noise anywhere
 
+    @classmethod
+    def of(cls, runs: list[BatchRun], steps: int) -> _Worlds:
+        """The runs' true cameras, runs last, and each run's pixel noise over ``steps``."""
+        cams = [r.scenario.true.cameras for r in runs]
+        return cls(c_R_e=_runs_last([[c.c_T_e[:3, :3] for c in pair] for pair in cams]),
+                   c_t_e=_runs_last([[c.c_T_e[:3, 3] for c in pair] for pair in cams]),
+                   f=_runs_last([[[c.fu, c.fv] for c in pair] for pair in cams]),
+                   lim=_runs_last([[[c.width / 2 - _BORDER_MARGIN_PX, c.height / 2 - _BORDER_MARGIN_PX]
+                                    for c in pair] for pair in cams]), noise=_noise(runs, steps))
+
     def run(self, b: int) -> _Worlds:
         """Run ``b``'s world with a trailing axis of one (it then broadcasts over steps)."""
         cut = slice(b, b + 1)
@@ -64,6 +74,15 @@ class _Worlds:
         inside = np.abs(uv) <= self.lim - np.maximum(r_uv[:, 0], r_uv[:, 1])[:, None]
         return z, uv, inside[:, 0] & inside[:, 1] & (z > 0)
 
+    def features(self, p: np.ndarray, k: int, valid: np.ndarray) -> np.ndarray:
+        """The features ``s`` (4, B) of step ``k`` at the object points ``p`` (3, B), NaN where a
+        blob is lost; which runs see both blobs goes to ``valid`` (B,)."""
+        _, uv, blob_ok = self.observe(p, 0.0 if self.noise is None else self.noise[k])
+        np.logical_and(blob_ok[0], blob_ok[1], out=valid)  # the features are finite where the blobs are
+        if valid.all():
+            return uv.reshape(4, -1)
+        return np.where(blob_ok[:, None], uv, np.nan).reshape(4, -1)
+
 
 @dataclass(frozen=True)
 class _DesiredLaw:
@@ -74,6 +93,13 @@ class _DesiredLaw:
     neg_lam_W_pinv: np.ndarray  # (6, m)
     P: np.ndarray  # (6, 6) I - W+ W
     gamma_P_v_sec: np.ndarray  # (steps, 6, 1) gamma (I - W+ W) v_sec(t_k)
+
+    @classmethod
+    def of(cls, law: ServoLaw, desired, v_sec: np.ndarray) -> _DesiredLaw:
+        """The law's constants from its linearisation ``desired`` at ``s*`` and the secondary
+        task's twists ``v_sec`` (steps, 6)."""
+        return cls(s_star=law.s_star[:, None], E=desired.E, neg_lam_W_pinv=-law.lam * desired.W_pinv,
+                   P=desired.P, gamma_P_v_sec=(v_sec @ desired.P.T * law.gamma)[:, :, None])
 
     def command(self, s: np.ndarray, valid: np.ndarray, k) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(e1, v, v_ker)`` of eq. 10-11 at features ``s`` (4, N) of steps ``k`` (an index or a
@@ -204,47 +230,84 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
     The loop works on ``(component, B)`` arrays, runs last: every operation is one contiguous
     elementwise pass over the batch (numpy's cost per call, not per run), and the rig's state is
     the object point in ``F_e`` alone (``p' = R^T (p - t)`` for the step's exact motion ``(R, t)``)."""
+    law = _batch_law(runs)
+    cfg0, steps, dt = runs[0].config, runs[0].config.steps, KinematicBackend.dt
+    # the law at s* (p* for depth='true'): the desired law's constant, and what a lost step records
+    desired = law._linearize(law.s_star.reshape(-1, 4), law.p_star.reshape(-1))
+    current = law.interaction.value != "desired"
+    worlds = _Worlds.of(runs, steps)
+    p = _start_points(runs)
+    A = _record(steps, len(runs), desired, current)
+    v_sec_all = _secondary_twists(cfg0, steps, dt)
+    fixed = _DesiredLaw.of(law, desired, v_sec_all)
+    stops = _Stops.of(len(runs), steps, int(round(cfg0.lost_timeout_s / dt)),
+                      f"features lost for more than {cfg0.lost_timeout_s:g} s")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(steps):
+            A["p_e_true"][k] = p
+            valid = A["valid"][k]
+            s = worlds.features(p, k, valid)  # KinematicBackend._observe: the point in both true cameras
+            # the law (ServoLaw.command), on the nominal rig
+            v = (_current_command(law, desired, s, valid, p, v_sec_all[k], A, k) if current
+                 else fixed.command(s, valid, k)[1])
+            if stops.count_lost(valid, k):  # lost too long: those runs stop after this step
+                v = v * stops.active
+            # apply (KinematicBackend.step): exact motion under the constant twist
+            p = move_point_batch(p, v * dt)
+    return BatchResult(runs=list(runs), arrays=A, n_steps=stops.n_steps, stopped_reason=stops.reason, law=law,
+                       v_sec=v_sec_all, positioning_steps=cfg0.positioning_steps, dt=dt, worlds=worlds,
+                       desired=None if current else fixed)
+
+
+def _batch_law(runs: list[BatchRun]) -> ServoLaw:
+    """The law the runs share, once they are checked to be one batch the engine runs
+    (ValueError otherwise: :func:`batchable`, one point, no negative noise)."""
     if not runs:
         raise ValueError("a batch needs at least one run")
     cfg0, sc0 = runs[0].config, runs[0].scenario
     _check_shared_controller(runs)
     if any(r.feature_noise_px < 0 for r in runs):
         raise ValueError("feature_noise_px must be >= 0")
-    B, steps = len(runs), cfg0.steps
     if not batchable(sc0, cfg0):
         raise ValueError("the batched engine simulates the paper's stereo laws on one point of a stereo rig "
                          "(constant gain, no stop rule)")
     law = cfg0.make_law(sc0)
     if law.n_points != 1:
         raise ValueError("the batched engine simulates one point")
-    dt = KinematicBackend.dt
-    # the law at s* (p* for depth='true'): the desired law's constant, and what a lost step records
-    desired = law._linearize(law.s_star.reshape(-1, 4), law.p_star.reshape(-1))
-    m = desired.W.shape[0]
-    ker_dim = desired.K.shape[1]
+    return law
 
-    # -- the worlds, runs last -----------------------------------------------------------------
-    cams = [r.scenario.true.cameras for r in runs]
-    runs_last = lambda x: np.ascontiguousarray(np.moveaxis(np.array(x, dtype=float), 0, -1))  # noqa: E731
+
+def _runs_last(x) -> np.ndarray:
+    """``x`` (one entry per run) as a float array with the runs on its last axis."""
+    return np.ascontiguousarray(np.moveaxis(np.array(x, dtype=float), 0, -1))
+
+
+def _noise(runs: list[BatchRun], steps: int) -> np.ndarray | None:
+    """Each run's pixel noise over ``steps + 1`` observations, ``(steps + 1, 2, 2, B)``: its own
+    stream, drawn in the single backend's order; None when no run has noise."""
     sigma = [float(r.feature_noise_px) for r in runs]
-    noise = None
-    if any(sigma):
-        noise = np.zeros((steps + 1, 2, 2, B))
-        for b, r in enumerate(runs):  # each run's own stream, in the single backend's order
-            if sigma[b]:
-                noise[..., b] = np.random.default_rng(r.config.seed).normal(0.0, sigma[b], (steps + 1, 2, 2))
-    worlds = _Worlds(c_R_e=runs_last([[c.c_T_e[:3, :3] for c in pair] for pair in cams]),
-                     c_t_e=runs_last([[c.c_T_e[:3, 3] for c in pair] for pair in cams]),
-                     f=runs_last([[[c.fu, c.fv] for c in pair] for pair in cams]),
-                     lim=runs_last([[[c.width / 2 - _BORDER_MARGIN_PX, c.height / 2 - _BORDER_MARGIN_PX]
-                                     for c in pair] for pair in cams]), noise=noise)
-    # the object point in F_e at the start, as the single backend's reset computes it: R^T (p_w - t)
-    world_p = np.array([transform_points(WORLD_T_E0, r.scenario.object_in_e) for r in runs])  # (B, 3)
-    p = np.ascontiguousarray(((world_p - WORLD_T_E0[:3, 3]) @ WORLD_T_E0[:3, :3]).T)  # (3, B)
+    if not any(sigma):
+        return None
+    noise = np.zeros((steps + 1, 2, 2, len(runs)))
+    for b, r in enumerate(runs):
+        if sigma[b]:
+            noise[..., b] = np.random.default_rng(r.config.seed).normal(0.0, sigma[b], (steps + 1, 2, 2))
+    return noise
 
-    # -- the record: the state, and the law's outputs where they vary per step ------------------
+
+def _start_points(runs: list[BatchRun]) -> np.ndarray:
+    """The object point in ``F_e`` at the start, (3, B), as the single backend's reset computes
+    it: ``R^T (p_w - t)``."""
+    world_p = np.array([transform_points(WORLD_T_E0, r.scenario.object_in_e) for r in runs])  # (B, 3)
+    return np.ascontiguousarray(((world_p - WORLD_T_E0[:3, 3]) @ WORLD_T_E0[:3, :3]).T)
+
+
+def _record(steps: int, B: int, desired, current: bool) -> dict[str, np.ndarray]:
+    """The batch's record, ``(steps, ..., B)``: the state (the object point, which runs see the
+    features); the law's outputs too with ``current`` (they vary per step), else its constant
+    matrices as broadcast views."""
+    m, ker_dim = desired.W.shape[0], desired.K.shape[1]
     A: dict[str, np.ndarray] = {"valid": np.empty((steps, B), dtype=bool), "p_e_true": np.empty((steps, 3, B))}
-    current = law.interaction.value != "desired"
     if current:
         A.update({"e1": np.empty((steps, m, B)), "v_cmd": np.empty((steps, 6, B)), "v_ker": np.empty((steps, 6, B)),
                   "L": np.empty((steps, 4, 6, B)), "W": np.empty((steps, m, 6, B)),
@@ -256,59 +319,67 @@ def run_batch(runs: list[BatchRun]) -> BatchResult:
                   "W_singular_values": np.broadcast_to(desired.sv[:, None], (steps, desired.sv.size, B)),
                   "W_rank": np.broadcast_to(np.int64(desired.rank), (steps, B)),
                   "W_kernel": np.broadcast_to(desired.K[..., None], (steps, 6, ker_dim, B))})
-    secondary = cfg0.secondary_task()
-    v_sec_all = np.array([secondary((k - cfg0.positioning_steps) * dt) if k >= cfg0.positioning_steps else np.zeros(6)
-                          for k in range(steps)]).reshape(steps, 6)
-    fixed = _DesiredLaw(s_star=law.s_star[:, None], E=desired.E, neg_lam_W_pinv=-law.lam * desired.W_pinv,
-                        P=desired.P, gamma_P_v_sec=(v_sec_all @ desired.P.T * law.gamma)[:, :, None])
-    s_star = law.s_star[:, None]
+    return A
 
-    # -- the loop ------------------------------------------------------------------------------
-    active = np.ones(B, dtype=bool)
-    n_steps = np.full(B, steps, dtype=np.int64)
-    lost_run = np.zeros(B, dtype=np.int64)
-    n_lost_max = int(round(cfg0.lost_timeout_s / dt))
-    stopped: list[str | None] = [None] * B
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for k in range(steps):
-            # observe (KinematicBackend._observe): the point in both true cameras
-            A["p_e_true"][k] = p
-            _, uv, blob_ok = worlds.observe(p, 0.0 if noise is None else noise[k])
-            valid = A["valid"][k]
-            np.logical_and(blob_ok[0], blob_ok[1], out=valid)  # the features are finite where the blobs are
-            s = uv.reshape(4, B)
-            if not valid.all():  # a lost blob's features are NaN
-                s = np.where(blob_ok[:, None], uv, np.nan).reshape(4, B)
-            # the law (ServoLaw.command), on the nominal rig
-            if current:
-                ds = np.where(valid, s - s_star, 0.0)
-                lin = _linearize_batch(law, np.where(valid, s, s_star).T, p.T, valid, desired)
-                for name in ("L", "W", "W_singular_values", "W_rank", "W_kernel"):
-                    A[name][k] = np.moveaxis(lin[name], 0, -1)
-                e1 = np.einsum("bij,jb->ib", lin["E"], ds)
-                v = (-law.lam * np.einsum("bij,jb->ib", lin["W_pinv"], e1)
-                     + law.gamma * np.einsum("bij,j->ib", lin["P"], v_sec_all[k]))
-                v = np.where(valid, v, 0.0)
-                A["e1"][k] = np.where(valid, e1, np.nan)
-                A["v_cmd"][k] = v
-                A["v_ker"][k] = np.einsum("bij,jb->ib", lin["P"], v)
-            else:
-                v = fixed.command(s, valid, k)[1]
-            # lost features: held still; lost too long, the run stops after this step
-            lost_run += 1
-            lost_run *= ~valid
-            if lost_run.max() > n_lost_max:
-                stop = active & (lost_run > n_lost_max)
-                for i in np.flatnonzero(stop).tolist():
-                    n_steps[i] = k + 1
-                    stopped[i] = f"features lost for more than {cfg0.lost_timeout_s:g} s"
-                active &= ~stop
-                v = v * active
-            # apply (KinematicBackend.step): exact motion under the constant twist
-            p = move_point_batch(p, v * dt)
-    return BatchResult(runs=list(runs), arrays=A, n_steps=n_steps, stopped_reason=stopped, law=law,
-                       v_sec=v_sec_all, positioning_steps=cfg0.positioning_steps, dt=dt, worlds=worlds,
-                       desired=None if current else fixed)
+
+def _secondary_twists(config: ExperimentConfig, steps: int, dt: float) -> np.ndarray:
+    """``v_sec`` of every step, (steps, 6): the orbit from the first secondary step, zero before."""
+    secondary = config.secondary_task()
+    return np.array([secondary((k - config.positioning_steps) * dt) if k >= config.positioning_steps
+                     else np.zeros(6) for k in range(steps)]).reshape(steps, 6)
+
+
+def _current_command(law: ServoLaw, desired, s: np.ndarray, valid: np.ndarray, p: np.ndarray,
+                     v_sec: np.ndarray, A: dict[str, np.ndarray], k: int) -> np.ndarray:
+    """The twists (6, B) of eq. 10-11 with the law's matrices at each run's current (or mean)
+    features ``s`` (4, B), zero where the features are not ``valid``; the law's outputs of step
+    ``k`` go to the record ``A``."""
+    s_star = law.s_star[:, None]
+    ds = np.where(valid, s - s_star, 0.0)
+    lin = _linearize_batch(law, np.where(valid, s, s_star).T, p.T, valid, desired)
+    for name in ("L", "W", "W_singular_values", "W_rank", "W_kernel"):
+        A[name][k] = np.moveaxis(lin[name], 0, -1)
+    e1 = np.einsum("bij,jb->ib", lin["E"], ds)
+    v = (-law.lam * np.einsum("bij,jb->ib", lin["W_pinv"], e1)
+         + law.gamma * np.einsum("bij,j->ib", lin["P"], v_sec))
+    v = np.where(valid, v, 0.0)
+    A["e1"][k] = np.where(valid, e1, np.nan)
+    A["v_cmd"][k] = v
+    A["v_ker"][k] = np.einsum("bij,jb->ib", lin["P"], v)
+    return v
+
+
+@dataclass
+class _Stops:
+    """Which runs of the batch still move, the steps each made, and why it stopped early."""
+
+    active: np.ndarray  # (B,) bool
+    n_steps: np.ndarray  # (B,) int64: steps made (all of them unless stopped)
+    lost_run: np.ndarray  # (B,) int64: steps the features have been lost, up to now
+    n_lost_max: int  # lost longer than this, a run stops
+    why_lost: str
+    reason: list[str | None]  # None: ran to the end
+
+    @classmethod
+    def of(cls, B: int, steps: int, n_lost_max: int, why_lost: str) -> _Stops:
+        return cls(active=np.ones(B, dtype=bool), n_steps=np.full(B, steps, dtype=np.int64),
+                   lost_run=np.zeros(B, dtype=np.int64), n_lost_max=n_lost_max, why_lost=why_lost,
+                   reason=[None] * B)
+
+    def count_lost(self, valid: np.ndarray, k: int) -> bool:
+        """Count step ``k``'s lost features; the runs lost too long stop after it. True when some
+        run has stopped (by now): the step's twist is then masked with :attr:`active`."""
+        lost_run = self.lost_run
+        lost_run += 1
+        lost_run *= ~valid
+        if lost_run.max() <= self.n_lost_max:
+            return False
+        stop = self.active & (lost_run > self.n_lost_max)
+        for i in np.flatnonzero(stop).tolist():
+            self.n_steps[i] = k + 1
+            self.reason[i] = self.why_lost
+        self.active &= ~stop
+        return True
 
 
 def move_point_batch(p: np.ndarray, xi: np.ndarray) -> np.ndarray:
