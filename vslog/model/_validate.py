@@ -8,7 +8,16 @@ import numpy as np
 
 
 def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> np.ndarray:
-    """``value`` as a finite float array whose trailing shape is ``tail``; else ``ValueError``."""
+    """``value`` as a finite float array.
+
+    Args:
+        name: the argument's name, for the message.
+        value: the value checked.
+        tail: the trailing shape it must have (None: any).
+
+    Raises:
+        ValueError: a wrong trailing shape or a non-finite element.
+    """
     arr = np.asarray(value, dtype=float)
     if tail is not None and arr.shape[arr.ndim - len(tail):] != tail or (tail and arr.ndim < len(tail)):
         raise ValueError(f"{name} must have trailing shape {tail}, got shape {arr.shape}")

@@ -22,6 +22,16 @@ def point_interaction(u, v, z, fu, fv) -> np.ndarray:
     """Interaction matrix ``L_i`` of an image point in pixels (the 2x6 matrix under eq. 2).
 
     ``s_i_dot = L_i  i_v`` with ``i_v`` the twist of the camera in its own frame.
+
+    Args:
+        u: the point's column, px from the principal point.
+        v: the point's row, px from the principal point.
+        z: its depth along the optical axis, m (> 0).
+        fu: the focal length along u, px (> 0).
+        fv: the focal length along v, px (> 0).
+
+    Returns:
+        ``L_i``, (..., 2, 6) over the broadcast shape of the arguments.
     """
     u, v = _validate.as_float_array("u", u), _validate.as_float_array("v", v)
     z, fu, fv = _validate.positive("z", z), _validate.positive("fu", fu), _validate.positive("fv", fv)
@@ -45,8 +55,16 @@ def _point_interaction(u, v, z, fu, fv) -> np.ndarray:
 
 
 def screw_transform(e_T_i) -> np.ndarray:
-    """Eq. 4: ``i_M_e = [[i_R_e, [i_t_e]x i_R_e], [0, i_R_e]]`` from the pose ``e_T_i`` of frame i
-    in ``F_e``; maps a twist of ``F_e`` (in ``F_e``) to the twist of frame i (in ``F_i``), eq. 3."""
+    """Eq. 4: ``i_M_e = [[i_R_e, [i_t_e]x i_R_e], [0, i_R_e]]``.
+
+    It maps a twist of ``F_e`` (in ``F_e``) to the twist of frame i (in ``F_i``), eq. 3.
+
+    Args:
+        e_T_i: the pose of frame i in ``F_e``, (..., 4, 4).
+
+    Returns:
+        ``i_M_e``, (..., 6, 6).
+    """
     i_T_e = invert(_validate.transform("e_T_i", e_T_i))
     R, t = i_T_e[..., :3, :3], i_T_e[..., :3, 3]
     M = np.zeros(R.shape[:-2] + (6, 6))
@@ -61,7 +79,12 @@ def _as_features(s, rig: Rig) -> np.ndarray:
 
 
 def _per_camera(rig: Rig, z) -> tuple:
-    """The depths ``z`` as one entry per camera: a sequence of N, or an array (..., N)."""
+    """The depths as one entry per camera.
+
+    Args:
+        rig: the rig, N cameras.
+        z: the depths, a sequence of N or an array (..., N).
+    """
     if isinstance(z, (tuple, list)):
         if len(z) != rig.n_cameras:
             raise ValueError(f"z must hold one depth per camera ({rig.n_cameras}), got {len(z)}")
@@ -82,15 +105,33 @@ def camera_screw(cam: PinholeCamera) -> np.ndarray:
 
 
 def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
-    """``L_i  i_M_e``: interaction of one camera's point with the twist of ``F_e``; (..., 2, 6)."""
+    """``L_i  i_M_e``: interaction of one camera's point with the twist of ``F_e``.
+
+    Args:
+        cam: the camera.
+        uv: the point's pixels from the principal point, (..., 2).
+        z: its depth along the camera's optical axis, m.
+
+    Returns:
+        (..., 2, 6).
+    """
     uv = _validate.as_float_array("uv", uv, tail=(2,))
     return _point_interaction(uv[..., 0], uv[..., 1], _validate.positive("z", z), cam.fu, cam.fv) @ camera_screw(cam)
 
 
 def rig_interaction(rig: Rig, s, z) -> np.ndarray:
-    """Proper stacking: ``L = [L_0 0_M_e ; ... ; L_{N-1} (N-1)_M_e]``, each camera's block through
-    its own screw transform (eq. 2 for N = 2); ``s`` (..., 2N), ``z`` one depth per camera;
-    (..., 2N, 6)."""
+    """Proper stacking: ``L = [L_0 0_M_e ; ... ; L_{N-1} (N-1)_M_e]`` (eq. 2 for N = 2).
+
+    Each camera's block goes through its own screw transform.
+
+    Args:
+        rig: the rig, N cameras.
+        s: the features, the cameras' pixel pairs in rig order, (..., 2N).
+        z: one depth per camera, m (a sequence of N, or an array (..., N)).
+
+    Returns:
+        ``L``, (..., 2N, 6).
+    """
     s = _as_features(s, rig)
     zs = _per_camera(rig, z)
     return np.concatenate([camera_interaction(cam, s[..., 2 * i:2 * i + 2], zs[i])
@@ -98,8 +139,18 @@ def rig_interaction(rig: Rig, s, z) -> np.ndarray:
 
 
 def naive_interaction(rig: Rig, s, z) -> np.ndarray:
-    """Naive stacking: ``[L_0 ; ... ; L_{N-1}]``, the screw transforms neglected (as if every
-    camera sat at ``F_e``; eq. 5 for N = 2); (..., 2N, 6)."""
+    """Naive stacking: ``[L_0 ; ... ; L_{N-1}]`` (eq. 5 for N = 2).
+
+    The screw transforms are neglected, as if every camera sat at ``F_e``.
+
+    Args:
+        rig: the rig, N cameras.
+        s: the features, the cameras' pixel pairs in rig order, (..., 2N).
+        z: one depth per camera, m (a sequence of N, or an array (..., N)).
+
+    Returns:
+        (..., 2N, 6).
+    """
     s = _as_features(s, rig)
     zs = _per_camera(rig, z)
     return np.concatenate([_point_interaction(s[..., 2 * i], s[..., 2 * i + 1], _validate.positive("z", zs[i]),
@@ -108,18 +159,46 @@ def naive_interaction(rig: Rig, s, z) -> np.ndarray:
 
 
 def stereo_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
-    """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, (..., 4, 6), rank 3."""
+    """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, rank 3.
+
+    Args:
+        rig: the stereo rig.
+        s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
+        z_l: the depth in the left camera, m.
+        z_r: the depth in the right camera, m.
+
+    Returns:
+        ``L_st``, (..., 4, 6).
+    """
     return rig_interaction(rig, s, (z_l, z_r))
 
 
 def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
-    """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected), (..., 4, 6)."""
+    """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected).
+
+    Args:
+        rig: the stereo rig.
+        s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
+        z_l: the depth in the left camera, m.
+        z_r: the depth in the right camera, m.
+
+    Returns:
+        ``L_sm``, (..., 4, 6).
+    """
     return naive_interaction(rig, s, (z_l, z_r))
 
 
 def interaction_3d(p_e) -> np.ndarray:
-    """Eq. 7: ``L_3D(p) = [-I_3, [p]x]``, the motion of a fixed point ``p`` (in ``F_e``) seen from
-    the moving ``F_e``: ``p_dot = L_3D v``; (..., 3) -> (..., 3, 6)."""
+    """Eq. 7: ``L_3D(p) = [-I_3, [p]x]``, with ``p_dot = L_3D v``.
+
+    The motion of a fixed point ``p`` seen from the moving ``F_e``.
+
+    Args:
+        p_e: the point ``p`` in ``F_e``, m, (..., 3).
+
+    Returns:
+        ``L_3D``, (..., 3, 6).
+    """
     p = _validate.as_float_array("p_e", p_e, tail=(3,))
     L = np.zeros(p.shape[:-1] + (3, 6))
     L[..., :, :3] = -np.eye(3)
@@ -128,8 +207,19 @@ def interaction_3d(p_e) -> np.ndarray:
 
 
 def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
-    """``ds_i / dp_i``: derivative of the pixel point with respect to the 3D point in camera
-    frame i, ``[[Fu/z, 0, -u/z], [0, Fv/z, -v/z]]``; (..., 2, 3)."""
+    """``ds_i / dp_i = [[Fu/z, 0, -u/z], [0, Fv/z, -v/z]]``.
+
+    The derivative of the pixel point with respect to the 3D point in camera frame i.
+
+    Args:
+        uv: the pixel point ``(u, v)``, px from the principal point, (..., 2).
+        z: its depth, m (> 0).
+        fu: the focal length along u, px.
+        fv: the focal length along v, px.
+
+    Returns:
+        (..., 2, 3).
+    """
     uv = _validate.as_float_array("uv", uv, tail=(2,))
     z = _validate.positive("z", z)
     u, v, z, fu, fv = np.broadcast_arrays(uv[..., 0], uv[..., 1], z, fu, fv)
@@ -142,9 +232,19 @@ def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
 
 
 def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
-    """``L_3D^st = [ds_0/dp_0 0_R_e ; ... ; ds_{N-1}/dp_{N-1} (N-1)_R_e]``: how the features move
-    with the point ``p`` of ``F_e`` (eq. 9 for N = 2), so that the properly stacked ``L`` is
-    ``L_3D^st L_3D`` (eq. 8); (..., 2N, 3), rank 3 for N >= 2, 2 for one camera."""
+    """``L_3D^st = [ds_0/dp_0 0_R_e ; ... ; ds_{N-1}/dp_{N-1} (N-1)_R_e]`` (eq. 9 for N = 2).
+
+    How the features move with the point ``p`` of ``F_e``, so that the properly stacked ``L`` is
+    ``L_3D^st L_3D`` (eq. 8).
+
+    Args:
+        rig: the rig, N cameras.
+        s: the features, the cameras' pixel pairs in rig order, (..., 2N).
+        z: one depth per camera, m (a sequence of N, or an array (..., N)).
+
+    Returns:
+        ``L_3D^st``, (..., 2N, 3): rank 3 for N >= 2, 2 for one camera.
+    """
     s = _as_features(s, rig)
     zs = _per_camera(rig, z)
     blocks = []
@@ -155,13 +255,29 @@ def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
 
 
 def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
-    """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, (..., 4, 3), rank 3, so that
-    ``L_st = L_3D^st L_3D`` (eq. 8)."""
+    """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, so that ``L_st = L_3D^st L_3D`` (eq. 8).
+
+    Args:
+        rig: the stereo rig.
+        s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
+        z_l: the depth in the left camera, m.
+        z_r: the depth in the right camera, m.
+
+    Returns:
+        ``L_3D^st``, (..., 4, 3), rank 3.
+    """
     return rig_point_jacobian(rig, s, (z_l, z_r))
 
 
 def kernel_basis_eq6(p_e) -> np.ndarray:
-    """The three vectors of eq. 6 as columns, (..., 6, 3): rotations about axes through ``p``."""
+    """The three vectors of eq. 6: rotations about axes through ``p``.
+
+    Args:
+        p_e: the point ``p`` in ``F_e``, m, (..., 3).
+
+    Returns:
+        The vectors as columns, (..., 6, 3).
+    """
     p = _validate.as_float_array("p_e", p_e, tail=(3,))
     K = np.zeros(p.shape[:-1] + (6, 3))
     K[..., :3, :] = -skew(p).swapaxes(-1, -2)  # [p]x^T: columns (0,z,-y), (-z,0,x), (y,-x,0)

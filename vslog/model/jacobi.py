@@ -45,13 +45,19 @@ def jacobi_rows(R: np.ndarray, tol: float = TOL, max_sweeps: int = MAX_SWEEPS,
                 atol: float = 0.0) -> tuple[list[np.ndarray], int]:
     """Orthogonalise the rows of a stack of matrices by one-sided Jacobi rotations.
 
-    ``R``: (m, n, N), row ``i`` of matrix ``k`` is ``R[i, :, k]`` (:func:`rows_of`); read, not
-    written. Returns the rotated rows ``[r_0, ..., r_{m-1}]`` (each (n, N)), pairwise orthogonal
-    (``|r_i . r_j| <= tol |r_i| |r_j|``) and spanning the same row space with the same singular
-    values, and the number of sweeps made. ``atol`` > 0 loosens the test to
-    ``(r_i . r_j)^2 <= tol^2 |r_i|^2 |r_j|^2 + atol^4``: singular values then carry an absolute
-    error ~ ``atol`` (for a stack of known scale whose small singular values need no relative
-    accuracy, e.g. sines of angles).
+    Args:
+        R: the stack, (m, n, N): row ``i`` of matrix ``k`` is ``R[i, :, k]`` (:func:`rows_of`);
+            read, not written.
+        tol: the relative orthogonality tolerance of a pair of rows.
+        max_sweeps: sweeps (every pair once) at most.
+        atol: > 0 loosens the test to ``(r_i . r_j)^2 <= tol^2 |r_i|^2 |r_j|^2 + atol^4``:
+            singular values then carry an absolute error ~ ``atol`` (for a stack of known scale
+            whose small singular values need no relative accuracy, e.g. sines of angles).
+
+    Returns:
+        The rotated rows ``[r_0, ..., r_{m-1}]`` (each (n, N)), pairwise orthogonal
+        (``|r_i . r_j| <= tol |r_i| |r_j|``) and spanning the same row space with the same
+        singular values, and the number of sweeps made.
     """
     if R.shape[-1] == 1:  # see the module docstring
         rows2, sweeps = jacobi_rows(np.concatenate([R, R], -1), tol, max_sweeps, atol)
@@ -127,8 +133,18 @@ def _sort_desc(rows: list[np.ndarray], nrm: list[np.ndarray]) -> None:
 
 def svd_rows_soa(R: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
                  max_sweeps: int = MAX_SWEEPS, atol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`svd_rows` on a stack held as rows (m, n, N) (:func:`rows_of`); returns the singular
-    values (m, N), descending, and the right singular vectors as rows (m, n, N)."""
+    """:func:`svd_rows` on a stack held as rows (:func:`rows_of`).
+
+    Args:
+        R: the stack as rows, (m, n, N), ``m <= n``.
+        U0: the preconditioner, as in :func:`svd_rows`.
+        tol: as in :func:`jacobi_rows`.
+        max_sweeps: as in :func:`jacobi_rows`.
+        atol: as in :func:`jacobi_rows`.
+
+    Returns:
+        The singular values (m, N), descending, and the right singular vectors as rows (m, n, N).
+    """
     m, n, N = R.shape
     if m > n:
         raise ValueError(f"svd_rows needs m <= n, got {m} x {n}")
@@ -150,22 +166,35 @@ def svd_rows(A: np.ndarray, *, U0: np.ndarray | None = None, tol: float = TOL,
              max_sweeps: int = MAX_SWEEPS, atol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Thin SVD of a stack of small matrices by one-sided Jacobi (see the module docstring).
 
-    ``A``: (N, m, n) with ``m <= n``. Returns ``(sv, Vr)``: the singular values (N, m), largest
-    first, and the right singular vectors of those values as orthonormal rows (N, m, n), so that
-    ``A = U diag(sv) Vr`` for an orthogonal ``U``. A row of a singular value that is exactly 0 is
-    0; one of a singular value at rounding level (a numerically rank-deficient matrix) is a unit
-    vector orthogonal to the others, but not determined by ``A``.
+    Args:
+        A: the stack, (N, m, n) with ``m <= n``.
+        U0: (m, m), orthogonal, optional: precondition by ``A <- U0^T A`` (the result is the
+            same), e.g. the left singular vectors of a matrix typical of the stack: its rows are
+            then nearly orthogonal, and fewer sweeps are needed.
+        tol: as in :func:`jacobi_rows`.
+        max_sweeps: as in :func:`jacobi_rows`.
+        atol: as in :func:`jacobi_rows`.
 
-    ``U0`` (m, m), orthogonal, optional: precondition by ``A <- U0^T A`` (the result is the same),
-    e.g. the left singular vectors of a matrix typical of the stack: its rows are then nearly
-    orthogonal, and fewer sweeps are needed. ``atol``: see :func:`jacobi_rows`.
+    Returns:
+        ``(sv, Vr)``: the singular values (N, m), largest first, and the right singular vectors of
+        those values as orthonormal rows (N, m, n), so that ``A = U diag(sv) Vr`` for an
+        orthogonal ``U``. A row of a singular value that is exactly 0 is 0; one of a singular
+        value at rounding level (a numerically rank-deficient matrix) is a unit vector orthogonal
+        to the others, but not determined by ``A``.
     """
     S, V = svd_rows_soa(rows_of(A), U0=U0, tol=tol, max_sweeps=max_sweeps, atol=atol)
     return np.moveaxis(S, -1, 0), np.moveaxis(V, -1, 0)
 
 
 def complement_rows_soa(V: np.ndarray) -> np.ndarray:
-    """:func:`complement_rows` on rows (r, n, N): returns the complement's basis as rows (n - r, n, N)."""
+    """:func:`complement_rows` on a stack held as rows.
+
+    Args:
+        V: orthonormal rows, (r, n, N).
+
+    Returns:
+        The complement's basis as rows, (n - r, n, N).
+    """
     r, n, N = V.shape
     if N == 1:  # see the module docstring
         return complement_rows_soa(np.concatenate([V, V], -1))[..., :1]
@@ -195,13 +224,18 @@ def complement_rows_soa(V: np.ndarray) -> np.ndarray:
 def complement_rows(Vr: np.ndarray) -> np.ndarray:
     """Orthonormal basis of the orthogonal complement of orthonormal rows, as columns.
 
-    ``Vr``: (N, r, n) orthonormal rows. Returns (N, n, n - r): columns ``q`` with ``Vr q = 0`` and
-    ``q^T q = I``. ``P = I - Vr^T Vr`` is the projector on the complement; its column of largest
+    ``P = I - Vr^T Vr`` is the projector on the complement; its column of largest
     diagonal ``P_jj = |P e_j|^2`` (at least ``(n - r) / n``: the trace is ``n - r``), normalised,
     is the first vector; ``P`` is deflated by it and the next picked the same way. The columns of
     ``P`` are computed as ``e_j - Vr^T (Vr e_j)`` (against the rows and the vectors found so far),
     so ``P`` is never formed. The basis is one of the complement's, not a particular one (LAPACK's
     full SVD gives another, a rotation of it within the subspace).
+
+    Args:
+        Vr: orthonormal rows, (N, r, n).
+
+    Returns:
+        (N, n, n - r): columns ``q`` with ``Vr q = 0`` and ``q^T q = I``.
     """
     Q = complement_rows_soa(rows_of(Vr))
     return np.moveaxis(Q, -1, 0).swapaxes(-1, -2)

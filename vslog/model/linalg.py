@@ -22,8 +22,11 @@ def numerical_rank(M: np.ndarray, rtol: float = RTOL) -> np.ndarray:
 def kernel(M: np.ndarray, dim: int | None = None, rtol: float = RTOL) -> np.ndarray:
     """Orthonormal basis of the kernel as columns, (..., n, n - r).
 
-    ``dim`` fixes the kernel dimension for the whole batch (needed to stack a batch); when it is
-    ``None`` the numerical rank is used and must be the same for every matrix of the batch.
+    Args:
+        M: the matrices, (..., m, n).
+        dim: the kernel dimension for the whole batch (needed to stack a batch); None: from the
+            numerical rank, which must then be the same for every matrix of the batch.
+        rtol: a singular value counts when it exceeds ``rtol * sigma_max``.
     """
     M = np.asarray(M, dtype=float)
     n = M.shape[-1]
@@ -54,10 +57,17 @@ def orthonormalize(B: np.ndarray) -> np.ndarray:
 
 
 def principal_angles(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Principal angles (radians, ascending) between the column spans of ``A`` and ``B``.
+    """Principal angles between the column spans of ``A`` and ``B``.
 
-    Uses the sine formulation for small angles (accurate near 0, where ``arccos`` is not):
-    batched over leading dimensions; (..., n, a), (..., n, b) -> (..., min(a, b)).
+    Uses the sine formulation for small angles (accurate near 0, where ``arccos`` is not);
+    batched over leading dimensions.
+
+    Args:
+        A: (..., n, a).
+        B: (..., n, b).
+
+    Returns:
+        The angles, radians, ascending, (..., min(a, b)).
     """
     QA, QB = orthonormalize(A), orthonormalize(B)
     if QA.shape[-1] < QB.shape[-1]:

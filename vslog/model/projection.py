@@ -23,7 +23,13 @@ E0, E1 = 0.1, 0.7
 
 
 def projection_switch(norm_e: np.ndarray, e0: float = E0, e1: float = E1) -> np.ndarray:
-    """ViSP's ``sigma(|e|)``: 1 above ``e1``, 0 below ``e0``, the logistic between (module docstring)."""
+    """ViSP's ``sigma(|e|)``: 1 above ``e1``, 0 below ``e0``, the logistic between (module docstring).
+
+    Args:
+        norm_e: ``|e|``, (...).
+        e0: the lower threshold, in the units of ``e``.
+        e1: the upper threshold, in the units of ``e``.
+    """
     n = np.asarray(norm_e, dtype=float)
     with np.errstate(over="ignore"):
         mid = 1.0 / (1.0 + np.exp(-12.0 * (n - e0) / (e1 - e0) + 6.0))
@@ -32,9 +38,21 @@ def projection_switch(norm_e: np.ndarray, e0: float = E0, e1: float = E1) -> np.
 
 def large_projection_operator(J: np.ndarray, e: np.ndarray, P_classic: np.ndarray, e0: float = E0,
                               e1: float = E1) -> np.ndarray:
-    """``sigma P_|e| + (1 - sigma) P_classic`` (module docstring): ``J`` (..., m, n), ``e``
-    (..., m), ``P_classic`` (..., n, n) -> (..., n, n). Where ``J^T e = 0`` (at the goal, or an
-    error the task cannot move) ``P_|e|`` is undefined and the classic operator is used."""
+    """``sigma P_|e| + (1 - sigma) P_classic`` (module docstring).
+
+    Where ``J^T e = 0`` (at the goal, or an error the task cannot move) ``P_|e|`` is undefined
+    and the classic operator is used.
+
+    Args:
+        J: the task's Jacobian, (..., m, n).
+        e: the task, (..., m).
+        P_classic: the classic operator ``I - J+ J``, (..., n, n).
+        e0: the switch's lower threshold (:func:`projection_switch`).
+        e1: the switch's upper threshold.
+
+    Returns:
+        The operator, (..., n, n).
+    """
     J, e, P_classic = (np.asarray(x, dtype=float) for x in (J, e, P_classic))
     u = np.einsum("...mn,...m->...n", J, e)  # J^T e
     uu = np.einsum("...n,...n->...", u, u)  # e^T J J^T e

@@ -32,8 +32,16 @@ CAMERA_NAME = re.compile(r"[A-Za-z0-9_-]{1,32}")
 class PinholeCamera:
     """An ideal pinhole camera: focal lengths in pixels and its pose ``e_T_c`` in ``F_e``.
 
-    ``cx``, ``cy``: the principal point in pixels from the image's top-left corner (default: the
-    image centre); features are measured from it.
+    Attributes:
+        fu: the focal length along u, px.
+        fv: the focal length along v, px.
+        e_T_c: the camera's pose in ``F_e``, 4x4 (default: at ``F_e``).
+        width: the image width, px.
+        height: the image height, px.
+        cx: the principal point's column, px from the image's top-left corner (default: the
+            image centre); features are measured from it.
+        cy: the principal point's row, px from the image's top-left corner (default: the image
+            centre).
     """
 
     fu: float
@@ -71,10 +79,17 @@ class PinholeCamera:
         object.__setattr__(self, "_c_T_e", c_T_e)
 
     def _moved(self, fu: float, fv: float, e_T_c: np.ndarray) -> PinholeCamera:
-        """This (valid) camera with new focal lengths and a pose ``e_T_c`` that is a proper
-        transform by construction (a rotation times this camera's, its translation moved): only
-        what can still be bad is checked (the focal lengths, a non-finite pose), with the
-        messages of the full check."""
+        """This (valid) camera with new focal lengths and a new pose.
+
+        Only what can still be bad is checked (the focal lengths, a non-finite pose), with the
+        messages of the full check.
+
+        Args:
+            fu: the new focal length along u, px.
+            fv: the new focal length along v, px.
+            e_T_c: the new pose in ``F_e``, 4x4, a proper transform by construction (a rotation
+                times this camera's, its translation moved).
+        """
         _validate.positive("fu", fu)
         _validate.positive("fv", fv)
         cam = object.__new__(type(self))
@@ -105,8 +120,15 @@ class PinholeCamera:
         return np.stack([self.fu * p_c[..., 0] / z, self.fv * p_c[..., 1] / z], -1), z
 
     def back_project(self, uv: np.ndarray, z) -> np.ndarray:
-        """The point of ``F_e`` seen at centred pixels ``uv`` (..., 2) at depth ``z`` (...) along
-        this camera's optical axis: ``e_T_c (u z / Fu, v z / Fv, z)``; (..., 3)."""
+        """The point of ``F_e`` seen at ``uv`` at depth ``z``: ``e_T_c (u z / Fu, v z / Fv, z)``.
+
+        Args:
+            uv: the centred pixels ``(u, v)`` (from the principal point), (..., 2).
+            z: the depth along this camera's optical axis, m, (...).
+
+        Returns:
+            The point in ``F_e``, m, (..., 3).
+        """
         uv = _validate.as_float_array("uv", uv, tail=(2,))
         z = _validate.positive("z", z)
         p_c = np.stack(np.broadcast_arrays(uv[..., 0] * z / self.fu, uv[..., 1] * z / self.fv, z), -1)
@@ -118,7 +140,12 @@ class PinholeCamera:
         return self.cx == self.width / 2 and self.cy == self.height / 2
 
     def in_image(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """Whether centred pixel coordinates lie inside the image (at least ``margin`` px in)."""
+        """Whether centred pixel coordinates lie inside the image.
+
+        Args:
+            uv: the pixels from the principal point, (..., 2).
+            margin: how far inside the border a point must be, px.
+        """
         uv = np.asarray(uv, dtype=float)
         if self.centred_principal_point:
             return (np.abs(uv[..., 0]) <= self.width / 2 - margin) & (np.abs(uv[..., 1]) <= self.height / 2 - margin)
@@ -144,17 +171,33 @@ class PinholeCamera:
 @functools.lru_cache(maxsize=256)
 def _moved_camera(cam: PinholeCamera, off: bytes, off_shape: tuple[int, ...], rot: bytes,
                   rot_shape: tuple[int, ...], fu: float, fv: float) -> PinholeCamera:
-    """``cam`` displaced by ``off`` (m) and turned by ``rot`` (deg; both as float64 bytes: -0.0 is
-    not 0.0) with focal lengths ``(fu, fv)``, made once per distinct numbers (a camera is
-    immutable: the runs of a sweep that move one camera share the other)."""
+    """``cam`` displaced, turned and given focal lengths, made once per distinct numbers.
+
+    A camera is immutable: the runs of a sweep that move one camera share the other. The
+    vectors come as float64 bytes (hashable; -0.0 is not 0.0).
+
+    Args:
+        cam: the camera moved.
+        off: the offset in ``F_e``, m, as float64 bytes.
+        off_shape: the offset's shape.
+        rot: the rotation vector in ``F_e`` about the camera centre, deg, as float64 bytes.
+        rot_shape: the rotation vector's shape.
+        fu: the focal length along u, px.
+        fv: the focal length along v, px.
+    """
     R = so3_exp(np.deg2rad(np.frombuffer(rot).reshape(rot_shape))) @ cam.e_T_c[:3, :3]
     return cam._moved(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + np.frombuffer(off).reshape(off_shape)))
 
 
 def perturb_camera(cam: PinholeCamera, offset_m=(0, 0, 0), rotation_deg=(0, 0, 0), f=None) -> PinholeCamera:
-    """A true camera: ``cam`` displaced by an offset (in ``F_e``, metres), turned by a rotation
-    vector (degrees, in ``F_e`` about the camera centre) and given focal lengths ``f = (Fu, Fv)``
-    (default: ``cam``'s)."""
+    """A true camera: ``cam`` displaced, turned and given focal lengths.
+
+    Args:
+        cam: the nominal camera.
+        offset_m: the displacement in ``F_e``, m, (3,).
+        rotation_deg: the rotation vector, deg, in ``F_e`` about the camera centre, (3,).
+        f: the focal lengths ``(Fu, Fv)``, px (None: ``cam``'s).
+    """
     off = _validate.as_float_array("offset_m", offset_m, tail=(3,))
     rot = _validate.as_float_array("rotation_deg", rotation_deg, tail=(3,))
     fu, fv = (cam.fu, cam.fv) if f is None else (float(f[0]), float(f[1]))
@@ -167,12 +210,24 @@ class Rig:
     """1 to :data:`MAX_CAMERAS` cameras rigidly mounted on the end effector, in order.
 
     The features of a point are the cameras' pixel pairs in rig order, ``(u_0, v_0, ...,
-    u_{N-1}, v_{N-1})``. ``names`` name the cameras (log topics ``/camera/<name>/...``; default
-    ``cam0``, ``cam1``, ...); ``frame_ids`` are their frames on ``/tf`` (``c0``, ``c1``, ...; the
-    stereo rig's are ``l``, ``r``). No two cameras may sit at the same pose.
+    u_{N-1}, v_{N-1})``.
+
+    Attributes:
+        names: the cameras' names (log topics ``/camera/<name>/...``).
+        frame_ids: their frames on ``/tf`` (``c0``, ``c1``, ...; the stereo rig's are ``l``, ``r``).
     """
 
     def __init__(self, cameras: Sequence[PinholeCamera], names: Sequence[str] | None = None) -> None:
+        """A rig of these cameras.
+
+        Args:
+            cameras: 1 to :data:`MAX_CAMERAS` cameras, in order; no two may sit at the same pose.
+            names: the cameras' names, distinct, 1-32 letters, digits, ``_`` or ``-`` (default
+                ``cam0``, ``cam1``, ...).
+
+        Raises:
+            ValueError: a count, a name or a pose that breaks these rules.
+        """
         cams = tuple(cameras)
         if not 1 <= len(cams) <= MAX_CAMERAS:
             raise ValueError(f"cameras must be 1 to {MAX_CAMERAS}, got {len(cams)}")
@@ -222,8 +277,12 @@ class Rig:
         return False
 
     def perturbed_cameras(self, offsets: Sequence[dict | None]) -> Rig:
-        """A real rig: camera ``i`` moved by ``offsets[i]`` (keys ``offset_m``, ``rotation_deg``,
-        ``f`` of :func:`perturb_camera`; None: unmoved)."""
+        """A real rig: each camera moved by its offsets.
+
+        Args:
+            offsets: per camera, in order, the keywords ``offset_m``, ``rotation_deg``, ``f`` of
+                :func:`perturb_camera` (None: unmoved).
+        """
         if len(offsets) != self.n_cameras:
             raise ValueError(f"offsets must be given for each of the {self.n_cameras} cameras, got {len(offsets)}")
         cams = [cam if o is None else perturb_camera(cam, **o) for cam, o in zip(self._cameras, offsets, strict=True)]
@@ -259,6 +318,22 @@ class StereoRig(Rig):
     def __init__(self, fu: float = 300.0, fv: float = 450.0, baseline: float | None = None, *,
                  width: int = 640, height: int = 480,
                  left: PinholeCamera | None = None, right: PinholeCamera | None = None) -> None:
+        """The nominal parallel rig, or the rig of two given cameras.
+
+        Args:
+            fu: the nominal cameras' focal length along u, px.
+            fv: the nominal cameras' focal length along v, px.
+            baseline: ``b``, m (None: 0.118 for the nominal rig; with ``left`` and ``right`` it
+                is derived from their poses, and must agree with them when given).
+            width: the nominal cameras' image width, px.
+            height: the nominal cameras' image height, px.
+            left: the left camera of a real rig (with ``right``).
+            right: the right camera of a real rig (with ``left``), to the right of the left one.
+
+        Raises:
+            ValueError: one camera without the other, or a baseline that is not > 0 or disagrees
+                with the poses.
+        """
         if (left is None) != (right is None):
             raise ValueError("give both cameras (left and right) or neither")
         if left is None or right is None:  # neither (checked above): the nominal parallel rig
@@ -322,9 +397,17 @@ class StereoRig(Rig):
     def perturbed(cls, nominal: StereoRig, *,
                   left_offset_m=(0, 0, 0), left_rotation_deg=(0, 0, 0), left_f=None,
                   right_offset_m=(0, 0, 0), right_rotation_deg=(0, 0, 0), right_f=None) -> StereoRig:
-        """A real rig: each camera displaced by an offset (in ``F_e``, metres), turned by a
-        rotation vector (degrees, in ``F_e`` about the camera centre) and given focal lengths
-        ``(Fu, Fv)`` (default: the nominal ones)."""
+        """A real rig: each camera of ``nominal`` displaced, turned and given focal lengths.
+
+        Args:
+            nominal: the nominal rig.
+            left_offset_m: the left camera's displacement in ``F_e``, m, (3,).
+            left_rotation_deg: its rotation vector, deg, in ``F_e`` about the camera centre, (3,).
+            left_f: its focal lengths ``(Fu, Fv)``, px (None: the nominal ones).
+            right_offset_m: the right camera's displacement in ``F_e``, m, (3,).
+            right_rotation_deg: its rotation vector, deg, in ``F_e`` about the camera centre, (3,).
+            right_f: its focal lengths ``(Fu, Fv)``, px (None: the nominal ones).
+        """
 
         return cls(left=perturb_camera(nominal.left, left_offset_m, left_rotation_deg, left_f),
                    right=perturb_camera(nominal.right, right_offset_m, right_rotation_deg, right_f))

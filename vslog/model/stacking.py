@@ -30,9 +30,14 @@ from .rig import Rig
 class Stacking:
     """Ranks and kernels of one rig at k points (:func:`stacking_at`).
 
-    ``per_camera_rank``: each camera's ``L_i i_M_e`` (2k x 6); ``proper_*`` / ``naive_*``: the two
-    stacks (2Nk x 6); singular values descending (min(2Nk, 6)); kernels as orthonormal columns
-    (6, 6 - rank).
+    Attributes:
+        per_camera_rank: the rank of each camera's ``L_i i_M_e`` (2k x 6).
+        proper_rank: the rank of the proper stack (2Nk x 6).
+        naive_rank: the rank of the naive stack (2Nk x 6).
+        proper_singular_values: the proper stack's, descending, (min(2Nk, 6),).
+        naive_singular_values: the naive stack's, descending, (min(2Nk, 6),).
+        proper_kernel: the proper stack's kernel as orthonormal columns, (6, 6 - rank).
+        naive_kernel: the naive stack's kernel as orthonormal columns, (6, 6 - rank).
     """
 
     per_camera_rank: tuple[int, ...]
@@ -45,9 +50,17 @@ class Stacking:
 
 
 def stacked_interactions(rig: Rig, s: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """The proper and naive stacks and each camera's block for k points: ``s`` (..., k, 2N)
-    features, ``z`` (..., k, N) depths; (..., 2Nk, 6), (..., 2Nk, 6) and N arrays (..., 2k, 6)
-    (camera i's rows of every point, points stacked)."""
+    """The proper and naive stacks and each camera's block for k points.
+
+    Args:
+        rig: the rig, N cameras.
+        s: the features, (..., k, 2N).
+        z: the depths, m, (..., k, N).
+
+    Returns:
+        The proper stack (..., 2Nk, 6), the naive stack (..., 2Nk, 6) and N arrays (..., 2k, 6)
+        (camera i's rows of every point, points stacked).
+    """
     s, z = np.asarray(s, dtype=float), np.asarray(z, dtype=float)
     lead = s.shape[:-2]
     proper = rig_interaction(rig, s, z).reshape(*lead, -1, 6)
@@ -64,8 +77,13 @@ def _rank_and_kernel(M: np.ndarray, rtol: float) -> tuple[int, np.ndarray, np.nd
 
 
 def stacking_at(rig: Rig, p_e: np.ndarray, rtol: float = RTOL) -> Stacking:
-    """Ranks and kernels of the stacks at the points ``p_e`` (k, 3) of ``F_e``, seen at their
-    projections through ``rig`` (every camera must see every point in front of it)."""
+    """Ranks and kernels of the stacks at points seen at their projections through ``rig``.
+
+    Args:
+        rig: the rig; every camera must see every point in front of it.
+        p_e: the points in ``F_e``, m, (k, 3).
+        rtol: a singular value counts when it exceeds ``rtol * sigma_max``.
+    """
     p = np.asarray(p_e, dtype=float).reshape(-1, 3)
     s = rig.project(p)  # (k, 2N)
     z = np.stack(rig.depths(p), -1)  # (k, N)

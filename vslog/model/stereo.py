@@ -17,8 +17,14 @@ def disparity(s) -> np.ndarray:
 def depth_from_disparity(rig: StereoRig, s) -> np.ndarray | float:
     """Eq. 14: ``z = b Fu / (u_l - u_r)``, with the rig's baseline and Fu.
 
-    Exact for a parallel rig with equal cameras; raises on zero or negative disparity (the point
-    would be at or behind infinity).
+    Exact for a parallel rig with equal cameras.
+
+    Args:
+        rig: the stereo rig.
+        s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
+
+    Raises:
+        ValueError: a zero or negative disparity (the point would be at or behind infinity).
     """
     d = disparity(s)
     if np.any(d <= 0):
@@ -28,11 +34,22 @@ def depth_from_disparity(rig: StereoRig, s) -> np.ndarray | float:
 
 
 def triangulate(rig: Rig, s) -> np.ndarray:
-    """The 3D point ``p_e`` (in ``F_e``) seen at features ``s``; (..., 2N) -> (..., 3), N >= 2.
+    """The 3D point ``p_e`` (in ``F_e``) seen at features ``s``.
 
     Linear least squares over the 2N projection equations ``u_i Z_i = Fu_i X_i``,
     ``v_i Z_i = Fv_i Y_i`` with ``(X_i, Y_i, Z_i) = i_R_e p + i_t_e``: exact for noise-free
     features on any rig. On a parallel stereo rig with ``v_l = v_r`` its depth equals eq. 14.
+
+    Args:
+        rig: the rig, N >= 2 cameras.
+        s: the features, the cameras' pixel pairs in rig order, (..., 2N).
+
+    Returns:
+        ``p_e``, m, (..., 3).
+
+    Raises:
+        ValueError: one camera, a non-positive disparity on a parallel rig, or rays that
+            determine no point.
     """
     if rig.n_cameras < 2:
         raise ValueError("triangulation needs 2 or more cameras; with one camera the depth must be given "
