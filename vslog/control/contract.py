@@ -37,8 +37,16 @@ def _shape(what: str, a: object, expected: tuple[int | None, ...]) -> np.ndarray
 
 
 def probe_law(law: ServoLaw) -> None:
-    """Evaluate ``law`` at its desired features (its two methods, then a whole command) and
-    check the shapes of the contract; :class:`LawFailed` naming the law otherwise."""
+    """Evaluate a law at its desired features and check the shapes of the contract.
+
+    Its two methods are evaluated, then a whole command.
+
+    Args:
+        law: the law.
+
+    Raises:
+        LawFailed: naming the law, when it raises or breaks the contract.
+    """
     per = law.rig.features_per_point
     nf = per * law.n_points
     s_pts = law.s_star.reshape(-1, per)
@@ -67,6 +75,12 @@ def check_command(law: ServoLaw, cmd: ServoCommand) -> None:
 
 
 def failure(law: ServoLaw, exc: BaseException, where: str) -> LawFailed:
-    """:class:`LawFailed` for ``exc`` raised by (or found in what was returned by) ``law``."""
+    """The :class:`LawFailed` of a law's failure.
+
+    Args:
+        law: the law.
+        exc: what it raised, or the breach found in what it returned.
+        where: where it was evaluated, for the message ("at the desired features s*", ...).
+    """
     what = str(exc) if isinstance(exc, _Contract) else f"raised {type(exc).__name__}: {exc}"
     return LawFailed("law", f"{law.name}: {what} ({where})")

@@ -22,8 +22,16 @@ ADAPTIVE_PREFIX = "adaptive:"
 
 @dataclass(frozen=True)
 class AdaptiveGain:
-    """ViSP's ``vpAdaptiveGain(at_zero, at_infinity, slope_at_zero)``: ``at_zero > at_infinity > 0``,
-    ``slope_at_zero > 0``, ``at_zero <= MAX_GAIN``; else :class:`InvalidValue` naming ``gain``."""
+    """ViSP's ``vpAdaptiveGain(at_zero, at_infinity, slope_at_zero)``.
+
+    ``at_zero > at_infinity > 0``, ``slope_at_zero > 0``, ``at_zero <= MAX_GAIN``; else
+    :class:`InvalidValue` naming ``gain``.
+
+    Attributes:
+        at_zero: ``lambda_0``, the gain near convergence, 1/s.
+        at_infinity: ``lambda_inf``, the gain for large errors, 1/s.
+        slope_at_zero: ``lambda'_0``, the slope at 0.
+    """
 
     at_zero: float
     at_infinity: float
@@ -69,9 +77,16 @@ Gain = float | AdaptiveGain
 
 
 def parse_gain(text: str | float) -> Gain:
-    """``"0.5"`` (or a number) -> 0.5; ``"adaptive:4,0.4,30"`` -> :class:`AdaptiveGain`. A constant is
-    checked where it is used (:meth:`vslog.control.ServoLaw.check_gains`); bad text is
-    :class:`InvalidValue` naming ``gain``."""
+    """``"0.5"`` (or a number) -> 0.5; ``"adaptive:4,0.4,30"`` -> :class:`AdaptiveGain`.
+
+    A constant is checked where it is used (:meth:`vslog.control.ServoLaw.check_gains`).
+
+    Args:
+        text: a number, its text, or ``adaptive:L0,LINF,SLOPE0``.
+
+    Raises:
+        InvalidValue: naming ``gain``, for bad text.
+    """
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         return float(text)
     if not isinstance(text, str):
@@ -94,7 +109,12 @@ def parse_gain(text: str | float) -> Gain:
 
 
 def gain_from_config(lam, gain: dict | None) -> Gain:
-    """The gain a run's config describes: its ``gain`` table if adaptive, else ``lambda``."""
+    """The gain a run's config describes.
+
+    Args:
+        lam: the config's ``lambda``, 1/s: the gain unless ``gain`` is adaptive.
+        gain: the config's ``gain`` table (:meth:`AdaptiveGain.to_dict`), or None.
+    """
     if isinstance(gain, dict) and gain.get("kind") == "adaptive":
         return AdaptiveGain.from_dict(gain)
     return float(lam)

@@ -32,8 +32,15 @@ RHO, RHO1, LAMBDA_TUNE = defaults.JOINT_LIMIT_AVOIDANCE
 
 @dataclass(frozen=True)
 class JointLimitAvoidance:
-    """ViSP's joint-limit avoidance (module docstring): ``0 < rho < 0.5``, ``0 < rho1 <= 1``,
-    ``lambda_tune >= 0``."""
+    """ViSP's joint-limit avoidance (module docstring); a value out of its interval is :class:`InvalidValue`.
+
+    Attributes:
+        rho: the share of each joint's range at either end where the avoidance acts,
+            ``0 < rho < 0.5``.
+        rho1: the share of that zone where the correction grows smoothly (zone C2),
+            ``0 < rho1 <= 1``.
+        lambda_tune: the extra gain ``lambda_tune >= 0`` (at most 1e6).
+    """
 
     rho: float = RHO
     rho1: float = RHO1
@@ -49,9 +56,14 @@ class JointLimitAvoidance:
                 raise InvalidValue(name, f"must be a number in {interval}, got {v!r}")
 
     def joint_velocity(self, q: np.ndarray, dq: np.ndarray, q_limits: np.ndarray, P: np.ndarray) -> np.ndarray:
-        """``q2`` (n,): the secondary joint velocity for joints ``q`` (n,) with the primary task's
-        joint velocity ``dq`` (n,), limits ``q_limits`` (n, 2) and the projection operator ``P``
-        (n, n) in joint space (ViSP's loop, joint by joint)."""
+        """``q2`` (n,): the secondary joint velocity (ViSP's loop, joint by joint).
+
+        Args:
+            q: the joints, rad, (n,).
+            dq: the primary task's joint velocity ``J_e+ v``, rad/s, (n,).
+            q_limits: the limits ``(q_min, q_max)`` of each joint, rad, (n, 2).
+            P: the projection operator in joint space, (n, n).
+        """
         q, dq, P = np.asarray(q, dtype=float), np.asarray(dq, dtype=float), np.asarray(P, dtype=float)
         lo, hi = np.asarray(q_limits, dtype=float).T
         span = hi - lo

@@ -159,14 +159,7 @@ def _points(name: str, s, per_point: int = 4) -> np.ndarray:
 
 
 class ServoLaw(ABC):
-    """Hybrid task ``v = -lambda W+ e1 + gamma (I - W+ W) v_sec``; subclasses give ``W`` and ``e1``.
-
-    ``rig``: the nominal rig (1-4 cameras). ``lam``: a constant gain or an
-    :class:`~vslog.control.gain.AdaptiveGain`. ``depth``: at the current features (triangulated
-    ``estimated`` needs 2+ cameras; ``desired`` and a constant in metres are for one camera).
-    ``p_star``: the desired points in ``F_e`` (k, 3), needed with one camera (``s*`` gives no
-    depth); with 2+ cameras ``p*`` is triangulated from ``s*``.
-    """
+    """Hybrid task ``v = -lambda W+ e1 + gamma (I - W+ W) v_sec``; subclasses give ``W`` and ``e1``."""
 
     name: str = ""
     #: Fewest cameras the law works with (``real_stereo`` triangulates: 2).
@@ -179,6 +172,29 @@ class ServoLaw(ABC):
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
                  depth: DepthSource | str | float = DepthSource.ESTIMATED, rtol: float = RTOL,
                  p_star=None, projector: Projector | str = "classic") -> None:
+        """A law on a rig, servoing to ``s_star``.
+
+        Args:
+            rig: the nominal rig (1-4 cameras).
+            s_star: the desired features, px, 2N per point (flat).
+            lam: ``lambda``, a constant gain (1/s) or an :class:`~vslog.control.gain.AdaptiveGain`.
+            gamma: the secondary task's gain ``gamma``, 1/s.
+            interaction: where ``W`` is evaluated (:class:`InteractionAt`).
+            depth: the depth at the current features (:class:`DepthSource` or a constant in
+                metres): the triangulated ``estimated`` needs 2+ cameras, ``desired`` and a
+                constant are for one camera.
+            rtol: singular values of ``W`` below ``rtol * sigma_max`` count as 0 (rank,
+                pseudo-inverse, kernel).
+            p_star: the desired points in ``F_e`` (k, 3), m, needed with one camera (``s*`` gives
+                no depth); with 2+ cameras ``p*`` is triangulated from ``s*`` and this must be None.
+            projector: the secondary task's projection operator (:class:`~vslog.control.projector.Projector`,
+                or its kind).
+
+        Raises:
+            InvalidValue: a gain, a depth or too few cameras for the law, naming the parameter.
+            ValueError: ``s_star`` or ``p_star`` of the wrong shape, or a ``p_star`` given, missing
+                or behind the camera.
+        """
         self.gain = lam if isinstance(lam, AdaptiveGain) else None
         lam_value = lam.at_zero if isinstance(lam, AdaptiveGain) else lam
         self.check_gains(lam_value, gamma)
@@ -217,8 +233,17 @@ class ServoLaw(ABC):
 
     @staticmethod
     def check_gains(lam: float, gamma: float) -> None:
-        """``0 < lambda <= MAX_GAIN`` and ``|gamma| <= MAX_GAIN`` (1/s); else :class:`InvalidValue`.
-        The bound keeps every twist finite: ``lambda dt`` beyond 2 already diverges at 30 Hz."""
+        """``0 < lambda <= MAX_GAIN`` and ``|gamma| <= MAX_GAIN`` (1/s).
+
+        The bound keeps every twist finite: ``lambda dt`` beyond 2 already diverges at 30 Hz.
+
+        Args:
+            lam: ``lambda``, 1/s.
+            gamma: ``gamma``, 1/s.
+
+        Raises:
+            InvalidValue: naming ``lam`` or ``gamma``, out of its interval.
+        """
         for name, value in (("lam", lam), ("gamma", gamma)):
             number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
             if name == "lam":
@@ -236,15 +261,35 @@ class ServoLaw(ABC):
     # -- the two ingredients -----------------------------------------------------------------
     @abstractmethod
     def compute_jacobian(self, s: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(L, W)`` at features ``s`` (n, 2N) with the 3D points ``p`` (n, 3) of ``F_e`` they imply."""
+        """``(L, W)`` at the evaluation point.
+
+        Args:
+            s: the features, px, (n, 2N).
+            p: the 3D points of ``F_e`` they imply, m, (n, 3).
+
+        Returns:
+            ``L`` (2Nn, 6), the law's interaction matrix, and ``W`` (m, 6), the Jacobian of ``e1``.
+        """
 
     @abstractmethod
     def compute_error_map(self, L3st: np.ndarray) -> np.ndarray:
-        """The linear map ``E`` with ``e1 = E (s - s*)``, from the blocks ``L_3D^st`` (n, 2N, 3)."""
+        """The linear map ``E`` with ``e1 = E (s - s*)``.
+
+        Args:
+            L3st: the per-point blocks ``L_3D^st`` of eq. 8-9 at the evaluation point, (n, 2N, 3).
+
+        Returns:
+            ``E``, (m, 2Nn).
+        """
 
     # -- shared structure --------------------------------------------------------------------
     def _current_points(self, s: np.ndarray, p_e_true: np.ndarray | None) -> np.ndarray:
-        """The points ``p`` (n, 3) the current features ``s`` (n, 2N) imply, by :attr:`depth`."""
+        """The points ``p`` (n, 3) the current features imply, by :attr:`depth`.
+
+        Args:
+            s: the current features, (n, 2N).
+            p_e_true: the true points in ``F_e`` (read with ``depth="true"``, needed then).
+        """
         if self.depth is DepthSource.TRUE:
             if p_e_true is None:
                 raise ValueError("depth='true' needs p_e_true")
@@ -287,7 +332,14 @@ class ServoLaw(ABC):
         return _Linearization.of(L, W, S, self)
 
     def command(self, s, v_sec: np.ndarray | None = None, p_e_true: np.ndarray | None = None) -> ServoCommand:
-        """Eq. 10-11 with a feed-forward secondary term: ``v = -lambda W+ e1 + gamma P v_sec``."""
+        """Eq. 10-11 with a feed-forward secondary term: ``v = -lambda W+ e1 + gamma P v_sec``.
+
+        Args:
+            s: the current features, px, 2N per point (flat, as many points as ``s_star``).
+            v_sec: the secondary task's twist before projection, (6,) (None: zero).
+            p_e_true: the true points in ``F_e``, m, 3 per point (read with ``depth="true"``,
+                needed then).
+        """
         s_pts = _points("s", s, self._per_point)
         if s_pts.shape[0] != self.n_points:
             raise ValueError(f"s must have {self.s_star.size} features, got {s_pts.size}")

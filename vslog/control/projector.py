@@ -24,7 +24,13 @@ KINDS = ("classic", "large")
 
 @dataclass(frozen=True)
 class Projector:
-    """``kind`` "classic" or "large"; ``e0 < e1``: the switch of the large operator (ViSP's 0.1, 0.7)."""
+    """The projection operator of a law's secondary task.
+
+    Attributes:
+        kind: "classic" or "large".
+        e0: where the large operator's switch starts, in the units of ``e1`` (ViSP's 0.1).
+        e1: where it ends, ``e0 < e1`` (ViSP's 0.7).
+    """
 
     kind: str = "classic"
     e0: float = E0
@@ -47,8 +53,13 @@ class Projector:
         return self.kind == "classic"
 
     def matrix(self, W: np.ndarray, e1: np.ndarray, P: np.ndarray) -> np.ndarray:
-        """The operator applied to ``v_sec`` for the task ``e1`` with Jacobian ``W`` (batched),
-        ``P = I - W+ W`` the classic one."""
+        """The operator applied to ``v_sec`` (batched).
+
+        Args:
+            W: the task's Jacobian, (..., m, 6).
+            e1: the task, (..., m).
+            P: the classic operator ``I - W+ W``, (..., 6, 6).
+        """
         return P if self.classic else large_projection_operator(W, e1, P, self.e0, self.e1)
 
     def to_dict(self) -> dict:

@@ -45,9 +45,14 @@ RESERVED_NAMES = ("both",)
 class LawRef:
     """A resolved law: its class and how it was named.
 
-    ``kind``: "builtin", "entry_point", "module" or "file"; ``spec``: what imports it again
-    (the built-in or entry-point name, ``MODULE:CLASS``, ``/abs/FILE.py:CLASS``); ``source``: the
-    file the class is defined in (None for a built-in) and ``sha256`` its content's hash.
+    Attributes:
+        name: the law's ``name`` (the class attribute; it names the log ``DIR/<name>.mcap``).
+        kind: "builtin", "entry_point", "module" or "file".
+        spec: what imports it again (the built-in or entry-point name, ``MODULE:CLASS``,
+            ``/abs/FILE.py:CLASS``).
+        cls: the law's class.
+        source: the file the class is defined in (None for a built-in).
+        sha256: that file's content's hash (None for a built-in).
     """
 
     name: str
@@ -130,7 +135,16 @@ def _import_file(spec: str, path: Path):
 
 
 def check_law_class(spec: str, cls: object, *, builtin: bool = False) -> type[ServoLaw]:
-    """``cls`` is a concrete :class:`ServoLaw` subclass with a usable ``name``; else InvalidValue."""
+    """``cls`` itself, once checked to be a concrete :class:`ServoLaw` subclass with a usable ``name``.
+
+    Args:
+        spec: how the law was named, for the message.
+        cls: the object checked.
+        builtin: a built-in law's class (its name may be a built-in's).
+
+    Raises:
+        InvalidValue: naming ``law``, when ``cls`` is not such a class.
+    """
     if not (isinstance(cls, type) and issubclass(cls, ServoLaw)):
         raise _fail(spec, f"{getattr(cls, '__qualname__', repr(cls))} is not a subclass of vslog.control.ServoLaw")
     if inspect.isabstract(cls):
@@ -157,8 +171,15 @@ def _source_of(cls: type) -> tuple[str | None, str | None]:
 
 
 def resolve_law(spec: str) -> LawRef:
-    """The law ``spec`` names (see the module docstring); InvalidValue("law", ...) naming it and
-    what is wrong otherwise."""
+    """The law a spec names (see the module docstring).
+
+    Args:
+        spec: a built-in or installed law's name, ``MODULE:CLASS`` or ``FILE.py:CLASS`` (a law
+            class itself is taken too, :func:`law_ref_of`).
+
+    Raises:
+        InvalidValue: ``("law", ...)`` naming the spec and what is wrong.
+    """
     if isinstance(spec, type):
         return law_ref_of(spec)
     if not isinstance(spec, str) or not spec.strip():
@@ -201,9 +222,17 @@ def resolve_law(spec: str) -> LawRef:
 
 
 def law_ref_of(cls: type) -> LawRef:
-    """The :class:`LawRef` of a law class given as an object (a law instance passed to
-    ``run_experiment``): a built-in by name, a class of an importable module as
-    ``MODULE:CLASS``, one of a script (``__main__``) as ``FILE.py:CLASS``."""
+    """The :class:`LawRef` of a law class given as an object.
+
+    A built-in comes by name, a class of an importable module as ``MODULE:CLASS``, one of a
+    script (``__main__``) as ``FILE.py:CLASS``.
+
+    Args:
+        cls: the law's class (e.g. of a law instance passed to ``run_experiment``).
+
+    Raises:
+        InvalidValue: naming ``law``, for a class that is no usable law or cannot be imported again.
+    """
     for name, builtin in BUILTIN_LAWS.items():
         if cls is builtin:
             return LawRef(name, "builtin", name, builtin)
@@ -220,9 +249,19 @@ def law_ref_of(cls: type) -> LawRef:
 
 
 def make_law(law: str | LawRef, rig: Rig, s_star, **options) -> ServoLaw:
-    """A law instance: ``law`` a name or spec (:func:`resolve_law`) or a resolved :class:`LawRef`;
-    ``options`` the :class:`ServoLaw` keywords (``lam``, ``gamma``, ``interaction``, ``depth``, ...).
-    A plug-in that fails to be made is InvalidValue("law", ...) naming it."""
+    """A law instance.
+
+    Args:
+        law: a name or spec (:func:`resolve_law`), or a resolved :class:`LawRef`.
+        rig: the nominal rig.
+        s_star: the desired features, px, 2N per point.
+        **options: the :class:`ServoLaw` keywords (``lam``, ``gamma``, ``interaction``,
+            ``depth``, ...).
+
+    Raises:
+        InvalidValue: ``("law", ...)`` naming a plug-in that fails to be made (an option refused
+            by :class:`ServoLaw`'s own checks names that option).
+    """
     ref = law if isinstance(law, LawRef) else resolve_law(law)
     if ref.builtin:
         return ref.cls(rig, s_star, **options)

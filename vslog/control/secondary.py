@@ -15,6 +15,12 @@ class OrbitTask:
 
     Projected on the null space of ``W`` (which, for a point, holds the rotations about axes
     through the point) the translation is turned into a motion on a sphere around the object.
+
+    Attributes:
+        amplitude_x: ``A_x``, m.
+        amplitude_y: ``A_y``, m.
+        omega_x: ``w_x``, rad/s.
+        omega_y: ``w_y``, rad/s.
     """
 
     amplitude_x: float = defaults.ORBIT_AMPLITUDE_M[0]

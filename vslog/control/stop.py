@@ -28,8 +28,13 @@ KINDS = {"sumsq": "sum of squares of the error in normalised image coordinates",
 
 @dataclass(frozen=True)
 class StopRule:
-    """``kind`` one of :data:`KINDS`, ``threshold`` > 0 (a finite number); else :class:`InvalidValue`
-    naming ``stop_<kind>``."""
+    """A stop rule of positioning; an unknown ``kind`` or a bad ``threshold`` is :class:`InvalidValue`.
+
+    Attributes:
+        kind: one of :data:`KINDS`.
+        threshold: the bound, > 0 (a finite number; else the error names ``stop_<kind>``), in
+            the unit of what the rule measures.
+    """
 
     kind: str
     threshold: float
