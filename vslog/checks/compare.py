@@ -78,10 +78,20 @@ IGNORED_METADATA = ("command_line", "*created*", "*time_utc*", "*timestamp*", "*
 
 @dataclass
 class FieldDiff:
-    """How one field differs: the largest absolute and relative difference between numbers, the
-    first step (row) with any difference and the first beyond tolerance (None: none), how many
-    steps are beyond tolerance, and how many values are NaN in one run and a number in the other
-    (always beyond tolerance; not a size of difference, so not in ``max_abs``)."""
+    """How one field differs.
+
+    Attributes:
+        field: the field's name.
+        shape: its shape in the baseline (steps first).
+        tolerance: the tolerance it was compared with.
+        max_abs: the largest absolute difference between numbers.
+        max_rel: the largest relative difference between numbers.
+        first_diff_step: the first step (row) with any difference (None: none).
+        first_violation_step: the first step beyond tolerance (None: none).
+        n_violations: how many steps are beyond tolerance.
+        nan_mismatches: how many values are NaN in one run and a number in the other (always
+            beyond tolerance; not a size of difference, so not in ``max_abs``).
+    """
 
     field: str
     shape: tuple[int, ...]
@@ -111,7 +121,13 @@ class FieldDiff:
 
 @dataclass(frozen=True)
 class MetaChange:
-    """A metadata key whose value differs (None: absent on that side)."""
+    """A metadata key whose value differs.
+
+    Attributes:
+        key: the dotted key.
+        baseline: its value in the baseline (None: absent there).
+        candidate: its value in the candidate (None: absent there).
+    """
 
     key: str
     baseline: Any
@@ -120,10 +136,22 @@ class MetaChange:
 
 @dataclass
 class Comparison:
-    """The comparison of two runs over their common steps (``n_steps``: the shorter run's).
+    """The comparison of two runs over their common steps.
 
     Runs of different lengths differ: the steps only the longer one has have nothing to be
-    compared with, so the comparison fails from the first of them (``first_violation_step``)."""
+    compared with, so the comparison fails from the first of them (``first_violation_step``).
+
+    Attributes:
+        law: the runs' law (``"A vs B"`` for runs of two laws).
+        n_steps: the common steps: the shorter run's.
+        fields: the shared fields' differences.
+        metadata: the metadata keys whose values differ.
+        only_in_baseline: the fields only the baseline has (or left out, :func:`compare_arrays`).
+        only_in_candidate: the fields only the candidate has (or left out).
+        notes: what the reader should know (two laws, two lengths).
+        steps_baseline: the baseline's steps (None: ``n_steps``).
+        steps_candidate: the candidate's steps (None: ``n_steps``).
+    """
 
     law: str
     n_steps: int
@@ -187,7 +215,14 @@ def with_derived(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def diff_field(name: str, b: np.ndarray, c: np.ndarray, tol: Tolerance) -> FieldDiff:
-    """One field of two runs, step-aligned along axis 0 (shapes must match)."""
+    """One field of two runs, step-aligned along axis 0.
+
+    Args:
+        name: the field's name.
+        b: the baseline's values, steps first.
+        c: the candidate's values, of ``b``'s shape.
+        tol: the field's tolerance.
+    """
     b = np.asarray(b)
     c = np.asarray(c)
     n = b.shape[0]
@@ -234,13 +269,25 @@ LAW_FIELDS = ("e1", "L", "W", "W_singular_values", "W_kernel_projector")
 def compare_arrays(baseline: dict[str, np.ndarray], candidate: dict[str, np.ndarray],
                    tolerances: dict[str, Tolerance] | None = None, *,
                    laws_differ: bool = False) -> tuple[list[FieldDiff], list[str], list[str]]:
-    """Every field the two runs share, step-aligned over their common steps (the first
-    ``min(len(baseline), len(candidate))``; :func:`compare_runs` counts a length difference as a
-    difference). Returns ``(diffs, only_in_baseline, only_in_candidate)``. ``tolerances``
-    overrides :data:`DEFAULT_TOLERANCES` per field. A field whose shape per step differs is
-    :class:`BadInput`: the two runs cannot be compared at all; with ``laws_differ`` (runs of
-    two laws) a law's own field (:data:`LAW_FIELDS`) of other shapes is left out instead, listed
-    on both sides."""
+    """Every field the two runs share, step-aligned over their common steps.
+
+    The common steps are the first ``min(len(baseline), len(candidate))``; :func:`compare_runs`
+    counts a length difference as a difference.
+
+    Args:
+        baseline: the baseline's arrays by field, steps first.
+        candidate: the candidate's arrays by field, steps first.
+        tolerances: per field, overriding :data:`DEFAULT_TOLERANCES`.
+        laws_differ: runs of two laws: a law's own field (:data:`LAW_FIELDS`) of other shapes is
+            left out, listed on both sides.
+
+    Returns:
+        ``(diffs, only_in_baseline, only_in_candidate)``.
+
+    Raises:
+        BadInput: a field whose shape per step differs (otherwise): the two runs cannot be
+            compared at all.
+    """
     tols = {**DEFAULT_TOLERANCES, **(tolerances or {})}
     b, c = with_derived(baseline), with_derived(candidate)
     n = min(_n_steps(b), _n_steps(c))
@@ -287,7 +334,13 @@ def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
 
 
 def diff_metadata(baseline: dict, candidate: dict, ignore: tuple[str, ...] = IGNORED_METADATA) -> list[MetaChange]:
-    """The dotted metadata keys whose values differ, minus those matching ``ignore``."""
+    """The dotted metadata keys whose values differ.
+
+    Args:
+        baseline: the baseline's run metadata.
+        candidate: the candidate's run metadata.
+        ignore: fnmatch patterns of the keys (dotted, or their last part) left out.
+    """
     fb, fc = flatten(baseline), flatten(candidate)
     out = []
     for key in sorted(set(fb) | set(fc)):
@@ -312,10 +365,22 @@ def compare_runs(law_b: str, arrays_b: dict[str, np.ndarray], meta_b: dict,
                  law_c: str, arrays_c: dict[str, np.ndarray], meta_c: dict,
                  tolerances: dict[str, Tolerance] | None = None,
                  ignore_metadata: tuple[str, ...] = IGNORED_METADATA) -> Comparison:
-    """Compare two runs over their common steps; a length difference is a difference (the
-    comparison fails). Runs of two laws (a run and its replay with another law, two laws on one
-    experiment) compare what they share: the commands, the features, the state; a law's own
-    matrices of other shapes are left out (:func:`compare_arrays`), and a note says so."""
+    """Compare two runs over their common steps; a length difference is a difference (the comparison fails).
+
+    Runs of two laws (a run and its replay with another law, two laws on one experiment)
+    compare what they share: the commands, the features, the state; a law's own matrices of
+    other shapes are left out (:func:`compare_arrays`), and a note says so.
+
+    Args:
+        law_b: the baseline's law.
+        arrays_b: the baseline's arrays by field, steps first.
+        meta_b: the baseline's run metadata.
+        law_c: the candidate's law.
+        arrays_c: the candidate's arrays by field, steps first.
+        meta_c: the candidate's run metadata.
+        tolerances: per field, overriding :data:`DEFAULT_TOLERANCES`.
+        ignore_metadata: fnmatch patterns of metadata keys left out (:func:`diff_metadata`).
+    """
     differ = law_b != law_c
     diffs, only_b, only_c = compare_arrays(arrays_b, arrays_c, tolerances, laws_differ=differ)
     nb, nc = _n_steps(with_derived(arrays_b)), _n_steps(with_derived(arrays_c))
@@ -334,8 +399,14 @@ def compare_runs(law_b: str, arrays_b: dict[str, np.ndarray], meta_b: dict,
 
 
 def parse_tolerance(text: str) -> tuple[str, Tolerance]:
-    """``FIELD=ABS[,REL]`` -> (field, Tolerance); REL defaults to 0. A malformed ``text`` is
-    :class:`InvalidValue` ``tolerance``."""
+    """``FIELD=ABS[,REL]`` -> (field, Tolerance); REL defaults to 0.
+
+    Args:
+        text: ``FIELD=ABS`` or ``FIELD=ABS,REL``.
+
+    Raises:
+        InvalidValue: naming ``tolerance``, for a malformed ``text``.
+    """
     name, sep, rest = text.partition("=")
     name = name.strip()
     if not sep or not name or not rest:

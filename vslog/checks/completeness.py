@@ -53,8 +53,12 @@ def _expected_steps(report: dict[str, Any]) -> int | None:
 
 
 def completeness_result(report: dict[str, Any], allow_partial: bool = False) -> RuleResult:
-    """Rule 0 on one report: pass when complete; fail when partial, unless ``allow_partial``
-    (then pass, saying what was accepted)."""
+    """Rule 0 on one report: pass when complete, fail when partial.
+
+    Args:
+        report: the report JSON.
+        allow_partial: a partial run passes too, the message saying what was accepted.
+    """
     rule = replace(RULE, name="the run is complete, or partial and allowed") if allow_partial else RULE
     kind, reason = completeness(report)
     if kind == COMPLETE:

@@ -16,7 +16,15 @@ from .rules import RuleResult
 
 @dataclass
 class RunVerdicts:
-    """The verdicts of every rule on one run. ``name`` is how the run is shown (its path)."""
+    """The verdicts of every rule on one run.
+
+    Attributes:
+        name: how the run is shown (its path).
+        law: the run's law.
+        results: the verdicts, in the rules' order.
+        time_s: the time taken to get its report and check it, s (JUnit's ``time``).
+        properties: JUnit properties of its test suite (besides ``law``).
+    """
 
     name: str
     law: str
@@ -79,8 +87,15 @@ def junit_xml(runs: list[RunVerdicts], suite_name: str = "vslog check") -> str:
 
 
 def write_junit(path: Path, runs: list[RunVerdicts]) -> None:
-    """Write :func:`junit_xml` to ``path`` whole or not at all (its directory is created);
-    a failed write is bad input naming the path (:func:`vslog.outputs.write_text`)."""
+    """Write :func:`junit_xml` to ``path`` whole or not at all (its directory is created).
+
+    Args:
+        path: the XML file.
+        runs: the verdicts, run by run.
+
+    Raises:
+        BadInput: a failed write, naming the path (:func:`vslog.outputs.write_text`).
+    """
     from vslog.outputs import write_text
 
     write_text(path, junit_xml(runs))

@@ -68,10 +68,16 @@ class RuleError(BadInput):
 
 
 class RuleSet(list):
-    """The rules of one file, in order (a list of :class:`Rule`), and the file's options:
-    ``allow_partial``: a truncated or stopped-early run may pass (default False: it fails)."""
+    """The rules of one file, in order (a list of :class:`Rule`), and the file's options."""
 
     def __init__(self, rules=(), *, allow_partial: bool = False, title: str = "") -> None:
+        """The rules and options of a file.
+
+        Args:
+            rules: the :class:`Rule` objects, in order.
+            allow_partial: a truncated or stopped-early run may pass (False: it fails).
+            title: the file's ``title``.
+        """
         super().__init__(rules)
         self.allow_partial = allow_partial
         self.title = title
@@ -79,7 +85,24 @@ class RuleSet(list):
 
 @dataclass(frozen=True)
 class Rule:
-    """One ``[[rule]]`` table. ``index`` is its position in the file, from 1 (for messages)."""
+    """One ``[[rule]]`` table (docs/ci.md describes its keys).
+
+    Attributes:
+        index: its position in the file, from 1 (for messages).
+        key: the dotted path into the report JSON (a segment may end in ``[i]``).
+        op: ``<``, ``<=``, ``==``, ``>=`` or ``>``.
+        value: the bound, a number or a boolean (a string only for the built-in completeness rule).
+        law: the law the rule is for (None: every law).
+        calibration: the scenario names the rule is for (None: every one).
+        reduce: ``max_abs``, ``max``, ``min``, ``norm`` or ``abs`` of the report's value (None: as it is).
+        tol: with ``==`` and a number: pass when ``abs(x - value) <= tol`` (None: exact).
+        name: the test-case name (None: key and bound).
+        why: the claim behind the rule.
+        points: the numbers of points of the runs the rule is for (the report key ``points.k``;
+            1 without it; None: every run).
+        experiment: the experiment files of the runs the rule is for (the report key
+            ``experiment``; None: every run).
+    """
 
     index: int
     key: str
@@ -128,10 +151,15 @@ class Rule:
 
 @dataclass(frozen=True)
 class RuleResult:
-    """The verdict of one rule on one report: ``status`` is "pass", "fail", "skip" (the rule is
-    for another law or calibration) or "n/a" (the log cannot give the value). ``value`` is the
-    number compared (after indexing and ``reduce``), None when skipped; ``message`` says why it
-    failed, skipped or is not available."""
+    """The verdict of one rule on one report.
+
+    Attributes:
+        rule: the rule.
+        status: "pass", "fail", "skip" (the rule is for another law or calibration) or "n/a" (the
+            log cannot give the value).
+        value: the number compared (after indexing and ``reduce``), None when skipped.
+        message: why it failed, skipped or is not available.
+    """
 
     rule: Rule
     status: str
@@ -249,8 +277,12 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
 
 
 def load_rules(source: str | Path | None = None) -> RuleSet:
-    """Rules from a TOML file, or the shipped paper rules when ``source`` is None or "paper"
-    (``"points"``: the shipped k-point rules; ``"references"``: ViSP's and MVTB's reference runs)."""
+    """Rules from a TOML file, or shipped ones.
+
+    Args:
+        source: a rules file's path, or a shipped set: None or "paper" (the paper rules),
+            "points" (the k-point rules), "references" (ViSP's and MVTB's reference runs).
+    """
     if source is None or str(source) in SHIPPED_RULES:
         name = f"{source or PAPER_RULES}.toml"
         text = resources.files("vslog.data.rules").joinpath(name).read_text(encoding="utf-8")
@@ -305,7 +337,12 @@ NOT_AVAILABLE = "n/a"
 
 
 def _not_available(report: dict, key: str) -> str | None:
-    """Why the report has no value at ``key`` (or at a table on its path), None if it has one."""
+    """Why the report has no value at a key (or at a table on its path), None if it has one.
+
+    Args:
+        report: the report JSON.
+        key: the rule's dotted key.
+    """
     na = report.get("not_available")
     if not isinstance(na, dict) or not na:
         return None
@@ -364,9 +401,18 @@ def evaluate_rule(rule: Rule, report: dict, law: str | None = None) -> RuleResul
 
 
 def evaluate(rules: list[Rule], report: dict, law: str | None = None) -> list[RuleResult]:
-    """Every rule on one report, in order. ``law`` defaults to ``report["law"]``; rules for
-    another law or calibration come back as "skip", and so do rules on a table that says
-    ``steps = 0`` (a phase the run did not have) and lacks the key. An unknown key or a value of the wrong
-    type is a :class:`RuleError` (bad input, exit 2), not a failure: the rule cannot be judged.
+    """Every rule on one report, in order.
+
+    Rules for another law or calibration come back as "skip", and so do rules on a table that
+    says ``steps = 0`` (a phase the run did not have) and lacks the key.
+
+    Args:
+        rules: the rules.
+        report: the report JSON.
+        law: the run's law (None: ``report["law"]``).
+
+    Raises:
+        RuleError: an unknown key or a value of the wrong type (bad input, exit 2), not a
+            failure: the rule cannot be judged.
     """
     return [evaluate_rule(r, report, law) for r in rules]
