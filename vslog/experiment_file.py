@@ -41,8 +41,15 @@ class ExperimentError(BadInput):
 
 
 def pose_from_vector(x, where: str = "pose") -> np.ndarray:
-    """``[tx, ty, tz, tux, tuy, tuz]`` (m, then a theta-u rotation vector in degrees) -> a 4x4
-    transform (ViSP's ``vpHomogeneousMatrix(tx, ty, tz, tux, tuy, tuz)`` with the angles in deg)."""
+    """A 4x4 transform: ViSP's ``vpHomogeneousMatrix(tx, ty, tz, tux, tuy, tuz)`` with the angles in deg.
+
+    Args:
+        x: ``[tx, ty, tz, tux, tuy, tuz]``: m, then a theta-u rotation vector in degrees.
+        where: what the vector is, for the message.
+
+    Raises:
+        ValueError: ``x`` not 6 finite numbers.
+    """
     v = np.asarray(x, dtype=float)
     if v.shape != (6,) or not np.isfinite(v).all():
         raise ValueError(f"{where} must be 6 finite numbers (tx, ty, tz in m, theta-u in deg), got {x!r}")
@@ -51,8 +58,19 @@ def pose_from_vector(x, where: str = "pose") -> np.ndarray:
 
 @dataclass(frozen=True)
 class Experiment:
-    """A parsed experiment: its ``[run]`` options, scenario, target and poses (``c_T_o``: the
-    object in the first camera, 4x4; None where the file has none)."""
+    """A parsed experiment: its ``[run]`` options, scenario, target and poses.
+
+    Attributes:
+        name: the experiment's name (default: the file's stem).
+        description: its description.
+        options: its ``[run]`` options.
+        scenario: its scenario (None: the file names none; ``--calibration`` or the default decides).
+        target: its target (None: the file names none).
+        start_c_T_o: the object in the first camera at the start, 4x4 (None: the file has none).
+        goal_c_T_o: the object in the first camera at the goal, 4x4 (None: the file has none).
+        source: the TOML text.
+        origin: where it comes from (a shipped name or a path).
+    """
 
     name: str
     description: str
@@ -88,8 +106,17 @@ def markers_in_e(target: Target | None, e_T_o: np.ndarray) -> np.ndarray:
 
 
 def check_markers_in_view(rig: Rig, p_e: np.ndarray, where: str, names: tuple[str, ...] | None = None) -> None:
-    """Every point of ``p_e`` (k, 3) in front of every camera of ``rig`` and inside its image; else
-    :class:`ExperimentError` naming the marker, the camera and ``where`` ("at the start", ...)."""
+    """Every point in front of every camera of ``rig`` and inside its image.
+
+    Args:
+        rig: the rig.
+        p_e: the points in ``F_e``, m, (k, 3).
+        where: when, for messages ("at the start", ...).
+        names: the markers' names, for messages (None: ``point j``).
+
+    Raises:
+        ExperimentError: naming the marker, the camera and ``where``.
+    """
     for j, p in enumerate(np.asarray(p_e, dtype=float).reshape(-1, 3)):
         marker = names[j] if names else f"point {j}"
         for cam_name, cam in zip(rig.names, rig.cameras, strict=True):
@@ -184,9 +211,13 @@ def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None 
 
 @dataclass(frozen=True)
 class RunPoses:
-    """What a run's poses give (:func:`run_poses`): the desired features ``s_star`` (2N per
-    point), the desired points ``p_star`` (3 per point, ``F_e``; one camera only, else None) and
-    the object's start pose ``e_T_object`` in ``F_e`` (None: the scenario's start point)."""
+    """What a run's poses give (:func:`run_poses`).
+
+    Attributes:
+        s_star: the desired features, px, 2N per point.
+        p_star: the desired points in ``F_e``, m, 3 per point (one camera only, else None).
+        e_T_object: the object's start pose in ``F_e``, 4x4 (None: the scenario's start point).
+    """
 
     s_star: tuple[float, ...]
     p_star: tuple[float, ...] | None
@@ -195,11 +226,20 @@ class RunPoses:
 
 def run_poses(scenario: Scenario, target: Target, start_c_T_o: np.ndarray | None, goal_c_T_o: np.ndarray | None,
               s_star_pair=None) -> RunPoses:
-    """The desired features and the start of a run: the start pose taken in the *true* first
-    camera (where the object is), the goal in the *nominal* one (what the controller is asked to
-    reach), every marker checked in front of every camera and inside its image; without a goal,
-    ``s_star_pair`` (a stereo pair's 4 features, ``--s-star``) and the target's ``[desired]``.
-    Every problem is one :class:`ExperimentError` (or the target's :class:`TargetError`)."""
+    """The desired features and the start of a run, every marker checked in front of every camera and inside its image.
+
+    Args:
+        scenario: the run's scenario (its true and nominal rigs).
+        target: the run's target.
+        start_c_T_o: the object's start pose, taken in the *true* first camera (where the object
+            is), 4x4 (None: the scenario's start point).
+        goal_c_T_o: the goal, taken in the *nominal* first camera (what the controller is asked
+            to reach), 4x4 (None: ``s_star_pair`` and the target's ``[desired]``).
+        s_star_pair: a stereo pair's 4 features (``--s-star``), px, used without a goal.
+
+    Raises:
+        ExperimentError: every problem, one (or the target's :class:`TargetError`).
+    """
     from .target import check_in_view
 
     names = tuple(m.name for m in target.markers)

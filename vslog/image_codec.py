@@ -13,8 +13,16 @@ import numpy as np
 
 
 def encode_image(rgb: np.ndarray, fmt: str, param: int) -> bytes:
-    """``rgb`` (H, W, 3) or grey (H, W) uint8 as ``fmt`` "jpeg" (``param`` = quality 1-100) or
-    "png" (``param`` = compression 0-9)."""
+    """An image encoded as JPEG or PNG.
+
+    Args:
+        rgb: the image, uint8, RGB (H, W, 3) or grey (H, W).
+        fmt: "jpeg" or "png".
+        param: the JPEG quality 1-100, or the PNG compression 0-9.
+
+    Raises:
+        ValueError: an image of another type or shape, or another format.
+    """
     import cv2
 
     img = np.asarray(rgb)
@@ -40,9 +48,17 @@ _JPEG_NO_LENGTH = frozenset([0x01, *range(0xD0, 0xD8)])  # TEM, RST0-7: markers 
 
 
 def encoded_size(data: bytes | memoryview | np.ndarray) -> tuple[int, int] | None:
-    """``(width, height)`` of a PNG (its IHDR) or JPEG (its start-of-frame segment) read from the
-    header alone, no pixel decoded (OpenCV has no call for it: ``imdecode`` allocates the whole
-    frame first); None when ``data`` is neither, or its header is cut or damaged."""
+    """``(width, height)`` of a PNG (its IHDR) or JPEG (its start-of-frame segment).
+
+    Read from the header alone, no pixel decoded (OpenCV has no call for it: ``imdecode``
+    allocates the whole frame first).
+
+    Args:
+        data: the encoded frame.
+
+    Returns:
+        The size, px, or None when ``data`` is neither format, or its header is cut or damaged.
+    """
     b = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
     if b[:8].tobytes() == _PNG_SIGNATURE:
         if len(b) < 24 or b[12:16].tobytes() != b"IHDR":

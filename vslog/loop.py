@@ -26,10 +26,22 @@ from .step import BlobStats, Observation, Phase, ServoStep
 
 def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary_steps: int = 0,
                   secondary: OrbitTask | None = None, name: str = "own loop", **extra) -> dict:
-    """The ``vslog.run`` metadata of a loop running ``law`` every ``dt`` seconds: the nominal rig,
-    the law's spec, options and controller, the phases (``positioning_steps`` then
-    ``secondary_steps`` with the secondary task ``secondary``; None: none). ``name`` names the
-    scenario; ``extra`` keys are added as they are (e.g. ``true_rig``, ``seed``)."""
+    """The ``vslog.run`` metadata of a loop running a law.
+
+    It holds the nominal rig, the law's spec, options and controller, and the phases.
+
+    Args:
+        law: the law the loop runs.
+        dt: the control period, s (> 0).
+        positioning_steps: the steps of the positioning phase.
+        secondary_steps: the steps of the secondary phase, after it.
+        secondary: the secondary task (None: none).
+        name: the scenario's name.
+        **extra: keys added as they are (e.g. ``true_rig``, ``seed``).
+
+    Raises:
+        ValueError: ``dt`` not a number of seconds > 0.
+    """
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a number of seconds > 0, got {dt!r}")
     task = secondary if secondary is not None else OrbitTask(0.0, 0.0)
@@ -60,11 +72,32 @@ def servo_step(law: ServoLaw, cmd: ServoCommand, *, iteration: int, sim_time: fl
                v_meas: np.ndarray, q: np.ndarray, qdot: np.ndarray, p_e_true: np.ndarray,
                extra_blobs: tuple[tuple[BlobStats, ...], ...] = (), v_ker: np.ndarray | None = None,
                v_jla: np.ndarray | None = None) -> ServoStep:
-    """The record of one iteration: the law's command ``cmd`` and the twist ``v_cmd`` applied
-    (zero while the features are lost: then ``cmd`` is the law at s*, for the record, and its
-    task error and kernel components are not logged as the loop's). ``v_ker``: the part of
-    ``v_cmd`` in ``ker W`` when ``v_cmd`` is not ``cmd.v`` alone (``v_jla``, the joint-limit
-    avoidance's twist, added to it)."""
+    """The record of one iteration: the law's command and the twist applied.
+
+    While the features are lost the twist applied is zero and ``cmd`` is the law at s*, for the
+    record: its task error and kernel components are not logged as the loop's.
+
+    Args:
+        law: the law.
+        cmd: the law's command.
+        iteration: the iteration's index, from 0.
+        sim_time: its time, s.
+        phase: its phase.
+        valid: whether the features were seen (the command applied).
+        s: the measured features, px, (2Nn,).
+        v_sec: the secondary task's twist before projection, (6,).
+        v_cmd: the twist applied, (6,) in ``F_e``.
+        z_true: marker 0's true depth, m.
+        blobs: marker 0's blob in each camera.
+        v_meas: the measured twist of ``F_e``, (6,).
+        q: the joint positions (empty without joints).
+        qdot: the joint velocities (empty without joints).
+        p_e_true: the true points in ``F_e``, m, (3n,).
+        extra_blobs: markers 1..n-1's blobs, one tuple per marker.
+        v_ker: the part of ``v_cmd`` in ``ker W`` when ``v_cmd`` is not ``cmd.v`` alone (None:
+            the command's).
+        v_jla: the joint-limit avoidance's twist, added to ``v_cmd`` (None: the option is off).
+    """
     if v_ker is None:
         v_ker = cmd.v_ker if valid else np.zeros(6)
     extra = {} if v_jla is None else {"v_jla": v_jla}
@@ -83,9 +116,22 @@ def loop_step(law: ServoLaw, cmd: ServoCommand | None, *, iteration: int, sim_ti
               v_sec: Sequence[float] | None = None, phase: Phase = Phase.POSITIONING,
               p_e_true: Sequence[float] | None = None, v_meas: Sequence[float] | None = None,
               q: Sequence[float] = (), qdot: Sequence[float] = ()) -> tuple[ServoStep, Observation]:
-    """``(step, observation)`` for ``sink.write_step`` of one iteration of one's own loop: ``cmd``
-    the law's command at ``s`` (None: the features were lost this iteration, the rig held still).
-    ``p_e_true``: the true object point(s) in ``F_e`` if known (else NaN: no ground truth)."""
+    """``(step, observation)`` for ``sink.write_step`` of one iteration of one's own loop.
+
+    Args:
+        law: the law.
+        cmd: the law's command at ``s`` (None: the features were lost this iteration, the rig
+            held still).
+        iteration: the iteration's index, from 0.
+        sim_time: its time, s.
+        s: the measured features, px, 2N per point.
+        v_sec: the secondary task's twist before projection, (6,) (None: zero).
+        phase: the iteration's phase.
+        p_e_true: the true object point(s) in ``F_e``, m, if known (None: NaN, no ground truth).
+        v_meas: the measured twist of ``F_e``, (6,) (None: NaN, not measured).
+        q: the joint positions (empty: no joints).
+        qdot: the joint velocities (empty: no joints).
+    """
     s_arr = np.asarray(s, dtype=float).reshape(-1)
     valid = cmd is not None and bool(np.isfinite(s_arr).all())
     if cmd is None:

@@ -68,8 +68,15 @@ def replacing(path: str | os.PathLike) -> Iterator[Path]:
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` whole or not at all; the directory is created.
-    Failures are :func:`write_error` (one line, bad input)."""
+    """Write a text file whole or not at all; the directory is created.
+
+    Args:
+        path: the file.
+        text: its text, written as UTF-8.
+
+    Raises:
+        BadInput: a failed write (:func:`write_error`, one line).
+    """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

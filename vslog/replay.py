@@ -65,11 +65,22 @@ def _options(meta: dict, given: dict[str, Any], imported: bool) -> dict[str, Any
 
 def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, *, force: bool = False,
                command_line: list[str] | None = None, **given: Any) -> ReplayResult:
-    """Replay ``source`` with ``law`` (a name or spec, :mod:`vslog.control.registry`) into
-    ``out_dir/<law name>.mcap``. ``given``: law options overriding the log's (``lam``, ``gamma``,
-    ``interaction``, ``depth``, ``s_star``; None: the log's). BadInput (naming what is wrong or
-    missing) before anything is written; InvalidValue("law", ...) for a law that does not import
-    or breaks the contract."""
+    """Replay a logged run with a law into ``out_dir/<law name>.mcap``.
+
+    Args:
+        source: the run log replayed.
+        law: the law, a name or spec (:mod:`vslog.control.registry`).
+        out_dir: the directory of the replay's log.
+        force: overwrite an existing replay log.
+        command_line: the command line the replay's metadata records (None: ``sys.argv``).
+        **given: law options overriding the log's (:data:`OPTIONS`: ``lam``, ``gamma``,
+            ``interaction``, ``depth``, ``s_star``, ...; None: the log's).
+
+    Raises:
+        BadInput: naming what is wrong or missing, before anything is written.
+        InvalidValue: ``("law", ...)`` for a law that does not import or breaks the contract.
+        TypeError: an option not in :data:`OPTIONS`.
+    """
     from .control import depth_value, probe_law
     from .control.projector import Projector
     from .control.registry import make_law, resolve_law

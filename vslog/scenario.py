@@ -112,8 +112,18 @@ def _nominal_rig(fu: float, fv: float, baseline: float, width: float, height: fl
 
 
 def scenario_from_table(d: dict, text: str, origin: str = "<string>") -> Scenario:
-    """The scenario of a parsed table ``d`` (what ``text``, logged verbatim, parses to), with every
-    check of :func:`parse_scenario`: a sweep builds each run's scenario from its table directly."""
+    """The scenario of a parsed table, with every check of :func:`parse_scenario`.
+
+    A sweep builds each run's scenario from its table directly.
+
+    Args:
+        d: the parsed table.
+        text: the TOML text it parses to (logged verbatim).
+        origin: where the text comes from, for messages.
+
+    Raises:
+        ScenarioError: naming the key of a bad value.
+    """
 
     def table(obj, where: str, known: tuple[str, ...]) -> dict:
         if not isinstance(obj, dict):

@@ -89,20 +89,37 @@ class Target:
         return np.stack([m.position_o for m in self.markers])
 
     def points_e(self, object_in_e, e_R_o: np.ndarray = E_R_O_START) -> np.ndarray:
-        """(k, 3) marker positions in ``F_e`` for the object origin at ``object_in_e`` with axes ``e_R_o``."""
+        """(k, 3) marker positions in ``F_e``.
+
+        Args:
+            object_in_e: the object origin in ``F_e``, m, (3,).
+            e_R_o: the object's axes in ``F_e`` (columns), 3x3.
+        """
         return np.asarray(object_in_e, dtype=float) + self.points_o() @ np.asarray(e_R_o).T
 
     def desired_points_e(self, rig: Rig, s_star) -> np.ndarray:
-        """(k, 3) the markers in ``F_e`` at the desired pose (module docstring)."""
+        """(k, 3) the markers in ``F_e`` at the desired pose (module docstring).
+
+        Args:
+            rig: the nominal rig.
+            s_star: the desired features of the object point (``--s-star``), px: its first 4
+                are triangulated unless the target gives ``[desired] object_in_e_m``.
+        """
         s_star = np.asarray(s_star, dtype=float)
         origin = (self.desired_object_in_e if self.desired_object_in_e is not None
                   else triangulate(rig, s_star[:4]))
         return self.points_e(origin, so3_exp(np.deg2rad(self.desired_rotation_deg)) @ E_R_O_START)
 
     def desired_features(self, rig: Rig, s_star) -> np.ndarray:
-        """``s*`` (4k,): ``s_star`` itself for one marker, else the nominal projection of the
-        markers at the desired pose. Raises :class:`TargetError` when a marker would be behind a
-        camera or outside an image there."""
+        """``s*`` (4k,): ``s_star`` itself for one marker, else the markers' nominal projection at the desired pose.
+
+        Args:
+            rig: the nominal rig.
+            s_star: the desired features of the object point (``--s-star``), px.
+
+        Raises:
+            TargetError: a marker would be behind a camera or outside an image there.
+        """
         s_star = np.asarray(s_star, dtype=float)
         if self.k == 1:
             return s_star.copy()
@@ -120,7 +137,17 @@ class Target:
 
 
 def check_in_view(target: Target, rig: Rig, p_e: np.ndarray, where: str) -> None:
-    """Every marker of ``p_e`` (k, 3) in front of every camera of ``rig`` and inside its image."""
+    """Every marker in front of every camera of ``rig`` and inside its image.
+
+    Args:
+        target: the target (its markers' names for messages).
+        rig: the rig.
+        p_e: the markers in ``F_e``, m, (k, 3).
+        where: when, for messages ("at the desired pose", ...).
+
+    Raises:
+        TargetError: naming the marker and the camera.
+    """
     for m, p in zip(target.markers, np.asarray(p_e, dtype=float), strict=True):
         for side, cam in zip(rig.names, rig.cameras, strict=True):
             z = float(cam.to_camera(p)[2])

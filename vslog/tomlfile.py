@@ -36,8 +36,18 @@ def regular_file_problem(mode: int) -> str | None:
 
 
 def read_bytes(path: Path, what: str, error: type[BadInput] = BadInput, max_bytes: int = MAX_TEXT_BYTES) -> bytes:
-    """The bytes of the regular file ``path``, at most ``max_bytes`` of them (else ``error``);
-    ``what`` names the file in messages ("rules file", ...)."""
+    """The bytes of a regular file.
+
+    Args:
+        path: the file.
+        what: what the file is, for messages ("rules file", ...).
+        error: the :class:`BadInput` class raised.
+        max_bytes: the most bytes read.
+
+    Raises:
+        BadInput: an ``error`` for a missing or unreadable file, one that is not a regular file,
+            or one of more than ``max_bytes``.
+    """
     try:
         st = os.stat(path)  # before opening: opening a FIFO blocks until a writer comes
     except FileNotFoundError:
@@ -64,7 +74,17 @@ def read_bytes(path: Path, what: str, error: type[BadInput] = BadInput, max_byte
 
 
 def read_text(path: Path, what: str, error: type[BadInput] = BadInput, max_bytes: int = MAX_TEXT_BYTES) -> str:
-    """The UTF-8 text of the regular file ``path`` (:func:`read_bytes`)."""
+    """The UTF-8 text of a regular file (:func:`read_bytes`).
+
+    Args:
+        path: the file.
+        what: what the file is, for messages ("rules file", ...).
+        error: the :class:`BadInput` class raised.
+        max_bytes: the most bytes read.
+
+    Raises:
+        BadInput: an ``error`` as :func:`read_bytes` says, or for a file that is not UTF-8.
+    """
     data = read_bytes(path, what, error, max_bytes)
     try:
         return data.decode("utf-8")
@@ -74,7 +94,16 @@ def read_text(path: Path, what: str, error: type[BadInput] = BadInput, max_bytes
 
 
 def parse_toml(text: str, origin: str, error: type[BadInput] = BadInput) -> dict:
-    """``tomllib.loads`` with its failures as ``error`` naming ``origin``."""
+    """``tomllib.loads`` with its failures as one line.
+
+    Args:
+        text: the TOML text.
+        origin: where it comes from, naming it in messages.
+        error: the :class:`BadInput` class raised.
+
+    Raises:
+        BadInput: an ``error`` naming ``origin`` for text that is not valid TOML.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

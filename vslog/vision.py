@@ -52,17 +52,30 @@ OBJECT_HSV = HsvRange(h_lo=3, h_hi=20)
 
 
 def segment(rgb: np.ndarray, hsv: HsvRange = OBJECT_HSV) -> np.ndarray:
-    """Binary mask (H, W) uint8 in {0, 255} of the pixels of ``rgb`` (H, W, 3, RGB) inside ``hsv``."""
+    """Binary mask (H, W) uint8 in {0, 255} of the pixels of ``rgb`` inside ``hsv``.
+
+    Args:
+        rgb: the image, (H, W, 3), RGB.
+        hsv: the colour's HSV box.
+    """
     return _in_range(cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV), hsv)
 
 
 def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "centroid",
                    origin: tuple[int, int] = (0, 0), image_size: tuple[int, int] | None = None) -> BlobStats:
-    """Statistics of the largest 8-connected blob of ``mask`` (H, W); lost when there is none
-    ("missing"), when it has fewer than ``min_area`` pixels ("too small"), or when it touches the
-    image border ("touches border": its centroid would be biased by the cut). ``feature``: which
-    point ``u``, ``v`` are (module docstring). ``mask`` may be a window of a larger image: its
-    top-left pixel at column, row ``origin`` of an image of ``image_size`` (W, H)."""
+    """Statistics of the largest 8-connected blob of ``mask``.
+
+    The blob is lost when there is none ("missing"), when it has fewer than ``min_area`` pixels
+    ("too small"), or when it touches the image border ("touches border": its centroid would be
+    biased by the cut).
+
+    Args:
+        mask: the binary mask, (H, W); it may be a window of a larger image.
+        min_area: the fewest pixels a blob may have.
+        feature: which point ``u``, ``v`` are: "centroid" or "bbox_center" (module docstring).
+        origin: the column and row of the window's top-left pixel in the image.
+        image_size: the image's (W, H), px (None: the mask's own).
+    """
     H, W = mask.shape if image_size is None else (int(image_size[1]), int(image_size[0]))
     # Label only inside the bounding box of all set pixels: every blob lies in it, and the object
     # covers ~1 % of the image, so labelling the whole frame would cost most of the vision stage.
@@ -100,7 +113,13 @@ def blob_from_mask(mask: np.ndarray, min_area: float = 20.0, feature: str = "cen
 
 @dataclass(frozen=True)
 class BlobDetector:
-    """Segment one colour and measure its largest blob: ``detector(rgb) -> BlobStats``."""
+    """Segment one colour and measure its largest blob: ``detector(rgb) -> BlobStats``.
+
+    Attributes:
+        hsv: the colour's HSV box.
+        min_area: the fewest pixels a blob may have.
+        feature: "centroid" or "bbox_center" (module docstring).
+    """
 
     hsv: HsvRange = OBJECT_HSV
     min_area: float = 20.0
@@ -130,7 +149,13 @@ class MarkerDetector:
     One pass over the image: a single RGB -> HSV conversion and one mask of the pixels saturated
     and bright enough for any of the ranges; then, inside that mask's bounding box only (the
     markers cover a few percent of the image), one mask per colour range and the blob measure
-    (:func:`blob_from_mask`)."""
+    (:func:`blob_from_mask`).
+
+    Attributes:
+        ranges: the markers' HSV boxes, in order (at least one).
+        min_area: the fewest pixels a blob may have.
+        feature: "centroid" or "bbox_center" (module docstring).
+    """
 
     ranges: tuple[HsvRange, ...]
     min_area: float = 20.0
@@ -144,7 +169,13 @@ class MarkerDetector:
 
     @classmethod
     def for_target(cls, target, min_area: float = 20.0, feature: str = "centroid") -> MarkerDetector:
-        """The detector of a :class:`vslog.target.Target`'s marker colours."""
+        """The detector of a :class:`vslog.target.Target`'s marker colours.
+
+        Args:
+            target: the target.
+            min_area: the fewest pixels a blob may have.
+            feature: "centroid" or "bbox_center".
+        """
         return cls(tuple(HsvRange(*m.colour.hsv) for m in target.markers), min_area, feature)
 
     def __call__(self, rgb: np.ndarray) -> tuple[BlobStats, ...]:
