@@ -27,13 +27,22 @@ os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd=off,re_sdk::recordi
 
 def live_sink(mode: str, path: Path | None, cfg, *, web_port: int | None = None,
               image_every: int | None = None) -> RunSink:
-    """The live Rerun stream of one run (``cfg``: its :class:`vslog_sim.experiment.ExperimentConfig`).
+    """The live Rerun stream of one run.
 
-    ``mode``: "spawn" (the bundled viewer; without a display it saves to ``path`` and says so),
-    "save" (write ``path``, an ``.rrd``) or "serve" (web viewer on 127.0.0.1, URL printed; it keeps
-    serving after the run, its pid is printed). Runs streamed to one viewer by one process share a
-    recording, each law under ``/<law>``. ``image_every``: stream every Nth camera frame (default
-    3, i.e. 10 Hz: the budget of 2 ms per iteration on two cores; 0: no images).
+    Runs streamed to one viewer by one process share a recording, each law under ``/<law>``.
+
+    Args:
+        mode: "spawn" (the bundled viewer; without a display it saves to ``path`` and says so),
+            "save" (write ``path``) or "serve" (web viewer on 127.0.0.1, URL printed; it keeps
+            serving after the run, its pid is printed).
+        path: the ``.rrd`` file of "save" and of the fallback of "spawn" (None: none).
+        cfg: the run's :class:`vslog_sim.experiment.ExperimentConfig`.
+        web_port: the web viewer's port of "serve" (None: Rerun's default).
+        image_every: stream every Nth camera frame (None: 3, i.e. 10 Hz: the budget of 2 ms per
+            iteration on two cores; 0: no images).
+
+    Raises:
+        InvalidValue: an unknown ``mode``, or "save" without a ``path``.
     """
     if mode not in MODES:
         raise InvalidValue("mode", f"must be one of {', '.join(MODES)}, got {mode!r}")

@@ -28,8 +28,19 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class RunView:
-    """What the blueprint needs to know of one run. ``y_ranges``: series path (under
-    ``/<root>/series``) -> y axis range; a path without one is scaled by the viewer."""
+    """What the blueprint needs to know of one run.
+
+    Attributes:
+        root: the run's entity root.
+        law: the run's law.
+        image_sizes: (w, h) of each camera, px.
+        cameras: (entity, index, frame) of each camera: a stereo rig's left and right, or a rig's
+            N cameras.
+        principal_points: (cx, cy) of each camera, px (None: the centre).
+        analysis: whether the run has recomputed series, under ``/<root>/series/analysis``.
+        y_ranges: series path (under ``/<root>/series``) -> y axis range; a path without one is
+            scaled by the viewer.
+    """
 
     root: str
     law: str
@@ -66,8 +77,15 @@ def _image_plane(run: RunView) -> rrb.Spatial2DView:
 
 def _series(run: RunView, path: str, name: str, contents: list[str] | None = None,
             ranges: list[str] | None = None) -> rrb.TimeSeriesView:
-    """A plot of ``/<root>/series/<path>`` (or ``contents`` under it); its y range holds those
-    of the series paths ``ranges`` (default: ``path``)."""
+    """A plot of ``/<root>/series/<path>``.
+
+    Args:
+        run: the run.
+        path: the series path.
+        name: the plot's title.
+        contents: the entities plotted, under it (None: all of them).
+        ranges: the series paths whose y ranges the plot's holds (None: ``path``).
+    """
     origin = f"/{run.root}/series/{path}"
     y = union_range(run.y_ranges.get(p) for p in (ranges or [path]))
     return rrb.TimeSeriesView(origin=origin, name=name, contents=contents or "$origin/**", plot_legend=_legend(),
@@ -148,9 +166,16 @@ def overlay_tab(ov: Overlay) -> rrb.Container:
 
 
 def make_blueprint(runs: list[RunView], active_tab: int | str = 0, overlay: Overlay | None = None) -> rrb.Blueprint:
-    """The blueprint for one or more runs (one entity root each); ``active_tab``: index or name
-    ("overlay", "compare", or a run's root). ``overlay``: the fields overlaid across the runs (a
-    first tab); the compare tab is made for two runs."""
+    """The blueprint for one or more runs (one entity root each); the compare tab is made for two runs.
+
+    Args:
+        runs: the runs, at least one.
+        active_tab: the tab shown first, by index or name ("overlay", "compare", or a run's root).
+        overlay: the fields overlaid across the runs, in a first tab (None: no such tab).
+
+    Raises:
+        ValueError: no run, or no tab of that name.
+    """
     if not runs:
         raise ValueError("make_blueprint needs at least one run")
     tabs = [overlay_tab(overlay)] if overlay is not None else []

@@ -27,8 +27,14 @@ def time_columns(k: np.ndarray, t: np.ndarray) -> list[rr.TimeColumn]:
 
 
 def _points(rec: rr.RecordingStream, path: str, idx, pts: np.ndarray) -> None:
-    """One row per step with the step's points that are found (NaN: lost): ``pts`` (n, k, 2),
-    or (n, 2) for one point (styles are static, see record.log_static)."""
+    """One row per step with the step's points that are found (styles are static, see record.log_static).
+
+    Args:
+        rec: the recording.
+        path: the entity path.
+        idx: the steps' time columns.
+        pts: the points, px, (n, k, 2), or (n, 2) for one point (NaN: lost).
+    """
     pts = pts.reshape(len(pts), -1, 2)
     ok = np.isfinite(pts).all(axis=2)  # (n, k)
     cols = rr.Points2D.columns(positions=pts[ok])
@@ -49,9 +55,16 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
                cameras: tuple[tuple[str, int, str], ...] = layout.STEREO_CAMERAS, principal_points=None) -> None:
     """A block of ``n`` steps: scalar series, centroids, trails, image-plane points, world frames.
 
-    ``g`` returns arrays over the block's steps (names as in ``steps_to_arrays``); ``world_T``
-    maps frame names to (n, 4, 4) world poses (missing frames are skipped); ``cameras``: the
-    rig's (entity, index, frame), with their ``image_sizes`` and ``principal_points``.
+    Args:
+        rec: the recording.
+        root: the run's entity root.
+        series: the scalar series sent.
+        g: returns arrays over the block's steps (names as in ``steps_to_arrays``).
+        world_T: frame name -> (n, 4, 4) world poses (missing frames are skipped).
+        image_sizes: (w, h) of each camera, px.
+        trail: the state carried across blocks.
+        cameras: the rig's (entity, index, frame) of each camera.
+        principal_points: (cx, cy) of each camera, px (None: the centres).
     """
     k, t = g("iteration"), g("sim_time")
     idx = time_columns(k, t)
@@ -94,9 +107,19 @@ def send_steps(rec: rr.RecordingStream, root: str, series: tuple[layout.Series, 
 
 def send_trajectory(rec: rr.RecordingStream, root: str, positions: np.ndarray, k: np.ndarray, t: np.ndarray,
                     start: int = 0, final: bool = True) -> None:
-    """The rig origin's path so far, a row at every TRAJECTORY_EVERY-th step of ``k`` (and at the
-    last one when ``final``): the row at ``k[j]`` holds ``positions[:start + j + 1]``, ``start``
-    being the index of ``k[0]`` in ``positions`` (a live run sends it block by block)."""
+    """The rig origin's path so far, a row at every TRAJECTORY_EVERY-th step of ``k``.
+
+    The row at ``k[j]`` holds ``positions[:start + j + 1]`` (a live run sends it block by block).
+
+    Args:
+        rec: the recording.
+        root: the run's entity root.
+        positions: the rig origin's world positions so far, m, (steps, 3).
+        k: the block's steps.
+        t: their times, s.
+        start: the index of ``k[0]`` in ``positions``.
+        final: a row at the last step too.
+    """
     pts = np.asarray(positions, dtype=float)
     k, t = np.asarray(k), np.asarray(t)
     rows = [j for j in range(len(k)) if (k[j] + 1) % TRAJECTORY_EVERY == 0 or (final and j == len(k) - 1)]
@@ -111,7 +134,14 @@ def send_trajectory(rec: rr.RecordingStream, root: str, positions: np.ndarray, k
 
 
 def send_events(rec: rr.RecordingStream, root: str, events, step_of) -> None:
-    """``events``: (sim_time, level, message); ``step_of(sim_time) -> step``."""
+    """The run's events, as a text log.
+
+    Args:
+        rec: the recording.
+        root: the run's entity root.
+        events: (sim_time, level, message) of each event.
+        step_of: ``step_of(sim_time) -> step``.
+    """
     if not events:
         return
     t = np.array([float(e[0]) for e in events])

@@ -64,10 +64,16 @@ def _display_problem(display: str, wayland: str, runtime_dir: str) -> str | None
 
 
 def _x_server_problem(display: str, timeout_s: float = X_PROBE_TIMEOUT_S) -> str | None:
-    """None when the X server of ``display`` (``[host]:N[.screen]``) answers a connection setup
-    request within ``timeout_s``: any reply counts, even "authorisation required" (only the
-    viewer has the cookie). A display that refuses, is absent or stays silent is reported, so
-    that the viewer is never started against it (it would wait for the server forever)."""
+    """None when the X server of a display answers a connection setup request in time, else why not.
+
+    Any reply counts, even "authorisation required" (only the viewer has the cookie). A display
+    that refuses, is absent or stays silent is reported, so that the viewer is never started
+    against it (it would wait for the server forever).
+
+    Args:
+        display: ``DISPLAY``, ``[host]:N[.screen]``.
+        timeout_s: how long the server may take to answer, s.
+    """
     host, sep, rest = display.rpartition(":")
     number = rest.split(".", 1)[0]
     if not sep or not number.isdigit():
@@ -104,10 +110,21 @@ def rerun_executable() -> str:
 
 
 def spawn_viewer(port: int = DEFAULT_GRPC_PORT, timeout_s: float = 20.0) -> subprocess.Popen | None:
-    """Start the bundled native viewer with its gRPC server on 127.0.0.1:``port`` (``rr.spawn``
-    binds 0.0.0.0 and has no bind argument), in its own session so that it outlives this process;
-    None when a viewer already listens there (it is reused, as ``rr.spawn`` does). BadInput
-    when it exits or does not listen within ``timeout_s``."""
+    """Start the bundled native viewer, in its own session so that it outlives this process.
+
+    ``rr.spawn`` binds 0.0.0.0 and has no bind argument, hence this.
+
+    Args:
+        port: the viewer's gRPC port on 127.0.0.1.
+        timeout_s: how long it may take to listen, s.
+
+    Returns:
+        The viewer's process, or None when a viewer already listens there (it is reused, as
+        ``rr.spawn`` does).
+
+    Raises:
+        BadInput: the viewer exits or does not listen within ``timeout_s``.
+    """
     if _listening(port):
         return None
     env = {**os.environ, "RERUN_ANALYTICS": "off", "RERUN_APP_ONLY": "true"}
@@ -128,7 +145,15 @@ def spawn_viewer(port: int = DEFAULT_GRPC_PORT, timeout_s: float = 20.0) -> subp
 
 
 def check_port_free(port: int, what: str) -> None:
-    """:class:`PortUnavailable` when ``port`` on 127.0.0.1 cannot be bound (in use, or not allowed)."""
+    """Check that a port on 127.0.0.1 can be bound.
+
+    Args:
+        port: the port.
+        what: what it is for, in the message ("web viewer", "gRPC").
+
+    Raises:
+        PortUnavailable: ``port`` is out of range, in use or not allowed.
+    """
     if not 0 < port < 65536:
         raise PortUnavailable(f"{what} port must be in 1..65535, got {port}")
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -165,8 +190,17 @@ class WebServer:
 
     @classmethod
     def start(cls, web_port: int | None = None, *, detach: bool = False, timeout_s: float = 20.0) -> WebServer:
-        """Start the server; BadInput (one line) when a port is taken or it does not come up.
-        ``detach``: its own session, so that it outlives this process (the live run's case)."""
+        """Start the server.
+
+        Args:
+            web_port: the web viewer's port, the gRPC proxy's the next (None: Rerun's defaults,
+                :func:`ports_for`).
+            detach: its own session, so that it outlives this process (the live run's case).
+            timeout_s: how long it may take to come up, s.
+
+        Raises:
+            BadInput: (one line) a port is taken or the server does not come up.
+        """
         web, grpc = ports_for(web_port)
         check_port_free(web, "web viewer")
         check_port_free(grpc, "gRPC")

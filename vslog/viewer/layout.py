@@ -59,11 +59,20 @@ Getter = Callable[[str], np.ndarray]  # name -> array with a leading step axis
 
 @dataclass(frozen=True)
 class Series:
-    """One plot group: ``/<root>/series/<path>``, one scalar per name, computed by ``fn``.
+    """One plot group: ``/<root>/series/<path>``, one scalar per name.
 
-    ``colors``: one per name (default: each signal's, :mod:`vslog.viewer.palette`). The y axis
-    spans the values (:func:`value_range`), at least ``min_span`` (in the series' unit), or
-    ``fixed_range`` when given."""
+    The y axis spans the values (:func:`value_range`), at least ``min_span``, or ``fixed_range``
+    when given.
+
+    Attributes:
+        path: the series path, under ``/<root>/series``.
+        names: the scalars' names.
+        fn: computes them from a getter, (n, len(names)).
+        widths: the lines' widths (None: the viewer's).
+        colors: one per name (None: each signal's, :mod:`vslog.viewer.palette`).
+        min_span: the y axis's smallest span, in the series' unit.
+        fixed_range: the y axis's range (None: from the values).
+    """
 
     path: str
     names: tuple[str, ...]
@@ -78,9 +87,16 @@ class Series:
 
 
 def value_range(values: np.ndarray, min_span: float) -> tuple[float, float] | None:
-    """A y range that shows the scale of ``values``: their extent plus 5 % each side, widened
-    around its middle to ``min_span`` (a constant series gets ticks around its value, not one
-    "0"); None without a finite value."""
+    """A y range that shows the scale of the values: their extent plus 5 % each side.
+
+    Args:
+        values: the series' values.
+        min_span: the range is widened around its middle to at least this (a constant series
+            gets ticks around its value, not one "0").
+
+    Returns:
+        ``(low, high)``, or None without a finite value.
+    """
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if not v.size:
@@ -143,9 +159,17 @@ def feature_names(cameras: tuple[tuple[str, int, str], ...] = STEREO_CAMERAS) ->
 
 def series_for(law: str, root: str | None = None, n_features: int = 4,
                cameras: tuple[tuple[str, int, str], ...] = STEREO_CAMERAS) -> tuple[Series, ...]:
-    """The scalar series of a run of ``law`` under ``/<root>`` (first point's features when
-    there are several). W_z is also sent as ``compare/W_z``, named and coloured after the run,
-    for the plot of every run's W_z."""
+    """The scalar series of a run (the first point's features when there are several).
+
+    W_z is also sent as ``compare/W_z``, named and coloured after the run, for the plot of every
+    run's W_z.
+
+    Args:
+        law: the run's law.
+        root: the run's entity root (None: the law's name).
+        n_features: the features of all points, 2N per point.
+        cameras: the rig's (entity, index, frame) of each camera.
+    """
     L = L_NAME.get(law, "L")
     root = root or law
     per = 2 * len(cameras)
@@ -204,8 +228,14 @@ def root_names(laws: list[str], stems: list[str]) -> list[str]:
 
 def pixel_coords(s_uv: np.ndarray, width: int, height: int, cx: float | None = None,
                  cy: float | None = None) -> np.ndarray:
-    """Centred pixels (from the principal point, the model's convention) to image pixels
-    (top-left origin), for drawing on the camera image; the principal point is the centre
-    unless ``cx``, ``cy`` say otherwise."""
+    """Centred pixels to image pixels (top-left origin), for drawing on the camera image.
+
+    Args:
+        s_uv: pixels from the principal point (the model's convention), (..., 2).
+        width: the image width, px.
+        height: the image height, px.
+        cx: the principal point's column, px (None: the centre).
+        cy: the principal point's row, px (None: the centre).
+    """
     return np.asarray(s_uv, dtype=float) + np.array([width / 2.0 if cx is None else cx,
                                                      height / 2.0 if cy is None else cy])

@@ -64,8 +64,21 @@ def field_values(arrays: dict[str, np.ndarray], name: str) -> np.ndarray | None:
 
 def overlay_fields(runs, roots: Sequence[str], labels: Sequence[str],
                    names: Sequence[str]) -> tuple[Overlay, dict[tuple[str, str], np.ndarray], list[str]]:
-    """For each field of ``names``: the runs (``RunLog``) that have it, their values, and
-    sentences naming the runs left out. InvalidValue("overlay", ...) for a field no run has."""
+    """The fields overlaid across runs.
+
+    Args:
+        runs: the runs (``RunLog``).
+        roots: their entity roots.
+        labels: their labels, naming them in the notes.
+        names: the fields, columns of the run's table (``v_cmd.5``, ``z_hat``, ...).
+
+    Returns:
+        The :class:`Overlay` (each field with the runs that have it), the values by (root,
+        field), and sentences naming the runs left out.
+
+    Raises:
+        InvalidValue: ``("overlay", ...)`` for a field no run has.
+    """
     ov = Overlay(fields=list(dict.fromkeys(names)))
     values: dict[tuple[str, str], np.ndarray] = {}
     notes: list[str] = []

@@ -75,11 +75,21 @@ def save_error(path: Path, exc: BaseException):
 def open_recording(mode: str, *, path: Path | None, blueprint, recording_id: str | None = None,
                    web_port: int | None = None, server: WebServer | None = None, detach: bool = False,
                    log_time: bool = True) -> Opened:
-    """A recording stream to ``mode``'s target with ``blueprint`` as its default.
+    """A recording stream to a target, with a default blueprint.
 
-    ``spawn`` without a display falls back to saving ``path`` (and says where); ``serve``
-    starts a web viewer on 127.0.0.1 unless ``server`` (an already running one) is given.
-    ``log_time``: stamp rows with the wall clock (meaningless on replay).
+    Args:
+        mode: "save", "spawn" (without a display it falls back to saving ``path``, and says
+            where) or "serve" (a web viewer on 127.0.0.1).
+        path: the ``.rrd`` of "save" and of the fallback of "spawn".
+        blueprint: the recording's default blueprint.
+        recording_id: the recording's id (None: a new one).
+        web_port: the web viewer's port of "serve" (None: Rerun's default).
+        server: an already running web viewer, for "serve" (None: one is started).
+        detach: a started web viewer outlives this process.
+        log_time: stamp rows with the wall clock (meaningless on replay).
+
+    Raises:
+        ValueError: an unknown mode, or no ``path`` to save to.
     """
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
     rec.set_log_time_enabled(log_time)
@@ -176,8 +186,16 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
 
 def run_view(root: str, law: str, metadata: dict, analysis: bool = False,
              y_ranges: dict[str, tuple[float, float]] | None = None) -> RunView:
-    """The blueprint's view of a run, with the true cameras' image sizes. ``y_ranges`` (series
-    path -> range, from the data: a replay) add to the fixed ranges (ranks)."""
+    """The blueprint's view of a run, with the true cameras' image sizes.
+
+    Args:
+        root: the run's entity root.
+        law: the run's law.
+        metadata: the run metadata (its rigs).
+        analysis: the run has recomputed series.
+        y_ranges: series path -> range, from the data (a replay); they add to the fixed ranges
+            (ranks).
+    """
     sizes: tuple[tuple[int, int], ...] = ((640, 480), (640, 480))
     pps: tuple[tuple[float, float] | None, ...] = (None, None)
     rig_d = metadata.get("true_rig") or metadata.get("nominal_rig")  # a recording has no true rig

@@ -104,7 +104,12 @@ def send_analysis(rec: rr.RecordingStream, root: str, rc, k: np.ndarray, t: np.n
 
 
 def y_ranges(run, rc=None) -> dict[str, tuple[float, float]]:
-    """Series path -> y range over the whole run (and its recomputed series, ``rc``)."""
+    """Series path -> y range over the whole run.
+
+    Args:
+        run: the run (``RunLog``).
+        rc: its recomputed series (``Recomputed``; None: none).
+    """
     a = run.arrays
     cams = layout.cameras_of(run.calibration_nominal if "nominal_rig" in run.metadata else run.calibration_true)
     out = layout.series_ranges(layout.series_for(run.law, None, a["s"].shape[1], cams), layout.array_getter(a))
@@ -157,7 +162,18 @@ class RunStyle:
 
 
 def replay_run(rec: rr.RecordingStream, root: str, run, rc=None, style: RunStyle | None = None) -> dict:
-    """One run under ``/<root>``; returns counts (steps, images) for the caller's message."""
+    """One run under ``/<root>``.
+
+    Args:
+        rec: the recording.
+        root: the run's entity root.
+        run: the run (``RunLog``).
+        rc: its recomputed series (None: none).
+        style: how it is shown among many (None: as a run alone).
+
+    Returns:
+        Counts (steps, images) for the caller's message.
+    """
     a = run.arrays
     k, t = np.asarray(a["iteration"], dtype=np.int64), np.asarray(a["sim_time"], dtype=float)
     meta = dict(run.metadata)
@@ -197,13 +213,24 @@ MANY = 3
 def replay_runs(paths: list[Path], mode: str, *, save_path: Path | None = None, web_port: int | None = None,
                 analysis: bool = True, overlay_fields: list[str] | None = None,
                 labels: list[str] | None = None) -> Opened:
-    """Replay runs (one or more MCAP logs) to ``mode`` ("save", "spawn", "serve").
+    """Replay runs (one or more MCAP logs) to a Rerun target.
 
-    ``save_path``: the ``.rrd`` for "save" and the fallback of "spawn" without a display.
-    ``overlay_fields``: table columns to plot for every run in one view each (default with
-    :data:`MANY` runs or more: W_z, ``v_cmd.5``); ``labels``: the runs' names (default: what
-    differs between them). Returns the opened target (flushed and disconnected; a "serve" server
-    still runs). InvalidValue("overlay", ...) for a field no run has."""
+    Args:
+        paths: the run logs.
+        mode: "save", "spawn" or "serve".
+        save_path: the ``.rrd`` for "save" and the fallback of "spawn" without a display.
+        web_port: the web viewer's port of "serve" (None: Rerun's default).
+        analysis: add the series recomputed offline.
+        overlay_fields: table columns to plot for every run in one view each (None: with
+            :data:`MANY` runs or more, W_z, ``v_cmd.5``).
+        labels: the runs' names (None: what differs between them).
+
+    Returns:
+        The opened target (flushed and disconnected; a "serve" server still runs).
+
+    Raises:
+        InvalidValue: ``("overlay", ...)`` for a field no run has.
+    """
     paths = [Path(p) for p in paths]
     runs = [load_run(p) for p in paths]
     many = len(runs) >= MANY or bool(overlay_fields)
