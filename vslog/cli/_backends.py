@@ -21,11 +21,22 @@ def require_backend(name: str) -> None:
 def make_backend(name: str, scenario, feature_noise_px: float = 0.0, render: bool = True, target=None,
                  feature: str = "centroid", period: float | None = None, e_T_object=None,
                  integration: str = "exact"):
-    """The backend by name (``BACKENDS``); ``target``: the markers (:mod:`vslog.target`; None: the
-    one object point), ``feature``: the blob's point feature (``centroid`` or ``bbox_center``),
-    ``period``: the control period (kinematic; None: 1/30 s), ``e_T_object``: the object's start
-    pose in ``F_e`` (None: the scenario's start point), ``integration``: the kinematic backend's
-    (``exact`` or ``first_order``)."""
+    """The backend by name.
+
+    Args:
+        name: one of ``BACKENDS``.
+        scenario: the run's scenario.
+        feature_noise_px: the standard deviation of the pixel noise on every feature (kinematic).
+        render: render the cameras (robosuite; False: features from projecting the true points).
+        target: the markers (:mod:`vslog.target`; None: the one object point).
+        feature: the blob's point feature (``centroid`` or ``bbox_center``).
+        period: the control period, s (kinematic; None: 1/30 s).
+        e_T_object: the object's start pose in ``F_e``, 4x4 (None: the scenario's start point).
+        integration: the kinematic backend's (``exact`` or ``first_order``).
+
+    Raises:
+        BadInput: the backend's packages are not installed.
+    """
     require_backend(name)
     if name == "kinematic":
         from vslog_sim.backend import DT

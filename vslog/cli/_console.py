@@ -16,7 +16,12 @@ UNCUT_WIDTH = 1000
 
 
 def make_console(*, stderr: bool = False, file: IO[str] | None = None):
-    """A ``rich.console.Console`` writing to stdout (``stderr``: to stderr; ``file``: there)."""
+    """A ``rich.console.Console`` writing to stdout.
+
+    Args:
+        stderr: write to stderr instead.
+        file: write there instead (None: stdout or stderr).
+    """
     from rich.console import Console
 
     stream = file if file is not None else (sys.stderr if stderr else sys.stdout)

@@ -97,10 +97,16 @@ def task_options(args: argparse.Namespace) -> dict:
 
 @dataclass(frozen=True)
 class RunSetup:
-    """What a run is made of besides its config: the scenario, the target, the desired features
-    ``s_star`` (2N per point) and, with one camera, the desired points ``p_star`` (3 per point,
-    ``F_e``); ``e_T_object``: the object's start pose in ``F_e`` (None: the scenario's start point);
-    ``experiment``: the file's record for the run metadata (None without ``--experiment``)."""
+    """What a run is made of besides its config.
+
+    Attributes:
+        scenario: the scenario.
+        target: the target.
+        s_star: the desired features, px, 2N per point.
+        p_star: with one camera, the desired points in ``F_e``, m, 3 per point (else None).
+        e_T_object: the object's start pose in ``F_e``, 4x4 (None: the scenario's start point).
+        experiment: the experiment file's record for the run metadata (None without ``--experiment``).
+    """
 
     scenario: Scenario
     target: Target
@@ -111,10 +117,22 @@ class RunSetup:
 
 
 def resolve(args: argparse.Namespace, exp: Experiment | None = None) -> Experiment | None:
-    """Fill every option left unset on the command line from ``--experiment`` (its ``[run]``; or
-    ``exp``, e.g. a logged run's settings), else from the defaults; returns the experiment (or
-    None). ``args.gain_option`` names where the gain came from (``--gain``, ``--lambda`` or the
-    file's key), for error messages."""
+    """Fill every option left unset on the command line from an experiment, else from the defaults.
+
+    ``args.gain_option`` then names where the gain came from (``--gain``, ``--lambda`` or the
+    file's key), for error messages.
+
+    Args:
+        args: the parsed command line, filled in place.
+        exp: the experiment to take the options from, e.g. a logged run's settings (None: the
+            ``[run]`` of ``--experiment``, if given).
+
+    Returns:
+        The experiment, or None.
+
+    Raises:
+        BadInput: ``--gain`` and ``--lambda`` both given.
+    """
     from vslog.experiment_file import load_experiment
 
     if exp is None and getattr(args, "experiment", None):

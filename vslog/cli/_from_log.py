@@ -40,9 +40,17 @@ GOAL_OPTIONS = {"s_star", "target", "calibration", "start_pose"}
 
 @dataclass
 class FromLog:
-    """What a logged run was made with: ``experiment`` its settings for ``resolve``,
-    ``config_extra`` the config fields without an option, ``notes`` what may make the new run
-    differ (another vslog version, a plug-in's changed source)."""
+    """What a logged run was made with.
+
+    Attributes:
+        path: the run log.
+        experiment: its settings, for :func:`vslog.cli._experiment.resolve`.
+        s_star: its desired features, px, as logged.
+        p_star: its desired points in ``F_e``, m, as logged (one camera; else None).
+        record: the logged experiment record (the run metadata's "experiment").
+        config_extra: the config fields without an option (:data:`CONFIG_FIELDS`).
+        notes: what may make the new run differ (another vslog version, a plug-in's changed source).
+    """
 
     path: Path
     experiment: Any
@@ -53,8 +61,13 @@ class FromLog:
     notes: list[str] = field(default_factory=list)
 
     def setup(self, run_setup, given: set[str]):
-        """The run's setup with the log's goal (its ``s*`` and ``p*``, as logged) and experiment
-        record, unless an option that moves the goal was given."""
+        """The run's setup with the log's goal (its ``s*`` and ``p*``, as logged) and experiment record.
+
+        Args:
+            run_setup: the :class:`~vslog.cli._experiment.RunSetup` made from the options.
+            given: the options given on the command line: one of :data:`GOAL_OPTIONS` keeps the
+                setup's goal.
+        """
         if given & GOAL_OPTIONS:
             return replace(run_setup, experiment=self.record)
         return replace(run_setup, s_star=self.s_star, p_star=self.p_star, experiment=self.record)

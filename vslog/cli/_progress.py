@@ -9,8 +9,12 @@ from collections.abc import Callable, Iterator
 
 @contextlib.contextmanager
 def progress_bar(label: str, *, disabled: bool = False) -> Iterator[Callable[[int, int], None]]:
-    """A rich bar labelled ``label``; yields the callback to hand to the library. No bar when
-    ``disabled`` or when stderr is not a terminal (the callback then does nothing visible)."""
+    """A rich bar on stderr; yields the callback ``progress(done, total)`` to hand to the library.
+
+    Args:
+        label: the bar's label.
+        disabled: no bar (nor when stderr is not a terminal: the callback then does nothing visible).
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli._console import make_console

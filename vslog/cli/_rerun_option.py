@@ -22,8 +22,19 @@ def add_rerun_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dict[str, Path | None], int | None]:
-    """(mode, law -> .rrd path for save/spawn fallback, web port) from ``--rerun`` values.
-    BadInput on a bad mode, a bad port or a PATH.rrd given for several laws."""
+    """What ``--rerun`` asks for.
+
+    Args:
+        values: the option's values (empty: ``--rerun`` alone, spawn with a display, else save).
+        out: the run directory (``DIR/<law>.rrd`` by default).
+        laws: the names of the laws that run.
+
+    Returns:
+        ``(mode, law -> .rrd path for save/spawn fallback, web port)``.
+
+    Raises:
+        BadInput: a bad mode, a bad port or a PATH.rrd given for several laws.
+    """
     from vslog.viewer.destination import has_display
 
     if not values:
@@ -61,9 +72,20 @@ def parse_rerun(values: list[str], out: Path, laws: list[str]) -> tuple[str, dic
 
 
 def live_sinks_from_args(args: argparse.Namespace, laws: list[str] | None = None):
-    """For ``run_laws(extra_sinks=...)``: None without ``--rerun``, else ``cfg -> [sink]``.
-    ``laws``: the names of the laws that run (default: from ``--law``). Checks ``--rerun`` (and a
-    serve port being free) before anything runs."""
+    """The live sinks of ``--rerun``, for ``run_laws(extra_sinks=...)``.
+
+    ``--rerun`` is checked (and a serve port being free) before anything runs.
+
+    Args:
+        args: the parsed command line.
+        laws: the names of the laws that run (None: from ``--law``).
+
+    Returns:
+        None without ``--rerun``, else ``cfg -> [sink]``.
+
+    Raises:
+        BadInput: a bad ``--rerun``, a port taken, or an ``.rrd`` that exists without ``--force``.
+    """
     values = getattr(args, "rerun", None)
     if values is None:
         return None

@@ -36,9 +36,17 @@ def _holder(lock_path: Path) -> str:
 
 @contextlib.contextmanager
 def locked(directory: Path) -> Iterator[Path]:
-    """Hold the exclusive lock of ``directory`` (created) until the block ends; BadInput when
-    another process holds it. The lock file stays (removing it would race with a waiting run);
-    the lock itself dies with the process, however it ends."""
+    """Hold the exclusive lock of a run directory until the block ends.
+
+    The lock file stays (removing it would race with a waiting run); the lock itself dies with
+    the process, however it ends.
+
+    Args:
+        directory: the run directory (it must exist; the lock file is created in it).
+
+    Raises:
+        BadInput: another process holds the lock, or the lock file cannot be made.
+    """
     lock_path = directory / LOCK_NAME
     try:
         fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -64,11 +72,18 @@ def publish(partial: Path, final: Path) -> None:
 
 
 class PublishOnEnd:
-    """A run sink that forwards to ``sink`` (the MCAP writer of ``partial``) and, once its
-    ``end`` has closed the file, renames it to ``final``: a live sink failing after it does not
-    leave a finished log under the partial name."""
+    """A run sink that forwards to an MCAP writer and, once its ``end`` has closed the file, renames it.
+
+    A live sink failing after it does not leave a finished log under the partial name.
+    """
 
     def __init__(self, sink, final: Path) -> None:
+        """Forward to ``sink``, publish to ``final``.
+
+        Args:
+            sink: the MCAP writer of the partial log (its ``path``).
+            final: where the log is renamed to.
+        """
         self.sink, self.final = sink, final
 
     def begin(self, metadata: dict) -> None:

@@ -50,17 +50,32 @@ def _salvage(sink, path: Path, cause: BaseException) -> LogWriteFailed:
 
 def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path] | None, console,
              extra_sinks=None, stop=None, backend=None, target=None, setup=None):
-    """Run each config on one backend (robosuite allows one simulator per process: it is reset,
-    not rebuilt, between laws). ``paths``: law -> MCAP file, or None for no log; each is written
-    as ``<law>.partial.mcap`` and renamed into place when closed (:mod:`vslog.cli._run_dir`).
-    ``extra_sinks``: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream).
-    ``stop``: the loop's stop callable (:func:`vslog_sim.experiment.run_experiment`); once it
-    gives a reason, the laws not started yet are not run.
-    ``backend``: one already made (the caller closes it), else one is made from ``args.backend``
-    (with ``target``, the markers, :class:`vslog.target.Target`; None: the one object point).
-    ``setup``: the run's :class:`vslog.cli._experiment.RunSetup` (the start pose, the period and
-    the experiment file's record for the metadata), when there is one.
-    Raises :class:`LogWriteFailed` when a log cannot be written (an OSError behind it)."""
+    """Run each config on one backend.
+
+    robosuite allows one simulator per process: it is reset, not rebuilt, between laws.
+
+    Args:
+        args: the parsed command line (the backend's and the log's options).
+        scenario: the run's scenario.
+        configs: one :class:`vslog_sim.experiment.ExperimentConfig` per law, in order.
+        paths: law -> MCAP file, or None for no log; each is written as ``<law>.partial.mcap``
+            and renamed into place when closed (:mod:`vslog.cli._run_dir`).
+        console: the ``rich`` console of the progress bars.
+        extra_sinks: callable ``(config) -> list of sinks`` (e.g. the live Rerun stream).
+        stop: the loop's stop callable (:func:`vslog_sim.experiment.run_experiment`); once it
+            gives a reason, the laws not started yet are not run.
+        backend: one already made (the caller closes it); None: one is made from ``args.backend``.
+        target: the markers of a backend made here (:class:`vslog.target.Target`; None: the one
+            object point).
+        setup: the run's :class:`vslog.cli._experiment.RunSetup` (the start pose, the period and
+            the experiment file's record for the metadata), when there is one.
+
+    Returns:
+        The runs' results, in the configs' order (fewer once ``stop`` gave a reason).
+
+    Raises:
+        LogWriteFailed: a log cannot be written (an OSError behind it).
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from vslog.cli._run_dir import PublishOnEnd, partial_path

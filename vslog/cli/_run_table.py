@@ -27,7 +27,13 @@ def _final_error_rows(pos: dict, per_point: int, k: int) -> dict[str, str]:
 
 
 def summary_rows(result, path, per_point: int = 4) -> dict[str, str]:
-    """The column of one law's run; ``per_point``: features per marker (2 per camera)."""
+    """The column of one law's run in the summary table.
+
+    Args:
+        result: the run's result.
+        path: its log (None: no log).
+        per_point: features per marker (2 per camera).
+    """
     s = result.summary
     pos, sec = s.get("positioning", {}), s.get("secondary", {})
     k = max(1, len(result.config.s_star) // per_point)

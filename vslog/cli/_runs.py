@@ -15,8 +15,13 @@ def add_where(parser: argparse.ArgumentParser) -> None:
 
 
 def select_runs(paths, where: str | None):
-    """:func:`vslog.log.runs.read_runs` (its ``where`` errors are said as ``--where`` by the CLI's
-    error translation, ``vslog.cli._errors``)."""
+    """:func:`vslog.log.runs.read_runs`.
+
+    Args:
+        paths: the files, run directories or a sweep's directory given.
+        where: the ``--where`` expression (None: every run); its errors are said as ``--where``
+            by the CLI's error translation, ``vslog.cli._errors``.
+    """
     from vslog.log.runs import read_runs
 
     return read_runs(paths, where)

@@ -64,9 +64,12 @@ def stop_on_signals() -> Iterator[StopRequest]:
 
 @contextlib.contextmanager
 def interrupt_on(*signals: int) -> Iterator[None]:
-    """Within the block, ``signals`` raise :class:`Interrupted` (a KeyboardInterrupt) as SIGINT
-    does (main thread only); a signal the parent set to be ignored (``nohup``'s SIGHUP, a
-    background job's SIGINT) stays ignored."""
+    """Within the block, signals raise :class:`Interrupted` (a KeyboardInterrupt) as SIGINT does (main thread only).
+
+    Args:
+        *signals: the signal numbers; one the parent set to be ignored (``nohup``'s SIGHUP, a
+            background job's SIGINT) stays ignored.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -118,7 +118,14 @@ class _FirstIteration:
 
 
 def bench_backend(name: str, args: argparse.Namespace, startup_before_s: float = 0.0) -> dict:
-    """Run the loop once on backend ``name`` and measure it (see the module docstring)."""
+    """Run the loop once on a backend and measure it (see the module docstring).
+
+    Args:
+        name: the backend.
+        args: the parsed command line.
+        startup_before_s: the process's start-up before this call, s, added to ``startup_s``
+            (the first backend's: the imports before it).
+    """
     t0 = time.perf_counter()
     import numpy as np
 

@@ -32,8 +32,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def load_reports(path: Path) -> list[tuple[str, dict]]:
-    """``(name, report JSON)`` of each run in ``path``: a run log, a report JSON file, or a
-    list of them (``vslog report A.mcap B.mcap --json``, named by their ``source``)."""
+    """``(name, report JSON)`` of each run in a file.
+
+    Args:
+        path: a run log, a report JSON file, or a list of them (``vslog report A.mcap B.mcap
+            --json``, named by their ``source``).
+    """
     if path.suffix.lower() == ".json":
         from vslog.tomlfile import read_text
 

@@ -110,11 +110,20 @@ def _check_sink_args(args: argparse.Namespace) -> None:
 
 
 def make_configs(args: argparse.Namespace, scenario, s_star=None, p_star=None, extra: dict | None = None) -> list:
-    """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the
-    backend); a refused value is BadInput naming the option. ``s_star``: the desired features
-    (2N per point, from the target or the goal; default ``--s-star``); ``p_star``: the desired
-    points (one camera); ``extra``: config fields without an option (the secondary task's
-    amplitudes and frequencies, the lost-features timeout: ``--from``)."""
+    """One :class:`ExperimentConfig` per law, each checked by its owner (the config, the law, the backend).
+
+    Args:
+        args: the parsed command line, resolved.
+        scenario: the run's scenario.
+        s_star: the desired features, px, 2N per point, from the target or the goal (None:
+            ``--s-star``).
+        p_star: the desired points in ``F_e``, m (one camera; None: none).
+        extra: config fields without an option (the secondary task's amplitudes and
+            frequencies, the lost-features timeout: ``--from``).
+
+    Raises:
+        BadInput: a refused value, naming the option.
+    """
     from vslog.control import probe_law
     from vslog_sim.experiment import ExperimentConfig
     from vslog_sim.kinematic import check_feature_noise, check_period
@@ -214,7 +223,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _refuse_existing(paths: dict[str, Path], force: bool) -> None:
-    """BadInput when a log (or a partial log of an unfinished run) of these laws exists, unless ``force``."""
+    """Refuse to overwrite the logs of a run.
+
+    Args:
+        paths: law -> the MCAP file of its log.
+        force: overwrite them.
+
+    Raises:
+        BadInput: a log (or a partial log of an unfinished run) of these laws exists, without ``force``.
+    """
     from vslog.cli._run_dir import partial_path
     from vslog.errors import BadInput
 
