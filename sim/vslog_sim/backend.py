@@ -39,10 +39,18 @@ class Backend(Protocol):
     dt: float
 
     def reset(self, seed: int) -> Observation:
-        """Start a run (deterministic for a seed): rig at its start pose, object in view."""
+        """Start a run: rig at its start pose, object in view.
+
+        Args:
+            seed: the run's seed (a run is deterministic for a seed).
+        """
 
     def step(self, v_e: np.ndarray) -> Observation:
-        """Apply the twist ``v_e`` (6,), in ``F_e``, for ``dt`` seconds; observe."""
+        """Apply a twist for ``dt`` seconds; observe.
+
+        Args:
+            v_e: the twist of ``F_e``, in ``F_e``, (6,).
+        """
 
     def describe(self) -> dict:
         """Facts for the run metadata (simulator, versions, timesteps, robot, ...)."""

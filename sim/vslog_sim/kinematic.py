@@ -49,17 +49,7 @@ def check_feature_noise(feature_noise_px: float) -> None:
 
 
 class KinematicBackend:
-    """The rig as a free-flying frame; the target's markers seen through the true cameras.
-
-    ``target``: the markers (default: one point at the object origin). ``feature_noise_px``:
-    standard deviation of Gaussian pixel noise on every feature (seeded). ``blob_radius_m``:
-    radius of the disc each marker's blob area is computed from (for the blob record).
-    ``feature``: the point feature asked for (``centroid`` or ``bbox_center``): both are the
-    projected marker centre here. ``dt``: the control period, s (default the paper's 1/30).
-    ``e_T_object``: the object's pose in ``F_e`` at the start (4x4; an experiment's start pose);
-    default: at ``scenario.object_in_e`` with the world-aligned axes of :data:`WORLD_R_E0`.
-    ``integration``: one of :data:`INTEGRATIONS` (default exact).
-    """
+    """The rig as a free-flying frame; the target's markers seen through the true cameras."""
 
     name = "kinematic"
     dt: float = DT  # the default; an instance's own period is set in __init__
@@ -68,6 +58,28 @@ class KinematicBackend:
     def __init__(self, scenario: Scenario, *, feature_noise_px: float = 0.0, blob_radius_m: float = 0.02,
                  border_margin_px: float = 2.0, target: Target | None = None, feature: str = "centroid",
                  dt: float = DT, e_T_object: np.ndarray | None = None, integration: str = "exact") -> None:
+        """The backend of a scenario (its true rig sees the markers).
+
+        Args:
+            scenario: the scenario.
+            feature_noise_px: the standard deviation of Gaussian pixel noise on every feature
+                (seeded), px.
+            blob_radius_m: the radius of the disc each marker's blob area is computed from (for
+                the blob record), m.
+            border_margin_px: a blob closer than this to the image border (beyond its radius),
+                px, touches it (lost).
+            target: the markers (None: one point at the object origin).
+            feature: the point feature asked for (``centroid`` or ``bbox_center``): both are the
+                projected marker centre here.
+            dt: the control period, s (default the paper's 1/30).
+            e_T_object: the object's pose in ``F_e`` at the start, 4x4 (an experiment's start
+                pose; None: at ``scenario.object_in_e`` with the world-aligned axes of
+                :data:`WORLD_R_E0`).
+            integration: one of :data:`INTEGRATIONS`.
+
+        Raises:
+            InvalidValue: a bad noise, period, feature or integration, naming it.
+        """
         check_feature_noise(feature_noise_px)
         check_period(dt)
         if integration not in INTEGRATIONS:
@@ -147,7 +159,11 @@ class KinematicBackend:
                            v_meas=v_meas, world_T=world_T, extra_blobs=extra)
 
     def _project(self, p_e: np.ndarray) -> tuple[list[BlobStats], list[float]]:
-        """One marker at ``p_e`` (3,) through every true camera: its blobs and 2N features (NaN when lost)."""
+        """One marker through every true camera: its blobs and 2N features (NaN when lost).
+
+        Args:
+            p_e: the marker in ``F_e``, m, (3,).
+        """
         true = self.scenario.true
         n = self._n_cameras
         P_c = (self._c_R_e @ p_e + self._c_t_e).tolist()  # the point in every camera, as floats

@@ -55,18 +55,6 @@ class RobosuiteBackend:
     """The PA10 with the scenario's *true* rig (the stereo pair, or 1-4 cameras), servoing on the
     orange object or a target's markers.
 
-    Parameters: ``scenario`` (its ``true`` rig is built into the model, its ``object_in_e`` fixes
-    where the object stands), ``render`` (False: no images, features from projecting the true
-    object point through the true cameras), ``image_size`` (must equal the true cameras' size:
-    the intrinsics are in pixels of that image), ``detector`` (blob vision),
-    ``twist_controller`` (defaults from the PA-10 limits and home posture), ``target`` (None
-    or one marker: the orange object; k > 1: coloured discs at the markers, found by colour,
-    see :class:`vslog.vision.MarkerDetector`), ``feature`` (the blob's point feature, when no
-    ``detector`` is given: ``centroid`` or ``bbox_center``), ``substeps`` (physics steps per
-    control period: 20, a 1/600 s timestep; below 15 the joint-velocity PID no longer tracks,
-    docs/simulation.md section 5), ``e_T_object`` (the object's start pose in ``F_e`` at the home
-    posture, 4x4: an experiment's; default: ``object_in_e`` with world-aligned axes).
-
     After each ``reset``/``step``: ``last_stage_ms`` holds that call's timings (ms) for ``twist``
     (Jacobian + q_dot), ``physics`` (the substeps + kinematics), ``cameras`` (wall time of
     both cameras, rendered and measured concurrently) and, within it, per camera ``render_l``,
@@ -82,6 +70,31 @@ class RobosuiteBackend:
                  detector: BlobDetector | None = None, twist_controller: TwistController | None = None,
                  target=None, feature: str = "centroid", substeps: int = _env.SUBSTEPS,
                  e_T_object: np.ndarray | None = None) -> None:
+        """The simulator of a scenario.
+
+        Args:
+            scenario: the scenario: its ``true`` rig is built into the model, its ``object_in_e``
+                fixes where the object stands.
+            render: render the cameras (False: no images, features from projecting the true
+                object point through the true cameras).
+            image_size: (W, H), px: must equal the true cameras' size (the intrinsics are in
+                pixels of that image).
+            detector: the blob vision of the orange object (None: a :class:`vslog.vision.BlobDetector`
+                with ``feature``).
+            twist_controller: the twist controller (None: defaults from the PA-10 limits and
+                home posture).
+            target: the markers (None or one marker: the orange object; k > 1: coloured discs at
+                the markers, found by colour, see :class:`vslog.vision.MarkerDetector`).
+            feature: the blob's point feature, when no ``detector`` is given: ``centroid`` or
+                ``bbox_center``.
+            substeps: physics steps per control period: 20, a 1/600 s timestep; below 15 the
+                joint-velocity PID no longer tracks (docs/simulation.md section 5).
+            e_T_object: the object's start pose in ``F_e`` at the home posture, 4x4, an
+                experiment's (None: ``object_in_e`` with world-aligned axes).
+
+        Raises:
+            ValueError: ``substeps`` not an integer >= 1, or ``image_size`` not the cameras'.
+        """
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
@@ -183,7 +196,11 @@ class RobosuiteBackend:
         self.model.geom_pos[pole_id] = [0.0, 0.0, 0.02 + pole_half]
 
     def set_marker(self, world_p: np.ndarray | None) -> None:
-        """Place the 4 mm test marker at ``world_p`` (world frame, m); None parks it out of view."""
+        """Place the 4 mm test marker.
+
+        Args:
+            world_p: its position in the world frame, m, (3,) (None parks it out of view).
+        """
         self.model.body_pos[self._marker_body] = [0.0, 0.0, -5.0] if world_p is None else np.asarray(world_p, float)
         self._forward_kinematics()
 
@@ -293,16 +310,25 @@ class RobosuiteBackend:
         return site_jacobian_e(self.model, self.data, self._e_site, self._qvel_idx)
 
     def joint_velocity(self, v_e: np.ndarray, qdot_null: np.ndarray | None = None) -> np.ndarray:
-        """``q_dot`` (7,) the twist controller commands for the twist ``v_e`` (6,) of ``F_e``
-        (``qdot_null``: joint velocities added in the null space of ``J_e``)."""
+        """``q_dot`` (7,) the twist controller commands for a twist.
+
+        Args:
+            v_e: the twist of ``F_e``, in ``F_e``, (6,).
+            qdot_null: joint velocities added in the null space of ``J_e``, rad/s, (7,) (None: none).
+        """
         q = self.data.qpos[self._qpos_idx]
         J_e = site_jacobian_e(self.model, self.data, self._e_site, self._qvel_idx)
         return self.twist.joint_velocity(J_e, v_e, q, qdot_null)
 
     def step(self, v_e: np.ndarray, qdot_null: np.ndarray | None = None) -> Observation:
-        """Apply the twist ``v_e`` for one period; ``qdot_null`` (7,): joint velocities whose part
-        in the null space of ``J_e`` is added (the self-motion a joint-space secondary task asks
-        for; the twist then still is ``v_e``)."""
+        """Apply a twist for one period; observe.
+
+        Args:
+            v_e: the twist of ``F_e``, in ``F_e``, (6,).
+            qdot_null: joint velocities whose part in the null space of ``J_e`` is added, rad/s,
+                (7,) (the self-motion a joint-space secondary task asks for; the twist then still
+                is ``v_e``; None: none).
+        """
         v_e = np.asarray(v_e, dtype=float).reshape(6)
         if not np.all(np.isfinite(v_e)):
             raise ValueError(f"v_e must be finite, got {v_e}")

@@ -83,15 +83,21 @@ class _CameraThread:
 
 
 class StereoCameras:
-    """Render both cameras (and run ``detector`` on each frame) at the current state of ``data``.
-
-    ``cameras``: side -> MuJoCo camera id, in the order the frames are returned;
-    ``concurrent``: False renders one camera after the other (the same threads and contexts:
-    for measuring what the overlap gains).
-    """
+    """Render both cameras (and run a detector on each frame) at the current state of the model's data."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, cameras: dict[str, int], width: int,
                  height: int, *, concurrent: bool = True) -> None:
+        """One render thread per camera.
+
+        Args:
+            model: the MuJoCo model.
+            data: its data, whose current state is rendered.
+            cameras: side -> MuJoCo camera id, in the order the frames are returned.
+            width: the images' width, px.
+            height: the images' height, px.
+            concurrent: False renders one camera after the other (the same threads and contexts:
+                for measuring what the overlap gains).
+        """
         self.concurrent = bool(concurrent)
         option = visual_geoms_only()
         self._threads: dict[str, _CameraThread] = {}

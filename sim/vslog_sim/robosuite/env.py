@@ -57,18 +57,23 @@ def _fmt(a) -> str:
 
 
 def camera_name(rig: Rig, frame: str) -> str:
-    """The MuJoCo name of a rig camera: the stereo pair's ``vslog_cam_l``, ``vslog_cam_r`` (as
-    ever), ``vslog_cam_c0``, ... for a rig of N cameras."""
+    """The MuJoCo name of a rig camera: the stereo pair's ``vslog_cam_l``, ``vslog_cam_r``,
+    ``vslog_cam_c0``, ... for a rig of N cameras."""
     return {"l": CAM_L, "r": CAM_R}[frame] if isinstance(rig, StereoRig) else f"vslog_cam_{frame}"
 
 
 def rig_body(rig: Rig, offset: float = RIG_OFFSET) -> ET.Element:
-    """The rig as an MJCF body for the flange: frame ``F_e`` at ``offset`` along the flange z axis,
-    turned 180 deg about it (so that, with the arm at home, x is right and y down), the ``F_e``
-    site, a bar with a camera housing behind each optical centre, and the true cameras.
+    """The rig as an MJCF body for the flange.
 
-    A camera of ours with pose ``e_T_c`` becomes a MuJoCo camera at ``e_t_c`` with orientation
-    ``e_R_c diag(1, -1, -1)`` (MuJoCo cameras look along their -Z with Y up).
+    Frame ``F_e`` is turned 180 deg about the flange z axis (so that, with the arm at home, x is
+    right and y down); the body holds the ``F_e`` site, a bar with a camera housing behind each
+    optical centre, and the true cameras. A camera of ours with pose ``e_T_c`` becomes a MuJoCo
+    camera at ``e_t_c`` with orientation ``e_R_c diag(1, -1, -1)`` (MuJoCo cameras look along
+    their -Z with Y up).
+
+    Args:
+        rig: the true rig.
+        offset: where ``F_e`` sits along the flange z axis, m.
     """
     body = ET.Element("body", name=RIG_BODY, pos=_fmt([0, 0, offset]), quat="0 0 0 1")
     ET.SubElement(body, "inertial", pos="0 0 -0.025", mass="0.35", diaginertia="0.0009 0.0002 0.0009")
@@ -101,10 +106,16 @@ MARKER_DISC = (0.015, 0.001)
 
 
 def target_body(target, facing=(1.0, 0.0, 0.0)) -> ET.Element:
-    """The markers of a :class:`vslog.target.Target` as one static body (the object frame,
-    world-aligned unless an experiment poses it; placed at reset): per marker a site at its
-    position and a disc of its colour facing the rig along ``facing`` (in the object frame; a
-    flat patch: its silhouette centroid is its centre, seen head-on)."""
+    """The markers of a :class:`vslog.target.Target` as one static body (the object frame).
+
+    The body is world-aligned unless an experiment poses it, and placed at reset. Per marker it
+    holds a site at its position and a disc of its colour (a flat patch: its silhouette centroid
+    is its centre, seen head-on).
+
+    Args:
+        target: the target.
+        facing: the direction the discs face the rig along, in the object frame.
+    """
     body = ET.Element("body", name=TARGET_BODY, pos="0 0 -5")
     for i, m in enumerate(target.markers):
         ET.SubElement(body, "site", name=TARGET_SITE.format(i), pos=_fmt(m.position_o), size="0.002", group="5")
@@ -119,14 +130,19 @@ class ServoArena(Arena):
     with a k-point ``target``, its markers too (:func:`target_body`)."""
 
     def __init__(self, target=None, facing=(1.0, 0.0, 0.0)) -> None:
+        """The arena, with a target's markers.
+
+        Args:
+            target: a k-point target (None: the orange object alone).
+            facing: the direction its discs face, in the object frame (:func:`target_body`).
+        """
         super().__init__(str(SCENE_XML))
         if target is not None:
             self.worldbody.append(target_body(target, facing))
 
 
 class StereoServoEnv(ManipulationEnv):
-    """PA10 + stereo rig + object, 30 Hz control, ``substeps`` physics steps per control period
-    (20: 1/600 s), joint-velocity actions.
+    """PA10 + stereo rig + object, 30 Hz control, joint-velocity actions.
 
     The action is the 7 joint velocities (rad/s) for the next control period; robosuite's
     (patched) ``JOINT_VELOCITY`` controller tracks them at the physics rate.
@@ -134,6 +150,15 @@ class StereoServoEnv(ManipulationEnv):
 
     def __init__(self, rig: Rig, *, rig_offset: float = RIG_OFFSET, target=None,
                  substeps: int = SUBSTEPS, facing=(1.0, 0.0, 0.0)) -> None:
+        """The environment of a rig.
+
+        Args:
+            rig: the true rig, built into the model.
+            rig_offset: where ``F_e`` sits along the flange z axis, m (:func:`rig_body`).
+            target: the k-point markers (None: the orange object alone).
+            substeps: physics steps per control period (20: 1/600 s).
+            facing: the direction the markers' discs face, in the object frame.
+        """
         self.rig = rig
         self.rig_offset = float(rig_offset)
         self.target = target  # k-point markers (None: the orange object alone)

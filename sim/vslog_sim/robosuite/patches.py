@@ -22,9 +22,14 @@ def _set_use_torque_compensation(self: JointVelocityController, value) -> None:
 
 
 def pid_torques(pid, err: np.ndarray) -> np.ndarray:
-    """One PID update of the 1.5.2 joint-velocity controller on the velocity error ``err``:
-    ``kp e + ki sum(e) + kd mean(last de)``, the sum frozen while the last torques saturated.
-    ``pid`` holds ``kp, ki, kd, last_err, summed_err, derr_buf, saturated`` (updated here)."""
+    """One PID update of the 1.5.2 joint-velocity controller: ``kp e + ki sum(e) + kd mean(last de)``.
+
+    The sum is frozen while the last torques saturated.
+
+    Args:
+        pid: holds ``kp, ki, kd, last_err, summed_err, derr_buf, saturated`` (updated here).
+        err: the velocity error ``e``, rad/s.
+    """
     derr = err - pid.last_err
     pid.last_err = err
     pid.derr_buf.push(derr)

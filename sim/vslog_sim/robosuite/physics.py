@@ -29,14 +29,19 @@ from .patches import pid_torques
 
 
 class JointVelocityPhysics:
-    """The PID state of a robosuite ``JointVelocityController`` and the substep loop around it.
-
-    ``controller`` supplies the gains, limits and joint indexes (read once); ``actuators`` are
-    the ``data.ctrl`` indexes of the arm's motors; ``substeps`` physics steps per ``step``.
-    """
+    """The PID state of a robosuite ``JointVelocityController`` and the substep loop around it."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, controller: JointVelocityController,
                  actuators: np.ndarray, substeps: int) -> None:
+        """The controller's state, fresh.
+
+        Args:
+            model: the MuJoCo model.
+            data: its data, stepped.
+            controller: supplies the gains, limits and joint indexes (read once).
+            actuators: the ``data.ctrl`` indexes of the arm's motors.
+            substeps: physics steps per :meth:`step`, >= 1.
+        """
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.model, self.data = model, data
@@ -77,7 +82,11 @@ class JointVelocityPhysics:
         return clipped
 
     def step(self, qdot: np.ndarray) -> None:
-        """Track the joint velocities ``qdot`` for ``substeps`` physics steps (lite physics)."""
+        """Track joint velocities for ``substeps`` physics steps (lite physics).
+
+        Args:
+            qdot: the joint velocities, rad/s.
+        """
         self.set_goal(qdot)
         m, d = self.model, self.data
         for _ in range(self.substeps):

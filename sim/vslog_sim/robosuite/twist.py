@@ -17,9 +17,14 @@ import numpy as np
 
 def site_jacobian_e(model: mujoco.MjModel, data: mujoco.MjData, site_id: int,
                     dof: np.ndarray) -> np.ndarray:
-    """``J_e`` (6, n): twist of the site frame, in the site frame, about its origin, per joint
-    velocity of the dofs ``dof``. ``data`` must hold current kinematics (``mj_kinematics`` +
-    ``mj_comPos``)."""
+    """``J_e`` (6, n): twist of the site frame, in the site frame, about its origin, per joint velocity.
+
+    Args:
+        model: the MuJoCo model.
+        data: its data, holding current kinematics (``mj_kinematics`` + ``mj_comPos``).
+        site_id: the site.
+        dof: the dofs of the n joints.
+    """
     jacp = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
@@ -28,9 +33,16 @@ def site_jacobian_e(model: mujoco.MjModel, data: mujoco.MjData, site_id: int,
 
 
 def damped_pinv(J: np.ndarray, eps: float, lambda_max: float) -> np.ndarray:
-    """Damped least-squares inverse ``J^T (J J^T + l^2 I)^-1`` with the damping switched on
-    only near a singularity: ``l^2 = (1 - (s_min/eps)^2) lambda_max^2`` when the smallest
-    singular value ``s_min < eps``, else 0 (the exact pseudo-inverse)."""
+    """Damped least-squares inverse ``J^T (J J^T + l^2 I)^-1``, damped only near a singularity.
+
+    ``l^2 = (1 - (s_min/eps)^2) lambda_max^2`` when the smallest singular value ``s_min < eps``,
+    else 0 (the exact pseudo-inverse).
+
+    Args:
+        J: the Jacobian, (m, n).
+        eps: the singular value below which the damping is on.
+        lambda_max: the damping at a singularity.
+    """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     s_min = s[-1]
     lam2 = (1.0 - (s_min / eps) ** 2) * lambda_max**2 if s_min < eps else 0.0
@@ -48,17 +60,28 @@ class TwistController:
     bound at a limit ``l_i``/``u_i``; its slope at home is subtracted so that home stays the
     minimum of ``H`` (no null-space drift while the twist is zero).
     Scaling all of ``q_dot`` by one factor keeps the direction of the commanded twist.
+
+    Attributes:
+        q_limits: the lower and upper limits ``l_i``, ``u_i``, rad, (n, 2).
+        qdot_max: the speed limits, rad/s, (n,).
+        q_home: the home posture ``h``, rad, (n,).
+        k_null: the null-space gain ``k_null``.
+        beta: the weight ``beta`` of the joint-limit barrier.
+        eps: the singular value below which the pseudo-inverse is damped (:func:`damped_pinv`).
+        lambda_max: the damping at a singularity (:func:`damped_pinv`).
+        speed_margin: the fraction of the speed limit kept (headroom for the PID).
+        last_scale: the factor applied at the last call (<= 1).
     """
 
-    q_limits: np.ndarray  # (n, 2) lower/upper, rad
-    qdot_max: np.ndarray  # (n,) rad/s
-    q_home: np.ndarray  # (n,) rad
+    q_limits: np.ndarray
+    qdot_max: np.ndarray
+    q_home: np.ndarray
     k_null: float = 1.0
     beta: float = 0.05
     eps: float = 0.02
     lambda_max: float = 0.02
-    speed_margin: float = 0.95  # keep this fraction of the speed limit (headroom for the PID)
-    last_scale: float = field(default=1.0, init=False)  # factor applied at the last call (<= 1)
+    speed_margin: float = 0.95
+    last_scale: float = field(default=1.0, init=False)
 
     def null_velocity(self, q: np.ndarray) -> np.ndarray:
         """``q_dot_0 = -k_null grad H(q)``."""
@@ -75,9 +98,15 @@ class TwistController:
 
     def joint_velocity(self, J_e: np.ndarray, v_e: np.ndarray, q: np.ndarray,
                        qdot_null: np.ndarray | None = None) -> np.ndarray:
-        """Joint velocities (n,) realising the twist ``v_e`` (6,) of ``F_e``, in ``F_e``;
-        ``qdot_null`` (n,): joint velocities whose part in ``ker J_e`` is added too (a secondary
-        task in joint space: the loop's joint-limit avoidance)."""
+        """Joint velocities (n,) realising a twist of ``F_e``.
+
+        Args:
+            J_e: the arm's Jacobian at ``q`` (:func:`site_jacobian_e`), (6, n).
+            v_e: the twist of ``F_e``, in ``F_e``, (6,).
+            q: the joints, rad, (n,).
+            qdot_null: joint velocities whose part in ``ker J_e`` is added too, rad/s, (n,) (a
+                secondary task in joint space: the loop's joint-limit avoidance; None: none).
+        """
         J_pinv = damped_pinv(J_e, self.eps, self.lambda_max)
         N = np.eye(J_e.shape[1]) - J_pinv @ J_e
         null = self.null_velocity(q) if qdot_null is None else self.null_velocity(q) + qdot_null
