@@ -48,8 +48,20 @@ FLOOR_TIMESTEP = 1.0 / 600.0
 
 def measure(model: mujoco.MjModel, qpos: np.ndarray, cameras: tuple[int, int], width: int, height: int,
             repeats: int, period_s: float = 1.0 / 30.0) -> dict[str, list[float]]:
-    """Per repetition: ms of the physics of one control period (at :data:`FLOOR_TIMESTEP`) and of
-    rendering both cameras."""
+    """Per repetition: ms of one control period's physics (at :data:`FLOOR_TIMESTEP`) and of rendering both cameras.
+
+    Args:
+        model: the MuJoCo model.
+        qpos: the state measured at.
+        cameras: the two MuJoCo camera ids.
+        width: the images' width, px.
+        height: the images' height, px.
+        repeats: the repetitions measured (after 5 to warm up).
+        period_s: the control period, s.
+
+    Returns:
+        ``physics_ms`` and ``render_ms`` per repetition, and ``substeps`` (one number).
+    """
     model.opt.timestep = FLOOR_TIMESTEP
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
