@@ -238,7 +238,7 @@ def run_poses(scenario: Scenario, target: Target, start_c_T_o: np.ndarray | None
         s_star_pair: a stereo pair's 4 features (``--s-star``), px, used without a goal.
 
     Raises:
-        ExperimentError: every problem, one (or the target's :class:`TargetError`).
+        ExperimentError: any problem, as one error (or the target's :class:`TargetError`).
     """
     from .target import check_in_view
 
