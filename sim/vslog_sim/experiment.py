@@ -495,8 +495,7 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
                    sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
                    stop=None, keep_steps: bool = True, extra_metadata: dict | None = None,
                    law: ServoLaw | None = None) -> RunResult:
-    """Run positioning then the secondary task; every step goes to each sink (and to memory
-    with ``keep_steps``; without it the run's memory stays flat: only the summary accumulates).
+    """Run positioning then the secondary task; every step goes to each sink.
 
     Lost features: the rig is held still (zero twist), an event is logged; lost longer than
     ``config.lost_timeout_s`` the run stops cleanly with everything so far logged.
@@ -508,7 +507,15 @@ def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfi
     everything before that step logged.
 
     Args:
+        backend: the simulator (or any :class:`vslog_sim.backend.Backend`), reset with the config's seed.
+        scenario: the calibration scenario the backend simulates, recorded in the metadata; the
+            config's law is made on its nominal rig.
+        config: the experiment's settings.
+        sinks: where the run goes besides memory (a log file, a viewer).
         progress: optional callable ``progress(iteration, n_steps)``.
+        command_line: what the metadata records as the command (default: ``sys.argv``).
+        keep_steps: keep every step in the result's memory; without it the memory stays flat
+            and only the summary accumulates.
         stop: optional callable, asked after each logged step; a reason (e.g. "interrupted")
             ends the run there, cleanly, with ``stopped_reason`` set to it.
         extra_metadata: entries added to the run metadata (an experiment file's record).
