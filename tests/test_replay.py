@@ -177,7 +177,7 @@ def test_bad_replays_are_one_line_and_write_nothing(runs, tmp_path):
     one_line_exit_2(vslog("replay", runs["mono"], "--law", "nosuch", "--out", tmp_path / "o"),
                     "--law nosuch: no such law")
     one_line_exit_2(vslog("replay", runs["mono"], "--law", "stacked_mono", "--out", runs["mono"].parent),
-                    "the replay would overwrite its source")
+                    "the replay stacked_mono.mcap would overwrite its source")
     one_line_exit_2(vslog("replay", runs["mono"], "--law", "real_stereo", "--s-star", "1", "2", "3",
                           "--out", tmp_path / "o"), "--s-star")
     assert not (tmp_path / "o").exists()
@@ -191,4 +191,4 @@ def test_bad_replays_are_one_line_and_write_nothing(runs, tmp_path):
         replay_run(bare, "real_stereo", tmp_path / "o")
     replay_run(runs["mono"], "real_stereo", tmp_path / "twice")
     one_line_exit_2(vslog("replay", runs["mono"], "--law", "real_stereo", "--out", tmp_path / "twice"),
-                    "already exists (use --force")
+                    "exists; not overwriting it (use --force)")

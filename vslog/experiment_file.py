@@ -266,5 +266,5 @@ def run_poses(scenario: Scenario, target: Target, start_c_T_o: np.ndarray | None
             raise ExperimentError(f"the goal: {exc}") from None
     else:
         raise ExperimentError(f"a rig of {nominal.n_cameras} camera{'s' if nominal.n_cameras > 1 else ''} needs a "
-                              "goal pose: --s-star gives a stereo pair's features (use an experiment file with [goal])")
+                              "goal pose (an experiment file's [goal]): s_star gives a stereo pair's features only")
     return RunPoses(s_star=s_star, p_star=p_star, e_T_object=e_T_o)

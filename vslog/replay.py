@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__, defaults
-from .errors import BadInput
+from .errors import BadInput, InvalidValue, OutputExists
 from .model import StereoRig
 
 #: The law options a replay takes from the log unless given (the names of ``ExperimentConfig``).
@@ -133,9 +133,9 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     out_dir = Path(out_dir)
     out = out_dir / f"{ref.name}.mcap"
     if out.resolve() == source.resolve():
-        raise BadInput(f"{out}: the replay would overwrite its source (give another --out)")
+        raise InvalidValue("out_dir", f"{out_dir}: the replay {out.name} would overwrite its source")
     if out.exists() and not force:
-        raise BadInput(f"{out} already exists (use --force to overwrite, or --out DIR)")
+        raise OutputExists(out)
     steps = _commands(law_obj, a, p_true, imported)
     replay_meta = _metadata(meta, law_obj, ref, opts, given, source, log.law, imported, command_line)
     from .log.step_encoding import encode_steps

@@ -60,7 +60,7 @@ def check_address(address: str) -> None:
     hostport = address.removeprefix("ray://")
     host, _, port = hostport.rpartition(":")
     if not host or not port.isdigit() or "://" in hostport:
-        raise InvalidValue("address", f"{address}: expected HOST:PORT (the head's `ray start --head --port`) "
+        raise InvalidValue("address", f"{address}: expected HOST:PORT (the port of the head's GCS) "
                            "or ray://HOST:PORT")
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()

@@ -11,7 +11,7 @@ from vslog.errors import BadInput, InvalidValue
 #: replay_run's option -> the option that sets it, for error messages.
 OPTION_OF = {"lam": "--lambda", "gamma": "--gamma", "law": "--law", "interaction": "--interaction",
              "depth": "--depth", "s_star": "--s-star", "projector": "--projector",
-             "projector_switch": "--projector-switch", "rtol": "--pinv-threshold"}
+             "projector_switch": "--projector-switch", "rtol": "--pinv-threshold", "out_dir": "--out"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,8 +50,8 @@ def run(args: argparse.Namespace) -> int:
              "pinv_threshold": args.pinv_threshold}
     try:
         res = replay_run(args.run_log, args.law, args.out, force=args.force, **given)
-    except InvalidValue as exc:
-        raise BadInput(f"{OPTION_OF.get(exc.name, exc.name)} {exc.problem}") from None
+    except (InvalidValue, BadInput):
+        raise  # the library's own words: main() names the options (vslog.cli._errors)
     except ValueError as exc:  # the law's own checks of s* (a positive disparity, the number of features)
         raise BadInput(f"--s-star: {exc}" if args.s_star else f"{args.run_log}: the log's s*: {exc}") from None
     if args.json:

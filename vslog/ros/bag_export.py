@@ -84,7 +84,7 @@ def export_bag(run_path: str | os.PathLike, out: str | os.PathLike, *, force: bo
         raise BadInput(f"{run_path}: the run metadata has no nominal_rig: the camera infos cannot be written")
     if not isinstance(rig, StereoRig):
         raise BadInput(f"{run_path}: a rig of {rig.n_cameras} camera(s): the ROS 2 bag's layout (and vslog import) "
-                       "is a stereo pair's; export this run with --parquet or --csv")
+                       "is a stereo pair's; a table of steps (Parquet, CSV) holds any rig")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
