@@ -57,6 +57,7 @@ from vslog.model import (
 )
 from vslog.step import Phase
 
+from .kernels import eq6_coordinates, eq6_sines, split_kernel_range
 from .law_source import LawSource, law_source
 from .rundata import RunData
 
@@ -164,52 +165,6 @@ def secondary_velocity(run: RunData) -> np.ndarray:
 
 
 # -- small closed forms ------------------------------------------------------------------------
-def _eq6_rows(V: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Rows times the eq. 6 basis ``K6 = [[p]x^T ; I3]`` (:func:`vslog.model.kernel_basis_eq6`),
-    ``v K6 = v_top x p + v_bot``; rows ``V`` (k, 6, c), points ``p`` (3, c) -> (k, 3, c)."""
-    vt, M = V[:, :3], V[:, 3:].copy()
-    x, y, z = p
-    M[:, 0] += vt[:, 1] * z - vt[:, 2] * y
-    M[:, 1] += vt[:, 2] * x - vt[:, 0] * z
-    M[:, 2] += vt[:, 0] * y - vt[:, 1] * x
-    return M
-
-
-def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``sum_i a[..., i, :] b[..., i, :]`` over an axis of 3, the stack last: written out, so that
-    the sum's order does not depend on the stack's size (``einsum`` sums a single column
-    otherwise)."""
-    return a[..., 0, :] * b[..., 0, :] + a[..., 1, :] * b[..., 1, :] + a[..., 2, :] * b[..., 2, :]
-
-
-def _eq6_sines(Vr_st: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Sines of the principal angles between ``ker L_st`` (the complement of the orthonormal rows
-    ``Vr_st``, (3, 6, c)) and span(eq. 6) at ``p`` (3, c), ascending, (3, c).
-
-    They are the singular values of ``Vr_st Q6`` (the sine form is accurate near 0, where arccos
-    is not), ``Q6 = K6 (K6^T K6)^-1/2`` orthonormal: ``K6^T K6 = I + |p|^2 I - p p^T`` has eigenvalue 1
-    along ``p`` and ``1 + |p|^2`` across it, so ``(K6^T K6)^-1/2 = (I + (s - 1) p^ p^^T) / s``,
-    ``s = sqrt(1 + |p|^2)``, ``p^ = p / |p|``: no matrix is formed. Sines
-    are at most 1, so an absolute accuracy of ~eps is all they need (``atol``).
-    """
-    M = _eq6_rows(Vr_st, p)
-    n = np.sqrt(_dot3(p, p))
-    s = np.sqrt(1.0 + n * n)
-    ph = p / n
-    M += ((s - 1.0) * _dot3(M, ph))[:, None] * ph
-    M /= s
-    return svd_rows_soa(M, atol=float(np.finfo(float).eps))[0][::-1]
-
-
-def _eq6_coords(v: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Coordinates of ``v`` (c, 6) in the (non-orthogonal) eq. 6 basis at ``p`` (3, c), by least
-    squares: ``(K6^T K6)^-1 K6^T v`` with ``(K6^T K6)^-1 = (I + p p^T) / (1 + |p|^2)``; (c, 3)."""
-    w = _eq6_rows(v.T[None], p)[0]  # K6^T v, (3, c)
-    w += _dot3(w, p) * p
-    w /= 1.0 + _dot3(p, p)
-    return w.T
-
-
 def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (min, max) of symmetric 2x2 ``[[a, b], [b, d]]``; the small one as det / max
     (no cancellation)."""
@@ -219,13 +174,6 @@ def _sym2_eigvals(a: np.ndarray, b: np.ndarray, d: np.ndarray) -> tuple[np.ndarr
     with np.errstate(divide="ignore", invalid="ignore"):
         lmin = np.where(lmax > 0, (a * d - b * b) / lmax, 0.0)
     return np.clip(lmin, 0.0, None), np.clip(lmax, 0.0, None)
-
-
-def _split_kernel_range(Vr: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``v`` split along the row space spanned by the orthonormal rows ``Vr`` (range part) and
-    its complement (kernel part)."""
-    v_range = np.einsum("nki,nk->ni", Vr, np.einsum("nki,ni->nk", Vr, v))
-    return v - v_range, v_range
 
 
 # -- the law at its evaluation point -----------------------------------------------------------
@@ -328,6 +276,25 @@ def _points(run: RunData, rig: StereoRig, depth: str, s: np.ndarray) -> _Points:
     return _Points(ok=ok, p_hat=p_hat, p=p, z_l=z_l, z_r=z_r, s_hat=s_hat)
 
 
+def empty_law_outputs(n: int, mk: int, m: int) -> dict[str, np.ndarray]:
+    """The law's per-step fields of :class:`Recomputed` before any row is filled: ``L_law``
+    (n, mk, 6), ``W`` (n, m, 6), ``W_rank``, ``e1`` (n, m), the command ``v`` and its splits,
+    ``v_eq6``; NaN (ranks -1), ``v`` zero (the loop holds the rig still on steps it cannot use).
+
+    Args:
+        n: the run's steps.
+        mk: the rows of the stacked features (4 for one point on the stereo rig, 2Nk in general).
+        m: the rows of the law's task (``W``, ``e1``).
+    """
+    nan = np.nan
+    return {
+        "L_law": np.full((n, mk, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
+        "e1": np.full((n, m), nan), "v": np.zeros((n, 6)), "v_ker_W": np.full((n, 6), nan),
+        "v_range_W": np.full((n, 6), nan), "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
+        "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan),
+    }
+
+
 def _empty_outputs(n: int, m: int) -> dict[str, np.ndarray]:
     """Step 2: every per-step output, NaN (ranks -1) until a chunk fills its rows; ``v`` is zero
     (the loop holds the rig still on steps it cannot use)."""
@@ -338,11 +305,7 @@ def _empty_outputs(n: int, m: int) -> dict[str, np.ndarray]:
         "rank_L_st": np.full(n, -1, dtype=np.int64), "rank_L_sm": np.full(n, -1, dtype=np.int64),
         "ker_L_st": np.full((n, 6, KER_DIM_ST), nan), "ker_L_sm": np.full((n, 6, KER_DIM_SM), nan),
         "angles_st_eq6_rad": np.full((n, 3), nan), "angles_sm_st_rad": np.full((n, 2), nan),
-        "eq8_residual_rel": np.full(n, nan), "e1": np.full((n, m), nan), "v": np.zeros((n, 6)),
-        "v_ker_W": np.full((n, 6), nan), "v_range_W": np.full((n, 6), nan),
-        "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
-        "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan),
-        "L_law": np.full((n, 4, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
+        "eq8_residual_rel": np.full(n, nan), **empty_law_outputs(n, 4, m),
     }
 
 
@@ -411,7 +374,7 @@ def _model_chunk(b: _Batch, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     K_st = complement_rows_soa(Vr_st)  # (3, 6, c) its complement: ker L_st as rows
     K_sm = complement_rows_soa(V_sm[:6 - KER_DIM_SM])  # (2, 6, c)
     pT = np.ascontiguousarray(pc.T)
-    sin = _eq6_sines(Vr_st, pT)
+    sin = eq6_sines(Vr_st, pT)
     B = np.einsum("kic,lic->klc", Vr_st, K_sm)  # (3, 2, c): Vr_st ker_sm
     g = np.einsum("kic,kjc->ijc", B, B)
     lo, hi = _sym2_eigvals(g[0, 0], g[0, 1], g[1, 1])
@@ -469,9 +432,9 @@ def _law_chunk(b: _Batch, rows, Vr_st: np.ndarray, Vr_sm: np.ndarray, pT: np.nda
     if b.v_jla is not None:  # the joint-limit avoidance's twist: logged (it needs the arm's Jacobian)
         v = v + b.v_jla[rows]
     v_ker_W = v @ Pc.T if Pc.ndim == 2 else np.einsum("nij,nj->ni", Pc, v)
-    v_ker_st, v_range_st = _split_kernel_range(Vr_st, v)
-    v_ker_sm, v_range_sm = _split_kernel_range(Vr_sm, v)
-    out["v_eq6"][rows] = _eq6_coords(v_ker_st, pT)
+    v_ker_st, v_range_st = split_kernel_range(Vr_st, v)
+    v_ker_sm, v_range_sm = split_kernel_range(Vr_sm, v)
+    out["v_eq6"][rows] = eq6_coordinates(v_ker_st, pT)
     out["e1"][rows], out["v"][rows] = e1, v
     out["v_ker_W"][rows], out["v_range_W"][rows] = v_ker_W, v - v_ker_W
     out["v_ker_L_st"][rows], out["v_range_L_st"][rows] = v_ker_st, v_range_st

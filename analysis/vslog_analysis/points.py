@@ -32,6 +32,8 @@ import numpy as np
 
 from vslog.defaults import PROJECTOR_SWITCH
 from vslog.errors import BadInput
+from vslog.json_numbers import finite_list
+from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.model import (
     RTOL,
     StereoRig,
@@ -45,7 +47,8 @@ from vslog.model import (
 )
 from vslog.step import Phase
 
-from .batched import Recomputed, _eq6_coords, _split_kernel_range
+from .batched import Recomputed, empty_law_outputs
+from .kernels import split_twists
 from .law_source import LawSource, law_source
 from .rundata import RunData
 
@@ -169,6 +172,57 @@ def points_at(run: RunData, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return p, s_hat, ok
 
 
+def _stacked_series(series: dict[str, np.ndarray], rig: StereoRig, rows: np.ndarray,
+                    rtol: float) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Step 2, the analysable ``rows``: the stacked ``L_st``, ``L_sm`` at ``s_hat``, their singular
+    values and ranks, written into ``series``. Returns ``(name, Vt, ranks)`` of both for the
+    twist splits."""
+    k = series["p"].shape[1]
+    L_st, L_sm, _ = stacked(rig, series["s_hat"][rows], series["p"][rows])
+    _, sv_st, Vt_st = np.linalg.svd(L_st)
+    _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
+    r_st, r_sm = _rank(sv_st, rtol), _rank(sv_sm, rtol)
+    series["L_st"][rows], series["L_sm"][rows] = L_st, L_sm
+    sv_w = min(6, 4 * k)
+    series["sv_L_st"][rows, :sv_w], series["sv_L_sm"][rows, :sv_w] = sv_st, sv_sm
+    series["rank_L_st"][rows], series["rank_L_sm"][rows] = r_st, r_sm
+    return [("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)]
+
+
+def _points_command(f: dict[str, np.ndarray], run: RunData, src: LawSource, desired: tuple[np.ndarray, ...],
+                    s: np.ndarray, p: np.ndarray, rows: np.ndarray, v_sec: np.ndarray, rtol: float) -> np.ndarray:
+    """Step 3, the analysable ``rows``: the law at its evaluation point (``desired``: its ``L``,
+    ``W``, ``E`` and ``L3st`` at ``s*``), the command of eq. 10-11 stacked over the k points and
+    its split along ``ker W``, written into ``f``; returns the command."""
+    rig, cfg = run.stereo_rig, run.config
+    interaction = str(cfg.get("interaction", "desired"))
+    Ld, Wd, Ed, L3d = desired
+    de = (s[rows] - run.s_star.reshape(-1, 4)).reshape(len(rows), -1)
+    if interaction == "desired":
+        L, W, E = (np.broadcast_to(x, (len(rows),) + x.shape) for x in (Ld, Wd, Ed))
+    else:
+        # the controller evaluates at the measured s (with the depths of p), not at s_hat
+        Lc_st, Lc_sm, L3c = stacked(rig, s[rows], p[rows])
+        L, W, E = _law(src, Lc_st, Lc_sm, L3c, p[rows], s[rows])
+        if interaction == "mean":
+            L, W = 0.5 * (L + Ld), 0.5 * (W + Wd)
+            E = _law(src, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows], s[rows])[2]
+    law_rtol = float(cfg.get("pinv_threshold", rtol))  # the law's W+ and W's rank
+    Wp = np.linalg.pinv(W, rcond=law_rtol)
+    P = np.eye(6) - Wp @ W
+    e1 = np.einsum("nij,nj->ni", E, de)
+    P_sec = P if cfg.get("projector", "classic") != "large" else large_projection_operator(
+        W, e1, P, *(float(x) for x in cfg.get("projector_switch", PROJECTOR_SWITCH)))
+    v = -run.lam * np.einsum("nij,nj->ni", Wp, e1) + run.gamma * np.einsum("nij,nj->ni", P_sec, v_sec)
+    if "v_jla" in run.arrays:  # the joint-limit avoidance's twist: logged
+        v = v + np.asarray(run.arrays["v_jla"], dtype=float)[rows]
+    v_ker = np.einsum("nij,nj->ni", P, v)
+    svW = np.linalg.svd(W, compute_uv=False)
+    f["L_law"][rows], f["W"][rows], f["W_rank"][rows] = L, W, _rank(svW, law_rtol)
+    f["e1"][rows], f["v"][rows], f["v_ker_W"][rows], f["v_range_W"][rows] = e1, v, v_ker, v - v_ker
+    return v
+
+
 def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[str, np.ndarray]]:
     """The recomputation of a k-point run: ``rec0`` (point 0's one-point model, from
     ``recompute(run.point_view(0))``) with the law's fields (``L_law``, ``W``, ``W_rank``,
@@ -179,79 +233,32 @@ def recompute_points(run: RunData, rec0: Recomputed) -> tuple[Recomputed, dict[s
 
     rig, rtol = run.stereo_rig, rec0.rtol
     k, n = run.n_points, run.n_steps
-    cfg = run.config
-    interaction = str(cfg.get("interaction", "desired"))
     src = law_source(run)
     if src.mode == "logged":
         raise BadInput(f"{run.source}: a {k}-point run of law {run.law!r}, which cannot be evaluated here "
                        f"({src.detail.split(':')[0]}): the k-point analysis needs the law")
-    p, s_hat, ok = points_at(run, rec0.analysable)
+    p, s_hat, ok = points_at(run, rec0.analysable)  # step 1
     s = np.asarray(run.arrays["s"], dtype=float).reshape(n, k, 4)
     s_star = run.s_star.reshape(k, 4)
     p_star = triangulate(rig, s_star)
     L3d = stacked(rig, s_star, p_star)[2]
     Ld, Wd, Ed = _law(src, *stacked(rig, s_star, p_star), p_star, s_star)
-    m = Wd.shape[0]
     nan = np.nan
     series = {"L_st": np.full((n, 4 * k, 6), nan), "L_sm": np.full((n, 4 * k, 6), nan),
               "sv_L_st": np.full((n, 6), nan), "sv_L_sm": np.full((n, 6), nan),
               "rank_L_st": np.full(n, -1), "rank_L_sm": np.full(n, -1), "p": p, "s_hat": s_hat}
-    f: dict[str, Any] = {
-         "L_law": np.full((n, 4 * k, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
-         "e1": np.full((n, m), nan), "v": np.zeros((n, 6)), "v_ker_W": np.full((n, 6), nan),
-         "v_range_W": np.full((n, 6), nan), "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
-         "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan)}
+    f: dict[str, Any] = empty_law_outputs(n, 4 * k, Wd.shape[0])
     if ok.any():
         rows = np.flatnonzero(ok)
-        L_st, L_sm, _ = stacked(rig, s_hat[rows], p[rows])
-        _, sv_st, Vt_st = np.linalg.svd(L_st)
-        _, sv_sm, Vt_sm = np.linalg.svd(L_sm)
-        r_st, r_sm = _rank(sv_st, rtol), _rank(sv_sm, rtol)
-        series["L_st"][rows], series["L_sm"][rows] = L_st, L_sm
-        sv_w = min(6, 4 * k)
-        series["sv_L_st"][rows, :sv_w], series["sv_L_sm"][rows, :sv_w] = sv_st, sv_sm
-        series["rank_L_st"][rows], series["rank_L_sm"][rows] = r_st, r_sm
-        de = (s[rows] - s_star).reshape(len(rows), -1)
-        if interaction == "desired":
-            L, W, E = (np.broadcast_to(x, (len(rows),) + x.shape) for x in (Ld, Wd, Ed))
-        else:
-            # the controller evaluates at the measured s (with the depths of p), not at s_hat
-            Lc_st, Lc_sm, L3c = stacked(rig, s[rows], p[rows])
-            L, W, E = _law(src, Lc_st, Lc_sm, L3c, p[rows], s[rows])
-            if interaction == "mean":
-                L, W = 0.5 * (L + Ld), 0.5 * (W + Wd)
-                E = _law(src, Lc_st, Lc_sm, 0.5 * (L3c + L3d), p[rows], s[rows])[2]
-        law_rtol = float(cfg.get("pinv_threshold", rtol))  # the law's W+ and W's rank
-        Wp = np.linalg.pinv(W, rcond=law_rtol)
-        P = np.eye(6) - Wp @ W
-        e1 = np.einsum("nij,nj->ni", E, de)
-        v_sec = rec0.v_sec[rows]
-        P_sec = P if cfg.get("projector", "classic") != "large" else large_projection_operator(
-            W, e1, P, *(float(x) for x in cfg.get("projector_switch", PROJECTOR_SWITCH)))
-        v = -run.lam * np.einsum("nij,nj->ni", Wp, e1) + run.gamma * np.einsum("nij,nj->ni", P_sec, v_sec)
-        if "v_jla" in run.arrays:  # the joint-limit avoidance's twist: logged
-            v = v + np.asarray(run.arrays["v_jla"], dtype=float)[rows]
-        v_ker = np.einsum("nij,nj->ni", P, v)
-        svW = np.linalg.svd(W, compute_uv=False)
-        f["L_law"][rows], f["W"][rows], f["W_rank"][rows] = L, W, _rank(svW, law_rtol)
-        f["e1"][rows], f["v"][rows], f["v_ker_W"][rows], f["v_range_W"][rows] = e1, v, v_ker, v - v_ker
-        # twist splits along the row spaces of the stacked matrices (their ranks vary with k)
-        for name, Vt, r in (("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)):
-            ker = np.empty((len(rows), 6))
-            rng = np.empty((len(rows), 6))
-            for rank in np.unique(r):
-                sel = r == rank
-                ker[sel], rng[sel] = _split_kernel_range(Vt[sel, :rank], v[sel])
-            f[f"v_ker_{name}"][rows], f[f"v_range_{name}"][rows] = ker, rng
+        stacks = _stacked_series(series, rig, rows, rtol)
+        v = _points_command(f, run, src, (Ld, Wd, Ed, L3d), s, p, rows, rec0.v_sec[rows], rtol)
         # v_ker_L_st in point 0's eq. 6 basis: for two points ker L_st is the rotation about
         # their line, which passes through point 0, so it lies in that span
-        f["v_eq6"][rows] = _eq6_coords(f["v_ker_L_st"][rows], np.ascontiguousarray(p[rows, 0].T))
+        split_twists(f, rows, v, stacks, p[rows, 0])
     return replace(rec0, analysable=ok, **f), series
 
 
 def _stat(x: np.ndarray) -> dict[str, float | None]:
-    from .summary import _f
-
     x = x[np.isfinite(x)]
     if not x.size:
         return {"mean_abs": None, "rms": None, "last_100_mean_abs": None, "angle_rad": None}
@@ -261,8 +268,6 @@ def _stat(x: np.ndarray) -> dict[str, float | None]:
 
 def points_json(run: RunData, rec: Recomputed, series: dict[str, np.ndarray], error_px: np.ndarray) -> dict:
     """The ``points`` section of the report JSON of a k-point run (docs/report.md)."""
-    from .summary import _f, _fl
-
     k = run.n_points
     ok = rec.analysable
     nominal = nominal_case(run.stereo_rig, run.s_star, rec.rtol)
@@ -315,8 +320,8 @@ def points_json(run: RunData, rec: Recomputed, series: dict[str, np.ndarray], er
             d["line_rotation_rate_rad_s"] = _stat(w_line)
             d["line_rotation_rate_rad_s"]["angle_rad"] = _f(np.sum(w_line) * run.dt)
         err = error_px[sel].reshape(int(sel.sum()), k, 4)
-        d["marker_final_error_norm_px"] = _fl(np.linalg.norm(err[-1], axis=1)) if sel.any() else None
-        d["marker_error_px_rms"] = _fl(np.sqrt(np.mean(err**2, axis=(0, 2)))) if sel.any() else None
+        d["marker_final_error_norm_px"] = finite_list(np.linalg.norm(err[-1], axis=1)) if sel.any() else None
+        d["marker_error_px_rms"] = finite_list(np.sqrt(np.mean(err**2, axis=(0, 2)))) if sel.any() else None
         phases[phase.label] = d
     out["phases"] = phases
     return out

@@ -22,11 +22,12 @@ from the model, so that the agreement check holds the controller to them. It fil
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from vslog.errors import BadInput
+from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.model import (
     RTOL,
     Rig,
@@ -40,7 +41,8 @@ from vslog.model import (
     triangulate,
 )
 
-from .batched import Recomputed, _eq6_coords, _split_kernel_range, secondary_velocity
+from .batched import Recomputed, empty_law_outputs, secondary_velocity
+from .kernels import split_twists
 from .law_source import LawSource
 from .rundata import RunData
 
@@ -135,27 +137,28 @@ def z_hat_of(rig: Rig, s: np.ndarray, p0: np.ndarray) -> np.ndarray:
     return p0[:, 2].copy()
 
 
-def recompute_rig(run: RunData, rtol: float = RTOL) -> Recomputed:
-    """The recomputation of a run on any rig (module docstring), every step."""
-    rig = run.nominal_rig
-    per = rig.features_per_point
-    n, k = run.n_steps, run.n_points
-    law = run.law
-    if law not in LAWS:
-        raise BadInput(f"{run.source}: law {law!r} is not one the analysis rebuilds on a rig ({', '.join(LAWS)})")
-    cfg = run.config
-    interaction = str(cfg.get("interaction", "desired"))
-    depth = cfg.get("depth", "estimated")
+@dataclass(frozen=True)
+class _RigPoints:
+    """Which rows can be analysed, and the points and features the matrices are evaluated at."""
+
+    s: np.ndarray  # (n, k, 2N) logged features
+    p: np.ndarray  # (n, k, 3) the points the law uses (current_points), NaN where not ok
+    z: np.ndarray  # (n, k, N) their depths in the nominal cameras
+    s_hat: np.ndarray  # (n, k, 2N) their nominal projections
+    ok: np.ndarray  # (n,) bool: logged valid, finite, every point in front of every camera
+
+
+def _rig_points(run: RunData, rig: Rig, p_star: np.ndarray) -> _RigPoints:
+    """Step 1: the analysable rows and their points."""
     a = run.arrays
-    s = np.asarray(a["s"], dtype=float).reshape(n, k, per)
-    p_star = desired_points(run, rig)
+    n, k = run.n_steps, run.n_points
+    s = np.asarray(a["s"], dtype=float).reshape(n, k, rig.features_per_point)
     ok = np.asarray(a["valid"], dtype=bool) & np.isfinite(s).all((1, 2))
-    if depth == "true":
+    if run.config.get("depth", "estimated") == "true":
         if "p_e_true" not in a:
             raise BadInput(f"{run.source}: the law used true depth but the log has no p_e_true")
         ok &= np.isfinite(np.asarray(a["p_e_true"], dtype=float)).all(1)
-    nan = np.nan
-    p = np.full((n, k, 3), nan)
+    p = np.full((n, k, 3), np.nan)
     rows = np.flatnonzero(ok)
     if rows.size:
         try:
@@ -169,92 +172,120 @@ def recompute_rig(run: RunData, rtol: float = RTOL) -> Recomputed:
     with np.errstate(invalid="ignore"):
         z = np.stack(rig.depths(p), -1)  # (n, k, N)
         ok &= np.isfinite(z).all((1, 2)) & (z > 0).all((1, 2))
-    rows = np.flatnonzero(ok)
-    s_hat = np.full((n, k, per), nan)
-    if rows.size:
-        s_hat[rows] = rig.project(p[rows])
-    m = (3 if law == "real_stereo" else per) * k
-    mk = per * k
-    nominal = stacking_at(rig, p_star, rtol)
-    d_st, d_sm = 6 - nominal.proper_rank, 6 - nominal.naive_rank
-    out: dict[str, Any] = {
+    s_hat = np.full(s.shape, np.nan)
+    if ok.any():
+        s_hat[ok] = rig.project(p[ok])
+    return _RigPoints(s=s, p=p, z=z, s_hat=s_hat, ok=ok)
+
+
+def _empty_rig_outputs(n: int, k: int, mk: int, m: int, d_st: int, d_sm: int) -> dict[str, np.ndarray]:
+    """Step 2: every per-step output for ``mk`` feature rows, a law's ``m`` task rows and the
+    kernel dimensions ``d_st``, ``d_sm`` at ``s*``; NaN (ranks -1) until step 3 fills the
+    analysable rows, ``v`` zero (the loop holds the rig still on steps it cannot use)."""
+    nan = np.nan
+    return {
         "L_st": np.full((n, mk, 6), nan), "L_sm": np.full((n, mk, 6), nan), "L_3D": np.full((n, 3, 6), nan),
         "sv_L_st": np.full((n, min(mk, 6)), nan), "sv_L_sm": np.full((n, min(mk, 6)), nan),
         "rank_L_st": np.full(n, -1, dtype=np.int64), "rank_L_sm": np.full(n, -1, dtype=np.int64),
         "ker_L_st": np.full((n, 6, d_st), nan), "ker_L_sm": np.full((n, 6, d_sm), nan),
         "angles_st_eq6_rad": np.full((n, min(d_st, 3) if k == 1 else 0), nan),
         "angles_sm_st_rad": np.full((n, min(d_st, d_sm)), nan), "eq8_residual_rel": np.full(n, nan),
-        "L_law": np.full((n, mk, 6), nan), "W": np.full((n, m, 6), nan), "W_rank": np.full(n, -1, dtype=np.int64),
-        "e1": np.full((n, m), nan), "v": np.zeros((n, 6)), "v_ker_W": np.full((n, 6), nan),
-        "v_range_W": np.full((n, 6), nan), "v_ker_L_st": np.full((n, 6), nan), "v_range_L_st": np.full((n, 6), nan),
-        "v_ker_L_sm": np.full((n, 6), nan), "v_range_L_sm": np.full((n, 6), nan), "v_eq6": np.full((n, 3), nan),
+        **empty_law_outputs(n, mk, m),
     }
+
+
+def _rig_model(out: dict[str, np.ndarray], rig: Rig, pts: _RigPoints, rows: np.ndarray, d_st: int, d_sm: int,
+               rtol: float) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Step 3a, the analysable ``rows``: the proper and naive stacks at ``s_hat``, their SVDs,
+    ranks and kernels, the principal angles, the eq. 8 residual, written into ``out``. Returns
+    ``(name, Vt, ranks)`` of both stacks for the twist splits."""
+    k = pts.p.shape[1]
+    ps, ss, zs = pts.p[rows], pts.s_hat[rows], pts.z[rows]
+    proper, naive, _ = stacked_interactions(rig, ss, zs)
+    _, sv_st, Vt_st = np.linalg.svd(proper)
+    _, sv_sm, Vt_sm = np.linalg.svd(naive)
+    r_st, r_sm = _rank(sv_st, rtol), _rank(sv_sm, rtol)
+    out["L_st"][rows], out["L_sm"][rows] = proper, naive
+    out["L_3D"][rows] = interaction_3d(ps[:, 0])
+    out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
+    out["rank_L_st"][rows], out["rank_L_sm"][rows] = r_st, r_sm
+    K_st, K_sm = np.swapaxes(Vt_st[:, 6 - d_st:], 1, 2), np.swapaxes(Vt_sm[:, 6 - d_sm:], 1, 2)
+    out["ker_L_st"][rows], out["ker_L_sm"][rows] = K_st, K_sm
+    if k == 1 and d_st:
+        out["angles_st_eq6_rad"][rows] = principal_angles(K_st, kernel_basis_eq6(ps[:, 0]))
+    if d_st and d_sm:
+        out["angles_sm_st_rad"][rows] = principal_angles(K_sm, K_st)
+    L3 = rig_point_jacobian(rig, ss, zs)  # (c, k, 2N, 3)
+    factored = np.einsum("ckij,ckjl->ckil", L3, interaction_3d(ps)).reshape(len(rows), -1, 6)
+    out["eq8_residual_rel"][rows] = np.abs(proper - factored).max((1, 2)) / np.abs(proper).max((1, 2))
+    return [("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)]
+
+
+def _rig_command(out: dict[str, np.ndarray], run: RunData, rig: Rig, pts: _RigPoints, rows: np.ndarray,
+                 p_star: np.ndarray, v_sec: np.ndarray, rtol: float) -> np.ndarray:
+    """Step 3b, the analysable ``rows``: the law at its evaluation point (at ``s*``, or at the
+    measured ``s`` with the points' depths, or their mean), the command of eq. 10-11 with the
+    run's gain and its split along ``ker W``, written into ``out``; returns the command."""
+    law, k, per = run.law, run.n_points, rig.features_per_point
+    interaction = str(run.config.get("interaction", "desired"))
+    s_star = run.s_star.reshape(k, per)
+    Ld, Wd, L3d = _law(law, rig, s_star, p_star)
+    if interaction == "desired":
+        L, W, L3c = (np.broadcast_to(x, (rows.size, *x.shape)) for x in (Ld, Wd, L3d))
+    else:
+        L, W, L3c = _law(law, rig, pts.s[rows], pts.p[rows])
+        if interaction == "mean":
+            L, W, L3c = 0.5 * (L + Ld), 0.5 * (W + Wd), 0.5 * (L3c + L3d)
+    E = _error_map(law, L3c)
+    Wp = np.linalg.pinv(W, rcond=rtol)
+    P = np.eye(6) - Wp @ W
+    de = (pts.s[rows] - s_star).reshape(rows.size, -1)
+    e1 = np.einsum("cij,cj->ci", E, de)
+    task = np.einsum("cij,cj->ci", Wp, e1)
+    lam = gain_of(run)(np.abs(task).max(1))
+    v = -lam[:, None] * task + run.gamma * np.einsum("cij,cj->ci", P, v_sec[rows])
+    if run.imported:  # an imported recording's command is data, not eq. 10-11
+        v = np.asarray(run.arrays["v_cmd"], dtype=float)[rows]
+    svW = np.linalg.svd(W, compute_uv=False)
+    v_ker = np.einsum("cij,cj->ci", P, v)
+    out["L_law"][rows], out["W"][rows], out["W_rank"][rows] = L, W, _rank(svW, rtol)
+    out["e1"][rows], out["v"][rows], out["v_ker_W"][rows], out["v_range_W"][rows] = e1, v, v_ker, v - v_ker
+    return v
+
+
+def recompute_rig(run: RunData, rtol: float = RTOL) -> Recomputed:
+    """The recomputation of a run on any rig (module docstring), every step: the analysable rows
+    and their points, the two stacks and their kernels, the law's command and its splits."""
+    rig = run.nominal_rig
+    n, k, law = run.n_steps, run.n_points, run.law
+    if law not in LAWS:
+        raise BadInput(f"{run.source}: law {law!r} is not one the analysis rebuilds on a rig ({', '.join(LAWS)})")
+    p_star = desired_points(run, rig)
+    pts = _rig_points(run, rig, p_star)
+    nominal = stacking_at(rig, p_star, rtol)
+    d_st, d_sm = 6 - nominal.proper_rank, 6 - nominal.naive_rank
+    per = rig.features_per_point
+    out = _empty_rig_outputs(n, k, per * k, (3 if law == "real_stereo" else per) * k, d_st, d_sm)
     v_sec = secondary_velocity(run)
+    rows = np.flatnonzero(pts.ok)
     if rows.size:
-        c = rows.size
-        ps, ss, zs = p[rows], s_hat[rows], z[rows]
-        proper, naive, _ = stacked_interactions(rig, ss, zs)
-        _, sv_st, Vt_st = np.linalg.svd(proper)
-        _, sv_sm, Vt_sm = np.linalg.svd(naive)
-        r_st, r_sm = _rank(sv_st, rtol), _rank(sv_sm, rtol)
-        out["L_st"][rows], out["L_sm"][rows] = proper, naive
-        out["L_3D"][rows] = interaction_3d(ps[:, 0])
-        out["sv_L_st"][rows], out["sv_L_sm"][rows] = sv_st, sv_sm
-        out["rank_L_st"][rows], out["rank_L_sm"][rows] = r_st, r_sm
-        K_st, K_sm = np.swapaxes(Vt_st[:, 6 - d_st:], 1, 2), np.swapaxes(Vt_sm[:, 6 - d_sm:], 1, 2)
-        out["ker_L_st"][rows], out["ker_L_sm"][rows] = K_st, K_sm
-        if k == 1 and d_st:
-            out["angles_st_eq6_rad"][rows] = principal_angles(K_st, kernel_basis_eq6(ps[:, 0]))
-        if d_st and d_sm:
-            out["angles_sm_st_rad"][rows] = principal_angles(K_sm, K_st)
-        L3 = rig_point_jacobian(rig, ss, zs)  # (c, k, 2N, 3)
-        factored = np.einsum("ckij,ckjl->ckil", L3, interaction_3d(ps)).reshape(c, -1, 6)
-        out["eq8_residual_rel"][rows] = np.abs(proper - factored).max((1, 2)) / np.abs(proper).max((1, 2))
-        # the law at its evaluation point: at s*, or at the measured s with the points' depths
-        Ld, Wd, L3d = _law(law, rig, run.s_star.reshape(k, per), p_star)
-        if interaction == "desired":
-            L, W, L3c = (np.broadcast_to(x, (c, *x.shape)) for x in (Ld, Wd, L3d))
-        else:
-            L, W, L3c = _law(law, rig, s[rows], ps)
-            if interaction == "mean":
-                L, W, L3c = 0.5 * (L + Ld), 0.5 * (W + Wd), 0.5 * (L3c + L3d)
-        E = _error_map(law, L3c)
-        Wp = np.linalg.pinv(W, rcond=rtol)
-        P = np.eye(6) - Wp @ W
-        de = (s[rows] - run.s_star.reshape(k, per)).reshape(c, -1)
-        e1 = np.einsum("cij,cj->ci", E, de)
-        task = np.einsum("cij,cj->ci", Wp, e1)
-        lam = gain_of(run)(np.abs(task).max(1))
-        v = -lam[:, None] * task + run.gamma * np.einsum("cij,cj->ci", P, v_sec[rows])
-        if run.imported:
-            v = np.asarray(a["v_cmd"], dtype=float)[rows]
-        svW = np.linalg.svd(W, compute_uv=False)
-        v_ker = np.einsum("cij,cj->ci", P, v)
-        out["L_law"][rows], out["W"][rows], out["W_rank"][rows] = L, W, _rank(svW, rtol)
-        out["e1"][rows], out["v"][rows], out["v_ker_W"][rows], out["v_range_W"][rows] = e1, v, v_ker, v - v_ker
-        for name, Vt, ranks in (("L_st", Vt_st, r_st), ("L_sm", Vt_sm, r_sm)):
-            ker, rng = np.empty((c, 6)), np.empty((c, 6))
-            for rank in np.unique(ranks):
-                sel = ranks == rank
-                ker[sel], rng[sel] = _split_kernel_range(Vt[sel, :rank], v[sel])
-            out[f"v_ker_{name}"][rows], out[f"v_range_{name}"][rows] = ker, rng
-        if k == 1:
-            out["v_eq6"][rows] = _eq6_coords(out["v_ker_L_st"][rows], np.ascontiguousarray(ps[:, 0].T))
-    p0 = p[:, 0]
-    return Recomputed(rtol=float(rtol), law=law, law_source=LawSource(law, "rebuilt", REBUILT), interaction=interaction,
-                      depth=str(depth), analysable=ok,
-                      iteration=np.asarray(a["iteration"]), t=np.asarray(a["sim_time"], dtype=float),
-                      phase=np.asarray(a["phase"]), p_e_hat=np.where(ok[:, None], p0, nan),
-                      p_e=np.where(ok[:, None], p0, nan), s_hat=s_hat[:, 0],
-                      feature_residual_px=np.linalg.norm(s[:, 0] - s_hat[:, 0], axis=1),
-                      z_hat=np.where(ok, z_hat_of(rig, s, p0), nan), v_sec=v_sec, **out)
+        stacks = _rig_model(out, rig, pts, rows, d_st, d_sm, rtol)
+        v = _rig_command(out, run, rig, pts, rows, p_star, v_sec, rtol)
+        split_twists(out, rows, v, stacks, pts.p[rows, 0] if k == 1 else None)
+    ok, p0, s = pts.ok, pts.p[:, 0], pts.s
+    return Recomputed(rtol=float(rtol), law=law, law_source=LawSource(law, "rebuilt", REBUILT),
+                      interaction=str(run.config.get("interaction", "desired")),
+                      depth=str(run.config.get("depth", "estimated")), analysable=ok,
+                      iteration=np.asarray(run.arrays["iteration"]), t=np.asarray(run.arrays["sim_time"], dtype=float),
+                      phase=np.asarray(run.arrays["phase"]), p_e_hat=np.where(ok[:, None], p0, np.nan),
+                      p_e=np.where(ok[:, None], p0, np.nan), s_hat=pts.s_hat[:, 0],
+                      feature_residual_px=np.linalg.norm(s[:, 0] - pts.s_hat[:, 0], axis=1),
+                      z_hat=np.where(ok, z_hat_of(rig, s, p0), np.nan), v_sec=v_sec, **out)
 
 
 def rig_json(run: RunData, rec: Recomputed) -> dict:
     """The report's ``rig`` section: the cameras, the two stacks at ``s*`` (ranks, kernels) and
     over the run (rank statistics), each camera's rank (docs/report.md)."""
-    from .summary import _f
-
     rig = run.nominal_rig
     k, ok = run.n_points, rec.analysable
     nominal = stacking_at(rig, desired_points(run, rig), rec.rtol)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from vslog import defaults
+from vslog.json_numbers import finite_list as _fl  # JSON numbers of an array
 from vslog.json_numbers import finite_or_none as _f  # a JSON number: NaN and infinities as null
 from vslog.keys import get
 from vslog.model import Rig
@@ -65,10 +66,6 @@ class RunAnalysis:
     @property
     def law(self) -> str:
         return self.run.law
-
-
-def _fl(a) -> list[float | None]:
-    return [_f(x) for x in np.asarray(a, dtype=float).ravel()]
 
 
 def _ranges(iterations: np.ndarray, limit: int = 8) -> str:
