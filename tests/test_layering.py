@@ -1,6 +1,6 @@
 """The layers of docs/architecture.md hold: the light packages import with the heavy optional ones
-made unimportable, and nothing in ``vslog/`` but the CLI imports ``vslog_sim`` or
-``vslog_analysis`` at module level."""
+made unimportable, nothing in ``vslog/`` but the CLI imports ``vslog_sim`` or ``vslog_analysis``
+at module level, and no module of the three packages takes part in an import cycle."""
 
 from __future__ import annotations
 
@@ -161,3 +161,131 @@ def test_commands_never_import_each_other():
     bad = [f"{p.relative_to(ROOT)}: {m}" for p in sorted((ROOT / "vslog" / "cli").glob("*.py"))
            for m in _all_imports(p) if m.startswith("vslog.cli.") and m.rpartition(".")[2] in commands - {p.stem}]
     assert bad == []
+
+
+#: The three import packages and their folders.
+PACKAGES = {"vslog": ROOT / "vslog", "vslog_sim": ROOT / "sim" / "vslog_sim",
+            "vslog_analysis": ROOT / "analysis" / "vslog_analysis"}
+#: Import cycles known and not yet removed, each with why it is there.
+KNOWN_CYCLES = [
+    # the package's __init__ sets the GL environment up before robosuite loads and re-exports the
+    # backend lazily; the backend reads the user's own LP_NUM_THREADS back from that __init__
+    {"vslog_sim.robosuite", "vslog_sim.robosuite.backend"},
+]
+
+
+def _modules(packages: dict[str, Path]) -> dict[str, Path]:
+    """Module name -> file, for every module of ``packages`` (a package is its ``__init__.py``)."""
+    out = {}
+    for top, folder in packages.items():
+        for path in folder.rglob("*.py"):
+            parts = [top, *path.relative_to(folder).with_suffix("").parts]
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def _type_checking_nodes(tree: ast.Module) -> set[int]:
+    """The nodes under ``if TYPE_CHECKING:``: imports for the type checker, never run."""
+    return {id(n) for node in ast.walk(tree) if isinstance(node, ast.If)
+            and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
+            for stmt in node.body for n in ast.walk(stmt)}
+
+
+def _import_graph(packages: dict[str, Path]) -> dict[str, set[str]]:
+    """Module -> the modules of ``packages`` it imports.
+
+    Every import statement counts, wherever it stands (module level, inside a function or a
+    class, under ``try`` or ``if``), but those under ``if TYPE_CHECKING:``, which never run; an
+    import by a string (``importlib.import_module``) is not seen. An edge goes to the module the
+    statement names: ``from P import x`` to ``P.x`` when that is a module, else to ``P`` (its
+    ``__init__``); ``import a.b`` to ``a.b``. Importing ``P.m`` runs ``P``'s ``__init__`` first,
+    but that is no edge ``P.m -> P``: a package's ``__init__`` importing its own submodules is
+    not a cycle by itself. A submodule that imports a name from its package's ``__init__`` is an
+    edge, and a cycle when that ``__init__`` imports the submodule."""
+    modules = _modules(packages)
+
+    def known(name: str) -> str | None:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph: dict[str, set[str]] = {m: set() for m in modules}
+    for module, path in modules.items():
+        package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        skip = _type_checking_nodes(tree)
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = ".".join([*(package[:len(package) - node.level + 1] if node.level else []),
+                                 *([node.module] if node.module else [])])
+                names = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+            else:
+                continue
+            graph[module] |= {t for t in map(known, names) if t is not None and t != module}
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """The import cycles: the strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[set[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(component)
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycles():
+    """No module of vslog, vslog_sim or vslog_analysis imports, through others, one that imports it
+    (:func:`_import_graph` says what counts), but the cycles known and listed."""
+    cycles = _cycles(_import_graph(PACKAGES))
+    assert sorted(map(sorted, cycles)) == sorted(map(sorted, KNOWN_CYCLES))
+
+
+def test_the_cycle_scan_finds_a_planted_cycle(tmp_path: Path):
+    """The scan above can fail: it finds a cycle planted through a function-level import and one
+    through a package's ``__init__``, and counts neither an ``__init__`` importing its submodules
+    nor an import under ``if TYPE_CHECKING:``."""
+    pkg = tmp_path / "planted"
+    pkg.mkdir()
+    files = {
+        "__init__.py": "from .a import f\nfrom .c import h\nfrom . import d\nVALUE = 1\n",
+        "a.py": "from .b import g\nfrom .c import h\n\ndef f():\n    return g()\n",
+        "b.py": "def g():\n    from . import a  # inside a function: still a cycle\n    return a\n",
+        "c.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .a import f\n\ndef h():\n    return 1\n",
+        "d.py": "def value():\n    from planted import VALUE  # the __init__, which imports d\n    return VALUE\n",
+    }
+    for name, text in files.items():
+        (pkg / name).write_text(text, encoding="utf-8")
+    graph = _import_graph({"planted": pkg})
+    assert graph["planted.b"] == {"planted.a"} and graph["planted.c"] == set()
+    assert sorted(map(sorted, _cycles(graph))) == [["planted", "planted.d"], ["planted.a", "planted.b"]]
+    (pkg / "b.py").write_text("def g():\n    return 1\n", encoding="utf-8")
+    (pkg / "d.py").write_text("VALUE = 2\n", encoding="utf-8")
+    assert _cycles(_import_graph({"planted": pkg})) == []

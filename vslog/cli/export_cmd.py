@@ -42,16 +42,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.ros2}: {sum(counts.values())} messages on {len(counts)} topics "
               f"(import back with --topics {args.ros2}/topics.toml)")
         return 0
-    from vslog.log.tables import check_output, write_arrow, write_table
+    from vslog.log.tables import check_output, write_arrow
 
     path, fmt = (args.parquet, "parquet") if args.parquet is not None else (args.csv, "csv")
+    check_output(path, fmt, args.force)  # before reading the runs
     if one_file:
-        rows, cols = write_table(args.runs[0], path, fmt, force=args.force)
+        from vslog.log import read_run
+
+        rows, cols = write_arrow(read_run(args.runs[0]).to_arrow(), path, fmt, force=args.force)
         print(f"{path}: {rows} rows x {cols} columns")
         return 0
     from vslog.cli._runs import select_runs
 
-    check_output(path, fmt, args.force)  # before reading the runs
     runs = select_runs(args.runs, args.where)
     rows, cols = write_arrow(runs.to_arrow(), path, fmt, force=args.force)
     print(f"{path}: {rows} rows x {cols} columns from {len(runs)} runs")

@@ -14,7 +14,7 @@ from pathlib import Path
 from . import _chunk_reader
 from ._scanner import CorruptLog
 from .errors import LogError
-from .reader import _open_checked, decode_metadata, load_chunk, read_run, scan
+from .reader import decode_metadata, load_chunk, open_mcap, read_run, scan
 from .schemas import STEP_TOPIC
 
 
@@ -24,7 +24,7 @@ def inspect_log(path: str | os.PathLike) -> dict:
     truncated one: ``completeness`` is then "truncated" and the counts are what can be read)."""
     path = Path(path)
     run = read_run(path)  # the verdict, and the checks of steps and metadata
-    f, size = _open_checked(path)
+    f, size = open_mcap(path)
     with f:
         sc = scan(path, f, size, check_data_crc=True)
         counts: Counter[int] = Counter()

@@ -35,12 +35,12 @@ def list_recording(path: str | os.PathLike) -> dict:
 def _mcap(path: Path) -> tuple[list[dict], dict]:
     from mcap.reader import make_reader
 
-    from .reader import _open_checked, scan
+    from .reader import open_mcap, scan
     from .rosbag2_reader import one_line
 
     # the structure and the summary CRC first, as every reader of run logs checks them: the mcap
     # library reads the summary as it is, and one flipped bit there renames a topic
-    f, size = _open_checked(path)  # a regular MCAP file (a FIFO is refused, not opened)
+    f, size = open_mcap(path)  # a regular MCAP file (a FIFO is refused, not opened)
     with f:
         scan(path, f, size, check_data_crc=False)
     try:

@@ -133,7 +133,10 @@ def _type_names(t: type | tuple[type, ...]) -> str:
     return " or ".join(names.get(x.__name__, x.__name__) for x in (t if isinstance(t, tuple) else (t,)))
 
 
-def _open_checked(path: Path) -> tuple[BinaryIO, int]:
+def open_mcap(path: Path) -> tuple[BinaryIO, int]:
+    """``path`` opened for reading and its size, once it is a regular file that starts with the
+    MCAP magic: else :class:`LogError` saying what it is (a FIFO or a device is refused before it
+    is opened, which could block)."""
     if not path.exists():
         raise LogError(f"{path}: no such file")
     if path.is_dir():
@@ -526,7 +529,7 @@ def read_metadata(path: str | os.PathLike) -> dict:
     """The run metadata (the ``vslog.run`` record) of a log, without reading its steps: the
     structure is scanned (a damaged one is :class:`LogError`), no chunk is decompressed."""
     path = Path(path)
-    f, size = _open_checked(path)
+    f, size = open_mcap(path)
     with f:
         sc = scan(path, f, size, check_data_crc=False)
         return decode_metadata(path, sc).get(RUN_METADATA, {})
@@ -540,7 +543,7 @@ def read_run(path: str | os.PathLike) -> RunLog:
     reads up to its last complete chunk, with ``completeness`` "truncated"; image chunks are
     checked when an image is read."""
     path = Path(path)
-    f, size = _open_checked(path)
+    f, size = open_mcap(path)
     with f:
         sc = scan(path, f, size, check_data_crc=True)
         topic_of = {ch.id: ch.topic for ch in sc.channels.values()}

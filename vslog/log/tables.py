@@ -84,16 +84,6 @@ def to_pandas(run: Any):
     return df
 
 
-def write_table(run_path: str | os.PathLike, out: str | os.PathLike, fmt: str, *,
-                force: bool = False) -> tuple[int, int]:
-    """Write the run's table as ``fmt`` "parquet" or "csv" (written to a temporary file, moved in
-    place when complete). Returns (rows, columns)."""
-    from .reader import read_run
-
-    check_output(out, fmt, force)
-    return write_arrow(to_arrow(read_run(run_path)), out, fmt, force=force)
-
-
 def check_output(out: str | os.PathLike, fmt: str, force: bool) -> None:
     """Before the (long) reading: ``out`` is no directory, and not overwritten without ``force``."""
     out = Path(out)
