@@ -3,6 +3,11 @@
 Everything here is computed from :class:`vslog_analysis.batched.Recomputed` (the recomputed
 model and command), never from the controller's logged ``L``/``W``/``v_cmd``; those only enter
 the agreement check.
+
+Runs with the same steps (:func:`_group_key`) are analysed together, in two parts: the
+statistics (:func:`_group_numbers`: per phase, the ranks, the model's checks, the depth; each one
+reduction over the runs' stacked arrays), then each run's document (its notes, its phase
+sections and its report dict, what is not available and why).
 """
 
 from __future__ import annotations
