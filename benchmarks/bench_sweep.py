@@ -4,25 +4,30 @@
 
 1. the batched kinematic engine alone (``run_batch``, 1000 runs x 600 steps, one law; median of 3):
    target >= 2,000,000 run-steps/s;
-2. the whole ``vslog sweep`` command (a subprocess, Ray start-up included) on ``--runs``
-   kinematic runs of 600 steps, one law, ``--workers`` workers: target <= 15 s wall for 10,000;
-   beside it, where the time goes: the same command on one 2-step run per worker (its fixed
-   cost: interpreter, imports, Ray start and shutdown, merge) and one task body's cost per run
-   (``run_kinematic_batch`` on 256 runs in this process: simulation, reports, rows), and the
-   report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi SVD, on a run's ``L_st``);
+2. the whole ``vslog sweep`` command (a subprocess on local worker processes, their start
+   included) on ``--runs`` kinematic runs of 600 steps, one law, ``--workers`` workers: target
+   <= 15 s wall for 10,000; beside it, where the time goes: the same command on one 2-step run
+   per worker (its fixed cost: interpreter, imports, the workers' start and end, merge; and its
+   first-row latency: from the command's start to its first part file, target <= 1 s; and when
+   run 0 reaches a worker, marked by the tests' fault-injection hook), and one
+   task body's cost per run (``run_kinematic_batch`` on 256 runs in this process: simulation,
+   reports, rows), and the report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi
+   SVD, on a run's ``L_st``);
 3. robosuite: the single-run real-time factor, then sweeps of robosuite runs over the same world
-   on ``--workers`` actors (environments reused), of 2 and 4 runs of 600 steps per worker: the
-   steady-state throughput is the second sweep's extra runs over its extra wall time (the actors'
+   on ``--workers`` worker processes (environments reused), of 2 and 4 runs of 600 steps per worker: the
+   steady-state throughput is the second sweep's extra runs over its extra wall time (the workers'
    start and environment builds, once per worker in each sweep, cancel out): target >= 90 % of
    workers x the single-run factor; the larger sweep's whole-wall share is reported beside it, and
    so is the machine's own scaling: ``--workers`` separate processes, one pinned run per core, at
-   once, without Ray (what two workers could reach at best).
+   once, without a sweep (what two workers could reach at best).
    A single run renders its two cameras on two threads and uses every core; each sweep worker gets
    one. The reference is therefore the single run pinned to one core (``sched_setaffinity``: the
    resources of one worker); the single run on every core is reported beside it.
 
-The load average is printed beside the numbers: on a shared machine they are only comparable
-within one run of this script.
+``--against CHECKOUT`` also times the command of another checkout (its own ``.venv``) against this
+one's, alternating and swapping the order every round (a comparison of two versions in the same
+minutes). The load average is printed beside the numbers: on a shared machine they are only
+comparable within one run of this script.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from pathlib import Path
 
 ENGINE_TARGET = 2_000_000  # run-steps/s
 COMMAND_TARGET_S = 15.0  # for 10,000 runs on 2 cores
+FIRST_ROW_TARGET_S = 1.0  # from the command's start to its first stored row (an upper bound of the first run's start)
 ROBOSUITE_TARGET = 0.9  # of workers x single-run real-time factor
 
 
@@ -91,13 +97,13 @@ def sweep_text(n_runs: int, steps: int = 600) -> str:
 
 
 def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> dict:
-    """One Ray task's body (``run_kinematic_batch``: scenarios, the batched simulation, every
-    run's report, the rows) on ``n_runs`` runs, in this process: milliseconds per run (median of
-    ``repeats`` after a warm-up). The cost a worker pays per run, without Ray."""
+    """One batch's body (``run_kinematic_batch``: scenarios, the batched simulation, every run's
+    report, the rows) on ``n_runs`` runs, in this process: milliseconds per run (median of
+    ``repeats`` after a warm-up). The cost a worker pays per run, without the sweep around it."""
     import statistics
 
     from vslog.sweep import parse_sweep
-    from vslog_sim.sweep_runner import run_kinematic_batch
+    from vslog_sim.sweep_tasks import run_kinematic_batch
 
     runs = list(parse_sweep(sweep_text(n_runs * (repeats + 1), steps)).runs())
     walls = []
@@ -149,23 +155,57 @@ def bench_svd(steps: int = 600, repeats: int = 5) -> dict:
             "load": load()}
 
 
-def bench_command(n_runs: int, workers: int, steps: int = 600) -> dict:
-    """The whole ``vslog sweep`` command in a subprocess (interpreter start, imports, Ray start
-    and shutdown, the runs, the merge)."""
+def bench_command(n_runs: int, workers: int, steps: int = 600, checkout: Path | None = None,
+                  mark_first_run: bool = False) -> dict:
+    """The whole ``vslog sweep`` command in a subprocess (interpreter start, imports, the workers'
+    start and end, the runs, the merge), and the time from its start to its first part file (the
+    first batch stored: an upper bound of when the first run started). ``checkout``: the command
+    of another checkout of vslog (its own environment), for a comparison in the same minutes.
+    ``mark_first_run``: also when run 0 reaches a worker (the tests' fault-injection hook in its
+    once mode marks it, and the worker then dies once: its batch is run again)."""
+    python = sys.executable if checkout is None else str(checkout / ".venv" / "bin" / "python")
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "bench.toml"
         p.write_text(sweep_text(n_runs, steps))
-        t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
-                            "--workers", str(workers), "--json", "--no-progress"], capture_output=True, text=True,
-                           env={**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"})
+        parts = Path(tmp) / "out" / "parts"
+        mark = Path(tmp) / "first-run"
+        env = {**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"}
+        if mark_first_run:
+            env["VSLOG_SWEEP_TEST_KILL_RUN"] = f"0:{mark}"
+        start, t0 = time.time(), time.perf_counter()
+        proc = subprocess.Popen([python, "-m", "vslog", "sweep", str(p), "--out", str(Path(tmp) / "out"),
+                                 "--workers", str(workers), "--json", "--no-progress"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env, cwd=checkout)
+        first = None
+        while proc.poll() is None:
+            if first is None and parts.is_dir() and any(not q.name.startswith(".") for q in parts.iterdir()):
+                first = time.perf_counter() - t0
+            time.sleep(0.002)
         wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise SystemExit(f"vslog sweep failed: {r.stderr[-2000:]}")
-    s = json.loads(r.stdout)
+        stdout, stderr = proc.communicate()
+        first_run = mark.stat().st_mtime - start if mark_first_run and mark.exists() else None
+    if proc.returncode != 0:
+        raise SystemExit(f"vslog sweep failed: {stderr[-2000:]}")
+    s = json.loads(stdout)
     target = COMMAND_TARGET_S * n_runs / 10_000
     return {"runs": n_runs, "steps": steps, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
+            "first_row_s": first if first is not None else wall, "first_run_s": first_run,
             "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
+
+
+def bench_against(checkout: Path, n_runs: int, workers: int, rounds: int = 2) -> list[dict]:
+    """This checkout's command and ``checkout``'s, alternating, the order swapped every round:
+    the fixed cost (one 2-step run per worker) and ``n_runs`` runs of each."""
+    out = []
+    for r in range(rounds):
+        trees = [("this", None), ("against", checkout)]
+        for kind, n, steps in (("fixed", workers, 2), ("command", n_runs, 600)):
+            for name, tree in trees if r % 2 == 0 else trees[::-1]:
+                m = bench_command(n, workers, steps, checkout=tree)
+                out.append({"round": r, "what": kind, "code": name, **m})
+                print(f"round {r} {kind} {name}: {m['wall_s']:.2f} s, first row {m['first_row_s']:.2f} s, "
+                      f"load {m['load']}", file=sys.stderr)
+    return out
 
 
 def single_run_rtf(steps: int, cpus: set[int] | None = None) -> float:
@@ -196,7 +236,7 @@ def single_run_rtf(steps: int, cpus: set[int] | None = None) -> float:
 
 
 def independent_rtfs(workers: int, steps: int) -> list[float]:
-    """The machine's own scaling, without Ray: ``workers`` separate processes, each one run pinned to
+    """The machine's own scaling, without a sweep: ``workers`` separate processes, each one run pinned to
     its own core, all at once (they share the caches and memory bus, and maybe the physical core)."""
     cpus = sorted(os.sched_getaffinity(0))
     code = (f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); import bench_sweep; "
@@ -210,13 +250,13 @@ def independent_rtfs(workers: int, steps: int) -> list[float]:
 
 
 def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) -> dict:
-    """The single-run real-time factor, then two robosuite sweeps on ``workers`` actors: ``runs_per_worker``
+    """The single-run real-time factor, then two robosuite sweeps on ``workers`` workers: ``runs_per_worker``
     and twice as many runs per worker. The second sweep's extra runs over its extra wall time is the
-    steady-state throughput (every actor's start, robosuite import and environment build cancel out:
+    steady-state throughput (every worker's start, robosuite import and environment build cancel out:
     each sweep has them once per worker); the target is on it, the whole-sweep share is beside it."""
     from vslog.sweep import parse_sweep
     from vslog_sim.robosuite.backend import RobosuiteBackend
-    from vslog_sim.sweep_runner import import_ray, run_sweep
+    from vslog_sim.sweep_runner import run_sweep
 
     # A single run renders its two cameras on two threads (and llvmpipe's own): alone it uses every
     # core. A sweep worker gets one core; the fair reference is the single run on one core.
@@ -244,14 +284,8 @@ values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
             raise SystemExit("robosuite sweep runs failed")
         return wall
 
-    ray = import_ray()
-    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             _node_ip_address="127.0.0.1")
-    try:
-        n_a, n_b = workers * runs_per_worker, 2 * workers * runs_per_worker
-        wall_a, wall_b = sweep_wall(n_a), sweep_wall(n_b)
-    finally:
-        ray.shutdown()
+    n_a, n_b = workers * runs_per_worker, 2 * workers * runs_per_worker
+    wall_a, wall_b = sweep_wall(n_a), sweep_wall(n_b)
     dt = RobosuiteBackend.dt
     sweep_rtf = n_b * steps * dt / wall_b
     steady_rtf = (n_b - n_a) * steps * dt / (wall_b - wall_a)
@@ -265,8 +299,8 @@ values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
             "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf,
             "target": ROBOSUITE_TARGET, "ok": ratio >= ROBOSUITE_TARGET, "load": load(),
             "note": "single_rtf: one run pinned to one core (what a worker gets); steady_rtf: the larger sweep's "
-                    "extra runs over its extra wall time (actor start and environment build cancel out); "
-                    "sweep_rtf: the larger sweep as a whole, its actors' start and environment builds included"}
+                    "extra runs over its extra wall time (worker start and environment build cancel out); "
+                    "sweep_rtf: the larger sweep as a whole, its workers' start and environment builds included"}
 
 
 def main() -> int:
@@ -275,6 +309,8 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-robosuite", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--against", type=Path, metavar="CHECKOUT",
+                    help="also run the command of another checkout of vslog (with its .venv), alternating")
     args = ap.parse_args()
     out = {"engine": bench_engine()}
     print(f"engine: {out['engine']['run_steps_per_s']:,.0f} run-steps/s (target {ENGINE_TARGET:,}) "
@@ -284,15 +320,22 @@ def main() -> int:
           f"({svd['jacobi_unpreconditioned_us']:.2f} without the preconditioner) load {svd['load']}", file=sys.stderr)
     body = bench_task_body()
     fixed = bench_command(args.workers, args.workers, steps=2)
+    marked = bench_command(args.workers, args.workers, steps=2, mark_first_run=True)
+    out["first_row"] = {"first_row_s": fixed["first_row_s"], "first_run_s": marked["first_run_s"],
+                        "target_s": FIRST_ROW_TARGET_S, "ok": fixed["first_row_s"] <= FIRST_ROW_TARGET_S,
+                        "load": fixed["load"]}
     out["command"] = bench_command(args.runs, args.workers)
     c = out["command"]
     # where the command's time goes: a fixed cost (the same command on one 2-step run per worker:
-    # interpreter, imports, Ray start and shutdown, merge) and the workers' cost per run
+    # interpreter, imports, the workers' start and end, merge) and the workers' cost per run
     c.update(fixed_s=fixed["wall_s"], task_body_ms_per_run=body["ms_per_run"], task_body_load=body["load"],
              runs_s_if_perfectly_parallel=args.runs * body["ms_per_run"] / 1e3 / args.workers)
     print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {c['target_s']:.1f} s) load {c['load']}; "
-          f"fixed cost {fixed['wall_s']:.1f} s (load {fixed['load']}); a task body {body['ms_per_run']:.2f} ms per run "
-          f"(load {body['load']}): {c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
+          f"fixed cost {fixed['wall_s']:.1f} s, first row after {fixed['first_row_s']:.2f} s (target "
+          f"{FIRST_ROW_TARGET_S:.0f} s; load {fixed['load']}), first run at a worker after "
+          f"{marked['first_run_s'] or float('nan'):.2f} s (load {marked['load']}); a task body "
+          f"{body['ms_per_run']:.2f} ms per run (load {body['load']}): "
+          f"{c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
           file=sys.stderr)
     if not args.skip_robosuite:
         out["robosuite"] = bench_robosuite(args.workers)
@@ -302,7 +345,9 @@ def main() -> int:
               f"x single on one core (target 90 %; {100 * r['ratio_vs_all_cores']:.0f} % against all cores), "
               f"whole sweep of {r['runs'][1]} runs {r['sweep_rtf']:.2f} = {100 * r['whole_sweep_ratio']:.0f} % "
               f"({r['start_up_s_per_sweep']:.1f} s of start-up); {r['workers']} independent pinned runs at once, "
-              f"no Ray: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
+              f"no sweep: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
+    if args.against:
+        out["against"] = {"checkout": str(args.against), "rows": bench_against(args.against, args.runs, args.workers)}
     if args.json:
         print(json.dumps(out, indent=2))
     return 0 if all(v["ok"] for v in out.values() if "ok" in v) else 1

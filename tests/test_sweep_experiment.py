@@ -8,7 +8,7 @@ import pytest
 from vslog.errors import BadInput
 from vslog.experiment_file import ExperimentError, parse_experiment
 from vslog.sweep import parse_sweep
-from vslog_sim.sweep_runner import run_kinematic_batch
+from vslog_sim.sweep_tasks import run_kinematic_batch
 
 SWEEP = """
 [run]

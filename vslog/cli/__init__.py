@@ -29,7 +29,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("vslog.cli.replay_cmd", "what another law would have commanded at every step of a run (open loop): "
                "DIR/<law>.mcap"),
     "bench": ("vslog.cli.bench_cmd", "per-stage cost of the loop and its real-time factor"),
-    "sweep": ("vslog.cli.sweep_cmd", "run a sweep file (grid x Monte Carlo) on Ray: one table DIR/results.parquet"),
+    "sweep": ("vslog.cli.sweep_cmd",
+              "run a sweep file (grid x Monte Carlo) here or on Ray: one table, DIR/results.parquet"),
 }
 
 
