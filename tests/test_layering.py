@@ -169,11 +169,7 @@ def test_commands_never_import_each_other():
 PACKAGES = {"vslog": ROOT / "vslog", "vslog_sim": ROOT / "sim" / "vslog_sim",
             "vslog_analysis": ROOT / "analysis" / "vslog_analysis"}
 #: Import cycles known and not yet removed, each with why it is there.
-KNOWN_CYCLES = [
-    # the package's __init__ sets the GL environment up before robosuite loads and re-exports the
-    # backend lazily; the backend reads the user's own LP_NUM_THREADS back from that __init__
-    {"vslog_sim.robosuite", "vslog_sim.robosuite.backend"},
-]
+KNOWN_CYCLES: list[set[str]] = []
 
 
 def _modules(packages: dict[str, Path]) -> dict[str, Path]:

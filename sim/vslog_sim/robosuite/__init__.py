@@ -19,21 +19,13 @@ import types
 _level = logging.getLevelName(os.environ.get("VSLOG_ROBOSUITE_LOG_LEVEL", "ERROR").upper())
 logging.getLogger("robosuite_logs").addFilter(lambda record: record.levelno >= _level)
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):  # PyOpenGL must use the same platform as MuJoCo
-    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
-# Mesa's software rasterizer (llvmpipe, no GPU) gives every GL context as many threads as there
-# are cores; our two cameras render at once, each in its own context: half the cores each.
-#: The user's own LP_NUM_THREADS, if any (the floor of ``vslog bench`` renders with it).
-USER_LP_NUM_THREADS = os.environ.get("LP_NUM_THREADS")
-os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 2) // 2)))
-
+from ._gl_environment import USER_LP_NUM_THREADS  # noqa: E402, F401  (first: before robosuite loads MuJoCo)
 
 
 def _import_robosuite_without_numba() -> None:
     """Import robosuite with ``numba`` stubbed out, then restore it.
 
-    robosuite imports numba (~0.9 s of CPU, a third of our start-up) only to JIT a few
+    robosuite imports numba (a large share of our start-up, `vslog bench`'s ``startup_s``) only to JIT a few
     transform helpers of its observables and controllers, which vslog's loop never calls
     (:mod:`~vslog_sim.robosuite.physics` runs the substeps). While robosuite is imported,
     ``numba`` is a stub whose ``jit`` returns the function unchanged; the real numba stays

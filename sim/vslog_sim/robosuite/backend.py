@@ -376,7 +376,8 @@ class RobosuiteBackend:
         """The floor (:mod:`~vslog_sim.robosuite.floor`) on this model at the current state, in a
         fresh process with bare MuJoCo and the user's GL environment: ms per repetition of
         ``physics`` (one control period at the model's timestep) and ``render`` (both cameras)."""
-        from . import USER_LP_NUM_THREADS, floor
+        from . import floor
+        from ._gl_environment import USER_LP_NUM_THREADS
 
         env = dict(os.environ)
         env.pop("LP_NUM_THREADS", None)
