@@ -204,128 +204,163 @@ def scan(file: BinaryIO, size: int, *, check_data_crc: bool = False) -> Scan:
     with mmap.mmap(file.fileno(), size, access=mmap.ACCESS_READ) as buf:
         view = memoryview(buf)
         try:
-            return _walk(buf, view, size, check_data_crc)
+            return _Walk(buf, view, size, check_data_crc).run()
         finally:
             view.release()
 
 
-def _walk(f: mmap.mmap, view: memoryview, size: int, check_data_crc: bool) -> Scan:
-    sc = Scan(size=size)
-    if f[: len(MAGIC)] != MAGIC:
-        raise ValueError("not an MCAP file (bad magic)")
-    tail = read_footer(f, size)  # a file that ends with a footer was not cut
-    crc = zlib.crc32(MAGIC)
-    pos = len(MAGIC)
-    last_chunk: ChunkRef | None = None
-    in_summary = False  # after DataEnd
-    chunk_keys: dict[tuple[int, int, int, int], int] = {}  # a chunk's times, size and CRC -> its offset
+class _Walk:
+    """One walk over the top-level records: where it is (``pos``, and ``end``, where the record
+    at ``pos`` ends), the running data-section CRC, and the chunk the message indexes that
+    follow belong to."""
 
-    def corrupt(what: str, at: int | None = None) -> CorruptLog:
-        return CorruptLog(pos if at is None else at, what)
+    def __init__(self, f: mmap.mmap, view: memoryview, size: int, check_data_crc: bool) -> None:
+        self.f, self.view, self.size, self.check_data_crc = f, view, size, check_data_crc
+        self.sc = Scan(size=size)
+        self.tail: Footer | None = None  # a file that ends with a footer was not cut
+        self.crc = zlib.crc32(MAGIC)
+        self.pos = len(MAGIC)
+        self.end = self.pos
+        self.last_chunk: ChunkRef | None = None
+        self.in_summary = False  # after DataEnd
+        self.chunk_keys: dict[tuple[int, int, int, int], int] = {}  # a chunk's times, size and CRC -> its offset
 
-    def cut() -> None:
-        if tail is not None:
-            raise corrupt("the records do not reach the footer at the end of the file")
-        sc.truncated = True
-        sc.truncated_at = pos
-        _drop_zero_tail(sc, _zero_tail_start(f, size))
-
-    while True:
-        end = pos + RECORD_HEAD_SIZE
-        try:
-            if pos == size:
-                cut()
-                break
-            head = _read(f, pos, RECORD_HEAD_SIZE)
-            if len(head) < RECORD_HEAD_SIZE:
-                cut()
-                break
-            opcode, length = RECORD_HEAD.unpack(head)
-            end = pos + RECORD_HEAD_SIZE + length
-            if opcode not in KNOWN_OPCODES:
-                raise corrupt(f"no record here ({opcode_name(opcode)})")
-            if (opcode == Opcode.HEADER) != (pos == len(MAGIC)):
-                raise corrupt("the file does not start with a header record" if pos == len(MAGIC)
-                              else "a second header record")
-            if in_summary and opcode not in SUMMARY_RECORDS and opcode != Opcode.FOOTER:
-                raise corrupt(f"a {opcode_name(opcode)} record after the data section's end")
-            if not in_summary and opcode in SUMMARY_ONLY:
-                raise corrupt(f"a {opcode_name(opcode)} record in the data section")
-            if end > size:
-                if not _cut_is_plausible(f, pos, opcode, length, size):
-                    raise corrupt(f"a {opcode_name(opcode)} record of {length} bytes runs past the end of the "
-                                  f"{size}-byte file")
-                cut()
-                break
-            if opcode == Opcode.CHUNK:
-                if check_data_crc:
-                    crc = zlib.crc32(view[pos: end], crc)
-                last_chunk = _chunk_ref(pos, _read(f, pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)), length)
-                key = (last_chunk.start, last_chunk.end, last_chunk.uncompressed_size, last_chunk.uncompressed_crc)
-                if key in chunk_keys:  # messages are logged once: the same chunk twice is a copy
-                    raise corrupt(f"the chunk repeats the chunk at byte {chunk_keys[key]}")
-                chunk_keys[key] = pos
-                sc.chunks.append(last_chunk)
-                pos = end
-                continue
-            body = _read(f, pos + RECORD_HEAD_SIZE, length)
-            if not in_summary and opcode != Opcode.DATA_END:
-                crc = zlib.crc32(body, zlib.crc32(head, crc))
-            if opcode == Opcode.MESSAGE_INDEX:  # message indexes follow their chunk; they say which channels it holds
-                if last_chunk is None:
-                    raise corrupt("a message index that follows no chunk")
-                channel_id, entries = _message_index(pos, body)
-                if last_chunk.channels is None:
-                    last_chunk.channels = set()
-                last_chunk.channels.add(channel_id)
-                last_chunk.message_index[channel_id] = entries
-                pos = end
-                continue
-            if opcode == Opcode.CHUNK_INDEX:
-                sc.chunk_index_offsets.append(_chunk_index_offset(pos, body))
-                last_chunk = None
-                pos = end
-                continue
+    def run(self) -> Scan:
+        """Every record from the first to the footer, or to where the file is cut."""
+        if self.f[: len(MAGIC)] != MAGIC:
+            raise ValueError("not an MCAP file (bad magic)")
+        self.tail = read_footer(self.f, self.size)
+        while True:
+            self.end = self.pos + RECORD_HEAD_SIZE
             try:
-                record = parse_record(opcode, body)
-            except MalformedRecord as exc:
-                raise corrupt(str(exc)) from None
-            if isinstance(record, Header):
-                sc.header = record
-            elif isinstance(record, Schema):
-                sc.schemas.setdefault(record.id, record)
-            elif isinstance(record, Channel):
-                sc.channels.setdefault(record.id, record)
-            elif isinstance(record, Metadata):
-                sc.metadata.append(record)
-                sc.metadata_offsets.append(pos)
-                sc.metadata_ends.append(end)
-            elif isinstance(record, DataEnd):
-                in_summary = True
-                sc.data_end_at = pos
-                if check_data_crc and record.data_section_crc != 0:
-                    sc.data_crc_checked = True
-                    sc.data_crc_ok = record.data_section_crc == crc
-            elif isinstance(record, Statistics):
-                sc.statistics = record
-            elif isinstance(record, Footer):
-                _check_footer(f, sc, record, pos, end, tail, in_summary)
-                if sc.truncated:
-                    sc.truncated_at = end
+                if not self._record():
+                    break
+            except CorruptLog:
+                if not self._zero_tail_explains():
+                    raise
+                self._cut()
                 break
-            last_chunk = None
-            pos = end
-        except CorruptLog:
-            # damage, unless it is the zero-filled tail a crash can leave: zeros from inside
-            # this record to the end of the file (the chunks they reach are dropped)
-            zeros_at = _zero_tail_start(f, size)
-            # a length past the end is explained by zeros only if they start in the record's fields
-            reach = end if end <= size else pos + RECORD_HEAD_SIZE + _CHUNK_FIELDS_READ
-            if tail is not None or zeros_at == size or zeros_at > reach + len(MAGIC):
-                raise
-            cut()
-            break
-    return sc
+        return self.sc
+
+    def _corrupt(self, what: str) -> CorruptLog:
+        return CorruptLog(self.pos, what)
+
+    def _cut(self) -> None:
+        """The file ends at ``pos``, inside or before a record: truncated, unless it ends with a footer."""
+        if self.tail is not None:
+            raise self._corrupt("the records do not reach the footer at the end of the file")
+        self.sc.truncated = True
+        self.sc.truncated_at = self.pos
+        _drop_zero_tail(self.sc, _zero_tail_start(self.f, self.size))
+
+    def _zero_tail_explains(self) -> bool:
+        """Whether the damage at ``pos`` is the zero-filled tail a crash can leave: zeros from
+        inside this record to the end of the file (the chunks they reach are dropped)."""
+        zeros_at = _zero_tail_start(self.f, self.size)
+        # a length past the end is explained by zeros only if they start in the record's fields
+        reach = self.end if self.end <= self.size else self.pos + RECORD_HEAD_SIZE + _CHUNK_FIELDS_READ
+        return self.tail is None and zeros_at != self.size and zeros_at <= reach + len(MAGIC)
+
+    def _record(self) -> bool:
+        """Take the record at ``pos`` and move past it; False when the walk ends there (a cut,
+        or the footer)."""
+        head = _read(self.f, self.pos, RECORD_HEAD_SIZE)  # short (or empty) at the end of the file
+        if len(head) < RECORD_HEAD_SIZE:
+            self._cut()
+            return False
+        opcode, length = RECORD_HEAD.unpack(head)
+        self.end = self.pos + RECORD_HEAD_SIZE + length
+        self._check_place(opcode)
+        if self.end > self.size:
+            if not _cut_is_plausible(self.f, self.pos, opcode, length, self.size):
+                raise self._corrupt(f"a {opcode_name(opcode)} record of {length} bytes runs past the end of the "
+                                    f"{self.size}-byte file")
+            self._cut()
+            return False
+        if opcode == Opcode.CHUNK:
+            self._chunk(length)
+        else:
+            body = _read(self.f, self.pos + RECORD_HEAD_SIZE, length)
+            if not self.in_summary and opcode != Opcode.DATA_END:
+                self.crc = zlib.crc32(body, zlib.crc32(head, self.crc))
+            if opcode == Opcode.MESSAGE_INDEX:
+                self._message_index(body)
+            elif opcode == Opcode.CHUNK_INDEX:
+                self.sc.chunk_index_offsets.append(_chunk_index_offset(self.pos, body))
+                self.last_chunk = None
+            elif not self._parsed(opcode, body):
+                return False
+        self.pos = self.end
+        return True
+
+    def _check_place(self, opcode: int) -> None:
+        """A known record where the format allows it: the header first and only there, summary
+        records after DataEnd, data records before it."""
+        if opcode not in KNOWN_OPCODES:
+            raise self._corrupt(f"no record here ({opcode_name(opcode)})")
+        first = self.pos == len(MAGIC)
+        if (opcode == Opcode.HEADER) != first:
+            raise self._corrupt("the file does not start with a header record" if first else "a second header record")
+        if self.in_summary and opcode not in SUMMARY_RECORDS and opcode != Opcode.FOOTER:
+            raise self._corrupt(f"a {opcode_name(opcode)} record after the data section's end")
+        if not self.in_summary and opcode in SUMMARY_ONLY:
+            raise self._corrupt(f"a {opcode_name(opcode)} record in the data section")
+
+    def _chunk(self, length: int) -> None:
+        """A chunk: its fields (the payload is read only for the data-section CRC), once."""
+        if self.check_data_crc:
+            self.crc = zlib.crc32(self.view[self.pos: self.end], self.crc)
+        chunk = _chunk_ref(self.pos, _read(self.f, self.pos + RECORD_HEAD_SIZE, min(length, _CHUNK_FIELDS_READ)),
+                           length)
+        key = (chunk.start, chunk.end, chunk.uncompressed_size, chunk.uncompressed_crc)
+        if key in self.chunk_keys:  # messages are logged once: the same chunk twice is a copy
+            raise self._corrupt(f"the chunk repeats the chunk at byte {self.chunk_keys[key]}")
+        self.chunk_keys[key] = self.pos
+        self.sc.chunks.append(chunk)
+        self.last_chunk = chunk
+
+    def _message_index(self, body: bytes) -> None:
+        """Message indexes follow their chunk; they say which channels it holds."""
+        if self.last_chunk is None:
+            raise self._corrupt("a message index that follows no chunk")
+        channel_id, entries = _message_index(self.pos, body)
+        if self.last_chunk.channels is None:
+            self.last_chunk.channels = set()
+        self.last_chunk.channels.add(channel_id)
+        self.last_chunk.message_index[channel_id] = entries
+
+    def _parsed(self, opcode: int, body: bytes) -> bool:
+        """Any other record, parsed and kept; False at the footer (the end of the walk)."""
+        try:
+            record = parse_record(opcode, body)
+        except MalformedRecord as exc:
+            raise self._corrupt(str(exc)) from None
+        sc = self.sc
+        if isinstance(record, Header):
+            sc.header = record
+        elif isinstance(record, Schema):
+            sc.schemas.setdefault(record.id, record)
+        elif isinstance(record, Channel):
+            sc.channels.setdefault(record.id, record)
+        elif isinstance(record, Metadata):
+            sc.metadata.append(record)
+            sc.metadata_offsets.append(self.pos)
+            sc.metadata_ends.append(self.end)
+        elif isinstance(record, DataEnd):
+            self.in_summary = True
+            sc.data_end_at = self.pos
+            if self.check_data_crc and record.data_section_crc != 0:
+                sc.data_crc_checked = True
+                sc.data_crc_ok = record.data_section_crc == self.crc
+        elif isinstance(record, Statistics):
+            sc.statistics = record
+        elif isinstance(record, Footer):
+            _check_footer(self.f, sc, record, self.pos, self.end, self.tail, self.in_summary)
+            if sc.truncated:
+                sc.truncated_at = self.end
+            return False
+        self.last_chunk = None
+        return True
 
 
 def _drop_zero_tail(sc: Scan, zeros_at: int) -> None:
