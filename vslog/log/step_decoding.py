@@ -7,6 +7,9 @@ each field as one column in C; a writer that left out fields is decoded step by 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+from typing import Any
+
 import numpy as np
 from google.protobuf.message import DecodeError
 
@@ -34,50 +37,72 @@ def decode_steps(datas: list[bytes], *, fast: bool = True) -> tuple[dict[str, np
 
 
 def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | None:
+    """All steps as one ``ServoStepColumns`` message; None when a column does not hold one value
+    (or one vector, one matrix, one blob per camera) per step, or the steps name two laws."""
     n = len(datas)
     c = ServoStepColumns.FromString(b"".join(datas))
     first = ServoStepMsg.FromString(datas[0])
     a: dict[str, np.ndarray] = {}
+    blobs = _camera_blob_columns if first.HasField("n_cameras") else _stereo_blob_columns
+    if (_scalar_columns(a, c, n) and _vector_columns(a, c, first, n) and _matrix_columns(a, c, n)
+            and blobs(a, c, first, n) and len(c.law) == n and len(set(c.law)) <= 1):
+        return a, first.law
+    return None
+
+
+def _scalar_columns(a: dict[str, np.ndarray], c: ServoStepColumns, n: int) -> bool:
     for name, dtype in _SCALARS.items():
         col = np.array(getattr(c, name), dtype=dtype)
         if len(col) != n:
-            return None
+            return False
         a[name] = col
+    return True
+
+
+def _vector_columns(a: dict[str, np.ndarray], c: ServoStepColumns, first: ServoStepMsg, n: int) -> bool:
+    """The vectors, each as wide as the first step's; ``v_jla`` (6) in every step or in none."""
     for name in VECTOR_FIELDS:
         col = np.array(getattr(c, name), dtype=float)
         width = len(getattr(first, name))
         if len(col) != n * width:
-            return None
+            return False
         a[name] = col.reshape(n, width)
     jla = np.array(c.v_jla, dtype=float)
     if len(jla) not in (0, 6 * n):
-        return None
+        return False
     if len(jla):
         a["v_jla"] = jla.reshape(n, 6)
+    return True
+
+
+def _matrix_columns(a: dict[str, np.ndarray], c: ServoStepColumns, n: int) -> bool:
     for name in MATRIX_FIELDS:
         m = getattr(c, name)
         rows, cols = np.array(m.rows, dtype=np.int64), np.array(m.cols, dtype=np.int64)
         data = np.array(m.data, dtype=float)
         if len(rows) != n or len(cols) != n or len(data) != int(np.sum(rows * cols)):
-            return None
+            return False
         a[name] = _stack_matrices(data, rows, cols)
-    if first.HasField("n_cameras"):
-        n_cam = first.n_cameras
-        per = len(first.blobs)
-        if (n_cam == 0 or per % n_cam or len(c.n_cameras) != n or bool(np.any(np.asarray(c.n_cameras) != n_cam))
-                or any(len(getattr(c.blobs, fld)) != n * per for fld in (*BLOB_FIELDS, "reason"))):
-            return None
-        _blobs_of_cameras(a, lambda fld: getattr(c.blobs, fld), n, per // n_cam, n_cam)
-        laws = set(c.law)
-        if len(c.law) != n or len(laws) > 1:
-            return None
-        return a, first.law
+    return True
+
+
+def _camera_blob_columns(a: dict[str, np.ndarray], c: ServoStepColumns, first: ServoStepMsg, n: int) -> bool:
+    """A rig of 1, 3 or 4 cameras: ``blobs``, the same cameras and markers in every step."""
+    n_cam = first.n_cameras
+    per = len(first.blobs)
+    if (n_cam == 0 or per % n_cam or len(c.n_cameras) != n or bool(np.any(np.asarray(c.n_cameras) != n_cam))
+            or any(len(getattr(c.blobs, fld)) != n * per for fld in (*BLOB_FIELDS, "reason"))):
+        return False
+    _blobs_of_cameras(a, lambda fld: getattr(c.blobs, fld), n, per // n_cam, n_cam)
+    return True
+
+
+def _stereo_blob_columns(a: dict[str, np.ndarray], c: ServoStepColumns, first: ServoStepMsg, n: int) -> bool:
+    """A stereo rig: ``blob_left``, ``blob_right`` and the further markers' ``blobs_left``,
+    ``blobs_right`` (as many in every step as in the first)."""
     for blob in (c.blob_left, c.blob_right):
-        for fld in BLOB_FIELDS:
-            if len(getattr(blob, fld)) != n:
-                return None
-        if len(blob.reason) != n:
-            return None
+        if any(len(getattr(blob, fld)) != n for fld in (*BLOB_FIELDS, "reason")):
+            return False
     for fld in BLOB_FIELDS:
         dtype = bool if fld == "valid" else float
         a[f"blob_{fld}"] = np.stack([np.array(getattr(c.blob_left, fld), dtype=dtype),
@@ -88,15 +113,13 @@ def _decode_columns(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str] | N
     if extra:
         for blob in (c.blobs_left, c.blobs_right):
             if any(len(getattr(blob, fld)) != n * extra for fld in (*BLOB_FIELDS, "reason")):
-                return None
+                return False
         _stack_markers(a, lambda fld, side: getattr(c.blobs_left if side == 0 else c.blobs_right, fld), n, extra)
-    laws = set(c.law)
-    if len(c.law) != n or len(laws) > 1:
-        return None
-    return a, first.law
+    return True
 
 
-def _blobs_of_cameras(a: dict[str, np.ndarray], column, n: int, k: int, n_cam: int) -> None:
+def _blobs_of_cameras(a: dict[str, np.ndarray], column: Callable[[str], Iterable[Any]], n: int, k: int,
+                      n_cam: int) -> None:
     """``blob_<field>`` (n, N) and, with k > 1 markers, ``markers_<field>`` (n, k, N) from the
     ``blobs`` field of a rig of 1, 3 or 4 cameras: ``column(field)`` holds n * k * N values,
     step-major, then marker, then camera."""
@@ -108,7 +131,7 @@ def _blobs_of_cameras(a: dict[str, np.ndarray], column, n: int, k: int, n_cam: i
             a[f"markers_{fld}"] = every
 
 
-def _stack_markers(a: dict[str, np.ndarray], column, n: int, extra: int) -> None:
+def _stack_markers(a: dict[str, np.ndarray], column: Callable[[str, int], Iterable[Any]], n: int, extra: int) -> None:
     """``markers_<field>`` (n, k, 2): marker 0 from ``blob_<field>``, markers 1..k-1 from
     ``column(field, side)`` (n * (k - 1) values per side, step-major)."""
     for fld in (*BLOB_FIELDS, "reason"):
@@ -135,21 +158,42 @@ def _stack_matrices(data: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.
 
 
 def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
-    n = len(datas)
+    """Step by step: a scalar a step left out is NaN (0 or False for integers and flags), a vector
+    padded with NaN to the widest step's; the steps must agree on their cameras, markers and law."""
     msgs = [ServoStepMsg.FromString(d) for d in datas]
     a: dict[str, np.ndarray] = {}
+    _scalars_each(a, msgs)
+    _vectors_each(a, msgs)
+    _matrices_each(a, msgs)
+    if msgs and msgs[0].HasField("n_cameras"):
+        _camera_blobs_each(a, msgs)
+    else:
+        _stereo_blobs_each(a, msgs)
+    laws = {m.law for m in msgs}
+    if len(laws) > 1:
+        raise LogError(f"the steps of one run have different laws: {sorted(laws)}")
+    return a, (msgs[0].law if msgs else "")
+
+
+def _scalars_each(a: dict[str, np.ndarray], msgs: list[ServoStepMsg]) -> None:
     for name, dtype in _SCALARS.items():
         default = np.nan if dtype is float else 0
         a[name] = np.array([getattr(m, name) if m.HasField(name) else default for m in msgs], dtype=dtype)
+
+
+def _vectors_each(a: dict[str, np.ndarray], msgs: list[ServoStepMsg]) -> None:
     for name in VECTOR_FIELDS:
         width = max((len(getattr(m, name)) for m in msgs), default=0)
-        col = np.full((n, width), np.nan)
+        col = np.full((len(msgs), width), np.nan)
         for i, m in enumerate(msgs):
             v = getattr(m, name)
             col[i, :len(v)] = v
         a[name] = col
     if any(len(m.v_jla) for m in msgs):
         a["v_jla"] = np.array([list(m.v_jla) if len(m.v_jla) == 6 else [np.nan] * 6 for m in msgs], dtype=float)
+
+
+def _matrices_each(a: dict[str, np.ndarray], msgs: list[ServoStepMsg]) -> None:
     for name in MATRIX_FIELDS:
         mats = [getattr(m, name) for m in msgs]
         rows = np.array([x.rows for x in mats], dtype=np.int64)
@@ -158,16 +202,19 @@ def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
         if len(data) != int(np.sum(rows * cols)):
             raise LogError(f"a {name} matrix does not match its rows x cols")
         a[name] = _stack_matrices(data, rows, cols)
-    if msgs and msgs[0].HasField("n_cameras"):
-        n_cam = msgs[0].n_cameras
-        per = len(msgs[0].blobs)
-        if n_cam == 0 or per % n_cam or any(m.n_cameras != n_cam or len(m.blobs) != per for m in msgs):
-            raise LogError("the steps of one run have different numbers of cameras or markers")
-        _blobs_of_cameras(a, lambda fld: [getattr(b, fld) for m in msgs for b in m.blobs], n, per // n_cam, n_cam)
-        laws = {m.law for m in msgs}
-        if len(laws) > 1:
-            raise LogError(f"the steps of one run have different laws: {sorted(laws)}")
-        return a, msgs[0].law
+
+
+def _camera_blobs_each(a: dict[str, np.ndarray], msgs: list[ServoStepMsg]) -> None:
+    n_cam = msgs[0].n_cameras
+    per = len(msgs[0].blobs)
+    if n_cam == 0 or per % n_cam or any(m.n_cameras != n_cam or len(m.blobs) != per for m in msgs):
+        raise LogError("the steps of one run have different numbers of cameras or markers")
+    _blobs_of_cameras(a, lambda fld: [getattr(b, fld) for m in msgs for b in m.blobs], len(msgs), per // n_cam,
+                      n_cam)
+
+
+def _stereo_blobs_each(a: dict[str, np.ndarray], msgs: list[ServoStepMsg]) -> None:
+    n = len(msgs)
     for fld in BLOB_FIELDS:
         dtype = bool if fld == "valid" else float
         default = False if fld == "valid" else np.nan
@@ -181,7 +228,3 @@ def _decode_each(datas: list[bytes]) -> tuple[dict[str, np.ndarray], str]:
             raise LogError("the steps of one run have different numbers of markers")
         _stack_markers(a, lambda fld, side: [getattr(b, fld) for m in msgs
                                              for b in (m.blobs_left if side == 0 else m.blobs_right)], n, extra)
-    laws = {m.law for m in msgs}
-    if len(laws) > 1:
-        raise LogError(f"the steps of one run have different laws: {sorted(laws)}")
-    return a, (msgs[0].law if msgs else "")
