@@ -26,7 +26,7 @@ _EXPORTS = {
     "ServoCommand": "vslog.control", "OrbitTask": "vslog.control", "make_law": "vslog.control",
     "resolve_law": "vslog.control",
     "Observation": "vslog.step", "ServoStep": "vslog.step", "BlobStats": "vslog.step", "Phase": "vslog.step",
-    "RunSink": "vslog.sink", "MemorySink": "vslog.sink",
+    "RunSink": "vslog.sink", "MemorySink": "vslog.sink", "RunMetadata": "vslog.run_metadata",
     "Scenario": "vslog.scenario", "load_scenario": "vslog.scenario",
     "McapSink": "vslog.log", "read_run": "vslog.log", "RunLog": "vslog.log",
     "loop_metadata": "vslog.loop", "loop_step": "vslog.loop",
@@ -34,7 +34,7 @@ _EXPORTS = {
 }
 
 __all__ = ["BlobStats", "McapSink", "MemorySink", "Observation", "OrbitTask", "Phase", "PinholeCamera",
-           "RealStereoLaw", "RunLog", "RunSink", "Scenario", "ServoCommand", "ServoLaw", "ServoStep",
+           "RealStereoLaw", "RunLog", "RunMetadata", "RunSink", "Scenario", "ServoCommand", "ServoLaw", "ServoStep",
            "StackedMonoLaw", "StereoRig", "__version__", "load_scenario", "loop_metadata", "loop_step", "make_law",
            "read_run", "read_runs", "replay_run", "resolve_law"]
 
@@ -53,6 +53,7 @@ if TYPE_CHECKING:
     from .loop import loop_metadata, loop_step
     from .model import PinholeCamera, StereoRig
     from .replay import replay_run
+    from .run_metadata import RunMetadata
     from .scenario import Scenario, load_scenario
     from .sink import MemorySink, RunSink
     from .step import BlobStats, Observation, Phase, ServoStep

@@ -15,17 +15,19 @@ from __future__ import annotations
 import platform
 import sys
 from collections.abc import Sequence
+from typing import Any, cast
 
 import numpy as np
 
 from . import __version__
 from .control import OrbitTask, ServoCommand, ServoLaw, depth_value
 from .control.registry import law_ref_of
+from .run_metadata import RunMetadata
 from .step import BlobStats, Observation, Phase, ServoStep
 
 
 def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary_steps: int = 0,
-                  secondary: OrbitTask | None = None, name: str = "own loop", **extra) -> dict:
+                  secondary: OrbitTask | None = None, name: str = "own loop", **extra: Any) -> RunMetadata:
     """The ``vslog.run`` metadata of a loop running ``law`` every ``dt`` seconds: the nominal rig,
     the law's spec, options and controller, the phases (``positioning_steps`` then
     ``secondary_steps`` with the secondary task ``secondary``; None: none). ``name`` names the
@@ -34,7 +36,7 @@ def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary
         raise ValueError(f"dt must be a number of seconds > 0, got {dt!r}")
     task = secondary if secondary is not None else OrbitTask(0.0, 0.0)
     ref = law_ref_of(type(law))
-    meta = {
+    known: RunMetadata = {
         "law": law.name,
         "scenario": {"name": name},
         "backend": {"name": "own loop"},
@@ -48,10 +50,12 @@ def loop_metadata(law: ServoLaw, *, dt: float, positioning_steps: int, secondary
         "python": platform.python_version(),
         "numpy": np.__version__,
         "command_line": list(sys.argv),
-        **extra,
     }
-    if ref.metadata() is not None:
-        meta["law_plugin"] = ref.metadata()
+    # the caller's keys, unchecked: what it adds is its own (RunMetadata's keys, or others a reader keeps)
+    meta = cast(RunMetadata, {**known, **extra})
+    plugin = ref.metadata()
+    if plugin is not None:
+        meta["law_plugin"] = plugin
     return meta
 
 

@@ -20,13 +20,14 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from . import __version__, defaults
 from .errors import BadInput
 from .model import StereoRig
+from .run_metadata import ReplayRecord, RunMetadata
 
 #: The law options a replay takes from the log unless given (the names of ``ExperimentConfig``).
 OPTIONS = ("lam", "gamma", "interaction", "depth", "s_star", "projector", "projector_switch", "pinv_threshold")
@@ -238,14 +239,16 @@ def _commands(law, a: dict[str, np.ndarray], p_true: np.ndarray, imported: bool)
     return out
 
 
-def _metadata(meta: dict, law, ref, opts: dict, given: dict, source: Path, source_law: str, imported: bool,
-              command_line: list[str] | None) -> dict:
+def _metadata(meta: dict[str, Any], law, ref, opts: dict, given: dict, source: Path, source_law: str,
+              imported: bool, command_line: list[str] | None) -> RunMetadata:
     """The replay's run metadata: the source's (its scenario, rigs, backend, target), with the
     law, its options and controller, and the ``replay`` record."""
     from .control import depth_value
     from .control.registry import file_sha256
 
-    out = {k: v for k, v in meta.items() if k not in ("law_plugin", "imported", "log", "versions", "command_line")}
+    # the source's record as its writer wrote it (the reader checked the keys the commands use)
+    out = cast(RunMetadata, {k: v for k, v in meta.items()
+                             if k not in ("law_plugin", "imported", "log", "versions", "command_line")})
     cfg = dict(meta.get("config") or {})
     cfg.update({"law": ref.spec, "lambda": law.lam, "gamma": law.gamma, "interaction": law.interaction.value,
                 "depth": depth_value(law.depth), "s_star": law.s_star.tolist()})
@@ -257,15 +260,18 @@ def _metadata(meta: dict, law, ref, opts: dict, given: dict, source: Path, sourc
         cfg["pinv_threshold"] = law.rtol
     if imported:  # the recording's secondary task is unknown: the replay has none
         cfg["secondary"] = {"amplitude_m": [0.0, 0.0], "omega_rad_s": list(defaults.ORBIT_OMEGA_RAD_S)}
-    out.update(law=ref.name, config=cfg, controller=law.describe(), vslog_version=__version__,
-               command_line=list(sys.argv if command_line is None else command_line))
-    if ref.metadata() is not None:
-        out["law_plugin"] = ref.metadata()
-    out["replay"] = {
+    out.update({"law": ref.name, "config": cfg, "controller": law.describe(), "vslog_version": __version__,
+                "command_line": list(sys.argv if command_line is None else command_line)})
+    plugin = ref.metadata()
+    if plugin is not None:
+        out["law_plugin"] = plugin
+    replay: ReplayRecord = {
         "source": str(source.resolve()), "source_sha256": file_sha256(source), "source_law": source_law,
         "source_imported": imported, "closed_loop": False,
         "overridden": sorted(k for k in OPTIONS if given.get(k) is not None),
-        **({"source_imported_record": meta["imported"]} if imported else {}),
     }
+    if imported:
+        replay["source_imported_record"] = meta["imported"]
+    out["replay"] = replay
     return out
 

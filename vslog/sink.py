@@ -1,8 +1,9 @@
 """Where a run's steps go: the MCAP log, the live Rerun stream, or memory (tests, summaries).
 
-The experiment loop calls ``begin`` once with the run metadata, ``write_step`` at every
-iteration with the controller's record and the backend's observation, ``event`` for phase
-changes and lost features, and ``end`` with the run summary.
+The experiment loop calls ``begin`` once with the run metadata (a
+:class:`vslog.run_metadata.RunMetadata`), ``write_step`` at every iteration with the
+controller's record and the backend's observation, ``event`` for phase changes and lost
+features, and ``end`` with the run summary.
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
+from .run_metadata import RunMetadata
 from .step import Observation, ServoStep
 
 
 @runtime_checkable
 class RunSink(Protocol):
-    def begin(self, metadata: dict) -> None: ...
+    def begin(self, metadata: RunMetadata) -> None: ...
 
     def write_step(self, step: ServoStep, obs: Observation) -> None: ...
 
@@ -36,13 +38,13 @@ class MemorySink:
     """Keeps the whole run in memory (without images unless asked)."""
 
     keep_images: bool = False
-    metadata: dict = field(default_factory=dict)
+    metadata: RunMetadata = field(default_factory=RunMetadata)
     steps: list[ServoStep] = field(default_factory=list)
     observations: list[Observation] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
 
-    def begin(self, metadata: dict) -> None:
+    def begin(self, metadata: RunMetadata) -> None:
         self.metadata = metadata
 
     def write_step(self, step: ServoStep, obs: Observation) -> None:

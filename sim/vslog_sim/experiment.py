@@ -37,6 +37,7 @@ from vslog.control.stop import StopRule
 from vslog.errors import InvalidValue
 from vslog.loop import servo_step
 from vslog.model import pinv
+from vslog.run_metadata import RunMetadata
 from vslog.scenario import Scenario
 from vslog.sink import MemorySink, RunSink
 from vslog.step import Observation, Phase, ServoStep
@@ -216,12 +217,12 @@ class RunResult:
 
 
 def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend, law: ServoLaw,
-                 command_line: list[str] | None = None, law_ref: LawRef | None = None) -> dict:
+                 command_line: list[str] | None = None, law_ref: LawRef | None = None) -> RunMetadata:
     """What the ``vslog.run`` metadata record holds (``target``: only for a target other than
     the shipped one-point ``point``, so that one-point logs stay as they were; ``law_plugin``:
     only for a law that is not built in, :meth:`vslog.control.registry.LawRef.metadata`).
     ``law_ref``: how the law was named (default: the config's law)."""
-    meta = {
+    meta: RunMetadata = {
         "law": law.name,
         "seed": config.seed,
         "vslog_version": vslog.__version__,
@@ -285,7 +286,7 @@ def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoC
 
 def run_experiment(backend: Backend, scenario: Scenario, config: ExperimentConfig,
                    sinks: Sequence[RunSink] = (), *, progress=None, command_line: list[str] | None = None,
-                   stop=None, keep_steps: bool = True, extra_metadata: dict | None = None,
+                   stop=None, keep_steps: bool = True, extra_metadata: RunMetadata | None = None,
                    law: ServoLaw | None = None) -> RunResult:
     """Run positioning then the secondary task; every step goes to each sink (and to memory
     with ``keep_steps``; without it the run's memory stays flat: only the summary accumulates).

@@ -20,6 +20,7 @@ import numpy as np
 from vslog.control import AdaptiveGain
 from vslog.control.law import RealStereoLaw, ServoLaw
 from vslog.model import StereoRig, kernel, numerical_rank, pinv, singular_values, transform_points
+from vslog.run_metadata import RunMetadata
 from vslog.scenario import Scenario
 from vslog.step import Phase
 
@@ -155,7 +156,7 @@ class BatchResult:
             A[f"blob_{name}"] = np.where(blob_n, val, lost)  # BlobStats.lost: area 0, the rest NaN
         return A
 
-    def metadata(self, b: int, command_line: list[str] | None = None) -> dict:
+    def metadata(self, b: int, command_line: list[str] | None = None) -> RunMetadata:
         """Run ``b``'s ``vslog.run`` metadata record, as the single run writes it."""
         r = self.runs[b]
         backend = KinematicBackend(r.scenario, feature_noise_px=r.feature_noise_px)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vslog.defaults import LAST_N_STEPS
+from vslog.run_metadata import RunMetadata
 from vslog.step import Observation, Phase, ServoStep
 
 
@@ -50,7 +51,7 @@ class SummarySink:
         self.steps = 0
         self._phases: dict[Phase, _PhaseStats] = {}
 
-    def begin(self, metadata: dict) -> None:
+    def begin(self, metadata: RunMetadata) -> None:
         pass
 
     def write_step(self, step: ServoStep, obs: Observation | None = None) -> None:

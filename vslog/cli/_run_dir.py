@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from vslog.errors import BadInput
+from vslog.run_metadata import RunMetadata
 
 LOCK_NAME = ".vslog.lock"
 PARTIAL_SUFFIX = ".partial.mcap"
@@ -71,7 +72,7 @@ class PublishOnEnd:
     def __init__(self, sink, final: Path) -> None:
         self.sink, self.final = sink, final
 
-    def begin(self, metadata: dict) -> None:
+    def begin(self, metadata: RunMetadata) -> None:
         self.sink.begin(metadata)
 
     def write_step(self, step, obs) -> None:

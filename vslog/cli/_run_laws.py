@@ -7,6 +7,7 @@ import contextlib
 from pathlib import Path
 
 from vslog.cli._backends import make_backend
+from vslog.run_metadata import RunMetadata
 
 
 class LogWriteFailed(Exception):
@@ -75,7 +76,8 @@ def run_laws(args: argparse.Namespace, scenario, configs, paths: dict[str, Path]
                                feature=getattr(args, "feature", "centroid"), period=getattr(args, "period", None),
                                integration=getattr(args, "integration", "exact"),
                                e_T_object=None if setup is None else setup.e_T_object)
-    extra_metadata = None if setup is None or setup.experiment is None else {"experiment": setup.experiment}
+    extra_metadata: RunMetadata | None = (None if setup is None or setup.experiment is None
+                                          else {"experiment": setup.experiment})
     results = []
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),

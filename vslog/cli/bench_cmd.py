@@ -37,6 +37,7 @@ from pathlib import Path
 from vslog.cli._backends import BACKENDS, require_backend
 from vslog.defaults import POSITIONING_STEPS
 from vslog.errors import BadInput, InvalidValue
+from vslog.run_metadata import RunMetadata
 
 #: Stages and where they run, for the table: (stage, thread, indent).
 ROBOSUITE_ROWS = (
@@ -103,7 +104,7 @@ class _FirstIteration:
         self.t: float | None = None
         self.cpu: float | None = None
 
-    def begin(self, metadata: dict) -> None:
+    def begin(self, metadata: RunMetadata) -> None:
         self.t = time.perf_counter()
         self.cpu = time.process_time()
 

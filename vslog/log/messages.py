@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -190,6 +191,6 @@ def _json_default(x: Any) -> Any:
     raise TypeError(f"metadata value of type {type(x).__name__} is not JSON-serializable")
 
 
-def encode_metadata(d: dict) -> dict[str, str]:
+def encode_metadata(d: Mapping[str, Any]) -> dict[str, str]:
     """MCAP metadata is string -> string: one key per top-level entry, values JSON-encoded."""
     return {str(k): json.dumps(v, default=_json_default, allow_nan=True) for k, v in d.items()}

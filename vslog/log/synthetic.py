@@ -3,10 +3,12 @@ benchmarks (no simulator needed). The values are arbitrary but deterministic per
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import os
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from vslog.run_metadata import RunMetadata
 from vslog.step import BlobStats, Observation, Phase, ServoStep
 
 
@@ -78,7 +80,7 @@ def synthetic_run(n: int, *, law: str = "real_stereo", with_images: bool = False
         yield synthetic_step(i, law=law, rng=rng, images=frames[i % 4] if frames else None)
 
 
-def synthetic_metadata(law: str = "real_stereo") -> dict:
+def synthetic_metadata(law: str = "real_stereo") -> RunMetadata:
     """Run metadata shaped like the runner's (rigs as ``StereoRig.to_dict()``)."""
     from vslog.model import StereoRig
 
@@ -91,7 +93,9 @@ def synthetic_metadata(law: str = "real_stereo") -> dict:
             "command_line": ["vslog", "run", "--law", law], "vslog_version": "test"}
 
 
-def write_synthetic_log(path, n: int, *, metadata: dict | None = None, law: str = "real_stereo", edit=None):
+def write_synthetic_log(path: str | os.PathLike, n: int, *, metadata: RunMetadata | None = None,
+                        law: str = "real_stereo",
+                        edit: Callable[[ServoStep], None] | None = None) -> str | os.PathLike:
     """A closed run log of ``n`` synthetic steps at ``path`` (metadata: :func:`synthetic_metadata`
     unless given); ``edit(step)``, if given, may change each step before it is written."""
     from .writer import McapSink

@@ -28,6 +28,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from vslog.run_metadata import RunMetadata
 from vslog.step import VECTOR_FIELDS, Observation, ServoStep
 
 from ._lane_writer import LaneWriter
@@ -169,11 +170,13 @@ class McapSink:
         self._last_flush_ns: int | None = None
 
     # -- RunSink --------------------------------------------------------------------------
-    def begin(self, metadata: dict) -> None:
-        """Open the file, write the header, schemas, channels and the ``vslog.run`` metadata."""
+    def begin(self, metadata: RunMetadata) -> None:
+        """Open the file, write the header, schemas, channels and the ``vslog.run`` metadata:
+        ``metadata`` with the writer's ``log`` settings, and ``versions`` and ``command_line``
+        unless given. Its rigs (``nominal_rig``, else ``true_rig``) name the cameras."""
         if self._writer is not None:
             raise RuntimeError("McapSink.begin() called twice")
-        meta = dict(metadata)
+        meta: RunMetadata = {**metadata}
         meta.setdefault("versions", versions())
         meta.setdefault("command_line", list(sys.argv))
         meta["log"] = {"format_version": FORMAT_VERSION, "image_every": self.image_every,
@@ -352,12 +355,12 @@ class McapSink:
         self.stats.max_queue = max(self.stats.max_queue, self._queue.qsize())
 
     @staticmethod
-    def _rigs_from(meta: dict) -> dict[str, Any]:
+    def _rigs_from(meta: RunMetadata) -> dict[str, Any]:
         from vslog.model import Rig
 
         rigs = {}
-        for kind, key in (("nominal", "nominal_rig"), ("true", "true_rig")):
-            d = meta.get(key)
+        for kind, key, d in (("nominal", "nominal_rig", meta.get("nominal_rig")),
+                             ("true", "true_rig", meta.get("true_rig"))):
             if isinstance(d, dict):
                 try:
                     rigs[kind] = Rig.from_dict(d)

@@ -37,15 +37,20 @@ import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vslog.errors import BadInput, InvalidValue
+from vslog.run_metadata import ImportedFrames, RunMetadata
 from vslog.step import BlobStats, Observation, Phase, ServoStep
 
 from . import messages as rm
 from .topics import Topics
+
+if TYPE_CHECKING:
+    from vslog.control.registry import LawRef
+    from vslog.model import StereoRig
 
 SIDES = ("left", "right")
 #: The largest frame imported (pixels, 8192 x 8192): decoding one and finding its blob holds about
@@ -207,7 +212,7 @@ def _frame(msg, conn, k: int, bag: Path, size: tuple[int, int]) -> np.ndarray | 
 class ImportResult:
     path: Path
     steps: int
-    counts: dict
+    counts: ImportedFrames
 
 
 def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLike, *, law: str | None = None,
@@ -227,14 +232,47 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
 
     Any other bad input (the bag, its messages, the output directory) is
     :class:`vslog.errors.BadInput`."""
-    from vslog.log import McapSink, RunExists
+    from vslog.log import McapSink
+    from vslog.log.rosbag2_reader import open_bag
 
     bag = Path(bag)
+    exp = _experiment(topics, law, s_star, positioning_s)
+    out = _output(Path(out_dir), exp.law_ref.name, force)
+    reader = open_bag(bag)
+    try:
+        topics.check_bag({t: info.msgtype for t, info in reader.topics.items()})
+        infos = _camera_infos(reader, bag, topics)
+        rig = rm.rig_from_camera_infos(infos["left"], infos["right"], topics.baseline, str(bag))
+        sc, ticker = _first_pass(reader, bag, topics, infos, images, progress)
+        pairs = _pairs(sc, bag, topics)
+        steps = _steps(sc, topics, rig, exp.law_ref, np.asarray(exp.s_star, dtype=float), exp.positioning_s,
+                       pairs.left, pairs.right, pairs.t, pairs.v_cmd)
+        meta = _metadata(bag, topics, rig, exp, pairs, steps)
+        _write(out, meta, steps, sc, reader, bag, topics, pairs.left, pairs.right, images, ticker, McapSink)
+        ticker.finish()
+        return ImportResult(out, len(steps), pairs.counts)
+    finally:
+        reader.close()
+
+
+@dataclass(frozen=True)
+class _Experiment:
+    """What ran: the law, the desired features (px) and where the secondary phase starts (s)."""
+
+    law_ref: LawRef
+    s_star: tuple[float, ...]
+    positioning_s: float
+
+
+def _experiment(topics: Topics, law: str | None, s_star: tuple[float, ...] | None,
+                positioning_s: float | None) -> _Experiment:
+    """The arguments of :func:`import_bag`, else ``topics``'s ``[experiment]`` values, checked:
+    :class:`vslog.errors.InvalidValue` naming the parameter that is missing or bad."""
+    from vslog.control import resolve_law
+
     law = law or topics.law
     if law is None:
         raise InvalidValue("law", f"is not given, and {topics.source} has no [experiment] law")
-    from vslog.control import resolve_law
-
     law_ref = resolve_law(law)  # InvalidValue("law", ...) naming it
     star = s_star if s_star is not None else topics.s_star
     if star is None:
@@ -248,88 +286,112 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
                            "(where the secondary phase starts; a large value: positioning only)")
     if not pos_s >= 0:
         raise InvalidValue("positioning_s", f"must be >= 0, got {pos_s!r}")
-    out_dir = Path(out_dir)
-    out = out_dir / f"{law_ref.name}.mcap"
+    return _Experiment(law_ref, tuple(star), float(pos_s))
+
+
+def _output(out_dir: Path, name: str, force: bool) -> Path:
+    """``out_dir/<name>.mcap``, checked before the passes over the bag: not there (unless
+    ``force``), not a directory, in a directory that is (or can be made) writable."""
+    out = out_dir / f"{name}.mcap"
     if out.exists() and not force:
+        from vslog.log import RunExists
+
         raise RunExists(out)
     if out.is_dir():
         raise BadInput(f"{out} is a directory")
-    _check_out_dir(out_dir)  # now, before the passes; it is created only when the log is written
+    _check_out_dir(out_dir)  # it is created only when the log is written
+    return out
 
-    from vslog.log.rosbag2_reader import open_bag
 
-    reader = open_bag(bag)
-    try:
-        bag_topics = {t: info.msgtype for t, info in reader.topics.items()}
-        topics.check_bag(bag_topics)
-        infos = _camera_infos(reader, bag, topics)
-        rig = rm.rig_from_camera_infos(infos["left"], infos["right"], topics.baseline, str(bag))
-        # pass 1 reads every configured topic but the camera infos (only their first message counts)
-        role_of = {topic: role for role, topic in topics.topics.items() if not role.endswith("_camera_info")}
-        conns = [c for c in reader.connections if c.topic in role_of]
-        n_images = sum(c.msgcount for c in conns if role_of[c.topic].endswith("_image"))
-        ticker = _Ticker(progress, sum(c.msgcount for c in conns) + (n_images if images else 0))
-        sc = _scan(reader, bag, topics, conns, role_of, infos, ticker)
-        for side in SIDES:
-            if not sc.frames[side]:
-                skipped = sc.undecodable[side]
-                raise BadInput(f"{bag}: no decodable image on {topics.topics[side + '_image']}"
-                               + (f" ({skipped} frames without pixels, or not PNG or JPEG, or damaged)"
-                                  if skipped else ""))
-        if not sc.twist_t:
-            raise BadInput(f"{bag}: no twist message on {topics.topics['twist']}")
-        t_l = np.array([f.stamp for f in sc.frames["left"]], dtype=np.int64)
-        t_r = np.array([f.stamp for f in sc.frames["right"]], dtype=np.int64)
-        pairing = pair_frames(t_l, t_r)
-        if not pairing.left.size:
-            raise BadInput(f"{bag}: no left/right frame pairs: {t_l.size} left and {t_r.size} right frames, "
-                           "none within half a frame period of each other (stamps from different clocks?)")
-        t_pair = np.maximum(t_l[pairing.left], t_r[pairing.right])
-        order = np.argsort(t_pair, kind="stable")
-        li, ri, t_pair = pairing.left[order], pairing.right[order], t_pair[order]
-        tw_t = np.array(sc.twist_t, dtype=np.int64)
-        tw_order = np.argsort(tw_t, kind="stable")
-        tw_t, tw_v = tw_t[tw_order], np.array(sc.twist_v)[tw_order]
-        k_tw = np.searchsorted(tw_t, t_pair, side="right") - 1
-        before = int(np.sum(k_tw < 0))
-        keep = k_tw >= 0
-        if not keep.any():
-            raise BadInput(f"{bag}: every frame pair comes before the first twist on {topics.topics['twist']}")
-        li, ri, t_pair, k_tw = li[keep], ri[keep], t_pair[keep], k_tw[keep]
-        counts = {"left_frames": int(t_l.size), "right_frames": int(t_r.size), "pairs_used": int(t_pair.size),
-                  "left_dropped": pairing.dropped_left, "right_dropped": pairing.dropped_right,
-                  "pairs_before_first_twist": before, "undecodable_left": sc.undecodable["left"],
-                  "undecodable_right": sc.undecodable["right"], "twists": len(sc.twist_t),
-                  "measured_twists": len(sc.meas_t), "joint_states": len(sc.joint_t)}
-        steps = _steps(sc, topics, rig, law_ref, np.asarray(star, dtype=float), float(pos_s), li, ri, t_pair,
-                       tw_v[k_tw])
-        period_s = pairing.period_ns / 1e9
-        dt = (float(np.median(np.diff(t_pair))) / 1e9 if t_pair.size > 1
-              else (period_s if np.isfinite(period_s) else 0.0))
-        n_pos = int(sum(s.phase == Phase.POSITIONING for s in steps))
-        meta = {
-            "law": law_ref.name,
-            "seed": None,
-            "backend": {"name": "imported", "bag": str(bag)},
-            "scenario": {"name": "imported"},
-            "nominal_rig": rig.to_dict(),
-            "config": {"law": law_ref.spec, "s_star": [float(x) for x in star], "lambda": topics.lam,
-                       "gamma": topics.gamma,
-                       "interaction": topics.interaction, "depth": "estimated", "dt": dt,
-                       "positioning_steps": n_pos, "secondary_steps": len(steps) - n_pos,
-                       "positioning_s": float(pos_s)},
-            "imported": {"source_bag": str(bag.resolve()), "topics": dict(topics.topics), "ground_truth": False,
-                         "frames": counts, "frame_period_s": period_s if np.isfinite(period_s) else None,
-                         "first_pair_stamp_ns": int(t_pair[0]),
-                         "blob_hsv": topics.detector.hsv.__dict__, "blob_min_area": topics.detector.min_area},
-        }
-        if law_ref.metadata() is not None:
-            meta["law_plugin"] = law_ref.metadata()
-        _write(out, meta, steps, sc, reader, bag, topics, li, ri, images, ticker, McapSink)
-        ticker.finish()
-        return ImportResult(out, len(steps), counts)
-    finally:
-        reader.close()
+def _first_pass(reader: Any, bag: Path, topics: Topics, infos: dict[str, Any], images: bool,
+                progress: Callable[[int, int], None] | None) -> tuple[_Scan, _Ticker]:
+    """Pass 1 over every configured topic but the camera infos (only their first message
+    counts), and the ticker that counts both passes' messages."""
+    role_of = {topic: role for role, topic in topics.topics.items() if not role.endswith("_camera_info")}
+    conns = [c for c in reader.connections if c.topic in role_of]
+    n_images = sum(c.msgcount for c in conns if role_of[c.topic].endswith("_image"))
+    ticker = _Ticker(progress, sum(c.msgcount for c in conns) + (n_images if images else 0))
+    return _scan(reader, bag, topics, conns, role_of, infos, ticker), ticker
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    """The kept frame pairs in time order: their frames' indices (pass-1 order, per side), their
+    time (ns: the later stamp), the twist commanded at or before each, and what was counted."""
+
+    left: np.ndarray
+    right: np.ndarray
+    t: np.ndarray
+    v_cmd: np.ndarray
+    period_s: float  # the frame period (inf: one frame per camera)
+    counts: ImportedFrames
+
+
+def _pairs(sc: _Scan, bag: Path, topics: Topics) -> _Pairs:
+    """The frames paired by stamp (:func:`pair_frames`), each pair with its twist; the pairs
+    before the first twist dropped. BadInput when no pair is left."""
+    for side in SIDES:
+        if not sc.frames[side]:
+            skipped = sc.undecodable[side]
+            raise BadInput(f"{bag}: no decodable image on {topics.topics[side + '_image']}"
+                           + (f" ({skipped} frames without pixels, or not PNG or JPEG, or damaged)"
+                              if skipped else ""))
+    if not sc.twist_t:
+        raise BadInput(f"{bag}: no twist message on {topics.topics['twist']}")
+    t_l = np.array([f.stamp for f in sc.frames["left"]], dtype=np.int64)
+    t_r = np.array([f.stamp for f in sc.frames["right"]], dtype=np.int64)
+    pairing = pair_frames(t_l, t_r)
+    if not pairing.left.size:
+        raise BadInput(f"{bag}: no left/right frame pairs: {t_l.size} left and {t_r.size} right frames, "
+                       "none within half a frame period of each other (stamps from different clocks?)")
+    t_pair = np.maximum(t_l[pairing.left], t_r[pairing.right])
+    order = np.argsort(t_pair, kind="stable")
+    li, ri, t_pair = pairing.left[order], pairing.right[order], t_pair[order]
+    tw_t = np.array(sc.twist_t, dtype=np.int64)
+    tw_order = np.argsort(tw_t, kind="stable")
+    tw_t, tw_v = tw_t[tw_order], np.array(sc.twist_v)[tw_order]
+    k_tw = np.searchsorted(tw_t, t_pair, side="right") - 1
+    keep = k_tw >= 0
+    if not keep.any():
+        raise BadInput(f"{bag}: every frame pair comes before the first twist on {topics.topics['twist']}")
+    counts: ImportedFrames = {
+        "left_frames": int(t_l.size), "right_frames": int(t_r.size), "pairs_used": int(keep.sum()),
+        "left_dropped": pairing.dropped_left, "right_dropped": pairing.dropped_right,
+        "pairs_before_first_twist": int(np.sum(k_tw < 0)), "undecodable_left": sc.undecodable["left"],
+        "undecodable_right": sc.undecodable["right"], "twists": len(sc.twist_t), "measured_twists": len(sc.meas_t),
+        "joint_states": len(sc.joint_t)}
+    return _Pairs(li[keep], ri[keep], t_pair[keep], tw_v[k_tw[keep]], pairing.period_ns / 1e9, counts)
+
+
+def _metadata(bag: Path, topics: Topics, rig: StereoRig, exp: _Experiment, pairs: _Pairs,
+              steps: list[ServoStep]) -> RunMetadata:
+    """The imported run's ``vslog.run`` record: no seed, no true rig, the ``imported`` record;
+    ``dt`` the median step between pairs (the frame period with a single pair)."""
+    period_s = pairs.period_s
+    dt = (float(np.median(np.diff(pairs.t))) / 1e9 if pairs.t.size > 1
+          else (period_s if np.isfinite(period_s) else 0.0))
+    n_pos = int(sum(s.phase == Phase.POSITIONING for s in steps))
+    law_ref = exp.law_ref
+    meta: RunMetadata = {
+        "law": law_ref.name,
+        "seed": None,
+        "backend": {"name": "imported", "bag": str(bag)},
+        "scenario": {"name": "imported"},
+        "nominal_rig": rig.to_dict(),
+        "config": {"law": law_ref.spec, "s_star": [float(x) for x in exp.s_star], "lambda": topics.lam,
+                   "gamma": topics.gamma,
+                   "interaction": topics.interaction, "depth": "estimated", "dt": dt,
+                   "positioning_steps": n_pos, "secondary_steps": len(steps) - n_pos,
+                   "positioning_s": exp.positioning_s},
+        "imported": {"source_bag": str(bag.resolve()), "topics": dict(topics.topics), "ground_truth": False,
+                     "frames": pairs.counts, "frame_period_s": period_s if np.isfinite(period_s) else None,
+                     "first_pair_stamp_ns": int(pairs.t[0]),
+                     "blob_hsv": topics.detector.hsv.__dict__, "blob_min_area": topics.detector.min_area},
+    }
+    plugin = law_ref.metadata()
+    if plugin is not None:
+        meta["law_plugin"] = plugin
+    return meta
 
 
 def _scan(reader, bag: Path, topics: Topics, conns: list, role_of: dict, infos: dict[str, Any],
@@ -428,7 +490,7 @@ def _check_out_dir(out_dir: Path) -> None:
         raise BadInput(f"{out_dir}: the output directory is not writable")
 
 
-def _write(out: Path, meta: dict, steps: list[ServoStep], sc: _Scan, reader, bag: Path,
+def _write(out: Path, meta: RunMetadata, steps: list[ServoStep], sc: _Scan, reader, bag: Path,
            topics: Topics, li: np.ndarray, ri: np.ndarray, images: bool, ticker: _Ticker, McapSink) -> None:
     """Write the log to a temporary file next to ``out`` and move it in place when complete; on
     failure neither it nor the directories made for it are left."""

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from ..run_metadata import RunMetadata
 from ..step import Observation, ServoStep, steps_to_arrays
 from . import columns, layout
 from .destination import WebServer, note
@@ -123,7 +124,7 @@ class RerunSink:
         assert self.opened is not None, "begin() first"
         return self.opened.rec
 
-    def begin(self, metadata: dict) -> None:
+    def begin(self, metadata: RunMetadata) -> None:
         view = run_view(self.root, self.law, metadata)
         self._sizes, self._cameras, self._pps = view.image_sizes, view.cameras, view.principal_points
         self._trail = columns.TrailState(view.cameras)

@@ -6,8 +6,10 @@ from __future__ import annotations
 import json
 import os
 import uuid
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -112,7 +114,7 @@ def _transform(T: np.ndarray) -> rr.Transform3D:
     return rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3])
 
 
-def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_star: np.ndarray,
+def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: Mapping[str, Any], s_star: np.ndarray,
                series: tuple[layout.Series, ...]) -> None:
     """Everything of a run that does not change with time."""
     rec.log(f"/{root}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -174,7 +176,7 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: dict, s_s
     rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def run_view(root: str, law: str, metadata: dict, analysis: bool = False,
+def run_view(root: str, law: str, metadata: Mapping[str, Any], analysis: bool = False,
              y_ranges: dict[str, tuple[float, float]] | None = None) -> RunView:
     """The blueprint's view of a run, with the true cameras' image sizes. ``y_ranges`` (series
     path -> range, from the data: a replay) add to the fixed ranges (ranks)."""
