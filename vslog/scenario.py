@@ -170,7 +170,7 @@ def _stereo(d: dict, origin: str, table, numbers, number) -> tuple[StereoRig, St
     except ValueError as exc:
         raise ScenarioError(f"{origin}: nominal.{exc}") from None
     cams = table(d.get("true", {}), "true", TRUE_KEYS)
-    kwargs: dict[str, list[float] | None] = {}
+    kwargs: dict[str, Any] = {}  # StereoRig.perturbed's keywords (offsets, rotations; focal lengths or None)
     for side in TRUE_KEYS:
         c = table(cams.get(side, {}), f"true.{side}", CAMERA_KEYS)
         kwargs[f"{side}_offset_m"] = numbers(c.get("position_offset_m", [0, 0, 0]), 3,

@@ -93,7 +93,7 @@ def parse_gain(text: str | float) -> Gain:
         raise InvalidValue("gain", f"must be a number or adaptive:L0,LINF,SLOPE0, got {text!r}") from None
 
 
-def gain_from_config(lam, gain: dict | None) -> Gain:
+def gain_from_config(lam: float, gain: dict | None) -> Gain:
     """The gain a run's config describes: its ``gain`` table if adaptive, else ``lambda``."""
     if isinstance(gain, dict) and gain.get("kind") == "adaptive":
         return AdaptiveGain.from_dict(gain)

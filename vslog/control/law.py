@@ -22,6 +22,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import defaults
 from ..errors import InvalidValue
@@ -149,7 +150,7 @@ class _Linearization:
                    sv=sv, rank=rank, K=Vt[rank:].T)
 
 
-def _points(name: str, s, per_point: int = 4) -> np.ndarray:
+def _points(name: str, s: ArrayLike, per_point: int = 4) -> np.ndarray:
     s = as_float_array(name, s)
     if s.ndim != 1 or s.size == 0 or s.size % per_point:
         what = "u_l, v_l, u_r, v_r" if per_point == 4 else "u_0, v_0, ..., one pixel pair per camera"
@@ -175,10 +176,10 @@ class ServoLaw(ABC):
     #: the pixel laws' identity; they are then not computed at the current features).
     uses_point_jacobian: bool = True
 
-    def __init__(self, rig: Rig, s_star, *, lam: Gain = defaults.LAMBDA, gamma: float = defaults.GAMMA,
+    def __init__(self, rig: Rig, s_star: ArrayLike, *, lam: Gain = defaults.LAMBDA, gamma: float = defaults.GAMMA,
                  interaction: InteractionAt | str = InteractionAt.DESIRED,
                  depth: DepthSource | str | float = DepthSource.ESTIMATED, rtol: float = RTOL,
-                 p_star=None, projector: Projector | str = "classic") -> None:
+                 p_star: ArrayLike | None = None, projector: Projector | str = "classic") -> None:
         self.gain = lam if isinstance(lam, AdaptiveGain) else None
         lam_value = lam.at_zero if isinstance(lam, AdaptiveGain) else lam
         self.check_gains(lam_value, gamma)
@@ -286,7 +287,8 @@ class ServoLaw(ABC):
             L, W, S = 0.5 * (L + Ld), 0.5 * (W + Wd), 0.5 * (S + Sd)
         return _Linearization.of(L, W, S, self)
 
-    def command(self, s, v_sec: np.ndarray | None = None, p_e_true: np.ndarray | None = None) -> ServoCommand:
+    def command(self, s: ArrayLike, v_sec: np.ndarray | None = None,
+                p_e_true: np.ndarray | None = None) -> ServoCommand:
         """Eq. 10-11 with a feed-forward secondary term: ``v = -lambda W+ e1 + gamma P v_sec``."""
         s_pts = _points("s", s, self._per_point)
         if s_pts.shape[0] != self.n_points:

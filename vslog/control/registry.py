@@ -26,6 +26,10 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from numpy.typing import ArrayLike
 
 from ..errors import InvalidValue
 from ..model import Rig
@@ -101,14 +105,14 @@ def _fail(spec: str, problem: str) -> InvalidValue:
     return InvalidValue("law", f"{spec}: {problem}")
 
 
-def _import_module(spec: str, module: str):
+def _import_module(spec: str, module: str) -> ModuleType:
     try:
         return importlib.import_module(module)
     except Exception as exc:  # any failure of the user's module is bad input naming it
         raise _fail(spec, f"cannot import module {module!r} ({type(exc).__name__}: {exc})") from None
 
 
-def _import_file(spec: str, path: Path):
+def _import_file(spec: str, path: Path) -> ModuleType:
     """The module of a law file, imported once per content (a module name from its hash)."""
     if not path.is_file():
         raise _fail(spec, f"no such file {str(path)!r}")
@@ -186,7 +190,7 @@ def resolve_law(spec: str) -> LawRef:
         module, kind = _import_file(spec, path), "file"
     else:
         module, kind = _import_module(spec, where), "module"
-    obj = module
+    obj: Any = module  # then whatever its attributes are
     for part in attr.split("."):
         if not hasattr(obj, part):
             raise _fail(spec, f"{where} has no {attr!r}")
@@ -219,7 +223,7 @@ def law_ref_of(cls: type) -> LawRef:
     return LawRef(cls.name, "module", spec, cls, source, sha)
 
 
-def make_law(law: str | LawRef, rig: Rig, s_star, **options) -> ServoLaw:
+def make_law(law: str | LawRef, rig: Rig, s_star: ArrayLike, **options: Any) -> ServoLaw:
     """A law instance: ``law`` a name or spec (:func:`resolve_law`) or a resolved :class:`LawRef`;
     ``options`` the :class:`ServoLaw` keywords (``lam``, ``gamma``, ``interaction``, ``depth``, ...).
     A plug-in that fails to be made is InvalidValue("law", ...) naming it."""

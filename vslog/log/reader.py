@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 from google.protobuf.message import DecodeError
@@ -43,6 +43,9 @@ from .schemas import (
     rig_cameras,
 )
 from .step_decoding import decode_steps
+
+if TYPE_CHECKING:
+    from vslog.model import Rig
 
 __all__ = ["COMPLETENESS", "EncodedImage", "RunLog", "decode_steps", "read_run"]
 
@@ -289,7 +292,7 @@ class RunLog:
         """The true (simulated) rig, None if not logged."""
         return self._rig("true_rig")
 
-    def _rig(self, key: str):
+    def _rig(self, key: str) -> Rig | None:
         from vslog.model import Rig
 
         d = self.metadata.get(key)

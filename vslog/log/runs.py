@@ -22,7 +22,8 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 from vslog.errors import BadInput, InvalidValue
 from vslog.keys import flatten
@@ -32,6 +33,9 @@ from .errors import LogError
 from .reader import RunLog, read_metadata, read_run
 from .tables import columns
 from .where import parse_where
+
+if TYPE_CHECKING:
+    import pyarrow
 
 #: configuration keys a label leaves out while any other key tells the runs apart (a sweep gives
 #: every point its own seed; the scenario's description repeats its values)
@@ -276,7 +280,7 @@ class Runs:
         return df
 
 
-def _constant(values: list[Any], i: int, n: int, pa):
+def _constant(values: list[Any], i: int, n: int, pa: ModuleType) -> pyarrow.Array:
     """Run ``i``'s value of a configuration key, repeated ``n`` times, typed as the key's values of
     every run are (numbers as numbers, anything mixed as text), so that the runs' tables concatenate."""
     kinds = {type(v) for v in values if v is not None}

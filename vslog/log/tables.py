@@ -15,13 +15,17 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vslog.errors import BadInput, OutputExists
 from vslog.outputs import write_error
 from vslog.step import Phase
+
+if TYPE_CHECKING:
+    import pandas
+    import pyarrow
 
 _FIRST = ("iteration", "sim_time", "phase", "valid")
 _SIDES = ("left", "right")
@@ -60,7 +64,7 @@ def columns(arrays: dict[str, np.ndarray], cameras: tuple[str, ...] = _SIDES) ->
     return out
 
 
-def to_arrow(run: Any):
+def to_arrow(run: Any) -> pyarrow.Table:
     """A ``pyarrow.Table`` of the run (``run``: a :class:`vslog.log.RunLog`); the run metadata as
     the schema's ``vslog.run`` metadata (JSON)."""
     import pyarrow as pa
@@ -72,7 +76,7 @@ def to_arrow(run: Any):
     return table.replace_schema_metadata(meta)
 
 
-def to_pandas(run: Any):
+def to_pandas(run: Any) -> pandas.DataFrame:
     """A ``pandas.DataFrame`` of the run (one row per step); needs the extra ``vslog[pandas]``."""
     try:
         import pandas  # noqa: F401
@@ -105,7 +109,7 @@ def check_output(out: str | os.PathLike, fmt: str, force: bool) -> None:
         raise OutputExists(out)
 
 
-def write_arrow(table, out: str | os.PathLike, fmt: str, *, force: bool = False) -> tuple[int, int]:
+def write_arrow(table: pyarrow.Table, out: str | os.PathLike, fmt: str, *, force: bool = False) -> tuple[int, int]:
     """Write a ``pyarrow.Table`` as Parquet or CSV under a temporary name, moved in place when
     complete (a failed write leaves nothing). Returns (rows, columns)."""
     import pyarrow.csv as pcsv

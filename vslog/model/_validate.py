@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> np.ndarray:
+def as_float_array(name: str, value: ArrayLike, *, tail: tuple[int, ...] | None = None) -> np.ndarray:
     """``value`` as a finite float array whose trailing shape is ``tail``; else ``ValueError``."""
     arr = np.asarray(value, dtype=float)
     if tail is not None and arr.shape[arr.ndim - len(tail):] != tail or (tail and arr.ndim < len(tail)):
@@ -18,7 +19,7 @@ def as_float_array(name: str, value, *, tail: tuple[int, ...] | None = None) -> 
     return arr
 
 
-def positive(name: str, value) -> np.ndarray:
+def positive(name: str, value: ArrayLike) -> np.ndarray:
     """A finite, strictly positive float (array); else ``ValueError`` naming the argument."""
     if type(value) is float or type(value) is int:  # a Python number (most calls): no array work
         x = float(value)
@@ -34,7 +35,7 @@ def positive(name: str, value) -> np.ndarray:
     return arr
 
 
-def transform(name: str, value) -> np.ndarray:
+def transform(name: str, value: ArrayLike) -> np.ndarray:
     """A (..., 4, 4) homogeneous transform with a proper rotation block."""
     T = as_float_array(name, value, tail=(4, 4))
     R = T[..., :3, :3]
@@ -46,7 +47,7 @@ def transform(name: str, value) -> np.ndarray:
     return T
 
 
-def image_side(name: str, value, maximum: int) -> int:
+def image_side(name: str, value: object, maximum: int) -> int:
     """A whole number of pixels in ``1..maximum`` (an image width or height); else ``ValueError``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a whole number of pixels, got {value!r}")

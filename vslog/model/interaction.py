@@ -10,15 +10,21 @@ functions broadcast over leading batch dimensions.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
+from typing import TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validate
 from .rig import PinholeCamera, Rig, StereoRig
 from .se3 import invert, skew
 
+#: Depths of a point, one per camera: a sequence of N, or an array (..., N).
+PerCamera: TypeAlias = ArrayLike | Sequence[ArrayLike]
 
-def point_interaction(u, v, z, fu, fv) -> np.ndarray:
+
+def point_interaction(u: ArrayLike, v: ArrayLike, z: ArrayLike, fu: ArrayLike, fv: ArrayLike) -> np.ndarray:
     """Interaction matrix ``L_i`` of an image point in pixels (the 2x6 matrix under eq. 2).
 
     ``s_i_dot = L_i  i_v`` with ``i_v`` the twist of the camera in its own frame.
@@ -28,7 +34,8 @@ def point_interaction(u, v, z, fu, fv) -> np.ndarray:
     return _point_interaction(*np.broadcast_arrays(u, v, z, fu, fv))
 
 
-def _point_interaction(u, v, z, fu, fv) -> np.ndarray:
+def _point_interaction(u: np.ndarray | float, v: np.ndarray | float, z: np.ndarray | float, fu: np.ndarray | float,
+                       fv: np.ndarray | float) -> np.ndarray:
     """:func:`point_interaction` of checked arguments (broadcastable; the same arithmetic)."""
     L = np.zeros(np.broadcast_shapes(np.shape(u), np.shape(v), np.shape(z), np.shape(fu), np.shape(fv)) + (2, 6))
     L[..., 0, 0] = -fu / z
@@ -44,7 +51,7 @@ def _point_interaction(u, v, z, fu, fv) -> np.ndarray:
     return L
 
 
-def screw_transform(e_T_i) -> np.ndarray:
+def screw_transform(e_T_i: ArrayLike) -> np.ndarray:
     """Eq. 4: ``i_M_e = [[i_R_e, [i_t_e]x i_R_e], [0, i_R_e]]`` from the pose ``e_T_i`` of frame i
     in ``F_e``; maps a twist of ``F_e`` (in ``F_e``) to the twist of frame i (in ``F_i``), eq. 3."""
     i_T_e = invert(_validate.transform("e_T_i", e_T_i))
@@ -56,11 +63,11 @@ def screw_transform(e_T_i) -> np.ndarray:
     return M
 
 
-def _as_features(s, rig: Rig) -> np.ndarray:
+def _as_features(s: ArrayLike, rig: Rig) -> np.ndarray:
     return _validate.as_float_array("s", s, tail=(rig.features_per_point,))
 
 
-def _per_camera(rig: Rig, z) -> tuple:
+def _per_camera(rig: Rig, z: PerCamera) -> tuple[ArrayLike, ...]:
     """The depths ``z`` as one entry per camera: a sequence of N, or an array (..., N)."""
     if isinstance(z, (tuple, list)):
         if len(z) != rig.n_cameras:
@@ -81,13 +88,13 @@ def camera_screw(cam: PinholeCamera) -> np.ndarray:
     return M
 
 
-def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
+def camera_interaction(cam: PinholeCamera, uv: ArrayLike, z: ArrayLike) -> np.ndarray:
     """``L_i  i_M_e``: interaction of one camera's point with the twist of ``F_e``; (..., 2, 6)."""
     uv = _validate.as_float_array("uv", uv, tail=(2,))
     return _point_interaction(uv[..., 0], uv[..., 1], _validate.positive("z", z), cam.fu, cam.fv) @ camera_screw(cam)
 
 
-def rig_interaction(rig: Rig, s, z) -> np.ndarray:
+def rig_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """Proper stacking: ``L = [L_0 0_M_e ; ... ; L_{N-1} (N-1)_M_e]``, each camera's block through
     its own screw transform (eq. 2 for N = 2); ``s`` (..., 2N), ``z`` one depth per camera;
     (..., 2N, 6)."""
@@ -97,7 +104,7 @@ def rig_interaction(rig: Rig, s, z) -> np.ndarray:
                            for i, cam in enumerate(rig.cameras)], -2)
 
 
-def naive_interaction(rig: Rig, s, z) -> np.ndarray:
+def naive_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """Naive stacking: ``[L_0 ; ... ; L_{N-1}]``, the screw transforms neglected (as if every
     camera sat at ``F_e``; eq. 5 for N = 2); (..., 2N, 6)."""
     s = _as_features(s, rig)
@@ -107,17 +114,17 @@ def naive_interaction(rig: Rig, s, z) -> np.ndarray:
                            for i, cam in enumerate(rig.cameras)], -2)
 
 
-def stereo_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
+def stereo_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, (..., 4, 6), rank 3."""
     return rig_interaction(rig, s, (z_l, z_r))
 
 
-def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
+def stacked_mono_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected), (..., 4, 6)."""
     return naive_interaction(rig, s, (z_l, z_r))
 
 
-def interaction_3d(p_e) -> np.ndarray:
+def interaction_3d(p_e: ArrayLike) -> np.ndarray:
     """Eq. 7: ``L_3D(p) = [-I_3, [p]x]``, the motion of a fixed point ``p`` (in ``F_e``) seen from
     the moving ``F_e``: ``p_dot = L_3D v``; (..., 3) -> (..., 3, 6)."""
     p = _validate.as_float_array("p_e", p_e, tail=(3,))
@@ -127,7 +134,7 @@ def interaction_3d(p_e) -> np.ndarray:
     return L
 
 
-def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
+def projection_jacobian(uv: ArrayLike, z: ArrayLike, fu: ArrayLike, fv: ArrayLike) -> np.ndarray:
     """``ds_i / dp_i``: derivative of the pixel point with respect to the 3D point in camera
     frame i, ``[[Fu/z, 0, -u/z], [0, Fv/z, -v/z]]``; (..., 2, 3)."""
     uv = _validate.as_float_array("uv", uv, tail=(2,))
@@ -141,7 +148,7 @@ def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
     return J
 
 
-def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
+def rig_point_jacobian(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """``L_3D^st = [ds_0/dp_0 0_R_e ; ... ; ds_{N-1}/dp_{N-1} (N-1)_R_e]``: how the features move
     with the point ``p`` of ``F_e`` (eq. 9 for N = 2), so that the properly stacked ``L`` is
     ``L_3D^st L_3D`` (eq. 8); (..., 2N, 3), rank 3 for N >= 2, 2 for one camera."""
@@ -154,13 +161,13 @@ def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
     return np.concatenate(blocks, -2)
 
 
-def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
+def stereo_point_jacobian(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, (..., 4, 3), rank 3, so that
     ``L_st = L_3D^st L_3D`` (eq. 8)."""
     return rig_point_jacobian(rig, s, (z_l, z_r))
 
 
-def kernel_basis_eq6(p_e) -> np.ndarray:
+def kernel_basis_eq6(p_e: ArrayLike) -> np.ndarray:
     """The three vectors of eq. 6 as columns, (..., 6, 3): rotations about axes through ``p``."""
     p = _validate.as_float_array("p_e", p_e, tail=(3,))
     K = np.zeros(p.shape[:-1] + (6, 3))

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validate
 from .se3 import invert, make_transform, so3_exp, transform_points, translation
@@ -104,7 +105,7 @@ class PinholeCamera:
             raise ValueError(f"p_e must lie in front of the camera (Z > 0), got Z = {float(z[z <= 0].ravel()[0])!r}")
         return np.stack([self.fu * p_c[..., 0] / z, self.fv * p_c[..., 1] / z], -1), z
 
-    def back_project(self, uv: np.ndarray, z) -> np.ndarray:
+    def back_project(self, uv: ArrayLike, z: ArrayLike) -> np.ndarray:
         """The point of ``F_e`` seen at centred pixels ``uv`` (..., 2) at depth ``z`` (...) along
         this camera's optical axis: ``e_T_c (u z / Fu, v z / Fv, z)``; (..., 3)."""
         uv = _validate.as_float_array("uv", uv, tail=(2,))
@@ -151,7 +152,8 @@ def _moved_camera(cam: PinholeCamera, off: bytes, off_shape: tuple[int, ...], ro
     return cam._moved(fu, fv, make_transform(R, cam.e_T_c[:3, 3] + np.frombuffer(off).reshape(off_shape)))
 
 
-def perturb_camera(cam: PinholeCamera, offset_m=(0, 0, 0), rotation_deg=(0, 0, 0), f=None) -> PinholeCamera:
+def perturb_camera(cam: PinholeCamera, offset_m: ArrayLike = (0, 0, 0), rotation_deg: ArrayLike = (0, 0, 0),
+                   f: Sequence[float] | None = None) -> PinholeCamera:
     """A true camera: ``cam`` displaced by an offset (in ``F_e``, metres), turned by a rotation
     vector (degrees, in ``F_e`` about the camera centre) and given focal lengths ``f = (Fu, Fv)``
     (default: ``cam``'s)."""
@@ -320,8 +322,9 @@ class StereoRig(Rig):
 
     @classmethod
     def perturbed(cls, nominal: StereoRig, *,
-                  left_offset_m=(0, 0, 0), left_rotation_deg=(0, 0, 0), left_f=None,
-                  right_offset_m=(0, 0, 0), right_rotation_deg=(0, 0, 0), right_f=None) -> StereoRig:
+                  left_offset_m: ArrayLike = (0, 0, 0), left_rotation_deg: ArrayLike = (0, 0, 0),
+                  left_f: Sequence[float] | None = None, right_offset_m: ArrayLike = (0, 0, 0),
+                  right_rotation_deg: ArrayLike = (0, 0, 0), right_f: Sequence[float] | None = None) -> StereoRig:
         """A real rig: each camera displaced by an offset (in ``F_e``, metres), turned by a
         rotation vector (degrees, in ``F_e`` about the camera centre) and given focal lengths
         ``(Fu, Fv)`` (default: the nominal ones)."""

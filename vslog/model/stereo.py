@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validate
 from .rig import Rig, StereoRig
 
 
-def disparity(s) -> np.ndarray:
+def disparity(s: ArrayLike) -> np.ndarray:
     """``u_l - u_r`` in pixels."""
     s = _validate.as_float_array("s", s, tail=(4,))
     return s[..., 0] - s[..., 2]
 
 
-def depth_from_disparity(rig: StereoRig, s) -> np.ndarray | float:
+def depth_from_disparity(rig: StereoRig, s: ArrayLike) -> np.ndarray | float:
     """Eq. 14: ``z = b Fu / (u_l - u_r)``, with the rig's baseline and Fu.
 
     Exact for a parallel rig with equal cameras; raises on zero or negative disparity (the point
@@ -27,7 +28,7 @@ def depth_from_disparity(rig: StereoRig, s) -> np.ndarray | float:
     return float(z) if np.ndim(z) == 0 else z
 
 
-def triangulate(rig: Rig, s) -> np.ndarray:
+def triangulate(rig: Rig, s: ArrayLike) -> np.ndarray:
     """The 3D point ``p_e`` (in ``F_e``) seen at features ``s``; (..., 2N) -> (..., 3), N >= 2.
 
     Linear least squares over the 2N projection equations ``u_i Z_i = Fu_i X_i``,
