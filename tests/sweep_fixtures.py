@@ -1,4 +1,4 @@
-"""A sweep's directory made without Ray: the runner's own task body and files (``prepare_out_dir``,
+"""A sweep's directory made without workers: the runner's own task body and files (``prepare_out_dir``,
 ``run_kinematic_batch``, ``write_part``, ``merge_parts``), the kept logs where ``vslog sweep
 --keep-logs`` puts them (``DIR/logs/<run_id>/<law>.mcap``)."""
 
@@ -10,7 +10,8 @@ from vslog.sweep import parse_sweep
 
 
 def make_sweep_dir(text: str, out: Path, *, keep_logs: bool = False) -> Path:
-    from vslog_sim.sweep_runner import BASE_COLUMNS, merge_parts, prepare_out_dir, run_kinematic_batch, write_part
+    from vslog_sim.sweep_store import merge_parts, prepare_out_dir, write_part
+    from vslog_sim.sweep_tasks import BASE_COLUMNS, run_kinematic_batch
 
     spec = parse_sweep(text)
     prepare_out_dir(spec, out, force=False)

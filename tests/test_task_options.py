@@ -199,7 +199,7 @@ def test_the_sweep_keys_run_and_leave_default_ids_alone():
     vslog.run_options with no sweep default: the ids of sweeps that do not set them stay as they were."""
     from vslog.run_options import RUN_OPTIONS
     from vslog.sweep import parse_sweep
-    from vslog_sim.sweep_runner import command_line, experiment_config
+    from vslog_sim.sweep_tasks import command_line, experiment_config
 
     task = ("projector", "projector_switch", "pinv_threshold", "joint_limit_avoidance", "jla_rho", "jla_rho1",
             "jla_lambda_tune")
