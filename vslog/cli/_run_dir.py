@@ -17,6 +17,7 @@ from pathlib import Path
 
 from vslog import dir_lock
 from vslog.errors import BadInput
+from vslog.run_metadata import RunMetadata
 
 LOCK_NAME = dir_lock.LOCK_NAME
 PARTIAL_SUFFIX = ".partial.mcap"
@@ -69,7 +70,7 @@ class PublishOnEnd:
         """
         self.sink, self.final = sink, final
 
-    def begin(self, metadata: dict) -> None:
+    def begin(self, metadata: RunMetadata) -> None:
         self.sink.begin(metadata)
 
     def write_step(self, step, obs) -> None:

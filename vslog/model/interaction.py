@@ -10,15 +10,21 @@ functions broadcast over leading batch dimensions.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
+from typing import TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _validate
 from .rig import PinholeCamera, Rig, StereoRig
 from .se3 import invert, skew
 
+#: Depths of a point, one per camera: a sequence of N, or an array (..., N).
+PerCamera: TypeAlias = ArrayLike | Sequence[ArrayLike]
 
-def point_interaction(u, v, z, fu, fv) -> np.ndarray:
+
+def point_interaction(u: ArrayLike, v: ArrayLike, z: ArrayLike, fu: ArrayLike, fv: ArrayLike) -> np.ndarray:
     """Interaction matrix ``L_i`` of an image point in pixels (the 2x6 matrix under eq. 2).
 
     ``s_i_dot = L_i  i_v`` with ``i_v`` the twist of the camera in its own frame.
@@ -38,7 +44,8 @@ def point_interaction(u, v, z, fu, fv) -> np.ndarray:
     return _point_interaction(*np.broadcast_arrays(u, v, z, fu, fv))
 
 
-def _point_interaction(u, v, z, fu, fv) -> np.ndarray:
+def _point_interaction(u: np.ndarray | float, v: np.ndarray | float, z: np.ndarray | float, fu: np.ndarray | float,
+                       fv: np.ndarray | float) -> np.ndarray:
     """:func:`point_interaction` of checked arguments (broadcastable; the same arithmetic)."""
     L = np.zeros(np.broadcast_shapes(np.shape(u), np.shape(v), np.shape(z), np.shape(fu), np.shape(fv)) + (2, 6))
     L[..., 0, 0] = -fu / z
@@ -54,7 +61,7 @@ def _point_interaction(u, v, z, fu, fv) -> np.ndarray:
     return L
 
 
-def screw_transform(e_T_i) -> np.ndarray:
+def screw_transform(e_T_i: ArrayLike) -> np.ndarray:
     """Eq. 4: ``i_M_e = [[i_R_e, [i_t_e]x i_R_e], [0, i_R_e]]``.
 
     It maps a twist of ``F_e`` (in ``F_e``) to the twist of frame i (in ``F_i``), eq. 3.
@@ -74,11 +81,11 @@ def screw_transform(e_T_i) -> np.ndarray:
     return M
 
 
-def _as_features(s, rig: Rig) -> np.ndarray:
+def _as_features(s: ArrayLike, rig: Rig) -> np.ndarray:
     return _validate.as_float_array("s", s, tail=(rig.features_per_point,))
 
 
-def _per_camera(rig: Rig, z) -> tuple:
+def _per_camera(rig: Rig, z: PerCamera) -> tuple[ArrayLike, ...]:
     """The depths as one entry per camera.
 
     Args:
@@ -104,7 +111,7 @@ def camera_screw(cam: PinholeCamera) -> np.ndarray:
     return M
 
 
-def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
+def camera_interaction(cam: PinholeCamera, uv: ArrayLike, z: ArrayLike) -> np.ndarray:
     """``L_i  i_M_e``: interaction of one camera's point with the twist of ``F_e``.
 
     Args:
@@ -119,7 +126,7 @@ def camera_interaction(cam: PinholeCamera, uv: np.ndarray, z) -> np.ndarray:
     return _point_interaction(uv[..., 0], uv[..., 1], _validate.positive("z", z), cam.fu, cam.fv) @ camera_screw(cam)
 
 
-def rig_interaction(rig: Rig, s, z) -> np.ndarray:
+def rig_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """Proper stacking: ``L = [L_0 0_M_e ; ... ; L_{N-1} (N-1)_M_e]`` (eq. 2 for N = 2).
 
     Each camera's block goes through its own screw transform.
@@ -138,7 +145,7 @@ def rig_interaction(rig: Rig, s, z) -> np.ndarray:
                            for i, cam in enumerate(rig.cameras)], -2)
 
 
-def naive_interaction(rig: Rig, s, z) -> np.ndarray:
+def naive_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """Naive stacking: ``[L_0 ; ... ; L_{N-1}]`` (eq. 5 for N = 2).
 
     The screw transforms are neglected, as if every camera sat at ``F_e``.
@@ -158,7 +165,7 @@ def naive_interaction(rig: Rig, s, z) -> np.ndarray:
                            for i, cam in enumerate(rig.cameras)], -2)
 
 
-def stereo_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
+def stereo_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, rank 3.
 
     Args:
@@ -173,7 +180,7 @@ def stereo_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     return rig_interaction(rig, s, (z_l, z_r))
 
 
-def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
+def stacked_mono_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected).
 
     Args:
@@ -188,7 +195,7 @@ def stacked_mono_interaction(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     return naive_interaction(rig, s, (z_l, z_r))
 
 
-def interaction_3d(p_e) -> np.ndarray:
+def interaction_3d(p_e: ArrayLike) -> np.ndarray:
     """Eq. 7: ``L_3D(p) = [-I_3, [p]x]``, with ``p_dot = L_3D v``.
 
     The motion of a fixed point ``p`` seen from the moving ``F_e``.
@@ -206,7 +213,7 @@ def interaction_3d(p_e) -> np.ndarray:
     return L
 
 
-def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
+def projection_jacobian(uv: ArrayLike, z: ArrayLike, fu: ArrayLike, fv: ArrayLike) -> np.ndarray:
     """``ds_i / dp_i = [[Fu/z, 0, -u/z], [0, Fv/z, -v/z]]``.
 
     The derivative of the pixel point with respect to the 3D point in camera frame i.
@@ -231,7 +238,7 @@ def projection_jacobian(uv, z, fu, fv) -> np.ndarray:
     return J
 
 
-def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
+def rig_point_jacobian(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """``L_3D^st = [ds_0/dp_0 0_R_e ; ... ; ds_{N-1}/dp_{N-1} (N-1)_R_e]`` (eq. 9 for N = 2).
 
     How the features move with the point ``p`` of ``F_e``, so that the properly stacked ``L`` is
@@ -254,7 +261,7 @@ def rig_point_jacobian(rig: Rig, s, z) -> np.ndarray:
     return np.concatenate(blocks, -2)
 
 
-def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
+def stereo_point_jacobian(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, so that ``L_st = L_3D^st L_3D`` (eq. 8).
 
     Args:
@@ -269,7 +276,7 @@ def stereo_point_jacobian(rig: StereoRig, s, z_l, z_r) -> np.ndarray:
     return rig_point_jacobian(rig, s, (z_l, z_r))
 
 
-def kernel_basis_eq6(p_e) -> np.ndarray:
+def kernel_basis_eq6(p_e: ArrayLike) -> np.ndarray:
     """The three vectors of eq. 6: rotations about axes through ``p``.
 
     Args:
