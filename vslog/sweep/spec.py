@@ -371,8 +371,42 @@ def load_sweep(path: str | Path) -> SweepSpec:
 
 
 def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = None) -> SweepSpec:
-    """Parse and validate a sweep file; every problem is one ``BadInput`` line naming the key."""
+    """Parse and validate a sweep file; every problem is one ``BadInput`` line naming the key.
+
+    Args:
+        text: the sweep file's TOML text.
+        origin: where the text comes from, for messages (a path: relative files are found next to it).
+        base_dir: the directory relative files (calibration, experiment, a law's file) are found in
+            (None: the directory of ``origin``, or the working directory for ``"<string>"``).
+    """
     d = parse_toml(text, origin)
+    designs = _check_tables(d, origin)
+    run, options = _run_options(d, origin)
+    # a file relative to the sweep file (else to the working directory); the option keeps the name
+    # as written: the runs are made of the file's contents (the scenario table), not of where it lies
+    if base_dir is None and origin != "<string>":
+        base_dir = Path(origin).parent
+    scenario = _base_scenario(options, run, origin, base_dir)
+    options["law"] = law_path(str(options["law"]), base_dir)
+    seen: set[str] = set()
+    grid = _parse_grid(d, origin, options, scenario, seen)
+    samples, rseed, params = _parse_random(d, origin, options, scenario, seen)
+    design = None
+    for method in designs:
+        raw = d[method].get("param", []) if isinstance(d[method], dict) else []
+        if not isinstance(raw, list):
+            raise BadInput(f"{origin}: {method}.param must be an array of tables ([[{method}.param]])")
+        design = parse_design(method, d[method], origin, _parse_params(origin, method, raw, options, scenario, seen))
+    grid = _grid_laws(grid, origin, base_dir)
+    if options["positioning_steps"] + options["secondary_steps"] == 0 and not any(
+            a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
+        raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
+    return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
+                     samples=samples, random_seed=rseed, params=tuple(params), design=design)
+
+
+def _check_tables(d: dict, origin: str) -> list[str]:
+    """The file's tables are known ones and a design stands alone; the design tables named."""
     if not d:
         raise BadInput(f"{origin}: an empty sweep file (a sweep needs at least a [run] table)")
     unknown = set(d) - {"run", "grid", "random", *METHODS}
@@ -383,6 +417,11 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         others = [f"[{t}]" for t in (*designs, "random") if t in d] + (["[[grid]]"] if "grid" in d else [])
         raise BadInput(f"{origin}: {' and '.join(others)} cannot be combined: a [{designs[0]}] design is a sweep "
                        "of its own (its analysis needs its points alone); write one sweep file per design")
+    return designs
+
+
+def _run_options(d: dict, origin: str) -> tuple[dict, dict[str, Any]]:
+    """The ``[run]`` table as written, and the base options: the sweep defaults under it."""
     run = d.get("run", {})
     if not isinstance(run, dict):
         raise BadInput(f"{origin}: [run] must be a table")
@@ -395,10 +434,12 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         if not check(v):
             raise BadInput(f"{origin}: run.{k} = {v!r}: must be {what}")
         options[k] = float(v) if isinstance(RUN_OPTIONS[k][2], float) else v
-    # a file relative to the sweep file (else to the working directory); the option keeps the name
-    # as written: the runs are made of the file's contents (the scenario table), not of where it lies
-    if base_dir is None and origin != "<string>":
-        base_dir = Path(origin).parent
+    return run, options
+
+
+def _base_scenario(options: dict, run: dict, origin: str, base_dir: Path | None) -> dict[str, Any]:
+    """The base scenario's full table: the experiment's (``run.experiment``, its settings set in
+    ``options`` under the sweep's own ``[run]``) unless ``run.calibration`` names one."""
     exp_scenario = None
     if "experiment" in options:  # the experiment's settings, under the sweep's own [run]
         exp_scenario = _experiment_base(options, run, origin, base_dir)
@@ -407,17 +448,18 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
             and (base_dir / calib).is_file():
         calib = str(base_dir / calib)
     try:
-        scenario = (scenario_table(exp_scenario) if exp_scenario is not None and "calibration" not in run
-                    else full_scenario_table(calib))
+        return (scenario_table(exp_scenario) if exp_scenario is not None and "calibration" not in run
+                else full_scenario_table(calib))
     except ScenarioError as exc:
         raise BadInput(f"{origin}: run.calibration: {exc}") from None
-    options["law"] = law_path(str(options["law"]), base_dir)
 
+
+def _parse_grid(d: dict, origin: str, options: dict, scenario: dict, seen: set[str]) -> list[Axis]:
+    """The ``[[grid]]`` axes, each value checked against its key (the keys added to ``seen``)."""
     grid_raw = d.get("grid", [])
     if not isinstance(grid_raw, list):
         raise BadInput(f"{origin}: grid must be an array of tables ([[grid]])")
     grid: list[Axis] = []
-    seen: set[str] = set()
     for i, ax in enumerate(grid_raw):
         if not isinstance(ax, dict) or set(ax) != {"key", "values"}:
             raise BadInput(f"{origin}: [[grid]] #{i + 1} must have exactly 'key' and 'values'")
@@ -428,42 +470,39 @@ def parse_sweep(text: str, origin: str = "<string>", base_dir: Path | None = Non
         for v in values:
             _check_value(origin, key, v, options, scenario)
         grid.append(Axis(key, tuple(values)))
+    return grid
 
+
+def _parse_random(d: dict, origin: str, options: dict, scenario: dict,
+                  seen: set[str]) -> tuple[int, int, list[RandomParam]]:
+    """The ``[random]`` table: its samples, seed and parameters (0, 0, none without it)."""
     random = d.get("random")
-    samples: Any = 0
-    rseed: Any = 0
-    params: list[RandomParam] = []
-    if random is not None:
-        if not isinstance(random, dict):
-            raise BadInput(f"{origin}: [random] must be a table")
-        unknown = set(random) - {"samples", "seed", "param"}
-        if unknown:
-            raise BadInput(f"{origin}: unknown key(s) {sorted(unknown)} in [random] (known: samples, seed, param)")
-        samples, rseed = random.get("samples"), random.get("seed", 0)
-        if not (_int(samples) and samples >= 1):
-            raise BadInput(f"{origin}: random.samples = {samples!r}: must be an integer >= 1")
-        if not (_int(rseed) and rseed >= 0):
-            raise BadInput(f"{origin}: random.seed = {rseed!r}: must be an integer >= 0")
-        raw = random.get("param", [])
-        if not isinstance(raw, list) or not raw:
-            raise BadInput(f"{origin}: [random] needs at least one [[random.param]]")
-        params = _parse_params(origin, "random", raw, options, scenario, seen)
-    design = None
-    for method in designs:
-        raw = d[method].get("param", []) if isinstance(d[method], dict) else []
-        if not isinstance(raw, list):
-            raise BadInput(f"{origin}: {method}.param must be an array of tables ([[{method}.param]])")
-        design = parse_design(method, d[method], origin, _parse_params(origin, method, raw, options, scenario, seen))
-    law_swept = any(a.key == "run.law" for a in grid)
-    if law_swept and any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
+    if random is None:
+        return 0, 0, []
+    if not isinstance(random, dict):
+        raise BadInput(f"{origin}: [random] must be a table")
+    unknown = set(random) - {"samples", "seed", "param"}
+    if unknown:
+        raise BadInput(f"{origin}: unknown key(s) {sorted(unknown)} in [random] (known: samples, seed, param)")
+    samples: Any = random.get("samples")
+    rseed: Any = random.get("seed", 0)
+    if not (_int(samples) and samples >= 1):
+        raise BadInput(f"{origin}: random.samples = {samples!r}: must be an integer >= 1")
+    if not (_int(rseed) and rseed >= 0):
+        raise BadInput(f"{origin}: random.seed = {rseed!r}: must be an integer >= 0")
+    raw = random.get("param", [])
+    if not isinstance(raw, list) or not raw:
+        raise BadInput(f"{origin}: [random] needs at least one [[random.param]]")
+    return samples, rseed, _parse_params(origin, "random", raw, options, scenario, seen)
+
+
+def _grid_laws(grid: list[Axis], origin: str, base_dir: Path | None) -> list[Axis]:
+    """The grid with a ``run.law`` axis's values as the runs get them (:func:`law_path`); its
+    values must be laws, not ``both``."""
+    if any(v == "both" for a in grid if a.key == "run.law" for v in a.values):
         raise BadInput(f"{origin}: grid axis 'run.law': values must be laws (stacked_mono, real_stereo, a plug-in), "
                        "not both")
-    grid = [Axis(a.key, tuple(law_path(v, base_dir) for v in a.values)) if a.key == "run.law" else a for a in grid]
-    if options["positioning_steps"] + options["secondary_steps"] == 0 and not any(
-            a.key in ("run.positioning_steps", "run.secondary_steps") for a in grid):
-        raise BadInput(f"{origin}: a run needs at least one step (run.positioning_steps + run.secondary_steps > 0)")
-    return SweepSpec(source=text, origin=origin, base_options=options, base_scenario=scenario, grid=tuple(grid),
-                     samples=samples, random_seed=rseed, params=tuple(params), design=design)
+    return [Axis(a.key, tuple(law_path(v, base_dir) for v in a.values)) if a.key == "run.law" else a for a in grid]
 
 
 def _parse_params(origin: str, table: str, raw: list, options: dict, scenario: dict,
