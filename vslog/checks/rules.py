@@ -208,17 +208,37 @@ def parse_rules(text: str, origin: str = "<string>") -> RuleSet:
 
 
 def _parse_rule(index: int, t: dict, origin: str) -> Rule:
+    """One ``[[rule]]`` table, checked field by field in the order the module docstring lists them."""
     key = t.get("key")
     where = f"{origin}: rule {index}" + (f" ({key})" if isinstance(key, str) else "")
     unknown = set(t) - _RULE_KEYS
     if unknown:
         raise RuleError(f"{where}: unknown field(s) {sorted(unknown)}; a rule has {', '.join(sorted(_RULE_KEYS))}")
+    key = _key(key, where)
+    op, value = _bound(t, where)
+    names = {field: _names(t.get(field), field, what, where)
+             for field, what in (("calibration", "a scenario name"), ("experiment", "an experiment name"))}
+    points = _points(t.get("points"), where)
+    strings = _strings(t, where, value)
+    tol = _tol(t.get("tol"), op, value, where)
+    return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=names["calibration"],
+                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "", points=points,
+                experiment=names["experiment"])
+
+
+def _key(key: Any, where: str) -> str:
+    """``key``, a dotted path (:func:`vslog.keys.split_key`)."""
     if not isinstance(key, str) or not key:
         raise RuleError(f"{where}: 'key' must be a dotted path into the report JSON, e.g. \"rank.L_st.max\"")
     try:
         split_key(key)
     except ValueError as exc:
         raise RuleError(f"{where}: {exc}") from None
+    return key
+
+
+def _bound(t: dict, where: str) -> tuple[str, float | bool]:
+    """``op`` and ``value``: a number (not NaN) with any op, a boolean with ``==``."""
     op = t.get("op")
     if not isinstance(op, str) or op not in OPS:
         raise RuleError(f"{where}: 'op' must be one of {' '.join(OPS)}, got {op!r}")
@@ -233,47 +253,60 @@ def _parse_rule(index: int, t: dict, origin: str) -> Rule:
             raise RuleError(f"{where}: 'value' must not be nan")
     else:
         raise RuleError(f"{where}: 'value' must be a number or a boolean, got {type(value).__name__} {value!r}")
-    strings = {}
-    names: dict[str, tuple[str, ...] | None] = {}
-    for field, what in (("calibration", "a scenario name"), ("experiment", "an experiment name")):
-        v = t.get(field)
-        if isinstance(v, str):
-            v = (v,)
-        elif v is not None:
-            if not isinstance(v, list) or not v or not all(isinstance(c, str) for c in v):
-                raise RuleError(f"{where}: {field!r} must be {what} or a list of names, got {v!r}")
-            v = tuple(v)
-        names[field] = v
-    calibration = names["calibration"]
-    points = t.get("points")
-    if points is not None:
-        pts = [points] if isinstance(points, int) and not isinstance(points, bool) else points
-        if not (isinstance(pts, list) and pts and all(isinstance(k, int) and not isinstance(k, bool) and k >= 1
-                                                      for k in pts)):
-            raise RuleError(f"{where}: 'points' must be a number of points >= 1 or a list of them, got {points!r}")
-        points = tuple(pts)
+    return op, value
+
+
+def _names(v: Any, field: str, what: str, where: str) -> tuple[str, ...] | None:
+    """``calibration`` or ``experiment``: one name or a non-empty list of them (None: absent)."""
+    if v is None:
+        return None
+    if isinstance(v, str):
+        return (v,)
+    if not isinstance(v, list) or not v or not all(isinstance(c, str) for c in v):
+        raise RuleError(f"{where}: {field!r} must be {what} or a list of names, got {v!r}")
+    return tuple(v)
+
+
+def _points(points: Any, where: str) -> tuple[int, ...] | None:
+    """``points``: a number of points >= 1 or a non-empty list of them (None: absent)."""
+    if points is None:
+        return None
+    pts = [points] if isinstance(points, int) and not isinstance(points, bool) else points
+    if not (isinstance(pts, list) and pts and all(isinstance(k, int) and not isinstance(k, bool) and k >= 1
+                                                  for k in pts)):
+        raise RuleError(f"{where}: 'points' must be a number of points >= 1 or a list of them, got {points!r}")
+    return tuple(pts)
+
+
+def _strings(t: dict, where: str, value: float | bool) -> dict[str, str | None]:
+    """``law``, ``reduce``, ``name``, ``why``: strings (None: absent); a law names one, a
+    reduction is one of :data:`REDUCTIONS` and works on a numeric bound."""
+    strings: dict[str, str | None] = {}
     for field in ("law", "reduce", "name", "why"):
         v = t.get(field)
         if v is not None and not isinstance(v, str):
             raise RuleError(f"{where}: {field!r} must be a string, got {type(v).__name__} {v!r}")
         strings[field] = v
-    if strings["law"] is not None and not strings["law"].strip():
+    law, reduce = strings["law"], strings["reduce"]
+    if law is not None and not law.strip():
         raise RuleError(f"{where}: 'law' must name a law (any law's name: a rule applies to its runs), got ''")
-    if strings["reduce"] is not None:
-        if strings["reduce"] not in REDUCTIONS:
-            raise RuleError(f"{where}: 'reduce' must be one of {', '.join(REDUCTIONS)}, got {strings['reduce']!r}")
+    if reduce is not None:
+        if reduce not in REDUCTIONS:
+            raise RuleError(f"{where}: 'reduce' must be one of {', '.join(REDUCTIONS)}, got {reduce!r}")
         if isinstance(value, bool):
             raise RuleError(f"{where}: 'reduce' works on numbers, the value is a boolean")
-    tol = t.get("tol")
-    if tol is not None:
-        if op != "==":
-            raise RuleError(f"{where}: 'tol' only goes with op \"==\", got {op!r}")
-        if not _is_number(tol) or not tol >= 0 or isinstance(value, bool):
-            raise RuleError(f"{where}: 'tol' must be a number >= 0 with a numeric value, got {tol!r}")
-        tol = float(tol)
-    return Rule(index=index, key=key, op=op, value=value, law=strings["law"], calibration=calibration,
-                reduce=strings["reduce"], tol=tol, name=strings["name"], why=strings["why"] or "", points=points,
-                experiment=names["experiment"])
+    return strings
+
+
+def _tol(tol: Any, op: str, value: float | bool, where: str) -> float | None:
+    """``tol``: a number >= 0, with op ``==`` and a numeric bound (None: absent)."""
+    if tol is None:
+        return None
+    if op != "==":
+        raise RuleError(f"{where}: 'tol' only goes with op \"==\", got {op!r}")
+    if not _is_number(tol) or not tol >= 0 or isinstance(value, bool):
+        raise RuleError(f"{where}: 'tol' must be a number >= 0 with a numeric value, got {tol!r}")
+    return float(tol)
 
 
 def load_rules(source: str | Path | None = None) -> RuleSet:
