@@ -14,11 +14,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vslog.errors import BadInput
+
+if TYPE_CHECKING:
+    from vslog.scenario import Scenario
+    from vslog.target import Target
 
 #: experiment [run] key -> where the run metadata holds it (record, key)
 LOGGED: dict[str, tuple[str, str]] = {
@@ -84,12 +88,34 @@ def _gain_option(cfg: dict) -> dict:
 
 
 def read_settings(path: Path) -> FromLog:
-    """The settings of the run logged at ``path`` (BadInput if it cannot be repeated)."""
-    from vslog import __version__
-    from vslog.experiment_file import Experiment, pose_from_vector
+    """The settings of the run logged at ``path`` (BadInput if it cannot be repeated).
+
+    Args:
+        path: the run log.
+    """
+    from vslog.experiment_file import Experiment
+
+    meta = _run_metadata(path)
+    cfg = meta["config"]
+    options = _options(meta)
+    scenario, target = _scenario_and_target(meta, path)
+    record = meta.get("experiment") if isinstance(meta.get("experiment"), dict) else None
+    poses = _poses(record)
+    exp = Experiment(name=f"from {path.name}", description="", options=options, scenario=scenario, target=target,
+                     start_c_T_o=poses["start"], goal_c_T_o=poses["goal"], source="", origin=f"--from {path}")
+    p_star = cfg.get("p_star")
+    out = FromLog(path=path, experiment=exp, s_star=tuple(float(x) for x in cfg.get("s_star", ())),
+                  p_star=None if p_star is None else tuple(float(x) for x in p_star), record=record,
+                  config_extra={k: (tuple(cfg[k]) if isinstance(cfg[k], list) else cfg[k])
+                                for k in CONFIG_FIELDS if k in cfg})
+    out.notes.extend(_notes(meta))
+    return out
+
+
+def _run_metadata(path: Path) -> dict[str, Any]:
+    """The run metadata of a log ``vslog run`` wrote (BadInput for another log: an imported
+    recording, a replay, one without the records a run is made of)."""
     from vslog.log import LogError, read_run
-    from vslog.scenario import parse_scenario
-    from vslog.target import TargetError, load_target, parse_target
 
     if not path.is_file():
         raise BadInput(f"--from {path}: no such file")
@@ -109,6 +135,12 @@ def read_settings(path: Path) -> FromLog:
     if missing:
         raise BadInput(f"--from {path}: the log does not say how it was made (no {', '.join(missing)} in its "
                        "run metadata: not a vslog run)")
+    return meta
+
+
+def _options(meta: dict[str, Any]) -> dict[str, Any]:
+    """The experiment's ``[run]`` options: :data:`LOGGED`, the gain, a plug-in law's spec, the
+    joint-limit avoidance and the kinematic backend's period and integration."""
     cfg, backend = meta["config"], meta["backend"]
     records = {"config": cfg, "backend": backend, "log": meta.get("log") or {}}
     options: dict[str, Any] = {key: records[rec][k] for key, (rec, k) in LOGGED.items() if k in records[rec]}
@@ -125,6 +157,14 @@ def read_settings(path: Path) -> FromLog:
             options["period"] = dt
         if str(backend.get("integration", "")).startswith("first order"):
             options["integration"] = "first_order"
+    return options
+
+
+def _scenario_and_target(meta: dict[str, Any], path: Path) -> tuple[Scenario, Target]:
+    """The scenario and the target, from their logged TOML text (no logged target: the point)."""
+    from vslog.scenario import parse_scenario
+    from vslog.target import TargetError, load_target, parse_target
+
     sc = meta["scenario"]
     try:
         scenario = parse_scenario(sc["toml"], str(sc.get("name", "the logged scenario")))
@@ -135,24 +175,33 @@ def read_settings(path: Path) -> FromLog:
         target = parse_target(t["toml"], str(t.get("name", "target"))) if isinstance(t, dict) else load_target("point")
     except TargetError as exc:
         raise BadInput(f"--from {path}: the logged target does not parse ({exc})") from None
-    record = meta.get("experiment") if isinstance(meta.get("experiment"), dict) else None
+    return scenario, target
+
+
+def _poses(record: dict | None) -> dict[str, np.ndarray | None]:
+    """The start and goal poses ``c_T_o`` of the logged experiment record (4x4; a 6-vector
+    made a pose), None where it has none."""
+    from vslog.experiment_file import pose_from_vector
+
     poses: dict[str, np.ndarray | None] = {}
     for key in ("start", "goal"):
         v = (record or {}).get(f"{key}_object_in_camera")  # c_T_o, 4x4, as the record holds it
         pose = None if v is None else np.asarray(v, dtype=float)
         poses[key] = pose_from_vector(v, f"{key}_object_in_camera") if pose is not None and pose.shape == (6,) \
             else pose
-    exp = Experiment(name=f"from {path.name}", description="", options=options, scenario=scenario, target=target,
-                     start_c_T_o=poses["start"], goal_c_T_o=poses["goal"], source="", origin=f"--from {path}")
-    p_star = cfg.get("p_star")
-    out = FromLog(path=path, experiment=exp, s_star=tuple(float(x) for x in cfg.get("s_star", ())),
-                  p_star=None if p_star is None else tuple(float(x) for x in p_star), record=record,
-                  config_extra={k: (tuple(cfg[k]) if isinstance(cfg[k], list) else cfg[k])
-                                for k in CONFIG_FIELDS if k in cfg})
+    return poses
+
+
+def _notes(meta: dict[str, Any]) -> list[str]:
+    """What may make the new run differ: another vslog version, a plug-in law's changed source."""
+    from vslog import __version__
+
+    notes = []
     logged = meta.get("vslog_version")
     if logged != __version__:
-        out.notes.append(f"the log was written by vslog {logged}, this is vslog {__version__}: the run may differ "
-                         "(vslog compare --exact shows where)")
+        notes.append(f"the log was written by vslog {logged}, this is vslog {__version__}: the run may differ "
+                     "(vslog compare --exact shows where)")
+    plugin = meta.get("law_plugin")
     if isinstance(plugin, dict):
         from vslog.control import resolve_law
         from vslog.errors import InvalidValue
@@ -160,7 +209,7 @@ def read_settings(path: Path) -> FromLog:
         try:
             ref = resolve_law(plugin["spec"])
             if plugin.get("sha256") and ref.sha256 != plugin["sha256"]:
-                out.notes.append(f"the source of law {ref.name} ({ref.source}) changed since the run")
+                notes.append(f"the source of law {ref.name} ({ref.source}) changed since the run")
         except InvalidValue:
             pass  # said, as bad input, when the run's law is made
-    return out
+    return notes

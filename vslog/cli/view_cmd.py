@@ -49,20 +49,7 @@ def default_rrd(runs: list[Path]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vslog.viewer.destination import DEFAULT_GRPC_PORT, note
-
-    runs = [Path(r) for r in args.runs]
-    labels = None
-    if args.where is not None or any(r.is_dir() for r in runs):  # directories, a selection
-        from vslog.cli._runs import select_runs
-
-        selected = select_runs(runs, args.where)
-        runs, labels = selected.paths, selected.labels
-    for r in runs:
-        if not r.exists():
-            raise BadInput(f"{r}: no such file")
-        if not r.is_file():  # checked before any port is taken or file written
-            raise BadInput(f"{r}: {'is a directory' if r.is_dir() else 'not a regular file'}, not a run log")
+    runs, labels = _runs(args)
     if args.save is not None and args.save.suffix != ".rrd":
         raise BadInput(f"--save {args.save}: the file name must end in .rrd (the viewer recognises it by that)")
     if args.serve is not None:
@@ -79,21 +66,7 @@ def run(args: argparse.Namespace) -> int:
         check_port_free(web, "web viewer")
         check_port_free(grpc, "gRPC")
     save_path = args.save or default_rrd(runs)
-    from vslog.viewer.destination import has_display
-
-    if (mode == "save" or (mode == "spawn" and not has_display())) and save_path.exists() and not args.force:
-        raise BadInput(f"{save_path} already exists (use --force to overwrite, or --save FILE.rrd)")
-    if mode == "save":
-        from vslog.outputs import temporary_name, write_error
-
-        probe = temporary_name(save_path)
-        try:  # probe the directory before the (long) replay; the .rrd is written there under this name
-            save_path.parent.mkdir(parents=True, exist_ok=True)
-            with open(probe, "ab"):
-                pass
-            probe.unlink()
-        except OSError as exc:
-            raise write_error(save_path, exc) from None
+    _check_save_path(save_path, mode, args.force)
 
     import signal
 
@@ -112,12 +85,57 @@ def run(args: argparse.Namespace) -> int:
         if opened.mode == "serve":
             _serve(opened.server)
             return 0
+    _say_where(opened)
+    return 0
+
+
+def _runs(args: argparse.Namespace) -> tuple[list[Path], list[str] | None]:
+    """The run logs to show (directories and ``--where`` selected) and their labels (None: the
+    viewer's own); each one a regular file, checked before any port is taken or file written."""
+    runs = [Path(r) for r in args.runs]
+    labels = None
+    if args.where is not None or any(r.is_dir() for r in runs):  # directories, a selection
+        from vslog.cli._runs import select_runs
+
+        selected = select_runs(runs, args.where)
+        runs, labels = selected.paths, selected.labels
+    for r in runs:
+        if not r.exists():
+            raise BadInput(f"{r}: no such file")
+        if not r.is_file():  # checked before any port is taken or file written
+            raise BadInput(f"{r}: {'is a directory' if r.is_dir() else 'not a regular file'}, not a run log")
+    return runs, labels
+
+
+def _check_save_path(save_path: Path, mode: str, force: bool) -> None:
+    """A recording to be saved (``--save``, or spawn without a display) does not overwrite a file
+    unless forced, and ``--save``'s directory takes a file, before the (long) replay."""
+    from vslog.viewer.destination import has_display
+
+    if (mode == "save" or (mode == "spawn" and not has_display())) and save_path.exists() and not force:
+        raise BadInput(f"{save_path} already exists (use --force to overwrite, or --save FILE.rrd)")
+    if mode == "save":
+        from vslog.outputs import temporary_name, write_error
+
+        probe = temporary_name(save_path)
+        try:  # probe the directory before the (long) replay; the .rrd is written there under this name
+            save_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(probe, "ab"):
+                pass
+            probe.unlink()
+        except OSError as exc:
+            raise write_error(save_path, exc) from None
+
+
+def _say_where(opened) -> None:
+    """Where the recording went: the file saved, or the viewer it was sent to."""
+    from vslog.viewer.destination import DEFAULT_GRPC_PORT, note
+
     if opened.mode == "save":
         note(f"wrote {opened.path} (open it with: uv run rerun {opened.path})")
     elif opened.mode == "spawn":
         pid = f"pid {opened.viewer_pid}, " if opened.viewer_pid else "already running, "
         note(f"sent to the Rerun viewer ({pid}listening on 127.0.0.1:{DEFAULT_GRPC_PORT})")
-    return 0
 
 
 def _serve(server) -> None:
