@@ -20,14 +20,18 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from . import __version__, defaults
 from .errors import BadInput, InvalidValue, OutputExists
-from .model import StereoRig
+from .model import Rig, StereoRig
 from .run_metadata import ReplayRecord, RunMetadata
+
+if TYPE_CHECKING:
+    from .control import LawRef, ServoLaw
+    from .log import RunLog
 
 #: The law options a replay takes from the log unless given (the names of ``ExperimentConfig``).
 OPTIONS = ("lam", "gamma", "interaction", "depth", "s_star", "projector", "projector_switch", "pinv_threshold")
@@ -82,11 +86,7 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
         InvalidValue: ``("law", ...)`` for a law that does not import or breaks the contract.
         TypeError: an option not in :data:`OPTIONS`.
     """
-    from .control import depth_value, probe_law
-    from .control.projector import Projector
-    from .control.registry import make_law, resolve_law
-    from .log import LogError, McapSink, read_run
-    from .model import Rig
+    from .control.registry import resolve_law
 
     source = Path(source)
     if not source.is_file():
@@ -94,43 +94,13 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     unknown = set(given) - set(OPTIONS)
     if unknown:
         raise TypeError(f"replay_run() got unknown options {sorted(unknown)}")
-    try:
-        log = read_run(source)
-    except LogError as exc:
-        msg = str(exc)
-        raise BadInput(msg if msg.startswith(str(source)) else f"{source}: {msg}") from None
+    log, rig = _read_source(source)
     meta, a = dict(log.metadata), log.arrays
-    missing = [k for k in NEEDED if k not in a]
-    if missing or log.n_steps == 0:
-        raise BadInput(f"{source}: cannot replay: the log has no servo steps with {', '.join(missing or NEEDED)}")
-    if not isinstance(meta.get("nominal_rig"), dict):
-        raise BadInput(f"{source}: cannot replay: the run metadata has no nominal_rig (the law needs the rig)")
-    try:
-        rig = Rig.from_dict(meta["nominal_rig"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise BadInput(f"{source}: cannot replay: nominal_rig is not a stereo rig ({exc})") from None
     imported = isinstance(meta.get("imported"), dict)
     opts = _options(meta, given, imported)
     ref = resolve_law(law)
-    task: dict[str, Any] = {}  # ViSP's task options, passed only when set (a plug-in may not take them)
-    if opts["projector"] != "classic":
-        task["projector"] = Projector(opts["projector"], *opts["projector_switch"])
-    if opts["pinv_threshold"] != defaults.PINV_THRESHOLD:
-        task["rtol"] = float(opts["pinv_threshold"])
-    p_star = (meta.get("config") or {}).get("p_star")
-    if p_star is not None and rig.n_cameras == 1:  # one camera: the goal's points, as logged
-        task["p_star"] = np.asarray(p_star, dtype=float).reshape(-1, 3)
-    law_obj = make_law(ref, rig, opts["s_star"], lam=opts["lam"], gamma=opts["gamma"],
-                       interaction=opts["interaction"], depth=opts["depth"], **task)
-    if not ref.builtin:
-        probe_law(law_obj)
-    s = np.asarray(a["s"], dtype=float)
-    if s.shape[1] != law_obj.s_star.size:
-        raise BadInput(f"{source}: cannot replay: the log's s has {s.shape[1]} features, s* {law_obj.s_star.size}")
-    p_true = np.asarray(a.get("p_e_true", np.full((log.n_steps, 0), np.nan)), dtype=float)
-    no_truth = p_true.shape[1] != 3 * law_obj.n_points or not np.isfinite(p_true).any()
-    if depth_value(law_obj.depth) == "true" and no_truth:
-        raise BadInput(f"{source}: cannot replay with depth 'true': the log has no ground truth p_e_true")
+    law_obj = _make_law(ref, rig, opts, meta)
+    p_true = _true_points(source, log, law_obj)
     out_dir = Path(out_dir)
     out = out_dir / f"{ref.name}.mcap"
     if out.resolve() == source.resolve():
@@ -145,13 +115,82 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
         datas = encode_steps(steps, ref.name)
     except ValueError:  # a layout the bulk encoder does not write (a rig of 1, 3 or 4 cameras): step by step
         datas = _encode_each(log, steps, ref.name)
+    _write(out, replay_meta, log, datas, f"replay of {source} (law {log.law}) with law {ref.name}: open loop")
+    return ReplayResult(out, ref.name, len(datas), source, {k: v for k, v in opts.items()})
+
+
+def _read_source(source: Path) -> tuple[RunLog, Rig]:
+    """The source log and its nominal rig: BadInput for a log without the steps or the rig a
+    replay needs."""
+    from .log import LogError, read_run
+
+    try:
+        log = read_run(source)
+    except LogError as exc:
+        msg = str(exc)
+        raise BadInput(msg if msg.startswith(str(source)) else f"{source}: {msg}") from None
+    meta, a = log.metadata, log.arrays
+    missing = [k for k in NEEDED if k not in a]
+    if missing or log.n_steps == 0:
+        raise BadInput(f"{source}: cannot replay: the log has no servo steps with {', '.join(missing or NEEDED)}")
+    if not isinstance(meta.get("nominal_rig"), dict):
+        raise BadInput(f"{source}: cannot replay: the run metadata has no nominal_rig (the law needs the rig)")
+    try:
+        rig = Rig.from_dict(meta["nominal_rig"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BadInput(f"{source}: cannot replay: nominal_rig is not a stereo rig ({exc})") from None
+    return log, rig
+
+
+def _make_law(ref: LawRef, rig: Rig, opts: dict[str, Any], meta: dict[str, Any]) -> ServoLaw:
+    """The replayed law on the log's nominal rig, with the options and, for one camera, the
+    logged goal points; a plug-in probed against the law contract."""
+    from .control import probe_law
+    from .control.projector import Projector
+    from .control.registry import make_law
+
+    task: dict[str, Any] = {}  # ViSP's task options, passed only when set (a plug-in may not take them)
+    if opts["projector"] != "classic":
+        task["projector"] = Projector(opts["projector"], *opts["projector_switch"])
+    if opts["pinv_threshold"] != defaults.PINV_THRESHOLD:
+        task["rtol"] = float(opts["pinv_threshold"])
+    p_star = (meta.get("config") or {}).get("p_star")
+    if p_star is not None and rig.n_cameras == 1:  # one camera: the goal's points, as logged
+        task["p_star"] = np.asarray(p_star, dtype=float).reshape(-1, 3)
+    law_obj = make_law(ref, rig, opts["s_star"], lam=opts["lam"], gamma=opts["gamma"],
+                       interaction=opts["interaction"], depth=opts["depth"], **task)
+    if not ref.builtin:
+        probe_law(law_obj)
+    return law_obj
+
+
+def _true_points(source: Path, log: RunLog, law: ServoLaw) -> np.ndarray:
+    """The logged ``p_e_true`` (n, 3k), (n, 0) without it; BadInput when the log's features do not
+    fit the law's ``s*``, or when depth 'true' has no ground truth to read."""
+    from .control import depth_value
+
+    s = np.asarray(log.arrays["s"], dtype=float)
+    if s.shape[1] != law.s_star.size:
+        raise BadInput(f"{source}: cannot replay: the log's s has {s.shape[1]} features, s* {law.s_star.size}")
+    p_true = np.asarray(log.arrays.get("p_e_true", np.full((log.n_steps, 0), np.nan)), dtype=float)
+    no_truth = p_true.shape[1] != 3 * law.n_points or not np.isfinite(p_true).any()
+    if depth_value(law.depth) == "true" and no_truth:
+        raise BadInput(f"{source}: cannot replay with depth 'true': the log has no ground truth p_e_true")
+    return p_true
+
+
+def _write(out: Path, replay_meta: RunMetadata, log: RunLog, datas: list[bytes], first_event: str) -> None:
+    """The replay's log at ``out``: written as ``<name>.partial.mcap`` and renamed when whole (a
+    failed write leaves nothing); the source's events after ``first_event``, its stop reason."""
+    from .log import McapSink
+
     partial = out.with_name(out.stem + ".partial.mcap")
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
         sink = McapSink(partial, force=True, image_format="none", background=False)
         sink.begin(replay_meta)
-        t = np.asarray(a["sim_time"], dtype=float)
-        sink.event(float(t[0]), "info", f"replay of {source} (law {log.law}) with law {ref.name}: open loop")
+        t = np.asarray(log.arrays["sim_time"], dtype=float)
+        sink.event(float(t[0]), "info", first_event)
         for e in log.events or ():
             sink.event(*e)
         sink.write_encoded_steps(t.tolist(), datas)
@@ -161,7 +200,6 @@ def replay_run(source: str | os.PathLike, law: str, out_dir: str | os.PathLike, 
     except OSError as exc:
         partial.unlink(missing_ok=True)
         raise BadInput(f"{out}: cannot write the replay: {exc.strerror or exc}") from None
-    return ReplayResult(out, ref.name, len(datas), source, {k: v for k, v in opts.items()})
 
 
 def _encode_each(log, steps: dict[str, np.ndarray], law: str) -> list[bytes]:
