@@ -151,24 +151,31 @@ def scenario_from_table(d: dict, text: str, origin: str = "<string>") -> Scenari
             nominal, true = _camera_list(d, origin, table, numbers, number)
         else:
             nominal, true = _stereo(d, origin, table, numbers, number)
-        start_table = table(d.get("start", {}), "start", START_KEYS)
-        start = np.asarray(numbers(start_table.get("object_in_e_m", list(DEFAULT_OBJECT_IN_E_M)), 3,
-                                   "start.object_in_e_m"))
-        if not (np.all(np.isfinite(start)) and start[2] > 0):
-            raise ScenarioError(f"{origin}: start.object_in_e_m must be 3 numbers with z > 0, got {start.tolist()}")
-        for name, cam in zip(true.names, true.cameras, strict=True):
-            if cam.to_camera(start)[2] <= 0:
-                raise ScenarioError(f"{origin}: the start point {start.tolist()} is behind the true camera {name!r}")
-        for cam in true.cameras:
-            uv, _ = cam.project(start)
-            if not cam.in_image(uv):
-                raise ScenarioError(f"{origin}: the start point {start.tolist()} is outside a true camera's image")
+        start = _start(d, origin, true, table, numbers)
     except ScenarioError:
         raise
     except (ValueError, TypeError, KeyError) as exc:
         raise ScenarioError(f"{origin}: {exc}") from None
     return Scenario(name=str(d.get("name", Path(origin).stem)), description=str(d.get("description", "")),
                     nominal=nominal, true=true, object_in_e=start, source=text)
+
+
+def _start(d: dict, origin: str, true: Rig, table, numbers) -> np.ndarray:
+    """``[start] object_in_e_m``: the object's point in ``F_e`` (m), in front of every true camera
+    and inside its image."""
+    start_table = table(d.get("start", {}), "start", START_KEYS)
+    start = np.asarray(numbers(start_table.get("object_in_e_m", list(DEFAULT_OBJECT_IN_E_M)), 3,
+                               "start.object_in_e_m"))
+    if not (np.all(np.isfinite(start)) and start[2] > 0):
+        raise ScenarioError(f"{origin}: start.object_in_e_m must be 3 numbers with z > 0, got {start.tolist()}")
+    for name, cam in zip(true.names, true.cameras, strict=True):
+        if cam.to_camera(start)[2] <= 0:
+            raise ScenarioError(f"{origin}: the start point {start.tolist()} is behind the true camera {name!r}")
+    for cam in true.cameras:
+        uv, _ = cam.project(start)
+        if not cam.in_image(uv):
+            raise ScenarioError(f"{origin}: the start point {start.tolist()} is outside a true camera's image")
+    return start
 
 
 def _stereo(d: dict, origin: str, table, numbers, number) -> tuple[StereoRig, StereoRig]:

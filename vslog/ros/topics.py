@@ -27,6 +27,7 @@ Everything is checked here, once: a bad file is one :class:`vslog.errors.BadInpu
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,36 +106,20 @@ def s_star_from(where: str, x: Any) -> tuple[float, float, float, float]:
 
 
 def parse_topics(text: str, source: str = "<memory>") -> Topics:
-    """Parse and check the text of a ``TOPICS.toml`` (see the module docstring)."""
+    """Parse and check the text of a ``TOPICS.toml`` (see the module docstring).
+
+    Args:
+        text: the file's TOML text.
+        source: where it comes from, for messages.
+    """
     d = parse_toml(text, source)
     unknown = set(d) - {"left", "right", "robot", "experiment", "blob"}
     if unknown:
         raise BadInput(f"{source}: unknown table(s) {', '.join(sorted(unknown))} "
                        "(known: left, right, robot, experiment, blob)")
-    topics: dict[str, str] = {}
-    for table in ("left", "right", "robot"):
-        t = _table(d, table, source)
-        keys = {k for _, (tb, k, _, _) in ROLES.items() if tb == table}
-        extra = set(t) - keys
-        if extra:
-            raise BadInput(f"{source}: [{table}] has unknown key(s) {', '.join(sorted(extra))} "
-                           f"(known: {', '.join(sorted(keys))})")
-    for role, (table, key, _, required) in ROLES.items():
-        value = _table(d, table, source).get(key)
-        if value is None:
-            if required:
-                raise BadInput(f"{source}: [{table}] {key} (a topic name) is missing")
-            continue
-        if not isinstance(value, str) or not value.startswith("/"):
-            raise BadInput(f"{source}: [{table}] {key} must be a topic name like \"/a/b\", got {value!r}")
-        topics[role] = value
-    if topics["left_image"] == topics["right_image"]:
-        raise BadInput(f"{source}: [left] and [right] image are the same topic {topics['left_image']!r}")
+    topics = _topic_names(d, source)
     exp = _table(d, "experiment", source)
-    extra = set(exp) - set(_EXPERIMENT_KEYS)
-    if extra:
-        raise BadInput(f"{source}: [experiment] has unknown key(s) {', '.join(sorted(extra))} "
-                       f"(known: {', '.join(_EXPERIMENT_KEYS)})")
+    _known_keys(source, "experiment", exp, _EXPERIMENT_KEYS)
     law = exp.get("law")
     if law is not None and (not isinstance(law, str) or not law.strip()):
         raise BadInput(f"{source}: [experiment] law must be a law's name or spec (docs/laws.md), got {law!r}")
@@ -146,11 +131,45 @@ def parse_topics(text: str, source: str = "<memory>") -> Topics:
     if opt["positioning_s"] is not None and opt["positioning_s"] < 0:
         raise BadInput(f"{source}: [experiment] positioning_s must be >= 0, got {opt['positioning_s']!r}")
     s_star = s_star_from(f"{source}: [experiment] s_star", exp["s_star"]) if "s_star" in exp else None
-    blob = _table(d, "blob", source)
-    extra = set(blob) - set(_BLOB_KEYS)
+    return Topics(topics=topics, law=law, s_star=s_star, baseline=opt["baseline"], positioning_s=opt["positioning_s"],
+                  lam=opt["lambda"], gamma=opt["gamma"], interaction=interaction, detector=_detector(d, source),
+                  source=source)
+
+
+def _known_keys(source: str, name: str, t: dict, known: Iterable[str]) -> None:
+    """Table ``[name]`` holds only the ``known`` keys (listed in this order in the message)."""
+    extra = set(t) - set(known)
     if extra:
-        raise BadInput(f"{source}: [blob] has unknown key(s) {', '.join(sorted(extra))} "
-                       f"(known: {', '.join(_BLOB_KEYS)})")
+        raise BadInput(f"{source}: [{name}] has unknown key(s) {', '.join(sorted(extra))} "
+                       f"(known: {', '.join(known)})")
+
+
+def _topic_names(d: dict, source: str) -> dict[str, str]:
+    """Role -> topic name of ``[left]``, ``[right]`` and ``[robot]`` (:data:`ROLES`): every
+    required one given, each a topic name, the two images apart."""
+    for table in ("left", "right", "robot"):
+        _known_keys(source, table, _table(d, table, source),
+                    sorted(k for _, (tb, k, _, _) in ROLES.items() if tb == table))
+    topics: dict[str, str] = {}
+    for role, (table, key, _, required) in ROLES.items():
+        value = _table(d, table, source).get(key)
+        if value is None:
+            if required:
+                raise BadInput(f"{source}: [{table}] {key} (a topic name) is missing")
+            continue
+        if not isinstance(value, str) or not value.startswith("/"):
+            raise BadInput(f"{source}: [{table}] {key} must be a topic name like \"/a/b\", got {value!r}")
+        topics[role] = value
+    if topics["left_image"] == topics["right_image"]:
+        raise BadInput(f"{source}: [left] and [right] image are the same topic {topics['left_image']!r}")
+    return topics
+
+
+def _detector(d: dict, source: str) -> BlobDetector:
+    """The blob detector of ``[blob]``: its HSV bounds over :data:`vslog.vision.OBJECT_HSV`'s, its
+    ``min_area`` (20 px without it)."""
+    blob = _table(d, "blob", source)
+    _known_keys(source, "blob", blob, _BLOB_KEYS)
     hsv = {}
     for k in _BLOB_KEYS[:-1]:
         if k in blob:
@@ -161,9 +180,7 @@ def parse_topics(text: str, source: str = "<memory>") -> Topics:
             hsv[k] = x
     base = OBJECT_HSV.__dict__ | hsv
     min_area = _number(f"{source}: [blob] min_area", blob["min_area"], positive=True) if "min_area" in blob else 20.0
-    detector = BlobDetector(HsvRange(**base), min_area=min_area)
-    return Topics(topics=topics, law=law, s_star=s_star, baseline=opt["baseline"], positioning_s=opt["positioning_s"],
-                  lam=opt["lambda"], gamma=opt["gamma"], interaction=interaction, detector=detector, source=source)
+    return BlobDetector(HsvRange(**base), min_area=min_area)
 
 
 def load_topics(path: str | Path) -> Topics:
