@@ -216,24 +216,7 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
     if progress:
         progress(0, todo)
     while True:
-        while executor.pending() < executor.in_flight:
-            if retry:
-                if not executor.attributable and executor.pending():
-                    break  # a suspect runs alone: then a death is its own
-                if not executor.can_take(retry[0]):
-                    break
-                executor.submit(retry.popleft())
-                if not executor.attributable:
-                    break
-                continue
-            if held is None:
-                held = next(plan, None)
-                if held is None:
-                    break
-            if not executor.can_take(held):
-                break
-            executor.submit(held)
-            held = None
+        held = _submit(executor, retry, plan, held)
         if not executor.pending():
             break
         if not writer:
@@ -247,16 +230,7 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
                 again += _after_loss(outcome, summary)
                 continue
             losses = 0
-            try:
-                store.write_part(out, outcome.rows, columns)
-                store.write_logs(out, outcome.rows, outcome.logs)
-            except OSError as exc:
-                raise _StoreFailed(str(write_error(out / store.PARTS, exc))) from None
-            for r in outcome.rows:
-                status = r["status"]
-                setattr(summary, status, getattr(summary, status) + 1)
-                summary.run_steps += int(r.get("steps") or 0)
-                nodes.add(str(r["node"]))
+            _store(out, outcome.rows, outcome.logs, columns, summary, nodes)
             finished += len(outcome.rows)
             if progress:
                 progress(finished, todo)
@@ -265,6 +239,49 @@ def _drive(spec: SweepSpec, out: Path, done: np.ndarray, executor: Executor, sum
                               f"not the runs ({why})")
         retry.extendleft(reversed(again))
         summary.retries += len(again)
+
+
+def _submit(executor: Executor, retry: deque[Batch], plan: Iterator[Batch], held: Batch | None) -> Batch | None:
+    """Hand batches to the executor while it has room: lost ones first (a suspect alone when
+    losses are not attributable), then new ones from ``plan``. Returns the new batch held back
+    (no worker can take it yet), or None."""
+    while executor.pending() < executor.in_flight:
+        if retry:
+            if not executor.attributable and executor.pending():
+                break  # a suspect runs alone: then a death is its own
+            if not executor.can_take(retry[0]):
+                break
+            executor.submit(retry.popleft())
+            if not executor.attributable:
+                break
+            continue
+        if held is None:
+            held = next(plan, None)
+            if held is None:
+                break
+        if not executor.can_take(held):
+            break
+        executor.submit(held)
+        held = None
+    return held
+
+
+def _store(out: Path, rows: list[dict], logs: dict[str, bytes], columns: list[str], summary: SweepSummary,
+           nodes: set[str]) -> None:
+    """Store a finished batch as a part (its rows and its kept logs) and count its runs in
+    ``summary`` and its nodes in ``nodes``; a failed write stops the sweep (:class:`_StoreFailed`)."""
+    from . import sweep_store as store
+
+    try:
+        store.write_part(out, rows, columns)
+        store.write_logs(out, rows, logs)
+    except OSError as exc:
+        raise _StoreFailed(str(write_error(out / store.PARTS, exc))) from None
+    for r in rows:
+        status = r["status"]
+        setattr(summary, status, getattr(summary, status) + 1)
+        summary.run_steps += int(r.get("steps") or 0)
+        nodes.add(str(r["node"]))
 
 
 def _after_loss(outcome: Outcome, summary: SweepSummary) -> list[Batch]:
