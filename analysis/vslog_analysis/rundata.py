@@ -106,6 +106,18 @@ class RunData:
     # -- validation --------------------------------------------------------------------------
     def validated(self) -> RunData:
         """Check that the run can be analysed; raise ``BadInput`` (one line) otherwise."""
+        self._check_steps()
+        self._check_law()
+        per = self._check_rig()
+        self._check_config(per)
+        p = self.arrays.get("p_e_true")
+        if p is not None and p.ndim == 2 and p.shape[1] not in (0, 3 * self.n_points):
+            raise BadInput(f"{self.source}: p_e_true must hold 3 values per point ({3 * self.n_points}), "
+                           f"got {p.shape[1]}")
+        return self
+
+    def _check_steps(self) -> None:
+        """The step arrays: the required ones, at least one step, as many rows each, features in ``s``."""
         where = self.source
         missing = [k for k in REQUIRED_ARRAYS if k not in self.arrays]
         if missing:
@@ -120,13 +132,21 @@ class RunData:
         s = self.arrays["s"]
         if s.ndim != 2 or s.shape[1] == 0:
             raise BadInput(f"{where}: s must hold the features of at least one point, got s of shape {s.shape[1:]}")
+
+    def _check_law(self) -> None:
+        """The run names its law (the steps' or the run metadata's), the same in both."""
         if not self.law:
             self.law = str(self.metadata.get("law", ""))
         meta_law = str(self.metadata.get("law", self.law))
         if not self.law:
-            raise BadInput(f"{where}: the log does not name its law")
+            raise BadInput(f"{self.source}: the log does not name its law")
         if meta_law != self.law:
-            raise BadInput(f"{where}: the steps say law {self.law!r}, the run metadata {meta_law!r}")
+            raise BadInput(f"{self.source}: the steps say law {self.law!r}, the run metadata {meta_law!r}")
+
+    def _check_rig(self) -> int:
+        """The run metadata holds a nominal rig the analysis knows, and ``s`` a whole number of
+        its points; its features per point returned."""
+        where = self.source
         if not self.metadata:
             raise BadInput(f"{where}: the log has no run metadata (vslog.run record): calibration unknown")
         for key in ("nominal_rig", "config"):
@@ -138,10 +158,17 @@ class RunData:
             raise BadInput(f"{where}: nominal_rig in the run metadata is not a calibration the analysis knows "
                            f"({exc})") from None
         per = rig.features_per_point
+        s = self.arrays["s"]
         if s.shape[1] % per:
             what = "4 features per point" if per == 4 else f"{per} features per point (2 per camera)"
             raise BadInput(f"{where}: s must hold {what}, got s of shape {s.shape[1:]}")
-        cfg = self.config
+        return per
+
+    def _check_config(self, per: int) -> None:
+        """The config's interaction and depth are ones the analysis knows, its gains and period
+        numbers (a recording may leave the gains out), its ``s_star`` as many features as ``s``
+        (``per`` a point)."""
+        where, cfg, s = self.source, self.config, self.arrays["s"]
         for key, known in (("interaction", KNOWN_INTERACTION), ("depth", KNOWN_DEPTH)):
             value = cfg.get(key, known[0])
             constant = key == "depth" and isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
@@ -161,10 +188,6 @@ class RunData:
         if star.shape != (s.shape[1],):
             raise BadInput(f"{where}: config s_star must hold {s.shape[1]} features ({per} per point, as s), "
                            f"got {star.tolist()}")
-        p = self.arrays.get("p_e_true")
-        if p is not None and p.ndim == 2 and p.shape[1] not in (0, 3 * self.n_points):
-            raise BadInput(f"{where}: p_e_true must hold 3 values per point ({3 * self.n_points}), got {p.shape[1]}")
-        return self
 
     @property
     def n_points(self) -> int:

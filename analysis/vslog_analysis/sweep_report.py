@@ -412,7 +412,12 @@ def _fmt(x) -> str:
 
 
 def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
-    """Blocks (("h", text) | ("p", text) | ("table", header, rows) | ("fig", name, title, png)) and a JSON summary."""
+    """Blocks (("h", text) | ("p", text) | ("table", header, rows) | ("fig", name, title, png)) and a JSON summary.
+
+    Args:
+        res: the sweep's results.
+        figures: draw the figures (False: the tables and text alone).
+    """
     blocks: list = [("h", "vslog sweep report")]
     status = res.columns["status"]
     counts = {s: int(np.sum(status == s)) for s in ("ok", "stopped_early", "failed")}
@@ -420,6 +425,22 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                         f"{counts['failed']} failed. Grid axes: {', '.join(res.grid_keys) or 'none'}; "
                         f"Monte Carlo parameters: {', '.join(res.random_keys) or 'none'}."))
     summary: dict = {"runs": res.n, **counts, "grid": res.grid_keys, "random": res.random_keys, "metrics": {}}
+    _metric_blocks(res, blocks, summary)
+    _sensitivity_blocks(res, blocks, summary)
+    order: dict[str, list[str]] | None = {} if res.design_keys else None
+    pred = predictions(res, order)
+    if pred is not None:
+        _prediction_blocks(res, pred, blocks, summary, figures)
+    if order is not None:
+        _design_blocks(res, pred, order, blocks, summary, figures)
+    if figures and res.grid_keys:
+        _axis_figures(res, blocks)
+    return blocks, summary
+
+
+def _metric_blocks(res: SweepResults, blocks: list, summary: dict) -> None:
+    """Each metric's median, 10th and 90th percentiles and maximum per law over the whole sweep
+    (summary key ``metrics``)."""
     rows = []
     styles = res.styles()
     for law in styles:
@@ -434,6 +455,12 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
                 rows.append([styles[law][1], metric, *(_fmt(v) for v in stats.values())])
     blocks.append(("h2", "Metrics over the whole sweep"))
     blocks.append(("table", ["law", "metric", "median", "p10", "p90", "max"], rows))
+
+
+def _sensitivity_blocks(res: SweepResults, blocks: list, summary: dict) -> None:
+    """The one-parameter fits (:func:`sensitivity`, summary key ``sensitivity``): the parameter
+    moving each metric most, then per law every parameter's effect on every metric."""
+    styles = res.styles()
     sens = sensitivity(res)
     summary["sensitivity"] = sens
     blocks.append(("h2", "Which parameter moves which metric most"))
@@ -458,42 +485,45 @@ def build(res: SweepResults, figures: bool = True) -> tuple[list, dict]:
             blocks.append(("table", ["parameter", *METRICS],
                            [[_short(k), *((f"**{_fmt(effect[(k, m)])}**" if top[m] == k else _fmt(effect[(k, m)]))
                                           if (k, m) in effect else "-" for m in METRICS)] for k in keys]))
-    order: dict[str, list[str]] | None = {} if res.design_keys else None
-    pred = predictions(res, order)
-    if pred is not None:
-        d, c = pred["delta_px"], float(pred["rad_s_per_px"])
-        roll = res.col("phases.positioning.roll_rate_rad_s_last_100")
-        sel = res.law("stacked_mono") & np.isfinite(d) & np.isfinite(roll)
-        predicted = pred["predicted_roll_rad_s"][sel]
-        rel = np.abs(roll[sel] - predicted) / np.maximum(predicted, 1e-3)
-        summary["prediction"] = {"rad_s_per_px": c, "runs": int(sel.sum()),
-                                 "median_rel_error": float(np.median(rel)) if rel.size else None}
-        blocks.append(("h2", "Stacked mono's steady roll: first-order prediction"))
-        blocks.append(("p", f"Predicted roll rate |{c:.6f} rad/s/px x delta| with delta = v_l - v_r of the goal point "
-                            "through the true rig (docs/theory.md). Over "
-                            f"{int(sel.sum())} stacked-mono runs the median relative difference to the measured rate "
-                            f"is {summary['prediction']['median_rel_error']:.3g}."))
-        if figures:
-            blocks.append(("fig", "prediction", "roll against the vertical disparity", fig_prediction(res, pred)))
-    if order is not None:
-        _design_blocks(res, pred, order, blocks, summary, figures)
-    if figures and res.grid_keys:
-        blocks.append(("h2", "Metrics against each grid axis"))
-        for i, key in enumerate(res.grid_keys):
-            if res.col(key).dtype != object:
-                blocks.append(("fig", f"axis_{i}", f"against {key}", fig_axis(res, key)))
-        if len(res.grid_keys) == 2:
-            blocks.append(("h2", "Heat maps"))
-            for law in styles:
-                blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
-                               fig_heatmap(res, res.grid_keys[0], res.grid_keys[1],
-                                           "phases.positioning.roll_rate_rad_s_last_100", law)))
-        if res.random_keys:
-            blocks.append(("h2", "Monte Carlo distributions"))
-            blocks.append(("fig", "distributions", "distributions", fig_distributions(res)))
-            for i, key in enumerate(res.random_keys):
-                blocks.append(("fig", f"random_{i}", f"against {key}", fig_axis(res, key)))
-    return blocks, summary
+
+
+def _prediction_blocks(res: SweepResults, pred: dict[str, np.ndarray], blocks: list, summary: dict,
+                       figures: bool) -> None:
+    """Stacked mono's steady roll against its first-order prediction (summary key ``prediction``)."""
+    d, c = pred["delta_px"], float(pred["rad_s_per_px"])
+    roll = res.col("phases.positioning.roll_rate_rad_s_last_100")
+    sel = res.law("stacked_mono") & np.isfinite(d) & np.isfinite(roll)
+    predicted = pred["predicted_roll_rad_s"][sel]
+    rel = np.abs(roll[sel] - predicted) / np.maximum(predicted, 1e-3)
+    summary["prediction"] = {"rad_s_per_px": c, "runs": int(sel.sum()),
+                             "median_rel_error": float(np.median(rel)) if rel.size else None}
+    blocks.append(("h2", "Stacked mono's steady roll: first-order prediction"))
+    blocks.append(("p", f"Predicted roll rate |{c:.6f} rad/s/px x delta| with delta = v_l - v_r of the goal point "
+                        "through the true rig (docs/theory.md). Over "
+                        f"{int(sel.sum())} stacked-mono runs the median relative difference to the measured rate "
+                        f"is {summary['prediction']['median_rel_error']:.3g}."))
+    if figures:
+        blocks.append(("fig", "prediction", "roll against the vertical disparity", fig_prediction(res, pred)))
+
+
+def _axis_figures(res: SweepResults, blocks: list) -> None:
+    """The metrics against each grid axis, the heat maps of a two-axis grid, the Monte Carlo
+    distributions and the metrics against each drawn parameter."""
+    blocks.append(("h2", "Metrics against each grid axis"))
+    for i, key in enumerate(res.grid_keys):
+        if res.col(key).dtype != object:
+            blocks.append(("fig", f"axis_{i}", f"against {key}", fig_axis(res, key)))
+    if len(res.grid_keys) == 2:
+        blocks.append(("h2", "Heat maps"))
+        for law in res.styles():
+            blocks.append(("fig", f"heatmap_{law}", f"{law} heat map",
+                           fig_heatmap(res, res.grid_keys[0], res.grid_keys[1],
+                                       "phases.positioning.roll_rate_rad_s_last_100", law)))
+    if res.random_keys:
+        blocks.append(("h2", "Monte Carlo distributions"))
+        blocks.append(("fig", "distributions", "distributions", fig_distributions(res)))
+        for i, key in enumerate(res.random_keys):
+            blocks.append(("fig", f"random_{i}", f"against {key}", fig_axis(res, key)))
 
 
 def _design_blocks(res: SweepResults, pred, order: dict[str, list[str]], blocks: list, summary: dict,
