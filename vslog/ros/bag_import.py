@@ -222,9 +222,14 @@ def import_bag(bag: str | os.PathLike, topics: Topics, out_dir: str | os.PathLik
     output path when it fails.
 
     Args:
-        law, s_star, positioning_s: the law that ran, the desired features (px) and where the
-            secondary phase starts (s from the first pair); None: ``topics``'s ``[experiment]``
-            values. Missing or bad: :class:`vslog.errors.InvalidValue` naming the parameter.
+        bag: the rosbag2 directory (MCAP or SQLite storage) or a ``.mcap`` recording.
+        topics: which topics carry what (``TOPICS.toml``, :func:`vslog.ros.topics.load_topics`).
+        out_dir: the directory of the log (created when writing starts).
+        law: the law that ran; None: ``topics``'s ``[experiment] law``.
+        s_star: the desired features (px); None: ``topics``'s ``[experiment] s_star``.
+        positioning_s: where the secondary phase starts (s from the first pair); None:
+            ``topics``'s ``[experiment] positioning_s``. Missing or bad ``law``, ``s_star``,
+            ``positioning_s``: :class:`vslog.errors.InvalidValue` naming the parameter.
         force: overwrite an existing log (else :class:`vslog.log.RunExists`, an ``OutputExists``).
         images: copy the kept frames into the log (a second pass over the bag).
         progress: called as ``progress(done, total)`` while the bag's messages are read
