@@ -152,7 +152,7 @@ def _named_or_inline(value, what: str, origin: str, base_dir: Path | None):
     return value
 
 
-def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None = None) -> Experiment:
+def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None = None) -> Experiment:  # noqa: C901
     """An experiment from its TOML text; every problem is one :class:`ExperimentError` naming the key."""
     d = parse_toml(text, origin, ExperimentError)
     unknown = sorted(set(d) - set(TOP_KEYS))
