@@ -74,13 +74,7 @@ def read_bytes(path: Path, what: str, error: type[BadInput] = BadInput, max_byte
 
 
 def read_text(path: Path, what: str, error: type[BadInput] = BadInput, max_bytes: int = MAX_TEXT_BYTES) -> str:
-    """The UTF-8 text of a regular file (:func:`read_bytes`).
-
-    Args:
-        path: the file.
-        what: what the file is, for messages ("rules file", ...).
-        error: the :class:`BadInput` class raised.
-        max_bytes: the most bytes read.
+    """The UTF-8 text of a regular file: :func:`read_bytes`, with its arguments, decoded.
 
     Raises:
         BadInput: an ``error`` as :func:`read_bytes` says, or for a file that is not UTF-8.

@@ -24,7 +24,7 @@ from .plotting import (
     masked,
     phase_line,
     phase_steps,
-    png_bytes,
+    render,
     run_columns,
     time_axis,
 )
@@ -294,13 +294,6 @@ def render_figures(analyses: Sequence[RunAnalysis], out_dir: Path | None = None)
     ``out_dir`` when given. The joint-limit figure is drawn only when some run has the data."""
     runs = order_runs(analyses)
     has_joints = any(np.isfinite(a.joint_margin_rad).any() for a in runs)
-    out: list[RenderedFigure] = []
     built = [(spec, build(runs)) for spec, build in FIGURES if spec.name != "joint_margin" or has_joints]
-    for spec, fig in built + points_figures(runs):  # then the k-point figures (runs with several markers)
-        png = png_bytes(fig, dpi=DPI)
-        path = None
-        if out_dir is not None:
-            path = Path(out_dir) / f"{spec.name}.png"
-            path.write_bytes(png)
-        out.append(RenderedFigure(spec, png, path))
-    return out
+    # then the k-point figures (runs with several markers)
+    return [render(spec, fig, out_dir, dpi=DPI) for spec, fig in built + points_figures(runs)]

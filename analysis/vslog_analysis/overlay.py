@@ -20,7 +20,7 @@ import numpy as np
 
 from vslog.step import Phase
 
-from .plotting import FigureSpec, RenderedFigure, masked, phase_steps, png_bytes, pyplot
+from .plotting import FigureSpec, RenderedFigure, masked, phase_steps, pyplot, render
 from .summary import RunAnalysis
 
 DPI = 100
@@ -239,6 +239,15 @@ def _figures(has_joints: bool, n_cameras: int = 2) -> list[tuple[FigureSpec, Cal
         return lambda plt, runs, labels, colors, missing: _signals(plt, runs, labels, colors, missing, title,
                                                                   panels, ncols)
 
+    def velocities(phase: Phase, paper_fig: int, which: str, caption: str) -> tuple[FigureSpec, Callable, bool]:
+        """Figs. 6-7 and 9-10: the translation (``which = "T"``) or rotation (``"W"``) velocities of a phase."""
+        kind = "translation" if which == "T" else "rotation"
+        stage, during = ("Positioning", "positioning") if phase is P else ("Secondary task", "the secondary task")
+        return (FigureSpec(f"fig{paper_fig:02d}_{phase.label}_{kind}",
+                           f"{stage}: {kind} velocities (Fig. {paper_fig}), all runs", caption),
+                signals(f"{kind.capitalize()} velocities during {during} (paper Fig. {paper_fig})",
+                        _twist_panels(phase, which), 3), False)
+
     def planes(plt, runs, labels, colors, missing):
         return fig_image_planes(plt, runs, labels, colors, missing, n_cameras)
 
@@ -254,22 +263,15 @@ def _figures(has_joints: bool, n_cameras: int = 2) -> list[tuple[FigureSpec, Cal
         (FigureSpec("fig05_positioning_errors", "Positioning: errors (Fig. 5), all runs", "s - s* (px) during "
                     "positioning."), signals("Errors s - s* during positioning (paper Fig. 5)",
                                              _feature_panels(P, True, n_cameras)), True),
-        (FigureSpec("fig06_positioning_translation", "Positioning: translation velocities (Fig. 6), all runs",
-                    "T_x, T_y, T_z of the recomputed command (m/s, F_e)."),
-         signals("Translation velocities during positioning (paper Fig. 6)", _twist_panels(P, "T"), 3), False),
-        (FigureSpec("fig07_positioning_rotation", "Positioning: rotation velocities (Fig. 7), all runs",
-                    "W_x, W_y, W_z (rad/s): stacked mono's persistent roll rate W_z grows with the miscalibration."),
-         signals("Rotation velocities during positioning (paper Fig. 7)", _twist_panels(P, "W"), 3), False),
+        velocities(P, 6, "T", "T_x, T_y, T_z of the recomputed command (m/s, F_e)."),
+        velocities(P, 7, "W", "W_x, W_y, W_z (rad/s): stacked mono's persistent roll rate W_z grows with the "
+                   "miscalibration."),
         (FigureSpec("fig08_secondary_errors", "Secondary task: errors (Fig. 8), all runs", "s - s* (px) while "
                     "turning around the object."),
          signals("Errors s - s* during the secondary task (paper Fig. 8)", _feature_panels(S, True, n_cameras)),
          True),
-        (FigureSpec("fig09_secondary_translation", "Secondary task: translation velocities (Fig. 9), all runs",
-                    "T_x, T_y, T_z (m/s)."),
-         signals("Translation velocities during the secondary task (paper Fig. 9)", _twist_panels(S, "T"), 3), False),
-        (FigureSpec("fig10_secondary_rotation", "Secondary task: rotation velocities (Fig. 10), all runs",
-                    "W_x, W_y, W_z (rad/s)."),
-         signals("Rotation velocities during the secondary task (paper Fig. 10)", _twist_panels(S, "W"), 3), False),
+        velocities(S, 9, "T", "T_x, T_y, T_z (m/s)."),
+        velocities(S, 10, "W", "W_x, W_y, W_z (rad/s)."),
         (FigureSpec("singular_values", "Smallest singular values of L_st and L_sm, all runs", "At the current "
                     "point: sigma_4(L_st) at rounding level (rank 3; log scale), L_sm keeps four; sigma_3 of each "
                     "beside it (the per-run report shows all four)."),
@@ -328,8 +330,6 @@ def render_overlays(analyses: Sequence[RunAnalysis], labels: Sequence[str], out_
     """Draw every figure overlaid across the runs (in the order given); write ``<name>.png`` into
     ``out_dir`` when given. Returns the figures and the sentences saying what was left out
     (:func:`left_out`, and the panels a run has no series for)."""
-    from pathlib import Path
-
     plt = pyplot()
     colors = run_colors(len(analyses))
     feature_ok, notes = left_out(analyses, labels)
@@ -342,10 +342,5 @@ def render_overlays(analyses: Sequence[RunAnalysis], labels: Sequence[str], out_
         for panel, runs in missing.items():
             if not (spec.name == "depth" and panel == "z_hat - true depth"):  # no ground truth: said by the report
                 notes.append(f"Left out of {spec.name} ({panel}): {', '.join(runs)} (no such series for their rig)")
-        png = png_bytes(fig, dpi=DPI)
-        path = None
-        if out_dir is not None:
-            path = Path(out_dir) / f"{spec.name}.png"
-            path.write_bytes(png)
-        out.append(RenderedFigure(spec, png, path))
+        out.append(render(spec, fig, out_dir, dpi=DPI))
     return out, notes

@@ -53,6 +53,16 @@ def png_bytes(fig: Any, *, dpi: int, tight: bool = False) -> bytes:
     return buf.getvalue()
 
 
+def render(spec: FigureSpec, fig: Any, out_dir: Path | str | None, *, dpi: int) -> RenderedFigure:
+    """The report's figure ``spec`` drawn as ``fig``: its PNG (the figure closed), written to
+    ``out_dir/<name>.png`` when ``out_dir`` is given."""
+    png = png_bytes(fig, dpi=dpi)
+    path = None if out_dir is None else Path(out_dir) / f"{spec.name}.png"
+    if path is not None:
+        path.write_bytes(png)
+    return RenderedFigure(spec, png, path)
+
+
 def masked(a: RunAnalysis, y: np.ndarray) -> np.ndarray:
     """A copy of the series ``y`` with the steps that could not be analysed as NaN (gaps)."""
     y = np.array(y, dtype=float, copy=True)

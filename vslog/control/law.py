@@ -393,35 +393,43 @@ class RealStereoLaw(ServoLaw):
         return _block_diagonal(np.linalg.pinv(L3st))
 
 
-class StackedMonoLaw(ServoLaw):
-    """Section 2.2: the screw transforms neglected. ``W`` = the naive stack ``[L_i]`` (``L_sm`` at
-    ``s*, z*`` for two cameras), ``e1 = s - s*``."""
+class _PixelErrorLaw(ServoLaw):
+    """The laws on the pixel error: ``W = L``, ``e1 = s - s*`` (``E = I``); a subclass says how
+    the cameras' blocks are stacked (:meth:`stack`)."""
 
-    name = "stacked_mono"
     uses_point_jacobian = False
 
+    @abstractmethod
+    def stack(self, s: np.ndarray, z: tuple[np.ndarray, ...]) -> np.ndarray:
+        """``L`` (n, 2N, 6) at the features ``s`` (n, 2N) and the depths ``z``, one (n,) per camera."""
+
     def compute_jacobian(self, s, p):
-        L = naive_interaction(self.rig, s, self.rig.depths(p)).reshape(-1, 6)
+        L = self.stack(s, self.rig.depths(p)).reshape(-1, 6)
         return L, L
 
     def compute_error_map(self, L3st):
         return np.eye(L3st.shape[0] * L3st.shape[1])
 
 
-class IbvsLaw(ServoLaw):
+class StackedMonoLaw(_PixelErrorLaw):
+    """Section 2.2: the screw transforms neglected. ``W`` = the naive stack ``[L_i]`` (``L_sm`` at
+    ``s*, z*`` for two cameras), ``e1 = s - s*``."""
+
+    name = "stacked_mono"
+
+    def stack(self, s, z):
+        return naive_interaction(self.rig, s, z)
+
+
+class IbvsLaw(_PixelErrorLaw):
     """Classic IBVS on the properly stacked interaction matrix: ``W = L = [L_i i_M_e]_i``,
     ``e1 = s - s*``. With one camera at ``F_e`` this is ViSP's ``vpServo`` (eye-in-hand) and MVTB's
     ``IBVS``; with two it is the real-stereo Jacobian of eq. 2 used directly."""
 
     name = "ibvs"
-    uses_point_jacobian = False
 
-    def compute_jacobian(self, s, p):
-        L = rig_interaction(self.rig, s, self.rig.depths(p)).reshape(-1, 6)
-        return L, L
-
-    def compute_error_map(self, L3st):
-        return np.eye(L3st.shape[0] * L3st.shape[1])
+    def stack(self, s, z):
+        return rig_interaction(self.rig, s, z)
 
 
 #: The built-in laws by name; :mod:`vslog.control.registry` is where laws are looked up.

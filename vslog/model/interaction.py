@@ -148,12 +148,8 @@ def rig_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
 def naive_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """Naive stacking: ``[L_0 ; ... ; L_{N-1}]`` (eq. 5 for N = 2).
 
-    The screw transforms are neglected, as if every camera sat at ``F_e``.
-
-    Args:
-        rig: the rig, N cameras.
-        s: the features, the cameras' pixel pairs in rig order, (..., 2N).
-        z: one depth per camera, m (a sequence of N, or an array (..., N)).
+    The arguments are :func:`rig_interaction`'s; the screw transforms are neglected, as if every
+    camera sat at ``F_e``.
 
     Returns:
         (..., 2N, 6).
@@ -168,6 +164,8 @@ def naive_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
 def stereo_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 2, real stereo: ``L_st = [L_l l_M_e ; L_r r_M_e]``, rank 3.
 
+    :func:`rig_interaction` of the stereo rig, its depths given one by one.
+
     Args:
         rig: the stereo rig.
         s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
@@ -181,13 +179,10 @@ def stereo_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayL
 
 
 def stacked_mono_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
-    """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]`` (screw transforms neglected).
+    """Eq. 5, stacked mono: ``L_sm = [L_l ; L_r]``, rank 4 away from singular cases.
 
-    Args:
-        rig: the stereo rig.
-        s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
-        z_l: the depth in the left camera, m.
-        z_r: the depth in the right camera, m.
+    The arguments are :func:`stereo_interaction`'s; the screw transforms are neglected
+    (:func:`naive_interaction` of the stereo rig).
 
     Returns:
         ``L_sm``, (..., 4, 6).
@@ -242,12 +237,7 @@ def rig_point_jacobian(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """``L_3D^st = [ds_0/dp_0 0_R_e ; ... ; ds_{N-1}/dp_{N-1} (N-1)_R_e]`` (eq. 9 for N = 2).
 
     How the features move with the point ``p`` of ``F_e``, so that the properly stacked ``L`` is
-    ``L_3D^st L_3D`` (eq. 8).
-
-    Args:
-        rig: the rig, N cameras.
-        s: the features, the cameras' pixel pairs in rig order, (..., 2N).
-        z: one depth per camera, m (a sequence of N, or an array (..., N)).
+    ``L_3D^st L_3D`` (eq. 8). The arguments are :func:`rig_interaction`'s.
 
     Returns:
         ``L_3D^st``, (..., 2N, 3): rank 3 for N >= 2, 2 for one camera.
@@ -264,11 +254,7 @@ def rig_point_jacobian(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
 def stereo_point_jacobian(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:
     """Eq. 9: ``L_3D^st = [ds_l/dp_l l_R_e ; ds_r/dp_r r_R_e]``, so that ``L_st = L_3D^st L_3D`` (eq. 8).
 
-    Args:
-        rig: the stereo rig.
-        s: the features ``(u_l, v_l, u_r, v_r)``, px, (..., 4).
-        z_l: the depth in the left camera, m.
-        z_r: the depth in the right camera, m.
+    The arguments are :func:`stereo_interaction`'s (:func:`rig_point_jacobian` of the stereo rig).
 
     Returns:
         ``L_3D^st``, (..., 4, 3), rank 3.
