@@ -75,8 +75,8 @@ def test_bad_target_files_raise(text, message):
 
 
 @pytest.mark.parametrize("desired, message", [
-    ("object_in_e_m = [0, 0, -0.5]", "behind the left camera at the desired pose"),
-    ("object_in_e_m = [0.6, 0, 0.45]", "outside the left image at the desired pose"),
+    ("object_in_e_m = [0, 0, -0.5]", "behind camera 'left' at the desired pose"),
+    ("object_in_e_m = [0.6, 0, 0.45]", "outside camera 'left''s image at the desired pose"),
 ])
 def test_a_desired_pose_out_of_view_raises(desired, message):
     t = parse_target(MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.03, c="green") + f"[desired]\n{desired}\n")
@@ -89,10 +89,10 @@ def test_a_desired_pose_out_of_view_raises(desired, message):
     (MARKER.format(y=0, c="orange") + MARKER.format(y=0, c="green"), "coincide"),
     (MARKER.format(y=0, c="chartreuse"), "unknown colour 'chartreuse'"),
     (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.03, c="green") + "[desired]\nobject_in_e_m = [0, 0, -1]\n",
-     "behind the left camera at the desired pose"),
+     "behind camera 'left' at the desired pose"),
     (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.03, c="green") + "[desired]\nobject_in_e_m = [0, 1, 0.5]\n",
-     "outside the left image at the desired pose"),
-    (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.9, c="green"), "outside the left image at the start"),
+     "outside camera 'left''s image at the desired pose"),
+    (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.9, c="green"), "outside camera 'left''s image at the start"),
 ])
 def test_bad_targets_are_one_line_exit_2_before_the_run(tmp_path, content, message):
     path = tmp_path / "nowhere.toml"

@@ -28,7 +28,7 @@ from .errors import BadInput
 from .model import Rig, invert, make_transform, so3_exp, transform_points
 from .run_options import RUN_OPTIONS
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_table
-from .target import Target, TargetError, load_target, parse_target
+from .target import Target, TargetError, check_in_view, check_markers_in_view, load_target, parse_target
 from .tomlfile import dump_toml, parse_toml, read_text
 
 SHIPPED = ("paper", "visp-4pts", "visp-4pts-adaptive", "mvtb-ibvs", "three-cameras")
@@ -103,30 +103,6 @@ def markers_in_e(target: Target | None, e_T_o: np.ndarray) -> np.ndarray:
     """(k, 3) the target's markers (the object origin alone without a target) in ``F_e``."""
     points_o = np.zeros((1, 3)) if target is None else target.points_o()
     return transform_points(e_T_o, points_o)
-
-
-def check_markers_in_view(rig: Rig, p_e: np.ndarray, where: str, names: tuple[str, ...] | None = None) -> None:
-    """Every point in front of every camera of ``rig`` and inside its image.
-
-    Args:
-        rig: the rig.
-        p_e: the points in ``F_e``, m, (k, 3).
-        where: when, for messages ("at the start", ...).
-        names: the markers' names, for messages (None: ``point j``).
-
-    Raises:
-        ExperimentError: naming the marker, the camera and ``where``.
-    """
-    for j, p in enumerate(np.asarray(p_e, dtype=float).reshape(-1, 3)):
-        marker = names[j] if names else f"point {j}"
-        for cam_name, cam in zip(rig.names, rig.cameras, strict=True):
-            z = float(cam.to_camera(p)[2])
-            if z <= 0:
-                raise ExperimentError(f"marker {marker!r} is behind camera {cam_name!r} {where} (z = {z:.3g} m)")
-            uv, _ = cam.project(p)
-            if not cam.in_image(uv):
-                raise ExperimentError(f"marker {marker!r} is outside camera {cam_name!r}'s image {where} "
-                                      f"(u, v = {uv[0]:.0f}, {uv[1]:.0f} px from the principal point)")
 
 
 def load_experiment(name_or_path: str | Path) -> Experiment:
@@ -240,20 +216,18 @@ def run_poses(scenario: Scenario, target: Target, start_c_T_o: np.ndarray | None
     Raises:
         ExperimentError: any problem, as one error (or the target's :class:`TargetError`).
     """
-    from .target import check_in_view
-
     names = tuple(m.name for m in target.markers)
     e_T_o = None
     if start_c_T_o is not None:
         e_T_o = e_T_object(scenario.true, start_c_T_o)
-        check_markers_in_view(scenario.true, markers_in_e(target, e_T_o), "at the start", names)
+        check_markers_in_view(scenario.true, markers_in_e(target, e_T_o), "at the start", names, error=ExperimentError)
     elif target.k > 1 or target.points_o().any():
         check_in_view(target, scenario.true, target.points_e(scenario.object_in_e), "at the start")
     nominal = scenario.nominal
     p_star = None
     if goal_c_T_o is not None:
         p = markers_in_e(target, e_T_object(nominal, goal_c_T_o))
-        check_markers_in_view(nominal, p, "at the goal", names)
+        check_markers_in_view(nominal, p, "at the goal", names, error=ExperimentError)
         s_star = tuple(float(x) for x in nominal.project(p).ravel())
         if nominal.n_cameras == 1:
             p_star = tuple(float(x) for x in p.ravel())

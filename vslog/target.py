@@ -18,6 +18,7 @@ nominal rig: ``s*_i = project_nominal(p*_o + e_R_o m_i)``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -136,27 +137,46 @@ class Target:
                 "desired_rotation_deg": self.desired_rotation_deg.tolist()}
 
 
-def check_in_view(target: Target, rig: Rig, p_e: np.ndarray, where: str) -> None:
-    """Every marker in front of every camera of ``rig`` and inside its image.
+def check_markers_in_view(rig: Rig, p_e: np.ndarray, where: str, names: Sequence[str] | None = None, *,
+                          error: type[BadInput] = TargetError, prefix: str = "") -> None:
+    """Every point in front of every camera of ``rig`` and inside its image.
 
     Args:
-        target: the target (its markers' names for messages).
+        rig: the rig.
+        p_e: the points in ``F_e``, m, (k, 3).
+        where: when, for messages ("at the start", ...).
+        names: the markers' names, for messages (None: ``point j``).
+        error: the :class:`BadInput` class raised.
+        prefix: what the messages start with (``"target NAME: "``, ...).
+
+    Raises:
+        BadInput: an ``error`` naming the marker, the camera and ``where``.
+    """
+    for j, p in enumerate(np.asarray(p_e, dtype=float).reshape(-1, 3)):
+        marker = names[j] if names else f"point {j}"
+        for cam_name, cam in zip(rig.names, rig.cameras, strict=True):
+            z = float(cam.to_camera(p)[2])
+            if z <= 0:
+                raise error(f"{prefix}marker {marker!r} is behind camera {cam_name!r} {where} (z = {z:.3g} m)")
+            uv, _ = cam.project(p)
+            if not cam.in_image(uv):
+                raise error(f"{prefix}marker {marker!r} is outside camera {cam_name!r}'s image {where} "
+                            f"(u, v = {uv[0]:.0f}, {uv[1]:.0f} px from the principal point)")
+
+
+def check_in_view(target: Target, rig: Rig, p_e: np.ndarray, where: str) -> None:
+    """Every marker of ``target`` in view (:func:`check_markers_in_view`).
+
+    Args:
+        target: the target (its name and its markers' names for messages).
         rig: the rig.
         p_e: the markers in ``F_e``, m, (k, 3).
         where: when, for messages ("at the desired pose", ...).
 
     Raises:
-        TargetError: naming the marker and the camera.
+        TargetError: naming the target, the marker and the camera.
     """
-    for m, p in zip(target.markers, np.asarray(p_e, dtype=float), strict=True):
-        for side, cam in zip(rig.names, rig.cameras, strict=True):
-            z = float(cam.to_camera(p)[2])
-            if z <= 0:
-                raise TargetError(f"target {target.name}: marker {m.name!r} is behind the {side} camera {where}")
-            uv, _ = cam.project(p)
-            if not cam.in_image(uv):
-                raise TargetError(f"target {target.name}: marker {m.name!r} is outside the {side} image {where} "
-                                  f"(u, v = {uv[0]:.0f}, {uv[1]:.0f} px)")
+    check_markers_in_view(rig, p_e, where, [m.name for m in target.markers], prefix=f"target {target.name}: ")
 
 
 def load_target(name_or_path: str | Path) -> Target:
