@@ -36,27 +36,16 @@ TARGETS: list[Target] = [
     ("view.wall_s", "<=", 10.0, "vslog view --save of 20 runs of 900 steps"),
 ]
 
-SOBOL = """
-[run]
-backend = "kinematic"
-calibration = "ideal"
-positioning_steps = 300
-secondary_steps = 0
-law = "stacked_mono"
+def sobol_sweep(samples: int) -> str:
+    """The Sobol' sweep file: 3 parameters of the right camera, N = ``samples``, runs of 300 steps."""
+    from vslog.sweep import RandomParam, sweep_text
 
-[sobol]
-samples = {samples}
-seed = 7
-[[sobol.param]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-uniform = [-1.0, 1.0]
-[[sobol.param]]
-key = "scenario.true.right.position_offset_m[1]"
-uniform = [-0.008, 0.008]
-[[sobol.param]]
-key = "scenario.true.right.focal_px[1]"
-uniform = [440.0, 460.0]
-"""
+    return sweep_text({"backend": "kinematic", "calibration": "ideal", "positioning_steps": 300, "secondary_steps": 0,
+                       "law": "stacked_mono"}, None, "sobol",
+                      [RandomParam("scenario.true.right.rotation_offset_deg[0]", "uniform", -1.0, 1.0),
+                       RandomParam("scenario.true.right.position_offset_m[1]", "uniform", -0.008, 0.008),
+                       RandomParam("scenario.true.right.focal_px[1]", "uniform", 440.0, 460.0)],
+                      samples=samples, seed=7)
 
 
 def _vslog(*args) -> tuple[float, subprocess.CompletedProcess]:
@@ -72,7 +61,7 @@ def _vslog(*args) -> tuple[float, subprocess.CompletedProcess]:
 
 def bench_sobol(tmp: Path, samples: int, workers: int) -> dict:
     sweep = tmp / "sobol.toml"
-    sweep.write_text(SOBOL.format(samples=samples))
+    sweep.write_text(sobol_sweep(samples))
     out = tmp / "sobol"
     t_sweep, p = _vslog("sweep", sweep, "--out", out, "--workers", workers, "--json", "--no-progress")
     summary = json.loads(p.stdout)

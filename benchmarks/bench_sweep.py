@@ -72,28 +72,15 @@ def bench_engine(n_runs: int = 1000, steps: int = 600) -> dict:
             "ok": rate >= ENGINE_TARGET, "load": load()}
 
 
-SWEEP = """
-[run]
-backend = "kinematic"
-calibration = "rough"
-positioning_steps = {half}
-secondary_steps = {half}
-law = "stacked_mono"
-feature_noise = 0.5
+def benchmark_sweep(n_runs: int, steps: int = 600) -> str:
+    """The benchmark's sweep file: ``n_runs`` kinematic runs of ``steps`` steps, one law, noise on,
+    a random right-camera tilt (every run its own true rig)."""
+    from vslog.sweep import RandomParam, sweep_text
 
-[random]
-samples = {samples}
-seed = 1
-[[random.param]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-uniform = [-1.0, 0.0]
-"""
-
-
-def sweep_text(n_runs: int, steps: int = 600) -> str:
-    """The benchmark's sweep: ``n_runs`` kinematic runs of ``steps`` steps, one law, noise on, a
-    random right-camera tilt (every run its own true rig)."""
-    return SWEEP.format(samples=n_runs, half=steps // 2)
+    return sweep_text({"backend": "kinematic", "calibration": "rough", "positioning_steps": steps // 2,
+                       "secondary_steps": steps // 2, "law": "stacked_mono", "feature_noise": 0.5}, None, "random",
+                      [RandomParam("scenario.true.right.rotation_offset_deg[0]", "uniform", -1.0, 0.0)],
+                      samples=n_runs, seed=1)
 
 
 def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> dict:
@@ -105,7 +92,7 @@ def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> di
     from vslog.sweep import parse_sweep
     from vslog_sim.sweep_tasks import run_kinematic_batch
 
-    runs = list(parse_sweep(sweep_text(n_runs * (repeats + 1), steps)).runs())
+    runs = list(parse_sweep(benchmark_sweep(n_runs * (repeats + 1), steps)).runs())
     walls = []
     for k in range(repeats + 1):
         t0 = time.perf_counter()
@@ -166,7 +153,7 @@ def bench_command(n_runs: int, workers: int, steps: int = 600, checkout: Path | 
     python = sys.executable if checkout is None else str(checkout / ".venv" / "bin" / "python")
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "bench.toml"
-        p.write_text(sweep_text(n_runs, steps))
+        p.write_text(benchmark_sweep(n_runs, steps))
         parts = Path(tmp) / "out" / "parts"
         mark = Path(tmp) / "first-run"
         env = {**os.environ, "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"}
@@ -254,7 +241,7 @@ def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) ->
     and twice as many runs per worker. The second sweep's extra runs over its extra wall time is the
     steady-state throughput (every worker's start, robosuite import and environment build cancel out:
     each sweep has them once per worker); the target is on it, the whole-sweep share is beside it."""
-    from vslog.sweep import parse_sweep
+    from vslog.sweep import parse_sweep, sweep_text
     from vslog_sim.robosuite.backend import RobosuiteBackend
     from vslog_sim.sweep_runner import run_sweep
 
@@ -265,17 +252,9 @@ def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) ->
     independent = independent_rtfs(workers, steps)
 
     def sweep_wall(n: int) -> float:
-        text = f"""
-[run]
-backend = "robosuite"
-calibration = "rough"
-positioning_steps = {steps}
-secondary_steps = 0
-law = "stacked_mono"
-[[grid]]
-key = "run.gamma"
-values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
-"""
+        text = sweep_text({"backend": "robosuite", "calibration": "rough", "positioning_steps": steps,
+                           "secondary_steps": 0, "law": "stacked_mono"},
+                          {"run.gamma": [0.2 + 0.01 * i for i in range(n)]})
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             s = run_sweep(parse_sweep(text), Path(tmp) / "out", workers=workers)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vslog.sweep import parse_sweep
+from vslog.sweep import parse_sweep, sweep_text
 
 
 def make_sweep_dir(text: str, out: Path, *, keep_logs: bool = False) -> Path:
@@ -33,13 +33,5 @@ TILT = "scenario.true.right.rotation_offset_deg[0]"
 
 def tilt_sweep(tilts, positioning_steps: int, secondary_steps: int) -> str:
     """A sweep file of both laws over the right camera's tilt on the ideal rig."""
-    return f"""
-[run]
-calibration = "ideal"
-positioning_steps = {positioning_steps}
-secondary_steps = {secondary_steps}
-law = "both"
-[[grid]]
-key = "{TILT}"
-values = {list(map(float, tilts))}
-"""
+    return sweep_text({"calibration": "ideal", "positioning_steps": positioning_steps,
+                       "secondary_steps": secondary_steps, "law": "both"}, {TILT: list(map(float, tilts))})

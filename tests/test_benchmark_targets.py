@@ -72,7 +72,7 @@ def test_the_sweep_benchmark_parts_run_on_a_small_case():
     bench = _load("bench_sweep")
     from vslog.sweep import parse_sweep
 
-    runs = list(parse_sweep(bench.sweep_text(3, steps=10)).runs())
+    runs = list(parse_sweep(bench.benchmark_sweep(3, steps=10)).runs())
     assert len(runs) == 3 and {r.options["positioning_steps"] + r.options["secondary_steps"] for r in runs} == {10}
     body = bench.bench_task_body(n_runs=2, steps=10, repeats=1)
     assert body["ms_per_run"] > 0 and body["runs"] == 2

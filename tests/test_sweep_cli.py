@@ -25,7 +25,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from vslog.sweep import parse_sweep
+from vslog.sweep import RandomParam, parse_sweep, sweep_text
 
 from .conftest import one_line_exit_2, vslog, vslog_env
 
@@ -37,28 +37,10 @@ RAY = Path(sys.executable).with_name("ray")
 #: A bound on waiting for the cluster that only a broken one reaches (a loaded machine takes minutes).
 PATIENCE_S = 600.0
 
-SWEEP = """
-[run]
-backend = "kinematic"
-calibration = "rough"
-positioning_steps = 60
-secondary_steps = 60
-
-[[grid]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-values = [0.0, -0.5, -1.0]
-
-[[grid]]
-key = "run.feature_noise"
-values = [0.0, 0.5]
-
-[random]
-samples = 4
-seed = 2
-[[random.param]]
-key = "scenario.true.right.position_offset_m[1]"
-uniform = [-0.004, 0.004]
-"""
+SWEEP = sweep_text({"backend": "kinematic", "calibration": "rough", "positioning_steps": 60, "secondary_steps": 60},
+                   {"scenario.true.right.rotation_offset_deg[0]": [0.0, -0.5, -1.0], "run.feature_noise": [0.0, 0.5]},
+                   "random", [RandomParam("scenario.true.right.position_offset_m[1]", "uniform", -0.004, 0.004)],
+                   samples=4, seed=2)
 
 
 def _free_port() -> int:

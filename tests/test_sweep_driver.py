@@ -8,20 +8,15 @@ from __future__ import annotations
 import pyarrow.parquet as pq
 import pytest
 
-from vslog.sweep import parse_sweep
+from vslog.sweep import parse_sweep, sweep_text
 from vslog_sim import sweep_store as store
 from vslog_sim.sweep_executor import Batch, ClusterLost, Outcome
 from vslog_sim.sweep_runner import MAX_ATTEMPTS, SweepSummary, _drive
 from vslog_sim.sweep_tasks import BASE_COLUMNS
 
-SWEEP = """
-[run]
-positioning_steps = 2
-secondary_steps = 0
-[[grid]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-values = [0.0, -0.1, -0.2, -0.3, -0.4, -0.5, -0.6, -0.7, -0.8, -0.9]
-"""
+SWEEP = sweep_text({"positioning_steps": 2, "secondary_steps": 0},
+                   {"scenario.true.right.rotation_offset_deg[0]": [0.0, -0.1, -0.2, -0.3, -0.4, -0.5, -0.6, -0.7,
+                                                                   -0.8, -0.9]})
 
 
 def _rows(batch: Batch) -> list[dict]:

@@ -7,21 +7,17 @@ import pytest
 
 from vslog.errors import BadInput
 from vslog.experiment_file import ExperimentError, parse_experiment
-from vslog.sweep import parse_sweep
+from vslog.sweep import parse_sweep, sweep_text
 from vslog_sim.sweep_tasks import run_kinematic_batch
 
-SWEEP = """
-[run]
-experiment = "visp-4pts"
-{extra}
-[[grid]]
-key = "run.gain"
-values = [0.5, 0.6]
-"""
+
+def _sweep(**run) -> str:
+    """The ViSP experiment swept over the gain, with ``run``'s options of the sweep's own."""
+    return sweep_text({"experiment": "visp-4pts", **run}, {"run.gain": [0.5, 0.6]})
 
 
 def test_the_experiments_settings_are_the_base_the_sweeps_own_win():
-    spec = parse_sweep(SWEEP.format(extra='interaction = "mean"'))
+    spec = parse_sweep(_sweep(interaction="mean"))
     runs = list(spec.runs())
     assert [r.law for r in runs] == ["ibvs", "ibvs"]
     o = runs[0].options
@@ -32,7 +28,7 @@ def test_the_experiments_settings_are_the_base_the_sweeps_own_win():
 
 def test_the_runs_are_the_experiments_runs():
     """gain 0.5 is ViSP's tutorial: 191 iterations, as `vslog run --experiment visp-4pts`."""
-    rows, _ = run_kinematic_batch(list(parse_sweep(SWEEP.format(extra="")).runs()))
+    rows, _ = run_kinematic_batch(list(parse_sweep(_sweep()).runs()))
     assert [r["status"] for r in rows] == ["ok", "ok"]
     by_gain = {r["run.gain"]: r for r in rows}
     assert by_gain[0.5]["convergence.iterations"] == 191

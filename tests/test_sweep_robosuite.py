@@ -5,25 +5,14 @@ from __future__ import annotations
 
 import pytest
 
-from vslog.sweep import parse_sweep
+from vslog.sweep import parse_sweep, sweep_text
 
 pytestmark = pytest.mark.robosuite
 pytest.importorskip("vslog_sim.robosuite")
 
-SWEEP = """
-[run]
-backend = "robosuite"
-calibration = "rough"
-positioning_steps = 8
-secondary_steps = 4
-law = "stacked_mono"
-[[grid]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-values = [-0.5, -0.6]
-[[grid]]
-key = "run.gamma"
-values = [0.2, 0.3]
-"""
+SWEEP = sweep_text({"backend": "robosuite", "calibration": "rough", "positioning_steps": 8, "secondary_steps": 4,
+                    "law": "stacked_mono"},
+                   {"scenario.true.right.rotation_offset_deg[0]": [-0.5, -0.6], "run.gamma": [0.2, 0.3]})
 
 
 def test_the_worker_reuses_its_environment_within_a_world():

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vslog.errors import BadInput
-from vslog.sweep import parse_sweep
+from vslog.sweep import parse_sweep, sweep_text
 from vslog.sweep.sensitivity import Design
 from vslog.sweep.spec import RandomParam
 from vslog_analysis.global_sensitivity import complete_blocks, design_rows, morris_indices, sobol_indices
@@ -19,40 +19,14 @@ from vslog_analysis.global_sensitivity import complete_blocks, design_rows, morr
 from .conftest import one_line_exit_2, vslog
 from .sweep_fixtures import make_sweep_dir
 
-BASE = """
-[run]
-calibration = "ideal"
-positioning_steps = 10
-secondary_steps = 10
-"""
+RUN = {"calibration": "ideal", "positioning_steps": 10, "secondary_steps": 10}
+BASE = sweep_text(RUN)
 DY, TILT, FV = ("scenario.true.right.position_offset_m[1]", "scenario.true.right.rotation_offset_deg[0]",
                 "scenario.true.right.focal_px[1]")
-SOBOL = BASE + f"""
-[sobol]
-samples = 16
-seed = 3
-[[sobol.param]]
-key = "{DY}"
-uniform = [-0.008, 0.008]
-[[sobol.param]]
-key = "{TILT}"
-normal = [0.0, 0.4]
-[[sobol.param]]
-key = "{FV}"
-uniform = [440.0, 460.0]
-"""
-MORRIS = BASE + f"""
-[morris]
-trajectories = 5
-levels = 4
-seed = 2
-[[morris.param]]
-key = "{DY}"
-uniform = [-0.008, 0.008]
-[[morris.param]]
-key = "{TILT}"
-normal = [0.0, 0.4]
-"""
+PARAMS = [RandomParam(DY, "uniform", -0.008, 0.008), RandomParam(TILT, "normal", 0.0, 0.4),
+          RandomParam(FV, "uniform", 440.0, 460.0)]
+SOBOL = sweep_text(RUN, None, "sobol", PARAMS, samples=16, seed=3)
+MORRIS = sweep_text(RUN, None, "morris", PARAMS[:2], trajectories=5, levels=4, seed=2)
 
 
 def ishigami(x: np.ndarray, a: float = 7.0, b: float = 0.1) -> np.ndarray:

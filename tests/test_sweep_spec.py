@@ -3,43 +3,24 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vslog.errors import BadInput
-from vslog.sweep import parse_sweep
+from vslog.errors import BadInput, InvalidValue
+from vslog.sweep import RandomParam, parse_sweep, sweep_text
 from vslog.sweep.spec import make_scenario
 
-BASE = """
-[run]
-calibration = "rough"
-positioning_steps = 10
-secondary_steps = 10
-"""
-
-GRID = BASE + """
-[[grid]]
-key = "scenario.true.right.rotation_offset_deg[0]"
-values = [0.0, -0.5, -1.0]
-[[grid]]
-key = "run.feature_noise"
-values = [0.0, 0.5]
-"""
-
-MC = GRID + """
-[random]
-samples = 4
-seed = 1
-[[random.param]]
-key = "scenario.true.right.position_offset_m[1]"
-uniform = [-0.01, 0.01]
-[[random.param]]
-key = "scenario.true.left.focal_px[0]"
-normal = [300.0, 3.0]
-"""
+RUN = {"calibration": "rough", "positioning_steps": 10, "secondary_steps": 10}
+AXES = {"scenario.true.right.rotation_offset_deg[0]": [0.0, -0.5, -1.0], "run.feature_noise": [0.0, 0.5]}
+BASE = sweep_text(RUN)
+GRID = sweep_text(RUN, AXES)
+MC = sweep_text(RUN, AXES, "random", [RandomParam("scenario.true.right.position_offset_m[1]", "uniform", -0.01, 0.01),
+                                      RandomParam("scenario.true.left.focal_px[0]", "normal", 300.0, 3.0)],
+                samples=4, seed=1)
 
 
 def test_grid_times_samples_times_laws_with_the_values_set():
@@ -285,15 +266,14 @@ uniform = [-20.0, -10.0]
 def _sweep_text(axes: list[int], samples: int, law: str) -> str:
     keys = ["scenario.true.right.rotation_offset_deg[0]", "run.feature_noise", "scenario.true.left.focal_px[0]"]
     values = [lambda i: -0.1 * i, lambda i: 0.1 * i, lambda i: 300.0 + i]
-    text = BASE + (f"law = {law!r}\n" if law != "axis" else "")
-    for n, key, val in zip(axes, keys, values, strict=False):
-        text += f'[[grid]]\nkey = "{key}"\nvalues = [{", ".join(repr(val(i)) for i in range(n))}]\n'
+    grid = {key: [val(i) for i in range(n)] for n, key, val in zip(axes, keys, values, strict=False)}
     if law == "axis":
-        text += '[[grid]]\nkey = "run.law"\nvalues = ["stacked_mono", "real_stereo"]\n'
-    if samples:
-        text += (f"[random]\nsamples = {samples}\nseed = 4\n[[random.param]]\n"
-                 'key = "scenario.true.right.position_offset_m[1]"\nuniform = [-0.002, 0.002]\n')
-    return text
+        grid["run.law"] = ["stacked_mono", "real_stereo"]
+    run = RUN if law == "axis" else {**RUN, "law": law}
+    if not samples:
+        return sweep_text(run, grid)
+    return sweep_text(run, grid, "random", [RandomParam("scenario.true.right.position_offset_m[1]", "uniform", -0.002,
+                                                        0.002)], samples=samples, seed=4)
 
 
 _sweeps = st.builds(_sweep_text, st.lists(st.integers(1, 3), max_size=3), st.integers(0, 3),
@@ -388,3 +368,54 @@ def test_the_identity_is_the_expanded_configuration_not_the_text(tmp_path):
     cal_a.unlink()
     assert again.fingerprint == a.fingerprint
     assert [r.run_id for r in again.runs()] == [r.run_id for r in a.runs()]
+
+
+# -- writing sweep files ---------------------------------------------------------------------------
+_AXES = {"scenario.true.right.rotation_offset_deg[0]": st.floats(-0.5, 0.5), "scenario.true.left.focal_px[0]":
+         st.floats(290.0, 310.0), "run.feature_noise": st.floats(0.0, 1.0)}
+_DRAWN_KEYS = ("scenario.true.right.position_offset_m[1]", "scenario.true.right.focal_px[1]", "run.gamma")
+_params = st.lists(st.tuples(st.sampled_from(_DRAWN_KEYS), st.sampled_from(["uniform", "normal"]),
+                             st.floats(0.0, 0.004), st.floats(0.001, 0.004)),
+                   min_size=1, max_size=3, unique_by=lambda p: p[0]).map(
+    lambda ps: [RandomParam(k, d, a, a + w) if d == "uniform" else RandomParam(k, d, a, w) for k, d, a, w in ps])
+
+
+@settings(max_examples=60, deadline=None)
+@given(steps=st.integers(1, 50), law=st.sampled_from(["both", "real_stereo", "stacked_mono"]),
+       grid=st.lists(st.sampled_from(list(_AXES)), max_size=2, unique=True).flatmap(
+           lambda keys: st.fixed_dictionaries({k: st.lists(_AXES[k], min_size=1, max_size=3) for k in keys})),
+       params=st.none() | _params, samples=st.integers(1, 5), seed=st.integers(0, 2**31 - 1))
+def test_a_written_sweep_file_reads_back_as_what_was_written(steps, law, grid, params, samples, seed):
+    run = {"calibration": "ideal", "positioning_steps": steps, "secondary_steps": 0, "law": law}
+    if params is None:
+        text = sweep_text(run, grid)
+    else:
+        text = sweep_text(run, grid, "random", params, samples=samples, seed=seed)
+    spec = parse_sweep(text)
+    assert {k: spec.base_options[k] for k in run} == run
+    assert [(a.key, list(a.values)) for a in spec.grid] == [(k, v) for k, v in grid.items()]
+    assert list(spec.params) == (params or [])
+    assert (spec.samples, spec.random_seed) == ((samples, seed) if params else (0, 0))
+    assert len(spec) == math.prod(map(len, grid.values())) * (samples if params else 1) * (2 if law == "both" else 1)
+
+
+def test_a_written_design_reads_back_and_draws_need_their_table():
+    params = [RandomParam("run.gamma", "uniform", 0.1, 0.3), RandomParam("run.feature_noise", "normal", 0.5, 0.1)]
+    d = parse_sweep(sweep_text({"law": "stacked_mono"}, None, "sobol", params, samples=8, seed=3, second_order=True))
+    assert d.design is not None
+    assert (d.design.method, list(d.design.params), d.design.samples, d.design.seed, d.design.second_order) == (
+        "sobol", params, 8, 3, True)
+    m = parse_sweep(sweep_text({}, None, "morris", params, trajectories=4, levels=6, seed=1)).design
+    assert m is not None and (m.method, m.samples, m.levels, m.seed) == ("morris", 4, 6, 1)
+    with pytest.raises(InvalidValue, match="sampling"):
+        sweep_text({}, params=params)
+    with pytest.raises(InvalidValue, match="sampling"):
+        sweep_text({}, samples=4)
+
+
+def test_the_python_example_of_docs_sweeps_runs_as_written():
+    doc = Path(__file__).resolve().parents[1] / "docs" / "sweeps.md"
+    (example,) = [b for b in re.findall(r"```python\n(.*?)```", doc.read_text(), re.S) if "sweep_text" in b]
+    namespace: dict = {}
+    exec(compile(example, str(doc), "exec"), namespace)  # its assert checks the count it states
+    assert len(parse_sweep(namespace["text"]).keys) == 2

@@ -92,7 +92,8 @@ def test_a_desired_pose_out_of_view_raises(desired, message):
      "behind camera 'left' at the desired pose"),
     (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.03, c="green") + "[desired]\nobject_in_e_m = [0, 1, 0.5]\n",
      "outside camera 'left''s image at the desired pose"),
-    (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.9, c="green"), "outside camera 'left''s image at the start"),
+    (MARKER.format(y=0.03, c="orange") + MARKER.format(y=-0.9, c="green"),
+     "outside camera 'left''s image at the start"),
 ])
 def test_bad_targets_are_one_line_exit_2_before_the_run(tmp_path, content, message):
     path = tmp_path / "nowhere.toml"

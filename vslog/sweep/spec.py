@@ -23,7 +23,7 @@ import hashlib
 import json
 import math
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from vslog import defaults
-from vslog.errors import BadInput
+from vslog.errors import BadInput, InvalidValue
 from vslog.run_options import RUN_OPTIONS
 from vslog.run_options import is_integer as _int
 from vslog.run_options import is_number as _num
@@ -66,6 +66,10 @@ class RandomParam:
 
     def draw(self, rng: np.random.Generator) -> float:
         return float(rng.uniform(self.a, self.b) if self.dist == "uniform" else rng.normal(self.a, self.b))
+
+    def table(self) -> dict[str, Any]:
+        """The parameter as a sweep file gives it: ``{"key": key, dist: [a, b]}``."""
+        return {"key": self.key, self.dist: [self.a, self.b]}
 
 
 @dataclass(frozen=True)
@@ -144,12 +148,12 @@ class SweepSpec:
         random = None
         if self.samples:
             random = {"samples": self.samples, "seed": self.random_seed,
-                      "param": [{"key": p.key, p.dist: [p.a, p.b]} for p in self.params]}
+                      "param": [p.table() for p in self.params]}
         design = None
         if self.design is not None:
             d = self.design
             design = {"method": d.method, "samples": d.samples, "seed": d.seed, "second_order": d.second_order,
-                      "levels": d.levels, "param": [{"key": p.key, p.dist: [p.a, p.b]} for p in d.params]}
+                      "levels": d.levels, "param": [p.table() for p in d.params]}
         return {"run": self.base_options, "scenario": self.base_scenario,
                 "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid], "random": random,
                 "design": design}
@@ -355,6 +359,33 @@ def make_scenario(table: dict[str, Any]):
 
 # -- parsing ------------------------------------------------------------------------------------
 SHIPPED_SWEEPS = ("right_camera_errors", "right_camera_monte_carlo", "right_camera_sobol")
+
+
+def sweep_text(run: Mapping[str, Any], grid: Mapping[str, Sequence[Any]] | None = None, sampling: str | None = None,
+               params: Sequence[RandomParam] = (), **settings: Any) -> str:
+    """The text of a sweep file, tables in the order the module docstring lists them.
+
+    Nothing is checked here: :func:`parse_sweep` reads the text back and says what is wrong.
+
+    Args:
+        run: the ``[run]`` options.
+        grid: the ``[[grid]]`` axes, key -> values, in order (None: no grid).
+        sampling: the table the ``params`` are drawn in: ``"random"`` (Monte Carlo draws) or a
+            design, ``"sobol"`` or ``"morris"`` (None: no draws).
+        params: the drawn parameters, in order.
+        **settings: the entries of the ``sampling`` table (``samples``, ``seed``, ``levels``, ...).
+
+    Raises:
+        InvalidValue: ``params`` or ``settings`` given without a ``sampling``.
+    """
+    tables: list[dict[str, Any]] = [{"run": dict(run)}]
+    if grid:
+        tables.append({"grid": [{"key": key, "values": list(values)} for key, values in grid.items()]})
+    if sampling is not None:
+        tables.append({sampling: {**settings, "param": [p.table() for p in params]}})
+    elif params or settings:
+        raise InvalidValue("sampling", "needed with params or settings (the table they are drawn in)")
+    return "\n\n".join(dump_toml(table).lstrip("\n") for table in tables) + "\n"
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
