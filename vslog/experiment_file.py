@@ -128,12 +128,8 @@ def _named_or_inline(value, what: str, origin: str, base_dir: Path | None):
     return value
 
 
-def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None = None) -> Experiment:  # noqa: C901
-    """An experiment from its TOML text; every problem is one :class:`ExperimentError` naming the key."""
-    d = parse_toml(text, origin, ExperimentError)
-    unknown = sorted(set(d) - set(TOP_KEYS))
-    if unknown:
-        raise ExperimentError(f"{origin}: unknown key(s) {unknown}; the known ones are {', '.join(TOP_KEYS)}")
+def _run_table(d: dict, origin: str) -> dict:
+    """The ``[run]`` table: every key a known option with a valid value."""
     run = d.get("run", {})
     if not isinstance(run, dict):
         raise ExperimentError(f"{origin}: [run] must be a table")
@@ -147,42 +143,67 @@ def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None 
     for k, top in (("calibration", "scenario"), ("target", "target")):
         if k in run and top in d:
             raise ExperimentError(f"{origin}: run.{k} and the top-level {top} both name one: give it once")
-    scenario: Scenario | None = None
-    raw_sc = d.get("scenario", run.get("calibration"))
-    if raw_sc is not None:
-        sc = _named_or_inline(raw_sc, "scenario", origin, base_dir)
-        try:
-            scenario = (scenario_from_table(sc, dump_toml(sc), f"{origin} [scenario]") if isinstance(sc, dict)
-                        else load_scenario(sc))
-        except ScenarioError as exc:
-            raise ExperimentError(str(exc)) from None
-    target: Target | None = None
-    raw_t = d.get("target", run.get("target"))
-    if raw_t is not None:
-        tg = _named_or_inline(raw_t, "target", origin, base_dir)
-        try:
-            target = parse_target(dump_toml(tg), f"{origin} [target]") if isinstance(tg, dict) else load_target(tg)
-        except TargetError as exc:
-            raise ExperimentError(str(exc)) from None
-    poses: dict[str, np.ndarray | None] = {}
-    for key in ("start", "goal"):
-        table = d.get(key)
-        if table is None:
-            poses[key] = None
-            continue
-        if not isinstance(table, dict) or set(table) - set(POSE_KEYS) or "object_in_camera" not in table:
-            raise ExperimentError(f"{origin}: [{key}] takes object_in_camera = [tx, ty, tz, tux, tuy, tuz] only, "
-                                  f"got {table!r}")
-        v = table["object_in_camera"]
-        if not (isinstance(v, list) and len(v) == 6 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                            and math.isfinite(x) for x in v)):
-            raise ExperimentError(f"{origin}: {key}.object_in_camera must be 6 finite numbers "
-                                  f"(tx, ty, tz in m, theta-u in deg), got {v!r}")
-        poses[key] = pose_from_vector(v, f"{key}.object_in_camera")
+    return run
+
+
+def _scenario(raw, origin: str, base_dir: Path | None) -> Scenario | None:
+    """The experiment's scenario: a shipped name, a file, or an inline ``[scenario]`` table."""
+    if raw is None:
+        return None
+    sc = _named_or_inline(raw, "scenario", origin, base_dir)
+    try:
+        return (scenario_from_table(sc, dump_toml(sc), f"{origin} [scenario]") if isinstance(sc, dict)
+                else load_scenario(sc))
+    except ScenarioError as exc:
+        raise ExperimentError(str(exc)) from None
+
+
+def _target(raw, origin: str, base_dir: Path | None) -> Target | None:
+    """The experiment's target: a shipped name, a file, or an inline ``[target]`` table."""
+    if raw is None:
+        return None
+    tg = _named_or_inline(raw, "target", origin, base_dir)
+    try:
+        return parse_target(dump_toml(tg), f"{origin} [target]") if isinstance(tg, dict) else load_target(tg)
+    except TargetError as exc:
+        raise ExperimentError(str(exc)) from None
+
+
+def _pose(table, key: str, origin: str) -> np.ndarray | None:
+    """``[start]`` or ``[goal]``: the object's pose in the first camera (None: not given)."""
+    if table is None:
+        return None
+    if not isinstance(table, dict) or set(table) - set(POSE_KEYS) or "object_in_camera" not in table:
+        raise ExperimentError(f"{origin}: [{key}] takes object_in_camera = [tx, ty, tz, tux, tuy, tuz] only, "
+                              f"got {table!r}")
+    v = table["object_in_camera"]
+    if not (isinstance(v, list) and len(v) == 6 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        and math.isfinite(x) for x in v)):
+        raise ExperimentError(f"{origin}: {key}.object_in_camera must be 6 finite numbers "
+                              f"(tx, ty, tz in m, theta-u in deg), got {v!r}")
+    return pose_from_vector(v, f"{key}.object_in_camera")
+
+
+def parse_experiment(text: str, origin: str = "<string>", base_dir: Path | None = None) -> Experiment:
+    """An experiment from its TOML text; every problem is one :class:`ExperimentError` naming the key.
+
+    Args:
+        text: the TOML text (logged verbatim in the run metadata).
+        origin: where it comes from, for the messages (a path, or a shipped name).
+        base_dir: where relative scenario and target paths are looked up first (the file's folder).
+    """
+    d = parse_toml(text, origin, ExperimentError)
+    unknown = sorted(set(d) - set(TOP_KEYS))
+    if unknown:
+        raise ExperimentError(f"{origin}: unknown key(s) {unknown}; the known ones are {', '.join(TOP_KEYS)}")
+    run = _run_table(d, origin)
+    scenario = _scenario(d.get("scenario", run.get("calibration")), origin, base_dir)
+    target = _target(d.get("target", run.get("target")), origin, base_dir)
+    start, goal = (_pose(d.get(key), key, origin) for key in ("start", "goal"))
     options = {k: v for k, v in run.items() if k not in ("calibration", "target")}
     return Experiment(name=str(d.get("name", Path(origin).stem)), description=str(d.get("description", "")),
-                      options=options, scenario=scenario, target=target, start_c_T_o=poses["start"],
-                      goal_c_T_o=poses["goal"], source=text, origin=origin)
+                      options=options, scenario=scenario, target=target, start_c_T_o=start,
+                      goal_c_T_o=goal, source=text, origin=origin)
 
 
 @dataclass(frozen=True)
