@@ -74,8 +74,9 @@ def one_line_exit_2(out: subprocess.CompletedProcess, message: str = "", *, stdo
 #: can run, with 1 and 2 BLAS threads (scripts/blas_kernels.py, .ci/run).
 NUMERICS = {"test_log_compat", "test_analysis_many", "test_analysis_recompute", "test_analysis_fits",
             "test_analysis_agreement", "test_analysis_claims", "test_sweep_batch", "test_model_jacobi",
-            "test_model_theory", "test_points_theory", "test_control", "test_check_paper",
-            "test_kinematic_experiment", "test_sweep_report"}
+            "test_model_theory", "test_model_rigs", "test_points_theory", "test_control", "test_control_cameras",
+            "test_check_paper", "test_kinematic_experiment", "test_sweep_report", "test_experiments",
+            "test_replay", "test_task_options", "test_sweep_sensitivity"}
 
 
 # -- the fast default ----------------------------------------------------------------------------

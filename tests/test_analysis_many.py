@@ -60,13 +60,26 @@ def test_analyze_many_equals_analyze_run_by_run(options, max_rows, monkeypatch):
 
 
 def test_recompute_many_gives_each_run_its_own_rows():
+    """Each run's rows of the stacked recomputation are its rows alone. Not bit for bit: a row of a
+    matrix product (the command ``e1 @ W+ᵀ``) may differ in its last bit with the row's place in
+    the BLAS kernel's blocks (OpenBLAS's Nehalem kernel: 3.5e-18 on 0.14), so each column is
+    compared to 8 ulp of its scale; a row of another run or another step differs by 1e-4 or more."""
+    import numpy as np
+
     data, _ = _batch_runs(dict(law="stacked_mono", s_star=(300.0, 0.0, 200.0, 0.0)))
     for run, rec in zip(data, recompute_many(data), strict=True):
         alone = recompute(run)
         assert rec.n == run.n_steps
         for name in ("v", "sv_L_st", "rank_L_st", "angles_sm_st_rad", "e1", "z_hat", "analysable"):
             a, b = getattr(alone, name), getattr(rec, name)
-            assert a.shape == b.shape and ((a == b) | ((a != a) & (b != b))).all(), name
+            assert a.shape == b.shape, name
+            if a.dtype.kind != "f":
+                assert (a == b).all(), name
+                continue
+            assert (np.isnan(a) == np.isnan(b)).all(), name
+            scale = np.nanmax(np.abs(a), axis=0, keepdims=True)
+            both = ~np.isnan(a)
+            assert (np.abs(a - b)[both] <= (8 * np.finfo(float).eps * np.broadcast_to(scale, a.shape))[both]).all(), name
 
 
 def test_the_statistics_of_runs_made_together_are_each_runs_alone_bit_for_bit():
