@@ -7,6 +7,12 @@ then kinematic (log on). Targets (each holds at the load benchmarks/targets.py s
 robosuite ``real_time_factor`` >= 4 (wall clock over the whole loop), ``ratio_to_floor`` <= 0.8
 (the loop's wall time per iteration over bare MuJoCo's physics + serial render),
 ``startup_s`` <= 3; kinematic wall-clock factor >= 0.8 x its median-based factor.
+
+``chain_over_floor`` (robosuite) is the lower bound of ``ratio_to_floor`` that the loop's data
+dependencies set: the control at step k needs the blobs of step k's images, and the images of
+step k+1 need the physics that control drives, so the floor's two renders, one camera's vision,
+the law, the twist and the physics run one after the other whatever the threads do (the loop's
+own medians for all but the renders), over ``floor_ms``.
 """
 
 from __future__ import annotations
@@ -36,6 +42,11 @@ def measure(steps: int) -> dict:
     res = {b["backend"]: b for b in out["backends"]}
     k = res["kinematic"]
     k["wall_over_median"] = k["real_time_factor"] / k["real_time_factor_median"]
+    r = res["robosuite"]
+    med = {name: st["median_ms"] for name, st in r["stages"].items()}
+    r["chain_ms"] = (r["floor"]["render_ms"] + max(med["vision_l"], med["vision_r"]) + med["control"] + med["twist"]
+                     + med["physics"])
+    r["chain_over_floor"] = r["chain_ms"] / r["floor_ms"]
     # measured in one run, the two backends' factors move together with the load: their ratio is
     # what a page can quote
     res["kinematic_over_robosuite"] = k["real_time_factor"] / res["robosuite"]["real_time_factor"]

@@ -11,8 +11,10 @@
 * ``vslog view`` of the same runs ``--save FILE.rrd`` (the recomputed series included).
 
 Each command runs once, as a subprocess (its imports included), in a temporary directory; the
-runs are made first, outside the measurement. Exit 1 when a target is missed at a load it holds
-at (benchmarks/targets.py).
+runs are made first, outside the measurement. Beside each wall time, the command's CPU time
+(user + system of it and the processes it waited for: what an idle machine would take at best,
+which other jobs move less). Exit 1 when a target is missed at a load it holds at
+(benchmarks/targets.py).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -36,11 +39,12 @@ TARGETS: list[Target] = [
     ("view.wall_s", "<=", 10.0, "vslog view --save of 20 runs of 900 steps"),
 ]
 
+SOBOL_STEPS = 300
 SOBOL = """
 [run]
 backend = "kinematic"
 calibration = "ideal"
-positioning_steps = 300
+positioning_steps = {steps}
 secondary_steps = 0
 law = "stacked_mono"
 
@@ -59,31 +63,39 @@ uniform = [440.0, 460.0]
 """
 
 
-def _vslog(*args) -> tuple[float, subprocess.CompletedProcess]:
+def _cpu_children() -> float:
+    u = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return u.ru_utime + u.ru_stime
+
+
+def _vslog(*args) -> tuple[float, float, subprocess.CompletedProcess]:
+    """Wall and CPU seconds of ``vslog ARGS`` as a subprocess, and the finished process."""
     env = {**os.environ, "MPLBACKEND": "Agg", "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0", "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("DISPLAY", None)
-    t0 = time.perf_counter()
+    c0, t0 = _cpu_children(), time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "vslog", *map(str, args)], capture_output=True, text=True, env=env)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_children() - c0
     if p.returncode != 0:
         raise RuntimeError(f"vslog {' '.join(map(str, args))} failed ({p.returncode}): {p.stderr.strip()[-600:]}")
-    return wall, p
+    return wall, cpu, p
 
 
 def bench_sobol(tmp: Path, samples: int, workers: int) -> dict:
     sweep = tmp / "sobol.toml"
-    sweep.write_text(SOBOL.format(samples=samples))
+    sweep.write_text(SOBOL.format(samples=samples, steps=SOBOL_STEPS))
     out = tmp / "sobol"
-    t_sweep, p = _vslog("sweep", sweep, "--out", out, "--workers", workers, "--json", "--no-progress")
+    t_sweep, c_sweep, p = _vslog("sweep", sweep, "--out", out, "--workers", workers, "--json", "--no-progress")
     summary = json.loads(p.stdout)
-    t_report, _ = _vslog("report", out, "--out", out / "report")
+    t_report, c_report, _ = _vslog("report", out, "--out", out / "report")
     report = json.loads((out / "report" / "sweep_summary.json").read_text())
-    return {"runs": summary["runs"], "ok": summary["ok"], "sweep_s": t_sweep, "report_s": t_report,
-            "wall_s": t_sweep + t_report, "sobol_rows": len(report.get("sobol", []))}
+    return {"samples": samples, "steps": SOBOL_STEPS, "workers": workers, "runs": summary["runs"], "ok": summary["ok"],
+            "sweep_s": t_sweep, "report_s": t_report, "wall_s": t_sweep + t_report,
+            "sweep_cpu_s": c_sweep, "report_cpu_s": c_report, "sobol_rows": len(report.get("sobol", []))}
 
 
-def make_runs(tmp: Path, n: int) -> list[Path]:
-    """``n`` stacked-mono runs of 300 + 600 steps, tilts spread over 0 to -1 deg."""
+def make_runs(tmp: Path, n: int) -> tuple[list[Path], int]:
+    """``n`` stacked-mono runs of the default 300 + 600 steps, tilts spread over 0 to -1 deg: their
+    paths and steps per run."""
     from dataclasses import replace
 
     from vslog.log import McapSink
@@ -93,15 +105,16 @@ def make_runs(tmp: Path, n: int) -> list[Path]:
     from vslog_sim.kinematic import KinematicBackend
 
     ideal = load_scenario("ideal")
+    cfg = ExperimentConfig(law="stacked_mono")
     paths = []
     for i in range(n):
         tilt = -i / max(n - 1, 1)
         sc = replace(ideal, true=StereoRig.perturbed(ideal.nominal, right_rotation_deg=(tilt, 0.0, 0.0)),
                      name=f"tilt {tilt:.3f}")
         path = tmp / "runs" / f"run{i:02d}" / "stacked_mono.mcap"
-        run_experiment(KinematicBackend(sc), sc, ExperimentConfig(law="stacked_mono"), [McapSink(path, force=True)])
+        run_experiment(KinematicBackend(sc), sc, cfg, [McapSink(path, force=True)])
         paths.append(path)
-    return paths
+    return paths, cfg.positioning_steps + cfg.secondary_steps
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,10 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        paths = make_runs(tmp, args.runs)
+        paths, steps = make_runs(tmp, args.runs)
         res: dict = {}
-        res["report"] = {"runs": len(paths), "wall_s": _vslog("report", *paths, "--out", tmp / "report")[0]}
-        res["view"] = {"runs": len(paths), "wall_s": _vslog("view", *paths, "--save", tmp / "all.rrd")[0],
+        wall, cpu, _ = _vslog("report", *paths, "--out", tmp / "report")
+        res["report"] = {"runs": len(paths), "steps": steps, "wall_s": wall, "cpu_s": cpu}
+        wall, cpu, _ = _vslog("view", *paths, "--save", tmp / "all.rrd")
+        res["view"] = {"runs": len(paths), "steps": steps, "wall_s": wall, "cpu_s": cpu,
                        "rrd_mb": (tmp / "all.rrd").stat().st_size / 1e6}
         res["sobol"] = bench_sobol(tmp, args.samples, args.workers)
     status = finish(res, TARGETS)

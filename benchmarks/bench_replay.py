@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from targets import finish  # noqa: E402
 
+CONTROL_STEPS = 900  # iterations of each `vslog bench` run that times the law's control stage
 TARGETS = [("replay.real_stereo.wall_s", "<=", 5.0, "a 100,000-step replay in 5 s on two cores"),
            ("control.desired.ratio", "<=", 1.1, "a plug-in law costs no more per step than a built-in one"),
            ("control.current.ratio", "<=", 1.1, "the same, evaluated at every step")]
@@ -53,10 +54,9 @@ def plugin_law(tmp: Path) -> str:
 
 
 def bench_control(law: str, interaction: str) -> float:
+    extra = ["--interaction", interaction] if interaction != "desired" else []
     out = subprocess.run([sys.executable, "-m", "vslog", "bench", "--backend", "kinematic", "--law", law,
-                          "--steps", "900", "--json", *(["--interaction", interaction] if interaction != "desired"
-                                                        else [])],
-                         capture_output=True, text=True, check=True)
+                          "--steps", str(CONTROL_STEPS), "--json", *extra], capture_output=True, text=True, check=True)
     stages = json.loads(out.stdout)["stages"]["control"]  # per-iteration statistics of the stage
     return float(stages["median_ms"])
 
@@ -71,7 +71,8 @@ def main() -> int:
     from vslog.scenario import load_scenario
     from vslog_sim import ExperimentConfig, KinematicBackend, run_experiment
 
-    result: dict = {"steps": args.steps, "repeats": args.repeats, "replay": {}, "control": {}}
+    result: dict = {"steps": args.steps, "repeats": args.repeats, "control_steps": CONTROL_STEPS, "replay": {},
+                    "control": {}}
     with tempfile.TemporaryDirectory(prefix="vslog-bench-replay-") as tmp_s:
         tmp = Path(tmp_s)
         sc = load_scenario("rough")

@@ -8,6 +8,8 @@ bags of ``tests/rosbag_fixtures.py``, the target moving on a circle), then impor
 ``vslog import`` as a subprocess, with and without copying the frames into the log. Reported:
 the bag size, the import's wall time, pairs per second, and the child's peak resident memory
 (``getrusage`` ``ru_maxrss``): the import streams the bag, so the peak must not grow with it.
+Target (any load: memory, not speed): the largest bag's peak over the smallest's
+(``peak_rss_growth``, the larger of the two imports) <= 1.25; exit 1 when missed.
 """
 
 from __future__ import annotations
@@ -23,8 +25,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from targets import ANY_LOAD, Target, finish  # noqa: E402
 
 from tests.rosbag_fixtures import topics_file, write_bag  # noqa: E402
+
+LABELS = ("with_images", "no_images")
+TARGETS: list[Target] = [("peak_rss_growth", "<=", 1.25, "peak memory of the largest bag's import over the "
+                          "smallest's: the bag is streamed", ANY_LOAD)]
 
 
 def circle(k: int) -> np.ndarray:
@@ -43,11 +52,13 @@ def peak_rss_mb(cmd: list[str]) -> tuple[float, float]:
     return float(dt), float(rss)
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, nargs="+", default=[1000, 4000])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if len(args.pairs) < 2 or min(args.pairs) < 10:
+        ap.error("--pairs takes two sizes or more, each >= 10")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.pairs:
@@ -61,7 +72,7 @@ def main() -> None:
                 "twist": "/arm/twist_cmd", "joint_states": "/arm/joint_states"}})
             size = sum(p.stat().st_size for p in bag.iterdir()) / 1e6
             row = {"pairs": n, "bag_mb": round(size, 1)}
-            for label, extra in (("with_images", []), ("no_images", ["--no-images"])):
+            for label, extra in zip(LABELS, ([], ["--no-images"]), strict=True):
                 cmd = [sys.executable, "-m", "vslog", "import", str(bag), "--topics", str(topics),
                        "--out", str(d / label), *extra]
                 dt, rss = peak_rss_mb(cmd)
@@ -69,12 +80,19 @@ def main() -> None:
                 row[f"{label}_pairs_per_s"] = round(n / dt, 1)
                 row[f"{label}_peak_rss_mb"] = round(rss, 1)
             rows.append(row)
+    rows.sort(key=lambda r: r["pairs"])
+    growth = max(rows[-1][f"{label}_peak_rss_mb"] / rows[0][f"{label}_peak_rss_mb"] for label in LABELS)
+    res: dict = {"sizes": rows, "peak_rss_growth": growth}
+    status = finish(res, TARGETS)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps(res, indent=2))
     else:
         for r in rows:
             print(r)
+        print(f"peak RSS growth, {rows[-1]['pairs']} pairs over {rows[0]['pairs']}: {res['peak_rss_growth']:.2f}; "
+              f"load average {res['load_average']}")
+    return status
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

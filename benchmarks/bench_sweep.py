@@ -1,6 +1,8 @@
-"""Benchmarks of `vslog sweep` (docs/sweeps.md, "Speed"); exits 1 when a target is missed.
+"""Benchmarks of `vslog sweep` (docs/sweeps.md, "Speed"); exits 1 when a target is missed at a load
+it holds at (benchmarks/targets.py).
 
-    uv run python benchmarks/bench_sweep.py [--runs 10000] [--workers 2] [--skip-robosuite] [--json]
+    uv run python benchmarks/bench_sweep.py [--runs 10000] [--workers 2] [--engine-runs 1000]
+        [--task-runs 256] [--robosuite-steps 600] [--skip-robosuite] [--against CHECKOUT] [--json]
 
 1. the batched kinematic engine alone (``run_batch``, 1000 runs x 600 steps, one law; median of 3):
    target >= 2,000,000 run-steps/s;
@@ -11,8 +13,9 @@
    first-row latency: from the command's start to its first part file, target <= 1 s; and when
    run 0 reaches a worker, marked by the tests' fault-injection hook), and one
    task body's cost per run (``run_kinematic_batch`` on 256 runs in this process: simulation,
-   reports, rows), and the report's SVDs per matrix (numpy's LAPACK against the stacked Jacobi
-   SVD, on a run's ``L_st``);
+   reports, rows) against the budget the target leaves a run (``task_body_over_budget``: above 1,
+   the target is out of reach on this many workers), and the report's SVDs per matrix (numpy's
+   LAPACK against the stacked Jacobi SVD, on a run's ``L_st``);
 3. robosuite: the single-run real-time factor, then sweeps of robosuite runs over the same world
    on ``--workers`` worker processes (environments reused), of 2 and 4 runs of 600 steps per worker: the
    steady-state throughput is the second sweep's extra runs over its extra wall time (the workers'
@@ -42,6 +45,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from targets import Target, finish  # noqa: E402
+
 ENGINE_TARGET = 2_000_000  # run-steps/s
 COMMAND_TARGET_S = 15.0  # for 10,000 runs on 2 cores
 FIRST_ROW_TARGET_S = 1.0  # from the command's start to its first stored row (an upper bound of the first run's start)
@@ -68,8 +75,7 @@ def bench_engine(n_runs: int = 1000, steps: int = 600) -> dict:
         walls.append(time.perf_counter() - t0)
     wall = sorted(walls)[1]  # the median of three
     rate = n_runs * steps / wall
-    return {"runs": n_runs, "steps": steps, "wall_s": wall, "run_steps_per_s": rate, "target": ENGINE_TARGET,
-            "ok": rate >= ENGINE_TARGET, "load": load()}
+    return {"runs": n_runs, "steps": steps, "wall_s": wall, "run_steps_per_s": rate, "load": load()}
 
 
 SWEEP = """
@@ -187,10 +193,9 @@ def bench_command(n_runs: int, workers: int, steps: int = 600, checkout: Path | 
     if proc.returncode != 0:
         raise SystemExit(f"vslog sweep failed: {stderr[-2000:]}")
     s = json.loads(stdout)
-    target = COMMAND_TARGET_S * n_runs / 10_000
     return {"runs": n_runs, "steps": steps, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
             "first_row_s": first if first is not None else wall, "first_run_s": first_run,
-            "run_steps_per_s": s["run_steps_per_s"], "target_s": target, "ok": wall <= target, "load": load()}
+            "run_steps_per_s": s["run_steps_per_s"], "load": load()}
 
 
 def bench_against(checkout: Path, n_runs: int, workers: int, rounds: int = 2) -> list[dict]:
@@ -296,41 +301,65 @@ values = [{", ".join(str(0.2 + 0.01 * i) for i in range(n))}]
             "steady_rtf": steady_rtf, "ratio": ratio, "ratio_vs_all_cores": steady_rtf / (workers * single_all),
             "independent_rtfs": independent,
             "independent_ratio": sum(independent) / (workers * single_one),
-            "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf,
-            "target": ROBOSUITE_TARGET, "ok": ratio >= ROBOSUITE_TARGET, "load": load(),
+            "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf, "load": load(),
             "note": "single_rtf: one run pinned to one core (what a worker gets); steady_rtf: the larger sweep's "
                     "extra runs over its extra wall time (worker start and environment build cancel out); "
                     "sweep_rtf: the larger sweep as a whole, its workers' start and environment builds included"}
 
 
+def targets_for(n_runs: int, robosuite: bool) -> list[Target]:
+    """The targets of a run of this benchmark: the command's scales with its number of runs."""
+    out: list[Target] = [
+        ("engine.run_steps_per_s", ">=", ENGINE_TARGET, "the batched kinematic engine alone"),
+        ("first_row.first_row_s", "<=", FIRST_ROW_TARGET_S, "from the command's start to its first stored row"),
+        ("command.wall_s", "<=", COMMAND_TARGET_S * n_runs / 10_000,
+         f"vslog sweep of {n_runs} kinematic runs of 600 steps (15 s for 10,000)"),
+    ]
+    if robosuite:
+        out.append(("robosuite.ratio", ">=", ROBOSUITE_TARGET,
+                    "robosuite sweep, steady state, over workers x the single run on one core"))
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=int, default=10_000)
+    ap.add_argument("--runs", type=int, default=10_000, help="runs of the whole command (default 10000)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--engine-runs", type=int, default=1000, help="runs of the engine alone (default 1000)")
+    ap.add_argument("--task-runs", type=int, default=256, help="runs of the task body (default 256)")
+    ap.add_argument("--robosuite-steps", type=int, default=600, help="steps of each robosuite run (default 600)")
     ap.add_argument("--skip-robosuite", action="store_true")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--against", type=Path, metavar="CHECKOUT",
                     help="also run the command of another checkout of vslog (with its .venv), alternating")
     args = ap.parse_args()
-    out = {"engine": bench_engine()}
+    if min(args.runs, args.workers, args.engine_runs, args.task_runs) < 1 or args.robosuite_steps < 10:
+        ap.error("--runs, --workers, --engine-runs and --task-runs must be >= 1, --robosuite-steps >= 10")
+    out: dict = {"engine": bench_engine(args.engine_runs)}
     print(f"engine: {out['engine']['run_steps_per_s']:,.0f} run-steps/s (target {ENGINE_TARGET:,}) "
           f"load {out['engine']['load']}", file=sys.stderr)
     out["svd"] = svd = bench_svd()
     print(f"SVD of a run's L_st (4x6): LAPACK {svd['lapack_us']:.2f} us a matrix, Jacobi {svd['jacobi_us']:.2f} us "
           f"({svd['jacobi_unpreconditioned_us']:.2f} without the preconditioner) load {svd['load']}", file=sys.stderr)
-    body = bench_task_body()
+    body = bench_task_body(args.task_runs)
     fixed = bench_command(args.workers, args.workers, steps=2)
     marked = bench_command(args.workers, args.workers, steps=2, mark_first_run=True)
     out["first_row"] = {"first_row_s": fixed["first_row_s"], "first_run_s": marked["first_run_s"],
-                        "target_s": FIRST_ROW_TARGET_S, "ok": fixed["first_row_s"] <= FIRST_ROW_TARGET_S,
-                        "load": fixed["load"]}
+                        "load": fixed["load"], "first_run_load": marked["load"]}
     out["command"] = bench_command(args.runs, args.workers)
     c = out["command"]
+    targets = targets_for(args.runs, not args.skip_robosuite)
+    target_s = next(t[2] for t in targets if t[0] == "command.wall_s")
     # where the command's time goes: a fixed cost (the same command on one 2-step run per worker:
-    # interpreter, imports, the workers' start and end, merge) and the workers' cost per run
-    c.update(fixed_s=fixed["wall_s"], task_body_ms_per_run=body["ms_per_run"], task_body_load=body["load"],
-             runs_s_if_perfectly_parallel=args.runs * body["ms_per_run"] / 1e3 / args.workers)
-    print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {c['target_s']:.1f} s) load {c['load']}; "
+    # interpreter, imports, the workers' start and end, merge) and the workers' cost per run; the
+    # budget a run has is what the target leaves after the fixed cost, spread over the workers
+    budget_ms = (target_s - fixed["wall_s"]) * args.workers / args.runs * 1e3
+    c.update(fixed_s=fixed["wall_s"], task_body_ms_per_run=body["ms_per_run"], task_body_runs=body["runs"],
+             task_body_load=body["load"],
+             runs_s_if_perfectly_parallel=args.runs * body["ms_per_run"] / 1e3 / args.workers,
+             budget_ms_per_run=budget_ms,
+             task_body_over_budget=body["ms_per_run"] / budget_ms if budget_ms > 0 else None)
+    print(f"vslog sweep: {args.runs} runs in {c['wall_s']:.1f} s (target {target_s:.1f} s) load {c['load']}; "
           f"fixed cost {fixed['wall_s']:.1f} s, first row after {fixed['first_row_s']:.2f} s (target "
           f"{FIRST_ROW_TARGET_S:.0f} s; load {fixed['load']}), first run at a worker after "
           f"{marked['first_run_s'] or float('nan'):.2f} s (load {marked['load']}); a task body "
@@ -338,7 +367,7 @@ def main() -> int:
           f"{c['runs_s_if_perfectly_parallel']:.1f} s of runs on {args.workers} workers",
           file=sys.stderr)
     if not args.skip_robosuite:
-        out["robosuite"] = bench_robosuite(args.workers)
+        out["robosuite"] = bench_robosuite(args.workers, steps=args.robosuite_steps)
         r = out["robosuite"]
         print(f"robosuite: single RTF {r['single_rtf']:.2f} on one core ({r['single_rtf_all_cores']:.2f} on all); "
               f"on {r['workers']} workers, steady state {r['steady_rtf']:.2f} = {100 * r['ratio']:.0f} % of workers "
@@ -348,9 +377,10 @@ def main() -> int:
               f"no sweep: {100 * r['independent_ratio']:.0f} %; load {r['load']}", file=sys.stderr)
     if args.against:
         out["against"] = {"checkout": str(args.against), "rows": bench_against(args.against, args.runs, args.workers)}
+    status = finish(out, targets)
     if args.json:
         print(json.dumps(out, indent=2))
-    return 0 if all(v["ok"] for v in out.values() if "ok" in v) else 1
+    return status
 
 
 if __name__ == "__main__":

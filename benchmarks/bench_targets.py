@@ -3,6 +3,8 @@ two rendered cameras, the vision) for the one-point object against the four-mark
 
     uv run python benchmarks/bench_targets.py [--steps 150] [--repeats 3] [--target square] [--json]
 
+Exit 1 when the target below is missed at a load it holds at (benchmarks/targets.py).
+
 The two backends alternate (one GL context at a time), ``--repeats`` times each, after one
 discarded warm-up (the first renderer of a process is several times slower); the numbers are
 medians over the steps of a repeat, then the best (smallest) repeat: on a shared machine other
@@ -18,9 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 import numpy as np
+from targets import Target, finish
+
+RATIO_TARGET = 0.9
 
 
 def bench(target_name: str, steps: int) -> dict:
@@ -44,7 +50,7 @@ def bench(target_name: str, steps: int) -> dict:
         b.close()
 
 
-def main() -> None:
+def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--steps", type=int, default=150)
     p.add_argument("--repeats", type=int, default=3)
@@ -64,17 +70,21 @@ def main() -> None:
                         "cameras_ms": float(min(r["stages_ms"]["cameras"] for r in rs)),
                         "step_ms_repeats": [r["step_ms"] for r in rs]} for name, rs in runs.items()}
     out["ratio"] = out["point"]["step_ms"] / out[args.target]["step_ms"]
-    out["load_average"] = os.getloadavg()
+    out.update(target=args.target, steps=args.steps, repeats=args.repeats)
+    targets: list[Target] = [("ratio", ">=", RATIO_TARGET,
+                              f"real-time factor of {args.target} over the one-point object's")]
+    status = finish(out, targets)
     if args.json:
         print(json.dumps(out, indent=2))
-        return
+        return status
     for name in runs:
         o = out[name]
         print(f"{name:>8}: step {o['step_ms']:.2f} ms (both cameras {o['cameras_ms']:.2f}; left camera: render "
               f"{o['render_ms']:.2f}, vision {o['vision_ms']:.2f})")
-    print(f"real-time factor of {args.target} / point: {out['ratio']:.3f} (target >= 0.9); "
-          f"load average {out['load_average'][0]:.1f}")
+    print(f"real-time factor of {args.target} / point: {out['ratio']:.3f} (target >= {RATIO_TARGET:g}); "
+          f"load average {out['load_average']['start']:.1f} at the start, {out['load_average']['end']:.1f} at the end")
+    return status
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

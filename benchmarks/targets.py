@@ -54,11 +54,23 @@ def missed(result: dict, targets: list[Target]) -> list[str]:
     return [m for m, _ in _misses(result, targets)]
 
 
+def described(targets: list[Target]) -> dict[str, dict]:
+    """The targets as the JSON states them, by key: ``op``, ``value``, ``what`` and
+    ``load_per_core``, the load the target holds at (``None``: any load)."""
+    out = {}
+    for key, op, value, what, *held in targets:
+        per_core = held[0] if held else LOAD_PER_CORE
+        out[key] = {"op": op, "value": value, "what": what, "load_per_core": None if math.isinf(per_core) else per_core}
+    return out
+
+
 def finish(result: dict, targets: list[Target], load: dict[str, float] | None = None) -> int:
-    """Record the load (``result["load_average"]``; ``load``: :func:`load_during` unless given),
-    the misses judged at it (``missed``, printed ``MISSED ...`` on stderr) and those the load was
-    too high to judge (``not_judged``, printed ``NOT JUDGED ...``); return the exit code: 1 when
-    a judged target is missed, else 0."""
+    """Record the targets (``result["targets"]``: :func:`described`), the load
+    (``result["load_average"]``; ``load``: :func:`load_during` unless given), the misses judged
+    at it (``missed``, printed ``MISSED ...`` on stderr) and those the load was too high to judge
+    (``not_judged``, printed ``NOT JUDGED ...``); return the exit code: 1 when a judged target is
+    missed, else 0."""
+    result["targets"] = described(targets)
     load = result["load_average"] = load_during() if load is None else load
     result["missed"], result["not_judged"] = [], []
     for m, held in _misses(result, targets):

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import importlib.util
+import json
+import re
 import sys
 from pathlib import Path
 
@@ -55,15 +58,169 @@ def test_a_missed_or_missing_value_exits_1_and_says_missed(capsys, res, key):
     assert capsys.readouterr().err.startswith(f"MISSED {key} ")
 
 
+def test_finish_records_the_targets_and_the_load_each_holds_at():
+    """The JSON states its targets (the doc's blocks show them from it): op, value, what, and the
+    load per core it holds at, ``None`` for any load."""
+    res = {"a": {"x": 4.0}, "b": 0.8}
+    targets.finish(res, [*TARGETS, ("c", "<=", 1.0, "c", targets.ANY_LOAD), ("d", ">=", 2.0, "d", 0.5)], QUIET)
+    assert res["targets"]["a.x"] == {"op": ">=", "value": 4.0, "what": "x", "load_per_core": targets.LOAD_PER_CORE}
+    assert res["targets"]["c"]["load_per_core"] is None and res["targets"]["d"]["load_per_core"] == 0.5
+    assert [m.split()[0] for m in res["missed"]] == ["c", "d"]
+
+
+run_all = _load("run_all")
+BLOCK_RE = re.compile(r"<!-- generated: (\w+) -->\n(.*?)\n<!-- end generated: \1 -->", re.S)
+
+
+@pytest.fixture(scope="module")
+def quick_results() -> dict:
+    """What every script printed in a real ``run_all.py --quick`` (the JSON it keeps)."""
+    return json.loads(run_all.QUICK_JSON.read_text())
+
+
 def test_every_generated_block_of_the_doc_exists_and_is_replaced_alone():
-    run_all = _load("run_all")
+    """The doc's blocks are exactly those run_all writes (one per script, and the machine), each
+    with its anchor for other pages' links, and each replaced alone."""
     text = run_all.DOC.read_text()
-    for name in ("machine", "loop", "substeps", "log", "report", "viewer", "memory"):
+    names = ("machine", *run_all.BLOCKS)
+    found = [m.group(1) for m in BLOCK_RE.finditer(text)]
+    assert sorted(found) == sorted(names)  # each once, none the code does not write
+    assert {script for script, _ in run_all.BLOCKS.values()} == {*run_all.SCRIPTS, "bench_memory"}
+    assert {f.stem for f in BENCH.glob("bench_*.py")} == {*run_all.SCRIPTS, "bench_memory"}
+    for name in names:
         new = run_all.replace_block(text, name, "NEW")
         assert f"<!-- generated: {name} -->\nNEW\n<!-- end generated: {name} -->" in new
         assert len(new) < len(text) + 10 and new.count("NEW") == 1
+        assert name == "machine" or f'<a id="{name}"></a>' in text
     with pytest.raises(KeyError):
         run_all.replace_block(text, "nonesuch", "x")
+
+
+def test_every_link_into_the_benchmarks_page_names_an_anchor_it_has():
+    root = BENCH.parent
+    anchors = set(re.findall(r'<a id="([^"]+)"></a>', run_all.DOC.read_text()))
+    links = [(p.name, a) for p in [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+             for a in re.findall(r"benchmarks\.md#([\w-]+)", p.read_text())]
+    assert len(links) >= 10
+    assert [(p, a) for p, a in links if a not in anchors] == []
+
+
+def _target_cell(res: dict, key: str) -> re.Pattern:
+    """The target column of ``key``'s row: its op and value, a unit maybe, and the load it holds at."""
+    t = res["targets"][key]
+    at = "any load" if t["load_per_core"] is None else f"load <= {t['load_per_core']:g} per core"
+    return re.compile(rf"\| {re.escape(t['op'])} {re.escape(run_all._number(t['value']))}( ?[^|( ]+)? "
+                      rf"\({re.escape(at)}\) \|")
+
+
+def test_every_block_renders_from_a_real_quick_run_and_shows_every_target_it_states(quick_results):
+    """Each renderer on the JSON its script printed (a real ``--quick`` run, committed): the block
+    says when and at what load, that its sizes are not the doc's, and shows every target the
+    script stated with the load it holds at and its verdict."""
+    assert set(run_all.SCRIPTS) <= set(quick_results)
+    blocks = run_all.render(quick_results)
+    assert set(blocks) == {"machine", *run_all.BLOCKS}
+    assert blocks["machine"].startswith(quick_results["_machine"]["machine"] + "; generated ")
+    assert "the scripts took" in blocks["machine"]
+    for block, (script, _) in run_all.BLOCKS.items():
+        body = blocks[block]
+        if script not in quick_results:  # the one-hour run: not part of --quick unless asked
+            assert body.startswith("(not measured yet: ") and "--memory" in body
+            continue
+        res = quick_results[script]
+        assert body.startswith(f"*Measured {res['_run']['date']}; load average {res['_run']['load_before']}")
+        assert "Quick sizes (" in body and "per core, the larger of its start and end" in body
+        assert res["targets"], script
+        for key in res["targets"]:
+            assert len(_target_cell(res, key).findall(body)) >= 1, (script, key)
+
+
+def _verdicts(res: dict, key: str, missed: bool) -> dict:
+    """``res`` with ``key`` missed (``missed``) or not judged at load 5 per core, as finish writes it."""
+    res = copy.deepcopy(res)
+    line = f"{key} 1 (target whatever)"
+    res["missed"], res["not_judged"] = ([line], []) if missed else ([], [line + " at load 5.00 per core"])
+    res["load_average"] = {**res.get("load_average", {}), "per_core": 5.0}
+    return res
+
+
+@pytest.mark.parametrize("missed", [True, False])
+def test_a_block_marks_a_missed_or_not_judged_target_on_its_own_row(quick_results, missed):
+    for block, (script, renderer) in run_all.BLOCKS.items():
+        if script not in quick_results:
+            continue
+        for key in quick_results[script]["targets"]:
+            res = _verdicts(quick_results[script], key, missed)
+            want = "**missed**" if missed else "not judged (load 5.00 per core)"
+            rows = [line for line in renderer(res).splitlines() if line.endswith(f"| {want} |")]
+            assert len(rows) == 1 and _target_cell(res, key).search(rows[0]), (block, key, rows)
+
+
+def _fake_runs(monkeypatch, tmp_path: Path, quick_results: dict) -> Path:
+    """run_all with every path in ``tmp_path`` and the scripts replaced by the quick run's JSON."""
+    doc = tmp_path / "benchmarks.md"
+    doc.write_text(run_all.DOC.read_text())
+    for name, path in (("DOC", doc), ("LAST_RUN_JSON", tmp_path / "last_run.json"),
+                       ("QUICK_JSON", tmp_path / "quick_run.json"), ("MEMORY_JSON", tmp_path / "memory.json")):
+        monkeypatch.setattr(run_all, name, path)
+    monkeypatch.setattr(run_all, "run_script", lambda name, *extra: copy.deepcopy(quick_results[name]))
+    return doc
+
+
+def test_quick_prints_the_blocks_and_writes_neither_the_doc_nor_the_last_full_run(monkeypatch, tmp_path,
+                                                                                   quick_results, capsys):
+    doc = _fake_runs(monkeypatch, tmp_path, quick_results)
+    before = doc.read_text()
+    assert run_all.main(["--quick"]) == 0  # misses at quick sizes are shown, not judged
+    assert doc.read_text() == before and not run_all.LAST_RUN_JSON.exists()
+    assert set(json.loads(run_all.QUICK_JSON.read_text())) == {*run_all.SCRIPTS, "_machine"}
+    out = capsys.readouterr().out
+    assert all(f"\n## {name}\n" in out for name in ("machine", *(b for b in run_all.BLOCKS if b != "memory")))
+
+
+def test_a_full_run_writes_every_block_and_only_rewrites_the_named_ones(monkeypatch, tmp_path, quick_results):
+    doc = _fake_runs(monkeypatch, tmp_path, quick_results)
+    missed = any(quick_results[s].get("missed") for s in run_all.SCRIPTS)
+    assert run_all.main([]) == (1 if missed else 0)
+    text = doc.read_text()
+    blocks = dict(BLOCK_RE.findall(text))
+    rendered = run_all.render(json.loads(run_all.LAST_RUN_JSON.read_text()))
+    for name, (script, _) in run_all.BLOCKS.items():
+        if script != "bench_memory":
+            assert blocks[name] == rendered[name]
+    assert blocks["machine"].split("; generated")[0] == run_all.machine()
+    # --only: that block and the machine line again; every other block as it was
+    fake = {**quick_results, "bench_log": {**quick_results["bench_log"],
+                                           "_run": {**quick_results["bench_log"]["_run"], "date": "NEW DATE"}}}
+    monkeypatch.setattr(run_all, "run_script", lambda name, *extra: copy.deepcopy(fake[name]))
+    doc.write_text(run_all.replace_block(text, "report", "KEPT"))
+    run_all.main(["--only", "bench_log"])
+    again = dict(BLOCK_RE.findall(doc.read_text()))
+    assert again["log"].startswith("*Measured NEW DATE;") and again["report"] == "KEPT"
+    assert {k: v for k, v in again.items() if k not in ("log", "report", "machine")} == \
+        {k: v for k, v in blocks.items() if k not in ("log", "report", "machine")}
+
+
+#: the scripts without robosuite, and bench_sweep without its robosuite part
+CHEAP = (("bench_log", ()), ("bench_report", ()), ("bench_ros_import", ()), ("bench_replay", ()),
+         ("bench_sweep", ("--skip-robosuite",)))
+
+
+@pytest.mark.slow
+def test_the_cheap_scripts_at_quick_sizes_print_json_their_blocks_render():
+    """A real ``--quick`` run of the scripts that need no robosuite: their JSON today, not the
+    committed one, goes through the renderers (a script whose output changed shape breaks here)."""
+    results = {}
+    for name, extra in CHEAP:
+        results[name] = res = run_all.run_script(name, *run_all.QUICK[name], *extra)
+        res["_run"]["quick"] = True
+        assert res["_run"]["exit_code"] in (0, 1) and res["targets"] and "per_core" in res["load_average"]
+    blocks = run_all.render(results)
+    for block, (script, _) in run_all.BLOCKS.items():
+        if script in results:
+            assert blocks[block].startswith("*Measured ") and "Quick sizes (" in blocks[block]
+    assert "not measured in this run (`--skip-robosuite`)" in blocks["sweep"]
+    assert results["bench_ros_import"]["sizes"][0]["pairs"] < results["bench_ros_import"]["sizes"][-1]["pairs"]
 
 
 def test_the_sweep_benchmark_parts_run_on_a_small_case():
