@@ -93,13 +93,14 @@ def machine() -> str:
 
 def when(res: dict) -> str:
     """The block's first line: when it was measured, the load average (1, 5, 15 min) around it,
-    and the per-core load its targets were judged at."""
+    the per-core load its targets were judged at, and how long the script took."""
     r = res["_run"]
     per_core = res.get("load_average", {}).get("per_core")
     judged = f" ({per_core:.2f} per core, the larger of its start and end)" if per_core is not None else ""
+    took = f"; it took {r['wall_s']:.0f} s" if "wall_s" in r else ""
     sizes = f" Quick sizes ({' '.join(r['args'])}): not the doc's." if r.get("quick") else ""
     return (f"*Measured {r['date']}; load average {r['load_before']} before, {r['load_after']} after"
-            f"{judged}.{sizes}*")
+            f"{judged}{took}.{sizes}*")
 
 
 def _number(v: float) -> str:
