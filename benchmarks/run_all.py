@@ -473,7 +473,7 @@ def shown(path: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--memory", action="store_true", help="also the one-hour run (20-40 min)")
+    ap.add_argument("--memory", action="store_true", help="also the one-hour run (its wall time: the memory block)")
     ap.add_argument("--quick", action="store_true",
                     help=f"small sizes: print the blocks, keep the results in {shown(QUICK_JSON)}, "
                          "leave the doc and the last full run alone")
@@ -489,15 +489,17 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if args.from_last_run:
         results = json.loads(LAST_RUN_JSON.read_text())
+        now_measured = [name for name in results if not name.startswith("_")]
     else:
+        now_measured = list(args.only or SCRIPTS)
         out = QUICK_JSON if args.quick else LAST_RUN_JSON
         kept = json.loads(out.read_text()) if args.only and out.exists() else {}
-        results = {**kept, **measure(list(args.only or SCRIPTS), args.quick), "_machine": {"machine": machine(),
-                                                                                          "date": now()}}
+        results = {**kept, **measure(now_measured, args.quick), "_machine": {"machine": machine(), "date": now()}}
         out.parent.mkdir(exist_ok=True)
         out.write_text(json.dumps(results, indent=1) + "\n")
     if args.memory:
         results["bench_memory"] = measure_memory(args.quick)
+        now_measured.append("bench_memory")
     elif MEMORY_JSON.exists() and not args.quick:
         results["bench_memory"] = json.loads(MEMORY_JSON.read_text())
     if args.quick:
@@ -506,9 +508,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"\n## {name}\n\n{body}")
     elif not args.no_write:
         write_doc(results, scripts=(*args.only, *(["bench_memory"] if args.memory else [])) if args.only else None)
-    scripts = {name: res for name, res in results.items() if not name.startswith("_")}
-    bad = {name: res.get("missed") or [] for name, res in scripts.items() if res.get("missed")}
-    unjudged = {name: res.get("not_judged") or [] for name, res in scripts.items() if res.get("not_judged")}
+    # the verdicts of what this command measured (or, from the last run, of all it holds)
+    verdicts = {name: results[name] for name in now_measured}
+    bad = {name: res.get("missed") or [] for name, res in verdicts.items() if res.get("missed")}
+    unjudged = {name: res.get("not_judged") or [] for name, res in verdicts.items() if res.get("not_judged")}
     for name, misses in bad.items():
         for m in misses:
             print(f"MISSED {name}: {m}")

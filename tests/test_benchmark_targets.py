@@ -179,9 +179,11 @@ def test_quick_prints_the_blocks_and_writes_neither_the_doc_nor_the_last_full_ru
 
 
 def test_a_full_run_writes_every_block_and_only_rewrites_the_named_ones(monkeypatch, tmp_path, quick_results):
+    """A full run rewrites every block and exits 1 on a judged miss; ``--only`` rewrites its
+    scripts' blocks (and the machine line) and is judged on what it measured, not on what it kept."""
+    quick_results = {**quick_results, "bench_loop": _verdicts(quick_results["bench_loop"], "robosuite.startup_s", True)}
     doc = _fake_runs(monkeypatch, tmp_path, quick_results)
-    missed = any(quick_results[s].get("missed") for s in run_all.SCRIPTS)
-    assert run_all.main([]) == (1 if missed else 0)
+    assert run_all.main([]) == 1
     text = doc.read_text()
     blocks = dict(BLOCK_RE.findall(text))
     rendered = run_all.render(json.loads(run_all.LAST_RUN_JSON.read_text()))
@@ -194,7 +196,7 @@ def test_a_full_run_writes_every_block_and_only_rewrites_the_named_ones(monkeypa
                                            "_run": {**quick_results["bench_log"]["_run"], "date": "NEW DATE"}}}
     monkeypatch.setattr(run_all, "run_script", lambda name, *extra: copy.deepcopy(fake[name]))
     doc.write_text(run_all.replace_block(text, "report", "KEPT"))
-    run_all.main(["--only", "bench_log"])
+    assert run_all.main(["--only", "bench_log"]) == 0  # bench_loop's kept miss is not this run's
     again = dict(BLOCK_RE.findall(doc.read_text()))
     assert again["log"].startswith("*Measured NEW DATE;") and again["report"] == "KEPT"
     assert {k: v for k, v in again.items() if k not in ("log", "report", "machine")} == \
