@@ -4,7 +4,7 @@
 
 * ``vslog sweep`` of a Sobol' design of 3 parameters of the right camera (tilt, vertical offset,
   vertical focal length), ``samples`` N = 1024: N (D + 2) = 5120 kinematic runs of 300 steps (one
-  law; Ray's start included), then ``vslog report DIR`` on it (the Sobol' indices, the figures):
+  law; the local workers' start included), then ``vslog report DIR`` on it (the Sobol' indices, the figures):
   the two commands' wall time together.
 * ``vslog report`` of ``runs`` runs of 900 steps (300 + 600, kinematic, the tilt of each its
   own), figures on: the command's wall time.
