@@ -79,7 +79,8 @@ def test_recompute_many_gives_each_run_its_own_rows():
             assert (np.isnan(a) == np.isnan(b)).all(), name
             scale = np.nanmax(np.abs(a), axis=0, keepdims=True)
             both = ~np.isnan(a)
-            assert (np.abs(a - b)[both] <= (8 * np.finfo(float).eps * np.broadcast_to(scale, a.shape))[both]).all(), name
+            bound = np.broadcast_to(8 * np.finfo(float).eps * scale, a.shape)
+            assert (np.abs(a - b)[both] <= bound[both]).all(), name
 
 
 def test_the_statistics_of_runs_made_together_are_each_runs_alone_bit_for_bit():
