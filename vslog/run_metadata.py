@@ -11,9 +11,9 @@ rig or the law (``backend``, ``scenario``, the rigs, ``config``, ``controller``,
 
 from __future__ import annotations
 
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict
 
-__all__ = ["ImportedFrames", "ImportedRecord", "LogSettings", "ReplayRecord", "RunMetadata"]
+__all__ = ["ImportedCamera", "ImportedFrames", "ImportedRecord", "LogSettings", "ReplayRecord", "RunMetadata"]
 
 
 class LogSettings(TypedDict):
@@ -27,8 +27,21 @@ class LogSettings(TypedDict):
     flush_interval_s: float
 
 
-class ImportedFrames(TypedDict):
-    """``imported.frames``: what ``vslog import`` kept of a recording's frames and topics."""
+class ImportedCamera(TypedDict):
+    """One camera's frames in ``imported.frames.cameras``: read, dropped unmatched, skipped."""
+
+    frames: int
+    dropped: int
+    undecodable: int
+
+
+class ImportedFrames(TypedDict, total=False):
+    """``imported.frames``: what ``vslog import`` kept of a recording's frames and topics.
+
+    A stereo pair's (``[left]``/``[right]``) per side: ``left_frames`` ... ``undecodable_right``,
+    ``pairs_used``, ``pairs_before_first_twist``; a camera list's (``[[camera]]``): ``cameras``
+    (name -> :class:`ImportedCamera`), ``sets_used``, ``sets_before_first_twist``; both: the
+    robot's topics' counts."""
 
     left_frames: int
     right_frames: int
@@ -38,6 +51,9 @@ class ImportedFrames(TypedDict):
     pairs_before_first_twist: int
     undecodable_left: int
     undecodable_right: int
+    cameras: dict[str, ImportedCamera]
+    sets_used: int
+    sets_before_first_twist: int
     twists: int
     measured_twists: int
     joint_states: int
@@ -54,6 +70,7 @@ class ImportedRecord(TypedDict):
     first_pair_stamp_ns: int  # the ROS stamp of sim time 0
     blob_hsv: dict[str, int]
     blob_min_area: float
+    markers_hsv: NotRequired[list[dict[str, int]]]  # a target of k > 1 markers: each one's HSV box
 
 
 class _ReplayRequired(TypedDict):

@@ -8,8 +8,8 @@ See ``docs/real-data.md`` and ``docs/export.md``.
 """
 
 from .bag_export import EXPORT_TOPICS, export_bag
-from .bag_import import ImportResult, import_bag, pair_frames
+from .bag_import import FrameSets, ImportResult, import_bag, match_frames, pair_frames
 from .topics import Topics, load_topics, parse_topics
 
-__all__ = ["EXPORT_TOPICS", "ImportResult", "Topics", "export_bag", "import_bag", "load_topics", "pair_frames",
-           "parse_topics"]
+__all__ = ["EXPORT_TOPICS", "FrameSets", "ImportResult", "Topics", "export_bag", "import_bag", "load_topics",
+           "match_frames", "pair_frames", "parse_topics"]

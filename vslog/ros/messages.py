@@ -116,11 +116,12 @@ def principal_offset(info: Any) -> tuple[float, float]:
 
 
 def camera_info(cam: Any, t_ns: int, frame_id: str, tx: float = 0.0) -> Any:
-    """``sensor_msgs/msg/CameraInfo`` of a vslog pinhole camera (no distortion); ``tx`` is
+    """``sensor_msgs/msg/CameraInfo`` of a vslog pinhole camera (no distortion): ``K`` with the
+    camera's principal point in the ROS convention (``cx - 0.5``, ``cy - 0.5``); ``tx`` is
     ``P[0, 3] = -fx * baseline`` for the right camera of a stereo pair (ROS convention)."""
     T = typestore().types
     fx, fy = float(cam.fu), float(cam.fv)
-    cx, cy = cam.width / 2 - 0.5, cam.height / 2 - 0.5
+    cx, cy = float(cam.cx) - 0.5, float(cam.cy) - 0.5
     return T["sensor_msgs/msg/CameraInfo"](
         header=header(t_ns, frame_id), height=int(cam.height), width=int(cam.width), distortion_model="plumb_bob",
         d=np.zeros(5), k=np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1], dtype=float), r=np.eye(3).ravel(),
@@ -128,14 +129,42 @@ def camera_info(cam: Any, t_ns: int, frame_id: str, tx: float = 0.0) -> Any:
         roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
 
 
+def camera_from_info(info: Any, e_T_c: np.ndarray, where: str):
+    """The ``vslog.model.PinholeCamera`` of a camera info at pose ``e_T_c``: focal lengths from
+    ``K``, the image size, the principal point ``(K[2] + 0.5, K[5] + 0.5)`` in vslog's pixel
+    convention (module docstring); BadInput naming ``where`` for a camera info that is none."""
+    from vslog.model import PinholeCamera
+
+    k = np.asarray(info.k, dtype=float)
+    if k.size != 9 or not (k[0] > 0 and k[4] > 0) or not (info.width > 0 and info.height > 0):
+        raise BadInput(f"{where}: a camera info without a usable K ({k.tolist()}) or size "
+                       f"({info.width}x{info.height})")
+    try:  # the camera checks its own numbers (finite focal lengths, image sides up to 16384 px)
+        return PinholeCamera(float(k[0]), float(k[4]), e_T_c, int(info.width), int(info.height),
+                             cx=float(k[2]) + 0.5, cy=float(k[5]) + 0.5)
+    except ValueError as exc:
+        raise BadInput(f"{where}: a camera info that is not a usable camera: {exc}") from None
+
+
+def rig_from_camera_list(infos: list[Any], poses: list[np.ndarray], names: list[str], where: str):
+    """The ``vslog.model.Rig`` of 1 to 4 camera infos, each at its pose in ``F_e`` (the topics
+    file's ``[[camera]]`` keys), in rig order."""
+    from vslog.model import Rig
+
+    cams = [camera_from_info(info, e_T_c, where) for info, e_T_c in zip(infos, poses, strict=True)]
+    try:
+        return Rig(cams, names)
+    except ValueError as exc:
+        raise BadInput(f"{where}: {exc}") from None
+
+
 def rig_from_camera_infos(left: Any, right: Any, baseline: float | None, where: str):
-    """The nominal parallel rig (``vslog.model.StereoRig``) of two camera infos: focal lengths
-    from ``K``; the baseline from the right ``P``'s ``Tx = -fx b`` when it is not 0, else
-    ``baseline`` (the TOPICS.toml value)."""
-    from vslog.model import PinholeCamera, StereoRig
+    """The nominal parallel rig (``vslog.model.StereoRig``) of two camera infos
+    (:func:`camera_from_info`); the baseline from the right ``P``'s ``Tx = -fx b`` when it is
+    not 0, else ``baseline`` (the TOPICS.toml value)."""
+    from vslog.model import StereoRig
     from vslog.model.se3 import translation
 
-    k_l, k_r = np.asarray(left.k, dtype=float), np.asarray(right.k, dtype=float)
     p_r = np.asarray(right.p, dtype=float)
     b = None
     if p_r.size == 12 and p_r[0] > 0 and p_r[3] != 0:
@@ -150,14 +179,5 @@ def rig_from_camera_infos(left: Any, right: Any, baseline: float | None, where: 
     if b is None:
         raise BadInput(f"{where}: the right camera info's P has Tx = 0: "
                        "give [experiment] baseline (m) in the topics file")
-    cams = []
-    for k, info, x in ((k_l, left, -b / 2), (k_r, right, +b / 2)):
-        if k.size != 9 or not (k[0] > 0 and k[4] > 0) or not (info.width > 0 and info.height > 0):
-            raise BadInput(f"{where}: a camera info without a usable K ({k.tolist()}) or size "
-                           f"({info.width}x{info.height})")
-        try:  # the camera checks its own numbers (finite focal lengths, image sides up to 16384 px)
-            cams.append(PinholeCamera(float(k[0]), float(k[4]), translation(x, 0.0, 0.0), int(info.width),
-                                      int(info.height)))
-        except ValueError as exc:
-            raise BadInput(f"{where}: a camera info that is not a usable camera: {exc}") from None
+    cams = [camera_from_info(info, translation(x, 0.0, 0.0), where) for info, x in ((left, -b / 2), (right, +b / 2))]
     return StereoRig(left=cams[0], right=cams[1])

@@ -180,8 +180,11 @@ def log_static(rec: rr.RecordingStream, root: str, law: str, metadata: Mapping[s
     imported = metadata.get("imported")
     if isinstance(imported, dict):  # a recording (vslog import): say what it cannot show
         fr = imported.get("frames", {})
-        text += (f"\nimported from `{imported.get('source_bag')}`: {fr.get('pairs_used')} frame pairs "
-                 f"({fr.get('left_dropped')} left, {fr.get('right_dropped')} right frames unpaired)\n\n"
+        kept = (f"{fr.get('pairs_used')} frame pairs ({fr.get('left_dropped')} left, {fr.get('right_dropped')} "
+                "right frames unpaired)" if "cameras" not in fr else
+                f"{fr.get('sets_used')} frame sets ("
+                + ", ".join(f"{c.get('dropped')} {name}" for name, c in fr["cameras"].items()) + " frames unmatched)")
+        text += (f"\nimported from `{imported.get('source_bag')}`: {kept}\n\n"
                  "**ground truth: not available** (no true depth, no true pose, no world frames)\n")
     rec.log(f"/{root}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
