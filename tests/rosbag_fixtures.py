@@ -31,18 +31,36 @@ def paint_blob(s_uv: tuple[float, float], width: int = 640, height: int = 480, r
     return img
 
 
+def paint_markers(features: np.ndarray, colours: list[tuple[int, int, int]], width: int, height: int,
+                  radius: float = 9.0) -> np.ndarray:
+    """One camera's frame: a disc per marker, of its colour, at its feature ``(u, v)`` (px from
+    the image centre)."""
+    img = paint_blob((np.nan, np.nan), width, height, radius)
+    cu, cv = np.arange(width) + 0.5 - width / 2, np.arange(height) + 0.5 - height / 2
+    for (u, v), rgb in zip(np.asarray(features, dtype=float).reshape(-1, 2), colours, strict=True):
+        if np.isfinite(u) and np.isfinite(v):
+            img[(cu[None, :] - u) ** 2 + (cv[:, None] - v) ** 2 <= radius**2] = rgb
+    return img
+
+
 class PaintingBackend:
-    """A backend wrapper that adds camera frames painted at the true features of each step."""
+    """A backend wrapper that adds camera frames painted at the true features of each step: in
+    each camera (``c0`` ..., or ``l``, ``r``), a disc per marker in the marker's colour."""
 
     def __init__(self, inner, radius: float = 9.0) -> None:
         self.inner, self.radius = inner, radius
         self.name, self.dt = inner.name, inner.dt
+        # the run metadata records the backend's target: the wrapper shows the inner one's
+        self.target = target = getattr(inner, "target", None)
+        self.colours = ([OBJECT_RGB] if target is None else
+                        [tuple(int(round(255 * c)) for c in m.colour.rgb) for m in target.markers])
 
     def _paint(self, obs: Observation) -> Observation:
-        s = np.asarray(obs.s, dtype=float)
         rig = self.inner.scenario.true
-        imgs = {c: paint_blob((s[2 * i], s[2 * i + 1]), cam.width, cam.height, self.radius)
-                for i, (c, cam) in enumerate(zip("lr", rig.cameras, strict=True))}
+        n, k = rig.n_cameras, len(self.colours)
+        s = np.asarray(obs.s, dtype=float).reshape(k, n, 2)
+        imgs = {c: paint_markers(s[:, i], self.colours, cam.width, cam.height, self.radius)
+                for i, (c, cam) in enumerate(zip(rig.frame_ids, rig.cameras, strict=True))}
         return replace(obs, images=imgs, _encoded={})
 
     def reset(self, seed: int) -> Observation:
@@ -56,6 +74,22 @@ class PaintingBackend:
 
     def close(self) -> None:
         self.inner.close()
+
+
+def painted_experiment(out: Path, *options: str) -> None:
+    """``vslog run --backend kinematic --images jpeg OPTIONS --out OUT`` in this process, its
+    kinematic backend's frames painted (:class:`PaintingBackend`): the run metadata of a real
+    ``vslog run`` (experiment, target, goal points), with frames to export."""
+    import pytest
+
+    from vslog.cli import _run_laws, main
+
+    make = _run_laws.make_backend
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_run_laws, "make_backend", lambda *a, **kw: PaintingBackend(make(*a, **kw)))
+        code = main(["run", "--no-progress", "--backend", "kinematic", "--images", "jpeg", "--out", str(out),
+                     *options])
+    assert code == 0
 
 
 def painted_run(out: Path, law: str = "stacked_mono", positioning: int = 40, secondary: int = 30,
