@@ -1,6 +1,7 @@
 """Runs with camera frames for the ROS bag tests: the kinematic backend's true projection painted
-as a disc of the object's colour (the kinematic simulator renders nothing), and bags written
-directly with the ``rosbags`` writer (not by vslog's exporter)."""
+as a disc per marker in its colour (the kinematic simulator renders nothing), and bags written
+directly with the ``rosbags`` writer (not by vslog's exporter): a stereo pair's, and those of N
+cameras and k markers."""
 
 from __future__ import annotations
 
@@ -268,3 +269,82 @@ def set_message_count(bag: Path, value: str, topic: bool = True) -> None:
     key = "  - message_count: " if topic else "\n  message_count: "
     i = text.index(key, text.index("topics_with_message_count") if topic else 0) + len(key)
     meta.write_text(text[:i] + value + text[text.index("\n", i):])
+
+
+# -- bags of N cameras and k markers, written with the rosbags writer ---------------------------------
+#: the cameras of :func:`write_camera_bag`: name, position in F_e (m), rotation vector (deg)
+CAMERAS = (("front", (-0.06, 0.0, 0.0), (0.0, 0.0, 0.0)), ("side", (0.06, 0.0, 0.0), (0.0, -4.0, 0.0)),
+           ("top", (0.0, -0.08, 0.0), (-5.0, 0.0, 0.0)))
+#: the markers' colours (vslog.target.COLOURS) and their offsets from the tracked point, m
+MARKERS = (("orange", (0.0, 0.0, 0.0)), ("green", (0.06, 0.0, 0.0)))
+
+
+def camera_rig(cameras=CAMERAS):
+    """The rig of ``cameras`` (FU x FV focal lengths, W x H images) at their poses."""
+    from vslog.model import PinholeCamera, Rig, make_transform, so3_exp
+
+    return Rig([PinholeCamera(FU, FV, make_transform(so3_exp(np.deg2rad(rot)), np.array(pos)), W, H)
+                for _, pos, rot in cameras], [name for name, _, _ in cameras])
+
+
+def marker_points(k: int, markers=MARKERS) -> np.ndarray:
+    """(k markers, 3) in F_e at frame ``k`` of :func:`write_camera_bag`: a point drifting toward
+    the rig, each marker at its offset from it."""
+    p = np.array([0.02 - 0.002 * k, 0.01, 0.5 - 0.005 * k])
+    return p + np.array([off for _, off in markers])
+
+
+def write_camera_bag(path: Path, n: int = 10, *, cameras=CAMERAS, markers=MARKERS,
+                     drop: tuple[tuple[int, int], ...] = (), image_type: str = "png") -> dict[str, dict[str, str]]:
+    """A rosbag2 of ``n`` frames at 30 Hz from each camera of ``cameras`` (equal stamps), each a
+    PNG (``image_type="raw"``: rgb8 ``Image``) with a disc per marker at its projection
+    (:func:`marker_points`), a camera info per frame, a twist per frame. ``drop`` lists the
+    (camera, frame) left out. Returns camera name -> {"image", "camera_info"} topics."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from vslog.ros import messages as rm
+    from vslog.target import COLOURS
+
+    ts = rm.typestore()
+    T = ts.types
+    rig = camera_rig(cameras)
+    colours = [tuple(int(round(255 * c)) for c in COLOURS[name].rgb) for name, _ in markers]
+    topics = {name: {"image": f"/{name}/image", "camera_info": f"/{name}/camera_info"} for name, _, _ in cameras}
+    img_type = "sensor_msgs/msg/CompressedImage" if image_type == "png" else "sensor_msgs/msg/Image"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = {(name, role): w.add_connection(topic, img_type if role == "image" else "sensor_msgs/msg/CameraInfo",
+                                            typestore=ts)
+             for name, roles in topics.items() for role, topic in roles.items()}
+        twist_conn = w.add_connection(TOPICS["twist"], "geometry_msgs/msg/TwistStamped", typestore=ts)
+        for k in range(n):
+            t = T0_NS + k * PERIOD_NS
+            p = marker_points(k, markers)
+            for i, (name, cam) in enumerate(zip(rig.names, rig.cameras, strict=True)):
+                if (i, k) in drop:
+                    continue
+                uv = cam.project(p)[0]
+                img = paint_markers(uv, colours, W, H, radius=10.0)
+                _, msg = _encode(img, "png" if image_type == "png" else "rgb8", rm.header(t, name), T)
+                w.write(c[name, "image"], t, rm.serialize(msg))
+                w.write(c[name, "camera_info"], t, rm.serialize(rm.camera_info(cam, t, name)))
+            w.write(twist_conn, t + 1000, rm.serialize(rm.twist_stamped(twist(k), t, "e")))
+    return topics
+
+
+def camera_topics_file(path: Path, topics: dict[str, dict[str, str]], *, cameras=CAMERAS, markers=MARKERS,
+                       law: str = "real_stereo", experiment: str = "") -> Path:
+    """A TOPICS.toml of :func:`write_camera_bag`'s bags: the [[camera]] tables, the [[marker]]
+    colours, s* the projection of frame 0's markers (``experiment`` replaces the default
+    ``[experiment]`` body)."""
+    s_star = camera_rig(cameras).project(marker_points(0, markers)).ravel()
+    lines = []
+    for name, pos, rot in cameras:
+        lines += ["[[camera]]", f'name = "{name}"', f'image = "{topics[name]["image"]}"',
+                  f'camera_info = "{topics[name]["camera_info"]}"', f"position_m = {list(pos)}",
+                  f"rotation_deg = {list(rot)}"]
+    lines += ["[robot]", f'twist = "{TOPICS["twist"]}"', "[experiment]",
+              experiment or f'law = "{law}"\ns_star = {s_star.tolist()}\npositioning_s = 0.2']
+    for colour, _ in markers if len(markers) > 1 else ():
+        lines += ["[[marker]]", f'colour = "{colour}"']
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
