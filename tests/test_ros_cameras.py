@@ -7,6 +7,7 @@ original's."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -277,6 +278,18 @@ def test_viewer_replays_an_imported_four_point_run(trips, tmp_path: Path) -> Non
     r = vslog("view", trips["visp-4pts"]["imported"], "--save", tmp_path / "x.rrd")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "x.rrd").stat().st_size > 0
+
+
+def test_the_documented_camera_list_parses() -> None:
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "real-data.md").read_text()
+    text = re.findall(r"```toml\n(.*?)```", doc, re.S)[1]
+    t = parse_topics(text, "real-data.md")
+    assert not t.stereo and [c.name for c in t.cameras] == ["front", "top"] and t.n_points == 2
+    assert t.s_star is not None and len(t.s_star) == 8 and t.depth == "estimated"
+    assert t.markers[1].h_lo == 45 and t.markers[1].h_hi == 75  # green's box, one bound overridden
+    top = t.cameras[1].e_T_c
+    assert top is not None and np.allclose(top[:3, 3], [0.0, -0.08, 0.0])
+    assert np.isclose(np.degrees(np.arccos(top[1, 1])), 5.0)  # 5 deg about x
 
 
 def test_the_stereo_topics_keep_their_names() -> None:
