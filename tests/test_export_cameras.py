@@ -1,5 +1,6 @@
 """Export of runs on rigs of 1 and 3 cameras: the tables name each camera's blob columns; a
-ROS 2 bag (a stereo pair's layout) is refused in one line."""
+ROS 2 bag's topics file gives each camera's nominal pose (the round trip with frames:
+tests/test_ros_cameras.py)."""
 
 from __future__ import annotations
 
@@ -28,8 +29,13 @@ def test_the_table_has_a_blob_column_per_camera(three, tmp_path, capsys):
     np.testing.assert_array_equal(table.column("blob_top.v").to_numpy(), read_run(three).arrays["blob_v"][:, 2])
 
 
-def test_a_ros2_bag_of_three_cameras_is_refused(three, tmp_path, capsys):
-    code = main(["export", str(three), "--ros2", str(tmp_path / "bag")])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "a rig of 3 camera(s)" in err[0]
-    assert not (tmp_path / "bag").exists()
+def test_a_ros2_bag_of_three_cameras_has_their_poses(three, tmp_path):
+    from vslog.ros import load_topics
+
+    assert main(["export", str(three), "--ros2", str(tmp_path / "bag"), "--no-progress"]) == 0
+    topics = load_topics(tmp_path / "bag" / "topics.toml")
+    rig = read_run(three).calibration_nominal
+    assert not topics.stereo and [c.name for c in topics.cameras] == list(rig.names) == ["left", "right", "top"]
+    assert topics.cameras[2].image == "/vslog/top/image/compressed"
+    for cam, want in zip(topics.cameras, rig.cameras, strict=True):
+        assert cam.e_T_c is not None and np.allclose(cam.e_T_c, want.e_T_c, rtol=0, atol=1e-15)
