@@ -240,7 +240,7 @@ def test_round_trip_report_ranks_per_camera(trips, name: str) -> None:
     for stack in ("proper", "naive"):
         assert jb["rig"][stack]["rank"] == ja["rig"][stack]["rank"]
         assert jb["rig"][stack]["kernel_dim"] == ja["rig"][stack]["kernel_dim"]
-    assert {k: v for k, v in jb["rank"].items()} == ja["rank"]
+    assert jb["rank"] == ja["rank"]  # L_st, L_sm, W: min and max over the run
     assert jb["imported"]["frames"]["sets_used"] == ja["steps"]
 
 
