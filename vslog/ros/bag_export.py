@@ -48,7 +48,6 @@ EXPORT_TOPICS = {
     "joint_states": "/vslog/joint_states",
     "tf": "/tf",
 }
-RAW_IMAGE_TOPICS = {"left_image": "/vslog/left/image_raw", "right_image": "/vslog/right/image_raw"}
 TOPICS_FILE = "topics.toml"
 #: Frames and steps written between two calls of an export's ``progress`` callback.
 PROGRESS_EVERY = 100
