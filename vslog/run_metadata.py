@@ -11,7 +11,7 @@ rig or the law (``backend``, ``scenario``, the rigs, ``config``, ``controller``,
 
 from __future__ import annotations
 
-from typing import Any, NotRequired, TypedDict
+from typing import Any, TypedDict
 
 __all__ = ["ImportedCamera", "ImportedFrames", "ImportedRecord", "LogSettings", "ReplayRecord", "RunMetadata"]
 
@@ -59,9 +59,7 @@ class ImportedFrames(TypedDict, total=False):
     joint_states: int
 
 
-class ImportedRecord(TypedDict):
-    """``imported``: where an imported run comes from (a ROS 2 recording, :mod:`vslog.ros`)."""
-
+class _ImportedRequired(TypedDict):
     source_bag: str
     topics: dict[str, str]  # role -> topic
     ground_truth: bool
@@ -70,7 +68,14 @@ class ImportedRecord(TypedDict):
     first_pair_stamp_ns: int  # the ROS stamp of sim time 0
     blob_hsv: dict[str, int]
     blob_min_area: float
-    markers_hsv: NotRequired[list[dict[str, int]]]  # a target of k > 1 markers: each one's HSV box
+
+
+# (NotRequired is not seen through this module's postponed annotations by Python 3.11's TypedDict:
+# the optional keys are in a total=False subclass, as ReplayRecord's)
+class ImportedRecord(_ImportedRequired, total=False):
+    """``imported``: where an imported run comes from (a ROS 2 recording, :mod:`vslog.ros`)."""
+
+    markers_hsv: list[dict[str, int]]  # a target of k > 1 markers: each one's HSV box
 
 
 class _ReplayRequired(TypedDict):
