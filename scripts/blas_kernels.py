@@ -6,10 +6,16 @@ kernel decides the last bits of every float it computes. Forcing a kernel the CP
 instructions for crashes the process (SkylakeX without AVX-512), and an unknown name falls back
 silently, so each candidate whose instruction-set flags the CPU has is started in a subprocess and
 kept if the kernel it reports (threadpoolctl) is one not seen yet (OpenBLAS's Zen is its Haswell).
+
+    python scripts/blas_kernels.py            # the kernels, one per line
+    python scripts/blas_kernels.py --matrix   # "KERNEL THREADS" per line: each kernel with 1 and 2
+                                              # threads, but the kernel and thread count a plain
+                                              # run already uses (CI has run every test that way)
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import subprocess
@@ -22,7 +28,16 @@ X86_64 = (("Nehalem", {"sse4_2"}), ("Sandybridge", {"avx"}), ("Haswell", {"avx2"
 AARCH64 = (("ARMV8", set()), ("NEOVERSEN1", {"asimd", "asimddp"}))
 
 PROBE = ("import numpy, threadpoolctl; "
-         "print(next(i['architecture'] for i in threadpoolctl.threadpool_info() if i['user_api'] == 'blas'))")
+         "print(*next((i['architecture'], i['num_threads']) for i in threadpoolctl.threadpool_info() "
+         "if i['user_api'] == 'blas'))")
+
+
+def _probe(env: dict[str, str]) -> tuple[str, int] | None:
+    """The kernel and thread count OpenBLAS picks in a fresh process with ``env`` (None: it crashed)."""
+    got = subprocess.run([sys.executable, "-c", PROBE], capture_output=True,
+                         text=True, env=env)
+    parts = got.stdout.split()
+    return (parts[0], int(parts[1])) if got.returncode == 0 and len(parts) == 2 else None
 
 
 def cpu_flags() -> set[str]:
@@ -44,14 +59,25 @@ def kernels() -> list[str]:
     for name, needs in candidates:
         if not needs <= flags:
             continue
-        got = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True,
-                             env={**os.environ, "OPENBLAS_CORETYPE": name})
-        arch = got.stdout.strip()
-        if got.returncode == 0 and arch and arch.lower() == name.lower() and arch.lower() not in seen:
-            seen.add(arch.lower())
+        got = _probe({**os.environ, "OPENBLAS_CORETYPE": name})
+        if got is not None and got[0].lower() == name.lower() and got[0].lower() not in seen:
+            seen.add(got[0].lower())
             out.append(name)
     return out
 
 
+def matrix() -> list[tuple[str, int]]:
+    """Each kernel with 1 and 2 threads, but the pair a run with neither variable set uses."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS")}
+    plain = _probe(env)
+    return [(k, t) for k in kernels() for t in (1, 2)
+            if plain is None or (k.lower(), t) != (plain[0].lower(), plain[1])]
+
+
 if __name__ == "__main__":
-    print("\n".join(kernels()))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--matrix", action="store_true", help='"KERNEL THREADS" lines, the plain run\'s pair left out')
+    if parser.parse_args().matrix:
+        print("\n".join(f"{k} {t}" for k, t in matrix()))
+    else:
+        print("\n".join(kernels()))
