@@ -171,7 +171,7 @@ def program_problem(cmd: Command) -> str | None:
     """Why the command does not start with something installed here (None: it does)."""
     if cmd.text.startswith(SETUP):
         return None
-    words = shlex.split(cmd.text)
+    words = without_environment(shlex.split(cmd.text))
     if words[:2] != ["uv", "run"] or len(words) < 3:
         return "does not start with `uv run` (the README's environment)"
     prog = words[2]
@@ -187,6 +187,14 @@ def test_every_doc_command_starts_with_something_installed() -> None:
     assert not problems, "\n".join(problems)
 
 
+def without_environment(words: list[str]) -> list[str]:
+    """The command's words after its leading ``NAME=value`` assignments (as bash reads them)."""
+    k = 0
+    while k < len(words) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*=.*", words[k]):
+        k += 1
+    return words[k:]
+
+
 def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
@@ -196,7 +204,7 @@ def skip_reason(cmd: Command) -> str | None:
     text = MAPPED.get(cmd.text, cmd.text)
     if text.startswith(SETUP):
         return "set-up: installs the environment this test runs in"
-    words = shlex.split(text)
+    words = without_environment(shlex.split(text))
     prog, rest = words[2], words[3:]
     if PLACEHOLDER.search(text):
         return "a synopsis with placeholders (RUN.mcap, DIR, [...]), not a command to copy"
@@ -274,7 +282,7 @@ class _Session:
             if program_problem(cmd):
                 continue  # reported by test_every_doc_command_starts_with_something_installed
             text = MAPPED.get(cmd.text, cmd.text)
-            words = shlex.split(text)
+            words = without_environment(shlex.split(text))
             reason = skip_reason(cmd)
             if reason is None and (path := reads_stale(words, self.stale)) is not None:
                 reason = f"reads {path}, which a skipped command writes"
@@ -313,6 +321,12 @@ def test_the_fast_commands_run_as_written_in_order(tmp_path: Path) -> None:
     assert {"README.md", "docs/report.md", "docs/viewer.md", "docs/real-data.md"} <= docs_run, (docs_run,
                                                                                                session.skipped)
     assert (readme / "runs" / "both.rrd").is_file() and (readme / "runs" / "stacked_mono_report").is_dir()
+
+
+def test_a_commands_leading_environment_is_not_its_program() -> None:
+    cmd = Command("README.md", 1, 'OPENBLAS_CORETYPE=Nehalem A_1="x y" uv run pytest -m "numerics and not slow"')
+    assert program_problem(cmd) is None and skip_reason(cmd) == "the test suite itself"
+    assert without_environment(["uv", "run", "vslog", "--out=x"]) == ["uv", "run", "vslog", "--out=x"]
 
 
 @pytest.mark.parametrize("line, expected", [
