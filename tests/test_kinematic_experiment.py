@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from vslog.model import invert, so3_log
+from vslog.experiment_file import load_experiment
+from vslog.model import invert, so3_exp, so3_log
 from vslog.scenario import load_scenario
 from vslog.step import BlobStats, Phase, steps_to_arrays
+from vslog.target import load_target
 from vslog_sim.experiment import ExperimentConfig, run_experiment
-from vslog_sim.kinematic import KinematicBackend
+from vslog_sim.kinematic import KinematicBackend, in_cameras
 
 
 def run(calibration: str, law: str, **cfg):
@@ -160,3 +164,49 @@ def test_the_metadata_describes_the_backend_after_its_reset():
     scenario = load_scenario("rough")
     r = run_experiment(Seeded(scenario), scenario, ExperimentConfig(seed=5, positioning_steps=3, secondary_steps=0))
     assert r.memory.metadata["backend"]["seed"] == 5 and r.memory.metadata["seed"] == 5
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 4), st.integers(1, 8), st.integers(0, 2**32 - 1))
+def test_the_markers_in_every_camera_at_once_are_each_markers_own_bits(n, k, seed):
+    """``in_cameras``, one matmul for k markers, gives each marker's ``c_R_e @ p + c_t_e`` of the
+    backend's one-marker path, bit for bit (under every BLAS kernel: a numerics module)."""
+    rng = np.random.default_rng(seed)
+    c_R_e = np.stack([so3_exp(rng.normal(size=3)) for _ in range(n)])
+    c_t_e = rng.normal(scale=0.1, size=(n, 3))
+    p_e = rng.normal(size=(k, 3)) * rng.choice([1e-3, 1.0, 1e3], size=(k, 1))
+    one_by_one = np.stack([c_R_e @ p + c_t_e for p in p_e])
+    np.testing.assert_array_equal(in_cameras(c_R_e, c_t_e, p_e), one_by_one, strict=True)
+
+
+def _projected_one_by_one(backend: KinematicBackend, obs, rng: np.random.Generator) -> np.ndarray:
+    """The features of ``obs``'s markers projected marker by marker, each with its own noise draw
+    (how the backend once made them): NaN where a blob is lost."""
+    cams = backend.scenario.true.cameras
+    c_R_e, c_t_e = np.stack([c.c_T_e[:3, :3] for c in cams]), np.stack([c.c_T_e[:3, 3] for c in cams])
+    s = []
+    for p, blobs in zip(obs.p_e_true.reshape(-1, 3), obs.marker_blobs, strict=True):
+        noise = rng.normal(0.0, backend.feature_noise_px, 2 * len(cams))
+        for i, ((x, y, z), cam, blob) in enumerate(zip((c_R_e @ p + c_t_e).tolist(), cams, blobs, strict=True)):
+            u, v = cam.fu * x / z + noise[2 * i], cam.fv * y / z + noise[2 * i + 1]
+            s += [u, v] if blob.valid else [np.nan, np.nan]
+            if blob.valid:
+                assert (blob.u, blob.v) == (u, v)
+    return np.array(s)
+
+
+@pytest.mark.parametrize(("experiment", "target"), [("visp-4pts", None), ("three-cameras", "square"),
+                                                    (None, "square")])
+def test_every_marker_is_projected_and_noised_as_on_its_own(experiment, target):
+    """A run of several markers through 1, 2 and 3 cameras, with pixel noise: every step's
+    features are the bits of each marker projected on its own with its own draw of the noise,
+    in marker order (the stream a draw per marker took)."""
+    exp = None if experiment is None else load_experiment(experiment)
+    scenario = load_scenario("rough") if exp is None or exp.scenario is None else exp.scenario
+    backend = KinematicBackend(scenario, target=load_target(target) if target else exp.target, feature_noise_px=0.7)
+    rng = np.random.default_rng(11)
+    obs = backend.reset(11)
+    assert len(obs.extra_blobs) == 3
+    for k in range(25):
+        np.testing.assert_array_equal(obs.s, _projected_one_by_one(backend, obs, rng), err_msg=f"step {k}")
+        obs = backend.step(np.array([0.02, -0.01, 0.03, 0.05, -0.04, 0.1]))

@@ -148,3 +148,32 @@ def test_a_moved_camera_is_made_once_per_numbers_and_minus_zero_is_not_zero():
     c = StereoRig.perturbed(nominal, right_rotation_deg=[0.1, 0.0, 0.0], right_offset_m=[-0.0, 0.0, 0.001])
     d = StereoRig.perturbed(nominal, right_rotation_deg=[0.1, 0.0, 0.0], right_offset_m=[0.0, 0.0, 0.001])
     assert c.right is not d.right
+
+
+_entries = st.one_of(st.floats(-1e3, 1e3), st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(_entries, min_size=0, max_size=40), st.booleans())
+def test_small_and_large_arrays_are_judged_alike(values, matrix):
+    """Up to ``SMALL`` elements are checked on Python floats, more by numpy: either way an array
+    is refused exactly when it holds a non-finite (or, for ``positive``, a non-positive) number,
+    and the message names the first such element."""
+    from vslog.model import _validate
+
+    a = np.array(values, dtype=float)
+    if matrix and a.size % 2 == 0:
+        a = a.reshape(2, -1)
+    finite = np.isfinite(a)
+    if finite.all():
+        assert _validate.as_float_array("x", a) is a
+    else:
+        with pytest.raises(ValueError, match=f"x must be finite, got {float(a[~finite].ravel()[0])!r}"):
+            _validate.as_float_array("x", a)
+    if finite.all() and (a > 0).all():
+        assert _validate.positive("z", a) is a
+    else:
+        bad = a[~finite] if not finite.all() else a[a <= 0]
+        with pytest.raises(ValueError, match=f"z must be {'finite' if not finite.all() else '> 0'}, got "
+                                             f"{float(bad.ravel()[0])!r}"):
+            _validate.positive("z", a)

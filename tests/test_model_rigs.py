@@ -207,3 +207,20 @@ def test_in_image_with_an_off_centre_principal_point():
     cam = PinholeCamera(800.0, 800.0, width=1000, height=800, cx=600.0, cy=300.0)
     inside = cam.in_image(np.array([[-599.0, -299.0], [399.0, 499.0], [-601.0, 0.0], [0.0, 501.0]]))
     assert inside.tolist() == [True, True, False, False]
+
+
+_pixels = st.one_of(st.floats(-2000.0, 2000.0, allow_nan=False), st.sampled_from([0.0, -0.0]))
+
+
+@given(st.lists(st.tuples(_pixels, _pixels, st.floats(1e-3, 1e3)), min_size=1, max_size=16),
+       st.floats(100.0, 1500.0), st.floats(100.0, 1500.0))
+def test_a_few_points_interaction_in_floats_is_the_arrays_bit_for_bit(points, fu, fv):
+    """A law's few points go through scalar arithmetic (:func:`_point_interaction_rows`): the
+    bits of the vectorised form, signed zeros included (a 2-D batch takes the vectorised form)."""
+    from vslog.model.interaction import SCALAR_POINTS, _point_interaction
+
+    u, v, z = (np.array(c) for c in zip(*points, strict=True))
+    assert u.size <= SCALAR_POINTS
+    fast, general = _point_interaction(u, v, z, fu, fv), _point_interaction(u[None], v[None], z[None], fu, fv)[0]
+    assert fast.shape == general.shape == (u.size, 2, 6)
+    assert fast.tobytes() == general.tobytes()

@@ -263,11 +263,11 @@ def run_metadata(config: ExperimentConfig, scenario: Scenario, backend: Backend,
     return meta
 
 
-def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoCommand:
-    """The law's command at the observation; lost features: the law's matrices at s* (p* stands
-    in for the ground truth of depth='true'), for the record. A non-finite twist is the law's
-    failure (ValueError)."""
-    if obs.valid:
+def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray, valid: bool) -> ServoCommand:
+    """The law's command at the observation (``valid``: its features seen, ``obs.valid``); lost
+    features: the law's matrices at s* (p* stands in for the ground truth of depth='true'), for
+    the record. A non-finite twist is the law's failure (ValueError)."""
+    if valid:
         cmd = law.command(obs.s, v_sec, obs.p_e_true)
         if not np.isfinite(cmd.v).all():
             raise ValueError(f"the law commanded a non-finite twist {cmd.v.tolist()}")
@@ -295,7 +295,7 @@ def _first_command(law: ServoLaw, obs: Observation, v_sec: np.ndarray) -> ServoC
     """The command of iteration 0, checked against the law contract: a failure is
     :class:`vslog.control.LawFailed` (bad input: nothing has been written yet)."""
     try:
-        cmd = _command(law, obs, v_sec)
+        cmd = _command(law, obs, v_sec, obs.valid)
         check_command(law, cmd)
     except Exception as exc:  # noqa: BLE001 - whatever the law did, it is named
         raise failure(law, exc, "at the first step") from None
@@ -387,7 +387,7 @@ class _Loop:
             valid = obs.valid
             self._announce_features(obs, valid)
             if pending is None:
-                cmd = self._command(k, obs, v_sec)
+                cmd = self._command(k, obs, v_sec, valid)
                 if cmd is None:  # the law failed: logged, the run ends before this step
                     break
             else:
@@ -418,11 +418,11 @@ class _Loop:
             why = _why_lost(obs, self.cameras)
             self.event(obs.sim_time, "warning", f"features lost ({why or 'not finite'}): holding the rig still")
 
-    def _command(self, k: int, obs: Observation, v_sec: np.ndarray) -> ServoCommand | None:
+    def _command(self, k: int, obs: Observation, v_sec: np.ndarray, valid: bool) -> ServoCommand | None:
         """The law's command at iteration ``k``; None when the law fails (it ends the run: the
         error is logged as an event and kept for the summary)."""
         try:
-            return _command(self.law, obs, v_sec)
+            return _command(self.law, obs, v_sec, valid)
         except Exception as exc:  # noqa: BLE001 - the law's own failure ends the run, logged
             self.law_error = f"{self.law.name} at iteration {k}: {type(exc).__name__}: {exc}"
             self.stopped = "law_error"

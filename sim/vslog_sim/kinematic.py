@@ -110,8 +110,10 @@ class KinematicBackend:
         self._n_cameras = true.n_cameras
         self._c_R_e = np.stack([c.c_T_e[:3, :3] for c in true.cameras])  # (N, 3, 3)
         self._c_t_e = np.stack([c.c_T_e[:3, 3] for c in true.cameras])  # (N, 3)
-        # the image bounds about the principal point: u in [-left, right], v in [-top, bottom]
-        self._bounds = [(float(c.cx), c.width - float(c.cx), float(c.cy), c.height - float(c.cy))  # type: ignore[arg-type]
+        # per camera: fu, fv, the blob radius times each (r fu / z is (r fu) / z: the same bits),
+        # and the image bounds about the principal point: u in [-left, right], v in [-top, bottom]
+        self._optics = [(c.fu, c.fv, self.blob_radius_m * c.fu, self.blob_radius_m * c.fv,
+                         float(c.cx), c.width - float(c.cx), float(c.cy), c.height - float(c.cy))  # type: ignore[arg-type]
                         for c in true.cameras]
         self._frames = [(f, c.e_T_c) for f, c in zip(true.frame_ids, true.cameras, strict=True)]
         self.world_T_e = WORLD_T_E0.copy()
@@ -139,55 +141,55 @@ class KinematicBackend:
         R, t = self.world_T_e[:3, :3], self.world_T_e[:3, 3]
         if self._world_markers is None:
             p_e = R.T @ (self.world_T_object[:3, 3] - t)
-            blobs, s = self._project(p_e)
-            extra: tuple = ()
+            points = [(self._c_R_e @ p_e + self._c_t_e).tolist()]
         elif len(self._world_markers) == 1:
             p_e = (self._world_markers[0] - t) @ R
-            blobs, s = self._project(p_e)
-            extra = ()
+            points = [(self._c_R_e @ p_e + self._c_t_e).tolist()]
         else:
             p_all = (self._world_markers - t) @ R  # (k, 3): R^T (p_w - t) per marker
-            per = [self._project(p) for p in p_all]
-            blobs, s = per[0][0], [x for _, si in per for x in si]
-            extra = tuple(tuple(b) for b, _ in per[1:])
+            points = in_cameras(self._c_R_e, self._c_t_e, p_all).tolist()
             p_e = p_all.reshape(-1)
+        blobs, s = self._project(points)
         world_T = {"e": self.world_T_e}
         for frame, e_T_c in self._frames:
             world_T[frame] = self.world_T_e @ e_T_c
         world_T["object"] = self.world_T_object
-        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=tuple(blobs), p_e_true=p_e,
-                           v_meas=v_meas, world_T=world_T, extra_blobs=extra)
+        return Observation(sim_time=self.sim_time, s=np.array(s), blobs=blobs[0], p_e_true=p_e,
+                           v_meas=v_meas, world_T=world_T, extra_blobs=tuple(blobs[1:]))
 
-    def _project(self, p_e: np.ndarray) -> tuple[list[BlobStats], list[float]]:
-        """One marker through every true camera: its blobs and 2N features (NaN when lost).
+    def _project(self, points: list[list[list[float]]]) -> tuple[list[tuple[BlobStats, ...]], list[float]]:
+        """The markers through every true camera: each marker's blobs and the 2N k features
+        (marker-major; NaN where lost).
 
         Args:
-            p_e: the marker in ``F_e``, m, (3,).
+            points: per marker, per camera, the marker in the camera's frame ``(x, y, z)``, m.
         """
-        true = self.scenario.true
         n = self._n_cameras
-        P_c = (self._c_R_e @ p_e + self._c_t_e).tolist()  # the point in every camera, as floats
-        if self.feature_noise_px:
-            noise = self._rng.normal(0.0, self.feature_noise_px, 2 * n).tolist()
-        blobs, s = [], [math.nan] * (2 * n)
-        for i, (cam, (x, y, z), (left, right, top, bottom)) in enumerate(zip(true.cameras, P_c, self._bounds,
-                                                                               strict=True)):
-            if z <= 0:
-                blobs.append(BlobStats.lost("behind the camera"))
-                continue
-            u, v = cam.fu * x / z, cam.fv * y / z
-            if self.feature_noise_px:
-                u, v = u + noise[2 * i], v + noise[2 * i + 1]
-            r_u, r_v = self.blob_radius_m * cam.fu / z, self.blob_radius_m * cam.fv / z
-            margin = self.border_margin_px + max(r_u, r_v)
-            # with the principal point at the centre: |u| > W/2 - margin, as a stereo rig always had it
-            if u > right - margin or -u > left - margin or v > bottom - margin or -v > top - margin:
-                blobs.append(BlobStats.lost("touches border"))
-                continue
-            blobs.append(BlobStats(True, u, v, math.pi * r_u * r_v, min(r_u, r_v) / max(r_u, r_v),
-                                   0.0 if r_u >= r_v else math.pi / 2))
-            s[2 * i], s[2 * i + 1] = u, v
-        return blobs, s
+        if self.feature_noise_px:  # one draw for every marker: the stream of a draw per marker
+            noise = self._rng.normal(0.0, self.feature_noise_px, 2 * n * len(points)).tolist()
+        out, s = [], [math.nan] * (2 * n * len(points))
+        for m, per_camera in enumerate(points):
+            blobs = []
+            for i, ((x, y, z), (fu, fv, r_fu, r_fv, left, right, top, bottom)) in enumerate(
+                    zip(per_camera, self._optics, strict=True)):
+                if z <= 0:
+                    blobs.append(BlobStats.lost("behind the camera"))
+                    continue
+                u, v = fu * x / z, fv * y / z
+                k = 2 * (n * m + i)
+                if self.feature_noise_px:
+                    u, v = u + noise[k], v + noise[k + 1]
+                r_u, r_v = r_fu / z, r_fv / z
+                margin = self.border_margin_px + max(r_u, r_v)
+                # with the principal point at the centre: |u| > W/2 - margin, as a stereo rig always had it
+                if u > right - margin or -u > left - margin or v > bottom - margin or -v > top - margin:
+                    blobs.append(BlobStats.lost("touches border"))
+                    continue
+                blobs.append(BlobStats(True, u, v, math.pi * r_u * r_v, min(r_u, r_v) / max(r_u, r_v),
+                                       0.0 if r_u >= r_v else math.pi / 2))
+                s[k], s[k + 1] = u, v
+            out.append(tuple(blobs))
+        return out, s
 
     def describe(self) -> dict:
         d = {"name": self.name, "dt": self.dt, "feature_noise_px": self.feature_noise_px,
@@ -203,6 +205,13 @@ class KinematicBackend:
 
     def close(self) -> None:
         pass
+
+
+def in_cameras(c_R_e: np.ndarray, c_t_e: np.ndarray, p_e: np.ndarray) -> np.ndarray:
+    """Points of ``F_e`` in each camera's frame, ``c_R_e p + c_t_e``; (N, 3, 3), (N, 3), (k, 3) ->
+    (k, N, 3): one matmul for every marker, each (3, 3) by (3, 1) product the one
+    ``c_R_e @ p`` makes for a single point (the same bits, tested)."""
+    return np.matmul(c_R_e, p_e[:, None, :, None])[..., 0] + c_t_e
 
 
 def _se3_exp_one(xi: np.ndarray) -> np.ndarray:

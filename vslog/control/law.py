@@ -115,6 +115,8 @@ class ServoCommand:
 
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
+_EYE6 = np.eye(6)
+_EYE6.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -144,9 +146,9 @@ class _Linearization:
         values below ``rtol * sigma_max`` dropped) and kernel (a rig of N cameras evaluating at
         the current features pays one SVD a step, not four)."""
         U, sv, Vt = np.linalg.svd(W, full_matrices=True)
-        rank = int(np.sum(sv > law.rtol * sv[0])) if sv.size and sv[0] > 0 else 0
+        rank = int((sv > law.rtol * sv[0]).sum()) if sv.size and sv[0] > 0 else 0  # the method: no np.sum dispatch
         W_pinv = (Vt[:rank].T / sv[:rank]) @ U[:, :rank].T
-        return cls(L=L, W=W, E=law.compute_error_map(L3st), W_pinv=W_pinv, P=np.eye(6) - W_pinv @ W,
+        return cls(L=L, W=W, E=law.compute_error_map(L3st), W_pinv=W_pinv, P=_EYE6 - W_pinv @ W,
                    sv=sv, rank=rank, K=Vt[rank:].T)
 
 

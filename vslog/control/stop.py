@@ -13,13 +13,14 @@ projects do): the step where a rule first holds is the last of positioning, and 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InvalidValue
-from ..model import Rig
+from ..model import PinholeCamera, Rig
 
 #: The rules by name, with what each measures.
 KINDS = {"sumsq": "sum of squares of the error in normalised image coordinates",
@@ -52,9 +53,9 @@ class StopRule:
         e = np.asarray(s, dtype=float) - s_star
         if self.kind == "px":
             return float(math.sqrt(float(e @ e)))
-        scale = normalising_scale(rig)  # 1/Fu, 1/Fv per camera, repeated per point
+        scale = _scale(rig.cameras)  # 1/Fu, 1/Fv per camera, repeated per point
         en = e.reshape(-1, scale.size) * scale
-        return float(np.sum(en * en))
+        return float((en * en).sum())  # the method: np.sum's reduction, without its dispatch
 
     def reached(self, rig: Rig, s: np.ndarray, s_star: np.ndarray) -> bool:
         return self.error(rig, s, s_star) < self.threshold
@@ -66,4 +67,12 @@ class StopRule:
 def normalising_scale(rig: Rig) -> np.ndarray:
     """``(1/Fu_0, 1/Fv_0, ..., 1/Fu_{N-1}, 1/Fv_{N-1})``: pixels from the principal point to
     normalised image coordinates, per camera of the (nominal) rig."""
-    return np.array([1.0 / f for cam in rig.cameras for f in (cam.fu, cam.fv)])
+    return _scale(rig.cameras).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _scale(cameras: tuple[PinholeCamera, ...]) -> np.ndarray:
+    """:func:`normalising_scale` of these cameras, made once (a camera is immutable); read-only."""
+    scale = np.array([1.0 / f for cam in cameras for f in (cam.fu, cam.fv)])
+    scale.setflags(write=False)
+    return scale

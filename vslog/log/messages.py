@@ -137,8 +137,9 @@ def tf_message(world_T: dict[str, np.ndarray], t_ns: int,
 class TfEncoder:
     """The serialized ``/tf`` message of each step of one run: :func:`tf_message`'s bytes
     (tested), from one message per frame layout that is filled in again at every step (its
-    submessages held, so a step sets 9 numbers per transform and nothing else), and the
-    nominal camera frames, constant over the run, converted once. One thread uses it."""
+    submessages held, so a step sets 9 numbers per moving transform and nothing else), and the
+    nominal camera frames, constant over the run, converted and set once (a step sets only their
+    time stamps). One thread uses it."""
 
     def __init__(self, e_T_nominal: dict[str, np.ndarray] | None = None) -> None:
         self._nominal = [_tf_entry("e", name, T) for name, T in (e_T_nominal or {}).items()]
@@ -146,21 +147,21 @@ class TfEncoder:
 
     def encode(self, world_T: dict[str, np.ndarray], t_ns: int) -> bytes:
         entries = tf_entries(world_T)
-        if "e" in world_T:
-            entries += self._nominal
-        key = tuple((parent, name) for parent, name, _, _ in entries)
+        key = tuple((parent, name) for parent, name, _, _ in entries)  # "e" among them: the nominal frames follow
         layout = self._layouts.get(key)
         if layout is None:
             msg = FrameTransforms()
-            _fill_tf(msg, entries, t_ns)
+            _fill_tf(msg, entries + self._nominal if "e" in world_T else entries, t_ns)
             layout = self._layouts[key] = (msg, [(tr.timestamp, tr.translation, tr.rotation)
                                                  for tr in msg.transforms])
         msg, parts = layout
         sec, nsec = divmod(t_ns, 1_000_000_000)
-        for (stamp, tv, rq), (_, _, t, q) in zip(parts, entries, strict=True):
+        for (stamp, tv, rq), (_, _, t, q) in zip(parts, entries, strict=False):
             stamp.seconds, stamp.nanos = sec, nsec
             tv.x, tv.y, tv.z = t
             rq.x, rq.y, rq.z, rq.w = q
+        for stamp, _, _ in parts[len(entries):]:  # the nominal frames: their poses set once, their time each step
+            stamp.seconds, stamp.nanos = sec, nsec
         return msg.SerializeToString()
 
 

@@ -63,8 +63,11 @@ _FIXED_MATRICES = ("L", "W")  # fixed shape per run; W_kernel's column count fol
 
 def _shape_signature(step: ServoStep) -> tuple:
     """Sizes that must stay fixed over a run (the reader stacks steps into arrays)."""
-    return (tuple(np.size(getattr(step, n)) for n in VECTOR_FIELDS)
-            + tuple(np.shape(getattr(step, n)) for n in _FIXED_MATRICES)
+    # an array's own size and shape (every step's are arrays): np.size and np.shape only for the rest
+    values = [getattr(step, n) for n in VECTOR_FIELDS]
+    matrices = [getattr(step, n) for n in _FIXED_MATRICES]
+    return (tuple(x.size if type(x) is np.ndarray else np.size(x) for x in values)
+            + tuple(x.shape if type(x) is np.ndarray else np.shape(x) for x in matrices)
             + (str(step.law), len(step.extra_blobs), len(step.blobs)))
 
 

@@ -7,6 +7,17 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+#: Largest array checked element by element on Python floats (a law's features, depths and
+#: twists, every step: cheaper than numpy's calls on so few); larger ones by numpy.
+SMALL = 16
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """Whether every element is finite: on Python floats for a few (cheaper than numpy's calls)."""
+    if arr.size <= SMALL:
+        return all(map(math.isfinite, arr.ravel().tolist()))
+    return bool(np.isfinite(arr).all())  # the method: no dispatch through np.all
+
 
 def as_float_array(name: str, value: ArrayLike, *, tail: tuple[int, ...] | None = None) -> np.ndarray:
     """``value`` as a finite float array.
@@ -22,7 +33,7 @@ def as_float_array(name: str, value: ArrayLike, *, tail: tuple[int, ...] | None 
     arr = np.asarray(value, dtype=float)
     if tail is not None and arr.shape[arr.ndim - len(tail):] != tail or (tail and arr.ndim < len(tail)):
         raise ValueError(f"{name} must have trailing shape {tail}, got shape {arr.shape}")
-    if not np.isfinite(arr).all():  # the method: no dispatch through np.all (a hot path on tiny arrays)
+    if not _all_finite(arr):
         bad = float(arr[~np.isfinite(arr)].ravel()[0])
         raise ValueError(f"{name} must be finite, got {bad!r}")
     return arr
@@ -38,7 +49,7 @@ def positive(name: str, value: ArrayLike) -> np.ndarray:
             raise ValueError(f"{name} must be > 0, got {x!r}")
         return np.asarray(x)
     arr = as_float_array(name, value)
-    if (arr <= 0).any():
+    if not (min(arr.ravel().tolist(), default=1.0) > 0 if arr.size <= SMALL else (arr > 0).all()):
         bad = float(arr[arr <= 0].ravel()[0])
         raise ValueError(f"{name} must be > 0, got {bad!r}")
     return arr

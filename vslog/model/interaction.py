@@ -44,9 +44,22 @@ def point_interaction(u: ArrayLike, v: ArrayLike, z: ArrayLike, fu: ArrayLike, f
     return _point_interaction(*np.broadcast_arrays(u, v, z, fu, fv))
 
 
+#: Largest number of points whose interaction matrices are built in scalar arithmetic (a
+#: law's few points, every step); larger batches (a whole log) are vectorised.
+SCALAR_POINTS = 16
+
+
 def _point_interaction(u: np.ndarray | float, v: np.ndarray | float, z: np.ndarray | float, fu: np.ndarray | float,
                        fv: np.ndarray | float) -> np.ndarray:
-    """:func:`point_interaction` of checked arguments (broadcastable; the same arithmetic)."""
+    """:func:`point_interaction` of checked arguments (broadcastable; the same arithmetic).
+
+    A few points, one per row of equal 1-D ``u``, ``v``, ``z``, with scalar focal lengths, go
+    through :func:`_point_interaction_rows`: the same operations on Python floats, so the same
+    bits, without numpy's per-call cost on tiny arrays."""
+    if (type(fu) is float and type(fv) is float and type(u) is np.ndarray and type(v) is np.ndarray
+            and type(z) is np.ndarray and u.ndim == 1 and u.size <= SCALAR_POINTS and u.shape == v.shape == z.shape
+            and u.dtype == v.dtype == z.dtype == np.float64):
+        return _point_interaction_rows(u.tolist(), v.tolist(), z.tolist(), fu, fv)
     L = np.zeros(np.broadcast_shapes(np.shape(u), np.shape(v), np.shape(z), np.shape(fu), np.shape(fv)) + (2, 6))
     L[..., 0, 0] = -fu / z
     L[..., 0, 2] = u / z
@@ -59,6 +72,17 @@ def _point_interaction(u: np.ndarray | float, v: np.ndarray | float, z: np.ndarr
     L[..., 1, 4] = -u * v / fu
     L[..., 1, 5] = -u * fv / fu
     return L
+
+
+def _point_interaction_rows(u: list[float], v: list[float], z: list[float], fu: float, fv: float) -> np.ndarray:
+    """:func:`_point_interaction` of n points given as floats, (n, 2, 6): each entry by the
+    vectorised form's operations in its order (``u**2`` is numpy's ``u * u``), so the same bits
+    (tested), signed zeros included."""
+    rows: list[float] = []
+    for ui, vi, zi in zip(u, v, z, strict=True):
+        rows += (-fu / zi, 0.0, ui / zi, ui * vi / fv, -fu - ui * ui / fu, vi * fu / fv,
+                 0.0, -fv / zi, vi / zi, fv + vi * vi / fv, -ui * vi / fu, -ui * fv / fu)
+    return np.array(rows, dtype=np.float64).reshape(len(u), 2, 6)
 
 
 def screw_transform(e_T_i: ArrayLike) -> np.ndarray:
@@ -123,7 +147,12 @@ def camera_interaction(cam: PinholeCamera, uv: ArrayLike, z: ArrayLike) -> np.nd
         (..., 2, 6).
     """
     uv = _validate.as_float_array("uv", uv, tail=(2,))
-    return _point_interaction(uv[..., 0], uv[..., 1], _validate.positive("z", z), cam.fu, cam.fv) @ camera_screw(cam)
+    return _camera_block(cam, uv[..., 0], uv[..., 1], z)
+
+
+def _camera_block(cam: PinholeCamera, u: np.ndarray, v: np.ndarray, z: ArrayLike) -> np.ndarray:
+    """:func:`camera_interaction` of checked pixels ``u``, ``v`` (the depth still checked)."""
+    return _point_interaction(u, v, _validate.positive("z", z), cam.fu, cam.fv) @ camera_screw(cam)
 
 
 def rig_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
@@ -141,8 +170,8 @@ def rig_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """
     s = _as_features(s, rig)
     zs = _per_camera(rig, z)
-    return np.concatenate([camera_interaction(cam, s[..., 2 * i:2 * i + 2], zs[i])
-                           for i, cam in enumerate(rig.cameras)], -2)
+    blocks = [_camera_block(cam, s[..., 2 * i], s[..., 2 * i + 1], zs[i]) for i, cam in enumerate(rig.cameras)]
+    return blocks[0] if len(blocks) == 1 else np.concatenate(blocks, -2)
 
 
 def naive_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
@@ -156,9 +185,9 @@ def naive_interaction(rig: Rig, s: ArrayLike, z: PerCamera) -> np.ndarray:
     """
     s = _as_features(s, rig)
     zs = _per_camera(rig, z)
-    return np.concatenate([_point_interaction(s[..., 2 * i], s[..., 2 * i + 1], _validate.positive("z", zs[i]),
-                                              cam.fu, cam.fv)
-                           for i, cam in enumerate(rig.cameras)], -2)
+    blocks = [_point_interaction(s[..., 2 * i], s[..., 2 * i + 1], _validate.positive("z", zs[i]), cam.fu, cam.fv)
+              for i, cam in enumerate(rig.cameras)]
+    return blocks[0] if len(blocks) == 1 else np.concatenate(blocks, -2)
 
 
 def stereo_interaction(rig: StereoRig, s: ArrayLike, z_l: ArrayLike, z_r: ArrayLike) -> np.ndarray:

@@ -26,7 +26,8 @@ def make_transform(R: np.ndarray | None = None, t: np.ndarray | None = None) -> 
     """Homogeneous 4x4 transform from a rotation (default identity) and a translation (default 0)."""
     R = np.eye(3) if R is None else np.asarray(R, dtype=float)
     t = np.zeros(3) if t is None else np.asarray(t, dtype=float)
-    batch = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    # one transform (the loop's /tf, every step): no batch shape to broadcast
+    batch = () if R.ndim == 2 and t.ndim == 1 else np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
     T = np.zeros(batch + (4, 4))
     T[..., :3, :3] = R
     T[..., :3, 3] = t
