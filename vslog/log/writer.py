@@ -256,7 +256,9 @@ class McapSink:
         t0 = time.perf_counter()
         data = step_message(step).SerializeToString()
         self.stats.step_s += time.perf_counter() - t0
-        world_T = {k: np.array(v, dtype=float) for k, v in (obs.world_T or {}).items()}
+        # the writer thread reads the poses later: its own copies; written here and now, they are read at once
+        world_T = (dict(obs.world_T or {}) if self._thread is None
+                   else {k: np.array(v, dtype=float) for k, v in (obs.world_T or {}).items()})
         images = None
         if self.image_format != "none" and obs.images and self._n % self.image_every == 0:
             # no copy: a backend never modifies an image it returned, and the writer thread
