@@ -12,6 +12,7 @@ centroid`` and ``bbox_center`` alike; :meth:`KinematicBackend.describe` says so)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -129,10 +130,12 @@ class KinematicBackend:
 
     def step(self, v_e: np.ndarray) -> Observation:
         v_e = np.asarray(v_e, dtype=float)
-        if v_e.shape != (6,) or not np.isfinite(v_e).all():
+        xs = v_e.tolist() if v_e.shape == (6,) else [math.nan]
+        if not all(map(math.isfinite, xs)):
             raise ValueError(f"v_e must be 6 finite numbers, got {v_e!r}")
+        dt = self.dt  # v dt on floats: numpy's elementwise products, the same bits
         # a new array each step (never mutated in place), so observations may keep references
-        self.world_T_e = self.world_T_e @ self._step(v_e * self.dt)
+        self.world_T_e = self.world_T_e @ self._step([x * dt for x in xs])
         self._k += 1
         self.sim_time = self._k * self.dt  # integer steps: no accumulated float drift
         return self._observe(v_e.copy())
@@ -214,10 +217,10 @@ def in_cameras(c_R_e: np.ndarray, c_t_e: np.ndarray, p_e: np.ndarray) -> np.ndar
     return np.matmul(c_R_e, p_e[:, None, :, None])[..., 0] + c_t_e
 
 
-def _se3_exp_one(xi: np.ndarray) -> np.ndarray:
-    """:func:`vslog.model.se3_exp` for one twist, in scalar arithmetic (the loop's hot path):
-    ``R = I + a K + b K^2``, ``t = (I + b K + c K^2) rho`` with ``K = [w]x``."""
-    rx, ry, rz, wx, wy, wz = xi.tolist()
+def _se3_exp_one(xi: Sequence[float]) -> np.ndarray:
+    """:func:`vslog.model.se3_exp` for one twist ``xi`` (6 floats), in scalar arithmetic (the
+    loop's hot path): ``R = I + a K + b K^2``, ``t = (I + b K + c K^2) rho`` with ``K = [w]x``."""
+    rx, ry, rz, wx, wy, wz = xi
     th2 = wx * wx + wy * wy + wz * wz
     if th2 < 1e-16:
         a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
@@ -233,13 +236,14 @@ def _se3_exp_one(xi: np.ndarray) -> np.ndarray:
          (b * wz + c * xy, 1.0 + c * yy, -b * wx + c * yz),
          (-b * wy + c * xz, b * wx + c * yz, 1.0 + c * zz))
     t = [V[i][0] * rx + V[i][1] * ry + V[i][2] * rz for i in range(3)]
-    return np.array([[*R[0], t[0]], [*R[1], t[1]], [*R[2], t[2]], [0.0, 0.0, 0.0, 1.0]])
+    return np.array([*R[0], t[0], *R[1], t[1], *R[2], t[2], 0.0, 0.0, 0.0, 1.0]).reshape(4, 4)
 
 
-def _first_order_step(xi: np.ndarray) -> np.ndarray:
-    """MVTB's ``SE3.Delta(xi)``: ``trnorm(I + [xi]^)``, spatialmath's normalisation (``a`` kept,
-    ``n = o x a``, ``o = a x n``, each column made a unit vector)."""
-    rx, ry, rz, wx, wy, wz = xi.tolist()
+def _first_order_step(xi: Sequence[float]) -> np.ndarray:
+    """MVTB's ``SE3.Delta(xi)`` of a twist ``xi`` (6 floats): ``trnorm(I + [xi]^)``,
+    spatialmath's normalisation (``a`` kept, ``n = o x a``, ``o = a x n``, each column made a
+    unit vector)."""
+    rx, ry, rz, wx, wy, wz = xi
     o = np.array([-wz, 1.0, wx])
     a = np.array([wy, -wx, 1.0])
     n = np.cross(o, a)
