@@ -44,7 +44,7 @@ SCRIPTS = ("bench_loop", "bench_substeps", "bench_targets", "bench_log", "bench_
            "bench_ros_import", "bench_replay", "bench_sweep", "bench_many")
 #: the small sizes of ``--quick``: every part of every script runs, in seconds rather than minutes
 QUICK: dict[str, tuple[str, ...]] = {
-    "bench_loop": ("--steps", "60"),
+    "bench_loop": ("--steps", "60", "--repeats", "1"),
     "bench_substeps": ("--substeps", "20", "12"),
     "bench_targets": ("--steps", "20", "--repeats", "1"),
     "bench_log": ("--steps", "30", "--load-steps", "1000"),
@@ -186,7 +186,25 @@ def loop_block(res: dict) -> str:
                    f"{k['cpu_per_wall']:.2f}", "", "")] if "cpu_per_wall" in k else []),
                ("**kinematic over robosuite**, wall-clock factors of this run",
                 f"**{res['kinematic_over_robosuite']:.0f}x**", "", "")])]
+    if "one_camera" in res:
+        out += ["", one_camera_rows(res)]
     return "\n".join(out)
+
+
+def one_camera_rows(res: dict) -> str:
+    """The one-camera loop beside the stereo one (bench_loop's ``one_camera``)."""
+    o = res["one_camera"]
+    return "\n".join([
+        f"kinematic backend, log on, median iteration (the median of {o['repeats']} runs of each, in turn): "
+        "stereo one point, and one camera with four points (`--experiment visp-4pts`) at the desired and at the "
+        "current features:", "",
+        numbers([("stereo, one point", f"{o['stereo_iteration_ms']:.4f} ms", "", ""),
+                 ("one camera, four points, `--interaction desired`", f"{o['desired_iteration_ms']:.4f} ms", "", ""),
+                 ("one camera, four points, `--interaction current` (an SVD a step)",
+                  f"{o['current_iteration_ms']:.4f} ms", "", ""),
+                 ("**one camera (desired) / stereo**", f"**{o['desired_over_stereo']:.2f}**",
+                  *judged(res, "one_camera.desired_over_stereo")),
+                 ("one camera (current) / stereo", f"{o['current_over_stereo']:.2f}", "", "")])])
 
 
 def substeps_block(res: dict) -> str:

@@ -156,6 +156,27 @@ def test_a_block_marks_a_missed_or_not_judged_target_on_its_own_row(quick_result
             assert len(rows) == 1 and _target_cell(res, key).search(rows[0]), (block, key, rows)
 
 
+@pytest.mark.slow
+def test_the_one_camera_comparison_runs_in_turn_and_its_block_shows_its_target(quick_results):
+    """bench_loop's one-camera comparison, for real at small sizes: each run once, its ratios
+    those of its medians; the loop block then shows the three iterations and the target with
+    its verdict (a missed one marked on its row)."""
+    bench_loop = _load("bench_loop")
+    o = bench_loop.one_camera(20, 1)
+    assert {k: len(v) for k, v in o["iterations_ms"].items()} == {"stereo": 1, "desired": 1, "current": 1}
+    for name in ("desired", "current"):
+        assert o[f"{name}_over_stereo"] == o[f"{name}_iteration_ms"] / o["stereo_iteration_ms"] > 0
+    res = {**copy.deepcopy(quick_results["bench_loop"]), "one_camera": o}
+    bench_loop.finish(res, bench_loop.TARGETS, QUIET)
+    assert "one_camera.desired_over_stereo" in res["targets"]
+    for missed in (False, True):
+        if missed:
+            res = _verdicts(res, "one_camera.desired_over_stereo", True)
+        rows = [line for line in run_all.loop_block(res).splitlines() if "one camera (desired) / stereo" in line]
+        assert len(rows) == 1 and _target_cell(res, "one_camera.desired_over_stereo").search(rows[0])
+        assert rows[0].endswith("| **missed** |" if missed or o["desired_over_stereo"] > 1.0 else "| met |")
+
+
 def _fake_runs(monkeypatch, tmp_path: Path, quick_results: dict) -> Path:
     """run_all with every path in ``tmp_path`` and the scripts replaced by the quick run's JSON."""
     doc = tmp_path / "benchmarks.md"
