@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any, TypedDict
 
-__all__ = ["ImportedFrames", "ImportedRecord", "LogSettings", "ReplayRecord", "RunMetadata"]
+__all__ = ["ImportedCamera", "ImportedFrames", "ImportedRecord", "LogSettings", "ReplayRecord", "RunMetadata"]
 
 
 class LogSettings(TypedDict):
@@ -27,8 +27,21 @@ class LogSettings(TypedDict):
     flush_interval_s: float
 
 
-class ImportedFrames(TypedDict):
-    """``imported.frames``: what ``vslog import`` kept of a recording's frames and topics."""
+class ImportedCamera(TypedDict):
+    """One camera's frames in ``imported.frames.cameras``: read, dropped unmatched, skipped."""
+
+    frames: int
+    dropped: int
+    undecodable: int
+
+
+class ImportedFrames(TypedDict, total=False):
+    """``imported.frames``: what ``vslog import`` kept of a recording's frames and topics.
+
+    A stereo pair's (``[left]``/``[right]``) per side: ``left_frames`` ... ``undecodable_right``,
+    ``pairs_used``, ``pairs_before_first_twist``; a camera list's (``[[camera]]``): ``cameras``
+    (name -> :class:`ImportedCamera`), ``sets_used``, ``sets_before_first_twist``; both: the
+    robot's topics' counts."""
 
     left_frames: int
     right_frames: int
@@ -38,14 +51,15 @@ class ImportedFrames(TypedDict):
     pairs_before_first_twist: int
     undecodable_left: int
     undecodable_right: int
+    cameras: dict[str, ImportedCamera]
+    sets_used: int
+    sets_before_first_twist: int
     twists: int
     measured_twists: int
     joint_states: int
 
 
-class ImportedRecord(TypedDict):
-    """``imported``: where an imported run comes from (a ROS 2 recording, :mod:`vslog.ros`)."""
-
+class _ImportedRequired(TypedDict):
     source_bag: str
     topics: dict[str, str]  # role -> topic
     ground_truth: bool
@@ -54,6 +68,14 @@ class ImportedRecord(TypedDict):
     first_pair_stamp_ns: int  # the ROS stamp of sim time 0
     blob_hsv: dict[str, int]
     blob_min_area: float
+
+
+# (NotRequired is not seen through this module's postponed annotations by Python 3.11's TypedDict:
+# the optional keys are in a total=False subclass, as ReplayRecord's)
+class ImportedRecord(_ImportedRequired, total=False):
+    """``imported``: where an imported run comes from (a ROS 2 recording, :mod:`vslog.ros`)."""
+
+    markers_hsv: list[dict[str, int]]  # a target of k > 1 markers: each one's HSV box
 
 
 class _ReplayRequired(TypedDict):
