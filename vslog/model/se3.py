@@ -44,7 +44,7 @@ def invert(a_T_b: np.ndarray) -> np.ndarray:
     """``b_T_a`` from ``a_T_b`` (closed form, no general inverse)."""
     R = a_T_b[..., :3, :3]
     t = a_T_b[..., :3, 3]
-    Rt = np.swapaxes(R, -1, -2)
+    Rt = R.swapaxes(-1, -2)  # the method: np.swapaxes without its dispatch (/tf inverts a pose every step)
     return make_transform(Rt, -np.einsum("...ij,...j->...i", Rt, t))
 
 
