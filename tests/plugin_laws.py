@@ -3,6 +3,8 @@ as ``tests.plugin_laws:CLASS``)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from vslog.control import StackedMonoLaw
@@ -40,6 +42,19 @@ class TiredLaw(StackedMonoLaw):
         if type(self).calls > 40:
             raise ArithmeticError("tired of servoing")
         return super().compute_jacobian(s, p)
+
+
+class DivergingLaw(StackedMonoLaw):
+    """Its twist is ``bad`` (NaN or infinite) from its 11th command on."""
+
+    name = "diverging"
+    calls = 0
+    bad = float("nan")
+
+    def command(self, s, v_sec=None, p_e_true=None):
+        cmd = super().command(s, v_sec, p_e_true)
+        type(self).calls += 1
+        return cmd if type(self).calls <= 10 else dataclasses.replace(cmd, v=np.full(6, self.bad))
 
 
 class NotALaw:

@@ -188,6 +188,19 @@ def test_a_law_failing_mid_run_stops_it_with_law_error(scenario, tmp_path):
     assert any("the law failed: tired at iteration 40" in e[2] for e in log.events)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_twist_mid_run_stops_it_with_law_error(scenario, bad):
+    """A law whose twist stops being finite (at its 11th command) ends the run there, the twist
+    named in the error."""
+    from tests.plugin_laws import DivergingLaw
+
+    DivergingLaw.calls, DivergingLaw.bad = 0, bad
+    result = run(scenario, DivergingLaw(scenario.nominal, defaults.S_STAR_PX))
+    assert result.stopped_reason == "law_error"
+    assert result.summary["law_error"] == (f"diverging at iteration 10: ValueError: the law commanded a non-finite "
+                                           f"twist {[bad] * 6}")
+
+
 def test_a_law_instance_must_be_a_law(scenario):
     with pytest.raises(InvalidValue, match="law must be a vslog.control.ServoLaw, got str"):
         run(scenario, "real_stereo")

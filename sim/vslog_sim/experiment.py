@@ -8,6 +8,7 @@ holds (ViSP's and MVTB's convergence tests); the secondary phase, if any, follow
 from __future__ import annotations
 
 import copy
+import math
 import platform
 import sys
 import time
@@ -269,8 +270,9 @@ def _command(law: ServoLaw, obs: Observation, v_sec: np.ndarray, valid: bool) ->
     the record. A non-finite twist is the law's failure (ValueError)."""
     if valid:
         cmd = law.command(obs.s, v_sec, obs.p_e_true)
-        if not np.isfinite(cmd.v).all():
-            raise ValueError(f"the law commanded a non-finite twist {cmd.v.tolist()}")
+        v = np.asarray(cmd.v, dtype=float).tolist()  # six floats: checked without numpy's calls
+        if not all(map(math.isfinite, v)):
+            raise ValueError(f"the law commanded a non-finite twist {v}")
         return cmd
     return law.command(law.s_star, None, p_e_true=law.p_star.reshape(-1))
 

@@ -55,7 +55,7 @@ class StopRule:
             return float(math.sqrt(float(e @ e)))
         scale = _scale(rig.cameras)  # 1/Fu, 1/Fv per camera, repeated per point
         en = e.reshape(-1, scale.size) * scale
-        return float((en * en).sum())  # the method: np.sum's reduction, without its dispatch
+        return float(np.add.reduce(en * en, axis=None))  # np.sum's reduction, called without its dispatch
 
     def reached(self, rig: Rig, s: np.ndarray, s_star: np.ndarray) -> bool:
         return self.error(rig, s, s_star) < self.threshold
