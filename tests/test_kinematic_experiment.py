@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from vslog.experiment_file import load_experiment
 from vslog.model import invert, so3_exp, so3_log
 from vslog.scenario import load_scenario
-from vslog.step import BlobStats, Phase, steps_to_arrays
+from vslog.step import BlobStats, Observation, Phase, steps_to_arrays
 from vslog.target import load_target
 from vslog_sim.experiment import ExperimentConfig, run_experiment
 from vslog_sim.kinematic import KinematicBackend, in_cameras
@@ -210,3 +210,14 @@ def test_every_marker_is_projected_and_noised_as_on_its_own(experiment, target):
     for k in range(25):
         np.testing.assert_array_equal(obs.s, _projected_one_by_one(backend, obs, rng), err_msg=f"step {k}")
         obs = backend.step(np.array([0.02, -0.01, 0.03, 0.05, -0.04, 0.1]))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 4), st.integers(1, 4), st.data())
+def test_an_observation_is_valid_when_every_blob_is_seen_and_every_feature_finite(n, k, data):
+    seen = st.booleans().map(lambda ok: BlobStats(True, 1.0, 2.0) if ok else BlobStats.lost("missing"))
+    markers = [tuple(data.draw(seen) for _ in range(n)) for _ in range(k)]
+    s = np.array(data.draw(st.lists(st.one_of(st.floats(-1e3, 1e3), st.sampled_from([np.nan, np.inf, -np.inf])),
+                                    min_size=2 * n * k, max_size=2 * n * k)))
+    obs = Observation(sim_time=0.0, s=s, blobs=markers[0], p_e_true=np.zeros(3 * k), extra_blobs=tuple(markers[1:]))
+    assert obs.valid == (all(b.valid for m in markers for b in m) and bool(np.isfinite(s).all()))

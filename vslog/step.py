@@ -7,8 +7,11 @@ the log (``vslog.log``) and the offline analysis (``analysis``).
 from __future__ import annotations
 
 import enum
+import math
 import threading
 from dataclasses import dataclass, field
+from itertools import chain
+from operator import attrgetter
 from typing import NamedTuple
 
 import numpy as np
@@ -42,6 +45,9 @@ class BlobStats(NamedTuple):
     @classmethod
     def lost(cls, reason: str) -> BlobStats:
         return cls(valid=False, reason=reason)
+
+
+_VALID = attrgetter("valid")
 
 
 @dataclass
@@ -95,8 +101,10 @@ class Observation:
 
     @property
     def valid(self) -> bool:
-        return (all(b.valid for b in self.blobs) and all(b.valid for pair in self.extra_blobs for b in pair)
-                and bool(np.isfinite(self.s).all()))
+        """Every blob of every marker seen and every feature finite (on floats: the loop asks
+        this every step, of a few numbers)."""
+        return (all(map(_VALID, self.blobs)) and all(map(_VALID, chain.from_iterable(self.extra_blobs)))
+                and all(map(math.isfinite, np.asarray(self.s, dtype=float).ravel().tolist())))
 
 
 @dataclass
