@@ -63,8 +63,11 @@ _FIXED_MATRICES = ("L", "W")  # fixed shape per run; W_kernel's column count fol
 
 def _shape_signature(step: ServoStep) -> tuple:
     """Sizes that must stay fixed over a run (the reader stacks steps into arrays)."""
-    return (tuple(np.size(getattr(step, n)) for n in VECTOR_FIELDS)
-            + tuple(np.shape(getattr(step, n)) for n in _FIXED_MATRICES)
+    # an array's own size and shape (every step's are arrays): np.size and np.shape only for the rest
+    values = [getattr(step, n) for n in VECTOR_FIELDS]
+    matrices = [getattr(step, n) for n in _FIXED_MATRICES]
+    return (tuple(x.size if type(x) is np.ndarray else np.size(x) for x in values)
+            + tuple(x.shape if type(x) is np.ndarray else np.shape(x) for x in matrices)
             + (str(step.law), len(step.extra_blobs), len(step.blobs)))
 
 
@@ -253,7 +256,9 @@ class McapSink:
         t0 = time.perf_counter()
         data = step_message(step).SerializeToString()
         self.stats.step_s += time.perf_counter() - t0
-        world_T = {k: np.array(v, dtype=float) for k, v in (obs.world_T or {}).items()}
+        # the writer thread reads the poses later: its own copies; written here and now, they are read at once
+        world_T = (dict(obs.world_T or {}) if self._thread is None
+                   else {k: np.array(v, dtype=float) for k, v in (obs.world_T or {}).items()})
         images = None
         if self.image_format != "none" and obs.images and self._n % self.image_every == 0:
             # no copy: a backend never modifies an image it returned, and the writer thread
