@@ -6,14 +6,14 @@ A fresh process (its start-up is real): robosuite (the main job: MCAP log with J
 then kinematic (log on). Targets (each holds at the load benchmarks/targets.py says):
 robosuite ``real_time_factor`` >= 4 (wall clock over the whole loop), ``ratio_to_floor`` <= 0.8
 (the loop's wall time per iteration over bare MuJoCo's physics + serial render),
-``startup_s`` <= 3; kinematic wall-clock factor >= 0.8 x its median-based factor; one camera and
-four points (ViSP's ``visp-4pts``, the law at the desired features) no slower per iteration than
-the stereo one-point loop, ``one_camera.desired_over_stereo`` <= 1.
+``startup_s`` <= 3; kinematic wall-clock factor >= 0.8 x its median-based factor.
 
 ``one_camera``: the kinematic loop, log on, of the stereo one-point default and of ``visp-4pts``
 at the desired and at the current features (ViSP's own setting: an SVD a step), each run
 ``--repeats`` times in turn (one after the other, so a busy minute slows all three alike); the
 median over the repeats of each run's median iteration, and their ratios to the stereo loop's.
+No target: what one camera and four points were asked to match is the stereo loop of the release
+before them, which this script cannot run (docs/benchmarks.md gives that comparison).
 
 ``chain_over_floor`` (robosuite) is the lower bound of ``ratio_to_floor`` that the loop's data
 dependencies set: the control at step k needs the blobs of step k's images, and the images of
@@ -37,8 +37,6 @@ TARGETS: list[Target] = [
     ("robosuite.ratio_to_floor", "<=", 0.8, "loop wall time / bare MuJoCo floor"),
     ("robosuite.startup_s", "<=", 3.0, "imports and environment before the first iteration"),
     ("kinematic.wall_over_median", ">=", 0.8, "kinematic: wall-clock factor / median-based factor"),
-    ("one_camera.desired_over_stereo", "<=", 1.0,
-     "kinematic, log on: one camera and four points (interaction desired) / stereo one point, per iteration"),
 ]
 #: the runs of ``one_camera``: ``vslog bench --backend kinematic`` options
 ONE_CAMERA = {"stereo": (), "desired": ("--experiment", "visp-4pts", "--interaction", "desired"),

@@ -202,8 +202,7 @@ def one_camera_rows(res: dict) -> str:
                  ("one camera, four points, `--interaction desired`", f"{o['desired_iteration_ms']:.4f} ms", "", ""),
                  ("one camera, four points, `--interaction current` (an SVD a step)",
                   f"{o['current_iteration_ms']:.4f} ms", "", ""),
-                 ("**one camera (desired) / stereo**", f"**{o['desired_over_stereo']:.2f}**",
-                  *judged(res, "one_camera.desired_over_stereo")),
+                 ("**one camera (desired) / stereo**", f"**{o['desired_over_stereo']:.2f}**", "", ""),
                  ("one camera (current) / stereo", f"{o['current_over_stereo']:.2f}", "", "")])])
 
 

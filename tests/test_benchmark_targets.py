@@ -157,10 +157,10 @@ def test_a_block_marks_a_missed_or_not_judged_target_on_its_own_row(quick_result
 
 
 @pytest.mark.slow
-def test_the_one_camera_comparison_runs_in_turn_and_its_block_shows_its_target(quick_results):
+def test_the_one_camera_comparison_runs_in_turn_and_its_block_shows_it(quick_results):
     """bench_loop's one-camera comparison, for real at small sizes: each run once, its ratios
-    those of its medians; the loop block then shows the three iterations and the target with
-    its verdict (a missed one marked on its row)."""
+    those of its medians; the loop block then shows the three iterations and both ratios, with
+    no target (the one asked of it is against the release before, docs/benchmarks.md)."""
     bench_loop = _load("bench_loop")
     o = bench_loop.one_camera(20, 1)
     assert {k: len(v) for k, v in o["iterations_ms"].items()} == {"stereo": 1, "desired": 1, "current": 1}
@@ -168,13 +168,12 @@ def test_the_one_camera_comparison_runs_in_turn_and_its_block_shows_its_target(q
         assert o[f"{name}_over_stereo"] == o[f"{name}_iteration_ms"] / o["stereo_iteration_ms"] > 0
     res = {**copy.deepcopy(quick_results["bench_loop"]), "one_camera": o}
     bench_loop.finish(res, bench_loop.TARGETS, QUIET)
-    assert "one_camera.desired_over_stereo" in res["targets"]
-    for missed in (False, True):
-        if missed:
-            res = _verdicts(res, "one_camera.desired_over_stereo", True)
-        rows = [line for line in run_all.loop_block(res).splitlines() if "one camera (desired) / stereo" in line]
-        assert len(rows) == 1 and _target_cell(res, "one_camera.desired_over_stereo").search(rows[0])
-        assert rows[0].endswith("| **missed** |" if missed or o["desired_over_stereo"] > 1.0 else "| met |")
+    assert not any(k.startswith("one_camera") for k in res["targets"])
+    block = run_all.loop_block(res)
+    for label, key in (("one camera (desired) / stereo", "desired_over_stereo"),
+                       ("one camera (current) / stereo", "current_over_stereo")):
+        rows = [line for line in block.splitlines() if label in line]
+        assert len(rows) == 1 and f"{o[key]:.2f}" in rows[0] and rows[0].endswith("|  |  |"), rows
 
 
 def _fake_runs(monkeypatch, tmp_path: Path, quick_results: dict) -> Path:
