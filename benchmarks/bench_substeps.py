@@ -23,11 +23,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
 import numpy as np
-from targets import ANY_LOAD, Target, finish
+from targets import ANY_LOAD, Target, finish, load_text
 
 TARGETS: list[Target] = [
     ("default.linear_rms_mm_s", "<=", 1.0, "twist tracking at the default timestep, linear", ANY_LOAD),
@@ -96,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
           and r["angular_rms_mrad_s"] <= 2 * ref["angular_rms_mrad_s"]]
     result = {"default": ref, "runs": rows,
               "largest_tracking_timestep_s": max(r["timestep_s"] for r in ok),
-              "load": " ".join(f"{x:.2f}" for x in os.getloadavg())}
+              "load": load_text()}
     code = finish(result, TARGETS)
     if args.json:
         print(json.dumps(result, indent=2))

@@ -47,16 +47,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from targets import Target, finish  # noqa: E402
+from targets import Target, finish, load_text  # noqa: E402
 
 ENGINE_TARGET = 2_000_000  # run-steps/s
 COMMAND_TARGET_S = 15.0  # for 10,000 runs on 2 cores
 FIRST_ROW_TARGET_S = 1.0  # from the command's start to its first stored row (an upper bound of the first run's start)
 ROBOSUITE_TARGET = 0.9  # of workers x single-run real-time factor
-
-
-def load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def bench_engine(n_runs: int = 1000, steps: int = 600) -> dict:
@@ -75,7 +71,7 @@ def bench_engine(n_runs: int = 1000, steps: int = 600) -> dict:
         walls.append(time.perf_counter() - t0)
     wall = sorted(walls)[1]  # the median of three
     rate = n_runs * steps / wall
-    return {"runs": n_runs, "steps": steps, "wall_s": wall, "run_steps_per_s": rate, "load": load()}
+    return {"runs": n_runs, "steps": steps, "wall_s": wall, "run_steps_per_s": rate, "load": load_text()}
 
 
 def benchmark_sweep(n_runs: int, steps: int = 600) -> str:
@@ -107,7 +103,7 @@ def bench_task_body(n_runs: int = 256, steps: int = 600, repeats: int = 3) -> di
         if any(r["status"] != "ok" for r in rows):
             raise SystemExit("a benchmark run did not finish ok")
     ms = statistics.median(walls[1:]) / n_runs * 1e3
-    return {"runs": n_runs, "steps": steps, "ms_per_run": ms, "load": load()}
+    return {"runs": n_runs, "steps": steps, "ms_per_run": ms, "load": load_text()}
 
 
 def bench_svd(steps: int = 600, repeats: int = 5) -> dict:
@@ -145,7 +141,7 @@ def bench_svd(steps: int = 600, repeats: int = 5) -> dict:
 
     return {"matrices": len(L), "lapack_us": us(lambda: np.linalg.svd(L)),
             "jacobi_us": us(lambda: svd_rows(L, U0=U0)), "jacobi_unpreconditioned_us": us(lambda: svd_rows(L)),
-            "load": load()}
+            "load": load_text()}
 
 
 def bench_command(n_runs: int, workers: int, steps: int = 600, checkout: Path | None = None,
@@ -182,7 +178,7 @@ def bench_command(n_runs: int, workers: int, steps: int = 600, checkout: Path | 
     s = json.loads(stdout)
     return {"runs": n_runs, "steps": steps, "workers": workers, "wall_s": wall, "sweep_wall_s": s["wall_s"],
             "first_row_s": first if first is not None else wall, "first_run_s": first_run,
-            "run_steps_per_s": s["run_steps_per_s"], "load": load()}
+            "run_steps_per_s": s["run_steps_per_s"], "load": load_text()}
 
 
 def bench_against(checkout: Path, n_runs: int, workers: int, rounds: int = 2) -> list[dict]:
@@ -280,7 +276,7 @@ def bench_robosuite(workers: int, runs_per_worker: int = 2, steps: int = 600) ->
             "steady_rtf": steady_rtf, "ratio": ratio, "ratio_vs_all_cores": steady_rtf / (workers * single_all),
             "independent_rtfs": independent,
             "independent_ratio": sum(independent) / (workers * single_one),
-            "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf, "load": load(),
+            "start_up_s_per_sweep": wall_b - n_b * steps * dt / steady_rtf, "load": load_text(),
             "note": "single_rtf: one run pinned to one core (what a worker gets); steady_rtf: the larger sweep's "
                     "extra runs over its extra wall time (worker start and environment build cancel out); "
                     "sweep_rtf: the larger sweep as a whole, its workers' start and environment builds included"}

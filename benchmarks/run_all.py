@@ -35,6 +35,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from targets import described, load_text  # noqa: E402
+
 DOC = HERE.parent / "docs" / "benchmarks.md"
 MEMORY_JSON = HERE / "results" / "memory.json"
 MEMORY_PNG = HERE.parent / "docs" / "figures" / "memory.png"
@@ -58,23 +61,19 @@ QUICK: dict[str, tuple[str, ...]] = {
 }
 
 
-def load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
 def now() -> str:
     return dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
 
 
 def run_script(name: str, *extra: str) -> dict:
     """``python NAME.py --json`` in a fresh process: its JSON, exit code, wall time and the load around it."""
-    before, started, t0 = load(), now(), time.perf_counter()
+    before, started, t0 = load_text(), now(), time.perf_counter()
     proc = subprocess.run([sys.executable, str(HERE / f"{name}.py"), "--json", *extra], capture_output=True,
                           text=True, cwd=HERE.parent)
     if proc.returncode not in (0, 1) or not proc.stdout.strip():
         raise RuntimeError(f"{name} failed ({proc.returncode}): {proc.stderr.strip()[-800:]}")
     res = json.loads(proc.stdout)
-    res["_run"] = {"date": started, "load_before": before, "load_after": load(), "exit_code": proc.returncode,
+    res["_run"] = {"date": started, "load_before": before, "load_after": load_text(), "exit_code": proc.returncode,
                    "wall_s": round(time.perf_counter() - t0, 1), "args": list(extra)}
     sys.stderr.write(proc.stderr)
     return res
@@ -399,17 +398,11 @@ def stated_targets(name: str, res: dict) -> dict:
     script's ``TARGETS``, when it has a fixed list)."""
     if "targets" in res:
         return res
-    sys.path.insert(0, str(HERE))
-    try:
-        spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        from targets import described
-
-        return {**res, "targets": described(getattr(module, "TARGETS", []))}
-    finally:
-        sys.path.remove(str(HERE))
+    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return {**res, "targets": described(getattr(module, "TARGETS", []))}
 
 
 def machine_block(results: dict[str, dict]) -> str | None:
@@ -464,7 +457,7 @@ def measure(names: list[str], quick: bool) -> dict[str, dict]:
     results = {}
     for name in names:
         extra = QUICK[name] if quick else ()
-        print(f"{name} {' '.join(extra)}".rstrip() + f" (load {load()})", file=sys.stderr, flush=True)
+        print(f"{name} {' '.join(extra)}".rstrip() + f" (load {load_text()})", file=sys.stderr, flush=True)
         results[name] = run_script(name, *extra)
         results[name]["_run"]["quick"] = quick
     return results
@@ -539,7 +532,7 @@ def main(argv: list[str] | None = None) -> int:
     print(("all judged targets met" if not bad else f"{sum(map(len, bad.values()))} target(s) missed")
           + (f"; {n_unjudged} not judged (the machine was busier than they hold at)" if n_unjudged else "")
           + (" (quick sizes: the targets are set for the full ones)" if args.quick else "")
-          + f"; {time.perf_counter() - t0:.0f} s, load average {load()}")
+          + f"; {time.perf_counter() - t0:.0f} s, load average {load_text()}")
     return 1 if bad and not args.quick else 0
 
 

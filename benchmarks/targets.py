@@ -30,6 +30,11 @@ ANY_LOAD = math.inf
 _LOAD_AT_START = os.getloadavg()[0]
 
 
+def load_text() -> str:
+    """The 1, 5 and 15-minute load averages now, as the blocks and the scripts print them."""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def load_during() -> dict[str, float]:
     """The 1-minute load average at the start and now, the cores, and the larger per core."""
     end, cores = os.getloadavg()[0], os.cpu_count() or 1

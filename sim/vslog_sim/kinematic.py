@@ -130,8 +130,8 @@ class KinematicBackend:
 
     def step(self, v_e: np.ndarray) -> Observation:
         v_e = np.asarray(v_e, dtype=float)
-        xs = v_e.tolist() if v_e.shape == (6,) else [math.nan]
-        if not all(map(math.isfinite, xs)):
+        xs = v_e.tolist() if v_e.shape == (6,) else None
+        if xs is None or not all(map(math.isfinite, xs)):
             raise ValueError(f"v_e must be 6 finite numbers, got {v_e!r}")
         dt = self.dt  # v dt on floats: numpy's elementwise products, the same bits
         # a new array each step (never mutated in place), so observations may keep references

@@ -19,6 +19,13 @@ def _all_finite(arr: np.ndarray) -> bool:
     return bool(np.isfinite(arr).all())  # the method: no dispatch through np.all
 
 
+def _all_positive(arr: np.ndarray) -> bool:
+    """Whether every element is > 0: on Python floats for a few, as :func:`_all_finite`."""
+    if arr.size <= SMALL:
+        return min(arr.ravel().tolist(), default=1.0) > 0
+    return bool((arr > 0).all())
+
+
 def as_float_array(name: str, value: ArrayLike, *, tail: tuple[int, ...] | None = None) -> np.ndarray:
     """``value`` as a finite float array.
 
@@ -49,7 +56,7 @@ def positive(name: str, value: ArrayLike) -> np.ndarray:
             raise ValueError(f"{name} must be > 0, got {x!r}")
         return np.asarray(x)
     arr = as_float_array(name, value)
-    if not (min(arr.ravel().tolist(), default=1.0) > 0 if arr.size <= SMALL else (arr > 0).all()):
+    if not _all_positive(arr):
         bad = float(arr[arr <= 0].ravel()[0])
         raise ValueError(f"{name} must be > 0, got {bad!r}")
     return arr
