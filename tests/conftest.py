@@ -71,7 +71,7 @@ def one_line_exit_2(out: subprocess.CompletedProcess, message: str = "", *, stdo
 #: against a stored report: the bits of such floats depend on the BLAS kernel OpenBLAS picks for
 #: the CPU and on its thread count, so each comparison must hold at the precision of its method
 #: on any of them. They are marked ``numerics``; CI runs them under every OpenBLAS kernel the CPU
-#: can run, with 1 and 2 BLAS threads (scripts/blas_kernels.py, .ci/run).
+#: can run, with 1 and 2 BLAS threads (scripts/ci_numerics.sh, run by .ci/run).
 NUMERICS = {"test_log_compat", "test_analysis_many", "test_analysis_recompute", "test_analysis_fits",
             "test_analysis_agreement", "test_analysis_claims", "test_sweep_batch", "test_model_jacobi",
             "test_model_theory", "test_model_rigs", "test_points_theory", "test_control", "test_control_cameras",
